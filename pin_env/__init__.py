@@ -1,0 +1,48 @@
+"""pin_env: which node to pin, with what gain, so a periodically switched multi-agent
+system synchronizes fastest.
+
+The math core (:mod:`pin_env.core`) has no RL imports; the Gymnasium environments are
+registered on import (see :mod:`pin_env.envs`).
+"""
+
+from pin_env.core import (
+    Pinning,
+    Ranking,
+    SwitchedSystem,
+    best_pinning_set,
+    log_spectral_radius,
+    monodromy,
+    optimal_gain,
+    rank_pinnings,
+    segment_matrices,
+    spectral_radius,
+    sync_speed,
+    sync_speeds,
+)
+from pin_env.errors import AssumptionWarning, PinEnvError, ValidationError
+from pin_env.scenarios import Scenario, load_scenario, packaged_scenarios, save_scenario
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "AssumptionWarning",
+    "PinEnvError",
+    "Pinning",
+    "Ranking",
+    "Scenario",
+    "SwitchedSystem",
+    "ValidationError",
+    "__version__",
+    "best_pinning_set",
+    "load_scenario",
+    "log_spectral_radius",
+    "monodromy",
+    "optimal_gain",
+    "packaged_scenarios",
+    "rank_pinnings",
+    "save_scenario",
+    "segment_matrices",
+    "spectral_radius",
+    "sync_speed",
+    "sync_speeds",
+]

@@ -1,0 +1,295 @@
+"""Driver-node ranking: which node(s), with what gain, give the smallest b.
+
+The most influential driver node at gain w is the node whose pinning gives the
+**smallest** synchronization speed b (the fastest decay). The paper's Definition 3
+writes "largest b"; its text and figures mean the smallest, and so does pin_env.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.optimize
+
+from pin_env.core.speed import _log_rho_batch, check_period
+from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real
+from pin_env.errors import ValidationError
+
+__all__ = [
+    "MAX_EXACT_SUBSETS",
+    "PinningSetResult",
+    "Ranking",
+    "best_pinning_set",
+    "optimal_gain",
+    "rank_pinnings",
+]
+
+#: Ties: two speeds within this relative distance count as equal (lowest index wins).
+TIE_RTOL = 1e-12
+#: best_pinning_set enumerates all k-subsets up to this many; beyond it, it is greedy.
+MAX_EXACT_SUBSETS = 5000
+
+
+def _check_gains(gains: object) -> np.ndarray:
+    from pin_env.scenarios.io import check_gains
+
+    return np.array(check_gains(gains))
+
+
+def _check_nodes(nodes: object, N: int, field: str = "nodes") -> np.ndarray:
+    if nodes is None:
+        return np.arange(N)
+    values = np.atleast_1d(np.asarray(nodes))
+    if values.size == 0 or values.dtype.kind not in "iu" or values.ndim != 1:
+        raise ValidationError(field, repr(nodes)[:80], f"a non-empty list of node indices in [0, {N - 1}]")
+    if values.min() < 0 or values.max() >= N:
+        bad = int(values[(values < 0) | (values >= N)][0])
+        raise ValidationError(field, bad, f"a node index in [0, {N - 1}]")
+    if len(set(values.tolist())) != values.size:
+        raise ValidationError(field, values.tolist(), "distinct node indices")
+    return values.astype(int)
+
+
+def argmin_lowest_index(values: np.ndarray, rtol: float = TIE_RTOL) -> int:
+    """Index of the smallest value, ties (within ``rtol``) going to the lowest index."""
+    flat = np.asarray(values, dtype=float).ravel()
+    best = flat.min()
+    tol = rtol * max(1.0, abs(best))
+    return int(np.flatnonzero(flat <= best + tol)[0])
+
+
+@dataclass(frozen=True)
+class Ranking:
+    """Speeds of every single-node candidate at one period.
+
+    Attributes
+    ----------
+    period : float
+        T.
+    nodes : ndarray of int, shape (K,)
+        Candidate nodes (0-based).
+    gains : ndarray, shape (G,)
+        Candidate gains.
+    log_radius : ndarray, shape (K, G)
+        :math:`\\ln\\rho(R)` for node ``nodes[a]`` pinned with gain ``gains[g]``.
+    """
+
+    period: float
+    nodes: np.ndarray
+    gains: np.ndarray
+    log_radius: np.ndarray
+
+    @property
+    def speeds(self) -> np.ndarray:
+        """b = ln ρ(R)/T, shape (K, G)."""
+        return self.log_radius / self.period
+
+    @property
+    def spectral_radius(self) -> np.ndarray:
+        """ρ(R), shape (K, G); 0.0 or inf only where a double under- or overflows."""
+        with np.errstate(over="ignore", under="ignore"):
+            return np.exp(self.log_radius)
+
+    @property
+    def synchronizes(self) -> np.ndarray:
+        """ρ(R) < 1 (Theorem 1), shape (K, G)."""
+        return self.log_radius < 0
+
+    @property
+    def best_index(self) -> tuple[int, int]:
+        """(node position, gain position) of the smallest b; ties to the lowest node, then gain."""
+        k = argmin_lowest_index(self.log_radius)
+        return divmod(k, self.gains.size)
+
+    @property
+    def best(self) -> Pinning:
+        """The pinning with the smallest b."""
+        a, g = self.best_index
+        return Pinning.single(int(self.nodes[a]), float(self.gains[g]))
+
+    @property
+    def best_speed(self) -> float:
+        """b of :attr:`best`."""
+        a, g = self.best_index
+        return float(self.speeds[a, g])
+
+    def order(self) -> list[tuple[int, int]]:
+        """All (node position, gain position) pairs from fastest to slowest (stable)."""
+        flat = np.argsort(self.log_radius.ravel(), kind="stable")
+        return [divmod(int(k), self.gains.size) for k in flat]
+
+    def candidates(self) -> list[dict]:
+        """One dict per candidate, node-major: nodes, gains, speed, spectral_radius, synchronizes."""
+        out = []
+        speeds, rho, sync = self.speeds, self.spectral_radius, self.synchronizes
+        for a, node in enumerate(self.nodes):
+            for g, gain in enumerate(self.gains):
+                out.append({"nodes": [int(node)], "gains": [float(gain)], "speed": float(speeds[a, g]),
+                            "spectral_radius": float(rho[a, g]), "synchronizes": bool(sync[a, g])})
+        return out
+
+    def to_dict(self) -> dict:
+        """The JSON form printed by ``pin-env rank --json``."""
+        best = self.best.to_dict()
+        best["speed"] = self.best_speed
+        return {"period": self.period, "candidates": self.candidates(), "best": best}
+
+
+def rank_pinnings(system: SwitchedSystem, period: object, gains: object = (5.0,),
+                  nodes: Sequence[int] | None = None) -> Ranking:
+    """Exact b of every single-node pinning on a gain grid, in one batched call.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+    period : float
+        Switching period T > 0.
+    gains : float or sequence of float
+        Gain grid w ≥ 0 (default ``(5.0,)``).
+    nodes : sequence of int, optional
+        Candidate nodes (default: all).
+
+    Returns
+    -------
+    Ranking
+        ``ranking.speeds[a, g]`` is b for node ``nodes[a]`` with gain ``gains[g]``;
+        ``ranking.best`` is the smallest b, ties to the lowest node then lowest gain.
+
+    Examples
+    --------
+    >>> from pin_env.scenarios import load_scenario
+    >>> sc = load_scenario("paper-system-1")
+    >>> ranking = rank_pinnings(sc.system, 6.0, [5.0])
+    >>> ranking.best
+    Pinning(nodes=(1,), gains=(5.0,))
+    >>> [int(ranking.nodes[a]) for a, _ in ranking.order()]
+    [1, 3, 2, 0]
+    """
+    T = check_period(period)
+    grid = _check_gains(gains)
+    cand = _check_nodes(nodes, system.num_nodes)
+    w = np.zeros((cand.size * grid.size, system.num_nodes))
+    rows = np.arange(w.shape[0])
+    w[rows, np.repeat(cand, grid.size)] = np.tile(grid, cand.size)
+    log_rho = _log_rho_batch(system, w, T).reshape(cand.size, grid.size)
+    return Ranking(period=T, nodes=cand, gains=grid, log_radius=log_rho)
+
+
+@dataclass(frozen=True)
+class PinningSetResult:
+    """Result of :func:`best_pinning_set`.
+
+    Attributes
+    ----------
+    pinning : Pinning
+        The best set found.
+    speed : float
+        Its b.
+    exact : bool
+        True if every k-subset was evaluated (the optimum); False for the greedy heuristic.
+    evaluated : int
+        Number of pinnings whose b was computed.
+    """
+
+    pinning: Pinning
+    speed: float
+    exact: bool
+    evaluated: int
+
+
+def best_pinning_set(system: SwitchedSystem, period: object, k: int, gain: float = 5.0,
+                     max_exact: int = MAX_EXACT_SUBSETS) -> PinningSetResult:
+    """The k pinned nodes (each with gain ``gain``) that give the smallest b.
+
+    If :math:`\\binom{N}{k} \\le` ``max_exact`` every subset is evaluated and the result
+    is exact (ties to the lexicographically first subset). Otherwise a greedy search
+    adds, k times, the node that most lowers b given the nodes already chosen; that is
+    a heuristic with no optimality guarantee (``result.exact`` is False).
+
+    Examples
+    --------
+    >>> from pin_env.scenarios import load_scenario
+    >>> res = best_pinning_set(load_scenario("paper-system-1").system, 6.0, k=2)
+    >>> res.exact, len(res.pinning.nodes)
+    (True, 2)
+    """
+    T = check_period(period)
+    N = system.num_nodes
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= N:
+        raise ValidationError("k", repr(k), f"an integer number of pinned nodes in [1, {N}]")
+    w_val = as_positive_real(gain, "gain", allow_zero=True)
+    if math.comb(N, k) <= max_exact:
+        subsets = list(itertools.combinations(range(N), k))
+        w = np.zeros((len(subsets), N))
+        for row, subset in enumerate(subsets):
+            w[row, list(subset)] = w_val
+        log_rho = _log_rho_batch(system, w, T)
+        best = argmin_lowest_index(log_rho)
+        chosen = subsets[best]
+        return PinningSetResult(Pinning(chosen, (w_val,) * k), float(log_rho[best] / T), True, len(subsets))
+    chosen: list[int] = []
+    evaluated = 0
+    log_best = math.nan
+    for _ in range(k):
+        rest = [i for i in range(N) if i not in chosen]
+        w = np.zeros((len(rest), N))
+        w[:, chosen] = w_val
+        w[np.arange(len(rest)), rest] = w_val
+        log_rho = _log_rho_batch(system, w, T)
+        evaluated += len(rest)
+        pick = argmin_lowest_index(log_rho)
+        chosen.append(rest[pick])
+        log_best = float(log_rho[pick])
+    chosen.sort()
+    return PinningSetResult(Pinning(tuple(chosen), (w_val,) * k), log_best / T, False, evaluated)
+
+
+def optimal_gain(system: SwitchedSystem, node: int, period: object, w_min: float = 0.0,
+                 w_max: float = 50.0, grid: int = 41, xtol: float = 1e-8) -> tuple[float, float]:
+    """The gain w in [w_min, w_max] minimizing b when ``node`` alone is pinned.
+
+    b(w) need not be convex or even unimodal, so b is first evaluated on ``grid``
+    points (log-spaced if w_min > 0, else linear), then refined by a bounded scalar
+    search (Brent) between the neighbours of the best grid point.
+
+    Returns
+    -------
+    (w, b) : tuple of float
+
+    Examples
+    --------
+    >>> from pin_env.scenarios import load_scenario
+    >>> w, b = optimal_gain(load_scenario("paper-system-1").system, 1, 6.0, 0.1, 50.0)
+    >>> b <= -0.1429
+    True
+    """
+    T = check_period(period)
+    N = system.num_nodes
+    node_idx = int(_check_nodes([node], N, "node")[0])
+    lo = as_positive_real(w_min, "w_min", allow_zero=True)
+    hi = as_positive_real(w_max, "w_max")
+    if hi <= lo:
+        raise ValidationError("w_max", hi, f"a value > w_min = {lo}")
+    if isinstance(grid, bool) or not isinstance(grid, (int, np.integer)) or grid < 3:
+        raise ValidationError("grid", repr(grid), "an integer ≥ 3")
+    points = np.geomspace(lo, hi, grid) if lo > 0 else np.linspace(lo, hi, grid)
+    w = np.zeros((grid, N))
+    w[:, node_idx] = points
+    b = _log_rho_batch(system, w, T) / T
+    i = argmin_lowest_index(b)
+    left, right = points[max(i - 1, 0)], points[min(i + 1, grid - 1)]
+
+    def speed_at(x: float) -> float:
+        vec = np.zeros((1, N))
+        vec[0, node_idx] = x
+        return float(_log_rho_batch(system, vec, T)[0] / T)
+
+    res = scipy.optimize.minimize_scalar(speed_at, bounds=(left, right), method="bounded",
+                                         options={"xatol": xtol * max(1.0, right)})
+    if res.fun < b[i]:
+        return float(res.x), float(res.fun)
+    return float(points[i]), float(b[i])

@@ -1,0 +1,455 @@
+"""The model: a periodically switched multi-agent system and a pinning.
+
+A :class:`SwitchedSystem` holds the data of the paper's error dynamics
+
+.. math::
+
+    \\dot e = \\bigl(I_N \\otimes A - (r L(t) + W) \\otimes \\Lambda\\bigr)\\, e,
+
+where :math:`L(t)` cycles through the Laplacians :math:`L_1, \\dots, L_p`, topology
+:math:`k` holding for the fraction :math:`f_k` of every period :math:`T`. A
+:class:`Pinning` holds :math:`W`: which nodes are pinned and with what gains.
+
+Conventions (used everywhere in pin_env):
+
+* nodes are numbered from 0 (the paper numbers them from 1);
+* ``adjacency[k][i, j] > 0`` means node *i* listens to node *j* (information flows
+  j → i), and :math:`L_k = \\operatorname{diag}(\\text{row sums}) - \\text{Adj}_k`, so
+  every row of :math:`L_k` sums to 0 and its off-diagonal entries are ≤ 0;
+* within a period the topologies hold in list order.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import networkx as nx
+import numpy as np
+
+from pin_env.errors import AssumptionWarning, ValidationError
+
+__all__ = [
+    "Pinning",
+    "SwitchedSystem",
+    "has_spanning_tree",
+    "laplacian_from_adjacency",
+]
+
+#: Relative tolerance for "every row of a Laplacian sums to zero".
+ROW_SUM_RTOL = 1e-9
+#: Tolerance for "the dwell fractions sum to one".
+DWELL_SUM_TOL = 1e-9
+
+
+def _describe(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def as_real_matrix(value: object, field: str, shape: tuple[int, int] | None = None,
+                   square: bool = True) -> np.ndarray:
+    """Convert ``value`` to a finite 2-D float array or raise :class:`ValidationError`.
+
+    Parameters
+    ----------
+    value : array_like
+        The matrix.
+    field : str
+        Field name used in the error message.
+    shape : tuple of int, optional
+        Required shape.
+    square : bool
+        Require a square matrix.
+
+    Returns
+    -------
+    numpy.ndarray
+        A new float64 array.
+    """
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValidationError(field, _describe(value), "a real matrix (nested lists of numbers)") from None
+    if arr.ndim != 2:
+        raise ValidationError(field, f"an array of shape {arr.shape}", "a 2-D matrix")
+    if square and arr.shape[0] != arr.shape[1]:
+        raise ValidationError(field, f"a {arr.shape[0]}x{arr.shape[1]} matrix", "a square matrix")
+    if shape is not None and arr.shape != tuple(shape):
+        raise ValidationError(field, f"a {arr.shape[0]}x{arr.shape[1]} matrix",
+                              f"a {shape[0]}x{shape[1]} matrix")
+    if not np.all(np.isfinite(arr)):
+        raise ValidationError(field, "a matrix with NaN or infinite entries", "finite entries")
+    return arr
+
+
+def as_positive_real(value: object, field: str, allow_zero: bool = False) -> float:
+    """Convert ``value`` to a finite float > 0 (or ≥ 0) or raise :class:`ValidationError`."""
+    if isinstance(value, bool):
+        raise ValidationError(field, _describe(value), "a real number")
+    try:
+        x = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ValidationError(field, _describe(value), "a real number") from None
+    if not np.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
+        raise ValidationError(field, _describe(value),
+                              "a finite real number ≥ 0" if allow_zero else "a finite real number > 0")
+    return x
+
+
+def laplacian_from_adjacency(adjacency: object, field: str = "adjacency") -> np.ndarray:
+    """Laplacian :math:`L = \\operatorname{diag}(\\text{Adj}\\,\\mathbf 1) - \\text{Adj}`.
+
+    Parameters
+    ----------
+    adjacency : array_like, shape (N, N)
+        Non-negative weights; ``adjacency[i, j] > 0`` means node *i* listens to node *j*.
+        The diagonal must be 0.
+    field : str
+        Field name used in error messages.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, N)
+        The Laplacian; rows sum to zero, off-diagonal entries ≤ 0.
+
+    Examples
+    --------
+    >>> laplacian_from_adjacency([[0, 1], [0, 0]])
+    array([[ 1., -1.],
+           [ 0.,  0.]])
+    """
+    adj = as_real_matrix(adjacency, field)
+    if np.any(adj < 0):
+        i, j = np.argwhere(adj < 0)[0]
+        raise ValidationError(f"{field}[{i}][{j}]", adj[i, j], "a non-negative weight")
+    if np.any(np.diag(adj) != 0):
+        i = int(np.flatnonzero(np.diag(adj))[0])
+        raise ValidationError(f"{field}[{i}][{i}]", adj[i, i], "0 on the diagonal (self-loops are not allowed)")
+    return np.diag(adj.sum(axis=1)) - adj
+
+
+def _check_laplacian(lap: np.ndarray, field: str) -> None:
+    off = lap - np.diag(np.diag(lap))
+    if np.any(off > 0):
+        i, j = np.argwhere(off > 0)[0]
+        raise ValidationError(f"{field}[{i}][{j}]", lap[i, j], "an off-diagonal entry ≤ 0")
+    sums = lap.sum(axis=1)
+    scale = np.abs(lap).sum(axis=1) + 1.0
+    bad = np.abs(sums) > ROW_SUM_RTOL * scale
+    if np.any(bad):
+        i = int(np.flatnonzero(bad)[0])
+        raise ValidationError(f"{field} row {i}", f"row sum {sums[i]!r}", "every row to sum to 0")
+
+
+def has_spanning_tree(adjacency: object) -> bool:
+    """Whether a weighted digraph contains a directed spanning tree.
+
+    ``adjacency[i, j] > 0`` is an edge along which information flows j → i. A directed
+    spanning tree exists iff some node reaches every other node, i.e. the condensation
+    has exactly one source component (the paper's Assumption 1, applied to
+    :math:`L_{av}`).
+
+    Examples
+    --------
+    >>> has_spanning_tree([[0, 0], [1, 0]])
+    True
+    >>> has_spanning_tree([[0, 0], [0, 0]])
+    False
+    """
+    adj = np.asarray(adjacency, dtype=float)
+    graph = nx.from_numpy_array((adj.T > 0).astype(int), create_using=nx.DiGraph)
+    cond = nx.condensation(graph)
+    return sum(1 for _, d in cond.in_degree() if d == 0) == 1
+
+
+@dataclass(frozen=True)
+class Pinning:
+    """Pinned nodes and their gains: :math:`W = \\operatorname{diag}(w)`.
+
+    Parameters
+    ----------
+    nodes : tuple of int
+        0-based node indices; a node listed twice has its gains added.
+    gains : tuple of float
+        One gain ≥ 0 per entry of ``nodes``.
+
+    Examples
+    --------
+    >>> Pinning.single(1, 5.0).gain_vector(3)
+    array([0., 5., 0.])
+    """
+
+    nodes: tuple[int, ...]
+    gains: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        nodes = tuple(self.nodes)
+        gains = tuple(self.gains)
+        if len(nodes) != len(gains):
+            raise ValidationError("pinning.gains", f"{len(gains)} gains for {len(nodes)} nodes",
+                                  "one gain per pinned node")
+        clean_nodes = []
+        for node in nodes:
+            if isinstance(node, bool) or not isinstance(node, (int, np.integer)) or node < 0:
+                raise ValidationError("pinning.nodes", _describe(node), "a node index, an integer ≥ 0")
+            clean_nodes.append(int(node))
+        clean_gains = tuple(as_positive_real(g, "pinning.gains", allow_zero=True) for g in gains)
+        object.__setattr__(self, "nodes", tuple(clean_nodes))
+        object.__setattr__(self, "gains", clean_gains)
+
+    @classmethod
+    def single(cls, node: int, gain: float) -> Pinning:
+        """Pin one node with one gain."""
+        return cls((node,), (gain,))
+
+    @classmethod
+    def none(cls) -> Pinning:
+        """The unpinned system (W = 0)."""
+        return cls((), ())
+
+    def gain_vector(self, num_nodes: int) -> np.ndarray:
+        """The diagonal of :math:`W`, shape ``(num_nodes,)``."""
+        w = np.zeros(num_nodes)
+        for node, gain in zip(self.nodes, self.gains):
+            if node >= num_nodes:
+                raise ValidationError("pinning.nodes", node, f"a node index in [0, {num_nodes - 1}]")
+            w[node] += gain
+        return w
+
+    def to_dict(self) -> dict:
+        """``{"nodes": [...], "gains": [...]}`` with plain Python types."""
+        return {"nodes": list(self.nodes), "gains": list(self.gains)}
+
+
+class SwitchedSystem:
+    """A periodically switched multi-agent system (the paper's eq. (2) without W).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        Node dynamics :math:`A`.
+    coupling : array_like, shape (n, n)
+        Inner coupling matrix :math:`\\Lambda`.
+    r : float
+        Coupling strength :math:`r > 0`.
+    laplacians : sequence of array_like, each (N, N)
+        :math:`L_1, \\dots, L_p` in switching order: rows sum to 0, off-diagonals ≤ 0.
+    dwell : sequence of float, optional
+        Fractions :math:`f_k > 0` of the period, summing to 1. Default: equal.
+    name : str, optional
+        A label.
+
+    Raises
+    ------
+    ValidationError
+        On any malformed field; the message names it.
+
+    Warns
+    -----
+    AssumptionWarning
+        If the average graph has no directed spanning tree (Assumption 1);
+        pass ``check_assumption=False`` to skip the check.
+
+    Examples
+    --------
+    >>> sys = SwitchedSystem.from_adjacency([[[0, 1], [1, 0]]], A=[[0.0]], coupling=[[1.0]], r=1.0)
+    >>> sys.num_nodes, sys.state_dim, sys.num_topologies
+    (2, 1, 1)
+    """
+
+    def __init__(self, A: object, coupling: object, r: object, laplacians: Sequence[object],
+                 dwell: Sequence[float] | None = None, name: str | None = None,
+                 check_assumption: bool = True):
+        A_arr = as_real_matrix(A, "A")
+        n = A_arr.shape[0]
+        if n < 1:
+            raise ValidationError("A", "an empty matrix", "an n x n matrix with n ≥ 1")
+        coupling_arr = as_real_matrix(coupling, "coupling", shape=(n, n))
+        r_val = as_positive_real(r, "r")
+        if isinstance(laplacians, np.ndarray) and laplacians.ndim == 2:
+            raise ValidationError("laplacians", "a single matrix", "a list of p N x N matrices")
+        try:
+            laps_in = list(laplacians)
+        except TypeError:
+            raise ValidationError("laplacians", _describe(laplacians), "a list of p N x N matrices") from None
+        if not laps_in:
+            raise ValidationError("laplacians", "an empty list", "at least one topology")
+        laps = []
+        for k, lap in enumerate(laps_in):
+            arr = as_real_matrix(lap, f"laplacians[{k}]")
+            if k and arr.shape != laps[0].shape:
+                raise ValidationError(f"laplacians[{k}]", f"a {arr.shape[0]}x{arr.shape[1]} matrix",
+                                      f"the {laps[0].shape[0]}x{laps[0].shape[0]} shape of laplacians[0]")
+            _check_laplacian(arr, f"laplacians[{k}]")
+            laps.append(arr)
+        N = laps[0].shape[0]
+        if N < 2:
+            raise ValidationError("laplacians", f"N = {N} nodes", "at least 2 nodes")
+        p = len(laps)
+        if dwell is None:
+            dwell_arr = np.full(p, 1.0 / p)
+        else:
+            try:
+                dwell_arr = np.array(dwell, dtype=float).reshape(-1)
+            except (TypeError, ValueError):
+                raise ValidationError("dwell", _describe(dwell), f"a list of {p} positive reals") from None
+            if dwell_arr.shape != (p,):
+                raise ValidationError("dwell", f"{dwell_arr.size} values", f"{p} values, one per topology")
+            if not np.all(np.isfinite(dwell_arr)) or np.any(dwell_arr <= 0):
+                raise ValidationError("dwell", _describe(list(dwell)), "positive finite fractions")
+            if abs(dwell_arr.sum() - 1.0) > DWELL_SUM_TOL:
+                raise ValidationError("dwell", f"{_describe(list(dwell))} (sum {dwell_arr.sum()!r})",
+                                      "fractions summing to 1")
+        self._A = A_arr
+        self._coupling = coupling_arr
+        self._r = r_val
+        self._laplacians = np.stack(laps)
+        self._dwell = dwell_arr
+        self.name = name
+        for arr in (self._A, self._coupling, self._laplacians, self._dwell):
+            arr.setflags(write=False)
+        if check_assumption and not self.has_spanning_tree():
+            warnings.warn(
+                f"system {name or ''!s}: the average graph has no directed spanning tree "
+                "(the paper's Assumption 1); no single pinned node can synchronize every agent",
+                AssumptionWarning, stacklevel=2)
+
+    # --- constructors -------------------------------------------------------------
+    @classmethod
+    def from_adjacency(cls, adjacency: Sequence[object], A: object, coupling: object, r: object = 1.0,
+                       dwell: Sequence[float] | None = None, name: str | None = None,
+                       check_assumption: bool = True) -> SwitchedSystem:
+        """Build from p adjacency matrices (``adjacency[k][i][j] > 0``: i listens to j)."""
+        if isinstance(adjacency, np.ndarray) and adjacency.ndim == 2:
+            raise ValidationError("adjacency", "a single matrix", "a list of p N x N matrices")
+        try:
+            adj_list = list(adjacency)
+        except TypeError:
+            raise ValidationError("adjacency", _describe(adjacency), "a list of p N x N matrices") from None
+        if not adj_list:
+            raise ValidationError("adjacency", "an empty list", "at least one topology")
+        laps = [laplacian_from_adjacency(a, f"adjacency[{k}]") for k, a in enumerate(adj_list)]
+        return cls(A, coupling, r, laps, dwell=dwell, name=name, check_assumption=check_assumption)
+
+    @classmethod
+    def from_networkx(cls, graphs: Iterable[nx.Graph], A: object, coupling: object, r: object = 1.0,
+                      dwell: Sequence[float] | None = None, weight: str | None = "weight",
+                      nodelist: Sequence[object] | None = None, name: str | None = None,
+                      check_assumption: bool = True) -> SwitchedSystem:
+        """Build from networkx graphs, one per topology.
+
+        A ``DiGraph`` edge ``(u, v)`` means information flows u → v (v listens to u);
+        an undirected edge goes both ways. Edge weights come from the attribute
+        ``weight`` (1 where missing; ``weight=None`` ignores weights). Nodes are
+        ordered as ``nodelist`` (default: the first graph's node order); every
+        graph must have the same node set.
+        """
+        graphs = list(graphs)
+        if not graphs:
+            raise ValidationError("graphs", "an empty list", "at least one networkx graph")
+        order = list(nodelist) if nodelist is not None else list(graphs[0].nodes)
+        adjs = []
+        for k, g in enumerate(graphs):
+            if set(g.nodes) != set(order):
+                raise ValidationError(f"graphs[{k}]", f"nodes {sorted(map(str, g.nodes))}",
+                                      f"the node set {sorted(map(str, order))}")
+            if any(u == v for u, v in g.edges()):
+                raise ValidationError(f"graphs[{k}]", "a self-loop", "graphs without self-loops")
+            mat = nx.to_numpy_array(g, nodelist=order, weight=weight, dtype=float)
+            adjs.append(mat.T)  # networkx: mat[u, v] for edge u -> v; ours: adj[v, u]
+        return cls.from_adjacency(adjs, A, coupling, r, dwell=dwell, name=name,
+                                  check_assumption=check_assumption)
+
+    # --- data -----------------------------------------------------------------------
+    @property
+    def A(self) -> np.ndarray:
+        """Node dynamics :math:`A`, shape (n, n) (read-only)."""
+        return self._A
+
+    @property
+    def coupling(self) -> np.ndarray:
+        """Inner coupling :math:`\\Lambda`, shape (n, n) (read-only)."""
+        return self._coupling
+
+    @property
+    def r(self) -> float:
+        """Coupling strength :math:`r`."""
+        return self._r
+
+    @property
+    def laplacians(self) -> np.ndarray:
+        """:math:`L_1, \\dots, L_p`, shape (p, N, N) (read-only)."""
+        return self._laplacians
+
+    @property
+    def adjacency(self) -> np.ndarray:
+        """Adjacency matrices, shape (p, N, N): the negated off-diagonal of each :math:`L_k`."""
+        adj = -self._laplacians.copy()
+        idx = np.arange(self.num_nodes)
+        adj[:, idx, idx] = 0.0
+        return adj + 0.0  # turn -0.0 into 0.0
+
+    @property
+    def dwell(self) -> np.ndarray:
+        """Dwell fractions :math:`f_k`, shape (p,) (read-only)."""
+        return self._dwell
+
+    @property
+    def num_nodes(self) -> int:
+        """N, the number of agents."""
+        return self._laplacians.shape[1]
+
+    @property
+    def state_dim(self) -> int:
+        """n, the dimension of each agent's state."""
+        return self._A.shape[0]
+
+    @property
+    def num_topologies(self) -> int:
+        """p, the number of topologies in a period."""
+        return self._laplacians.shape[0]
+
+    @property
+    def average_laplacian(self) -> np.ndarray:
+        """:math:`L_{av} = \\sum_k f_k L_k`, shape (N, N)."""
+        return np.tensordot(self._dwell, self._laplacians, axes=1)
+
+    @property
+    def coupling_scalar(self) -> float | None:
+        """c if :math:`\\Lambda = c I` exactly (Proposition 1's case is c = 1), else None."""
+        c = self._coupling[0, 0]
+        if np.array_equal(self._coupling, c * np.eye(self.state_dim)):
+            return float(c)
+        return None
+
+    def has_spanning_tree(self) -> bool:
+        """Assumption 1: the average graph :math:`L_{av}` contains a directed spanning tree."""
+        return has_spanning_tree(-self.average_laplacian)
+
+    def relabeled(self, perm: Sequence[int]) -> SwitchedSystem:
+        """The same system with node ``perm[i]`` renamed to ``i``.
+
+        Node ``i`` of the result is node ``perm[i]`` of ``self``.
+        """
+        perm = np.asarray(perm)
+        if sorted(perm.tolist()) != list(range(self.num_nodes)):
+            raise ValidationError("perm", _describe(perm.tolist()), f"a permutation of 0..{self.num_nodes - 1}")
+        laps = self._laplacians[:, perm][:, :, perm]
+        return SwitchedSystem(self._A, self._coupling, self._r, laps, self._dwell, name=self.name,
+                              check_assumption=False)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, SwitchedSystem):
+            return NotImplemented
+        return (np.array_equal(self._A, other._A) and np.array_equal(self._coupling, other._coupling)
+                and self._r == other._r and np.array_equal(self._laplacians, other._laplacians)
+                and np.array_equal(self._dwell, other._dwell))
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        label = f"{self.name!r}, " if self.name else ""
+        return (f"SwitchedSystem({label}N={self.num_nodes}, n={self.state_dim}, "
+                f"p={self.num_topologies}, r={self._r})")

@@ -1,0 +1,45 @@
+"""Exception and warning types raised by pin_env.
+
+Every check on user input raises :class:`ValidationError` (a ``ValueError``) whose
+message names the field, what it got and what it expects, for example::
+
+    ValidationError: dwell: got [0.5, 0.6] (sum 1.1); expected p positive reals summing to 1
+
+so callers can catch one type for all bad input.
+"""
+
+from __future__ import annotations
+
+__all__ = ["AssumptionWarning", "PinEnvError", "ValidationError"]
+
+
+class PinEnvError(Exception):
+    """Base class of pin_env's own exceptions."""
+
+
+class ValidationError(PinEnvError, ValueError):
+    """Bad input: names the field, the value received and what was expected.
+
+    Parameters
+    ----------
+    field : str
+        The name of the offending field or argument (``"adjacency[2]"``, ``"r"``, ...).
+    got : object
+        A short description of what was received.
+    expected : str
+        What would have been accepted.
+    """
+
+    def __init__(self, field: str, got: object, expected: str):
+        self.field = field
+        self.got = got
+        self.expected = expected
+        super().__init__(f"{field}: got {got}; expected {expected}")
+
+
+class AssumptionWarning(UserWarning):
+    """A modelling assumption of the paper fails but the computation is still defined.
+
+    Raised (as a warning) when the average graph has no directed spanning tree
+    (the paper's Assumption 1).
+    """
