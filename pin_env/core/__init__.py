@@ -1,5 +1,6 @@
 """pin_env's math core: systems, monodromy, speeds and rankings. No RL imports here."""
 
+from pin_env.core.average import average_best, average_generator, average_speed, average_speeds
 from pin_env.core.ranking import (
     PinningSetResult,
     Ranking,
@@ -7,6 +8,7 @@ from pin_env.core.ranking import (
     optimal_gain,
     rank_pinnings,
 )
+from pin_env.core.simulate import ErrorTrajectory, decay_rate, simulate_errors
 from pin_env.core.speed import (
     log_spectral_radius,
     monodromy,
@@ -15,22 +17,47 @@ from pin_env.core.speed import (
     sync_speed,
     sync_speeds,
 )
+from pin_env.core.sweep import SpeedSweep, period_grid, speed_sweep
 from pin_env.core.system import Pinning, SwitchedSystem, has_spanning_tree, laplacian_from_adjacency
+from pin_env.core.threshold import (
+    SpeedZero,
+    Switch,
+    SwitchPeriods,
+    ThresholdEstimate,
+    switch_period_threshold,
+    switch_periods,
+)
 
 __all__ = [
+    "ErrorTrajectory",
     "Pinning",
     "PinningSetResult",
     "Ranking",
+    "SpeedSweep",
+    "SpeedZero",
+    "Switch",
+    "SwitchPeriods",
     "SwitchedSystem",
+    "ThresholdEstimate",
+    "average_best",
+    "average_generator",
+    "average_speed",
+    "average_speeds",
     "best_pinning_set",
+    "decay_rate",
     "has_spanning_tree",
     "laplacian_from_adjacency",
     "log_spectral_radius",
     "monodromy",
     "optimal_gain",
+    "period_grid",
     "rank_pinnings",
     "segment_matrices",
+    "simulate_errors",
     "spectral_radius",
+    "speed_sweep",
+    "switch_period_threshold",
+    "switch_periods",
     "sync_speed",
     "sync_speeds",
 ]

@@ -1,0 +1,81 @@
+"""``pin-env simulate SCENARIO --node I [--gain W] [--period T] [--t-end S] [--plot FILE] [--csv FILE]``.
+
+The error e(t) = x(t) - c(t) of the paper's simulation with node I pinned: exact
+piecewise matrix exponentials (``--method ode`` for an ODE solver), from the paper's
+initial states (packaged paper examples; other systems need N = 4, n = 2 for them).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from pin_env.cli import load_scenario_arg
+from pin_env.core.simulate import simulate_errors
+from pin_env.core.speed import sync_speed
+from pin_env.core.system import Pinning, as_positive_real
+from pin_env.errors import ValidationError
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("simulate", help="error trajectories e(t) with one node pinned",
+                       description="Simulate the error e(t) = x(t) - c(t) from the paper's initial states "
+                       "with node I pinned; print the norms, the fitted decay rate and b.")
+    p.add_argument("scenario", metavar="SCENARIO", help="a scenario file or a packaged name")
+    p.add_argument("--node", type=int, required=True, metavar="I", help="the pinned node (0-based)")
+    p.add_argument("--gain", type=float, default=None, metavar="W", help="its gain (default: the scenario's first)")
+    p.add_argument("--period", type=float, default=None, metavar="T", help="switching period (default: the scenario's)")
+    p.add_argument("--t-end", type=float, default=None, metavar="S", help="end time (default: 10 periods)")
+    p.add_argument("--samples", type=int, default=601, metavar="K", help="sample times from 0 to S (default 601)")
+    p.add_argument("--method", choices=("expm", "ode"), default="expm",
+                   help="exact matrix exponentials (default) or an ODE solver")
+    p.add_argument("--csv", metavar="FILE", default=None, help="write t, the norms and e(t) as CSV to FILE")
+    p.add_argument("--plot", metavar="FILE", default=None, help="write the error-norm figure to FILE (.png or .svg)")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    scenario = load_scenario_arg(args.scenario)
+    system = scenario.system
+    period = scenario.require_period(args.period)
+    gain = args.gain if args.gain is not None else scenario.gains[0]
+    if not 0 <= args.node < system.num_nodes:
+        raise ValidationError("--node", args.node, f"a node index in [0, {system.num_nodes - 1}]")
+    pinning = Pinning.single(args.node, gain)
+    t_end = as_positive_real(args.t_end, "--t-end") if args.t_end is not None else 10.0 * period
+    if args.samples < 2:
+        raise ValidationError("--samples", args.samples, "an integer >= 2")
+    if args.plot is not None and Path(args.plot).suffix.lower() not in (".png", ".svg", ".pdf"):
+        raise ValidationError("--plot", repr(args.plot), "a file name ending in .png, .svg or .pdf")
+    times = np.linspace(0.0, t_end, args.samples)
+    traj = simulate_errors(system, pinning, period, times, method=args.method)
+    b = sync_speed(system, pinning, period)
+    if args.csv is not None:
+        Path(args.csv).write_text(traj.to_csv(), encoding="utf-8")
+    if args.plot is not None:
+        from pin_env.plots import plot_error_norms, save_figure
+
+        fig = plot_error_norms([traj], speeds=[b], ncols=1,
+                               title=f"{scenario.name or args.scenario}, T = {period:g}")
+        save_figure(fig, args.plot)
+    N = system.num_nodes
+    title = scenario.name or args.scenario
+    print(f"{title}: node {args.node} pinned with gain {gain:g}, T = {period:g}, t in [0, {t_end:g}] "
+          f"({args.samples} samples, {args.method})")
+    print(f"{'t':>10}  " + "  ".join(f"{f'|e_{i}|':>11}" for i in range(N)) + f"  {'|e|':>11}")
+    rows = np.unique(np.linspace(0, times.size - 1, min(11, times.size)).round().astype(int))
+    for k in rows:
+        print(f"{times[k]:>10.4g}  " + "  ".join(f"{v:>11.4e}" for v in traj.node_norms[k])
+              + f"  {traj.total_norm[k]:>11.4e}")
+    try:
+        rate = f"{traj.decay_rate():.6g}"
+    except ValidationError:
+        rate = "n/a (norm reached 0)"
+    print(f"b = ln rho(R)/T = {b:.6g}; fitted decay rate of |e| over the second half = {rate}"
+          f" ({'synchronizes' if b < 0 else 'does not synchronize'})")
+    written = [f for f in (args.csv, args.plot) if f is not None]
+    if written:
+        print(f"wrote {', '.join(written)}")
+    return 0
