@@ -108,7 +108,8 @@ def _gain_matrix(system: SwitchedSystem, gains: object) -> np.ndarray:
     try:
         w = np.array(gains, dtype=float)
     except (TypeError, ValueError):
-        raise ValidationError("gains", repr(gains)[:80], "a Pinning, a list of Pinnings or an array of W diagonals") from None
+        raise ValidationError("gains", repr(gains)[:80],
+                              "a Pinning, a list of Pinnings or an array of W diagonals") from None
     if w.ndim == 1:
         w = w[None, :]
     if w.ndim != 2 or w.shape[1] != N:

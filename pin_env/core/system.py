@@ -331,6 +331,10 @@ class SwitchedSystem:
         if not adj_list:
             raise ValidationError("adjacency", "an empty list", "at least one topology")
         laps = [laplacian_from_adjacency(a, f"adjacency[{k}]") for k, a in enumerate(adj_list)]
+        for k, lap in enumerate(laps[1:], start=1):
+            if lap.shape != laps[0].shape:
+                raise ValidationError(f"adjacency[{k}]", f"a {lap.shape[0]}x{lap.shape[1]} matrix",
+                                      f"the {laps[0].shape[0]}x{laps[0].shape[0]} shape of adjacency[0]")
         return cls(A, coupling, r, laps, dwell=dwell, name=name, check_assumption=check_assumption)
 
     @classmethod
