@@ -1,0 +1,91 @@
+"""The one interface every agent implements."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from pin_env.core.system import Pinning, SwitchedSystem
+from pin_env.errors import ValidationError
+from pin_env.scenarios.io import check_gains
+
+_REGISTRY: dict[str, Callable[..., Agent]] = {}
+
+
+def register(name: str) -> Callable[[type], type]:
+    """Class decorator: make an agent available to :func:`make_agent` under ``name``."""
+
+    def wrap(cls: type) -> type:
+        _REGISTRY[name] = cls
+        cls.name = name
+        return cls
+
+    return wrap
+
+
+def registered_agents() -> list[str]:
+    """Names accepted by :func:`make_agent`."""
+    return sorted(_REGISTRY)
+
+
+def make_agent(name: str, **kwargs) -> Agent:
+    """Build a registered agent by name (e.g. ``"oracle"``, ``"out_degree"``)."""
+    if name not in _REGISTRY:
+        raise ValidationError("agent", repr(name), f"one of {registered_agents()}")
+    return _REGISTRY[name](**kwargs)
+
+
+class Agent(ABC):
+    """Chooses which node(s) to pin, with what gain, for a switched system at a period.
+
+    Subclasses implement :meth:`select`. Agents that only rank nodes use the **largest**
+    gain of the grid (more gain never hurts them, since they cannot tell) unless built
+    with ``gain=`` a specific value of the grid.
+    """
+
+    name: str = "agent"
+
+    @abstractmethod
+    def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
+        """The pinning this agent chooses; its gain is taken from ``gains``."""
+
+    def reset(self, seed: int | None = None) -> None:
+        """Re-seed an agent that uses randomness (others ignore it)."""
+        return None
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+
+class NodeScoreAgent(Agent):
+    """An agent that scores nodes and pins the highest score (ties to the lowest index).
+
+    Parameters
+    ----------
+    gain : float, optional
+        The gain to use; must be in the grid. Default: the largest gain of the grid.
+    """
+
+    def __init__(self, gain: float | None = None):
+        self.gain = gain
+
+    @abstractmethod
+    def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
+        """One score per node, shape (N,); higher is a better driver node."""
+
+    def choose_gain(self, gains: Sequence[float]) -> float:
+        grid = check_gains(gains)
+        if self.gain is None:
+            return max(grid)
+        if self.gain not in grid:
+            raise ValidationError("gain", self.gain, f"one of the grid's gains {list(grid)}")
+        return float(self.gain)
+
+    def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
+        s = np.asarray(self.scores(system, period), dtype=float)
+        s = np.where(np.isfinite(s), s, -np.inf)
+        best = s.max()
+        node = int(np.flatnonzero(s >= best - 1e-12 * max(1.0, abs(best)))[0]) if np.isfinite(best) else 0
+        return Pinning.single(node, self.choose_gain(gains))

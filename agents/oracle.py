@@ -1,0 +1,46 @@
+"""The exact oracle: the analytic spectral-radius method of the paper."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from agents.base import Agent, register
+from pin_env.core.ranking import optimal_gain, rank_pinnings
+from pin_env.core.system import Pinning, SwitchedSystem
+from pin_env.scenarios.io import check_gains
+
+
+@register("oracle")
+class OracleAgent(Agent):
+    """Exact enumeration: b = ln ρ(R)/T of every node and gain of the grid, the smallest wins.
+
+    Ties go to the lowest node, then the lowest gain (as :func:`pin_env.core.ranking.rank_pinnings`).
+    """
+
+    def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
+        return rank_pinnings(system, period, gains).best
+
+
+@register("oracle_continuous")
+class ContinuousOracleAgent(Agent):
+    """Exact node choice with a continuous gain in [min(grid), max(grid)].
+
+    For every node, :func:`pin_env.core.ranking.optimal_gain` searches the gain interval
+    (grid then bounded refinement); the node and gain with the smallest b win. The chosen
+    gain is generally *not* in the grid, so its b can beat :class:`OracleAgent`'s.
+    """
+
+    def __init__(self, grid: int = 17):
+        self.grid = grid
+
+    def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
+        grid = check_gains(gains)
+        lo, hi = min(grid), max(grid)
+        if hi == lo:
+            return rank_pinnings(system, period, [hi]).best
+        best = None
+        for node in range(system.num_nodes):
+            w, b = optimal_gain(system, node, period, lo, hi, grid=self.grid)
+            if best is None or b < best[2]:
+                best = (node, w, b)
+        return Pinning.single(best[0], best[1])
