@@ -44,7 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _fail(message: str) -> int:
-    print(f"pin-env: error: {message}", file=sys.stderr)
+    # one line, whatever the input held: control characters (newlines, \r) are escaped
+    text = "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in message)
+    print(f"pin-env: error: {text}", file=sys.stderr)
     return 2
 
 

@@ -75,6 +75,8 @@ __all__ = [
 
 #: A factor is shifted by its Gershgorin upper bound when tau * (bound width) is at most this.
 _GERSHGORIN_SPAN = 600.0
+#: Largest |entry| of f_k T D_k for which b is computed (double precision's working range).
+MAX_EXPONENT_ENTRY = 1e15
 #: Bytes of segment matrices built at once; larger candidate batches are processed in chunks.
 _CHUNK_BYTES = 64 * 2**20
 #: Matrix size from which the batched kernels run with one BLAS thread (faster here).
@@ -209,9 +211,22 @@ def _log_rho_products(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
     return log_acc + np.log(rho)
 
 
+def _check_exponent_range(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray) -> None:
+    """Raise PinEnvError unless every entry of f_k T D_k is within double precision's working range."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        lap = np.abs(system.laplacians).max(axis=(1, 2))
+        gen = np.abs(system.A).max() + np.abs(system.coupling).max() * (system.r * lap + (w.max() if w.size else 0.0))
+        biggest = float(np.max(taus * gen))
+    if not biggest <= MAX_EXPONENT_ENTRY:
+        raise PinEnvError(f"the exponents f_k T D_k have entries up to {biggest:.3g}; pin_env computes b only "
+                          f"while they stay below {MAX_EXPONENT_ENTRY:.0e} (double precision): reduce T, r, "
+                          "the gains or A")
+
+
 def _log_rho_batch(system: SwitchedSystem, w: np.ndarray, period: float) -> np.ndarray:
     """ln ρ(R) for every candidate W diagonal in ``w`` (C, N); chunked, one BLAS thread."""
     taus = system.dwell * period
+    _check_exponent_range(system, w, taus)
     c = system.coupling_scalar
     if c is not None:
         m = system.num_nodes
