@@ -44,13 +44,23 @@ def _node_label(node: int, gain: float, many_gains: bool) -> str:
     return f"{label}, w = {gain:g}" if many_gains else label
 
 
+def _plain_log_ticks(axis, lo: float, hi: float) -> None:
+    """Plain-number tick labels (0.1, 1, 10) on a log axis that spans few decades."""
+    if lo >= 1e-3 and hi <= 1e4:
+        from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+        axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0) if hi / lo <= 1e3 else (1.0,)))
+        axis.set_major_formatter(FuncFormatter(lambda x, _pos: f"{x:g}"))
+        axis.set_minor_formatter(NullFormatter())
+
+
 def _fmt_period(T: float) -> str:
-    return f"{T:.3g}" if 1e-2 <= T < 1e3 else f"{T:.2e}"
+    return f"{T:.4g}" if 1e-2 <= T < 1e3 else f"{T:.2e}"
 
 
 def plot_speed_sweep(sweep, period: float | None = None, threshold: float | None = None,
                      switches: Sequence = (), title: str | None = None, log_x: bool | None = None,
-                     figsize: tuple[float, float] = (7.5, 4.6)):
+                     figsize: tuple[float, float] = (7.5, 5.0), ax=None, legend: bool = True):
     """b_i(T) of every candidate against the period (the paper's Figs 2 and 4).
 
     Parameters
@@ -68,13 +78,21 @@ def plot_speed_sweep(sweep, period: float | None = None, threshold: float | None
     log_x : bool, optional
         Log period axis; default: when the periods span a factor ≥ 20.
     figsize : (float, float)
+        Size of a new figure (ignored with ``ax``).
+    ax : matplotlib.axes.Axes, optional
+        Draw into these axes instead of a new figure.
+    legend : bool
+        Add a legend below the axes (default).
 
     Returns
     -------
     matplotlib.figure.Figure
     """
-    fig = _figure(figsize)
-    ax = fig.add_subplot()
+    if ax is None:
+        fig = _figure(figsize)
+        ax = fig.add_subplot()
+    else:
+        fig = ax.figure
     T = np.asarray(sweep.periods)
     order = np.argsort(T)
     T = T[order]
@@ -89,6 +107,7 @@ def plot_speed_sweep(sweep, period: float | None = None, threshold: float | None
         log_x = T[-1] / T[0] >= LOG_AXIS_RATIO
     if log_x:
         ax.set_xscale("log")
+        _plain_log_ticks(ax.xaxis, T[0], T[-1])
     ax.set_xlim(T[0], T[-1])
     ax.axhline(0.0, color="0.3", lw=0.9, zorder=1)
     ymin, ymax = float(np.nanmin(speeds)), float(np.nanmax(speeds))
@@ -100,6 +119,9 @@ def plot_speed_sweep(sweep, period: float | None = None, threshold: float | None
     if inside(threshold):
         ax.axvline(threshold, color="tab:purple", ls=":", lw=1.8,
                    label=f"Theorem 3 estimate $T_0$ = {_fmt_period(threshold)}")
+        ax.annotate(f"$T_0$ = {_fmt_period(threshold)}", (threshold, 1.0), xycoords=("data", "axes fraction"),
+                    xytext=(3, -3), textcoords="offset points", ha="left", va="top", fontsize=8,
+                    color="tab:purple")
     shown = [s for s in switches if inside(s.period)]
     for k, sw in enumerate(shown):
         ax.axvline(sw.period, color="0.55", lw=0.8, ls="-", zorder=1,
@@ -108,15 +130,24 @@ def plot_speed_sweep(sweep, period: float | None = None, threshold: float | None
         b_at = np.interp(np.log(sw.period) if log_x else sw.period, np.log(T) if log_x else T,
                          speeds[:, list(sweep.nodes).index(key[0]), list(sweep.gains).index(key[1])])
         ax.plot([sw.period], [b_at], "o", ms=5, mfc="white", mec=colors.get(key, "k"), mew=1.5, zorder=5)
+        where = (np.log(sw.period / T[0]) / np.log(T[-1] / T[0]) if log_x
+                 else (sw.period - T[0]) / (T[-1] - T[0]))
+        right_edge = where > 0.92  # label left of the line there, so it is not clipped
         ax.annotate(_fmt_period(sw.period), (sw.period, 1.0), xycoords=("data", "axes fraction"),
-                    xytext=(2, -3 - 11 * (k % 2)), textcoords="offset points", ha="left", va="top",
-                    fontsize=8, color="0.25")
+                    xytext=(-2 if right_edge else 2, -3 - 11 * (k % 2)), textcoords="offset points",
+                    ha="right" if right_edge else "left", va="top", fontsize=8, color="0.25")
     ax.set_xlabel("switching period T")
     ax.set_ylabel("synchronization speed b = ln ρ(R) / T")
     ax.grid(True, which="major", alpha=0.3)
     if title:
         ax.set_title(title)
-    ax.legend(fontsize=8, loc="best", framealpha=0.9)
+    if legend:  # one legend for every panel of the figure, below them
+        entries: dict[str, object] = {}
+        for each in fig.axes:
+            for handle, label in zip(*each.get_legend_handles_labels(), strict=True):
+                entries.setdefault(label, handle)
+        fig.legend(list(entries.values()), list(entries), loc="outside lower center",
+                   ncols=min(4, len(entries)), fontsize=8, frameon=False)
     return fig
 
 
@@ -156,8 +187,8 @@ def plot_error_norms(trajectories: Iterable, speeds: Sequence[float] | None = No
         ax = axes[k // ncols][k % ncols]
         norms = traj.node_norms
         for i in range(norms.shape[1]):
-            ax.plot(traj.times, norms[:, i], lw=1.3, label=f"‖e_{i}‖ (agent {i})")
-        ax.plot(traj.times, traj.total_norm, color="k", lw=1.0, ls="--", label="‖e‖ (all agents)")
+            ax.plot(traj.times, norms[:, i], lw=1.3, label=f"agent {i}: $\\|e_{{{i}}}(t)\\|$")
+        ax.plot(traj.times, traj.total_norm, color="k", lw=1.0, ls="--", label="all: $\\|e(t)\\|$")
         if log_y:
             ax.set_yscale("log")
         pinned = ", ".join(f"{n} (paper {n + 1})" for n in traj.pinning.nodes) or "none"
@@ -170,11 +201,12 @@ def plot_error_norms(trajectories: Iterable, speeds: Sequence[float] | None = No
         if k // ncols == nrows - 1 or k + ncols >= len(trajs):
             ax.set_xlabel("time t")
         if k % ncols == 0:
-            ax.set_ylabel("error norm")
+            ax.set_ylabel("error norm $\\|e_i(t)\\|$")
         handles = ax.get_legend_handles_labels()
     for k in range(len(trajs), nrows * ncols):
         axes[k // ncols][k % ncols].set_visible(False)
-    fig.legend(*handles, loc="outside lower center", ncols=min(len(handles[0]), 5), fontsize=8, frameon=False)
+    per_row = len(handles[0]) if ncols > 1 else min(len(handles[0]), 3)
+    fig.legend(*handles, loc="outside lower center", ncols=per_row, fontsize=8, frameon=False)
     if title:
         fig.suptitle(title)
     return fig

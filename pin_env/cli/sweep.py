@@ -75,6 +75,8 @@ def run(args: argparse.Namespace) -> int:
     width = max(13, *(len(s) for s in labels))
     print(f"{'period':>13}  " + "  ".join(f"{s:>{width}}" for s in labels) + f"  {'best':>6}")
     flat = sweep.speeds.reshape(periods.size, -1)
+    many = sweep.gains.size > 1  # the best column names the node, and the gain when there are several
     for T, row, pin in zip(periods, flat, sweep.best(), strict=True):
-        print(f"{T:>13.6g}  " + "  ".join(f"{b:>{width}.6g}" for b in row) + f"  {pin.nodes[0]:>6}")
+        best = f"{pin.nodes[0]}@{pin.gains[0]:g}" if many else f"{pin.nodes[0]}"
+        print(f"{T:>13.6g}  " + "  ".join(f"{b:>{width}.6g}" for b in row) + f"  {best:>6}")
     return 0

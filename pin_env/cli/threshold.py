@@ -12,7 +12,9 @@ import math
 
 from pin_env.cli import load_scenario_arg
 from pin_env.core.average import average_best, average_speeds
+from pin_env.core.system import as_positive_real
 from pin_env.core.threshold import switch_period_threshold, switch_periods
+from pin_env.errors import ValidationError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -37,8 +39,10 @@ def _label(pinning) -> str:
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario_arg(args.scenario)
     system, gains = scenario.system, scenario.gains
-    t_max = args.t_max
-    t_min = args.t_min if args.t_min is not None else t_max * 1e-4
+    t_max = as_positive_real(args.t_max, "--t-max")
+    t_min = as_positive_real(args.t_min, "--t-min") if args.t_min is not None else t_max * 1e-4
+    if t_min >= t_max:
+        raise ValidationError("--t-min", t_min, f"a period < --t-max = {t_max:g}")
     estimate = switch_period_threshold(system, gains, variant=args.variant)
     bbar = average_speeds(system, gains).ravel()
     best, best_speed = average_best(system, gains)

@@ -173,8 +173,8 @@ def average_best(system: SwitchedSystem, gains: object = (5.0,),
                  nodes: Sequence[int] | None = None) -> tuple[Pinning, float]:
     """The average system's most influential single-node pinning (smallest :math:`\\bar b`).
 
-    Ties (relative 1e-12) go to the lowest node, then the lowest gain, as in
-    :func:`pin_env.core.ranking.rank_pinnings`.
+    Ties (relative 1e-12) go to the first candidate in node-major order (the lowest
+    node, then the lowest gain, for sorted inputs), as in :func:`pin_env.core.ranking.rank_pinnings`.
 
     Returns
     -------

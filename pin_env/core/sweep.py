@@ -21,8 +21,8 @@ from pin_env.core.average import single_node_gain_matrix
 from pin_env.core.ranking import TIE_RTOL
 from pin_env.core.speed import (
     _CHUNK_BYTES,
-    _SINGLE_THREAD_FROM,
     _blas_one_thread,
+    _check_exponent_range,
     _general_generators,
     _log_rho_products,
     _reduced_generators,
@@ -76,7 +76,9 @@ class _Evaluator:
 
     Builds the generators :math:`D_k` (or, for :math:`\\Lambda = cI`, the reduced
     :math:`-c(rL_k + W)`) once; each call scales them by the periods and runs the
-    core's robust product kernel on the whole batch.
+    core's robust product kernel on the whole batch, with one BLAS thread: the batches
+    are many small products, where BLAS threads only contend (on a loaded 2-core machine
+    a 400 x 4 sweep took 5-14 s instead of 0.13 s without the limit).
     """
 
     def __init__(self, system: SwitchedSystem, w: np.ndarray):
@@ -87,11 +89,12 @@ class _Evaluator:
         else:
             self.G = _general_generators(system, w)
             self.a_max = 0.0
+        self.system = system
+        self.w = w
         self.dwell = system.dwell
         self.count = 0  # (period, candidate) pairs evaluated
         C, p, m, _ = self.G.shape
         self._step = max(1, _CHUNK_BYTES // (3 * p * m * m * 8))
-        self._one_thread = m >= _SINGLE_THREAD_FROM
 
     @property
     def num_candidates(self) -> int:
@@ -101,6 +104,8 @@ class _Evaluator:
         """ln ρ(R) of candidate ``candidates[j]`` at ``periods[j]``, shape (J,)."""
         periods = np.asarray(periods, dtype=float)
         candidates = np.asarray(candidates, dtype=int)
+        if periods.size:
+            _check_exponent_range(self.system, self.w, self.dwell * periods.max())
         out = np.empty(periods.size)
         _, p, m, _ = self.G.shape
 
@@ -110,10 +115,7 @@ class _Evaluator:
                 X = Ts[:, None, None, None] * self.G[candidates[start:start + self._step]]
                 out[start:start + self._step] = _log_rho_products(X, self.dwell)
 
-        if self._one_thread:
-            with _blas_one_thread():
-                run()
-        else:
+        with _blas_one_thread():
             run()
         self.count += periods.size
         return out + periods * self.a_max

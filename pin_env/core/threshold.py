@@ -44,7 +44,7 @@ import numpy as np
 import scipy.optimize
 
 from pin_env.core.average import _average_log_speeds, single_node_gain_matrix
-from pin_env.core.ranking import argmin_lowest_index
+from pin_env.core.ranking import TIE_RTOL, argmin_lowest_index
 from pin_env.core.speed import _general_generators
 from pin_env.core.sweep import _Evaluator
 from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real
@@ -98,7 +98,8 @@ class ThresholdEstimate:
     winner : Pinning
         :math:`i_0`, the smallest :math:`\\bar b` (ties to the lowest node, then gain).
     threshold : float
-        :math:`T_0` (0.0 if the average winner is tied; inf if the bounds never meet).
+        :math:`T_0` (0.0 if the average winner is tied, within a relative 1e-12; inf if the
+        bounds never meet).
     rival : Pinning or None
         The j attaining the minimum at :math:`T_0` (None with a single candidate).
     """
@@ -153,6 +154,8 @@ def _first_root(bbar: np.ndarray, d: np.ndarray, i0: int) -> tuple[float, int | 
         with np.errstate(over="ignore", invalid="ignore"):
             return float(np.expm1(b0 * T) + 2.0 * _phi(np.array([d0 * T]))[0] - lower_envelope(T).min())
 
+    if bj.min() - b0 <= TIE_RTOL * max(1.0, abs(b0)):  # tied average winner: no interval is guaranteed
+        return 0.0, int(rivals[argmin_lowest_index(bj)])
     scale = float(max(np.abs(bbar).max(), d.max(), 1e-300))
     T = 1e-9 / scale
     while gap(T) >= 0.0 and T > 1e-300:  # a near-tie: the root is closer to 0
