@@ -16,10 +16,11 @@ from agents.heuristics import (
     PageRankAgent,
     RandomAgent,
 )
-from agents.oracle import ContinuousOracleAgent, OracleAgent
+from agents.oracle import AverageSystemAgent, ContinuousOracleAgent, OracleAgent
 
 __all__ = [
     "Agent",
+    "AverageSystemAgent",
     "BetweennessAgent",
     "ClosenessAgent",
     "ContinuousOracleAgent",

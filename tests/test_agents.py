@@ -102,3 +102,10 @@ def test_random_agent_is_seeded():
     picks_a = [a.select(system, 1.0, [1.0]).nodes for _ in range(10)]
     picks_b = [b.select(system, 1.0, [1.0]).nodes for _ in range(10)]
     assert picks_a == picks_b and len(set(picks_a)) > 1
+
+
+def test_average_system_agent_picks_the_average_winner():
+    sc = load_scenario("paper-threshold-example")
+    assert agents.AverageSystemAgent().select(sc.system, 1.0, [5.0]) == Pinning.single(2, 5.0)
+    # at a tiny period the exact oracle agrees (Theorem 3)
+    assert agents.OracleAgent().select(sc.system, 1e-4, [5.0]) == Pinning.single(2, 5.0)
