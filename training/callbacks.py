@@ -1,0 +1,96 @@
+"""Training callbacks: evaluation of the policy against the exact oracle."""
+
+from __future__ import annotations
+
+import csv
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+#: A choice "agrees" with the oracle when its b is within this relative distance of b* (ties count).
+AGREE_RTOL = 1e-9
+
+
+def evaluate_on_env(model, make_env: Callable[[], gym.Env], seeds: list[int], masked: bool = False) -> dict:
+    """Run the deterministic policy on one episode per seed; compare with the oracle in ``info``.
+
+    The env must be built with ``oracle_in_info=True``. Returns top-1 agreement (b ≤ b* up to
+    ``AGREE_RTOL``), mean regret b − b* and mean normalized regret (b − b*)/|b*|.
+    """
+    env = make_env()
+    vecnorm = model.get_vec_normalize_env()
+    regrets, normalized, agree = [], [], []
+    try:
+        for seed in seeds:
+            obs, info = env.reset(seed=int(seed))
+            b_star = float(info["oracle_speed"])
+            done = False
+            while not done:
+                o = vecnorm.normalize_obs(obs) if vecnorm is not None else obs
+                kwargs = {"action_masks": env.unwrapped.action_masks()} if masked else {}
+                action, _ = model.predict(o, deterministic=True, **kwargs)
+                obs, _, terminated, truncated, info = env.step(action)
+                done = terminated or truncated
+            b = float(info["speed"])
+            regrets.append(b - b_star)
+            normalized.append((b - b_star) / max(abs(b_star), 1e-12))
+            agree.append(b <= b_star + AGREE_RTOL * max(1.0, abs(b_star)))
+    finally:
+        env.close()
+    return {"top1": float(np.mean(agree)), "regret": float(np.mean(regrets)),
+            "median_regret": float(np.median(regrets)), "normalized_regret": float(np.mean(normalized)),
+            "episodes": len(seeds)}
+
+
+class OracleEvalCallback(BaseCallback):
+    """Every ``eval_freq`` steps: top-1 agreement and regret against the oracle, to TensorBoard and a CSV.
+
+    The CSV is appended to (one flushed, fsynced line per evaluation), so a killed and resumed run
+    keeps every earlier line.
+    """
+
+    FIELDS = ("timesteps", "top1", "regret", "median_regret", "normalized_regret", "episodes", "wall_time")
+
+    def __init__(self, make_env: Callable[[], gym.Env], seeds: list[int], eval_freq: int, log_path: Path,
+                 masked: bool = False, verbose: int = 0):
+        super().__init__(verbose)
+        self.make_env = make_env
+        self.seeds = list(seeds)
+        self.eval_freq = max(1, int(eval_freq))
+        self.log_path = Path(log_path)
+        self.masked = masked
+        self._next = None
+        self.last: dict | None = None
+
+    def _on_training_start(self) -> None:
+        self._next = (self.model.num_timesteps // self.eval_freq + 1) * self.eval_freq
+
+    def _evaluate(self) -> None:
+        result = evaluate_on_env(self.model, self.make_env, self.seeds, self.masked)
+        self.last = result
+        for key in ("top1", "regret", "normalized_regret"):
+            self.logger.record(f"eval/{key}", result[key])
+        row = dict(result, timesteps=int(self.model.num_timesteps), wall_time=time.time())
+        new = not self.log_path.exists()
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.log_path, "a", newline="", encoding="utf-8") as fh:
+            writer = csv.DictWriter(fh, fieldnames=self.FIELDS)
+            if new:
+                writer.writeheader()
+            writer.writerow({k: row[k] for k in self.FIELDS})
+            fh.flush()
+            os.fsync(fh.fileno())
+        if self.verbose:
+            print(f"eval at {row['timesteps']}: top-1 {result['top1']:.3f}, "
+                  f"normalized regret {result['normalized_regret']:.4f}")
+
+    def _on_step(self) -> bool:
+        if self.model.num_timesteps >= self._next:
+            self._evaluate()
+            self._next = (self.model.num_timesteps // self.eval_freq + 1) * self.eval_freq
+        return True

@@ -1,0 +1,201 @@
+"""Train an SB3 policy on a pin_env environment, with atomic checkpoints and ``--resume``.
+
+    python -m training.train --algo ppo --env pin_env/Pinning-v0 --env-kwargs '{"pool_size": 1024}' \\
+        --timesteps 100000 --seed 0 [--resume] [--out runs/ppo-pinning-s0]
+
+Hyperparameters come from ``training/hyperparams/<algo>.yml`` (rl-zoo3's format: a top-level key per env id
+or ``default``; ``n_envs``, ``n_timesteps``, ``policy``, ``policy_kwargs`` (a string, evaluated), ``normalize``,
+``env_kwargs``, and the algorithm's own arguments), so the same files work with
+``python -m rl_zoo3.train --algo ppo --env pin_env/Pinning-v0 --gym-packages pin_env --conf-file ...``.
+
+The run folder holds ``checkpoints/`` (atomic, see :mod:`training.checkpoints`), ``tb/`` (TensorBoard),
+``eval.csv`` (top-1 agreement and regret against the oracle on held-out seeds), ``model.zip`` (final),
+and ``run.json`` (command, seed, versions, wall time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+ALGOS = ("ppo", "a2c", "dqn", "maskable_ppo")
+ZOO_KEYS = {"n_envs", "n_timesteps", "policy", "policy_kwargs", "normalize", "normalize_kwargs", "env_kwargs",
+            "env_wrapper", "callback", "frame_stack", "vec_env_wrapper"}
+HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
+
+
+def algo_class(name: str):
+    if name == "maskable_ppo":
+        from sb3_contrib import MaskablePPO
+
+        return MaskablePPO
+    import stable_baselines3 as sb3
+
+    return {"ppo": sb3.PPO, "a2c": sb3.A2C, "dqn": sb3.DQN}[name]
+
+
+def load_hyperparams(algo: str, env_id: str, path: str | None = None) -> dict[str, Any]:
+    """The YAML section for ``env_id`` (or ``default``) of ``hyperparams/<algo>.yml``."""
+    import yaml
+
+    file = Path(path) if path else HYPERPARAMS / f"{algo}.yml"
+    data = yaml.safe_load(file.read_text(encoding="utf-8")) or {}
+    if env_id in data:
+        return dict(data[env_id])
+    if "default" in data:
+        return dict(data["default"])
+    raise SystemExit(f"train: error: {file} has no section for {env_id!r} (nor 'default')")
+
+
+def _eval_policy_kwargs(text: str | dict | None) -> dict:
+    if text is None:
+        return {}
+    if isinstance(text, dict):
+        return text
+    import torch.nn as nn
+
+    from training import policies
+
+    namespace = {"dict": dict, "nn": nn, "policies": policies}
+    return eval(text, {"__builtins__": {}}, namespace)  # noqa: S307 - trusted, project-owned YAML
+
+
+def package_versions() -> dict[str, str]:
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for name in ("pin-env", "numpy", "scipy", "gymnasium", "stable-baselines3", "sb3-contrib", "torch"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m training.train", description=__doc__.split("\n\n")[0])
+    p.add_argument("--algo", choices=ALGOS, required=True)
+    p.add_argument("--env", default="pin_env/Pinning-v0", help="a registered env id (default pin_env/Pinning-v0)")
+    p.add_argument("--env-kwargs", default="{}", help="JSON object of env kwargs (merged over the YAML's)")
+    p.add_argument("--timesteps", type=int, default=None, help="total environment steps (default: the YAML's)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="run folder (default runs/<algo>-<env>-s<seed>)")
+    p.add_argument("--resume", action="store_true", help="continue from the run folder's last checkpoint")
+    p.add_argument("--conf-file", default=None, help="hyperparameter YAML (default training/hyperparams/<algo>.yml)")
+    p.add_argument("--checkpoint-freq", type=int, default=10_000, help="steps between checkpoints")
+    p.add_argument("--eval-freq", type=int, default=10_000, help="steps between oracle evaluations (0: none)")
+    p.add_argument("--eval-episodes", type=int, default=200, help="held-out scenarios per evaluation")
+    p.add_argument("--eval-seed", type=int, default=10**6, help="first seed of the held-out scenarios")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (1 is best on 2 cores: the env uses the other)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--verbose", type=int, default=0)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        env_kwargs_cli = json.loads(args.env_kwargs)
+    except json.JSONDecodeError as exc:
+        raise SystemExit(f"train: error: --env-kwargs: invalid JSON ({exc.msg})") from None
+    if not isinstance(env_kwargs_cli, dict):
+        raise SystemExit("train: error: --env-kwargs: expected a JSON object")
+
+    import gymnasium as gym
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    import pin_env  # noqa: F401  (registers the environments)
+    from training.callbacks import OracleEvalCallback
+    from training.checkpoints import AtomicCheckpointCallback, atomic_write_text, latest_checkpoint
+
+    torch.set_num_threads(max(1, args.threads))
+    hp = load_hyperparams(args.algo, args.env, args.conf_file)
+    env_kwargs = dict(hp.pop("env_kwargs", {}) or {})
+    env_kwargs.update(env_kwargs_cli)
+    n_envs = int(hp.pop("n_envs", 1))
+    total = int(args.timesteps if args.timesteps is not None else float(hp.pop("n_timesteps", 100_000)))
+    hp.pop("n_timesteps", None)
+    policy = hp.pop("policy", "MlpPolicy")
+    policy_kwargs = _eval_policy_kwargs(hp.pop("policy_kwargs", None))
+    normalize = hp.pop("normalize", False)
+    normalize_kwargs = hp.pop("normalize_kwargs", {}) or {}
+    for key in ZOO_KEYS & set(hp):
+        raise SystemExit(f"train: error: the YAML key {key!r} is not supported by this script")
+    if args.algo == "dqn":
+        env_kwargs.setdefault("action_format", "discrete")
+
+    short = args.env.split("/")[-1].split("-")[0].lower()
+    out = Path(args.out or f"runs/{args.algo}-{short}-s{args.seed}")
+    ckpt_dir = out / "checkpoints"
+    out.mkdir(parents=True, exist_ok=True)
+    gym.make(args.env, **env_kwargs).close()  # fail fast on bad kwargs, before any worker starts
+
+    venv = make_vec_env(args.env, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs)
+    record = latest_checkpoint(ckpt_dir) if args.resume else None
+    if args.resume and record is None:
+        print(f"no checkpoint in {ckpt_dir}: starting from scratch")
+    if normalize:
+        nk = {"norm_reward": False} | (normalize_kwargs if isinstance(normalize_kwargs, dict) else {})
+        venv = VecNormalize.load(record["vecnormalize"], venv) if record and "vecnormalize" in record \
+            else VecNormalize(venv, **nk)
+    cls = algo_class(args.algo)
+    if record:
+        model = cls.load(record["model"], env=venv, device="cpu")
+        if "replay_buffer" in record:
+            model.load_replay_buffer(record["replay_buffer"])
+        print(f"resumed from {record['model']} at {model.num_timesteps} steps")
+    else:
+        model = cls(policy, venv, seed=args.seed, device="cpu", tensorboard_log=str(out / "tb"),
+                    policy_kwargs=policy_kwargs, verbose=args.verbose, **hp)
+    remaining = total - int(model.num_timesteps)
+
+    callbacks = [AtomicCheckpointCallback(args.checkpoint_freq, ckpt_dir)]
+    eval_cb = None
+    if args.eval_freq > 0 and args.eval_episodes > 0:
+        eval_kwargs = dict(env_kwargs, oracle_in_info=True)
+        seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
+        eval_cb = OracleEvalCallback(lambda: gym.make(args.env, **eval_kwargs), seeds, args.eval_freq,
+                                     out / "eval.csv", masked=args.algo == "maskable_ppo", verbose=1)
+        callbacks.append(eval_cb)
+
+    start = time.perf_counter()
+    if remaining > 0:
+        model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=record is None,
+                    tb_log_name="run", progress_bar=not args.no_progress)
+    elapsed = time.perf_counter() - start
+    model.save(out / "model.zip")
+    if isinstance(model.get_vec_normalize_env(), VecNormalize):
+        model.get_vec_normalize_env().save(str(out / "vecnormalize.pkl"))
+    if eval_cb is not None:
+        eval_cb._evaluate()
+    info = {"command": "python -m training.train " + " ".join(sys.argv[1:] if argv is None else argv),
+            "algo": args.algo, "env": args.env, "env_kwargs": env_kwargs, "seed": args.seed,
+            "timesteps": int(model.num_timesteps), "train_seconds_this_session": round(elapsed, 1),
+            "hyperparams": {k: (v if isinstance(v, (int, float, str, bool)) else str(v)) for k, v in hp.items()},
+            "policy": str(policy), "versions": package_versions(),
+            "final_eval": eval_cb.last if eval_cb is not None else None}
+    previous = out / "run.json"
+    if record and previous.exists():
+        old = json.loads(previous.read_text())
+        info["train_seconds_total"] = round(old.get("train_seconds_total", old.get("train_seconds_this_session", 0))
+                                            + elapsed, 1)
+    else:
+        info["train_seconds_total"] = round(elapsed, 1)
+    atomic_write_text(previous, json.dumps(info, indent=2) + "\n")
+    print(f"saved {out / 'model.zip'} after {model.num_timesteps} steps ({elapsed:.0f} s)")
+    if eval_cb is not None and eval_cb.last:
+        print(f"oracle agreement {eval_cb.last['top1']:.3f}, "
+              f"mean normalized regret {eval_cb.last['normalized_regret']:.4f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
