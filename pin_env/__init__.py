@@ -24,6 +24,23 @@ from pin_env.scenarios import Scenario, load_scenario, packaged_scenarios, save_
 
 __version__ = "0.1.0"
 
+
+def _register_envs() -> None:
+    """Register the Gymnasium IDs (idempotent: an ID already in the registry is left alone)."""
+    import gymnasium
+
+    # Entry points are strings: registering imports no environment module.
+    for env_id, entry_point in (
+        ("pin_env/Pinning-v0", "pin_env.envs.pinning:PinningEnv"),
+        ("pin_env/PinningBudget-v0", "pin_env.envs.budget:PinningBudgetEnv"),
+        ("pin_env/PinningContinuous-v0", "pin_env.envs.continuous:PinningContinuousEnv"),
+    ):
+        if env_id not in gymnasium.registry:
+            gymnasium.register(id=env_id, entry_point=entry_point)
+
+
+_register_envs()
+
 __all__ = [
     "AssumptionWarning",
     "PinEnvError",

@@ -1,0 +1,237 @@
+"""``pin_env/PinningBudget-v0``: pin k nodes one at a time; each step's reward is the decrease of b."""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from pin_env.core.ranking import best_pinning_set, rank_pinnings
+from pin_env.core.speed import sync_speeds
+from pin_env.envs.common import DEFAULT_POOL_SIZE, PinningEnvBase, PreparedScenario, check_int, check_nonneg
+from pin_env.errors import ValidationError
+
+__all__ = ["PRECOMPUTE_SETS", "PinningBudgetEnv"]
+
+#: If at most this many sets of 1..k nodes exist, all their speeds are computed when a
+#: scenario is prepared (one batched call); otherwise each set's b is computed the first
+#: time an episode reaches it and memoised with the scenario.
+PRECOMPUTE_SETS = 512
+
+
+class PinningBudgetEnv(PinningEnvBase):
+    """
+    ## Description
+
+    A budget of k pinned nodes, chosen one per step, each pinned with the same gain
+    w. After every pick the pinned set S grows by one node; the reward is how much
+    the pick lowered the synchronization speed b (smaller b is faster), so the
+    return of an episode is b(unpinned) − b(final set). The scenarios, the
+    observation and the exact speeds are those of `pin_env/Pinning-v0`.
+
+    ## Action Space
+
+    `Discrete(max_nodes)`: the next node to pin. A node that is already pinned, or
+    a padded node (index ≥ N), pins nothing (`invalid_action="noop"`: the step's
+    reward is 0 − nothing changes, `info["valid"] = False`, and the pick still
+    counts against the budget) or raises (`invalid_action="raise"`).
+    `action_masks()` and `info["action_mask"]` (int8) forbid both.
+
+    ## Observation Space
+
+    The layout of `pin_env/Pinning-v0` (float32 `Box`, or `Dict` with
+    `observation_format="dict"`) with the gain grid replaced by the one gain w,
+    plus a global entry `picks_left` ((k − picks made) / k) after the gain grid
+    and a node column `pinned` (1 for a pinned node) after the per-node features.
+
+    ## Rewards
+
+    * `reward="speed"` (default): step t gives b(S_{t−1}) − b(S_t), with b(S_0) the
+      unpinned system's b; the return is b(unpinned) − b(S_k).
+    * `reward="regret"`: the same, and the last step also adds b* − b(unpinned),
+      so that the return is b* − b(S_k) ≤ 0, where b* is the best k-set's b
+      (:func:`pin_env.core.ranking.best_pinning_set`: exact when C(N, k) ≤ 5000,
+      else greedy, see `info["oracle_exact"]`), computed at reset.
+    * Both subtract `gain_cost · w` per valid pick.
+
+    `info`: `nodes` (pinned so far, in pick order), `gains`, `speed` (b of the set),
+    `synchronizes`, `pick`, `valid`, `action_mask`; with `oracle_in_info=True`
+    also `oracle_nodes`, `oracle_gains`, `oracle_speed`, `oracle_exact`.
+
+    ## Starting State
+
+    As `pin_env/Pinning-v0`; nothing pinned.
+
+    ## Episode End
+
+    `terminated=True` after k steps; never truncated.
+
+    ## Arguments
+
+    ```python
+    >>> import gymnasium as gym
+    >>> env = gym.make("pin_env:pin_env/PinningBudget-v0", scenario="paper-system-1", k=2)
+    >>> obs, info = env.reset(seed=0)
+    >>> obs, r1, terminated, truncated, info = env.step(1)
+    >>> obs, r2, terminated, truncated, info = env.step(3)
+    >>> info["nodes"], terminated
+    ([1, 3], True)
+
+    ```
+
+    All the arguments of `pin_env/Pinning-v0` except `action_format`, and:
+
+    | Argument | Default | Meaning |
+    |----------|---------|---------|
+    | `k` | 2 | number of picks (1 ≤ k ≤ the smallest N) |
+    | `gain` | the middle entry of the gain grid (index (G − 1) // 2) | w of every pinned node |
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    _extra_globals = ("picks_left",)
+    _extra_node_columns = ("pinned",)
+
+    def __init__(self, scenario: object = None, *, k: int = 2, gain: float | None = None, period: object = None,
+                 gains: object = None, max_nodes: int | None = None, pool_size: int = DEFAULT_POOL_SIZE,
+                 observation_format: str = "flat", spectral_features: bool = True, reward: str = "speed",
+                 gain_cost: float = 0.0, oracle_in_info: bool = False, invalid_action: str = "noop",
+                 render_mode: str | None = None):
+        self._gain_arg = gain
+        super().__init__(scenario, period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size,
+                         observation_format=observation_format, spectral_features=spectral_features,
+                         reward=reward, gain_cost=gain_cost, oracle_in_info=oracle_in_info,
+                         invalid_action=invalid_action, render_mode=render_mode)
+        self.k = check_int(k, "k", 1, self._source.min_nodes)
+        self.action_space = spaces.Discrete(self.max_nodes)
+        self._pinned_idx = self._layout.node_column_indices("pinned")
+        self._picks_idx = self._layout.global_index("picks_left")
+        self._chosen: list[int] = []
+        self._picks = 0
+        self._speed = 0.0
+
+    def _feature_gains(self) -> tuple[float, ...]:
+        grid = self._source.gains
+        self.gain = grid[(len(grid) - 1) // 2] if self._gain_arg is None else check_nonneg(self._gain_arg, "gain")
+        return (self.gain,)
+
+    # --- tables -------------------------------------------------------------------------------
+    def _prepare_tables(self, entry: PreparedScenario) -> None:
+        N = entry.num_nodes
+        subsets = [s for j in range(1, self.k + 1) for s in itertools.combinations(range(N), j)]
+        if len(subsets) <= PRECOMPUTE_SETS:
+            # every set an episode can reach, in one batched core call
+            w = np.zeros((len(subsets), N))
+            for row, subset in enumerate(subsets):
+                w[row, list(subset)] = self.gain
+            speeds = sync_speeds(entry.system, w, entry.period)
+            entry.tables["sets"] = {s: float(b) for s, b in zip(subsets, speeds, strict=True)}
+        else:
+            singles = rank_pinnings(entry.system, entry.period, [self.gain]).speeds[:, 0]
+            entry.tables["sets"] = {(i,): float(b) for i, b in enumerate(singles)}
+
+    def _set_speed(self, nodes: tuple[int, ...]) -> float:
+        """b of pinning ``nodes`` (sorted) with gain w each; memoised per scenario."""
+        e = self._entry
+        memo = e.tables["sets"]
+        speed = memo.get(nodes)
+        if speed is None:
+            w = np.zeros((1, e.num_nodes))
+            w[0, list(nodes)] = self.gain
+            speed = memo[nodes] = float(sync_speeds(e.system, w, e.period)[0])
+        return speed
+
+    def _oracle(self) -> dict[str, Any]:
+        e = self._entry
+        oracle = e.tables.get("oracle")
+        if oracle is None:
+            res = best_pinning_set(e.system, e.period, self.k, self.gain)
+            oracle = e.tables["oracle"] = {"nodes": list(res.pinning.nodes), "gains": list(res.pinning.gains),
+                                           "speed": res.speed, "exact": res.exact}
+        return oracle
+
+    def _add_oracle(self, info: dict) -> None:
+        super()._add_oracle(info)
+        info["oracle_exact"] = self._oracle()["exact"]
+
+    # --- episode -----------------------------------------------------------------------------
+    def _begin_episode(self) -> None:
+        self._chosen = []
+        self._picks = 0
+        self._speed = self._entry.unpinned_speed
+        if self.reward_mode == "regret":
+            self._oracle()
+
+    def _mask_now(self) -> np.ndarray:
+        mask = self._entry.node_mask.copy()
+        mask[self._chosen] = False
+        return mask
+
+    def _action_mask(self) -> np.ndarray:
+        return self._mask_now()
+
+    def action_masks(self) -> np.ndarray:
+        """Valid actions as a bool array (sb3-contrib MaskablePPO): real nodes not yet pinned."""
+        if self._entry is None:
+            raise ValidationError("action_masks", "a call before reset()", "reset() first")
+        return self._mask_now()
+
+    def _observation(self):
+        obs = super()._observation()
+        left = (self.k - self._picks) / self.k
+        if self.observation_format == "flat":
+            obs[self._pinned_idx[self._chosen]] = 1.0
+            obs[self._picks_idx] = left
+        else:
+            obs["nodes"][self._chosen, -1] = 1.0
+            obs["globals"][self._picks_idx] = left
+        return obs
+
+    def _decode(self, action: object) -> int:
+        M = self.max_nodes
+        if isinstance(action, (bool, np.bool_)) or not (
+                isinstance(action, (int, np.integer))
+                or (isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu")):
+            raise ValidationError("action", repr(action)[:80], f"a node index, an integer in [0, {M - 1}]")
+        node = int(action)
+        if not 0 <= node < M:
+            raise ValidationError("action", node, f"a node index, an integer in [0, {M - 1}]")
+        return node
+
+    def step(self, action: object):
+        self._check_running()
+        node = self._decode(action)
+        e = self._entry
+        valid = node < e.num_nodes and node not in self._chosen
+        before = self._speed
+        if valid:
+            self._chosen.append(node)
+            after = self._set_speed(tuple(sorted(self._chosen)))
+            gain = self.gain
+        elif self.invalid_action == "raise":
+            why = "already pinned" if node in self._chosen else f"padding (N = {e.num_nodes})"
+            raise ValidationError("action", node, f"a real node that is not pinned yet (node {node} is {why})")
+        else:
+            after, gain = before, 0.0
+        self._picks += 1
+        self._speed = after
+        terminated = self._picks >= self.k
+        reward = before - after - self.gain_cost * gain
+        if terminated and self.reward_mode == "regret":
+            reward += self._oracle()["speed"] - e.unpinned_speed
+        self._done = terminated
+        info: dict[str, Any] = {"nodes": list(self._chosen), "gains": [self.gain] * len(self._chosen),
+                                "speed": after, "synchronizes": after < 0, "pick": node, "valid": valid}
+        self._last = dict(info, nodes=list(self._chosen), gains=list(info["gains"]))
+        self._add_mask(info)
+        if self.oracle_in_info:
+            self._add_oracle(info)
+        return self._observation(), float(reward), terminated, False, info
+
+    def _render_lines(self) -> list[str]:
+        return [f"budget k = {self.k}, gain w = {self.gain:.4g}, picks made {self._picks}, "
+                f"pinned {self._chosen}"]

@@ -1,0 +1,248 @@
+"""``pin_env/Pinning-v0``: pin one node with one gain; the reward is −b."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from pin_env.core.ranking import rank_pinnings
+from pin_env.envs.common import DEFAULT_POOL_SIZE, PinningEnvBase, PreparedScenario, check_choice
+from pin_env.errors import ValidationError
+
+__all__ = ["PinningEnv"]
+
+ACTION_FORMATS = ("multi_discrete", "discrete")
+
+
+class PinningEnv(PinningEnvBase):
+    """
+    ## Description
+
+    One decision per episode: which node of a periodically switched multi-agent
+    system to pin, and with which gain from a grid, so that the system synchronizes
+    fastest. A scenario (N agents with states in R^n, p topologies switched in turn
+    within a period T, node dynamics A, inner coupling Λ, coupling strength r) is
+    drawn at reset; the agent picks node i and gain w; the reward is the exact
+    synchronization speed of the pinned system, negated: −b with
+    b = ln ρ(R)/T, where R is the one-period transition matrix of
+    e' = (I_N ⊗ A − (r L(t) + W) ⊗ Λ) e (Zhang, Liu, Yu and Jalili, arXiv 2405.18712).
+    Smaller b is faster; b < 0 means the pinned system synchronizes.
+
+    ## Action Space
+
+    `MultiDiscrete([max_nodes, G])` (default) or, with `action_format="discrete"`,
+    `Discrete(max_nodes * G)` (for DQN):
+
+    | Num | Action | Values |
+    |-----|--------|--------|
+    | 0 | node i to pin (0-based) | 0 … max_nodes − 1; nodes ≥ N are padding (masked) |
+    | 1 | gain index g into the gain grid | 0 … G − 1 |
+
+    The flat action a means node a // G, gain a % G. Choosing a padded node
+    (i ≥ N) pins nothing (`invalid_action="noop"`, b of the unpinned system,
+    `info["valid"] = False`) or raises (`invalid_action="raise"`). An action outside
+    the space raises `ValidationError`. `action_masks()` (for sb3-contrib's
+    MaskablePPO) and `info["action_mask"]` (int8) mark the real nodes: for
+    MultiDiscrete the node mask followed by the gain mask, for Discrete one entry
+    per flat action.
+
+    ## Observation Space
+
+    A float32 `Box` with finite bounds (`observation_format="flat"`, the default)
+    or a `Dict` with keys `globals`, `nodes` (max_nodes, F), `adjacency`
+    (p, max_nodes, max_nodes) and `node_mask` (`"dict"`, for graph networks). The
+    flat vector is `globals`, then `nodes` row by row, then `adjacency`:
+
+    | Part | Entries | Meaning |
+    |------|---------|---------|
+    | globals | 1 | N / max_nodes |
+    | globals | 1 | ln T |
+    | globals | 1 | r |
+    | globals | p | dwell fractions f_k |
+    | globals | n² | A, row-major |
+    | globals | n² | Λ, row-major |
+    | globals | G | the gain grid |
+    | nodes (per node) | 1 | mask: 1 for a real node, 0 for padding |
+    | nodes (per node) | p | in-degree in topology k (weighted row sum of Adj_k) |
+    | nodes (per node) | p | out-degree in topology k (weighted column sum) |
+    | nodes (per node) | G | average-system speed b̄_i at gain g (if `spectral_features`, default on) |
+    | adjacency | p·max_nodes² | Adj_k[i][j] > 0: node i listens to node j in topology k |
+
+    The observation carries everything the reward depends on. `env.unwrapped.layout`
+    names every entry (`layout.names()`). The average-system speeds b̄_i are on by
+    default: they cost one small eigenvalue problem per node and gain (cached with
+    the scenario), they are the T → 0 limit of the true ranking (the paper's
+    Theorems 2 and 3), and they make the problem learnable by small MLPs; turn
+    them off (`spectral_features=False`) to make the policy infer influence from
+    the graphs alone.
+
+    ## Rewards
+
+    * `reward="speed"` (default): −b of the chosen pinning at the episode's T.
+    * `reward="regret"`: b* − b ≤ 0, with b* the best b over all N·G actions,
+      computed at reset (0 for the best action).
+    * Both subtract `gain_cost · w` (default 0).
+
+    `info` after the step: `nodes` and `gains` (lists; empty for a no-op),
+    `speed` (b), `synchronizes` (b < 0), `valid`, `action_mask`, and with
+    `oracle_in_info=True` also `oracle_nodes`, `oracle_gains`, `oracle_speed` (b*).
+    The reset `info` has `num_nodes`, `period` and `action_mask` (and the oracle
+    entries if asked).
+
+    ## Starting State
+
+    A scenario from `scenario` (see the Arguments), drawn with `self.np_random`:
+    the same seed gives the same scenario, observation and reward. Generated
+    scenarios come from a pool (see `pool_size`).
+
+    ## Episode End
+
+    One step: `terminated=True` after the decision; never truncated. Stepping
+    again before `reset()` raises.
+
+    ## Arguments
+
+    ```python
+    >>> import gymnasium as gym
+    >>> env = gym.make("pin_env:pin_env/Pinning-v0", scenario="paper-system-1")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs, reward, terminated, truncated, info = env.step(np.array([1, 0]))
+    >>> round(reward, 4), info["nodes"], terminated, truncated
+    (0.143, [1], True, False)
+
+    ```
+
+    | Argument | Default | Meaning |
+    |----------|---------|---------|
+    | `scenario` | `DEFAULT_SCENARIO` | a packaged name, a file path, a scenario dict, or a generator spec |
+    | `action_format` | `"multi_discrete"` | or `"discrete"` |
+    | `period` | `None` | override T: a number, `{"uniform": [lo, hi]}` or `{"log_uniform": [lo, hi]}` |
+    | `gains` | `None` | override the gain grid (list of gains ≥ 0) |
+    | `max_nodes` | largest N of the scenario | pad to this many nodes |
+    | `pool_size` | 256 | distinct generated scenarios cycled through; 0: a fresh one every reset |
+    | `observation_format` | `"flat"` | or `"dict"` |
+    | `spectral_features` | `True` | include b̄_i per node and gain |
+    | `reward` | `"speed"` | or `"regret"` |
+    | `gain_cost` | 0.0 | subtract gain_cost · w |
+    | `oracle_in_info` | `False` | add the oracle's best pinning and b* to `info` |
+    | `invalid_action` | `"noop"` | or `"raise"`, for padded nodes |
+    | `render_mode` | `None` | `"ansi"` or `"rgb_array"` |
+
+    `DEFAULT_SCENARIO` (`pin_env.envs.DEFAULT_SCENARIO`) is the generator spec
+    `{"family": "erdos_renyi", "num_nodes": 10, "num_topologies": 4, "edge_prob": 0.3,
+    "directed": true, "period": {"log_uniform": [0.5, 10.0]}, "gains": [1.0, 5.0, 10.0]}`;
+    a packaged name is e.g. `"paper-system-1"`. The generator spec keys are in
+    docs/environments.md and :mod:`pin_env.scenarios.generate`.
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    def __init__(self, scenario: object = None, *, action_format: str = "multi_discrete", period: object = None,
+                 gains: object = None, max_nodes: int | None = None, pool_size: int = DEFAULT_POOL_SIZE,
+                 observation_format: str = "flat", spectral_features: bool = True, reward: str = "speed",
+                 gain_cost: float = 0.0, oracle_in_info: bool = False, invalid_action: str = "noop",
+                 render_mode: str | None = None):
+        self.action_format = check_choice(action_format, "action_format", ACTION_FORMATS)
+        super().__init__(scenario, period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size,
+                         observation_format=observation_format, spectral_features=spectral_features,
+                         reward=reward, gain_cost=gain_cost, oracle_in_info=oracle_in_info,
+                         invalid_action=invalid_action, render_mode=render_mode)
+        self.gains = tuple(self._source.gains)
+        M, G = self.max_nodes, len(self.gains)
+        self._num_gains = G
+        if self.action_format == "multi_discrete":
+            self.action_space = spaces.MultiDiscrete([M, G])
+        else:
+            self.action_space = spaces.Discrete(M * G)
+
+    # --- tables -------------------------------------------------------------------------------
+    def _prepare_tables(self, entry: PreparedScenario) -> None:
+        ranking = rank_pinnings(entry.system, entry.period, self.gains)
+        entry.tables["speeds"] = ranking.speeds  # (N, G): b of node i with gain g
+        entry.tables["best"] = ranking.best_index
+        mask = entry.node_mask
+        if self.action_format == "multi_discrete":
+            entry.tables["mask"] = np.concatenate([mask, np.ones(len(self.gains), dtype=bool)])
+        else:
+            entry.tables["mask"] = np.repeat(mask, len(self.gains))
+
+    def _oracle(self) -> dict[str, Any]:
+        e = self._entry
+        a, g = e.tables["best"]
+        return {"nodes": [int(a)], "gains": [self.gains[g]], "speed": float(e.tables["speeds"][a, g])}
+
+    def _action_mask(self) -> np.ndarray:
+        return self._entry.tables["mask"]
+
+    def action_masks(self) -> np.ndarray:
+        """Valid actions as a bool array (sb3-contrib MaskablePPO): real nodes, every gain."""
+        if self._entry is None:
+            raise ValidationError("action_masks", "a call before reset()", "reset() first")
+        return self._entry.tables["mask"].copy()
+
+    # --- actions ---------------------------------------------------------------------------------
+    def _decode(self, action: object) -> tuple[int, int]:
+        M, G = self.max_nodes, self._num_gains
+        if self.action_format == "multi_discrete":
+            a = np.asarray(action)
+            if a.shape != (2,) or a.dtype.kind not in "iu":
+                raise ValidationError("action", _short(action),
+                                      f"an integer pair (node, gain index) in {self.action_space}")
+            node, g = int(a[0]), int(a[1])
+            if not (0 <= node < M and 0 <= g < G):
+                raise ValidationError("action", _short(action),
+                                      f"node in [0, {M - 1}] and gain index in [0, {G - 1}] ({self.action_space})")
+            return node, g
+        if isinstance(action, (bool, np.bool_)) or not (
+                isinstance(action, (int, np.integer))
+                or (isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu")):
+            raise ValidationError("action", _short(action), f"an integer in [0, {M * G - 1}] ({self.action_space})")
+        flat = int(action)
+        if not 0 <= flat < M * G:
+            raise ValidationError("action", _short(action), f"an integer in [0, {M * G - 1}] ({self.action_space})")
+        return divmod(flat, G)
+
+    def step(self, action: object):
+        self._check_running()
+        node, g = self._decode(action)
+        e = self._entry
+        valid = node < e.num_nodes
+        if valid:
+            speed = float(e.tables["speeds"][node, g])
+            gain = self.gains[g]
+            nodes, gains = [node], [gain]
+        elif self.invalid_action == "raise":
+            raise ValidationError("action", _short(action),
+                                  f"a real node: index < N = {e.num_nodes} (nodes ≥ N are padding)")
+        else:
+            speed, gain, nodes, gains = e.unpinned_speed, 0.0, [], []
+        reward = self._reward(speed, gain)
+        self._done = True
+        info: dict[str, Any] = {"nodes": nodes, "gains": gains, "speed": speed, "synchronizes": speed < 0,
+                                "valid": valid}
+        self._last = dict(info, nodes=list(nodes), gains=list(gains))
+        self._add_mask(info)
+        if self.oracle_in_info:
+            self._add_oracle(info)
+        return self._observation(), reward, True, False, info
+
+    def _render_lines(self) -> list[str]:
+        e = self._entry
+        speeds = e.tables["speeds"]
+        a, g = e.tables["best"]
+        rows = ["b of every action (node x gain):", "node  " + "  ".join(f"w={w:<8.4g}" for w in self.gains)]
+        for i in range(e.num_nodes):
+            mark = "  <- best" if i == a else ""
+            rows.append(f"{i:4d}  " + "  ".join(f"{speeds[i, j]:+10.5f}" for j in range(len(self.gains))) + mark)
+        rows.append(f"best: node {a}, w = {self.gains[g]:.4g}, b* = {speeds[a, g]:+.6f}")
+        return rows
+
+
+def _short(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+

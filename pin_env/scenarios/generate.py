@@ -1,0 +1,638 @@
+"""Random scenarios from a generator spec (plain JSON), seeded by a NumPy ``Generator``.
+
+A *generator spec* is a dict of plain JSON types that describes a distribution over
+scenarios: a networkx graph family, the number of agents N, the number p of
+topologies and how they differ, weights, dwell fractions, the period T, the node
+dynamics A, the inner coupling Λ, the coupling strength r and the gain grid.
+:func:`generate_scenario` draws one :class:`~pin_env.scenarios.io.Scenario` from it;
+every random choice comes from the ``rng`` passed in, so the same generator state
+gives the same scenario (the environments pass their ``self.np_random``).
+
+>>> import numpy as np
+>>> spec = {"family": "erdos_renyi", "num_nodes": 6, "num_topologies": 3, "edge_prob": 0.4}
+>>> sc = generate_scenario(spec, np.random.default_rng(0))
+>>> sc.system.num_nodes, sc.system.num_topologies, sc.period, sc.gains
+(6, 3, 6.0, (5.0,))
+>>> sc.system.has_spanning_tree()
+True
+>>> generate_scenario(spec, np.random.default_rng(0)) == sc
+True
+
+Spec keys (every key but ``family`` has a default; unknown keys are errors):
+
+=====================  ==========================================================  ==================
+key                    value                                                       default
+=====================  ==========================================================  ==================
+family                 "erdos_renyi", "barabasi_albert", "watts_strogatz",        (required)
+                       "ring", "star", "complete"
+num_nodes              int ≥ 2, or [lo, hi] (uniform integer, inclusive)            10
+num_topologies         int ≥ 1: p                                                  4
+edge_prob              erdos_renyi: edge probability in (0, 1]                     0.3
+m                      barabasi_albert: edges per new node, 1 ≤ m < N               2
+k, beta                watts_strogatz: ring neighbours (2 ≤ k < N), rewiring prob   4, 0.2
+directed               bool                                                        true
+variation              "independent", "dropout" or "rewire"                        "independent"
+dropout_prob           with "dropout": probability that an edge is dropped         0.3
+rewire_prob            with "rewire": probability that an edge is rewired          0.2
+weights                number > 0 (every edge), or [lo, hi] (uniform per edge)     1.0
+dwell                  "equal", a list of p fractions, or {"dirichlet": alpha}    "equal"
+period                 number, {"uniform": [lo, hi]} or {"log_uniform": [lo, hi]}  6.0
+r                      as period                                                   1.0
+A                      "paper" (A1), "paper-system-2" (A2), an n x n matrix, or    "paper"
+                       {"max_re_eig": v, "scale": s}
+coupling               "identity", "paper-threshold", an n x n matrix, or          "identity"
+                       {"max_re_eig": v, "scale": s} / {"min_re_eig": v, ...}
+state_dim              n (needed only when both A and coupling are random)        2
+gains                  list of gains ≥ 0 (the candidate grid)                      [5.0]
+ensure_spanning_tree   redraw until Assumption 1 holds                             true
+max_attempts           redraws allowed before giving up                            100
+name                   label of the generated scenarios                            "generated"
+=====================  ==========================================================  ==================
+
+How a scenario is drawn (in this order, all from ``rng``):
+
+1. N, uniformly from ``num_nodes``.
+2. The p topologies. ``"independent"``: p independent draws from the family.
+   ``"dropout"``: one base draw; topology k keeps each edge of it with probability
+   ``1 - dropout_prob``. ``"rewire"``: one base draw; in topology k each edge
+   (u → v) is, with probability ``rewire_prob``, moved to (u → w) for a uniformly
+   chosen w that is not yet a neighbour. Every draw from a family has its nodes
+   relabelled by a uniform random permutation, so a node's index carries no
+   information (and the deterministic families ring, star and complete still give
+   p different graphs). ``directed: true`` keeps erdos_renyi's directed draw,
+   makes ring a directed cycle and star a hub → leaves out-star (the hub is the
+   root), keeps complete both ways, and orients every edge of barabasi_albert and
+   watts_strogatz one way at random. ``directed: false`` makes every edge go both
+   ways. Then the weights. If ``ensure_spanning_tree`` and the average graph has no
+   directed spanning tree (the paper's Assumption 1), step 2 is repeated, at most
+   ``max_attempts`` times in all, else :class:`~pin_env.errors.PinEnvError`.
+3. The dwell fractions, the period T, r, A and Λ.
+
+A random A is :math:`M - (\\max \\operatorname{Re} \\lambda(M) - v) I` with the
+entries of M uniform in [-s, s], so that :math:`\\max \\operatorname{Re} \\lambda(A) = v`
+exactly; a random Λ likewise (``max_re_eig`` or ``min_re_eig``).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+from functools import cache
+from typing import Any
+
+import networkx as nx
+import numpy as np
+
+from pin_env.core.system import SwitchedSystem, as_real_matrix, has_spanning_tree
+from pin_env.errors import PinEnvError, ValidationError
+from pin_env.scenarios.io import Scenario, load_scenario
+
+__all__ = [
+    "DEFAULT_SPEC",
+    "FAMILIES",
+    "SpecLimits",
+    "generate_scenario",
+    "draw_real_param",
+    "is_generator_spec",
+    "real_param_range",
+    "spec_limits",
+    "validate_real_param",
+    "validate_spec",
+]
+
+#: Graph families a spec may name (networkx generators).
+FAMILIES = ("erdos_renyi", "barabasi_albert", "watts_strogatz", "ring", "star", "complete")
+VARIATIONS = ("independent", "dropout", "rewire")
+
+#: The defaults of every optional key (``family`` has none).
+DEFAULT_SPEC: dict[str, Any] = {
+    "num_nodes": 10,
+    "num_topologies": 4,
+    "directed": True,
+    "variation": "independent",
+    "weights": 1.0,
+    "dwell": "equal",
+    "period": 6.0,
+    "r": 1.0,
+    "A": "paper",
+    "coupling": "identity",
+    "gains": [5.0],
+    "ensure_spanning_tree": True,
+    "max_attempts": 100,
+    "name": "generated",
+}
+#: Keys that belong to one family or one variation, with their defaults.
+_FAMILY_KEYS = {"erdos_renyi": {"edge_prob": 0.3}, "barabasi_albert": {"m": 2},
+                "watts_strogatz": {"k": 4, "beta": 0.2}, "ring": {}, "star": {}, "complete": {}}
+_VARIATION_KEYS = {"independent": {}, "dropout": {"dropout_prob": 0.3}, "rewire": {"rewire_prob": 0.2}}
+_ALL_KEYS = ({"family", "state_dim"} | set(DEFAULT_SPEC)
+             | {k for d in _FAMILY_KEYS.values() for k in d} | {k for d in _VARIATION_KEYS.values() for k in d})
+_NAMED_A = {"paper": "paper-system-1", "paper-system-2": "paper-system-2"}
+_NAMED_COUPLING = {"paper-threshold": "paper-threshold-example"}
+
+
+def is_generator_spec(value: object) -> bool:
+    """Whether ``value`` is a generator spec (a dict with a ``"family"`` key), not a scenario dict."""
+    return isinstance(value, dict) and "family" in value
+
+
+# --- validation -------------------------------------------------------------------------
+def _bad(field: str, key: str, got: object, expected: str) -> ValidationError:
+    text = repr(got)
+    return ValidationError(f"{field}.{key}", text if len(text) <= 80 else text[:77] + "...", expected)
+
+
+def _is_number(x: object) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _is_int(x: object) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _int_or_range(spec: dict, key: str, field: str, lo_min: int) -> list[int]:
+    value = spec[key]
+    if _is_int(value):
+        if value < lo_min:
+            raise _bad(field, key, value, f"an integer ≥ {lo_min}")
+        return [value, value]
+    if (isinstance(value, list) and len(value) == 2 and all(_is_int(v) for v in value)
+            and lo_min <= value[0] <= value[1]):
+        return list(value)
+    raise _bad(field, key, value, f"an integer ≥ {lo_min} or a range [lo, hi] of integers with {lo_min} ≤ lo ≤ hi")
+
+
+def _real_param(spec: dict, key: str, field: str) -> dict:
+    return validate_real_param(spec[key], f"{field}.{key}")
+
+
+def validate_real_param(value: object, field: str) -> dict:
+    """A positive real parameter: a number, ``{"uniform": [lo, hi]}`` or ``{"log_uniform": [lo, hi]}``.
+
+    Returns the normalised form ``{"fixed": x}``, ``{"uniform": [lo, hi]}`` or
+    ``{"log_uniform": [lo, hi]}`` (which it also accepts).
+
+    Examples
+    --------
+    >>> validate_real_param(6, "period")
+    {'fixed': 6.0}
+    >>> validate_real_param({"log_uniform": [0.5, 10]}, "period")
+    {'log_uniform': [0.5, 10.0]}
+    """
+    expected = 'a number > 0, {"uniform": [lo, hi]} or {"log_uniform": [lo, hi]} with 0 < lo ≤ hi'
+    if _is_number(value) and value > 0:
+        return {"fixed": float(value)}
+    if isinstance(value, dict) and len(value) == 1:
+        (kind, bounds), = value.items()
+        if (kind in ("uniform", "log_uniform") and isinstance(bounds, list) and len(bounds) == 2
+                and all(_is_number(b) for b in bounds) and 0 < bounds[0] <= bounds[1]):
+            return {kind: [float(bounds[0]), float(bounds[1])]}
+        if kind == "fixed" and _is_number(bounds) and bounds > 0:
+            return {"fixed": float(bounds)}
+    text = repr(value)
+    raise ValidationError(field, text if len(text) <= 80 else text[:77] + "...", expected)
+
+
+def real_param_range(param: dict) -> tuple[float, float]:
+    """(lo, hi) of a normalised real parameter (see :func:`validate_spec`)."""
+    (kind, value), = param.items()
+    return (value, value) if kind == "fixed" else (value[0], value[1])
+
+
+def draw_real_param(param: dict, rng: np.random.Generator) -> float:
+    """One draw of a normalised real parameter (no draw is made for a fixed value)."""
+    (kind, value), = param.items()
+    if kind == "fixed":
+        return float(value)
+    lo, hi = value
+    if lo == hi:
+        return float(lo)
+    if kind == "uniform":
+        return float(rng.uniform(lo, hi))
+    return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+
+
+def _matrix_param(spec: dict, key: str, field: str, named: dict[str, str], extremes: tuple[str, ...],
+                  identity_ok: bool) -> tuple[Any, int | None]:
+    """Normalise A or coupling; returns (normalised value, its dimension or None if random)."""
+    value = spec[key]
+    names = (["identity"] if identity_ok else []) + sorted(named)
+    expected = (f"one of {names}, an n x n matrix, or a dict "
+                f"{{{' or '.join(repr(e) for e in extremes)}: v, 'scale': s > 0}} for a random matrix")
+    if isinstance(value, str):
+        if value == "identity" and identity_ok:
+            return "identity", None
+        if value in named:
+            return value, len(_named_matrix(named[value], key))
+        raise _bad(field, key, value, expected)
+    if isinstance(value, dict):
+        extreme = [e for e in extremes if e in value]
+        if len(extreme) != 1 or set(value) - {extreme[0], "scale"}:
+            raise _bad(field, key, value, expected)
+        v, scale = value[extreme[0]], value.get("scale", 1.0)
+        if not _is_number(v):
+            raise _bad(field, f"{key}.{extreme[0]}", v, "a finite real number")
+        if not _is_number(scale) or scale <= 0:
+            raise _bad(field, f"{key}.scale", scale, "a finite real number > 0")
+        return {extreme[0]: float(v), "scale": float(scale)}, None
+    if isinstance(value, list):
+        try:
+            arr = as_real_matrix(value, f"{field}.{key}")
+        except ValidationError:
+            raise _bad(field, key, value, expected) from None
+        return arr.tolist(), arr.shape[0]
+    raise _bad(field, key, value, expected)
+
+
+def validate_spec(spec: object, field: str = "spec") -> dict[str, Any]:
+    """Check a generator spec and return it normalised, with every default filled in.
+
+    Parameters
+    ----------
+    spec : dict
+        A generator spec (see the module docstring for its keys).
+    field : str
+        Prefix of the field names in error messages (the environments pass ``"scenario"``).
+
+    Returns
+    -------
+    dict
+        Plain JSON types only; ``validate_spec`` of the result returns it unchanged.
+        Real parameters (``period``, ``r``) become ``{"fixed": x}``,
+        ``{"uniform": [lo, hi]}`` or ``{"log_uniform": [lo, hi]}``; ``num_nodes`` and
+        ``weights`` become ranges ``[lo, hi]``.
+
+    Raises
+    ------
+    ValidationError
+        Naming the key, e.g. ``spec.num_nodes: got 1; expected an integer ≥ 2 ...``.
+
+    Examples
+    --------
+    >>> out = validate_spec({"family": "ring", "num_nodes": [5, 8], "period": {"log_uniform": [0.5, 10]}})
+    >>> out["num_nodes"], out["period"], out["gains"]
+    ([5, 8], {'log_uniform': [0.5, 10.0]}, [5.0])
+    >>> validate_spec({"family": "lattice"})
+    Traceback (most recent call last):
+    ...
+    pin_env.errors.ValidationError: spec.family: got 'lattice'; expected one of ('erdos_renyi', ...
+    """
+    if not isinstance(spec, dict):
+        raise ValidationError(field, type(spec).__name__, "a generator spec: a dict with a 'family' key")
+    for key in spec:
+        if not isinstance(key, str) or key not in _ALL_KEYS:
+            raise _bad(field, str(key), "an unknown key", f"only the keys {sorted(_ALL_KEYS)}")
+    if "family" not in spec:
+        raise ValidationError(f"{field}.family", "nothing (missing)", f"one of {FAMILIES}")
+    family = spec["family"]
+    if family not in FAMILIES:
+        raise _bad(field, "family", family, f"one of {FAMILIES}")
+    variation = spec.get("variation", DEFAULT_SPEC["variation"])
+    if variation not in VARIATIONS:
+        raise _bad(field, "variation", variation, f"one of {VARIATIONS}")
+    for owner, table, what in ((family, _FAMILY_KEYS, "family"), (variation, _VARIATION_KEYS, "variation")):
+        for other, keys in table.items():
+            for key in keys:
+                if key in spec and other != owner and key not in table[owner]:
+                    raise _bad(field, key, spec[key], f"no {key!r} key: it belongs to {what} {other!r}")
+    out: dict[str, Any] = {"family": family}
+    full = {**DEFAULT_SPEC, **_FAMILY_KEYS[family], **_VARIATION_KEYS[variation], **copy.deepcopy(spec)}
+
+    out["num_nodes"] = _int_or_range(full, "num_nodes", field, 2)
+    n_lo = out["num_nodes"][0]
+    p = full["num_topologies"]
+    if not _is_int(p) or p < 1:
+        raise _bad(field, "num_topologies", p, "an integer ≥ 1")
+    out["num_topologies"] = p
+
+    if family == "erdos_renyi":
+        q = full["edge_prob"]
+        if not _is_number(q) or not 0 < q <= 1:
+            raise _bad(field, "edge_prob", q, "a probability in (0, 1]")
+        out["edge_prob"] = float(q)
+    elif family == "barabasi_albert":
+        m = full["m"]
+        if not _is_int(m) or not 1 <= m < n_lo:
+            raise _bad(field, "m", m, f"an integer with 1 ≤ m < the smallest num_nodes ({n_lo})")
+        out["m"] = m
+    elif family == "watts_strogatz":
+        k, beta = full["k"], full["beta"]
+        if not _is_int(k) or not 2 <= k < n_lo:
+            raise _bad(field, "k", k, f"an integer with 2 ≤ k < the smallest num_nodes ({n_lo})")
+        if not _is_number(beta) or not 0 <= beta <= 1:
+            raise _bad(field, "beta", beta, "a probability in [0, 1]")
+        out["k"], out["beta"] = k, float(beta)
+
+    directed = full["directed"]
+    if not isinstance(directed, bool):
+        raise _bad(field, "directed", directed, "true or false")
+    out["directed"] = directed
+    out["variation"] = variation
+    if variation == "dropout":
+        q = full["dropout_prob"]
+        if not _is_number(q) or not 0 <= q < 1:
+            raise _bad(field, "dropout_prob", q, "a probability in [0, 1)")
+        out["dropout_prob"] = float(q)
+    elif variation == "rewire":
+        q = full["rewire_prob"]
+        if not _is_number(q) or not 0 <= q <= 1:
+            raise _bad(field, "rewire_prob", q, "a probability in [0, 1]")
+        out["rewire_prob"] = float(q)
+
+    weights = full["weights"]
+    if _is_number(weights) and weights > 0:
+        out["weights"] = [float(weights), float(weights)]
+    elif (isinstance(weights, list) and len(weights) == 2 and all(_is_number(w) for w in weights)
+          and 0 < weights[0] <= weights[1]):
+        out["weights"] = [float(weights[0]), float(weights[1])]
+    else:
+        raise _bad(field, "weights", weights, "a weight > 0 or a range [lo, hi] with 0 < lo ≤ hi")
+
+    dwell = full["dwell"]
+    if dwell == "equal":
+        out["dwell"] = "equal"
+    elif isinstance(dwell, dict) and set(dwell) == {"dirichlet"}:
+        alpha = dwell["dirichlet"]
+        if not _is_number(alpha) or alpha <= 0:
+            raise _bad(field, "dwell.dirichlet", alpha, "a concentration > 0")
+        out["dwell"] = {"dirichlet": float(alpha)}
+    elif isinstance(dwell, list):
+        if (len(dwell) != p or not all(_is_number(f) and f > 0 for f in dwell)
+                or abs(sum(dwell) - 1.0) > 1e-9):
+            raise _bad(field, "dwell", dwell, f"{p} positive fractions summing to 1 (one per topology)")
+        out["dwell"] = [float(f) for f in dwell]
+    else:
+        raise _bad(field, "dwell", dwell, '"equal", a list of p fractions or {"dirichlet": alpha}')
+
+    out["period"] = _real_param(full, "period", field)
+    out["r"] = _real_param(full, "r", field)
+
+    out["A"], dim_a = _matrix_param(full, "A", field, _NAMED_A, ("max_re_eig",), identity_ok=False)
+    out["coupling"], dim_c = _matrix_param(full, "coupling", field, _NAMED_COUPLING,
+                                           ("max_re_eig", "min_re_eig"), identity_ok=True)
+    dims = {d for d in (dim_a, dim_c) if d is not None}
+    if len(dims) > 1:
+        raise _bad(field, "coupling", spec.get("coupling"), f"a {dim_a} x {dim_a} matrix, the size of A")
+    if "state_dim" in spec:
+        n = spec["state_dim"]
+        if not _is_int(n) or n < 1 or (dims and n not in dims):
+            raise _bad(field, "state_dim", n, f"an integer ≥ 1{' equal to ' + str(dims.pop()) if dims else ''}")
+    else:
+        n = dims.pop() if dims else 2
+    out["state_dim"] = n
+
+    gains = full["gains"]
+    if not isinstance(gains, list) or not gains or not all(_is_number(g) and g >= 0 for g in gains):
+        raise _bad(field, "gains", gains, "a non-empty list of finite gains ≥ 0")
+    out["gains"] = [float(g) for g in gains]
+
+    for key in ("ensure_spanning_tree",):
+        if not isinstance(full[key], bool):
+            raise _bad(field, key, full[key], "true or false")
+        out[key] = full[key]
+    attempts = full["max_attempts"]
+    if not _is_int(attempts) or attempts < 1:
+        raise _bad(field, "max_attempts", attempts, "an integer ≥ 1")
+    out["max_attempts"] = attempts
+    if not isinstance(full["name"], str):
+        raise _bad(field, "name", full["name"], "a string")
+    out["name"] = full["name"]
+    return out
+
+
+# --- limits (for observation bounds) -------------------------------------------------------
+@dataclass(frozen=True)
+class SpecLimits:
+    """Bounds that hold for every scenario a spec can generate.
+
+    Attributes
+    ----------
+    max_nodes, num_topologies, state_dim : int
+    weight_max : float
+        Largest edge weight.
+    period, r : tuple of float
+        (lo, hi) of T and of r.
+    A_bound, coupling_bound : float
+        Largest absolute entry of A and of Λ.
+    """
+
+    max_nodes: int
+    num_topologies: int
+    state_dim: int
+    weight_max: float
+    period: tuple[float, float]
+    r: tuple[float, float]
+    A_bound: float
+    coupling_bound: float
+
+
+def _matrix_bound(value: Any, n: int) -> float:
+    if value == "identity":
+        return 1.0
+    if isinstance(value, str):
+        which = "A" if value in _NAMED_A else "coupling"
+        name = _NAMED_A[value] if which == "A" else _NAMED_COUPLING[value]
+        return float(np.abs(np.array(_named_matrix(name, which))).max())
+    if isinstance(value, dict):
+        extreme = value.get("max_re_eig", value.get("min_re_eig"))
+        # |M_ij| ≤ s and |Re λ(M)| ≤ n s (Gershgorin), so |shift| ≤ n s + |v|.
+        return (n + 1) * value["scale"] + abs(extreme)
+    return float(np.abs(np.asarray(value, dtype=float)).max())
+
+
+def spec_limits(spec: dict) -> SpecLimits:
+    """Bounds on every scenario that ``spec`` (validated) can generate; used for observation spaces."""
+    spec = validate_spec(spec)
+    n = spec["state_dim"]
+    return SpecLimits(max_nodes=spec["num_nodes"][1], num_topologies=spec["num_topologies"], state_dim=n,
+                      weight_max=spec["weights"][1], period=real_param_range(spec["period"]),
+                      r=real_param_range(spec["r"]), A_bound=_matrix_bound(spec["A"], n),
+                      coupling_bound=_matrix_bound(spec["coupling"], n))
+
+
+# --- generation ------------------------------------------------------------------------------
+def _seed(rng: np.random.Generator) -> int:
+    return int(rng.integers(2**32))
+
+
+def _family_graph(spec: dict, N: int, rng: np.random.Generator) -> nx.DiGraph:
+    """One draw from the family, as a DiGraph (edge u → v: information flows u → v), nodes relabelled."""
+    family, directed = spec["family"], spec["directed"]
+    if family == "erdos_renyi":
+        g = nx.gnp_random_graph(N, spec["edge_prob"], seed=_seed(rng), directed=directed)
+    elif family == "barabasi_albert":
+        g = nx.barabasi_albert_graph(N, spec["m"], seed=_seed(rng))
+    elif family == "watts_strogatz":
+        g = nx.watts_strogatz_graph(N, spec["k"], spec["beta"], seed=_seed(rng))
+    elif family == "ring":
+        g = nx.cycle_graph(N, create_using=nx.DiGraph if directed else nx.Graph)
+    elif family == "star":
+        g = nx.star_graph(N - 1)  # node 0 is the hub
+        if directed:
+            g = nx.DiGraph([(0, leaf) for leaf in range(1, N)])
+    else:
+        g = nx.complete_graph(N)
+    if g.is_directed():
+        dg = nx.DiGraph(g)
+    else:
+        dg = nx.DiGraph()
+        dg.add_nodes_from(range(N))
+        edges = sorted(tuple(sorted(e)) for e in g.edges())
+        if directed:  # barabasi_albert, watts_strogatz: orient each edge one way at random
+            flips = rng.random(len(edges)) < 0.5
+            dg.add_edges_from((v, u) if f else (u, v) for (u, v), f in zip(edges, flips, strict=True))
+        else:
+            dg.add_edges_from(edges)
+            dg.add_edges_from((v, u) for u, v in edges)
+    perm = rng.permutation(N)
+    return nx.relabel_nodes(dg, {i: int(perm[i]) for i in range(N)})
+
+
+def _edge_units(g: nx.DiGraph, directed: bool) -> list[tuple[int, int]]:
+    """Edges as the units that are dropped, rewired or weighted: arcs, or undirected pairs u < v."""
+    if directed:
+        return sorted(g.edges())
+    return sorted({(min(u, v), max(u, v)) for u, v in g.edges()})
+
+
+def _to_adjacency(units: list[tuple[int, int]], weights: np.ndarray, N: int, directed: bool) -> np.ndarray:
+    """adj[v, u] = w for a unit u → v (v listens to u); both ways for undirected units."""
+    adj = np.zeros((N, N))
+    if units:
+        u, v = np.array(units).T
+        adj[v, u] = weights
+        if not directed:
+            adj[u, v] = weights
+    return adj
+
+
+def _rewire(units: list[tuple[int, int]], N: int, prob: float, directed: bool,
+            rng: np.random.Generator) -> list[tuple[int, int]]:
+    present = set(units) if directed else set(units) | {(v, u) for u, v in units}
+    out = []
+    moves = rng.random(len(units)) < prob
+    for (u, v), move in zip(units, moves, strict=True):
+        if move:
+            choices = [w for w in range(N) if w != u and (u, w) not in present]
+            if choices:
+                w = int(choices[int(rng.integers(len(choices)))])
+                present.discard((u, v))
+                present.add((u, w))
+                if not directed:
+                    present.discard((v, u))
+                    present.add((w, u))
+                v = w
+        out.append((u, v) if directed else (min(u, v), max(u, v)))
+    return out
+
+
+def _draw_topologies(spec: dict, N: int, rng: np.random.Generator) -> list[np.ndarray]:
+    p, directed = spec["num_topologies"], spec["directed"]
+    variation = spec["variation"]
+    if variation == "independent":
+        unit_lists = [_edge_units(_family_graph(spec, N, rng), directed) for _ in range(p)]
+    else:
+        base = _edge_units(_family_graph(spec, N, rng), directed)
+        unit_lists = []
+        for _ in range(p):
+            if variation == "dropout":
+                keep = rng.random(len(base)) >= spec["dropout_prob"]
+                unit_lists.append([e for e, k in zip(base, keep, strict=True) if k])
+            else:
+                unit_lists.append(_rewire(base, N, spec["rewire_prob"], directed, rng))
+    lo, hi = spec["weights"]
+    adjs = []
+    for units in unit_lists:
+        w = np.full(len(units), lo) if lo == hi else rng.uniform(lo, hi, len(units))
+        adjs.append(_to_adjacency(units, w, N, directed))
+    return adjs
+
+
+@cache
+def _named_matrix(name: str, which: str) -> tuple[tuple[float, ...], ...]:
+    system = load_scenario(name).system
+    return tuple(map(tuple, (system.A if which == "A" else system.coupling).tolist()))
+
+
+def _draw_matrix(value: Any, n: int, rng: np.random.Generator, which: str) -> np.ndarray:
+    if value == "identity":
+        return np.eye(n)
+    if isinstance(value, str):
+        name = _NAMED_A[value] if which == "A" else _NAMED_COUPLING[value]
+        return np.array(_named_matrix(name, which))
+    if isinstance(value, dict):
+        s = value["scale"]
+        M = rng.uniform(-s, s, (n, n))
+        re = np.linalg.eigvals(M).real
+        if "max_re_eig" in value:
+            return M - (re.max() - value["max_re_eig"]) * np.eye(n)
+        return M - (re.min() - value["min_re_eig"]) * np.eye(n)
+    return np.array(value, dtype=float)
+
+
+def generate_scenario(spec: dict, rng: np.random.Generator) -> Scenario:
+    """Draw one scenario from a generator spec.
+
+    Parameters
+    ----------
+    spec : dict
+        A generator spec (validated here; see the module docstring).
+    rng : numpy.random.Generator
+        The only source of randomness: the same state gives the same scenario.
+
+    Returns
+    -------
+    Scenario
+        With the drawn period and the spec's gain grid.
+
+    Raises
+    ------
+    ValidationError
+        On a bad spec.
+    PinEnvError
+        If ``ensure_spanning_tree`` and no draw satisfied Assumption 1 within
+        ``max_attempts``.
+
+    Examples
+    --------
+    >>> sc = generate_scenario({"family": "star", "num_nodes": 5, "num_topologies": 2},
+    ...                        np.random.default_rng(1))
+    >>> sc.system.adjacency.sum(axis=(1, 2)).tolist()  # an out-star has N - 1 edges
+    [4.0, 4.0]
+    """
+    if not isinstance(rng, np.random.Generator):
+        raise ValidationError("rng", type(rng).__name__, "a numpy.random.Generator")
+    spec = validate_spec(spec)
+    lo, hi = spec["num_nodes"]
+    N = lo if lo == hi else int(rng.integers(lo, hi + 1))
+    p = spec["num_topologies"]
+    # Assumption 1 is about the average graph; with positive dwell its edges are the union's.
+    for _attempt in range(spec["max_attempts"]):
+        adjs = _draw_topologies(spec, N, rng)
+        if not spec["ensure_spanning_tree"] or has_spanning_tree(np.sum(adjs, axis=0)):
+            break
+    else:
+        raise PinEnvError(
+            f"generator spec {spec['name']!r} ({spec['family']}, N={N}, p={p}): no draw in "
+            f"{spec['max_attempts']} attempts had an average graph with a directed spanning tree "
+            "(the paper's Assumption 1); use denser graphs, more topologies, a larger max_attempts, "
+            "or ensure_spanning_tree: false")
+    dwell = spec["dwell"]
+    if dwell == "equal":
+        fractions = None
+    elif isinstance(dwell, dict):
+        fractions = rng.dirichlet(np.full(p, dwell["dirichlet"]))
+        fractions = np.maximum(fractions, 1e-12)
+        fractions = fractions / fractions.sum()
+    else:
+        fractions = np.array(dwell)
+    period = draw_real_param(spec["period"], rng)
+    r = draw_real_param(spec["r"], rng)
+    n = spec["state_dim"]
+    A = _draw_matrix(spec["A"], n, rng, "A")
+    coupling = _draw_matrix(spec["coupling"], n, rng, "coupling")
+    system = SwitchedSystem.from_adjacency(adjs, A=A, coupling=coupling, r=r, dwell=fractions, name=spec["name"],
+                                           check_assumption=False)
+    return Scenario(system=system, period=period, gains=tuple(spec["gains"]), name=spec["name"])
+
