@@ -143,7 +143,7 @@ class ScenarioSource:
         if is_generator_spec(scenario):
             spec = copy.deepcopy(scenario)
             if period is not None:
-                spec["period"] = period
+                spec["period"] = validate_real_param(period, "period")
             if gains is not None:
                 spec["gains"] = list(check_gains(gains, "gains"))
             self.spec = validate_spec(spec, "scenario")

@@ -1,5 +1,14 @@
-"""Scenarios: scenario files (load, save, validate) and the packaged examples."""
+"""Scenarios: scenario files (load, save, validate), the packaged examples, and the generator."""
 
+from pin_env.scenarios.generate import (
+    DEFAULT_SPEC,
+    FAMILIES,
+    SpecLimits,
+    generate_scenario,
+    is_generator_spec,
+    spec_limits,
+    validate_spec,
+)
 from pin_env.scenarios.io import (
     DEFAULT_GAINS,
     Scenario,
@@ -11,9 +20,16 @@ from pin_env.scenarios.io import (
 
 __all__ = [
     "DEFAULT_GAINS",
+    "DEFAULT_SPEC",
+    "FAMILIES",
     "Scenario",
+    "SpecLimits",
+    "generate_scenario",
+    "is_generator_spec",
     "load_scenario",
     "packaged_scenarios",
     "save_scenario",
     "scenario_from_dict",
+    "spec_limits",
+    "validate_spec",
 ]

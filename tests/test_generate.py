@@ -1,0 +1,222 @@
+"""The scenario generator: specs, validation, families, variations, Assumption 1, limits."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pin_env.core.system import has_spanning_tree
+from pin_env.errors import PinEnvError, ValidationError
+from pin_env.scenarios import FAMILIES, generate_scenario, load_scenario, spec_limits, validate_spec
+from pin_env.scenarios.generate import validate_real_param
+
+
+def rng(seed: int = 0) -> np.random.Generator:
+    return np.random.default_rng(seed)
+
+
+def edges(adj: np.ndarray) -> set[tuple[int, int]]:
+    """(i, j) pairs with adj[i, j] > 0: i listens to j."""
+    return {(int(i), int(j)) for i, j in zip(*np.nonzero(adj), strict=True)}
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+@pytest.mark.parametrize("directed", [True, False])
+def test_every_family_generates_a_valid_scenario(family, directed):
+    spec = {"family": family, "num_nodes": 7, "num_topologies": 3, "directed": directed}
+    sc = generate_scenario(spec, rng(1))
+    s = sc.system
+    assert (s.num_nodes, s.num_topologies, s.state_dim) == (7, 3, 2)
+    assert s.has_spanning_tree()
+    assert np.all(np.diagonal(s.adjacency, axis1=1, axis2=2) == 0)
+    if not directed:
+        assert np.array_equal(s.adjacency, s.adjacency.transpose(0, 2, 1))
+    assert sc.period == 6.0 and sc.gains == (5.0,)
+    np.testing.assert_array_equal(s.A, load_scenario("paper-system-1").system.A)
+    np.testing.assert_array_equal(s.coupling, np.eye(2))
+
+
+def test_same_generator_state_same_scenario_and_different_seeds_differ():
+    spec = {"family": "erdos_renyi", "num_nodes": [5, 9], "period": {"log_uniform": [0.5, 10]},
+            "weights": [0.5, 2.0], "A": {"max_re_eig": 0.3}, "dwell": {"dirichlet": 2.0}}
+    a, b = generate_scenario(spec, rng(3)), generate_scenario(spec, rng(3))
+    assert a == b and a.period == b.period
+    c = generate_scenario(spec, rng(4))
+    assert not (a == c and a.period == c.period)
+
+
+def test_num_nodes_range_and_period_distributions():
+    spec = {"family": "erdos_renyi", "num_nodes": [4, 6], "edge_prob": 0.6, "num_topologies": 2,
+            "period": {"log_uniform": [0.1, 10.0]}, "r": {"uniform": [0.5, 1.5]}}
+    g = rng(5)
+    draws = [generate_scenario(spec, g) for _ in range(60)]
+    assert {d.system.num_nodes for d in draws} == {4, 5, 6}
+    periods = np.array([d.period for d in draws])
+    assert np.all((periods >= 0.1) & (periods <= 10.0))
+    # log-uniform: ln T is uniform on [ln 0.1, ln 10], centred on 0, far from the uniform's centre 5.05
+    assert abs(np.mean(np.log(periods))) < 0.8
+    rs = np.array([d.system.r for d in draws])
+    assert np.all((rs >= 0.5) & (rs <= 1.5)) and rs.std() > 0.1
+
+
+def test_weights_fixed_and_range():
+    fixed = generate_scenario({"family": "complete", "num_nodes": 4, "weights": 2.5}, rng())
+    assert set(np.unique(fixed.system.adjacency)) == {0.0, 2.5}
+    ranged = generate_scenario({"family": "complete", "num_nodes": 5, "weights": [0.5, 1.5], "directed": False},
+                               rng())
+    w = ranged.system.adjacency[ranged.system.adjacency > 0]
+    assert w.min() >= 0.5 and w.max() <= 1.5 and w.std() > 0
+    assert np.array_equal(ranged.system.adjacency, ranged.system.adjacency.transpose(0, 2, 1))
+
+
+def test_directed_ring_and_star_structure():
+    ring = generate_scenario({"family": "ring", "num_nodes": 6, "num_topologies": 2}, rng(2)).system
+    for adj in ring.adjacency:
+        assert np.all(adj.sum(axis=1) == 1) and np.all(adj.sum(axis=0) == 1)  # a directed cycle
+    star = generate_scenario({"family": "star", "num_nodes": 6, "num_topologies": 3}, rng(2)).system
+    for adj in star.adjacency:
+        hub = int(np.argmax(adj.sum(axis=0)))  # the hub is listened to by every leaf
+        assert adj[:, hub].sum() == 5 and adj.sum() == 5 and adj[hub].sum() == 0
+
+
+def test_dropout_keeps_subsets_of_one_base_graph():
+    spec = {"family": "erdos_renyi", "num_nodes": 8, "edge_prob": 0.5, "num_topologies": 4,
+            "variation": "dropout", "dropout_prob": 0.4}
+    s = generate_scenario(spec, rng(7)).system
+    union = set().union(*(edges(a) for a in s.adjacency))
+    assert all(edges(a) <= union for a in s.adjacency)
+    assert len({frozenset(edges(a)) for a in s.adjacency}) > 1
+    same = generate_scenario(dict(spec, dropout_prob=0.0), rng(7)).system
+    assert all(np.array_equal(a, same.adjacency[0]) for a in same.adjacency)
+
+
+def test_rewiring_preserves_edge_counts_and_out_neighbour_counts():
+    spec = {"family": "watts_strogatz", "num_nodes": 10, "k": 4, "beta": 0.0, "num_topologies": 3,
+            "variation": "rewire", "rewire_prob": 0.5, "directed": True}
+    s = generate_scenario(spec, rng(8)).system
+    # a rewired arc u -> v becomes u -> w: every node keeps its number of listeners
+    counts = [(a > 0).sum(axis=0) for a in s.adjacency]
+    assert all(np.array_equal(c, counts[0]) for c in counts)
+    assert len({frozenset(edges(a)) for a in s.adjacency}) > 1
+    undirected = generate_scenario(dict(spec, directed=False), rng(8)).system
+    sizes = {int((a > 0).sum()) for a in undirected.adjacency}
+    assert sizes == {40}  # 20 undirected edges, both ways
+
+
+@pytest.mark.parametrize("family,key,value", [("barabasi_albert", "m", 3), ("watts_strogatz", "k", 2)])
+def test_family_parameters_are_used(family, key, value):
+    s = generate_scenario({"family": family, "num_nodes": 9, key: value, "directed": False}, rng()).system
+    if family == "barabasi_albert":  # (N - m) new nodes bring m edges each
+        assert (s.adjacency[0] > 0).sum() == 2 * (9 - 3) * 3
+    else:
+        assert (s.adjacency[0] > 0).sum() == 9 * 2  # k = 2: a ring, N edges, both ways
+
+
+def test_random_A_and_coupling_hit_the_requested_eigenvalues():
+    spec = {"family": "ring", "num_nodes": 4, "A": {"max_re_eig": -0.25, "scale": 2.0},
+            "coupling": {"min_re_eig": 0.5}, "state_dim": 3}
+    g = rng(9)
+    for _ in range(5):
+        s = generate_scenario(spec, g).system
+        assert s.state_dim == 3
+        assert math.isclose(np.linalg.eigvals(s.A).real.max(), -0.25, abs_tol=1e-9)
+        assert math.isclose(np.linalg.eigvals(s.coupling).real.min(), 0.5, abs_tol=1e-9)
+
+
+def test_named_and_explicit_matrices():
+    s = generate_scenario({"family": "ring", "num_nodes": 4, "A": "paper-system-2", "coupling": "paper-threshold"},
+                          rng()).system
+    np.testing.assert_array_equal(s.A, load_scenario("paper-system-2").system.A)
+    np.testing.assert_array_equal(s.coupling, load_scenario("paper-threshold-example").system.coupling)
+    s = generate_scenario({"family": "ring", "num_nodes": 3, "A": [[0.1]], "coupling": [[2.0]]}, rng()).system
+    assert s.A.tolist() == [[0.1]] and s.coupling.tolist() == [[2.0]]
+
+
+def test_assumption_1_is_ensured_by_redrawing():
+    spec = {"family": "erdos_renyi", "num_nodes": 8, "edge_prob": 0.08, "num_topologies": 2, "max_attempts": 1000}
+    g = rng(10)
+    for _ in range(10):
+        assert generate_scenario(spec, g).system.has_spanning_tree()
+
+
+def test_assumption_1_failure_is_a_clear_error_and_can_be_switched_off():
+    spec = {"family": "erdos_renyi", "num_nodes": 12, "edge_prob": 0.01, "num_topologies": 1, "max_attempts": 3}
+    with pytest.raises(PinEnvError, match="Assumption 1.*3 attempts|3 attempts.*Assumption 1"):
+        generate_scenario(spec, rng())
+    sc = generate_scenario(dict(spec, ensure_spanning_tree=False), rng())  # no AssumptionWarning either
+    assert not has_spanning_tree(sc.system.adjacency.sum(axis=0))
+
+
+@pytest.mark.parametrize("spec,key", [
+    ({"num_nodes": 5}, "spec.family"),
+    ({"family": "lattice"}, "spec.family"),
+    ({"family": "ring", "num_nodes": 1}, "spec.num_nodes"),
+    ({"family": "ring", "num_nodes": [6, 4]}, "spec.num_nodes"),
+    ({"family": "ring", "num_nodes": 4.0}, "spec.num_nodes"),
+    ({"family": "ring", "num_topologies": 0}, "spec.num_topologies"),
+    ({"family": "ring", "colour": "red"}, "spec.colour"),
+    ({"family": "ring", "edge_prob": 0.3}, "spec.edge_prob"),
+    ({"family": "erdos_renyi", "edge_prob": 1.5}, "spec.edge_prob"),
+    ({"family": "barabasi_albert", "num_nodes": 4, "m": 4}, "spec.m"),
+    ({"family": "watts_strogatz", "k": 1}, "spec.k"),
+    ({"family": "watts_strogatz", "beta": -0.1}, "spec.beta"),
+    ({"family": "ring", "directed": "yes"}, "spec.directed"),
+    ({"family": "ring", "variation": "shuffle"}, "spec.variation"),
+    ({"family": "ring", "dropout_prob": 0.2}, "spec.dropout_prob"),
+    ({"family": "ring", "variation": "dropout", "dropout_prob": 1.0}, "spec.dropout_prob"),
+    ({"family": "ring", "variation": "rewire", "rewire_prob": 2}, "spec.rewire_prob"),
+    ({"family": "ring", "weights": 0}, "spec.weights"),
+    ({"family": "ring", "weights": [2, 1]}, "spec.weights"),
+    ({"family": "ring", "dwell": [0.5, 0.6, 0.1, 0.1]}, "spec.dwell"),
+    ({"family": "ring", "dwell": {"dirichlet": 0}}, "spec.dwell.dirichlet"),
+    ({"family": "ring", "period": -1}, "spec.period"),
+    ({"family": "ring", "period": {"normal": [1, 2]}}, "spec.period"),
+    ({"family": "ring", "r": {"uniform": [2, 1]}}, "spec.r"),
+    ({"family": "ring", "A": "identity"}, "spec.A"),
+    ({"family": "ring", "A": {"max_re_eig": "big"}}, "spec.A.max_re_eig"),
+    ({"family": "ring", "A": {"max_re_eig": 0.1, "scale": 0}}, "spec.A.scale"),
+    ({"family": "ring", "A": [[1, 2]]}, "spec.A"),
+    ({"family": "ring", "coupling": [[1.0]]}, "spec.coupling"),
+    ({"family": "ring", "state_dim": 3}, "spec.state_dim"),
+    ({"family": "ring", "gains": []}, "spec.gains"),
+    ({"family": "ring", "gains": [-1]}, "spec.gains"),
+    ({"family": "ring", "ensure_spanning_tree": 1}, "spec.ensure_spanning_tree"),
+    ({"family": "ring", "max_attempts": 0}, "spec.max_attempts"),
+    ({"family": "ring", "name": 3}, "spec.name"),
+])
+def test_bad_specs_name_the_key(spec, key):
+    with pytest.raises(ValidationError) as err:
+        validate_spec(spec)
+    assert err.value.field == key, str(err.value)
+    assert str(err.value).startswith(f"{key}: got ")
+
+
+def test_validate_is_idempotent_and_plain_json():
+    import json
+
+    spec = {"family": "watts_strogatz", "num_nodes": [6, 9], "k": 2, "variation": "rewire",
+            "period": {"uniform": [1, 3]}, "A": {"max_re_eig": 0.1}, "coupling": "paper-threshold",
+            "weights": [1, 2], "dwell": [0.5, 0.25, 0.125, 0.125]}
+    out = validate_spec(spec)
+    assert validate_spec(out) == out
+    assert json.loads(json.dumps(out)) == out
+    assert out["num_nodes"] == [6, 9] and out["rewire_prob"] == 0.2 and out["state_dim"] == 2
+    assert validate_real_param(out["period"], "period") == {"uniform": [1.0, 3.0]}
+
+
+def test_spec_limits_bound_every_generated_scenario():
+    spec = {"family": "erdos_renyi", "num_nodes": [3, 7], "weights": [0.2, 3.0], "r": {"uniform": [0.5, 2]},
+            "period": {"log_uniform": [0.2, 20]}, "A": {"max_re_eig": 0.5, "scale": 1.5},
+            "coupling": {"min_re_eig": 0.2, "scale": 0.7}, "state_dim": 3, "edge_prob": 0.5}
+    lim = spec_limits(spec)
+    assert (lim.max_nodes, lim.num_topologies, lim.state_dim) == (7, 4, 3)
+    g = rng(11)
+    for _ in range(30):
+        sc = generate_scenario(spec, g)
+        s = sc.system
+        assert s.num_nodes <= lim.max_nodes
+        assert s.adjacency.max() <= lim.weight_max
+        assert lim.period[0] <= sc.period <= lim.period[1] and lim.r[0] <= s.r <= lim.r[1]
+        assert np.abs(s.A).max() <= lim.A_bound and np.abs(s.coupling).max() <= lim.coupling_bound
