@@ -10,7 +10,14 @@ from gymnasium import spaces
 
 from pin_env.core.ranking import best_pinning_set, rank_pinnings
 from pin_env.core.speed import sync_speeds
-from pin_env.envs.common import DEFAULT_POOL_SIZE, PinningEnvBase, PreparedScenario, check_int, check_nonneg
+from pin_env.envs.common import (
+    DEFAULT_POOL_SIZE,
+    PinningEnvBase,
+    PreparedScenario,
+    check_int,
+    check_nonneg,
+    one_blas_thread,
+)
 from pin_env.errors import ValidationError
 
 __all__ = ["PRECOMPUTE_SETS", "PinningBudgetEnv"]
@@ -62,7 +69,10 @@ class PinningBudgetEnv(PinningEnvBase):
 
     ## Starting State
 
-    As `pin_env/Pinning-v0`; nothing pinned.
+    As `pin_env/Pinning-v0`; nothing pinned. When a scenario is prepared, b of
+    every set of 1…k nodes is computed in one batched core call if there are at
+    most `PRECOMPUTE_SETS` (512) such sets; otherwise each set's b is computed
+    when an episode first reaches it and cached with the scenario.
 
     ## Episode End
 
@@ -142,14 +152,16 @@ class PinningBudgetEnv(PinningEnvBase):
         if speed is None:
             w = np.zeros((1, e.num_nodes))
             w[0, list(nodes)] = self.gain
-            speed = memo[nodes] = float(sync_speeds(e.system, w, e.period)[0])
+            with one_blas_thread():
+                speed = memo[nodes] = float(sync_speeds(e.system, w, e.period)[0])
         return speed
 
     def _oracle(self) -> dict[str, Any]:
         e = self._entry
         oracle = e.tables.get("oracle")
         if oracle is None:
-            res = best_pinning_set(e.system, e.period, self.k, self.gain)
+            with one_blas_thread():
+                res = best_pinning_set(e.system, e.period, self.k, self.gain)
             oracle = e.tables["oracle"] = {"nodes": list(res.pinning.nodes), "gains": list(res.pinning.gains),
                                            "speed": res.speed, "exact": res.exact}
         return oracle

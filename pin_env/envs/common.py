@@ -24,11 +24,11 @@ generates its scenario from ``numpy.random.default_rng([pool_key, j])`` and cach
 the scenario with everything its steps need (ranking table, observation). The
 ``pool_key`` is drawn from ``self.np_random`` at every seeded reset (and at the first
 reset), so the pool, like everything else, is a function of the seed; a seeded reset
-starts a new pool. The pool fills lazily: the first resets cost a generation each,
-later ones almost nothing. Trade-off: a policy trained on one pool sees K distinct
-scenarios, not an endless stream; evaluate generalisation on fresh scenarios
-(``pool_size=0``: a new scenario every reset, exact, about 100 times slower) or
-with a different seed. A fixed scenario with a fixed period needs no pool.
+with a new seed starts a new pool (the same seed again keeps it). The pool fills
+lazily: the first resets cost a generation each, later ones almost nothing.
+Trade-off: a policy trained on one pool sees K distinct scenarios, not an endless
+stream; evaluate generalisation on fresh scenarios (``pool_size=0``: a new scenario
+every reset, exact, several milliseconds per reset) or with a different seed. A fixed scenario with a fixed period needs no pool.
 """
 
 from __future__ import annotations
@@ -85,6 +85,25 @@ DEFAULT_POOL_SIZE = 256
 REWARDS = ("speed", "regret")
 OBSERVATION_FORMATS = ("flat", "dict")
 INVALID_ACTIONS = ("noop", "raise")
+
+
+_controller = None
+
+
+def one_blas_thread():
+    """A context limiting BLAS to one thread around the environments' core calls.
+
+    The core's batched kernels work on many small matrices (10 x 10 for N = 10);
+    with the default BLAS thread pool they ran 20-30 times slower on the 2-core
+    development machine than with one thread. The threadpoolctl controller is
+    cached (entering the context costs ~30 µs).
+    """
+    global _controller
+    if _controller is None:
+        from threadpoolctl import ThreadpoolController
+
+        _controller = ThreadpoolController()
+    return _controller.limit(limits=1, user_api="blas")
 
 
 # --- kwarg checks -----------------------------------------------------------------------------
@@ -439,6 +458,10 @@ class PinningEnvBase(gym.Env):
         return None if self._entry is None else self._entry.period
 
     def _prepare(self, system: SwitchedSystem, period: float) -> PreparedScenario:
+        with one_blas_thread():
+            return self._prepare_unlimited(system, period)
+
+    def _prepare_unlimited(self, system: SwitchedSystem, period: float) -> PreparedScenario:
         N = system.num_nodes
         if N > self.max_nodes:  # only possible for a bug in the limits
             raise PinEnvError(f"a scenario with N = {N} nodes does not fit max_nodes = {self.max_nodes}")
@@ -460,8 +483,10 @@ class PinningEnvBase(gym.Env):
         if self.pool_size == 0:
             return self._prepare(*source.draw(self.np_random))
         if seeded or self._pool_key is None:
-            self._pool_key = int(self.np_random.integers(2**63))
-            self._pool = {}
+            key = int(self.np_random.integers(2**63))
+            if key != self._pool_key:  # the same seed again keeps its pool
+                self._pool_key = key
+                self._pool = {}
         slot = int(self.np_random.integers(self.pool_size))
         entry = self._pool.get(slot)
         if entry is None:

@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 from pin_env.core.ranking import rank_pinnings
 from pin_env.core.speed import sync_speeds
-from pin_env.envs.common import DEFAULT_POOL_SIZE, PinningEnvBase, PreparedScenario, check_int
+from pin_env.envs.common import DEFAULT_POOL_SIZE, PinningEnvBase, PreparedScenario, check_int, one_blas_thread
 from pin_env.errors import ValidationError
 
 __all__ = ["PinningContinuousEnv"]
@@ -125,7 +125,8 @@ class PinningContinuousEnv(PinningEnvBase):
         ranking = e.tables.get("levels", e.tables.get("oracle"))
         if ranking is None:
             grid = np.geomspace(*self.gain_range, self.oracle_grid)
-            ranking = e.tables["oracle"] = rank_pinnings(e.system, e.period, grid)
+            with one_blas_thread():
+                ranking = e.tables["oracle"] = rank_pinnings(e.system, e.period, grid)
         best = ranking.best
         return {"nodes": list(best.nodes), "gains": list(best.gains), "speed": ranking.best_speed}
 
@@ -157,7 +158,8 @@ class PinningContinuousEnv(PinningEnvBase):
         else:
             w = np.zeros((1, e.num_nodes))
             w[0, node] = gain
-            speed = float(sync_speeds(e.system, w, e.period)[0])
+            with one_blas_thread():
+                speed = float(sync_speeds(e.system, w, e.period)[0])
         reward = self._reward(speed, gain)
         self._done = True
         info: dict[str, Any] = {"nodes": [node], "gains": [gain], "speed": speed, "synchronizes": speed < 0,
