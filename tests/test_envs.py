@@ -30,6 +30,8 @@ VARIANTS = [
     ("pin_env/Pinning-v0", {"action_format": "discrete", "scenario": SMALL, "reward": "regret"}),
     ("pin_env/Pinning-v0", {"observation_format": "dict", "scenario": SMALL, "spectral_features": False}),
     ("pin_env/Pinning-v0", {"scenario": "paper-system-1", "oracle_in_info": True, "gain_cost": 0.01}),
+    ("pin_env/Pinning-v0", {"scenario": "paper-threshold-example", "period": {"log_uniform": [0.1, 10.0]},
+                            "gains": [1.0, 5.0]}),
     ("pin_env/PinningBudget-v0", {}),
     ("pin_env/PinningBudget-v0", {"scenario": SMALL, "k": 3, "reward": "regret", "observation_format": "dict"}),
     ("pin_env/PinningContinuous-v0", {}),

@@ -28,7 +28,8 @@ with a new seed starts a new pool (the same seed again keeps it). The pool fills
 lazily: the first resets cost a generation each, later ones almost nothing.
 Trade-off: a policy trained on one pool sees K distinct scenarios, not an endless
 stream; evaluate generalisation on fresh scenarios (``pool_size=0``: a new scenario
-every reset, exact, several milliseconds per reset) or with a different seed. A fixed scenario with a fixed period needs no pool.
+every reset, exact, several milliseconds per reset) or with a different seed. A
+fixed scenario with a fixed period needs no pool.
 """
 
 from __future__ import annotations
