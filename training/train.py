@@ -91,7 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-freq", type=int, default=10_000, help="steps between oracle evaluations (0: none)")
     p.add_argument("--eval-episodes", type=int, default=200, help="held-out scenarios per evaluation")
     p.add_argument("--eval-seed", type=int, default=10**6, help="first seed of the held-out scenarios")
-    p.add_argument("--threads", type=int, default=1, help="torch threads (1 is best on 2 cores: the env uses the other)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (1: the env uses the other core)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--verbose", type=int, default=0)
     return p
