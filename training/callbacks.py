@@ -66,6 +66,7 @@ class OracleEvalCallback(BaseCallback):
         self.masked = masked
         self._next = None
         self.last: dict | None = None
+        self.last_timesteps: int | None = None
 
     def _on_training_start(self) -> None:
         self._next = (self.model.num_timesteps // self.eval_freq + 1) * self.eval_freq
@@ -73,6 +74,7 @@ class OracleEvalCallback(BaseCallback):
     def _evaluate(self) -> None:
         result = evaluate_on_env(self.model, self.make_env, self.seeds, self.masked)
         self.last = result
+        self.last_timesteps = int(self.model.num_timesteps)
         for key in ("top1", "regret", "normalized_regret"):
             self.logger.record(f"eval/{key}", result[key])
         row = dict(result, timesteps=int(self.model.num_timesteps), wall_time=time.time())

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import sys
 import time
@@ -174,7 +175,8 @@ def main(argv: list[str] | None = None) -> int:
     model.save(out / "model.zip")
     if isinstance(model.get_vec_normalize_env(), VecNormalize):
         model.get_vec_normalize_env().save(str(out / "vecnormalize.pkl"))
-    if eval_cb is not None:
+    if eval_cb is not None and (not os.path.exists(out / "eval.csv") or eval_cb.last is None
+                                or eval_cb.last_timesteps != model.num_timesteps):
         eval_cb._evaluate()
     info = {"command": "python -m training.train " + " ".join(sys.argv[1:] if argv is None else argv),
             "algo": args.algo, "env": args.env, "env_kwargs": env_kwargs, "seed": args.seed,
