@@ -96,3 +96,22 @@ class OracleEvalCallback(BaseCallback):
             self._evaluate()
             self._next = (self.model.num_timesteps // self.eval_freq + 1) * self.eval_freq
         return True
+
+
+class StopAfterSeconds(BaseCallback):
+    """Stop training once ``seconds`` of wall time have passed since training started."""
+
+    def __init__(self, seconds: float, verbose: int = 0):
+        super().__init__(verbose)
+        self.seconds = float(seconds)
+        self._start = None
+
+    def _on_training_start(self) -> None:
+        self._start = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        if time.perf_counter() - self._start >= self.seconds:
+            if self.verbose:
+                print(f"stopping after {self.seconds:.0f} s at {self.num_timesteps} steps")
+            return False
+        return True

@@ -1,6 +1,13 @@
 """The end-to-end demonstration run by ``bash scripts/demo.sh``.
 
-Prints the paper example's exact ranking, and writes what it computes under ``--out``.
+1. The paper example: the exact ranking of system 1 (``pin-env rank``) and the switching-period
+   threshold of the threshold example (``pin-env threshold``).
+2. The shipped policies (``training/models/``) against the exact oracle and the graph heuristics on
+   held-out random scenarios: single pin at N = 10, the size-generalising policy at N = 50, and
+   k = 2 controllers against the exact best pair; tables printed, JSON and plots written.
+3. Optionally (``--train-seconds S``, at most 180) a short PPO run of the node-scoring policy.
+
+Everything is written under ``--out`` (default ``outputs/demo``).
 """
 
 from __future__ import annotations
@@ -12,19 +19,63 @@ from pathlib import Path
 
 from pin_env.cli import main as cli_main
 
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = ROOT / "training" / "models"
+
 
 def _section(title: str) -> None:
     print()
-    print(f"== {title} ==")
+    print(f"== {title} ==", flush=True)
+
+
+def _evaluate_models(out: Path, count: int) -> None:
+    from agents import make_agent
+    from training.compare import HEURISTICS, SPEC, compare_sets, compare_single, format_table, held_out, plot_results
+    from training.policies import NodeScoringAgent
+
+    jobs = [  # (model folder, N, k, scenarios)
+        ("ppo-scorer-n10", 10, 1, count),
+        ("ppo-scorer-sizes", 50, 1, max(5, count // 20)),
+        ("ppo-scorer-budget-k2", 10, 2, max(10, count // 2)),
+    ]
+    for name, N, k, n_sc in jobs:
+        path = MODELS / name / "model.zip"
+        if not path.exists():
+            print(f"(no shipped model {path.relative_to(ROOT)}; skipped)")
+            continue
+        start = time.perf_counter()
+        scenarios = held_out(dict(SPEC, num_nodes=N), n_sc)
+        scorer = NodeScoringAgent(path, name="policy")
+        if k == 1:
+            agents = {"policy": scorer, **{h: make_agent(h) for h in HEURISTICS}}
+            results = compare_single(scenarios, agents)
+        else:
+            results = compare_sets(scenarios, k, 10.0, {h: make_agent(h) for h in HEURISTICS
+                                                        if h != "average_system"}, scorer)
+        title = (f"{name}: N = {N}, k = {k}, {n_sc} held-out Erdős–Rényi scenarios (p = 4, edge prob 0.3, "
+                 f"T ~ U[0.5, 8], gains {{1, 5, 10}}{', w = 10' if k > 1 else ''})")
+        print(format_table(results, title))
+        print(f"({time.perf_counter() - start:.1f} s)")
+        stem = f"eval-{name}-N{N}-k{k}"
+        (out / f"{stem}.json").write_text(json.dumps({"model": name, "num_nodes": N, "k": k,
+                                                      "results": results}, indent=2) + "\n")
+        plot_results(results, out / f"{stem}.png", title)
+        print()
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="outputs/demo", help="output folder (default: outputs/demo)")
+    parser.add_argument("--count", type=int, default=100, help="held-out scenarios at N = 10 (default 100)")
+    parser.add_argument("--train-seconds", type=float, default=0.0,
+                        help="also run a short PPO training of this many seconds (at most 180; default 0: none)")
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
+    import torch
+
+    torch.set_num_threads(1)
 
     _section("Exact ranking of the paper's system 1 at T = 6 (0-based nodes; smaller b is faster)")
     status = cli_main(["rank", "paper-system-1"])
@@ -37,8 +88,30 @@ def main(argv: list[str] | None = None) -> int:
         ranking = rank_pinnings(sc.system, sc.period, sc.gains)
         (out / f"rank-{name}.json").write_text(json.dumps(ranking.to_dict(), indent=2) + "\n")
 
+    _section("Switching-period threshold of the paper's threshold example (Theorem 3)")
+    status = cli_main(["threshold", "paper-threshold-example"])
+    if status:
+        return status
+
+    _section("Shipped policies against the exact oracle and the heuristics (held-out scenarios)")
+    _evaluate_models(out, args.count)
+
+    if args.train_seconds > 0:
+        seconds = min(float(args.train_seconds), 180.0)
+        _section(f"A short training run ({seconds:.0f} s) of the node-scoring policy")
+        from training.train import main as train_main
+
+        status = train_main(["--algo", "ppo", "--conf-file", str(ROOT / "training" / "hyperparams" / "ppo_scorer.yml"),
+                             "--env-kwargs", json.dumps({"pool_size": 128}), "--timesteps", "1000000",
+                             "--max-seconds", str(seconds), "--seed", "0", "--out", str(out / "train"),
+                             "--eval-freq", "10000", "--eval-episodes", "100", "--checkpoint-freq", "10000"])
+        if status:
+            return status
+
     _section("Done")
-    print(f"outputs in {out.resolve()} ({time.perf_counter() - start:.1f} s)")
+    trained = ", train/ (model.zip, eval.csv, tb/)" if args.train_seconds > 0 else ""
+    print(f"outputs in {out.resolve()} ({time.perf_counter() - start:.1f} s): rank-*.json, eval-*.json and "
+          f"eval-*.png (top-1 agreement and regret per agent){trained}")
     return 0
 
 

@@ -1,1 +1,428 @@
-"""Custom SB3 policy pieces for pin_env (filled in by the training work)."""
+"""A permutation-equivariant, size-independent node-scoring policy for SB3.
+
+:class:`NodeScoringPolicy` is an ``ActorCriticPolicy`` for the flat observation of the pinning
+environments. It cuts the observation into its parts with the layout of
+:class:`pin_env.envs.common.ObservationLayout` (globals, one row per node, adjacency), builds a
+feature vector for every candidate (node i, gain g), scores every candidate with **one shared
+MLP** and takes a softmax over the candidates; padded nodes (``mask = 0``) and, in the budget
+environment, already pinned nodes get a logit of −1e8, so plain PPO never picks them. The value
+is read from a mean- and max-pooled summary of the candidates. Permuting the nodes permutes the
+logits and leaves the value unchanged; no weight depends on N, so a policy trained at one N
+scores any N (:class:`NodeScoringAgent`).
+
+Features of candidate (i, g) (all size-independent):
+
+* degrees of node i per topology divided by the mean degree, and whether i hears nobody in a
+  topology (in-degree 0);
+* the average system's speed :math:`\\bar b` of the pinned set S ∪ {i} at gain g
+  (S = the nodes pinned so far, empty in ``Pinning-v0``) and the same speed of every single
+  topology k alone (:math:`\\max\\operatorname{Re}\\lambda(I\\otimes A-(rL_k+W)\\otimes\\Lambda)`, the
+  large-T proxy) and their dwell-weighted mean; each standardised over the real candidates
+  ((x − min) / std); these come from :func:`pin_env.core.average.average_speeds_of` on systems
+  rebuilt from the observation and are memoised per observation (a scenario pool repeats them);
+* the gain relative to the largest gain; ln T, the dwell fractions, the log-scale of the spread
+  of :math:`\\bar b` and ln(T · spread); in the budget env the picks left and how much node i
+  hears / is heard by the pinned nodes.
+
+Action spaces: ``Discrete(max_nodes · G)`` (``action_format="discrete"``: one logit per node and
+gain), ``Discrete(max_nodes)`` (the budget env, G = 1) and ``MultiDiscrete([max_nodes, G])``
+(node logits = logsumexp over gains, gain logits = logsumexp over nodes).
+
+In a YAML file (``policy_kwargs`` is evaluated with ``dict``, ``nn`` and ``policies`` in scope)::
+
+    policy: 'NodeScoringPolicy'
+    policy_kwargs: "dict(num_topologies=4, state_dim=2, num_gains=3, hidden=64)"
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import ActorCriticPolicy
+from torch import nn
+
+from pin_env.core.average import average_speeds_of
+from pin_env.core.system import SwitchedSystem, laplacian_from_adjacency
+
+__all__ = ["NodeScoringAgent", "NodeScoringPolicy", "NodeScorer", "ObsSpec", "candidate_speeds"]
+
+_NEG = -1e8
+
+
+@dataclass(frozen=True)
+class ObsSpec:
+    """Where things are in a flat observation (see :class:`pin_env.envs.common.ObservationLayout`).
+
+    ``budget`` adds the budget env's extras (global ``picks_left``, node column ``pinned``).
+    """
+
+    num_topologies: int = 4
+    state_dim: int = 2
+    num_gains: int = 3
+    budget: bool = False
+
+    @property
+    def num_globals(self) -> int:
+        p, n, G = self.num_topologies, self.state_dim, self.num_gains
+        return 3 + p + 2 * n * n + G + int(self.budget)
+
+    @property
+    def num_node_features(self) -> int:
+        return 1 + 2 * self.num_topologies + self.num_gains + int(self.budget)
+
+    def max_nodes(self, size: int) -> int:
+        """M from the flat size ``num_globals + M F + p M²`` (raises if it does not fit)."""
+        p, F, g = self.num_topologies, self.num_node_features, self.num_globals
+        M = int(round((-F + math.sqrt(F * F + 4 * p * (size - g))) / (2 * p)))
+        if g + M * F + p * M * M != size:
+            raise ValueError(f"observation size {size} does not fit the layout {self} (p, n, G, budget)")
+        return M
+
+    def split(self, obs):
+        """(globals (B, ng), nodes (B, M, F), adjacency (B, p, M, M)) of a batch of flat observations."""
+        B, size = obs.shape
+        M = self.max_nodes(size)
+        g, F, p = self.num_globals, self.num_node_features, self.num_topologies
+        nodes = obs[:, g:g + M * F].reshape(B, M, F)
+        adjacency = obs[:, g + M * F:].reshape(B, p, M, M)
+        return obs[:, :g], nodes, adjacency
+
+    # global entries
+    def period_index(self) -> int:
+        return 1
+
+    def slices(self) -> dict[str, slice]:
+        p, n, G = self.num_topologies, self.state_dim, self.num_gains
+        o = 3
+        out = {"dwell": slice(o, o + p)}
+        o += p
+        out["A"] = slice(o, o + n * n)
+        o += n * n
+        out["coupling"] = slice(o, o + n * n)
+        o += n * n
+        out["gains"] = slice(o, o + G)
+        return out
+
+
+def candidate_speeds(row: np.ndarray, spec: ObsSpec) -> np.ndarray:
+    """Average-system speeds of every candidate, from one flat observation.
+
+    Returns ``out`` of shape (p + 1, M, G): ``out[0, i, g]`` is :math:`\\bar b` of S ∪ {i} at gain g
+    (S the pinned nodes, pinned at the observation's first gain; in ``Pinning-v0`` S is empty and
+    this is the observation's ``avg_speed``), ``out[1 + k, i, g]`` the same for topology k alone.
+    Entries of padded or pinned nodes are those of S itself. Computed by the core
+    (:func:`pin_env.core.average.average_speeds_of`).
+    """
+    glob, nodes, adjacency = spec.split(np.asarray(row, dtype=np.float64)[None])
+    glob, nodes, adjacency = glob[0], nodes[0], adjacency[0]
+    sl = spec.slices()
+    p, n, G = spec.num_topologies, spec.state_dim, spec.num_gains
+    M = nodes.shape[0]
+    N = int(round(nodes[:, 0].sum()))
+    A = glob[sl["A"]].reshape(n, n)
+    coupling = glob[sl["coupling"]].reshape(n, n)
+    gains = glob[sl["gains"]]
+    r = float(glob[2])
+    dwell = np.clip(glob[sl["dwell"]], 0.0, None)
+    dwell = dwell / dwell.sum()
+    adj = adjacency[:, :N, :N]
+    laps = np.stack([laplacian_from_adjacency(a) for a in adj])
+    pinned = nodes[:N, -1] > 0.5 if spec.budget else np.zeros(N, dtype=bool)
+    w = np.zeros((N * G + 1, N))
+    w[:, pinned] = gains[0]
+    for g in range(G):
+        w[np.arange(N) * G + g, np.arange(N)] = gains[g]  # row i G + g: S ∪ {i} at gain g (last row: S)
+    systems = [SwitchedSystem(A, coupling, r, laps, dwell=dwell, check_assumption=False)]
+    systems += [SwitchedSystem(A, coupling, r, laps[k:k + 1], dwell=[1.0], check_assumption=False)
+                for k in range(p)]
+    out = np.empty((p + 1, M, G))
+    for s, system in enumerate(systems):
+        b = average_speeds_of(system, w)
+        out[s] = b[-1]
+        block = b[:-1].reshape(N, G)
+        keep = ~pinned
+        out[s, :N][keep] = block[keep]
+    return out
+
+
+class _Memo:
+    """A bounded memo of :func:`candidate_speeds` keyed by the observation's bytes."""
+
+    def __init__(self, size: int = 200_000):
+        self.size = size
+        self.data: OrderedDict[bytes, np.ndarray] = OrderedDict()
+
+    def __call__(self, rows: np.ndarray, spec: ObsSpec) -> np.ndarray:
+        out = []
+        for row in rows:
+            key = row.tobytes()
+            value = self.data.get(key)
+            if value is None:
+                value = candidate_speeds(row, spec)
+                self.data[key] = value
+                if len(self.data) > self.size:
+                    self.data.popitem(last=False)
+            out.append(value)
+        return np.stack(out)
+
+
+_MEMO: dict[ObsSpec, _Memo] = {}
+
+
+def _masked_stats(x: th.Tensor, valid: th.Tensor, dims: tuple[int, ...]):
+    """min and std of ``x`` over the valid entries along ``dims`` (kept as size-1 dims)."""
+    big = th.finfo(x.dtype).max
+    count = valid.sum(dim=dims, keepdim=True).clamp(min=1)
+    mn = th.where(valid, x, th.full_like(x, big)).amin(dim=dims, keepdim=True)
+    mean = th.where(valid, x, th.zeros_like(x)).sum(dim=dims, keepdim=True) / count
+    var = th.where(valid, (x - mean) ** 2, th.zeros_like(x)).sum(dim=dims, keepdim=True) / count
+    return mn, var.sqrt()
+
+
+class NodeScorer(nn.Module):
+    """The shared scorer: one MLP over every (node, gain) candidate, DeepSets context, pooled value.
+
+    Used as the policy's ``mlp_extractor``: ``forward_actor`` returns the logits,
+    ``forward_critic`` the value latent. :meth:`scores` works for any number of nodes.
+    """
+
+    def __init__(self, spec: ObsSpec, action_mode: str, hidden: int = 64, topology_features: bool = True):
+        super().__init__()
+        self.spec = spec
+        self.action_mode = action_mode
+        self.topology_features = topology_features
+        p = spec.num_topologies
+        d_node = 3 * p + (2 * p if spec.budget else 0)
+        d_speed = 2 + ((p + 1) if topology_features else 0)
+        d_glob = 1 + p + 2 + int(spec.budget)
+        self.input_dim = d_node + d_speed + 2 + d_glob
+        self.embed = nn.Sequential(nn.Linear(self.input_dim, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh())
+        self.score = nn.Sequential(nn.Linear(3 * hidden, hidden), nn.Tanh(), nn.Linear(hidden, 1))
+        self.critic = nn.Sequential(nn.Linear(2 * hidden, hidden), nn.Tanh())
+        self.latent_dim_vf = hidden
+        self.latent_dim_pi = 1  # set by the policy to the number of logits
+
+    # features ---------------------------------------------------------------------------------
+    def features(self, obs: th.Tensor):
+        """(x (B, M, G, D), valid (B, M, G), context-free globals) for a batch of flat observations."""
+        spec = self.spec
+        p, G = spec.num_topologies, spec.num_gains
+        glob, nodes, adjacency = spec.split(obs)
+        B, M, _ = nodes.shape
+        real = nodes[:, :, 0] > 0.5
+        pinned = nodes[:, :, -1] > 0.5 if spec.budget else th.zeros_like(real)
+        valid_node = real & ~pinned
+        realf = real.to(obs.dtype)
+        n_real = realf.sum(dim=1, keepdim=True).clamp(min=1)
+        ins, outs = nodes[:, :, 1:1 + p], nodes[:, :, 1 + p:1 + 2 * p]
+        mean_deg = (ins * realf[..., None]).sum(dim=1, keepdim=True) / n_real[..., None]
+        scale = mean_deg.clamp(min=1e-6)
+        node_feats = [ins / scale, outs / scale, (ins <= 1e-9).to(obs.dtype)]
+        if spec.budget:
+            pin = pinned.to(obs.dtype)
+            hears = th.einsum("bkij,bj->bik", adjacency, pin) / scale
+            heard = th.einsum("bkij,bi->bjk", adjacency, pin) / scale
+            node_feats += [hears, heard]
+        node_x = th.cat(node_feats, dim=-1) * realf[..., None]  # (B, M, dn)
+
+        valid = valid_node[:, :, None].expand(B, M, G)
+        if self.topology_features or spec.budget:
+            memo = _MEMO.setdefault(spec, _Memo())
+            speeds = th.as_tensor(memo(obs.detach().cpu().numpy(), spec), dtype=obs.dtype, device=obs.device)
+            avg = speeds[:, 0]
+        else:
+            avg = nodes[:, :, 1 + 2 * p:1 + 2 * p + G]
+        mn, sd = _masked_stats(avg, valid, (1, 2))
+        sd = sd.clamp(min=1e-6)
+        speed_x = [(avg - mn) / sd, th.tanh((avg - mn) / mn.abs().clamp(min=1e-6))]
+        if self.topology_features:
+            topo = speeds[:, 1:].permute(0, 2, 3, 1)  # (B, M, G, p)
+            vk = valid[..., None].expand_as(topo)
+            mnk, sdk = _masked_stats(topo, vk, (1, 2))
+            speed_x.append((topo - mnk) / sdk.clamp(min=1e-6))
+            sl = spec.slices()
+            dwell = glob[:, sl["dwell"]].clamp(min=0)
+            dwell = dwell / dwell.sum(dim=1, keepdim=True).clamp(min=1e-9)
+            large = (topo * dwell[:, None, None, :]).sum(-1)
+            mnl, sdl = _masked_stats(large, valid, (1, 2))
+            speed_x.append((large - mnl) / sdl.clamp(min=1e-6))
+        speed_x = [s if s.dim() == 4 else s[..., None] for s in speed_x]
+        speed_x = th.cat(speed_x, dim=-1)
+        sl = spec.slices()
+        gains = glob[:, sl["gains"]]
+        gmax = gains.amax(dim=1, keepdim=True).clamp(min=1e-9)
+        gain_x = th.stack([gains / gmax, th.log(gains.clamp(min=1e-6) / gmax).clamp(min=-10)], dim=-1)  # (B, G, 2)
+        log_t = glob[:, 1:2]
+        spread = sd.reshape(B, 1)
+        glob_x = [log_t, glob[:, sl["dwell"]], th.log(spread), log_t + th.log(spread)]
+        if spec.budget:
+            glob_x.append(glob[:, -1:])
+        glob_x = th.cat(glob_x, dim=-1)
+        x = th.cat([node_x[:, :, None, :].expand(B, M, G, node_x.shape[-1]), speed_x,
+                    gain_x[:, None, :, :].expand(B, M, G, 2),
+                    glob_x[:, None, None, :].expand(B, M, G, glob_x.shape[-1])], dim=-1)
+        return x, valid
+
+    def _embed(self, obs: th.Tensor):
+        x, valid = self.features(obs)
+        h = self.embed(x)  # (B, M, G, H)
+        v = valid[..., None].to(h.dtype)
+        count = v.sum(dim=(1, 2)).clamp(min=1)
+        mean = (h * v).sum(dim=(1, 2)) / count
+        mx = th.where(valid[..., None], h, th.full_like(h, -1e4)).amax(dim=(1, 2))
+        return h, valid, th.cat([mean, mx], dim=-1)
+
+    def scores(self, obs: th.Tensor) -> th.Tensor:
+        """Logits of every (node, gain), shape (B, M, G); invalid candidates get −1e8."""
+        h, valid, ctx = self._embed(obs)
+        B, M, G, H = h.shape
+        s = self.score(th.cat([h, ctx[:, None, None, :].expand(B, M, G, 2 * H)], dim=-1)).squeeze(-1)
+        return s.masked_fill(~valid, _NEG)
+
+    def _logits(self, s: th.Tensor) -> th.Tensor:
+        if self.action_mode == "multi":
+            return th.cat([th.logsumexp(s, dim=2), th.logsumexp(s, dim=1)], dim=1)
+        return s.reshape(s.shape[0], -1)
+
+    def forward_actor(self, obs: th.Tensor) -> th.Tensor:
+        return self._logits(self.scores(obs))
+
+    def forward_critic(self, obs: th.Tensor) -> th.Tensor:
+        return self.critic(self._embed(obs)[2])
+
+    def forward(self, obs: th.Tensor):
+        h, valid, ctx = self._embed(obs)
+        B, M, G, H = h.shape
+        s = self.score(th.cat([h, ctx[:, None, None, :].expand(B, M, G, 2 * H)], dim=-1)).squeeze(-1)
+        return self._logits(s.masked_fill(~valid, _NEG)), self.critic(ctx)
+
+
+class NodeScoringPolicy(ActorCriticPolicy):
+    """SB3 actor-critic policy whose actor is a :class:`NodeScorer` (see the module docstring).
+
+    Parameters (``policy_kwargs``)
+    ------------------------------
+    num_topologies, state_dim, num_gains : int
+        p, n and G of the environment's layout (G = 1 in the budget env).
+    budget : bool
+        The layout of ``PinningBudget-v0`` (``picks_left``, ``pinned``).
+    hidden : int
+        Width of the shared MLPs.
+    topology_features : bool
+        Include the per-topology average speeds (memoised core calls).
+    """
+
+    def __init__(self, observation_space, action_space, lr_schedule, num_topologies: int = 4, state_dim: int = 2,
+                 num_gains: int = 3, budget: bool = False, hidden: int = 64, topology_features: bool = True,
+                 **kwargs):
+        self.obs_spec = ObsSpec(num_topologies, state_dim, num_gains, budget)
+        self.hidden = hidden
+        self.topology_features = topology_features
+        M = self.obs_spec.max_nodes(int(np.prod(observation_space.shape)))
+        if isinstance(action_space, spaces.MultiDiscrete):
+            if list(action_space.nvec) != [M, num_gains]:
+                raise ValueError(f"action space {action_space} is not MultiDiscrete([{M}, {num_gains}])")
+            self.action_mode, self.num_logits = "multi", M + num_gains
+        elif isinstance(action_space, spaces.Discrete) and int(action_space.n) == M * num_gains:
+            self.action_mode, self.num_logits = "flat", M * num_gains
+        else:
+            raise ValueError(f"action space {action_space} is not Discrete({M * num_gains}) nor "
+                             f"MultiDiscrete([{M}, {num_gains}])")
+        kwargs.setdefault("ortho_init", False)
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
+
+    def _build_mlp_extractor(self) -> None:
+        self.mlp_extractor = NodeScorer(self.obs_spec, self.action_mode, self.hidden, self.topology_features)
+        self.mlp_extractor.latent_dim_pi = self.num_logits
+
+    def _build(self, lr_schedule) -> None:
+        super()._build(lr_schedule)
+        self.action_net = nn.Identity()  # the scorer's output already is the logits
+        last = self.mlp_extractor.score[-1]
+        nn.init.normal_(last.weight, std=0.01)
+        nn.init.zeros_(last.bias)
+        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+
+    def _get_constructor_parameters(self) -> dict:
+        data = super()._get_constructor_parameters()
+        s = self.obs_spec
+        data.update(num_topologies=s.num_topologies, state_dim=s.state_dim, num_gains=s.num_gains,
+                    budget=s.budget, hidden=self.hidden, topology_features=self.topology_features)
+        return data
+
+
+# --- an agent that applies a trained scorer to any N ---------------------------------------------------
+def observation_for(system: SwitchedSystem, period: float, gains: Sequence[float], spectral: bool = True,
+                    pinned: Sequence[int] = (), picks_left: float | None = None) -> np.ndarray:
+    """The flat observation of ``Pinning-v0`` (or, with ``picks_left``, ``PinningBudget-v0``) for one
+    scenario, padded to exactly N nodes (built by the environments' own layout)."""
+    from pin_env.envs.common import ObservationLayout
+    from pin_env.scenarios.generate import SpecLimits
+
+    N = system.num_nodes
+    limits = SpecLimits(max_nodes=N, num_topologies=system.num_topologies, state_dim=system.state_dim,
+                        weight_max=max(float(system.adjacency.max()), 1.0), period=(period, period),
+                        r=(system.r, system.r), A_bound=float(np.abs(system.A).max()) + 1.0,
+                        coupling_bound=float(np.abs(system.coupling).max()) + 1.0)
+    budget = picks_left is not None
+    layout = ObservationLayout(limits, N, tuple(float(g) for g in gains), spectral,
+                               ("picks_left",) if budget else (), ("pinned",) if budget else ())
+    parts = layout.static_parts(system, period)
+    if budget:
+        parts["globals"][-1] = picks_left
+        parts["nodes"][list(pinned), -1] = 1.0
+    return layout.flatten(parts).astype(np.float32)
+
+
+class NodeScoringAgent:
+    """An :class:`agents.base.Agent` that pins the best-scored candidate of a trained
+    :class:`NodeScoringPolicy`, for a system of **any** size N (the scorer's weights do not depend on N).
+
+    ``select(system, period, gains)`` returns a :class:`~pin_env.core.system.Pinning`; with a
+    budget policy, ``select_set(system, period, gain, k)`` picks k nodes greedily by the scorer.
+    """
+
+    name = "node_scorer"
+
+    def __init__(self, model, name: str | None = None):
+        from stable_baselines3 import PPO
+
+        self.model = PPO.load(model, device="cpu") if isinstance(model, (str, bytes)) or hasattr(model, "__fspath__") \
+            else model
+        self.policy = self.model.policy
+        if name:
+            self.name = name
+
+    def _scores(self, obs: np.ndarray) -> np.ndarray:
+        with th.no_grad():
+            return self.policy.mlp_extractor.scores(th.as_tensor(obs[None]))[0].numpy()
+
+    def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]):
+        from pin_env.core.system import Pinning
+
+        gains = [float(g) for g in gains]
+        s = self._scores(observation_for(system, period, gains))
+        i, g = np.unravel_index(int(np.argmax(s)), s.shape)
+        return Pinning.single(int(i), gains[int(g)])
+
+    def select_set(self, system: SwitchedSystem, period: float, gain: float, k: int):
+        from pin_env.core.system import Pinning
+
+        chosen: list[int] = []
+        for t in range(k):
+            obs = observation_for(system, period, [gain], pinned=chosen, picks_left=(k - t) / k)
+            s = self._scores(obs)[:, 0]
+            chosen.append(int(np.argmax(s)))
+        return Pinning(tuple(chosen), tuple([float(gain)] * k))
+
+    def reset(self, seed=None) -> None:
+        return None
+
+    def __repr__(self) -> str:
+        return f"NodeScoringAgent({self.name})"

@@ -66,6 +66,15 @@ def _eval_policy_kwargs(text: str | dict | None) -> dict:
     return eval(text, {"__builtins__": {}}, namespace)  # noqa: S307 - trusted, project-owned YAML
 
 
+def _resolve_policy(name):
+    """An SB3 alias ("MlpPolicy") stays a string; a class of :mod:`training.policies` is looked up."""
+    from training import policies
+
+    if isinstance(name, str) and name.split(".")[-1] in policies.__all__ and name.endswith("Policy"):
+        return getattr(policies, name.split(".")[-1])
+    return name
+
+
 def package_versions() -> dict[str, str]:
     from importlib import metadata
 
@@ -92,6 +101,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-freq", type=int, default=10_000, help="steps between oracle evaluations (0: none)")
     p.add_argument("--eval-episodes", type=int, default=200, help="held-out scenarios per evaluation")
     p.add_argument("--eval-seed", type=int, default=10**6, help="first seed of the held-out scenarios")
+    p.add_argument("--max-seconds", type=float, default=None,
+                   help="stop training after this many seconds of this session (a checkpoint is written)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (1: the env uses the other core)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--verbose", type=int, default=0)
@@ -114,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3.common.vec_env import VecNormalize
 
     import pin_env  # noqa: F401  (registers the environments)
-    from training.callbacks import OracleEvalCallback
+    from training.callbacks import OracleEvalCallback, StopAfterSeconds
     from training.checkpoints import AtomicCheckpointCallback, atomic_write_text, latest_checkpoint
 
     torch.set_num_threads(max(1, args.threads))
@@ -124,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     n_envs = int(hp.pop("n_envs", 1))
     total = int(args.timesteps if args.timesteps is not None else float(hp.pop("n_timesteps", 100_000)))
     hp.pop("n_timesteps", None)
-    policy = hp.pop("policy", "MlpPolicy")
+    policy = _resolve_policy(hp.pop("policy", "MlpPolicy"))
     policy_kwargs = _eval_policy_kwargs(hp.pop("policy_kwargs", None))
     normalize = hp.pop("normalize", False)
     normalize_kwargs = hp.pop("normalize_kwargs", {}) or {}
@@ -167,6 +178,8 @@ def main(argv: list[str] | None = None) -> int:
                                      out / "eval.csv", masked=args.algo == "maskable_ppo", verbose=1)
         callbacks.append(eval_cb)
 
+    if args.max_seconds is not None:
+        callbacks.append(StopAfterSeconds(args.max_seconds))
     start = time.perf_counter()
     if remaining > 0:
         model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=record is None,
@@ -182,7 +195,8 @@ def main(argv: list[str] | None = None) -> int:
             "algo": args.algo, "env": args.env, "env_kwargs": env_kwargs, "seed": args.seed,
             "timesteps": int(model.num_timesteps), "train_seconds_this_session": round(elapsed, 1),
             "hyperparams": {k: (v if isinstance(v, (int, float, str, bool)) else str(v)) for k, v in hp.items()},
-            "policy": str(policy), "versions": package_versions(),
+            "policy": getattr(policy, "__name__", str(policy)), "policy_kwargs": str(policy_kwargs),
+            "versions": package_versions(),
             "final_eval": eval_cb.last if eval_cb is not None else None}
     previous = out / "run.json"
     if record and previous.exists():

@@ -1,0 +1,240 @@
+"""Training: train.py checkpoints and resume (also after SIGKILL), rl-zoo3 reads our YAML, the
+node-scoring policy (equivariance, masking, any N), and the shipped models load and act validly."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import pin_env  # noqa: F401  (registers the IDs)
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = sorted(p for p in (ROOT / "training" / "models").glob("*") if (p / "model.zip").exists())
+TINY_SPEC = {"family": "erdos_renyi", "num_nodes": 6, "num_topologies": 3, "edge_prob": 0.4,
+             "period": {"uniform": [0.5, 8.0]}, "gains": [1.0, 5.0]}
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def _env():
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    env.update(OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    return env
+
+
+def _tiny_args(out: Path, timesteps: int, *extra: str) -> list[str]:
+    kwargs = json.dumps({"scenario": TINY_SPEC, "pool_size": 8})
+    return ["--algo", "ppo", "--env", "pin_env/Pinning-v0", "--env-kwargs", kwargs, "--timesteps", str(timesteps),
+            "--seed", "0", "--out", str(out), "--checkpoint-freq", "512", "--eval-freq", "512",
+            "--eval-episodes", "4", "--no-progress", *extra]
+
+
+def _rows(path: Path) -> list[dict]:
+    with path.open(newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _load_ppo(path):
+    from stable_baselines3 import PPO
+
+    return PPO.load(path, device="cpu")
+
+
+def test_train_checkpoint_and_resume_continue_the_step_count(tmp_path, capsys):
+    from training.train import main
+
+    out = tmp_path / "run"
+    assert main(_tiny_args(out, 512)) == 0
+    latest = json.loads((out / "checkpoints" / "latest.json").read_text())
+    assert latest["timesteps"] == 512
+    assert _load_ppo(out / "checkpoints" / latest["model"]).num_timesteps == 512
+    capsys.readouterr()
+    assert main(_tiny_args(out, 1024, "--resume")) == 0
+    assert "resumed from" in capsys.readouterr().out
+    assert _load_ppo(out / "model.zip").num_timesteps == 1024
+    rows = _rows(out / "eval.csv")
+    assert [int(r["timesteps"]) for r in rows] == [512, 1024]
+    info = json.loads((out / "run.json").read_text())
+    assert info["timesteps"] == 1024 and info["train_seconds_total"] >= info["train_seconds_this_session"]
+
+
+@pytest.mark.slow
+def test_sigkill_then_resume(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "training.train", *_tiny_args(out, 10**6)]
+    log = tmp_path / "stderr.txt"
+    with log.open("wb") as err:
+        proc = subprocess.Popen(cmd, cwd=ROOT, env=_env(), stdout=subprocess.DEVNULL, stderr=err)
+    latest = out / "checkpoints" / "latest.json"
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            if latest.exists() and json.loads(latest.read_text())["timesteps"] >= 1024:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, log.read_text()
+        time.sleep(0.3)  # likely mid-way through the next rollout or checkpoint write
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    record = json.loads(latest.read_text())
+    saved = record["timesteps"]
+    assert saved >= 1024
+    for zip_path in (out / "checkpoints").glob("model_*.zip"):  # no truncated checkpoint
+        assert _load_ppo(zip_path).num_timesteps == int(zip_path.stem.split("_")[1])
+    rows = _rows(out / "eval.csv")
+    assert rows and all(float(r["top1"]) >= 0 and r["episodes"] == "4" for r in rows)
+    done = subprocess.run([sys.executable, "-m", "training.train", *_tiny_args(out, saved + 512, "--resume")],
+                          cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert f"at {saved} steps" in done.stdout
+    assert _load_ppo(out / "model.zip").num_timesteps == saved + 512
+    after = _rows(out / "eval.csv")
+    assert after[:len(rows)] == rows and int(after[-1]["timesteps"]) == saved + 512
+
+
+@pytest.mark.slow
+def test_rl_zoo3_reads_our_yaml(tmp_path):
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "pin_env/Pinning-v0",
+           "--gym-packages", "pin_env", "--conf-file", str(ROOT / "training" / "hyperparams" / "ppo.yml"),
+           "-n", "512", "-f", str(tmp_path / "logs"), "--seed", "0", "--eval-freq", "-1", "--device", "cpu",
+           "--n-eval-envs", "1"]
+    done = subprocess.run(cmd, cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert list((tmp_path / "logs").rglob("*.zip"))
+
+
+# --- the node-scoring policy -----------------------------------------------------------------------------
+def _scorer_model(env_id="pin_env/Pinning-v0", **env_kwargs):
+    from stable_baselines3 import PPO
+
+    from training.policies import NodeScoringPolicy
+
+    env = gym.make(env_id, **env_kwargs)
+    budget = env_id.endswith("Budget-v0")
+    G = 1 if budget else len(env.unwrapped._source.gains)
+    kwargs = dict(num_topologies=env.unwrapped.layout.num_topologies, state_dim=env.unwrapped.layout.state_dim,
+                  num_gains=G, budget=budget, hidden=16)
+    return PPO(NodeScoringPolicy, env, n_steps=32, batch_size=32, n_epochs=1, policy_kwargs=kwargs, device="cpu",
+               seed=0), env
+
+
+def test_policy_kwargs_from_yaml_strings():
+    from training.policies import NodeScoringPolicy
+    from training.train import _eval_policy_kwargs, _resolve_policy, load_hyperparams
+
+    hp = load_hyperparams("ppo", "pin_env/Pinning-v0", str(ROOT / "training" / "hyperparams" / "ppo_scorer.yml"))
+    assert _resolve_policy(hp["policy"]) is NodeScoringPolicy
+    assert _eval_policy_kwargs(hp["policy_kwargs"])["num_gains"] == 3
+    assert _resolve_policy("MlpPolicy") == "MlpPolicy"
+
+
+def test_scorer_is_permutation_equivariant_and_masks_padding():
+    import torch as th
+
+    spec = dict(TINY_SPEC, num_nodes=[4, 6])
+    model, env = _scorer_model(scenario=spec, action_format="discrete", max_nodes=7, pool_size=4)
+    scorer = model.policy.mlp_extractor
+    obs, info = env.reset(seed=3)
+    N = info["num_nodes"]
+    s = scorer.scores(th.as_tensor(obs[None]))[0].detach().numpy()
+    assert np.all(s[N:] < -1e7) and np.all(s[:N] > -1e7)  # padded nodes can never be picked
+    glob, nodes, adj = scorer.spec.split(obs[None])
+    perm = np.r_[np.random.default_rng(0).permutation(N), np.arange(N, 7)]
+    permuted = np.concatenate([glob[0], nodes[0][perm].ravel(), adj[0][:, perm][:, :, perm].ravel()])
+    s_perm = scorer.scores(th.as_tensor(permuted[None]))[0].detach().numpy()
+    np.testing.assert_allclose(s_perm[:N], s[perm][:N], rtol=1e-4, atol=1e-5)
+    value = model.policy.predict_values(th.as_tensor(np.stack([obs, permuted]))).detach().numpy()
+    np.testing.assert_allclose(value[0], value[1], rtol=1e-4, atol=1e-5)
+    for _ in range(20):  # sampled actions are always real nodes
+        action, _ = model.predict(obs, deterministic=False)
+        assert int(action) // 2 < N
+
+
+def test_candidate_speeds_match_the_observation_and_the_core():
+    from pin_env.core.average import average_speeds
+    from pin_env.core.system import SwitchedSystem
+    from training.policies import ObsSpec, candidate_speeds
+
+    env = gym.make("pin_env/Pinning-v0", scenario=TINY_SPEC, pool_size=4)
+    obs, _ = env.reset(seed=1)
+    layout, system = env.unwrapped.layout, env.unwrapped.system
+    out = candidate_speeds(obs, ObsSpec(3, 2, 2))
+    avg = obs[[layout.names().index(f"nodes[{i}].avg_speed[{g}]") for i in range(6) for g in range(2)]]
+    np.testing.assert_allclose(out[0].ravel(), avg, rtol=1e-4, atol=1e-4)
+    one = SwitchedSystem(system.A, system.coupling, system.r, system.laplacians[1:2], dwell=[1.0],
+                         check_assumption=False)
+    np.testing.assert_allclose(out[2], average_speeds(one, [1.0, 5.0]), rtol=1e-4, atol=1e-4)
+
+
+def test_scoring_agent_works_at_any_size_and_agrees_with_the_env():
+    from pin_env.scenarios.generate import generate_scenario
+    from training.policies import NodeScoringAgent
+
+    model, env = _scorer_model(scenario=TINY_SPEC, action_format="discrete", pool_size=4)
+    agent = NodeScoringAgent(model)
+    obs, _ = env.reset(seed=2)
+    action, _ = model.predict(obs, deterministic=True)
+    pin = agent.select(env.unwrapped.system, env.unwrapped.period, [1.0, 5.0])
+    assert (pin.nodes[0], [1.0, 5.0].index(pin.gains[0])) == divmod(int(action), 2)
+    big = generate_scenario(dict(TINY_SPEC, num_nodes=15), np.random.default_rng(0))
+    pin = agent.select(big.system, big.period, big.gains)
+    assert 0 <= pin.nodes[0] < 15 and pin.gains[0] in big.gains
+
+
+def test_budget_scorer_never_repeats_a_node():
+    from pin_env.scenarios.generate import generate_scenario
+    from training.policies import NodeScoringAgent
+
+    model, env = _scorer_model("pin_env/PinningBudget-v0", scenario=TINY_SPEC, k=3, pool_size=4)
+    obs, _ = env.reset(seed=0)
+    for _ in range(3):
+        action, _ = model.predict(obs, deterministic=False)
+        obs, _, terminated, _, info = env.step(action)
+        assert info["valid"]
+    assert terminated
+    sc = generate_scenario(dict(TINY_SPEC, num_nodes=9), np.random.default_rng(1))
+    pin = NodeScoringAgent(model).select_set(sc.system, sc.period, 5.0, 3)
+    assert len(set(pin.nodes)) == 3 and max(pin.nodes) < 9
+
+
+# --- shipped models ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("folder", MODELS, ids=[m.name for m in MODELS])
+def test_shipped_model_loads_and_acts_validly(folder):
+    from training.policies import NodeScoringAgent
+
+    assert (folder / "model.zip").stat().st_size < 5 * 2**20
+    info = json.loads((folder / "run.json").read_text())
+    for key in ("command", "seed", "versions", "train_seconds_total"):
+        assert key in info
+    model = _load_ppo(folder / "model.zip")
+    env = gym.make(info["env"], **dict(info["env_kwargs"], pool_size=4))
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        done = False
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            assert env.action_space.contains(action)
+            assert env.unwrapped.action_masks().reshape(-1)[int(np.ravel(action)[0])]
+            obs, _, done, _, step_info = env.step(action)
+            assert step_info["valid"]
+    assert NodeScoringAgent(model).name

@@ -1,0 +1,189 @@
+"""Compare agents with the exact oracle on held-out generated scenarios (single pin and k-sets).
+
+A lean harness for the training work and the demo (the full harness is ``training/evaluate.py``):
+
+    python -m training.compare --model training/models/ppo-scorer-n10/model.zip --num-nodes 10 --count 200
+
+Top-1 agreement: the agent's b is within 1e-9 (relative) of b*. Normalized regret: (b − b*) / |b*|.
+Held-out scenarios come from ``numpy.random.default_rng([seed, i])``, a stream no training pool uses.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+HEURISTICS = ("average_system", "grounded_laplacian", "out_degree", "pagerank", "eigenvector", "left_eigenvector",
+              "closeness", "betweenness", "random")
+SPEC = {"family": "erdos_renyi", "num_nodes": 10, "num_topologies": 4, "edge_prob": 0.3, "directed": True,
+        "period": {"uniform": [0.5, 8.0]}, "gains": [1.0, 5.0, 10.0]}
+AGREE_RTOL = 1e-9
+
+
+def held_out(spec: dict, count: int, seed: int = 2024):
+    """``count`` scenarios drawn from ``spec`` with ``default_rng([seed, i])``."""
+    from pin_env.scenarios.generate import generate_scenario
+
+    return [generate_scenario(spec, np.random.default_rng([seed, i])) for i in range(count)]
+
+
+def _summary(rows: list[tuple[bool, float]], seconds: float) -> dict:
+    a = np.array(rows, dtype=float)
+    return {"top1": float(a[:, 0].mean()), "normalized_regret": float(a[:, 1].mean()),
+            "median_normalized_regret": float(np.median(a[:, 1])), "seconds_per_scenario": seconds / len(rows),
+            "scenarios": len(rows)}
+
+
+def compare_single(scenarios, agents: dict) -> dict[str, dict]:
+    """Single-node pinning: every agent's choice against :func:`pin_env.core.ranking.rank_pinnings`."""
+    from threadpoolctl import threadpool_limits
+
+    from pin_env.core.ranking import rank_pinnings
+
+    rows = {name: [] for name in ["oracle", *agents]}
+    seconds = dict.fromkeys(rows, 0.0)
+    with threadpool_limits(1):
+        for sc in scenarios:
+            t = time.perf_counter()
+            ranking = rank_pinnings(sc.system, sc.period, sc.gains)
+            seconds["oracle"] += time.perf_counter() - t
+            b_star = ranking.best_speed
+            rows["oracle"].append((True, 0.0))
+            for name, agent in agents.items():
+                t = time.perf_counter()
+                pin = agent.select(sc.system, sc.period, sc.gains)
+                seconds[name] += time.perf_counter() - t
+                b = float(ranking.speeds[pin.nodes[0], list(sc.gains).index(pin.gains[0])])
+                rows[name].append((b <= b_star + AGREE_RTOL * max(1.0, abs(b_star)),
+                                   (b - b_star) / max(abs(b_star), 1e-12)))
+    return {name: _summary(r, seconds[name]) for name, r in rows.items()}
+
+
+def compare_sets(scenarios, k: int, gain: float, agents: dict, scorer=None) -> dict[str, dict]:
+    """k pinned nodes at gain w: the exact best set (:func:`pin_env.core.ranking.best_pinning_set`) against
+    the scorer's greedy picks, the top-k of each heuristic's scores, and the average system's best set."""
+    from threadpoolctl import threadpool_limits
+
+    from pin_env.core.average import average_speeds_of
+    from pin_env.core.ranking import best_pinning_set
+    from pin_env.core.speed import sync_speeds
+
+    names = ["oracle", *(["policy"] if scorer is not None else []), "average_system_set", *agents]
+    rows = {name: [] for name in names}
+    seconds = dict.fromkeys(rows, 0.0)
+    with threadpool_limits(1):
+        for sc in scenarios:
+            S, T, N = sc.system, sc.period, sc.system.num_nodes
+            t = time.perf_counter()
+            best = best_pinning_set(S, T, k, gain)
+            seconds["oracle"] += time.perf_counter() - t
+            b_star = best.speed
+            choices = {}
+            if scorer is not None:
+                t = time.perf_counter()
+                choices["policy"] = scorer.select_set(S, T, gain, k).nodes
+                seconds["policy"] += time.perf_counter() - t
+            t = time.perf_counter()
+            sets = list(itertools.combinations(range(N), k))
+            w = np.zeros((len(sets), N))
+            for row, s in enumerate(sets):
+                w[row, list(s)] = gain
+            choices["average_system_set"] = sets[int(np.argmin(average_speeds_of(S, w)))]
+            seconds["average_system_set"] += time.perf_counter() - t
+            for name, agent in agents.items():
+                t = time.perf_counter()
+                scores = np.asarray(agent.scores(S, T), dtype=float)
+                choices[name] = tuple(np.argsort(-scores, kind="stable")[:k])
+                seconds[name] += time.perf_counter() - t
+            w = np.zeros((len(choices), N))
+            for row, nodes in enumerate(choices.values()):
+                w[row, list(nodes)] = gain
+            speeds = sync_speeds(S, w, T)
+            rows["oracle"].append((True, 0.0))
+            for name, b in zip(choices, speeds, strict=True):
+                rows[name].append((b <= b_star + AGREE_RTOL * max(1.0, abs(b_star)),
+                                   (b - b_star) / max(abs(b_star), 1e-12)))
+    return {name: _summary(r, seconds[name]) for name, r in rows.items()}
+
+
+def format_table(results: dict[str, dict], title: str = "") -> str:
+    lines = [title] if title else []
+    lines.append(f"{'agent':22s} {'top-1':>7s} {'mean norm. regret':>18s} {'median':>9s} {'s/scenario':>11s}")
+    order = sorted(results, key=lambda n: (n != "oracle", -results[n]["top1"], results[n]["normalized_regret"]))
+    for name in order:
+        r = results[name]
+        lines.append(f"{name:22s} {r['top1']:7.3f} {r['normalized_regret']:18.4f} "
+                     f"{r['median_normalized_regret']:9.4f} {r['seconds_per_scenario']:11.4f}")
+    return "\n".join(lines)
+
+
+def plot_results(results: dict[str, dict], path: Path, title: str) -> None:
+    """Bar charts of top-1 agreement and mean normalized regret per agent."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    names = [n for n in sorted(results, key=lambda n: -results[n]["top1"]) if n != "oracle"]
+    fig = Figure(figsize=(9, 3.4), dpi=100)
+    FigureCanvasAgg(fig)
+    ax1, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    colors = ["tab:red" if n in ("policy", "node_scorer") else "tab:blue" for n in names]
+    ax1.barh(names, [results[n]["top1"] for n in names], color=colors)
+    ax1.set_xlabel("top-1 agreement with the oracle")
+    ax1.set_xlim(0, 1)
+    ax1.invert_yaxis()
+    ax2.barh(names, [results[n]["normalized_regret"] for n in names], color=colors)
+    ax2.set_xlabel("mean normalized regret (b − b*)/|b*|")
+    ax2.invert_yaxis()
+    ax2.set_yticklabels([])
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from agents import make_agent
+    from training.policies import NodeScoringAgent
+
+    p = argparse.ArgumentParser(prog="python -m training.compare", description=__doc__.split("\n\n")[0])
+    p.add_argument("--model", required=True, help="a NodeScoringPolicy model.zip")
+    p.add_argument("--num-nodes", type=int, default=10)
+    p.add_argument("--count", type=int, default=200)
+    p.add_argument("--seed", type=int, default=2024)
+    p.add_argument("--k", type=int, default=1, help="pinned nodes (k > 1: a budget model, gain --gain)")
+    p.add_argument("--gain", type=float, default=10.0)
+    p.add_argument("--heuristics", default=",".join(HEURISTICS))
+    p.add_argument("--json", default=None, help="write the results here")
+    p.add_argument("--plot", default=None, help="write a bar chart here (PNG)")
+    args = p.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    spec = dict(SPEC, num_nodes=args.num_nodes)
+    start = time.perf_counter()
+    scenarios = held_out(spec, args.count, args.seed)
+    names = [h for h in args.heuristics.split(",") if h]
+    scorer = NodeScoringAgent(args.model, name="policy")
+    if args.k == 1:
+        results = compare_single(scenarios, {"policy": scorer, **{n: make_agent(n) for n in names}})
+    else:
+        results = compare_sets(scenarios, args.k, args.gain,
+                               {n: make_agent(n) for n in names if n != "average_system"}, scorer)
+    title = (f"N = {args.num_nodes}, k = {args.k}, {args.count} held-out Erdős–Rényi scenarios "
+             f"(p = 4, T ~ U[0.5, 8])")
+    print(format_table(results, title))
+    print(f"({time.perf_counter() - start:.0f} s)")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"spec": spec, "k": args.k, "results": results}, indent=2) + "\n")
+    if args.plot:
+        plot_results(results, Path(args.plot), title)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
