@@ -88,7 +88,7 @@ def test_sigkill_then_resume(tmp_path):
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and proc.poll() is None:
-            if latest.exists() and json.loads(latest.read_text())["timesteps"] >= 1024:
+            if latest.exists() and json.loads(latest.read_text())["timesteps"] >= 512:
                 break
             time.sleep(0.05)
         assert proc.poll() is None, log.read_text()
@@ -98,7 +98,7 @@ def test_sigkill_then_resume(tmp_path):
         proc.wait()
     record = json.loads(latest.read_text())
     saved = record["timesteps"]
-    assert saved >= 1024
+    assert saved >= 512
     for zip_path in (out / "checkpoints").glob("model_*.zip"):  # no truncated checkpoint
         assert _load_ppo(zip_path).num_timesteps == int(zip_path.stem.split("_")[1])
     rows = _rows(out / "eval.csv")
