@@ -26,7 +26,7 @@ from pin_env.scenarios import load_scenario, scenario_from_dict
 
 DOCUMENTED = (ValidationError, PinEnvError)
 TRIED: dict[str, int] = {}
-FUZZ = settings(max_examples=1500, deadline=None, suppress_health_check=list(HealthCheck))
+FUZZ = settings(max_examples=2000, deadline=None, suppress_health_check=list(HealthCheck))
 
 
 @contextlib.contextmanager
@@ -170,3 +170,87 @@ def test_cli_never_tracebacks(argv, capsys):
     elif "--json" in argv and out.out.strip():
         data = json.loads(out.out)
         assert all(math.isfinite(c["speed"]) for c in data["candidates"])
+
+
+# --- environments ------------------------------------------------------------------------------
+
+ENV_IDS = ["pin_env/Pinning-v0", "pin_env/PinningBudget-v0", "pin_env/PinningContinuous-v0"]
+SPEC_KEYS = ["family", "num_nodes", "num_topologies", "edge_prob", "directed", "variation", "weights", "dwell",
+             "period", "r", "A", "coupling", "gains", "ensure_spanning_tree", "max_attempts", "m", "k", "beta"]
+ENV_KWARGS = {
+    "scenario": st.one_of(st.sampled_from(["paper-system-1", "nope", "", "paper-threshold-example"]), scalars,
+                          st.dictionaries(st.sampled_from(SPEC_KEYS), st.one_of(scalars, matrices), max_size=4)
+                          .map(lambda d: {"family": d.pop("family", "erdos_renyi"), "num_nodes": 5, **d})),
+    "period": st.one_of(scalars, st.dictionaries(st.sampled_from(["uniform", "log_uniform", "x"]),
+                                                 st.lists(st.floats(-5, 50), max_size=3), max_size=2)),
+    "gains": GAINS,
+    "max_nodes": st.one_of(scalars, st.integers(-2, 30)),
+    "pool_size": st.one_of(scalars, st.integers(-2, 8)),
+    "observation_format": st.one_of(st.sampled_from(["flat", "dict", "graph"]), scalars),
+    "spectral_features": scalars,
+    "reward": st.one_of(st.sampled_from(["speed", "regret", "time"]), scalars),
+    "gain_cost": scalars,
+    "oracle_in_info": scalars,
+    "render_mode": st.one_of(st.sampled_from(["ansi", "rgb_array", "human"]), scalars),
+}
+
+
+@st.composite
+def env_kwargs(draw):
+    keys = draw(st.lists(st.sampled_from(sorted(ENV_KWARGS)), unique=True, max_size=3))
+    return {k: draw(ENV_KWARGS[k]) for k in keys}
+
+
+@settings(max_examples=2000, deadline=None, suppress_health_check=list(HealthCheck))
+@given(st.sampled_from(ENV_IDS), env_kwargs())
+def test_env_constructors(env_id, kwargs):
+    import gymnasium as gym
+    from gymnasium.envs.registration import load_env_creator
+
+    count("env constructors")
+    if "scenario" in kwargs:
+        kwargs.setdefault("pool_size", 0)
+    # the class itself: gym.make handles render_mode on its own before the env sees it
+    creator = load_env_creator(gym.spec(env_id).entry_point)
+    with time_limit(), warnings.catch_warnings():
+        warnings.simplefilter("ignore", AssumptionWarning)
+        try:
+            env = creator(**kwargs)
+        except DOCUMENTED:
+            return
+        try:
+            obs, info = env.reset(seed=0)
+            _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+            assert math.isfinite(reward) and np.isfinite(info["speed"])
+        except DOCUMENTED:
+            pass
+        finally:
+            env.close()
+
+
+ACTIONS = st.one_of(
+    scalars, st.lists(st.one_of(st.integers(-3, 12), st.floats(-2, 2), scalars), max_size=4),
+    st.builds(lambda a: np.asarray(a), st.lists(st.integers(-3, 12), min_size=0, max_size=3)),
+    st.builds(lambda a: np.asarray(a, dtype=np.float32), st.lists(st.floats(-3, 3, width=32), max_size=3)))
+
+
+@settings(max_examples=2000, deadline=None, suppress_health_check=list(HealthCheck))
+@given(st.sampled_from(ENV_IDS), ACTIONS, st.integers(0, 3))
+def test_env_step(env_id, action, seed):
+    import gymnasium as gym
+
+    count("env step")
+    env = _ENVS.get(env_id)
+    if env is None:
+        env = _ENVS[env_id] = gym.make(env_id, scenario="paper-system-1").unwrapped
+    env.reset(seed=seed)
+    with time_limit():
+        try:
+            _, reward, terminated, truncated, info = env.step(action)
+        except DOCUMENTED:
+            return
+    assert math.isfinite(reward) and np.isfinite(info["speed"])
+    assert isinstance(terminated, bool) and truncated is False
+
+
+_ENVS: dict = {}

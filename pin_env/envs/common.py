@@ -133,6 +133,11 @@ def check_int(value: object, field_name: str, lo: int, hi: int | None = None) ->
     return int(value)
 
 
+#: Largest N (and max_nodes) an environment accepts: observations hold p·N² adjacency entries and every
+#: scenario is ranked exactly, which grows as N³ (the core itself has no such limit).
+MAX_ENV_NODES = 512
+
+
 def check_nonneg(value: object, field_name: str) -> float:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
             or not math.isfinite(value) or value < 0:
@@ -268,6 +273,14 @@ class ObservationLayout:
         self._glob_bounds = _widen(np.array([c[1:] for c in glob], dtype=float).T)
         self._col_bounds = _widen(np.array([c[1:] for c in cols], dtype=float).T)
         self._wmax = wmax
+        limit = float(np.finfo(np.float32).max) / 2
+        named = [("globals." + c[0], b) for c, b in zip(glob, self._glob_bounds.T)]
+        named += [("nodes." + c[0], b) for c, b in zip(cols, self._col_bounds.T)] + [("adjacency", [0.0, wmax])]
+        for name, bound in named:
+            if not np.all(np.abs(bound) < limit):
+                raise ValidationError(f"observation entry {name}", f"a bound of {max(map(abs, bound)):.3g}",
+                                      "values that fit a float32 observation (below 1.7e38): use smaller gains, "
+                                      "weights, r, A or coupling")
         self.nodes_offset = self.num_globals
         self.adjacency_offset = self.num_globals + M * self.num_node_features
         self.size = self.adjacency_offset + p * M * M
@@ -406,6 +419,9 @@ class PinningEnvBase(gym.Env):
         self.spectral_features = check_bool(spectral_features, "spectral_features")
         self.reward_mode = check_choice(reward, "reward", REWARDS)
         self.gain_cost = check_nonneg(gain_cost, "gain_cost")
+        if not math.isfinite(self.gain_cost * max(self._source.gains)):
+            raise ValidationError("gain_cost", _describe(gain_cost),
+                                  f"a cost whose product with the largest gain ({max(self._source.gains)!r}) is finite")
         self.oracle_in_info = check_bool(oracle_in_info, "oracle_in_info")
         self.invalid_action = check_choice(invalid_action, "invalid_action", INVALID_ACTIONS)
         self.pool_size = check_int(pool_size, "pool_size", 0)
@@ -414,7 +430,12 @@ class PinningEnvBase(gym.Env):
                                   f"None or one of {self.metadata['render_modes']}")
         self.render_mode = render_mode
         need = self._source.limits.max_nodes
+        if need > MAX_ENV_NODES:
+            raise ValidationError("scenario.num_nodes", need, f"at most {MAX_ENV_NODES} nodes in an environment "
+                                  "(dense observations and an exact oracle per scenario)")
         self.max_nodes = need if max_nodes is None else check_int(max_nodes, "max_nodes", need)
+        if self.max_nodes > MAX_ENV_NODES:
+            raise ValidationError("max_nodes", self.max_nodes, f"an integer in [{need}, {MAX_ENV_NODES}]")
         self._layout = ObservationLayout(self._source.limits, self.max_nodes, self._feature_gains(),
                                          self.spectral_features, self._extra_globals, self._extra_node_columns)
         self.observation_space = self._layout.space(self.observation_format)
@@ -523,7 +544,11 @@ class PinningEnvBase(gym.Env):
         value = -speed
         if self.reward_mode == "regret":
             value = self._oracle()["speed"] - speed
-        return float(value - self.gain_cost * gain)
+        value = float(value - self.gain_cost * gain)
+        if not math.isfinite(value):
+            raise PinEnvError(f"the reward overflows: gain_cost * w = {self.gain_cost!r} * {gain!r}; "
+                              "use a smaller gain_cost")
+        return value
 
     def _add_oracle(self, info: dict) -> None:
         oracle = self._oracle()

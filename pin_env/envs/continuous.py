@@ -137,9 +137,13 @@ class PinningContinuousEnv(PinningEnvBase):
     # --- actions ---------------------------------------------------------------------------------
     def decode(self, action: object) -> tuple[int, float]:
         """(node, gain) of a continuous action for the current scenario."""
-        a = np.asarray(action, dtype=float) if not isinstance(action, np.ndarray) else action
+        expected = "a finite float array of shape (2,) in [-1, 1]"
+        try:
+            a = np.asarray(action, dtype=float) if not isinstance(action, np.ndarray) else action
+        except (TypeError, ValueError):
+            raise ValidationError("action", repr(action)[:80], expected) from None
         if a.shape != (2,) or a.dtype.kind != "f" or not np.all(np.isfinite(a)) or np.any(np.abs(a) > 1.0):
-            raise ValidationError("action", repr(action)[:80], "a finite float array of shape (2,) in [-1, 1]")
+            raise ValidationError("action", repr(action)[:80], expected)
         N = self._entry.num_nodes
         node = min(int((float(a[0]) + 1.0) / 2.0 * N), N - 1)
         u = (float(a[1]) + 1.0) / 2.0

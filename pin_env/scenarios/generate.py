@@ -126,6 +126,11 @@ DEFAULT_SPEC: dict[str, Any] = {
 _FAMILY_KEYS = {"erdos_renyi": {"edge_prob": 0.3}, "barabasi_albert": {"m": 2},
                 "watts_strogatz": {"k": 4, "beta": 0.2}, "ring": {}, "star": {}, "complete": {}}
 _VARIATION_KEYS = {"independent": {}, "dropout": {"dropout_prob": 0.3}, "rewire": {"rewire_prob": 0.2}}
+#: Size limits of generated scenarios (memory and time stay bounded; larger systems can be built directly).
+MAX_NODES = 100_000
+MAX_TOPOLOGIES = 64
+MAX_STATE_DIM = 16
+
 _ALL_KEYS = ({"family", "state_dim"} | set(DEFAULT_SPEC)
              | {k for d in _FAMILY_KEYS.values() for k in d} | {k for d in _VARIATION_KEYS.values() for k in d})
 _NAMED_A = {"paper": "paper-system-1", "paper-system-2": "paper-system-2"}
@@ -300,10 +305,12 @@ def validate_spec(spec: object, field: str = "spec") -> dict[str, Any]:
     full = {**DEFAULT_SPEC, **_FAMILY_KEYS[family], **_VARIATION_KEYS[variation], **copy.deepcopy(spec)}
 
     out["num_nodes"] = _int_or_range(full, "num_nodes", field, 2)
+    if out["num_nodes"][1] > MAX_NODES:
+        raise _bad(field, "num_nodes", full["num_nodes"], f"at most {MAX_NODES} nodes")
     n_lo = out["num_nodes"][0]
     p = full["num_topologies"]
-    if not _is_int(p) or p < 1:
-        raise _bad(field, "num_topologies", p, "an integer ≥ 1")
+    if not _is_int(p) or not 1 <= p <= MAX_TOPOLOGIES:
+        raise _bad(field, "num_topologies", p, f"an integer in [1, {MAX_TOPOLOGIES}]")
     out["num_topologies"] = p
 
     if family == "erdos_renyi":
@@ -376,8 +383,9 @@ def validate_spec(spec: object, field: str = "spec") -> dict[str, Any]:
         raise _bad(field, "coupling", spec.get("coupling"), f"a {dim_a} x {dim_a} matrix, the size of A")
     if "state_dim" in spec:
         n = spec["state_dim"]
-        if not _is_int(n) or n < 1 or (dims and n not in dims):
-            raise _bad(field, "state_dim", n, f"an integer ≥ 1{' equal to ' + str(dims.pop()) if dims else ''}")
+        if not _is_int(n) or not 1 <= n <= MAX_STATE_DIM or (dims and n not in dims):
+            raise _bad(field, "state_dim", n,
+                       f"an integer in [1, {MAX_STATE_DIM}]{' equal to ' + str(dims.pop()) if dims else ''}")
     else:
         n = dims.pop() if dims else 2
     out["state_dim"] = n
@@ -392,8 +400,8 @@ def validate_spec(spec: object, field: str = "spec") -> dict[str, Any]:
             raise _bad(field, key, full[key], "true or false")
         out[key] = full[key]
     attempts = full["max_attempts"]
-    if not _is_int(attempts) or attempts < 1:
-        raise _bad(field, "max_attempts", attempts, "an integer ≥ 1")
+    if not _is_int(attempts) or not 1 <= attempts <= 10_000:
+        raise _bad(field, "max_attempts", attempts, "an integer in [1, 10000]")
     out["max_attempts"] = attempts
     if not isinstance(full["name"], str):
         raise _bad(field, "name", full["name"], "a string")
