@@ -49,8 +49,8 @@ print(h.hexdigest())
 """
 
 
-def run_digest() -> str:
-    env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONHASHSEED=str(os.getpid()))
+def run_digest(hash_seed: int) -> str:
+    env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONHASHSEED=str(hash_seed))  # different hash seeds
     proc = subprocess.run([sys.executable, "-c", DIGEST_SCRIPT, json.dumps(SPEC)], capture_output=True, text=True,
                           env=env, cwd=ROOT, timeout=300)
     assert proc.returncode == 0, proc.stderr
@@ -58,7 +58,7 @@ def run_digest() -> str:
 
 
 def test_scenarios_observations_and_rewards_are_bit_identical_across_processes():
-    first, second = run_digest(), run_digest()
+    first, second = run_digest(1), run_digest(2)
     assert first == second and len(first) == 64
 
 
