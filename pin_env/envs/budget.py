@@ -10,6 +10,7 @@ from gymnasium import spaces
 
 from pin_env.core.ranking import best_pinning_set, rank_pinnings
 from pin_env.core.speed import sync_speeds
+from pin_env.core.system import Pinning
 from pin_env.envs.common import (
     DEFAULT_POOL_SIZE,
     PinningEnvBase,
@@ -193,15 +194,46 @@ class PinningBudgetEnv(PinningEnvBase):
         return self._mask_now()
 
     def _observation(self):
-        obs = super()._observation()
-        left = (self.k - self._picks) / self.k
+        return self._mark(super()._observation(), self._chosen, self._picks)
+
+    def _mark(self, obs, chosen: list[int], picks: int):
+        """Write the episode's state (pinned nodes, picks left) into a static observation."""
+        left = (self.k - picks) / self.k
         if self.observation_format == "flat":
-            obs[self._pinned_idx[self._chosen]] = 1.0
+            obs[self._pinned_idx[chosen]] = 1.0
             obs[self._picks_idx] = left
         else:
-            obs["nodes"][self._chosen, -1] = 1.0
+            obs["nodes"][chosen, -1] = 1.0
             obs["globals"][self._picks_idx] = left
         return obs
+
+    def observe(self, system, period):
+        """The first observation of an episode on ``(system, period)`` (nothing pinned, k picks left);
+        see :meth:`PinningEnvBase.observe`."""
+        return self._mark(super().observe(system, period), [], 0)
+
+    def _mask_for_nodes(self, node_mask: np.ndarray) -> np.ndarray:
+        return node_mask.copy()
+
+    def pinning_of(self, action: object, num_nodes: int) -> Pinning:
+        """The one-node pinning (gain w) a first pick ``action`` means on a scenario with ``num_nodes``
+        real nodes (``Pinning.none()`` for a padded node)."""
+        node = self._decode(action)
+        N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
+        return Pinning.single(node, self.gain) if node < N else Pinning.none()
+
+    def action_of(self, pinning: Pinning, num_nodes: int) -> np.ndarray:
+        """The pick of the one node of ``pinning`` (its gain must be the environment's w), a 0-d int64
+        array; the inverse of :meth:`pinning_of`."""
+        N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
+        if not isinstance(pinning, Pinning) or len(pinning.nodes) != 1:
+            raise ValidationError("pinning", repr(pinning)[:80], "a Pinning of exactly one node")
+        node, gain = pinning.nodes[0], pinning.gains[0]
+        if node >= N:
+            raise ValidationError("pinning.nodes", node, f"a real node, an index in [0, {N - 1}]")
+        if abs(gain - self.gain) > 1e-12 * max(1.0, self.gain):
+            raise ValidationError("pinning.gains", gain, f"this environment's gain w = {self.gain}")
+        return np.array(node, dtype=np.int64)
 
     def _decode(self, action: object) -> int:
         M = self.max_nodes

@@ -45,7 +45,7 @@ import numpy as np
 from gymnasium import spaces
 
 from pin_env.core.average import average_speeds
-from pin_env.core.speed import sync_speeds
+from pin_env.core.speed import check_period, sync_speeds
 from pin_env.core.system import SwitchedSystem
 from pin_env.errors import PinEnvError, ValidationError
 from pin_env.scenarios.generate import (
@@ -455,6 +455,55 @@ class PinningEnvBase(gym.Env):
     def period(self) -> float | None:
         """The current episode's period T (None before the first reset)."""
         return None if self._entry is None else self._entry.period
+
+    # --- scenarios from outside: observations and masks for agents and evaluation -------------
+    def check_fits(self, system: SwitchedSystem, period: float) -> float:
+        """Check that an episode of this environment could hold ``(system, period)``; returns T.
+
+        The system must have at most ``max_nodes`` nodes and the layout's number of
+        topologies p and state dimension n. A period or weights outside the
+        observation space's bounds still give an observation (outside the Box).
+        """
+        lay = self._layout
+        if not isinstance(system, SwitchedSystem):
+            raise ValidationError("system", _describe(system), "a SwitchedSystem")
+        if system.num_nodes > self.max_nodes:
+            raise ValidationError("system.num_nodes", system.num_nodes,
+                                  f"at most max_nodes = {self.max_nodes} (this environment's observation size)")
+        if system.num_topologies != lay.num_topologies:
+            raise ValidationError("system.num_topologies", system.num_topologies,
+                                  f"p = {lay.num_topologies}, as in this environment's observation")
+        if system.state_dim != lay.state_dim:
+            raise ValidationError("system.state_dim", system.state_dim,
+                                  f"n = {lay.state_dim}, as in this environment's observation")
+        return check_period(period)
+
+    def observe(self, system: SwitchedSystem, period: float) -> np.ndarray | dict[str, np.ndarray]:
+        """The observation an episode of this environment on ``(system, period)`` starts with.
+
+        Built by the environment's own :class:`ObservationLayout`, exactly as ``reset``
+        builds it (with this environment's gain grid), without the tables a step needs and
+        without touching the current episode. For agents that act on scenarios given from
+        outside (``agents.policy.PolicyAgent``).
+        """
+        T = self.check_fits(system, period)
+        with one_blas_thread():
+            parts = self._layout.static_parts(system, T)
+        if self.observation_format == "flat":
+            return self._layout.flatten(parts)
+        return parts
+
+    def action_mask_for(self, num_nodes: int) -> np.ndarray | None:
+        """The valid actions (bool) at the start of an episode on a scenario with ``num_nodes``
+        real nodes, as ``action_masks()`` would give them; None for an environment without masks."""
+        N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
+        node_mask = np.zeros(self.max_nodes, dtype=bool)
+        node_mask[:N] = True
+        return self._mask_for_nodes(node_mask)
+
+    def _mask_for_nodes(self, node_mask: np.ndarray) -> np.ndarray | None:
+        """The action mask at the start of an episode, from the mask of real nodes."""
+        return None
 
     def _prepare(self, system: SwitchedSystem, period: float) -> PreparedScenario:
         with one_blas_thread():

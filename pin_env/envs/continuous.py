@@ -10,6 +10,7 @@ from gymnasium import spaces
 
 from pin_env.core.ranking import rank_pinnings
 from pin_env.core.speed import sync_speeds
+from pin_env.core.system import Pinning
 from pin_env.envs.common import DEFAULT_POOL_SIZE, PinningEnvBase, PreparedScenario, check_int, one_blas_thread
 from pin_env.errors import ValidationError
 
@@ -137,16 +138,41 @@ class PinningContinuousEnv(PinningEnvBase):
     # --- actions ---------------------------------------------------------------------------------
     def decode(self, action: object) -> tuple[int, float]:
         """(node, gain) of a continuous action for the current scenario."""
+        return self._decode_for(action, self._entry.num_nodes)
+
+    def _decode_for(self, action: object, N: int) -> tuple[int, float]:
         a = np.asarray(action, dtype=float) if not isinstance(action, np.ndarray) else action
         if a.shape != (2,) or a.dtype.kind != "f" or not np.all(np.isfinite(a)) or np.any(np.abs(a) > 1.0):
             raise ValidationError("action", repr(action)[:80], "a finite float array of shape (2,) in [-1, 1]")
-        N = self._entry.num_nodes
         node = min(int((float(a[0]) + 1.0) / 2.0 * N), N - 1)
         u = (float(a[1]) + 1.0) / 2.0
         if self._levels is not None:
             level = int(round(u * (self.gain_levels - 1)))
             return node, float(self._levels[level])
         return node, float(math.exp(self._log_lo + u * self._log_span))
+
+    def pinning_of(self, action: object, num_nodes: int) -> Pinning:
+        """The pinning ``action`` means on a scenario with ``num_nodes`` real nodes."""
+        node, gain = self._decode_for(action, check_int(num_nodes, "num_nodes", 1, self.max_nodes))
+        return Pinning.single(node, gain)
+
+    def action_of(self, pinning: Pinning, num_nodes: int) -> np.ndarray:
+        """A float32 action that pins ``pinning`` (one real node, a gain in [w_min, w_max]): the node's
+        bin centre and the gain's log-scale position (the nearest level with ``gain_levels``). The
+        inverse of :meth:`pinning_of` up to float32 rounding of the gain (relative ~1e-6)."""
+        N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
+        if not isinstance(pinning, Pinning) or len(pinning.nodes) != 1:
+            raise ValidationError("pinning", repr(pinning)[:80], "a Pinning of exactly one node")
+        node, gain = pinning.nodes[0], pinning.gains[0]
+        if node >= N:
+            raise ValidationError("pinning.nodes", node, f"a real node, an index in [0, {N - 1}]")
+        lo, hi = self.gain_range
+        if not lo * (1 - 1e-12) <= gain <= hi * (1 + 1e-12):
+            raise ValidationError("pinning.gains", gain, f"a gain in gain_range [{lo:g}, {hi:g}]")
+        u = min(1.0, max(0.0, (math.log(gain) - self._log_lo) / self._log_span))
+        if self._levels is not None:
+            u = int(np.argmin(np.abs(self._levels - gain))) / (self.gain_levels - 1)
+        return np.array([(2 * node + 1) / N - 1, 2 * u - 1], dtype=np.float32)
 
     def step(self, action: object):
         self._check_running()

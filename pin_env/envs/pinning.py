@@ -8,7 +8,8 @@ import numpy as np
 from gymnasium import spaces
 
 from pin_env.core.ranking import rank_pinnings
-from pin_env.envs.common import DEFAULT_POOL_SIZE, PinningEnvBase, PreparedScenario, check_choice
+from pin_env.core.system import Pinning
+from pin_env.envs.common import DEFAULT_POOL_SIZE, PinningEnvBase, PreparedScenario, check_choice, check_int
 from pin_env.errors import ValidationError
 
 __all__ = ["PinningEnv"]
@@ -164,11 +165,12 @@ class PinningEnv(PinningEnvBase):
         ranking = rank_pinnings(entry.system, entry.period, self.gains)
         entry.tables["speeds"] = ranking.speeds  # (N, G): b of node i with gain g
         entry.tables["best"] = ranking.best_index
-        mask = entry.node_mask
+        entry.tables["mask"] = self._mask_for_nodes(entry.node_mask)
+
+    def _mask_for_nodes(self, node_mask: np.ndarray) -> np.ndarray:
         if self.action_format == "multi_discrete":
-            entry.tables["mask"] = np.concatenate([mask, np.ones(len(self.gains), dtype=bool)])
-        else:
-            entry.tables["mask"] = np.repeat(mask, len(self.gains))
+            return np.concatenate([node_mask, np.ones(len(self.gains), dtype=bool)])
+        return np.repeat(node_mask, len(self.gains))
 
     def _oracle(self) -> dict[str, Any]:
         e = self._entry
@@ -206,6 +208,24 @@ class PinningEnv(PinningEnvBase):
             raise ValidationError("action", _short(action), f"an integer in [0, {M * G - 1}] ({self.action_space})")
         return divmod(flat, G)
 
+    def pinning_of(self, action: object, num_nodes: int) -> Pinning:
+        """The pinning ``action`` means on a scenario with ``num_nodes`` real nodes
+        (``Pinning.none()`` for a padded node, the no-op of ``invalid_action="noop"``)."""
+        node, g = self._decode(action)
+        N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
+        return Pinning.single(node, self.gains[g]) if node < N else Pinning.none()
+
+    def action_of(self, pinning: Pinning, num_nodes: int) -> np.ndarray:
+        """The action that pins ``pinning`` (one real node, a gain of the grid): the inverse of
+        :meth:`pinning_of`. An int64 array ``[node, gain index]``, or a 0-d int64 array for
+        ``action_format="discrete"``."""
+        N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
+        node, gain = _single(pinning, N)
+        g = _grid_index(gain, self.gains)
+        if self.action_format == "multi_discrete":
+            return np.array([node, g], dtype=np.int64)
+        return np.array(node * len(self.gains) + g, dtype=np.int64)
+
     def step(self, action: object):
         self._check_running()
         node, g = self._decode(action)
@@ -240,6 +260,24 @@ class PinningEnv(PinningEnvBase):
             rows.append(f"{i:4d}  " + "  ".join(f"{speeds[i, j]:+10.5f}" for j in range(len(self.gains))) + mark)
         rows.append(f"best: node {a}, w = {self.gains[g]:.4g}, b* = {speeds[a, g]:+.6f}")
         return rows
+
+
+def _single(pinning: object, num_nodes: int) -> tuple[int, float]:
+    """(node, gain) of a one-node pinning of a real node."""
+    if not isinstance(pinning, Pinning) or len(pinning.nodes) != 1:
+        raise ValidationError("pinning", _short(pinning), "a Pinning of exactly one node")
+    node = pinning.nodes[0]
+    if node >= num_nodes:
+        raise ValidationError("pinning.nodes", node, f"a real node, an index in [0, {num_nodes - 1}]")
+    return node, pinning.gains[0]
+
+
+def _grid_index(gain: float, grid: tuple[float, ...]) -> int:
+    """Index of ``gain`` in the gain grid (relative tolerance 1e-12)."""
+    for g, w in enumerate(grid):
+        if abs(gain - w) <= 1e-12 * max(1.0, abs(w)):
+            return g
+    raise ValidationError("pinning.gains", gain, f"a gain of this environment's grid {list(grid)}")
 
 
 def _short(value: object) -> str:
