@@ -17,6 +17,7 @@ from agents.heuristics import (
     RandomAgent,
 )
 from agents.oracle import AverageSystemAgent, ContinuousOracleAgent, OracleAgent
+from agents.policy import PolicyAgent, agent_action
 
 __all__ = [
     "Agent",
@@ -30,7 +31,9 @@ __all__ = [
     "OracleAgent",
     "OutDegreeAgent",
     "PageRankAgent",
+    "PolicyAgent",
     "RandomAgent",
+    "agent_action",
     "make_agent",
     "registered_agents",
 ]
