@@ -1,0 +1,179 @@
+"""The oracle-vs-agent evaluation (training/evaluate.py, training/report.py, pin-env evaluate)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import brute_force_speed
+
+import agents
+from agents.base import Agent, NodeScoreAgent
+from pin_env.cli import main as cli_main
+from pin_env.core.system import Pinning
+from pin_env.scenarios import Scenario, load_scenario
+from training import evaluate as ev
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL_SPEC = {"family": "erdos_renyi", "num_nodes": 5, "num_topologies": 3, "edge_prob": 0.4,
+              "period": {"log_uniform": [0.5, 8.0]}, "gains": [1.0, 4.0]}
+#: The agents of the reproducibility checks: the report's (the continuous-gain oracle is not among them).
+FAST = list(ev.DEFAULT_AGENTS)
+
+
+class NodeZero(NodeScoreAgent):
+    """Always node 0 (the largest gain of the grid)."""
+
+    def scores(self, system, period):
+        s = np.zeros(system.num_nodes)
+        s[0] = 1.0
+        return s
+
+
+def test_the_oracle_agrees_with_itself_and_has_no_regret():
+    suite = ev.generated_suite("small", SMALL_SPEC, count=6, seed=3)
+    result = ev.evaluate_agents({"oracle": agents.OracleAgent()}, suite)
+    (row,) = result.summary()
+    assert row["top1"] == 1.0 and row["scenarios"] == 6
+    assert row["mean_regret"] == 0.0 and row["median_regret"] == 0.0 and row["mean_normalized_regret"] == 0.0
+    assert row["mean_rank"] == 1.0
+    assert all(r["speed"] == r["best_speed"] for r in result.records)
+
+
+def test_on_the_paper_example_at_T6_the_oracle_picks_node_1():
+    sc = load_scenario("paper-system-1")
+    result = ev.evaluate_agents({"oracle": agents.OracleAgent()}, [Scenario(sc.system, 6.0, (5.0,))])
+    (rec,) = result.records
+    assert rec["nodes"] == "1" and rec["oracle_node"] == 1 and rec["gains"] == "5"
+    # the period sweep of the report holds T = 6 exactly when asked for one period
+    sweep = ev.period_sweep_suite("T6", "paper-system-1", (6.0, 6.0), count=1)
+    assert ev.evaluate_agents({"oracle": agents.OracleAgent()}, sweep).records[0]["nodes"] == "1"
+
+
+def test_a_node_zero_agent_gets_the_regret_computed_independently():
+    suite = ev.generated_suite("small", SMALL_SPEC, count=5, seed=11)
+    result = ev.evaluate_agents({"zero": NodeZero()}, suite)
+    for sc, rec in zip(suite.scenarios, result.records):
+        N, T = sc.system.num_nodes, sc.period
+        # independent: expm of every segment, product, eigenvalues (tests/conftest.py), every candidate
+        table = {(i, w): brute_force_speed(sc.system, Pinning.single(i, w).gain_vector(N), T)
+                 for i in range(N) for w in sc.gains}
+        b_star = min(table.values())
+        b = table[(0, max(sc.gains))]
+        assert rec["nodes"] == "0"
+        assert rec["speed"] == pytest.approx(b, abs=1e-9)
+        assert rec["best_speed"] == pytest.approx(b_star, abs=1e-9)
+        assert rec["regret"] == pytest.approx(b - b_star, abs=1e-9)
+        assert rec["normalized_regret"] == pytest.approx((b - b_star) / abs(b_star), rel=1e-6, abs=1e-9)
+        assert rec["rank"] == 1 + sum(v < b - 1e-7 for v in table.values())
+        assert rec["agrees"] == (b - b_star < 1e-7)
+        assert rec["synchronizes"] == (b < 0)
+    assert result.summary()[0]["mean_regret"] > 0  # node 0 is not always best here
+
+
+def test_the_evaluation_is_reproducible_from_its_seeds():
+    first = ev.evaluate_agents(ev.build_agents(FAST), ev.make_suite("directed-erdos-renyi-10", count=4))
+    again = ev.evaluate_agents(ev.build_agents(FAST), ev.make_suite("directed-erdos-renyi-10", count=4))
+    forked = ev.evaluate_agents(ev.build_agents(FAST), ev.make_suite("directed-erdos-renyi-10", count=4), workers=2)
+    assert first.table(timing=False) == again.table(timing=False) == forked.table(timing=False)
+    strip = lambda res: [{k: v for k, v in r.items() if k != "time_ms"} for r in res.records]
+    assert strip(first) == strip(again) == strip(forked)
+    other = ev.evaluate_agents(ev.build_agents(FAST), ev.make_suite("directed-erdos-renyi-10", count=4, seed=1))
+    assert strip(other) != strip(first)
+
+
+def test_suites_are_drawn_from_their_seed_and_described():
+    a, b = ev.make_suite("erdos-renyi-10", count=3), ev.make_suite("erdos-renyi-10", count=3)
+    assert a.scenarios == b.scenarios and a.seeds == b.seeds
+    assert a.description["seed"] == ev.SUITES["erdos-renyi-10"]["seed"]
+    assert a.description["spec"]["directed"] is False and "default_rng([603, i])" in a.description["draw"]
+    sweep = ev.make_suite("paper-system-1", count=5)
+    assert [s.period for s in sweep.scenarios] == pytest.approx(np.geomspace(0.1, 10.0, 5).tolist())
+    assert sweep.base is not None and sweep.base.gains == (5.0,)
+    assert all(len(ev.make_suite(n)) >= 200 for n in ("paper-system-1", "directed-erdos-renyi-10"))
+
+
+def test_a_policy_that_does_not_fit_is_skipped_and_reported():
+    class Picky(Agent):
+        def incompatibility(self, system, period, gains):
+            return "too many nodes" if system.num_nodes > 4 else None
+
+        def select(self, system, period, gains):
+            return Pinning.single(0, gains[0])
+
+    suite = ev.generated_suite("small", SMALL_SPEC, count=2, seed=0)
+    result = ev.evaluate_agents({"oracle": agents.OracleAgent(), "picky": Picky()}, suite)
+    assert result.agents == ["oracle"] and "too many nodes" in result.skipped["picky"]
+    assert "skipped" in result.table()
+    with pytest.raises(ValueError, match="picky"):
+        ev.evaluate_agents({"picky": Picky()}, suite, skip_incompatible=False)
+
+
+def test_the_report_files(tmp_path):
+    results = [ev.evaluate_agents(ev.build_agents(["oracle", "average_system", "out_degree", "random"]), suite)
+               for suite in (ev.make_suite("paper-threshold-example", count=6), ev.generated_suite(
+                   "small", SMALL_SPEC, count=6, seed=2, title="Small directed ER"))]
+    from training.report import write_report
+
+    paths = write_report(results, tmp_path, command="python -m training.evaluate --test")
+    names = {p.relative_to(tmp_path).as_posix() for p in paths}
+    assert {"results.md", "results/summary.csv", "results/small.csv", "results/paper-threshold-example.csv",
+            "figures/results_regret.png", "figures/results_period.png",
+            "figures/results_paper-threshold-example.png"} <= names
+    text = (tmp_path / "results.md").read_text()
+    assert "python -m training.evaluate --test" in text and "default_rng([2, i])" in text
+    assert '"edge_prob": 0.4' in text and "| `oracle` | 6 | 1.000 |" in text
+    summary = (tmp_path / "results" / "summary.csv").read_text().splitlines()
+    assert summary[0].startswith("suite,agent,scenarios,top1") and len(summary) == 1 + 2 * 4
+    assert len((tmp_path / "results" / "small.csv").read_text().splitlines()) == 1 + 6 * 4
+
+
+def test_the_cli_runs_a_small_evaluation(capsys):
+    rc = cli_main(["evaluate", "--scenario", "paper-system-1", "--periods", "1", "10", "--count", "3",
+                   "--agents", "oracle,out_degree", "--no-progress"])
+    out = capsys.readouterr().out
+    assert rc == 0 and "| `oracle` | 3 | 1.000 |" in out and "`out_degree`" in out
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["--suite", "nope"], "--suite"),
+    (["--count", "0"], "--count"),
+    (["--agents", "oracle,nope"], "--agents"),
+    (["--policy", "no-equals-sign"], "--policy"),
+    (["--policy", "p=/nonexistent/model.zip:ppo"], "policy"),
+    (["--periods", "1", "2"], "--periods"),
+    (["--spec", '{"family": "lattice"}'], "--spec.family"),
+    (["--scenario", "paper-system-1", "--periods", "5", "1"], "periods"),
+    (["--workers", "0", "--suite", "paper-system-1"], "--workers"),
+])
+def test_the_cli_rejects_bad_input_with_exit_2_and_one_line(argv, field, capsys):
+    assert cli_main(["evaluate", *argv, "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("pin-env: error: ") and field in err and "\n" not in err
+
+
+def test_the_cli_says_so_in_one_line_outside_a_checkout(monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "training", None)  # as if training/ were not importable
+    monkeypatch.setitem(sys.modules, "training.evaluate", None)
+    assert cli_main(["evaluate", "--suite", "paper-system-1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "needs a pin_env checkout" in err and "\n" not in err
+
+
+def test_python_m_training_evaluate():
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.run([sys.executable, "-m", "training.evaluate", "--scenario", "paper-threshold-example",
+                           "--count", "2", "--agents", "oracle", "--no-progress"], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "| `oracle` | 2 | 1.000 |" in proc.stdout
+
+
+def test_the_cli_lists_the_suites_of_training_evaluate():
+    from pin_env.cli.evaluate import SUITE_NAMES
+
+    assert SUITE_NAMES == ev.RESULTS_SUITES == tuple(ev.SUITES)
