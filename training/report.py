@@ -201,11 +201,17 @@ def plot_period_sweep(result: Evaluation, path: str | Path) -> Path:
                    vmin=0, vmax=1, shading="flat")
     top.set_yticks(np.arange(len(agents)) + 0.5, agents[::-1], fontsize=8)
     top.set_title("green: the agent's choice is as fast as the oracle's (top-1), red: slower", fontsize=9)
+    seen: dict[bytes, str] = {}
     for a in agents:
         color, ls, marker = _style(a, agents)
         y = result.column(a, "normalized_regret")
-        bottom.plot(T, y, color=color, ls=ls, lw=1.4, label=a, marker=marker, markevery=max(1, len(T) // 12),
-                    markersize=4)
+        if a == "random":  # a new node at every T: markers only, or its line hides the others
+            bottom.plot(T, y, ls="none", marker=marker, color=color, markersize=3, alpha=0.6, label=a)
+            continue
+        twin = seen.setdefault(result.column(a, "nodes").astype(str).tobytes(), a)
+        label = a if twin == a else f"{a} (= {twin})"
+        bottom.plot(T, y, color=color, ls=ls, lw=1.4, label=label, marker=marker,
+                    markevery=max(1, len(T) // 12), markersize=4)
     _symlog(bottom.set_yscale)
     _symlog_floor(bottom.set_ylim, [result.column(a, "normalized_regret") for a in agents])
     bottom.set_ylabel("normalized regret (b − b*)/|b*|  (symlog)")
@@ -323,7 +329,7 @@ by all agents). Smaller b is faster; b* is the oracle's.
 |:---|:---|
 | top-1 | fraction of scenarios where the choice is as fast as the oracle's: b ≤ b* + 1e-9·max(1, \\|b*\\|) |
 | mean / median b − b* | regret in units of b (1/time); ≥ 0 on the grid |
-| mean (b − b*)/\\|b*\\| | normalized regret, \\|b*\\| floored at 1e-12 |
+| mean (b − b*)/\\|b*\\| | normalized regret (\\|b*\\| floored at 1e-12); large where b* is near 0 |
 | mean rank | 1 + the number of the N·G candidates with a smaller b (1 = as good as the best) |
 | synchronizes | fraction of scenarios where the chosen pinning synchronizes (b < 0) |
 | ms / decision | mean wall time of one `select` call (one process, one BLAS thread; not reproducible exactly) |
