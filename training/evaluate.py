@@ -391,7 +391,7 @@ class Evaluation:
         for row in summary:
             lines.append("| " + " | ".join(_format(key, row[key]) for key, _ in columns) + " |")
         for agent, why in self.skipped.items():
-            lines.append(f"| {agent} | 0 | skipped: {why.replace('|', '/')} |" + " |" * (len(columns) - 3))
+            lines.append(f"| `{agent}` | 0 | skipped: {why.replace('|', '/')} |" + " |" * (len(columns) - 3))
         return "\n".join(lines)
 
 
