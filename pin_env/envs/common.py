@@ -45,7 +45,7 @@ import numpy as np
 from gymnasium import spaces
 
 from pin_env.core.average import average_speeds
-from pin_env.core.speed import sync_speeds
+from pin_env.core.speed import check_period, sync_speeds
 from pin_env.core.system import SwitchedSystem
 from pin_env.errors import PinEnvError, ValidationError
 from pin_env.scenarios.generate import (
@@ -131,6 +131,11 @@ def check_int(value: object, field_name: str, lo: int, hi: int | None = None) ->
         expected = f"an integer in [{lo}, {hi}]" if hi is not None else f"an integer ≥ {lo}"
         raise ValidationError(field_name, _describe(value), expected)
     return int(value)
+
+
+#: Largest N (and max_nodes) an environment accepts: observations hold p·N² adjacency entries and every
+#: scenario is ranked exactly, which grows as N³ (the core itself has no such limit).
+MAX_ENV_NODES = 512
 
 
 def check_nonneg(value: object, field_name: str) -> float:
@@ -268,6 +273,14 @@ class ObservationLayout:
         self._glob_bounds = _widen(np.array([c[1:] for c in glob], dtype=float).T)
         self._col_bounds = _widen(np.array([c[1:] for c in cols], dtype=float).T)
         self._wmax = wmax
+        limit = float(np.finfo(np.float32).max) / 2
+        named = [("globals." + c[0], b) for c, b in zip(glob, self._glob_bounds.T)]
+        named += [("nodes." + c[0], b) for c, b in zip(cols, self._col_bounds.T)] + [("adjacency", [0.0, wmax])]
+        for name, bound in named:
+            if not np.all(np.abs(bound) < limit):
+                raise ValidationError(f"observation entry {name}", f"a bound of {max(map(abs, bound)):.3g}",
+                                      "values that fit a float32 observation (below 1.7e38): use smaller gains, "
+                                      "weights, r, A or coupling")
         self.nodes_offset = self.num_globals
         self.adjacency_offset = self.num_globals + M * self.num_node_features
         self.size = self.adjacency_offset + p * M * M
@@ -406,6 +419,9 @@ class PinningEnvBase(gym.Env):
         self.spectral_features = check_bool(spectral_features, "spectral_features")
         self.reward_mode = check_choice(reward, "reward", REWARDS)
         self.gain_cost = check_nonneg(gain_cost, "gain_cost")
+        if not math.isfinite(self.gain_cost * max(self._source.gains)):
+            raise ValidationError("gain_cost", _describe(gain_cost),
+                                  f"a cost whose product with the largest gain ({max(self._source.gains)!r}) is finite")
         self.oracle_in_info = check_bool(oracle_in_info, "oracle_in_info")
         self.invalid_action = check_choice(invalid_action, "invalid_action", INVALID_ACTIONS)
         self.pool_size = check_int(pool_size, "pool_size", 0)
@@ -414,7 +430,12 @@ class PinningEnvBase(gym.Env):
                                   f"None or one of {self.metadata['render_modes']}")
         self.render_mode = render_mode
         need = self._source.limits.max_nodes
+        if need > MAX_ENV_NODES:
+            raise ValidationError("scenario.num_nodes", need, f"at most {MAX_ENV_NODES} nodes in an environment "
+                                  "(dense observations and an exact oracle per scenario)")
         self.max_nodes = need if max_nodes is None else check_int(max_nodes, "max_nodes", need)
+        if self.max_nodes > MAX_ENV_NODES:
+            raise ValidationError("max_nodes", self.max_nodes, f"an integer in [{need}, {MAX_ENV_NODES}]")
         self._layout = ObservationLayout(self._source.limits, self.max_nodes, self._feature_gains(),
                                          self.spectral_features, self._extra_globals, self._extra_node_columns)
         self.observation_space = self._layout.space(self.observation_format)
@@ -455,6 +476,55 @@ class PinningEnvBase(gym.Env):
     def period(self) -> float | None:
         """The current episode's period T (None before the first reset)."""
         return None if self._entry is None else self._entry.period
+
+    # --- scenarios from outside: observations and masks for agents and evaluation -------------
+    def check_fits(self, system: SwitchedSystem, period: float) -> float:
+        """Check that an episode of this environment could hold ``(system, period)``; returns T.
+
+        The system must have at most ``max_nodes`` nodes and the layout's number of
+        topologies p and state dimension n. A period or weights outside the
+        observation space's bounds still give an observation (outside the Box).
+        """
+        lay = self._layout
+        if not isinstance(system, SwitchedSystem):
+            raise ValidationError("system", _describe(system), "a SwitchedSystem")
+        if system.num_nodes > self.max_nodes:
+            raise ValidationError("system.num_nodes", system.num_nodes,
+                                  f"at most max_nodes = {self.max_nodes} (this environment's observation size)")
+        if system.num_topologies != lay.num_topologies:
+            raise ValidationError("system.num_topologies", system.num_topologies,
+                                  f"p = {lay.num_topologies}, as in this environment's observation")
+        if system.state_dim != lay.state_dim:
+            raise ValidationError("system.state_dim", system.state_dim,
+                                  f"n = {lay.state_dim}, as in this environment's observation")
+        return check_period(period)
+
+    def observe(self, system: SwitchedSystem, period: float) -> np.ndarray | dict[str, np.ndarray]:
+        """The observation an episode of this environment on ``(system, period)`` starts with.
+
+        Built by the environment's own :class:`ObservationLayout`, exactly as ``reset``
+        builds it (with this environment's gain grid), without the tables a step needs and
+        without touching the current episode. For agents that act on scenarios given from
+        outside (``agents.policy.PolicyAgent``).
+        """
+        T = self.check_fits(system, period)
+        with one_blas_thread():
+            parts = self._layout.static_parts(system, T)
+        if self.observation_format == "flat":
+            return self._layout.flatten(parts)
+        return parts
+
+    def action_mask_for(self, num_nodes: int) -> np.ndarray | None:
+        """The valid actions (bool) at the start of an episode on a scenario with ``num_nodes``
+        real nodes, as ``action_masks()`` would give them; None for an environment without masks."""
+        N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
+        node_mask = np.zeros(self.max_nodes, dtype=bool)
+        node_mask[:N] = True
+        return self._mask_for_nodes(node_mask)
+
+    def _mask_for_nodes(self, node_mask: np.ndarray) -> np.ndarray | None:
+        """The action mask at the start of an episode, from the mask of real nodes."""
+        return None
 
     def _prepare(self, system: SwitchedSystem, period: float) -> PreparedScenario:
         with one_blas_thread():
@@ -523,7 +593,11 @@ class PinningEnvBase(gym.Env):
         value = -speed
         if self.reward_mode == "regret":
             value = self._oracle()["speed"] - speed
-        return float(value - self.gain_cost * gain)
+        value = float(value - self.gain_cost * gain)
+        if not math.isfinite(value):
+            raise PinEnvError(f"the reward overflows: gain_cost * w = {self.gain_cost!r} * {gain!r}; "
+                              "use a smaller gain_cost")
+        return value
 
     def _add_oracle(self, info: dict) -> None:
         oracle = self._oracle()
