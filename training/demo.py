@@ -29,10 +29,15 @@ def _section(title: str) -> None:
 
 
 def _evaluate_models(out: Path, count: int) -> None:
+    """Single pins through the evaluation harness (training/evaluate.py, report.py); k = 2 sets through
+    training/compare.py (the harness scores single pins only)."""
     from agents import make_agent
-    from training.compare import HEURISTICS, SPEC, compare_sets, compare_single, format_table, held_out, plot_results
+    from training.compare import HEURISTICS, SPEC, compare_sets, format_table, held_out, plot_results
+    from training.evaluate import build_agents, evaluate_agents
     from training.policies import NodeScoringAgent
+    from training.report import write_report
 
+    evaluations = []
     jobs = [  # (model folder, N, k, scenarios)
         ("ppo-scorer-n10", 10, 1, count),
         ("ppo-scorer-sizes", 50, 1, max(5, count // 20)),
@@ -45,22 +50,27 @@ def _evaluate_models(out: Path, count: int) -> None:
             continue
         start = time.perf_counter()
         scenarios = held_out(dict(SPEC, num_nodes=N), n_sc)
-        scorer = NodeScoringAgent(path, name="policy")
+        scorer = NodeScoringAgent(path, name=name)
+        title = (f"{name}: N = {N}, k = {k}, {n_sc} held-out Erdős–Rényi scenarios (p = 4, edge prob 0.3, "
+                 f"T ~ U[0.5, 8], gains {{1, 5, 10}}{', w = 10' if k > 1 else ''})")
         if k == 1:
-            agents = {"policy": scorer, **{h: make_agent(h) for h in HEURISTICS}}
-            results = compare_single(scenarios, agents)
+            agents = {"oracle": make_agent("oracle"), name: scorer, **build_agents(list(HEURISTICS))}
+            result = evaluate_agents(agents, scenarios, name=f"{name}-N{N}")
+            evaluations.append(result)
+            print(title)
+            print(result.table())
         else:
             results = compare_sets(scenarios, k, 10.0, {h: make_agent(h) for h in HEURISTICS
                                                         if h != "average_system"}, scorer)
-        title = (f"{name}: N = {N}, k = {k}, {n_sc} held-out Erdős–Rényi scenarios (p = 4, edge prob 0.3, "
-                 f"T ~ U[0.5, 8], gains {{1, 5, 10}}{', w = 10' if k > 1 else ''})")
-        print(format_table(results, title))
+            print(format_table(results, title))
+            stem = f"eval-{name}-N{N}-k{k}"
+            (out / f"{stem}.json").write_text(json.dumps({"model": name, "num_nodes": N, "k": k,
+                                                          "results": results}, indent=2) + "\n")
+            plot_results(results, out / f"{stem}.png", title)
         print(f"({time.perf_counter() - start:.1f} s)")
-        stem = f"eval-{name}-N{N}-k{k}"
-        (out / f"{stem}.json").write_text(json.dumps({"model": name, "num_nodes": N, "k": k,
-                                                      "results": results}, indent=2) + "\n")
-        plot_results(results, out / f"{stem}.png", title)
         print()
+    if evaluations:
+        write_report(evaluations, out, command="python -m training.demo")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -102,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         from training.train import main as train_main
 
         status = train_main(["--algo", "ppo", "--conf-file", str(ROOT / "training" / "hyperparams" / "ppo_scorer.yml"),
-                             "--env-kwargs", json.dumps({"pool_size": 128}), "--timesteps", "1000000",
+                             "--env-kwargs", json.dumps({"pool_size": 128}), "--timesteps", str(int(seconds * 150)),
                              "--max-seconds", str(seconds), "--seed", "0", "--out", str(out / "train"),
                              "--eval-freq", "10000", "--eval-episodes", "100", "--checkpoint-freq", "10000"])
         if status:
@@ -110,8 +120,8 @@ def main(argv: list[str] | None = None) -> int:
 
     _section("Done")
     trained = ", train/ (model.zip, eval.csv, tb/)" if args.train_seconds > 0 else ""
-    print(f"outputs in {out.resolve()} ({time.perf_counter() - start:.1f} s): rank-*.json, eval-*.json and "
-          f"eval-*.png (top-1 agreement and regret per agent){trained}")
+    print(f"outputs in {out.resolve()} ({time.perf_counter() - start:.1f} s): rank-*.json, results.md, "
+          f"results/*.csv and figures/*.png (single pins), eval-*-k2.json/.png (k = 2){trained}")
     return 0
 
 

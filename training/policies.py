@@ -47,6 +47,7 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 
+from agents.base import Agent
 from pin_env.core.average import average_speeds_of
 from pin_env.core.system import SwitchedSystem, laplacian_from_adjacency
 
@@ -380,7 +381,7 @@ def observation_for(system: SwitchedSystem, period: float, gains: Sequence[float
     return layout.flatten(parts).astype(np.float32)
 
 
-class NodeScoringAgent:
+class NodeScoringAgent(Agent):
     """An :class:`agents.base.Agent` that pins the best-scored candidate of a trained
     :class:`NodeScoringPolicy`, for a system of **any** size N (the scorer's weights do not depend on N).
 
