@@ -39,9 +39,39 @@ def _register_envs() -> None:
             gymnasium.register(id=env_id, entry_point=entry_point)
 
 
+#: (PettingZoo env type, id, entry point) of the multi-agent environments.
+MULTI_AGENT_ENV_IDS = (
+    ("parallel", "pin_env/multi_pinning-v0", "pin_env.envs.multi_pinning:parallel_env"),
+    ("aec", "pin_env/multi_pinning-v0", "pin_env.envs.multi_pinning:env"),
+)
+
+
+def _register_multi_agent_envs() -> None:
+    """Register the PettingZoo IDs in PettingZoo's registry, if there is one (idempotent).
+
+    PettingZoo is optional: without it, or with a PettingZoo older than 1.27 (which has
+    no ``pettingzoo.register``), nothing is registered and pin_env imports as usual; the
+    module factories (``pin_env.envs.multi_pinning.parallel_env`` / ``env``) need no registry.
+    """
+    try:
+        import pettingzoo
+    except ImportError:
+        return
+    register = getattr(pettingzoo, "register", None)
+    registries = {"parallel": getattr(pettingzoo, "parallel_registry", None),
+                  "aec": getattr(pettingzoo, "aec_registry", None)}
+    if register is None or any(r is None for r in registries.values()):
+        return
+    for env_type, env_id, entry_point in MULTI_AGENT_ENV_IDS:
+        if env_id not in registries[env_type]:
+            register(env_type, env_id, entry_point=entry_point)
+
+
 _register_envs()
+_register_multi_agent_envs()
 
 __all__ = [
+    "MULTI_AGENT_ENV_IDS",
     "AssumptionWarning",
     "PinEnvError",
     "Pinning",

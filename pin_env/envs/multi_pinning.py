@@ -1,0 +1,776 @@
+"""``pin_env/multi_pinning-v0``: k controllers pin nodes of one switched system at the same time (PettingZoo).
+
+| | |
+|---|---|
+| Import | `from pin_env.envs import multi_pinning` |
+| Registered ID | `pin_env/multi_pinning-v0` (`pettingzoo.make("parallel", ...)`, `pettingzoo.make("aec", ...)`) |
+| Actions | Discrete (or MultiDiscrete) |
+| Parallel API | Yes |
+| Manual Control | No |
+| Agents | `agents = ['controller_0', ..., 'controller_{k-1}']` |
+| Agents | k = `num_controllers` (default 2) |
+| Action Shape | `Discrete(max_nodes · G)`; `MultiDiscrete([max_nodes, G])` with `action_format="multi_discrete"` |
+| Action Values | node a // G, gain index a % G |
+| Observation Shape | `(S + k,)`: the `pin_env/Pinning-v0` observation (S entries) and a one-hot agent id |
+| Observation Values | finite, documented per entry (`env.observation_names()`) |
+| State Shape | `(S,)` |
+| State Values | as the observation, without the agent id |
+| Average Total Reward | −b of the joint pinning (minus gain costs) |
+
+The paper (Zhang, Liu, Yu and Jalili, arXiv 2405.18712) pins one node and notes that the
+method extends to several. This environment makes that extension a cooperative
+multi-agent problem: k controllers each choose one node and one gain from the same
+grid, simultaneously, and share the reward −b of the joint pinning.
+
+Factories, in PettingZoo's layout:
+
+* :func:`parallel_env` (``**kwargs``) → :class:`MultiPinningEnv`, the ParallelEnv;
+* :func:`raw_env` → the AEC form (PettingZoo's ``parallel_to_aec``);
+* :func:`env` → ``raw_env`` with PettingZoo's ``AssertOutOfBoundsWrapper`` and
+  ``OrderEnforcingWrapper``;
+* :func:`make_sb3_vec_env` → a Stable-Baselines3 VecEnv (SuperSuit, one policy shared by
+  all controllers), with SuperSuit's missing ``seed()`` and truncation flag worked around.
+
+The environment does no linear algebra of its own: every b comes from
+:func:`pin_env.core.speed.sync_speeds`. See docs/multi_agent.md.
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+import math
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+
+try:
+    from pettingzoo import ParallelEnv
+    from pettingzoo.utils import wrappers
+    from pettingzoo.utils.conversions import parallel_to_aec
+except ImportError as exc:  # pragma: no cover - exercised in a subprocess test
+    raise ImportError("pin_env.envs.multi_pinning needs PettingZoo: pip install 'pin-env[marl]' "
+                      "(importing pin_env itself works without it)") from exc
+
+from pin_env.core.ranking import argmin_lowest_index
+from pin_env.core.speed import sync_speeds
+from pin_env.envs.common import (
+    DEFAULT_POOL_SIZE,
+    PinningEnvBase,
+    PreparedScenario,
+    check_bool,
+    check_choice,
+    one_blas_thread,
+)
+from pin_env.envs.common import check_int as _check_int
+from pin_env.errors import PinEnvError, ValidationError
+
+__all__ = [
+    "MAX_JOINT_ENUMERATION",
+    "PRECOMPUTE_JOINT",
+    "MultiPinningEnv",
+    "env",
+    "make_sb3_vec_env",
+    "parallel_env",
+    "raw_env",
+]
+
+ACTION_FORMATS = ("discrete", "multi_discrete")
+GAIN_COST_MODES = ("own", "team")
+#: The joint oracle (``reward="regret"``, ``oracle_in_info=True``) evaluates every joint
+#: pinning, C(max_nodes·G + k − 1, k) of them; beyond this many the env refuses those options.
+MAX_JOINT_ENUMERATION = 20_000
+#: If a scenario has at most this many joint pinnings, all their speeds are computed in one
+#: batched core call when the scenario is prepared (then every step is a lookup); otherwise
+#: each joint pinning's b is computed the first time an episode reaches it, and memoised.
+PRECOMPUTE_JOINT = 512
+
+
+def _short(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+class MultiPinningScenarios(PinningEnvBase):
+    """The Gymnasium environments' scenario machinery, used by :class:`MultiPinningEnv`.
+
+    Scenario source (packaged names, files, dicts, generator specs), the scenario pool,
+    the observation layout, the spectral features and the rendering are those of
+    :class:`~pin_env.envs.common.PinningEnvBase`; this subclass adds the joint speeds
+    (memoised per scenario) and the joint oracle. It is never stepped as a Gymnasium env.
+    """
+
+    def __init__(self, scenario: object, *, num_controllers: int, precompute: bool | None,
+                 extra_globals: tuple[str, ...], extra_node_columns: tuple[str, ...], **kwargs: Any):
+        self._extra_globals = extra_globals
+        self._extra_node_columns = extra_node_columns
+        self.num_controllers = num_controllers
+        self.precompute = precompute
+        super().__init__(scenario, **kwargs)
+        self.gains = tuple(self._source.gains)
+        self.controller_lines: list[str] = []
+
+    @property
+    def entry(self) -> PreparedScenario | None:
+        """The current episode's prepared scenario."""
+        return self._entry
+
+    @property
+    def min_nodes(self) -> int:
+        """The smallest N a scenario can have."""
+        return self._source.min_nodes
+
+    def _prepare_tables(self, entry: PreparedScenario) -> None:
+        entry.tables["joint_speeds"] = {}
+        N, G, k = entry.num_nodes, len(self.gains), self.num_controllers
+        if self.precompute or (self.precompute is None and math.comb(N * G + k - 1, k) <= PRECOMPUTE_JOINT):
+            self._enumerate(entry)
+
+    def draw(self, rng: np.random.Generator, seeded: bool) -> PreparedScenario:
+        """The next episode's scenario, every random choice from ``rng`` (the pool of the base class)."""
+        self.np_random = rng
+        self._entry = self._next_entry(seeded)
+        self._done = False
+        self._last = None
+        self.controller_lines = []
+        return self._entry
+
+    def joint_speed(self, key: tuple[tuple[int, int], ...]) -> float:
+        """b of the joint pinning ``key``: sorted (node, gain index) pairs, gains on one node added."""
+        e = self._entry
+        if not key:
+            return e.unpinned_speed
+        memo = e.tables["joint_speeds"]
+        speed = memo.get(key)
+        if speed is None:
+            w = np.zeros((1, e.num_nodes))
+            for node, g in key:
+                w[0, node] += self.gains[g]
+            with one_blas_thread():
+                speed = memo[key] = float(sync_speeds(e.system, w, e.period)[0])
+        return speed
+
+    def observation(self) -> np.ndarray | dict[str, np.ndarray]:
+        """A fresh copy of the current scenario's static observation (flat or dict, extras zero)."""
+        return self._observation()
+
+    def flat_observation(self) -> np.ndarray:
+        """A fresh copy of the current scenario's static flat observation (extras zero)."""
+        return self._entry.flat.copy()
+
+    def oracle(self) -> dict[str, Any]:
+        """The best joint pinning (see :meth:`MultiPinningEnv.joint_oracle`)."""
+        return self._oracle()
+
+    def _oracle(self) -> dict[str, Any]:
+        oracle = self._entry.tables.get("oracle")
+        if oracle is None:
+            with one_blas_thread():
+                oracle = self._enumerate(self._entry)
+        return oracle
+
+    def _enumerate(self, entry: PreparedScenario) -> dict[str, Any]:
+        """b of every joint pinning in one batched core call (memoised), and the best one."""
+        N, G, k = entry.num_nodes, len(self.gains), self.num_controllers
+        combos = list(itertools.combinations_with_replacement(range(N * G), k))
+        w = np.zeros((len(combos), N))
+        for row, combo in enumerate(combos):
+            for a in combo:
+                w[row, a // G] += self.gains[a % G]
+        speeds = sync_speeds(entry.system, w, entry.period)
+        memo = entry.tables["joint_speeds"]
+        for combo, b in zip(combos, speeds, strict=True):
+            memo.setdefault(tuple(divmod(a, G) for a in combo), float(b))
+        best = combos[argmin_lowest_index(speeds)]
+        oracle = entry.tables["oracle"] = {
+            "nodes": [a // G for a in best], "gains": [self.gains[a % G] for a in best],
+            "gain_indices": [a % G for a in best], "speed": float(memo[tuple(divmod(a, G) for a in best)]),
+            "evaluated": len(combos)}
+        return oracle
+
+    def set_rendered(self, nodes: list[int], gains: list[float], speed: float, lines: list[str]) -> None:
+        """What :meth:`render` shows after a step."""
+        self._last = {"nodes": list(nodes), "gains": list(gains), "speed": speed, "synchronizes": speed < 0}
+        self.controller_lines = list(lines)
+
+    def _render_lines(self) -> list[str]:
+        return self.controller_lines
+
+
+class MultiPinningEnv(ParallelEnv):
+    """
+    ## Description
+
+    k controllers (`controller_0` … `controller_{k-1}`) pin nodes of the same
+    periodically switched multi-agent system. A scenario (N agents with states in
+    R^n, p topologies switched in turn within a period T, node dynamics A, inner
+    coupling Λ, coupling strength r) is drawn at reset, as in `pin_env/Pinning-v0`;
+    every controller then picks, simultaneously, a node i and a gain w from the
+    shared grid. The joint pinning W = diag(w_1 … w_N) has, on every node, the sum of
+    the gains of the controllers that chose it (two controllers on one node add their
+    gains; that is :class:`pin_env.core.system.Pinning`'s convention for a repeated
+    node). The shared reward is −b, b = ln ρ(R)/T the exact synchronization speed of
+    e' = (I_N ⊗ A − (r L(t) + W) ⊗ Λ) e; smaller b is faster, b < 0 synchronizes.
+
+    By default there is one decision per episode. With `rounds = R > 1` the
+    controllers decide R times; in every round each controller chooses its pin
+    again (the same action keeps it, another one moves it), seeing where all pins
+    are.
+
+    ## Action Space
+
+    Every controller has the same action space: `Discrete(max_nodes · G)`, action
+    a = node a // G with gain index a % G (default), or `MultiDiscrete([max_nodes, G])`
+    (node, gain index) with `action_format="multi_discrete"`. A padded node
+    (index ≥ N) pins nothing for that controller (`invalid_action="noop"`,
+    `info["valid"] = False`) or raises (`"raise"`); an action outside the space, or an
+    `actions` dict without exactly one action per live agent, raises
+    `ValidationError`. `info["action_mask"]` (int8) marks the valid actions in
+    Gymnasium's convention (`action_space.sample(mask=...)`): one entry per action
+    for Discrete, a tuple (node mask, gain mask) for MultiDiscrete;
+    `action_masks(agent)` gives a bool array (for MultiDiscrete the two masks
+    concatenated, SB3's convention).
+
+    ## Observation Space
+
+    The same space for every controller (SuperSuit's parameter sharing needs it): a
+    float32 `Box`, the flat observation of `pin_env/Pinning-v0` (globals, per-node
+    features, adjacency; see docs/environments.md) followed by the controller's
+    one-hot id (k entries, `agent_id[j]`). With `observation_format="dict"`, the
+    `Dict` of `pin_env/Pinning-v0` plus a key `agent_id`. With `rounds > 1` the
+    layout also has a global entry `rounds_left` ((R − rounds done) / R) after the
+    gain grid and two node columns after the per-node features: `pinned_gain`
+    (the total gain on the node / (k · max gain)) and `own_gain` (this controller's
+    gain on its node / max gain). `env.observation_names()` names every entry.
+    `state()` is the observation without the agent id (`own_gain` zero).
+
+    ## Rewards
+
+    Every round t gives each controller Φ_t − Φ_{t−1}, Φ_0 = 0, with the potential
+    Φ_t = −b(W_t) (`reward="speed"`, default) or b* − b(W_t) (`reward="regret"`, b*
+    the best joint pinning's b, see `oracle_in_info`), minus the gain cost:
+    `gain_cost · w_i` (the controller's own gain, `gain_cost_mode="own"`, default) or
+    `gain_cost · Σ_j w_j` (`"team"`). So one decision gives exactly −b (− cost), and
+    an episode's return is the last round's potential, whatever R.
+
+    `info` after a step, per controller: `nodes` and `gains` (the joint pinning, one
+    entry per controller with a valid pin, in agent order), `speed` (b),
+    `synchronizes` (b < 0), `node` and `gain` (this controller's pin; None and 0.0
+    after a no-op), `valid`, `round` (rounds done), `action_mask`; with
+    `oracle_in_info=True` also `oracle_nodes`, `oracle_gains`, `oracle_speed` (b*).
+    The reset `info` has `num_nodes`, `period` and `action_mask` (and the oracle).
+
+    ## Starting State
+
+    A scenario from `scenario`, drawn with the environment's RNG
+    (`gymnasium.utils.seeding.np_random`, seeded by `reset(seed=...)`): the same seed
+    gives the same scenario, observations and rewards. Generated scenarios come from
+    the pool of `pin_env/Pinning-v0` (`pool_size`). Nothing is pinned.
+
+    ## Episode End
+
+    `terminated=True` for every controller after `rounds` rounds (default 1);
+    `truncated=True` instead if `max_cycles` < `rounds` rounds were played. Then
+    `agents` is empty; a `step` before `reset()` or after the end raises `PinEnvError`.
+    `reset` accepts `options` and ignores them (PettingZoo's API tests pass some).
+
+    ## Arguments
+
+    ```python
+    >>> from pin_env.envs import multi_pinning
+    >>> env = multi_pinning.parallel_env(scenario="paper-system-1", num_controllers=2)
+    >>> obs, infos = env.reset(seed=0)
+    >>> G = len(env.gains)
+    >>> obs, rewards, terminations, truncations, infos = env.step(
+    ...     {"controller_0": 1 * G + 0, "controller_1": 3 * G + 0})
+    >>> infos["controller_0"]["nodes"], round(rewards["controller_0"], 4), terminations["controller_1"]
+    ([1, 3], 0.4503, True)
+
+    ```
+
+    | Argument | Default | Meaning |
+    |----------|---------|---------|
+    | `scenario` | `DEFAULT_SCENARIO` | a packaged name, a file path, a scenario dict, or a generator spec |
+    | `num_controllers` | 2 | k, the number of controllers (agents) |
+    | `rounds` | 1 | decisions per episode |
+    | `max_cycles` | `None` | truncate after this many rounds (PettingZoo's convention) |
+    | `action_format` | `"discrete"` | or `"multi_discrete"` |
+    | `period`, `gains`, `max_nodes` | | as `pin_env/Pinning-v0` |
+    | `pool_size`, `observation_format`, `spectral_features` | | as `pin_env/Pinning-v0` |
+    | `reward` | `"speed"` | or `"regret"` |
+    | `gain_cost` | 0.0 | cost per unit of gain |
+    | `gain_cost_mode` | `"own"` | `"own"`: controller i pays gain_cost · w_i; `"team"`: all pay gain_cost · Σ w |
+    | `oracle_in_info` | `False` | add the best joint pinning and b* to `info` |
+    | `precompute` | `None` | all joint speeds at once: `None` if ≤ 512 of them, `True` always, `False` never |
+    | `invalid_action` | `"noop"` | or `"raise"`, for padded nodes |
+    | `render_mode` | `None` | `"ansi"` or `"rgb_array"` |
+
+    A scenario has C(N·G + k − 1, k) joint pinnings (465 for the default N = 10,
+    G = 3, k = 2). With `precompute` (the default when there are at most
+    `PRECOMPUTE_JOINT` = 512) all their speeds are computed in one batched core call
+    when the scenario enters the pool (~0.1 s for 465), and every later step is a
+    lookup; otherwise each joint pinning's b is computed (one core call, ~1 ms) the
+    first time an episode reaches it, and memoised with the scenario. The oracle
+    (`reward="regret"`, `oracle_in_info=True`, `joint_oracle()`) needs the full
+    enumeration; those options and `precompute=True` are refused beyond
+    `MAX_JOINT_ENUMERATION` (20,000) joint pinnings.
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {"name": "multi_pinning_v0", "render_modes": ["ansi", "rgb_array"], "render_fps": 1,
+                "is_parallelizable": True}
+
+    def __init__(self, scenario: object = None, *, num_controllers: int = 2, rounds: int = 1,
+                 max_cycles: int | None = None, action_format: str = "discrete", period: object = None,
+                 gains: object = None, max_nodes: int | None = None, pool_size: int = DEFAULT_POOL_SIZE,
+                 observation_format: str = "flat", spectral_features: bool = True, reward: str = "speed",
+                 gain_cost: float = 0.0, gain_cost_mode: str = "own", oracle_in_info: bool = False,
+                 precompute: bool | None = None, invalid_action: str = "noop", render_mode: str | None = None):
+        k = _check_int(num_controllers, "num_controllers", 1)
+        if precompute is not None:
+            precompute = check_bool(precompute, "precompute")
+        self.rounds = _check_int(rounds, "rounds", 1)
+        self.max_cycles = None if max_cycles is None else _check_int(max_cycles, "max_cycles", 1)
+        self.action_format = check_choice(action_format, "action_format", ACTION_FORMATS)
+        self.gain_cost_mode = check_choice(gain_cost_mode, "gain_cost_mode", GAIN_COST_MODES)
+        multi_round = self.rounds > 1
+        self._scenarios = MultiPinningScenarios(
+            scenario, num_controllers=k, precompute=precompute,
+            extra_globals=("rounds_left",) if multi_round else (),
+            extra_node_columns=("pinned_gain", "own_gain") if multi_round else (),
+            period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size,
+            observation_format=observation_format, spectral_features=spectral_features, reward=reward,
+            gain_cost=gain_cost, oracle_in_info=oracle_in_info, invalid_action=invalid_action,
+            render_mode=render_mode)
+        sc = self._scenarios
+        self.num_controllers = k
+        self.gains = sc.gains
+        self.max_nodes = sc.max_nodes
+        self.observation_format = sc.observation_format
+        self.reward_mode = sc.reward_mode
+        self.gain_cost = sc.gain_cost
+        self.oracle_in_info = sc.oracle_in_info
+        self.invalid_action = sc.invalid_action
+        self.render_mode = sc.render_mode
+        M, G = self.max_nodes, len(self.gains)
+        self.precompute = precompute
+        if self.reward_mode == "regret" or self.oracle_in_info or precompute:
+            count = math.comb(M * G + k - 1, k)
+            if count > MAX_JOINT_ENUMERATION:
+                field, value = (("reward", "'regret'") if self.reward_mode == "regret" else
+                                ("oracle_in_info", "True") if self.oracle_in_info else ("precompute", "True"))
+                raise ValidationError(field, f"{value} with C({M}·{G} + {k} − 1, {k}) = {count} joint pinnings",
+                                      f"at most {MAX_JOINT_ENUMERATION} joint pinnings for the oracle "
+                                      "(fewer controllers, nodes or gains; or reward='speed')")
+        self.possible_agents = [f"controller_{i}" for i in range(k)]
+        self.agents: list[str] = []
+        self._agent_index = {a: i for i, a in enumerate(self.possible_agents)}
+        layout = sc.layout
+        self.state_space = layout.space("flat")
+        self.observation_spaces = {a: self._agent_observation_space(layout) for a in self.possible_agents}
+        if self.action_format == "discrete":
+            self.action_spaces = {a: spaces.Discrete(M * G) for a in self.possible_agents}
+        else:
+            self.action_spaces = {a: spaces.MultiDiscrete([M, G]) for a in self.possible_agents}
+        if multi_round:
+            self._rounds_left_idx = layout.global_index("rounds_left")
+            self._pinned_idx = layout.node_column_indices("pinned_gain")
+            self._own_idx = layout.node_column_indices("own_gain")
+            self._pinned_col = layout.node_columns.index("pinned_gain")
+            self._own_col = layout.node_columns.index("own_gain")
+        g_max = max(self.gains)
+        self._gain_scale = g_max if g_max > 0 else 1.0
+        self._np_random: np.random.Generator | None = None
+        self._np_random_seed: int | None = None
+        self._round = 0
+        self._pins: dict[str, tuple[int, int] | None] = {}
+        self._potential: dict[str, float] = {}
+
+    # --- spaces ---------------------------------------------------------------------------------
+    def _agent_observation_space(self, layout) -> spaces.Space:
+        k = self.num_controllers
+        f32 = np.float32
+        scenario_space = layout.space(self.observation_format)
+        if self.observation_format == "dict":
+            parts = dict(scenario_space.spaces)
+            parts["agent_id"] = spaces.Box(0.0, 1.0, (k,), dtype=f32)
+            return spaces.Dict(parts)
+        low = np.concatenate([scenario_space.low, np.zeros(k, dtype=f32)])
+        high = np.concatenate([scenario_space.high, np.ones(k, dtype=f32)])
+        return spaces.Box(low, high, dtype=f32)
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        """The observation space of ``agent`` (the same object at every call; equal for every agent)."""
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        """The action space of ``agent`` (the same object at every call; equal for every agent)."""
+        return self.action_spaces[agent]
+
+    def observation_names(self) -> list[str]:
+        """The name of every entry of a flat observation (the layout's names, then ``agent_id[j]``)."""
+        return self.layout.names() + [f"agent_id[{j}]" for j in range(self.num_controllers)]
+
+    # --- read-only views ---------------------------------------------------------------------------
+    @property
+    def layout(self):
+        """The scenario part's observation layout (:class:`~pin_env.envs.common.ObservationLayout`)."""
+        return self._scenarios.layout
+
+    @property
+    def system(self):
+        """The current episode's system (None before the first reset)."""
+        return self._scenarios.system
+
+    @property
+    def period(self) -> float | None:
+        """The current episode's period T (None before the first reset)."""
+        return self._scenarios.period
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The environment's RNG (``gymnasium.utils.seeding.np_random``; seeded by ``reset(seed=...)``)."""
+        if self._np_random is None:
+            self._np_random, self._np_random_seed = seeding.np_random()
+        return self._np_random
+
+    @property
+    def np_random_seed(self) -> int | None:
+        """The seed of :attr:`np_random` (None if unseeded so far)."""
+        return self._np_random_seed
+
+    def joint_oracle(self) -> dict[str, Any]:
+        """The best joint pinning of the current scenario: ``{"nodes", "gains", "gain_indices", "speed", "evaluated"}``.
+
+        Every joint choice (a multiset of k (node, gain) pairs, C(N·G + k − 1, k) of them)
+        in one batched :func:`~pin_env.core.speed.sync_speeds` call, cached with the
+        scenario; ties go to the first in lexicographic order.
+        """
+        if self._scenarios.entry is None:
+            raise PinEnvError("joint_oracle() called before reset()")
+        return dict(self._scenarios.oracle())
+
+    # --- the PettingZoo API -------------------------------------------------------------------------
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if options is not None and not isinstance(options, dict):
+            raise ValidationError("options", _short(options), "None or a dict (reset ignores options)")
+        if seed is not None or self._np_random is None:
+            self._np_random, self._np_random_seed = seeding.np_random(seed)
+        entry = self._scenarios.draw(self._np_random, seeded=seed is not None)
+        self.agents = list(self.possible_agents)
+        self._round = 0
+        self._pins = dict.fromkeys(self.agents)
+        self._potential = dict.fromkeys(self.agents, 0.0)
+        oracle = self._scenarios.oracle() if self.reward_mode == "regret" or self.oracle_in_info else None
+        observations = {a: self._observe(a) for a in self.agents}
+        infos = {}
+        for a in self.agents:
+            info: dict[str, Any] = {"num_nodes": entry.num_nodes, "period": entry.period,
+                                    "action_mask": self._info_mask()}
+            if self.oracle_in_info:
+                self._add_oracle(info, oracle)
+            infos[a] = info
+        return observations, infos
+
+    def _decode(self, agent: str, action: object) -> tuple[int, int]:
+        M, G = self.max_nodes, len(self.gains)
+        field = f"actions[{agent!r}]"
+        if self.action_format == "multi_discrete":
+            a = np.asarray(action)
+            if a.shape != (2,) or a.dtype.kind not in "iu":
+                raise ValidationError(field, _short(action),
+                                      f"an integer pair (node, gain index) in {self.action_spaces[agent]}")
+            node, g = int(a[0]), int(a[1])
+            if not (0 <= node < M and 0 <= g < G):
+                raise ValidationError(field, _short(action),
+                                      f"node in [0, {M - 1}] and gain index in [0, {G - 1}]")
+            return node, g
+        if isinstance(action, (bool, np.bool_)) or not (
+                isinstance(action, (int, np.integer))
+                or (isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu")):
+            raise ValidationError(field, _short(action),
+                                  f"an integer in [0, {M * G - 1}] ({self.action_spaces[agent]})")
+        flat = int(action)
+        if not 0 <= flat < M * G:
+            raise ValidationError(field, flat, f"an integer in [0, {M * G - 1}] ({self.action_spaces[agent]})")
+        return divmod(flat, G)
+
+    def step(self, actions: dict[str, object]):
+        if not self.agents:
+            raise PinEnvError("step() called before reset() or after the episode ended; call reset() first")
+        if not isinstance(actions, dict) or set(actions) != set(self.agents):
+            got = sorted(map(str, actions)) if isinstance(actions, dict) else _short(actions)
+            raise ValidationError("actions", got, f"a dict with one action for each of {self.agents}")
+        e = self._scenarios.entry
+        pins: dict[str, tuple[int, int] | None] = {}
+        for a in self.agents:
+            node, g = self._decode(a, actions[a])
+            if node < e.num_nodes:
+                pins[a] = (node, g)
+            elif self.invalid_action == "raise":
+                raise ValidationError(f"actions[{a!r}]", _short(actions[a]),
+                                      f"a real node: index < N = {e.num_nodes} (nodes ≥ N are padding)")
+            else:
+                pins[a] = None
+        self._pins = pins
+        key = tuple(sorted(p for p in pins.values() if p is not None))
+        speed = self._scenarios.joint_speed(key)
+        self._round += 1
+        base = -speed
+        oracle = None
+        if self.reward_mode == "regret" or self.oracle_in_info:
+            oracle = self._scenarios.oracle()
+        if self.reward_mode == "regret":
+            base += oracle["speed"]
+        total_gain = sum(self.gains[p[1]] for p in pins.values() if p is not None)
+        rewards: dict[str, float] = {}
+        for a in self.agents:
+            own = self.gains[pins[a][1]] if pins[a] is not None else 0.0
+            potential = base - self.gain_cost * (own if self.gain_cost_mode == "own" else total_gain)
+            rewards[a] = float(potential - self._potential[a])
+            self._potential[a] = potential
+        terminated = self._round >= self.rounds
+        truncated = not terminated and self.max_cycles is not None and self._round >= self.max_cycles
+        nodes = [pins[a][0] for a in self.agents if pins[a] is not None]
+        gains = [self.gains[pins[a][1]] for a in self.agents if pins[a] is not None]
+        observations = {a: self._observe(a) for a in self.agents}
+        infos = {}
+        for a in self.agents:
+            pin = pins[a]
+            info: dict[str, Any] = {"nodes": list(nodes), "gains": list(gains), "speed": speed,
+                                    "synchronizes": speed < 0, "node": None if pin is None else pin[0],
+                                    "gain": 0.0 if pin is None else self.gains[pin[1]], "valid": pin is not None,
+                                    "round": self._round, "action_mask": self._info_mask()}
+            if self.oracle_in_info:
+                self._add_oracle(info, oracle)
+            infos[a] = info
+        terminations = dict.fromkeys(self.agents, terminated)
+        truncations = dict.fromkeys(self.agents, truncated)
+        lines = [f"{a}: " + ("nothing (invalid action)" if pins[a] is None
+                             else f"node {pins[a][0]}, w = {self.gains[pins[a][1]]:.4g}") for a in self.agents]
+        lines.append(f"round {self._round} of {self.rounds}")
+        self._scenarios.set_rendered(nodes, gains, speed, lines)
+        if terminated or truncated:
+            self.agents = []
+        return observations, rewards, terminations, truncations, infos
+
+    @staticmethod
+    def _add_oracle(info: dict, oracle: dict) -> None:
+        info["oracle_nodes"] = list(oracle["nodes"])
+        info["oracle_gains"] = list(oracle["gains"])
+        info["oracle_speed"] = oracle["speed"]
+
+    # --- observations and masks -----------------------------------------------------------------------
+    def _pin_columns(self) -> tuple[np.ndarray, dict[str, tuple[int, float]]]:
+        """Total gain per node (scaled) and each controller's (node, scaled gain)."""
+        total = np.zeros(self.max_nodes)
+        own: dict[str, tuple[int, float]] = {}
+        for a, pin in self._pins.items():
+            if pin is not None:
+                gain = self.gains[pin[1]] / self._gain_scale
+                total[pin[0]] += gain / self.num_controllers
+                own[a] = (pin[0], gain)
+        return total, own
+
+    def _scenario_observation(self, agent: str):
+        obs = self._scenarios.observation()
+        if self.rounds == 1:
+            return obs
+        total, own = self._pin_columns()
+        left = (self.rounds - self._round) / self.rounds
+        mine = own.get(agent)
+        if self.observation_format == "flat":
+            obs[self._rounds_left_idx] = left
+            obs[self._pinned_idx] = total
+            if mine is not None:
+                obs[self._own_idx[mine[0]]] = mine[1]
+        else:
+            obs["globals"][self._rounds_left_idx] = left
+            obs["nodes"][:, self._pinned_col] = total
+            if mine is not None:
+                obs["nodes"][mine[0], self._own_col] = mine[1]
+        return obs
+
+    def _observe(self, agent: str):
+        obs = self._scenario_observation(agent)
+        one_hot = np.zeros(self.num_controllers, dtype=np.float32)
+        one_hot[self._agent_index[agent]] = 1.0
+        if self.observation_format == "flat":
+            return np.concatenate([obs, one_hot])
+        obs["agent_id"] = one_hot
+        return obs
+
+    def state(self) -> np.ndarray:
+        """The global state (``state_space``): the flat scenario observation with the pins, no agent id."""
+        if self._scenarios.entry is None:
+            raise PinEnvError("state() called before reset()")
+        obs = self._scenarios.flat_observation()
+        if self.rounds > 1:
+            total, _ = self._pin_columns()
+            obs[self._rounds_left_idx] = (self.rounds - self._round) / self.rounds
+            obs[self._pinned_idx] = total
+        return obs
+
+    def _bool_masks(self) -> tuple[np.ndarray, np.ndarray]:
+        node_mask = self._scenarios.entry.node_mask
+        return node_mask, np.ones(len(self.gains), dtype=bool)
+
+    def _info_mask(self):
+        node_mask, gain_mask = self._bool_masks()
+        if self.action_format == "discrete":
+            return np.repeat(node_mask, len(self.gains)).astype(np.int8)
+        return node_mask.astype(np.int8), gain_mask.astype(np.int8)
+
+    def action_masks(self, agent: str) -> np.ndarray:
+        """Valid actions of ``agent`` as a bool array: per flat action, or node mask then gain mask."""
+        if agent not in self._agent_index:
+            raise ValidationError("agent", _short(agent), f"one of {self.possible_agents}")
+        if self._scenarios.entry is None:
+            raise ValidationError("action_masks", "a call before reset()", "reset() first")
+        node_mask, gain_mask = self._bool_masks()
+        if self.action_format == "discrete":
+            return np.repeat(node_mask, len(self.gains))
+        return np.concatenate([node_mask, gain_mask])
+
+    # --- rendering and closing ----------------------------------------------------------------------------
+    def render(self):
+        """``"ansi"``: a text table with every controller's pin; ``"rgb_array"``: the topologies, pins in red."""
+        return self._scenarios.render()
+
+    def close(self) -> None:
+        self._scenarios.close()
+
+
+# --- factories (PettingZoo's module layout) ----------------------------------------------------------------
+def parallel_env(scenario: object = None, **kwargs: Any) -> MultiPinningEnv:
+    """The ParallelEnv: ``MultiPinningEnv(scenario, **kwargs)``."""
+    return MultiPinningEnv(scenario, **kwargs)
+
+
+def raw_env(scenario: object = None, **kwargs: Any):
+    """The AEC form: PettingZoo's ``parallel_to_aec(parallel_env(...))`` (controllers act in agent order)."""
+    return parallel_to_aec(parallel_env(scenario, **kwargs))
+
+
+def env(scenario: object = None, **kwargs: Any):
+    """The AEC form with PettingZoo's ``AssertOutOfBoundsWrapper`` and ``OrderEnforcingWrapper``."""
+    aec = raw_env(scenario, **kwargs)
+    aec = wrappers.AssertOutOfBoundsWrapper(aec)
+    return wrappers.OrderEnforcingWrapper(aec)
+
+
+# --- Stable-Baselines3 through SuperSuit ------------------------------------------------------------------------
+@functools.cache
+def _sb3_vec_env_class():
+    """SuperSuit's ``SB3VecEnvWrapper`` with a working ``seed()`` and SB3's truncation flag (built on first use)."""
+    from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
+
+    class SeededSB3VecEnvWrapper(SB3VecEnvWrapper):
+        """SuperSuit's SB3 VecEnv, fixed for SB3 2.x.
+
+        * ``seed(s)``: SuperSuit's wrapper forwards ``seed`` to its Gymnasium vector env,
+          which has none (AttributeError; SB3 calls it for ``PPO(..., seed=s)``). Here the
+          seed is kept and passed to the next ``reset`` as ``reset(seed=s)``; SuperSuit's
+          ``ConcatVecEnv`` then resets copy i with seed s + i, and all k controllers of a
+          copy share that copy's parallel env.
+        * ``step_wait``: SuperSuit merges terminations and truncations into ``dones``; here
+          ``info["TimeLimit.truncated"]`` (truncated and not terminated) is added, so that
+          SB3 bootstraps from ``info["terminal_observation"]`` (which SuperSuit's
+          ``MarkovVectorEnv`` sets) on truncation.
+        * ``get_attr("render_mode")`` answers (SuperSuit's raises AttributeError, and SB3's
+          ``VecMonitor`` then warns).
+        """
+
+        def __init__(self, venv, num_controllers: int = 1):
+            super().__init__(venv)
+            self.num_controllers = num_controllers
+            self._next_seed: int | None = None
+
+        def get_attr(self, attr_name: str, indices=None) -> list:
+            # SB3's VecEnvWrapper (VecMonitor, VecNormalize) asks for render_mode through
+            # get_attr, which SuperSuit forwards to a vector env without get_attr.
+            if attr_name == "render_mode":
+                return [self.render_mode] * len(list(self._get_indices(indices)))
+            return super().get_attr(attr_name, indices)
+
+        def seed(self, seed: int | None = None):
+            if seed is None:
+                seed = int(np.random.default_rng().integers(np.iinfo(np.uint32).max))
+            self._next_seed = int(seed)
+            return [self._next_seed + i // self.num_controllers for i in range(self.num_envs)]
+
+        def reset(self, seed: int | None = None, options: dict | None = None):
+            if seed is not None:
+                self._next_seed = int(seed)
+            seed, self._next_seed = self._next_seed, None
+            observations, self.reset_infos = self.venv.reset(seed=seed, options=options)
+            return observations
+
+        def step_wait(self):
+            observations, rewards, terminations, truncations, infos = self.venv.step_wait()
+            terminations = np.asarray(terminations, dtype=bool)
+            truncations = np.asarray(truncations, dtype=bool)
+            dones = terminations | truncations
+            for i, info in enumerate(infos):
+                info["TimeLimit.truncated"] = bool(truncations[i] and not terminations[i])
+            return observations, rewards, dones, infos
+
+    return SeededSB3VecEnvWrapper
+
+
+def make_sb3_vec_env(num_vec_envs: int = 1, *, seed: int | None = None, num_cpus: int = 0, monitor: bool = True,
+                     **env_kwargs: Any):
+    """A Stable-Baselines3 VecEnv of ``num_vec_envs`` copies of the parallel env, one slot per controller.
+
+    SuperSuit's ``pettingzoo_env_to_vec_env_v1`` makes each controller a slot of a
+    vector env (one policy shared by all controllers: parameter sharing, which the
+    identical spaces allow; the one-hot id tells the controllers apart), and
+    ``concat_vec_envs_v1(..., base_class="stable_baselines3")`` concatenates the copies:
+    ``num_envs = num_vec_envs · num_controllers``. Two workarounds (see
+    ``SeededSB3VecEnvWrapper``): ``seed()`` works (SuperSuit's raises AttributeError),
+    and ``info["TimeLimit.truncated"]`` is set. With ``monitor`` the result is wrapped in
+    SB3's ``VecMonitor`` (episode returns for the logger; an episode's return is counted
+    per controller slot).
+
+    Parameters
+    ----------
+    num_vec_envs : int
+        Copies of the parallel env.
+    seed : int, optional
+        Seed of the first reset (copy i gets seed + i). Without it each copy seeds itself
+        from the OS at its first reset; ``model = PPO(..., seed=s)`` seeds it too.
+    num_cpus : int
+        0 or 1: one process. More: SuperSuit's ``ProcConcatVec``, copies spread over
+        processes; its seeds overlap between processes (process j's copy i gets
+        seed + j + i), so give each process one copy (``num_cpus = num_vec_envs``).
+    monitor : bool
+        Wrap in ``VecMonitor``.
+    **env_kwargs
+        Arguments of :class:`MultiPinningEnv`.
+
+    Examples
+    --------
+    >>> venv = make_sb3_vec_env(2, seed=0, scenario="paper-system-1", num_controllers=2)
+    >>> venv.num_envs, venv.reset().shape
+    (4, (4, 122))
+    """
+    import supersuit as ss
+
+    copies = _check_int(num_vec_envs, "num_vec_envs", 1)
+    _check_int(num_cpus, "num_cpus", 0)
+    par_env = parallel_env(**env_kwargs)
+    venv = ss.pettingzoo_env_to_vec_env_v1(par_env)
+    venv = ss.concat_vec_envs_v1(venv, copies, num_cpus=num_cpus, base_class="stable_baselines3")
+    venv = _sb3_vec_env_class()(venv.venv, par_env.num_controllers)
+    if seed is not None:
+        venv.seed(seed)
+    if monitor:
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        venv = VecMonitor(venv)
+    return venv
