@@ -416,6 +416,7 @@ def test_render_and_pickle():
     env.reset(seed=0)
     env.step({"controller_0": 0, "controller_1": 3})
     text = env.render()
+    assert text.startswith("MultiPinningEnv: ")
     assert "controller_0: node 0, w = 1" in text and "controller_1: node 1, w = 5" in text
     rgb = mp.parallel_env(SPEC, pool_size=4, render_mode="rgb_array")
     rgb.reset(seed=0)

@@ -10,6 +10,9 @@ ID                                 class                                        
 
 From another project use ``gym.make("pin_env:pin_env/Pinning-v0", ...)``: the part
 before the colon is imported first, which registers the IDs.
+
+The PettingZoo multi-controller environment ``pin_env/multi_pinning-v0`` lives in
+:mod:`pin_env.envs.multi_pinning` (not imported here: PettingZoo is optional).
 """
 
 from pin_env.envs.budget import PinningBudgetEnv

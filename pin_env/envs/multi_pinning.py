@@ -198,6 +198,9 @@ class MultiPinningScenarios(PinningEnvBase):
     def _render_lines(self) -> list[str]:
         return self.controller_lines
 
+    def _render_ansi(self) -> str:
+        return super()._render_ansi().replace(type(self).__name__, "MultiPinningEnv", 1)
+
 
 class MultiPinningEnv(ParallelEnv):
     """
