@@ -117,11 +117,6 @@ class MultiPinningScenarios(PinningEnvBase):
         """The current episode's prepared scenario."""
         return self._entry
 
-    @property
-    def min_nodes(self) -> int:
-        """The smallest N a scenario can have."""
-        return self._source.min_nodes
-
     def _prepare_tables(self, entry: PreparedScenario) -> None:
         entry.tables["joint_speeds"] = {}
         N, G, k = entry.num_nodes, len(self.gains), self.num_controllers
