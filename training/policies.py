@@ -153,9 +153,12 @@ def candidate_speeds(row: np.ndarray, spec: ObsSpec) -> np.ndarray:
 
 
 class _Memo:
-    """A bounded memo of :func:`candidate_speeds` keyed by the observation's bytes."""
+    """A memo of :func:`candidate_speeds` keyed by the observation's bytes.
 
-    def __init__(self, size: int = 200_000):
+    Bounded at ``size`` observations (the oldest entry is dropped first).
+    """
+
+    def __init__(self, size: int = 20_000):
         self.size = size
         self.data: OrderedDict[bytes, np.ndarray] = OrderedDict()
 
