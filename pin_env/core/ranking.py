@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.optimize
 
-from pin_env.core.speed import _log_rho_batch, check_period
+from pin_env.core.speed import _log_rho_auto, check_period
 from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real
 from pin_env.errors import ValidationError
 
@@ -140,7 +140,8 @@ class Ranking:
 
 
 def rank_pinnings(system: SwitchedSystem, period: object, gains: object = (5.0,),
-                  nodes: Sequence[int] | None = None) -> Ranking:
+                  nodes: Sequence[int] | None = None, n_jobs: int | None = None,
+                  method: str = "auto", dense_max: int | None = None) -> Ranking:
     """Exact b of every single-node pinning on a gain grid, in one batched call.
 
     Parameters
@@ -152,6 +153,16 @@ def rank_pinnings(system: SwitchedSystem, period: object, gains: object = (5.0,)
         Gain grid w ≥ 0 (default ``(5.0,)``).
     nodes : sequence of int, optional
         Candidate nodes (default: all).
+    n_jobs : int, optional
+        Worker processes over candidates: None (default) serial for small problems and
+        every core for large ones (see :mod:`pin_env.core.speed`); 1 serial; k processes.
+        The speeds do not depend on it.
+    method : {"auto", "dense", "sparse"}
+        Dense path up to matrix size ``dense_max`` (default
+        :data:`pin_env.core.sparse.DENSE_MAX_SIZE`), sparse path above (see
+        :mod:`pin_env.core.sparse`; ``system`` may be a ``SparseSwitchedSystem``).
+    dense_max : int, optional
+        Override of that threshold.
 
     Returns
     -------
@@ -175,7 +186,8 @@ def rank_pinnings(system: SwitchedSystem, period: object, gains: object = (5.0,)
     w = np.zeros((cand.size * grid.size, system.num_nodes))
     rows = np.arange(w.shape[0])
     w[rows, np.repeat(cand, grid.size)] = np.tile(grid, cand.size)
-    log_rho = _log_rho_batch(system, w, T).reshape(cand.size, grid.size)
+    log_rho = _log_rho_auto(system, w, T, n_jobs=n_jobs, method=method,
+                            dense_max=dense_max).reshape(cand.size, grid.size)
     return Ranking(period=T, nodes=cand, gains=grid, log_radius=log_rho)
 
 
@@ -202,13 +214,15 @@ class PinningSetResult:
 
 
 def best_pinning_set(system: SwitchedSystem, period: object, k: int, gain: float = 5.0,
-                     max_exact: int = MAX_EXACT_SUBSETS) -> PinningSetResult:
+                     max_exact: int = MAX_EXACT_SUBSETS, n_jobs: int | None = None,
+                     method: str = "auto", dense_max: int | None = None) -> PinningSetResult:
     """The k pinned nodes (each with gain ``gain``) that give the smallest b.
 
     If :math:`\\binom{N}{k} \\le` ``max_exact`` every subset is evaluated and the result
     is exact (ties to the lexicographically first subset). Otherwise a greedy search
     adds, k times, the node that most lowers b given the nodes already chosen; that is
     a heuristic with no optimality guarantee (``result.exact`` is False).
+    ``n_jobs``, ``method`` and ``dense_max`` are as in :func:`rank_pinnings`.
 
     Examples
     --------
@@ -227,7 +241,7 @@ def best_pinning_set(system: SwitchedSystem, period: object, k: int, gain: float
         w = np.zeros((len(subsets), N))
         for row, subset in enumerate(subsets):
             w[row, list(subset)] = w_val
-        log_rho = _log_rho_batch(system, w, T)
+        log_rho = _log_rho_auto(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max)
         best = argmin_lowest_index(log_rho)
         chosen = subsets[best]
         return PinningSetResult(Pinning(chosen, (w_val,) * k), float(log_rho[best] / T), True, len(subsets))
@@ -239,7 +253,7 @@ def best_pinning_set(system: SwitchedSystem, period: object, k: int, gain: float
         w = np.zeros((len(rest), N))
         w[:, chosen] = w_val
         w[np.arange(len(rest)), rest] = w_val
-        log_rho = _log_rho_batch(system, w, T)
+        log_rho = _log_rho_auto(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max)
         evaluated += len(rest)
         pick = argmin_lowest_index(log_rho)
         chosen.append(rest[pick])
@@ -249,12 +263,14 @@ def best_pinning_set(system: SwitchedSystem, period: object, k: int, gain: float
 
 
 def optimal_gain(system: SwitchedSystem, node: int, period: object, w_min: float = 0.0,
-                 w_max: float = 50.0, grid: int = 41, xtol: float = 1e-8) -> tuple[float, float]:
+                 w_max: float = 50.0, grid: int = 41, xtol: float = 1e-8, n_jobs: int | None = None,
+                 method: str = "auto", dense_max: int | None = None) -> tuple[float, float]:
     """The gain w in [w_min, w_max] minimizing b when ``node`` alone is pinned.
 
     b(w) need not be convex or even unimodal, so b is first evaluated on ``grid``
     points (log-spaced if w_min > 0, else linear), then refined by a bounded scalar
-    search (Brent) between the neighbours of the best grid point.
+    search (Brent) between the neighbours of the best grid point. ``n_jobs`` (for the
+    grid), ``method`` and ``dense_max`` are as in :func:`rank_pinnings`.
 
     Returns
     -------
@@ -279,14 +295,14 @@ def optimal_gain(system: SwitchedSystem, node: int, period: object, w_min: float
     points = np.geomspace(lo, hi, grid) if lo > 0 else np.linspace(lo, hi, grid)
     w = np.zeros((grid, N))
     w[:, node_idx] = points
-    b = _log_rho_batch(system, w, T) / T
+    b = _log_rho_auto(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max) / T
     i = argmin_lowest_index(b)
     left, right = points[max(i - 1, 0)], points[min(i + 1, grid - 1)]
 
     def speed_at(x: float) -> float:
         vec = np.zeros((1, N))
         vec[0, node_idx] = x
-        return float(_log_rho_batch(system, vec, T)[0] / T)
+        return float(_log_rho_auto(system, vec, T, n_jobs=1, method=method, dense_max=dense_max)[0] / T)
 
     res = scipy.optimize.minimize_scalar(speed_at, bounds=(left, right), method="bounded",
                                          options={"xatol": xtol * max(1.0, right)})

@@ -27,20 +27,36 @@ Numerics
 :math:`\\rho(R)` under- or overflows double precision long before :math:`b` stops
 being well defined (``b*T = -2000`` is a fine answer, ``exp(-2000)`` is not a
 double). Every factor is therefore shifted by a scalar :math:`s_k`,
-:math:`F_k = e^{\\tau_k (D_k - s_k I)}`, the product is renormalised after every
-multiplication, and
+:math:`F_k = e^{\\tau_k (D_k - s_k I)}`, scaled to max-abs entry 1 (factor
+:math:`c_k`), the product is renormalised after every multiplication (factors
+:math:`d_j`), and
 
 .. math::
 
-    \\ln \\rho(R) = \\sum_k \\tau_k s_k + \\sum_k \\ln c_k + \\ln \\rho(\\textstyle\\prod_k F_k / c),
+    \\ln \\rho(R) = \\sum_k \\tau_k \\operatorname{Re} s_k + \\sum_k \\ln c_k + \\sum_j \\ln d_j
+    + \\ln \\rho(\\textstyle\\prod_k F_k / (c\\,d)),
 
-which is exact because scalar shifts commute with everything. :math:`s_k` is the
-upper end of the Gershgorin bound on the real parts of the eigenvalues of
-:math:`D_k` when that interval is narrow (``tau_k * width <= 600``, so no mode of
-:math:`F_k` under- or overflows), and :math:`\\max \\operatorname{Re} \\lambda(D_k)`
-otherwise. No eigendecomposition of :math:`D_k` is reused across periods: the
-:math:`D_k` are often nearly defective and that shortcut is badly wrong.
+which is exact because scalar shifts commute with everything. :math:`s_k` is the mean
+of the diagonal of :math:`D_k` (Higham's trace shift: it lowers the norm the scaling and
+squaring of ``scipy.linalg.expm`` sees, so it needs fewer squarings) when the Gershgorin
+interval of the real parts of the eigenvalues of :math:`\\tau_k D_k` is narrow
+(width <= 600, so no mode of :math:`F_k` under- or overflows), and
+:math:`\\max \\operatorname{Re} \\lambda(D_k)` otherwise. No eigendecomposition of
+:math:`D_k` is reused across periods: the :math:`D_k` are often nearly defective and
+that shortcut is badly wrong.
 
+The dominant eigenvalue of the (renormalised) product :math:`P` is found by repeated
+squaring, :math:`Z = P^{2^j}` (renormalised), until :math:`Z` has numerical rank below
+8; a Rayleigh–Ritz step with :math:`P` itself on the range of :math:`Z` then gives the
+eigenvalue of largest modulus, accepted only with a certificate (relative residual of
+the Ritz pair below 1e-12 and every eigenvalue outside the subspace provably smaller,
+from :math:`\\|Z - QQ^T Z\\|` and the growth of :math:`\\|P^{2^j}\\|`). Products that
+fail the certificate (clusters of more than 7 eigenvalues of equal modulus, tiny gaps)
+fall back to ``numpy.linalg.eigvals``. This is 2–4x cheaper than ``eigvals`` for
+N n >= 64 and agrees with it to about 1e-13 in :math:`\\ln\\rho`.
+
+Reductions to N x N
+-------------------
 Proposition 1 fast path: when :math:`\\Lambda = c I` (the paper's case is c = 1),
 
 .. math::
@@ -52,10 +68,37 @@ Proposition 1 fast path: when :math:`\\Lambda = c I` (the paper's case is c = 1)
 computed on N x N matrices instead of Nn x Nn. :math:`A` shifts every b by the same
 amount (the paper's proof writes this as a product and a scaling; it is an additive
 shift), so it never changes the ranking.
+
+More generally, when :math:`A\\Lambda = \\Lambda A` and both are diagonalised by one
+well-conditioned :math:`V` (:math:`V^{-1} A V = \\operatorname{diag}(a_j)`,
+:math:`V^{-1} \\Lambda V = \\operatorname{diag}(\\lambda_j)`), :math:`D_k` is similar to
+the direct sum of the N x N matrices :math:`a_j I - \\lambda_j (r L_k + W)`, and
+
+.. math::
+
+    \\ln\\rho(R) = \\max_j \\bigl[T \\operatorname{Re} a_j
+    + \\ln\\rho\\bigl(\\textstyle\\prod_k e^{-\\lambda_j \\tau_k (r L_k + W)}\\bigr)\\bigr],
+
+one (possibly complex) N x N problem per distinct :math:`\\lambda_j` (a conjugate pair
+counts once). This is used when the commutator is below 1e-14 relative and
+:math:`\\operatorname{cond}(V) \\le 10^3`; otherwise the full Nn x Nn product is used.
+
+Parallelism
+-----------
+Candidates are independent: large batches are split over worker processes
+(``concurrent.futures.ProcessPoolExecutor``; ``fork`` on Linux, so scripts need no
+``if __name__ == "__main__"`` guard, ``forkserver`` elsewhere; one BLAS thread each;
+kept alive for later calls, :func:`shutdown_pool` stops them). ``n_jobs=None`` (the
+default) picks serial for small batches (estimated work below
+:data:`PARALLEL_MIN_SECONDS` of one core) and ``os.cpu_count()`` workers above;
+``n_jobs=1`` is always serial, ``n_jobs=k`` uses k processes. The result does not
+depend on ``n_jobs`` (each candidate is computed by the same code, independently).
 """
 
 from __future__ import annotations
 
+import sys
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -73,12 +116,31 @@ __all__ = [
     "sync_speeds",
 ]
 
-#: A factor is shifted by its Gershgorin upper bound when tau * (bound width) is at most this.
+#: The trace shift is used when tau * (Gershgorin width of the real parts) is at most this.
 _GERSHGORIN_SPAN = 600.0
 #: Bytes of segment matrices built at once; larger candidate batches are processed in chunks.
 _CHUNK_BYTES = 64 * 2**20
 #: Matrix size from which the batched kernels run with one BLAS thread (faster here).
 _SINGLE_THREAD_FROM = 24
+#: Matrix size from which the dominant eigenvalue comes from squaring + Rayleigh–Ritz (else eigvals).
+_SUBSPACE_FROM = 24
+#: Subspace dimension of the Rayleigh–Ritz step (clusters up to this minus one are resolved).
+_SUBSPACE_DIM = 8
+#: Squarings tried (P^(2^j), j <= this) before falling back to eigvals.
+_MAX_SQUARINGS = 10
+#: Singular values of Z @ Omega below this (relative) count as zero.
+_RANK_TOL = 1e-10
+#: Largest accepted relative residual ||P x - theta x|| / (||P||_F ||x||) of the dominant Ritz pair.
+_RITZ_TOL = 1e-12
+#: Commuting split: largest relative commutator ||A Λ - Λ A|| / (||A|| ||Λ||) and cond(V).
+_COMMUTATOR_TOL = 1e-14
+_SPLIT_MAX_COND = 1e3
+#: n_jobs=None runs serially when the estimated single-core work is below this many seconds.
+PARALLEL_MIN_SECONDS = 1.5
+#: Rough single-core rate (flop/s) of the dense kernels, for that estimate only.
+_FLOP_RATE = 3e10
+#: Process start method of the worker pool; None: ``fork`` on Linux, else ``forkserver``/``spawn``.
+START_METHOD: str | None = None
 
 _controller = None
 
@@ -108,7 +170,8 @@ def _gain_matrix(system: SwitchedSystem, gains: object) -> np.ndarray:
     try:
         w = np.array(gains, dtype=float)
     except (TypeError, ValueError):
-        raise ValidationError("gains", repr(gains)[:80], "a Pinning, a list of Pinnings or an array of W diagonals") from None
+        raise ValidationError("gains", repr(gains)[:80],
+                              "a Pinning, a list of Pinnings or an array of W diagonals") from None
     if w.ndim == 1:
         w = w[None, :]
     if w.ndim != 2 or w.shape[1] != N:
@@ -157,8 +220,8 @@ def _general_generators(system: SwitchedSystem, w: np.ndarray) -> np.ndarray:
     return D
 
 
-def _reduced_generators(system: SwitchedSystem, w: np.ndarray, c: float) -> np.ndarray:
-    """Proposition 1 generators :math:`-c(r L_k + W)`, shape (C, p, N, N)."""
+def _reduced_generators(system: SwitchedSystem, w: np.ndarray, c: complex) -> np.ndarray:
+    """Reduced generators :math:`-c(r L_k + W)` (c real or complex), shape (C, p, N, N)."""
     M = -c * system.r * system.laplacians
     G = np.broadcast_to(M, (w.shape[0],) + M.shape).copy()
     idx = np.arange(system.num_nodes)
@@ -166,12 +229,116 @@ def _reduced_generators(system: SwitchedSystem, w: np.ndarray, c: float) -> np.n
     return G
 
 
+def _commuting_split(A: np.ndarray, coupling: np.ndarray) -> list[tuple[complex, float]] | None:
+    """Groups :math:`(\\lambda, \\max \\operatorname{Re} a)` of the split, or None if it does not apply.
+
+    :math:`\\Lambda = cI` gives ``[(c, max Re eig(A))]`` exactly. Otherwise A and Λ must
+    commute (relative commutator <= 1e-14) and be diagonalised by one V with
+    cond(V) <= 1e3 (checked on the residuals). One entry per distinct λ, conjugate
+    pairs once (they give conjugate products of equal spectral radius).
+    """
+    n = A.shape[0]
+    c = coupling[0, 0]
+    if np.array_equal(coupling, c * np.eye(n)):
+        return [(float(c), float(np.linalg.eigvals(A).real.max()))]
+    scale = np.linalg.norm(A) * np.linalg.norm(coupling)
+    if scale == 0 or np.linalg.norm(A @ coupling - coupling @ A) > _COMMUTATOR_TOL * scale:
+        return None
+    # a generic combination has the common eigenvectors (if both are diagonalisable)
+    _, V = np.linalg.eig(coupling + (np.sqrt(2.0) - 1.0) * A)
+    if not np.all(np.isfinite(V)) or np.linalg.cond(V) > _SPLIT_MAX_COND:
+        return None
+    Vinv = np.linalg.inv(V)
+    lam_mat = Vinv @ coupling @ V
+    a_mat = Vinv @ A @ V
+    off = ~np.eye(n, dtype=bool)
+    tol = 1e-12
+    if (np.abs(lam_mat[off]).max(initial=0.0) > tol * max(np.abs(coupling).max(), 1e-300)
+            or np.abs(a_mat[off]).max(initial=0.0) > tol * max(np.abs(A).max(), 1e-300)):
+        return None
+    lam, a = np.diag(lam_mat), np.diag(a_mat)
+    groups: list[tuple[complex, float]] = []
+    used = np.zeros(n, dtype=bool)
+    atol = 1e-12 * max(np.abs(lam).max(), 1e-300)
+    for j in range(n):
+        if used[j]:
+            continue
+        same = np.abs(lam - lam[j]) <= atol
+        conj = np.abs(lam - np.conj(lam[j])) <= atol
+        used |= same | conj
+        value = complex(lam[j]) if abs(lam[j].imag) > atol else float(lam[j].real)
+        if isinstance(value, complex) and value.imag < 0:
+            value = value.conjugate()
+        groups.append((value, float(a[same | conj].real.max())))
+    return groups
+
+
+def _dominant_log_modulus(P: np.ndarray) -> np.ndarray:
+    """:math:`\\ln \\rho(P)` for a stack ``P`` (C, m, m) with max-abs entries near 1.
+
+    Repeated squaring + Rayleigh–Ritz with a certificate (see the module notes);
+    candidates without a certificate fall back to ``numpy.linalg.eigvals``.
+    """
+    C, m, _ = P.shape
+    out = np.full(C, np.nan)
+    k = _SUBSPACE_DIM
+    if m >= _SUBSPACE_FROM:
+        omega = np.random.default_rng(20240528).standard_normal((m, k))
+        p_norm = np.linalg.norm(P, axis=(1, 2))
+        Z = P.copy()
+        log_z = np.zeros(C)                      # ln maxabs(P^(2^j)) after j squarings
+        todo = np.arange(C)
+        for j in range(1, _MAX_SQUARINGS + 1):
+            Z = Z @ Z
+            zs = np.abs(Z).max(axis=(1, 2))
+            if not np.all(np.isfinite(zs)) or np.any(zs == 0):
+                break                            # nilpotent-like or overflow: let eigvals decide
+            Z /= zs[:, None, None]
+            log_z[todo] = 2 * log_z[todo] + np.log(zs)
+            if j < 2:
+                continue
+            U, sv, _ = np.linalg.svd(Z @ omega, full_matrices=False)
+            power = 2.0**j
+            done = np.zeros(todo.size, dtype=bool)
+            for t, cand in enumerate(todo):
+                rank = int(np.count_nonzero(sv[t] > _RANK_TOL * sv[t, 0]))
+                if rank >= k:
+                    continue
+                Q = U[t, :, :rank]
+                PQ = P[cand] @ Q
+                theta, Y = np.linalg.eig(Q.conj().T @ PQ)
+                i = int(np.argmax(np.abs(theta)))
+                y = Y[:, i]
+                residual = np.linalg.norm(PQ @ y - theta[i] * (Q @ y)) / (p_norm[cand] * np.linalg.norm(y))
+                if not residual <= _RITZ_TOL:
+                    continue
+                outside = np.linalg.norm(Z[t] - Q @ (Q.conj().T @ Z[t])) / np.linalg.norm(Z[t])
+                # every eigenvalue mu outside span(Q): |mu|^(2^j) <= m * outside * maxabs(P^(2^j))
+                bound = (np.log(outside + _RANK_TOL) + log_z[cand] + np.log(m)) / power
+                if np.log(np.abs(theta[i])) > bound:
+                    out[cand] = np.log(np.abs(theta[i]))
+                    done[t] = True
+            if np.any(done):
+                keep = ~done
+                todo, Z = todo[keep], Z[keep]
+            if not todo.size:
+                break
+    rest = np.flatnonzero(np.isnan(out))
+    if rest.size:
+        rho = np.abs(np.linalg.eigvals(P[rest])).max(axis=1)
+        if np.any(~(rho > 0)) or not np.all(np.isfinite(rho)):
+            raise PinEnvError("the spectral radius of the transition matrix could not be resolved "
+                              "in double precision (product numerically nilpotent or non-finite)")
+        out[rest] = np.log(rho)
+    return out
+
+
 def _log_rho_products(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
     """ln ρ(e^{τ_p G_p} ... e^{τ_1 G_1}) for a batch of generator sequences.
 
     Parameters
     ----------
-    G : ndarray, shape (C, p, m, m)
+    G : ndarray, shape (C, p, m, m), real or complex
     taus : ndarray, shape (p,)
 
     Returns
@@ -179,19 +346,25 @@ def _log_rho_products(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
     ndarray, shape (C,)
     """
     C, p, m, _ = G.shape
-    diag = np.diagonal(G, axis1=2, axis2=3)
-    radius = np.abs(G).sum(axis=3) - np.abs(diag)
-    hi = (diag + radius).max(axis=2)            # (C, p): upper bound of Re eig
-    lo = (diag - radius).min(axis=2)
-    shift = hi.copy()
-    wide = (hi - lo) * taus[None, :] > _GERSHGORIN_SPAN
-    if np.any(wide):
-        shift[wide] = np.linalg.eigvals(G[wide]).real.max(axis=1)
     X = G * taus[None, :, None, None]
+    diag = np.diagonal(X, axis1=2, axis2=3)
+    radius = np.abs(X).sum(axis=3) - np.abs(diag)
+    hi = (diag.real + radius).max(axis=2)       # (C, p): bounds of Re eig(τ_k G_k)
+    lo = (diag.real - radius).min(axis=2)
+    shift = diag.mean(axis=2)                   # trace shift: smallest norm for expm
+    wide = (hi - lo) > _GERSHGORIN_SPAN
+    if np.any(wide):
+        eig = np.linalg.eigvals(X[wide])
+        shift[wide] = eig.real.max(axis=1)
     idx = np.arange(m)
-    X[:, :, idx, idx] -= (shift * taus[None, :])[:, :, None]
+    X[:, :, idx, idx] -= shift[:, :, None]
     F = scipy.linalg.expm(X)
-    log_acc = (shift * taus[None, :]).sum(axis=1)
+    factor_scale = np.abs(F).max(axis=(2, 3))  # (C, p)
+    if np.any(~(factor_scale > 0)) or not np.all(np.isfinite(factor_scale)):
+        raise PinEnvError("a transition matrix factor lost all precision "
+                          "(zero or non-finite); the inputs are too extreme for double precision")
+    F /= factor_scale[:, :, None, None]
+    log_acc = shift.real.sum(axis=1) + np.log(factor_scale).sum(axis=1)
     P = F[:, 0]
     for k in range(1, p):
         P = F[:, k] @ P
@@ -199,35 +372,40 @@ def _log_rho_products(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
         if np.any(~(scale > 0)) or not np.all(np.isfinite(scale)):
             raise PinEnvError("the transition matrix product lost all precision "
                               "(zero or non-finite); the inputs are too extreme for double precision")
-        P = P / scale[:, None, None]
+        P /= scale[:, None, None]
         log_acc = log_acc + np.log(scale)
-    rho = np.abs(np.linalg.eigvals(P)).max(axis=1)
-    if np.any(~(rho > 0)) or not np.all(np.isfinite(rho)):
-        raise PinEnvError("the spectral radius of the transition matrix could not be resolved "
-                          "in double precision (product numerically nilpotent or non-finite)")
-    return log_acc + np.log(rho)
+    return log_acc + _dominant_log_modulus(P)
 
 
-def _log_rho_batch(system: SwitchedSystem, w: np.ndarray, period: float) -> np.ndarray:
-    """ln ρ(R) for every candidate W diagonal in ``w`` (C, N); chunked, one BLAS thread."""
+def _problem_size(system: SwitchedSystem) -> tuple[int, int, bool]:
+    """(matrix size m, number of m x m problems per candidate, complex?) of the dense path."""
+    groups = _commuting_split(system.A, system.coupling)
+    if groups is None:
+        return system.num_nodes * system.state_dim, 1, False
+    return system.num_nodes, len(groups), any(isinstance(lam, complex) for lam, _ in groups)
+
+
+def _log_rho_serial(system: SwitchedSystem, w: np.ndarray, period: float) -> np.ndarray:
+    """ln ρ(R) for every candidate W diagonal in ``w`` (C, N) in this process; chunked, one BLAS thread."""
     taus = system.dwell * period
-    c = system.coupling_scalar
-    if c is not None:
+    groups = _commuting_split(system.A, system.coupling)
+    if groups is not None:
         m = system.num_nodes
-        build = lambda chunk: _reduced_generators(system, chunk, c)  # noqa: E731
-        offset = period * float(np.linalg.eigvals(system.A).real.max())
+        problems = [(lambda chunk, lam=lam: _reduced_generators(system, chunk, lam), period * alpha)
+                    for lam, alpha in groups]
     else:
         m = system.num_nodes * system.state_dim
-        build = lambda chunk: _general_generators(system, chunk)  # noqa: E731
-        offset = 0.0
-    per_candidate = 3 * system.num_topologies * m * m * 8
+        problems = [(lambda chunk: _general_generators(system, chunk), 0.0)]
+    per_candidate = 3 * system.num_topologies * m * m * 16
     step = max(1, _CHUNK_BYTES // per_candidate)
-    out = np.empty(w.shape[0])
+    out = np.full(w.shape[0], -np.inf)
 
     def run() -> None:
         for start in range(0, w.shape[0], step):
             chunk = w[start:start + step]
-            out[start:start + step] = _log_rho_products(build(chunk), taus) + offset
+            for build, offset in problems:
+                value = _log_rho_products(build(chunk), taus) + offset
+                out[start:start + step] = np.maximum(out[start:start + step], value)
 
     if m >= _SINGLE_THREAD_FROM:
         with _blas_one_thread():
@@ -237,7 +415,147 @@ def _log_rho_batch(system: SwitchedSystem, w: np.ndarray, period: float) -> np.n
     return out
 
 
-def sync_speeds(system: SwitchedSystem, pinnings: object, period: object) -> np.ndarray:
+# --- parallel evaluation over candidates -----------------------------------------------
+_pool = None
+_pool_workers = 0
+_in_worker = False
+
+
+def _worker_init() -> None:
+    """Process-pool initializer: one BLAS thread, and never nest pools."""
+    global _in_worker
+    _in_worker = True
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1, user_api="blas")
+
+
+def _start_method() -> str:
+    """``fork`` on Linux (no re-import of ``__main__``, so unguarded scripts work), else forkserver/spawn."""
+    import multiprocessing
+
+    if START_METHOD is not None:
+        return START_METHOD
+    methods = multiprocessing.get_all_start_methods()
+    if sys.platform.startswith("linux") and "fork" in methods:
+        return "fork"
+    return "forkserver" if "forkserver" in methods else "spawn"
+
+
+def _executor(workers: int):
+    """The module's process pool with ``workers`` processes (created on first use, then reused)."""
+    global _pool, _pool_workers
+    if _pool is not None and _pool_workers == workers:
+        return _pool
+    shutdown_pool()
+    import concurrent.futures
+    import multiprocessing
+
+    ctx = multiprocessing.get_context(_start_method())
+    if ctx.get_start_method() == "forkserver":
+        ctx.set_forkserver_preload(["pin_env.core.speed"])
+    _pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                                   initializer=_worker_init)
+    _pool_workers = workers
+    return _pool
+
+
+def _map_chunks(function, args_list: list[tuple], workers: int) -> list:
+    """``[function(*args) for args in args_list]`` over the process pool, in order.
+
+    Workers are started (forked) on the first submit; Python >= 3.12 warns about
+    forking a process with threads (here: BLAS's own), which the children never touch.
+    A pool broken by a killed worker is replaced once.
+    """
+    import concurrent.futures
+
+    for attempt in range(2):
+        pool = _executor(workers)
+        try:
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message=".*fork.*", category=DeprecationWarning)
+                futures = [pool.submit(function, *args) for args in args_list]
+            return [f.result() for f in futures]
+        except concurrent.futures.process.BrokenProcessPool:
+            shutdown_pool()
+            if attempt:
+                raise
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def shutdown_pool() -> None:
+    """Stop the worker processes of the parallel ranking (they are restarted when needed)."""
+    global _pool, _pool_workers
+    if _pool is not None:
+        _pool.shutdown(wait=True, cancel_futures=True)
+    _pool, _pool_workers = None, 0
+
+
+def available_cores() -> int:
+    """CPU cores this process may use (``os.sched_getaffinity`` where available)."""
+    import os
+
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def resolve_n_jobs(n_jobs: int | None, work_seconds: float, tasks: int) -> int:
+    """Number of worker processes for ``tasks`` independent tasks.
+
+    ``None``: 1 if ``work_seconds`` (estimated single-core time) is below
+    :data:`PARALLEL_MIN_SECONDS`, else every available core; ``-1``: every core;
+    ``k >= 1``: k. Never more than ``tasks``; 1 inside a worker process.
+    """
+    if n_jobs is not None and (isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer))
+                               or not (n_jobs >= 1 or n_jobs == -1)):
+        raise ValidationError("n_jobs", repr(n_jobs), "None (automatic), -1 (all cores) or an integer ≥ 1")
+    if _in_worker or tasks <= 1:
+        return 1
+    if n_jobs is None:
+        jobs = available_cores() if work_seconds >= PARALLEL_MIN_SECONDS else 1
+    elif n_jobs == -1:
+        jobs = available_cores()
+    else:
+        jobs = int(n_jobs)
+    return max(1, min(jobs, tasks))
+
+
+def _estimated_seconds(system: SwitchedSystem, candidates: int) -> float:
+    """Rough single-core seconds of the dense path (for the automatic n_jobs only)."""
+    m, problems, is_complex = _problem_size(system)
+    flops = candidates * problems * (4.0 if is_complex else 1.0) * (30 * system.num_topologies + 20) * m**3
+    return flops / _FLOP_RATE
+
+
+def _log_rho_batch(system: SwitchedSystem, w: np.ndarray, period: float, n_jobs: int | None = 1) -> np.ndarray:
+    """ln ρ(R) for every candidate W diagonal in ``w`` (C, N); serial or over worker processes.
+
+    The same per-candidate computation either way, so the result does not depend on ``n_jobs``.
+    """
+    C = w.shape[0]
+    jobs = 1 if n_jobs == 1 else resolve_n_jobs(n_jobs, _estimated_seconds(system, C), C)
+    if jobs == 1:
+        return _log_rho_serial(system, w, period)
+    pieces = np.array_split(np.arange(C), min(C, 4 * jobs))
+    results = _map_chunks(_log_rho_serial, [(system, w[rows], period) for rows in pieces], jobs)
+    return np.concatenate(results)
+
+
+def _log_rho_auto(system: object, w: np.ndarray, period: float, n_jobs: int | None = None,
+                  method: str = "auto", dense_max: int | None = None) -> np.ndarray:
+    """ln ρ(R) for the W diagonals ``w`` (C, N) by the dense or the sparse path (see :mod:`pin_env.core.sparse`)."""
+    from pin_env.core.sparse import SparseSwitchedSystem, _sparse_log_rho_batch, use_dense
+
+    if use_dense(system, method, dense_max):
+        dense = system.to_dense() if isinstance(system, SparseSwitchedSystem) else system
+        return _log_rho_batch(dense, w, period, n_jobs=n_jobs)
+    return _sparse_log_rho_batch(system, w, period, n_jobs=n_jobs)
+
+
+def sync_speeds(system: SwitchedSystem, pinnings: object, period: object, n_jobs: int | None = None,
+                method: str = "auto", dense_max: int | None = None) -> np.ndarray:
     """Synchronization speeds :math:`b = \\ln\\rho(R)/T` of many pinnings at once.
 
     Parameters
@@ -247,6 +565,17 @@ def sync_speeds(system: SwitchedSystem, pinnings: object, period: object) -> np.
         Candidates; an array gives the diagonal of :math:`W` for each candidate.
     period : float
         Switching period :math:`T > 0`.
+    n_jobs : int, optional
+        Worker processes: None (default) is serial for small batches and every core for
+        large ones, 1 is serial, k uses k processes, -1 every core (see the module notes).
+        The result does not depend on it.
+    method : {"auto", "dense", "sparse"}
+        "auto" (default): the dense path up to matrix size ``dense_max`` (default
+        :data:`pin_env.core.sparse.DENSE_MAX_SIZE`), the sparse path (ARPACK on the period
+        map, tolerance documented in :mod:`pin_env.core.sparse`) above it. ``system`` may
+        also be a :class:`pin_env.core.sparse.SparseSwitchedSystem`.
+    dense_max : int, optional
+        Override of the size threshold of "auto".
 
     Returns
     -------
@@ -262,10 +591,11 @@ def sync_speeds(system: SwitchedSystem, pinnings: object, period: object) -> np.
     """
     T = check_period(period)
     w = _gain_matrix(system, pinnings)
-    return _log_rho_batch(system, w, T) / T
+    return _log_rho_auto(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max) / T
 
 
-def log_spectral_radius(system: SwitchedSystem, pinning: Pinning | None, period: object) -> float:
+def log_spectral_radius(system: SwitchedSystem, pinning: Pinning | None, period: object,
+                        method: str = "auto", dense_max: int | None = None) -> float:
     """:math:`\\ln \\rho(R)` of the monodromy matrix, finite even where ρ(R) is not a double.
 
     Parameters
@@ -274,6 +604,8 @@ def log_spectral_radius(system: SwitchedSystem, pinning: Pinning | None, period:
     pinning : Pinning or None
     period : float
         :math:`T > 0`.
+    method, dense_max
+        Dense or sparse path, as in :func:`sync_speeds`.
 
     Returns
     -------
@@ -281,10 +613,11 @@ def log_spectral_radius(system: SwitchedSystem, pinning: Pinning | None, period:
     """
     T = check_period(period)
     w = _gain_matrix(system, pinning if pinning is not None else Pinning.none())
-    return float(_log_rho_batch(system, w, T)[0])
+    return float(_log_rho_auto(system, w, T, n_jobs=1, method=method, dense_max=dense_max)[0])
 
 
-def sync_speed(system: SwitchedSystem, pinning: Pinning | None, period: object) -> float:
+def sync_speed(system: SwitchedSystem, pinning: Pinning | None, period: object,
+               method: str = "auto", dense_max: int | None = None) -> float:
     """Synchronization speed :math:`b = \\ln \\rho(R) / T` (smaller is faster; b < 0 synchronizes).
 
     Parameters
@@ -294,6 +627,8 @@ def sync_speed(system: SwitchedSystem, pinning: Pinning | None, period: object) 
         Pinned nodes and gains; None is the unpinned system.
     period : float
         Switching period :math:`T > 0`.
+    method, dense_max
+        Dense or sparse path, as in :func:`sync_speeds`.
 
     Returns
     -------
@@ -308,7 +643,7 @@ def sync_speed(system: SwitchedSystem, pinning: Pinning | None, period: object) 
     -0.143
     """
     T = check_period(period)
-    return log_spectral_radius(system, pinning, T) / T
+    return log_spectral_radius(system, pinning, T, method=method, dense_max=dense_max) / T
 
 
 def spectral_radius(system: SwitchedSystem, pinning: Pinning | None, period: object) -> float:
@@ -334,6 +669,6 @@ def monodromy(system: SwitchedSystem, pinning: Pinning | None, period: object) -
     T = check_period(period)
     D = segment_matrices(system, pinning)
     R = np.eye(D.shape[1])
-    for f, Dk in zip(system.dwell, D):
+    for f, Dk in zip(system.dwell, D, strict=True):
         R = scipy.linalg.expm(f * T * Dk) @ R
     return R
