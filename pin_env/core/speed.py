@@ -118,6 +118,8 @@ __all__ = [
 
 #: The trace shift is used when tau * (Gershgorin width of the real parts) is at most this.
 _GERSHGORIN_SPAN = 600.0
+#: Largest |entry| of f_k T D_k for which b is computed (double precision's working range).
+MAX_EXPONENT_ENTRY = 1e15
 #: Bytes of segment matrices built at once; larger candidate batches are processed in chunks.
 _CHUNK_BYTES = 64 * 2**20
 #: Matrix size from which the batched kernels run with one BLAS thread (faster here).
@@ -377,6 +379,18 @@ def _log_rho_products(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
     return log_acc + _dominant_log_modulus(P)
 
 
+def _check_exponent_range(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray) -> None:
+    """Raise PinEnvError unless every entry of f_k T D_k is within double precision's working range."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        lap = np.abs(system.laplacians).max(axis=(1, 2))
+        gen = np.abs(system.A).max() + np.abs(system.coupling).max() * (system.r * lap + (w.max() if w.size else 0.0))
+        biggest = float(np.max(taus * gen))
+    if not biggest <= MAX_EXPONENT_ENTRY:
+        raise PinEnvError(f"the exponents f_k T D_k have entries up to {biggest:.3g}; pin_env computes b only "
+                          f"while they stay below {MAX_EXPONENT_ENTRY:.0e} (double precision): reduce T, r, "
+                          "the gains or A")
+
+
 def _problem_size(system: SwitchedSystem) -> tuple[int, int, bool]:
     """(matrix size m, number of m x m problems per candidate, complex?) of the dense path."""
     groups = _commuting_split(system.A, system.coupling)
@@ -535,6 +549,7 @@ def _log_rho_batch(system: SwitchedSystem, w: np.ndarray, period: float, n_jobs:
     The same per-candidate computation either way, so the result does not depend on ``n_jobs``.
     """
     C = w.shape[0]
+    _check_exponent_range(system, w, system.dwell * period)
     jobs = 1 if n_jobs == 1 else resolve_n_jobs(n_jobs, _estimated_seconds(system, C), C)
     if jobs == 1:
         return _log_rho_serial(system, w, period)
