@@ -8,7 +8,9 @@ from pin_env.core.ranking import (
     optimal_gain,
     rank_pinnings,
 )
+from pin_env.core.screening import Screening, screen_pinnings, screen_scores
 from pin_env.core.simulate import ErrorTrajectory, decay_rate, simulate_errors
+from pin_env.core.sparse import SparseSwitchedSystem, sparse_sync_speed, sparse_sync_speeds
 from pin_env.core.speed import (
     log_spectral_radius,
     monodromy,
@@ -33,6 +35,8 @@ __all__ = [
     "Pinning",
     "PinningSetResult",
     "Ranking",
+    "Screening",
+    "SparseSwitchedSystem",
     "SpeedSweep",
     "SpeedZero",
     "Switch",
@@ -52,8 +56,12 @@ __all__ = [
     "optimal_gain",
     "period_grid",
     "rank_pinnings",
+    "screen_pinnings",
+    "screen_scores",
     "segment_matrices",
     "simulate_errors",
+    "sparse_sync_speed",
+    "sparse_sync_speeds",
     "spectral_radius",
     "speed_sweep",
     "switch_period_threshold",

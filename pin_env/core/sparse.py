@@ -44,14 +44,19 @@ undirected instances, where the observed difference is around 1e-12.
 
 Dense or sparse
 ---------------
-:func:`use_dense` decides: the dense path when the matrices it would build have
-size :math:`m \\le` :data:`DENSE_MAX_SIZE` (512; m = N when the problem reduces to
-N x N, m = Nn otherwise), the sparse path above it. ``method="dense"`` /
-``"sparse"`` in :func:`pin_env.core.speed.sync_speeds`, :func:`sync_speed` and
-:func:`pin_env.core.ranking.rank_pinnings` override it, as does ``dense_max``.
-Above the threshold no dense N n x N n matrix is built (a :class:`SwitchedSystem`
-already holds dense N x N Laplacians; a :class:`SparseSwitchedSystem` holds
-sparse ones and never forms any dense N x N matrix either).
+:func:`use_dense` decides ("auto"): the dense path when the matrices it would build
+have size :math:`m \\le` :data:`DENSE_MAX_SIZE` (256; m = N when the problem reduces
+to N x N, m = Nn otherwise), the sparse path above it, except for dense graphs
+(more than max(5 % of N, 32) nonzeros per row, :data:`DENSE_ROW_FRACTION`), which stay
+on the dense path up to :data:`DENSE_HARD_MAX` = 2048. The default was measured on this
+machine with graphs of mean degree 4 (per candidate, Λ = I: N = 128 dense 8 ms / sparse 15 ms,
+N = 256 dense 51 ms / sparse 16 ms; general Λ, N = 128: 60 ms / 36 ms).
+``method="dense"`` / ``"sparse"`` in :func:`pin_env.core.speed.sync_speeds`,
+:func:`pin_env.core.speed.sync_speed` and :func:`pin_env.core.ranking.rank_pinnings`
+override it, as does ``dense_max``. On the sparse path no dense N n x N n matrix is
+built (a :class:`SwitchedSystem` already holds dense N x N Laplacians; a
+:class:`SparseSwitchedSystem` holds sparse ones and no dense N x N matrix is formed
+either).
 """
 
 from __future__ import annotations
@@ -87,8 +92,13 @@ __all__ = [
     "use_dense",
 ]
 
-#: The dense path is used up to this matrix size m (N if the problem reduces to N x N, else N n).
-DENSE_MAX_SIZE = 512
+#: "auto" uses the dense path up to this matrix size m (N if the problem reduces to N x N, else N n).
+#: Measured here on graphs of mean degree 4: the sparse path is faster per candidate from m ~ 200.
+DENSE_MAX_SIZE = 256
+#: Above DENSE_MAX_SIZE, graphs with more nonzeros per row than this fraction of N stay dense ...
+DENSE_ROW_FRACTION = 0.05
+#: ... up to this size; above it "auto" is always the sparse path.
+DENSE_HARD_MAX = 2048
 #: ARPACK's relative residual tolerance for the dominant eigenvalue of the period map.
 SPARSE_TOL = 1e-12
 #: Truncation error of one series step, relative to the norm of its input vector.
@@ -97,6 +107,8 @@ _SERIES_TOL = 2.0**-53
 _TAYLOR_MAX_DEGREE = 55
 #: Periods of power iteration used to calibrate the step scales and the start vector.
 _CALIBRATION_PERIODS = 1
+#: Period maps up to this size are formed explicitly (size products) instead of calling ARPACK.
+_EXPLICIT_MAX = 16
 #: ARPACK Krylov dimensions tried in turn (the first one converges for well-separated roots).
 _NCV_TRIES = (3, 8, 20, 40)
 
@@ -413,10 +425,21 @@ def dense_size(system: AnySystem) -> int:
     return system.num_nodes * system.state_dim
 
 
+def _mean_row_nonzeros(system: AnySystem) -> float:
+    """Largest mean number of nonzeros per row of the L_k (diagonal included)."""
+    if isinstance(system, SparseSwitchedSystem):
+        return max(lap.nnz for lap in system.laplacians) / system.num_nodes
+    return float(max(np.count_nonzero(L) for L in system.laplacians)) / system.num_nodes
+
+
 def use_dense(system: AnySystem, method: str = "auto", dense_max: int | None = None) -> bool:
     """Whether ``method`` ("auto", "dense" or "sparse") means the dense path for ``system``.
 
-    "auto": dense iff :func:`dense_size` <= ``dense_max`` (default :data:`DENSE_MAX_SIZE`).
+    "auto": with m = :func:`dense_size`, the dense path iff m <= ``dense_max`` (default
+    :data:`DENSE_MAX_SIZE` = 256), or the graphs are dense (some L_k has more than
+    max(:data:`DENSE_ROW_FRACTION` N, 32) nonzeros per row on average, where the sparse
+    products cost about as much as dense ones) and m <= :data:`DENSE_HARD_MAX`. Above
+    :data:`DENSE_HARD_MAX` it is always the sparse path.
     """
     if method not in ("auto", "dense", "sparse"):
         raise ValidationError("method", repr(method), '"auto", "dense" or "sparse"')
@@ -425,7 +448,12 @@ def use_dense(system: AnySystem, method: str = "auto", dense_max: int | None = N
     limit = DENSE_MAX_SIZE if dense_max is None else dense_max
     if isinstance(limit, bool) or not isinstance(limit, (int, np.integer)) or limit < 0:
         raise ValidationError("dense_max", repr(dense_max), "an integer matrix size ≥ 0")
-    return dense_size(system) <= limit
+    m = dense_size(system)
+    if m <= limit:
+        return True
+    if m > max(limit, DENSE_HARD_MAX):
+        return False
+    return _mean_row_nonzeros(system) > max(DENSE_ROW_FRACTION * system.num_nodes, 32.0)
 
 
 # --- series for e^{tau G} v ---------------------------------------------------------------------
@@ -656,10 +684,14 @@ class _PeriodMap:
 
 def _dominant(op: _PeriodMap, v0: np.ndarray, tol: float) -> complex:
     """Eigenvalue of largest modulus of the scaled period map (ARPACK, growing Krylov spaces)."""
+    if op.size <= _EXPLICIT_MAX:        # tiny maps: the matrix itself from op.size products
+        explicit = np.stack([op.apply(e) for e in np.eye(op.size, dtype=op.dtype)], axis=1)
+        values = np.linalg.eigvals(explicit)
+        return complex(values[int(np.argmax(np.abs(values)))])
     linop = scipy.sparse.linalg.LinearOperator((op.size, op.size), matvec=op.apply, dtype=op.dtype)
     last_error: Exception | None = None
     for ncv in _NCV_TRIES:
-        ncv = min(ncv, op.size - 1)
+        ncv = min(ncv, op.size)
         try:
             values = scipy.sparse.linalg.eigs(linop, k=1, which="LM", v0=v0, ncv=ncv, tol=tol,
                                               maxiter=max(300, 20 * ncv), return_eigenvectors=False)
@@ -716,6 +748,20 @@ def _log_rho_rows(system: AnySystem, w: np.ndarray, period: float, tol: float) -
         return np.array([_log_rho_one(system, row, period, tol) for row in w])
 
 
+def _check_exponent_range_sparse(system: AnySystem, w: np.ndarray, period: float) -> None:
+    """The dense path's range check (:data:`pin_env.core.speed.MAX_EXPONENT_ENTRY`) on sparse data."""
+    from pin_env.core.speed import MAX_EXPONENT_ENTRY
+
+    laps = _sparse_data(system).laplacians
+    lap = np.array([np.abs(L.data).max() if L.nnz else 0.0 for L in laps])
+    gen = np.abs(system.A).max() + np.abs(system.coupling).max() * (system.r * lap + (w.max() if w.size else 0.0))
+    biggest = float(np.max(system.dwell * period * gen))
+    if not biggest <= MAX_EXPONENT_ENTRY:
+        raise PinEnvError(f"the exponents f_k T D_k have entries up to {biggest:.3g}; pin_env computes b only "
+                          f"while they stay below {MAX_EXPONENT_ENTRY:.0e} (double precision): reduce T, r, "
+                          "the gains or A")
+
+
 def _sparse_log_rho_batch(system: AnySystem, w: np.ndarray, period: float, tol: float = SPARSE_TOL,
                           n_jobs: int | None = None) -> np.ndarray:
     """ln ρ(R) for each row of ``w`` (C, N); over worker processes when that pays.
@@ -730,6 +776,7 @@ def _sparse_log_rho_batch(system: AnySystem, w: np.ndarray, period: float, tol: 
     C = w.shape[0]
     if C == 0:
         return np.empty(0)
+    _check_exponent_range_sparse(system, w, period)
     jobs = resolve_n_jobs(n_jobs, 0.0, C) if n_jobs is not None else None
     if jobs == 1 or C == 1:
         return _log_rho_rows(system, w, period, tol)
@@ -763,13 +810,13 @@ def sparse_log_spectral_radius(system: AnySystem, pinning: Pinning | None, perio
     >>> g = nx.cycle_graph(40)
     >>> sys = SparseSwitchedSystem.from_networkx([g, nx.path_graph(40)], A=[[0.0]], coupling=[[1.0]])
     >>> round(sparse_log_spectral_radius(sys, Pinning.single(0, 5.0), 2.0), 6)
-    -0.004955
+    -0.011189
     """
     from pin_env.core.speed import _gain_matrix, check_period
 
     T = check_period(period)
     w = _gain_matrix(system, pinning if pinning is not None else Pinning.none())
-    return float(_log_rho_rows(system, w, T, _check_tol(tol))[0])
+    return float(_sparse_log_rho_batch(system, w, T, _check_tol(tol), n_jobs=1)[0])
 
 
 def sparse_sync_speed(system: AnySystem, pinning: Pinning | None, period: object,

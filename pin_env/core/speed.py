@@ -275,14 +275,17 @@ def _commuting_split(A: np.ndarray, coupling: np.ndarray) -> list[tuple[complex,
     return groups
 
 
-def _dominant_log_modulus(P: np.ndarray) -> np.ndarray:
+def _dominant_log_modulus(P: np.ndarray, squarings: np.ndarray | None = None) -> np.ndarray:
     """:math:`\\ln \\rho(P)` for a stack ``P`` (C, m, m) with max-abs entries near 1.
 
     Repeated squaring + Rayleigh–Ritz with a certificate (see the module notes);
-    candidates without a certificate fall back to ``numpy.linalg.eigvals``.
+    candidates without a certificate fall back to ``numpy.linalg.eigvals`` (marked -1 in
+    ``squarings``, if given: an int array (C,) receiving the squarings each one needed).
     """
     C, m, _ = P.shape
     out = np.full(C, np.nan)
+    if squarings is not None:
+        squarings[:] = -1
     k = _SUBSPACE_DIM
     if m >= _SUBSPACE_FROM:
         omega = np.random.default_rng(20240528).standard_normal((m, k))
@@ -320,6 +323,8 @@ def _dominant_log_modulus(P: np.ndarray) -> np.ndarray:
                 if np.log(np.abs(theta[i])) > bound:
                     out[cand] = np.log(np.abs(theta[i]))
                     done[t] = True
+                    if squarings is not None:
+                        squarings[cand] = j
             if np.any(done):
                 keep = ~done
                 todo, Z = todo[keep], Z[keep]
@@ -433,6 +438,7 @@ def _log_rho_serial(system: SwitchedSystem, w: np.ndarray, period: float) -> np.
 _pool = None
 _pool_workers = 0
 _in_worker = False
+_atexit_registered = False
 
 
 def _worker_init() -> None:
@@ -471,6 +477,12 @@ def _executor(workers: int):
     _pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                                    initializer=_worker_init)
     _pool_workers = workers
+    global _atexit_registered
+    if not _atexit_registered:              # stop the workers while the interpreter is still whole
+        import atexit
+
+        atexit.register(shutdown_pool)
+        _atexit_registered = True
     return _pool
 
 
