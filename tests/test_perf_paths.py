@@ -46,16 +46,18 @@ def random_sparse_adjacency(rng: np.random.Generator, N: int, degree: float, und
     return adj
 
 
-def relative(a: np.ndarray, b: np.ndarray) -> float:
+def relative(a: np.ndarray, b: np.ndarray, period: float = 1.0) -> float:
+    """max |a - b| / max(|b|, 1/T): relative in b, absolute in ln ρ = bT where |bT| < 1 (near b = 0 no
+    method is relatively accurate; ln ρ itself carries rounding errors of about 1e-14)."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-300)))
+    return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1.0 / period)))
 
 
 # --- dense fast paths against the naive brute force ---------------------------------------------
 @pytest.mark.parametrize("coupling", ["general", "identity", "scalar", "commuting-complex", "commuting-real"])
-def test_dense_paths_equal_naive_brute_force(coupling):
+def test_dense_paths_equal_naive_brute_force(coupling, seed=0):
     """Every dense path (Nn x Nn, N x N reduction, commuting split) equals expm/eigvals to 1e-10."""
-    rng = np.random.default_rng(hash(coupling) % 2**32)
+    rng = np.random.default_rng(sum(map(ord, coupling)) + seed)
     for trial in range(4):
         N = int(rng.integers(4, 30))
         base = random_system(rng, N=N, n=2, p=int(rng.integers(1, 5)), density=0.3)
@@ -73,7 +75,23 @@ def test_dense_paths_equal_naive_brute_force(coupling):
         w[np.arange(N), np.arange(N)] = rng.uniform(0.5, 8.0, N)
         expected = np.array([brute_force_speed(system, row, period) for row in w])
         got = sync_speeds(system, w, period, n_jobs=1)
-        assert relative(got, expected) < 1e-10, (coupling, trial)
+        assert relative(got, expected, period) < 1e-10, (coupling, trial)
+
+
+def test_kron2_exponential_equals_scipy_path(monkeypatch):
+    """n = 2, Λ not commuting with A: the Cayley–Hamilton N x N exponentials against scipy's expm of Nn x Nn."""
+    rng = np.random.default_rng(53)
+    for trial in range(12):
+        N = int(rng.integers(3, 25))
+        system = random_system(rng, N=N, n=2, p=int(rng.integers(1, 5)), density=float(rng.uniform(0.1, 0.8)))
+        period = float(rng.choice([0.1, 1.0, 6.0, 20.0]))
+        w = np.zeros((3, N))
+        w[np.arange(3), rng.choice(N, 3)] = rng.choice([0.5, 5.0, 50.0], 3)
+        fast = sync_speeds(system, w, period, n_jobs=1)
+        monkeypatch.setattr(speed_module, "USE_KRON2", False)
+        reference = sync_speeds(system, w, period, n_jobs=1)
+        monkeypatch.setattr(speed_module, "USE_KRON2", True)
+        assert relative(fast, reference, period) < 1e-11, trial
 
 
 def real_with_spectrum(rng: np.random.Generator, pairs: list[complex], reals: list[float]) -> np.ndarray:
@@ -160,7 +178,7 @@ def test_sparse_equals_dense(undirected, identity):
     for period in (0.5, 6.0):
         expected = sync_speeds(dense, w, period, method="dense", n_jobs=1)
         got = sparse_sync_speeds(sparse, w, period, n_jobs=1)
-        assert relative(got, expected) < SPARSE_RTOL, period
+        assert relative(got, expected, period) < SPARSE_RTOL, period
 
 
 def test_sparse_closed_forms_single_topology():
@@ -254,7 +272,7 @@ def test_rank_pinnings_sparse_equals_dense():
     system = SwitchedSystem.from_adjacency(adj, PAPER_A, np.eye(2), check_assumption=False)
     dense = rank_pinnings(system, 4.0, [2.0, 6.0], method="dense", n_jobs=1)
     sparse = rank_pinnings(SparseSwitchedSystem.from_system(system), 4.0, [2.0, 6.0], method="sparse", n_jobs=1)
-    assert relative(sparse.speeds, dense.speeds) < SPARSE_RTOL
+    assert relative(sparse.speeds, dense.speeds, 4.0) < SPARSE_RTOL
     assert sparse.best == dense.best
 
 
