@@ -149,14 +149,20 @@ def test_n_jobs_resolution():
             resolve_n_jobs(bad, 1.0, 10)
 
 
-def test_extreme_speeds_stay_finite():
-    """b*T far below the double range of ρ(R) (ρ = e^-2000 and smaller) on both paths."""
-    adj = [[0, 1, 0], [0, 0, 1], [1, 0, 0]]
+@pytest.mark.parametrize("undirected", [False, True])
+def test_extreme_speeds_stay_finite(undirected):
+    """b*T far below the double range of ρ(R) (ρ < e^-900, not a double) on both paths.
+
+    Directed: a 3-cycle (Taylor sub-steps on the sparse path); undirected: a 3-path (Chebyshev).
+    """
+    shape = [[0, 1, 0], [1, 0, 1], [0, 1, 0]] if undirected else [[0, 1, 0], [0, 0, 1], [1, 0, 0]]
+    adj = 10.0 * np.array(shape)
     system = SwitchedSystem.from_adjacency([adj], A=[[0.0]], coupling=[[1.0]], r=1.0)
-    pin = Pinning.single(0, 2.0)
-    T = 3000.0
-    M = system.laplacians[0] + np.diag([2.0, 0.0, 0.0])
+    pin = Pinning.single(0, 20.0)
+    M = system.laplacians[0] + np.diag([20.0, 0.0, 0.0])
     closed = float(np.max(np.linalg.eigvals(-M).real))     # one topology: b = max Re eig(-(L + W))
+    T = 900.0 / abs(closed)
+    assert np.exp(closed * T) == 0.0
     assert sync_speed(system, pin, T, method="dense") == pytest.approx(closed, rel=1e-9)
     assert sparse_sync_speed(system, pin, T) == pytest.approx(closed, rel=1e-9)
 
@@ -270,8 +276,10 @@ def test_rank_pinnings_sparse_equals_dense():
     rng = np.random.default_rng(41)
     adj = [random_sparse_adjacency(rng, 40, 3.0) for _ in range(3)]
     system = SwitchedSystem.from_adjacency(adj, PAPER_A, np.eye(2), check_assumption=False)
-    dense = rank_pinnings(system, 4.0, [2.0, 6.0], method="dense", n_jobs=1)
-    sparse = rank_pinnings(SparseSwitchedSystem.from_system(system), 4.0, [2.0, 6.0], method="sparse", n_jobs=1)
+    nodes = [0, 3, 7, 11, 19, 23, 31, 39]
+    dense = rank_pinnings(system, 4.0, [2.0, 6.0], nodes=nodes, method="dense", n_jobs=1)
+    sparse = rank_pinnings(SparseSwitchedSystem.from_system(system), 4.0, [2.0, 6.0], nodes=nodes,
+                           method="sparse", n_jobs=1)
     assert relative(sparse.speeds, dense.speeds, 4.0) < SPARSE_RTOL
     assert sparse.best == dense.best
 

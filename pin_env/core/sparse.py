@@ -107,6 +107,8 @@ _SERIES_TOL = 2.0**-53
 _TAYLOR_MAX_DEGREE = 55
 #: Periods of power iteration used to calibrate the step scales and the start vector.
 _CALIBRATION_PERIODS = 1
+#: A Chebyshev step shrinking the dominant mode by more than e^this gets a tighter interval.
+_CHEBYSHEV_DECAY = 20.0
 #: Period maps up to this size are formed explicitly (size products) instead of calling ARPACK.
 _EXPLICIT_MAX = 16
 #: ARPACK Krylov dimensions tried in turn (the first one converges for well-separated roots).
@@ -519,6 +521,7 @@ class _TaylorStep:
         # s_j = h(Re mu - hi) <= 0 makes each sub-step non-expanding in the infinity norm
         self.base_log = tau * float(np.real(mu))
         self.step_log_scales = np.full(substeps, self.h * (float(np.real(mu)) - hi))
+        self.initial_log_scales = self.step_log_scales.copy()
         self.matvecs_per_apply = degree * substeps
 
     def sub_steps(self) -> int:
@@ -567,6 +570,8 @@ class _ChebyshevStep:
         self.base_log = tau * hi               # e^{tau G} = e^{tau hi} e^{tau (G - hi)}
         self.step_log_scales = np.zeros(1)
         self.matvecs_per_apply = self.degree
+        self.tau = tau
+        self.source = None                     # (M, lam, lower, upper) of G = -lam M, for tightening
 
     def sub_steps(self) -> int:
         return 1
@@ -593,6 +598,25 @@ def _gershgorin_upper(G: scipy.sparse.csr_array) -> float:
     rows = np.repeat(np.arange(G.shape[0]), np.diff(G.indptr))
     radius = np.bincount(rows, weights=np.abs(G.data), minlength=G.shape[0]) - np.abs(diag)
     return float((diag.real + radius).max())
+
+
+def _symmetric_lmin_bound(M: scipy.sparse.csr_array) -> float:
+    """A lower bound of λmin(M) for symmetric M: the smallest Lanczos Ritz value minus its residual.
+
+    (The Ritz value is ≥ λmin and within its residual of an eigenvalue; taken as a bound of
+    λmin, which holds when Lanczos found the smallest one. Exact for m <= 64.)
+    """
+    m = M.shape[0]
+    if m <= 64:
+        return float(np.linalg.eigvalsh(M.toarray())[0]) - 1e-12 * max(1.0, abs(M).max())
+    try:
+        values, vectors = scipy.sparse.linalg.eigsh(M, k=1, which="SA", tol=1e-10, ncv=min(m - 1, 40),
+                                                    maxiter=2000, v0=np.ones(m))
+    except scipy.sparse.linalg.ArpackNoConvergence:
+        return -np.inf
+    x = vectors[:, 0]
+    residual = float(np.linalg.norm(M @ x - values[0] * x))
+    return float(values[0]) - residual - 1e-12 * float(abs(M).max())
 
 
 def _symmetric_lmax_bound(L: scipy.sparse.csr_array) -> float:
@@ -637,8 +661,11 @@ class _PeriodMap:
                 self.steps.append(_TaylorStep(G, tau))
             elif sym and not isinstance(lam, complex):
                 # spectrum of M = rL + W in [min w, λmax(rL) + max w] (Gershgorin, Weyl)
-                lo, hi = sorted((-lam * float(w.min()), -lam * (lmax + float(w.max()))))
-                self.steps.append(_ChebyshevStep(scipy.sparse.csr_array(-lam * M), tau, lo, hi))
+                mlo, mhi = float(w.min()), lmax + float(w.max())
+                lo, hi = sorted((-lam * mlo, -lam * mhi))
+                step = _ChebyshevStep(scipy.sparse.csr_array(-lam * M), tau, lo, hi)
+                step.source = (M, lam, mlo, mhi)
+                self.steps.append(step)
             else:
                 self.steps.append(_TaylorStep(scipy.sparse.csr_array(-lam * M), tau))
         self.size = N if lam is not None else N * n
@@ -665,21 +692,48 @@ class _PeriodMap:
 
         Afterwards every sub-step of the (fixed, linear) scaled map returns vectors of size
         about 1 along the dominant mode, so nothing under- or overflows; returns the iterate
-        (a good ARPACK start vector).
+        (a good ARPACK start vector). A Chebyshev step whose output is more than
+        e^:data:`_CHEBYSHEV_DECAY` smaller than its input covers the whole segment with an
+        interval whose top is far above the slowest mode: its rounding errors would swamp
+        that mode, so the interval is tightened (:func:`_symmetric_lmin_bound`) first.
         """
-        x = v / np.abs(v).max()
-        for _ in range(periods):
-            for step in self.steps:
-                for j in range(step.sub_steps()):
-                    y = step.apply_sub(x, j)
-                    size = float(np.abs(y).max())
-                    if not (size > 0 and np.isfinite(size)):
-                        raise PinEnvError("the sparse period map lost all precision (zero or non-finite); "
-                                          "the inputs are too extreme for double precision")
-                    step.step_log_scales[j] -= math.log(size)
-                    x = y / size
-                self.matvecs += step.matvecs_per_apply
+        x0 = v / np.abs(v).max()
+        for attempt in range(2):
+            x = x0
+            tighten = []
+            for period in range(periods):
+                for step in self.steps:
+                    for j in range(step.sub_steps()):
+                        y = step.apply_sub(x, j)
+                        size = float(np.abs(y).max())
+                        if attempt == 0 and period == 0 and isinstance(step, _ChebyshevStep) \
+                                and step.source is not None and not size > math.exp(-_CHEBYSHEV_DECAY):
+                            tighten.append(step)       # skip it for now: rebuilt below, then recalibrated
+                            size, y = 1.0, x
+                        if not (size > 0 and np.isfinite(size)):
+                            raise PinEnvError("the sparse period map lost all precision (zero or non-finite); "
+                                              "the inputs are too extreme for double precision")
+                        step.step_log_scales[j] -= math.log(size)
+                        x = y / size
+                    self.matvecs += step.matvecs_per_apply
+            if not tighten:
+                return x
+            for step in tighten:
+                M, lam, mlo, mhi = step.source
+                mlo = max(mlo, _symmetric_lmin_bound(M))
+                lo, hi = sorted((-lam * mlo, -lam * mhi))
+                new = _ChebyshevStep(scipy.sparse.csr_array(-lam * M), step.tau, lo, hi)
+                step.__dict__.update(new.__dict__)
+            self._reset_scales()
         return x
+
+    def _reset_scales(self) -> None:
+        """Back to the scales the steps were built with (before calibration)."""
+        for step in self.steps:
+            if isinstance(step, _TaylorStep):
+                step.step_log_scales[:] = step.initial_log_scales
+            else:
+                step.step_log_scales[:] = 0.0
 
 
 def _dominant(op: _PeriodMap, v0: np.ndarray, tol: float) -> complex:

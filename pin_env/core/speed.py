@@ -142,8 +142,9 @@ _COMMUTATOR_TOL = 1e-14
 _SPLIT_MAX_COND = 1e3
 #: n_jobs=None runs serially when the estimated single-core work is below this many seconds.
 PARALLEL_MIN_SECONDS = 0.1
-#: Rough single-core rate (flop/s) of the dense kernels, for that estimate only.
+#: Rough single-core rate (flop/s) of the dense kernels and overhead per exponential (s), for that estimate only.
 _FLOP_RATE = 3e10
+_EXPM_OVERHEAD = 2e-4
 #: Process start method of the worker pool; None: ``fork`` on Linux, else ``forkserver``/``spawn``.
 START_METHOD: str | None = None
 
@@ -779,7 +780,11 @@ def resolve_n_jobs(n_jobs: int | None, work_seconds: float, tasks: int) -> int:
 
 
 def _estimated_seconds(system: SwitchedSystem, candidates: int) -> float:
-    """Rough single-core seconds of the dense path (for the automatic n_jobs only)."""
+    """Rough single-core seconds of the dense path (for the automatic n_jobs only).
+
+    Flops at :data:`_FLOP_RATE` plus a fixed cost per matrix exponential (scipy's expm
+    has about 0.2 ms of overhead per call at small sizes).
+    """
     m, problems, is_complex = _problem_size(system)
     p = system.num_topologies
     if problems == 1 and m == 2 * system.num_nodes and USE_KRON2:      # n = 2, N x N exponentials
@@ -787,7 +792,7 @@ def _estimated_seconds(system: SwitchedSystem, candidates: int) -> float:
         flops = candidates * (p * 60 * N**3 + 20 * m**3)
     else:
         flops = candidates * problems * (4.0 if is_complex else 1.0) * (30 * p + 20) * m**3
-    return flops / _FLOP_RATE
+    return flops / _FLOP_RATE + candidates * problems * p * _EXPM_OVERHEAD
 
 
 def _log_rho_batch(system: SwitchedSystem, w: np.ndarray, period: float, n_jobs: int | None = 1) -> np.ndarray:
