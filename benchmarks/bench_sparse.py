@@ -86,11 +86,12 @@ def one_candidate(kind: str, N: int, repeats: int, seed: int) -> dict:
     system = make_system(kind, N, seed)
     build = time.perf_counter() - start
     pin = Pinning.single(hub(system), GAIN)
-    times, value = [], None
+    times, cpu, value = [], [], None
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         value = sparse_sync_speed(system, pin, PERIOD)
         times.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
     fresh = make_system(kind, N, seed)          # memory of a cold run (preparation included)
     tracemalloc.start()
     sparse_sync_speed(fresh, pin, PERIOD)
@@ -98,7 +99,8 @@ def one_candidate(kind: str, N: int, repeats: int, seed: int) -> dict:
     tracemalloc.stop()
     lap_mib = sum(L.data.nbytes + L.indices.nbytes + L.indptr.nbytes for L in system.laplacians) / 2**20
     return {"kind": kind, "N": N, "node": pin.nodes[0], "b": value, "seconds": statistics.median(times),
-            "runs": times, "build_seconds": build, "tracemalloc_peak_mib": peak / 2**20,
+            "runs": times, "cpu_seconds": statistics.median(cpu), "cpu_runs": cpu, "build_seconds": build,
+            "tracemalloc_peak_mib": peak / 2**20,
             "laplacians_mib": lap_mib, "peak_rss_mib": peak_rss_mib(),
             "dense_nn_matrix_would_be_gib": (2 * N) ** 2 * 8 / 2**30}
 
@@ -191,7 +193,8 @@ def main() -> None:
         row = one_candidate(kind, args.n, args.repeats, args.seed)
         results["one_candidate"].append(row)
         runs = ", ".join(f"{t:.2f}" for t in row["runs"])
-        print(f"  {kind}: b = {row['b']:.12f}  time {row['seconds']:.2f} s (runs {runs}), "
+        print(f"  {kind}: b = {row['b']:.12f}  time {row['seconds']:.2f} s (runs {runs}; "
+              f"CPU {row['cpu_seconds']:.2f} s), "
               f"peak traced memory {row['tracemalloc_peak_mib']:.0f} MiB (Laplacians {row['laplacians_mib']:.0f} MiB; "
               f"a dense Nn x Nn matrix would be {row['dense_nn_matrix_would_be_gib']:.0f} GiB), "
               f"process peak RSS {row['peak_rss_mib']:.0f} MiB; graph generation {row['build_seconds']:.1f} s",

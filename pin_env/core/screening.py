@@ -182,12 +182,7 @@ def _directed_scores(system: AnySystem, period: float) -> np.ndarray:
         phi = _exact(_TaylorStep(aug, 1.0), last)[:N]        # phi_1(X) u_k
         sens += -c * taus[k] * phi
         u_k = _exact(steps_t[k], u_k)
-    scores = -sens
-    if data.perm is not None:
-        out = np.empty(N)
-        out[data.perm] = scores
-        scores = out
-    return scores
+    return -sens
 
 
 def _block_cg(L: scipy.sparse.csr_array, B: np.ndarray, labels: np.ndarray, rtol: float) -> np.ndarray:
@@ -247,12 +242,7 @@ def _undirected_scores(system: AnySystem, probes: int, refine: int, seed: int) -
     exact = _block_cg(L, E, labels, CG_RTOL)[chosen, np.arange(refine)]
     diag = estimate.copy()
     diag[chosen] = exact
-    scores = -diag
-    if data.perm is not None:
-        out = np.empty(N)
-        out[data.perm] = scores
-        scores = out
-    return scores
+    return -diag
 
 
 def screen_scores(system: AnySystem, period: object, probes: int = 64, refine: int = 40,

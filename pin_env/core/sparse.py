@@ -70,6 +70,7 @@ import scipy.sparse
 import scipy.sparse.csgraph
 import scipy.sparse.linalg
 import scipy.special
+from scipy.linalg.blas import daxpy as _daxpy
 
 from pin_env.core.system import (
     DWELL_SUM_TOL,
@@ -111,8 +112,8 @@ _CALIBRATION_PERIODS = 1
 _CHEBYSHEV_DECAY = 20.0
 #: Period maps up to this size are formed explicitly (size products) instead of calling ARPACK.
 _EXPLICIT_MAX = 16
-#: ARPACK Krylov dimensions tried in turn (the first one converges for well-separated roots).
-_NCV_TRIES = (3, 8, 20, 40)
+#: ARPACK Krylov dimensions tried after the first (see _dominant) if it does not converge.
+_NCV_TRIES = (10, 20, 40)
 
 
 # --- the system ---------------------------------------------------------------------------------
@@ -381,13 +382,10 @@ class SparseSwitchedSystem:
 AnySystem = SwitchedSystem | SparseSwitchedSystem
 
 
-#: Graphs from this many nodes are relabelled by reverse Cuthill–McKee (faster sparse products).
-_REORDER_FROM = 5000
-
-
 class _SparseData:
-    """Per-system data of the sparse path, computed once: CSR Laplacians (relabelled for
-    locality on large graphs), symmetry flags, and λmax bounds of r L_k for symmetric L_k."""
+    """Per-system data of the sparse path, computed once: CSR Laplacians, symmetry flags, and
+    λmax bounds of r L_k for symmetric L_k. (Relabelling by reverse Cuthill–McKee was tried:
+    no measurable gain in the products here.)"""
 
     def __init__(self, system: AnySystem):
         if isinstance(system, SparseSwitchedSystem):
@@ -395,15 +393,6 @@ class _SparseData:
         else:
             laps = tuple(scipy.sparse.csr_array(L) for L in system.laplacians)
             symmetric = tuple(bool(np.array_equal(L, L.T)) for L in system.laplacians)
-        N = laps[0].shape[0]
-        self.perm = None
-        if N >= _REORDER_FROM:
-            pattern = abs(laps[0])
-            for lap in laps[1:]:
-                pattern = pattern + abs(lap)
-            pattern = scipy.sparse.csr_matrix(pattern + pattern.T)
-            self.perm = scipy.sparse.csgraph.reverse_cuthill_mckee(pattern, symmetric_mode=True)
-            laps = tuple(scipy.sparse.csr_array(lap[self.perm][:, self.perm]) for lap in laps)
         self.laplacians = laps
         self.symmetric = symmetric
         self.lmax = tuple(_symmetric_lmax_bound(system.r * lap) if sym else math.nan
@@ -583,10 +572,14 @@ class _ChebyshevStep:
             t_prev, t_cur = v, self.matrix @ v
             t_cur *= 0.5                                  # T_1 = Y v
             x += c[1] * t_cur
+            axpy = _daxpy if x.dtype == np.float64 and x.flags.c_contiguous else None
             for k in range(2, c.size):
                 t_next = self.matrix @ t_cur              # T_k = 2 Y T_{k-1} - T_{k-2}
                 t_next -= t_prev
-                x += c[k] * t_next
+                if axpy is not None:
+                    axpy(t_next, x, a=c[k])               # x += c_k T_k in place (one pass)
+                else:
+                    x += c[k] * t_next
                 t_prev, t_cur = t_cur, t_next
         x *= math.exp(self.step_log_scales[j])
         return x
@@ -647,8 +640,6 @@ class _PeriodMap:
 
     def __init__(self, system: AnySystem, w: np.ndarray, period: float, lam: complex | None):
         data = _sparse_data(system)
-        if data.perm is not None:
-            w = w[data.perm]
         N, n = system.num_nodes, system.state_dim
         W = scipy.sparse.diags_array(w)
         self.steps = []
@@ -671,6 +662,15 @@ class _PeriodMap:
         self.size = N if lam is not None else N * n
         self.dtype = complex if isinstance(lam, complex) else float
         self.matvecs = 0
+        self.symmetric = all(isinstance(step, _ChebyshevStep) for step in self.steps)
+        # Λ = cI, c > 0: Q >= e^{-c T max w} Q(0) entrywise, so the scaled map's Perron root is
+        # >= e^{-c T (max w - min w)}; and λmin(rL_k + W) <= mean w (Rayleigh quotient of 1), so no
+        # Chebyshev step decays by more than e^{c tau_k (mean w - min w)}. Within these bounds the
+        # scales built in are safe and calibrating is not needed.
+        spread, lift = float(w.max() - w.min()), float(w.mean() - w.min())
+        self.needs_calibration = not (lam is not None and not isinstance(lam, complex) and lam > 0
+                                      and lam * period * spread <= 300.0
+                                      and lam * float(max(system.dwell)) * period * lift <= _CHEBYSHEV_DECAY)
 
     @property
     def log_scale(self) -> float:
@@ -737,14 +737,18 @@ class _PeriodMap:
 
 
 def _dominant(op: _PeriodMap, v0: np.ndarray, tol: float) -> complex:
-    """Eigenvalue of largest modulus of the scaled period map (ARPACK, growing Krylov spaces)."""
+    """Eigenvalue of largest modulus of the scaled period map (ARPACK, growing Krylov spaces).
+
+    The first Krylov dimension is the one that needed the fewest period maps in measurements
+    (N = 3e4..1e5, one pinned node): 3 when every segment is symmetric, 4 otherwise.
+    """
     if op.size <= _EXPLICIT_MAX:        # tiny maps: the matrix itself from op.size products
         explicit = np.stack([op.apply(e) for e in np.eye(op.size, dtype=op.dtype)], axis=1)
         values = np.linalg.eigvals(explicit)
         return complex(values[int(np.argmax(np.abs(values)))])
     linop = scipy.sparse.linalg.LinearOperator((op.size, op.size), matvec=op.apply, dtype=op.dtype)
     last_error: Exception | None = None
-    for ncv in _NCV_TRIES:
+    for ncv in ((3,) if op.symmetric else (4,)) + _NCV_TRIES:
         ncv = min(ncv, op.size)
         try:
             values = scipy.sparse.linalg.eigs(linop, k=1, which="LM", v0=v0, ncv=ncv, tol=tol,
@@ -785,7 +789,8 @@ def _log_rho_one(system: AnySystem, w: np.ndarray, period: float, tol: float) ->
     for lam, offset in problems:
         op = _PeriodMap(system, w, period, lam)
         v = _start_vector(op.size, None if lam is not None else system.state_dim, op.dtype)
-        v = op.calibrate(v, _CALIBRATION_PERIODS)
+        if op.needs_calibration:
+            v = op.calibrate(v, _CALIBRATION_PERIODS)
         theta = _dominant(op, v, tol)
         if not (abs(theta) > 0 and np.isfinite(abs(theta))):
             raise PinEnvError("the spectral radius of the period map could not be resolved in double precision")
