@@ -44,6 +44,9 @@ import scipy
 import scipy.linalg
 from threadpoolctl import threadpool_info, threadpool_limits
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _machine import contention, cpu_model, cpu_times  # noqa: E402
+
 from pin_env.core import speed as speed_module
 from pin_env.core.ranking import rank_pinnings
 from pin_env.core.sparse import use_dense
@@ -57,15 +60,7 @@ _PADE_PRODUCTS = {3: 2, 5: 3, 7: 4, 9: 5, 13: 6}
 
 # --- machine ---------------------------------------------------------------------------------------
 def machine_info() -> dict:
-    model = "unknown"
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
+    model = cpu_model()
     blas = [{k: d.get(k) for k in ("internal_api", "version", "architecture", "num_threads", "threading_layer")}
             for d in threadpool_info() if d.get("user_api") == "blas"]
     return {"nproc": os.cpu_count(), "affinity": speed_module.available_cores(), "cpu": model,
@@ -206,6 +201,7 @@ def main() -> None:
     args = parser.parse_args()
     sizes = [16, 64, 128] if args.quick else args.sizes
 
+    stat_start = cpu_times()
     info = machine_info()
     print(f"machine: {info['nproc']} cores ({info['affinity']} usable), {info['cpu']}; python {info['python']}, "
           f"numpy {info['numpy']}, scipy {info['scipy']}, BLAS {info['blas']}")
@@ -260,10 +256,14 @@ def main() -> None:
           "method='dense' with the automatic pool, 'auto' = rank_pinnings defaults; x = naive / pin_env; "
           "max rel db = max |b - b_naive| / |b_naive| (dense, auto); GF = model GFLOP/s (see the docstring); "
           "%1core = naive vs one-thread DGEMM, %2core = pin_env dense vs both-cores DGEMM")
+    load = contention(stat_start, cpu_times())
+    if load:
+        print(f"CPU during the run: busy {load['busy']:.0%} (this benchmark included), idle {load['idle']:.0%}, "
+              f"stolen by the host {load['steal']:.0%}; load average {load['loadavg_1_5_15'][0]:.1f}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"machine": info, "dgemm_gflops": rates, "period": PERIOD, "gain": GAIN, "rows": rows,
-                       "command": " ".join(sys.argv)}, fh, indent=1)
+                       "contention": load, "command": " ".join(sys.argv)}, fh, indent=1)
 
 
 if __name__ == "__main__":

@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import platform
 import resource
 import statistics
 import sys
@@ -30,8 +32,12 @@ import tracemalloc
 
 import networkx as nx
 import numpy as np
+import scipy
 import scipy.sparse
 from scipy.stats import spearmanr
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _machine import contention, cpu_model, cpu_times  # noqa: E402
 
 from pin_env.core.ranking import rank_pinnings
 from pin_env.core.screening import screen_pinnings
@@ -185,7 +191,11 @@ def main() -> None:
     parser.add_argument("--top", type=int, default=10)
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
-    results: dict = {"command": " ".join(sys.argv)}
+    stat_start = cpu_times()
+    results: dict = {"command": " ".join(sys.argv),
+                     "machine": {"nproc": os.cpu_count(), "cpu": cpu_model(), "python": platform.python_version(),
+                                 "numpy": np.__version__, "scipy": scipy.__version__}}
+    print(f"machine: {os.cpu_count()} cores, {cpu_model()}, numpy {np.__version__}, scipy {scipy.__version__}")
 
     print(f"one candidate, N = {args.n}, p = {TOPOLOGIES}, n = 2, Lambda = I, T = {PERIOD}, gain {GAIN}:")
     results["one_candidate"] = []
@@ -223,6 +233,11 @@ def main() -> None:
                   f"{np.mean([r['recall_top10'] for r in sel]):.2f}, mean Spearman "
                   f"{np.mean([r['spearman'] for r in sel]):.3f}, worst rank of the screened best "
                   f"{max(r['rank_of_screened'] for r in sel)}")
+    load = contention(stat_start, cpu_times())
+    results["contention"] = load
+    if load:
+        print(f"CPU during the run: busy {load['busy']:.0%} (this benchmark included), idle {load['idle']:.0%}, "
+              f"stolen by the host {load['steal']:.0%}; load average {load['loadavg_1_5_15'][0]:.1f}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=1, default=float)

@@ -72,6 +72,7 @@ import scipy.sparse.linalg
 import scipy.special
 from scipy.linalg.blas import daxpy as _daxpy
 
+from pin_env.core.speed import _taylor_thetas
 from pin_env.core.system import (
     DWELL_SUM_TOL,
     ROW_SUM_RTOL,
@@ -448,29 +449,6 @@ def use_dense(system: AnySystem, method: str = "auto", dense_max: int | None = N
 
 
 # --- series for e^{tau G} v ---------------------------------------------------------------------
-def _taylor_thetas(tol: float, max_degree: int) -> np.ndarray:
-    """theta[l]: largest x with sum_{j>l} x^j/j! <= tol (the remainder of e^x's Taylor series)."""
-    thetas = np.zeros(max_degree + 1)
-    for degree in range(1, max_degree + 1):
-        def remainder(x: float, degree: int = degree) -> float:
-            term = x ** (degree + 1) / math.factorial(degree + 1)
-            total, j = term, degree + 1
-            while term > 1e-30 * total:
-                j += 1
-                term *= x / j
-                total += term
-            return total
-
-        lo, hi = 0.0, 1.0
-        while remainder(hi) <= tol:
-            hi *= 2.0
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if remainder(mid) <= tol else (lo, mid)
-        thetas[degree] = lo
-    return thetas
-
-
 _THETAS = _taylor_thetas(_SERIES_TOL, _TAYLOR_MAX_DEGREE)
 
 

@@ -83,6 +83,16 @@ one (possibly complex) N x N problem per distinct :math:`\\lambda_j` (a conjugat
 counts once). This is used when the commutator is below 1e-14 relative and
 :math:`\\operatorname{cond}(V) \\le 10^3`; otherwise the full Nn x Nn product is used.
 
+For n = 2 and a Λ that does not commute with A the product stays 2N x 2N, but each
+factor :math:`e^{\\tau D_k}` is computed from N x N products only: in component-major
+order every block :math:`A_{ab} I - \\Lambda_{ab} M` of :math:`D_k` is a polynomial in
+:math:`M = rL_k + W`, so :math:`D_k` is a 2 x 2 matrix over a commutative algebra and
+:math:`e^{X} = f(M) + g(M) X` (Cayley–Hamilton there); f and g come from a Taylor
+polynomial (Paterson–Stockmeyer) and scaling and squaring in that representation (see
+``_kron2_factor``). It agrees with ``scipy.linalg.expm`` to about 1e-12 in b; segments
+with a Gershgorin width of :math:`\\operatorname{Re}\\lambda(\\tau_k D_k)` above 100,
+where the representation cancels badly, use ``scipy.linalg.expm``.
+
 Parallelism
 -----------
 Candidates are independent: large batches are split over worker processes
