@@ -27,20 +27,36 @@ Numerics
 :math:`\\rho(R)` under- or overflows double precision long before :math:`b` stops
 being well defined (``b*T = -2000`` is a fine answer, ``exp(-2000)`` is not a
 double). Every factor is therefore shifted by a scalar :math:`s_k`,
-:math:`F_k = e^{\\tau_k (D_k - s_k I)}`, the product is renormalised after every
-multiplication, and
+:math:`F_k = e^{\\tau_k (D_k - s_k I)}`, scaled to max-abs entry 1 (factor
+:math:`c_k`), the product is renormalised after every multiplication (factors
+:math:`d_j`), and
 
 .. math::
 
-    \\ln \\rho(R) = \\sum_k \\tau_k s_k + \\sum_k \\ln c_k + \\ln \\rho(\\textstyle\\prod_k F_k / c),
+    \\ln \\rho(R) = \\sum_k \\tau_k \\operatorname{Re} s_k + \\sum_k \\ln c_k + \\sum_j \\ln d_j
+    + \\ln \\rho(\\textstyle\\prod_k F_k / (c\\,d)),
 
-which is exact because scalar shifts commute with everything. :math:`s_k` is the
-upper end of the Gershgorin bound on the real parts of the eigenvalues of
-:math:`D_k` when that interval is narrow (``tau_k * width <= 600``, so no mode of
-:math:`F_k` under- or overflows), and :math:`\\max \\operatorname{Re} \\lambda(D_k)`
-otherwise. No eigendecomposition of :math:`D_k` is reused across periods: the
-:math:`D_k` are often nearly defective and that shortcut is badly wrong.
+which is exact because scalar shifts commute with everything. :math:`s_k` is the mean
+of the diagonal of :math:`D_k` (Higham's trace shift: it lowers the norm the scaling and
+squaring of ``scipy.linalg.expm`` sees, so it needs fewer squarings) when the Gershgorin
+interval of the real parts of the eigenvalues of :math:`\\tau_k D_k` is narrow
+(width <= 600, so no mode of :math:`F_k` under- or overflows), and
+:math:`\\max \\operatorname{Re} \\lambda(D_k)` otherwise. No eigendecomposition of
+:math:`D_k` is reused across periods: the :math:`D_k` are often nearly defective and
+that shortcut is badly wrong.
 
+The dominant eigenvalue of the (renormalised) product :math:`P` is found by repeated
+squaring, :math:`Z = P^{2^j}` (renormalised), until :math:`Z` has numerical rank below
+8; a Rayleigh–Ritz step with :math:`P` itself on the range of :math:`Z` then gives the
+eigenvalue of largest modulus, accepted only with a certificate (relative residual of
+the Ritz pair below 1e-12 and every eigenvalue outside the subspace provably smaller,
+from :math:`\\|Z - QQ^T Z\\|` and the growth of :math:`\\|P^{2^j}\\|`). Products that
+fail the certificate (clusters of more than 7 eigenvalues of equal modulus, tiny gaps)
+fall back to ``numpy.linalg.eigvals``. This is 2–4x cheaper than ``eigvals`` for
+N n >= 64 and agrees with it to about 1e-13 in :math:`\\ln\\rho`.
+
+Reductions to N x N
+-------------------
 Proposition 1 fast path: when :math:`\\Lambda = c I` (the paper's case is c = 1),
 
 .. math::
@@ -52,10 +68,48 @@ Proposition 1 fast path: when :math:`\\Lambda = c I` (the paper's case is c = 1)
 computed on N x N matrices instead of Nn x Nn. :math:`A` shifts every b by the same
 amount (the paper's proof writes this as a product and a scaling; it is an additive
 shift), so it never changes the ranking.
+
+More generally, when :math:`A\\Lambda = \\Lambda A` and both are diagonalised by one
+well-conditioned :math:`V` (:math:`V^{-1} A V = \\operatorname{diag}(a_j)`,
+:math:`V^{-1} \\Lambda V = \\operatorname{diag}(\\lambda_j)`), :math:`D_k` is similar to
+the direct sum of the N x N matrices :math:`a_j I - \\lambda_j (r L_k + W)`, and
+
+.. math::
+
+    \\ln\\rho(R) = \\max_j \\bigl[T \\operatorname{Re} a_j
+    + \\ln\\rho\\bigl(\\textstyle\\prod_k e^{-\\lambda_j \\tau_k (r L_k + W)}\\bigr)\\bigr],
+
+one (possibly complex) N x N problem per distinct :math:`\\lambda_j` (a conjugate pair
+counts once). This is used when the commutator is below 1e-14 relative and
+:math:`\\operatorname{cond}(V) \\le 10^3`; otherwise the full Nn x Nn product is used.
+
+For n = 2 and a Λ that does not commute with A the product stays 2N x 2N, but each
+factor :math:`e^{\\tau D_k}` is computed from N x N products only: in component-major
+order every block :math:`A_{ab} I - \\Lambda_{ab} M` of :math:`D_k` is a polynomial in
+:math:`M = rL_k + W`, so :math:`D_k` is a 2 x 2 matrix over a commutative algebra and
+:math:`e^{X} = f(M) + g(M) X` (Cayley–Hamilton there); f and g come from a Taylor
+polynomial (Paterson–Stockmeyer) and scaling and squaring in that representation (see
+``_kron2_factor``). It agrees with ``scipy.linalg.expm`` to about 1e-12 in b; segments
+with a Gershgorin width of :math:`\\operatorname{Re}\\lambda(\\tau_k D_k)` above 100,
+where the representation cancels badly, use ``scipy.linalg.expm``.
+
+Parallelism
+-----------
+Candidates are independent: large batches are split over worker processes
+(``concurrent.futures.ProcessPoolExecutor``; ``fork`` on Linux, so scripts need no
+``if __name__ == "__main__"`` guard, ``forkserver`` elsewhere; one BLAS thread each;
+kept alive for later calls, :func:`shutdown_pool` stops them). ``n_jobs=None`` (the
+default) picks serial for small batches (estimated work below
+:data:`PARALLEL_MIN_SECONDS` of one core) and ``os.cpu_count()`` workers above;
+``n_jobs=1`` is always serial, ``n_jobs=k`` uses k processes. The result does not
+depend on ``n_jobs`` (each candidate is computed by the same code, independently).
 """
 
 from __future__ import annotations
 
+import math
+import sys
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -73,14 +127,40 @@ __all__ = [
     "sync_speeds",
 ]
 
-#: A factor is shifted by its Gershgorin upper bound when tau * (bound width) is at most this.
+#: The trace shift is used when tau * (Gershgorin width of the real parts) is at most this.
 _GERSHGORIN_SPAN = 600.0
 #: Largest |entry| of f_k T D_k for which b is computed (double precision's working range).
 MAX_EXPONENT_ENTRY = 1e15
 #: Bytes of segment matrices built at once; larger candidate batches are processed in chunks.
 _CHUNK_BYTES = 64 * 2**20
-#: Matrix size from which the batched kernels run with one BLAS thread (faster here).
-_SINGLE_THREAD_FROM = 24
+#: Matrix size from which the dominant eigenvalue comes from squaring + Rayleigh–Ritz (else eigvals).
+_SUBSPACE_FROM = 24
+#: Subspace dimension of the Rayleigh–Ritz step (clusters up to this minus one are resolved).
+_SUBSPACE_DIM = 8
+#: Squarings tried (P^(2^j), j <= this) before falling back to eigvals.
+_MAX_SQUARINGS = 10
+#: Singular values of Z @ Omega below this (relative) count as zero.
+_RANK_TOL = 1e-10
+#: Largest accepted relative residual ||P x - theta x|| / (||P||_F ||x||) of the dominant Ritz pair.
+_RITZ_TOL = 1e-12
+#: N x N problems with single-node candidates: one shared Padé per segment + rank-13 updates ...
+USE_RANK1 = True
+#: ... in chunks of this many bytes.
+_RANK1_CHUNK_BYTES = 256 * 2**20
+#: n = 2 with a Λ that does not commute with A: exponentials by Cayley–Hamilton on N x N blocks ...
+USE_KRON2 = True
+#: ... for segments whose Gershgorin width of Re eig(f_k T D_k) is at most this (else scipy's expm).
+_KRON2_SPAN = 100.0
+#: Commuting split: largest relative commutator ||A Λ - Λ A|| / (||A|| ||Λ||) and cond(V).
+_COMMUTATOR_TOL = 1e-14
+_SPLIT_MAX_COND = 1e3
+#: n_jobs=None runs serially when the estimated single-core work is below this many seconds.
+PARALLEL_MIN_SECONDS = 0.1
+#: Rough single-core rate (flop/s) of the dense kernels and overhead per exponential (s), for that estimate only.
+_FLOP_RATE = 3e10
+_EXPM_OVERHEAD = 2e-4
+#: Process start method of the worker pool; None: ``fork`` on Linux, else ``forkserver``/``spawn``.
+START_METHOD: str | None = None
 
 _controller = None
 
@@ -160,8 +240,8 @@ def _general_generators(system: SwitchedSystem, w: np.ndarray) -> np.ndarray:
     return D
 
 
-def _reduced_generators(system: SwitchedSystem, w: np.ndarray, c: float) -> np.ndarray:
-    """Proposition 1 generators :math:`-c(r L_k + W)`, shape (C, p, N, N)."""
+def _reduced_generators(system: SwitchedSystem, w: np.ndarray, c: complex) -> np.ndarray:
+    """Reduced generators :math:`-c(r L_k + W)` (c real or complex), shape (C, p, N, N)."""
     M = -c * system.r * system.laplacians
     G = np.broadcast_to(M, (w.shape[0],) + M.shape).copy()
     idx = np.arange(system.num_nodes)
@@ -169,32 +249,118 @@ def _reduced_generators(system: SwitchedSystem, w: np.ndarray, c: float) -> np.n
     return G
 
 
-def _log_rho_products(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
-    """ln ρ(e^{τ_p G_p} ... e^{τ_1 G_1}) for a batch of generator sequences.
+def _commuting_split(A: np.ndarray, coupling: np.ndarray) -> list[tuple[complex, float]] | None:
+    """Groups :math:`(\\lambda, \\max \\operatorname{Re} a)` of the split, or None if it does not apply.
 
-    Parameters
-    ----------
-    G : ndarray, shape (C, p, m, m)
-    taus : ndarray, shape (p,)
-
-    Returns
-    -------
-    ndarray, shape (C,)
+    :math:`\\Lambda = cI` gives ``[(c, max Re eig(A))]`` exactly. Otherwise A and Λ must
+    commute (relative commutator <= 1e-14) and be diagonalised by one V with
+    cond(V) <= 1e3 (checked on the residuals). One entry per distinct λ, conjugate
+    pairs once (they give conjugate products of equal spectral radius).
     """
-    C, p, m, _ = G.shape
-    diag = np.diagonal(G, axis1=2, axis2=3)
-    radius = np.abs(G).sum(axis=3) - np.abs(diag)
-    hi = (diag + radius).max(axis=2)            # (C, p): upper bound of Re eig
-    lo = (diag - radius).min(axis=2)
-    shift = hi.copy()
-    wide = (hi - lo) * taus[None, :] > _GERSHGORIN_SPAN
-    if np.any(wide):
-        shift[wide] = np.linalg.eigvals(G[wide]).real.max(axis=1)
-    X = G * taus[None, :, None, None]
-    idx = np.arange(m)
-    X[:, :, idx, idx] -= (shift * taus[None, :])[:, :, None]
-    F = scipy.linalg.expm(X)
-    log_acc = (shift * taus[None, :]).sum(axis=1)
+    n = A.shape[0]
+    c = coupling[0, 0]
+    if np.array_equal(coupling, c * np.eye(n)):
+        return [(float(c), float(np.linalg.eigvals(A).real.max()))]
+    scale = np.linalg.norm(A) * np.linalg.norm(coupling)
+    if scale == 0 or np.linalg.norm(A @ coupling - coupling @ A) > _COMMUTATOR_TOL * scale:
+        return None
+    # a generic combination has the common eigenvectors (if both are diagonalisable)
+    _, V = np.linalg.eig(coupling + (np.sqrt(2.0) - 1.0) * A)
+    if not np.all(np.isfinite(V)) or np.linalg.cond(V) > _SPLIT_MAX_COND:
+        return None
+    Vinv = np.linalg.inv(V)
+    lam_mat = Vinv @ coupling @ V
+    a_mat = Vinv @ A @ V
+    off = ~np.eye(n, dtype=bool)
+    tol = 1e-12
+    if (np.abs(lam_mat[off]).max(initial=0.0) > tol * max(np.abs(coupling).max(), 1e-300)
+            or np.abs(a_mat[off]).max(initial=0.0) > tol * max(np.abs(A).max(), 1e-300)):
+        return None
+    lam, a = np.diag(lam_mat), np.diag(a_mat)
+    groups: list[tuple[complex, float]] = []
+    used = np.zeros(n, dtype=bool)
+    atol = 1e-12 * max(np.abs(lam).max(), 1e-300)
+    for j in range(n):
+        if used[j]:
+            continue
+        same = np.abs(lam - lam[j]) <= atol
+        conj = np.abs(lam - np.conj(lam[j])) <= atol
+        used |= same | conj
+        value = complex(lam[j]) if abs(lam[j].imag) > atol else float(lam[j].real)
+        if isinstance(value, complex) and value.imag < 0:
+            value = value.conjugate()
+        groups.append((value, float(a[same | conj].real.max())))
+    return groups
+
+
+def _dominant_log_modulus(P: np.ndarray, squarings: np.ndarray | None = None) -> np.ndarray:
+    """:math:`\\ln \\rho(P)` for a stack ``P`` (C, m, m) with max-abs entries near 1.
+
+    Repeated squaring + Rayleigh–Ritz with a certificate (see the module notes);
+    candidates without a certificate fall back to ``numpy.linalg.eigvals`` (marked -1 in
+    ``squarings``, if given: an int array (C,) receiving the squarings each one needed).
+    """
+    C, m, _ = P.shape
+    out = np.full(C, np.nan)
+    if squarings is not None:
+        squarings[:] = -1
+    k = _SUBSPACE_DIM
+    if m >= _SUBSPACE_FROM:
+        omega = np.random.default_rng(20240528).standard_normal((m, k))
+        p_norm = np.linalg.norm(P, axis=(1, 2))
+        Z = P.copy()
+        log_z = np.zeros(C)                      # ln maxabs(P^(2^j)) after j squarings
+        todo = np.arange(C)
+        for j in range(1, _MAX_SQUARINGS + 1):
+            Z = Z @ Z
+            zs = np.abs(Z).max(axis=(1, 2))
+            if not np.all(np.isfinite(zs)) or np.any(zs == 0):
+                break                            # nilpotent-like or overflow: let eigvals decide
+            Z /= zs[:, None, None]
+            log_z[todo] = 2 * log_z[todo] + np.log(zs)
+            if j < 2:
+                continue
+            U, sv, _ = np.linalg.svd(Z @ omega, full_matrices=False)
+            power = 2.0**j
+            done = np.zeros(todo.size, dtype=bool)
+            for t, cand in enumerate(todo):
+                rank = int(np.count_nonzero(sv[t] > _RANK_TOL * sv[t, 0]))
+                if rank >= k:
+                    continue
+                Q = U[t, :, :rank]
+                PQ = P[cand] @ Q
+                theta, Y = np.linalg.eig(Q.conj().T @ PQ)
+                i = int(np.argmax(np.abs(theta)))
+                y = Y[:, i]
+                residual = np.linalg.norm(PQ @ y - theta[i] * (Q @ y)) / (p_norm[cand] * np.linalg.norm(y))
+                if not residual <= _RITZ_TOL:
+                    continue
+                outside = np.linalg.norm(Z[t] - Q @ (Q.conj().T @ Z[t])) / np.linalg.norm(Z[t])
+                # every eigenvalue mu outside span(Q): |mu|^(2^j) <= m * outside * maxabs(P^(2^j))
+                bound = (np.log(outside + _RANK_TOL) + log_z[cand] + np.log(m)) / power
+                if np.log(np.abs(theta[i])) > bound:
+                    out[cand] = np.log(np.abs(theta[i]))
+                    done[t] = True
+                    if squarings is not None:
+                        squarings[cand] = j
+            if np.any(done):
+                keep = ~done
+                todo, Z = todo[keep], Z[keep]
+            if not todo.size:
+                break
+    rest = np.flatnonzero(np.isnan(out))
+    if rest.size:
+        rho = np.abs(np.linalg.eigvals(P[rest])).max(axis=1)
+        if np.any(~(rho > 0)) or not np.all(np.isfinite(rho)):
+            raise PinEnvError("the spectral radius of the transition matrix could not be resolved "
+                              "in double precision (product numerically nilpotent or non-finite)")
+        out[rest] = np.log(rho)
+    return out
+
+
+def _product_log_rho(F: np.ndarray, log_acc: np.ndarray) -> np.ndarray:
+    """ln ρ(F_p ... F_1) + log_acc for normalised factors F (C, p, m, m)."""
+    p = F.shape[1]
     P = F[:, 0]
     for k in range(1, p):
         P = F[:, k] @ P
@@ -202,13 +368,408 @@ def _log_rho_products(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
         if np.any(~(scale > 0)) or not np.all(np.isfinite(scale)):
             raise PinEnvError("the transition matrix product lost all precision "
                               "(zero or non-finite); the inputs are too extreme for double precision")
-        P = P / scale[:, None, None]
+        P /= scale[:, None, None]
         log_acc = log_acc + np.log(scale)
-    rho = np.abs(np.linalg.eigvals(P)).max(axis=1)
-    if np.any(~(rho > 0)) or not np.all(np.isfinite(rho)):
-        raise PinEnvError("the spectral radius of the transition matrix could not be resolved "
-                          "in double precision (product numerically nilpotent or non-finite)")
-    return log_acc + np.log(rho)
+    return log_acc + _dominant_log_modulus(P)
+
+
+def _normalised(F: np.ndarray, log_acc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Scale every factor F[c, k] to max-abs entry 1, adding the logs of the scales to log_acc (C,)."""
+    factor_scale = np.abs(F).max(axis=(2, 3))
+    if np.any(~(factor_scale > 0)) or not np.all(np.isfinite(factor_scale)):
+        raise PinEnvError("a transition matrix factor lost all precision "
+                          "(zero or non-finite); the inputs are too extreme for double precision")
+    F /= factor_scale[:, :, None, None]
+    return F, log_acc + np.log(factor_scale).sum(axis=1)
+
+
+def _log_rho_products(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """ln ρ(e^{τ_p G_p} ... e^{τ_1 G_1}) for a batch of generator sequences.
+
+    Parameters
+    ----------
+    G : ndarray, shape (C, p, m, m), real or complex
+    taus : ndarray, shape (p,)
+
+    Returns
+    -------
+    ndarray, shape (C,)
+    """
+    C, p, m, _ = G.shape
+    X = G * taus[None, :, None, None]
+    diag = np.diagonal(X, axis1=2, axis2=3)
+    radius = np.abs(X).sum(axis=3) - np.abs(diag)
+    hi = (diag.real + radius).max(axis=2)       # (C, p): bounds of Re eig(τ_k G_k)
+    lo = (diag.real - radius).min(axis=2)
+    shift = diag.mean(axis=2)                   # trace shift: smallest norm for expm
+    wide = (hi - lo) > _GERSHGORIN_SPAN
+    if np.any(wide):
+        eig = np.linalg.eigvals(X[wide])
+        shift[wide] = eig.real.max(axis=1)
+    idx = np.arange(m)
+    X[:, :, idx, idx] -= shift[:, :, None]
+    F, log_acc = _normalised(scipy.linalg.expm(X), shift.real.sum(axis=1))
+    return _product_log_rho(F, log_acc)
+
+
+# --- n = 2: the exponential by Cayley–Hamilton over the algebra of M = r L_k + W -----------------
+def _taylor_thetas(tol: float, max_degree: int) -> np.ndarray:
+    """theta[K]: largest x with sum_{j>K} x^j / j! <= tol (remainder of e^x's Taylor series)."""
+    thetas = np.zeros(max_degree + 1)
+    for degree in range(1, max_degree + 1):
+        def remainder(x: float, degree: int = degree) -> float:
+            term = x ** (degree + 1) / math.factorial(degree + 1)
+            total, j = term, degree + 1
+            while term > 1e-30 * total:
+                j += 1
+                term *= x / j
+                total += term
+            return total
+
+        lo, hi = 0.0, 1.0
+        while remainder(hi) <= tol:
+            hi *= 2.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if remainder(mid) <= tol else (lo, mid)
+        thetas[degree] = lo
+    return thetas
+
+
+#: Taylor degrees K (with Paterson–Stockmeyer block q) of the n = 2 exponential; the cheapest is used.
+_KRON2_DEGREES = ((12, 4), (18, 5), (24, 5), (30, 6))
+_KRON2_THETAS = _taylor_thetas(2.0**-53, 30)
+
+
+def _poly_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Product of polynomials given by coefficient rows (C, a) and (C, b): (C, a + b - 1)."""
+    out = np.zeros((p.shape[0], p.shape[1] + q.shape[1] - 1))
+    for i in range(q.shape[1]):
+        out[:, i:i + p.shape[1]] += p * q[:, i:i + 1]
+    return out
+
+
+def _poly_add(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    out = np.zeros((p.shape[0], max(p.shape[1], q.shape[1])))
+    out[:, :p.shape[1]] += p
+    out[:, :q.shape[1]] += q
+    return out
+
+
+def _kron2_plan(norm: float) -> tuple[int, int, int]:
+    """(Taylor degree, Paterson–Stockmeyer block, squarings) of least cost with ||X_s||_1 <= theta."""
+    best = None
+    for degree, block in _KRON2_DEGREES:
+        squarings = max(0, math.ceil(math.log2(norm / _KRON2_THETAS[degree]))) if norm > 0 else 0
+        cost = (block - 1) + 2 * (degree // block) + 5 * squarings
+        if best is None or cost < best[0]:
+            best = (cost, degree, block, squarings)
+    return best[1:]
+
+
+def _kron2_factor(A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """:math:`e^{\\tau D'}` with :math:`D' = A \\otimes I_N - \\Lambda \\otimes M_c` (component-major), n = 2.
+
+    The blocks :math:`A_{ab} I - \\Lambda_{ab} M` all lie in the commutative algebra of
+    polynomials in :math:`M`, so :math:`D'` is a 2 x 2 matrix over it and Cayley–Hamilton
+    holds there: :math:`X^2 = t X - d` with :math:`t = \\operatorname{tr}`,
+    :math:`d = \\det` (N x N, polynomials in M). With the trace shift μ, scaling
+    :math:`X_s = (\\tau D' - \\mu)/2^s` and :math:`y = \\tau M / 2^s`, the degree-K Taylor
+    polynomial of :math:`e^{X_s}` is :math:`\\alpha(y) + \\beta(y) X_s` (α, β scalar
+    polynomials from the recursion :math:`X_s^{j+1} = -b_j d + (a_j + b_j t) X_s`),
+    evaluated by Paterson–Stockmeyer; then s squarings
+    :math:`(f + gX_s)^2 = (f^2 - g^2 d) + (2fg + g^2 t) X_s`. Every product is N x N
+    (5 per squaring against 8 for the 2N x 2N matrix; no 2N x 2N solve), K and s are
+    chosen so that :math:`\\|X_s\\|_1 \\le \\theta_K` (truncation below :math:`2^{-53}`).
+
+    Parameters
+    ----------
+    A, coupling : (2, 2)
+    M : (C, N, N)
+        :math:`r L_k + W` for each candidate.
+    tau : float
+
+    Returns
+    -------
+    (F, mu) : ((C, 2N, 2N), (C,))
+        :math:`e^{\\tau D' - \\mu}` and the shifts: :math:`e^{\\tau D'} = e^{\\mu} F`.
+    """
+    C, N, _ = M.shape
+    eye2 = np.eye(2)
+    diag_m = np.diagonal(M, axis1=1, axis2=2)                             # (C, N)
+    mu = tau * (np.trace(A) / 2.0 - np.trace(coupling) * diag_m.sum(axis=1) / (2.0 * N))
+    Ap = A[None] - (mu / tau)[:, None, None] * eye2[None]                 # A - (mu / tau) I, (C, 2, 2)
+    # 1-norm of tau D' - mu: column (b, j) sums tau sum_a |A'_ab - Λ_ab M_jj| + |Λ_ab| sum_{i != j} |M_ij|
+    off_col = np.abs(M).sum(axis=1) - np.abs(diag_m)
+    col = np.zeros((C, 2, N))
+    for b in range(2):
+        for a in range(2):
+            col[:, b] += np.abs(Ap[:, a, b][:, None] - coupling[a, b] * diag_m) + abs(coupling[a, b]) * off_col
+    norms = tau * col.max(axis=(1, 2))
+    plans = [_kron2_plan(float(v)) for v in norms]
+    if len(set(plans)) > 1:              # each candidate gets its own plan: results independent of batching
+        F = np.empty((C, 2 * N, 2 * N))
+        for plan in set(plans):
+            rows = np.array([i for i, q in enumerate(plans) if q == plan])
+            F[rows] = _kron2_factor(A, coupling, M[rows], tau)[0]
+        return F, mu
+    degree, block, squarings = plans[0]
+    h = tau / 2.0**squarings
+    y = h * M
+    tr_a = Ap[:, 0, 0] + Ap[:, 1, 1]
+    det_a = Ap[:, 0, 0] * Ap[:, 1, 1] - Ap[:, 0, 1] * Ap[:, 1, 0]
+    mixed = (Ap[:, 0, 0] * coupling[1, 1] + Ap[:, 1, 1] * coupling[0, 0]
+             - Ap[:, 0, 1] * coupling[1, 0] - Ap[:, 1, 0] * coupling[0, 1])
+    tr_l = float(np.trace(coupling))
+    det_l = float(np.linalg.det(coupling))
+    # t = h tr A' - tr Λ y, d = h^2 det A' - h mixed y + det Λ y^2 (coefficients in y)
+    t_poly = np.stack([h * tr_a, np.full(C, -tr_l)], axis=1)
+    d_poly = np.stack([h * h * det_a, -h * mixed, np.full(C, det_l)], axis=1)
+    a_j, b_j = np.ones((C, 1)), np.zeros((C, 1))
+    alpha, beta = a_j.copy(), b_j.copy()
+    factorial = 1.0
+    for j in range(1, degree + 1):
+        a_j, b_j = -_poly_mul(b_j, d_poly), _poly_add(a_j, _poly_mul(b_j, t_poly))
+        factorial *= j
+        alpha, beta = _poly_add(alpha, a_j / factorial), _poly_add(beta, b_j / factorial)
+    powers = [np.broadcast_to(np.eye(N), (C, N, N)), y]
+    for _ in range(2, block + 1):
+        powers.append(powers[-1] @ y)
+
+    def evaluate(coef: np.ndarray) -> np.ndarray:
+        top = (coef.shape[1] - 1) // block
+
+        def chunk(b: int) -> np.ndarray:
+            out = np.zeros((C, N, N))
+            for i in range(block):
+                k = b * block + i
+                if k < coef.shape[1]:
+                    out += coef[:, k, None, None] * powers[i]
+            return out
+
+        result = chunk(top)
+        for b in range(top - 1, -1, -1):
+            result = result @ powers[block]
+            result += chunk(b)
+        return result
+
+    f, g = evaluate(alpha), evaluate(beta)
+    y2 = powers[2]
+    c_g2 = (h * h * det_a)[:, None, None]
+    c_g2y = (h * mixed)[:, None, None]
+    t_g2 = (h * tr_a)[:, None, None]
+    for _ in range(squarings):
+        g2 = g @ g
+        g2y = g2 @ y
+        fg = f @ g
+        f = f @ f
+        f -= c_g2 * g2
+        f += c_g2y * g2y
+        f -= det_l * (g2 @ y2)
+        g = 2.0 * fg
+        g += t_g2 * g2
+        g -= tr_l * g2y
+    gy = g @ y
+    F = np.empty((C, 2 * N, 2 * N))
+    for a in range(2):
+        for b in range(2):
+            blockval = (h * Ap[:, a, b])[:, None, None] * g - coupling[a, b] * gy
+            if a == b:
+                blockval += f
+            F[:, a * N:(a + 1) * N, b * N:(b + 1) * N] = blockval
+    return F, mu
+
+
+def _kron2_narrow(A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float) -> np.ndarray:
+    """Per candidate (C,): Gershgorin width of Re eig(tau D') at most :data:`_KRON2_SPAN`.
+
+    The representation f + g X cancels in the fast-decaying directions; its relative error
+    grows with the dynamic range of the exponential (measured: about 1e-12 in b up to a
+    width of 300, 3e-11 at 600), so wider segments use ``scipy.linalg.expm``.
+    """
+    diag_m = np.diagonal(M, axis1=1, axis2=2)
+    off_row = np.abs(M).sum(axis=2) - np.abs(diag_m)
+    width_hi, width_lo = -np.inf, np.inf
+    for a in range(2):
+        centre = A[a, a] - coupling[a, a] * diag_m
+        radius = sum(np.abs(A[a, b] - coupling[a, b] * diag_m) for b in range(2) if b != a)
+        radius = radius + sum(abs(coupling[a, b]) for b in range(2)) * off_row
+        width_hi = np.maximum(width_hi, (centre + radius).max(axis=1))
+        width_lo = np.minimum(width_lo, (centre - radius).min(axis=1))
+    return tau * (width_hi - width_lo) <= _KRON2_SPAN
+
+
+def _log_rho_kron2(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """ln ρ(R) for n = 2 by :func:`_kron2_factor` (component-major: the same spectrum as R).
+
+    Candidates with a segment wider than :data:`_KRON2_SPAN` use ``scipy.linalg.expm`` instead.
+    """
+    C, N = w.shape
+    idx = np.arange(N)
+    Ms = []
+    narrow = np.ones(C, dtype=bool)
+    for L, tau in zip(system.laplacians, taus, strict=True):
+        M = np.broadcast_to(system.r * L, (C, N, N)).copy()
+        M[:, idx, idx] += w
+        narrow &= _kron2_narrow(system.A, system.coupling, M, tau)
+        Ms.append(M)
+    out = np.empty(C)
+    if not np.all(narrow):
+        out[~narrow] = _log_rho_products(_general_generators(system, w[~narrow]), taus)
+    if np.any(narrow):
+        factors = []
+        log_acc = np.zeros(int(narrow.sum()))
+        for M, tau in zip(Ms, taus, strict=True):
+            F, mu = _kron2_factor(system.A, system.coupling, M[narrow], tau)
+            factors.append(F)
+            log_acc += mu
+        F, log_acc = _normalised(np.stack(factors, axis=1), log_acc)
+        out[narrow] = _product_log_rho(F, log_acc)
+    return out
+
+
+# --- single-node candidates of the N x N problem: one Padé per segment + rank-13 updates ----------------
+#: Padé degree 13 and its 1-norm bound (Higham, SIAM J. Matrix Anal. Appl. 26 (2005) 1179, Table 2.3).
+_PADE13_THETA = 5.371920351148152
+_PADE13 = np.array([math.factorial(26 - j) * math.factorial(13)
+                    / (math.factorial(26) * math.factorial(j) * math.factorial(13 - j)) for j in range(14)])
+#: The shared-Padé path needs at least this many nodes (below it the plain batch is as fast).
+_RANK1_FROM = 16
+
+
+def _hankel_core(phi: np.ndarray, g: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """Γ (C, 13, 13) with φ(B - α e e^T) - φ(B) = K_c Γ K_r^T (see :func:`_rank1_factors`)."""
+    C, D = g.shape
+    gamma = np.zeros((C, D), dtype=np.result_type(g, alpha))
+    for k in range(D):
+        terms = [phi[d] * g[:, d - k - 1] for d in range(k + 1, D + 1)]
+        gamma[:, k] = -alpha * np.sum(terms, axis=0)
+    rows, cols = np.meshgrid(np.arange(D), np.arange(D), indexing="ij")
+    index = rows + cols
+    core = np.where((index < D)[None], gamma[:, np.minimum(index, D - 1)], 0.0)
+    return core
+
+
+def _rank1_factors(X0: np.ndarray, nodes: np.ndarray, alphas: np.ndarray, squarings: int) -> np.ndarray:
+    """:math:`r_{13}(B_c)^{2^s}` for :math:`B_c = B - \\alpha_c e_{i_c} e_{i_c}^T`, :math:`B = X_0 / 2^s`.
+
+    Every candidate differs from the shared base B by one diagonal entry, so for any
+    polynomial φ of degree D = 13 (the Padé numerator p and denominator q), with the
+    resolvent :math:`(zI - B_c)^{-1}` from Sherman–Morrison,
+
+    .. math::
+
+        \\varphi(B_c) - \\varphi(B) = K_c \\Gamma K_r^T, \\quad
+        K_c = [e, Be, \\dots, B^{12} e], \\; K_r = [e, B^T e, \\dots, (B^T)^{12} e],
+        \\; \\Gamma_{jl} = \\gamma_{j+l},
+        \\; \\gamma_k = -\\alpha \\sum_{d > k} \\varphi_d\\, g_{d-k-1},
+
+    where :math:`\\sum_n g_n z^{-n} = 1/(1 + \\alpha\\, e^T (zI - B)^{-1} e)`, from the
+    moments :math:`e^T B^k e`. The Padé approximant :math:`q(B_c)^{-1} p(B_c)` follows from
+    the shared :math:`q(B)^{-1}`, :math:`q(B)^{-1} p(B)` by Woodbury's identity with a
+    13 x 13 capacitance matrix: O(N^2) per candidate instead of a Padé evaluation, then the
+    s squarings. The same rational function as scipy's degree-13 Padé, evaluated differently.
+
+    Parameters
+    ----------
+    X0 : (N, N)
+        The shifted, unscaled base :math:`\\tau G_0 - \\mu I`.
+    nodes : (C,) int, alphas : (C,)
+        Pinned node and :math:`\\lambda \\tau w` of each candidate (before scaling).
+    squarings : int
+        s, the same for all of them (:math:`\\|B_c\\|_1 \\le \\theta_{13}`).
+    """
+    N = X0.shape[0]
+    D = 13
+    B = X0 / 2.0**squarings
+    alpha = alphas / 2.0**squarings
+    powers = [np.eye(N, dtype=B.dtype), B]
+    for _ in range(2, D + 1):
+        powers.append(powers[-1] @ B)
+    P = np.stack(powers)                                   # (14, N, N)
+    signs = (-1.0) ** np.arange(D + 1)
+    p0 = np.tensordot(_PADE13, P, axes=1)
+    q0 = np.tensordot(_PADE13 * signs, P, axes=1)
+    q_inv = np.linalg.inv(q0)
+    R0 = q_inv @ p0
+    S = q_inv @ P[:D]                                      # q0^-1 B^j, j < 13
+    T = P[:D] @ R0                                         # B^j R0
+    Kc = P[:D][:, :, nodes].transpose(2, 1, 0)             # (C, N, 13): columns B^j e_i
+    Kr = P[:D][:, nodes, :].transpose(1, 2, 0)             # (C, N, 13): rows e_i^T B^j (as columns)
+    Sc = S[:, :, nodes].transpose(2, 1, 0)                 # (C, N, 13): q0^-1 B^j e_i
+    KrR0 = T[:, nodes, :].transpose(1, 0, 2)               # (C, 13, N): e_i^T B^j R0
+    mu = Kc[np.arange(nodes.size), nodes, :]               # (C, 13): e_i^T B^k e_i
+    g = np.zeros((nodes.size, D), dtype=np.result_type(mu, alpha))
+    g[:, 0] = 1.0
+    for n in range(1, D):
+        g[:, n] = -alpha * np.einsum("ck,ck->c", mu[:, :n], g[:, n - 1::-1][:, :n])
+    gamma_p = _hankel_core(_PADE13, g, alpha)
+    gamma_q = _hankel_core(_PADE13 * signs, g, alpha)
+    Z = np.swapaxes(Kr, 1, 2) @ Sc                          # (C, 13, 13): K_r^T q0^-1 K_c
+    W = np.eye(D)[None] + Z @ gamma_q
+    Y = Sc @ gamma_q                                       # (C, N, 13)
+    left = Sc @ gamma_p - Y @ np.linalg.solve(W, Z @ gamma_p)
+    # R = R0 + left K_r^T - Y W^-1 K_r^T R0, as one product of (C, N, 26) and (C, 26, N)
+    outer = np.concatenate([left, -Y], axis=2) @ np.concatenate([np.swapaxes(Kr, 1, 2), np.linalg.solve(W, KrR0)],
+                                                                 axis=1)
+    outer += R0
+    R, spare = outer, np.empty_like(outer)
+    for _ in range(squarings):
+        np.matmul(R, R, out=spare)
+        R, spare = spare, R
+    return R
+
+
+def _single_node_candidates(w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(node, gain) of each row of ``w`` if every row has at most one nonzero, else None."""
+    nonzero = np.count_nonzero(w, axis=1)
+    if np.any(nonzero > 1):
+        return None
+    nodes = np.where(nonzero == 1, np.argmax(w != 0, axis=1), 0)
+    return nodes, w[np.arange(w.shape[0]), nodes]
+
+
+def _log_rho_reduced_rank1(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray, lam: complex,
+                           nodes: np.ndarray, gains: np.ndarray) -> np.ndarray:
+    """ln ρ(Q) of the N x N problem :math:`Q = \\prod_k e^{-\\lambda \\tau_k (r L_k + W)}` for single-node W.
+
+    Per segment one shared Padé evaluation and :func:`_rank1_factors` per candidate;
+    candidates whose segment is "wide" (Gershgorin) use the plain batch instead.
+    """
+    C, N = w.shape
+    factors = np.empty((C, len(taus), N, N), dtype=np.result_type(float, lam))
+    log_acc = np.zeros(C)
+    plain = np.zeros(C, dtype=bool)
+    for k, (L, tau) in enumerate(zip(system.laplacians, taus, strict=True)):
+        X0 = -lam * tau * system.r * L
+        mu = X0.diagonal().mean()
+        X0 = X0 - mu * np.eye(N)
+        alphas = lam * tau * gains
+        # Gershgorin interval of Re eig(X_c) with X_c = X0 - alpha E_ii, per candidate
+        diag = X0.diagonal()
+        radius = np.abs(X0).sum(axis=1) - np.abs(diag)
+        hi_rows, lo_rows = diag.real + radius, diag.real - radius
+        order_hi, order_lo = np.sort(hi_rows)[::-1], np.sort(lo_rows)
+        rest_hi = np.where(hi_rows[nodes] == order_hi[0], order_hi[1] if N > 1 else -np.inf, order_hi[0])
+        rest_lo = np.where(lo_rows[nodes] == order_lo[0], order_lo[1] if N > 1 else np.inf, order_lo[0])
+        hi = np.maximum(rest_hi, hi_rows[nodes] - alphas.real)
+        lo = np.minimum(rest_lo, lo_rows[nodes] - alphas.real)
+        plain |= (hi - lo) > _GERSHGORIN_SPAN
+        norm0 = np.abs(X0).sum(axis=0).max()
+        norms = norm0 + np.abs(alphas)
+        plans = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / _PADE13_THETA))).astype(int)
+        for s in np.unique(plans):
+            rows = np.flatnonzero(plans == s)
+            factors[rows, k] = _rank1_factors(X0, nodes[rows], alphas[rows], int(s))
+        log_acc += mu.real
+    out = np.empty(C)
+    ok = ~plain
+    if np.any(ok):
+        F, acc = _normalised(factors[ok], log_acc[ok])
+        out[ok] = _product_log_rho(F, acc)
+    if np.any(plain):
+        out[plain] = _log_rho_products(_reduced_generators(system, w[plain], lam), taus)
+    return out
 
 
 def _check_exponent_range(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray) -> None:
@@ -223,37 +784,211 @@ def _check_exponent_range(system: SwitchedSystem, w: np.ndarray, taus: np.ndarra
                           "the gains or A")
 
 
-def _log_rho_batch(system: SwitchedSystem, w: np.ndarray, period: float) -> np.ndarray:
-    """ln ρ(R) for every candidate W diagonal in ``w`` (C, N); chunked, one BLAS thread."""
+def _problem_size(system: SwitchedSystem) -> tuple[int, int, bool]:
+    """(matrix size m, number of m x m problems per candidate, complex?) of the dense path."""
+    groups = _commuting_split(system.A, system.coupling)
+    if groups is None:
+        return system.num_nodes * system.state_dim, 1, False
+    return system.num_nodes, len(groups), any(isinstance(lam, complex) for lam, _ in groups)
+
+
+def _log_rho_serial(system: SwitchedSystem, w: np.ndarray, period: float) -> np.ndarray:
+    """ln ρ(R) for every candidate W diagonal in ``w`` (C, N) in this process; chunked, one BLAS thread."""
     taus = system.dwell * period
-    _check_exponent_range(system, w, taus)
-    c = system.coupling_scalar
-    if c is not None:
+    groups = _commuting_split(system.A, system.coupling)
+    if groups is not None:
         m = system.num_nodes
-        build = lambda chunk: _reduced_generators(system, chunk, c)  # noqa: E731
-        offset = period * float(np.linalg.eigvals(system.A).real.max())
+        problems = [(lambda chunk, lam=lam: _reduced_generators(system, chunk, lam), period * alpha)
+                    for lam, alpha in groups]
     else:
         m = system.num_nodes * system.state_dim
-        build = lambda chunk: _general_generators(system, chunk)  # noqa: E731
-        offset = 0.0
-    per_candidate = 3 * system.num_topologies * m * m * 8
+        problems = [(lambda chunk: _general_generators(system, chunk), 0.0)]
+    per_candidate = 3 * system.num_topologies * m * m * 16
     step = max(1, _CHUNK_BYTES // per_candidate)
-    out = np.empty(w.shape[0])
+    out = np.full(w.shape[0], -np.inf)
+    kron2 = groups is None and system.state_dim == 2 and USE_KRON2
+
+    single = _single_node_candidates(w) if groups is not None and m >= _RANK1_FROM and USE_RANK1 else None
+    if single is not None:               # shared Padé per segment: larger chunks amortise it better
+        step = max(1, _RANK1_CHUNK_BYTES // ((system.num_topologies + 3) * m * m * 16))
 
     def run() -> None:
         for start in range(0, w.shape[0], step):
             chunk = w[start:start + step]
-            out[start:start + step] = _log_rho_products(build(chunk), taus) + offset
+            if kron2:
+                out[start:start + step] = _log_rho_kron2(system, chunk, taus)
+                continue
+            for (build, offset), (lam, _) in zip(problems, groups or [(None, 0.0)] * len(problems), strict=True):
+                if single is not None:
+                    nodes, gains = single[0][start:start + step], single[1][start:start + step]
+                    value = _log_rho_reduced_rank1(system, chunk, taus, lam, nodes, gains) + offset
+                else:
+                    value = _log_rho_products(build(chunk), taus) + offset
+                out[start:start + step] = np.maximum(out[start:start + step], value)
 
-    if m >= _SINGLE_THREAD_FROM:
-        with _blas_one_thread():
-            run()
-    else:
+    with _blas_one_thread():      # always: a second BLAS thread only adds latency at these sizes (14 us)
         run()
     return out
 
 
-def sync_speeds(system: SwitchedSystem, pinnings: object, period: object) -> np.ndarray:
+# --- parallel evaluation over candidates -----------------------------------------------
+_pool = None
+_pool_workers = 0
+_in_worker = False
+_atexit_registered = False
+
+
+def _worker_init() -> None:
+    """Process-pool initializer: one BLAS thread, and never nest pools."""
+    global _in_worker
+    _in_worker = True
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1, user_api="blas")
+
+
+def _start_method() -> str:
+    """``fork`` on Linux (no re-import of ``__main__``, so unguarded scripts work), else forkserver/spawn."""
+    import multiprocessing
+
+    if START_METHOD is not None:
+        return START_METHOD
+    methods = multiprocessing.get_all_start_methods()
+    if sys.platform.startswith("linux") and "fork" in methods:
+        return "fork"
+    return "forkserver" if "forkserver" in methods else "spawn"
+
+
+def _executor(workers: int):
+    """The module's process pool with ``workers`` processes (created on first use, then reused)."""
+    global _pool, _pool_workers
+    if _pool is not None and _pool_workers == workers:
+        return _pool
+    shutdown_pool()
+    import concurrent.futures
+    import multiprocessing
+
+    ctx = multiprocessing.get_context(_start_method())
+    if ctx.get_start_method() == "forkserver":
+        ctx.set_forkserver_preload(["pin_env.core.speed"])
+    _pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                                   initializer=_worker_init)
+    _pool_workers = workers
+    global _atexit_registered
+    if not _atexit_registered:              # stop the workers while the interpreter is still whole
+        import atexit
+
+        atexit.register(shutdown_pool)
+        _atexit_registered = True
+    return _pool
+
+
+def _map_chunks(function, args_list: list[tuple], workers: int) -> list:
+    """``[function(*args) for args in args_list]`` over the process pool, in order.
+
+    Workers are started (forked) on the first submit; Python >= 3.12 warns about
+    forking a process with threads (here: BLAS's own), which the children never touch.
+    A pool broken by a killed worker is replaced once.
+    """
+    import concurrent.futures
+
+    for attempt in range(2):
+        pool = _executor(workers)
+        try:
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message=".*fork.*", category=DeprecationWarning)
+                futures = [pool.submit(function, *args) for args in args_list]
+            return [f.result() for f in futures]
+        except concurrent.futures.process.BrokenProcessPool:
+            shutdown_pool()
+            if attempt:
+                raise
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def shutdown_pool() -> None:
+    """Stop the worker processes of the parallel ranking (they are restarted when needed)."""
+    global _pool, _pool_workers
+    if _pool is not None:
+        _pool.shutdown(wait=True, cancel_futures=True)
+    _pool, _pool_workers = None, 0
+
+
+def available_cores() -> int:
+    """CPU cores this process may use (``os.sched_getaffinity`` where available)."""
+    import os
+
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def resolve_n_jobs(n_jobs: int | None, work_seconds: float, tasks: int) -> int:
+    """Number of worker processes for ``tasks`` independent tasks.
+
+    ``None``: 1 if ``work_seconds`` (estimated single-core time) is below
+    :data:`PARALLEL_MIN_SECONDS`, else every available core; ``-1``: every core;
+    ``k >= 1``: k. Never more than ``tasks``; 1 inside a worker process.
+    """
+    if n_jobs is not None and (isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer))
+                               or not (n_jobs >= 1 or n_jobs == -1)):
+        raise ValidationError("n_jobs", repr(n_jobs), "None (automatic), -1 (all cores) or an integer ≥ 1")
+    if _in_worker or tasks <= 1:
+        return 1
+    if n_jobs is None:
+        jobs = available_cores() if work_seconds >= PARALLEL_MIN_SECONDS else 1
+    elif n_jobs == -1:
+        jobs = available_cores()
+    else:
+        jobs = int(n_jobs)
+    return max(1, min(jobs, tasks))
+
+
+def _estimated_seconds(system: SwitchedSystem, candidates: int) -> float:
+    """Rough single-core seconds of the dense path (for the automatic n_jobs only).
+
+    Flops at :data:`_FLOP_RATE` plus a fixed cost per matrix exponential (scipy's expm
+    has about 0.2 ms of overhead per call at small sizes).
+    """
+    m, problems, is_complex = _problem_size(system)
+    p = system.num_topologies
+    if problems == 1 and m == 2 * system.num_nodes and USE_KRON2:      # n = 2, N x N exponentials
+        N = system.num_nodes
+        flops = candidates * (p * 60 * N**3 + 20 * m**3)
+    else:
+        flops = candidates * problems * (4.0 if is_complex else 1.0) * (30 * p + 20) * m**3
+    return flops / _FLOP_RATE + candidates * problems * p * _EXPM_OVERHEAD
+
+
+def _log_rho_batch(system: SwitchedSystem, w: np.ndarray, period: float, n_jobs: int | None = 1) -> np.ndarray:
+    """ln ρ(R) for every candidate W diagonal in ``w`` (C, N); serial or over worker processes.
+
+    The same per-candidate computation either way, so the result does not depend on ``n_jobs``.
+    """
+    C = w.shape[0]
+    _check_exponent_range(system, w, system.dwell * period)
+    jobs = 1 if n_jobs == 1 else resolve_n_jobs(n_jobs, _estimated_seconds(system, C), C)
+    if jobs == 1:
+        return _log_rho_serial(system, w, period)
+    pieces = np.array_split(np.arange(C), min(C, 4 * jobs))
+    results = _map_chunks(_log_rho_serial, [(system, w[rows], period) for rows in pieces], jobs)
+    return np.concatenate(results)
+
+
+def _log_rho_auto(system: object, w: np.ndarray, period: float, n_jobs: int | None = None,
+                  method: str = "auto", dense_max: int | None = None) -> np.ndarray:
+    """ln ρ(R) for the W diagonals ``w`` (C, N) by the dense or the sparse path (see :mod:`pin_env.core.sparse`)."""
+    from pin_env.core.sparse import SparseSwitchedSystem, _sparse_log_rho_batch, use_dense
+
+    if use_dense(system, method, dense_max):
+        dense = system.to_dense() if isinstance(system, SparseSwitchedSystem) else system
+        return _log_rho_batch(dense, w, period, n_jobs=n_jobs)
+    return _sparse_log_rho_batch(system, w, period, n_jobs=n_jobs)
+
+
+def sync_speeds(system: SwitchedSystem, pinnings: object, period: object, n_jobs: int | None = None,
+                method: str = "auto", dense_max: int | None = None) -> np.ndarray:
     """Synchronization speeds :math:`b = \\ln\\rho(R)/T` of many pinnings at once.
 
     Parameters
@@ -263,6 +998,17 @@ def sync_speeds(system: SwitchedSystem, pinnings: object, period: object) -> np.
         Candidates; an array gives the diagonal of :math:`W` for each candidate.
     period : float
         Switching period :math:`T > 0`.
+    n_jobs : int, optional
+        Worker processes: None (default) is serial for small batches and every core for
+        large ones, 1 is serial, k uses k processes, -1 every core (see the module notes).
+        The result does not depend on it.
+    method : {"auto", "dense", "sparse"}
+        "auto" (default): the dense path up to matrix size ``dense_max`` (default
+        :data:`pin_env.core.sparse.DENSE_MAX_SIZE`), the sparse path (ARPACK on the period
+        map, tolerance documented in :mod:`pin_env.core.sparse`) above it. ``system`` may
+        also be a :class:`pin_env.core.sparse.SparseSwitchedSystem`.
+    dense_max : int, optional
+        Override of the size threshold of "auto".
 
     Returns
     -------
@@ -278,10 +1024,11 @@ def sync_speeds(system: SwitchedSystem, pinnings: object, period: object) -> np.
     """
     T = check_period(period)
     w = _gain_matrix(system, pinnings)
-    return _log_rho_batch(system, w, T) / T
+    return _log_rho_auto(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max) / T
 
 
-def log_spectral_radius(system: SwitchedSystem, pinning: Pinning | None, period: object) -> float:
+def log_spectral_radius(system: SwitchedSystem, pinning: Pinning | None, period: object,
+                        method: str = "auto", dense_max: int | None = None) -> float:
     """:math:`\\ln \\rho(R)` of the monodromy matrix, finite even where ρ(R) is not a double.
 
     Parameters
@@ -290,6 +1037,8 @@ def log_spectral_radius(system: SwitchedSystem, pinning: Pinning | None, period:
     pinning : Pinning or None
     period : float
         :math:`T > 0`.
+    method, dense_max
+        Dense or sparse path, as in :func:`sync_speeds`.
 
     Returns
     -------
@@ -297,10 +1046,11 @@ def log_spectral_radius(system: SwitchedSystem, pinning: Pinning | None, period:
     """
     T = check_period(period)
     w = _gain_matrix(system, pinning if pinning is not None else Pinning.none())
-    return float(_log_rho_batch(system, w, T)[0])
+    return float(_log_rho_auto(system, w, T, n_jobs=1, method=method, dense_max=dense_max)[0])
 
 
-def sync_speed(system: SwitchedSystem, pinning: Pinning | None, period: object) -> float:
+def sync_speed(system: SwitchedSystem, pinning: Pinning | None, period: object,
+               method: str = "auto", dense_max: int | None = None) -> float:
     """Synchronization speed :math:`b = \\ln \\rho(R) / T` (smaller is faster; b < 0 synchronizes).
 
     Parameters
@@ -310,6 +1060,8 @@ def sync_speed(system: SwitchedSystem, pinning: Pinning | None, period: object) 
         Pinned nodes and gains; None is the unpinned system.
     period : float
         Switching period :math:`T > 0`.
+    method, dense_max
+        Dense or sparse path, as in :func:`sync_speeds`.
 
     Returns
     -------
@@ -324,7 +1076,7 @@ def sync_speed(system: SwitchedSystem, pinning: Pinning | None, period: object) 
     -0.143
     """
     T = check_period(period)
-    return log_spectral_radius(system, pinning, T) / T
+    return log_spectral_radius(system, pinning, T, method=method, dense_max=dense_max) / T
 
 
 def spectral_radius(system: SwitchedSystem, pinning: Pinning | None, period: object) -> float:
@@ -350,6 +1102,6 @@ def monodromy(system: SwitchedSystem, pinning: Pinning | None, period: object) -
     T = check_period(period)
     D = segment_matrices(system, pinning)
     R = np.eye(D.shape[1])
-    for f, Dk in zip(system.dwell, D):
+    for f, Dk in zip(system.dwell, D, strict=True):
         R = scipy.linalg.expm(f * T * Dk) @ R
     return R
