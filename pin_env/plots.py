@@ -22,13 +22,14 @@ import numpy as np
 
 from pin_env.errors import PinEnvError, ValidationError
 
-__all__ = ["plot_error_norms", "plot_speed_sweep", "save_figure"]
+__all__ = ["new_figure", "plot_error_norms", "plot_speed_sweep", "save_figure"]
 
 #: x range ratio from which the period axis is logarithmic.
 LOG_AXIS_RATIO = 20.0
 
 
-def _figure(figsize: tuple[float, float]):
+def new_figure(figsize: tuple[float, float]):
+    """A matplotlib Figure with an Agg canvas (no pyplot, no global backend change)."""
     try:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
@@ -89,7 +90,7 @@ def plot_speed_sweep(sweep, period: float | None = None, threshold: float | None
     matplotlib.figure.Figure
     """
     if ax is None:
-        fig = _figure(figsize)
+        fig = new_figure(figsize)
         ax = fig.add_subplot()
     else:
         fig = ax.figure
@@ -180,7 +181,7 @@ def plot_error_norms(trajectories: Iterable, speeds: Sequence[float] | None = No
         raise ValidationError("speeds", f"{len(speeds)} values", f"{len(trajs)}, one per trajectory")
     ncols = max(1, min(int(ncols), len(trajs)))
     nrows = math.ceil(len(trajs) / ncols)
-    fig = _figure((panel_size[0] * ncols, panel_size[1] * nrows + 0.5))
+    fig = new_figure((panel_size[0] * ncols, panel_size[1] * nrows + 0.5))
     axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True)
     handles = None
     for k, traj in enumerate(trajs):

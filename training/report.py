@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pin_env.errors import PinEnvError
+from pin_env.plots import new_figure
 from training.evaluate import RECORD_COLUMNS, SUMMARY_COLUMNS, Evaluation
 
 __all__ = ["plot_period_bins", "plot_period_sweep", "plot_regret", "write_report"]
@@ -53,17 +53,6 @@ def _style(agent: str, order: Sequence[str]) -> tuple[str, str, str]:
         return STYLES[agent]
     extra = [a for a in order if a not in STYLES]
     return _EXTRA[extra.index(agent) % len(_EXTRA)], "-", "P"
-
-
-def _figure(figsize: tuple[float, float]):
-    try:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-    except ImportError:  # pragma: no cover - matplotlib is a dev dependency
-        raise PinEnvError("plotting needs matplotlib: pip install 'pin-env[plot]'") from None
-    fig = Figure(figsize=figsize, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
 
 
 def _symlog(axis_setter) -> None:
@@ -96,7 +85,7 @@ def plot_regret(results: Sequence[Evaluation], path: str | Path) -> Path:
     cols = min(n, 3)
     rows = math.ceil(n / cols)
     agents = results[0].agents
-    fig = _figure((4.6 * cols, 0.34 * len(agents) * rows + 1.2 * rows + 0.4))
+    fig = new_figure((4.6 * cols, 0.34 * len(agents) * rows + 1.2 * rows + 0.4))
     axes = fig.subplots(rows, cols, squeeze=False)
     for k, result in enumerate(results):
         ax = axes[k // cols][k % cols]
@@ -143,7 +132,7 @@ def plot_period_bins(results: Sequence[Evaluation], path: str | Path, bins: int 
     results = [r for r in results if r.agents]
     n = len(results)
     agents = results[0].agents
-    fig = _figure((4.4 * n + 1.9, 6.4))
+    fig = new_figure((4.4 * n + 1.9, 6.4))
     axes = fig.subplots(2, n, squeeze=False, sharex="col")
     for k, result in enumerate(results):
         periods = result.column(result.agents[0], "period")
@@ -191,7 +180,7 @@ def plot_period_sweep(result: Evaluation, path: str | Path) -> Path:
     T = result.column(agents[0], "period")
     lo, hi = float(T.min()), float(T.max())
     switches = switch_periods(suite.base.system, suite.base.gains, t_min=lo, t_max=hi).switches if suite else ()
-    fig = _figure((9.5, 0.26 * len(agents) + 5.4))
+    fig = new_figure((9.5, 0.26 * len(agents) + 5.4))
     top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=[0.3 * len(agents) + 0.6, 3.2])
     edges = np.concatenate([[T[0] ** 1.5 / T[1] ** 0.5], np.sqrt(T[:-1] * T[1:]), [T[-1] ** 1.5 / T[-2] ** 0.5]])
     grid = np.array([result.column(a, "agrees").astype(float) for a in agents])
