@@ -217,16 +217,103 @@ def test_budget_scorer_never_repeats_a_node():
     assert len(set(pin.nodes)) == 3 and max(pin.nodes) < 9
 
 
+# --- the multi-controller (PettingZoo) policy -----------------------------------------------------------------
+MARL_KWARGS = {"scenario": dict(TINY_SPEC, gains=[5.0]), "num_controllers": 2, "rounds": 2, "pool_size": 8}
+
+
+def test_multi_controller_layout_and_candidate_speeds_match_the_env_and_the_core():
+    from pin_env.core.average import average_speeds_of
+    from pin_env.envs import multi_pinning
+    from training.policies import ObsSpec, candidate_speeds
+
+    env = multi_pinning.parallel_env(**MARL_KWARGS)
+    spec = ObsSpec(3, 2, 1, controllers=2, multi_round=True)
+    obs, _ = env.reset(seed=4)
+    names = env.observation_names()
+    glob, nodes, adj = spec.split(obs["controller_1"][None])
+    assert spec.max_nodes(len(names)) == 6 and glob.shape[1] == spec.num_globals
+    assert names[spec.num_globals - 1] == "globals.rounds_left" and names[-2:] == ["agent_id[0]", "agent_id[1]"]
+    np.testing.assert_array_equal(spec.agent_id(obs["controller_1"][None])[0], [0.0, 1.0])
+    obs, *_ = env.step({"controller_0": 2, "controller_1": 2})  # both on node 2: gains add (w = 10 there)
+    speeds = candidate_speeds(obs["controller_0"], spec)[0, :, 0]
+    w = np.zeros((6, 6))
+    w[:, 2] = 5.0  # the other controller's pin
+    w[np.arange(6), np.arange(6)] += 5.0  # this controller's candidate i (i = 2: both there)
+    np.testing.assert_allclose(speeds, average_speeds_of(env.system, w), rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="controllers"):
+        ObsSpec(3, 2, 1, budget=True, controllers=2)
+
+
+def test_train_multi_agent_through_supersuit_resume_and_play(tmp_path):
+    from pin_env.scenarios.generate import generate_scenario
+    from training.compare import compare_sets
+    from training.policies import MultiControllerAgent
+    from training.train import main
+
+    out = tmp_path / "marl"
+    conf = tmp_path / "marl.yml"
+    conf.write_text(
+        "pin_env/multi_pinning-v0:\n  n_envs: 2\n  policy: 'NodeScoringPolicy'\n  n_steps: 64\n"
+        "  batch_size: 64\n  n_epochs: 1\n  gamma: 1.0\n"
+        "  policy_kwargs: \"dict(num_topologies=3, state_dim=2, num_gains=1, controllers=2, multi_round=True, "
+        "hidden=8)\"\n")
+    args = ["--algo", "ppo", "--env", "pin_env/multi_pinning-v0", "--conf-file", str(conf), "--env-kwargs",
+            json.dumps(dict(MARL_KWARGS, reward="regret")), "--seed", "0", "--out", str(out),
+            "--checkpoint-freq", "256", "--eval-freq", "256", "--eval-episodes", "3", "--no-progress"]
+    assert main([*args, "--timesteps", "256"]) == 0
+    assert main([*args, "--timesteps", "512", "--resume"]) == 0
+    model = _load_ppo(out / "model.zip")
+    assert model.num_timesteps == 512 and model.n_envs == 4  # 2 copies x 2 controllers
+    rows = _rows(out / "eval.csv")
+    assert [int(r["timesteps"]) for r in rows] == [256, 512] and all(0 <= float(r["top1"]) <= 1 for r in rows)
+    agent = MultiControllerAgent(model)
+    sc = generate_scenario(dict(TINY_SPEC, num_nodes=8), np.random.default_rng(5))
+    pin = agent.select_set(sc.system, sc.period, 5.0, 2)
+    assert 1 <= len(set(pin.nodes)) <= 2 and max(pin.nodes) < 8 and sum(pin.gains) == 10.0
+    with pytest.raises(ValueError, match="k = 3"):
+        agent.select_set(sc.system, sc.period, 5.0, 3)
+    results = compare_sets([sc], 2, 5.0, {}, agent)
+    assert results["oracle"]["top1"] == 1.0 and results["policy"]["normalized_regret"] >= 0
+
+
+def test_train_refuses_dqn_on_the_multi_agent_env(tmp_path):
+    from training.train import main
+
+    with pytest.raises(SystemExit, match="not supported"):
+        main(["--algo", "dqn", "--env", "pin_env/multi_pinning-v0", "--out", str(tmp_path / "x"),
+              "--conf-file", str(ROOT / "training" / "hyperparams" / "ppo_marl.yml")])
+
+
 # --- shipped models ------------------------------------------------------------------------------------------
+def _check_shipped_multi_agent(model, info):
+    from pin_env.envs import multi_pinning
+    from training.policies import MultiControllerAgent
+
+    env = multi_pinning.parallel_env(**dict(info["env_kwargs"], pool_size=4))
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        while env.agents:
+            actions = {a: model.predict(obs[a], deterministic=True)[0] for a in env.agents}
+            for a, action in actions.items():
+                assert env.action_space(a).contains(action) and env.action_masks(a)[int(action)]
+            obs, _, _, _, infos = env.step(actions)
+            assert all(i["valid"] for i in infos.values())
+    assert MultiControllerAgent(model).k == info["env_kwargs"]["num_controllers"]
+
+
 @pytest.mark.parametrize("folder", MODELS, ids=[m.name for m in MODELS])
 def test_shipped_model_loads_and_acts_validly(folder):
     from training.policies import NodeScoringAgent
+    from training.train import MULTI_AGENT_ENVS
 
     assert (folder / "model.zip").stat().st_size < 5 * 2**20
     info = json.loads((folder / "run.json").read_text())
     for key in ("command", "seed", "versions", "train_seconds_total"):
         assert key in info
     model = _load_ppo(folder / "model.zip")
+    if info["env"] in MULTI_AGENT_ENVS:
+        _check_shipped_multi_agent(model, info)
+        return
     env = gym.make(info["env"], **dict(info["env_kwargs"], pool_size=4))
     for seed in range(3):
         obs, _ = env.reset(seed=seed)

@@ -47,6 +47,34 @@ def evaluate_on_env(model, make_env: Callable[[], gym.Env], seeds: list[int], ma
             "episodes": len(seeds)}
 
 
+def evaluate_on_parallel_env(model, make_env: Callable[[], object], seeds: list[int]) -> dict:
+    """:func:`evaluate_on_env` for the PettingZoo env ``pin_env/multi_pinning-v0`` (one shared policy).
+
+    Every controller acts with the deterministic policy on its own observation, every round; the joint
+    pinning's b after the last round is compared with the exact best joint pinning b* in ``info``
+    (the env must be built with ``oracle_in_info=True``).
+    """
+    env = make_env()
+    regrets, normalized, agree = [], [], []
+    try:
+        for seed in seeds:
+            observations, infos = env.reset(seed=int(seed))
+            first = env.possible_agents[0]
+            b_star = float(infos[first]["oracle_speed"])
+            while env.agents:
+                actions = {a: model.predict(observations[a], deterministic=True)[0] for a in env.agents}
+                observations, _, _, _, infos = env.step(actions)
+            b = float(infos[first]["speed"])
+            regrets.append(b - b_star)
+            normalized.append((b - b_star) / max(abs(b_star), 1e-12))
+            agree.append(b <= b_star + AGREE_RTOL * max(1.0, abs(b_star)))
+    finally:
+        env.close()
+    return {"top1": float(np.mean(agree)), "regret": float(np.mean(regrets)),
+            "median_regret": float(np.median(regrets)), "normalized_regret": float(np.mean(normalized)),
+            "episodes": len(seeds)}
+
+
 class OracleEvalCallback(BaseCallback):
     """Every ``eval_freq`` steps: top-1 agreement and regret against the oracle, to TensorBoard and a CSV.
 
@@ -57,8 +85,9 @@ class OracleEvalCallback(BaseCallback):
     FIELDS = ("timesteps", "top1", "regret", "median_regret", "normalized_regret", "episodes", "wall_time")
 
     def __init__(self, make_env: Callable[[], gym.Env], seeds: list[int], eval_freq: int, log_path: Path,
-                 masked: bool = False, verbose: int = 0):
+                 masked: bool = False, verbose: int = 0, parallel: bool = False):
         super().__init__(verbose)
+        self.parallel = parallel  # make_env builds a PettingZoo ParallelEnv
         self.make_env = make_env
         self.seeds = list(seeds)
         self.eval_freq = max(1, int(eval_freq))
@@ -72,7 +101,8 @@ class OracleEvalCallback(BaseCallback):
         self._next = (self.model.num_timesteps // self.eval_freq + 1) * self.eval_freq
 
     def _evaluate(self) -> None:
-        result = evaluate_on_env(self.model, self.make_env, self.seeds, self.masked)
+        result = (evaluate_on_parallel_env(self.model, self.make_env, self.seeds) if self.parallel
+                  else evaluate_on_env(self.model, self.make_env, self.seeds, self.masked))
         self.last = result
         self.last_timesteps = int(self.model.num_timesteps)
         for key in ("top1", "regret", "normalized_regret"):

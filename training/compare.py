@@ -66,7 +66,9 @@ def compare_single(scenarios, agents: dict) -> dict[str, dict]:
 
 def compare_sets(scenarios, k: int, gain: float, agents: dict, scorer=None) -> dict[str, dict]:
     """k pinned nodes at gain w: the exact best set (:func:`pin_env.core.ranking.best_pinning_set`) against
-    the scorer's greedy picks, the top-k of each heuristic's scores, and the average system's best set."""
+    the scorer's picks (``scorer.select_set``: the budget policy's greedy picks or the k controllers of a
+    :class:`training.policies.MultiControllerAgent`), the top-k of each heuristic's scores, and the
+    average system's best set."""
     from threadpoolctl import threadpool_limits
 
     from pin_env.core.average import average_speeds_of
@@ -102,7 +104,7 @@ def compare_sets(scenarios, k: int, gain: float, agents: dict, scorer=None) -> d
                 seconds[name] += time.perf_counter() - t
             w = np.zeros((len(choices), N))
             for row, nodes in enumerate(choices.values()):
-                w[row, list(nodes)] = gain
+                np.add.at(w[row], list(nodes), gain)  # a node chosen twice (two controllers) gets 2 w
             speeds = sync_speeds(S, w, T)
             rows["oracle"].append((True, 0.0))
             for name, b in zip(choices, speeds, strict=True):

@@ -51,7 +51,7 @@ from agents.base import Agent
 from pin_env.core.average import average_speeds_of
 from pin_env.core.system import SwitchedSystem, laplacian_from_adjacency
 
-__all__ = ["NodeScoringAgent", "NodeScoringPolicy", "NodeScorer", "ObsSpec", "candidate_speeds"]
+__all__ = ["MultiControllerAgent", "NodeScoringAgent", "NodeScoringPolicy", "NodeScorer", "ObsSpec", "candidate_speeds"]
 
 _NEG = -1e8
 
@@ -61,28 +61,40 @@ class ObsSpec:
     """Where things are in a flat observation (see :class:`pin_env.envs.common.ObservationLayout`).
 
     ``budget`` adds the budget env's extras (global ``picks_left``, node column ``pinned``).
+    ``controllers = k > 0`` is the PettingZoo env ``pin_env/multi_pinning-v0``: k one-hot agent-id
+    entries after the adjacency; with ``multi_round`` (its ``rounds > 1``) also the global
+    ``rounds_left`` and the node columns ``pinned_gain`` and ``own_gain``.
     """
 
     num_topologies: int = 4
     state_dim: int = 2
     num_gains: int = 3
     budget: bool = False
+    controllers: int = 0
+    multi_round: bool = False
+
+    def __post_init__(self) -> None:
+        if self.budget and self.controllers:
+            raise ValueError("ObsSpec: budget and controllers > 0 describe different environments")
+        if self.multi_round and not self.controllers:
+            raise ValueError("ObsSpec: multi_round needs controllers > 0 (the multi-controller env)")
 
     @property
     def num_globals(self) -> int:
         p, n, G = self.num_topologies, self.state_dim, self.num_gains
-        return 3 + p + 2 * n * n + G + int(self.budget)
+        return 3 + p + 2 * n * n + G + int(self.budget) + int(self.multi_round)
 
     @property
     def num_node_features(self) -> int:
-        return 1 + 2 * self.num_topologies + self.num_gains + int(self.budget)
+        return 1 + 2 * self.num_topologies + self.num_gains + int(self.budget) + 2 * int(self.multi_round)
 
     def max_nodes(self, size: int) -> int:
-        """M from the flat size ``num_globals + M F + p M²`` (raises if it does not fit)."""
+        """M from the flat size ``num_globals + M F + p M² + controllers`` (raises if it does not fit)."""
         p, F, g = self.num_topologies, self.num_node_features, self.num_globals
+        size = size - self.controllers
         M = int(round((-F + math.sqrt(F * F + 4 * p * (size - g))) / (2 * p)))
-        if g + M * F + p * M * M != size:
-            raise ValueError(f"observation size {size} does not fit the layout {self} (p, n, G, budget)")
+        if M < 1 or g + M * F + p * M * M != size:
+            raise ValueError(f"observation size {size + self.controllers} does not fit the layout {self}")
         return M
 
     def split(self, obs):
@@ -91,8 +103,12 @@ class ObsSpec:
         M = self.max_nodes(size)
         g, F, p = self.num_globals, self.num_node_features, self.num_topologies
         nodes = obs[:, g:g + M * F].reshape(B, M, F)
-        adjacency = obs[:, g + M * F:].reshape(B, p, M, M)
+        adjacency = obs[:, g + M * F:g + M * F + p * M * M].reshape(B, p, M, M)
         return obs[:, :g], nodes, adjacency
+
+    def agent_id(self, obs):
+        """The one-hot agent id (B, k) of a batch of multi-controller observations."""
+        return obs[:, obs.shape[1] - self.controllers:]
 
     # global entries
     def period_index(self) -> int:
@@ -110,14 +126,22 @@ class ObsSpec:
         out["gains"] = slice(o, o + G)
         return out
 
+    def others_gain(self, nodes, gains_max):
+        """Multi-round layout: the gain the *other* controllers put on each node, from the node columns
+        ``pinned_gain`` (total / (k · max gain)) and ``own_gain`` (own / max gain); shape (..., M)."""
+        total = nodes[..., -2] * self.controllers * gains_max
+        own = nodes[..., -1] * gains_max
+        return (total - own).clip(min=0.0) if hasattr(total, "clip") else max(total - own, 0.0)
+
 
 def candidate_speeds(row: np.ndarray, spec: ObsSpec) -> np.ndarray:
     """Average-system speeds of every candidate, from one flat observation.
 
     Returns ``out`` of shape (p + 1, M, G): ``out[0, i, g]`` is :math:`\\bar b` of S ∪ {i} at gain g
-    (S the pinned nodes, pinned at the observation's first gain; in ``Pinning-v0`` S is empty and
-    this is the observation's ``avg_speed``), ``out[1 + k, i, g]`` the same for topology k alone.
-    Entries of padded or pinned nodes are those of S itself. Computed by the core
+    (S the pinned nodes, pinned at the observation's first gain; in the multi-round multi-controller
+    env S is the other controllers' pins with their gains, and gains on one node add; in
+    ``Pinning-v0`` S is empty and this is the observation's ``avg_speed``), ``out[1 + k, i, g]`` the
+    same for topology k alone. Entries of padded or pinned nodes are those of S itself. Computed by the core
     (:func:`pin_env.core.average.average_speeds_of`).
     """
     glob, nodes, adjacency = spec.split(np.asarray(row, dtype=np.float64)[None])
@@ -137,8 +161,10 @@ def candidate_speeds(row: np.ndarray, spec: ObsSpec) -> np.ndarray:
     pinned = nodes[:N, -1] > 0.5 if spec.budget else np.zeros(N, dtype=bool)
     w = np.zeros((N * G + 1, N))
     w[:, pinned] = gains[0]
+    if spec.multi_round:  # S = the other controllers' pins; a pin on a pinned node adds its gain
+        w[:] = spec.others_gain(nodes[:N], float(gains.max()))
     for g in range(G):
-        w[np.arange(N) * G + g, np.arange(N)] = gains[g]  # row i G + g: S ∪ {i} at gain g (last row: S)
+        w[np.arange(N) * G + g, np.arange(N)] += gains[g]  # row i G + g: S ∪ {i} at gain g (last row: S)
     systems = [SwitchedSystem(A, coupling, r, laps, dwell=dwell, check_assumption=False)]
     systems += [SwitchedSystem(A, coupling, r, laps[k:k + 1], dwell=[1.0], check_assumption=False)
                 for k in range(p)]
@@ -202,12 +228,15 @@ class NodeScorer(nn.Module):
         self.action_mode = action_mode
         self.topology_features = topology_features
         p = spec.num_topologies
-        d_node = 3 * p + (2 * p if spec.budget else 0)
+        d_node = 3 * p + (2 * p if spec.budget else 0) + ((2 + 2 * p) if spec.multi_round else 0)
         d_speed = 2 + ((p + 1) if topology_features else 0)
-        d_glob = 1 + p + 2 + int(spec.budget)
+        d_glob = 1 + p + 2 + int(spec.budget) + int(spec.multi_round) + spec.controllers
         self.input_dim = d_node + d_speed + 2 + d_glob
         self.embed = nn.Sequential(nn.Linear(self.input_dim, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh())
-        self.score = nn.Sequential(nn.Linear(3 * hidden, hidden), nn.Tanh(), nn.Linear(hidden, 1))
+        # one output per controller in the multi-controller env (the agent id picks it): a shared trunk
+        # with separately initialised heads, so that identical controllers can learn different roles
+        self.score = nn.Sequential(nn.Linear(3 * hidden, hidden), nn.Tanh(),
+                                   nn.Linear(hidden, max(1, spec.controllers)))
         self.critic = nn.Sequential(nn.Linear(2 * hidden, hidden), nn.Tanh())
         self.latent_dim_vf = hidden
         self.latent_dim_pi = 1  # set by the policy to the number of logits
@@ -233,10 +262,17 @@ class NodeScorer(nn.Module):
             hears = th.einsum("bkij,bj->bik", adjacency, pin) / scale
             heard = th.einsum("bkij,bi->bjk", adjacency, pin) / scale
             node_feats += [hears, heard]
+        if spec.multi_round:  # the other controllers' pins (gain / max gain) and this controller's own pin
+            gmax_all = glob[:, spec.slices()["gains"]].amax(dim=1, keepdim=True).clamp(min=1e-9)
+            others = spec.others_gain(nodes, gmax_all) / gmax_all
+            own = (nodes[:, :, -1] > 1e-6).to(obs.dtype)
+            hears = th.einsum("bkij,bj->bik", adjacency, others) / scale
+            heard = th.einsum("bkij,bi->bjk", adjacency, others) / scale
+            node_feats += [others[..., None], own[..., None], hears, heard]
         node_x = th.cat(node_feats, dim=-1) * realf[..., None]  # (B, M, dn)
 
         valid = valid_node[:, :, None].expand(B, M, G)
-        if self.topology_features or spec.budget:
+        if self.topology_features or spec.budget or spec.multi_round:
             memo = _MEMO.setdefault(spec, _Memo())
             speeds = th.as_tensor(memo(obs.detach().cpu().numpy(), spec), dtype=obs.dtype, device=obs.device)
             avg = speeds[:, 0]
@@ -265,8 +301,10 @@ class NodeScorer(nn.Module):
         log_t = glob[:, 1:2]
         spread = sd.reshape(B, 1)
         glob_x = [log_t, glob[:, sl["dwell"]], th.log(spread), log_t + th.log(spread)]
-        if spec.budget:
-            glob_x.append(glob[:, -1:])
+        if spec.budget or spec.multi_round:
+            glob_x.append(glob[:, -1:])  # picks_left / rounds_left
+        if spec.controllers:
+            glob_x.append(spec.agent_id(obs))
         glob_x = th.cat(glob_x, dim=-1)
         x = th.cat([node_x[:, :, None, :].expand(B, M, G, node_x.shape[-1]), speed_x,
                     gain_x[:, None, :, :].expand(B, M, G, 2),
@@ -274,7 +312,10 @@ class NodeScorer(nn.Module):
         return x, valid
 
     def _embed(self, obs: th.Tensor):
-        x, valid = self.features(obs)
+        return self.embed_features(*self.features(obs))
+
+    def embed_features(self, x: th.Tensor, valid: th.Tensor):
+        """(per-candidate embeddings (B, M, G, H), valid, pooled context (B, 2H)) from :meth:`features`."""
         h = self.embed(x)  # (B, M, G, H)
         v = valid[..., None].to(h.dtype)
         count = v.sum(dim=(1, 2)).clamp(min=1)
@@ -284,10 +325,22 @@ class NodeScorer(nn.Module):
 
     def scores(self, obs: th.Tensor) -> th.Tensor:
         """Logits of every (node, gain), shape (B, M, G); invalid candidates get −1e8."""
-        h, valid, ctx = self._embed(obs)
+        return self.scores_from_features(*self.features(obs))
+
+    def scores_from_features(self, x: th.Tensor, valid: th.Tensor) -> th.Tensor:
+        """:meth:`scores` from precomputed :meth:`features` (they have no weights: compute them once)."""
+        h, valid, ctx = self.embed_features(x, valid)
+        return self._head(h, ctx, x).masked_fill(~valid, _NEG)
+
+    def _head(self, h: th.Tensor, ctx: th.Tensor, x: th.Tensor) -> th.Tensor:
+        """Scores (B, M, G) from the embeddings and the pooled context; with k controllers, the output of
+        the observation's controller (its one-hot id is the last k entries of every candidate's features)."""
         B, M, G, H = h.shape
-        s = self.score(th.cat([h, ctx[:, None, None, :].expand(B, M, G, 2 * H)], dim=-1)).squeeze(-1)
-        return s.masked_fill(~valid, _NEG)
+        out = self.score(th.cat([h, ctx[:, None, None, :].expand(B, M, G, 2 * H)], dim=-1))
+        if not self.spec.controllers:
+            return out.squeeze(-1)
+        agent = x[:, :1, :1, -self.spec.controllers:]  # (B, 1, 1, k)
+        return (out * agent).sum(dim=-1)
 
     def _logits(self, s: th.Tensor) -> th.Tensor:
         if self.action_mode == "multi":
@@ -301,10 +354,9 @@ class NodeScorer(nn.Module):
         return self.critic(self._embed(obs)[2])
 
     def forward(self, obs: th.Tensor):
-        h, valid, ctx = self._embed(obs)
-        B, M, G, H = h.shape
-        s = self.score(th.cat([h, ctx[:, None, None, :].expand(B, M, G, 2 * H)], dim=-1)).squeeze(-1)
-        return self._logits(s.masked_fill(~valid, _NEG)), self.critic(ctx)
+        x, valid = self.features(obs)
+        h, valid, ctx = self.embed_features(x, valid)
+        return self._logits(self._head(h, ctx, x).masked_fill(~valid, _NEG)), self.critic(ctx)
 
 
 class NodeScoringPolicy(ActorCriticPolicy):
@@ -316,6 +368,11 @@ class NodeScoringPolicy(ActorCriticPolicy):
         p, n and G of the environment's layout (G = 1 in the budget env).
     budget : bool
         The layout of ``PinningBudget-v0`` (``picks_left``, ``pinned``).
+    controllers : int
+        k > 0: the layout of ``pin_env/multi_pinning-v0`` with k controllers (a trailing one-hot
+        agent id, read as a global feature: one shared policy, parameter sharing).
+    multi_round : bool
+        That env with ``rounds > 1`` (``rounds_left``, ``pinned_gain``, ``own_gain``).
     hidden : int
         Width of the shared MLPs.
     topology_features : bool
@@ -324,8 +381,8 @@ class NodeScoringPolicy(ActorCriticPolicy):
 
     def __init__(self, observation_space, action_space, lr_schedule, num_topologies: int = 4, state_dim: int = 2,
                  num_gains: int = 3, budget: bool = False, hidden: int = 64, topology_features: bool = True,
-                 **kwargs):
-        self.obs_spec = ObsSpec(num_topologies, state_dim, num_gains, budget)
+                 controllers: int = 0, multi_round: bool = False, **kwargs):
+        self.obs_spec = ObsSpec(num_topologies, state_dim, num_gains, budget, controllers, multi_round)
         self.hidden = hidden
         self.topology_features = topology_features
         M = self.obs_spec.max_nodes(int(np.prod(observation_space.shape)))
@@ -357,7 +414,8 @@ class NodeScoringPolicy(ActorCriticPolicy):
         data = super()._get_constructor_parameters()
         s = self.obs_spec
         data.update(num_topologies=s.num_topologies, state_dim=s.state_dim, num_gains=s.num_gains,
-                    budget=s.budget, hidden=self.hidden, topology_features=self.topology_features)
+                    budget=s.budget, hidden=self.hidden, topology_features=self.topology_features,
+                    controllers=s.controllers, multi_round=s.multi_round)
         return data
 
 
@@ -430,3 +488,63 @@ class NodeScoringAgent(Agent):
 
     def __repr__(self) -> str:
         return f"NodeScoringAgent({self.name})"
+
+
+class MultiControllerAgent:
+    """k controllers of a :class:`NodeScoringPolicy` trained on ``pin_env/multi_pinning-v0``, applied to one
+    scenario: ``select_set(system, period, gain, k)`` plays the environment's rounds with every controller
+    acting on its own observation (deterministic policy) and returns the joint pinning of the last round.
+
+    The env is built with ``precompute=False``: only the speeds of the pinnings the controllers reach are
+    computed (for the env's reward), never the joint oracle. Two controllers on one node add their gains
+    (the env's convention), so the result may pin fewer than k distinct nodes.
+    """
+
+    name = "multi_controller"
+
+    def __init__(self, model, rounds: int | None = None, name: str | None = None):
+        from stable_baselines3 import PPO
+
+        self.model = PPO.load(model, device="cpu") if isinstance(model, (str, bytes)) or hasattr(model, "__fspath__") \
+            else model
+        spec = self.model.policy.obs_spec
+        if not spec.controllers:
+            raise ValueError("MultiControllerAgent needs a policy trained on pin_env/multi_pinning-v0 "
+                             f"(its ObsSpec has controllers = 0: {spec})")
+        self.k = spec.controllers
+        self.rounds = int(rounds) if rounds is not None else (2 if spec.multi_round else 1)
+        if spec.multi_round != (self.rounds > 1):
+            raise ValueError(f"rounds = {self.rounds} does not match the policy's layout (multi_round = "
+                             f"{spec.multi_round})")
+        if name:
+            self.name = name
+
+    def _act(self, obs: np.ndarray) -> int:
+        """The deterministic action (flat index node · G + gain) for an observation of any N: the
+        best-scored candidate (SB3's ``predict`` would insist on the training N's shape)."""
+        with th.no_grad():
+            s = self.model.policy.mlp_extractor.scores(th.as_tensor(obs[None]))[0].numpy()
+        return int(np.argmax(s))
+
+    def select_set(self, system: SwitchedSystem, period: float, gain: float, k: int):
+        from pin_env.core.system import Pinning
+        from pin_env.envs.multi_pinning import parallel_env
+        from pin_env.scenarios.io import Scenario
+
+        if int(k) != self.k:
+            raise ValueError(f"k = {k}: this policy was trained for k = {self.k} controllers")
+        scenario = Scenario(system, float(period), (float(gain),)).to_dict()
+        env = parallel_env(scenario=scenario, num_controllers=self.k, rounds=self.rounds, precompute=False)
+        try:
+            observations, _ = env.reset(seed=0)
+            infos: dict = {}
+            while env.agents:
+                actions = {a: self._act(observations[a]) for a in env.agents}
+                observations, _, _, _, infos = env.step(actions)
+            info = infos[env.possible_agents[0]]
+        finally:
+            env.close()
+        return Pinning(tuple(info["nodes"]), tuple(info["gains"]))
+
+    def __repr__(self) -> str:
+        return f"MultiControllerAgent({self.name}, k={self.k}, rounds={self.rounds})"

@@ -11,6 +11,11 @@ or ``default``; ``n_envs``, ``n_timesteps``, ``policy``, ``policy_kwargs`` (a st
 The run folder holds ``checkpoints/`` (atomic, see :mod:`training.checkpoints`), ``tb/`` (TensorBoard),
 ``eval.csv`` (top-1 agreement and regret against the oracle on held-out seeds), ``model.zip`` (final),
 and ``run.json`` (command, seed, versions, wall time).
+
+``--env pin_env/multi_pinning-v0`` trains the PettingZoo multi-controller env through SuperSuit
+(:func:`pin_env.envs.multi_pinning.make_sb3_vec_env`: one vector slot per controller, one shared
+policy that tells the controllers apart by the observation's one-hot id); its oracle evaluation
+compares the joint pinning after the last round with the exact best joint pinning.
 """
 
 from __future__ import annotations
@@ -28,6 +33,8 @@ ALGOS = ("ppo", "a2c", "dqn", "maskable_ppo")
 ZOO_KEYS = {"n_envs", "n_timesteps", "policy", "policy_kwargs", "normalize", "normalize_kwargs", "env_kwargs",
             "env_wrapper", "callback", "frame_stack", "vec_env_wrapper"}
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
+#: PettingZoo environments, trained through SuperSuit (parameter sharing) instead of ``gym.make``.
+MULTI_AGENT_ENVS = ("pin_env/multi_pinning-v0",)
 
 
 def algo_class(name: str):
@@ -104,6 +111,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-seconds", type=float, default=None,
                    help="stop training after this many seconds of this session (a checkpoint is written)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (1: the env uses the other core)")
+    p.add_argument("--env-workers", type=int, default=0,
+                   help="processes stepping the envs (0 or 1: in this process; more: SB3's SubprocVecEnv, "
+                        "or SuperSuit's processes for the multi-controller env)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--verbose", type=int, default=0)
     return p
@@ -148,9 +158,25 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out or f"runs/{args.algo}-{short}-s{args.seed}")
     ckpt_dir = out / "checkpoints"
     out.mkdir(parents=True, exist_ok=True)
-    gym.make(args.env, **env_kwargs).close()  # fail fast on bad kwargs, before any worker starts
+    multi_agent = args.env in MULTI_AGENT_ENVS
+    if multi_agent:
+        if args.algo == "dqn" or args.algo == "maskable_ppo":
+            raise SystemExit(f"train: error: --algo {args.algo} is not supported for {args.env} (use ppo or a2c)")
+        from pin_env.envs import multi_pinning
 
-    venv = make_vec_env(args.env, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs)
+        multi_pinning.parallel_env(**env_kwargs).close()  # fail fast on bad kwargs
+        # SuperSuit: one vector slot per controller, one policy shared by all (n_envs copies of the env)
+        venv = multi_pinning.make_sb3_vec_env(n_envs, seed=args.seed, num_cpus=args.env_workers, **env_kwargs)
+    else:
+        gym.make(args.env, **env_kwargs).close()  # fail fast on bad kwargs, before any worker starts
+        vec_env_cls = None
+        if args.env_workers > 1:
+            from stable_baselines3.common.vec_env import SubprocVecEnv
+
+            vec_env_cls = SubprocVecEnv
+        venv = make_vec_env(args.env, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs,
+                            vec_env_cls=vec_env_cls,
+                            vec_env_kwargs={"start_method": "fork"} if vec_env_cls is not None else None)
     record = latest_checkpoint(ckpt_dir) if args.resume else None
     if args.resume and record is None:
         print(f"no checkpoint in {ckpt_dir}: starting from scratch")
@@ -174,8 +200,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.eval_freq > 0 and args.eval_episodes > 0:
         eval_kwargs = dict(env_kwargs, oracle_in_info=True)
         seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
-        eval_cb = OracleEvalCallback(lambda: gym.make(args.env, **eval_kwargs), seeds, args.eval_freq,
-                                     out / "eval.csv", masked=args.algo == "maskable_ppo", verbose=1)
+        if multi_agent:
+            from pin_env.envs import multi_pinning
+
+            make_eval = lambda: multi_pinning.parallel_env(**eval_kwargs)
+        else:
+            make_eval = lambda: gym.make(args.env, **eval_kwargs)
+        eval_cb = OracleEvalCallback(make_eval, seeds, args.eval_freq, out / "eval.csv",
+                                     masked=args.algo == "maskable_ppo", verbose=1, parallel=multi_agent)
         callbacks.append(eval_cb)
 
     if args.max_seconds is not None:

@@ -14,7 +14,7 @@ pin_env/Pinning-v0:
   env_kwargs:
     action_format: discrete
     reward: regret
-    pool_size: 2048
+    pool_size: 8192
     scenario:
       family: erdos_renyi
       num_nodes: 10
@@ -23,7 +23,7 @@ pin_env/Pinning-v0:
       directed: true
       period: {uniform: [0.5, 8.0]}
       gains: [1.0, 5.0, 10.0]
-  policy_kwargs: "dict(num_topologies=4, state_dim=2, num_gains=3, hidden=32)"
+  policy_kwargs: "dict(num_topologies=4, state_dim=2, num_gains=3, hidden=64)"
 
 # k = 2 controllers picked one per step (fallback for the multi-agent env), gain w = 10.
 pin_env/PinningBudget-v0:
