@@ -19,12 +19,13 @@ Printed: median wall times, the ratio naive / pin_env, the largest relative diff
 in b, and GFLOP/s of a flop model (below) against DGEMM measured in the same run (one
 thread, and both cores: two BLAS threads or two one-thread processes, the larger).
 
-Flop model (the same for both methods, counting the work each actually does): an expm of
-an m x m matrix with Padé degree d and s squarings (scipy's own choice, sampled on 4
-candidates) costs 2 m^3 (mm(d) + s) + 8/3 m^3 (mm = 2, 3, 4, 5, 6 matrix products for
-d = 3, 5, 7, 9, 13; the solve is an LU and two triangular solves); a product 2 m^3;
-``eigvals`` 10 m^3; pin_env's dominant-eigenvalue step 2 m^3 per squaring (sampled) plus
-10 m^3 when it falls back to ``eigvals``.
+Flop model (counting the work each method actually does, sampled on 4 candidates): an
+expm of an m x m matrix with Padé degree d and s squarings (scipy's own choice) costs
+2 m^3 (mm(d) + s) + 8/3 m^3 (mm = 2, 3, 4, 5, 6 matrix products for d = 3, 5, 7, 9, 13;
+the solve is an LU and two triangular solves); a product 2 m^3; ``eigvals`` 10 m^3.
+pin_env's N x N single-node path and its n = 2 Cayley–Hamilton path are counted by
+their own products (see ``flop_model``); its dominant-eigenvalue step 2 m^3 per squaring
+plus 10 m^3 when it falls back to ``eigvals``.
 """
 
 from __future__ import annotations
@@ -140,8 +141,31 @@ def _expm_flops(m: int, degree: int, squarings: int) -> float:
     return 2.0 * m**3 * (_PADE_PRODUCTS.get(degree, 6) + squarings) + 8.0 / 3.0 * m**3
 
 
+def _dominant_flops(P: np.ndarray) -> float:
+    """Mean model flops of pin_env's dominant-eigenvalue step on the products P (C, m, m)."""
+    m = P.shape[-1]
+    squarings = np.zeros(P.shape[0], dtype=int)
+    speed_module._dominant_log_modulus(P, squarings)
+    return float(np.mean([2.0 * m**3 * s if s >= 0 else 2.0 * m**3 * 10 + 10.0 * m**3 for s in squarings]))
+
+
+def _products(F: np.ndarray) -> np.ndarray:
+    P = F[:, 0]
+    for k in range(1, F.shape[1]):
+        P = F[:, k] @ P
+        P /= np.abs(P).max(axis=(1, 2))[:, None, None]
+    return P
+
+
 def flop_model(system: SwitchedSystem, period: float, gain: float, sample: int = 4) -> dict:
-    """Model flops per candidate of the naive method and of pin_env's dense path."""
+    """Model flops per candidate of the naive method and of the work pin_env's dense path does.
+
+    pin_env: N x N problems with single-node candidates (Λ = I here): the shared Padé
+    (13 + 12 + 12 products, an inverse, 2 more; divided by the N candidates), two rank-26
+    outer products and s squarings per segment; n = 2 with a general Λ: the
+    Cayley–Hamilton exponentials ((q - 1) + 2 floor(K/q) + 5 s + 1 N x N products per
+    segment, ``_kron2_plan``); then the 2N x 2N (or N x N) products and the dominant step.
+    """
     N, n, p = system.num_nodes, system.state_dim, system.num_topologies
     taus = system.dwell * period
     nodes = np.linspace(0, N - 1, min(sample, N)).astype(int)
@@ -152,28 +176,62 @@ def flop_model(system: SwitchedSystem, period: float, gain: float, sample: int =
     D = speed_module._general_generators(system, w) * taus[None, :, None, None]
     naive = np.mean([sum(_expm_flops(m_naive, *_pade_structure(D[c, k])) for k in range(p)) for c in range(nodes.size)])
     naive += (p - 1) * 2.0 * m_naive**3 + 10.0 * m_naive**3
-    # pin_env: reduced or full generators, trace shift, products, dominant step
     groups = speed_module._commuting_split(system.A, system.coupling)
-    if groups is None:
-        builds, m = [speed_module._general_generators(system, w)], N * n
+    mm = 2.0 * N**3
+    if groups is None and n == 2:
+        idx = np.arange(N)
+        expm = 0.0
+        for L, tau in zip(system.laplacians, taus, strict=True):
+            M = np.broadcast_to(system.r * L, (nodes.size, N, N)).copy()
+            M[:, idx, idx] += w
+            Ap = system.A  # the norm below is what _kron2_factor uses, up to the trace shift
+            diag_m = np.diagonal(M, axis1=1, axis2=2)
+            mu = tau * (np.trace(Ap) / 2.0 - np.trace(system.coupling) * diag_m.sum(axis=1) / (2.0 * N))
+            off_col = np.abs(M).sum(axis=1) - np.abs(diag_m)
+            col = np.zeros((nodes.size, 2, N))
+            for b in range(2):
+                for a in range(2):
+                    shifted = Ap[a, b] - (mu / tau)[:, None] * (a == b)
+                    col[:, b] += np.abs(shifted - system.coupling[a, b] * diag_m) + abs(system.coupling[a, b]) * off_col
+            for norm in tau * col.max(axis=(1, 2)):
+                degree, block, squarings = speed_module._kron2_plan(float(norm))
+                expm += ((block - 1) + 2 * (degree // block) + 5 * squarings + 1) * mm / nodes.size
+        F = np.stack([speed_module._kron2_factor(system.A, system.coupling,
+                                                 np.broadcast_to(system.r * L, (nodes.size, N, N)) + w[:, None, :]
+                                                 * np.eye(N)[None], tau)[0]
+                      for L, tau in zip(system.laplacians, taus, strict=True)], axis=1)
+        total = expm + (p - 1) * 2.0 * (2 * N) ** 3 + _dominant_flops(_products(F))
+        m = 2 * N
+    elif groups is not None and N >= speed_module._RANK1_FROM:
+        total, m = 0.0, N
+        for lam, _ in groups:
+            factor = 4.0 if isinstance(lam, complex) else 1.0
+            expm = 0.0
+            for L, tau in zip(system.laplacians, taus, strict=True):
+                X0 = -lam * tau * system.r * L
+                X0 = X0 - X0.diagonal().mean() * np.eye(N)
+                norm0 = np.abs(X0).sum(axis=0).max()
+                for a in lam * tau * w[np.arange(nodes.size), nodes]:
+                    s = max(0, math.ceil(math.log2((norm0 + abs(a)) / speed_module._PADE13_THETA)))
+                    expm += s * mm + 2 * 2.0 * 26 * N**2 + (13 + 12 + 12 + 2 + 1) * mm / N
+            expm /= nodes.size
+            G = speed_module._reduced_generators(system, w, lam) * taus[None, :, None, None]
+            F = scipy.linalg.expm(G)
+            total += factor * (expm + (p - 1) * mm + _dominant_flops(_products(F)))
     else:
-        builds, m = [speed_module._reduced_generators(system, w, lam) for lam, _ in groups], N
-    total = 0.0
-    for G in builds:
-        X = G * taus[None, :, None, None]
-        idx = np.arange(m)
-        X[:, :, idx, idx] -= np.diagonal(X, axis1=2, axis2=3).mean(axis=2)[:, :, None]
-        factor = 4.0 if np.iscomplexobj(X) else 1.0
-        expm = np.mean([sum(_expm_flops(m, *_pade_structure(X[c, k])) for k in range(p)) for c in range(nodes.size)])
-        F = scipy.linalg.expm(X)
-        P = F[:, 0]
-        for k in range(1, p):
-            P = F[:, k] @ P
-            P /= np.abs(P).max(axis=(1, 2))[:, None, None]
-        squarings = np.zeros(nodes.size, dtype=int)
-        speed_module._dominant_log_modulus(P, squarings)
-        dominant = np.mean([2.0 * m**3 * s if s >= 0 else 2.0 * m**3 * 10 + 10.0 * m**3 for s in squarings])
-        total += factor * (expm + (p - 1) * 2.0 * m**3 + dominant)
+        if groups is None:
+            builds, m = [speed_module._general_generators(system, w)], N * n
+        else:
+            builds, m = [speed_module._reduced_generators(system, w, lam) for lam, _ in groups], N
+        total = 0.0
+        for G in builds:
+            X = G * taus[None, :, None, None]
+            idx = np.arange(m)
+            X[:, :, idx, idx] -= np.diagonal(X, axis1=2, axis2=3).mean(axis=2)[:, :, None]
+            factor = 4.0 if np.iscomplexobj(X) else 1.0
+            expm = np.mean([sum(_expm_flops(m, *_pade_structure(X[c, k])) for k in range(p))
+                            for c in range(nodes.size)])
+            total += factor * (expm + (p - 1) * 2.0 * m**3 + _dominant_flops(_products(scipy.linalg.expm(X))))
     return {"naive": float(naive), "pin_env": float(total), "m_naive": m_naive, "m_pin_env": m}
 
 

@@ -55,8 +55,11 @@ def relative(a: np.ndarray, b: np.ndarray, period: float = 1.0) -> float:
 
 # --- dense fast paths against the naive brute force ---------------------------------------------
 @pytest.mark.parametrize("coupling", ["general", "identity", "scalar", "commuting-complex", "commuting-real"])
-def test_dense_paths_equal_naive_brute_force(coupling, seed=0):
-    """Every dense path (Nn x Nn, N x N reduction, commuting split) equals expm/eigvals to 1e-10."""
+def test_dense_paths_equal_naive_brute_force(coupling, monkeypatch, seed=0):
+    """Every dense path (Nn x Nn, N x N reduction, commuting split, the N x N single-node Padé updates,
+    the n = 2 Cayley–Hamilton exponentials) equals expm/eigvals to 1e-10."""
+    monkeypatch.setattr(speed_module, "_RANK1_FROM", 4)     # exercise the fast paths on small N too
+    monkeypatch.setattr(speed_module, "_KRON2_FROM", 4)
     rng = np.random.default_rng(sum(map(ord, coupling)) + seed)
     for trial in range(4):
         N = int(rng.integers(4, 30))
@@ -78,9 +81,29 @@ def test_dense_paths_equal_naive_brute_force(coupling, seed=0):
         assert relative(got, expected, period) < 1e-10, (coupling, trial)
 
 
+def test_rank1_pade_updates_equal_plain_path(monkeypatch):
+    """N x N problems, single-node candidates: shared Padé + rank-13 updates against scipy's expm per candidate."""
+    monkeypatch.setattr(speed_module, "_RANK1_FROM", 4)
+    rng = np.random.default_rng(59)
+    for trial in range(10):
+        N = int(rng.integers(4, 40))
+        base = random_system(rng, N=N, n=2, p=int(rng.integers(1, 5)), identity_coupling=True,
+                             density=float(rng.uniform(0.05, 0.7)))
+        coupling = (np.eye(2) + 0.3 * PAPER_A) if trial % 2 else 1.5 * np.eye(2)    # complex and real λ
+        system = SwitchedSystem(PAPER_A, coupling, base.r, base.laplacians, base.dwell, check_assumption=False)
+        period = float(rng.choice([0.1, 1.0, 6.0, 20.0]))
+        w = np.diag(rng.choice([0.0, 0.5, 5.0, 50.0], N))
+        fast = sync_speeds(system, w, period, n_jobs=1)
+        monkeypatch.setattr(speed_module, "USE_RANK1", False)
+        reference = sync_speeds(system, w, period, n_jobs=1)
+        monkeypatch.setattr(speed_module, "USE_RANK1", True)
+        assert relative(fast, reference, period) < 1e-11, trial
+
+
 def test_kron2_exponential_equals_scipy_path(monkeypatch):
     """n = 2, Λ not commuting with A: the Cayley–Hamilton N x N exponentials against scipy's expm of Nn x Nn."""
     rng = np.random.default_rng(53)
+    monkeypatch.setattr(speed_module, "_KRON2_FROM", 2)
     for trial in range(12):
         N = int(rng.integers(3, 25))
         system = random_system(rng, N=N, n=2, p=int(rng.integers(1, 5)), density=float(rng.uniform(0.1, 0.8)))

@@ -149,8 +149,10 @@ USE_RANK1 = True
 _RANK1_CHUNK_BYTES = 256 * 2**20
 #: n = 2 with a Λ that does not commute with A: exponentials by Cayley–Hamilton on N x N blocks ...
 USE_KRON2 = True
-#: ... for segments whose Gershgorin width of Re eig(f_k T D_k) is at most this (else scipy's expm).
+#: ... for segments whose Gershgorin width of Re eig(f_k T D_k) is at most this (else scipy's expm) ...
 _KRON2_SPAN = 100.0
+#: ... and N at least this (measured crossover: below it the fixed costs dominate).
+_KRON2_FROM = 32
 #: Commuting split: largest relative commutator ||A Λ - Λ A|| / (||A|| ||Λ||) and cond(V).
 _COMMUTATOR_TOL = 1e-14
 _SPLIT_MAX_COND = 1e3
@@ -634,20 +636,21 @@ _PADE13_THETA = 5.371920351148152
 _PADE13 = np.array([math.factorial(26 - j) * math.factorial(13)
                     / (math.factorial(26) * math.factorial(j) * math.factorial(13 - j)) for j in range(14)])
 #: The shared-Padé path needs at least this many nodes (below it the plain batch is as fast).
-_RANK1_FROM = 16
+_RANK1_FROM = 32
 
 
 def _hankel_core(phi: np.ndarray, g: np.ndarray, alpha: np.ndarray) -> np.ndarray:
-    """Γ (C, 13, 13) with φ(B - α e e^T) - φ(B) = K_c Γ K_r^T (see :func:`_rank1_factors`)."""
-    C, D = g.shape
-    gamma = np.zeros((C, D), dtype=np.result_type(g, alpha))
-    for k in range(D):
-        terms = [phi[d] * g[:, d - k - 1] for d in range(k + 1, D + 1)]
-        gamma[:, k] = -alpha * np.sum(terms, axis=0)
-    rows, cols = np.meshgrid(np.arange(D), np.arange(D), indexing="ij")
-    index = rows + cols
-    core = np.where((index < D)[None], gamma[:, np.minimum(index, D - 1)], 0.0)
-    return core
+    """Γ (C, 13, 13) with φ(B - α e e^T) - φ(B) = K_c Γ K_r^T (see :func:`_rank1_factors`).
+
+    :math:`\\gamma_k = -\\alpha \\sum_{n + k + 1 \\le 13} \\varphi_{n+k+1} g_n` and
+    :math:`\\Gamma_{jl} = \\gamma_{j+l}` (zero for j + l >= 13).
+    """
+    D = g.shape[1]
+    n, k = np.meshgrid(np.arange(D), np.arange(D), indexing="ij")
+    phi_table = np.where(n + k + 1 <= D, phi[np.minimum(n + k + 1, D)], 0.0)     # (n, k)
+    gamma = -alpha[:, None] * (g @ phi_table)
+    index = n + k                                       # reused as (row j, column l) of Γ
+    return np.where((index < D)[None], gamma[:, np.minimum(index, D - 1)], 0.0)
 
 
 def _rank1_factors(X0: np.ndarray, nodes: np.ndarray, alphas: np.ndarray, squarings: int) -> np.ndarray:
@@ -806,7 +809,7 @@ def _log_rho_serial(system: SwitchedSystem, w: np.ndarray, period: float) -> np.
     per_candidate = 3 * system.num_topologies * m * m * 16
     step = max(1, _CHUNK_BYTES // per_candidate)
     out = np.full(w.shape[0], -np.inf)
-    kron2 = groups is None and system.state_dim == 2 and USE_KRON2
+    kron2 = groups is None and system.state_dim == 2 and USE_KRON2 and system.num_nodes >= _KRON2_FROM
 
     single = _single_node_candidates(w) if groups is not None and m >= _RANK1_FROM and USE_RANK1 else None
     if single is not None:               # shared Padé per segment: larger chunks amortise it better
@@ -953,7 +956,7 @@ def _estimated_seconds(system: SwitchedSystem, candidates: int) -> float:
     """
     m, problems, is_complex = _problem_size(system)
     p = system.num_topologies
-    if problems == 1 and m == 2 * system.num_nodes and USE_KRON2:      # n = 2, N x N exponentials
+    if problems == 1 and m == 2 * system.num_nodes and USE_KRON2 and system.num_nodes >= _KRON2_FROM:
         N = system.num_nodes
         flops = candidates * (p * 60 * N**3 + 20 * m**3)
     else:
