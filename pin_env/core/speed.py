@@ -157,7 +157,7 @@ _KRON2_FROM = 32
 _COMMUTATOR_TOL = 1e-14
 _SPLIT_MAX_COND = 1e3
 #: n_jobs=None runs serially when the estimated single-core work is below this many seconds.
-PARALLEL_MIN_SECONDS = 0.1
+PARALLEL_MIN_SECONDS = 0.25
 #: Rough single-core rate (flop/s) of the dense kernels and overhead per exponential (s), for that estimate only.
 _FLOP_RATE = 3e10
 _EXPM_OVERHEAD = 2e-4
