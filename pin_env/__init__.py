@@ -24,7 +24,54 @@ from pin_env.scenarios import Scenario, load_scenario, packaged_scenarios, save_
 
 __version__ = "0.1.0"
 
+
+def _register_envs() -> None:
+    """Register the Gymnasium IDs (idempotent: an ID already in the registry is left alone)."""
+    import gymnasium
+
+    # Entry points are strings: registering imports no environment module.
+    for env_id, entry_point in (
+        ("pin_env/Pinning-v0", "pin_env.envs.pinning:PinningEnv"),
+        ("pin_env/PinningBudget-v0", "pin_env.envs.budget:PinningBudgetEnv"),
+        ("pin_env/PinningContinuous-v0", "pin_env.envs.continuous:PinningContinuousEnv"),
+    ):
+        if env_id not in gymnasium.registry:
+            gymnasium.register(id=env_id, entry_point=entry_point)
+
+
+#: (PettingZoo env type, id, entry point) of the multi-agent environments.
+MULTI_AGENT_ENV_IDS = (
+    ("parallel", "pin_env/multi_pinning-v0", "pin_env.envs.multi_pinning:parallel_env"),
+    ("aec", "pin_env/multi_pinning-v0", "pin_env.envs.multi_pinning:env"),
+)
+
+
+def _register_multi_agent_envs() -> None:
+    """Register the PettingZoo IDs in PettingZoo's registry, if there is one (idempotent).
+
+    PettingZoo is optional: without it, or with a PettingZoo older than 1.27 (which has
+    no ``pettingzoo.register``), nothing is registered and pin_env imports as usual; the
+    module factories (``pin_env.envs.multi_pinning.parallel_env`` / ``env``) need no registry.
+    """
+    try:
+        import pettingzoo
+    except ImportError:
+        return
+    register = getattr(pettingzoo, "register", None)
+    registries = {"parallel": getattr(pettingzoo, "parallel_registry", None),
+                  "aec": getattr(pettingzoo, "aec_registry", None)}
+    if register is None or any(r is None for r in registries.values()):
+        return
+    for env_type, env_id, entry_point in MULTI_AGENT_ENV_IDS:
+        if env_id not in registries[env_type]:
+            register(env_type, env_id, entry_point=entry_point)
+
+
+_register_envs()
+_register_multi_agent_envs()
+
 __all__ = [
+    "MULTI_AGENT_ENV_IDS",
     "AssumptionWarning",
     "PinEnvError",
     "Pinning",

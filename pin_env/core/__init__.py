@@ -1,6 +1,6 @@
 """pin_env's math core: systems, monodromy, speeds and rankings. No RL imports here."""
 
-from pin_env.core.average import average_best, average_generator, average_speed, average_speeds
+from pin_env.core.average import average_best, average_generator, average_speed, average_speeds, average_speeds_of
 from pin_env.core.ranking import (
     PinningSetResult,
     Ranking,
@@ -47,6 +47,7 @@ __all__ = [
     "average_generator",
     "average_speed",
     "average_speeds",
+    "average_speeds_of",
     "best_pinning_set",
     "decay_rate",
     "has_spanning_tree",

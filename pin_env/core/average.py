@@ -38,6 +38,7 @@ __all__ = [
     "average_generator",
     "average_speed",
     "average_speeds",
+    "average_speeds_of",
     "single_node_gain_matrix",
 ]
 
@@ -167,6 +168,29 @@ def average_speeds(system: SwitchedSystem, gains: object = (5.0,),
     """
     w, cand, grid = single_node_gain_matrix(system, gains, nodes)
     return _average_log_speeds(system, w).reshape(cand.size, grid.size)
+
+
+def average_speeds_of(system: SwitchedSystem, pinnings: object) -> np.ndarray:
+    """:math:`\\bar b` of arbitrary pinnings in one batch.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+    pinnings : Pinning, list of Pinning, or array_like of shape (C, N)
+        As :func:`pin_env.core.speed.sync_speeds`: an array row is the diagonal of W.
+
+    Returns
+    -------
+    numpy.ndarray, shape (C,)
+
+    Examples
+    --------
+    >>> from pin_env.scenarios import load_scenario
+    >>> sys = load_scenario("paper-threshold-example").system
+    >>> np.round(average_speeds_of(sys, [Pinning.single(2, 5.0), Pinning((0, 1), (5.0, 5.0))]), 4)
+    array([-0.3481, -0.5747])
+    """
+    return _average_log_speeds(system, _gain_matrix(system, pinnings))
 
 
 def average_best(system: SwitchedSystem, gains: object = (5.0,),

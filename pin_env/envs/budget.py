@@ -1,0 +1,281 @@
+"""``pin_env/PinningBudget-v0``: pin k nodes one at a time; each step's reward is the decrease of b."""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from pin_env.core.ranking import best_pinning_set, rank_pinnings
+from pin_env.core.speed import sync_speeds
+from pin_env.core.system import Pinning
+from pin_env.envs.common import (
+    DEFAULT_POOL_SIZE,
+    PinningEnvBase,
+    PreparedScenario,
+    check_int,
+    check_nonneg,
+    one_blas_thread,
+)
+from pin_env.errors import ValidationError
+
+__all__ = ["PRECOMPUTE_SETS", "PinningBudgetEnv"]
+
+#: If at most this many sets of 1..k nodes exist, all their speeds are computed when a
+#: scenario is prepared (one batched call); otherwise each set's b is computed the first
+#: time an episode reaches it and memoised with the scenario.
+PRECOMPUTE_SETS = 512
+
+
+class PinningBudgetEnv(PinningEnvBase):
+    """
+    ## Description
+
+    A budget of k pinned nodes, chosen one per step, each pinned with the same gain
+    w. After every pick the pinned set S grows by one node; the reward is how much
+    the pick lowered the synchronization speed b (smaller b is faster), so the
+    return of an episode is b(unpinned) − b(final set). The scenarios, the
+    observation and the exact speeds are those of `pin_env/Pinning-v0`.
+
+    ## Action Space
+
+    `Discrete(max_nodes)`: the next node to pin. A node that is already pinned, or
+    a padded node (index ≥ N), pins nothing (`invalid_action="noop"`: the step's
+    reward is 0 − nothing changes, `info["valid"] = False`, and the pick still
+    counts against the budget) or raises (`invalid_action="raise"`).
+    `action_masks()` and `info["action_mask"]` (int8) forbid both.
+
+    ## Observation Space
+
+    The layout of `pin_env/Pinning-v0` (float32 `Box`, or `Dict` with
+    `observation_format="dict"`) with the gain grid replaced by the one gain w,
+    plus a global entry `picks_left` ((k − picks made) / k) after the gain grid
+    and a node column `pinned` (1 for a pinned node) after the per-node features.
+
+    ## Rewards
+
+    * `reward="speed"` (default): step t gives b(S_{t−1}) − b(S_t), with b(S_0) the
+      unpinned system's b; the return is b(unpinned) − b(S_k).
+    * `reward="regret"`: the same, and the last step also adds b* − b(unpinned),
+      so that the return is b* − b(S_k) ≤ 0, where b* is the best k-set's b
+      (:func:`pin_env.core.ranking.best_pinning_set`: exact when C(N, k) ≤ 5000,
+      else greedy, see `info["oracle_exact"]`), computed at reset.
+    * Both subtract `gain_cost · w` per valid pick.
+
+    `info`: `nodes` (pinned so far, in pick order), `gains`, `speed` (b of the set),
+    `synchronizes`, `pick`, `valid`, `action_mask`; with `oracle_in_info=True`
+    also `oracle_nodes`, `oracle_gains`, `oracle_speed`, `oracle_exact`.
+
+    ## Starting State
+
+    As `pin_env/Pinning-v0`; nothing pinned. When a scenario is prepared, b of
+    every set of 1…k nodes is computed in one batched core call if there are at
+    most `PRECOMPUTE_SETS` (512) such sets; otherwise each set's b is computed
+    when an episode first reaches it and cached with the scenario.
+
+    ## Episode End
+
+    `terminated=True` after k steps; never truncated.
+
+    ## Arguments
+
+    ```python
+    >>> import gymnasium as gym
+    >>> env = gym.make("pin_env:pin_env/PinningBudget-v0", scenario="paper-system-1", k=2)
+    >>> obs, info = env.reset(seed=0)
+    >>> obs, r1, terminated, truncated, info = env.step(1)
+    >>> obs, r2, terminated, truncated, info = env.step(3)
+    >>> info["nodes"], terminated
+    ([1, 3], True)
+
+    ```
+
+    All the arguments of `pin_env/Pinning-v0` except `action_format`, and:
+
+    | Argument | Default | Meaning |
+    |----------|---------|---------|
+    | `k` | 2 | number of picks (1 ≤ k ≤ the smallest N) |
+    | `gain` | the middle entry of the gain grid (index (G − 1) // 2) | w of every pinned node |
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    _extra_globals = ("picks_left",)
+    _extra_node_columns = ("pinned",)
+
+    def __init__(self, scenario: object = None, *, k: int = 2, gain: float | None = None, period: object = None,
+                 gains: object = None, max_nodes: int | None = None, pool_size: int = DEFAULT_POOL_SIZE,
+                 observation_format: str = "flat", spectral_features: bool = True, reward: str = "speed",
+                 gain_cost: float = 0.0, oracle_in_info: bool = False, invalid_action: str = "noop",
+                 render_mode: str | None = None):
+        self._gain_arg = gain
+        super().__init__(scenario, period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size,
+                         observation_format=observation_format, spectral_features=spectral_features,
+                         reward=reward, gain_cost=gain_cost, oracle_in_info=oracle_in_info,
+                         invalid_action=invalid_action, render_mode=render_mode)
+        self.k = check_int(k, "k", 1, self._source.min_nodes)
+        self.action_space = spaces.Discrete(self.max_nodes)
+        self._pinned_idx = self._layout.node_column_indices("pinned")
+        self._picks_idx = self._layout.global_index("picks_left")
+        self._chosen: list[int] = []
+        self._picks = 0
+        self._speed = 0.0
+
+    def _feature_gains(self) -> tuple[float, ...]:
+        grid = self._source.gains
+        self.gain = grid[(len(grid) - 1) // 2] if self._gain_arg is None else check_nonneg(self._gain_arg, "gain")
+        return (self.gain,)
+
+    # --- tables -------------------------------------------------------------------------------
+    def _prepare_tables(self, entry: PreparedScenario) -> None:
+        N = entry.num_nodes
+        subsets = [s for j in range(1, self.k + 1) for s in itertools.combinations(range(N), j)]
+        if len(subsets) <= PRECOMPUTE_SETS:
+            # every set an episode can reach, in one batched core call
+            w = np.zeros((len(subsets), N))
+            for row, subset in enumerate(subsets):
+                w[row, list(subset)] = self.gain
+            speeds = sync_speeds(entry.system, w, entry.period)
+            entry.tables["sets"] = {s: float(b) for s, b in zip(subsets, speeds, strict=True)}
+        else:
+            singles = rank_pinnings(entry.system, entry.period, [self.gain]).speeds[:, 0]
+            entry.tables["sets"] = {(i,): float(b) for i, b in enumerate(singles)}
+
+    def _set_speed(self, nodes: tuple[int, ...]) -> float:
+        """b of pinning ``nodes`` (sorted) with gain w each; memoised per scenario."""
+        e = self._entry
+        memo = e.tables["sets"]
+        speed = memo.get(nodes)
+        if speed is None:
+            w = np.zeros((1, e.num_nodes))
+            w[0, list(nodes)] = self.gain
+            with one_blas_thread():
+                speed = memo[nodes] = float(sync_speeds(e.system, w, e.period)[0])
+        return speed
+
+    def _oracle(self) -> dict[str, Any]:
+        e = self._entry
+        oracle = e.tables.get("oracle")
+        if oracle is None:
+            with one_blas_thread():
+                res = best_pinning_set(e.system, e.period, self.k, self.gain)
+            oracle = e.tables["oracle"] = {"nodes": list(res.pinning.nodes), "gains": list(res.pinning.gains),
+                                           "speed": res.speed, "exact": res.exact}
+        return oracle
+
+    def _add_oracle(self, info: dict) -> None:
+        super()._add_oracle(info)
+        info["oracle_exact"] = self._oracle()["exact"]
+
+    # --- episode -----------------------------------------------------------------------------
+    def _begin_episode(self) -> None:
+        self._chosen = []
+        self._picks = 0
+        self._speed = self._entry.unpinned_speed
+        if self.reward_mode == "regret":
+            self._oracle()
+
+    def _mask_now(self) -> np.ndarray:
+        mask = self._entry.node_mask.copy()
+        mask[self._chosen] = False
+        return mask
+
+    def _action_mask(self) -> np.ndarray:
+        return self._mask_now()
+
+    def action_masks(self) -> np.ndarray:
+        """Valid actions as a bool array (sb3-contrib MaskablePPO): real nodes not yet pinned."""
+        if self._entry is None:
+            raise ValidationError("action_masks", "a call before reset()", "reset() first")
+        return self._mask_now()
+
+    def _observation(self):
+        return self._mark(super()._observation(), self._chosen, self._picks)
+
+    def _mark(self, obs, chosen: list[int], picks: int):
+        """Write the episode's state (pinned nodes, picks left) into a static observation."""
+        left = (self.k - picks) / self.k
+        if self.observation_format == "flat":
+            obs[self._pinned_idx[chosen]] = 1.0
+            obs[self._picks_idx] = left
+        else:
+            obs["nodes"][chosen, -1] = 1.0
+            obs["globals"][self._picks_idx] = left
+        return obs
+
+    def observe(self, system, period):
+        """The first observation of an episode on ``(system, period)`` (nothing pinned, k picks left);
+        see :meth:`PinningEnvBase.observe`."""
+        return self._mark(super().observe(system, period), [], 0)
+
+    def _mask_for_nodes(self, node_mask: np.ndarray) -> np.ndarray:
+        return node_mask.copy()
+
+    def pinning_of(self, action: object, num_nodes: int) -> Pinning:
+        """The one-node pinning (gain w) a first pick ``action`` means on a scenario with ``num_nodes``
+        real nodes (``Pinning.none()`` for a padded node)."""
+        node = self._decode(action)
+        N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
+        return Pinning.single(node, self.gain) if node < N else Pinning.none()
+
+    def action_of(self, pinning: Pinning, num_nodes: int) -> np.ndarray:
+        """The pick of the one node of ``pinning`` (its gain must be the environment's w), a 0-d int64
+        array; the inverse of :meth:`pinning_of`."""
+        N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
+        if not isinstance(pinning, Pinning) or len(pinning.nodes) != 1:
+            raise ValidationError("pinning", repr(pinning)[:80], "a Pinning of exactly one node")
+        node, gain = pinning.nodes[0], pinning.gains[0]
+        if node >= N:
+            raise ValidationError("pinning.nodes", node, f"a real node, an index in [0, {N - 1}]")
+        if abs(gain - self.gain) > 1e-12 * max(1.0, self.gain):
+            raise ValidationError("pinning.gains", gain, f"this environment's gain w = {self.gain}")
+        return np.array(node, dtype=np.int64)
+
+    def _decode(self, action: object) -> int:
+        M = self.max_nodes
+        if isinstance(action, (bool, np.bool_)) or not (
+                isinstance(action, (int, np.integer))
+                or (isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu")):
+            raise ValidationError("action", repr(action)[:80], f"a node index, an integer in [0, {M - 1}]")
+        node = int(action)
+        if not 0 <= node < M:
+            raise ValidationError("action", node, f"a node index, an integer in [0, {M - 1}]")
+        return node
+
+    def step(self, action: object):
+        self._check_running()
+        node = self._decode(action)
+        e = self._entry
+        valid = node < e.num_nodes and node not in self._chosen
+        before = self._speed
+        if valid:
+            self._chosen.append(node)
+            after = self._set_speed(tuple(sorted(self._chosen)))
+            gain = self.gain
+        elif self.invalid_action == "raise":
+            why = "already pinned" if node in self._chosen else f"padding (N = {e.num_nodes})"
+            raise ValidationError("action", node, f"a real node that is not pinned yet (node {node} is {why})")
+        else:
+            after, gain = before, 0.0
+        self._picks += 1
+        self._speed = after
+        terminated = self._picks >= self.k
+        reward = before - after - self.gain_cost * gain
+        if terminated and self.reward_mode == "regret":
+            reward += self._oracle()["speed"] - e.unpinned_speed
+        self._done = terminated
+        info: dict[str, Any] = {"nodes": list(self._chosen), "gains": [self.gain] * len(self._chosen),
+                                "speed": after, "synchronizes": after < 0, "pick": node, "valid": valid}
+        self._last = dict(info, nodes=list(self._chosen), gains=list(info["gains"]))
+        self._add_mask(info)
+        if self.oracle_in_info:
+            self._add_oracle(info)
+        return self._observation(), float(reward), terminated, False, info
+
+    def _render_lines(self) -> list[str]:
+        return [f"budget k = {self.k}, gain w = {self.gain:.4g}, picks made {self._picks}, "
+                f"pinned {self._chosen}"]
