@@ -150,14 +150,16 @@ def plot_results(results: dict[str, dict], path: Path, title: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     from agents import make_agent
-    from training.policies import NodeScoringAgent
+    from training.policies import MultiControllerAgent, NodeScoringAgent
 
     p = argparse.ArgumentParser(prog="python -m training.compare", description=__doc__.split("\n\n")[0])
-    p.add_argument("--model", required=True, help="a NodeScoringPolicy model.zip")
+    p.add_argument("--model", required=True, help="a NodeScoringPolicy model.zip (single pin, budget or "
+                   "multi-controller)")
     p.add_argument("--num-nodes", type=int, default=10)
     p.add_argument("--count", type=int, default=200)
     p.add_argument("--seed", type=int, default=2024)
-    p.add_argument("--k", type=int, default=1, help="pinned nodes (k > 1: a budget model, gain --gain)")
+    p.add_argument("--k", type=int, default=1,
+                   help="pinned nodes (k > 1: a budget or multi-controller model, gain --gain)")
     p.add_argument("--gain", type=float, default=10.0)
     p.add_argument("--heuristics", default=",".join(HEURISTICS))
     p.add_argument("--json", default=None, help="write the results here")
@@ -170,7 +172,13 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     scenarios = held_out(spec, args.count, args.seed)
     names = [h for h in args.heuristics.split(",") if h]
-    scorer = NodeScoringAgent(args.model, name="policy")
+    from stable_baselines3 import PPO
+
+    model = PPO.load(args.model, device="cpu")
+    multi = getattr(model.policy, "obs_spec", None) is not None and model.policy.obs_spec.controllers > 0
+    if multi and args.k != model.policy.obs_spec.controllers:
+        p.error(f"--k {args.k}: {args.model} is a multi-controller policy for k = {model.policy.obs_spec.controllers}")
+    scorer = MultiControllerAgent(model, name="policy") if multi else NodeScoringAgent(model, name="policy")
     if args.k == 1:
         results = compare_single(scenarios, {"policy": scorer, **{n: make_agent(n) for n in names}})
     else:

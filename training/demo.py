@@ -4,7 +4,8 @@
    threshold of the threshold example (``pin-env threshold``).
 2. The shipped policies (``training/models/``) against the exact oracle and the graph heuristics on
    held-out random scenarios: single pin at N = 10, the size-generalising policy at N = 50, and
-   k = 2 controllers against the exact best pair; tables printed, JSON and plots written.
+   k = 2 pins against the exact best pair (the budget env's greedy policy and the two controllers of
+   the PettingZoo policy); tables printed, JSON and plots written.
 3. Optionally (``--train-seconds S``, at most 180) a short PPO run of the node-scoring policy.
 
 Everything is written under ``--out`` (default ``outputs/demo``).
@@ -34,14 +35,16 @@ def _evaluate_models(out: Path, count: int) -> None:
     from agents import make_agent
     from training.compare import HEURISTICS, SPEC, compare_sets, format_table, held_out, plot_results
     from training.evaluate import build_agents, evaluate_agents
-    from training.policies import NodeScoringAgent
+    from training.policies import MultiControllerAgent, NodeScoringAgent
     from training.report import write_report
+    from training.train import MULTI_AGENT_ENVS
 
     evaluations = []
     jobs = [  # (model folder, N, k, scenarios)
         ("ppo-scorer-n10", 10, 1, count),
         ("ppo-scorer-sizes", 50, 1, max(5, count // 20)),
         ("ppo-scorer-budget-k2", 10, 2, max(10, count // 2)),
+        ("ppo-marl-k2", 10, 2, max(10, count // 2)),
     ]
     for name, N, k, n_sc in jobs:
         path = MODELS / name / "model.zip"
@@ -50,7 +53,9 @@ def _evaluate_models(out: Path, count: int) -> None:
             continue
         start = time.perf_counter()
         scenarios = held_out(dict(SPEC, num_nodes=N), n_sc)
-        scorer = NodeScoringAgent(path, name=name)
+        run = json.loads((path.parent / "run.json").read_text())
+        scorer = (MultiControllerAgent(path, name=name) if run["env"] in MULTI_AGENT_ENVS
+                  else NodeScoringAgent(path, name=name))
         title = (f"{name}: N = {N}, k = {k}, {n_sc} held-out Erdős–Rényi scenarios (p = 4, edge prob 0.3, "
                  f"T ~ U[0.5, 8], gains {{1, 5, 10}}{', w = 10' if k > 1 else ''})")
         if k == 1:

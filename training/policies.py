@@ -24,6 +24,15 @@ Features of candidate (i, g) (all size-independent):
   of :math:`\\bar b` and ln(T · spread); in the budget env the picks left and how much node i
   hears / is heard by the pinned nodes.
 
+In the PettingZoo env ``pin_env/multi_pinning-v0`` (``controllers = k``; SuperSuit gives every controller
+a slot and one shared policy), the one-hot agent id joins the globals and the scorer has one output per
+controller (a shared trunk with separately initialised heads: with a single head, identical controllers
+stay identical and pile onto the same node). With ``multi_round`` (the env's ``rounds > 1``) S is the
+*other* controllers' pins (their gains; a pin on an already pinned node adds its gain), and the node
+features add the others' gain on node i, whether i is this controller's own pin, and how much i hears /
+is heard by the others' pins; so in a later round a controller can best-respond to where the others are.
+:class:`MultiControllerAgent` plays a trained policy's controllers on any scenario.
+
 Action spaces: ``Discrete(max_nodes · G)`` (``action_format="discrete"``: one logit per node and
 gain), ``Discrete(max_nodes)`` (the budget env, G = 1) and ``MultiDiscrete([max_nodes, G])``
 (node logits = logsumexp over gains, gain logits = logsumexp over nodes).
