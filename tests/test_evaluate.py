@@ -132,6 +132,35 @@ def test_the_report_files(tmp_path):
     assert len((tmp_path / "results" / "small.csv").read_text().splitlines()) == 1 + 6 * 4
 
 
+def test_the_k2_section_scores_both_kinds_of_two_pin_policy(tmp_path, capsys):
+    import torch
+
+    torch.set_num_threads(1)
+    models = ROOT / "training" / "models"
+    rc = cli_main(["evaluate", "--suite", "paper-system-1", "--count", "2", "--agents", "oracle",
+                   "--pair-policy", f"marl={models / 'ppo-marl-k2'}",
+                   "--pair-policy", f"greedy={models / 'ppo-scorer-budget-k2' / 'model.zip'}",
+                   "--pair-count", "3", "--out", str(tmp_path), "--no-progress"])
+    assert rc == 0, capsys.readouterr().err
+    text = (tmp_path / "results.md").read_text()
+    assert "## k = 2 pins (w = 10) against the exact best pair" in text and "default_rng([606, i])" in text
+    assert "| `oracle` | 1.000 | 0.0000 |" in text and "`marl`" in text and "`greedy`" in text
+    assert "--pair-policy" in text and "--pair-count 3" in text
+    rows = (tmp_path / "results" / "pairs-k2.csv").read_text().splitlines()
+    agents_seen = {line.split(",")[0] for line in rows[1:]}
+    assert {"oracle", "marl", "greedy", "average_system_set", "out_degree"} <= agents_seen
+    assert all(line.endswith(",3") for line in rows[1:])  # 3 scenarios each
+    assert (tmp_path / "figures" / "results_pairs_k2.png").stat().st_size > 1000
+
+
+def test_the_k2_section_refuses_a_single_pin_policy(capsys):
+    model = ROOT / "training" / "models" / "ppo-scorer-n10"
+    assert cli_main(["evaluate", "--suite", "paper-system-1", "--count", "1", "--agents", "oracle",
+                     "--pair-policy", f"x={model}", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--pair-policy" in err and "PinningBudget-v0" in err and "\n" not in err
+
+
 def test_the_cli_runs_a_small_evaluation(capsys):
     rc = cli_main(["evaluate", "--scenario", "paper-system-1", "--periods", "1", "10", "--count", "3",
                    "--agents", "oracle,out_degree", "--no-progress"])

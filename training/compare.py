@@ -124,8 +124,9 @@ def format_table(results: dict[str, dict], title: str = "") -> str:
     return "\n".join(lines)
 
 
-def plot_results(results: dict[str, dict], path: Path, title: str) -> None:
-    """Bar charts of top-1 agreement and mean normalized regret per agent."""
+def plot_results(results: dict[str, dict], path: Path, title: str,
+                 highlight: tuple[str, ...] = ("policy", "node_scorer")) -> None:
+    """Bar charts of top-1 agreement and mean normalized regret per agent (``highlight`` in red)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -133,7 +134,7 @@ def plot_results(results: dict[str, dict], path: Path, title: str) -> None:
     fig = Figure(figsize=(9, 3.4), dpi=100)
     FigureCanvasAgg(fig)
     ax1, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
-    colors = ["tab:red" if n in ("policy", "node_scorer") else "tab:blue" for n in names]
+    colors = ["tab:red" if n in highlight else "tab:blue" for n in names]
     ax1.barh(names, [results[n]["top1"] for n in names], color=colors)
     ax1.set_xlabel("top-1 agreement with the oracle")
     ax1.set_xlim(0, 1)

@@ -592,12 +592,66 @@ def run_cli(args) -> int:
         results.append(result)
         print(f"\n## {suite.title} ({len(suite)} scenarios, {result.wall_seconds:.1f} s)\n")
         print(result.table())
+    pairs = None
+    if args.pair_policy:
+        pairs = evaluate_pairs(args.pair_policy, _check_count(args.pair_count, "--pair-count"))
+        print(f"\n## {pairs['title']} ({pairs['count']} scenarios, {pairs['wall_seconds']:.1f} s)\n")
+        print(report.pairs_table(pairs))
     elapsed = time.perf_counter() - total
     if args.out is not None:
         written = report.write_report(results, args.out, plots=not args.no_plots, wall_seconds=elapsed,
-                                      workers=workers, command=_command_line(args))
+                                      workers=workers, command=_command_line(args), pairs=pairs)
         print("\nwrote " + ", ".join(str(p) for p in written))
     return 0
+
+
+#: The k = 2 section: seed of its scenarios (``default_rng([PAIR_SEED, i])``) and its gain.
+PAIR_SEED = 606
+PAIR_GAIN = 10.0
+
+
+def _pair_agent(text: str):
+    """A ``--pair-policy NAME=PATH``: a budget policy (greedy picks) or a multi-controller policy."""
+    from pathlib import Path
+
+    from stable_baselines3 import PPO
+
+    from training.policies import MultiControllerAgent, NodeScoringAgent
+
+    name, path, _ = _parse_policy(text)
+    file = Path(path)
+    if file.is_dir():
+        file = file / "model.zip"
+    if not file.is_file():
+        raise ValidationError("--pair-policy", repr(text), "NAME=PATH with PATH a model .zip or a run folder")
+    model = PPO.load(file, device="cpu")
+    spec = getattr(model.policy, "obs_spec", None)
+    if spec is None or not (spec.budget or spec.controllers == 2):
+        raise ValidationError("--pair-policy", repr(text), "a NodeScoringPolicy trained on PinningBudget-v0 or on "
+                              "multi_pinning-v0 with 2 controllers")
+    return name, (MultiControllerAgent(model, name=name) if spec.controllers else NodeScoringAgent(model, name=name))
+
+
+def evaluate_pairs(policies: Sequence[str], count: int) -> dict:
+    """k = 2 pins at w = 10 on held-out directed Erdős–Rényi N = 10 scenarios: every ``NAME=PATH`` policy, the
+    average system's best pair and each heuristic's top two against the exact best pair
+    (:func:`training.compare.compare_sets`). Returns the results and how they were drawn."""
+    from training.compare import HEURISTICS, SPEC, compare_sets, held_out
+
+    start = time.perf_counter()
+    scenarios = held_out(SPEC, count, PAIR_SEED)
+    heuristics = {h: make_agent(h) for h in HEURISTICS if h != "average_system"}
+    rows: dict[str, dict] = {}
+    for text in policies:
+        name, agent = _pair_agent(text)
+        result = compare_sets(scenarios, 2, PAIR_GAIN, heuristics if not rows else {}, agent)
+        rows[name] = result.pop("policy")
+        for key, value in result.items():
+            rows.setdefault(key, value)
+    title = (f"k = 2 pins (w = {PAIR_GAIN:g}) against the exact best pair, directed Erdős–Rényi N = 10, "
+             f"p = 4, T ~ U[0.5, 8]")
+    return {"title": title, "count": count, "seed": PAIR_SEED, "gain": PAIR_GAIN, "spec": SPEC,
+            "results": rows, "policies": list(policies), "wall_seconds": time.perf_counter() - start}
 
 
 def _command_line(args) -> str:
@@ -615,6 +669,10 @@ def _command_line(args) -> str:
         parts += ["--periods", f"{args.periods[0]:g}", f"{args.periods[1]:g}"]
     for text in args.policy or []:
         parts += ["--policy", text]
+    for text in args.pair_policy or []:
+        parts += ["--pair-policy", text]
+    if args.pair_policy and args.pair_count != 100:
+        parts += ["--pair-count", str(args.pair_count)]
     if args.no_plots:
         parts.append("--no-plots")
     parts += ["--out", str(args.out)]

@@ -335,9 +335,52 @@ cost.
 """
 
 
+PAIR_COLUMNS = (("top1", "top-1", ".3f"), ("normalized_regret", "mean (b − b*)/\\|b*\\|", ".4f"),
+                ("median_normalized_regret", "median (b − b*)/\\|b*\\|", ".4f"),
+                ("seconds_per_scenario", "ms / decision", "ms"))
+
+
+def pairs_table(pairs: dict) -> str:
+    """The Markdown table of a k = 2 evaluation (:func:`training.evaluate.evaluate_pairs`), best top-1 first."""
+    rows = pairs["results"]
+    order = sorted(rows, key=lambda n: (n != "oracle", -rows[n]["top1"], rows[n]["normalized_regret"]))
+    lines = ["| agent | " + " | ".join(h for _, h, _ in PAIR_COLUMNS) + " |",
+             "|:---|" + "---:|" * len(PAIR_COLUMNS)]
+    for name in order:
+        cells = []
+        for key, _, fmt in PAIR_COLUMNS:
+            v = rows[name][key]
+            cells.append(f"{1000 * v:.3g}" if fmt == "ms" else format(v, fmt))
+        lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _pairs_section(pairs: dict, figure: str | None) -> str:
+    import json
+
+    lines = [f"## {pairs['title']}", "",
+             f"{pairs['count']} scenarios, scenario i = generate_scenario(spec, numpy.random.default_rng("
+             f"[{pairs['seed']}, i])); both pins at w = {pairs['gain']:g}. The exact best pair "
+             "(`pin_env.core.ranking.best_pinning_set`, all C(10, 2) = 45 pairs) is the oracle; "
+             "`average_system_set` is the pair with the best average-system speed b̄ (all 45 pairs); each graph "
+             "heuristic pins its two top-scored nodes; the policies are "
+             + ", ".join(f"`{t.split('=', 1)[0]}` (`{t.split('=', 1)[1]}`)" for t in pairs["policies"])
+             + " (a `PinningBudget-v0` policy picks greedily, one node per step; the two controllers of a "
+             "`multi_pinning-v0` policy play its rounds and may both pin one node, whose gains then add). "
+             "Top-1: b ≤ b* + 1e-9·max(1, |b*|). Generator spec:", "", "```json", json.dumps(pairs["spec"]),
+             "```", "", pairs_table(pairs), "",
+             f"Wall time {pairs['wall_seconds']:.1f} s. All numbers: [`results/pairs-k2.csv`](results/pairs-k2.csv)."]
+    if figure:
+        lines += ["", f"![k = 2](figures/{figure})"]
+    return "\n".join(lines) + "\n"
+
+
 def write_report(results: Sequence[Evaluation], out: str | Path, *, plots: bool = True, wall_seconds: float = 0.0,
-                 workers: int = 1, command: str = "python -m training.evaluate") -> list[Path]:
-    """Write ``results.md``, the CSVs and (``plots``) the figures under ``out``; returns the paths."""
+                 workers: int = 1, command: str = "python -m training.evaluate", pairs: dict | None = None
+                 ) -> list[Path]:
+    """Write ``results.md``, the CSVs and (``plots``) the figures under ``out``; returns the paths.
+
+    ``pairs`` (from :func:`training.evaluate.evaluate_pairs`) adds a k = 2 section, its CSV and figure."""
     out = Path(out)
     written: list[Path] = []
     summary_rows = []
@@ -377,6 +420,21 @@ def write_report(results: Sequence[Evaluation], out: str | Path, *, plots: bool 
     lines += ["## The sets", ""]
     for r in results:
         lines.append(_suite_section(r, csv_names[r.name], figures.get(r.name)))
+    if pairs is not None:
+        rows = [{"agent": name, **{k: v for k, v in r.items()}} for name, r in pairs["results"].items()]
+        written.append(_write_csv(out / "results" / "pairs-k2.csv", rows,
+                                  ("agent", "top1", "normalized_regret", "median_normalized_regret",
+                                   "seconds_per_scenario", "scenarios")))
+        figure = None
+        if plots:
+            from training.compare import plot_results
+
+            figure = "results_pairs_k2.png"
+            path = out / "figures" / figure
+            plot_results(pairs["results"], path, pairs["title"],
+                         highlight=tuple(t.split("=", 1)[0] for t in pairs["policies"]))
+            written.append(path)
+        lines.append(_pairs_section(pairs, figure))
     report = out / "results.md"
     report.parent.mkdir(parents=True, exist_ok=True)
     report.write_text("\n".join(lines), encoding="utf-8")

@@ -42,6 +42,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--policy", action="append", metavar="NAME=PATH[:ALGO]",
                    help="add a saved SB3 model as row NAME: a model .zip or a training run folder; ALGO one of "
                    "ppo, a2c, dqn, maskable_ppo (default: the run's run.json) (repeatable)")
+    p.add_argument("--pair-policy", action="append", metavar="NAME=PATH",
+                   help="add a k = 2 section: this saved two-pin policy (a PinningBudget-v0 or multi_pinning-v0 "
+                   "node-scoring model .zip or run folder) against the exact best pair, the average system's best "
+                   "pair and the heuristics' top two, on --pair-count directed Erdős–Rényi N = 10 scenarios "
+                   "(repeatable)")
+    p.add_argument("--pair-count", type=int, default=100, metavar="N",
+                   help="scenarios of the k = 2 section (default 100)")
     p.add_argument("--workers", type=int, default=None, metavar="K",
                    help="processes over scenarios (default: min(2, CPUs)); results do not depend on it")
     p.add_argument("--out", default=None, metavar="DIR",
