@@ -16,6 +16,17 @@ from stable_baselines3.common.callbacks import BaseCallback
 AGREE_RTOL = 1e-9
 
 
+def _oracle_scores(pairs: list[tuple[float, float]]) -> dict:
+    """Top-1 agreement (b ≤ b* up to ``AGREE_RTOL``), mean / median regret b − b* and mean normalized
+    regret (b − b*)/|b*| of (b, b*) pairs, one per episode."""
+    b, b_star = np.array(pairs, dtype=float).reshape(-1, 2).T
+    regret = b - b_star
+    return {"top1": float(np.mean(b <= b_star + AGREE_RTOL * np.maximum(1.0, np.abs(b_star)))),
+            "regret": float(np.mean(regret)), "median_regret": float(np.median(regret)),
+            "normalized_regret": float(np.mean(regret / np.maximum(np.abs(b_star), 1e-12))),
+            "episodes": len(pairs)}
+
+
 def evaluate_on_env(model, make_env: Callable[[], gym.Env], seeds: list[int], masked: bool = False) -> dict:
     """Run the deterministic policy on one episode per seed; compare with the oracle in ``info``.
 
@@ -24,7 +35,7 @@ def evaluate_on_env(model, make_env: Callable[[], gym.Env], seeds: list[int], ma
     """
     env = make_env()
     vecnorm = model.get_vec_normalize_env()
-    regrets, normalized, agree = [], [], []
+    pairs = []
     try:
         for seed in seeds:
             obs, info = env.reset(seed=int(seed))
@@ -36,15 +47,10 @@ def evaluate_on_env(model, make_env: Callable[[], gym.Env], seeds: list[int], ma
                 action, _ = model.predict(o, deterministic=True, **kwargs)
                 obs, _, terminated, truncated, info = env.step(action)
                 done = terminated or truncated
-            b = float(info["speed"])
-            regrets.append(b - b_star)
-            normalized.append((b - b_star) / max(abs(b_star), 1e-12))
-            agree.append(b <= b_star + AGREE_RTOL * max(1.0, abs(b_star)))
+            pairs.append((float(info["speed"]), b_star))
     finally:
         env.close()
-    return {"top1": float(np.mean(agree)), "regret": float(np.mean(regrets)),
-            "median_regret": float(np.median(regrets)), "normalized_regret": float(np.mean(normalized)),
-            "episodes": len(seeds)}
+    return _oracle_scores(pairs)
 
 
 def evaluate_on_parallel_env(model, make_env: Callable[[], object], seeds: list[int]) -> dict:
@@ -55,7 +61,7 @@ def evaluate_on_parallel_env(model, make_env: Callable[[], object], seeds: list[
     (the env must be built with ``oracle_in_info=True``).
     """
     env = make_env()
-    regrets, normalized, agree = [], [], []
+    pairs = []
     try:
         for seed in seeds:
             observations, infos = env.reset(seed=int(seed))
@@ -64,15 +70,10 @@ def evaluate_on_parallel_env(model, make_env: Callable[[], object], seeds: list[
             while env.agents:
                 actions = {a: model.predict(observations[a], deterministic=True)[0] for a in env.agents}
                 observations, _, _, _, infos = env.step(actions)
-            b = float(infos[first]["speed"])
-            regrets.append(b - b_star)
-            normalized.append((b - b_star) / max(abs(b_star), 1e-12))
-            agree.append(b <= b_star + AGREE_RTOL * max(1.0, abs(b_star)))
+            pairs.append((float(infos[first]["speed"]), b_star))
     finally:
         env.close()
-    return {"top1": float(np.mean(agree)), "regret": float(np.mean(regrets)),
-            "median_regret": float(np.median(regrets)), "normalized_regret": float(np.mean(normalized)),
-            "episodes": len(seeds)}
+    return _oracle_scores(pairs)
 
 
 class OracleEvalCallback(BaseCallback):

@@ -14,7 +14,7 @@ pin_env/Pinning-v0:
   env_kwargs:
     action_format: discrete
     reward: regret
-    pool_size: 1024
+    pool_size: 4096
     scenario:
       family: erdos_renyi
       num_nodes: [6, 20]
@@ -23,4 +23,4 @@ pin_env/Pinning-v0:
       directed: true
       period: {uniform: [0.5, 8.0]}
       gains: [1.0, 5.0, 10.0]
-  policy_kwargs: "dict(num_topologies=4, state_dim=2, num_gains=3, hidden=32)"
+  policy_kwargs: "dict(num_topologies=4, state_dim=2, num_gains=3, hidden=64)"
