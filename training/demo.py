@@ -42,7 +42,7 @@ def _evaluate_models(out: Path, count: int) -> None:
     evaluations = []
     jobs = [  # (model folder, N, k, scenarios)
         ("ppo-scorer-n10", 10, 1, count),
-        ("ppo-scorer-sizes", 50, 1, max(5, count // 20)),
+        ("ppo-scorer-sizes", 50, 1, max(5, count // 10)),
         ("ppo-scorer-budget-k2", 10, 2, max(10, count // 2)),
         ("ppo-marl-k2", 10, 2, max(10, count // 2)),
     ]
