@@ -77,6 +77,31 @@ def test_train_checkpoint_and_resume_continue_the_step_count(tmp_path, capsys):
     assert info["timesteps"] == 1024 and info["train_seconds_total"] >= info["train_seconds_this_session"]
 
 
+def test_vecnormalize_statistics_are_checkpointed_saved_and_resumed(tmp_path):
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from training.train import main
+
+    conf = tmp_path / "ppo.yml"
+    conf.write_text("pin_env/Pinning-v0:\n  n_envs: 2\n  policy: 'MlpPolicy'\n  n_steps: 64\n  batch_size: 64\n"
+                    "  n_epochs: 1\n  normalize: true\n")
+    out = tmp_path / "run"
+    args = [*_tiny_args(out, 256), "--conf-file", str(conf)]
+    assert main(args) == 0
+    record = json.loads((out / "checkpoints" / "latest.json").read_text())
+    assert (out / "checkpoints" / record["vecnormalize"]).exists() and (out / "vecnormalize.pkl").exists()
+    first = VecNormalize.load(str(out / "vecnormalize.pkl"), _dummy_venv())
+    assert main([*_tiny_args(out, 512, "--resume"), "--conf-file", str(conf)]) == 0
+    resumed = VecNormalize.load(str(out / "vecnormalize.pkl"), _dummy_venv())
+    assert resumed.obs_rms.count > first.obs_rms.count  # the statistics continued, not restarted
+
+
+def _dummy_venv():
+    from stable_baselines3.common.env_util import make_vec_env
+
+    return make_vec_env("pin_env/Pinning-v0", n_envs=1, env_kwargs={"scenario": TINY_SPEC, "pool_size": 8})
+
+
 @pytest.mark.slow
 def test_sigkill_then_resume(tmp_path):
     out = tmp_path / "run"
