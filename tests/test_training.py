@@ -96,6 +96,14 @@ def test_vecnormalize_statistics_are_checkpointed_saved_and_resumed(tmp_path):
     assert resumed.obs_rms.count > first.obs_rms.count  # the statistics continued, not restarted
 
 
+def test_env_workers_step_the_envs_in_subprocesses(tmp_path):
+    from training.train import main
+
+    out = tmp_path / "run"
+    assert main([*_tiny_args(out, 256), "--env-workers", "2", "--eval-freq", "0"]) == 0
+    assert _load_ppo(out / "model.zip").num_timesteps >= 256  # one whole rollout of the YAML's n_envs
+
+
 def _dummy_venv():
     from stable_baselines3.common.env_util import make_vec_env
 
