@@ -358,3 +358,17 @@ def test_shipped_model_loads_and_acts_validly(folder):
             obs, _, done, _, step_info = env.step(action)
             assert step_info["valid"]
     assert NodeScoringAgent(model).name
+
+
+def test_learning_curves_figure_from_the_shipped_eval_csvs(tmp_path, capsys):
+    from training.curves import main, read_eval_csv
+
+    data = read_eval_csv(ROOT / "training" / "models" / "ppo-marl-k2")
+    assert data["timesteps"] == sorted(data["timesteps"]) and all(0 <= t <= 1 for t in data["top1"])
+    out = tmp_path / "curves.png"
+    assert main([f"marl={ROOT / 'training' / 'models' / 'ppo-marl-k2'}", str(ROOT / "training" / "models" /
+                 "ppo-scorer-n10" / "eval.csv"), "--reference", "ceiling=0.744", "--out", str(out)]) == 0
+    assert out.stat().st_size > 1000
+    with pytest.raises(SystemExit):
+        main([str(tmp_path / "nowhere"), "--out", str(out)])
+    assert "no eval.csv" in capsys.readouterr().err
