@@ -39,3 +39,15 @@ def brute_force_speed(system: SwitchedSystem, w: np.ndarray, period: float) -> f
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+@pytest.fixture
+def one_torch_thread():
+    """torch limited to one thread for the test (the 2-core machine runs two xdist workers); restored after.
+    Skips the test where torch is not installed. Modules that train use it for every test through
+    ``pytestmark = pytest.mark.usefixtures("one_torch_thread")``."""
+    torch = pytest.importorskip("torch")
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

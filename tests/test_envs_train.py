@@ -13,13 +13,7 @@ SPEC = {"family": "erdos_renyi", "num_nodes": 6, "num_topologies": 3, "edge_prob
         "period": {"log_uniform": [0.5, 8.0]}, "gains": [1.0, 5.0]}
 
 
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    torch = pytest.importorskip("torch")
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.mark.slow

@@ -476,13 +476,6 @@ def test_pettingzoo_make_in_a_fresh_process():
 
 
 # --- SuperSuit and Stable-Baselines3 -------------------------------------------------------------------------------
-@pytest.fixture
-def one_torch_thread():
-    torch = pytest.importorskip("torch")
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def supersuit_sb3_env(copies: int, **kwargs):

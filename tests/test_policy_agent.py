@@ -26,12 +26,7 @@ PADDED = dict(SPEC, num_nodes=[3, 5])
 ENV_ID = "pin_env/Pinning-v0"
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _episode_choice(env, model, seed, masked=False, normalize=None):

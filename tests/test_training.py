@@ -24,14 +24,7 @@ TINY_SPEC = {"family": "erdos_renyi", "num_nodes": 6, "num_topologies": 3, "edge
              "period": {"uniform": [0.5, 8.0]}, "gains": [1.0, 5.0]}
 
 
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    import torch
-
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _env():

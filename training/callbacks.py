@@ -12,8 +12,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-#: A choice "agrees" with the oracle when its b is within this relative distance of b* (ties count).
-AGREE_RTOL = 1e-9
+from training.compare import AGREE_RTOL  # a choice "agrees" when b ≤ b* + AGREE_RTOL·max(1, |b*|)
 
 
 def _oracle_scores(pairs: list[tuple[float, float]]) -> dict:

@@ -64,18 +64,23 @@ def compare_single(scenarios, agents: dict) -> dict[str, dict]:
     return {name: _summary(r, seconds[name]) for name, r in rows.items()}
 
 
-def compare_sets(scenarios, k: int, gain: float, agents: dict, scorer=None) -> dict[str, dict]:
+def compare_sets(scenarios, k: int, gain: float, agents: dict, scorer=None,
+                 scorers: dict | None = None) -> dict[str, dict]:
     """k pinned nodes at gain w: the exact best set (:func:`pin_env.core.ranking.best_pinning_set`) against
     the scorer's picks (``scorer.select_set``: the budget policy's greedy picks or the k controllers of a
     :class:`training.policies.MultiControllerAgent`), the top-k of each heuristic's scores, and the
-    average system's best set."""
+    average system's best set. ``scorer`` is the row ``policy``; ``scorers`` adds more such rows by name,
+    all scored on the same scenarios against one oracle computation."""
     from threadpoolctl import threadpool_limits
 
     from pin_env.core.average import average_speeds_of
     from pin_env.core.ranking import best_pinning_set
     from pin_env.core.speed import sync_speeds
 
-    names = ["oracle", *(["policy"] if scorer is not None else []), "average_system_set", *agents]
+    scorers = dict(scorers or {})
+    if scorer is not None:
+        scorers = {"policy": scorer, **scorers}
+    names = ["oracle", *scorers, "average_system_set", *agents]
     rows = {name: [] for name in names}
     seconds = dict.fromkeys(rows, 0.0)
     with threadpool_limits(1):
@@ -86,10 +91,10 @@ def compare_sets(scenarios, k: int, gain: float, agents: dict, scorer=None) -> d
             seconds["oracle"] += time.perf_counter() - t
             b_star = best.speed
             choices = {}
-            if scorer is not None:
+            for name, picker in scorers.items():
                 t = time.perf_counter()
-                choices["policy"] = scorer.select_set(S, T, gain, k).nodes
-                seconds["policy"] += time.perf_counter() - t
+                choices[name] = picker.select_set(S, T, gain, k).nodes
+                seconds[name] += time.perf_counter() - t
             t = time.perf_counter()
             sets = list(itertools.combinations(range(N), k))
             w = np.zeros((len(sets), N))

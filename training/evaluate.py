@@ -641,13 +641,10 @@ def evaluate_pairs(policies: Sequence[str], count: int) -> dict:
     start = time.perf_counter()
     scenarios = held_out(SPEC, count, PAIR_SEED)
     heuristics = {h: make_agent(h) for h in HEURISTICS if h != "average_system"}
-    rows: dict[str, dict] = {}
-    for text in policies:
-        name, agent = _pair_agent(text)
-        result = compare_sets(scenarios, 2, PAIR_GAIN, heuristics if not rows else {}, agent)
-        rows[name] = result.pop("policy")
-        for key, value in result.items():
-            rows.setdefault(key, value)
+    scorers = dict(_pair_agent(t) for t in policies)
+    if len(scorers) != len(policies):
+        raise ValidationError("--pair-policy", list(policies), "NAME=PATH entries with different names")
+    rows = compare_sets(scenarios, 2, PAIR_GAIN, heuristics, scorers=scorers)
     title = (f"k = 2 pins (w = {PAIR_GAIN:g}) against the exact best pair, directed Erdős–Rényi N = 10, "
              f"p = 4, T ~ U[0.5, 8]")
     return {"title": title, "count": count, "seed": PAIR_SEED, "gain": PAIR_GAIN, "spec": SPEC,

@@ -140,7 +140,7 @@ class ObsSpec:
         ``pinned_gain`` (total / (k · max gain)) and ``own_gain`` (own / max gain); shape (..., M)."""
         total = nodes[..., -2] * self.controllers * gains_max
         own = nodes[..., -1] * gains_max
-        return (total - own).clip(min=0.0) if hasattr(total, "clip") else max(total - own, 0.0)
+        return (total - own).clip(min=0.0)
 
 
 def candidate_speeds(row: np.ndarray, spec: ObsSpec) -> np.ndarray:
@@ -451,6 +451,15 @@ def observation_for(system: SwitchedSystem, period: float, gains: Sequence[float
     return layout.flatten(parts).astype(np.float32)
 
 
+def _load_ppo(model):
+    """A PPO model: loaded (on the CPU) from a path, or returned as given."""
+    if isinstance(model, (str, bytes)) or hasattr(model, "__fspath__"):
+        from stable_baselines3 import PPO
+
+        return PPO.load(model, device="cpu")
+    return model
+
+
 class NodeScoringAgent(Agent):
     """An :class:`agents.base.Agent` that pins the best-scored candidate of a trained
     :class:`NodeScoringPolicy`, for a system of **any** size N (the scorer's weights do not depend on N).
@@ -462,10 +471,7 @@ class NodeScoringAgent(Agent):
     name = "node_scorer"
 
     def __init__(self, model, name: str | None = None):
-        from stable_baselines3 import PPO
-
-        self.model = PPO.load(model, device="cpu") if isinstance(model, (str, bytes)) or hasattr(model, "__fspath__") \
-            else model
+        self.model = _load_ppo(model)
         self.policy = self.model.policy
         if name:
             self.name = name
@@ -512,10 +518,7 @@ class MultiControllerAgent:
     name = "multi_controller"
 
     def __init__(self, model, rounds: int | None = None, name: str | None = None):
-        from stable_baselines3 import PPO
-
-        self.model = PPO.load(model, device="cpu") if isinstance(model, (str, bytes)) or hasattr(model, "__fspath__") \
-            else model
+        self.model = _load_ppo(model)
         spec = self.model.policy.obs_spec
         if not spec.controllers:
             raise ValueError("MultiControllerAgent needs a policy trained on pin_env/multi_pinning-v0 "

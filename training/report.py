@@ -421,7 +421,7 @@ def write_report(results: Sequence[Evaluation], out: str | Path, *, plots: bool 
     for r in results:
         lines.append(_suite_section(r, csv_names[r.name], figures.get(r.name)))
     if pairs is not None:
-        rows = [{"agent": name, **{k: v for k, v in r.items()}} for name, r in pairs["results"].items()]
+        rows = [{"agent": name, **r} for name, r in pairs["results"].items()]
         written.append(_write_csv(out / "results" / "pairs-k2.csv", rows,
                                   ("agent", "top1", "normalized_regret", "median_normalized_regret",
                                    "seconds_per_scenario", "scenarios")))

@@ -160,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     multi_agent = args.env in MULTI_AGENT_ENVS
     if multi_agent:
-        if args.algo == "dqn" or args.algo == "maskable_ppo":
+        if args.algo in ("dqn", "maskable_ppo"):
             raise SystemExit(f"train: error: --algo {args.algo} is not supported for {args.env} (use ppo or a2c)")
         from pin_env.envs import multi_pinning
 

@@ -18,6 +18,7 @@ from pin_env.envs.common import (
     check_int,
     check_nonneg,
     one_blas_thread,
+    single_real_pin,
 )
 from pin_env.errors import ValidationError
 
@@ -226,11 +227,7 @@ class PinningBudgetEnv(PinningEnvBase):
         """The pick of the one node of ``pinning`` (its gain must be the environment's w), a 0-d int64
         array; the inverse of :meth:`pinning_of`."""
         N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
-        if not isinstance(pinning, Pinning) or len(pinning.nodes) != 1:
-            raise ValidationError("pinning", repr(pinning)[:80], "a Pinning of exactly one node")
-        node, gain = pinning.nodes[0], pinning.gains[0]
-        if node >= N:
-            raise ValidationError("pinning.nodes", node, f"a real node, an index in [0, {N - 1}]")
+        node, gain = single_real_pin(pinning, N)
         if abs(gain - self.gain) > 1e-12 * max(1.0, self.gain):
             raise ValidationError("pinning.gains", gain, f"this environment's gain w = {self.gain}")
         return np.array(node, dtype=np.int64)

@@ -46,7 +46,7 @@ from gymnasium import spaces
 
 from pin_env.core.average import average_speeds
 from pin_env.core.speed import check_period, sync_speeds
-from pin_env.core.system import SwitchedSystem
+from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.errors import PinEnvError, ValidationError
 from pin_env.scenarios.generate import (
     SpecLimits,
@@ -111,6 +111,17 @@ def one_blas_thread():
 def _describe(value: object) -> str:
     text = repr(value)
     return text if len(text) <= 80 else text[:77] + "..."
+
+
+def single_real_pin(pinning: object, num_nodes: int) -> tuple[int, float]:
+    """(node, gain) of a one-node pinning of a real node (index < ``num_nodes``), the argument of the
+    environments' ``action_of``; a ``ValidationError`` naming the field otherwise."""
+    if not isinstance(pinning, Pinning) or len(pinning.nodes) != 1:
+        raise ValidationError("pinning", _describe(pinning), "a Pinning of exactly one node")
+    node = pinning.nodes[0]
+    if node >= num_nodes:
+        raise ValidationError("pinning.nodes", node, f"a real node, an index in [0, {num_nodes - 1}]")
+    return node, pinning.gains[0]
 
 
 def check_choice(value: object, field_name: str, choices: tuple) -> Any:

@@ -11,7 +11,14 @@ from gymnasium import spaces
 from pin_env.core.ranking import rank_pinnings
 from pin_env.core.speed import sync_speeds
 from pin_env.core.system import Pinning
-from pin_env.envs.common import DEFAULT_POOL_SIZE, PinningEnvBase, PreparedScenario, check_int, one_blas_thread
+from pin_env.envs.common import (
+    DEFAULT_POOL_SIZE,
+    PinningEnvBase,
+    PreparedScenario,
+    check_int,
+    one_blas_thread,
+    single_real_pin,
+)
 from pin_env.errors import ValidationError
 
 __all__ = ["PinningContinuousEnv"]
@@ -165,11 +172,7 @@ class PinningContinuousEnv(PinningEnvBase):
         bin centre and the gain's log-scale position (the nearest level with ``gain_levels``). The
         inverse of :meth:`pinning_of` up to float32 rounding of the gain (relative ~1e-6)."""
         N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
-        if not isinstance(pinning, Pinning) or len(pinning.nodes) != 1:
-            raise ValidationError("pinning", repr(pinning)[:80], "a Pinning of exactly one node")
-        node, gain = pinning.nodes[0], pinning.gains[0]
-        if node >= N:
-            raise ValidationError("pinning.nodes", node, f"a real node, an index in [0, {N - 1}]")
+        node, gain = single_real_pin(pinning, N)
         lo, hi = self.gain_range
         if not lo * (1 - 1e-12) <= gain <= hi * (1 + 1e-12):
             raise ValidationError("pinning.gains", gain, f"a gain in gain_range [{lo:g}, {hi:g}]")

@@ -9,7 +9,14 @@ from gymnasium import spaces
 
 from pin_env.core.ranking import rank_pinnings
 from pin_env.core.system import Pinning
-from pin_env.envs.common import DEFAULT_POOL_SIZE, PinningEnvBase, PreparedScenario, check_choice, check_int
+from pin_env.envs.common import (
+    DEFAULT_POOL_SIZE,
+    PinningEnvBase,
+    PreparedScenario,
+    check_choice,
+    check_int,
+    single_real_pin,
+)
 from pin_env.errors import ValidationError
 
 __all__ = ["PinningEnv"]
@@ -220,7 +227,7 @@ class PinningEnv(PinningEnvBase):
         :meth:`pinning_of`. An int64 array ``[node, gain index]``, or a 0-d int64 array for
         ``action_format="discrete"``."""
         N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
-        node, gain = _single(pinning, N)
+        node, gain = single_real_pin(pinning, N)
         g = _grid_index(gain, self.gains)
         if self.action_format == "multi_discrete":
             return np.array([node, g], dtype=np.int64)
@@ -260,16 +267,6 @@ class PinningEnv(PinningEnvBase):
             rows.append(f"{i:4d}  " + "  ".join(f"{speeds[i, j]:+10.5f}" for j in range(len(self.gains))) + mark)
         rows.append(f"best: node {a}, w = {self.gains[g]:.4g}, b* = {speeds[a, g]:+.6f}")
         return rows
-
-
-def _single(pinning: object, num_nodes: int) -> tuple[int, float]:
-    """(node, gain) of a one-node pinning of a real node."""
-    if not isinstance(pinning, Pinning) or len(pinning.nodes) != 1:
-        raise ValidationError("pinning", _short(pinning), "a Pinning of exactly one node")
-    node = pinning.nodes[0]
-    if node >= num_nodes:
-        raise ValidationError("pinning.nodes", node, f"a real node, an index in [0, {num_nodes - 1}]")
-    return node, pinning.gains[0]
 
 
 def _grid_index(gain: float, grid: tuple[float, ...]) -> int:
