@@ -48,6 +48,7 @@ from threadpoolctl import threadpool_info, threadpool_limits
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _machine import contention, cpu_model, cpu_times  # noqa: E402
 
+from pin_env.core import parallel
 from pin_env.core import speed as speed_module
 from pin_env.core.ranking import rank_pinnings
 from pin_env.core.sparse import use_dense
@@ -64,7 +65,7 @@ def machine_info() -> dict:
     model = cpu_model()
     blas = [{k: d.get(k) for k in ("internal_api", "version", "architecture", "num_threads", "threading_layer")}
             for d in threadpool_info() if d.get("user_api") == "blas"]
-    return {"nproc": os.cpu_count(), "affinity": speed_module.available_cores(), "cpu": model,
+    return {"nproc": os.cpu_count(), "affinity": parallel.available_cores(), "cpu": model,
             "python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
             "blas": blas, "platform": platform.platform()}
 
@@ -294,7 +295,7 @@ def main() -> None:
             flops = flop_model(system, PERIOD, GAIN)
             gf_naive = flops["naive"] * N / t_naive / 1e9
             gf_dense = flops["pin_env"] * N / t_dense / 1e9
-            jobs = speed_module.resolve_n_jobs(None, speed_module._estimated_seconds(system, N), N)
+            jobs = parallel.resolve_n_jobs(None, speed_module._estimated_seconds(system, N), N)
             row = {"N": N, "coupling": label, "naive_s": t_naive, "naive_runs": naive_runs,
                    "dense_serial_s": t_serial, "dense_serial_runs": serial_runs, "dense_s": t_dense,
                    "dense_runs": dense_runs, "dense_jobs": jobs, "auto_s": t_auto, "auto_runs": auto_runs,

@@ -10,7 +10,9 @@ import scipy.linalg
 import scipy.sparse
 from conftest import brute_force_speed, random_system
 
+import pin_env.core.parallel as parallel_module
 import pin_env.core.speed as speed_module
+from pin_env.core.parallel import resolve_n_jobs
 from pin_env.core.ranking import rank_pinnings
 from pin_env.core.screening import screen_pinnings, screen_scores
 from pin_env.core.sparse import (
@@ -25,7 +27,6 @@ from pin_env.core.sparse import (
 from pin_env.core.speed import (
     _commuting_split,
     _dominant_log_modulus,
-    resolve_n_jobs,
     sync_speed,
     sync_speeds,
 )
@@ -166,7 +167,7 @@ def test_n_jobs_resolution():
     assert resolve_n_jobs(None, 0.01, 100) == 1                 # small work stays serial
     assert resolve_n_jobs(1, 100.0, 100) == 1
     assert resolve_n_jobs(3, 100.0, 2) == 2                     # never more than the tasks
-    assert resolve_n_jobs(None, 1e6, 100) == speed_module.available_cores()
+    assert resolve_n_jobs(None, 1e6, 100) == parallel_module.available_cores()
     for bad in (0, -2, 1.5, True, "2"):
         with pytest.raises(ValidationError, match="n_jobs"):
             resolve_n_jobs(bad, 1.0, 10)

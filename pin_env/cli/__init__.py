@@ -2,7 +2,9 @@
 
 Each subcommand lives in its own module with ``add_parser(subparsers)`` and
 ``run(args) -> int``; :data:`COMMANDS` lists them. Bad input exits with status 2
-and one line on stderr, never a traceback.
+and one line on stderr, never a traceback; Ctrl-C exits with status 130 and one line
+(worker processes of a parallel computation are stopped at once, see
+:mod:`pin_env.core.parallel`).
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ from collections.abc import Sequence
 
 from pin_env.errors import PinEnvError
 
+#: Exit status after Ctrl-C (128 + SIGINT, the shell's convention).
+INTERRUPTED = 130
 #: Subcommand modules, in the order ``pin-env --help`` lists them.
 COMMANDS = ("rank", "threshold", "sweep", "simulate", "evaluate")
 
@@ -64,7 +68,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (PinEnvError, ValueError, OSError) as exc:
         return _fail(str(exc))
     except KeyboardInterrupt:
-        return _fail("interrupted")
+        print("pin-env: interrupted", file=sys.stderr)
+        return INTERRUPTED
 
 
 def load_scenario_arg(source: str):

@@ -18,6 +18,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--gain", type=float, action="append", default=None, metavar="W",
                    help="a pinning gain; repeat for a grid (default: the scenario's gains)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.add_argument("--jobs", type=int, default=None, metavar="K",
+                   help="worker processes: 1 serial, -1 every core (default: automatic, by the estimated work)")
     p.set_defaults(run=run)
 
 
@@ -25,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario_arg(args.scenario)
     period = scenario.require_period(args.period)
     gains = args.gain if args.gain else scenario.gains
-    ranking = rank_pinnings(scenario.system, period, gains)
+    ranking = rank_pinnings(scenario.system, period, gains, n_jobs=args.jobs)
     if args.json:
         print(json.dumps(ranking.to_dict()))
         return 0

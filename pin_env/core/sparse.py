@@ -62,6 +62,7 @@ either).
 from __future__ import annotations
 
 import math
+import time
 import warnings
 from collections.abc import Iterable, Sequence
 
@@ -72,6 +73,7 @@ import scipy.sparse.linalg
 import scipy.special
 from scipy.linalg.blas import daxpy as _daxpy
 
+from pin_env.core.parallel import map_tasks, resolve_n_jobs
 from pin_env.core.speed import _taylor_thetas
 from pin_env.core.system import (
     DWELL_SUM_TOL,
@@ -804,12 +806,8 @@ def _sparse_log_rho_batch(system: AnySystem, w: np.ndarray, period: float, tol: 
     """ln ρ(R) for each row of ``w`` (C, N); over worker processes when that pays.
 
     ``n_jobs=None``: the first candidate is timed and the rest run in parallel if they
-    would take more than :data:`pin_env.core.speed.PARALLEL_MIN_SECONDS` serially.
+    would take more than :func:`pin_env.core.parallel.resolve_n_jobs` allows serially.
     """
-    import time
-
-    from pin_env.core.speed import _map_chunks, resolve_n_jobs
-
     C = w.shape[0]
     if C == 0:
         return np.empty(0)
@@ -824,7 +822,7 @@ def _sparse_log_rho_batch(system: AnySystem, w: np.ndarray, period: float, tol: 
     if jobs == 1:
         return np.concatenate([first, _log_rho_rows(system, w[1:], period, tol)])
     pieces = np.array_split(np.arange(1, C), min(C - 1, 4 * jobs))
-    results = _map_chunks(_log_rho_rows, [(system, w[rows], period, tol) for rows in pieces], jobs)
+    results = map_tasks(_log_rho_rows, [(system, w[rows], period, tol) for rows in pieces], jobs)
     return np.concatenate([first, *results])
 
 
@@ -870,7 +868,7 @@ def sparse_sync_speeds(system: AnySystem, pinnings: object, period: object, tol:
     """b for many pinnings (a Pinning, a list, or W diagonals (C, N)) by the sparse path.
 
     Candidates run over worker processes when the first one shows the rest would take
-    longer than :data:`pin_env.core.speed.PARALLEL_MIN_SECONDS` (``n_jobs`` as in
+    longer than :data:`pin_env.core.parallel.PARALLEL_MIN_SECONDS` (``n_jobs`` as in
     :func:`pin_env.core.speed.sync_speeds`).
     """
     from pin_env.core.speed import _gain_matrix, check_period

@@ -95,26 +95,25 @@ where the representation cancels badly, use ``scipy.linalg.expm``.
 
 Parallelism
 -----------
-Candidates are independent: large batches are split over worker processes
-(``concurrent.futures.ProcessPoolExecutor``; ``fork`` on Linux, so scripts need no
-``if __name__ == "__main__"`` guard, ``forkserver`` elsewhere; one BLAS thread each;
-kept alive for later calls, :func:`shutdown_pool` stops them). ``n_jobs=None`` (the
-default) picks serial for small batches (estimated work below
-:data:`PARALLEL_MIN_SECONDS` of one core) and ``os.cpu_count()`` workers above;
-``n_jobs=1`` is always serial, ``n_jobs=k`` uses k processes. The result does not
-depend on ``n_jobs`` (each candidate is computed by the same code, independently).
+Candidates are independent: large batches are split into chunks computed by worker
+processes of :mod:`pin_env.core.parallel` (fresh interpreters, one BLAS thread each,
+kept alive for later calls; safe in daemonic hosts, across fork, on Ctrl-C; see there).
+``n_jobs=None`` (the default) picks serial for small batches (estimated single-core work
+below :data:`pin_env.core.parallel.PARALLEL_MIN_SECONDS`, or below
+:data:`pin_env.core.parallel.COLD_START_SECONDS` while no worker runs) and every available
+core above; ``n_jobs=1`` is always serial, ``n_jobs=k`` uses k processes. The result does
+not depend on ``n_jobs`` (each candidate is computed by the same code, independently).
 """
 
 from __future__ import annotations
 
 import math
-import sys
-import warnings
 from collections.abc import Sequence
 
 import numpy as np
 import scipy.linalg
 
+from pin_env.core.parallel import map_tasks, resolve_n_jobs
 from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real
 from pin_env.errors import PinEnvError, ValidationError
 
@@ -156,13 +155,9 @@ _KRON2_FROM = 32
 #: Commuting split: largest relative commutator ||A Λ - Λ A|| / (||A|| ||Λ||) and cond(V).
 _COMMUTATOR_TOL = 1e-14
 _SPLIT_MAX_COND = 1e3
-#: n_jobs=None runs serially when the estimated single-core work is below this many seconds.
-PARALLEL_MIN_SECONDS = 0.25
 #: Rough single-core rate (flop/s) of the dense kernels and overhead per exponential (s), for that estimate only.
 _FLOP_RATE = 3e10
 _EXPM_OVERHEAD = 2e-4
-#: Process start method of the worker pool; None: ``fork`` on Linux, else ``forkserver``/``spawn``.
-START_METHOD: str | None = None
 
 _controller = None
 
@@ -834,120 +829,7 @@ def _log_rho_serial(system: SwitchedSystem, w: np.ndarray, period: float) -> np.
     return out
 
 
-# --- parallel evaluation over candidates -----------------------------------------------
-_pool = None
-_pool_workers = 0
-_in_worker = False
-_atexit_registered = False
-
-
-def _worker_init() -> None:
-    """Process-pool initializer: one BLAS thread, and never nest pools."""
-    global _in_worker
-    _in_worker = True
-    from threadpoolctl import threadpool_limits
-
-    threadpool_limits(limits=1, user_api="blas")
-
-
-def _start_method() -> str:
-    """``fork`` on Linux (no re-import of ``__main__``, so unguarded scripts work), else forkserver/spawn."""
-    import multiprocessing
-
-    if START_METHOD is not None:
-        return START_METHOD
-    methods = multiprocessing.get_all_start_methods()
-    if sys.platform.startswith("linux") and "fork" in methods:
-        return "fork"
-    return "forkserver" if "forkserver" in methods else "spawn"
-
-
-def _executor(workers: int):
-    """The module's process pool with ``workers`` processes (created on first use, then reused)."""
-    global _pool, _pool_workers
-    if _pool is not None and _pool_workers == workers:
-        return _pool
-    shutdown_pool()
-    import concurrent.futures
-    import multiprocessing
-
-    ctx = multiprocessing.get_context(_start_method())
-    if ctx.get_start_method() == "forkserver":
-        ctx.set_forkserver_preload(["pin_env.core.speed"])
-    _pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                                   initializer=_worker_init)
-    _pool_workers = workers
-    global _atexit_registered
-    if not _atexit_registered:              # stop the workers while the interpreter is still whole
-        import atexit
-
-        atexit.register(shutdown_pool)
-        _atexit_registered = True
-    return _pool
-
-
-def _map_chunks(function, args_list: list[tuple], workers: int) -> list:
-    """``[function(*args) for args in args_list]`` over the process pool, in order.
-
-    Workers are started (forked) on the first submit; Python >= 3.12 warns about
-    forking a process with threads (here: BLAS's own), which the children never touch.
-    A pool broken by a killed worker is replaced once.
-    """
-    import concurrent.futures
-
-    for attempt in range(2):
-        pool = _executor(workers)
-        try:
-            with warnings.catch_warnings():
-                warnings.filterwarnings("ignore", message=".*fork.*", category=DeprecationWarning)
-                futures = [pool.submit(function, *args) for args in args_list]
-            return [f.result() for f in futures]
-        except concurrent.futures.process.BrokenProcessPool:
-            shutdown_pool()
-            if attempt:
-                raise
-    raise AssertionError("unreachable")  # pragma: no cover
-
-
-def shutdown_pool() -> None:
-    """Stop the worker processes of the parallel ranking (they are restarted when needed)."""
-    global _pool, _pool_workers
-    if _pool is not None:
-        _pool.shutdown(wait=True, cancel_futures=True)
-    _pool, _pool_workers = None, 0
-
-
-def available_cores() -> int:
-    """CPU cores this process may use (``os.sched_getaffinity`` where available)."""
-    import os
-
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
-
-
-def resolve_n_jobs(n_jobs: int | None, work_seconds: float, tasks: int) -> int:
-    """Number of worker processes for ``tasks`` independent tasks.
-
-    ``None``: 1 if ``work_seconds`` (estimated single-core time) is below
-    :data:`PARALLEL_MIN_SECONDS`, else every available core; ``-1``: every core;
-    ``k >= 1``: k. Never more than ``tasks``; 1 inside a worker process.
-    """
-    if n_jobs is not None and (isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer))
-                               or not (n_jobs >= 1 or n_jobs == -1)):
-        raise ValidationError("n_jobs", repr(n_jobs), "None (automatic), -1 (all cores) or an integer ≥ 1")
-    if _in_worker or tasks <= 1:
-        return 1
-    if n_jobs is None:
-        jobs = available_cores() if work_seconds >= PARALLEL_MIN_SECONDS else 1
-    elif n_jobs == -1:
-        jobs = available_cores()
-    else:
-        jobs = int(n_jobs)
-    return max(1, min(jobs, tasks))
-
-
+# --- parallel evaluation over candidates (the pool: pin_env.core.parallel) ----------------
 def _estimated_seconds(system: SwitchedSystem, candidates: int) -> float:
     """Rough single-core seconds of the dense path (for the automatic n_jobs only).
 
@@ -975,7 +857,7 @@ def _log_rho_batch(system: SwitchedSystem, w: np.ndarray, period: float, n_jobs:
     if jobs == 1:
         return _log_rho_serial(system, w, period)
     pieces = np.array_split(np.arange(C), min(C, 4 * jobs))
-    results = _map_chunks(_log_rho_serial, [(system, w[rows], period) for rows in pieces], jobs)
+    results = map_tasks(_log_rho_serial, [(system, w[rows], period) for rows in pieces], jobs)
     return np.concatenate(results)
 
 

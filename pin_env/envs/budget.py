@@ -110,11 +110,12 @@ class PinningBudgetEnv(PinningEnvBase):
 
     def __init__(self, scenario: object = None, *, k: int = 2, gain: float | None = None, period: object = None,
                  gains: object = None, max_nodes: int | None = None, pool_size: int = DEFAULT_POOL_SIZE,
+                 n_jobs: int | None = 1,
                  observation_format: str = "flat", spectral_features: bool = True, reward: str = "speed",
                  gain_cost: float = 0.0, oracle_in_info: bool = False, invalid_action: str = "noop",
                  render_mode: str | None = None):
         self._gain_arg = gain
-        super().__init__(scenario, period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size,
+        super().__init__(scenario, period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size, n_jobs=n_jobs,
                          observation_format=observation_format, spectral_features=spectral_features,
                          reward=reward, gain_cost=gain_cost, oracle_in_info=oracle_in_info,
                          invalid_action=invalid_action, render_mode=render_mode)
@@ -140,10 +141,10 @@ class PinningBudgetEnv(PinningEnvBase):
             w = np.zeros((len(subsets), N))
             for row, subset in enumerate(subsets):
                 w[row, list(subset)] = self.gain
-            speeds = sync_speeds(entry.system, w, entry.period)
+            speeds = sync_speeds(entry.system, w, entry.period, n_jobs=self.n_jobs)
             entry.tables["sets"] = {s: float(b) for s, b in zip(subsets, speeds, strict=True)}
         else:
-            singles = rank_pinnings(entry.system, entry.period, [self.gain]).speeds[:, 0]
+            singles = rank_pinnings(entry.system, entry.period, [self.gain], n_jobs=self.n_jobs).speeds[:, 0]
             entry.tables["sets"] = {(i,): float(b) for i, b in enumerate(singles)}
 
     def _set_speed(self, nodes: tuple[int, ...]) -> float:
@@ -163,7 +164,7 @@ class PinningBudgetEnv(PinningEnvBase):
         oracle = e.tables.get("oracle")
         if oracle is None:
             with one_blas_thread():
-                res = best_pinning_set(e.system, e.period, self.k, self.gain)
+                res = best_pinning_set(e.system, e.period, self.k, self.gain, n_jobs=self.n_jobs)
             oracle = e.tables["oracle"] = {"nodes": list(res.pinning.nodes), "gains": list(res.pinning.gains),
                                            "speed": res.speed, "exact": res.exact}
         return oracle

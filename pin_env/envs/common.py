@@ -45,6 +45,8 @@ import numpy as np
 from gymnasium import spaces
 
 from pin_env.core.average import average_speeds
+from pin_env.core.parallel import check_n_jobs
+from pin_env.core.parallel import shutdown as shutdown_workers
 from pin_env.core.speed import check_period, sync_speeds
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.errors import PinEnvError, ValidationError
@@ -421,7 +423,7 @@ class PinningEnvBase(gym.Env):
     _extra_node_columns: tuple[str, ...] = ()
 
     def __init__(self, scenario: object = None, *, period: object = None, gains: object = None,
-                 max_nodes: int | None = None, pool_size: int = DEFAULT_POOL_SIZE,
+                 max_nodes: int | None = None, pool_size: int = DEFAULT_POOL_SIZE, n_jobs: int | None = 1,
                  observation_format: str = "flat", spectral_features: bool = True, reward: str = "speed",
                  gain_cost: float = 0.0, oracle_in_info: bool = False, invalid_action: str = "noop",
                  render_mode: str | None = None):
@@ -436,6 +438,7 @@ class PinningEnvBase(gym.Env):
         self.oracle_in_info = check_bool(oracle_in_info, "oracle_in_info")
         self.invalid_action = check_choice(invalid_action, "invalid_action", INVALID_ACTIONS)
         self.pool_size = check_int(pool_size, "pool_size", 0)
+        self.n_jobs = check_n_jobs(n_jobs)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValidationError("render_mode", _describe(render_mode),
                                   f"None or one of {self.metadata['render_modes']}")
@@ -627,6 +630,7 @@ class PinningEnvBase(gym.Env):
     def close(self) -> None:
         self._pool = {}
         self._single = None
+        shutdown_workers()
 
     # --- rendering -----------------------------------------------------------------------------------
     def _pinned(self) -> tuple[list[int], list[float]]:

@@ -102,7 +102,7 @@ class PinningContinuousEnv(PinningEnvBase):
 
     def __init__(self, scenario: object = None, *, gain_range: object = (0.5, 50.0), gain_levels: int | None = None,
                  oracle_grid: int = 17, period: object = None, gains: object = None, max_nodes: int | None = None,
-                 pool_size: int = DEFAULT_POOL_SIZE, observation_format: str = "flat",
+                 pool_size: int = DEFAULT_POOL_SIZE, n_jobs: int | None = 1, observation_format: str = "flat",
                  spectral_features: bool = True, reward: str = "speed", gain_cost: float = 0.0,
                  oracle_in_info: bool = False, render_mode: str | None = None):
         try:
@@ -117,7 +117,7 @@ class PinningContinuousEnv(PinningEnvBase):
         self.oracle_grid = check_int(oracle_grid, "oracle_grid", 2)
         self._log_lo, self._log_span = math.log(lo), math.log(hi) - math.log(lo)
         self._levels = None if self.gain_levels is None else np.geomspace(lo, hi, self.gain_levels)
-        super().__init__(scenario, period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size,
+        super().__init__(scenario, period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size, n_jobs=n_jobs,
                          observation_format=observation_format, spectral_features=spectral_features,
                          reward=reward, gain_cost=gain_cost, oracle_in_info=oracle_in_info,
                          invalid_action="noop", render_mode=render_mode)
@@ -126,7 +126,7 @@ class PinningContinuousEnv(PinningEnvBase):
     # --- tables -------------------------------------------------------------------------------
     def _prepare_tables(self, entry: PreparedScenario) -> None:
         if self._levels is not None:
-            entry.tables["levels"] = rank_pinnings(entry.system, entry.period, self._levels)
+            entry.tables["levels"] = rank_pinnings(entry.system, entry.period, self._levels, n_jobs=self.n_jobs)
 
     def _oracle(self) -> dict[str, Any]:
         e = self._entry
@@ -134,7 +134,7 @@ class PinningContinuousEnv(PinningEnvBase):
         if ranking is None:
             grid = np.geomspace(*self.gain_range, self.oracle_grid)
             with one_blas_thread():
-                ranking = e.tables["oracle"] = rank_pinnings(e.system, e.period, grid)
+                ranking = e.tables["oracle"] = rank_pinnings(e.system, e.period, grid, n_jobs=self.n_jobs)
         best = ranking.best
         return {"nodes": list(best.nodes), "gains": list(best.gains), "speed": ranking.best_speed}
 

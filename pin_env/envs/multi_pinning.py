@@ -174,7 +174,7 @@ class MultiPinningScenarios(PinningEnvBase):
         for row, combo in enumerate(combos):
             for a in combo:
                 w[row, a // G] += self.gains[a % G]
-        speeds = sync_speeds(entry.system, w, entry.period)
+        speeds = sync_speeds(entry.system, w, entry.period, n_jobs=self.n_jobs)
         memo = entry.tables["joint_speeds"]
         for combo, b in zip(combos, speeds, strict=True):
             memo.setdefault(tuple(divmod(a, G) for a in combo), float(b))
@@ -326,6 +326,7 @@ class MultiPinningEnv(ParallelEnv):
     def __init__(self, scenario: object = None, *, num_controllers: int = 2, rounds: int = 1,
                  max_cycles: int | None = None, action_format: str = "discrete", period: object = None,
                  gains: object = None, max_nodes: int | None = None, pool_size: int = DEFAULT_POOL_SIZE,
+                 n_jobs: int | None = 1,
                  observation_format: str = "flat", spectral_features: bool = True, reward: str = "speed",
                  gain_cost: float = 0.0, gain_cost_mode: str = "own", oracle_in_info: bool = False,
                  precompute: bool | None = None, invalid_action: str = "noop", render_mode: str | None = None):
@@ -341,7 +342,7 @@ class MultiPinningEnv(ParallelEnv):
             scenario, num_controllers=k, precompute=precompute,
             extra_globals=("rounds_left",) if multi_round else (),
             extra_node_columns=("pinned_gain", "own_gain") if multi_round else (),
-            period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size,
+            period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size, n_jobs=n_jobs,
             observation_format=observation_format, spectral_features=spectral_features, reward=reward,
             gain_cost=gain_cost, oracle_in_info=oracle_in_info, invalid_action=invalid_action,
             render_mode=render_mode)

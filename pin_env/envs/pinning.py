@@ -151,11 +151,12 @@ class PinningEnv(PinningEnvBase):
 
     def __init__(self, scenario: object = None, *, action_format: str = "multi_discrete", period: object = None,
                  gains: object = None, max_nodes: int | None = None, pool_size: int = DEFAULT_POOL_SIZE,
+                 n_jobs: int | None = 1,
                  observation_format: str = "flat", spectral_features: bool = True, reward: str = "speed",
                  gain_cost: float = 0.0, oracle_in_info: bool = False, invalid_action: str = "noop",
                  render_mode: str | None = None):
         self.action_format = check_choice(action_format, "action_format", ACTION_FORMATS)
-        super().__init__(scenario, period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size,
+        super().__init__(scenario, period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size, n_jobs=n_jobs,
                          observation_format=observation_format, spectral_features=spectral_features,
                          reward=reward, gain_cost=gain_cost, oracle_in_info=oracle_in_info,
                          invalid_action=invalid_action, render_mode=render_mode)
@@ -169,7 +170,7 @@ class PinningEnv(PinningEnvBase):
 
     # --- tables -------------------------------------------------------------------------------
     def _prepare_tables(self, entry: PreparedScenario) -> None:
-        ranking = rank_pinnings(entry.system, entry.period, self.gains)
+        ranking = rank_pinnings(entry.system, entry.period, self.gains, n_jobs=self.n_jobs)
         entry.tables["speeds"] = ranking.speeds  # (N, G): b of node i with gain g
         entry.tables["best"] = ranking.best_index
         entry.tables["mask"] = self._mask_for_nodes(entry.node_mask)
