@@ -104,7 +104,7 @@ def rollout(env: gym.Env, seed: int, episodes: int) -> list:
         done = False
         while not done:
             mask = info.get("action_mask")
-            if isinstance(env.action_space, gym.spaces.Discrete) and mask is not None:
+            if mask is not None:   # what the sampler takes: a tuple per dimension for MultiDiscrete
                 action = env.action_space.sample(mask=mask)
             else:
                 action = env.action_space.sample()
@@ -315,11 +315,14 @@ def test_variable_n_is_padded_and_masked():
         seen.add(N)
         mask_col = obs[env.layout.node_column_indices("mask")]
         np.testing.assert_array_equal(mask_col, (np.arange(9) < N).astype(np.float32))
-        np.testing.assert_array_equal(info["action_mask"][:9], (np.arange(9) < N).astype(np.int8))
-        assert info["action_mask"].dtype == np.int8 and info["action_mask"][9:].tolist() == [1, 1]
-        np.testing.assert_array_equal(env.action_masks(), info["action_mask"].astype(bool))
+        node_mask, gain_mask = info["action_mask"]                # one mask per MultiDiscrete dimension
+        np.testing.assert_array_equal(node_mask, (np.arange(9) < N).astype(np.int8))
+        assert node_mask.dtype == gain_mask.dtype == np.int8 and gain_mask.tolist() == [1, 1]
+        np.testing.assert_array_equal(info["node_mask"], np.arange(9) < N)
+        np.testing.assert_array_equal(env.action_masks(), np.concatenate(info["action_mask"]).astype(bool))
+        assert env.action_space.sample(mask=info["action_mask"])[0] < N
         _, reward, _, _, info = env.step(np.array([8, 1]))  # a padded node: pins nothing
-        assert info["valid"] is False and info["nodes"] == []
+        assert not info["valid"] and info["nodes"].tolist() == [-1] and info["gains"].tolist() == [0.0]
         assert reward == pytest.approx(-env._entry.unpinned_speed)
     assert len(seen) > 1
     strict = gym.make("pin_env/Pinning-v0", scenario=spec, max_nodes=9, invalid_action="raise").unwrapped
@@ -335,9 +338,10 @@ def test_budget_masks_forbid_repeats():
     _, _, _, _, info = env.step(2)
     assert info["action_mask"].tolist() == [1, 1, 0, 1] and env.action_masks().tolist() == [True, True, False, True]
     _, reward, terminated, _, info = env.step(2)  # a repeat pins nothing but uses a pick
-    assert reward == 0.0 and info["valid"] is False and info["nodes"] == [2] and not terminated
+    assert reward == 0.0 and not info["valid"] and info["nodes"].tolist() == [2, -1, -1] and not terminated
+    assert info["pick"] == 2
     _, _, terminated, _, info = env.step(0)
-    assert terminated and info["nodes"] == [2, 0]
+    assert terminated and info["nodes"].tolist() == [2, 0, -1]
 
 
 def test_render_modes():

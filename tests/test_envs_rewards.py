@@ -118,7 +118,7 @@ def test_budget_rewards_telescope_to_the_decrease_of_b():
         b0 = sync_speed(system, None, T)
         assert total == pytest.approx(b0 - info["speed"], rel=1e-9)
         best = best_pinning_set(system, T, 3, w)
-        assert info["oracle_speed"] == pytest.approx(best.speed) and info["oracle_exact"] is True
+        assert info["oracle_speed"] == pytest.approx(best.speed) and info["oracle_exact"] is np.True_
         assert total_regret == pytest.approx(best.speed - info["speed"], rel=1e-9, abs=1e-12)
         assert total_regret <= 1e-12
 

@@ -12,6 +12,7 @@ import agents
 import pin_env  # noqa: F401  (registers the environments)
 from agents.policy import PolicyAgent, agent_action, env_gains
 from pin_env.core.system import Pinning
+from pin_env.envs.common import info_pinning
 from pin_env.errors import ValidationError
 from pin_env.scenarios import load_scenario
 from training import evaluate as ev
@@ -37,7 +38,7 @@ def _episode_choice(env, model, seed, masked=False, normalize=None):
     kwargs = {"action_masks": u.action_masks()} if masked else {}
     action, _ = model.predict(o, deterministic=True, **kwargs)
     _, _, _, _, info = env.step(action)
-    return Pinning(tuple(info["nodes"]), tuple(info["gains"])), u.system, u.period
+    return info_pinning(info), u.system, u.period
 
 
 def _train(cls, env_kwargs, steps, **kwargs):
@@ -195,7 +196,7 @@ def test_observe_and_action_maps_agree_with_reset_and_step(env_id, kwargs):
         action = env.action_space.sample()
         pin = u.pinning_of(action, u.system.num_nodes)
         _, _, _, _, step = env.step(action)
-        assert pin == Pinning(tuple(step["nodes"]), tuple(step["gains"]))
+        assert pin == info_pinning(step)
         if pin.nodes:
             again = u.pinning_of(u.action_of(pin, u.system.num_nodes), u.system.num_nodes)
             assert again.nodes == pin.nodes and again.gains == pytest.approx(pin.gains, rel=1e-5)

@@ -46,7 +46,8 @@ class PinningBudgetEnv(PinningEnvBase):
     a padded node (index ≥ N), pins nothing (`invalid_action="noop"`: the step's
     reward is 0 − nothing changes, `info["valid"] = False`, and the pick still
     counts against the budget) or raises (`invalid_action="raise"`).
-    `action_masks()` and `info["action_mask"]` (int8) forbid both.
+    `action_masks()` (bool) and `info["action_mask"]` (int8, what
+    `action_space.sample(mask=...)` takes) forbid both.
 
     ## Observation Space
 
@@ -65,9 +66,12 @@ class PinningBudgetEnv(PinningEnvBase):
       else greedy, see `info["oracle_exact"]`), computed at reset.
     * Both subtract `gain_cost · w` per valid pick.
 
-    `info`: `nodes` (pinned so far, in pick order), `gains`, `speed` (b of the set),
-    `synchronizes`, `pick`, `valid`, `action_mask`; with `oracle_in_info=True`
-    also `oracle_nodes`, `oracle_gains`, `oracle_speed`, `oracle_exact`.
+    `info` (the keys of `pin_env/Pinning-v0`, the same at reset and every step):
+    `nodes` (int64, shape (k,): pinned so far in pick order, padded with -1),
+    `gains` (float64, (k,)), `speed` (b of the set), `synchronizes`, `valid`,
+    `pick` (int64: this step's node, -1 at reset), `num_nodes`, `period`,
+    `node_mask`, `action_mask`; with `oracle_in_info=True` also `oracle_nodes`,
+    `oracle_gains` ((k,)), `oracle_speed`, `oracle_exact` (bool).
 
     ## Starting State
 
@@ -89,7 +93,7 @@ class PinningBudgetEnv(PinningEnvBase):
     >>> obs, r1, terminated, truncated, info = env.step(1)
     >>> obs, r2, terminated, truncated, info = env.step(3)
     >>> info["nodes"], terminated
-    ([1, 3], True)
+    (array([1, 3]), True)
 
     ```
 
@@ -171,7 +175,14 @@ class PinningBudgetEnv(PinningEnvBase):
 
     def _add_oracle(self, info: dict) -> None:
         super()._add_oracle(info)
-        info["oracle_exact"] = self._oracle()["exact"]
+        info["oracle_exact"] = np.bool_(self._oracle()["exact"])
+
+    @property
+    def _info_slots(self) -> int:
+        return self.k
+
+    def _reset_info_extra(self) -> dict[str, Any]:
+        return {"pick": np.int64(-1)}
 
     # --- episode -----------------------------------------------------------------------------
     def _begin_episode(self) -> None:
@@ -266,12 +277,9 @@ class PinningBudgetEnv(PinningEnvBase):
         if terminated and self.reward_mode == "regret":
             reward += self._oracle()["speed"] - e.unpinned_speed
         self._done = terminated
-        info: dict[str, Any] = {"nodes": list(self._chosen), "gains": [self.gain] * len(self._chosen),
-                                "speed": after, "synchronizes": after < 0, "pick": node, "valid": valid}
-        self._last = dict(info, nodes=list(self._chosen), gains=list(info["gains"]))
-        self._add_mask(info)
-        if self.oracle_in_info:
-            self._add_oracle(info)
+        gains = [self.gain] * len(self._chosen)
+        self._last = {"nodes": list(self._chosen), "gains": gains, "speed": after, "synchronizes": after < 0}
+        info = self._info(list(self._chosen), gains, after, valid, pick=np.int64(node))
         return self._observation(), float(reward), terminated, False, info
 
     def _render_lines(self) -> list[str]:

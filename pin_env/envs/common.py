@@ -69,6 +69,7 @@ __all__ = [
     "PinningEnvBase",
     "PreparedScenario",
     "ScenarioSource",
+    "info_pinning",
 ]
 
 #: The scenario of every environment unless ``scenario`` is given: random directed
@@ -156,6 +157,20 @@ def check_nonneg(value: object, field_name: str) -> float:
             or not math.isfinite(value) or value < 0:
         raise ValidationError(field_name, _describe(value), "a finite real number ≥ 0")
     return float(value)
+
+
+def _padded(values: list, size: int, fill: float, dtype: type) -> np.ndarray:
+    out = np.full(size, fill, dtype=dtype)
+    out[:len(values)] = values
+    return out
+
+
+def info_pinning(info: dict[str, Any]) -> Pinning:
+    """The pinning an environment's ``info`` reports (``info["nodes"]`` and ``info["gains"]`` without the
+    -1 padding); ``Pinning.none()`` at reset and after a no-op."""
+    nodes = np.asarray(info["nodes"])
+    real = nodes >= 0
+    return Pinning(tuple(int(i) for i in nodes[real]), tuple(float(w) for w in np.asarray(info["gains"])[real]))
 
 
 # --- scenarios ----------------------------------------------------------------------------------
@@ -586,11 +601,37 @@ class PinningEnvBase(gym.Env):
         self._done = False
         self._last = None
         self._begin_episode()
-        info: dict[str, Any] = {"num_nodes": self._entry.num_nodes, "period": self._entry.period}
-        self._add_mask(info)
+        return self._observation(), self._info([], [], self._entry.unpinned_speed, True, **self._reset_info_extra())
+
+    # --- info: fixed keys, numpy values ------------------------------------------------------
+    #: Entries of ``info["nodes"]`` and ``info["gains"]`` (pinned nodes padded with -1, gains with 0).
+    _info_slots = 1
+
+    def _reset_info_extra(self) -> dict[str, Any]:
+        """Entries a subclass adds to the reset info (the same keys its steps add)."""
+        return {}
+
+    def _info(self, nodes: list[int], gains: list[float], speed: float, valid: bool, **extra: Any) -> dict[str, Any]:
+        """The info of a reset or a step: the same keys every time, numpy scalars and fixed-shape arrays
+        (documented in docs/environments.md, "Info")."""
+        e = self._entry
+        info: dict[str, Any] = {"num_nodes": np.int64(e.num_nodes), "period": np.float64(e.period),
+                                "nodes": _padded(nodes, self._info_slots, -1, np.int64),
+                                "gains": _padded(gains, self._info_slots, 0.0, np.float64),
+                                "speed": np.float64(speed), "synchronizes": np.bool_(speed < 0),
+                                "valid": np.bool_(valid), "node_mask": e.node_mask.copy()}
+        info.update(extra)
+        mask = self._action_mask()
+        if mask is not None:
+            info["action_mask"] = self._sampler_mask(mask)
         if self.oracle_in_info:
             self._add_oracle(info)
-        return self._observation(), info
+        return info
+
+    def _sampler_mask(self, mask: np.ndarray) -> np.ndarray | tuple[np.ndarray, ...]:
+        """``info["action_mask"]`` from the flat bool mask: what ``action_space.sample(mask=...)`` takes
+        (int8, Gymnasium's dtype; a subclass with a MultiDiscrete space returns a tuple)."""
+        return mask.astype(np.int8)
 
     def _check_running(self) -> None:
         if self._entry is None:
@@ -615,14 +656,9 @@ class PinningEnvBase(gym.Env):
 
     def _add_oracle(self, info: dict) -> None:
         oracle = self._oracle()
-        info["oracle_nodes"] = list(oracle["nodes"])
-        info["oracle_gains"] = list(oracle["gains"])
-        info["oracle_speed"] = oracle["speed"]
-
-    def _add_mask(self, info: dict) -> None:
-        mask = self._action_mask()
-        if mask is not None:
-            info["action_mask"] = mask.astype(np.int8)
+        info["oracle_nodes"] = _padded(oracle["nodes"], self._info_slots, -1, np.int64)
+        info["oracle_gains"] = _padded(oracle["gains"], self._info_slots, 0.0, np.float64)
+        info["oracle_speed"] = np.float64(oracle["speed"])
 
     def _action_mask(self) -> np.ndarray | None:
         return None

@@ -62,8 +62,10 @@ class PinningContinuousEnv(PinningEnvBase):
       continuous gain can beat the grid, so the regret can be slightly positive.
     * Both subtract `gain_cost · w`.
 
-    `info`: `nodes`, `gains`, `speed`, `synchronizes`, `valid` (always True),
-    and with `oracle_in_info=True` the oracle's `oracle_nodes`, `oracle_gains`,
+    `info`: the keys of `pin_env/Pinning-v0` (numpy values, the same at reset and
+    after the step) except `action_mask`: `nodes`, `gains` (shape (1,)), `speed`,
+    `synchronizes`, `valid` (always True), `num_nodes`, `period`, `node_mask`, and
+    with `oracle_in_info=True` the oracle's `oracle_nodes`, `oracle_gains`,
     `oracle_speed`.
 
     ## Starting State
@@ -81,8 +83,8 @@ class PinningContinuousEnv(PinningEnvBase):
     >>> env = gym.make("pin_env:pin_env/PinningContinuous-v0", scenario="paper-system-1")
     >>> obs, info = env.reset(seed=0)
     >>> obs, reward, terminated, truncated, info = env.step(np.array([-0.4, 0.0], dtype=np.float32))
-    >>> info["nodes"], round(info["gains"][0], 4)
-    ([1], 5.0)
+    >>> info["nodes"], round(float(info["gains"][0]), 4)
+    (array([1]), 5.0)
 
     ```
 
@@ -195,12 +197,8 @@ class PinningContinuousEnv(PinningEnvBase):
                 speed = float(sync_speeds(e.system, w, e.period)[0])
         reward = self._reward(speed, gain)
         self._done = True
-        info: dict[str, Any] = {"nodes": [node], "gains": [gain], "speed": speed, "synchronizes": speed < 0,
-                                "valid": True}
-        self._last = dict(info, nodes=[node], gains=[gain])
-        if self.oracle_in_info:
-            self._add_oracle(info)
-        return self._observation(), reward, True, False, info
+        self._last = {"nodes": [node], "gains": [gain], "speed": speed, "synchronizes": speed < 0}
+        return self._observation(), reward, True, False, self._info([node], [gain], speed, True)
 
     def _render_lines(self) -> list[str]:
         lo, hi = self.gain_range

@@ -51,10 +51,11 @@ class PinningEnv(PinningEnvBase):
     The flat action a means node a // G, gain a % G. Choosing a padded node
     (i ≥ N) pins nothing (`invalid_action="noop"`, b of the unpinned system,
     `info["valid"] = False`) or raises (`invalid_action="raise"`). An action outside
-    the space raises `ValidationError`. `action_masks()` (for sb3-contrib's
-    MaskablePPO) and `info["action_mask"]` (int8) mark the real nodes: for
-    MultiDiscrete the node mask followed by the gain mask, for Discrete one entry
-    per flat action.
+    the space raises `ValidationError`. `action_masks()` (bool, for sb3-contrib's
+    MaskablePPO) marks the real nodes: for MultiDiscrete the node mask followed by
+    the gain mask in one flat array, for Discrete one entry per flat action.
+    `info["action_mask"]` is what `env.action_space.sample(mask=...)` takes: int8,
+    and for MultiDiscrete a tuple `(node_mask, gain_mask)`.
 
     ## Observation Space
 
@@ -93,11 +94,15 @@ class PinningEnv(PinningEnvBase):
       computed at reset (0 for the best action).
     * Both subtract `gain_cost · w` (default 0).
 
-    `info` after the step: `nodes` and `gains` (lists; empty for a no-op),
-    `speed` (b), `synchronizes` (b < 0), `valid`, `action_mask`, and with
-    `oracle_in_info=True` also `oracle_nodes`, `oracle_gains`, `oracle_speed` (b*).
-    The reset `info` has `num_nodes`, `period` and `action_mask` (and the oracle
-    entries if asked).
+    `info` has the same keys at reset and after the step, all numpy values:
+    `num_nodes` (int64), `period` (float64), `nodes` (int64, shape (1,): the
+    pinned node, -1 at reset and after a no-op), `gains` (float64, (1,); 0 when
+    nothing is pinned), `speed` (float64: b of what is pinned, the unpinned b at
+    reset), `synchronizes` (bool: b < 0), `valid` (bool), `node_mask` (bool,
+    (max_nodes,): the real nodes), `action_mask` (see above), and with
+    `oracle_in_info=True` also `oracle_nodes`, `oracle_gains` (shape (1,)) and
+    `oracle_speed` (b*). `pin_env.envs.common.info_pinning(info)` gives the
+    `Pinning` back; docs/environments.md has the table.
 
     ## Starting State
 
@@ -118,7 +123,7 @@ class PinningEnv(PinningEnvBase):
     >>> obs, info = env.reset(seed=0)
     >>> obs, reward, terminated, truncated, info = env.step(np.array([1, 0]))
     >>> round(reward, 4), info["nodes"], terminated, truncated
-    (0.143, [1], True, False)
+    (0.143, array([1]), True, False)
 
     ```
 
@@ -130,6 +135,7 @@ class PinningEnv(PinningEnvBase):
     | `gains` | `None` | override the gain grid (list of gains ≥ 0) |
     | `max_nodes` | largest N of the scenario | pad to this many nodes |
     | `pool_size` | 256 | distinct generated scenarios cycled through; 0: a fresh one every reset |
+    | `n_jobs` | 1 | worker processes for a scenario's exact ranking: 1 serial (right for vector envs, one process per env), None automatic, k, -1 every core; serial anyway in daemonic vector-env workers |
     | `observation_format` | `"flat"` | or `"dict"` |
     | `spectral_features` | `True` | include b̄_i per node and gain |
     | `reward` | `"speed"` | or `"regret"` |
@@ -187,6 +193,11 @@ class PinningEnv(PinningEnvBase):
 
     def _action_mask(self) -> np.ndarray:
         return self._entry.tables["mask"]
+
+    def _sampler_mask(self, mask: np.ndarray) -> np.ndarray | tuple[np.ndarray, ...]:
+        if self.action_format == "multi_discrete":   # one mask per dimension, as MultiDiscrete.sample takes it
+            return mask[:self.max_nodes].astype(np.int8), mask[self.max_nodes:].astype(np.int8)
+        return mask.astype(np.int8)
 
     def action_masks(self) -> np.ndarray:
         """Valid actions as a bool array (sb3-contrib MaskablePPO): real nodes, every gain."""
@@ -250,13 +261,8 @@ class PinningEnv(PinningEnvBase):
             speed, gain, nodes, gains = e.unpinned_speed, 0.0, [], []
         reward = self._reward(speed, gain)
         self._done = True
-        info: dict[str, Any] = {"nodes": nodes, "gains": gains, "speed": speed, "synchronizes": speed < 0,
-                                "valid": valid}
-        self._last = dict(info, nodes=list(nodes), gains=list(gains))
-        self._add_mask(info)
-        if self.oracle_in_info:
-            self._add_oracle(info)
-        return self._observation(), reward, True, False, info
+        self._last = {"nodes": list(nodes), "gains": list(gains), "speed": speed, "synchronizes": speed < 0}
+        return self._observation(), reward, True, False, self._info(nodes, gains, speed, valid)
 
     def _render_lines(self) -> list[str]:
         e = self._entry
