@@ -34,6 +34,8 @@ def _register_envs() -> None:
         ("pin_env/Pinning-v0", "pin_env.envs.pinning:PinningEnv"),
         ("pin_env/PinningBudget-v0", "pin_env.envs.budget:PinningBudgetEnv"),
         ("pin_env/PinningContinuous-v0", "pin_env.envs.continuous:PinningContinuousEnv"),
+        # a PettingZoo env: gym.make of its id says so and points to pettingzoo.make
+        ("pin_env/multi_pinning-v0", "pin_env.envs.common:not_a_gymnasium_env"),
     ):
         if env_id not in gymnasium.registry:
             gymnasium.register(id=env_id, entry_point=entry_point)

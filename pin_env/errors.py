@@ -10,7 +10,7 @@ so callers can catch one type for all bad input.
 
 from __future__ import annotations
 
-__all__ = ["AssumptionWarning", "PinEnvError", "ValidationError"]
+__all__ = ["AssumptionWarning", "PinEnvError", "UnknownArgumentError", "ValidationError"]
 
 
 class PinEnvError(Exception):
@@ -35,6 +35,22 @@ class ValidationError(PinEnvError, ValueError):
         self.got = got
         self.expected = expected
         super().__init__(f"{field}: got {got}; expected {expected}")
+
+
+class UnknownArgumentError(ValidationError, TypeError):
+    """An argument a function or environment does not take, with the closest known names ("did you
+    mean"). Also a ``TypeError``, what Python raises for an unexpected keyword argument.
+
+    ``UnknownArgumentError(message)`` with one argument keeps a whole message (Gymnasium's ``make``
+    re-raises ``type(e)(message)`` with the env id added).
+    """
+
+    def __init__(self, field: str, got: object = None, expected: str | None = None):
+        if got is None and expected is None:
+            self.field, self.got, self.expected = None, None, None
+            Exception.__init__(self, field)
+        else:
+            super().__init__(field, got, expected)
 
 
 class AssumptionWarning(UserWarning):

@@ -13,7 +13,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize
 
 from pin_env.core.speed import _log_rho_auto, check_period
 from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real
@@ -303,6 +302,8 @@ def optimal_gain(system: SwitchedSystem, node: int, period: object, w_min: float
         vec = np.zeros((1, N))
         vec[0, node_idx] = x
         return float(_log_rho_auto(system, vec, T, n_jobs=1, method=method, dense_max=dense_max)[0] / T)
+
+    import scipy.optimize  # on first use: scipy.optimize is 40 % of `import pin_env` (benchmarks/bench_import.py)
 
     res = scipy.optimize.minimize_scalar(speed_at, bounds=(left, right), method="bounded",
                                          options={"xatol": xtol * max(1.0, right)})

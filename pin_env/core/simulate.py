@@ -32,7 +32,6 @@ import io
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.integrate
 import scipy.linalg
 
 from pin_env.core.speed import check_period, segment_matrices
@@ -199,6 +198,8 @@ def _simulate_ode(D: np.ndarray, taus: np.ndarray, period: float, times: np.ndar
         if count == 0 or t_eval[-1] < t1:
             t_eval = np.append(t_eval, t1)
         Dk = D[k]
+        import scipy.integrate  # on first use: it is slow to import (benchmarks/bench_import.py)
+
         sol = scipy.integrate.solve_ivp(lambda _t, y, M=Dk: M @ y, (t0, t1), state, method="DOP853",
                                         t_eval=t_eval, rtol=rtol, atol=atol)
         if not sol.success:  # pragma: no cover - DOP853 on a linear system

@@ -70,7 +70,6 @@ import numpy as np
 import scipy.sparse
 import scipy.sparse.csgraph
 import scipy.sparse.linalg
-import scipy.special
 from scipy.linalg.blas import daxpy as _daxpy
 
 from pin_env.core.parallel import map_tasks, resolve_n_jobs
@@ -524,6 +523,8 @@ class _ChebyshevStep:
         z = tau * half
         if half > 0:
             k_max = int(z + 40.0 * math.sqrt(z) + 60)
+            import scipy.special  # on first use: it is slow to import (benchmarks/bench_import.py)
+
             coef = scipy.special.ive(np.arange(k_max + 1), z)
             coef[1:] *= 2.0
             tail = np.cumsum(coef[::-1])[::-1]        # tail[k] = sum_{j >= k} coef[j]

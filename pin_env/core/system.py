@@ -24,11 +24,14 @@ from __future__ import annotations
 import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import networkx as nx
 import numpy as np
 
 from pin_env.errors import AssumptionWarning, ValidationError
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 __all__ = [
     "Pinning",
@@ -158,6 +161,8 @@ def has_spanning_tree(adjacency: object) -> bool:
     >>> has_spanning_tree([[0, 0], [0, 0]])
     False
     """
+    import networkx as nx  # on first use: networkx is a sixth of `import pin_env` (benchmarks/bench_import.py)
+
     adj = np.asarray(adjacency, dtype=float)
     graph = nx.from_numpy_array((adj.T > 0).astype(int), create_using=nx.DiGraph)
     cond = nx.condensation(graph)
@@ -353,6 +358,8 @@ class SwitchedSystem:
         graphs = list(graphs)
         if not graphs:
             raise ValidationError("graphs", "an empty list", "at least one networkx graph")
+        import networkx as nx  # on first use (see has_spanning_tree)
+
         order = list(nodelist) if nodelist is not None else list(graphs[0].nodes)
         adjs = []
         for k, g in enumerate(graphs):

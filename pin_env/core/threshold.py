@@ -41,7 +41,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize
 
 from pin_env.core.average import _average_log_speeds, single_node_gain_matrix
 from pin_env.core.ranking import TIE_RTOL, argmin_lowest_index
@@ -176,6 +175,8 @@ def _first_root(bbar: np.ndarray, d: np.ndarray, i0: int) -> tuple[float, int | 
                 if gap(T) < 0.0:
                     prev = T
                     continue
+            import scipy.optimize  # on first use: it is slow to import (benchmarks/bench_import.py)
+
             root = scipy.optimize.brentq(gap, prev, T, xtol=1e-300, rtol=4 * np.finfo(float).eps, maxiter=500)
             rival = int(rivals[argmin_lowest_index(lower_envelope(root))])
             return float(root), rival

@@ -36,6 +36,9 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import difflib
+import functools
+import inspect
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -49,7 +52,7 @@ from pin_env.core.parallel import check_n_jobs
 from pin_env.core.parallel import shutdown as shutdown_workers
 from pin_env.core.speed import check_period, sync_speeds
 from pin_env.core.system import Pinning, SwitchedSystem
-from pin_env.errors import PinEnvError, ValidationError
+from pin_env.errors import PinEnvError, UnknownArgumentError, ValidationError
 from pin_env.scenarios.generate import (
     SpecLimits,
     draw_real_param,
@@ -70,6 +73,8 @@ __all__ = [
     "PreparedScenario",
     "ScenarioSource",
     "info_pinning",
+    "not_a_gymnasium_env",
+    "suggest_arguments",
 ]
 
 #: The scenario of every environment unless ``scenario`` is given: random directed
@@ -171,6 +176,39 @@ def info_pinning(info: dict[str, Any]) -> Pinning:
     nodes = np.asarray(info["nodes"])
     real = nodes >= 0
     return Pinning(tuple(int(i) for i in nodes[real]), tuple(float(w) for w in np.asarray(info["gains"])[real]))
+
+
+def suggest_arguments(init):
+    """Decorator of an environment's ``__init__``: an unknown keyword argument raises
+    :class:`~pin_env.errors.UnknownArgumentError` naming it, with "did you mean" (the closest
+    known names), instead of Python's bare TypeError."""
+    params = list(inspect.signature(init).parameters.values())[1:]
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
+        return init
+    known = [p.name for p in params if p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD,
+                                                    inspect.Parameter.KEYWORD_ONLY)]
+
+    @functools.wraps(init)
+    def checked(self, *args, **kwargs):
+        for name in kwargs:
+            if name not in known:
+                owner = init.__qualname__.split(".")[0]
+                close = difflib.get_close_matches(name, known, n=3, cutoff=0.6)
+                hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+                raise UnknownArgumentError(name, "an unknown argument",
+                                           f"an argument of {owner}: {', '.join(known)}{hint}")
+        return init(self, *args, **kwargs)
+
+    return checked
+
+
+def not_a_gymnasium_env(**kwargs: Any):
+    """The Gymnasium entry point of ``pin_env/multi_pinning-v0``: it is a PettingZoo environment, so this
+    raises a :class:`~pin_env.errors.PinEnvError` saying how to make it."""
+    raise PinEnvError('pin_env/multi_pinning-v0 is a PettingZoo environment (several controllers), not a '
+                      'Gymnasium one: use pettingzoo.make("parallel", "pin_env/multi_pinning-v0", ...) or '
+                      'pin_env.envs.multi_pinning.parallel_env(...); for one controller use '
+                      'gym.make("pin_env/Pinning-v0") (see docs/multi_agent.md)')
 
 
 # --- scenarios ----------------------------------------------------------------------------------
@@ -432,6 +470,11 @@ class PinningEnvBase(gym.Env):
     """Shared base of the pinning environments (see :class:`~pin_env.envs.pinning.PinningEnv`)."""
 
     metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 1}
+
+    def __init_subclass__(cls, **kwargs: Any):
+        super().__init_subclass__(**kwargs)
+        if "__init__" in cls.__dict__:      # every environment's own arguments get "did you mean"
+            cls.__init__ = suggest_arguments(cls.__dict__["__init__"])
 
     #: Extra global entries and node columns of the subclass's observation (all in [0, 1]).
     _extra_globals: tuple[str, ...] = ()

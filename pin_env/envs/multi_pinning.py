@@ -63,6 +63,7 @@ from pin_env.envs.common import (
     check_bool,
     check_choice,
     one_blas_thread,
+    suggest_arguments,
 )
 from pin_env.envs.common import check_int as _check_int
 from pin_env.errors import PinEnvError, ValidationError
@@ -323,6 +324,7 @@ class MultiPinningEnv(ParallelEnv):
     metadata = {"name": "multi_pinning_v0", "render_modes": ["ansi", "rgb_array"], "render_fps": 1,
                 "is_parallelizable": True}
 
+    @suggest_arguments
     def __init__(self, scenario: object = None, *, num_controllers: int = 2, rounds: int = 1,
                  max_cycles: int | None = None, action_format: str = "discrete", period: object = None,
                  gains: object = None, max_nodes: int | None = None, pool_size: int = DEFAULT_POOL_SIZE,

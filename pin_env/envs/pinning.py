@@ -135,7 +135,7 @@ class PinningEnv(PinningEnvBase):
     | `gains` | `None` | override the gain grid (list of gains ≥ 0) |
     | `max_nodes` | largest N of the scenario | pad to this many nodes |
     | `pool_size` | 256 | distinct generated scenarios cycled through; 0: a fresh one every reset |
-    | `n_jobs` | 1 | worker processes for a scenario's exact ranking: 1 serial (right for vector envs, one process per env), None automatic, k, -1 every core; serial anyway in daemonic vector-env workers |
+    | `n_jobs` | 1 | processes per scenario ranking: 1 serial, None automatic, k, -1 all cores |
     | `observation_format` | `"flat"` | or `"dict"` |
     | `spectral_features` | `True` | include b̄_i per node and gain |
     | `reward` | `"speed"` | or `"regret"` |
@@ -143,6 +143,10 @@ class PinningEnv(PinningEnvBase):
     | `oracle_in_info` | `False` | add the oracle's best pinning and b* to `info` |
     | `invalid_action` | `"noop"` | or `"raise"`, for padded nodes |
     | `render_mode` | `None` | `"ansi"` or `"rgb_array"` |
+
+    `n_jobs=1` suits vector envs, which already run one process per env (and
+    daemonic vector-env workers always compute serially); a single env on large
+    scenarios (N ≳ 50) can use `n_jobs=None` or -1 (see `pin_env.core.parallel`).
 
     `DEFAULT_SCENARIO` (`pin_env.envs.DEFAULT_SCENARIO`) is the generator spec
     `{"family": "erdos_renyi", "num_nodes": 10, "num_topologies": 4, "edge_prob": 0.3,

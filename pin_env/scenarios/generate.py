@@ -79,14 +79,16 @@ import copy
 import math
 from dataclasses import dataclass
 from functools import cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import networkx as nx
 import numpy as np
 
 from pin_env.core.system import SwitchedSystem, as_real_matrix, has_spanning_tree
 from pin_env.errors import PinEnvError, ValidationError
 from pin_env.scenarios.io import Scenario, load_scenario
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 __all__ = [
     "DEFAULT_SPEC",
@@ -466,6 +468,8 @@ def _seed(rng: np.random.Generator) -> int:
 
 def _family_graph(spec: dict, N: int, rng: np.random.Generator) -> nx.DiGraph:
     """One draw from the family, as a DiGraph (edge u → v: information flows u → v), nodes relabelled."""
+    import networkx as nx  # on first use: it is slow to import (benchmarks/bench_import.py)
+
     family, directed = spec["family"], spec["directed"]
     if family == "erdos_renyi":
         g = nx.gnp_random_graph(N, spec["edge_prob"], seed=_seed(rng), directed=directed)
