@@ -195,8 +195,9 @@ def suggest_arguments(init):
                 owner = init.__qualname__.split(".")[0]
                 close = difflib.get_close_matches(name, known, n=3, cutoff=0.6)
                 hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
-                raise UnknownArgumentError(name, "an unknown argument",
-                                           f"an argument of {owner}: {', '.join(known)}{hint}")
+                # Python's own wording is kept: clients match "unexpected keyword argument 'x'" (TorchRL does)
+                raise UnknownArgumentError(name, f"an unexpected keyword argument {name!r} for {owner}",
+                                           f"one of its arguments ({', '.join(known)}){hint}")
         return init(self, *args, **kwargs)
 
     return checked
