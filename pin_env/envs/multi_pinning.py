@@ -297,7 +297,7 @@ class MultiPinningEnv(ParallelEnv):
     | `max_cycles` | `None` | truncate after this many rounds (PettingZoo's convention) |
     | `action_format` | `"discrete"` | or `"multi_discrete"` |
     | `period`, `gains`, `max_nodes` | | as `pin_env/Pinning-v0` |
-    | `pool_size`, `observation_format`, `spectral_features` | | as `pin_env/Pinning-v0` |
+    | `pool_size`, `n_jobs`, `observation_format`, `spectral_features` | | as `pin_env/Pinning-v0` |
     | `reward` | `"speed"` | or `"regret"` |
     | `gain_cost` | 0.0 | cost per unit of gain |
     | `gain_cost_mode` | `"own"` | `"own"`: controller i pays gain_cost · w_i; `"team"`: all pay gain_cost · Σ w |
