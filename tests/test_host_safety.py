@@ -193,9 +193,8 @@ def test_supersuit_num_cpus_2_after_a_parent_reset(tmp_path):
     assert out.startswith("ok")
 
 
-def test_sigint_stops_a_parallel_rank(tmp_path):
-    """Ctrl-C (SIGINT to the group) stops a parallel `pin-env rank`: status 130, one line, no traceback,
-    no worker left (before: it kept computing, a second Ctrl-C printed a 42-line traceback)."""
+def big_rank(tmp_path: Path) -> subprocess.Popen:
+    """A parallel `pin-env rank` of an N = 300 scenario (about 10 s of serial work), once both workers run."""
     import numpy as np
 
     from pin_env.scenarios import generate_scenario, save_scenario
@@ -203,15 +202,30 @@ def test_sigint_stops_a_parallel_rank(tmp_path):
     spec = {"family": "erdos_renyi", "num_nodes": 300, "edge_prob": 0.02, "num_topologies": 2, "period": 6.0,
             "gains": [5.0]}
     path = tmp_path / "n300.json"
-    save_scenario(generate_scenario(spec, np.random.default_rng(0)), path)   # about 10 s of serial work
+    save_scenario(generate_scenario(spec, np.random.default_rng(0)), path)
     proc = start([sys.executable, "-m", "pin_env", "rank", str(path), "--jobs", "2"])
     deadline = time.monotonic() + 60
     while len(group_members(proc.pid)) < 3 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)                  # until both workers run
     time.sleep(0.5)
-    assert proc.poll() is None, "the ranking ended before the interrupt"
+    assert proc.poll() is None, "the ranking ended before the signal"
     assert len(group_members(proc.pid)) >= 3, group_members(proc.pid)
+    return proc
+
+
+def test_sigint_stops_a_parallel_rank(tmp_path):
+    """Ctrl-C (SIGINT to the group) stops a parallel `pin-env rank`: status 130, one line, no traceback,
+    no worker left (before: it kept computing, a second Ctrl-C printed a 42-line traceback)."""
+    proc = big_rank(tmp_path)
     os.killpg(proc.pid, signal.SIGINT)
     rc, out, err = finish(proc, timeout=10)
     assert rc == 130, (rc, err)
     assert err == "pin-env: interrupted\n", err
+
+
+def test_workers_die_with_a_killed_parent(tmp_path):
+    """SIGKILL to the host alone (no atexit, no cleanup): its busy workers notice and exit."""
+    proc = big_rank(tmp_path)
+    proc.kill()
+    rc, _, _ = finish(proc, timeout=10)
+    assert rc == -signal.SIGKILL
