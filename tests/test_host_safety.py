@@ -229,3 +229,20 @@ def test_workers_die_with_a_killed_parent(tmp_path):
     proc.kill()
     rc, _, _ = finish(proc, timeout=10)
     assert rc == -signal.SIGKILL
+
+
+def test_busy_workers_exit_when_their_host_is_killed(tmp_path):
+    """Workers in the middle of a 60 s task exit within their parent-watch period once the host is
+    SIGKILLed: nothing else (pipe EOF, atexit) could stop them in time."""
+    script = tmp_path / "case.py"
+    script.write_text("import time\nfrom pin_env.core import parallel\n"
+                      "parallel.map_tasks(time.sleep, [(60,), (60,)], 2)\n")
+    proc = start([sys.executable, str(script)])
+    deadline = time.monotonic() + 60
+    while len(group_members(proc.pid)) < 3 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(1.0)                        # both workers are asleep in their task
+    assert len(group_members(proc.pid)) == 3, group_members(proc.pid)
+    proc.kill()
+    rc, _, _ = finish(proc, timeout=10)
+    assert rc == -signal.SIGKILL
