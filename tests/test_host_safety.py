@@ -91,6 +91,7 @@ def test_gymnasium_async_vector_env_at_n60(tmp_path):
     processes are not allowed to have children'); they compute serially, bit-identical to the parent's
     pool, which the forked workers do not inherit."""
     out = run_case(tmp_path, f"""
+        import os
         import gymnasium as gym
         import numpy as np
         import pin_env
@@ -106,6 +107,15 @@ def test_gymnasium_async_vector_env_at_n60(tmp_path):
         venv.reset(seed=0)
         obs, reward, terminated, truncated, info = venv.step(actions)
         assert np.array_equal(reward, expected), (reward, expected)
+        def in_my_group(pid):
+            try:
+                stat = open("/proc/" + pid + "/stat").read()
+                return int(stat[stat.rindex(")") + 2:].split()[2]) == os.getpgrp() and \
+                    b"worker_main" in open("/proc/" + pid + "/cmdline", "rb").read()
+            except (OSError, ValueError):
+                return False
+        workers = [pid for pid in os.listdir("/proc") if pid.isdigit() and in_my_group(pid)]
+        assert len(workers) == 2, ("only the parent's two workers; the daemonic ones start none", workers)
         venv.close()
         sync.close()
         print("ok", reward)

@@ -33,8 +33,8 @@ Safety in the host process
 * **Never inherited across fork.** ``os.register_at_fork`` makes a forked child forget
   its parent's workers (it closes its copies of their pipes); the child starts its own
   if it needs them.
-* **Stopped** at interpreter exit (``atexit``) and when an environment closes
-  (``env.close()`` calls :func:`shutdown`).
+* **Stopped** at interpreter exit (``atexit``) and when the last open environment with
+  ``n_jobs != 1`` closes (its ``close()`` calls :func:`shutdown`).
 * **No orphans.** Every worker watches its parent (every
   :data:`PARENT_POLL_SECONDS`) and the task pipe, and exits when either goes, even in
   the middle of a task; so a killed host (SIGKILL, ``os._exit`` in a

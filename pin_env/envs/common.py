@@ -471,6 +471,9 @@ class PinningEnvBase(gym.Env):
     """Shared base of the pinning environments (see :class:`~pin_env.envs.pinning.PinningEnv`)."""
 
     metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 1}
+    #: Open environments (in this process) with ``n_jobs != 1``; ``close()`` of the last one stops the workers.
+    _parallel_envs = 0
+    _holds_workers = False
 
     def __init_subclass__(cls, **kwargs: Any):
         super().__init_subclass__(**kwargs)
@@ -518,6 +521,9 @@ class PinningEnvBase(gym.Env):
         self._entry: PreparedScenario | None = None
         self._done = True
         self._last: dict[str, Any] | None = None
+        if self.n_jobs != 1:            # may use the worker processes: counted until close()
+            PinningEnvBase._parallel_envs += 1
+            self._holds_workers = True
 
     # --- hooks for subclasses ------------------------------------------------------------------
     def _feature_gains(self) -> tuple[float, ...]:
@@ -710,7 +716,11 @@ class PinningEnvBase(gym.Env):
     def close(self) -> None:
         self._pool = {}
         self._single = None
-        shutdown_workers()
+        if self._holds_workers:         # the last open env with n_jobs != 1 stops the worker processes
+            self._holds_workers = False
+            PinningEnvBase._parallel_envs -= 1
+            if PinningEnvBase._parallel_envs == 0:
+                shutdown_workers()
 
     # --- rendering -----------------------------------------------------------------------------------
     def _pinned(self) -> tuple[list[int], list[float]]:
