@@ -718,7 +718,7 @@ class PinningEnvBase(gym.Env):
         self._single = None
         if self._holds_workers:         # the last open env with n_jobs != 1 stops the worker processes
             self._holds_workers = False
-            PinningEnvBase._parallel_envs -= 1
+            PinningEnvBase._parallel_envs = max(0, PinningEnvBase._parallel_envs - 1)  # copies never counted
             if PinningEnvBase._parallel_envs == 0:
                 shutdown_workers()
 
