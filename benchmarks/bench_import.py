@@ -21,6 +21,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 
 CASES = {
     "dependencies": "import numpy, scipy.linalg, gymnasium, threadpoolctl",
@@ -36,14 +37,17 @@ def time_import(statement: str, path: str | None = None) -> tuple[float, float]:
     env = dict(os.environ)
     if path is not None:
         env["PYTHONPATH"] = path
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
+    # cwd: a neutral folder, so that '' on sys.path does not pick a checkout in the current directory
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env,
+                         cwd=tempfile.gettempdir())
     wall, cpu = out.stdout.split()
     return float(wall), float(cpu)
 
 
 def loaded_modules() -> list[str]:
     code = f"import sys, pin_env; print(' '.join(m for m in {HEAVY!r} if m in sys.modules))"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=tempfile.gettempdir())
     return out.stdout.split()
 
 
