@@ -258,8 +258,11 @@ def _commuting_split(A: np.ndarray, coupling: np.ndarray) -> list[tuple[complex,
     c = coupling[0, 0]
     if np.array_equal(coupling, c * np.eye(n)):
         return [(float(c), float(np.linalg.eigvals(A).real.max()))]
-    scale = np.linalg.norm(A) * np.linalg.norm(coupling)
-    if scale == 0 or np.linalg.norm(A @ coupling - coupling @ A) > _COMMUTATOR_TOL * scale:
+    a_max, c_max = np.abs(A).max(), np.abs(coupling).max()
+    if a_max == 0 or c_max == 0:
+        return None
+    As, Cs = A / a_max, coupling / c_max    # the relative commutator is scale-free; no overflow in the norms
+    if np.linalg.norm(As @ Cs - Cs @ As) > _COMMUTATOR_TOL * np.linalg.norm(As) * np.linalg.norm(Cs):
         return None
     # a generic combination has the common eigenvectors (if both are diagonalisable)
     _, V = np.linalg.eig(coupling + (np.sqrt(2.0) - 1.0) * A)
