@@ -115,6 +115,7 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.linalg
 
+from pin_env.core.near_identity import NEAR_IDENTITY_NORM, log_rho_near_identity, near_identity
 from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real
 from pin_env.errors import PinEnvError, ValidationError
 
@@ -398,6 +399,13 @@ def _log_rho_products(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
     ndarray, shape (C,)
     """
     C, p, m, _ = G.shape
+    near = near_identity(G, taus)
+    if np.any(near):                            # R close to I: through R - I (small T)
+        out = np.empty(C)
+        out[near] = log_rho_near_identity(G[near], taus)
+        if np.any(~near):
+            out[~near] = _log_rho_products(G[~near], taus)
+        return out
     X = G * taus[None, :, None, None]
     diag = np.diagonal(X, axis1=2, axis2=3)
     radius = np.abs(X).sum(axis=3) - np.abs(diag)
@@ -615,6 +623,7 @@ def _log_rho_kron2(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray) -> n
         M[:, idx, idx] += w
         narrow &= _kron2_narrow(system.A, system.coupling, M, tau)
         Ms.append(M)
+    narrow &= ~_near_identity_bound(system, w, taus)
     out = np.empty(C)
     if not np.all(narrow):
         out[~narrow] = _log_rho_products(_general_generators(system, w[~narrow]), taus)
@@ -758,6 +767,8 @@ def _log_rho_reduced_rank1(system: SwitchedSystem, w: np.ndarray, taus: np.ndarr
         hi = np.maximum(rest_hi, hi_rows[nodes] - alphas.real)
         lo = np.minimum(rest_lo, lo_rows[nodes] - alphas.real)
         plain |= (hi - lo) > _GERSHGORIN_SPAN
+        if k == 0:
+            plain |= _near_identity_bound(system, w, taus, lam)
         norm0 = np.abs(X0).sum(axis=0).max()
         norms = norm0 + np.abs(alphas)
         plans = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / _PADE13_THETA))).astype(int)
@@ -773,6 +784,24 @@ def _log_rho_reduced_rank1(system: SwitchedSystem, w: np.ndarray, taus: np.ndarr
     if np.any(plain):
         out[plain] = _log_rho_products(_reduced_generators(system, w[plain], lam), taus)
     return out
+
+
+def _near_identity_bound(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray,
+                         lam: complex | None = None) -> np.ndarray:
+    """Per candidate (C,): an upper bound of :math:`\\sum_k \\|\\tau_k G_k\\|_1` is at most
+    :data:`~pin_env.core.near_identity.NEAR_IDENTITY_NORM` (the candidate then goes to the plain
+    path, which uses :func:`~pin_env.core.near_identity.log_rho_near_identity`).
+
+    With ``lam`` the reduced problem :math:`G_k = -\\lambda(rL_k + W)`; without it the full
+    :math:`D_k`, bounded by :math:`\\tau_k(\\|A\\|_1 + \\|rL_k + W\\|_1\\|\\Lambda\\|_1)`.
+    """
+    col = np.abs(system.r * system.laplacians).sum(axis=1)            # (p, N): column sums of |r L_k|
+    total = (col[None, :, :] + w[:, None, :]).max(axis=2) @ taus       # sum_k tau_k ||r L_k + W||_1
+    if lam is not None:
+        return abs(lam) * total <= NEAR_IDENTITY_NORM
+    bound = (total * np.abs(system.coupling).sum(axis=0).max()
+             + taus.sum() * np.abs(system.A).sum(axis=0).max())
+    return bound <= NEAR_IDENTITY_NORM
 
 
 def _check_exponent_range(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray) -> None:

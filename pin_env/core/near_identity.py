@@ -1,0 +1,131 @@
+"""ln ρ(R) with full relative accuracy when the period map is close to the identity (small T).
+
+For a small period every factor :math:`e^{\\tau_k G_k}` is close to :math:`I`, so is
+:math:`R`, and :math:`\\ln\\rho(R) \\approx T\\,\\bar b` is a tiny number; forming
+:math:`R` and taking :math:`\\ln\\rho(R)` loses about :math:`10^{-16}/T` of relative
+accuracy in :math:`b = \\ln\\rho(R)/T` (the rounding of :math:`1 + T\\bar b`). Here
+:math:`R - I` is formed directly instead, scaled by :math:`1/s` with
+:math:`s = \\sum_k \\tau_k` (= T):
+
+.. math::
+
+    Y_k = \\frac{e^{\\tau_k G_k} - I}{s} = \\frac{\\tau_k}{s} G_k\\,\\varphi_1(\\tau_k G_k),
+    \\qquad \\varphi_1(X) = \\sum_{j \\ge 0} \\frac{X^j}{(j+1)!},
+
+(a Taylor polynomial of :math:`\\varphi_1` after scaling :math:`X` down by
+:math:`2^{j}`, then j doublings :math:`E \\leftarrow E^2 + 2E` of
+:math:`E = e^X - I`, which never forms :math:`I + E`), and the product by
+
+.. math::
+
+    \\Sigma \\leftarrow Y_k + \\Sigma + s\\,Y_k \\Sigma ,
+    \\qquad \\Sigma = (R - I)/s .
+
+The eigenvalues of :math:`R` are :math:`1 + s\\nu` for the eigenvalues :math:`\\nu` of
+:math:`\\Sigma`, so
+
+.. math::
+
+    \\ln\\rho(R) = \\max_\\nu \\tfrac12 \\operatorname{log1p}\\bigl(2 s \\operatorname{Re}\\nu
+    + s^2 |\\nu|^2\\bigr),
+
+which keeps the relative accuracy of :math:`\\nu` (backward-stable eigenvalues of
+:math:`\\Sigma`: about :math:`10^{-16}\\,\\kappa\\,\\|\\Sigma\\|` absolute) for every
+:math:`T`. As :math:`T \\to 0`, :math:`\\Sigma \\to \\sum_k f_k G_k` and
+:math:`b \\to \\bar b`, the speed of the average system (:mod:`pin_env.core.average`).
+
+:mod:`pin_env.core.speed` uses this for every candidate whose total exponent
+:math:`\\sum_k \\|\\tau_k G_k\\|_1` is at most :data:`NEAR_IDENTITY_NORM`, where it is at
+least as accurate as the scaled product (which has an absolute error of a few ulps in
+:math:`\\ln\\rho`, i.e. about :math:`10^{-16}/T` in b); above it :math:`R` is far enough
+from :math:`I` for the scaled product.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pin_env.errors import PinEnvError
+
+__all__ = ["NEAR_IDENTITY_NORM", "log_rho_near_identity", "near_identity"]
+
+#: Candidates with sum_k ||tau_k G_k||_1 at most this use :func:`log_rho_near_identity`.
+NEAR_IDENTITY_NORM = 1.0
+#: The Taylor polynomial of phi_1 is used on matrices of 1-norm at most this (then doublings) ...
+_PHI_THETA = 0.25
+#: ... with this degree: the remainder 0.25^12/13! is below 2^-53 relative.
+_PHI_DEGREE = 11
+
+
+def near_identity(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """Which candidates of ``G`` (C, p, m, m) have :math:`\\sum_k \\|\\tau_k G_k\\|_1` ≤ :data:`NEAR_IDENTITY_NORM`."""
+    norms = np.abs(G).sum(axis=2).max(axis=2)          # (C, p): 1-norms of G_k
+    return (norms * np.asarray(taus)[None, :]).sum(axis=1) <= NEAR_IDENTITY_NORM
+
+
+def _scaled_expm1(G: np.ndarray, tau: float, scale: float) -> np.ndarray:
+    """:math:`(e^{\\tau G} - I)/s` for a stack G (C, m, m), s = ``scale``, never forming :math:`e^{\\tau G}`."""
+    C, m, _ = G.shape
+    norm = float(tau * np.abs(G).sum(axis=1).max()) if G.size else 0.0
+    doublings = max(0, math.ceil(math.log2(norm / _PHI_THETA))) if norm > _PHI_THETA else 0
+    h = tau / 2.0**doublings
+    X = h * G
+    eye = np.eye(m, dtype=G.dtype)
+    phi = eye + X / (_PHI_DEGREE + 1)                   # Horner: phi_1(X) = I + X/2 (I + X/3 (...))
+    for j in range(_PHI_DEGREE, 1, -1):
+        phi = eye + (X @ phi) / j
+    Y = (h / scale) * (G @ phi)                          # (e^X - I)/s
+    for _ in range(doublings):                           # E(2X) = E^2 + 2E, in units of s
+        Y = scale * (Y @ Y) + 2.0 * Y
+    return Y
+
+
+def log_rho_near_identity(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """:math:`\\ln\\rho(e^{\\tau_p G_p} \\cdots e^{\\tau_1 G_1})` through :math:`R - I` (module notes).
+
+    Accurate to about :math:`10^{-16}\\kappa\\|\\bar G\\|/|\\bar b|` relative in
+    :math:`\\ln\\rho(R)/T` however small T is; meant for
+    :math:`\\sum_k\\|\\tau_k G_k\\|_1 \\lesssim 1` (see :func:`near_identity`), where it
+    costs about as much as the exponentials.
+
+    Parameters
+    ----------
+    G : ndarray, shape (C, p, m, m), real or complex
+        Generators :math:`G_k` of every candidate.
+    taus : ndarray, shape (p,)
+        Dwell times :math:`\\tau_k = f_k T > 0`.
+
+    Returns
+    -------
+    ndarray, shape (C,)
+
+    Examples
+    --------
+    >>> G = np.array([[[[-1.0, 1.0], [0.0, -2.0]]]])
+    >>> float(log_rho_near_identity(G, np.array([1e-12])) / 1e-12)   # tends to max Re eig = -1
+    -1.0
+    """
+    G = np.asarray(G)
+    taus = np.asarray(taus, dtype=float)
+    C, p, m, _ = G.shape
+    scale = float(taus.sum())
+    if not scale > 0:
+        raise PinEnvError("the dwell times sum to zero: ln rho(R) of a zero period is not defined")
+    sigma = _scaled_expm1(G[:, 0], float(taus[0]), scale)
+    for k in range(1, p):
+        Y = _scaled_expm1(G[:, k], float(taus[k]), scale)
+        sigma = Y + sigma + scale * (Y @ sigma)
+    if not np.all(np.isfinite(sigma)):
+        raise PinEnvError("R - I of the period map is not finite in double precision; "
+                          "the inputs are too extreme")
+    nu = np.linalg.eigvals(sigma)                        # eigenvalues of R are 1 + s nu
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = 2.0 * scale * nu.real + (scale * np.abs(nu)) ** 2
+        values = 0.5 * np.log1p(x)
+    out = values.max(axis=1)
+    if not np.all(np.isfinite(out)):
+        raise PinEnvError("the period map R is numerically singular near the identity; "
+                          "the inputs are too extreme for double precision")
+    return out
