@@ -21,11 +21,13 @@ from pin_env.errors import ValidationError
 
 __all__ = [
     "MAX_EXACT_SUBSETS",
+    "TIE_RTOL",
     "PinningSetResult",
     "Ranking",
     "best_pinning_set",
     "optimal_gain",
     "rank_pinnings",
+    "tie_tolerance",
 ]
 
 #: Ties: two speeds within this relative distance count as equal (lowest index wins).
@@ -54,12 +56,20 @@ def _check_nodes(nodes: object, N: int, field: str = "nodes") -> np.ndarray:
     return values.astype(int)
 
 
+def tie_tolerance(best: object, rtol: float = TIE_RTOL) -> np.ndarray:
+    """How far above the smallest speed ``best`` a value still ties with it: ``rtol * |best|``.
+
+    Relative in b (equivalently in ln ρ(R) = b T at one period), so it means the same at
+    every period: an absolute floor would make every candidate tie once T b is tiny.
+    """
+    return rtol * np.abs(np.asarray(best, dtype=float))
+
+
 def argmin_lowest_index(values: np.ndarray, rtol: float = TIE_RTOL) -> int:
-    """Index of the smallest value, ties (within ``rtol``) going to the lowest index."""
+    """Index of the smallest value, ties (within ``rtol`` relative, :func:`tie_tolerance`) to the lowest index."""
     flat = np.asarray(values, dtype=float).ravel()
     best = flat.min()
-    tol = rtol * max(1.0, abs(best))
-    return int(np.flatnonzero(flat <= best + tol)[0])
+    return int(np.flatnonzero(flat <= best + tie_tolerance(best, rtol))[0])
 
 
 @dataclass(frozen=True)

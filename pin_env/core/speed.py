@@ -45,6 +45,13 @@ interval of the real parts of the eigenvalues of :math:`\\tau_k D_k` is narrow
 :math:`D_k` is reused across periods: the :math:`D_k` are often nearly defective and
 that shortcut is badly wrong.
 
+Small periods: when :math:`\\sum_k \\|f_k T D_k\\|_1 \\le 1` the product is close to the
+identity and forming it would cost about :math:`10^{-16}/T` of relative accuracy in b;
+such candidates go through :func:`pin_env.core.near_identity.log_rho_near_identity`
+(:math:`R - I` formed directly, ``log1p`` of its eigenvalues), which keeps b accurate
+to about 1e-14 relative down to :data:`MIN_PERIOD` and tends to the average system's
+:math:`\\bar b` as :math:`T \\to 0`. Periods below :data:`MIN_PERIOD` are refused.
+
 The dominant eigenvalue of the (renormalised) product :math:`P` is found by repeated
 squaring, :math:`Z = P^{2^j}` (renormalised), until :math:`Z` has numerical rank below
 8; a Rayleigh–Ritz step with :math:`P` itself on the range of :math:`Z` then gives the
@@ -130,6 +137,8 @@ __all__ = [
 
 #: The trace shift is used when tau * (Gershgorin width of the real parts) is at most this.
 _GERSHGORIN_SPAN = 600.0
+#: Smallest period T for which b is computed (ln ρ(R) = b T must stay a normal double).
+MIN_PERIOD = 1e-250
 #: Largest |entry| of f_k T D_k for which b is computed (double precision's working range).
 MAX_EXPONENT_ENTRY = 1e15
 #: Bytes of segment matrices built at once; larger candidate batches are processed in chunks.
@@ -179,8 +188,13 @@ def _blas_one_thread():
 
 
 def check_period(period: object) -> float:
-    """Validate a switching period :math:`T` (finite, > 0)."""
-    return as_positive_real(period, "period")
+    """Validate a switching period :math:`T` (finite, at least :data:`MIN_PERIOD`)."""
+    T = as_positive_real(period, "period")
+    if T < MIN_PERIOD:
+        raise ValidationError("period", repr(T), f"T ≥ {MIN_PERIOD:g}: below it ln ρ(R) = b T leaves double "
+                              "precision's normal range (b tends to the average system's b̄, "
+                              "pin_env.core.average.average_speeds_of)")
+    return T
 
 
 def _gain_matrix(system: SwitchedSystem, gains: object) -> np.ndarray:
@@ -1013,6 +1027,7 @@ def _log_rho_auto(system: object, w: np.ndarray, period: float, n_jobs: int | No
     """ln ρ(R) for the W diagonals ``w`` (C, N) by the dense or the sparse path (see :mod:`pin_env.core.sparse`)."""
     from pin_env.core.sparse import SparseSwitchedSystem, _sparse_log_rho_batch, use_dense
 
+    period = check_period(period)
     if use_dense(system, method, dense_max):
         dense = system.to_dense() if isinstance(system, SparseSwitchedSystem) else system
         return _log_rho_batch(dense, w, period, n_jobs=n_jobs)

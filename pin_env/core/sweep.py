@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pin_env.core.average import single_node_gain_matrix
-from pin_env.core.ranking import TIE_RTOL
+from pin_env.core.ranking import tie_tolerance
 from pin_env.core.speed import (
     _CHUNK_BYTES,
     _blas_one_thread,
@@ -174,8 +174,7 @@ class SpeedSweep:
         """(node position, gain position) of the smallest b at each period, shape (M, 2); ties to the lowest."""
         flat = self.speeds.reshape(self.periods.size, -1)
         best = flat.min(axis=1, keepdims=True)
-        tol = TIE_RTOL * np.maximum(1.0, np.abs(best))
-        k = np.argmax(flat <= best + tol, axis=1)
+        k = np.argmax(flat <= best + tie_tolerance(best), axis=1)
         return np.stack(np.divmod(k, self.gains.size), axis=1)
 
     def best(self) -> list[Pinning]:

@@ -44,7 +44,7 @@ import numpy as np
 import scipy.optimize
 
 from pin_env.core.average import _average_log_speeds, single_node_gain_matrix
-from pin_env.core.ranking import TIE_RTOL, argmin_lowest_index
+from pin_env.core.ranking import argmin_lowest_index, tie_tolerance
 from pin_env.core.speed import _general_generators
 from pin_env.core.sweep import _Evaluator
 from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real
@@ -154,7 +154,7 @@ def _first_root(bbar: np.ndarray, d: np.ndarray, i0: int) -> tuple[float, int | 
         with np.errstate(over="ignore", invalid="ignore"):
             return float(np.expm1(b0 * T) + 2.0 * _phi(np.array([d0 * T]))[0] - lower_envelope(T).min())
 
-    if bj.min() - b0 <= TIE_RTOL * max(1.0, abs(b0)):  # tied average winner: no interval is guaranteed
+    if bj.min() - b0 <= tie_tolerance(b0):  # tied average winner: no interval is guaranteed
         return 0.0, int(rivals[argmin_lowest_index(bj)])
     scale = float(max(np.abs(bbar).max(), d.max(), 1e-300))
     T = 1e-9 / scale
@@ -308,7 +308,7 @@ class SwitchPeriods:
 def _argmin_rows(values: np.ndarray) -> np.ndarray:
     """Row-wise argmin with ties (relative :data:`SWITCH_TIE_RTOL`) to the lowest index."""
     best = values.min(axis=1, keepdims=True)
-    return np.argmax(values <= best + SWITCH_TIE_RTOL * np.maximum(1.0, np.abs(best)), axis=1)
+    return np.argmax(values <= best + tie_tolerance(best, SWITCH_TIE_RTOL), axis=1)
 
 
 def _hidden(f0: np.ndarray, f1: np.ndarray, atol: float) -> np.ndarray:
