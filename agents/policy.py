@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import Agent, NodeScoreAgent
+from agents.loading import load_model, load_vecnormalize
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.envs.budget import PinningBudgetEnv
 from pin_env.envs.common import PinningEnvBase, one_blas_thread
@@ -189,6 +190,10 @@ class PolicyAgent(Agent):
         ``env_kwargs``, written by ``training/train.py``) and ``vecnormalize.pkl``; the
         arguments override them. Without either: ``env_id`` defaults to
         ``pin_env/Pinning-v0`` (with ``action_format="discrete"`` for DQN) and no normalization.
+
+        Trusted input only: the model zip and ``vecnormalize.pkl`` unpickle Python objects
+        (SB3's format) and can run code (see :mod:`agents.loading`); a ``vecnormalize.pkl``
+        beside the model is loaded automatically.
         """
         path = Path(path)
         if path.is_dir():
@@ -215,15 +220,15 @@ class PolicyAgent(Agent):
             return gym.make(env_id, **kwargs)
 
         env = make_env()
-        model = cls_.load(str(model_path), device="cpu")
+        model = load_model(cls_, model_path)
         stats = None
         vec_path = Path(vecnormalize) if vecnormalize is not None else folder / "vecnormalize.pkl"
         if vecnormalize is not None or vec_path.is_file():
-            from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+            from stable_baselines3.common.vec_env import DummyVecEnv
 
             if not vec_path.is_file():
                 raise ValidationError("vecnormalize", str(vec_path), "a VecNormalize statistics file")
-            stats = VecNormalize.load(str(vec_path), DummyVecEnv([make_env]))
+            stats = load_vecnormalize(vec_path, DummyVecEnv([make_env]))
             stats.training = False
             stats.norm_reward = False
         agent = cls(model, env, vecnormalize=stats, deterministic=deterministic, name=name)

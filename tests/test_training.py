@@ -166,11 +166,11 @@ def _scorer_model(env_id="pin_env/Pinning-v0", **env_kwargs):
 
 def test_policy_kwargs_from_yaml_strings():
     from training.policies import NodeScoringPolicy
-    from training.train import _eval_policy_kwargs, _resolve_policy, load_hyperparams
+    from training.train import _resolve_policy, load_hyperparams, parse_policy_kwargs
 
     hp = load_hyperparams("ppo", "pin_env/Pinning-v0", str(ROOT / "training" / "hyperparams" / "ppo_scorer.yml"))
     assert _resolve_policy(hp["policy"]) is NodeScoringPolicy
-    assert _eval_policy_kwargs(hp["policy_kwargs"])["num_gains"] == 3
+    assert parse_policy_kwargs(hp["policy_kwargs"])["num_gains"] == 3
     assert _resolve_policy("MlpPolicy") == "MlpPolicy"
 
 
@@ -302,12 +302,13 @@ def test_train_multi_agent_through_supersuit_resume_and_play(tmp_path):
     assert results["oracle"]["top1"] == 1.0 and results["policy"]["normalized_regret"] >= 0
 
 
-def test_train_refuses_dqn_on_the_multi_agent_env(tmp_path):
+def test_train_refuses_dqn_on_the_multi_agent_env(tmp_path, capsys):
     from training.train import main
 
-    with pytest.raises(SystemExit, match="not supported"):
+    with pytest.raises(SystemExit) as exc:
         main(["--algo", "dqn", "--env", "pin_env/multi_pinning-v0", "--out", str(tmp_path / "x"),
               "--conf-file", str(ROOT / "training" / "hyperparams" / "ppo_marl.yml")])
+    assert exc.value.code == 2 and "not supported" in capsys.readouterr().err
 
 
 # --- shipped models ------------------------------------------------------------------------------------------

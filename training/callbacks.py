@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import csv
-import os
+import io
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -12,6 +12,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from training.checkpoints import atomic_write_text
 from training.compare import AGREE_RTOL  # a choice "agrees" when b ≤ b* + AGREE_RTOL·max(1, |b*|)
 
 
@@ -78,8 +79,11 @@ def evaluate_on_parallel_env(model, make_env: Callable[[], object], seeds: list[
 class OracleEvalCallback(BaseCallback):
     """Every ``eval_freq`` steps: top-1 agreement and regret against the oracle, to TensorBoard and a CSV.
 
-    The CSV is appended to (one flushed, fsynced line per evaluation), so a killed and resumed run
-    keeps every earlier line.
+    The CSV has exactly one row per evaluation, in step order, whatever kills and resumes happened:
+    it is rewritten atomically after every evaluation (never a partial line); when training
+    (re)starts at step s, rows after s (from a killed session whose work is redone) are dropped,
+    and the evaluation due at s is made if the kill came between the checkpoint at s and its
+    evaluation. :meth:`evaluate` works without training (``--timesteps 0``, a finished run).
     """
 
     FIELDS = ("timesteps", "top1", "regret", "median_regret", "normalized_regret", "episodes", "wall_time")
@@ -97,33 +101,71 @@ class OracleEvalCallback(BaseCallback):
         self.last: dict | None = None
         self.last_timesteps: int | None = None
 
-    def _on_training_start(self) -> None:
-        self._next = (self.model.num_timesteps // self.eval_freq + 1) * self.eval_freq
+    # --- the CSV -----------------------------------------------------------------------------------
+    def rows(self) -> list[dict]:
+        """The rows of the CSV (those with a valid integer ``timesteps``), in file order."""
+        try:
+            with open(self.log_path, newline="", encoding="utf-8") as fh:
+                rows = list(csv.DictReader(fh))
+        except (OSError, UnicodeDecodeError, csv.Error):
+            return []
+        return [r for r in rows if str(r.get("timesteps", "")).isdigit() and all(r.get(k) for k in self.FIELDS)]
 
-    def _evaluate(self) -> None:
-        result = (evaluate_on_parallel_env(self.model, self.make_env, self.seeds) if self.parallel
-                  else evaluate_on_env(self.model, self.make_env, self.seeds, self.masked))
-        self.last = result
-        self.last_timesteps = int(self.model.num_timesteps)
-        for key in ("top1", "regret", "normalized_regret"):
-            self.logger.record(f"eval/{key}", result[key])
-        row = dict(result, timesteps=int(self.model.num_timesteps), wall_time=time.time())
-        new = not self.log_path.exists()
-        self.log_path.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.log_path, "a", newline="", encoding="utf-8") as fh:
-            writer = csv.DictWriter(fh, fieldnames=self.FIELDS)
-            if new:
-                writer.writeheader()
+    def _write(self, rows: list[dict]) -> None:
+        buffer = io.StringIO(newline="")
+        writer = csv.DictWriter(buffer, fieldnames=self.FIELDS, lineterminator="\n")
+        writer.writeheader()
+        for row in rows:
             writer.writerow({k: row[k] for k in self.FIELDS})
-            fh.flush()
-            os.fsync(fh.fileno())
+        atomic_write_text(self.log_path, buffer.getvalue())
+
+    def evaluated_at(self, timesteps: int) -> bool:
+        """Whether the CSV has the row of step ``timesteps``."""
+        return any(int(r["timesteps"]) == int(timesteps) for r in self.rows())
+
+    def resume_at(self, timesteps: int) -> bool:
+        """Drop the rows after ``timesteps``; True if the evaluation due at ``timesteps`` is missing.
+
+        It is due when the last kept row lies in an earlier ``eval_freq`` interval than
+        ``timesteps`` (the evaluation of the crossing step never got written).
+        """
+        rows = self.rows()
+        keep = [r for r in rows if int(r["timesteps"]) <= timesteps]
+        if len(keep) != len(rows):
+            self._write(keep)
+        if timesteps < self.eval_freq:
+            return False
+        last = int(keep[-1]["timesteps"]) if keep else 0
+        return last // self.eval_freq < timesteps // self.eval_freq
+
+    # --- evaluation --------------------------------------------------------------------------------
+    def evaluate(self, model) -> dict:
+        """Evaluate ``model`` now and append its row (whether or not training runs)."""
+        result = (evaluate_on_parallel_env(model, self.make_env, self.seeds) if self.parallel
+                  else evaluate_on_env(model, self.make_env, self.seeds, self.masked))
+        steps = int(model.num_timesteps)
+        self.last = result
+        self.last_timesteps = steps
+        if getattr(self, "model", None) is model:          # attached to a training run: TensorBoard too
+            for key in ("top1", "regret", "normalized_regret"):
+                self.logger.record(f"eval/{key}", result[key])
+        row = dict(result, timesteps=steps, wall_time=time.time())
+        rows = [r for r in self.rows() if int(r["timesteps"]) < steps]
+        self._write(rows + [row])
         if self.verbose:
-            print(f"eval at {row['timesteps']}: top-1 {result['top1']:.3f}, "
+            print(f"eval at {steps}: top-1 {result['top1']:.3f}, "
                   f"normalized regret {result['normalized_regret']:.4f}")
+        return result
+
+    def _on_training_start(self) -> None:
+        steps = int(self.model.num_timesteps)
+        if self.resume_at(steps):
+            self.evaluate(self.model)
+        self._next = (steps // self.eval_freq + 1) * self.eval_freq
 
     def _on_step(self) -> bool:
         if self.model.num_timesteps >= self._next:
-            self._evaluate()
+            self.evaluate(self.model)
             self._next = (self.model.num_timesteps // self.eval_freq + 1) * self.eval_freq
         return True
 

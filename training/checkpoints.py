@@ -4,6 +4,14 @@ A checkpoint is written to a temporary file in the same folder, flushed to disk 
 renamed over its final name (``os.replace`` is atomic on POSIX), then ``latest.json``
 is replaced the same way. A run killed at any moment leaves either the previous
 checkpoint or the new one, never a truncated file; ``--resume`` reads ``latest.json``.
+Temporary files a kill left behind are deleted by :func:`remove_temporaries` (``training/train.py``
+calls it when it starts). Files get the permissions of an ordinary file (``0666`` less the umask).
+
+Trusted input only: a checkpoint's ``model_*.zip`` (SB3's format holds cloudpickled Python
+objects, and SB3 unpickles them on load), ``vecnormalize_*.pkl`` and ``replay_buffer_*.pkl``
+(``pickle``) can run code when loaded. Resume only run folders you wrote yourself.
+:func:`latest_checkpoint` accepts only file names inside the checkpoint folder itself, so a
+``latest.json`` cannot point the loader anywhere else.
 """
 
 from __future__ import annotations
@@ -11,6 +19,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -31,8 +40,23 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
+#: Temporary files of :func:`atomic_write` are named ``.<final name>.<random>.tmp<suffix>``.
+_TEMPORARY_GLOB = ".*.tmp*"
+
+
+def _file_mode() -> int:
+    """0o666 less the process umask: the mode ``open()`` would give a new file."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def atomic_write(path: Path, write) -> None:
-    """Call ``write(tmp_path)`` then atomically move the finished file to ``path``."""
+    """Call ``write(tmp_path)`` then atomically move the finished file to ``path``.
+
+    The temporary file sits in the same folder (same file system, so ``os.replace`` is atomic),
+    is fsynced before the rename and gets an ordinary file's mode; it is deleted if ``write`` fails.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
@@ -41,11 +65,24 @@ def atomic_write(path: Path, write) -> None:
         write(tmp)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
+        os.chmod(tmp, _file_mode())
         os.replace(tmp, path)
         _fsync_dir(path.parent)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def remove_temporaries(folder: Path) -> list[Path]:
+    """Delete the temporary files of :func:`atomic_write` a killed run left in ``folder``; returns them."""
+    folder = Path(folder)
+    removed = []
+    if folder.is_dir():
+        for tmp in folder.glob(_TEMPORARY_GLOB):
+            if tmp.is_file():
+                tmp.unlink()
+                removed.append(tmp)
+    return removed
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -87,15 +124,91 @@ def _prune(folder: Path, keep: int) -> None:
 
 
 def latest_checkpoint(folder: Path) -> dict[str, Any] | None:
-    """The record of the last complete checkpoint in ``folder`` (paths made absolute), or None."""
-    path = Path(folder) / LATEST
+    """The record of the last complete checkpoint in ``folder`` (paths made absolute), or None.
+
+    Every file ``latest.json`` names must be a plain file name inside ``folder`` (no ``/``,
+    no ``..``, not absolute) that exists there; anything else raises ``ValueError``, so a
+    crafted ``latest.json`` cannot make the resume load a file from elsewhere. The files
+    themselves are still trusted input (see the module notes).
+    """
+    folder = Path(folder)
+    path = folder / LATEST
     if not path.exists():
         return None
-    record = json.loads(path.read_text(encoding="utf-8"))
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise ValueError(f"{path}: not a readable checkpoint record ({exc.__class__.__name__})") from None
+    if not isinstance(record, dict) or not isinstance(record.get("model"), str) \
+            or isinstance(record.get("timesteps"), bool) or not isinstance(record.get("timesteps"), int):
+        raise ValueError(f"{path}: expected {{\"timesteps\": int, \"model\": file name, ...}}")
+    root = folder.resolve()
     for key in ("model", "vecnormalize", "replay_buffer"):
-        if key in record:
-            record[key] = str(Path(folder) / record[key])
+        if key not in record:
+            continue
+        name = record[key]
+        target = (folder / name).resolve() if isinstance(name, str) else None
+        if (target is None or Path(name).name != name or name in ("", ".", "..") or target.parent != root
+                or not target.is_file()):
+            raise ValueError(f"{path}: {key!r} is {str(name)[:80]!r}; expected the name of a file inside {folder}")
+        record[key] = str(folder / name)
     return record
+
+
+class SessionClock(BaseCallback):
+    """Wall time of training, summed over every session of a run, kills included.
+
+    ``sessions.json`` in the run folder lists one entry per session (``start``, ``train_seconds``);
+    the running session's entry is rewritten atomically at most every ``interval`` seconds and
+    when training ends, so a killed session loses at most ``interval`` seconds of its time.
+    """
+
+    FILE = "sessions.json"
+
+    def __init__(self, folder: Path, interval: float = 0.25, resume: bool = True):
+        super().__init__(0)
+        self.path = Path(folder) / self.FILE
+        self.interval = float(interval)
+        self.sessions = read_sessions(folder) if resume else []
+        self.entry = {"start": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "train_seconds": 0.0}
+        self.sessions.append(self.entry)
+        self._start: float | None = None
+        self._written = -float("inf")
+
+    def _on_training_start(self) -> None:
+        self._start = time.perf_counter()
+        self.write()
+
+    def write(self) -> None:
+        if self._start is not None:
+            self.entry["train_seconds"] = round(time.perf_counter() - self._start, 3)
+        atomic_write_text(self.path, json.dumps(self.sessions, indent=1) + "\n")
+        self._written = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        if time.perf_counter() - self._written >= self.interval:
+            self.write()
+        return True
+
+    def _on_training_end(self) -> None:
+        self.write()
+
+    @property
+    def total_seconds(self) -> float:
+        return float(sum(s["train_seconds"] for s in self.sessions))
+
+
+def read_sessions(folder: Path) -> list[dict[str, Any]]:
+    """The sessions recorded by :class:`SessionClock` in a run folder (empty if none or unreadable)."""
+    path = Path(folder) / SessionClock.FILE
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+        return []
+    if not isinstance(data, list):
+        return []
+    return [s for s in data if isinstance(s, dict) and isinstance(s.get("train_seconds"), (int, float))
+            and not isinstance(s.get("train_seconds"), bool)]
 
 
 class AtomicCheckpointCallback(BaseCallback):

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.loading import load_model
+
 HEURISTICS = ("average_system", "grounded_laplacian", "out_degree", "pagerank", "eigenvector", "left_eigenvector",
               "closeness", "betweenness", "random")
 SPEC = {"family": "erdos_renyi", "num_nodes": 10, "num_topologies": 4, "edge_prob": 0.3, "directed": True,
@@ -180,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     names = [h for h in args.heuristics.split(",") if h]
     from stable_baselines3 import PPO
 
-    model = PPO.load(args.model, device="cpu")
+    model = load_model(PPO, args.model)
     multi = getattr(model.policy, "obs_spec", None) is not None and model.policy.obs_spec.controllers > 0
     if multi and args.k != model.policy.obs_spec.controllers:
         p.error(f"--k {args.k}: {args.model} is a multi-controller policy for k = {model.policy.obs_spec.controllers}")

@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import Agent, make_agent, registered_agents
+from agents.loading import load_model
 from pin_env.core.ranking import Ranking, rank_pinnings
 from pin_env.core.speed import sync_speed
 from pin_env.core.system import Pinning
@@ -624,7 +625,7 @@ def _pair_agent(text: str):
         file = file / "model.zip"
     if not file.is_file():
         raise ValidationError("--pair-policy", repr(text), "NAME=PATH with PATH a model .zip or a run folder")
-    model = PPO.load(file, device="cpu")
+    model = load_model(PPO, file)
     spec = getattr(model.policy, "obs_spec", None)
     if spec is None or not (spec.budget or spec.controllers == 2):
         raise ValidationError("--pair-policy", repr(text), "a NodeScoringPolicy trained on PinningBudget-v0 or on "

@@ -57,6 +57,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 
 from agents.base import Agent
+from agents.loading import load_model
 from pin_env.core.average import average_speeds_of
 from pin_env.core.system import SwitchedSystem, laplacian_from_adjacency
 
@@ -452,11 +453,11 @@ def observation_for(system: SwitchedSystem, period: float, gains: Sequence[float
 
 
 def _load_ppo(model):
-    """A PPO model: loaded (on the CPU) from a path, or returned as given."""
+    """A PPO model: loaded (on the CPU) from a path (trusted input only: :mod:`agents.loading`), or as given."""
     if isinstance(model, (str, bytes)) or hasattr(model, "__fspath__"):
         from stable_baselines3 import PPO
 
-        return PPO.load(model, device="cpu")
+        return load_model(PPO, model)
     return model
 
 

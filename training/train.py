@@ -4,13 +4,21 @@
         --timesteps 100000 --seed 0 [--resume] [--out runs/ppo-pinning-s0]
 
 Hyperparameters come from ``training/hyperparams/<algo>.yml`` (rl-zoo3's format: a top-level key per env id
-or ``default``; ``n_envs``, ``n_timesteps``, ``policy``, ``policy_kwargs`` (a string, evaluated), ``normalize``,
+or ``default``; ``n_envs``, ``n_timesteps``, ``policy``, ``policy_kwargs`` (a string in a small literal
+grammar, :func:`parse_policy_kwargs`: never ``eval``), ``normalize``,
 ``env_kwargs``, and the algorithm's own arguments), so the same files work with
 ``python -m rl_zoo3.train --algo ppo --env pin_env/Pinning-v0 --gym-packages pin_env --conf-file ...``.
 
 The run folder holds ``checkpoints/`` (atomic, see :mod:`training.checkpoints`), ``tb/`` (TensorBoard),
-``eval.csv`` (top-1 agreement and regret against the oracle on held-out seeds), ``model.zip`` (final),
-and ``run.json`` (command, seed, versions, wall time).
+``eval.csv`` (top-1 agreement and regret against the oracle on held-out seeds, one row per evaluation),
+``model.zip`` and ``vecnormalize.pkl`` (final, written atomically), ``sessions.json`` (training time of
+every session, killed ones included) and ``run.json`` (command, seed, versions, wall time summed over
+the sessions). A run killed at any point resumes with ``--resume``, also after its last checkpoint or
+with ``--timesteps 0``; temporary files of a killed write are removed when the next session starts.
+
+Trusted input only: ``--resume`` loads the checkpoint's model zip, ``vecnormalize.pkl`` and replay
+buffer, which unpickle Python objects (SB3's format) and can run code; resume only folders you wrote.
+Bad arguments exit with status 2 and one line on stderr.
 
 ``--env pin_env/multi_pinning-v0`` trains the PettingZoo multi-controller env through SuperSuit
 (:func:`pin_env.envs.multi_pinning.make_sb3_vec_env`: one vector slot per controller, one shared
@@ -22,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import platform
 import sys
 import time
@@ -60,17 +67,74 @@ def load_hyperparams(algo: str, env_id: str, path: str | None = None) -> dict[st
     raise SystemExit(f"train: error: {file} has no section for {env_id!r} (nor 'default')")
 
 
-def _eval_policy_kwargs(text: str | dict | None) -> dict:
+#: Largest nesting depth and length of a ``policy_kwargs`` string.
+_KWARGS_MAX_DEPTH = 20
+_KWARGS_MAX_CHARS = 10_000
+
+
+def parse_policy_kwargs(text: str | dict | None) -> dict:
+    """``policy_kwargs`` of a YAML file: a dict, or a string in a small whitelisted grammar (no ``eval``).
+
+    The string is parsed with :func:`ast.parse` and only these are accepted: numbers, strings,
+    ``True``/``False``/``None``, lists, tuples, dicts with string keys, ``dict(key=value, ...)``,
+    ``nn.<activation>`` (a class of ``torch.nn.modules.activation``, e.g. ``nn.ReLU``) and
+    ``policies.<name>`` (a name of :mod:`training.policies`), e.g.
+    ``"dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), activation_fn=nn.Tanh)"``. Anything else
+    (attribute chains, other calls, names, operators) raises ``ValueError`` naming ``policy_kwargs``.
+    """
     if text is None:
         return {}
     if isinstance(text, dict):
         return text
-    import torch.nn as nn
+    if not isinstance(text, str) or len(text) > _KWARGS_MAX_CHARS:
+        raise ValueError(f"policy_kwargs: got {str(text)[:80]!r}; expected a dict or a string "
+                         f"\"dict(...)\" of at most {_KWARGS_MAX_CHARS} characters")
+    import ast
+
+    import torch.nn.modules.activation as activations
 
     from training import policies
 
-    namespace = {"dict": dict, "nn": nn, "policies": policies}
-    return eval(text, {"__builtins__": {}}, namespace)  # noqa: S307 - trusted, project-owned YAML
+    def fail(node, why: str):
+        snippet = ast.get_source_segment(text, node) if hasattr(node, "lineno") else text
+        raise ValueError(f"policy_kwargs: got {str(snippet)[:80]!r} ({why}); expected literals, dict(...), "
+                         "nn.<activation> or policies.<name>")
+
+    def value(node, depth: int):
+        if depth > _KWARGS_MAX_DEPTH:
+            fail(node, "nested too deeply")
+        if isinstance(node, ast.Constant) and (node.value is None or isinstance(node.value, (bool, int, float, str))):
+            return node.value
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)) \
+                and isinstance(node.operand, ast.Constant) and type(node.operand.value) in (int, float):
+            return -node.operand.value if isinstance(node.op, ast.USub) else node.operand.value
+        if isinstance(node, (ast.List, ast.Tuple)):
+            items = [value(e, depth + 1) for e in node.elts]
+            return items if isinstance(node, ast.List) else tuple(items)
+        if isinstance(node, ast.Dict):
+            if any(k is None or not (isinstance(k, ast.Constant) and isinstance(k.value, str)) for k in node.keys):
+                fail(node, "a dict key that is not a string")
+            return {k.value: value(v, depth + 1) for k, v in zip(node.keys, node.values, strict=True)}
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict":
+            if node.args or any(k.arg is None for k in node.keywords):
+                fail(node, "dict() takes only key=value arguments here")
+            return {k.arg: value(k.value, depth + 1) for k in node.keywords}
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
+            if node.value.id == "nn" and node.attr in activations.__all__:
+                return getattr(activations, node.attr)
+            if node.value.id == "policies" and node.attr in policies.__all__:
+                return getattr(policies, node.attr)
+        fail(node, "not in the accepted grammar")
+
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+    except (SyntaxError, ValueError, RecursionError, MemoryError) as exc:
+        raise ValueError(f"policy_kwargs: got {text[:80]!r} (not parsable: {exc.__class__.__name__}); "
+                         "expected a string \"dict(...)\"") from None
+    result = value(tree.body, 0)
+    if not isinstance(result, dict):
+        raise ValueError(f"policy_kwargs: got {text[:80]!r}; expected a dict(...)")
+    return result
 
 
 def _resolve_policy(name):
@@ -119,14 +183,39 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _fail(message: str) -> SystemExit:
+    """Print one line ``train: error: ...`` to stderr; the SystemExit to raise (status 2)."""
+    text = "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in message)
+    print(f"train: error: {text}", file=sys.stderr)
+    return SystemExit(2)
+
+
+def _run_folder(path: Path) -> Path:
+    """Create the run folder (and its checkpoints/) or fail with one line."""
+    try:
+        (path / "checkpoints").mkdir(parents=True, exist_ok=True)
+        probe = path / ".write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except (OSError, ValueError) as exc:
+        why = getattr(exc, "strerror", None) or exc
+        raise _fail(f"--out: got {str(path)[:200]!r} ({exc.__class__.__name__}: {why}); "
+                    "expected a folder that can be created and written") from None
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         env_kwargs_cli = json.loads(args.env_kwargs)
-    except json.JSONDecodeError as exc:
-        raise SystemExit(f"train: error: --env-kwargs: invalid JSON ({exc.msg})") from None
+    except (json.JSONDecodeError, RecursionError) as exc:
+        raise _fail(f"--env-kwargs: invalid JSON ({getattr(exc, 'msg', 'nested too deeply')})") from None
     if not isinstance(env_kwargs_cli, dict):
-        raise SystemExit("train: error: --env-kwargs: expected a JSON object")
+        raise _fail("--env-kwargs: expected a JSON object")
+    for name in ("timesteps", "checkpoint_freq", "eval_freq", "eval_episodes"):
+        value = getattr(args, name)
+        if value is not None and value < 0:
+            raise _fail(f"--{name.replace('_', '-')}: got {value}; expected an integer ≥ 0")
 
     import gymnasium as gym
     import torch
@@ -135,8 +224,16 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3.common.vec_env import VecNormalize
 
     import pin_env  # noqa: F401  (registers the environments)
+    from agents.loading import load_model, load_vecnormalize
     from training.callbacks import OracleEvalCallback, StopAfterSeconds
-    from training.checkpoints import AtomicCheckpointCallback, atomic_write_text, latest_checkpoint
+    from training.checkpoints import (
+        AtomicCheckpointCallback,
+        SessionClock,
+        atomic_write,
+        atomic_write_text,
+        latest_checkpoint,
+        remove_temporaries,
+    )
 
     torch.set_num_threads(max(1, args.threads))
     hp = load_hyperparams(args.algo, args.env, args.conf_file)
@@ -146,22 +243,30 @@ def main(argv: list[str] | None = None) -> int:
     total = int(args.timesteps if args.timesteps is not None else float(hp.pop("n_timesteps", 100_000)))
     hp.pop("n_timesteps", None)
     policy = _resolve_policy(hp.pop("policy", "MlpPolicy"))
-    policy_kwargs = _eval_policy_kwargs(hp.pop("policy_kwargs", None))
+    try:
+        policy_kwargs = parse_policy_kwargs(hp.pop("policy_kwargs", None))
+    except ValueError as exc:
+        raise _fail(str(exc)) from None
     normalize = hp.pop("normalize", False)
     normalize_kwargs = hp.pop("normalize_kwargs", {}) or {}
     for key in ZOO_KEYS & set(hp):
-        raise SystemExit(f"train: error: the YAML key {key!r} is not supported by this script")
+        raise _fail(f"the YAML key {key!r} is not supported by this script")
     if args.algo == "dqn":
         env_kwargs.setdefault("action_format", "discrete")
 
     short = args.env.split("/")[-1].split("-")[0].lower()
-    out = Path(args.out or f"runs/{args.algo}-{short}-s{args.seed}")
+    out = _run_folder(Path(args.out or f"runs/{args.algo}-{short}-s{args.seed}"))
     ckpt_dir = out / "checkpoints"
-    out.mkdir(parents=True, exist_ok=True)
+    for folder in (out, ckpt_dir):               # what a killed atomic write left behind
+        remove_temporaries(folder)
+    try:
+        record = latest_checkpoint(ckpt_dir) if args.resume else None
+    except ValueError as exc:
+        raise _fail(f"--resume: {exc}") from None
     multi_agent = args.env in MULTI_AGENT_ENVS
     if multi_agent:
         if args.algo in ("dqn", "maskable_ppo"):
-            raise SystemExit(f"train: error: --algo {args.algo} is not supported for {args.env} (use ppo or a2c)")
+            raise _fail(f"--algo {args.algo} is not supported for {args.env} (use ppo or a2c)")
         from pin_env.envs import multi_pinning
 
         multi_pinning.parallel_env(**env_kwargs).close()  # fail fast on bad kwargs
@@ -177,16 +282,15 @@ def main(argv: list[str] | None = None) -> int:
         venv = make_vec_env(args.env, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs,
                             vec_env_cls=vec_env_cls,
                             vec_env_kwargs={"start_method": "fork"} if vec_env_cls is not None else None)
-    record = latest_checkpoint(ckpt_dir) if args.resume else None
     if args.resume and record is None:
         print(f"no checkpoint in {ckpt_dir}: starting from scratch")
     if normalize:
         nk = {"norm_reward": False} | (normalize_kwargs if isinstance(normalize_kwargs, dict) else {})
-        venv = VecNormalize.load(record["vecnormalize"], venv) if record and "vecnormalize" in record \
+        venv = load_vecnormalize(record["vecnormalize"], venv) if record and "vecnormalize" in record \
             else VecNormalize(venv, **nk)
     cls = algo_class(args.algo)
     if record:
-        model = cls.load(record["model"], env=venv, device="cpu")
+        model = load_model(cls, record["model"], env=venv)
         if "replay_buffer" in record:
             model.load_replay_buffer(record["replay_buffer"])
         print(f"resumed from {record['model']} at {model.num_timesteps} steps")
@@ -195,7 +299,8 @@ def main(argv: list[str] | None = None) -> int:
                     policy_kwargs=policy_kwargs, verbose=args.verbose, **hp)
     remaining = total - int(model.num_timesteps)
 
-    callbacks = [AtomicCheckpointCallback(args.checkpoint_freq, ckpt_dir)]
+    clock = SessionClock(out, resume=args.resume)
+    callbacks = [clock, AtomicCheckpointCallback(args.checkpoint_freq, ckpt_dir)]
     eval_cb = None
     if args.eval_freq > 0 and args.eval_episodes > 0:
         eval_kwargs = dict(env_kwargs, oracle_in_info=True)
@@ -216,28 +321,30 @@ def main(argv: list[str] | None = None) -> int:
     if remaining > 0:
         model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=record is None,
                     tb_log_name="run", progress_bar=not args.no_progress)
+    else:                                        # finished already (or --timesteps 0): nothing to train
+        clock.write()
+        if eval_cb is not None:
+            eval_cb.resume_at(int(model.num_timesteps))
     elapsed = time.perf_counter() - start
-    model.save(out / "model.zip")
-    if isinstance(model.get_vec_normalize_env(), VecNormalize):
-        model.get_vec_normalize_env().save(str(out / "vecnormalize.pkl"))
-    if eval_cb is not None and (not os.path.exists(out / "eval.csv") or eval_cb.last is None
-                                or eval_cb.last_timesteps != model.num_timesteps):
-        eval_cb._evaluate()
+    atomic_write(out / "model.zip", lambda tmp: model.save(tmp))
+    vecnorm = model.get_vec_normalize_env()
+    if isinstance(vecnorm, VecNormalize):
+        atomic_write(out / "vecnormalize.pkl", lambda tmp: vecnorm.save(tmp))
+    if eval_cb is not None and not eval_cb.evaluated_at(int(model.num_timesteps)):
+        eval_cb.evaluate(model)
+    elif eval_cb is not None and eval_cb.last is None:
+        eval_cb.last = {k: float(v) for k, v in eval_cb.rows()[-1].items() if k != "timesteps"}
     info = {"command": "python -m training.train " + " ".join(sys.argv[1:] if argv is None else argv),
             "algo": args.algo, "env": args.env, "env_kwargs": env_kwargs, "seed": args.seed,
-            "timesteps": int(model.num_timesteps), "train_seconds_this_session": round(elapsed, 1),
+            "timesteps": int(model.num_timesteps),
+            "train_seconds_this_session": round(clock.entry["train_seconds"], 1),
             "hyperparams": {k: (v if isinstance(v, (int, float, str, bool)) else str(v)) for k, v in hp.items()},
             "policy": getattr(policy, "__name__", str(policy)), "policy_kwargs": str(policy_kwargs),
             "versions": package_versions(),
             "final_eval": eval_cb.last if eval_cb is not None else None}
-    previous = out / "run.json"
-    if record and previous.exists():
-        old = json.loads(previous.read_text())
-        info["train_seconds_total"] = round(old.get("train_seconds_total", old.get("train_seconds_this_session", 0))
-                                            + elapsed, 1)
-    else:
-        info["train_seconds_total"] = round(elapsed, 1)
-    atomic_write_text(previous, json.dumps(info, indent=2) + "\n")
+    info["train_seconds_total"] = round(clock.total_seconds, 1)   # every session of the run, kills included
+    info["sessions"] = len(clock.sessions)
+    atomic_write_text(out / "run.json", json.dumps(info, indent=2) + "\n")
     print(f"saved {out / 'model.zip'} after {model.num_timesteps} steps ({elapsed:.0f} s)")
     if eval_cb is not None and eval_cb.last:
         print(f"oracle agreement {eval_cb.last['top1']:.3f}, "
