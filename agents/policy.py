@@ -208,7 +208,13 @@ class PolicyAgent(Agent):
             raise ValidationError("algo", "none (no run.json next to the model)", f"one of {sorted(ALGORITHMS)}")
         cls_ = _algorithm_class(algo)
         env_id = env_id or run.get("env") or DEFAULT_ENV_ID
-        kwargs = dict(run.get("env_kwargs") or {}) if env_kwargs is None else dict(env_kwargs)
+        if not isinstance(env_id, str):
+            raise ValidationError("policy", f"{folder / 'run.json'}: env = {str(env_id)[:60]!r}", "an env id string")
+        kwargs = (run.get("env_kwargs") or {}) if env_kwargs is None else env_kwargs
+        if not isinstance(kwargs, dict):
+            raise ValidationError("policy", f"env_kwargs = {str(kwargs)[:60]!r} (from {folder / 'run.json'})",
+                                  "a JSON object of env kwargs")
+        kwargs = dict(kwargs)
         if algo == "dqn" and env_id == DEFAULT_ENV_ID:
             kwargs.setdefault("action_format", "discrete")
 
@@ -219,8 +225,21 @@ class PolicyAgent(Agent):
         def make_env():
             return gym.make(env_id, **kwargs)
 
-        env = make_env()
-        model = load_model(cls_, model_path)
+        try:
+            env = make_env()
+        except gym.error.Error as exc:
+            raise ValidationError("policy", f"env {env_id!r} ({exc.__class__.__name__})",
+                                  "a registered environment id (run.json's 'env')") from None
+        except TypeError as exc:
+            raise ValidationError("policy", f"env_kwargs of {env_id!r} ({exc})",
+                                  "the env's keyword arguments") from None
+        try:
+            model = load_model(cls_, model_path)
+        except (ValidationError, PinEnvError):
+            raise
+        except Exception as exc:  # noqa: BLE001 - a broken file can fail anywhere inside SB3, torch or pickle
+            raise ValidationError("policy", f"{model_path} (unreadable: {exc.__class__.__name__})",
+                                  f"a {algo} model zip saved by SB3") from None
         stats = None
         vec_path = Path(vecnormalize) if vecnormalize is not None else folder / "vecnormalize.pkl"
         if vecnormalize is not None or vec_path.is_file():
@@ -228,7 +247,11 @@ class PolicyAgent(Agent):
 
             if not vec_path.is_file():
                 raise ValidationError("vecnormalize", str(vec_path), "a VecNormalize statistics file")
-            stats = load_vecnormalize(vec_path, DummyVecEnv([make_env]))
+            try:
+                stats = load_vecnormalize(vec_path, DummyVecEnv([make_env]))
+            except Exception as exc:  # noqa: BLE001 - a broken pickle can raise anything
+                raise ValidationError("vecnormalize", f"{vec_path} (unreadable: {exc.__class__.__name__})",
+                                      "VecNormalize statistics saved by SB3") from None
             stats.training = False
             stats.norm_reward = False
         agent = cls(model, env, vecnormalize=stats, deterministic=deterministic, name=name)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
+import math
 import sys
 import warnings
 from collections.abc import Sequence
@@ -43,10 +45,29 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def printable(text: object) -> str:
+    """``text`` with every non-printable character escaped (newlines, ANSI escapes, bidi controls)."""
+    return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in str(text))
+
+
+def _finite_or_none(value):
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_none(v) for v in value]
+    return value
+
+
+def print_json(data: object) -> None:
+    """Print ``data`` as one line of strict JSON: a non-finite float (ρ(R) = inf, T0 = inf) becomes null."""
+    print(json.dumps(_finite_or_none(data), allow_nan=False))
+
+
 def _fail(message: str) -> int:
     # one line, whatever the input held: control characters (newlines, \r) are escaped
-    text = "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in message)
-    print(f"pin-env: error: {text}", file=sys.stderr)
+    print(f"pin-env: error: {printable(message)}", file=sys.stderr)
     return 2
 
 
@@ -57,14 +78,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except UsageError as exc:
         return _fail(str(exc).split(": ", 1)[-1] if str(exc).startswith("pin-env: ") else str(exc))
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("default")
-            return int(args.run(args) or 0)
-    except (PinEnvError, ValueError, OSError) as exc:
-        return _fail(str(exc))
-    except KeyboardInterrupt:
-        return _fail("interrupted")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            status = int(args.run(args) or 0)
+        except (PinEnvError, ValueError, OSError) as exc:      # the error line alone, no warnings before it
+            return _fail(str(exc))
+        except RecursionError:
+            return _fail("the input is nested too deeply")
+        except MemoryError:
+            return _fail("the input is too large for this machine's memory")
+        except KeyboardInterrupt:
+            return _fail("interrupted")
+    for warning in caught:                                    # after the output, one line each
+        print(f"pin-env: warning: {printable(warning.message)}", file=sys.stderr)
+    return status
 
 
 def load_scenario_arg(source: str):

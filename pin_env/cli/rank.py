@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import json
 
-from pin_env.cli import load_scenario_arg
+from pin_env.cli import load_scenario_arg, print_json, printable
 from pin_env.core.ranking import rank_pinnings
 
 
@@ -27,10 +26,10 @@ def run(args: argparse.Namespace) -> int:
     gains = args.gain if args.gain else scenario.gains
     ranking = rank_pinnings(scenario.system, period, gains)
     if args.json:
-        print(json.dumps(ranking.to_dict()))
+        print_json(ranking.to_dict())
         return 0
     order = {pair: pos + 1 for pos, pair in enumerate(ranking.order())}
-    title = scenario.name or args.scenario
+    title = printable(scenario.name or args.scenario)
     print(f"{title}: N = {scenario.system.num_nodes}, n = {scenario.system.state_dim}, "
           f"p = {scenario.system.num_topologies}, T = {period:g}")
     print(f"{'node':>4}  {'gain':>10}  {'b':>13}  {'rho(R)':>11}  {'syncs':>5}  {'rank':>4}")

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pin_env.cli import load_scenario_arg
-from pin_env.core.simulate import simulate_errors
+from pin_env.cli import load_scenario_arg, printable
+from pin_env.core.simulate import max_samples, simulate_errors
 from pin_env.core.speed import sync_speed
 from pin_env.core.system import Pinning, as_positive_real
 from pin_env.errors import ValidationError
@@ -45,8 +45,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValidationError("--node", args.node, f"a node index in [0, {system.num_nodes - 1}]")
     pinning = Pinning.single(args.node, gain)
     t_end = as_positive_real(args.t_end, "--t-end") if args.t_end is not None else 10.0 * period
-    if args.samples < 2:
-        raise ValidationError("--samples", args.samples, "an integer >= 2")
+    limit = max_samples(system)
+    if not 2 <= args.samples <= limit:
+        raise ValidationError("--samples", args.samples if abs(args.samples) < 10**30 else "a huge integer",
+                              f"an integer from 2 to {limit} (for this system)")
     if args.plot is not None and Path(args.plot).suffix.lower() not in (".png", ".svg", ".pdf"):
         raise ValidationError("--plot", repr(args.plot), "a file name ending in .png, .svg or .pdf")
     times = np.linspace(0.0, t_end, args.samples)
@@ -58,10 +60,10 @@ def run(args: argparse.Namespace) -> int:
         from pin_env.plots import plot_error_norms, save_figure
 
         fig = plot_error_norms([traj], speeds=[b], ncols=1,
-                               title=f"{scenario.name or args.scenario}, T = {period:g}")
+                               title=f"{printable(scenario.name or args.scenario)}, T = {period:g}")
         save_figure(fig, args.plot)
     N = system.num_nodes
-    title = scenario.name or args.scenario
+    title = printable(scenario.name or args.scenario)
     print(f"{title}: node {args.node} pinned with gain {gain:g}, T = {period:g}, t in [0, {t_end:g}] "
           f"({args.samples} samples, {args.method})")
     print(f"{'t':>10}  " + "  ".join(f"{f'|e_{i}|':>11}" for i in range(N)) + f"  {'|e|':>11}")

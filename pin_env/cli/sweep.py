@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pin_env.cli import load_scenario_arg
+from pin_env.cli import load_scenario_arg, printable
 from pin_env.core.sweep import period_grid, speed_sweep
 from pin_env.errors import ValidationError
 
@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
             if periods.max() > periods.min() else ()
         T0 = switch_period_threshold(scenario.system, gains).threshold
         fig = plot_speed_sweep(sweep, period=scenario.period, threshold=T0, switches=switches,
-                               title=f"{scenario.name or args.scenario}: speed against period",
+                               title=f"{printable(scenario.name or args.scenario)}: speed against period",
                                log_x=True if args.log else None)
         save_figure(fig, args.plot)
     if args.csv is not None or args.plot is not None:

@@ -7,10 +7,9 @@ where the best pinning changes (and where any b crosses 0) in [t_min, t_max].
 from __future__ import annotations
 
 import argparse
-import json
 import math
 
-from pin_env.cli import load_scenario_arg
+from pin_env.cli import load_scenario_arg, print_json, printable
 from pin_env.core.average import average_best, average_speeds
 from pin_env.core.system import as_positive_real
 from pin_env.core.threshold import switch_period_threshold, switch_periods
@@ -49,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     scan = switch_periods(system, gains, t_min=t_min, t_max=t_max)
     T0 = estimate.threshold
     if args.json:
-        print(json.dumps({
+        print_json({
             "average_speeds": bbar.tolist(),
             "average_best": best.to_dict(),
             "threshold_estimate": T0 if math.isfinite(T0) else None,
@@ -63,9 +62,9 @@ def run(args: argparse.Namespace) -> int:
             "t_max": scan.t_max,
             "best_at_t_min": scan.best_at_t_min.to_dict(),
             "zero_crossings": [z.to_dict() for z in scan.zero_crossings],
-        }))
+        })
         return 0
-    title = scenario.name or args.scenario
+    title = printable(scenario.name or args.scenario)
     print(f"{title}: N = {system.num_nodes}, n = {system.state_dim}, p = {system.num_topologies}, "
           f"gains {', '.join(f'{g:g}' for g in gains)}")
     d_name = "d (Theorem 3)" if args.variant == "theorem" else "d (Remark)"

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import csv
 import io
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,11 +92,25 @@ def initial_error(system: SwitchedSystem, initial_states: object = None, referen
     return x0 - c0[None, :]
 
 
-def _check_times(times: object) -> np.ndarray:
+#: Memory the per-sample matrices of one simulation may take (bytes); see :func:`max_samples`.
+MAX_SAMPLE_BYTES = 2**30
+
+
+def max_samples(system: SwitchedSystem) -> int:
+    """Most sample times :func:`simulate_errors` takes for ``system`` (an (Nn)^2 matrix per sample)."""
+    m = system.num_nodes * system.state_dim
+    return max(2, MAX_SAMPLE_BYTES // (8 * (m * m + 2 * m)))
+
+
+def _check_times(times: object, limit: int | None = None) -> np.ndarray:
+    if limit is not None and isinstance(times, np.ndarray | list | tuple) and len(times) > limit:
+        raise ValidationError("times", f"{len(times)} sample times", f"at most {limit} for this system")
     try:
         t = np.atleast_1d(np.asarray(times, dtype=float))
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValidationError("times", repr(times)[:80], "a list of sample times ≥ 0") from None
+    if limit is not None and t.size > limit:
+        raise ValidationError("times", f"{t.size} sample times", f"at most {limit} for this system")
     if t.ndim != 1 or t.size == 0:
         raise ValidationError("times", f"an array of shape {t.shape}", "a non-empty 1-D list of sample times")
     if not np.all(np.isfinite(t)) or np.any(t < 0):
@@ -251,7 +266,7 @@ def simulate_errors(system: SwitchedSystem, pinning: Pinning, period: object, ti
     T = check_period(period)
     if not isinstance(pinning, Pinning):
         raise ValidationError("pinning", type(pinning).__name__, "a Pinning")
-    t = _check_times(times)
+    t = _check_times(times, max_samples(system))
     if method not in ("expm", "ode"):
         raise ValidationError("method", repr(method), '"expm" or "ode"')
     N, n = system.num_nodes, system.state_dim
@@ -261,11 +276,23 @@ def simulate_errors(system: SwitchedSystem, pinning: Pinning, period: object, ti
         e0 = initial_error(system, initial_states, reference_state)
     D = segment_matrices(system, pinning)
     taus = system.dwell * T
-    if method == "expm":
-        flat = _simulate_expm(D, taus, T, t, e0.reshape(-1))
-    else:
-        flat = _simulate_ode(D, taus, T, t, e0.reshape(-1), as_positive_real(rtol, "rtol"),
-                             as_positive_real(atol, "atol"))
+    with np.errstate(over="ignore", invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)     # overflow is reported below, as an error
+        try:
+            if method == "expm":
+                flat = _simulate_expm(D, taus, T, t, e0.reshape(-1))
+            else:
+                flat = _simulate_ode(D, taus, T, t, e0.reshape(-1), as_positive_real(rtol, "rtol"),
+                                     as_positive_real(atol, "atol"))
+        except ValueError as exc:                         # scipy's solver refusing a non-finite state
+            if isinstance(exc, ValidationError):
+                raise
+            flat = np.full((t.size, N * n), np.nan)
+        norms = np.linalg.norm(flat, axis=1)
+    if not np.all(np.isfinite(norms)):
+        first = float(t[np.flatnonzero(~np.isfinite(norms))[0]])
+        raise PinEnvError(f"t_end: the error norm |e(t)| overflows double precision by t = {first:.4g} "
+                          f"(it grows like exp(b t) with b = ln rho(R)/T > 0); simulate a shorter time span")
     return ErrorTrajectory(times=t, errors=flat.reshape(t.size, N, n), pinning=pinning, period=T, method=method)
 
 

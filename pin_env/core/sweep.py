@@ -38,12 +38,18 @@ __all__ = [
 ]
 
 
+#: Most periods a sweep evaluates (checked before anything is allocated).
+MAX_PERIODS = 100_000
+
+
 def check_periods(periods: object, field: str = "periods") -> np.ndarray:
-    """Validate a 1-D, non-empty array of periods T > 0."""
+    """Validate a 1-D, non-empty array of at most :data:`MAX_PERIODS` periods T > 0."""
     try:
         arr = np.atleast_1d(np.asarray(periods, dtype=float))
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValidationError(field, repr(periods)[:80], "a list of periods T > 0") from None
+    if arr.size > MAX_PERIODS:
+        raise ValidationError(field, f"{arr.size} periods", f"at most {MAX_PERIODS}")
     if arr.ndim != 1 or arr.size == 0:
         raise ValidationError(field, f"an array of shape {arr.shape}", "a non-empty 1-D list of periods T > 0")
     if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
@@ -64,8 +70,9 @@ def period_grid(start: float, stop: float, count: int, log: bool = False) -> np.
     hi = as_positive_real(stop, "periods stop")
     if hi < lo:
         raise ValidationError("periods stop", hi, f"a value ≥ start = {lo}")
-    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
-        raise ValidationError("periods count", repr(count), "an integer ≥ 1")
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or not 1 <= count <= MAX_PERIODS:
+        raise ValidationError("periods count", count if abs(count) < 10**30 else "a huge integer",
+                              f"an integer from 1 to {MAX_PERIODS}")
     if count == 1:
         return np.array([lo])
     return np.geomspace(lo, hi, count) if log else np.linspace(lo, hi, count)

@@ -44,8 +44,39 @@ DWELL_SUM_TOL = 1e-9
 
 
 def _describe(value: object) -> str:
-    text = repr(value)
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 256:
+        return f"an integer of about {int(value.bit_length() * 0.30103)} digits"
+    try:
+        text = repr(value)
+    except (ValueError, RecursionError):      # e.g. an int past Python's digit limit, deep nesting
+        return f"a {type(value).__name__}"
+    text = "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text[:200])
     return text if len(text) <= 80 else text[:77] + "..."
+
+
+#: Deepest nesting of lists accepted where numbers are expected (a stack of matrices is 3).
+_MAX_NESTING = 3
+
+
+def check_number_leaves(value: object, field: str, max_depth: int = _MAX_NESTING) -> None:
+    """Raise :class:`ValidationError` unless every leaf of ``value`` is a real number.
+
+    ``value`` is a number, a numeric numpy array or (nested up to ``max_depth``) lists and
+    tuples of them. Booleans, strings (also numeric ones like ``"1.0"``), dicts and None are
+    refused, which ``numpy.array(value, dtype=float)`` would silently convert or misread.
+    """
+    stack = [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, np.ndarray):
+            if item.dtype.kind not in "iuf":
+                raise ValidationError(field, f"an array of dtype {item.dtype}", "real numbers")
+        elif isinstance(item, (list, tuple)):
+            if depth >= max_depth:
+                raise ValidationError(field, f"lists nested deeper than {max_depth}", "numbers or lists of numbers")
+            stack.extend((x, depth + 1) for x in item)
+        elif isinstance(item, (bool, np.bool_)) or not isinstance(item, (int, float, np.integer, np.floating)):
+            raise ValidationError(field, _describe(item), "real numbers (not booleans, strings or objects)")
 
 
 def as_real_matrix(value: object, field: str, shape: tuple[int, int] | None = None,
@@ -70,8 +101,9 @@ def as_real_matrix(value: object, field: str, shape: tuple[int, int] | None = No
     """
     try:
         arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValidationError(field, _describe(value), "a real matrix (nested lists of numbers)") from None
+    except (TypeError, ValueError, OverflowError, RecursionError):
+        raise ValidationError(field, _describe(value), "a real matrix (nested lists of finite numbers)") from None
+    check_number_leaves(value, field, 2)
     if arr.ndim != 2:
         raise ValidationError(field, f"an array of shape {arr.shape}", "a 2-D matrix")
     if square and arr.shape[0] != arr.shape[1]:
@@ -86,12 +118,14 @@ def as_real_matrix(value: object, field: str, shape: tuple[int, int] | None = No
 
 def as_positive_real(value: object, field: str, allow_zero: bool = False) -> float:
     """Convert ``value`` to a finite float > 0 (or ≥ 0) or raise :class:`ValidationError`."""
-    if isinstance(value, bool):
-        raise ValidationError(field, _describe(value), "a real number")
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise ValidationError(field, _describe(value), "a real number (not a boolean or a string)")
     try:
         x = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise ValidationError(field, _describe(value), "a real number") from None
+    except OverflowError:
+        raise ValidationError(field, _describe(value), "a finite real number (|x| < 1.8e308)") from None
     if not np.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
         raise ValidationError(field, _describe(value),
                               "a finite real number ≥ 0" if allow_zero else "a finite real number > 0")
@@ -292,15 +326,18 @@ class SwitchedSystem:
             dwell_arr = np.full(p, 1.0 / p)
         else:
             try:
-                dwell_arr = np.array(dwell, dtype=float).reshape(-1)
-            except (TypeError, ValueError):
+                dwell_arr = np.array(dwell, dtype=float)
+            except (TypeError, ValueError, OverflowError, RecursionError):
                 raise ValidationError("dwell", _describe(dwell), f"a list of {p} positive reals") from None
+            if dwell_arr.ndim != 1:
+                raise ValidationError("dwell", _describe(dwell), f"a flat list of {p} positive reals")
+            check_number_leaves(dwell, "dwell", 1)
             if dwell_arr.shape != (p,):
                 raise ValidationError("dwell", f"{dwell_arr.size} values", f"{p} values, one per topology")
             if not np.all(np.isfinite(dwell_arr)) or np.any(dwell_arr <= 0):
-                raise ValidationError("dwell", _describe(list(dwell)), "positive finite fractions")
+                raise ValidationError("dwell", _describe(dwell), "positive finite fractions")
             if abs(dwell_arr.sum() - 1.0) > DWELL_SUM_TOL:
-                raise ValidationError("dwell", f"{_describe(list(dwell))} (sum {dwell_arr.sum()!r})",
+                raise ValidationError("dwell", f"{_describe(dwell)} (sum {dwell_arr.sum()!r})",
                                       "fractions summing to 1")
         self._A = A_arr
         self._coupling = coupling_arr

@@ -36,17 +36,26 @@ __all__ = [
 
 #: Gains used when a scenario file gives none.
 DEFAULT_GAINS: tuple[float, ...] = (5.0,)
+#: Most gains in a gain grid.
+MAX_GAINS = 10_000
 _FIELDS = {"name", "A", "coupling", "r", "adjacency", "laplacians", "dwell", "period", "gains"}
 _DATA = "pin_env.scenarios.data"
 
 
 def check_gains(gains: object, field_name: str = "gains") -> tuple[float, ...]:
     """Validate a non-empty list of finite gains ≥ 0."""
+    if isinstance(gains, dict):
+        raise ValidationError(field_name, "a dict", "a list of gains ≥ 0")
     if isinstance(gains, (str, bytes)) or not hasattr(gains, "__iter__"):
         gains = [gains]
+    if isinstance(gains, np.ndarray) and gains.ndim > 1 or isinstance(gains, (list, tuple)) and any(
+            isinstance(g, (list, tuple, dict, np.ndarray)) for g in gains):
+        raise ValidationError(field_name, _short(gains), "a flat list of gains ≥ 0")
     values = list(gains)  # type: ignore[arg-type]
     if not values:
         raise ValidationError(field_name, "an empty list", "at least one gain ≥ 0")
+    if len(values) > MAX_GAINS:
+        raise ValidationError(field_name, f"{len(values)} gains", f"at most {MAX_GAINS}")
     return tuple(as_positive_real(g, field_name, allow_zero=True) for g in values)
 
 
@@ -151,7 +160,12 @@ def scenario_from_dict(data: object, source: str = "scenario", check_assumption:
                               "both" if has_adj else "neither", "exactly one of 'adjacency' and 'laplacians'")
     name = data.get("name")
     if name is not None and not isinstance(name, str):
-        raise ValidationError(f"{source}: name", repr(name)[:80], "a string")
+        raise ValidationError(f"{source}: name", _short(name), "a string")
+    if name is not None:
+        try:
+            name.encode("utf-8")
+        except UnicodeEncodeError:
+            raise ValidationError(f"{source}: name", _short(name), "text without lone surrogates") from None
     kwargs = dict(A=data["A"], coupling=data["coupling"], r=data["r"], dwell=data.get("dwell"),
                   name=name, check_assumption=check_assumption)
     if has_adj:
@@ -198,12 +212,59 @@ def load_scenario(source: str | os.PathLike | dict, check_assumption: bool = Tru
     else:
         raise ValidationError("scenario", repr(str(source)),
                               f"an existing scenario file or a packaged name, one of {packaged_scenarios()}")
+    data = parse_json(text, label)
+    return scenario_from_dict(data, source=label, check_assumption=check_assumption)
+
+
+#: Largest JSON text :func:`parse_json` reads (characters).
+MAX_JSON_CHARS = 64 * 2**20
+
+
+def _parse_int(text: str) -> int | float:
+    """JSON integers: exact up to 18 digits, else a float (inf beyond double range, refused by the field check)."""
+    return int(text) if len(text) <= 18 else float(text)
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise ValidationError(f"field {_short(key)}", "twice in one object", "each field at most once")
+        out[key] = value
+    return out
+
+
+def parse_json(text: str, label: str = "JSON") -> Any:
+    """``json.loads`` for user files: duplicate keys, deep nesting and huge input are clear errors.
+
+    Integers of more than 18 digits become floats (so one beyond double range is refused by
+    the field it is in, which is named), ``NaN``/``Infinity`` literals are read as such and
+    refused by the field checks too.
+
+    Raises
+    ------
+    ValidationError
+        Naming ``label``: invalid JSON, nesting deeper than Python's parser allows, a key
+        given twice, more than :data:`MAX_JSON_CHARS` characters.
+    """
+    if len(text) > MAX_JSON_CHARS:
+        raise ValidationError(label, f"{len(text)} characters", f"a JSON text of at most {MAX_JSON_CHARS}")
     try:
-        data = json.loads(text)
+        return json.loads(text, parse_int=_parse_int, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as exc:
         raise ValidationError(label, f"invalid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})",
                               "a JSON scenario file") from None
-    return scenario_from_dict(data, source=label, check_assumption=check_assumption)
+    except RecursionError:
+        raise ValidationError(label, "JSON nested too deeply", "a scenario file (nesting depth of a few levels)") \
+            from None
+    except ValidationError as exc:
+        raise ValidationError(f"{label}: {exc.field}", exc.got, exc.expected) from None
+
+
+def _short(value: object) -> str:
+    text = repr(value) if not isinstance(value, int) or abs(value) < 10**30 else "a huge integer"
+    text = "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text[:200])
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def _read(path: Path) -> str:
