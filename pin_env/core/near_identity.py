@@ -104,7 +104,7 @@ def log_rho_near_identity(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
     Examples
     --------
     >>> G = np.array([[[[-1.0, 1.0], [0.0, -2.0]]]])
-    >>> float(log_rho_near_identity(G, np.array([1e-12])) / 1e-12)   # tends to max Re eig = -1
+    >>> float(log_rho_near_identity(G, np.array([1e-12]))[0] / 1e-12)   # tends to max Re eig = -1
     -1.0
     """
     G = np.asarray(G)

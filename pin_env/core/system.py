@@ -34,6 +34,8 @@ __all__ = [
     "Pinning",
     "SwitchedSystem",
     "has_spanning_tree",
+    "check_number_leaves",
+    "describe_value",
     "laplacian_from_adjacency",
 ]
 
@@ -43,7 +45,8 @@ ROW_SUM_RTOL = 1e-9
 DWELL_SUM_TOL = 1e-9
 
 
-def _describe(value: object) -> str:
+def describe_value(value: object) -> str:
+    """A short, printable, never-failing description of ``value`` for error messages (80 characters at most)."""
     if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 256:
         return f"an integer of about {int(value.bit_length() * 0.30103)} digits"
     try:
@@ -76,7 +79,7 @@ def check_number_leaves(value: object, field: str, max_depth: int = _MAX_NESTING
                 raise ValidationError(field, f"lists nested deeper than {max_depth}", "numbers or lists of numbers")
             stack.extend((x, depth + 1) for x in item)
         elif isinstance(item, (bool, np.bool_)) or not isinstance(item, (int, float, np.integer, np.floating)):
-            raise ValidationError(field, _describe(item), "real numbers (not booleans, strings or objects)")
+            raise ValidationError(field, describe_value(item), "real numbers (not booleans, strings or objects)")
 
 
 def as_real_matrix(value: object, field: str, shape: tuple[int, int] | None = None,
@@ -102,7 +105,7 @@ def as_real_matrix(value: object, field: str, shape: tuple[int, int] | None = No
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError, OverflowError, RecursionError):
-        raise ValidationError(field, _describe(value), "a real matrix (nested lists of finite numbers)") from None
+        raise ValidationError(field, describe_value(value), "a real matrix (nested lists of finite numbers)") from None
     check_number_leaves(value, field, 2)
     if arr.ndim != 2:
         raise ValidationError(field, f"an array of shape {arr.shape}", "a 2-D matrix")
@@ -119,15 +122,15 @@ def as_real_matrix(value: object, field: str, shape: tuple[int, int] | None = No
 def as_positive_real(value: object, field: str, allow_zero: bool = False) -> float:
     """Convert ``value`` to a finite float > 0 (or ≥ 0) or raise :class:`ValidationError`."""
     if isinstance(value, (bool, np.bool_, str, bytes)):
-        raise ValidationError(field, _describe(value), "a real number (not a boolean or a string)")
+        raise ValidationError(field, describe_value(value), "a real number (not a boolean or a string)")
     try:
         x = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
-        raise ValidationError(field, _describe(value), "a real number") from None
+        raise ValidationError(field, describe_value(value), "a real number") from None
     except OverflowError:
-        raise ValidationError(field, _describe(value), "a finite real number (|x| < 1.8e308)") from None
+        raise ValidationError(field, describe_value(value), "a finite real number (|x| < 1.8e308)") from None
     if not np.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
-        raise ValidationError(field, _describe(value),
+        raise ValidationError(field, describe_value(value),
                               "a finite real number ≥ 0" if allow_zero else "a finite real number > 0")
     return x
 
@@ -227,7 +230,7 @@ class Pinning:
         clean_nodes = []
         for node in nodes:
             if isinstance(node, bool) or not isinstance(node, (int, np.integer)) or node < 0:
-                raise ValidationError("pinning.nodes", _describe(node), "a node index, an integer ≥ 0")
+                raise ValidationError("pinning.nodes", describe_value(node), "a node index, an integer ≥ 0")
             clean_nodes.append(int(node))
         clean_gains = tuple(as_positive_real(g, "pinning.gains", allow_zero=True) for g in gains)
         object.__setattr__(self, "nodes", tuple(clean_nodes))
@@ -307,7 +310,7 @@ class SwitchedSystem:
         try:
             laps_in = list(laplacians)
         except TypeError:
-            raise ValidationError("laplacians", _describe(laplacians), "a list of p N x N matrices") from None
+            raise ValidationError("laplacians", describe_value(laplacians), "a list of p N x N matrices") from None
         if not laps_in:
             raise ValidationError("laplacians", "an empty list", "at least one topology")
         laps = []
@@ -328,16 +331,16 @@ class SwitchedSystem:
             try:
                 dwell_arr = np.array(dwell, dtype=float)
             except (TypeError, ValueError, OverflowError, RecursionError):
-                raise ValidationError("dwell", _describe(dwell), f"a list of {p} positive reals") from None
+                raise ValidationError("dwell", describe_value(dwell), f"a list of {p} positive reals") from None
             if dwell_arr.ndim != 1:
-                raise ValidationError("dwell", _describe(dwell), f"a flat list of {p} positive reals")
+                raise ValidationError("dwell", describe_value(dwell), f"a flat list of {p} positive reals")
             check_number_leaves(dwell, "dwell", 1)
             if dwell_arr.shape != (p,):
                 raise ValidationError("dwell", f"{dwell_arr.size} values", f"{p} values, one per topology")
             if not np.all(np.isfinite(dwell_arr)) or np.any(dwell_arr <= 0):
-                raise ValidationError("dwell", _describe(dwell), "positive finite fractions")
+                raise ValidationError("dwell", describe_value(dwell), "positive finite fractions")
             if abs(dwell_arr.sum() - 1.0) > DWELL_SUM_TOL:
-                raise ValidationError("dwell", f"{_describe(dwell)} (sum {dwell_arr.sum()!r})",
+                raise ValidationError("dwell", f"{describe_value(dwell)} (sum {dwell_arr.sum()!r})",
                                       "fractions summing to 1")
         self._A = A_arr
         self._coupling = coupling_arr
@@ -364,7 +367,7 @@ class SwitchedSystem:
         try:
             adj_list = list(adjacency)
         except TypeError:
-            raise ValidationError("adjacency", _describe(adjacency), "a list of p N x N matrices") from None
+            raise ValidationError("adjacency", describe_value(adjacency), "a list of p N x N matrices") from None
         if not adj_list:
             raise ValidationError("adjacency", "an empty list", "at least one topology")
         laps = [laplacian_from_adjacency(a, f"adjacency[{k}]") for k, a in enumerate(adj_list)]
@@ -476,7 +479,7 @@ class SwitchedSystem:
         """
         perm = np.asarray(perm)
         if sorted(perm.tolist()) != list(range(self.num_nodes)):
-            raise ValidationError("perm", _describe(perm.tolist()), f"a permutation of 0..{self.num_nodes - 1}")
+            raise ValidationError("perm", describe_value(perm.tolist()), f"a permutation of 0..{self.num_nodes - 1}")
         laps = self._laplacians[:, perm][:, :, perm]
         return SwitchedSystem(self._A, self._coupling, self._r, laps, self._dwell, name=self.name,
                               check_assumption=False)

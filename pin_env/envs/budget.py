@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 from typing import Any
 
 import numpy as np
@@ -134,8 +135,8 @@ class PinningBudgetEnv(PinningEnvBase):
     # --- tables -------------------------------------------------------------------------------
     def _prepare_tables(self, entry: PreparedScenario) -> None:
         N = entry.num_nodes
-        subsets = [s for j in range(1, self.k + 1) for s in itertools.combinations(range(N), j)]
-        if len(subsets) <= PRECOMPUTE_SETS:
+        if sum(math.comb(N, j) for j in range(1, self.k + 1)) <= PRECOMPUTE_SETS:   # counted before listing
+            subsets = [s for j in range(1, self.k + 1) for s in itertools.combinations(range(N), j)]
             # every set an episode can reach, in one batched core call
             w = np.zeros((len(subsets), N))
             for row, subset in enumerate(subsets):

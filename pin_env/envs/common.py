@@ -46,7 +46,7 @@ from gymnasium import spaces
 
 from pin_env.core.average import average_speeds
 from pin_env.core.speed import check_period, sync_speeds
-from pin_env.core.system import Pinning, SwitchedSystem
+from pin_env.core.system import Pinning, SwitchedSystem, describe_value
 from pin_env.errors import PinEnvError, ValidationError
 from pin_env.scenarios.generate import (
     SpecLimits,
@@ -108,9 +108,7 @@ def one_blas_thread():
 
 
 # --- kwarg checks -----------------------------------------------------------------------------
-def _describe(value: object) -> str:
-    text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
+_describe = describe_value
 
 
 def single_real_pin(pinning: object, num_nodes: int) -> tuple[int, float]:

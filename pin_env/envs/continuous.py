@@ -21,6 +21,9 @@ from pin_env.envs.common import (
 )
 from pin_env.errors import ValidationError
 
+#: Most gains in ``gain_levels`` and ``oracle_grid`` (each is ranked exactly at every reset).
+MAX_GAIN_GRID = 1000
+
 __all__ = ["PinningContinuousEnv"]
 
 
@@ -113,8 +116,8 @@ class PinningContinuousEnv(PinningEnvBase):
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
             raise ValidationError("gain_range", repr(gain_range)[:80], "[w_min, w_max] with 0 < w_min < w_max")
         self.gain_range = (lo, hi)
-        self.gain_levels = None if gain_levels is None else check_int(gain_levels, "gain_levels", 2)
-        self.oracle_grid = check_int(oracle_grid, "oracle_grid", 2)
+        self.gain_levels = None if gain_levels is None else check_int(gain_levels, "gain_levels", 2, MAX_GAIN_GRID)
+        self.oracle_grid = check_int(oracle_grid, "oracle_grid", 2, MAX_GAIN_GRID)
         self._log_lo, self._log_span = math.log(lo), math.log(hi) - math.log(lo)
         self._levels = None if self.gain_levels is None else np.geomspace(lo, hi, self.gain_levels)
         super().__init__(scenario, period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size,

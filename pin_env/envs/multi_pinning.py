@@ -82,6 +82,8 @@ GAIN_COST_MODES = ("own", "team")
 #: The joint oracle (``reward="regret"``, ``oracle_in_info=True``) evaluates every joint
 #: pinning, C(max_nodes·G + k − 1, k) of them; beyond this many the env refuses those options.
 MAX_JOINT_ENUMERATION = 20_000
+#: Most controllers (agents) the env accepts.
+MAX_CONTROLLERS = 64
 #: If a scenario has at most this many joint pinnings, all their speeds are computed in one
 #: batched core call when the scenario is prepared (then every step is a lookup); otherwise
 #: each joint pinning's b is computed the first time an episode reaches it, and memoised.
@@ -329,7 +331,7 @@ class MultiPinningEnv(ParallelEnv):
                  observation_format: str = "flat", spectral_features: bool = True, reward: str = "speed",
                  gain_cost: float = 0.0, gain_cost_mode: str = "own", oracle_in_info: bool = False,
                  precompute: bool | None = None, invalid_action: str = "noop", render_mode: str | None = None):
-        k = _check_int(num_controllers, "num_controllers", 1)
+        k = _check_int(num_controllers, "num_controllers", 1, MAX_CONTROLLERS)
         if precompute is not None:
             precompute = check_bool(precompute, "precompute")
         self.rounds = _check_int(rounds, "rounds", 1)

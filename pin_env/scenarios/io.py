@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from pin_env.core.system import SwitchedSystem, as_positive_real
+from pin_env.core.system import SwitchedSystem, as_positive_real, describe_value
 from pin_env.errors import ValidationError
 
 __all__ = [
@@ -261,10 +261,7 @@ def parse_json(text: str, label: str = "JSON") -> Any:
         raise ValidationError(f"{label}: {exc.field}", exc.got, exc.expected) from None
 
 
-def _short(value: object) -> str:
-    text = repr(value) if not isinstance(value, int) or abs(value) < 10**30 else "a huge integer"
-    text = "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text[:200])
-    return text if len(text) <= 80 else text[:77] + "..."
+_short = describe_value
 
 
 def _read(path: Path) -> str:
