@@ -38,7 +38,9 @@ which keeps the relative accuracy of :math:`\\nu` (backward-stable eigenvalues o
 :math:`\\sum_k \\|\\tau_k G_k\\|_1` is at most :data:`NEAR_IDENTITY_NORM`, where it is at
 least as accurate as the scaled product (which has an absolute error of a few ulps in
 :math:`\\ln\\rho`, i.e. about :math:`10^{-16}/T` in b); above it :math:`R` is far enough
-from :math:`I` for the scaled product.
+from :math:`I` for the scaled product, except in stiff cases (a huge gain, a slow dominant
+mode: :func:`stiff`), which are recomputed here when no factor grows by more than
+:math:`e^{2}` (:data:`STIFF_MAX_GROWTH`; decaying modes, however fast, are harmless here).
 """
 
 from __future__ import annotations
@@ -49,20 +51,40 @@ import numpy as np
 
 from pin_env.errors import PinEnvError
 
-__all__ = ["NEAR_IDENTITY_NORM", "log_rho_near_identity", "near_identity"]
+__all__ = ["NEAR_IDENTITY_NORM", "STIFF_MAX_GROWTH", "STIFF_RATIO", "log_rho_near_identity", "near_identity",
+           "stiff"]
 
 #: Candidates with sum_k ||tau_k G_k||_1 at most this use :func:`log_rho_near_identity`.
 NEAR_IDENTITY_NORM = 1.0
+#: ... and so do those whose exponents exceed |ln rho(R)| by more than this factor (:func:`stiff`).
+STIFF_RATIO = 1e4
 #: The Taylor polynomial of phi_1 is used on matrices of 1-norm at most this (then doublings) ...
 _PHI_THETA = 0.25
 #: ... with this degree: the remainder 0.25^12/13! is below 2^-53 relative.
 _PHI_DEGREE = 11
+#: A stiff candidate is recomputed only if sum_k max(mu_inf(tau_k G_k), 0) is at most this (no factor grows much).
+STIFF_MAX_GROWTH = 2.0
 
 
 def near_identity(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
     """Which candidates of ``G`` (C, p, m, m) have :math:`\\sum_k \\|\\tau_k G_k\\|_1` ≤ :data:`NEAR_IDENTITY_NORM`."""
     norms = np.abs(G).sum(axis=2).max(axis=2)          # (C, p): 1-norms of G_k
     return (norms * np.asarray(taus)[None, :]).sum(axis=1) <= NEAR_IDENTITY_NORM
+
+
+def stiff(norm_total: np.ndarray, log_rho: np.ndarray) -> np.ndarray:
+    """Where a scaled-product result ``log_rho`` is too close to 0 for the size of the exponents.
+
+    The scaled product has an absolute error of about :math:`10^{-16}\\sum_k\\|\\tau_k G_k\\|`
+    (times a modest factor) in :math:`\\ln\\rho(R)`: with a huge gain and a slow dominant
+    mode (:math:`|\\ln\\rho(R)| \\ll \\|\\tau G\\|`) that costs relative accuracy although
+    R is near the identity in the dominant direction. True where ``norm_total`` exceeds
+    :data:`STIFF_RATIO` ``* |log_rho|`` and :math:`|\\ln\\rho| \\le 1`; such candidates are
+    recomputed with :func:`log_rho_near_identity` when no factor can grow much (see
+    :func:`pin_env.core.speed` notes).
+    """
+    log_rho = np.asarray(log_rho)
+    return (np.asarray(norm_total) > STIFF_RATIO * np.abs(log_rho)) & (np.abs(log_rho) <= 1.0)
 
 
 def _scaled_expm1(G: np.ndarray, tau: float, scale: float) -> np.ndarray:

@@ -88,7 +88,15 @@ the direct sum of the N x N matrices :math:`a_j I - \\lambda_j (r L_k + W)`, and
 
 one (possibly complex) N x N problem per distinct :math:`\\lambda_j` (a conjugate pair
 counts once). This is used when the commutator is below 1e-14 relative and
-:math:`\\operatorname{cond}(V) \\le 10^3`; otherwise the full Nn x Nn product is used.
+:math:`\\operatorname{cond}(V) \\le 10^3`. Otherwise, if one unitary Schur basis
+triangularises both A and Λ (commuting but nearly defective, or both triangular), the
+same formula holds with the diagonals of the triangular forms (D_k is then block
+triangular and the spectrum of R is the union of the diagonal blocks'); this is exact and
+keeps full accuracy for strongly non-normal, nearly defective Λ at large r T, where the
+full product's nearly coalescing eigenvalues would not. Otherwise the full Nn x Nn
+product is used, of the balanced system (:func:`balanced_system`: an exact diagonal
+similarity on the n-dimensional factor that removes most of a strongly non-normal Λ's
+non-normality).
 
 For n = 2 and a Λ that does not commute with A the product stays 2N x 2N, but each
 factor :math:`e^{\\tau D_k}` is computed from N x N products only: in component-major
@@ -122,7 +130,13 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.linalg
 
-from pin_env.core.near_identity import NEAR_IDENTITY_NORM, log_rho_near_identity, near_identity
+from pin_env.core.near_identity import (
+    NEAR_IDENTITY_NORM,
+    STIFF_MAX_GROWTH,
+    log_rho_near_identity,
+    near_identity,
+    stiff,
+)
 from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real
 from pin_env.errors import PinEnvError, ValidationError
 
@@ -280,11 +294,11 @@ def _commuting_split(A: np.ndarray, coupling: np.ndarray) -> list[tuple[complex,
         return [(float(c), float(np.linalg.eigvals(A).real.max()))]
     scale = np.linalg.norm(A) * np.linalg.norm(coupling)
     if scale == 0 or np.linalg.norm(A @ coupling - coupling @ A) > _COMMUTATOR_TOL * scale:
-        return None
+        return _triangular_split(A, coupling)
     # a generic combination has the common eigenvectors (if both are diagonalisable)
     _, V = np.linalg.eig(coupling + (np.sqrt(2.0) - 1.0) * A)
     if not np.all(np.isfinite(V)) or np.linalg.cond(V) > _SPLIT_MAX_COND:
-        return None
+        return _triangular_split(A, coupling)
     Vinv = np.linalg.inv(V)
     lam_mat = Vinv @ coupling @ V
     a_mat = Vinv @ A @ V
@@ -293,7 +307,12 @@ def _commuting_split(A: np.ndarray, coupling: np.ndarray) -> list[tuple[complex,
     if (np.abs(lam_mat[off]).max(initial=0.0) > tol * max(np.abs(coupling).max(), 1e-300)
             or np.abs(a_mat[off]).max(initial=0.0) > tol * max(np.abs(A).max(), 1e-300)):
         return None
-    lam, a = np.diag(lam_mat), np.diag(a_mat)
+    return _split_groups(np.diag(lam_mat), np.diag(a_mat))
+
+
+def _split_groups(lam: np.ndarray, a: np.ndarray) -> list[tuple[complex, float]]:
+    """One (λ, max Re a) per distinct λ (conjugate pairs once) from paired diagonals ``lam``, ``a``."""
+    n = lam.size
     groups: list[tuple[complex, float]] = []
     used = np.zeros(n, dtype=bool)
     atol = 1e-12 * max(np.abs(lam).max(), 1e-300)
@@ -308,6 +327,30 @@ def _commuting_split(A: np.ndarray, coupling: np.ndarray) -> list[tuple[complex,
             value = value.conjugate()
         groups.append((value, float(a[same | conj].real.max())))
     return groups
+
+
+def _triangular_split(A: np.ndarray, coupling: np.ndarray) -> list[tuple[complex, float]] | None:
+    """The split of :func:`_commuting_split` from one unitary Schur basis that triangularises both A and Λ.
+
+    Then :math:`D_k` is block upper triangular (component-major) with diagonal blocks
+    :math:`a_{jj} I - \\lambda_{jj}(rL_k + W)`, and the spectrum of R is the union of the
+    diagonal blocks' spectra: exact, and well-conditioned even where Λ is nearly defective
+    (its eigenvectors, which :func:`_commuting_split` would use, are not). Tried with the
+    Schur vectors of Λ, of A and of a generic combination; None if none triangularises both
+    (strictly lower parts above 1e-14 of the norms).
+    """
+    norm_a, norm_l = np.linalg.norm(A), np.linalg.norm(coupling)
+    lower = np.tril_indices(A.shape[0], -1)
+    for C in (coupling, A, coupling + (np.sqrt(2.0) - 1.0) * A):
+        try:
+            _, U = scipy.linalg.schur(C.astype(complex), output="complex")
+        except (ValueError, np.linalg.LinAlgError):
+            continue
+        lam_t, a_t = U.conj().T @ coupling @ U, U.conj().T @ A @ U
+        if (np.abs(lam_t[lower]).max(initial=0.0) <= _COMMUTATOR_TOL * norm_l
+                and np.abs(a_t[lower]).max(initial=0.0) <= _COMMUTATOR_TOL * max(norm_a, 1e-300)):
+            return _split_groups(np.diag(lam_t), np.diag(a_t))
+    return None
 
 
 def _dominant_log_modulus(P: np.ndarray, squarings: np.ndarray | None = None) -> np.ndarray:
@@ -431,9 +474,14 @@ def _log_rho_products(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
         eig = np.linalg.eigvals(X[wide])
         shift[wide] = eig.real.max(axis=1)
     idx = np.arange(m)
+    norm_total = np.abs(X).sum(axis=2).max(axis=2).sum(axis=1)          # sum_k ||tau_k G_k||_1
     X[:, :, idx, idx] -= shift[:, :, None]
     F, log_acc = _normalised(scipy.linalg.expm(X), shift.real.sum(axis=1))
-    return _product_log_rho(F, log_acc)
+    out = _product_log_rho(F, log_acc)
+    redo = stiff(norm_total, out) & (np.maximum(hi, 0.0).sum(axis=1) <= STIFF_MAX_GROWTH)
+    if np.any(redo):                            # huge gain, slow dominant mode: R - I in that mode
+        out[redo] = log_rho_near_identity(G[redo], taus)
+    return out
 
 
 # --- n = 2: the exponential by Cayley–Hamilton over the algebra of M = r L_k + W -----------------
@@ -637,7 +685,8 @@ def _log_rho_kron2(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray) -> n
         M[:, idx, idx] += w
         narrow &= _kron2_narrow(system.A, system.coupling, M, tau)
         Ms.append(M)
-    narrow &= ~_near_identity_bound(system, w, taus)
+    bound = _exponent_norm_bound(system, w, taus)
+    narrow &= bound > NEAR_IDENTITY_NORM
     out = np.empty(C)
     if not np.all(narrow):
         out[~narrow] = _log_rho_products(_general_generators(system, w[~narrow]), taus)
@@ -650,6 +699,9 @@ def _log_rho_kron2(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray) -> n
             log_acc += mu
         F, log_acc = _normalised(np.stack(factors, axis=1), log_acc)
         out[narrow] = _product_log_rho(F, log_acc)
+        redo = narrow & stiff(bound, out)
+        if np.any(redo):
+            out[redo] = _log_rho_products(_general_generators(system, w[redo]), taus)
     return out
 
 
@@ -782,7 +834,8 @@ def _log_rho_reduced_rank1(system: SwitchedSystem, w: np.ndarray, taus: np.ndarr
         lo = np.minimum(rest_lo, lo_rows[nodes] - alphas.real)
         plain |= (hi - lo) > _GERSHGORIN_SPAN
         if k == 0:
-            plain |= _near_identity_bound(system, w, taus, lam)
+            bound = _exponent_norm_bound(system, w, taus, lam)
+            plain |= bound <= NEAR_IDENTITY_NORM
         norm0 = np.abs(X0).sum(axis=0).max()
         norms = norm0 + np.abs(alphas)
         plans = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / _PADE13_THETA))).astype(int)
@@ -795,16 +848,17 @@ def _log_rho_reduced_rank1(system: SwitchedSystem, w: np.ndarray, taus: np.ndarr
     if np.any(ok):
         F, acc = _normalised(factors[ok], log_acc[ok])
         out[ok] = _product_log_rho(F, acc)
+        plain |= ok & stiff(bound, out)            # recomputed below (R - I where that is accurate)
     if np.any(plain):
         out[plain] = _log_rho_products(_reduced_generators(system, w[plain], lam), taus)
     return out
 
 
-def _near_identity_bound(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray,
+def _exponent_norm_bound(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray,
                          lam: complex | None = None) -> np.ndarray:
-    """Per candidate (C,): an upper bound of :math:`\\sum_k \\|\\tau_k G_k\\|_1` is at most
-    :data:`~pin_env.core.near_identity.NEAR_IDENTITY_NORM` (the candidate then goes to the plain
-    path, which uses :func:`~pin_env.core.near_identity.log_rho_near_identity`).
+    """Per candidate (C,): an upper bound of :math:`\\sum_k \\|\\tau_k G_k\\|_1` (candidates with a small
+    one, or :func:`~pin_env.core.near_identity.stiff` ones, go to the plain path, which uses
+    :func:`~pin_env.core.near_identity.log_rho_near_identity`).
 
     With ``lam`` the reduced problem :math:`G_k = -\\lambda(rL_k + W)`; without it the full
     :math:`D_k`, bounded by :math:`\\tau_k(\\|A\\|_1 + \\|rL_k + W\\|_1\\|\\Lambda\\|_1)`.
@@ -812,10 +866,8 @@ def _near_identity_bound(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray
     col = np.abs(system.r * system.laplacians).sum(axis=1)            # (p, N): column sums of |r L_k|
     total = (col[None, :, :] + w[:, None, :]).max(axis=2) @ taus       # sum_k tau_k ||r L_k + W||_1
     if lam is not None:
-        return abs(lam) * total <= NEAR_IDENTITY_NORM
-    bound = (total * np.abs(system.coupling).sum(axis=0).max()
-             + taus.sum() * np.abs(system.A).sum(axis=0).max())
-    return bound <= NEAR_IDENTITY_NORM
+        return abs(lam) * total
+    return total * np.abs(system.coupling).sum(axis=0).max() + taus.sum() * np.abs(system.A).sum(axis=0).max()
 
 
 def _check_exponent_range(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray) -> None:
@@ -838,10 +890,32 @@ def _problem_size(system: SwitchedSystem) -> tuple[int, int, bool]:
     return system.num_nodes, len(groups), any(isinstance(lam, complex) for lam, _ in groups)
 
 
+def balanced_system(system: SwitchedSystem) -> SwitchedSystem:
+    """The same system with A and Λ replaced by :math:`S^{-1} A S`, :math:`S^{-1} \\Lambda S`, S diagonal.
+
+    S (powers of two: the similarity is exact in floating point) balances :math:`|A| + |\\Lambda|`
+    (``scipy.linalg.matrix_balance``); :math:`(I_N \\otimes S)` then carries every
+    :math:`D_k` into the balanced one, so R keeps its spectrum exactly, while a strongly
+    non-normal Λ (say [[1, 1000], [0, 1 + 1e-9]]) loses most of its non-normality; the
+    exponentials and their product are then accurate at large r T where the unbalanced
+    ones lose digits. Returns ``system`` itself when S = I.
+    """
+    _, (scale, _) = scipy.linalg.matrix_balance(np.abs(system.A) + np.abs(system.coupling), permute=False,
+                                                separate=True)
+    if np.all(scale == 1.0):
+        return system
+    A = system.A * scale[None, :] / scale[:, None]
+    coupling = system.coupling * scale[None, :] / scale[:, None]
+    return SwitchedSystem(A, coupling, system.r, system.laplacians, dwell=system.dwell, name=system.name,
+                          check_assumption=False)
+
+
 def _log_rho_serial(system: SwitchedSystem, w: np.ndarray, period: float) -> np.ndarray:
     """ln ρ(R) for every candidate W diagonal in ``w`` (C, N) in this process; chunked, one BLAS thread."""
     taus = system.dwell * period
     groups = _commuting_split(system.A, system.coupling)
+    if groups is None and system.state_dim > 1:
+        system = balanced_system(system)
     if groups is not None:
         m = system.num_nodes
         problems = [(lambda chunk, lam=lam: _reduced_generators(system, chunk, lam), period * alpha)
