@@ -110,3 +110,35 @@ def test_beyond_double_precision_range_is_a_clear_error():
         warnings.simplefilter("error")
         with pytest.raises(PinEnvError):
             sync_speeds(system, np.zeros(2), 1e300)
+
+
+NEARLY_DEFECTIVE = np.array([[1.0, 1e3], [0.0, 1.0 + 1e-9]])
+CYCLES = [[[0, 1, 0], [0, 0, 1], [1, 0, 0]], [[0, 0, 1], [1, 0, 0], [0, 1, 0]]]
+
+
+@pytest.mark.parametrize("A", [np.zeros((2, 2)), np.eye(2), np.array([[0.1, 1.0], [1e-9, 0.1]]),
+                               np.array([[0.32, 0.304], [-0.544, 0.112]])], ids=["zero", "eye", "jordan", "paper"])
+@pytest.mark.parametrize("r, T", [(100.0, 300.0), (2.4e5, 2.7e3)])
+def test_strongly_non_normal_coupling_at_large_r_T(A, r, T):
+    """Λ = [[1, 1000], [0, 1 + 1e-9]] (issue 18: 11.64 for 3.938, 2.8e-3 at r = 100, T = 300), 200 digits."""
+    from pin_env.scenarios import load_scenario
+
+    for adj in (load_scenario("paper-system-1").system.adjacency, CYCLES):
+        system = SwitchedSystem.from_adjacency(adj, A, NEARLY_DEFECTIVE, r=r, check_assumption=False)
+        w = np.zeros(system.num_nodes)
+        w[1] = 5.0
+        assert_close(sync_speeds(system, w, T)[0], reference_speed(system, w, T, dps=200))
+
+
+def test_gains_from_1e7_to_9e7():
+    """Huge gains with a slow dominant mode (relative errors of up to 8e-7 before issue 18)."""
+    rng = np.random.default_rng(1)
+    for _ in range(16):
+        n = int(rng.integers(1, 3))
+        adj = [rng.uniform(0, 1, (2, 2)) * (1 - np.eye(2)) for _ in range(2)]
+        r, T, g = 10 ** rng.uniform(-2, 4), 10 ** rng.uniform(-6, 4), 0.9 * 10 ** rng.uniform(7, 8)
+        A = rng.normal(size=(n, n))
+        lam = np.eye(n) if rng.random() < 0.5 else rng.normal(size=(n, n)) + 2 * np.eye(n)
+        system = SwitchedSystem.from_adjacency(adj, A, lam, r=r, check_assumption=False)
+        w = np.array([g, 0.0])
+        assert_close(sync_speeds(system, w, T)[0], reference_speed(system, w, T, dps=80))
