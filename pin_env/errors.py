@@ -34,7 +34,17 @@ class ValidationError(PinEnvError, ValueError):
         self.field = field
         self.got = got
         self.expected = expected
-        super().__init__(f"{field}: got {got}; expected {expected}")
+        super().__init__(f"{field}: got {_text(got)}; expected {expected}")
+
+
+def _text(got: object) -> str:
+    """``str(got)``, also for what ``str`` refuses (an integer beyond Python's digit limit)."""
+    if isinstance(got, int) and not isinstance(got, bool) and got.bit_length() > 256:
+        return f"an integer of about {int(got.bit_length() * 0.30103)} digits"
+    try:
+        return str(got)
+    except (ValueError, RecursionError):
+        return f"a {type(got).__name__}"
 
 
 class AssumptionWarning(UserWarning):

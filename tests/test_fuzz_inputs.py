@@ -11,7 +11,9 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 import signal
+import tempfile
 import warnings
 
 import numpy as np
@@ -19,8 +21,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pin_env.cli import main as cli_main
+from pin_env.core.average import average_speeds_of
 from pin_env.core.ranking import best_pinning_set, optimal_gain, rank_pinnings
 from pin_env.core.speed import sync_speeds
+from pin_env.core.system import SwitchedSystem
 from pin_env.errors import AssumptionWarning, PinEnvError, ValidationError
 from pin_env.scenarios import load_scenario, scenario_from_dict
 
@@ -53,9 +57,12 @@ def teardown_module(module):
     print("\ninputs tried:", TRIED, "total", sum(TRIED.values()))
 
 
+HUGE_INTS = st.one_of(st.sampled_from([10**400, -10**400, 10**5000, 2**1024, 2**63]),
+                     st.integers(min_value=2**1000, max_value=10**600))
 scalars = st.one_of(
     st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True, allow_infinity=True),
-    st.text(max_size=5), st.sampled_from([0, -1, 1e-320, 1e308, -0.0, float("nan"), float("inf")]))
+    st.text(max_size=5), st.sampled_from([0, -1, 1e-320, 1e308, -0.0, float("nan"), float("inf"), "1.0", "5"]),
+    HUGE_INTS)
 matrices = st.one_of(
     scalars,
     st.lists(scalars, max_size=4),
@@ -151,7 +158,8 @@ def test_set_and_gain_search(period, k, w_min, w_max):
 
 
 ARG = st.one_of(st.sampled_from(["rank", "paper-system-1", "paper-system-2", "--json", "--period", "--gain",
-                                 "-1", "0", "nan", "inf", "1e308", "5", "--help-me", "", "x.json", "-", "1e-300"]),
+                                 "-1", "0", "nan", "inf", "1e308", "5", "--help-me", "", "x.json", "-", "1e-300",
+                                 "1e-15", "1e-18", "1" + "0" * 400]),
                 st.text(max_size=6))
 
 
@@ -254,3 +262,131 @@ def test_env_step(env_id, action, seed):
 
 
 _ENVS: dict = {}
+
+
+# --- issue 18: hostile files, tiny and huge T, non-normal couplings, every subcommand ---------------------
+
+_TMP = tempfile.mkdtemp(prefix="pin-env-fuzz-")
+
+
+@st.composite
+def hostile_json(draw):
+    """Scenario JSON text: deep nesting, duplicate keys, wrong JSON types, huge integer literals."""
+    data = load_scenario("paper-system-1").to_dict()
+    kind = draw(st.sampled_from(["deep", "duplicate", "types", "huge"]))
+    key = draw(st.sampled_from(["A", "coupling", "r", "adjacency", "dwell", "period", "gains", "name"]))
+    if kind == "deep":
+        depth = draw(st.sampled_from([10, 1000, 100_000]))
+        data[key] = "__VALUE__"
+        literal = "[" * depth + "1" + "]" * depth
+    elif kind == "duplicate":
+        text = json.dumps(data)
+        return text[:-1] + f', "{key}": ' + json.dumps(data.get(key, 1.0)) + "}"
+    elif kind == "types":
+        data[key] = draw(st.one_of(
+            st.booleans(), st.text(max_size=4), st.dictionaries(st.text(max_size=2), st.integers(), max_size=2),
+            st.lists(st.booleans(), max_size=3), st.just([[True, False], [False, True]]),
+            st.just([[0.25, 0.25], [0.25, 0.25]]), st.just("1.0"), st.none()))
+        return json.dumps(data)
+    else:
+        data[key] = draw(st.sampled_from(["__VALUE__", ["__VALUE__"], [["__VALUE__", 0.0], [0.0, 1.0]]]))
+        literal = draw(st.sampled_from(["", "-"])) + "1" * draw(st.integers(19, 6000))
+    return json.dumps(data).replace('"__VALUE__"', literal)
+
+
+def _assert_one_line_or_success(status, out):
+    assert status in (0, 2), status
+    assert "Traceback" not in out.err
+    if status == 2:
+        assert len(out.err.strip().splitlines()) == 1, out.err
+
+
+@settings(max_examples=600, deadline=None, suppress_health_check=list(HealthCheck))
+@given(text=hostile_json())
+def test_hostile_scenario_files(text, capsys):
+    count("hostile JSON files")
+    path = os.path.join(_TMP, "scenario.json")
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(text)
+    with time_limit():
+        status = cli_main(["rank", path, "--json"])
+    out = capsys.readouterr()
+    _assert_one_line_or_success(status, out)
+    if status == 0:
+        data = json.loads(out.out)
+        assert all(math.isfinite(c["speed"]) for c in data["candidates"])
+
+
+SUBCOMMAND_ARGS = st.lists(st.one_of(
+    st.sampled_from(["paper-system-1", "--periods", "1:2:3", "1:2:10000000000000", "1e-15:1e-9:3", "--log",
+                     "--node", "0", "1", "--samples", "10000000000000", "3", "--t-end", "1e5", "10", "--t-min",
+                     "1e-15", "--t-max", "1e4", "--period", "1e-18", "1e-320", "1" + "0" * 400, "--gain", "1e8",
+                     "--json", "--method", "ode"]), st.text(max_size=4)), max_size=7)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck))
+@given(command=st.sampled_from(["sweep", "simulate", "threshold", "rank"]), argv=SUBCOMMAND_ARGS)
+def test_every_subcommand_never_tracebacks(command, argv, capsys):
+    count("CLI subcommands")
+    argv = [a for a in argv if a not in ("-h", "--help", "--version")]
+    with time_limit(30.0), warnings.catch_warnings():
+        warnings.simplefilter("ignore", AssumptionWarning)
+        status = cli_main([command, *argv])
+    out = capsys.readouterr()
+    _assert_one_line_or_success(status, out)
+    assert "nan" not in out.out.lower().split()
+
+
+SMALL_SYSTEMS = st.tuples(st.integers(0, 2**32 - 1), st.sampled_from([1, 2]), st.sampled_from(["I", "general"]))
+
+
+def _random_system(seed: int, n: int, kind: str, nonnormal: float = 0.0, defect: float = 0.0) -> SwitchedSystem:
+    rng = np.random.default_rng(seed)
+    N = 3
+    adj = [rng.uniform(0, 1, (N, N)) * (rng.random((N, N)) < 0.7) * (1 - np.eye(N)) for _ in range(2)]
+    A = rng.normal(size=(n, n))
+    if kind == "I" and not nonnormal:
+        lam = np.eye(n)
+    elif n == 2 and nonnormal:
+        Q, _ = np.linalg.qr(rng.normal(size=(2, 2)))
+        lam = Q @ np.array([[1.0, nonnormal], [0.0, 1.0 + defect]]) @ Q.T
+    else:
+        lam = rng.normal(size=(n, n)) + 2 * np.eye(n)
+    return SwitchedSystem.from_adjacency(adj, A, lam, r=float(10 ** rng.uniform(-2, 2)), check_assumption=False)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck))
+@given(SMALL_SYSTEMS, st.floats(-15, 4))
+def test_tiny_and_huge_periods(system_args, log_period):
+    """Any T in [1e-15, 1e4]: b finite (or a documented error); for T <= 1e-10 it is the average system's b̄."""
+    count("tiny and huge T")
+    system = _random_system(*system_args)
+    w = np.eye(3) * 5.0
+    T = 10.0**log_period
+    with time_limit():
+        try:
+            b = sync_speeds(system, w, T)
+        except DOCUMENTED:
+            return
+    assert np.all(np.isfinite(b))
+    if T <= 1e-10:
+        bbar = average_speeds_of(system, w)
+        scale = np.abs(bbar).max() + np.abs(system.A).max() + system.r + 5.0
+        np.testing.assert_allclose(b, bbar, rtol=0, atol=1e-6 * scale)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck))
+@given(st.integers(0, 2**32 - 1), st.floats(0, 4), st.floats(-12, -2), st.floats(-3, 3), st.floats(-2, 5))
+def test_non_normal_couplings(seed, log_nonnormal, log_defect, log_period, log_r):
+    """Λ = Q [[1, c], [0, 1 + δ]] Q^T (Q a random rotation), c up to 1e4, δ down to 1e-12, r T up to 1e8:
+    finite b or a documented error (values against mpmath: tests/test_extremes.py)."""
+    count("non-normal couplings")
+    system = _random_system(seed, 2, "general", nonnormal=10.0**log_nonnormal, defect=10.0**log_defect)
+    system = SwitchedSystem(system.A, system.coupling, 10.0**log_r, system.laplacians, check_assumption=False)
+    w = np.eye(3) * 5.0
+    with time_limit():
+        try:
+            b = sync_speeds(system, w, 10.0**log_period)
+        except DOCUMENTED:
+            return
+    assert np.all(np.isfinite(b))

@@ -16,7 +16,7 @@ import numpy as np
 import scipy.optimize
 
 from pin_env.core.speed import _log_rho_auto, check_period
-from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real
+from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real, describe_value
 from pin_env.errors import ValidationError
 
 __all__ = [
@@ -47,7 +47,7 @@ def _check_nodes(nodes: object, N: int, field: str = "nodes") -> np.ndarray:
         return np.arange(N)
     values = np.atleast_1d(np.asarray(nodes))
     if values.size == 0 or values.dtype.kind not in "iu" or values.ndim != 1:
-        raise ValidationError(field, repr(nodes)[:80], f"a non-empty list of node indices in [0, {N - 1}]")
+        raise ValidationError(field, describe_value(nodes), f"a non-empty list of node indices in [0, {N - 1}]")
     if values.min() < 0 or values.max() >= N:
         bad = int(values[(values < 0) | (values >= N)][0])
         raise ValidationError(field, bad, f"a node index in [0, {N - 1}]")
@@ -244,7 +244,7 @@ def best_pinning_set(system: SwitchedSystem, period: object, k: int, gain: float
     T = check_period(period)
     N = system.num_nodes
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= N:
-        raise ValidationError("k", repr(k), f"an integer number of pinned nodes in [1, {N}]")
+        raise ValidationError("k", describe_value(k), f"an integer number of pinned nodes in [1, {N}]")
     w_val = as_positive_real(gain, "gain", allow_zero=True)
     if math.comb(N, k) <= max_exact:
         subsets = list(itertools.combinations(range(N), k))
@@ -301,7 +301,7 @@ def optimal_gain(system: SwitchedSystem, node: int, period: object, w_min: float
     if hi <= lo:
         raise ValidationError("w_max", hi, f"a value > w_min = {lo}")
     if isinstance(grid, bool) or not isinstance(grid, (int, np.integer)) or grid < 3:
-        raise ValidationError("grid", repr(grid), "an integer ≥ 3")
+        raise ValidationError("grid", describe_value(grid), "an integer ≥ 3")
     points = np.geomspace(lo, hi, grid) if lo > 0 else np.linspace(lo, hi, grid)
     w = np.zeros((grid, N))
     w[:, node_idx] = points

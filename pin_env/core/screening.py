@@ -63,7 +63,7 @@ from pin_env.core.sparse import (
     _TaylorStep,
 )
 from pin_env.core.speed import _blas_one_thread, _log_rho_auto, check_period
-from pin_env.core.system import Pinning, as_positive_real
+from pin_env.core.system import Pinning, as_positive_real, describe_value
 from pin_env.errors import PinEnvError, ValidationError
 
 __all__ = ["Screening", "screen_pinnings", "screen_scores"]
@@ -278,7 +278,7 @@ def screen_scores(system: AnySystem, period: object, probes: int = 64, refine: i
     T = check_period(period)
     for value, field in ((probes, "probes"), (refine, "refine")):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValidationError(field, repr(value), "an integer ≥ 1")
+            raise ValidationError(field, describe_value(value), "an integer ≥ 1")
     data = _sparse_data(system)
     with _blas_one_thread():
         if all(data.symmetric):
@@ -324,7 +324,7 @@ def screen_pinnings(system: AnySystem, period: object, gain: float = 5.0, top: i
     T = check_period(period)
     w_val = as_positive_real(gain, "gain")
     if isinstance(top, bool) or not isinstance(top, (int, np.integer)) or top < 1:
-        raise ValidationError("top", repr(top), "an integer ≥ 1")
+        raise ValidationError("top", describe_value(top), "an integer ≥ 1")
     N = system.num_nodes
     start = time.perf_counter()
     scores, kind = screen_scores(system, T, probes=probes, refine=max(4 * int(top), 40), seed=seed)

@@ -37,7 +37,7 @@ import scipy.integrate
 import scipy.linalg
 
 from pin_env.core.speed import check_period, segment_matrices
-from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real, as_real_matrix
+from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real, as_real_matrix, describe_value
 from pin_env.errors import PinEnvError, ValidationError
 
 __all__ = [
@@ -85,8 +85,9 @@ def initial_error(system: SwitchedSystem, initial_states: object = None, referen
     else:
         try:
             c0 = np.asarray(reference_state, dtype=float)
-        except (TypeError, ValueError):
-            raise ValidationError("reference_state", repr(reference_state)[:80], f"c(0), {n} real numbers") from None
+        except (TypeError, ValueError, OverflowError):
+            raise ValidationError("reference_state", describe_value(reference_state),
+                                  f"c(0), {n} real numbers") from None
         if c0.shape != (n,) or not np.all(np.isfinite(c0)):
             raise ValidationError("reference_state", f"an array of shape {c0.shape}", f"c(0), {n} finite reals")
     return x0 - c0[None, :]
@@ -108,7 +109,7 @@ def _check_times(times: object, limit: int | None = None) -> np.ndarray:
     try:
         t = np.atleast_1d(np.asarray(times, dtype=float))
     except (TypeError, ValueError, OverflowError):
-        raise ValidationError("times", repr(times)[:80], "a list of sample times ≥ 0") from None
+        raise ValidationError("times", describe_value(times), "a list of sample times ≥ 0") from None
     if limit is not None and t.size > limit:
         raise ValidationError("times", f"{t.size} sample times", f"at most {limit} for this system")
     if t.ndim != 1 or t.size == 0:
@@ -268,7 +269,7 @@ def simulate_errors(system: SwitchedSystem, pinning: Pinning, period: object, ti
         raise ValidationError("pinning", type(pinning).__name__, "a Pinning")
     t = _check_times(times, max_samples(system))
     if method not in ("expm", "ode"):
-        raise ValidationError("method", repr(method), '"expm" or "ode"')
+        raise ValidationError("method", describe_value(method), '"expm" or "ode"')
     N, n = system.num_nodes, system.state_dim
     if error0 is not None:
         e0 = as_real_matrix(error0, "error0", shape=(N, n), square=False)

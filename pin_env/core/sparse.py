@@ -80,6 +80,7 @@ from pin_env.core.system import (
     SwitchedSystem,
     as_positive_real,
     as_real_matrix,
+    describe_value,
 )
 from pin_env.errors import AssumptionWarning, PinEnvError, ValidationError
 
@@ -221,7 +222,7 @@ class SparseSwitchedSystem:
         try:
             laps_in = list(laplacians)
         except TypeError:
-            raise ValidationError("laplacians", repr(laplacians)[:80], "a list of p N x N matrices") from None
+            raise ValidationError("laplacians", describe_value(laplacians), "a list of p N x N matrices") from None
         if not laps_in:
             raise ValidationError("laplacians", "an empty list", "at least one topology")
         laps = []
@@ -240,12 +241,12 @@ class SparseSwitchedSystem:
         else:
             try:
                 dwell_arr = np.array(dwell, dtype=float).reshape(-1)
-            except (TypeError, ValueError):
-                raise ValidationError("dwell", repr(dwell)[:80], f"a list of {p} positive reals") from None
+            except (TypeError, ValueError, OverflowError):
+                raise ValidationError("dwell", describe_value(dwell), f"a list of {p} positive reals") from None
             if dwell_arr.shape != (p,):
                 raise ValidationError("dwell", f"{dwell_arr.size} values", f"{p} values, one per topology")
             if not np.all(np.isfinite(dwell_arr)) or np.any(dwell_arr <= 0):
-                raise ValidationError("dwell", repr(list(dwell))[:80], "positive finite fractions")
+                raise ValidationError("dwell", describe_value(list(dwell)), "positive finite fractions")
             if abs(dwell_arr.sum() - 1.0) > DWELL_SUM_TOL:
                 raise ValidationError("dwell", f"sum {dwell_arr.sum()!r}", "fractions summing to 1")
         self._laplacians = tuple(laps)
@@ -269,7 +270,7 @@ class SparseSwitchedSystem:
         try:
             adj_list = list(adjacency)
         except TypeError:
-            raise ValidationError("adjacency", repr(adjacency)[:80], "a list of p N x N matrices") from None
+            raise ValidationError("adjacency", describe_value(adjacency), "a list of p N x N matrices") from None
         if not adj_list:
             raise ValidationError("adjacency", "an empty list", "at least one topology")
         laps = [_sparse_laplacian_from_adjacency(a, f"adjacency[{k}]") for k, a in enumerate(adj_list)]
@@ -434,12 +435,12 @@ def use_dense(system: AnySystem, method: str = "auto", dense_max: int | None = N
     :data:`DENSE_HARD_MAX` it is always the sparse path.
     """
     if method not in ("auto", "dense", "sparse"):
-        raise ValidationError("method", repr(method), '"auto", "dense" or "sparse"')
+        raise ValidationError("method", describe_value(method), '"auto", "dense" or "sparse"')
     if method != "auto":
         return method == "dense"
     limit = DENSE_MAX_SIZE if dense_max is None else dense_max
     if isinstance(limit, bool) or not isinstance(limit, (int, np.integer)) or limit < 0:
-        raise ValidationError("dense_max", repr(dense_max), "an integer matrix size ≥ 0")
+        raise ValidationError("dense_max", describe_value(dense_max), "an integer matrix size ≥ 0")
     m = dense_size(system)
     if m <= limit:
         return True

@@ -137,7 +137,7 @@ from pin_env.core.near_identity import (
     near_identity,
     stiff,
 )
-from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real
+from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real, describe_value
 from pin_env.errors import PinEnvError, ValidationError
 
 __all__ = [
@@ -220,8 +220,8 @@ def _gain_matrix(system: SwitchedSystem, gains: object) -> np.ndarray:
         return np.stack([g.gain_vector(N) for g in gains])
     try:
         w = np.array(gains, dtype=float)
-    except (TypeError, ValueError):
-        raise ValidationError("gains", repr(gains)[:80],
+    except (TypeError, ValueError, OverflowError):
+        raise ValidationError("gains", describe_value(gains),
                               "a Pinning, a list of Pinnings or an array of W diagonals") from None
     if w.ndim == 1:
         w = w[None, :]

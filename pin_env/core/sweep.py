@@ -27,7 +27,7 @@ from pin_env.core.speed import (
     _log_rho_products,
     _reduced_generators,
 )
-from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real
+from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real, describe_value
 from pin_env.errors import ValidationError
 
 __all__ = [
@@ -47,7 +47,7 @@ def check_periods(periods: object, field: str = "periods") -> np.ndarray:
     try:
         arr = np.atleast_1d(np.asarray(periods, dtype=float))
     except (TypeError, ValueError, OverflowError):
-        raise ValidationError(field, repr(periods)[:80], "a list of periods T > 0") from None
+        raise ValidationError(field, describe_value(periods), "a list of periods T > 0") from None
     if arr.size > MAX_PERIODS:
         raise ValidationError(field, f"{arr.size} periods", f"at most {MAX_PERIODS}")
     if arr.ndim != 1 or arr.size == 0:

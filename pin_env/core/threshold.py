@@ -47,7 +47,7 @@ from pin_env.core.average import _average_log_speeds, single_node_gain_matrix
 from pin_env.core.ranking import argmin_lowest_index, tie_tolerance
 from pin_env.core.speed import _general_generators
 from pin_env.core.sweep import _Evaluator
-from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real
+from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real, describe_value
 from pin_env.errors import ValidationError
 
 __all__ = [
@@ -236,7 +236,7 @@ def switch_period_threshold(system: SwitchedSystem, gains: object = (5.0,), node
     (Pinning(nodes=(2,), gains=(5.0,)), '3.865e-04')
     """
     if variant not in ("theorem", "remark"):
-        raise ValidationError("variant", repr(variant), '"theorem" or "remark"')
+        raise ValidationError("variant", describe_value(variant), '"theorem" or "remark"')
     w, cand, grid = single_node_gain_matrix(system, gains, nodes)
     bbar, d = _norm_bounds(system, w, variant)
     i0 = argmin_lowest_index(bbar)
@@ -396,7 +396,7 @@ def switch_periods(system: SwitchedSystem, gains: object = (5.0,), t_min: float 
     rtol = as_positive_real(rtol, "rtol")
     if isinstance(points_per_decade, bool) or not isinstance(points_per_decade, (int, np.integer)) \
             or points_per_decade < 2:
-        raise ValidationError("points_per_decade", repr(points_per_decade), "an integer ≥ 2")
+        raise ValidationError("points_per_decade", describe_value(points_per_decade), "an integer ≥ 2")
     w, cand, grid = single_node_gain_matrix(system, gains, nodes)
     ev = _Evaluator(system, w)
 

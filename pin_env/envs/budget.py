@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 from pin_env.core.ranking import best_pinning_set, rank_pinnings
 from pin_env.core.speed import sync_speeds
-from pin_env.core.system import Pinning
+from pin_env.core.system import Pinning, describe_value
 from pin_env.envs.common import (
     DEFAULT_POOL_SIZE,
     PinningEnvBase,
@@ -238,7 +238,7 @@ class PinningBudgetEnv(PinningEnvBase):
         if isinstance(action, (bool, np.bool_)) or not (
                 isinstance(action, (int, np.integer))
                 or (isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu")):
-            raise ValidationError("action", repr(action)[:80], f"a node index, an integer in [0, {M - 1}]")
+            raise ValidationError("action", describe_value(action), f"a node index, an integer in [0, {M - 1}]")
         node = int(action)
         if not 0 <= node < M:
             raise ValidationError("action", node, f"a node index, an integer in [0, {M - 1}]")

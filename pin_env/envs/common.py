@@ -149,7 +149,7 @@ MAX_ENV_NODES = 512
 
 def check_nonneg(value: object, field_name: str) -> float:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not math.isfinite(value) or value < 0:
+            or abs(value) > 1e308 or not math.isfinite(value) or value < 0:
         raise ValidationError(field_name, _describe(value), "a finite real number ≥ 0")
     return float(value)
 
@@ -433,7 +433,7 @@ class PinningEnvBase(gym.Env):
                                   f"a cost whose product with the largest gain ({max(self._source.gains)!r}) is finite")
         self.oracle_in_info = check_bool(oracle_in_info, "oracle_in_info")
         self.invalid_action = check_choice(invalid_action, "invalid_action", INVALID_ACTIONS)
-        self.pool_size = check_int(pool_size, "pool_size", 0)
+        self.pool_size = check_int(pool_size, "pool_size", 0, 2**31)   # a lazily filled pool: any size up to this
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValidationError("render_mode", _describe(render_mode),
                                   f"None or one of {self.metadata['render_modes']}")

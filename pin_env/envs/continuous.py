@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 from pin_env.core.ranking import rank_pinnings
 from pin_env.core.speed import sync_speeds
-from pin_env.core.system import Pinning
+from pin_env.core.system import Pinning, describe_value
 from pin_env.envs.common import (
     DEFAULT_POOL_SIZE,
     PinningEnvBase,
@@ -110,11 +110,11 @@ class PinningContinuousEnv(PinningEnvBase):
                  oracle_in_info: bool = False, render_mode: str | None = None):
         try:
             lo, hi = (float(x) for x in gain_range)  # type: ignore[union-attr]
-        except (TypeError, ValueError):
-            raise ValidationError("gain_range", repr(gain_range)[:80],
+        except (TypeError, ValueError, OverflowError):
+            raise ValidationError("gain_range", describe_value(gain_range),
                                   "[w_min, w_max] with 0 < w_min < w_max") from None
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-            raise ValidationError("gain_range", repr(gain_range)[:80], "[w_min, w_max] with 0 < w_min < w_max")
+            raise ValidationError("gain_range", describe_value(gain_range), "[w_min, w_max] with 0 < w_min < w_max")
         self.gain_range = (lo, hi)
         self.gain_levels = None if gain_levels is None else check_int(gain_levels, "gain_levels", 2, MAX_GAIN_GRID)
         self.oracle_grid = check_int(oracle_grid, "oracle_grid", 2, MAX_GAIN_GRID)
@@ -154,10 +154,10 @@ class PinningContinuousEnv(PinningEnvBase):
         expected = "a finite float array of shape (2,) in [-1, 1]"
         try:
             a = np.asarray(action, dtype=float) if not isinstance(action, np.ndarray) else action
-        except (TypeError, ValueError):
-            raise ValidationError("action", repr(action)[:80], expected) from None
+        except (TypeError, ValueError, OverflowError):
+            raise ValidationError("action", describe_value(action), expected) from None
         if a.shape != (2,) or a.dtype.kind != "f" or not np.all(np.isfinite(a)) or np.any(np.abs(a) > 1.0):
-            raise ValidationError("action", repr(action)[:80], expected)
+            raise ValidationError("action", describe_value(action), expected)
         node = min(int((float(a[0]) + 1.0) / 2.0 * N), N - 1)
         u = (float(a[1]) + 1.0) / 2.0
         if self._levels is not None:

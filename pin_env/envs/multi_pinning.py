@@ -56,6 +56,7 @@ except ImportError as exc:  # pragma: no cover - exercised in a subprocess test
 
 from pin_env.core.ranking import argmin_lowest_index
 from pin_env.core.speed import sync_speeds
+from pin_env.core.system import describe_value
 from pin_env.envs.common import (
     DEFAULT_POOL_SIZE,
     PinningEnvBase,
@@ -90,9 +91,7 @@ MAX_CONTROLLERS = 64
 PRECOMPUTE_JOINT = 512
 
 
-def _short(value: object) -> str:
-    text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
+_short = describe_value
 
 
 class MultiPinningScenarios(PinningEnvBase):

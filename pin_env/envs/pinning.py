@@ -8,7 +8,7 @@ import numpy as np
 from gymnasium import spaces
 
 from pin_env.core.ranking import rank_pinnings
-from pin_env.core.system import Pinning
+from pin_env.core.system import Pinning, describe_value
 from pin_env.envs.common import (
     DEFAULT_POOL_SIZE,
     PinningEnvBase,
@@ -277,7 +277,5 @@ def _grid_index(gain: float, grid: tuple[float, ...]) -> int:
     raise ValidationError("pinning.gains", gain, f"a gain of this environment's grid {list(grid)}")
 
 
-def _short(value: object) -> str:
-    text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
+_short = describe_value
 

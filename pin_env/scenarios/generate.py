@@ -84,7 +84,7 @@ from typing import Any
 import networkx as nx
 import numpy as np
 
-from pin_env.core.system import SwitchedSystem, as_real_matrix, has_spanning_tree
+from pin_env.core.system import SwitchedSystem, as_real_matrix, describe_value, has_spanning_tree
 from pin_env.errors import PinEnvError, ValidationError
 from pin_env.scenarios.io import Scenario, load_scenario
 
@@ -144,12 +144,11 @@ def is_generator_spec(value: object) -> bool:
 
 # --- validation -------------------------------------------------------------------------
 def _bad(field: str, key: str, got: object, expected: str) -> ValidationError:
-    text = repr(got)
-    return ValidationError(f"{field}.{key}", text if len(text) <= 80 else text[:77] + "...", expected)
+    return ValidationError(f"{field}.{key}", describe_value(got), expected)
 
 
 def _is_number(x: object) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and abs(x) <= 1e308 and math.isfinite(x)
 
 
 def _is_int(x: object) -> bool:
@@ -195,8 +194,7 @@ def validate_real_param(value: object, field: str) -> dict:
             return {kind: [float(bounds[0]), float(bounds[1])]}
         if kind == "fixed" and _is_number(bounds) and bounds > 0:
             return {"fixed": float(bounds)}
-    text = repr(value)
-    raise ValidationError(field, text if len(text) <= 80 else text[:77] + "...", expected)
+    raise ValidationError(field, describe_value(value), expected)
 
 
 def real_param_range(param: dict) -> tuple[float, float]:
