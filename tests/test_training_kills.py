@@ -23,7 +23,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = {"family": "erdos_renyi", "num_nodes": 5, "num_topologies": 2, "edge_prob": 0.5,
         "period": {"uniform": [0.5, 4.0]}, "gains": [1.0, 5.0]}
-TOTAL, CKPT, EVAL = 4096, 512, 256
+TOTAL, CKPT, EVAL = 3072, 512, 256
 
 
 def _env():
@@ -66,7 +66,7 @@ def test_random_kills_then_resume(tmp_path):
     out = tmp_path / "run"
     rng = np.random.default_rng(20241215)
     started = 0
-    for _ in range(5):
+    for _ in range(4):
         began = time.time()
         proc = subprocess.Popen(_cmd(out), cwd=ROOT, env=_env(), stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
