@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 from typing import Any
 
 import numpy as np
@@ -10,7 +11,7 @@ from gymnasium import spaces
 
 from pin_env.core.ranking import best_pinning_set, rank_pinnings
 from pin_env.core.speed import sync_speeds
-from pin_env.core.system import Pinning
+from pin_env.core.system import Pinning, describe_value
 from pin_env.envs.common import (
     DEFAULT_POOL_SIZE,
     PinningEnvBase,
@@ -139,8 +140,8 @@ class PinningBudgetEnv(PinningEnvBase):
     # --- tables -------------------------------------------------------------------------------
     def _prepare_tables(self, entry: PreparedScenario) -> None:
         N = entry.num_nodes
-        subsets = [s for j in range(1, self.k + 1) for s in itertools.combinations(range(N), j)]
-        if len(subsets) <= PRECOMPUTE_SETS:
+        if sum(math.comb(N, j) for j in range(1, self.k + 1)) <= PRECOMPUTE_SETS:   # counted before listing
+            subsets = [s for j in range(1, self.k + 1) for s in itertools.combinations(range(N), j)]
             # every set an episode can reach, in one batched core call
             w = np.zeros((len(subsets), N))
             for row, subset in enumerate(subsets):
@@ -249,7 +250,7 @@ class PinningBudgetEnv(PinningEnvBase):
         if isinstance(action, (bool, np.bool_)) or not (
                 isinstance(action, (int, np.integer))
                 or (isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu")):
-            raise ValidationError("action", repr(action)[:80], f"a node index, an integer in [0, {M - 1}]")
+            raise ValidationError("action", describe_value(action), f"a node index, an integer in [0, {M - 1}]")
         node = int(action)
         if not 0 <= node < M:
             raise ValidationError("action", node, f"a node index, an integer in [0, {M - 1}]")

@@ -51,7 +51,7 @@ from pin_env.core.average import average_speeds
 from pin_env.core.parallel import check_n_jobs
 from pin_env.core.parallel import shutdown as shutdown_workers
 from pin_env.core.speed import check_period, sync_speeds
-from pin_env.core.system import Pinning, SwitchedSystem
+from pin_env.core.system import Pinning, SwitchedSystem, describe_value
 from pin_env.errors import PinEnvError, UnknownArgumentError, ValidationError
 from pin_env.scenarios.generate import (
     SpecLimits,
@@ -116,9 +116,7 @@ def one_blas_thread():
 
 
 # --- kwarg checks -----------------------------------------------------------------------------
-def _describe(value: object) -> str:
-    text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
+_describe = describe_value
 
 
 def single_real_pin(pinning: object, num_nodes: int) -> tuple[int, float]:
@@ -159,7 +157,7 @@ MAX_ENV_NODES = 512
 
 def check_nonneg(value: object, field_name: str) -> float:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not math.isfinite(value) or value < 0:
+            or abs(value) > 1e308 or not math.isfinite(value) or value < 0:
         raise ValidationError(field_name, _describe(value), "a finite real number ≥ 0")
     return float(value)
 
@@ -499,7 +497,7 @@ class PinningEnvBase(gym.Env):
                                   f"a cost whose product with the largest gain ({max(self._source.gains)!r}) is finite")
         self.oracle_in_info = check_bool(oracle_in_info, "oracle_in_info")
         self.invalid_action = check_choice(invalid_action, "invalid_action", INVALID_ACTIONS)
-        self.pool_size = check_int(pool_size, "pool_size", 0)
+        self.pool_size = check_int(pool_size, "pool_size", 0, 2**31)   # a lazily filled pool: any size up to this
         self.n_jobs = check_n_jobs(n_jobs)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValidationError("render_mode", _describe(render_mode),

@@ -56,6 +56,7 @@ except ImportError as exc:  # pragma: no cover - exercised in a subprocess test
 
 from pin_env.core.ranking import argmin_lowest_index
 from pin_env.core.speed import sync_speeds
+from pin_env.core.system import describe_value
 from pin_env.envs.common import (
     DEFAULT_POOL_SIZE,
     PinningEnvBase,
@@ -83,15 +84,15 @@ GAIN_COST_MODES = ("own", "team")
 #: The joint oracle (``reward="regret"``, ``oracle_in_info=True``) evaluates every joint
 #: pinning, C(max_nodes·G + k − 1, k) of them; beyond this many the env refuses those options.
 MAX_JOINT_ENUMERATION = 20_000
+#: Most controllers (agents) the env accepts.
+MAX_CONTROLLERS = 64
 #: If a scenario has at most this many joint pinnings, all their speeds are computed in one
 #: batched core call when the scenario is prepared (then every step is a lookup); otherwise
 #: each joint pinning's b is computed the first time an episode reaches it, and memoised.
 PRECOMPUTE_JOINT = 512
 
 
-def _short(value: object) -> str:
-    text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
+_short = describe_value
 
 
 class MultiPinningScenarios(PinningEnvBase):
@@ -332,7 +333,7 @@ class MultiPinningEnv(ParallelEnv):
                  observation_format: str = "flat", spectral_features: bool = True, reward: str = "speed",
                  gain_cost: float = 0.0, gain_cost_mode: str = "own", oracle_in_info: bool = False,
                  precompute: bool | None = None, invalid_action: str = "noop", render_mode: str | None = None):
-        k = _check_int(num_controllers, "num_controllers", 1)
+        k = _check_int(num_controllers, "num_controllers", 1, MAX_CONTROLLERS)
         if precompute is not None:
             precompute = check_bool(precompute, "precompute")
         self.rounds = _check_int(rounds, "rounds", 1)
