@@ -20,6 +20,7 @@ from pin_env.core import (
     sync_speeds,
 )
 from pin_env.errors import AssumptionWarning, PinEnvError, ValidationError
+from pin_env.labels import label_scenarios, write_labels
 from pin_env.scenarios import Scenario, load_scenario, packaged_scenarios, save_scenario
 
 __version__ = "0.1.0"
@@ -81,6 +82,7 @@ __all__ = [
     "ValidationError",
     "__version__",
     "best_pinning_set",
+    "label_scenarios",
     "load_scenario",
     "log_spectral_radius",
     "monodromy",
@@ -92,4 +94,5 @@ __all__ = [
     "spectral_radius",
     "sync_speed",
     "sync_speeds",
+    "write_labels",
 ]

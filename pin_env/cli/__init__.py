@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from pin_env.errors import PinEnvError
 
 #: Subcommand modules, in the order ``pin-env --help`` lists them.
-COMMANDS = ("rank", "threshold", "sweep", "simulate", "evaluate")
+COMMANDS = ("rank", "threshold", "sweep", "simulate", "evaluate", "label")
 
 
 class UsageError(Exception):

@@ -1,0 +1,53 @@
+"""``pin-env label SPEC --count C --seed S --out FILE.npz``: a labelled dataset of generated scenarios."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from pin_env.errors import ValidationError
+from pin_env.labels import check_output_path, label_scenarios, write_labels
+from pin_env.scenarios.generate import validate_spec
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("label", help="label generated scenarios with the exact b of every single-node pinning",
+                       description="Draw C scenarios from a generator spec (scenario i from "
+                       "numpy.random.default_rng([S, i]), the evaluation's stream) and write them with the exact "
+                       "b of every single-node pinning and gain to an .npz file (keys: see docs/labels.md).")
+    p.add_argument("spec", metavar="SPEC", help="a generator spec: a JSON object or a JSON file")
+    p.add_argument("--count", type=int, required=True, metavar="C", help="number of scenarios (≥ 1)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the scenario stream (default 0)")
+    p.add_argument("--out", required=True, metavar="FILE.npz", help="output file (written atomically)")
+    p.add_argument("--force", action="store_true", help="replace an existing output file")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(run=run)
+
+
+def load_spec(text: str) -> dict:
+    """A generator spec from inline JSON or a JSON file (validated)."""
+    try:
+        spec = json.loads(text)
+    except json.JSONDecodeError:
+        try:
+            with open(text, encoding="utf-8") as fh:
+                spec = json.load(fh)
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            raise ValidationError("SPEC", repr(text)[:80], f"a JSON generator spec or a JSON file ({reason})") from None
+    validate_spec(spec, "SPEC")
+    return spec
+
+
+def run(args: argparse.Namespace) -> int:
+    spec = load_spec(args.spec)
+    if args.count < 1:
+        raise ValidationError("--count", args.count, "an integer ≥ 1")
+    if args.seed < 0:
+        raise ValidationError("--seed", args.seed, "an integer ≥ 0")
+    check_output_path(args.out, args.force)          # fail before the work, not after it
+    data = label_scenarios(spec, args.count, args.seed, progress=not args.no_progress)
+    path = write_labels(args.out, data, force=args.force)
+    print(f"wrote {data['speeds'].shape[0]} labelled scenarios to {path}", file=sys.stderr)
+    return 0

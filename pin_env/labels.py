@@ -1,0 +1,212 @@
+"""Labelled datasets: scenarios drawn from a generator spec with the exact b of every candidate.
+
+Scenario ``i`` of ``label_scenarios(spec, count, seed)`` is
+``generate_scenario(spec, numpy.random.default_rng([seed, i]))`` — the stream the
+evaluation harness uses for its held-out sets (``training.evaluate``) — and its labels
+are the exact speeds :math:`b = \\ln\\rho(R)/T` of every single-node pinning on the
+spec's gain grid, the numbers :func:`pin_env.core.ranking.rank_pinnings` gives (computed
+in batches by :func:`pin_env.core.batched.rank_many`).
+
+The arrays (also the keys of the ``.npz`` file ``pin-env label`` writes; C scenarios,
+``N_max`` the spec's largest N, ``p_max`` its number of topologies, G gains, n the
+state dimension):
+
+==================  ========================  =================================================
+key                 shape                     meaning
+==================  ========================  =================================================
+``speeds``          (C, N_max, G)             b of node a pinned alone with gain g; NaN on
+                                              padded nodes (a >= num_nodes)
+``num_nodes``       (C,) int64                N of each scenario
+``adjacency``       (C, p_max, N_max, N_max)  ``adjacency[c, k, i, j] > 0``: i listens to j in
+                                              topology k; zero padding
+``topology_mask``   (C, p_max) bool           only when p varies: real topologies
+``dwell``           (C, p_max)                dwell fractions f_k (zero on padding)
+``period``, ``r``   (C,)                      T and the coupling strength r
+``A``, ``coupling`` (C, n, n)                 node dynamics A and inner coupling Λ
+``gains``           (C, G)                    the gain grid of each scenario
+``spec``            () str                    the normalised spec (JSON)
+``seed``            () int64                  the seed
+==================  ========================  =================================================
+
+Examples
+--------
+>>> data = label_scenarios({"family": "ring", "num_nodes": [4, 5], "num_topologies": 2}, 3, seed=0)
+>>> data["speeds"].shape, data["num_nodes"].tolist()
+((3, 5, 1), [4, 5, 4])
+>>> bool(np.isnan(data["speeds"][0, 4, 0])), bool(np.isfinite(data["speeds"][1]).all())
+(True, True)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pin_env.core.batched import rank_many
+from pin_env.errors import PinEnvError, ValidationError
+from pin_env.scenarios.generate import generate_scenario, validate_spec
+from pin_env.scenarios.io import Scenario
+
+__all__ = ["LABEL_KEYS", "label_scenarios", "labelled_scenario", "write_labels"]
+
+#: The keys of a labelled dataset, in the order they are written (``topology_mask`` only when p varies).
+LABEL_KEYS = ("speeds", "num_nodes", "adjacency", "topology_mask", "dwell", "period", "r", "A", "coupling",
+              "gains", "spec", "seed")
+#: Scenarios drawn, then ranked together, per batch.
+BATCH = 256
+
+
+def _check_count(count: object) -> int:
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+        raise ValidationError("count", repr(count), "an integer ≥ 1 (scenarios to label)")
+    return int(count)
+
+
+def _check_seed(seed: object) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValidationError("seed", repr(seed), "an integer ≥ 0")
+    return int(seed)
+
+
+def labelled_scenario(spec: dict, seed: int, index: int) -> Scenario:
+    """Scenario ``index`` of the labelled stream: ``generate_scenario(spec, default_rng([seed, index]))``."""
+    return generate_scenario(spec, np.random.default_rng([seed, index]))
+
+
+def label_scenarios(spec: dict, count: int, seed: int = 0, *,
+                    progress: Callable[[int], Any] | bool = False) -> dict[str, np.ndarray]:
+    """Draw ``count`` scenarios from a generator spec and label them with the exact b of every candidate.
+
+    Parameters
+    ----------
+    spec : dict
+        A generator spec (see :mod:`pin_env.scenarios.generate`); validated here.
+    count : int
+        Number of scenarios C ≥ 1.
+    seed : int
+        Scenario i is ``generate_scenario(spec, numpy.random.default_rng([seed, i]))``.
+    progress : bool or callable
+        True: a tqdm bar on stderr (if tqdm is installed); a callable is called with the
+        number of scenarios finished after every batch.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        The arrays of the module table (``speeds`` (C, N_max, G) with NaN on padded
+        nodes, ``num_nodes``, ``adjacency``, ``dwell``, ``period``, ``r``, ``A``,
+        ``coupling``, ``gains``, ``spec``, ``seed``, and ``topology_mask`` when p varies).
+        ``speeds[c, a, g]`` equals ``rank_pinnings(system, period, gains).speeds[a, g]``
+        of scenario c to 1e-10 relative.
+
+    Raises
+    ------
+    ValidationError
+        On a bad spec, count or seed.
+    PinEnvError
+        If a scenario cannot be drawn (see :func:`~pin_env.scenarios.generate.generate_scenario`).
+    """
+    full = validate_spec(spec)
+    C = _check_count(count)
+    s = _check_seed(seed)
+    n_max, p_max, n = full["num_nodes"][1], full["num_topologies"], full["state_dim"]
+    G = len(full["gains"])
+    out = {
+        "speeds": np.full((C, n_max, G), np.nan),
+        "num_nodes": np.zeros(C, dtype=np.int64),
+        "adjacency": np.zeros((C, p_max, n_max, n_max)),
+        "topology_mask": np.zeros((C, p_max), dtype=bool),
+        "dwell": np.zeros((C, p_max)),
+        "period": np.zeros(C),
+        "r": np.zeros(C),
+        "A": np.zeros((C, n, n)),
+        "coupling": np.zeros((C, n, n)),
+        "gains": np.zeros((C, G)),
+    }
+    bar, report = _progress(progress, C)
+    try:
+        for start in range(0, C, BATCH):
+            stop = min(C, start + BATCH)
+            scenarios = [labelled_scenario(full, s, i) for i in range(start, stop)]
+            speeds = rank_many([(sc.system, sc.period, sc.gains) for sc in scenarios])
+            for c, (sc, b) in enumerate(zip(scenarios, speeds, strict=True), start=start):
+                system = sc.system
+                N, p = system.num_nodes, system.num_topologies
+                out["speeds"][c, :N] = b
+                out["num_nodes"][c] = N
+                out["adjacency"][c, :p, :N, :N] = system.adjacency
+                out["topology_mask"][c, :p] = True
+                out["dwell"][c, :p] = system.dwell
+                out["period"][c] = sc.period
+                out["r"][c] = system.r
+                out["A"][c] = system.A
+                out["coupling"][c] = system.coupling
+                out["gains"][c] = sc.gains
+            report(stop)
+    finally:
+        if bar is not None:
+            bar.close()
+    if out["topology_mask"].all():
+        del out["topology_mask"]
+    out["spec"] = np.array(json.dumps(full, sort_keys=True))
+    out["seed"] = np.array(s, dtype=np.int64)
+    return out
+
+
+def _progress(progress: Callable[[int], Any] | bool, total: int):
+    """(tqdm bar or None, callback(done)) for :func:`label_scenarios`."""
+    if callable(progress):
+        return None, progress
+    if not progress:
+        return None, lambda done: None
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:  # tqdm is optional (the "train" extra): no bar without it
+        return None, lambda done: None
+    bar = tqdm(total=total, unit="scenario", desc="label")
+
+    def report(done: int) -> None:
+        bar.update(done - bar.n)
+
+    return bar, report
+
+
+def check_output_path(path: str | os.PathLike, force: bool = False) -> Path:
+    """Check that ``path`` can be written (its folder exists and is writable; no file there unless ``force``)."""
+    target = Path(path)
+    if target.is_dir():
+        raise ValidationError("--out", str(target), "a file path (it is a folder)")
+    if target.exists() and not force:
+        raise ValidationError("--out", str(target), "a path with no file yet (or --force to replace it)")
+    folder = target.parent if str(target.parent) else Path(".")
+    if not folder.is_dir():
+        raise ValidationError("--out", str(target), f"a path in an existing folder ({folder} does not exist)")
+    if not os.access(folder, os.W_OK):
+        raise ValidationError("--out", str(target), f"a path in a writable folder ({folder} is not writable)")
+    return target
+
+
+def write_labels(path: str | os.PathLike, data: dict[str, np.ndarray], force: bool = False) -> Path:
+    """Write a labelled dataset to ``path`` (.npz, uncompressed) atomically: a temporary file, then a rename.
+
+    A file already at ``path`` is an error unless ``force``. Nothing is left behind if
+    writing fails. Load it with ``numpy.load(path)`` (no pickles inside).
+    """
+    target = check_output_path(path, force)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent if str(target.parent)
+                               else ".")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **{k: data[k] for k in LABEL_KEYS if k in data})
+        if target.exists() and not force:   # appeared while we computed
+            raise PinEnvError(f"--out: {target} appeared while labelling; not replaced (use --force)")
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return target
