@@ -5,7 +5,7 @@ Scenario ``i`` of ``label_scenarios(spec, count, seed)`` is
 evaluation harness uses for its held-out sets (``training.evaluate``) — and its labels
 are the exact speeds :math:`b = \\ln\\rho(R)/T` of every single-node pinning on the
 spec's gain grid, the numbers :func:`pin_env.core.ranking.rank_pinnings` gives (computed
-in batches by :func:`pin_env.core.batched.rank_many`).
+in batches by :func:`pin_env.core.ranking.rank_many`).
 
 The arrays (also the keys of the ``.npz`` file ``pin-env label`` writes; C scenarios,
 ``N_max`` the spec's largest N, ``p_max`` its number of topologies, G gains, n the
@@ -48,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from pin_env.core.batched import rank_many
+from pin_env.core.ranking import rank_many
 from pin_env.errors import PinEnvError, ValidationError
 from pin_env.scenarios.generate import generate_scenario, validate_spec
 from pin_env.scenarios.io import Scenario

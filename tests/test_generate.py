@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from pin_env.core.system import has_spanning_tree
+from pin_env.core.system import SwitchedSystem, has_spanning_tree
 from pin_env.errors import PinEnvError, ValidationError
 from pin_env.scenarios import FAMILIES, generate_scenario, load_scenario, spec_limits, validate_spec
 from pin_env.scenarios.generate import validate_real_param
@@ -220,3 +220,26 @@ def test_spec_limits_bound_every_generated_scenario():
         assert s.adjacency.max() <= lim.weight_max
         assert lim.period[0] <= sc.period <= lim.period[1] and lim.r[0] <= s.r <= lim.r[1]
         assert np.abs(s.A).max() <= lim.A_bound and np.abs(s.coupling).max() <= lim.coupling_bound
+
+
+@pytest.mark.parametrize("directed", [True, False])
+def test_gnp_edges_are_networkx_draws(directed):
+    """The erdos_renyi family draws exactly what networkx.gnp_random_graph draws from the same seed."""
+    import networkx as nx
+
+    from pin_env.scenarios.generate import _gnp_edges
+
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        N, prob, seed = int(rng.integers(2, 15)), float(rng.choice([0.05, 0.3, 0.7, 1.0])), int(rng.integers(2**32))
+        g = nx.gnp_random_graph(N, prob, seed=seed, directed=directed)
+        expected = sorted(g.edges()) if directed else sorted(tuple(sorted(e)) for e in g.edges())
+        assert sorted(_gnp_edges(N, prob, seed, directed)) == expected
+
+
+def test_generated_laplacians_are_from_adjacency():
+    sc = generate_scenario({"family": "erdos_renyi", "num_nodes": 8, "weights": [0.5, 2.0]}, np.random.default_rng(3))
+    rebuilt = SwitchedSystem.from_adjacency(list(sc.system.adjacency), sc.system.A, sc.system.coupling,
+                                            r=sc.system.r, dwell=sc.system.dwell, check_assumption=False)
+    assert rebuilt == sc.system
+    assert not np.signbit(sc.system.laplacians[sc.system.laplacians == 0]).any()

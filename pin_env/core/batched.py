@@ -1,17 +1,372 @@
-"""Many small systems at once: the exact speeds of every single-node candidate of many scenarios."""
+"""Many small systems at once: :math:`\\ln\\rho(R)` of a whole stack of candidates in batched array operations.
+
+At N = 10 the exact oracle's work is a few hundred exponentials of 10 x 10 (or 20 x 20)
+matrices, and one call per candidate (or per scenario) is all Python overhead. Here every
+candidate of every scenario in a batch becomes one slice of a stack ``X`` of shape
+(B, p, m, m), :math:`X_{b,k} = \\tau_k D_{b,k}`, and
+
+.. math::
+
+    \\ln \\rho\\bigl(e^{X_{b,p}} \\cdots e^{X_{b,1}}\\bigr), \\qquad b = 1, \\dots, B,
+
+is computed with a fixed number of NumPy calls, whatever B is:
+
+1. **Exponentials.** Trace shift :math:`\\mu = \\operatorname{tr} X / m` (exact: scalar
+   shifts commute), scaling by :math:`2^{-s}` with s chosen per matrix so that
+   :math:`\\|2^{-s}(X - \\mu I)\\|_1 \\le \\theta_{18}`, the degree-18 Taylor polynomial
+   (Paterson–Stockmeyer: 7 products, no solve), s squarings (per matrix, masked). The
+   truncation error of the Taylor polynomial is below :math:`2^{-53}` relative to
+   :math:`e^{\\|Y\\|}` (:math:`\\theta_K` solves
+   :math:`e^{\\theta}P(K+1, \\theta) = 2^{-53}`, P the regularised lower incomplete gamma
+   function, :func:`taylor_theta`).
+2. **Product.** :math:`P = F_p \\cdots F_1` of the factors scaled to max-abs entry 1,
+   renormalised after every product; the logarithms of the scales are summed.
+3. **Dominant eigenvalue.** Repeated squaring :math:`Z = P^{2^j}` (renormalised) and a
+   Rayleigh–Ritz step with P on the two-dimensional space :math:`\\operatorname{span}(Z\\Omega)`
+   (Ω two fixed random vectors), which holds a dominant real eigenvalue or a dominant
+   complex pair. A Ritz value θ is accepted only with a certificate: relative residual
+   :math:`\\|P Q y - \\theta Q y\\| / (|\\theta| \\|Qy\\|) \\le 10^{-12}` (relative to
+   |θ|, not to :math:`\\|P\\|`: products of non-normal factors can have
+   :math:`\\rho(P) \\ll \\|P\\|`), and every eigenvalue
+   outside the space provably smaller, :math:`|\\mu|^{2^j} \\le m \\, \\|Z - QQ^TZ\\|_F / \\|Z\\|_F
+   \\cdot \\max|P^{2^j}|` (the certificate of :mod:`pin_env.core.speed`, on a subspace of
+   dimension 2). Stacks without a certificate (clusters of eigenvalues of equal modulus,
+   tiny gaps) fall back to ``numpy.linalg.eigvals``.
+
+Candidates are **declined** (NaN in the result; :mod:`pin_env.core.speed` computes them on
+its own path) where this scheme would lose digits: a segment whose Gershgorin interval of
+:math:`\\operatorname{Re}\\lambda(X_k)` is wider than 600 (a mode of :math:`e^{X_k - \\mu}`
+would under- or overflow), and tiny exponents, :math:`\\sum_k \\|X_k\\|_1 < 10^{-3}` or
+:math:`\\sum_k \\|X_k - \\mu_k I\\|_1 < 10^{-3}`, where :math:`\\rho(R) \\to 1` and
+:math:`\\ln\\rho` is better computed by the core's small-T path.
+
+Two reductions build the stacks from a :class:`~pin_env.core.system.SwitchedSystem`
+(:func:`candidate_stack`): :math:`\\Lambda = cI` gives the N x N generators
+:math:`-c(rL_k + W)` and the additive shift :math:`T \\max\\operatorname{Re}\\lambda(A)`
+(Proposition 1); any other Λ that does not commute with A gives the full Nn x Nn
+:math:`D_k = I_N \\otimes A - (rL_k + W) \\otimes \\Lambda`. Commuting non-scalar Λ is
+left to :mod:`pin_env.core.speed` (its split into N x N problems).
+
+Every candidate is computed by the same per-slice operations (the Taylor degree is fixed,
+the squarings are chosen per matrix), so a candidate's value does not depend on what else
+is in the batch.
+
+Examples
+--------
+>>> X = np.array([[[[-1.0, 1.0], [0.0, -2.0]]]])          # one candidate, one segment
+>>> float(np.round(stacked_log_rho(X)[0], 12))
+-1.0
+"""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from functools import cache
 
 import numpy as np
+import scipy.optimize
+import scipy.special
 
-from pin_env.core.ranking import rank_pinnings
 from pin_env.core.system import SwitchedSystem
 
-__all__ = ["rank_many"]
+__all__ = [
+    "DECLINE_NORM",
+    "MAX_BATCH_SIZE",
+    "candidate_stack",
+    "small_system_log_rho",
+    "stacked_log_rho",
+    "taylor_theta",
+]
+
+#: Taylor degree of the exponentials and the Paterson–Stockmeyer block size.
+TAYLOR_DEGREE = 18
+_PS_BLOCK = 4
+#: Segments whose Gershgorin interval of Re eig(X_k) is wider than this are declined.
+GERSHGORIN_SPAN = 600.0
+#: Candidates with sum_k ||X_k||_1 (or of the shifted X_k) below this are declined (rho(R) -> 1).
+DECLINE_NORM = 1e-3
+#: Largest matrix size m for which :mod:`pin_env.core.speed` uses this module (measured crossover).
+MAX_BATCH_SIZE = 40
+#: Squarings of the dominant-eigenvalue step before the eigvals fallback.
+MAX_SQUARINGS = 12
+#: Certificate tolerances (as in :mod:`pin_env.core.speed`).
+RITZ_TOL = 1e-12
+RANK_TOL = 1e-10
+#: Bytes of stacked matrices processed at once (small enough to stay in cache).
+CHUNK_BYTES = 128 * 2**10
+PRODUCT_CHUNK_BYTES = 1 * 2**20
 
 
-def rank_many(problems: Sequence[tuple[SwitchedSystem, float, Sequence[float]]]) -> list[np.ndarray]:
-    """b of every single-node pinning of many scenarios: one (N, G) array per (system, period, gains)."""
-    return [rank_pinnings(system, period, gains, n_jobs=1).speeds for system, period, gains in problems]
+@cache
+def taylor_theta(degree: int, tol: float = 2.0**-53) -> float:
+    """Largest x with :math:`\\sum_{j > K} x^j / j! \\le` ``tol`` (K = ``degree``).
+
+    The remainder of :math:`e^x`'s Taylor series is :math:`e^x P(K + 1, x)` with P the
+    regularised lower incomplete gamma function, so θ is the root of
+    :math:`\\ln P(K+1, x) + x = \\ln tol`.
+
+    >>> round(taylor_theta(18), 4)
+    1.1433
+    """
+    def excess(x: float) -> float:
+        return math.log(scipy.special.gammainc(degree + 1, x)) + x - math.log(tol)
+
+    return float(scipy.optimize.brentq(excess, 1e-8, 50.0, xtol=1e-14))
+
+
+def _block_coefficients() -> np.ndarray:
+    """Paterson–Stockmeyer table: row b holds the Taylor coefficients 1/(qb + i)!, i < q (q = the block size)."""
+    blocks = TAYLOR_DEGREE // _PS_BLOCK + 1
+    table = np.zeros((blocks, _PS_BLOCK))
+    for j in range(TAYLOR_DEGREE + 1):
+        table[divmod(j, _PS_BLOCK)] = 1.0 / math.factorial(j)
+    return table
+
+
+_BLOCKS = _block_coefficients()
+
+
+def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
+    """:math:`T_{18}(Y)^{2^s}` per matrix of the stack ``Y`` (B, m, m) (already scaled by :math:`2^{-s}`).
+
+    Paterson–Stockmeyer with block q = 4: the powers :math:`Y^2, Y^3, Y^4`, all the blocks
+    :math:`\\sum_i c_{qb+i} Y^i` in one contraction, then Horner in :math:`Y^4` (7 products). The
+    squarings run on the stack sorted by s, each on a contiguous tail.
+    """
+    B, m, _ = Y.shape
+    order = np.argsort(squarings, kind="stable")
+    s = squarings[order]
+    powers = np.empty((_PS_BLOCK - 1, B, m, m))
+    powers[0] = Y[order]
+    for i in range(1, _PS_BLOCK - 1):
+        np.matmul(powers[i - 1], powers[0], out=powers[i])
+    top_power = powers[1] @ powers[1]
+    blocks = (_BLOCKS[:, 1:] @ powers.reshape(_PS_BLOCK - 1, -1)).reshape(-1, B, m, m)
+    idx = np.arange(m)
+    blocks[:, :, idx, idx] += _BLOCKS[:, :1, None]
+    E = blocks[-1]
+    for b in range(blocks.shape[0] - 2, -1, -1):
+        E = E @ top_power
+        E += blocks[b]
+    for j in range(int(s[-1]) if B else 0):
+        first = int(np.searchsorted(s, j, side="right"))             # matrices with s > j
+        E[first:] = E[first:] @ E[first:]
+    out = np.empty_like(E)
+    out[order] = E
+    return out
+
+
+def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normalised :math:`e^{X}` of a stack X (B, p, m, m): (F, ln of the scales (B,), declined (B,) bool)."""
+    B, p, m, _ = X.shape
+    idx = np.arange(m)
+    diag = X[:, :, idx, idx]                                         # (B, p, m)
+    mu = diag.mean(axis=2)                                           # (B, p): trace shift
+    absx = np.abs(X)
+    abs_diag = np.abs(diag)
+    radius = absx.sum(axis=3) - abs_diag
+    wide = ((diag + radius).max(axis=2) - (diag - radius).min(axis=2) > GERSHGORIN_SPAN).any(axis=1)
+    columns = absx.sum(axis=2) - abs_diag                            # off-diagonal column sums
+    shifted_diag = diag - mu[:, :, None]
+    norms = (columns + np.abs(shifted_diag)).max(axis=2)             # (B, p): ||X_k - mu_k I||_1
+    tiny = (norms.sum(axis=1) < DECLINE_NORM) | ((columns + abs_diag).max(axis=2).sum(axis=1) < DECLINE_NORM)
+    theta = taylor_theta(TAYLOR_DEGREE)
+    with np.errstate(divide="ignore"):
+        s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / theta))).astype(int)
+    s[wide] = 0
+    s = np.minimum(s, 1000)
+    Y = X * np.exp2(-s)[:, :, None, None]
+    Y[:, :, idx, idx] = shifted_diag * np.exp2(-s)[:, :, None]
+    Y[wide] = 0.0                                                    # declined: computed harmlessly, then dropped
+    with np.errstate(invalid="ignore", over="ignore"):
+        E = _exponentials(Y.reshape(B * p, m, m), s.reshape(-1)).reshape(B, p, m, m)
+        scale = np.abs(E).max(axis=(2, 3))
+        bad = ~np.isfinite(scale).all(axis=1) | ~(scale > 0).all(axis=1)
+        scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
+    F = E / scale[:, :, None, None]
+    return F, mu.sum(axis=1) + np.log(scale).sum(axis=1), wide | tiny | bad
+
+
+def _product(F: np.ndarray, log_acc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:math:`F_p \\cdots F_1` renormalised (B, m, m), the logs added to ``log_acc``, and which lost precision."""
+    P = F[:, 0]
+    bad = np.zeros(F.shape[0], dtype=bool)
+    for k in range(1, F.shape[1]):
+        with np.errstate(invalid="ignore", over="ignore"):
+            P = F[:, k] @ P
+            scale = np.abs(P).max(axis=(1, 2))
+        lost = ~(np.isfinite(scale) & (scale > 0))
+        bad |= lost
+        scale = np.where(lost, 1.0, scale)
+        P = P / scale[:, None, None]
+        log_acc = log_acc + np.log(scale)
+    return P, log_acc, bad
+
+
+@cache
+def _omega(m: int) -> np.ndarray:
+    return np.random.default_rng(20240528).standard_normal((m, 2))
+
+
+def _ritz_certified(P: np.ndarray, p_norm: np.ndarray, Z: np.ndarray, log_z: np.ndarray,
+                    power: float) -> tuple[np.ndarray, np.ndarray]:
+    """(ln|θ|, accepted) of the dominant Ritz value of P on span(Z Ω), per matrix (see the module notes)."""
+    m = P.shape[-1]
+    V = Z @ _omega(m)                                                # (b, m, 2)
+    v1, v2 = V[:, :, 0], V[:, :, 1]
+    n1 = np.sqrt(np.einsum("bi,bi->b", v1, v1))
+    ok = n1 > 0
+    q1 = v1 / np.where(ok, n1, 1.0)[:, None]
+    n2_before = np.sqrt(np.einsum("bi,bi->b", v2, v2))
+    for _ in range(2):                                               # Gram–Schmidt, twice
+        v2 = v2 - q1 * np.einsum("bi,bi->b", q1, v2)[:, None]
+    n2 = np.sqrt(np.einsum("bi,bi->b", v2, v2))
+    keep2 = n2 > 1e-13 * np.maximum(n2_before, 1e-300)
+    q2 = np.where(keep2[:, None], v2 / np.where(keep2, n2, 1.0)[:, None], 0.0)
+    Q = np.stack([q1, q2], axis=2)                                   # (b, m, 2)
+    PQ = P @ Q
+    H = np.swapaxes(Q, 1, 2) @ PQ                                    # (b, 2, 2)
+    a, b, c, d = H[:, 0, 0], H[:, 0, 1], H[:, 1, 0], H[:, 1, 1]
+    half = 0.5 * (a + d)
+    disc = np.sqrt((0.25 * (a - d) ** 2 + b * c).astype(complex))
+    theta = np.where(np.abs(half + disc) >= np.abs(half - disc), half + disc, half - disc)
+    y1 = np.stack([b + 0j, theta - a], axis=1)
+    y2 = np.stack([theta - d, c + 0j], axis=1)
+    y = np.where((np.linalg.norm(y1, axis=1) >= np.linalg.norm(y2, axis=1))[:, None], y1, y2)
+    none = np.linalg.norm(y, axis=1) == 0                            # H = θ I: any vector
+    y[none] = [1.0, 0.0]
+    x = np.einsum("bij,bj->bi", Q, y)
+    res = np.einsum("bij,bj->bi", PQ, y) - theta[:, None] * x
+    x_norm = np.linalg.norm(x, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # relative to |θ| (not ||P||): a non-normal P can have rho(P) far below its norm
+        residual = np.linalg.norm(res, axis=1) / (np.minimum(p_norm, np.abs(theta)) * x_norm)
+        outside = (np.linalg.norm(Z - Q @ (np.swapaxes(Q, 1, 2) @ Z), axis=(1, 2))
+                   / np.linalg.norm(Z, axis=(1, 2)))
+        bound = (np.log(outside + RANK_TOL) + log_z + math.log(m)) / power
+        log_theta = np.log(np.abs(theta))
+    accepted = ok & (residual <= RITZ_TOL) & (log_theta > bound) & np.isfinite(log_theta)
+    return log_theta, accepted
+
+
+def dominant_log_modulus(P: np.ndarray) -> np.ndarray:
+    """:math:`\\ln\\rho(P)` of a stack P (B, m, m) with max-abs entries 1 (NaN where it is not resolvable).
+
+    Squaring + two-dimensional Rayleigh–Ritz with a certificate, ``numpy.linalg.eigvals``
+    for the rest (see the module notes).
+    """
+    B, m, _ = P.shape
+    out = np.full(B, np.nan)
+    todo = np.arange(B)
+    p_norm = np.linalg.norm(P, axis=(1, 2))
+    Z = P
+    log_z = np.zeros(B)
+    for j in range(1, MAX_SQUARINGS + 1):
+        Z = Z @ Z
+        with np.errstate(invalid="ignore", over="ignore"):
+            zs = np.abs(Z).max(axis=(1, 2))
+        alive = np.isfinite(zs) & (zs > 0)
+        if not alive.all():                                          # nilpotent-like: leave to eigvals
+            todo, Z, zs, log_z = todo[alive], Z[alive], zs[alive], log_z[alive]
+        Z = Z / zs[:, None, None]
+        log_z = 2.0 * log_z + np.log(zs)
+        if j < 2 or not todo.size:
+            continue
+        value, accepted = _ritz_certified(P[todo], p_norm[todo], Z, log_z, 2.0**j)
+        out[todo[accepted]] = value[accepted]
+        keep = ~accepted
+        todo, Z, log_z = todo[keep], Z[keep], log_z[keep]
+        if not todo.size:
+            break
+    rest = np.flatnonzero(np.isnan(out) & np.isfinite(P).all(axis=(1, 2)))
+    if rest.size:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rho = np.abs(np.linalg.eigvals(P[rest])).max(axis=1)
+            out[rest] = np.where(np.isfinite(rho) & (rho > 0), np.log(rho), np.nan)
+    return out
+
+
+def stacked_log_rho(X: np.ndarray) -> np.ndarray:
+    """:math:`\\ln\\rho(e^{X_{b,p}} \\cdots e^{X_{b,1}})` for every b of a real stack X (B, p, m, m).
+
+    Parameters
+    ----------
+    X : ndarray, shape (B, p, m, m)
+        The exponents :math:`\\tau_k D_k` of each candidate, in switching order.
+
+    Returns
+    -------
+    ndarray, shape (B,)
+        :math:`\\ln\\rho` of each product; NaN where the candidate is declined (wide
+        Gershgorin interval, tiny exponents, lost precision: see the module notes).
+
+    Examples
+    --------
+    >>> X = np.zeros((2, 2, 3, 3))
+    >>> X[:, 0] = -np.eye(3)
+    >>> X[:, 1] = -0.5 * np.eye(3)
+    >>> X[1, 1, 0, 1] = 4.0                        # a non-normal second segment
+    >>> np.round(stacked_log_rho(X), 12).tolist()
+    [-1.5, -1.5]
+    """
+    X = np.asarray(X, dtype=float)
+    B, p, m, _ = X.shape
+    products = np.empty((B, m, m))
+    log_acc = np.empty(B)
+    declined = np.empty(B, dtype=bool)
+    step = max(1, CHUNK_BYTES // (p * m * m * 8))
+    for start in range(0, B, step):
+        rows = slice(start, start + step)
+        F, acc, dropped = _factors(X[rows])
+        products[rows], log_acc[rows], lost = _product(F, acc)
+        declined[rows] = dropped | lost
+    out = np.empty(B)
+    step = max(1, PRODUCT_CHUNK_BYTES // (m * m * 8))                # the eigenvalue step: larger chunks
+    for start in range(0, B, step):
+        rows = slice(start, start + step)
+        out[rows] = dominant_log_modulus(products[rows]) + log_acc[rows]
+    out[declined] = np.nan
+    return out
+
+
+def candidate_stack(system: SwitchedSystem, w: np.ndarray, period: float) -> tuple[np.ndarray, float] | None:
+    """The exponent stack of candidates ``w`` (C, N) and the additive shift of ln ρ, or None.
+
+    ``(X, offset)`` with X (C, p, m, m): for :math:`\\Lambda = cI` the N x N exponents
+    :math:`-c\\tau_k(rL_k + W)` and offset :math:`T\\max\\operatorname{Re}\\lambda(A)`;
+    for a Λ that does not commute with A the Nn x Nn exponents :math:`\\tau_k D_k`
+    (agent-major) and offset 0. None for a commuting non-scalar Λ (left to the core).
+    """
+    A, lam = system.A, system.coupling
+    n = A.shape[0]
+    taus = system.dwell * period
+    C, N = w.shape
+    idx = np.arange(N)
+    c0 = lam[0, 0]
+    if np.array_equal(lam, c0 * np.eye(n)):
+        base = -c0 * system.r * system.laplacians                       # (p, N, N)
+        X = np.broadcast_to(base, (C,) + base.shape).copy()
+        X[:, :, idx, idx] -= c0 * w[:, None, :]
+        X *= taus[None, :, None, None]
+        return X, period * float(np.linalg.eigvals(A).real.max())
+    scale = np.linalg.norm(A) * np.linalg.norm(lam)
+    if scale > 0 and np.linalg.norm(A @ lam - lam @ A) <= 1e-14 * scale:
+        return None
+    base = np.stack([np.kron(np.eye(N), A) - system.r * np.kron(L, lam) for L in system.laplacians])
+    D = np.broadcast_to(base, (C,) + base.shape).copy()
+    D6 = D.reshape(C, base.shape[0], N, n, N, n)
+    D6[:, :, idx, :, idx, :] -= w.T[:, :, None, None, None] * lam
+    D *= taus[None, :, None, None]
+    return D, 0.0
+
+
+def small_system_log_rho(system: SwitchedSystem, w: np.ndarray, period: float) -> np.ndarray | None:
+    """:math:`\\ln\\rho(R)` of the candidates ``w`` (C, N) by :func:`stacked_log_rho`; NaN where declined.
+
+    None if the system's Λ is a commuting non-scalar matrix (see :func:`candidate_stack`).
+    """
+    stack = candidate_stack(system, np.asarray(w, dtype=float), period)
+    if stack is None:
+        return None
+    X, offset = stack
+    return stacked_log_rho(X) + offset

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.optimize
 
+from pin_env.core.batched import MAX_BATCH_SIZE, candidate_stack, stacked_log_rho
 from pin_env.core.speed import _log_rho_auto, check_period
 from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real
 from pin_env.errors import ValidationError
@@ -25,6 +26,7 @@ __all__ = [
     "Ranking",
     "best_pinning_set",
     "optimal_gain",
+    "rank_many",
     "rank_pinnings",
 ]
 
@@ -309,3 +311,68 @@ def optimal_gain(system: SwitchedSystem, node: int, period: object, w_min: float
     if res.fun < b[i]:
         return float(res.x), float(res.fun)
     return float(points[i]), float(b[i])
+
+
+def rank_many(problems: Sequence[tuple[SwitchedSystem, float, Sequence[float]]]) -> list[np.ndarray]:
+    """Exact b of every single-node pinning of many scenarios, the small ones stacked into one batch.
+
+    Parameters
+    ----------
+    problems : sequence of (system, period, gains)
+        One scenario each: a :class:`SwitchedSystem`, its period T and its gain grid.
+
+    Returns
+    -------
+    list of ndarray
+        One (N, G) array per problem: ``out[i][a, g]`` is b of node a pinned alone with
+        ``gains[g]``, as ``rank_pinnings(system, period, gains).speeds`` (to 1e-10
+        relative; the same values whatever else is in the batch).
+
+    Notes
+    -----
+    Scenarios with matrix size at most :data:`pin_env.core.batched.MAX_BATCH_SIZE` and
+    Λ = cI or Λ not commuting with A are evaluated together, every candidate of every
+    scenario one slice of the stacks of :func:`pin_env.core.batched.stacked_log_rho`
+    (grouped by p and matrix size); the rest, and every candidate the batched kernel
+    declines, go through :func:`rank_pinnings`' own path, serially.
+
+    Examples
+    --------
+    >>> from pin_env.scenarios import load_scenario
+    >>> sc = load_scenario("paper-system-1")
+    >>> b = rank_many([(sc.system, 6.0, [5.0]), (sc.system, 3.0, [1.0, 5.0])])
+    >>> [x.shape for x in b], bool(np.allclose(b[0], rank_pinnings(sc.system, 6.0, [5.0]).speeds, rtol=1e-10))
+    ([(4, 1), (4, 2)], True)
+    """
+    prepared = []
+    groups: dict[tuple[int, ...], list[int]] = {}
+    for index, (system, period, gains) in enumerate(problems):
+        T = check_period(period)
+        grid = _check_gains(gains)
+        N = system.num_nodes
+        w = np.zeros((N * grid.size, N))
+        w[np.arange(w.shape[0]), np.repeat(np.arange(N), grid.size)] = np.tile(grid, N)
+        stack = None
+        if isinstance(system, SwitchedSystem) and N * system.state_dim <= MAX_BATCH_SIZE:
+            stack = candidate_stack(system, w, T)
+        prepared.append((system, T, grid, w, stack))
+        if stack is not None:
+            groups.setdefault(stack[0].shape[1:], []).append(index)
+    log_rho: list[np.ndarray | None] = [None] * len(prepared)
+    for members in groups.values():
+        values = stacked_log_rho(np.concatenate([prepared[i][4][0] for i in members]))
+        start = 0
+        for i in members:
+            X, offset = prepared[i][4]
+            log_rho[i] = values[start:start + X.shape[0]] + offset
+            start += X.shape[0]
+    out = []
+    for (system, T, grid, w, _), value in zip(prepared, log_rho, strict=True):
+        if value is None:
+            value = _log_rho_auto(system, w, T, n_jobs=1)
+        else:
+            rest = np.isnan(value)
+            if rest.any():
+                value[rest] = _log_rho_auto(system, w[rest], T, n_jobs=1)
+        out.append((value / T).reshape(system.num_nodes, grid.size))
+    return out

@@ -21,12 +21,14 @@ Conventions (used everywhere in pin_env):
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import networkx as nx
 import numpy as np
+import scipy.sparse.csgraph
 
 from pin_env.errors import AssumptionWarning, ValidationError
 
@@ -143,6 +145,10 @@ def _check_laplacian(lap: np.ndarray, field: str) -> None:
         raise ValidationError(f"{field} row {i}", f"row sum {sums[i]!r}", "every row to sum to 0")
 
 
+#: has_spanning_tree uses a dense transitive closure up to this many nodes (faster there), strong components above.
+_CLOSURE_MAX_NODES = 64
+
+
 def has_spanning_tree(adjacency: object) -> bool:
     """Whether a weighted digraph contains a directed spanning tree.
 
@@ -158,10 +164,19 @@ def has_spanning_tree(adjacency: object) -> bool:
     >>> has_spanning_tree([[0, 0], [0, 0]])
     False
     """
-    adj = np.asarray(adjacency, dtype=float)
-    graph = nx.from_numpy_array((adj.T > 0).astype(int), create_using=nx.DiGraph)
-    cond = nx.condensation(graph)
-    return sum(1 for _, d in cond.in_degree() if d == 0) == 1
+    edges = np.asarray(adjacency, dtype=float) > 0                 # edges[i, j]: j -> i
+    N = edges.shape[0]
+    if N <= _CLOSURE_MAX_NODES:      # small: transitive closure by boolean squaring, reach[i, j]: j reaches i
+        reach = (edges | np.eye(N, dtype=bool)).astype(float)
+        for _ in range(max(1, math.ceil(math.log2(max(N, 2))))):
+            reach = ((reach @ reach) > 0).astype(float)
+        return bool((reach > 0).all(axis=0).any())
+    count, labels = scipy.sparse.csgraph.connected_components(scipy.sparse.csr_array(edges.T), directed=True,
+                                                              connection="strong")
+    i, j = np.nonzero(edges)
+    reached = np.zeros(count, dtype=bool)                            # components with an edge from another one
+    reached[labels[i][labels[i] != labels[j]]] = True
+    return int(count - reached.sum()) == 1
 
 
 @dataclass(frozen=True)

@@ -76,9 +76,12 @@ exactly; a random Λ likewise (``max_re_eig`` or ``min_re_eig``).
 from __future__ import annotations
 
 import copy
+import itertools
+import json
 import math
+import random
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, lru_cache
 from typing import Any
 
 import networkx as nx
@@ -464,11 +467,24 @@ def _seed(rng: np.random.Generator) -> int:
     return int(rng.integers(2**32))
 
 
+def _gnp_edges(N: int, prob: float, seed: int, directed: bool) -> list[tuple[int, int]]:
+    """The edges of a G(N, p) draw: ordered (directed) or unordered pairs in lexicographic order, each kept
+    when its uniform from ``random.Random(seed)`` is below p — the draw ``networkx.gnp_random_graph(N, p,
+    seed=seed, directed=directed)`` makes (the tests check that they agree), without building a graph."""
+    if prob >= 1:
+        return list((itertools.permutations if directed else itertools.combinations)(range(N), 2))
+    pairs = (itertools.permutations if directed else itertools.combinations)(range(N), 2)
+    draw = random.Random(seed).random
+    return [e for e in pairs if draw() < prob]
+
+
 def _family_graph(spec: dict, N: int, rng: np.random.Generator) -> nx.DiGraph:
     """One draw from the family, as a DiGraph (edge u → v: information flows u → v), nodes relabelled."""
     family, directed = spec["family"], spec["directed"]
     if family == "erdos_renyi":
-        g = nx.gnp_random_graph(N, spec["edge_prob"], seed=_seed(rng), directed=directed)
+        g = nx.DiGraph() if directed else nx.Graph()
+        g.add_nodes_from(range(N))
+        g.add_edges_from(_gnp_edges(N, spec["edge_prob"], _seed(rng), directed))
     elif family == "barabasi_albert":
         g = nx.barabasi_albert_graph(N, spec["m"], seed=_seed(rng))
     elif family == "watts_strogatz":
@@ -495,6 +511,18 @@ def _family_graph(spec: dict, N: int, rng: np.random.Generator) -> nx.DiGraph:
             dg.add_edges_from((v, u) for u, v in edges)
     perm = rng.permutation(N)
     return nx.relabel_nodes(dg, {i: int(perm[i]) for i in range(N)})
+
+
+def _family_units(spec: dict, N: int, rng: np.random.Generator) -> list[tuple[int, int]]:
+    """``_edge_units(_family_graph(spec, N, rng), directed)``, the same draws; erdos_renyi without networkx."""
+    directed = spec["directed"]
+    if spec["family"] != "erdos_renyi":
+        return _edge_units(_family_graph(spec, N, rng), directed)
+    edges = _gnp_edges(N, spec["edge_prob"], _seed(rng), directed)
+    perm = rng.permutation(N).tolist()
+    if directed:
+        return sorted((perm[u], perm[v]) for u, v in edges)
+    return sorted((min(perm[u], perm[v]), max(perm[u], perm[v])) for u, v in edges)
 
 
 def _edge_units(g: nx.DiGraph, directed: bool) -> list[tuple[int, int]]:
@@ -539,9 +567,9 @@ def _draw_topologies(spec: dict, N: int, rng: np.random.Generator) -> list[np.nd
     p, directed = spec["num_topologies"], spec["directed"]
     variation = spec["variation"]
     if variation == "independent":
-        unit_lists = [_edge_units(_family_graph(spec, N, rng), directed) for _ in range(p)]
+        unit_lists = [_family_units(spec, N, rng) for _ in range(p)]
     else:
-        base = _edge_units(_family_graph(spec, N, rng), directed)
+        base = _family_units(spec, N, rng)
         unit_lists = []
         for _ in range(p):
             if variation == "dropout":
@@ -555,6 +583,12 @@ def _draw_topologies(spec: dict, N: int, rng: np.random.Generator) -> list[np.nd
         w = np.full(len(units), lo) if lo == hi else rng.uniform(lo, hi, len(units))
         adjs.append(_to_adjacency(units, w, N, directed))
     return adjs
+
+
+@lru_cache(maxsize=64)
+def _validated(spec_json: str) -> dict[str, Any]:
+    """:func:`validate_spec` of a spec given as JSON text (memoised: a batch of draws validates once; read-only)."""
+    return validate_spec(json.loads(spec_json))
 
 
 @cache
@@ -611,7 +645,10 @@ def generate_scenario(spec: dict, rng: np.random.Generator) -> Scenario:
     """
     if not isinstance(rng, np.random.Generator):
         raise ValidationError("rng", type(rng).__name__, "a numpy.random.Generator")
-    spec = validate_spec(spec)
+    try:
+        spec = _validated(json.dumps(spec, sort_keys=True))
+    except (TypeError, ValueError):          # not plain JSON: validate_spec names the field
+        spec = validate_spec(spec)
     lo, hi = spec["num_nodes"]
     N = lo if lo == hi else int(rng.integers(lo, hi + 1))
     p = spec["num_topologies"]
@@ -640,7 +677,9 @@ def generate_scenario(spec: dict, rng: np.random.Generator) -> Scenario:
     n = spec["state_dim"]
     A = _draw_matrix(spec["A"], n, rng, "A")
     coupling = _draw_matrix(spec["coupling"], n, rng, "coupling")
-    system = SwitchedSystem.from_adjacency(adjs, A=A, coupling=coupling, r=r, dwell=fractions, name=spec["name"],
-                                           check_assumption=False)
+    laplacians = np.subtract(0.0, np.stack(adjs))    # L_k = diag(Adj_k 1) - Adj_k, as from_adjacency builds it
+    idx = np.arange(N)
+    laplacians[:, idx, idx] = np.stack(adjs).sum(axis=2)
+    system = SwitchedSystem(A, coupling, r, laplacians, dwell=fractions, name=spec["name"], check_assumption=False)
     return Scenario(system=system, period=period, gains=tuple(spec["gains"]), name=spec["name"])
 
