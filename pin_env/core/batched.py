@@ -71,9 +71,13 @@ from pin_env.core.system import SwitchedSystem
 
 __all__ = [
     "DECLINE_NORM",
-    "MAX_BATCH_SIZE",
+    "MAX_FULL_SIZE",
+    "MAX_REDUCED_SIZE",
+    "SingleNodeSpeeds",
+    "batched_pays",
     "candidate_stack",
     "small_system_log_rho",
+    "stack_size",
     "stacked_log_rho",
     "taylor_theta",
 ]
@@ -85,8 +89,13 @@ _PS_BLOCK = 4
 GERSHGORIN_SPAN = 600.0
 #: Candidates with sum_k ||X_k||_1 (or of the shifted X_k) below this are declined (rho(R) -> 1).
 DECLINE_NORM = 1e-3
-#: Largest matrix size m for which :mod:`pin_env.core.speed` uses this module (measured crossover).
-MAX_BATCH_SIZE = 40
+#: Largest matrix size m for which :mod:`pin_env.core.speed` uses this module (measured crossovers, see
+#: docs/performance.md): N x N problems (Λ = cI; from N = 32 the core's shared-Padé path is faster) ...
+MAX_REDUCED_SIZE = 32
+#: ... and Nn x Nn problems (Λ not commuting with A).
+MAX_FULL_SIZE = 48
+#: A and Λ with a relative commutator below this count as commuting (as in pin_env.core.speed).
+COMMUTATOR_TOL = 1e-14
 #: Squarings of the dominant-eigenvalue step before the eigvals fallback.
 MAX_SQUARINGS = 12
 #: Certificate tolerances (as in :mod:`pin_env.core.speed`).
@@ -148,8 +157,8 @@ def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
     for b in range(blocks.shape[0] - 2, -1, -1):
         E = E @ top_power
         E += blocks[b]
-    for j in range(int(s[-1]) if B else 0):
-        first = int(np.searchsorted(s, j, side="right"))             # matrices with s > j
+    firsts = np.searchsorted(s, np.arange(int(s[-1]) if B else 0), side="right").tolist()
+    for first in firsts:                                             # squaring j: the matrices with s > j
         E[first:] = E[first:] @ E[first:]
     out = np.empty_like(E)
     out[order] = E
@@ -171,18 +180,16 @@ def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     norms = (columns + np.abs(shifted_diag)).max(axis=2)             # (B, p): ||X_k - mu_k I||_1
     tiny = (norms.sum(axis=1) < DECLINE_NORM) | ((columns + abs_diag).max(axis=2).sum(axis=1) < DECLINE_NORM)
     theta = taylor_theta(TAYLOR_DEGREE)
-    with np.errstate(divide="ignore"):
-        s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / theta))).astype(int)
+    s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / theta))).astype(int)
     s[wide] = 0
     s = np.minimum(s, 1000)
     Y = X * np.exp2(-s)[:, :, None, None]
     Y[:, :, idx, idx] = shifted_diag * np.exp2(-s)[:, :, None]
     Y[wide] = 0.0                                                    # declined: computed harmlessly, then dropped
-    with np.errstate(invalid="ignore", over="ignore"):
-        E = _exponentials(Y.reshape(B * p, m, m), s.reshape(-1)).reshape(B, p, m, m)
-        scale = np.abs(E).max(axis=(2, 3))
-        bad = ~np.isfinite(scale).all(axis=1) | ~(scale > 0).all(axis=1)
-        scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
+    E = _exponentials(Y.reshape(B * p, m, m), s.reshape(-1)).reshape(B, p, m, m)
+    scale = np.abs(E).max(axis=(2, 3))
+    bad = ~np.isfinite(scale).all(axis=1) | ~(scale > 0).all(axis=1)
+    scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
     F = E / scale[:, :, None, None]
     return F, mu.sum(axis=1) + np.log(scale).sum(axis=1), wide | tiny | bad
 
@@ -192,9 +199,8 @@ def _product(F: np.ndarray, log_acc: np.ndarray) -> tuple[np.ndarray, np.ndarray
     P = F[:, 0]
     bad = np.zeros(F.shape[0], dtype=bool)
     for k in range(1, F.shape[1]):
-        with np.errstate(invalid="ignore", over="ignore"):
-            P = F[:, k] @ P
-            scale = np.abs(P).max(axis=(1, 2))
+        P = F[:, k] @ P
+        scale = np.abs(P).max(axis=(1, 2))
         lost = ~(np.isfinite(scale) & (scale > 0))
         bad |= lost
         scale = np.where(lost, 1.0, scale)
@@ -238,33 +244,31 @@ def _ritz_certified(P: np.ndarray, p_norm: np.ndarray, Z: np.ndarray, log_z: np.
     x = np.einsum("bij,bj->bi", Q, y)
     res = np.einsum("bij,bj->bi", PQ, y) - theta[:, None] * x
     x_norm = np.linalg.norm(x, axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        # relative to |θ| (not ||P||): a non-normal P can have rho(P) far below its norm
-        residual = np.linalg.norm(res, axis=1) / (np.minimum(p_norm, np.abs(theta)) * x_norm)
-        outside = (np.linalg.norm(Z - Q @ (np.swapaxes(Q, 1, 2) @ Z), axis=(1, 2))
-                   / np.linalg.norm(Z, axis=(1, 2)))
-        bound = (np.log(outside + RANK_TOL) + log_z + math.log(m)) / power
-        log_theta = np.log(np.abs(theta))
+    # relative to |θ| (not ||P||): a non-normal P can have rho(P) far below its norm
+    residual = np.linalg.norm(res, axis=1) / (np.minimum(p_norm, np.abs(theta)) * x_norm)
+    outside = np.linalg.norm(Z - Q @ (np.swapaxes(Q, 1, 2) @ Z), axis=(1, 2)) / np.linalg.norm(Z, axis=(1, 2))
+    bound = (np.log(outside + RANK_TOL) + log_z + math.log(m)) / power
+    log_theta = np.log(np.abs(theta))
     accepted = ok & (residual <= RITZ_TOL) & (log_theta > bound) & np.isfinite(log_theta)
     return log_theta, accepted
 
 
-def dominant_log_modulus(P: np.ndarray) -> np.ndarray:
+def dominant_log_modulus(P: np.ndarray, direct: bool = False) -> np.ndarray:
     """:math:`\\ln\\rho(P)` of a stack P (B, m, m) with max-abs entries 1 (NaN where it is not resolvable).
 
     Squaring + two-dimensional Rayleigh–Ritz with a certificate, ``numpy.linalg.eigvals``
-    for the rest (see the module notes).
+    for the rest (see the module notes); ``direct=True``: ``eigvals`` for all (cheaper for a
+    handful of matrices, whose squaring loop is all fixed cost).
     """
     B, m, _ = P.shape
     out = np.full(B, np.nan)
-    todo = np.arange(B)
+    todo = np.arange(0 if direct else B)
     p_norm = np.linalg.norm(P, axis=(1, 2))
     Z = P
     log_z = np.zeros(B)
-    for j in range(1, MAX_SQUARINGS + 1):
+    for j in range(1, MAX_SQUARINGS + 1 if todo.size else 1):
         Z = Z @ Z
-        with np.errstate(invalid="ignore", over="ignore"):
-            zs = np.abs(Z).max(axis=(1, 2))
+        zs = np.abs(Z).max(axis=(1, 2))
         alive = np.isfinite(zs) & (zs > 0)
         if not alive.all():                                          # nilpotent-like: leave to eigvals
             todo, Z, zs, log_z = todo[alive], Z[alive], zs[alive], log_z[alive]
@@ -280,19 +284,21 @@ def dominant_log_modulus(P: np.ndarray) -> np.ndarray:
             break
     rest = np.flatnonzero(np.isnan(out) & np.isfinite(P).all(axis=(1, 2)))
     if rest.size:
-        with np.errstate(divide="ignore", invalid="ignore"):
-            rho = np.abs(np.linalg.eigvals(P[rest])).max(axis=1)
-            out[rest] = np.where(np.isfinite(rho) & (rho > 0), np.log(rho), np.nan)
+        rho = np.abs(np.linalg.eigvals(P[rest])).max(axis=1)
+        out[rest] = np.where(np.isfinite(rho) & (rho > 0), np.log(rho), np.nan)
     return out
 
 
-def stacked_log_rho(X: np.ndarray) -> np.ndarray:
+def stacked_log_rho(X: np.ndarray, direct_eigvals: bool = False) -> np.ndarray:
     """:math:`\\ln\\rho(e^{X_{b,p}} \\cdots e^{X_{b,1}})` for every b of a real stack X (B, p, m, m).
 
     Parameters
     ----------
     X : ndarray, shape (B, p, m, m)
         The exponents :math:`\\tau_k D_k` of each candidate, in switching order.
+    direct_eigvals : bool
+        The dominant eigenvalue by ``numpy.linalg.eigvals`` for every product (faster for
+        a few candidates; agrees with the default to about 1e-13).
 
     Returns
     -------
@@ -310,6 +316,11 @@ def stacked_log_rho(X: np.ndarray) -> np.ndarray:
     [-1.5, -1.5]
     """
     X = np.asarray(X, dtype=float)
+    with np.errstate(all="ignore"):          # under- and overflow are detected and declined explicitly
+        return _stacked_log_rho(X, direct_eigvals)
+
+
+def _stacked_log_rho(X: np.ndarray, direct_eigvals: bool) -> np.ndarray:
     B, p, m, _ = X.shape
     products = np.empty((B, m, m))
     log_acc = np.empty(B)
@@ -324,9 +335,28 @@ def stacked_log_rho(X: np.ndarray) -> np.ndarray:
     step = max(1, PRODUCT_CHUNK_BYTES // (m * m * 8))                # the eigenvalue step: larger chunks
     for start in range(0, B, step):
         rows = slice(start, start + step)
-        out[rows] = dominant_log_modulus(products[rows]) + log_acc[rows]
+        out[rows] = dominant_log_modulus(products[rows], direct_eigvals) + log_acc[rows]
     out[declined] = np.nan
     return out
+
+
+def stack_size(system: SwitchedSystem) -> int | None:
+    """Matrix size m of :func:`candidate_stack`'s exponents (N for Λ = cI, Nn otherwise); None if unsupported."""
+    A, lam = system.A, system.coupling
+    if np.array_equal(lam, lam[0, 0] * np.eye(A.shape[0])):
+        return system.num_nodes
+    scale = np.linalg.norm(A) * np.linalg.norm(lam)
+    if scale > 0 and np.linalg.norm(A @ lam - lam @ A) <= COMMUTATOR_TOL * scale:
+        return None
+    return system.num_nodes * system.state_dim
+
+
+def batched_pays(system: SwitchedSystem) -> bool:
+    """Whether this module is the faster dense path for ``system`` (Λ supported, matrix size below the crossover)."""
+    size = stack_size(system)
+    if size is None:
+        return False
+    return size <= (MAX_REDUCED_SIZE if size == system.num_nodes else MAX_FULL_SIZE)
 
 
 def candidate_stack(system: SwitchedSystem, w: np.ndarray, period: float) -> tuple[np.ndarray, float] | None:
@@ -337,21 +367,21 @@ def candidate_stack(system: SwitchedSystem, w: np.ndarray, period: float) -> tup
     for a Λ that does not commute with A the Nn x Nn exponents :math:`\\tau_k D_k`
     (agent-major) and offset 0. None for a commuting non-scalar Λ (left to the core).
     """
+    size = stack_size(system)
+    if size is None:
+        return None
     A, lam = system.A, system.coupling
     n = A.shape[0]
     taus = system.dwell * period
     C, N = w.shape
     idx = np.arange(N)
     c0 = lam[0, 0]
-    if np.array_equal(lam, c0 * np.eye(n)):
+    if size == N and np.array_equal(lam, c0 * np.eye(n)):
         base = -c0 * system.r * system.laplacians                       # (p, N, N)
         X = np.broadcast_to(base, (C,) + base.shape).copy()
         X[:, :, idx, idx] -= c0 * w[:, None, :]
         X *= taus[None, :, None, None]
         return X, period * float(np.linalg.eigvals(A).real.max())
-    scale = np.linalg.norm(A) * np.linalg.norm(lam)
-    if scale > 0 and np.linalg.norm(A @ lam - lam @ A) <= 1e-14 * scale:
-        return None
     base = np.stack([np.kron(np.eye(N), A) - system.r * np.kron(L, lam) for L in system.laplacians])
     D = np.broadcast_to(base, (C,) + base.shape).copy()
     D6 = D.reshape(C, base.shape[0], N, n, N, n)
@@ -370,3 +400,63 @@ def small_system_log_rho(system: SwitchedSystem, w: np.ndarray, period: float) -
         return None
     X, offset = stack
     return stacked_log_rho(X) + offset
+
+
+class SingleNodeSpeeds:
+    """Exact :math:`\\ln\\rho(R)` of single-node pinnings of one system at one period, query by query.
+
+    For callers that ask for one (node, gain) at a time (``PinningContinuous-v0``'s exact
+    mode): the exponent stack of the unpinned system is built once, a query adds
+    :math:`\\tau_k w` at the pinned node and runs :func:`stacked_log_rho` on it (dominant
+    eigenvalue by ``eigvals``: one candidate), and every answer is memoised (the same
+    (node, gain) again costs a dict lookup). Agrees with :func:`pin_env.core.speed.sync_speeds`
+    to about 1e-13.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+    period : float
+        T > 0 (validated by the caller).
+    memo_size : int
+        Answers kept; the memo is cleared when it is full.
+
+    Examples
+    --------
+    >>> from pin_env.scenarios import load_scenario
+    >>> speeds = SingleNodeSpeeds(load_scenario("paper-system-1").system, 6.0)
+    >>> round(speeds.log_rho(1, 5.0) / 6.0, 4)
+    -0.143
+    """
+
+    def __init__(self, system: SwitchedSystem, period: float, memo_size: int = 65536):
+        N = system.num_nodes
+        self.supported = batched_pays(system)
+        self._memo: dict[tuple[int, float], float] = {}
+        self._memo_size = memo_size
+        if not self.supported:
+            return
+        self._base, self._offset = candidate_stack(system, np.zeros((1, N)), period)
+        taus = system.dwell * period
+        if self._base.shape[-1] == N:                                 # Λ = cI: -c τ_k w at (i, i)
+            self._n = 1
+            self._step = (-system.coupling[0, 0] * taus)[:, None, None]
+        else:                                                         # -τ_k w Λ on block (i, i)
+            self._n = system.state_dim
+            self._step = -taus[:, None, None] * system.coupling[None]
+
+    def log_rho(self, node: int, gain: float) -> float:
+        """:math:`\\ln\\rho(R)` with node ``node`` pinned alone with gain ``gain``; NaN where declined."""
+        key = (node, gain)
+        value = self._memo.get(key)
+        if value is None:
+            if not self.supported:
+                return math.nan
+            X = self._base.copy()
+            rows = slice(node * self._n, (node + 1) * self._n)
+            X[0, :, rows, rows] += gain * self._step
+            value = float(stacked_log_rho(X, direct_eigvals=True)[0]) + self._offset
+            if len(self._memo) >= self._memo_size:
+                self._memo.clear()
+            self._memo[key] = value
+        return value
+

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.optimize
 
-from pin_env.core.batched import MAX_BATCH_SIZE, candidate_stack, stacked_log_rho
+from pin_env.core.batched import batched_pays, candidate_stack, stacked_log_rho
 from pin_env.core.speed import _log_rho_auto, check_period
 from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real
 from pin_env.errors import ValidationError
@@ -330,8 +330,8 @@ def rank_many(problems: Sequence[tuple[SwitchedSystem, float, Sequence[float]]])
 
     Notes
     -----
-    Scenarios with matrix size at most :data:`pin_env.core.batched.MAX_BATCH_SIZE` and
-    Λ = cI or Λ not commuting with A are evaluated together, every candidate of every
+    Small scenarios (:func:`pin_env.core.batched.batched_pays`: Λ = cI or Λ not
+    commuting with A, matrix size below the measured crossover) are evaluated together, every candidate of every
     scenario one slice of the stacks of :func:`pin_env.core.batched.stacked_log_rho`
     (grouped by p and matrix size); the rest, and every candidate the batched kernel
     declines, go through :func:`rank_pinnings`' own path, serially.
@@ -353,7 +353,7 @@ def rank_many(problems: Sequence[tuple[SwitchedSystem, float, Sequence[float]]])
         w = np.zeros((N * grid.size, N))
         w[np.arange(w.shape[0]), np.repeat(np.arange(N), grid.size)] = np.tile(grid, N)
         stack = None
-        if isinstance(system, SwitchedSystem) and N * system.state_dim <= MAX_BATCH_SIZE:
+        if isinstance(system, SwitchedSystem) and batched_pays(system):
             stack = candidate_stack(system, w, T)
         prepared.append((system, T, grid, w, stack))
         if stack is not None:

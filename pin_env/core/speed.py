@@ -115,6 +115,7 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.linalg
 
+from pin_env.core import batched
 from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real
 from pin_env.errors import PinEnvError, ValidationError
 
@@ -147,6 +148,8 @@ _RITZ_TOL = 1e-12
 USE_RANK1 = True
 #: ... in chunks of this many bytes.
 _RANK1_CHUNK_BYTES = 256 * 2**20
+#: Small systems: the batched kernels of pin_env.core.batched (see _log_rho_serial).
+USE_BATCHED = True
 #: n = 2 with a Λ that does not commute with A: exponentials by Cayley–Hamilton on N x N blocks ...
 USE_KRON2 = True
 #: ... for segments whose Gershgorin width of Re eig(f_k T D_k) is at most this (else scipy's expm) ...
@@ -154,7 +157,7 @@ _KRON2_SPAN = 100.0
 #: ... and N at least this (measured crossover: below it the fixed costs dominate).
 _KRON2_FROM = 32
 #: Commuting split: largest relative commutator ||A Λ - Λ A|| / (||A|| ||Λ||) and cond(V).
-_COMMUTATOR_TOL = 1e-14
+_COMMUTATOR_TOL = batched.COMMUTATOR_TOL
 _SPLIT_MAX_COND = 1e3
 #: n_jobs=None runs serially when the estimated single-core work is below this many seconds.
 PARALLEL_MIN_SECONDS = 0.25
@@ -796,6 +799,23 @@ def _problem_size(system: SwitchedSystem) -> tuple[int, int, bool]:
 
 
 def _log_rho_serial(system: SwitchedSystem, w: np.ndarray, period: float) -> np.ndarray:
+    """ln ρ(R) for every candidate W diagonal in ``w`` (C, N) in this process, one BLAS thread.
+
+    Small systems (:func:`pin_env.core.batched.batched_pays`) go to the batched kernels of
+    :mod:`pin_env.core.batched`; the candidates they decline, and everything else, to
+    :func:`_log_rho_dense`.
+    """
+    if USE_BATCHED and batched.batched_pays(system):
+        with _blas_one_thread():
+            out = batched.small_system_log_rho(system, w, period)
+        rest = np.isnan(out)
+        if rest.any():
+            out[rest] = _log_rho_dense(system, w[rest], period)
+        return out
+    return _log_rho_dense(system, w, period)
+
+
+def _log_rho_dense(system: SwitchedSystem, w: np.ndarray, period: float) -> np.ndarray:
     """ln ρ(R) for every candidate W diagonal in ``w`` (C, N) in this process; chunked, one BLAS thread."""
     taus = system.dwell * period
     groups = _commuting_split(system.A, system.coupling)

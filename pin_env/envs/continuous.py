@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from pin_env.core.batched import SingleNodeSpeeds
 from pin_env.core.ranking import rank_pinnings
 from pin_env.core.speed import sync_speeds
 from pin_env.core.system import Pinning
@@ -46,7 +47,8 @@ class PinningContinuousEnv(PinningEnvBase):
     finite, raises `ValidationError`. With `gain_levels=L` the gain is snapped to
     the nearest of L log-spaced levels in [w_min, w_max] and b comes from the
     scenario's cached ranking table (fast); by default (`None`) b is computed
-    exactly for the continuous w at every step (one core call, ~0.3 ms).
+    exactly for the continuous w at every step (`pin_env.core.batched.SingleNodeSpeeds`:
+    the scenario's exponent stack built once, memoised answers).
 
     ## Observation Space
 
@@ -189,10 +191,15 @@ class PinningContinuousEnv(PinningEnvBase):
             level = int(np.argmin(np.abs(self._levels - gain)))
             speed = float(e.tables["levels"].speeds[node, level])
         else:
-            w = np.zeros((1, e.num_nodes))
-            w[0, node] = gain
+            exact = e.tables.get("exact")
+            if exact is None:
+                exact = e.tables["exact"] = SingleNodeSpeeds(e.system, e.period)
             with one_blas_thread():
-                speed = float(sync_speeds(e.system, w, e.period)[0])
+                speed = exact.log_rho(node, gain) / e.period
+                if math.isnan(speed):           # declined by the batched kernel: the core's own path
+                    w = np.zeros((1, e.num_nodes))
+                    w[0, node] = gain
+                    speed = float(sync_speeds(e.system, w, e.period)[0])
         reward = self._reward(speed, gain)
         self._done = True
         info: dict[str, Any] = {"nodes": [node], "gains": [gain], "speed": speed, "synchronizes": speed < 0,
