@@ -1,0 +1,187 @@
+"""pin_env.core.batched: batched kernels for many small systems against the brute force and the core."""
+
+from __future__ import annotations
+
+import math
+
+import mpmath
+import numpy as np
+import pytest
+import scipy.linalg
+from conftest import brute_force_speed, random_system
+from hypothesis import given
+from hypothesis import strategies as st
+
+import pin_env.core.batched as batched
+import pin_env.core.speed as speed_module
+from pin_env.core.ranking import rank_many, rank_pinnings
+from pin_env.core.speed import sync_speeds
+from pin_env.core.system import SwitchedSystem
+from pin_env.scenarios.generate import generate_scenario
+
+PAPER_A = np.array([[0.32, 0.304], [-0.544, 0.112]])
+
+
+def relative(a, b, period: float = 1.0) -> float:
+    """max |a - b| / max(|b|, 1/T): relative in b, absolute in bT where |bT| < 1 (the suite's convention)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1.0 / period)))
+
+
+def test_taylor_theta_bounds_the_remainder():
+    for degree in (8, 12, 18):
+        theta = batched.taylor_theta(degree)
+        remainder = math.exp(theta) - sum(theta**j / math.factorial(j) for j in range(degree + 1))
+        assert remainder == pytest.approx(2.0**-53, rel=1e-3)
+
+
+def test_exponentials_equal_scipy_expm():
+    rng = np.random.default_rng(3)
+    X = rng.standard_normal((50, 7, 7)) * rng.choice([0.01, 0.5, 3.0, 20.0], 50)[:, None, None]
+    F, log_scale, declined = batched._factors(X[:, None])
+    assert not declined.any()
+    for c in range(50):
+        expected = scipy.linalg.expm(X[c])
+        got = F[c, 0] * math.exp(log_scale[c])
+        assert np.abs(got - expected).max() <= 1e-13 * np.abs(expected).max() * max(1.0, np.abs(X[c]).sum(0).max())
+
+
+@pytest.mark.parametrize("coupling", ["identity", "scalar", "general"])
+def test_small_systems_agree_with_brute_force(coupling):
+    rng = np.random.default_rng({"identity": 1, "scalar": 2, "general": 3}[coupling])
+    computed = total = 0
+    for trial in range(12):
+        N = int(rng.integers(2, 13))
+        base = random_system(rng, N=N, n=2, p=int(rng.integers(1, 5)), identity_coupling=coupling != "general",
+                             density=float(rng.uniform(0.1, 0.8)))
+        lam = {"identity": np.eye(2), "scalar": 2.5 * np.eye(2), "general": base.coupling}[coupling]
+        system = SwitchedSystem(PAPER_A, lam, base.r, base.laplacians, base.dwell, check_assumption=False)
+        period = float(rng.choice([0.2, 1.0, 6.0, 20.0]))
+        w = np.zeros((N + 2, N))
+        w[np.arange(N), np.arange(N)] = rng.choice([0.0, 0.5, 5.0, 50.0], N)
+        w[N:] = rng.uniform(0.0, 5.0, (2, N))                         # multi-node pinnings too
+        got = batched.small_system_log_rho(system, w, period)
+        assert got is not None
+        done = ~np.isnan(got)                                          # declined: wide segments (large T w)
+        computed, total = computed + done.sum(), total + done.size
+        if done.any():
+            expected = np.array([brute_force_speed(system, row, period) for row in w[done]])
+            assert relative(got[done] / period, expected, period) < 1e-10, trial
+    assert computed >= 0.6 * total
+
+
+@given(st.integers(0, 2**32 - 1))
+def test_property_batched_equals_core_dense_path(seed):
+    """Random directed weighted systems, both couplings: the dispatching sync_speeds against the dense path."""
+    rng = np.random.default_rng(seed)
+    N = int(rng.integers(2, 11))
+    system = random_system(rng, N=N, n=int(rng.integers(1, 3)), p=int(rng.integers(1, 5)),
+                           identity_coupling=bool(rng.integers(2)), density=float(rng.uniform(0.1, 0.9)))
+    period = float(np.exp(rng.uniform(np.log(0.05), np.log(30.0))))
+    w = np.diag(rng.uniform(0.0, 20.0, N))
+    fast = sync_speeds(system, w, period, n_jobs=1)
+    reference = speed_module._log_rho_dense(system, w, period) / period
+    assert relative(fast, reference, period) < 1e-10
+
+
+def test_tiny_exponents_and_wide_segments_are_declined():
+    system = random_system(np.random.default_rng(5), N=6, identity_coupling=True)
+    w = np.eye(6) * 2.0
+    assert np.isnan(batched.small_system_log_rho(system, w, 1e-6)).all()     # rho(R) -> 1: the core's path
+    assert np.isnan(batched.small_system_log_rho(system, w * 1e4, 10.0)).all()  # Gershgorin width > 600
+    assert not np.isnan(batched.small_system_log_rho(system, w, 1.0)).any()
+    # the dispatching core still answers them, and agrees with the brute force
+    for T, scale in ((1e-6, 1.0), (10.0, 1e4)):
+        got = sync_speeds(system, w * scale, T, n_jobs=1)
+        expected = [brute_force_speed(system, row, T) for row in w * scale]
+        assert relative(got, expected, T) < 1e-9
+
+
+def test_dominant_eigenvalue_certificate_against_mpmath():
+    """Non-normal products with clustered, complex and nearly equal dominant eigenvalues."""
+    rng = np.random.default_rng(11)
+    mpmath.mp.dps = 40
+    cases = []
+    for kind in range(6):
+        m = 8
+        V = rng.standard_normal((m, m))
+        lam = rng.uniform(0.1, 0.5, m)
+        if kind == 1:
+            lam[:2] = [0.9, 0.9 * (1 - 1e-9)]                          # a tiny gap
+        elif kind == 2:
+            lam[:3] = 0.9                                              # a cluster
+        P = V @ np.diag(lam) @ np.linalg.inv(V)
+        if kind == 3:                                                  # a dominant complex pair
+            P[:2, :2] = [[0.6, -0.7], [0.7, 0.6]]
+        if kind == 4:                                                  # strongly non-normal: rho << ||P||
+            P = np.triu(rng.standard_normal((m, m)) * 50, 1) + np.diag(lam)
+        cases.append(P / np.abs(P).max())
+    P = np.stack(cases)
+    got = batched.dominant_log_modulus(P)
+    for c in range(P.shape[0]):
+        ev = mpmath.eig(mpmath.matrix(P[c].tolist()))[0]
+        expected = float(mpmath.log(max(abs(e) for e in ev)))
+        assert abs(got[c] - expected) < 1e-11 * max(1.0, abs(expected)), c
+
+
+def test_commuting_nonscalar_coupling_is_left_to_the_core():
+    system = SwitchedSystem(np.diag([0.2, -0.3]), np.diag([1.0, 0.5]), 1.0, random_system(
+        np.random.default_rng(2), N=4).laplacians, check_assumption=False)
+    assert batched.stack_size(system) is None and not batched.batched_pays(system)
+    assert batched.small_system_log_rho(system, np.eye(4), 1.0) is None
+
+
+def test_results_do_not_depend_on_the_batch():
+    rng = np.random.default_rng(8)
+    system = random_system(rng, N=9, identity_coupling=False)
+    w = np.diag(rng.uniform(0.5, 9.0, 9))
+    whole = batched.small_system_log_rho(system, w, 3.0)
+    parts = np.concatenate([batched.small_system_log_rho(system, w[i:i + 2], 3.0) for i in range(0, 9, 2)])
+    np.testing.assert_array_equal(whole, parts)
+
+
+def test_rank_many_equals_rank_pinnings():
+    spec = {"family": "erdos_renyi", "num_nodes": [3, 9], "num_topologies": 3, "period": {"uniform": [0.5, 8.0]},
+            "gains": [1.0, 5.0, 10.0]}
+    problems = []
+    for i in range(20):
+        sc = generate_scenario(spec, np.random.default_rng([1, i]))
+        problems.append((sc.system, sc.period, sc.gains))
+    general = generate_scenario(dict(spec, coupling={"min_re_eig": 0.5, "scale": 1.0}), np.random.default_rng(4))
+    problems.append((general.system, general.period, general.gains))
+    big = generate_scenario(dict(spec, num_nodes=40), np.random.default_rng(5))      # not batched: the core path
+    problems.append((big.system, big.period, big.gains))
+    for (system, T, gains), got in zip(problems, rank_many(problems), strict=True):
+        expected = rank_pinnings(system, T, gains).speeds
+        assert got.shape == expected.shape and relative(got, expected, T) < 1e-10
+
+
+def test_single_node_speeds_memo_and_fallback():
+    system = random_system(np.random.default_rng(4), N=7, identity_coupling=True)
+    speeds = batched.SingleNodeSpeeds(system, 2.0)
+    w = np.zeros(7)
+    w[3] = 4.5
+    value = speeds.log_rho(3, 4.5)
+    assert abs(value / 2.0 - brute_force_speed(system, w, 2.0)) < 1e-10 * max(1.0, abs(value / 2.0))
+    assert speeds.log_rho(3, 4.5) == value and len(speeds._memo) == 1
+    commuting = SwitchedSystem(np.diag([0.2, -0.3]), np.diag([1.0, 0.5]), 1.0, system.laplacians,
+                               check_assumption=False)
+    assert math.isnan(batched.SingleNodeSpeeds(commuting, 2.0).log_rho(0, 1.0))
+
+
+def test_continuous_env_exact_reward_is_the_exact_speed():
+    import gymnasium as gym
+
+    env = gym.make("pin_env/PinningContinuous-v0", scenario="paper-system-1")
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        action = rng.uniform(-1, 1, 2).astype(np.float32)
+        _, reward, _, _, info = env.step(action)
+        system = env.unwrapped.system
+        w = np.zeros(system.num_nodes)
+        w[info["nodes"][0]] = info["gains"][0]
+        b = brute_force_speed(system, w, env.unwrapped.period)
+        assert abs(info["speed"] - b) < 1e-10 * max(1.0, abs(b)) and reward == -info["speed"]
+        env.reset()
+    env.close()
