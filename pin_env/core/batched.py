@@ -402,13 +402,52 @@ def small_system_log_rho(system: SwitchedSystem, w: np.ndarray, period: float) -
     return stacked_log_rho(X) + offset
 
 
+def _one_log_rho(X: np.ndarray) -> float:
+    """:func:`stacked_log_rho` of one candidate X (p, m, m) with the fewest NumPy calls (dominant eigenvalue by
+    ``eigvals``); NaN where that declines it."""
+    p, m, _ = X.shape
+    idx = np.arange(m)
+    diag = X[:, idx, idx]
+    mu = diag.mean(axis=1)
+    absx = np.abs(X)
+    abs_diag = np.abs(diag)
+    radius = absx.sum(axis=2) - abs_diag
+    columns = absx.sum(axis=1) - abs_diag
+    shifted = diag - mu[:, None]
+    norms = (columns + np.abs(shifted)).max(axis=1)
+    if (((diag + radius).max(axis=1) - (diag - radius).min(axis=1)).max() > GERSHGORIN_SPAN
+            or norms.sum() < DECLINE_NORM or (columns + abs_diag).max(axis=1).sum() < DECLINE_NORM):
+        return math.nan
+    s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / taylor_theta(TAYLOR_DEGREE)))).astype(int)
+    scale = np.exp2(-s)
+    Y = X * scale[:, None, None]
+    Y[:, idx, idx] = shifted * scale[:, None]
+    E = _exponentials(Y, s)
+    sizes = np.abs(E).max(axis=(1, 2))
+    log_acc = float(mu.sum() + np.log(sizes).sum())
+    E /= sizes[:, None, None]
+    P = E[0]
+    for k in range(1, p):
+        P = E[k] @ P
+        size = float(np.abs(P).max())
+        if not 0.0 < size < math.inf:
+            return math.nan
+        P /= size
+        log_acc += math.log(size)
+    if not np.isfinite(P).all():
+        return math.nan
+    rho = float(np.abs(np.linalg.eigvals(P)).max())
+    return log_acc + math.log(rho) if 0.0 < rho < math.inf else math.nan
+
+
 class SingleNodeSpeeds:
     """Exact :math:`\\ln\\rho(R)` of single-node pinnings of one system at one period, query by query.
 
     For callers that ask for one (node, gain) at a time (``PinningContinuous-v0``'s exact
     mode): the exponent stack of the unpinned system is built once, a query adds
-    :math:`\\tau_k w` at the pinned node and runs :func:`stacked_log_rho` on it (dominant
-    eigenvalue by ``eigvals``: one candidate), and every answer is memoised (the same
+    :math:`\\tau_k w` at the pinned node and runs the steps of :func:`stacked_log_rho` on it
+    with the fewest NumPy calls (dominant eigenvalue by ``eigvals``: one candidate), and
+    every answer is memoised (the same
     (node, gain) again costs a dict lookup). Agrees with :func:`pin_env.core.speed.sync_speeds`
     to about 1e-13.
 
@@ -451,10 +490,11 @@ class SingleNodeSpeeds:
         if value is None:
             if not self.supported:
                 return math.nan
-            X = self._base.copy()
+            X = self._base[0].copy()
             rows = slice(node * self._n, (node + 1) * self._n)
-            X[0, :, rows, rows] += gain * self._step
-            value = float(stacked_log_rho(X, direct_eigvals=True)[0]) + self._offset
+            X[:, rows, rows] += gain * self._step
+            with np.errstate(all="ignore"):
+                value = _one_log_rho(X) + self._offset
             if len(self._memo) >= self._memo_size:
                 self._memo.clear()
             self._memo[key] = value
