@@ -43,3 +43,9 @@ def cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() or "unknown"
+
+
+def contention_line(load: dict) -> str:
+    """One line describing :func:`contention`'s result for the benchmark reports."""
+    return (f"CPU during the run: busy {load['busy']:.0%} (this benchmark included), idle {load['idle']:.0%}, "
+            f"stolen by the host {load['steal']:.0%}; load average {load['loadavg_1_5_15'][0]:.1f}")

@@ -46,7 +46,7 @@ import scipy.linalg
 from threadpoolctl import threadpool_info, threadpool_limits
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _machine import contention, cpu_model, cpu_times  # noqa: E402
+from _machine import contention, contention_line, cpu_model, cpu_times  # noqa: E402
 
 from pin_env.core import speed as speed_module
 from pin_env.core.ranking import rank_pinnings
@@ -316,8 +316,7 @@ def main() -> None:
           "%1core = naive vs one-thread DGEMM, %2core = pin_env dense vs both-cores DGEMM")
     load = contention(stat_start, cpu_times())
     if load:
-        print(f"CPU during the run: busy {load['busy']:.0%} (this benchmark included), idle {load['idle']:.0%}, "
-              f"stolen by the host {load['steal']:.0%}; load average {load['loadavg_1_5_15'][0]:.1f}")
+        print(contention_line(load))
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"machine": info, "dgemm_gflops": rates, "period": PERIOD, "gain": GAIN, "rows": rows,

@@ -39,7 +39,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _machine import contention, cpu_model, cpu_times  # noqa: E402
+from _machine import contention, contention_line, cpu_model, cpu_times  # noqa: E402
 from bench_oracle import GENERAL_COUPLING, make_system, naive_speeds  # noqa: E402
 
 import pin_env  # noqa: E402,F401
@@ -202,8 +202,7 @@ def main() -> None:
           f"(the environment's own cost)", flush=True)
     load = contention(stat_start, cpu_times())
     if load:
-        print(f"CPU during the run: busy {load['busy']:.0%} (this benchmark included), idle {load['idle']:.0%}, "
-              f"stolen {load['steal']:.0%}; load average {load['loadavg_1_5_15'][0]:.1f}")
+        print(contention_line(load))
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"label": label, "rank16": rank16, "continuous": cont, "contention": load,

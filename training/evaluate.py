@@ -51,7 +51,7 @@ from pin_env.core.ranking import Ranking, rank_pinnings
 from pin_env.core.speed import sync_speed
 from pin_env.core.system import Pinning
 from pin_env.errors import ValidationError
-from pin_env.scenarios.generate import generate_scenario, validate_spec
+from pin_env.scenarios.generate import generate_scenario, load_spec, validate_spec
 from pin_env.scenarios.io import Scenario, load_scenario
 
 __all__ = [
@@ -536,18 +536,7 @@ def build_agents(names: Sequence[str] | None = None, policies: Sequence[str] = (
 
 
 def _load_spec(text: str) -> dict:
-    import json
-
-    try:
-        spec = json.loads(text)
-    except json.JSONDecodeError:
-        try:
-            with open(text, encoding="utf-8") as fh:
-                spec = json.load(fh)
-        except (OSError, json.JSONDecodeError) as exc:
-            raise ValidationError("--spec", repr(text)[:80], f"a JSON generator spec or a JSON file ({exc})") from None
-    validate_spec(spec, "--spec")
-    return spec
+    return load_spec(text, "--spec")
 
 
 def suites_from_args(args) -> list[Suite]:

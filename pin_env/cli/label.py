@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from pin_env.errors import ValidationError
 from pin_env.labels import check_output_path, label_scenarios, write_labels
-from pin_env.scenarios.generate import validate_spec
+from pin_env.scenarios.generate import load_spec
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -25,23 +24,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run)
 
 
-def load_spec(text: str) -> dict:
-    """A generator spec from inline JSON or a JSON file (validated)."""
-    try:
-        spec = json.loads(text)
-    except json.JSONDecodeError:
-        try:
-            with open(text, encoding="utf-8") as fh:
-                spec = json.load(fh)
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-            raise ValidationError("SPEC", repr(text)[:80], f"a JSON generator spec or a JSON file ({reason})") from None
-    validate_spec(spec, "SPEC")
-    return spec
-
-
 def run(args: argparse.Namespace) -> int:
-    spec = load_spec(args.spec)
+    spec = load_spec(args.spec, "SPEC")
     if args.count < 1:
         raise ValidationError("--count", args.count, "an integer ≥ 1")
     if args.seed < 0:

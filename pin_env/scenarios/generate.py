@@ -98,6 +98,7 @@ __all__ = [
     "generate_scenario",
     "draw_real_param",
     "is_generator_spec",
+    "load_spec",
     "real_param_range",
     "spec_limits",
     "validate_real_param",
@@ -410,6 +411,28 @@ def validate_spec(spec: object, field: str = "spec") -> dict[str, Any]:
         raise _bad(field, "name", full["name"], "a string")
     out["name"] = full["name"]
     return out
+
+
+def load_spec(text: str, field: str = "spec") -> dict[str, Any]:
+    """A generator spec from inline JSON text or from a JSON file's path, validated (for command lines).
+
+    Returns the spec as given (not normalised). Raises :class:`ValidationError` naming
+    ``field`` for text that is neither JSON nor a readable JSON file, or for a bad spec.
+
+    >>> load_spec('{"family": "ring", "num_nodes": 5}')
+    {'family': 'ring', 'num_nodes': 5}
+    """
+    try:
+        spec = json.loads(text)
+    except json.JSONDecodeError:
+        try:
+            with open(text, encoding="utf-8") as fh:
+                spec = json.load(fh)
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            raise ValidationError(field, repr(text)[:80], f"a JSON generator spec or a JSON file ({reason})") from None
+    validate_spec(spec, field)
+    return spec
 
 
 # --- limits (for observation bounds) -------------------------------------------------------
