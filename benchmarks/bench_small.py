@@ -4,9 +4,10 @@
     PYTHONPATH=. python benchmarks/bench_small.py --quick          # about 1 min
     PYTHONPATH=. python benchmarks/bench_small.py --repeats 5 --json out.json
 
-Everything runs in this one process with one BLAS thread (threadpoolctl), and every ratio
-is taken against a baseline timed in the same run, case by case, repeats interleaved
-(median of ``--repeats``):
+Everything runs in this one process with one BLAS thread (threadpoolctl), times are this
+process's CPU time (``time.process_time``: on the shared 2-core machine wall time also
+counts the waits for a core), and every ratio is taken against a baseline timed in the same
+run, case by case, repeats interleaved (median of ``--repeats``):
 
 * **label**: N = 10 scenarios of the training spec (directed Erdős–Rényi, p = 4,
   T ~ U[0.5, 8], gains {1, 5, 10}: 30 candidates each), generation included.
@@ -63,14 +64,20 @@ def relative(a: np.ndarray, b: np.ndarray, period: float) -> float:
     return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1.0 / period)))
 
 
+def clock() -> float:
+    """This process's CPU time (one thread here): on a shared machine it leaves out the time the process waits
+    for a core, which wall time counts; cache and memory-bandwidth contention still show."""
+    return time.process_time()
+
+
 def timed_rounds(cases: dict, repeats: int) -> dict[str, list[float]]:
-    """Run every case once per round, ``repeats`` rounds (interleaved, so load changes hit all alike)."""
+    """CPU seconds of every case, once per round, ``repeats`` rounds (interleaved, so load changes hit all alike)."""
     times: dict[str, list[float]] = {name: [] for name in cases}
     for _ in range(repeats):
         for name, fn in cases.items():
-            start = time.perf_counter()
+            start = clock()
             fn()
-            times[name].append(time.perf_counter() - start)
+            times[name].append(clock() - start)
     return times
 
 
@@ -142,11 +149,11 @@ class _ThroughCore:
 
 
 def _steps_per_s(env: gym.Env, steps: int) -> float:
-    start = time.perf_counter()
+    start = clock()
     for _ in range(steps):
         env.step(env.action_space.sample())
         env.reset()
-    return steps / (time.perf_counter() - start)
+    return steps / (clock() - start)
 
 
 def bench_continuous(steps: int, repeats: int) -> dict:

@@ -13,8 +13,10 @@ is computed with a fixed number of NumPy calls, whatever B is:
 
 1. **Exponentials.** Trace shift :math:`\\mu = \\operatorname{tr} X / m` (exact: scalar
    shifts commute), scaling by :math:`2^{-s}` with s chosen per matrix so that
-   :math:`\\|2^{-s}(X - \\mu I)\\|_1 \\le \\theta_{18}`, the degree-18 Taylor polynomial
-   (Paterson–Stockmeyer: 7 products, no solve), s squarings (per matrix, masked). The
+   :math:`\\|2^{-s}(X - \\mu I)\\|_1 \\le \\theta_{16}`, the degree-16 Taylor polynomial
+   (Paterson–Stockmeyer with blocks of 4: 6 products, no solve; of the degrees that need no
+   solve, 16 has the fewest products per unit of log-norm), s squarings (per matrix, on the
+   stack sorted by s). The
    truncation error of the Taylor polynomial is below :math:`2^{-53}` relative to
    :math:`e^{\\|Y\\|}` (:math:`\\theta_K` solves
    :math:`e^{\\theta}P(K+1, \\theta) = 2^{-53}`, P the regularised lower incomplete gamma
@@ -83,7 +85,7 @@ __all__ = [
 ]
 
 #: Taylor degree of the exponentials and the Paterson–Stockmeyer block size.
-TAYLOR_DEGREE = 18
+TAYLOR_DEGREE = 16
 _PS_BLOCK = 4
 #: Segments whose Gershgorin interval of Re eig(X_k) is wider than this are declined.
 GERSHGORIN_SPAN = 600.0
@@ -102,7 +104,7 @@ MAX_SQUARINGS = 12
 RITZ_TOL = 1e-12
 RANK_TOL = 1e-10
 #: Bytes of stacked matrices processed at once (small enough to stay in cache).
-CHUNK_BYTES = 128 * 2**10
+CHUNK_BYTES = 512 * 2**10
 PRODUCT_CHUNK_BYTES = 1 * 2**20
 
 
@@ -136,10 +138,10 @@ _BLOCKS = _block_coefficients()
 
 
 def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
-    """:math:`T_{18}(Y)^{2^s}` per matrix of the stack ``Y`` (B, m, m) (already scaled by :math:`2^{-s}`).
+    """:math:`T_{16}(Y)^{2^s}` per matrix of the stack ``Y`` (B, m, m) (already scaled by :math:`2^{-s}`).
 
     Paterson–Stockmeyer with block q = 4: the powers :math:`Y^2, Y^3, Y^4`, all the blocks
-    :math:`\\sum_i c_{qb+i} Y^i` in one contraction, then Horner in :math:`Y^4` (7 products). The
+    :math:`\\sum_i c_{qb+i} Y^i` in one contraction, then Horner in :math:`Y^4` (6 products). The
     squarings run on the stack sorted by s, each on a contiguous tail.
     """
     B, m, _ = Y.shape
@@ -153,8 +155,11 @@ def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
     blocks = (_BLOCKS[:, 1:] @ powers.reshape(_PS_BLOCK - 1, -1)).reshape(-1, B, m, m)
     idx = np.arange(m)
     blocks[:, :, idx, idx] += _BLOCKS[:, :1, None]
-    E = blocks[-1]
-    for b in range(blocks.shape[0] - 2, -1, -1):
+    if _BLOCKS[-1, 1:].any():
+        E, rest = blocks[-1], blocks.shape[0] - 2
+    else:                                    # the top block is c_K I: its product with Y^q is a scaling
+        E, rest = _BLOCKS[-1, 0] * top_power + blocks[-2], blocks.shape[0] - 3
+    for b in range(rest, -1, -1):
         E = E @ top_power
         E += blocks[b]
     firsts = np.searchsorted(s, np.arange(int(s[-1]) if B else 0), side="right").tolist()
