@@ -30,11 +30,11 @@ key                 shape                     meaning
 
 Examples
 --------
->>> data = label_scenarios({"family": "ring", "num_nodes": [4, 5], "num_topologies": 2}, 3, seed=0)
+>>> data = label_scenarios({"family": "ring", "num_nodes": [4, 6], "num_topologies": 2}, 3, seed=2)
 >>> data["speeds"].shape, data["num_nodes"].tolist()
-((3, 5, 1), [4, 5, 4])
->>> bool(np.isnan(data["speeds"][0, 4, 0])), bool(np.isfinite(data["speeds"][1]).all())
-(True, True)
+((3, 6, 1), [6, 4, 5])
+>>> np.isnan(data["speeds"][:, :, 0]).sum(axis=1).tolist()           # padded nodes
+[0, 2, 1]
 """
 
 from __future__ import annotations

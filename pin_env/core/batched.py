@@ -27,7 +27,7 @@ is computed with a fixed number of NumPy calls, whatever B is:
    Rayleigh–Ritz step with P on the two-dimensional space :math:`\\operatorname{span}(Z\\Omega)`
    (Ω two fixed random vectors), which holds a dominant real eigenvalue or a dominant
    complex pair. A Ritz value θ is accepted only with a certificate: relative residual
-   :math:`\\|P Q y - \\theta Q y\\| / (|\\theta| \\|Qy\\|) \\le 10^{-12}` (relative to
+   :math:`\\|P Q y - \\theta Q y\\| / (|\\theta| \\|Qy\\|) \\le 10^{-14}` (relative to
    |θ|, not to :math:`\\|P\\|`: products of non-normal factors can have
    :math:`\\rho(P) \\ll \\|P\\|`), and every eigenvalue
    outside the space provably smaller, :math:`|\\mu|^{2^j} \\le m \\, \\|Z - QQ^TZ\\|_F / \\|Z\\|_F
@@ -38,8 +38,8 @@ is computed with a fixed number of NumPy calls, whatever B is:
 Candidates are **declined** (NaN in the result; :mod:`pin_env.core.speed` computes them on
 its own path) where this scheme would lose digits: a segment whose Gershgorin interval of
 :math:`\\operatorname{Re}\\lambda(X_k)` is wider than 600 (a mode of :math:`e^{X_k - \\mu}`
-would under- or overflow), and tiny exponents, :math:`\\sum_k \\|X_k\\|_1 < 10^{-3}` or
-:math:`\\sum_k \\|X_k - \\mu_k I\\|_1 < 10^{-3}`, where :math:`\\rho(R) \\to 1` and
+would under- or overflow), and tiny exponents, :math:`\\sum_k \\|X_k\\|_1 < 10^{-3}`
+(:math:`T\\|D\\|` small), where :math:`\\rho(R) \\to 1` and
 :math:`\\ln\\rho` is better computed by the core's small-T path.
 
 Two reductions build the stacks from a :class:`~pin_env.core.system.SwitchedSystem`
@@ -89,7 +89,7 @@ TAYLOR_DEGREE = 16
 _PS_BLOCK = 4
 #: Segments whose Gershgorin interval of Re eig(X_k) is wider than this are declined.
 GERSHGORIN_SPAN = 600.0
-#: Candidates with sum_k ||X_k||_1 (or of the shifted X_k) below this are declined (rho(R) -> 1).
+#: Candidates with sum_k ||X_k||_1 below this are declined (rho(R) -> 1: the core's small-T path).
 DECLINE_NORM = 1e-3
 #: Largest matrix size m for which :mod:`pin_env.core.speed` uses this module (measured crossovers, see
 #: docs/performance.md): N x N problems (Λ = cI; from N = 32 the core's shared-Padé path is faster) ...
@@ -100,8 +100,9 @@ MAX_FULL_SIZE = 48
 COMMUTATOR_TOL = 1e-14
 #: Squarings of the dominant-eigenvalue step before the eigvals fallback.
 MAX_SQUARINGS = 12
-#: Certificate tolerances (as in :mod:`pin_env.core.speed`).
-RITZ_TOL = 1e-12
+#: Certificate tolerances: the residual tolerance is tighter than the core's 1e-12 (whose eigenvalue error can
+#: reach ~1e-12 in ln rho, i.e. 1e-11 in b at T = 0.05), the rank tolerance the core's.
+RITZ_TOL = 1e-14
 RANK_TOL = 1e-10
 #: Bytes of stacked matrices processed at once (small enough to stay in cache).
 CHUNK_BYTES = 512 * 2**10
@@ -183,7 +184,7 @@ def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     columns = absx.sum(axis=2) - abs_diag                            # off-diagonal column sums
     shifted_diag = diag - mu[:, :, None]
     norms = (columns + np.abs(shifted_diag)).max(axis=2)             # (B, p): ||X_k - mu_k I||_1
-    tiny = (norms.sum(axis=1) < DECLINE_NORM) | ((columns + abs_diag).max(axis=2).sum(axis=1) < DECLINE_NORM)
+    tiny = (columns + abs_diag).max(axis=2).sum(axis=1) < DECLINE_NORM
     theta = taylor_theta(TAYLOR_DEGREE)
     s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / theta))).astype(int)
     s[wide] = 0
@@ -313,12 +314,13 @@ def stacked_log_rho(X: np.ndarray, direct_eigvals: bool = False) -> np.ndarray:
 
     Examples
     --------
-    >>> X = np.zeros((2, 2, 3, 3))
+    >>> X = np.zeros((3, 2, 3, 3))
     >>> X[:, 0] = -np.eye(3)
     >>> X[:, 1] = -0.5 * np.eye(3)
-    >>> X[1, 1, 0, 1] = 4.0                        # a non-normal second segment
+    >>> X[1, 1, 0, 1] = 4.0                        # a non-normal second segment: the same spectrum
+    >>> X[2] *= 1e-5                               # T ||D|| tiny: declined (the core's small-T path)
     >>> np.round(stacked_log_rho(X), 12).tolist()
-    [-1.5, -1.5]
+    [-1.5, -1.5, nan]
     """
     X = np.asarray(X, dtype=float)
     with np.errstate(all="ignore"):          # under- and overflow are detected and declined explicitly
@@ -421,7 +423,7 @@ def _one_log_rho(X: np.ndarray) -> float:
     shifted = diag - mu[:, None]
     norms = (columns + np.abs(shifted)).max(axis=1)
     if (((diag + radius).max(axis=1) - (diag - radius).min(axis=1)).max() > GERSHGORIN_SPAN
-            or norms.sum() < DECLINE_NORM or (columns + abs_diag).max(axis=1).sum() < DECLINE_NORM):
+            or (columns + abs_diag).max(axis=1).sum() < DECLINE_NORM):
         return math.nan
     s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / taylor_theta(TAYLOR_DEGREE)))).astype(int)
     scale = np.exp2(-s)
