@@ -146,10 +146,11 @@ def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
     squarings run on the stack sorted by s, each on a contiguous tail.
     """
     B, m, _ = Y.shape
-    order = np.argsort(squarings, kind="stable")
-    s = squarings[order]
+    uniform = B == 0 or squarings.min() == squarings.max()
+    order = None if uniform else np.argsort(squarings, kind="stable")
+    s = squarings if uniform else squarings[order]
     powers = np.empty((_PS_BLOCK - 1, B, m, m))
-    powers[0] = Y[order]
+    powers[0] = Y if uniform else Y[order]
     for i in range(1, _PS_BLOCK - 1):
         np.matmul(powers[i - 1], powers[0], out=powers[i])
     top_power = powers[1] @ powers[1]
@@ -163,7 +164,11 @@ def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
     for b in range(rest, -1, -1):
         E = E @ top_power
         E += blocks[b]
-    firsts = np.searchsorted(s, np.arange(int(s[-1]) if B else 0), side="right").tolist()
+    if uniform:
+        for _ in range(int(s[0]) if B else 0):
+            E = E @ E
+        return E
+    firsts = np.searchsorted(s, np.arange(int(s[-1])), side="right").tolist()
     for first in firsts:                                             # squaring j: the matrices with s > j
         E[first:] = E[first:] @ E[first:]
     out = np.empty_like(E)
@@ -486,9 +491,56 @@ class SingleNodeSpeeds:
         if self._base.shape[-1] == N:                                 # Λ = cI: -c τ_k w at (i, i)
             self._n = 1
             self._step = (-system.coupling[0, 0] * taus)[:, None, None]
+            self._prepare_reduced()
         else:                                                         # -τ_k w Λ on block (i, i)
             self._n = system.state_dim
             self._step = -taus[:, None, None] * system.coupling[None]
+
+    def _prepare_reduced(self) -> None:
+        """Per-segment invariants of the N x N stack: a query changes one diagonal entry per segment only."""
+        X0 = self._base[0]                                            # (p, m, m)
+        p, m, _ = X0.shape
+        self._idx = np.arange(m)
+        self._diag = X0[:, self._idx, self._idx].copy()              # (p, m)
+        absx = np.abs(X0)
+        self._off_columns = absx.sum(axis=1) - np.abs(self._diag)     # off-diagonal column sums
+        self._radius = absx.sum(axis=2) - np.abs(self._diag)          # off-diagonal row sums
+        hi, lo = self._diag + self._radius, self._diag - self._radius
+        # the bounds of the Gershgorin interval over every row but i, per (segment, i)
+        self._hi_other = np.stack([np.delete(hi, i, axis=1).max(axis=1, initial=-np.inf) for i in range(m)], axis=1)
+        self._lo_other = np.stack([np.delete(lo, i, axis=1).min(axis=1, initial=np.inf) for i in range(m)], axis=1)
+        self._step_flat = self._step[:, 0, 0]
+        self._scaled: dict[int, np.ndarray] = {}
+
+    def _reduced_log_rho(self, node: int, gain: float) -> float:
+        """:func:`stacked_log_rho`'s steps for one N x N candidate, with the segment invariants precomputed and
+        one number of squarings s (the largest the segments need) for all p exponentials."""
+        changed = self._diag[:, node] + gain * self._step_flat        # (p,)
+        width = (np.maximum(self._hi_other[:, node], changed + self._radius[:, node])
+                 - np.minimum(self._lo_other[:, node], changed - self._radius[:, node]))
+        diag = self._diag.copy()
+        diag[:, node] = changed
+        if width.max() > GERSHGORIN_SPAN or (self._off_columns + np.abs(diag)).max(axis=1).sum() < DECLINE_NORM:
+            return math.nan
+        mu = diag.mean(axis=1)                                        # (p,)
+        norm = float((self._off_columns + np.abs(diag - mu[:, None])).max())
+        s = max(0, math.ceil(math.log2(max(norm, 1e-300) / taylor_theta(TAYLOR_DEGREE))))
+        scaled = self._scaled.get(s)
+        if scaled is None:
+            scaled = self._scaled[s] = self._base[0] * 2.0**-s
+        Y = scaled.copy()
+        Y[:, self._idx, self._idx] = (diag - mu[:, None]) * 2.0**-s
+        E = _exponentials(Y, np.full(Y.shape[0], s))
+        sizes = np.abs(E).max(axis=(1, 2))
+        log_acc = float(mu.sum() + np.log(sizes).sum())
+        P = E[0] / sizes[0]
+        for k in range(1, E.shape[0]):
+            P = (E[k] / sizes[k]) @ P
+        size = float(np.abs(P).max())                                 # p normalised m x m factors: no overflow
+        if not 1e-250 < size < math.inf:
+            return math.nan
+        rho = float(np.abs(np.linalg.eigvals(P / size)).max())
+        return log_acc + math.log(size) + math.log(rho) if 0.0 < rho < math.inf else math.nan
 
     def log_rho(self, node: int, gain: float) -> float:
         """:math:`\\ln\\rho(R)` with node ``node`` pinned alone with gain ``gain``; NaN where declined."""
@@ -497,11 +549,14 @@ class SingleNodeSpeeds:
         if value is None:
             if not self.supported:
                 return math.nan
-            X = self._base[0].copy()
-            rows = slice(node * self._n, (node + 1) * self._n)
-            X[:, rows, rows] += gain * self._step
             with np.errstate(all="ignore"):
-                value = _one_log_rho(X) + self._offset
+                if self._n == 1:
+                    value = self._reduced_log_rho(node, gain) + self._offset
+                else:
+                    X = self._base[0].copy()
+                    rows = slice(node * self._n, (node + 1) * self._n)
+                    X[:, rows, rows] += gain * self._step
+                    value = _one_log_rho(X) + self._offset
             if len(self._memo) >= self._memo_size:
                 self._memo.clear()
             self._memo[key] = value
