@@ -60,6 +60,8 @@ LABEL_KEYS = ("speeds", "num_nodes", "adjacency", "topology_mask", "dwell", "per
               "gains", "spec", "seed")
 #: Scenarios drawn, then ranked together, per batch.
 BATCH = 256
+#: Largest dataset label_scenarios builds in memory (bytes of its arrays).
+MAX_BYTES = 16 * 2**30
 
 
 def _check_count(count: object) -> int:
@@ -116,6 +118,10 @@ def label_scenarios(spec: dict, count: int, seed: int = 0, *,
     s = _check_seed(seed)
     n_max, p_max, n = full["num_nodes"][1], full["num_topologies"], full["state_dim"]
     G = len(full["gains"])
+    per_scenario = 8 * (n_max * G + p_max * n_max * n_max + 2 * p_max + 4 + 2 * n * n + G)
+    if C * per_scenario > MAX_BYTES:
+        raise ValidationError("count", C, f"at most {MAX_BYTES // per_scenario} scenarios of this spec (the arrays "
+                              f"take {per_scenario} bytes each; label in several files)")
     out = {
         "speeds": np.full((C, n_max, G), np.nan),
         "num_nodes": np.zeros(C, dtype=np.int64),

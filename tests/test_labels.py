@@ -82,6 +82,8 @@ def test_progress_callback_and_bad_arguments():
         label_scenarios(SPEC, 2, seed=-1)
     with pytest.raises(ValidationError, match="spec.family"):
         label_scenarios({"family": "lattice"}, 2)
+    with pytest.raises(ValidationError, match="at most"):            # would need terabytes: refused up front
+        label_scenarios({"family": "ring", "num_nodes": 5000}, 10**6)
 
 
 def test_write_is_atomic_and_loads_without_pickle(tmp_path, monkeypatch):
@@ -154,3 +156,11 @@ def test_loads_into_torch(tmp_path):
         mask = ~torch.isnan(speeds)
         best = torch.where(mask, speeds, torch.inf).flatten(1).argmin(1)
     assert speeds.shape == (4, 7, 2) and best.shape == (4,) and bool(mask.any(dim=(1, 2)).all())
+
+
+def test_labels_do_not_depend_on_the_count():
+    """Scenario i gets the same labels bit for bit whatever else is labelled with it (batched kernels)."""
+    many = label_scenarios(SPEC, 9, seed=4)
+    for count in (1, 4):
+        few = label_scenarios(SPEC, count, seed=4)
+        np.testing.assert_array_equal(few["speeds"], many["speeds"][:count])
