@@ -81,7 +81,7 @@ import json
 import math
 import random
 from dataclasses import dataclass
-from functools import cache, lru_cache
+from functools import cache
 from typing import Any
 
 import networkx as nx
@@ -608,10 +608,23 @@ def _draw_topologies(spec: dict, N: int, rng: np.random.Generator) -> list[np.nd
     return adjs
 
 
-@lru_cache(maxsize=64)
-def _validated(spec_json: str) -> dict[str, Any]:
-    """:func:`validate_spec` of a spec given as JSON text (memoised: a batch of draws validates once; read-only)."""
-    return validate_spec(json.loads(spec_json))
+_VALIDATED: dict[str, dict[str, Any]] = {}
+
+
+def _validated(spec: object) -> dict[str, Any]:
+    """:func:`validate_spec` of ``spec``, memoised on its ``repr`` (a batch of draws validates once; read-only).
+
+    Only specs that pass are kept; they hold plain JSON types only, whose repr is exact (it tells 1 from 1.0
+    and a list from a tuple), so two specs share an entry only if validate_spec sees them alike.
+    """
+    key = repr(spec)
+    out = _VALIDATED.get(key)
+    if out is None:
+        out = validate_spec(spec)
+        if len(_VALIDATED) >= 64:
+            _VALIDATED.clear()
+        _VALIDATED[key] = out
+    return out
 
 
 @cache
@@ -668,10 +681,7 @@ def generate_scenario(spec: dict, rng: np.random.Generator) -> Scenario:
     """
     if not isinstance(rng, np.random.Generator):
         raise ValidationError("rng", type(rng).__name__, "a numpy.random.Generator")
-    try:
-        spec = _validated(json.dumps(spec, sort_keys=True))
-    except (TypeError, ValueError):          # not plain JSON: validate_spec names the field
-        spec = validate_spec(spec)
+    spec = _validated(spec)
     lo, hi = spec["num_nodes"]
     N = lo if lo == hi else int(rng.integers(lo, hi + 1))
     p = spec["num_topologies"]
