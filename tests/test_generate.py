@@ -243,3 +243,12 @@ def test_generated_laplacians_are_from_adjacency():
                                             r=sc.system.r, dwell=sc.system.dwell, check_assumption=False)
     assert rebuilt == sc.system
     assert not np.signbit(sc.system.laplacians[sc.system.laplacians == 0]).any()
+
+
+def test_memoised_validation_still_rejects_what_validate_spec_rejects():
+    good = {"family": "ring", "num_nodes": 5, "gains": [1.0, 5.0]}
+    generate_scenario(good, np.random.default_rng(0))
+    with pytest.raises(ValidationError, match="spec.gains"):
+        generate_scenario(dict(good, gains=(1.0, 5.0)), np.random.default_rng(0))
+    with pytest.raises(ValidationError, match="spec.num_nodes"):
+        generate_scenario(dict(good, num_nodes=5.0), np.random.default_rng(0))
