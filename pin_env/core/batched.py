@@ -1,0 +1,564 @@
+"""Many small systems at once: :math:`\\ln\\rho(R)` of a whole stack of candidates in batched array operations.
+
+At N = 10 the exact oracle's work is a few hundred exponentials of 10 x 10 (or 20 x 20)
+matrices, and one call per candidate (or per scenario) is all Python overhead. Here every
+candidate of every scenario in a batch becomes one slice of a stack ``X`` of shape
+(B, p, m, m), :math:`X_{b,k} = \\tau_k D_{b,k}`, and
+
+.. math::
+
+    \\ln \\rho\\bigl(e^{X_{b,p}} \\cdots e^{X_{b,1}}\\bigr), \\qquad b = 1, \\dots, B,
+
+is computed with a fixed number of NumPy calls, whatever B is:
+
+1. **Exponentials.** Trace shift :math:`\\mu = \\operatorname{tr} X / m` (exact: scalar
+   shifts commute), scaling by :math:`2^{-s}` with s chosen per matrix so that
+   :math:`\\|2^{-s}(X - \\mu I)\\|_1 \\le \\theta_{16}`, the degree-16 Taylor polynomial
+   (Paterson–Stockmeyer with blocks of 4: 6 products, no solve; of the degrees that need no
+   solve, 16 has the fewest products per unit of log-norm), s squarings (per matrix, on the
+   stack sorted by s). The
+   truncation error of the Taylor polynomial is below :math:`2^{-53}` relative to
+   :math:`e^{\\|Y\\|}` (:math:`\\theta_K` solves
+   :math:`e^{\\theta}P(K+1, \\theta) = 2^{-53}`, P the regularised lower incomplete gamma
+   function, :func:`taylor_theta`).
+2. **Product.** :math:`P = F_p \\cdots F_1` of the factors scaled to max-abs entry 1,
+   renormalised after every product; the logarithms of the scales are summed.
+3. **Dominant eigenvalue.** Repeated squaring :math:`Z = P^{2^j}` (renormalised) and a
+   Rayleigh–Ritz step with P on the two-dimensional space :math:`\\operatorname{span}(Z\\Omega)`
+   (Ω two fixed random vectors), which holds a dominant real eigenvalue or a dominant
+   complex pair. A Ritz value θ is accepted only with a certificate: relative residual
+   :math:`\\|P Q y - \\theta Q y\\| / (|\\theta| \\|Qy\\|) \\le 10^{-14}` (relative to
+   |θ|, not to :math:`\\|P\\|`: products of non-normal factors can have
+   :math:`\\rho(P) \\ll \\|P\\|`), and every eigenvalue
+   outside the space provably smaller, :math:`|\\mu|^{2^j} \\le m \\, \\|Z - QQ^TZ\\|_F / \\|Z\\|_F
+   \\cdot \\max|P^{2^j}|` (the certificate of :mod:`pin_env.core.speed`, on a subspace of
+   dimension 2). Stacks without a certificate (clusters of eigenvalues of equal modulus,
+   tiny gaps) fall back to ``numpy.linalg.eigvals``.
+
+Candidates are **declined** (NaN in the result; :mod:`pin_env.core.speed` computes them on
+its own path) where this scheme would lose digits: a segment whose Gershgorin interval of
+:math:`\\operatorname{Re}\\lambda(X_k)` is wider than 600 (a mode of :math:`e^{X_k - \\mu}`
+would under- or overflow), and tiny exponents, :math:`\\sum_k \\|X_k\\|_1 < 10^{-3}`
+(:math:`T\\|D\\|` small), where :math:`\\rho(R) \\to 1` and
+:math:`\\ln\\rho` is better computed by the core's small-T path.
+
+Two reductions build the stacks from a :class:`~pin_env.core.system.SwitchedSystem`
+(:func:`candidate_stack`): :math:`\\Lambda = cI` gives the N x N generators
+:math:`-c(rL_k + W)` and the additive shift :math:`T \\max\\operatorname{Re}\\lambda(A)`
+(Proposition 1); any other Λ that does not commute with A gives the full Nn x Nn
+:math:`D_k = I_N \\otimes A - (rL_k + W) \\otimes \\Lambda`. Commuting non-scalar Λ is
+left to :mod:`pin_env.core.speed` (its split into N x N problems).
+
+Every candidate is computed by the same per-slice operations (the Taylor degree is fixed,
+the squarings are chosen per matrix), so a candidate's value does not depend on what else
+is in the batch.
+
+Examples
+--------
+>>> X = np.array([[[[-1.0, 1.0], [0.0, -2.0]]]])          # one candidate, one segment
+>>> float(np.round(stacked_log_rho(X)[0], 12))
+-1.0
+"""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+
+import numpy as np
+import scipy.optimize
+import scipy.special
+
+from pin_env.core.system import SwitchedSystem
+
+__all__ = [
+    "DECLINE_NORM",
+    "MAX_FULL_SIZE",
+    "MAX_REDUCED_SIZE",
+    "SingleNodeSpeeds",
+    "batched_pays",
+    "candidate_stack",
+    "small_system_log_rho",
+    "stack_size",
+    "stacked_log_rho",
+    "taylor_theta",
+]
+
+#: Taylor degree of the exponentials and the Paterson–Stockmeyer block size.
+TAYLOR_DEGREE = 16
+_PS_BLOCK = 4
+#: Segments whose Gershgorin interval of Re eig(X_k) is wider than this are declined.
+GERSHGORIN_SPAN = 600.0
+#: Candidates with sum_k ||X_k||_1 below this are declined (rho(R) -> 1: the core's small-T path).
+DECLINE_NORM = 1e-3
+#: Largest matrix size m for which :mod:`pin_env.core.speed` uses this module (measured crossovers, see
+#: docs/performance.md): N x N problems (Λ = cI; from N = 32 the core's shared-Padé path is faster) ...
+MAX_REDUCED_SIZE = 32
+#: ... and Nn x Nn problems (Λ not commuting with A).
+MAX_FULL_SIZE = 48
+#: A and Λ with a relative commutator below this count as commuting (as in pin_env.core.speed).
+COMMUTATOR_TOL = 1e-14
+#: Squarings of the dominant-eigenvalue step before the eigvals fallback.
+MAX_SQUARINGS = 12
+#: Certificate tolerances: the residual tolerance is tighter than the core's 1e-12 (whose eigenvalue error can
+#: reach ~1e-12 in ln rho, i.e. 1e-11 in b at T = 0.05), the rank tolerance the core's.
+RITZ_TOL = 1e-14
+RANK_TOL = 1e-10
+#: Bytes of stacked matrices processed at once (small enough to stay in cache).
+CHUNK_BYTES = 512 * 2**10
+PRODUCT_CHUNK_BYTES = 1 * 2**20
+
+
+@cache
+def taylor_theta(degree: int, tol: float = 2.0**-53) -> float:
+    """Largest x with :math:`\\sum_{j > K} x^j / j! \\le` ``tol`` (K = ``degree``).
+
+    The remainder of :math:`e^x`'s Taylor series is :math:`e^x P(K + 1, x)` with P the
+    regularised lower incomplete gamma function, so θ is the root of
+    :math:`\\ln P(K+1, x) + x = \\ln tol`.
+
+    >>> round(taylor_theta(18), 4)
+    1.1433
+    """
+    def excess(x: float) -> float:
+        return math.log(scipy.special.gammainc(degree + 1, x)) + x - math.log(tol)
+
+    return float(scipy.optimize.brentq(excess, 1e-8, 50.0, xtol=1e-14))
+
+
+def _block_coefficients() -> np.ndarray:
+    """Paterson–Stockmeyer table: row b holds the Taylor coefficients 1/(qb + i)!, i < q (q = the block size)."""
+    blocks = TAYLOR_DEGREE // _PS_BLOCK + 1
+    table = np.zeros((blocks, _PS_BLOCK))
+    for j in range(TAYLOR_DEGREE + 1):
+        table[divmod(j, _PS_BLOCK)] = 1.0 / math.factorial(j)
+    return table
+
+
+_BLOCKS = _block_coefficients()
+
+
+def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
+    """:math:`T_{16}(Y)^{2^s}` per matrix of the stack ``Y`` (B, m, m) (already scaled by :math:`2^{-s}`).
+
+    Paterson–Stockmeyer with block q = 4: the powers :math:`Y^2, Y^3, Y^4`, all the blocks
+    :math:`\\sum_i c_{qb+i} Y^i` in one contraction, then Horner in :math:`Y^4` (6 products). The
+    squarings run on the stack sorted by s, each on a contiguous tail.
+    """
+    B, m, _ = Y.shape
+    uniform = B == 0 or squarings.min() == squarings.max()
+    order = None if uniform else np.argsort(squarings, kind="stable")
+    s = squarings if uniform else squarings[order]
+    powers = np.empty((_PS_BLOCK - 1, B, m, m))
+    powers[0] = Y if uniform else Y[order]
+    for i in range(1, _PS_BLOCK - 1):
+        np.matmul(powers[i - 1], powers[0], out=powers[i])
+    top_power = powers[1] @ powers[1]
+    blocks = (_BLOCKS[:, 1:] @ powers.reshape(_PS_BLOCK - 1, -1)).reshape(-1, B, m, m)
+    idx = np.arange(m)
+    blocks[:, :, idx, idx] += _BLOCKS[:, :1, None]
+    if _BLOCKS[-1, 1:].any():
+        E, rest = blocks[-1], blocks.shape[0] - 2
+    else:                                    # the top block is c_K I: its product with Y^q is a scaling
+        E, rest = _BLOCKS[-1, 0] * top_power + blocks[-2], blocks.shape[0] - 3
+    for b in range(rest, -1, -1):
+        E = E @ top_power
+        E += blocks[b]
+    if uniform:
+        for _ in range(int(s[0]) if B else 0):
+            E = E @ E
+        return E
+    firsts = np.searchsorted(s, np.arange(int(s[-1])), side="right").tolist()
+    for first in firsts:                                             # squaring j: the matrices with s > j
+        E[first:] = E[first:] @ E[first:]
+    out = np.empty_like(E)
+    out[order] = E
+    return out
+
+
+def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normalised :math:`e^{X}` of a stack X (B, p, m, m): (F, ln of the scales (B,), declined (B,) bool)."""
+    B, p, m, _ = X.shape
+    idx = np.arange(m)
+    diag = X[:, :, idx, idx]                                         # (B, p, m)
+    mu = diag.mean(axis=2)                                           # (B, p): trace shift
+    absx = np.abs(X)
+    abs_diag = np.abs(diag)
+    radius = absx.sum(axis=3) - abs_diag
+    wide = ((diag + radius).max(axis=2) - (diag - radius).min(axis=2) > GERSHGORIN_SPAN).any(axis=1)
+    columns = absx.sum(axis=2) - abs_diag                            # off-diagonal column sums
+    shifted_diag = diag - mu[:, :, None]
+    norms = (columns + np.abs(shifted_diag)).max(axis=2)             # (B, p): ||X_k - mu_k I||_1
+    tiny = (columns + abs_diag).max(axis=2).sum(axis=1) < DECLINE_NORM
+    theta = taylor_theta(TAYLOR_DEGREE)
+    s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / theta))).astype(int)
+    s[wide] = 0
+    s = np.minimum(s, 1000)
+    Y = X * np.exp2(-s)[:, :, None, None]
+    Y[:, :, idx, idx] = shifted_diag * np.exp2(-s)[:, :, None]
+    Y[wide] = 0.0                                                    # declined: computed harmlessly, then dropped
+    E = _exponentials(Y.reshape(B * p, m, m), s.reshape(-1)).reshape(B, p, m, m)
+    scale = np.abs(E).max(axis=(2, 3))
+    bad = ~np.isfinite(scale).all(axis=1) | ~(scale > 0).all(axis=1)
+    scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
+    F = E / scale[:, :, None, None]
+    return F, mu.sum(axis=1) + np.log(scale).sum(axis=1), wide | tiny | bad
+
+
+def _product(F: np.ndarray, log_acc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:math:`F_p \\cdots F_1` renormalised (B, m, m), the logs added to ``log_acc``, and which lost precision."""
+    P = F[:, 0]
+    bad = np.zeros(F.shape[0], dtype=bool)
+    for k in range(1, F.shape[1]):
+        P = F[:, k] @ P
+        scale = np.abs(P).max(axis=(1, 2))
+        lost = ~(np.isfinite(scale) & (scale > 0))
+        bad |= lost
+        scale = np.where(lost, 1.0, scale)
+        P = P / scale[:, None, None]
+        log_acc = log_acc + np.log(scale)
+    return P, log_acc, bad
+
+
+@cache
+def _omega(m: int) -> np.ndarray:
+    return np.random.default_rng(20240528).standard_normal((m, 2))
+
+
+def _ritz_certified(P: np.ndarray, p_norm: np.ndarray, Z: np.ndarray, log_z: np.ndarray,
+                    power: float) -> tuple[np.ndarray, np.ndarray]:
+    """(ln|θ|, accepted) of the dominant Ritz value of P on span(Z Ω), per matrix (see the module notes)."""
+    m = P.shape[-1]
+    V = Z @ _omega(m)                                                # (b, m, 2)
+    v1, v2 = V[:, :, 0], V[:, :, 1]
+    n1 = np.sqrt(np.einsum("bi,bi->b", v1, v1))
+    ok = n1 > 0
+    q1 = v1 / np.where(ok, n1, 1.0)[:, None]
+    n2_before = np.sqrt(np.einsum("bi,bi->b", v2, v2))
+    for _ in range(2):                                               # Gram–Schmidt, twice
+        v2 = v2 - q1 * np.einsum("bi,bi->b", q1, v2)[:, None]
+    n2 = np.sqrt(np.einsum("bi,bi->b", v2, v2))
+    keep2 = n2 > 1e-13 * np.maximum(n2_before, 1e-300)
+    q2 = np.where(keep2[:, None], v2 / np.where(keep2, n2, 1.0)[:, None], 0.0)
+    Q = np.stack([q1, q2], axis=2)                                   # (b, m, 2)
+    PQ = P @ Q
+    H = np.swapaxes(Q, 1, 2) @ PQ                                    # (b, 2, 2)
+    a, b, c, d = H[:, 0, 0], H[:, 0, 1], H[:, 1, 0], H[:, 1, 1]
+    half = 0.5 * (a + d)
+    disc = np.sqrt((0.25 * (a - d) ** 2 + b * c).astype(complex))
+    theta = np.where(np.abs(half + disc) >= np.abs(half - disc), half + disc, half - disc)
+    y1 = np.stack([b + 0j, theta - a], axis=1)
+    y2 = np.stack([theta - d, c + 0j], axis=1)
+    y = np.where((np.linalg.norm(y1, axis=1) >= np.linalg.norm(y2, axis=1))[:, None], y1, y2)
+    none = np.linalg.norm(y, axis=1) == 0                            # H = θ I: any vector
+    y[none] = [1.0, 0.0]
+    x = np.einsum("bij,bj->bi", Q, y)
+    res = np.einsum("bij,bj->bi", PQ, y) - theta[:, None] * x
+    x_norm = np.linalg.norm(x, axis=1)
+    # relative to |θ| (not ||P||): a non-normal P can have rho(P) far below its norm
+    residual = np.linalg.norm(res, axis=1) / (np.minimum(p_norm, np.abs(theta)) * x_norm)
+    outside = np.linalg.norm(Z - Q @ (np.swapaxes(Q, 1, 2) @ Z), axis=(1, 2)) / np.linalg.norm(Z, axis=(1, 2))
+    bound = (np.log(outside + RANK_TOL) + log_z + math.log(m)) / power
+    log_theta = np.log(np.abs(theta))
+    accepted = ok & (residual <= RITZ_TOL) & (log_theta > bound) & np.isfinite(log_theta)
+    return log_theta, accepted
+
+
+def dominant_log_modulus(P: np.ndarray, direct: bool = False) -> np.ndarray:
+    """:math:`\\ln\\rho(P)` of a stack P (B, m, m) with max-abs entries 1 (NaN where it is not resolvable).
+
+    Squaring + two-dimensional Rayleigh–Ritz with a certificate, ``numpy.linalg.eigvals``
+    for the rest (see the module notes); ``direct=True``: ``eigvals`` for all (cheaper for a
+    handful of matrices, whose squaring loop is all fixed cost).
+    """
+    B, m, _ = P.shape
+    out = np.full(B, np.nan)
+    todo = np.arange(0 if direct else B)
+    p_norm = np.linalg.norm(P, axis=(1, 2))
+    Z = P
+    log_z = np.zeros(B)
+    for j in range(1, MAX_SQUARINGS + 1 if todo.size else 1):
+        Z = Z @ Z
+        zs = np.abs(Z).max(axis=(1, 2))
+        alive = np.isfinite(zs) & (zs > 0)
+        if not alive.all():                                          # nilpotent-like: leave to eigvals
+            todo, Z, zs, log_z = todo[alive], Z[alive], zs[alive], log_z[alive]
+        Z = Z / zs[:, None, None]
+        log_z = 2.0 * log_z + np.log(zs)
+        if j < 2 or not todo.size:
+            continue
+        value, accepted = _ritz_certified(P[todo], p_norm[todo], Z, log_z, 2.0**j)
+        out[todo[accepted]] = value[accepted]
+        keep = ~accepted
+        todo, Z, log_z = todo[keep], Z[keep], log_z[keep]
+        if not todo.size:
+            break
+    rest = np.flatnonzero(np.isnan(out) & np.isfinite(P).all(axis=(1, 2)))
+    if rest.size:
+        rho = np.abs(np.linalg.eigvals(P[rest])).max(axis=1)
+        out[rest] = np.where(np.isfinite(rho) & (rho > 0), np.log(rho), np.nan)
+    return out
+
+
+def stacked_log_rho(X: np.ndarray, direct_eigvals: bool = False) -> np.ndarray:
+    """:math:`\\ln\\rho(e^{X_{b,p}} \\cdots e^{X_{b,1}})` for every b of a real stack X (B, p, m, m).
+
+    Parameters
+    ----------
+    X : ndarray, shape (B, p, m, m)
+        The exponents :math:`\\tau_k D_k` of each candidate, in switching order.
+    direct_eigvals : bool
+        The dominant eigenvalue by ``numpy.linalg.eigvals`` for every product (faster for
+        a few candidates; agrees with the default to about 1e-13).
+
+    Returns
+    -------
+    ndarray, shape (B,)
+        :math:`\\ln\\rho` of each product; NaN where the candidate is declined (wide
+        Gershgorin interval, tiny exponents, lost precision: see the module notes).
+
+    Examples
+    --------
+    >>> X = np.zeros((3, 2, 3, 3))
+    >>> X[:, 0] = -np.eye(3)
+    >>> X[:, 1] = -0.5 * np.eye(3)
+    >>> X[1, 1, 0, 1] = 4.0                        # a non-normal second segment: the same spectrum
+    >>> X[2] *= 1e-5                               # T ||D|| tiny: declined (the core's small-T path)
+    >>> np.round(stacked_log_rho(X), 12).tolist()
+    [-1.5, -1.5, nan]
+    """
+    X = np.asarray(X, dtype=float)
+    with np.errstate(all="ignore"):          # under- and overflow are detected and declined explicitly
+        return _stacked_log_rho(X, direct_eigvals)
+
+
+def _stacked_log_rho(X: np.ndarray, direct_eigvals: bool) -> np.ndarray:
+    B, p, m, _ = X.shape
+    products = np.empty((B, m, m))
+    log_acc = np.empty(B)
+    declined = np.empty(B, dtype=bool)
+    step = max(1, CHUNK_BYTES // (p * m * m * 8))
+    for start in range(0, B, step):
+        rows = slice(start, start + step)
+        F, acc, dropped = _factors(X[rows])
+        products[rows], log_acc[rows], lost = _product(F, acc)
+        declined[rows] = dropped | lost
+    out = np.empty(B)
+    step = max(1, PRODUCT_CHUNK_BYTES // (m * m * 8))                # the eigenvalue step: larger chunks
+    for start in range(0, B, step):
+        rows = slice(start, start + step)
+        out[rows] = dominant_log_modulus(products[rows], direct_eigvals) + log_acc[rows]
+    out[declined] = np.nan
+    return out
+
+
+def stack_size(system: SwitchedSystem) -> int | None:
+    """Matrix size m of :func:`candidate_stack`'s exponents (N for Λ = cI, Nn otherwise); None if unsupported."""
+    A, lam = system.A, system.coupling
+    if np.array_equal(lam, lam[0, 0] * np.eye(A.shape[0])):
+        return system.num_nodes
+    scale = np.linalg.norm(A) * np.linalg.norm(lam)
+    if scale > 0 and np.linalg.norm(A @ lam - lam @ A) <= COMMUTATOR_TOL * scale:
+        return None
+    return system.num_nodes * system.state_dim
+
+
+def batched_pays(system: SwitchedSystem) -> bool:
+    """Whether this module is the faster dense path for ``system`` (Λ supported, matrix size below the crossover)."""
+    size = stack_size(system)
+    if size is None:
+        return False
+    return size <= (MAX_REDUCED_SIZE if size == system.num_nodes else MAX_FULL_SIZE)
+
+
+def candidate_stack(system: SwitchedSystem, w: np.ndarray, period: float) -> tuple[np.ndarray, float] | None:
+    """The exponent stack of candidates ``w`` (C, N) and the additive shift of ln ρ, or None.
+
+    ``(X, offset)`` with X (C, p, m, m): for :math:`\\Lambda = cI` the N x N exponents
+    :math:`-c\\tau_k(rL_k + W)` and offset :math:`T\\max\\operatorname{Re}\\lambda(A)`;
+    for a Λ that does not commute with A the Nn x Nn exponents :math:`\\tau_k D_k`
+    (agent-major) and offset 0. None for a commuting non-scalar Λ (left to the core).
+    """
+    size = stack_size(system)
+    if size is None:
+        return None
+    A, lam = system.A, system.coupling
+    n = A.shape[0]
+    taus = system.dwell * period
+    C, N = w.shape
+    idx = np.arange(N)
+    c0 = lam[0, 0]
+    if size == N and np.array_equal(lam, c0 * np.eye(n)):
+        base = -c0 * system.r * system.laplacians                       # (p, N, N)
+        X = np.broadcast_to(base, (C,) + base.shape).copy()
+        X[:, :, idx, idx] -= c0 * w[:, None, :]
+        X *= taus[None, :, None, None]
+        return X, period * float(np.linalg.eigvals(A).real.max())
+    base = np.stack([np.kron(np.eye(N), A) - system.r * np.kron(L, lam) for L in system.laplacians])
+    D = np.broadcast_to(base, (C,) + base.shape).copy()
+    D6 = D.reshape(C, base.shape[0], N, n, N, n)
+    D6[:, :, idx, :, idx, :] -= w.T[:, :, None, None, None] * lam
+    D *= taus[None, :, None, None]
+    return D, 0.0
+
+
+def small_system_log_rho(system: SwitchedSystem, w: np.ndarray, period: float) -> np.ndarray | None:
+    """:math:`\\ln\\rho(R)` of the candidates ``w`` (C, N) by :func:`stacked_log_rho`; NaN where declined.
+
+    None if the system's Λ is a commuting non-scalar matrix (see :func:`candidate_stack`).
+    """
+    stack = candidate_stack(system, np.asarray(w, dtype=float), period)
+    if stack is None:
+        return None
+    X, offset = stack
+    return stacked_log_rho(X) + offset
+
+
+def _one_log_rho(X: np.ndarray) -> float:
+    """:func:`stacked_log_rho` of one candidate X (p, m, m) with the fewest NumPy calls (dominant eigenvalue by
+    ``eigvals``); NaN where that declines it."""
+    p, m, _ = X.shape
+    idx = np.arange(m)
+    diag = X[:, idx, idx]
+    mu = diag.mean(axis=1)
+    absx = np.abs(X)
+    abs_diag = np.abs(diag)
+    radius = absx.sum(axis=2) - abs_diag
+    columns = absx.sum(axis=1) - abs_diag
+    shifted = diag - mu[:, None]
+    norms = (columns + np.abs(shifted)).max(axis=1)
+    if (((diag + radius).max(axis=1) - (diag - radius).min(axis=1)).max() > GERSHGORIN_SPAN
+            or (columns + abs_diag).max(axis=1).sum() < DECLINE_NORM):
+        return math.nan
+    s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / taylor_theta(TAYLOR_DEGREE)))).astype(int)
+    scale = np.exp2(-s)
+    Y = X * scale[:, None, None]
+    Y[:, idx, idx] = shifted * scale[:, None]
+    E = _exponentials(Y, s)
+    sizes = np.abs(E).max(axis=(1, 2))
+    log_acc = float(mu.sum() + np.log(sizes).sum())
+    E /= sizes[:, None, None]
+    P = E[0]
+    for k in range(1, p):
+        P = E[k] @ P
+        size = float(np.abs(P).max())
+        if not 0.0 < size < math.inf:
+            return math.nan
+        P /= size
+        log_acc += math.log(size)
+    if not np.isfinite(P).all():
+        return math.nan
+    rho = float(np.abs(np.linalg.eigvals(P)).max())
+    return log_acc + math.log(rho) if 0.0 < rho < math.inf else math.nan
+
+
+class SingleNodeSpeeds:
+    """Exact :math:`\\ln\\rho(R)` of single-node pinnings of one system at one period, query by query.
+
+    For callers that ask for one (node, gain) at a time (``PinningContinuous-v0``'s exact
+    mode): the exponent stack of the unpinned system is built once, a query adds
+    :math:`\\tau_k w` at the pinned node and runs the steps of :func:`stacked_log_rho` on it
+    with the fewest NumPy calls (dominant eigenvalue by ``eigvals``: one candidate), and
+    every answer is memoised (the same
+    (node, gain) again costs a dict lookup). Agrees with :func:`pin_env.core.speed.sync_speeds`
+    to about 1e-13.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+    period : float
+        T > 0 (validated by the caller).
+    memo_size : int
+        Answers kept; the memo is cleared when it is full.
+
+    Examples
+    --------
+    >>> from pin_env.scenarios import load_scenario
+    >>> speeds = SingleNodeSpeeds(load_scenario("paper-system-1").system, 6.0)
+    >>> round(speeds.log_rho(1, 5.0) / 6.0, 4)
+    -0.143
+    """
+
+    def __init__(self, system: SwitchedSystem, period: float, memo_size: int = 65536):
+        N = system.num_nodes
+        self.supported = batched_pays(system)
+        self._memo: dict[tuple[int, float], float] = {}
+        self._memo_size = memo_size
+        if not self.supported:
+            return
+        self._base, self._offset = candidate_stack(system, np.zeros((1, N)), period)
+        taus = system.dwell * period
+        if self._base.shape[-1] == N:                                 # Λ = cI: -c τ_k w at (i, i)
+            self._n = 1
+            self._step = (-system.coupling[0, 0] * taus)[:, None, None]
+            self._prepare_reduced()
+        else:                                                         # -τ_k w Λ on block (i, i)
+            self._n = system.state_dim
+            self._step = -taus[:, None, None] * system.coupling[None]
+
+    def _prepare_reduced(self) -> None:
+        """Per-segment invariants of the N x N stack: a query changes one diagonal entry per segment only."""
+        X0 = self._base[0]                                            # (p, m, m)
+        p, m, _ = X0.shape
+        self._idx = np.arange(m)
+        self._diag = X0[:, self._idx, self._idx].copy()              # (p, m)
+        absx = np.abs(X0)
+        self._off_columns = absx.sum(axis=1) - np.abs(self._diag)     # off-diagonal column sums
+        self._radius = absx.sum(axis=2) - np.abs(self._diag)          # off-diagonal row sums
+        hi, lo = self._diag + self._radius, self._diag - self._radius
+        # the bounds of the Gershgorin interval over every row but i, per (segment, i)
+        self._hi_other = np.stack([np.delete(hi, i, axis=1).max(axis=1, initial=-np.inf) for i in range(m)], axis=1)
+        self._lo_other = np.stack([np.delete(lo, i, axis=1).min(axis=1, initial=np.inf) for i in range(m)], axis=1)
+        self._step_flat = self._step[:, 0, 0]
+        self._scaled: dict[int, np.ndarray] = {}
+
+    def _reduced_log_rho(self, node: int, gain: float) -> float:
+        """:func:`stacked_log_rho`'s steps for one N x N candidate, with the segment invariants precomputed and
+        one number of squarings s (the largest the segments need) for all p exponentials."""
+        changed = self._diag[:, node] + gain * self._step_flat        # (p,)
+        width = (np.maximum(self._hi_other[:, node], changed + self._radius[:, node])
+                 - np.minimum(self._lo_other[:, node], changed - self._radius[:, node]))
+        diag = self._diag.copy()
+        diag[:, node] = changed
+        if width.max() > GERSHGORIN_SPAN or (self._off_columns + np.abs(diag)).max(axis=1).sum() < DECLINE_NORM:
+            return math.nan
+        mu = diag.mean(axis=1)                                        # (p,)
+        norm = float((self._off_columns + np.abs(diag - mu[:, None])).max())
+        s = max(0, math.ceil(math.log2(max(norm, 1e-300) / taylor_theta(TAYLOR_DEGREE))))
+        scaled = self._scaled.get(s)
+        if scaled is None:
+            scaled = self._scaled[s] = self._base[0] * 2.0**-s
+        Y = scaled.copy()
+        Y[:, self._idx, self._idx] = (diag - mu[:, None]) * 2.0**-s
+        E = _exponentials(Y, np.full(Y.shape[0], s))
+        sizes = np.abs(E).max(axis=(1, 2))
+        log_acc = float(mu.sum() + np.log(sizes).sum())
+        P = E[0] / sizes[0]
+        for k in range(1, E.shape[0]):
+            P = (E[k] / sizes[k]) @ P
+        size = float(np.abs(P).max())                                 # p normalised m x m factors: no overflow
+        if not 1e-250 < size < math.inf:
+            return math.nan
+        rho = float(np.abs(np.linalg.eigvals(P / size)).max())
+        return log_acc + math.log(size) + math.log(rho) if 0.0 < rho < math.inf else math.nan
+
+    def log_rho(self, node: int, gain: float) -> float:
+        """:math:`\\ln\\rho(R)` with node ``node`` pinned alone with gain ``gain``; NaN where declined."""
+        key = (node, gain)
+        value = self._memo.get(key)
+        if value is None:
+            if not self.supported:
+                return math.nan
+            with np.errstate(all="ignore"):
+                if self._n == 1:
+                    value = self._reduced_log_rho(node, gain) + self._offset
+                else:
+                    X = self._base[0].copy()
+                    rows = slice(node * self._n, (node + 1) * self._n)
+                    X[:, rows, rows] += gain * self._step
+                    value = _one_log_rho(X) + self._offset
+            if len(self._memo) >= self._memo_size:
+                self._memo.clear()
+            self._memo[key] = value
+        return value
+
