@@ -149,7 +149,8 @@ def test_dict_observations_add_the_agent_id():
     env = mp.parallel_env(SPEC, pool_size=4, observation_format="dict", rounds=2)
     obs, _ = env.reset(seed=0)
     for j, a in enumerate(env.possible_agents):
-        assert set(obs[a]) == {"globals", "nodes", "adjacency", "node_mask", "agent_id"}
+        assert set(obs[a]) == {"globals", "nodes", "adjacency", "node_mask", "topology_mask", "dwell", "A", "coupling",
+                               "gains", "agent_id"}
         np.testing.assert_array_equal(obs[a]["agent_id"], np.eye(2)[j])
         assert env.observation_space(a).contains(obs[a])
     assert env.state_space.contains(env.state())

@@ -2,7 +2,10 @@
 
 A lean harness for the training work and the demo (the full harness is ``training/evaluate.py``):
 
-    python -m training.compare --model training/models/ppo-scorer-n10/model.zip --num-nodes 10 --count 200
+    python -m training.compare --model training/models/gnn-n10/model.pt --spec SPEC --count 200 --seed 2024 \\
+        [--heuristics average_system,out_degree] [--json OUT]
+
+SPEC is a generator spec (a JSON file or inline JSON) of any family, N or p.
 
 Top-1 agreement: the agent's b is within 1e-9 (relative) of b*. Normalized regret: (b − b*) / |b*|.
 Held-out scenarios come from ``numpy.random.default_rng([seed, i])``, a stream no training pool uses.
@@ -13,6 +16,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -154,19 +158,73 @@ def plot_results(results: dict[str, dict], path: Path, title: str,
     fig.savefig(path)
 
 
-def main(argv: list[str] | None = None) -> int:
-    from agents import make_agent
+def read_spec(text: str) -> dict:
+    """A generator spec from a JSON file path or inline JSON (validated; a ValidationError names the field)."""
+    from pin_env.errors import ValidationError
+    from pin_env.scenarios.generate import validate_spec
+
+    path = Path(text)
+    raw = path.read_text(encoding="utf-8") if not text.lstrip().startswith("{") and path.is_file() else text
+    try:
+        spec = json.loads(raw)
+    except json.JSONDecodeError as exc:
+        raise ValidationError("--spec", text[:80],
+                              f"a generator spec: a JSON file or inline JSON ({exc.msg})") from None
+    return validate_spec(spec, "spec")
+
+
+class _ModelMismatch(Exception):
+    pass
+
+
+def load_scorer(path: str, spec: dict, k: int | None):
+    """(agent, k) for a model file: a switching-graph network (``.pt``, any N, p, n, gain grid) or a
+    NodeScoringPolicy ``model.zip`` (fixed p, n and number of gains: a mismatch with ``spec`` is one clear
+    error naming both)."""
+    if str(path).endswith(".pt"):
+        from pin_env.policies.agent import GraphPolicyAgent, load_model
+
+        net, meta = load_model(path)
+        agent = GraphPolicyAgent(net, rotations=int(meta.get("rotations", 1)), name="policy")
+        return agent, int(meta.get("k", 1)) if k is None else k
+    from stable_baselines3 import PPO
+
     from training.policies import MultiControllerAgent, NodeScoringAgent
 
+    model = PPO.load(path, device="cpu")
+    obs_spec = getattr(model.policy, "obs_spec", None)
+    if obs_spec is None:
+        raise _ModelMismatch(f"{path} is not a NodeScoringPolicy model (policy {type(model.policy).__name__})")
+    n = 2 if spec["A"] in ("paper", "paper-system-2") else len(spec["A"]) if isinstance(spec["A"], list) \
+        else spec.get("state_dim", 2)
+    want = {"num_topologies": spec["num_topologies"], "state_dim": n,
+            "num_gains": len(spec["gains"]) if (k or 1) == 1 and not obs_spec.controllers else 1}
+    have = {key: getattr(obs_spec, key) for key in want}
+    if want != have:
+        raise _ModelMismatch(f"{path} was built for observations with {have}; the spec gives {want}")
+    multi = obs_spec.controllers > 0
+    if multi:
+        if k is not None and k != obs_spec.controllers:
+            raise _ModelMismatch(f"--k {k}: {path} is a multi-controller policy for k = {obs_spec.controllers}")
+        return MultiControllerAgent(model, name="policy"), obs_spec.controllers
+    return NodeScoringAgent(model, name="policy"), 1 if k is None else k
+
+
+def main(argv: list[str] | None = None) -> int:
+    from agents import make_agent, registered_agents
+    from pin_env.errors import PinEnvError
+
     p = argparse.ArgumentParser(prog="python -m training.compare", description=__doc__.split("\n\n")[0])
-    p.add_argument("--model", required=True, help="a NodeScoringPolicy model.zip (single pin, budget or "
-                   "multi-controller)")
-    p.add_argument("--num-nodes", type=int, default=10)
+    p.add_argument("--model", required=True, help="a switching-graph network model.pt (pin_env.policies) or a "
+                   "NodeScoringPolicy model.zip (single pin, budget or multi-controller)")
+    p.add_argument("--spec", default=None, help="a generator spec of the held-out scenarios: a JSON file or "
+                   "inline JSON, any family, N or p (default: the N = 10 set, with --num-nodes)")
+    p.add_argument("--num-nodes", type=int, default=10, help="N of the default set (without --spec)")
     p.add_argument("--count", type=int, default=200)
     p.add_argument("--seed", type=int, default=2024)
-    p.add_argument("--k", type=int, default=1,
-                   help="pinned nodes (k > 1: a budget or multi-controller model, gain --gain)")
-    p.add_argument("--gain", type=float, default=10.0)
+    p.add_argument("--k", type=int, default=None,
+                   help="pinned nodes (default: the model's; k > 1: k nodes at gain --gain)")
+    p.add_argument("--gain", type=float, default=None, help="the gain of k > 1 (default: the spec's largest)")
     p.add_argument("--heuristics", default=",".join(HEURISTICS))
     p.add_argument("--json", default=None, help="write the results here")
     p.add_argument("--plot", default=None, help="write a bar chart here (PNG)")
@@ -174,28 +232,29 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    spec = dict(SPEC, num_nodes=args.num_nodes)
-    start = time.perf_counter()
-    scenarios = held_out(spec, args.count, args.seed)
-    names = [h for h in args.heuristics.split(",") if h]
-    from stable_baselines3 import PPO
-
-    model = PPO.load(args.model, device="cpu")
-    multi = getattr(model.policy, "obs_spec", None) is not None and model.policy.obs_spec.controllers > 0
-    if multi and args.k != model.policy.obs_spec.controllers:
-        p.error(f"--k {args.k}: {args.model} is a multi-controller policy for k = {model.policy.obs_spec.controllers}")
-    scorer = MultiControllerAgent(model, name="policy") if multi else NodeScoringAgent(model, name="policy")
-    if args.k == 1:
-        results = compare_single(scenarios, {"policy": scorer, **{n: make_agent(n) for n in names}})
-    else:
-        results = compare_sets(scenarios, args.k, args.gain,
-                               {n: make_agent(n) for n in names if n != "average_system"}, scorer)
-    title = (f"N = {args.num_nodes}, k = {args.k}, {args.count} held-out Erdős–Rényi scenarios "
-             f"(p = 4, T ~ U[0.5, 8])")
+    try:
+        spec = read_spec(args.spec) if args.spec else dict(SPEC, num_nodes=args.num_nodes)
+        names = [h for h in args.heuristics.split(",") if h]
+        unknown = [h for h in names if h not in registered_agents()]
+        if unknown:
+            p.error(f"--heuristics: unknown agent {unknown[0]!r} (known: {', '.join(registered_agents())})")
+        scorer, k = load_scorer(args.model, spec, args.k)
+        start = time.perf_counter()
+        scenarios = held_out(spec, args.count, args.seed)
+        if k == 1:
+            results = compare_single(scenarios, {"policy": scorer, **{n: make_agent(n) for n in names}})
+        else:
+            gain = args.gain if args.gain is not None else max(spec["gains"])
+            results = compare_sets(scenarios, k, gain, {n: make_agent(n) for n in names if n != "average_system"},
+                                   scorer)
+    except (PinEnvError, _ModelMismatch) as exc:
+        print(f"compare: error: {exc}", file=sys.stderr)
+        return 2
+    title = f"{args.count} held-out scenarios of {spec.get('family')} (k = {k}, seed {args.seed})"
     print(format_table(results, title))
     print(f"({time.perf_counter() - start:.0f} s)")
     if args.json:
-        Path(args.json).write_text(json.dumps({"spec": spec, "k": args.k, "results": results}, indent=2) + "\n")
+        Path(args.json).write_text(json.dumps({"spec": spec, "k": k, "results": results}, indent=2) + "\n")
     if args.plot:
         plot_results(results, Path(args.plot), title)
     return 0

@@ -249,12 +249,21 @@ class ObservationLayout:
 
     Every bound is finite and holds for every scenario the source can give (the
     ``avg_speed`` bound is Gershgorin's on the average system).
+
+    The ``"dict"`` observation also carries the raw scenario with a **topology axis** of
+    ``max_topologies`` ≥ p entries (default p), so that one observation space fits scenarios with
+    any number of topologies up to it: ``adjacency`` (max_topologies, max_nodes, max_nodes),
+    ``topology_mask`` (1 for the p real topologies, in switching order, then 0), ``dwell``
+    (f_k, 0 on padding), ``A`` (n, n), ``coupling`` (Λ, n × n) and ``gains`` (G,).
     """
 
     def __init__(self, limits: SpecLimits, max_nodes: int, gains: tuple[float, ...], spectral_features: bool,
-                 extra_globals: tuple[str, ...] = (), extra_node_columns: tuple[str, ...] = ()):
+                 extra_globals: tuple[str, ...] = (), extra_node_columns: tuple[str, ...] = (),
+                 max_topologies: int | None = None):
         M, p, n, G = max_nodes, limits.num_topologies, limits.state_dim, len(gains)
         self.max_nodes, self.num_topologies, self.state_dim = M, p, n
+        self.max_topologies = p if max_topologies is None else max_topologies
+        self._A_bound, self._coupling_bound = limits.A_bound, limits.coupling_bound
         self.gains = np.array(gains, dtype=float)
         self.spectral_features = spectral_features
         wmax = limits.weight_max
@@ -308,11 +317,26 @@ class ObservationLayout:
             "node_mask": spaces.Box(0.0, 1.0, (M,), dtype=f32),
         }
 
+    def _dict_spaces(self) -> dict[str, spaces.Box]:
+        """The dict observation's parts: :meth:`_part_spaces` with the topology axis padded, and the raw
+        scenario (topology mask, dwell, A, Λ, gains)."""
+        parts = self._part_spaces()
+        M, P, n, G = self.max_nodes, self.max_topologies, self.state_dim, self.gains.size
+        f32 = np.float32
+        a, c = max(self._A_bound, 1e-3), max(self._coupling_bound, 1e-3)
+        parts["adjacency"] = spaces.Box(0.0, self._wmax, (P, M, M), dtype=f32)
+        parts["topology_mask"] = spaces.Box(0.0, 1.0, (P,), dtype=f32)
+        parts["dwell"] = spaces.Box(0.0, 1.0, (P,), dtype=f32)
+        parts["A"] = spaces.Box(-a, a, (n, n), dtype=f32)
+        parts["coupling"] = spaces.Box(-c, c, (n, n), dtype=f32)
+        parts["gains"] = spaces.Box(0.0, max(float(self.gains.max()), 1.0), (G,), dtype=f32)
+        return parts
+
     def space(self, observation_format: str) -> spaces.Space:
         """The observation space: a float32 Box (``"flat"``) or a Dict of float32 Boxes (``"dict"``)."""
         parts = self._part_spaces()
         if observation_format == "dict":
-            return spaces.Dict(parts)
+            return spaces.Dict(self._dict_spaces())
         low = np.concatenate([parts[k].low.ravel() for k in ("globals", "nodes", "adjacency")])
         high = np.concatenate([parts[k].high.ravel() for k in ("globals", "nodes", "adjacency")])
         return spaces.Box(low, high, dtype=np.float32)
@@ -355,15 +379,22 @@ class ObservationLayout:
         nodes[:N, 1 + p:1 + 2 * p] = adj.sum(axis=1).T
         if self.spectral_features:
             nodes[:N, 1 + 2 * p:1 + 2 * p + G] = average_speeds(system, self.gains)
-        adjacency = np.zeros((p, M, M))
-        adjacency[:, :N, :N] = adj
+        P = self.max_topologies
+        adjacency = np.zeros((P, M, M))
+        adjacency[:p, :N, :N] = adj
         mask = np.zeros(M)
         mask[:N] = 1.0
-        return {"globals": glob.astype(np.float32), "nodes": nodes.astype(np.float32),
-                "adjacency": adjacency.astype(np.float32), "node_mask": mask.astype(np.float32)}
+        topology_mask, dwell = np.zeros(P), np.zeros(P)
+        topology_mask[:p] = 1.0
+        dwell[:p] = system.dwell
+        f32 = np.float32
+        return {"globals": glob.astype(f32), "nodes": nodes.astype(f32), "adjacency": adjacency.astype(f32),
+                "node_mask": mask.astype(f32), "topology_mask": topology_mask.astype(f32), "dwell": dwell.astype(f32),
+                "A": system.A.astype(f32), "coupling": system.coupling.astype(f32), "gains": self.gains.astype(f32)}
 
     def flatten(self, parts: dict[str, np.ndarray]) -> np.ndarray:
-        return np.concatenate([parts["globals"], parts["nodes"].ravel(), parts["adjacency"].ravel()])
+        adjacency = parts["adjacency"][:self.num_topologies]
+        return np.concatenate([parts["globals"], parts["nodes"].ravel(), adjacency.ravel()])
 
 
 def _widen(bounds: np.ndarray) -> np.ndarray:
@@ -424,7 +455,7 @@ class PinningEnvBase(gym.Env):
                  max_nodes: int | None = None, pool_size: int = DEFAULT_POOL_SIZE,
                  observation_format: str = "flat", spectral_features: bool = True, reward: str = "speed",
                  gain_cost: float = 0.0, oracle_in_info: bool = False, invalid_action: str = "noop",
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, max_topologies: int | None = None):
         self._source = ScenarioSource(DEFAULT_SCENARIO if scenario is None else scenario, period, gains)
         self.observation_format = check_choice(observation_format, "observation_format", OBSERVATION_FORMATS)
         self.spectral_features = check_bool(spectral_features, "spectral_features")
@@ -447,8 +478,11 @@ class PinningEnvBase(gym.Env):
         self.max_nodes = need if max_nodes is None else check_int(max_nodes, "max_nodes", need)
         if self.max_nodes > MAX_ENV_NODES:
             raise ValidationError("max_nodes", self.max_nodes, f"an integer in [{need}, {MAX_ENV_NODES}]")
+        p = self._source.limits.num_topologies
+        max_topologies = p if max_topologies is None else check_int(max_topologies, "max_topologies", p)
         self._layout = ObservationLayout(self._source.limits, self.max_nodes, self._feature_gains(),
-                                         self.spectral_features, self._extra_globals, self._extra_node_columns)
+                                         self.spectral_features, self._extra_globals, self._extra_node_columns,
+                                         max_topologies)
         self.observation_space = self._layout.space(self.observation_format)
         self._pool: dict[int, PreparedScenario] = {}
         self._pool_key: int | None = None

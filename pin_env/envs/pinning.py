@@ -60,7 +60,9 @@ class PinningEnv(PinningEnvBase):
 
     A float32 `Box` with finite bounds (`observation_format="flat"`, the default)
     or a `Dict` with keys `globals`, `nodes` (max_nodes, F), `adjacency`
-    (p, max_nodes, max_nodes) and `node_mask` (`"dict"`, for graph networks). The
+    (max_topologies, max_nodes, max_nodes), `node_mask`, and the raw scenario with a
+    topology axis: `topology_mask` (max_topologies), `dwell` (max_topologies), `A` and
+    `coupling` (n × n), `gains` (G) (`"dict"`, for graph networks). The
     flat vector is `globals`, then `nodes` row by row, then `adjacency`:
 
     | Part | Entries | Meaning |
@@ -129,6 +131,7 @@ class PinningEnv(PinningEnvBase):
     | `period` | `None` | override T: a number, `{"uniform": [lo, hi]}` or `{"log_uniform": [lo, hi]}` |
     | `gains` | `None` | override the gain grid (list of gains ≥ 0) |
     | `max_nodes` | largest N of the scenario | pad to this many nodes |
+    | `max_topologies` | p of the scenario | pad the `"dict"` observation's topology axis to this many |
     | `pool_size` | 256 | distinct generated scenarios cycled through; 0: a fresh one every reset |
     | `observation_format` | `"flat"` | or `"dict"` |
     | `spectral_features` | `True` | include b̄_i per node and gain |
@@ -153,12 +156,12 @@ class PinningEnv(PinningEnvBase):
                  gains: object = None, max_nodes: int | None = None, pool_size: int = DEFAULT_POOL_SIZE,
                  observation_format: str = "flat", spectral_features: bool = True, reward: str = "speed",
                  gain_cost: float = 0.0, oracle_in_info: bool = False, invalid_action: str = "noop",
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, max_topologies: int | None = None):
         self.action_format = check_choice(action_format, "action_format", ACTION_FORMATS)
         super().__init__(scenario, period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size,
                          observation_format=observation_format, spectral_features=spectral_features,
                          reward=reward, gain_cost=gain_cost, oracle_in_info=oracle_in_info,
-                         invalid_action=invalid_action, render_mode=render_mode)
+                         invalid_action=invalid_action, render_mode=render_mode, max_topologies=max_topologies)
         self.gains = tuple(self._source.gains)
         M, G = self.max_nodes, len(self.gains)
         self._num_gains = G

@@ -1,0 +1,136 @@
+"""Scenarios as padded batches of raw network inputs (NumPy only).
+
+A :class:`ScenarioBatch` holds B scenarios padded to M nodes, P topologies and G gains:
+
+==============  ===============  ==============================================================
+field           shape            meaning
+==============  ===============  ==============================================================
+adjacency       (B, P, M, M)     Adj_k[i, j] > 0: node i listens to node j in topology k, in
+                                 switching order (topology k is held for f_k T)
+node_mask       (B, M)           True for a real node
+topology_mask   (B, P)           True for a real topology (the first p_b)
+dwell           (B, P)           f_k (0 on padding)
+period          (B,)             T
+r               (B,)             the coupling strength r
+modes           (B, 8)           eigenvalue summary of A and Λ (:func:`mode_features`)
+gains           (B, G)           the gain grid
+gain_mask       (B, G)           True for a real gain
+pinned          (B, M)           gain already on a node (the budget env's earlier picks; 0 here)
+speeds          (B, M, G)        labels b[node, gain] (NaN where absent or padded)
+==============  ===============  ==============================================================
+
+>>> import numpy as np
+>>> from pin_env.scenarios.generate import generate_scenario
+>>> sc = generate_scenario({"family": "ring", "num_nodes": 4, "num_topologies": 2, "gains": [1.0, 5.0]},
+...                        np.random.default_rng(0))
+>>> b = batch_from_systems([sc.system], [sc.period], [sc.gains])
+>>> b.adjacency.shape, b.node_mask.tolist(), b.topology_mask.tolist()
+((1, 2, 4, 4), [[True, True, True, True]], [[True, True]])
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from pin_env.core.system import SwitchedSystem
+
+__all__ = ["ScenarioBatch", "batch_from_records", "batch_from_systems", "mode_features", "scenario_record"]
+
+NUM_MODE_FEATURES = 8
+
+
+def mode_features(A: np.ndarray, coupling: np.ndarray) -> np.ndarray:
+    """Size-independent summary of the node dynamics A and the inner coupling Λ (any n).
+
+    ``[max Re λ(A), min Re λ(A), max |Im λ(A)|, min Re λ(Λ), max Re λ(Λ), mean Re λ(Λ), max |Im λ(Λ)|,
+    min Re λ(Λ) · max(0, −1)]``: the last is nonzero only when Λ has an eigenvalue of negative real
+    part (then a larger gain can slow synchronisation).
+    """
+    a = np.linalg.eigvals(np.asarray(A, dtype=float))
+    c = np.linalg.eigvals(np.asarray(coupling, dtype=float))
+    return np.array([a.real.max(), a.real.min(), np.abs(a.imag).max(), c.real.min(), c.real.max(), c.real.mean(),
+                     np.abs(c.imag).max(), min(0.0, c.real.min())], dtype=np.float32)
+
+
+def scenario_record(system: SwitchedSystem, period: float, gains: Sequence[float],
+                    speeds: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """A compact record of one scenario (edges as (topology, i, j, weight) rows) and its speed table."""
+    adj = system.adjacency
+    k, i, j = np.nonzero(adj)
+    rec = {"num_nodes": np.int32(system.num_nodes), "num_topologies": np.int32(system.num_topologies),
+           "period": np.float64(period), "r": np.float64(system.r),
+           "dwell": np.asarray(system.dwell, dtype=np.float64),
+           "modes": mode_features(system.A, system.coupling),
+           "gains": np.asarray(gains, dtype=np.float64),
+           "edges": np.stack([k, i, j, adj[k, i, j]], axis=1).astype(np.float32).reshape(-1, 4)}
+    if speeds is not None:
+        rec["speeds"] = np.asarray(speeds, dtype=np.float64).ravel()
+    return rec
+
+
+@dataclass
+class ScenarioBatch:
+    """B scenarios padded to M nodes, P topologies, G gains (see the module docstring)."""
+
+    adjacency: np.ndarray
+    node_mask: np.ndarray
+    topology_mask: np.ndarray
+    dwell: np.ndarray
+    period: np.ndarray
+    r: np.ndarray
+    modes: np.ndarray
+    gains: np.ndarray
+    gain_mask: np.ndarray
+    pinned: np.ndarray
+    speeds: np.ndarray
+
+    def __len__(self) -> int:
+        return self.adjacency.shape[0]
+
+
+def _empty(B: int, M: int, P: int, G: int) -> ScenarioBatch:
+    return ScenarioBatch(
+        adjacency=np.zeros((B, P, M, M), np.float32), node_mask=np.zeros((B, M), bool),
+        topology_mask=np.zeros((B, P), bool), dwell=np.zeros((B, P), np.float32),
+        period=np.ones(B, np.float32), r=np.ones(B, np.float32), modes=np.zeros((B, NUM_MODE_FEATURES), np.float32),
+        gains=np.zeros((B, G), np.float32), gain_mask=np.zeros((B, G), bool), pinned=np.zeros((B, M), np.float32),
+        speeds=np.full((B, M, G), np.nan, np.float32))
+
+
+def batch_from_records(records: Sequence[dict], max_nodes: int | None = None,
+                       max_topologies: int | None = None) -> ScenarioBatch:
+    """Pad :func:`scenario_record` records into one batch."""
+    B = len(records)
+    M = max(int(r["num_nodes"]) for r in records) if max_nodes is None else max_nodes
+    P = max(int(r["num_topologies"]) for r in records) if max_topologies is None else max_topologies
+    G = max(len(r["gains"]) for r in records)
+    out = _empty(B, M, P, G)
+    for b, rec in enumerate(records):
+        N, p, g = int(rec["num_nodes"]), int(rec["num_topologies"]), len(rec["gains"])
+        e = np.asarray(rec["edges"]).reshape(-1, 4)
+        out.adjacency[b, e[:, 0].astype(int), e[:, 1].astype(int), e[:, 2].astype(int)] = e[:, 3]
+        out.node_mask[b, :N] = True
+        out.topology_mask[b, :p] = True
+        out.dwell[b, :p] = rec["dwell"]
+        out.period[b] = rec["period"]
+        out.r[b] = rec["r"]
+        out.modes[b] = rec["modes"]
+        out.gains[b, :g] = rec["gains"]
+        out.gain_mask[b, :g] = True
+        if "speeds" in rec:
+            out.speeds[b, :N, :g] = np.asarray(rec["speeds"]).reshape(N, g)
+    return out
+
+
+def batch_from_systems(systems: Sequence[SwitchedSystem], periods: Sequence[float],
+                       gains: Sequence[Sequence[float]], pinned: Sequence[np.ndarray] | None = None) -> ScenarioBatch:
+    """A batch of systems (``pinned[b]``: gains already on the nodes of system b, or None)."""
+    batch = batch_from_records([scenario_record(s, T, g) for s, T, g in zip(systems, periods, gains, strict=True)])
+    if pinned is not None:
+        for b, w in enumerate(pinned):
+            if w is not None:
+                batch.pinned[b, :len(w)] = w
+    return batch

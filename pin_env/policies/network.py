@@ -1,0 +1,229 @@
+"""The switching-graph network: a score for every (node, gain) candidate of a scenario (torch).
+
+:class:`SwitchingGraphNet` reads a :class:`~pin_env.policies.batch.ScenarioBatch` (as tensors,
+:func:`to_tensors`) and returns, for every scenario b, node i and gain g, a predicted *standardised*
+speed ŝ[b, i, g] ≈ (b_ig − mean) / std over the scenario's candidates; the policy's score is −ŝ
+(smaller b is better). Padded nodes and gains get +inf.
+
+Architecture (no weight depends on N, p or G):
+
+1. **Node stage.** A state h_i ∈ R^d per node, seeded from the node's degrees, is run through the
+   topologies *in switching order*, ``rounds`` times: at topology k (held for τ_k = f_k T)
+
+   .. math:: h_i \\leftarrow h_i + \\phi\\big(h_i,\\ \\textstyle\\sum_j \\tfrac{Adj_k[i,j]}{d^{in}_{k,i}} h_j,\\
+             \\sum_j \\tfrac{Adj_k[j,i]}{d^{out}_{k,i}} h_j,\\ x_{k,i},\\ s_k,\\ c\\big)
+
+   with one MLP φ shared by all topologies; x_{k,i}: degrees of i in topology k (also scaled by r τ_k),
+   s_k: f_k, ln τ_k, ln rτ_k; c: ln T, ln r and the eigenvalue summary of A and Λ. A padded topology
+   is skipped; padded nodes stay 0 and send nothing.
+2. **Candidate stage.** For every candidate (i, g), a state z ∈ R^{M×d₂} seeded from h and a marker on
+   node i carrying gain g (w, ln(1 + w τ_k), w · min Re λ(Λ)) runs through the same ordered steps with
+   its own shared MLP ψ. With more than ``max_candidates`` candidates only the best ``max_candidates``
+   by a node-stage head get this stage (large N).
+3. **Readout.** ŝ[i, g] = χ(z_i, mean_j z_j, h_i, gain features, c) (the node-stage head ŝ⁰ uses h_i only).
+
+Permuting the nodes permutes the outputs (every operation is a per-node map or a sum over
+neighbours); a cyclic rotation of the topology order leaves the monodromy's spectrum unchanged, so
+:func:`predict_scores` may average over rotations (test-time augmentation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch as th
+from torch import nn
+
+from pin_env.policies.batch import NUM_MODE_FEATURES, ScenarioBatch
+
+__all__ = ["NetConfig", "SwitchingGraphNet", "listwise_loss", "predict_scores", "rotate_topologies", "to_tensors"]
+
+_BIG = 1e6
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    """Sizes of :class:`SwitchingGraphNet`."""
+
+    hidden: int = 32
+    candidate_hidden: int = 16
+    rounds: int = 2
+    candidate_rounds: int = 1
+    max_candidates: int = 64
+    #: candidates are (node, gain) pairs (True) or nodes, the gain entering at the readout (False, G× cheaper)
+    candidate_gains: bool = True
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def to_tensors(batch: ScenarioBatch) -> dict[str, th.Tensor]:
+    """The batch's arrays as float32 / bool tensors."""
+    return {k: th.as_tensor(np.ascontiguousarray(v)) for k, v in vars(batch).items()}
+
+
+def rotate_topologies(t: dict[str, th.Tensor], shift: int) -> dict[str, th.Tensor]:
+    """The same scenarios with the topology order rotated by ``shift`` (each within its own p)."""
+    mask = t["topology_mask"]
+    B, P = mask.shape
+    p = mask.sum(1, keepdim=True).clamp(min=1)
+    k = th.arange(P).expand(B, P)
+    idx = th.where(k < p, (k + shift) % p, k)
+    out = dict(t)
+    out["adjacency"] = th.gather(t["adjacency"], 1, idx[:, :, None, None].expand_as(t["adjacency"]))
+    out["dwell"] = th.gather(t["dwell"], 1, idx)
+    return out
+
+
+def _mlp(i: int, h: int, o: int) -> nn.Sequential:
+    return nn.Sequential(nn.LayerNorm(i), nn.Linear(i, h), nn.SiLU(), nn.Linear(h, o))
+
+
+class SwitchingGraphNet(nn.Module):
+    """See the module docstring. ``forward(t)`` → (ŝ (B, M, G), ŝ⁰ (B, M, G))."""
+
+    NODE_FEATURES = 6
+    STEP_FEATURES = 4
+    GLOBAL_FEATURES = 2 + NUM_MODE_FEATURES
+    GAIN_FEATURES = 4
+
+    def __init__(self, config: NetConfig | None = None):
+        super().__init__()
+        self.config = config or NetConfig()
+        d, d2 = self.config.hidden, self.config.candidate_hidden
+        nf, sf, gf, wf = self.NODE_FEATURES, self.STEP_FEATURES, self.GLOBAL_FEATURES, self.GAIN_FEATURES
+        self.seed = _mlp(nf + gf, d, d)
+        self.step = _mlp(3 * d + nf + sf + gf, 2 * d, d)
+        self.head0 = _mlp(d + wf + gf, d, 1)
+        self.cand_seed = nn.Linear(d, d2)
+        self.marker = nn.Linear(wf, d2)
+        self.cand_step = _mlp(3 * d2 + 2 + nf + sf + gf, 2 * d2, d2)
+        self.head = _mlp(2 * d2 + d + wf + gf, d, 1)
+
+    # --- features ------------------------------------------------------------------------------
+    @staticmethod
+    def _features(t: dict[str, th.Tensor]):
+        adj = t["adjacency"]
+        B, P, M, _ = adj.shape
+        nmask = t["node_mask"].float()
+        tau = (t["dwell"] * t["period"][:, None]).clamp(min=1e-6)  # (B, P)
+        rt = t["r"][:, None] * tau
+        d_in, d_out = adj.sum(-1), adj.sum(-2)  # (B, P, M)
+        a_in = adj / d_in.clamp(min=1e-6)[..., None]
+        a_out = adj.transpose(-1, -2) / d_out.clamp(min=1e-6)[..., None]
+        pinned = t["pinned"][:, None, :].expand(B, P, M)
+        node = th.stack([th.log1p(d_in), th.log1p(d_out), (d_in <= 0).float(), th.log1p(rt[..., None] * d_in),
+                         th.log1p(rt[..., None] * d_out), th.log1p(pinned * tau[..., None])], -1)
+        node = node * (nmask[:, None, :, None] * t["topology_mask"].float()[:, :, None, None])
+        step = th.stack([t["dwell"], th.log(tau), th.log(rt.clamp(min=1e-6)), tau / (1 + tau)], -1)
+        glob = th.cat([th.log(t["period"])[:, None], th.log(t["r"].clamp(min=1e-6))[:, None], t["modes"]], -1)
+        w = t["gains"]  # (B, G)
+        wmax = w.max(1, keepdim=True).values.clamp(min=1e-6)
+        lam_min = t["modes"][:, 3:4]
+        gain = th.stack([w / wmax, th.log1p(w), th.log1p(w * t["period"][:, None]), w * th.clamp(lam_min, max=0.0)],
+                        -1)
+        return a_in, a_out, node, step, glob, gain, tau
+
+    # --- forward -------------------------------------------------------------------------------
+    def forward(self, t: dict[str, th.Tensor]) -> tuple[th.Tensor, th.Tensor]:
+        cfg = self.config
+        a_in, a_out, node, step, glob, gain, tau = self._features(t)
+        B, P, M, _ = a_in.shape
+        G = gain.shape[1]
+        nmask = t["node_mask"].float()[..., None]  # (B, M, 1)
+        tmask = t["topology_mask"]
+        p_real = tmask.sum(1).clamp(min=1).float()
+        mean_node = node.sum(1) / p_real[:, None, None]
+        gb = glob[:, None, :].expand(B, M, glob.shape[-1])
+        h = self.seed(th.cat([mean_node, gb], -1)) * nmask
+        for _ in range(cfg.rounds):
+            for k in range(P):
+                x = th.cat([h, a_in[:, k] @ h, a_out[:, k] @ h, node[:, k],
+                            step[:, k, None, :].expand(B, M, -1), gb], -1)
+                h_new = (h + self.step(x)) * nmask
+                h = th.where(tmask[:, k, None, None], h_new, h)
+        # node-stage head
+        hg = th.cat([h[:, :, None, :].expand(B, M, G, -1), gain[:, None].expand(B, M, G, -1),
+                     glob[:, None, None, :].expand(B, M, G, -1)], -1)
+        s0 = self.head0(hg).squeeze(-1)
+        invalid = ~(t["node_mask"][:, :, None] & t["gain_mask"][:, None, :])
+        s0 = s0.masked_fill(invalid, _BIG)
+        # candidates: all (i, g) (or all nodes i), or the best max_candidates by s0
+        Gc = G if cfg.candidate_gains else 1
+        flat0 = s0.reshape(B, M, G // Gc, Gc).amin(2).reshape(B, M * Gc)
+        C = M * Gc if self.training else min(M * Gc, cfg.max_candidates)
+        cand = th.topk(-flat0.detach(), C, dim=1).indices if C < M * Gc else th.arange(M * Gc).expand(B, M * Gc)
+        ci, cg = cand // Gc, cand % Gc  # (B, C)
+        onehot = nn.functional.one_hot(ci, M).float()  # (B, C, M)
+        if cfg.candidate_gains:
+            gfeat = th.gather(gain, 1, cg[..., None].expand(B, C, gain.shape[-1]))  # (B, C, wf)
+            w_c = th.gather(t["gains"], 1, cg)  # (B, C)
+        else:  # the marker carries the largest gain
+            gfeat = gain.amax(1, keepdim=True).expand(B, C, -1)
+            w_c = t["gains"].amax(1, keepdim=True).expand(B, C)
+        z = self.cand_seed(h)[:, None] + onehot[..., None] * self.marker(gfeat)[:, :, None, :]
+        z = z * nmask[:, None]
+        gc = glob[:, None, None, :].expand(B, C, M, glob.shape[-1])
+        for _ in range(cfg.candidate_rounds):
+            for k in range(P):
+                mark = th.stack([onehot, onehot * th.log1p(w_c[..., None] * tau[:, k, None, None])], -1)
+                x = th.cat([z, a_in[:, k, None] @ z, a_out[:, k, None] @ z, mark,
+                            node[:, k, None].expand(B, C, M, -1), step[:, k, None, None, :].expand(B, C, M, -1), gc],
+                           -1)
+                z_new = (z + self.cand_step(x)) * nmask[:, None]
+                z = th.where(tmask[:, k, None, None, None], z_new, z)
+        z_at = (onehot[..., None] * z).sum(2)  # (B, C, d2)
+        z_mean = (z * nmask[:, None]).sum(2) / nmask.sum(1)[:, None].clamp(min=1)
+        h_at = th.gather(h, 1, ci[..., None].expand(B, C, h.shape[-1]))
+        if cfg.candidate_gains:
+            feats = th.cat([z_at, z_mean, h_at, gfeat, glob[:, None, :].expand(B, C, -1)], -1)
+            s_c = self.head(feats).squeeze(-1)  # (B, C)
+            idx = cand
+        else:  # one readout per gain of each node candidate
+            feats = th.cat([z_at[:, :, None].expand(B, C, G, -1), z_mean[:, :, None].expand(B, C, G, -1),
+                            h_at[:, :, None].expand(B, C, G, -1), gain[:, None].expand(B, C, G, -1),
+                            glob[:, None, None, :].expand(B, C, G, -1)], -1)
+            s_c = self.head(feats).squeeze(-1).reshape(B, C * G)
+            idx = (ci[..., None] * G + th.arange(G)).reshape(B, C * G)
+        s = th.full((B, M * G), _BIG, dtype=s_c.dtype).scatter(1, idx, s_c).reshape(B, M, G)
+        s = th.where(invalid, th.full_like(s, _BIG), s)
+        if idx.shape[1] < M * G:  # candidates without the candidate stage rank after those with it, by s0
+            done = th.zeros(B, M * G, dtype=th.bool).scatter(1, idx, True).reshape(B, M, G)
+            s = th.where(done | invalid, s, s0 + s_c.detach().amax(1)[:, None, None] + 1.0)
+        return s, s0
+
+
+def standardise(speeds: th.Tensor, valid: th.Tensor) -> th.Tensor:
+    """(b − mean) / std over each scenario's valid candidates (0 where invalid)."""
+    x = th.where(valid, speeds, th.zeros_like(speeds))
+    n = valid.flatten(1).sum(1).clamp(min=1).float()
+    mean = x.flatten(1).sum(1) / n
+    var = (th.where(valid, speeds - mean[:, None, None], th.zeros_like(speeds)) ** 2).flatten(1).sum(1) / n
+    std = var.sqrt().clamp(min=1e-9)
+    return th.where(valid, (speeds - mean[:, None, None]) / std[:, None, None], th.zeros_like(speeds))
+
+
+def listwise_loss(pred: th.Tensor, speeds: th.Tensor, valid: th.Tensor, temperature: float = 0.25) -> th.Tensor:
+    """Cross-entropy between softmax(−target/τ) and softmax(−pred/τ) over each scenario's candidates,
+    plus the mean squared error of pred against the standardised speeds (the target)."""
+    target = standardise(speeds, valid)
+    neg = th.finfo(pred.dtype).min / 4
+    logits = th.where(valid, -pred / temperature, th.full_like(pred, neg)).flatten(1)
+    goal = th.where(valid, -target / temperature, th.full_like(pred, neg)).flatten(1)
+    ce = -(th.softmax(goal, 1) * th.log_softmax(logits, 1)).sum(1).mean()
+    mse = (th.where(valid, pred - target, th.zeros_like(pred)) ** 2).flatten(1).sum(1) / valid.flatten(1).sum(1)
+    return ce + mse.mean()
+
+
+@th.no_grad()
+def predict_scores(net: SwitchingGraphNet, batch: ScenarioBatch, rotations: int = 1) -> np.ndarray:
+    """Scores (B, M, G), larger is better (−ŝ averaged over ``rotations`` cyclic rotations of the
+    topology order); −inf on padding."""
+    net.eval()
+    t = to_tensors(batch)
+    p_min = int(t["topology_mask"].sum(1).min())
+    shifts = range(max(1, min(rotations, p_min)))
+    total = sum(net(rotate_topologies(t, s))[0] for s in shifts) / len(shifts)
+    valid = t["node_mask"][:, :, None] & t["gain_mask"][:, None, :]
+    return th.where(valid, -total, th.full_like(total, -np.inf)).numpy()

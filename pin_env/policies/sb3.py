@@ -1,0 +1,124 @@
+"""The switching-graph network as a Stable-Baselines3 actor-critic policy (the ``train`` extra).
+
+:class:`GraphActorCriticPolicy` acts on the ``observation_format="dict"`` observation of
+``pin_env/Pinning-v0`` (``action_format="discrete"``: action a = node · G + gain index) and of
+``pin_env/PinningBudget-v0`` (action = node; the earlier picks, the node column ``pinned``, enter the
+network as gains already on those nodes). The logits are −ŝ / ``temperature`` of
+:class:`~pin_env.policies.network.SwitchingGraphNet` (ŝ: the predicted standardised b, so a
+pretrained network's softmax is the one it was fitted with); padded nodes and already pinned nodes get
+−1e8. The value is an MLP of the logits' max, mean, spread and ln T. ``pretrained``: a model.pt
+(:func:`~pin_env.policies.agent.save_model`) whose weights initialise the network.
+
+    model = PPO(GraphActorCriticPolicy, env, policy_kwargs={"pretrained": "runs/gnn-n10-pre/model.pt"})
+"""
+
+from __future__ import annotations
+
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import ActorCriticPolicy
+from torch import nn
+
+from pin_env.errors import ValidationError
+from pin_env.policies.agent import load_model
+from pin_env.policies.network import NetConfig, SwitchingGraphNet
+
+__all__ = ["GraphActorCriticPolicy", "tensors_from_observation"]
+
+REQUIRED_KEYS = ("globals", "nodes", "adjacency", "node_mask", "topology_mask", "dwell", "A", "coupling", "gains")
+_NEG = -1e8
+
+
+def _modes(A: th.Tensor, coupling: th.Tensor) -> th.Tensor:
+    """The eigenvalue summary of :func:`pin_env.policies.batch.mode_features`, batched in torch."""
+    a, c = th.linalg.eigvals(A.double()), th.linalg.eigvals(coupling.double())
+    feats = [a.real.amax(-1), a.real.amin(-1), a.imag.abs().amax(-1), c.real.amin(-1), c.real.amax(-1),
+             c.real.mean(-1), c.imag.abs().amax(-1), c.real.amin(-1).clamp(max=0.0)]
+    return th.stack(feats, -1).float()
+
+
+def tensors_from_observation(obs: dict[str, th.Tensor], budget: bool = False) -> dict[str, th.Tensor]:
+    """The network's inputs from a batch of dict observations (see ``ObservationLayout``): ln T and r
+    are ``globals[:, 1]`` and ``globals[:, 2]``; in the budget env the last node column marks the picks."""
+    gains = obs["gains"]
+    pinned = th.zeros_like(obs["node_mask"])
+    if budget:
+        pinned = obs["nodes"][..., -1] * gains[:, :1]
+    return {"adjacency": obs["adjacency"], "node_mask": obs["node_mask"] > 0.5,
+            "topology_mask": obs["topology_mask"] > 0.5, "dwell": obs["dwell"], "period": th.exp(obs["globals"][:, 1]),
+            "r": obs["globals"][:, 2], "modes": _modes(obs["A"], obs["coupling"]), "gains": gains,
+            "gain_mask": th.ones_like(gains, dtype=th.bool), "pinned": pinned}
+
+
+class GraphActorCriticPolicy(ActorCriticPolicy):
+    """See the module docstring. ``net_config``: :class:`NetConfig` fields (ignored with ``pretrained``)."""
+
+    def __init__(self, observation_space, action_space, lr_schedule, net_config: dict | None = None,
+                 pretrained: str | None = None, temperature: float = 0.25, budget: bool = False, **kwargs):
+        if not isinstance(observation_space, spaces.Dict) or any(k not in observation_space.spaces
+                                                                  for k in REQUIRED_KEYS):
+            raise ValidationError("observation_space", type(observation_space).__name__,
+                                  f"a Dict space with keys {list(REQUIRED_KEYS)} (observation_format='dict')")
+        M = observation_space["node_mask"].shape[0]
+        G = observation_space["gains"].shape[0]
+        if not isinstance(action_space, spaces.Discrete) or int(action_space.n) != M * G:
+            raise ValidationError("action_space", str(action_space),
+                                  f"Discrete({M * G}) = max_nodes · G (Pinning-v0 with action_format='discrete', "
+                                  "or PinningBudget-v0)")
+        self._pretrained_state = None
+        if pretrained is not None:
+            net, _ = load_model(pretrained)
+            net_config = net.config.to_dict()
+            self._pretrained_state = net.state_dict()
+        self.net_config = dict(net_config or {})
+        self.temperature = float(temperature)
+        self.budget = bool(budget)
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
+
+    def _build(self, lr_schedule) -> None:
+        self.net = SwitchingGraphNet(NetConfig(**self.net_config))
+        if self._pretrained_state is not None:
+            self.net.load_state_dict(self._pretrained_state)
+            self._pretrained_state = None
+        self.value_head = nn.Sequential(nn.Linear(5, 32), nn.Tanh(), nn.Linear(32, 1))
+        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+
+    def _get_constructor_parameters(self) -> dict:
+        data = super()._get_constructor_parameters()
+        data.update(net_config=self.net_config, pretrained=None, temperature=self.temperature, budget=self.budget)
+        return data
+
+    def _logits_values(self, obs) -> tuple[th.Tensor, th.Tensor]:
+        t = tensors_from_observation(obs, self.budget)
+        s, _ = self.net(t)
+        B = s.shape[0]
+        valid = t["node_mask"][:, :, None] & t["gain_mask"][:, None, :]
+        if self.budget:
+            valid = valid & (t["pinned"] <= 0)[:, :, None]
+        logits = th.where(valid, -s / self.temperature, th.full_like(s, _NEG)).reshape(B, -1)
+        v = valid.reshape(B, -1).float()
+        n = v.sum(1).clamp(min=1)
+        x = th.where(v > 0, logits, th.zeros_like(logits))
+        mean = x.sum(1) / n
+        std = (((x - mean[:, None]) * v) ** 2).sum(1).div(n).sqrt()
+        feats = th.stack([logits.amax(1) * self.temperature, mean * self.temperature, std * self.temperature,
+                          obs["globals"][:, 1], n.log()], -1)
+        return logits, self.value_head(feats).squeeze(-1)
+
+    def forward(self, obs, deterministic: bool = False):
+        logits, values = self._logits_values(obs)
+        dist = self.action_dist.proba_distribution(action_logits=logits)
+        actions = dist.get_actions(deterministic=deterministic)
+        return actions, values[:, None], dist.log_prob(actions)
+
+    def evaluate_actions(self, obs, actions):
+        logits, values = self._logits_values(obs)
+        dist = self.action_dist.proba_distribution(action_logits=logits)
+        return values[:, None], dist.log_prob(actions), dist.entropy()
+
+    def get_distribution(self, obs):
+        logits, _ = self._logits_values(obs)
+        return self.action_dist.proba_distribution(action_logits=logits)
+
+    def predict_values(self, obs):
+        return self._logits_values(obs)[1][:, None]

@@ -1,0 +1,224 @@
+"""The switching-graph network (pin_env.policies): equivariance, padding, any p, the SB3 policy, files, CLIs."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+
+import pin_env  # noqa: F401  (registers the environments)
+from pin_env.errors import ValidationError
+from pin_env.policies import batch_from_systems
+from pin_env.policies.agent import GraphPolicyAgent, load_model, save_model
+from pin_env.policies.network import (
+    NetConfig,
+    SwitchingGraphNet,
+    listwise_loss,
+    predict_scores,
+    rotate_topologies,
+    standardise,
+    to_tensors,
+)
+from tests.conftest import random_system
+
+TINY = {"hidden": 8, "candidate_hidden": 4}
+
+
+def _net(seed: int = 0, **kw) -> SwitchingGraphNet:
+    th.manual_seed(seed)
+    return SwitchingGraphNet(NetConfig(**(TINY | kw))).eval()
+
+
+@pytest.mark.parametrize("candidate_gains", [True, False])
+def test_scores_permute_with_the_nodes(rng, candidate_gains):
+    net = _net(candidate_gains=candidate_gains)
+    system = random_system(rng, N=6, p=3)
+    perm = rng.permutation(6)
+    gains = [1.0, 4.0]
+    s = predict_scores(net, batch_from_systems([system], [3.0], [gains]))[0]
+    s_perm = predict_scores(net, batch_from_systems([system.relabeled(perm)], [3.0], [gains]))[0]
+    np.testing.assert_allclose(s_perm, s[perm], rtol=1e-4, atol=1e-5)
+
+
+def test_padding_of_nodes_topologies_and_gains_changes_nothing(rng):
+    net = _net()
+    small = random_system(rng, N=4, p=2)
+    big = random_system(rng, N=7, p=5)
+    alone = predict_scores(net, batch_from_systems([small], [2.0], [[5.0]]))[0]
+    padded = predict_scores(net, batch_from_systems([small, big], [2.0, 1.0], [[5.0], [1.0, 2.0, 3.0]]))[0]
+    assert padded.shape == (7, 3)
+    np.testing.assert_allclose(padded[:4, :1], alone, rtol=1e-4, atol=1e-5)
+    assert np.all(np.isneginf(padded[4:])) and np.all(np.isneginf(padded[:, 1:]))
+
+
+@pytest.mark.parametrize(("N", "p", "n"), [(2, 1, 1), (5, 6, 2), (9, 3, 3)])
+def test_any_size_any_p_any_state_dim(rng, N, p, n):
+    system = random_system(rng, N=N, p=p, n=n)
+    agent = GraphPolicyAgent(_net(), rotations=p)
+    s = agent.candidate_scores(system, 1.5, [1.0, 5.0, 10.0])
+    assert s.shape == (N, 3) and np.all(np.isfinite(s))
+    pin = agent.select(system, 1.5, [1.0, 5.0, 10.0])
+    assert 0 <= pin.nodes[0] < N and pin.gains[0] in (1.0, 5.0, 10.0)
+    pair = agent.select_set(system, 1.5, 5.0, 2)
+    assert len(set(pair.nodes)) == min(2, N)
+
+
+def test_large_n_scores_only_the_best_candidates_in_the_candidate_stage(rng):
+    net = _net(max_candidates=4)
+    system = random_system(rng, N=12, p=2, density=0.3)
+    s = predict_scores(net, batch_from_systems([system], [2.0], [[1.0, 5.0]]))[0]
+    assert s.shape == (12, 2) and np.all(np.isfinite(s))
+
+
+def test_rotating_the_topologies_p_times_is_the_identity(rng):
+    b = batch_from_systems([random_system(rng, N=4, p=3), random_system(rng, N=3, p=2)], [1.0, 2.0], [[1.0], [1.0]])
+    t = to_tensors(b)
+    once = rotate_topologies(t, 1)
+    assert not th.equal(once["adjacency"][0], t["adjacency"][0])
+    np.testing.assert_array_equal(once["adjacency"][0, 0], t["adjacency"][0, 1])
+    np.testing.assert_array_equal(once["adjacency"][1, 1], t["adjacency"][1, 0])  # p = 2 wraps within its own p
+    np.testing.assert_array_equal(once["adjacency"][1, 2], t["adjacency"][1, 2])  # padding stays padding
+
+
+def test_listwise_loss_is_smallest_at_the_target():
+    speeds = th.tensor([[[0.3, 0.1], [0.2, -0.4]]])
+    valid = th.ones_like(speeds, dtype=th.bool)
+    z = standardise(speeds, valid)
+    assert abs(float(z.mean())) < 1e-6 and abs(float(z.std(unbiased=False)) - 1) < 1e-5
+    best = listwise_loss(z, speeds, valid)
+    assert best < listwise_loss(z + 0.3 * th.tensor([[[1.0, -1.0], [0.0, 1.0]]]), speeds, valid)
+    assert best < listwise_loss(-z, speeds, valid)
+
+
+def test_model_file_round_trip_and_clear_errors(tmp_path, rng):
+    net = _net(3)
+    save_model(tmp_path / "m.pt", net, {"k": 1, "rotations": 2})
+    loaded, meta = load_model(tmp_path / "m.pt")
+    assert meta == {"k": 1, "rotations": 2}
+    b = batch_from_systems([random_system(rng)], [1.0], [[5.0]])
+    np.testing.assert_array_equal(predict_scores(net, b), predict_scores(loaded, b))
+    with pytest.raises(ValidationError, match="model"):
+        load_model(tmp_path / "missing.pt")
+    (tmp_path / "bad.pt").write_text("not a model")
+    with pytest.raises(ValidationError, match="model"):
+        load_model(tmp_path / "bad.pt")
+    th.save({"format": "other"}, tmp_path / "other.pt")
+    with pytest.raises(ValidationError, match="format"):
+        load_model(tmp_path / "other.pt")
+
+
+SPEC = {"family": "erdos_renyi", "num_nodes": [4, 6], "num_topologies": 3, "edge_prob": 0.5, "gains": [1.0, 5.0]}
+
+
+def _dict_env(env_id="pin_env/Pinning-v0", **kw):
+    base = {"scenario": SPEC, "observation_format": "dict", "pool_size": 4, "max_topologies": 5}
+    if env_id == "pin_env/Pinning-v0":
+        base["action_format"] = "discrete"
+    return gym.make(env_id, **(base | kw))
+
+
+def test_dict_observation_with_a_topology_axis_passes_the_checkers():
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+    from stable_baselines3.common.env_util import make_vec_env
+
+    env = _dict_env()
+    obs, _ = env.reset(seed=0)
+    assert obs["adjacency"].shape == (5, 6, 6)
+    np.testing.assert_array_equal(obs["topology_mask"], [1, 1, 1, 0, 0])
+    assert obs["dwell"][3:].sum() == 0 and abs(obs["dwell"].sum() - 1) < 1e-6
+    assert obs["adjacency"][3:].sum() == 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*(unconventional shape|image).*")
+        sb3_check_env(env.unwrapped)
+    venv = make_vec_env("pin_env/Pinning-v0", n_envs=2, env_kwargs={"scenario": SPEC, "observation_format": "dict",
+                                                                     "max_topologies": 5, "pool_size": 4})
+    assert venv.reset()["topology_mask"].shape == (2, 5)
+    with pytest.raises(ValidationError, match="max_topologies"):
+        gym.make("pin_env/Pinning-v0", scenario=SPEC, max_topologies=2)
+
+
+def test_sb3_policy_scores_equal_the_agent_scores_and_ppo_learns(tmp_path):
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from pin_env.policies.sb3 import GraphActorCriticPolicy, tensors_from_observation
+
+    net = _net(1)
+    save_model(tmp_path / "pre.pt", net)
+    env = _dict_env()
+    obs, _ = env.reset(seed=3)
+    base = env.unwrapped
+    venv = make_vec_env("pin_env/Pinning-v0", n_envs=2, env_kwargs={"scenario": SPEC, "observation_format": "dict",
+                                                                     "action_format": "discrete", "max_topologies": 5,
+                                                                     "pool_size": 4, "reward": "regret"})
+    model = PPO(GraphActorCriticPolicy, venv, n_steps=8, batch_size=8, n_epochs=1, device="cpu", seed=0,
+                policy_kwargs={"pretrained": str(tmp_path / "pre.pt")})
+    with th.no_grad():
+        t = tensors_from_observation({k: th.as_tensor(v)[None] for k, v in obs.items()})
+        s_env = -model.policy.net(t)[0][0].numpy()
+    s_agent = GraphPolicyAgent(net).candidate_scores(base.system, base.period, [1.0, 5.0])
+    N = base.system.num_nodes
+    np.testing.assert_allclose(s_env[:N], s_agent, rtol=1e-4, atol=1e-4)
+    model.learn(16)
+    model.save(tmp_path / "ppo.zip")
+    again = PPO.load(tmp_path / "ppo.zip", device="cpu")
+    action, _ = again.predict(obs, deterministic=True)
+    assert int(action) // 2 < N  # never a padded node
+
+
+def test_sb3_policy_refuses_a_flat_observation():
+    from stable_baselines3 import PPO
+
+    from pin_env.policies.sb3 import GraphActorCriticPolicy
+
+    env = gym.make("pin_env/Pinning-v0", scenario=SPEC, action_format="discrete", pool_size=4)
+    with pytest.raises(ValidationError, match="observation_space"):
+        PPO(GraphActorCriticPolicy, env, device="cpu")
+
+
+def test_label_pretrain_resume_and_compare_contract(tmp_path, capsys):
+    from training import compare, label, pretrain
+
+    spec = {"family": "erdos_renyi", "num_nodes": 5, "num_topologies": 2, "edge_prob": 0.5, "gains": [1.0, 5.0]}
+    assert label.main(["--spec", json.dumps(spec), "--count", "24", "--shard", "10", "--out",
+                       str(tmp_path / "lab")]) == 0
+    records = label.load_labels(tmp_path / "lab")
+    assert len(records) == 24 and records[0]["speeds"].shape == (5 * 2,)
+    run = tmp_path / "run"
+    args = ["--labels", str(tmp_path / "lab"), "--out", str(run), "--minutes", "0.01", "--val", "8", "--batch", "8",
+            "--config", json.dumps(TINY), "--eval-every", "0.2", "--no-progress", "--rotations", "2"]
+    assert pretrain.main(args) == 0
+    info = json.loads((run / "run.json").read_text())
+    assert info["train_scenarios"] == 16 and 0 <= info["final_eval"]["top1"] <= 1
+    assert (run / "eval.csv").read_text().startswith("phase,step")
+    steps = info["steps"]
+    assert pretrain.main(args[:5] + ["0.02"] + args[6:] + ["--resume"]) == 0
+    assert json.loads((run / "run.json").read_text())["steps"] > steps
+    # the contract: any family, N or p; a JSON file or inline JSON
+    other = {"family": "watts_strogatz", "num_nodes": 7, "num_topologies": 5, "k": 2, "gains": [1.0, 5.0, 10.0]}
+    (tmp_path / "spec.json").write_text(json.dumps(other))
+    out = tmp_path / "out.json"
+    assert compare.main(["--model", str(run / "model.pt"), "--spec", str(tmp_path / "spec.json"), "--count", "3",
+                         "--seed", "5", "--heuristics", "average_system,out_degree", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert set(result) == {"spec", "k", "results"} and result["k"] == 1
+    assert set(result["results"]) == {"oracle", "policy", "average_system", "out_degree"}
+    for row in result["results"].values():
+        assert {"top1", "normalized_regret", "median_normalized_regret"} <= set(row)
+    assert compare.main(["--model", str(run / "model.pt"), "--spec", json.dumps(spec), "--count", "2", "--k", "2",
+                         "--heuristics", "", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["k"] == 2
+    capsys.readouterr()
+    assert compare.main(["--model", "training/models/ppo-scorer-n10/model.zip", "--spec", json.dumps(other),
+                         "--count", "2"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "num_topologies" in err and "ppo-scorer-n10" in err and "'num_topologies': 5" in err
+    assert compare.main(["--model", str(tmp_path / "nothing.pt"), "--spec", json.dumps(spec), "--count", "2"]) == 2

@@ -1,0 +1,73 @@
+"""The scenario distributions of the switching-graph models: training mixtures and held-out sets.
+
+The one source of truth for ``gnn-n10`` and ``gnn-mixed`` (labels, pretraining, PPO and the results
+tables). Mean degree is held fixed across N (Erdős–Rényi edge probability 3 / (N − 1): about 3 neighbours;
+Barabási–Albert m = 2; Watts–Strogatz k = 4). A coupling Λ with an eigenvalue of negative real part
+(``{"min_re_eig": -0.3, "scale": 1.0}``) reverses the gain order, so in ``gnn-mixed`` the gain is a real
+decision (the share of scenarios whose best gain is not the largest is stated per set in docs/results.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["EVAL_SETS", "MEAN_DEGREE", "N10_SPEC", "er_spec", "mixed_mixture"]
+
+MEAN_DEGREE = 3.0
+PERIOD = {"uniform": [0.5, 8.0]}
+GAINS = [1.0, 5.0, 10.0]
+#: ppo-scorer-n10's distribution (the issue's gnn-n10 target).
+N10_SPEC = {"family": "erdos_renyi", "num_nodes": 10, "num_topologies": 4, "edge_prob": 0.3, "directed": True,
+            "period": PERIOD, "gains": GAINS}
+REVERSING = {"min_re_eig": -0.3, "scale": 1.0}
+POSITIVE = {"min_re_eig": 0.5, "scale": 1.0}
+
+
+def er_spec(N: int, directed: bool = True, **extra) -> dict:
+    """Erdős–Rényi at mean degree :data:`MEAN_DEGREE` (edge probability 3 / (N − 1), at most 0.6)."""
+    return {"family": "erdos_renyi", "num_nodes": N, "num_topologies": 4,
+            "edge_prob": round(min(0.6, MEAN_DEGREE / (N - 1)), 6), "directed": directed, "period": PERIOD,
+            "gains": GAINS, **extra}
+
+
+def _family(kind: str, N: int) -> dict:
+    if kind == "er_directed":
+        return er_spec(N, True)
+    if kind == "er_undirected":
+        return er_spec(N, False)
+    if kind == "barabasi_albert":
+        return {"family": "barabasi_albert", "num_nodes": N, "m": 2, "directed": True, "period": PERIOD, "gains": GAINS}
+    return {"family": "watts_strogatz", "num_nodes": N, "k": 4, "beta": 0.2, "directed": True, "period": PERIOD,
+            "gains": GAINS}
+
+
+def mixed_mixture(count: int = 240, seed: int = 13) -> dict:
+    """``{"mixture": [...]}`` of ``count`` specs for gnn-mixed: family (directed / undirected ER, BA, WS),
+    N ∈ {6..30}, p ∈ {2..6}, equal or Dirichlet(2) dwell, Λ = I (half), reversing or positive random Λ."""
+    rng = np.random.default_rng(seed)
+    kinds = ("er_directed", "er_undirected", "barabasi_albert", "watts_strogatz")
+    couplings = ("identity", "identity", REVERSING, POSITIVE)
+    out = []
+    for _ in range(count):
+        spec = _family(kinds[rng.integers(4)], int(rng.integers(6, 31)))
+        spec["num_topologies"] = int(rng.integers(2, 7))
+        spec["dwell"] = "equal" if rng.random() < 0.5 else {"dirichlet": 2.0}
+        spec["coupling"] = couplings[rng.integers(4)]
+        out.append(spec)
+    return {"mixture": out}
+
+
+#: Held-out sets of the results tables (name → spec); seeds differ from every training seed.
+EVAL_SETS = {
+    "er-directed-n10": er_spec(10, True),
+    "er-undirected-n10": er_spec(10, False),
+    "ba-n20": _family("barabasi_albert", 20) | {"num_topologies": 4},
+    "ws-n20": _family("watts_strogatz", 20) | {"num_topologies": 4},
+    "p3": er_spec(12, True) | {"num_topologies": 3},
+    "p6": er_spec(12, True) | {"num_topologies": 6},
+    "dirichlet-dwell": er_spec(15, True) | {"dwell": {"dirichlet": 2.0}},
+    "reversing-coupling": er_spec(10, True) | {"coupling": REVERSING},
+    "positive-coupling": er_spec(10, True) | {"coupling": POSITIVE},
+    "er-n50": er_spec(50, True),
+    "er-n100": er_spec(100, True),
+}

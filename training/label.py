@@ -1,0 +1,146 @@
+"""Oracle-labelled scenarios for supervised pretraining: every candidate's exact b.
+
+    python -m training.label --spec SPEC --count 64000 --seed 100 --out outputs/labels/n10 [--workers 2]
+
+Scenario ``i`` is ``generate_scenario(spec, numpy.random.default_rng([seed, i]))`` (the held-out sets of
+:mod:`training.compare` use other seeds) and its label is the table ``b[node, gain]`` of
+:func:`pin_env.core.ranking.rank_pinnings` (one BLAS thread per worker). The output folder holds one
+``shard-XXXXX.npz`` per ``--shard`` scenarios, each written atomically, so a killed run resumes where it
+stopped (existing shards are kept), plus ``spec.json``. A shard stores the scenarios compactly (ragged
+arrays with offsets; the edges of every topology as (topology, i, j, weight) rows) — see
+:func:`pin_env.policies.batch.ScenarioBatch` for how they are padded into a batch. Workers are a
+``multiprocessing`` pool started with ``spawn`` (safe in any host process).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pin_env.policies.batch import scenario_record
+
+SHARD = 2000
+
+
+def spec_of(spec: dict, i: int) -> dict:
+    """The generator spec of scenario ``i``: ``spec`` itself, or for a mixture ``{"mixture": [s0, s1, ...]}``
+    the spec ``s_(i mod len)``."""
+    return spec["mixture"][i % len(spec["mixture"])] if "mixture" in spec else spec
+
+
+def label_shard(spec: dict, seed: int, start: int, stop: int) -> dict[str, np.ndarray]:
+    """The records of scenarios ``start .. stop-1`` with their exact speed tables, as ragged arrays."""
+    from threadpoolctl import threadpool_limits
+
+    from pin_env.core.ranking import rank_pinnings
+    from pin_env.scenarios.generate import generate_scenario
+
+    records = []
+    with threadpool_limits(1):
+        for i in range(start, stop):
+            sc = generate_scenario(spec_of(spec, i), np.random.default_rng([seed, i]))
+            ranking = rank_pinnings(sc.system, sc.period, sc.gains)
+            records.append(scenario_record(sc.system, sc.period, sc.gains, ranking.speeds))
+    return pack_records(records)
+
+
+def pack_records(records: list[dict]) -> dict[str, np.ndarray]:
+    """Concatenate per-scenario records into ragged arrays with ``<key>_offsets``."""
+    out: dict[str, np.ndarray] = {}
+    for key in records[0]:
+        parts = [np.asarray(r[key]) for r in records]
+        if parts[0].ndim == 0:
+            out[key] = np.array(parts)
+        else:
+            out[key] = np.concatenate([p.reshape(-1, *p.shape[1:]) if p.ndim > 1 else p for p in parts])
+            out[key + "_offsets"] = np.cumsum([0] + [len(p) for p in parts])
+    return out
+
+
+def unpack_records(data) -> list[dict]:
+    """The inverse of :func:`pack_records`."""
+    keys = [k for k in data if not k.endswith("_offsets")]
+    count = len(data["num_nodes"])
+    out = []
+    for i in range(count):
+        rec = {}
+        for key in keys:
+            if key + "_offsets" in data:
+                o = data[key + "_offsets"]
+                rec[key] = data[key][o[i]:o[i + 1]]
+            else:
+                rec[key] = data[key][i]
+        out.append(rec)
+    return out
+
+
+def _job(args):
+    spec, seed, start, stop, path = args
+    if path.exists():
+        return path, 0.0
+    t = time.perf_counter()
+    arrays = label_shard(spec, seed, start, stop)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, **arrays)
+    os.replace(tmp, path)
+    return path, time.perf_counter() - t
+
+
+def load_labels(folder: str | Path, limit: int | None = None) -> list[dict]:
+    """Every record of a label folder's shards, in order (at most ``limit``)."""
+    records: list[dict] = []
+    for shard in sorted(Path(folder).glob("shard-*.npz")):
+        if shard.name.endswith(".tmp.npz"):
+            continue
+        with np.load(shard) as data:
+            records += unpack_records({k: data[k] for k in data.files})
+        if limit is not None and len(records) >= limit:
+            return records[:limit]
+    return records
+
+
+def main(argv: list[str] | None = None) -> int:
+    from tqdm import tqdm
+
+    from pin_env.scenarios.generate import validate_spec
+
+    p = argparse.ArgumentParser(prog="python -m training.label", description=__doc__.split("\n\n")[0])
+    p.add_argument("--spec", required=True, help='a generator spec or {"mixture": [spec, ...]}: a JSON file or '
+                   "inline JSON")
+    p.add_argument("--count", type=int, required=True)
+    p.add_argument("--seed", type=int, default=100)
+    p.add_argument("--out", required=True)
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--shard", type=int, default=SHARD)
+    args = p.parse_args(argv)
+    text = Path(args.spec).read_text() if os.path.exists(args.spec) else args.spec
+    spec = json.loads(text)
+    if isinstance(spec, dict) and "mixture" in spec:
+        spec = {"mixture": [validate_spec(s, f"spec.mixture[{i}]") for i, s in enumerate(spec["mixture"])]}
+    else:
+        spec = validate_spec(spec, "spec")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "spec.json").write_text(json.dumps({"spec": spec, "seed": args.seed}, indent=2) + "\n")
+    jobs = [(spec, args.seed, s, min(s + args.shard, args.count), out / f"shard-{s // args.shard:05d}.npz")
+            for s in range(0, args.count, args.shard)]
+    start = time.perf_counter()
+    if args.workers > 1:
+        with mp.get_context("spawn").Pool(args.workers) as pool:
+            for _ in tqdm(pool.imap_unordered(_job, jobs), total=len(jobs), desc="label shards"):
+                pass
+    else:
+        for job in tqdm(jobs, desc="label shards"):
+            _job(job)
+    print(f"{args.count} scenarios in {out} ({time.perf_counter() - start:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,201 @@
+"""Supervised pretraining of the switching-graph network on oracle labels (the whole b vector).
+
+    python -m training.pretrain --labels outputs/labels/n10 --out runs/gnn-n10 --minutes 12 [--resume]
+
+Loss per scenario (:func:`pin_env.policies.network.listwise_loss`): a softmax over the candidates of the
+standardised b (cross-entropy, temperature 0.25) plus a regression on it, for the network's final scores and
+for its node-stage head. The last ``--val`` labelled scenarios are held out; every ``--eval-every`` seconds
+their top-1 agreement, share within 1 % (b − b* ≤ 0.01 |b*|) and normalized regret go to TensorBoard
+(``tb/``) and ``eval.csv``, and a checkpoint is written atomically (``checkpoint.pt``; ``--resume`` continues
+from it, losing only the time since). The learning rate follows a cosine over ``--minutes`` of training.
+The run folder gets ``model.pt`` (:func:`pin_env.policies.agent.save_model`) and ``run.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+EVAL_FIELDS = ["phase", "step", "samples", "seconds", "top1", "within_1pct", "normalized_regret",
+               "median_normalized_regret", "loss"]
+
+
+def oracle_metrics(scores: np.ndarray, speeds: np.ndarray) -> dict[str, float]:
+    """Top-1 (b ≤ b* up to AGREE_RTOL), within 1 %, mean and median normalized regret of each row's
+    argmax of ``scores`` (B, M, G) against the speed table ``speeds`` (NaN on padding)."""
+    from training.compare import AGREE_RTOL
+
+    B = scores.shape[0]
+    flat_s = scores.reshape(B, -1)
+    flat_b = speeds.reshape(B, -1)
+    pick = np.argmax(np.where(np.isnan(flat_b), -np.inf, flat_s), axis=1)
+    b = flat_b[np.arange(B), pick]
+    b_star = np.nanmin(flat_b, axis=1)
+    scale = np.maximum(np.abs(b_star), 1e-12)
+    reg = (b - b_star) / scale
+    return {"top1": float(np.mean(b <= b_star + AGREE_RTOL * np.maximum(1.0, np.abs(b_star)))),
+            "within_1pct": float(np.mean(b - b_star <= 0.01 * np.abs(b_star))),
+            "normalized_regret": float(reg.mean()), "median_normalized_regret": float(np.median(reg))}
+
+
+def evaluate(net, records, rotations: int = 1, batch: int = 256) -> dict[str, float]:
+    from pin_env.policies.batch import batch_from_records
+    from pin_env.policies.network import predict_scores
+
+    rows = []
+    for s in range(0, len(records), batch):
+        b = batch_from_records(records[s:s + batch])
+        m = oracle_metrics(predict_scores(net, b, rotations), b.speeds)
+        rows.append((m, len(b)))
+    n = sum(c for _, c in rows)
+    return {k: sum(m[k] * c for m, c in rows) / n for k in rows[0][0]}
+
+
+def append_eval(path: Path, row: dict) -> None:
+    new = not path.exists()
+    with path.open("a", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=EVAL_FIELDS, extrasaction="ignore")
+        if new:
+            w.writeheader()
+        w.writerow(row)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import torch as th
+    from torch.utils.tensorboard import SummaryWriter
+    from tqdm import tqdm
+
+    from pin_env.policies.agent import save_model
+    from pin_env.policies.batch import batch_from_records
+    from pin_env.policies.network import NetConfig, SwitchingGraphNet, listwise_loss, to_tensors
+    from training.checkpoints import atomic_write, atomic_write_text
+    from training.label import load_labels
+    from training.train import package_versions
+
+    p = argparse.ArgumentParser(prog="python -m training.pretrain", description=__doc__.split("\n\n")[0])
+    p.add_argument("--labels", required=True, help="label folders (training.label), comma-separated")
+    p.add_argument("--out", required=True)
+    p.add_argument("--minutes", type=float, default=12.0, help="training time (the cosine schedule's length)")
+    p.add_argument("--limit", type=int, default=None, help="use at most this many labelled scenarios per folder")
+    p.add_argument("--val", type=int, default=2000, help="held-out scenarios (the last of the labels)")
+    p.add_argument("--batch", type=int, default=128)
+    p.add_argument("--lr", type=float, default=2e-3)
+    p.add_argument("--config", default="{}", help="JSON of NetConfig fields")
+    p.add_argument("--rotations", type=int, default=4, help="test-time rotations saved with the model")
+    p.add_argument("--eval-every", type=float, default=60.0, help="seconds between evaluations")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--resume", action="store_true")
+    p.add_argument("--no-progress", action="store_true")
+    args = p.parse_args(argv)
+    th.set_num_threads(args.threads)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    folders = [f for f in args.labels.split(",") if f]
+    train, val, specs = [], [], []
+    for folder in folders:
+        recs = load_labels(folder, args.limit)
+        n_val = args.val // len(folders)
+        train += recs[:-n_val]
+        val += recs[-n_val:]
+        specs.append(json.loads((Path(folder) / "spec.json").read_text()))
+    print(f"{len(train)} training and {len(val)} held-out labelled scenarios from {folders}")
+
+    config = NetConfig(**json.loads(args.config))
+    th.manual_seed(args.seed)
+    net = SwitchingGraphNet(config)
+    opt = th.optim.Adam(net.parameters(), lr=args.lr)
+    budget = args.minutes * 60.0
+    state = {"step": 0, "samples": 0, "seconds": 0.0, "epoch": 0}
+    ckpt = out / "checkpoint.pt"
+    if args.resume and ckpt.exists():
+        data = th.load(ckpt, map_location="cpu", weights_only=True)
+        net.load_state_dict(data["net"])
+        opt.load_state_dict(data["opt"])
+        state = {k: data["state"][k] for k in state}
+        print(f"resumed at step {state['step']} ({state['seconds']:.0f} s trained)")
+    elif (out / "eval.csv").exists():
+        (out / "eval.csv").unlink()
+    writer = SummaryWriter(str(out / "tb"))
+    rng = np.random.default_rng([args.seed, state["epoch"]])
+    order = rng.permutation(len(train))
+    pos = (state["samples"] % max(1, len(train)))
+
+    def checkpoint() -> None:
+        payload = {"net": net.state_dict(), "opt": opt.state_dict(), "state": dict(state)}
+        atomic_write(ckpt, lambda tmp: th.save(payload, tmp))
+
+    def do_eval(loss: float) -> dict:
+        m = evaluate(net, val)
+        net.train()
+        row = {"phase": "pretrain", "step": state["step"], "samples": state["samples"],
+               "seconds": round(state["seconds"], 1), "loss": round(loss, 5), **{k: round(v, 5) for k, v in m.items()}}
+        append_eval(out / "eval.csv", row)
+        for k, v in m.items():
+            writer.add_scalar(f"pretrain/{k}", v, state["samples"])
+        writer.add_scalar("pretrain/loss", loss, state["samples"])
+        writer.flush()
+        return row
+
+    net.train()
+    bar = tqdm(total=int(budget), initial=int(state["seconds"]), unit="s", desc="pretrain", disable=args.no_progress)
+    last_eval = state["seconds"]
+    losses: list[float] = []
+    while state["seconds"] < budget:
+        t0 = time.perf_counter()
+        if pos + args.batch > len(order):
+            state["epoch"] += 1
+            order = np.random.default_rng([args.seed, state["epoch"]]).permutation(len(train))
+            pos = 0
+        recs = [train[i] for i in order[pos:pos + args.batch]]
+        pos += args.batch
+        t = to_tensors(batch_from_records(recs))
+        valid = t["node_mask"][:, :, None] & t["gain_mask"][:, None, :]
+        for group in opt.param_groups:
+            group["lr"] = float(args.lr * 0.5 * (1 + np.cos(np.pi * min(1.0, state["seconds"] / budget))))
+        s, s0 = net(t)
+        loss = listwise_loss(s, t["speeds"], valid) + 0.5 * listwise_loss(s0, t["speeds"], valid)
+        opt.zero_grad()
+        loss.backward()
+        th.nn.utils.clip_grad_norm_(net.parameters(), 5.0)
+        opt.step()
+        losses.append(loss.item())
+        state["step"] += 1
+        state["samples"] += len(recs)
+        dt = time.perf_counter() - t0
+        state["seconds"] += dt
+        bar.update(int(state["seconds"]) - bar.n)
+        if state["seconds"] - last_eval >= args.eval_every:
+            row = do_eval(float(np.mean(losses[-200:])))
+            bar.set_postfix(top1=row["top1"], loss=row["loss"])
+            checkpoint()
+            last_eval = state["seconds"]
+    bar.close()
+    final = do_eval(float(np.mean(losses[-200:])) if losses else float("nan"))
+    checkpoint()
+    final_tta = evaluate(net, val, rotations=args.rotations)
+    meta = {"spec": specs[0]["spec"] if len(specs) == 1 else [s["spec"] for s in specs], "k": 1,
+            "rotations": args.rotations, "trained_on": "supervised oracle labels"}
+    save_model(out / "model.pt", net, meta)
+    info = {"command": "python -m training.pretrain " + " ".join(sys.argv[1:] if argv is None else argv),
+            "phase": "pretrain", "labels": folders, "label_specs": specs, "train_scenarios": len(train),
+            "val_scenarios": len(val), "config": config.to_dict(), "batch": args.batch, "lr": args.lr,
+            "steps": state["step"], "samples": state["samples"], "epochs": round(state["samples"] / len(train), 2),
+            "train_seconds_total": round(state["seconds"], 1), "threads": args.threads,
+            "final_eval": final, "final_eval_rotations": {"rotations": args.rotations, **final_tta},
+            "versions": package_versions()}
+    atomic_write_text(out / "run.json", json.dumps(info, indent=2) + "\n")
+    print(f"saved {out / 'model.pt'}: held-out top-1 {final['top1']:.3f} "
+          f"({final_tta['top1']:.3f} with {args.rotations} rotations)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
