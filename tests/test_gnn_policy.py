@@ -222,3 +222,27 @@ def test_label_pretrain_resume_and_compare_contract(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "num_topologies" in err and "ppo-scorer-n10" in err and "'num_topologies': 5" in err
     assert compare.main(["--model", str(tmp_path / "nothing.pt"), "--spec", json.dumps(spec), "--count", "2"]) == 2
+
+
+def test_pair_labels_are_the_best_pair_through_each_node(rng):
+    from pin_env.core.ranking import best_pinning_set
+    from training.label import pair_records
+
+    system = random_system(rng, N=5, p=2, identity_coupling=True)
+    records = pair_records(system, 2.0, 5.0, np.random.default_rng(0))
+    best = best_pinning_set(system, 2.0, 2, 5.0)
+    first = records[0]
+    assert "pinned" not in first and first["speeds"].shape == (5,)
+    np.testing.assert_allclose(first["speeds"].min(), best.speed, rtol=1e-9)
+    assert set(np.flatnonzero(np.isclose(first["speeds"], best.speed, rtol=1e-9))) >= set(best.pinning.nodes)
+    for rec in records[1:]:
+        i = int(np.flatnonzero(rec["pinned"])[0])
+        assert np.isnan(rec["speeds"][i]) and np.all(np.isfinite(np.delete(rec["speeds"], i)))
+    assert {int(np.flatnonzero(r["pinned"])[0]) for r in records[1:3]} == set(best.pinning.nodes)
+    # NaN labels are left out of the loss
+    from pin_env.policies import batch_from_records
+
+    t = to_tensors(batch_from_records(records))
+    valid = t["node_mask"][:, :, None] & t["gain_mask"][:, None, :] & ~th.isnan(t["speeds"])
+    s, _ = _net().train()(t)
+    assert th.isfinite(listwise_loss(s, t["speeds"], valid))

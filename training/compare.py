@@ -7,7 +7,8 @@ A lean harness for the training work and the demo (the full harness is ``trainin
 
 SPEC is a generator spec (a JSON file or inline JSON) of any family, N or p.
 
-Top-1 agreement: the agent's b is within 1e-9 (relative) of b*. Normalized regret: (b − b*) / |b*|.
+Top-1 agreement: the agent's b is within 1e-9 (relative) of b*. Normalized regret: (b − b*) / |b*|; within 1 %:
+b − b* ≤ 0.01 |b*|.
 Held-out scenarios come from ``numpy.random.default_rng([seed, i])``, a stream no training pool uses.
 """
 
@@ -38,25 +39,30 @@ def held_out(spec: dict, count: int, seed: int = 2024):
 
 def _summary(rows: list[tuple[bool, float]], seconds: float) -> dict:
     a = np.array(rows, dtype=float)
-    return {"top1": float(a[:, 0].mean()), "normalized_regret": float(a[:, 1].mean()),
+    return {"top1": float(a[:, 0].mean()), "within_1pct": float(np.mean(a[:, 1] <= 0.01)),
+            "normalized_regret": float(a[:, 1].mean()),
             "median_normalized_regret": float(np.median(a[:, 1])), "seconds_per_scenario": seconds / len(rows),
             "scenarios": len(rows)}
 
 
 def compare_single(scenarios, agents: dict) -> dict[str, dict]:
-    """Single-node pinning: every agent's choice against :func:`pin_env.core.ranking.rank_pinnings`."""
+    """Single-node pinning: every agent's choice against :func:`pin_env.core.ranking.rank_pinnings`.
+    The ``oracle`` row also has ``best_gain_not_largest``: the share of scenarios whose best gain is not
+    the grid's largest (where the gain is a real decision)."""
     from threadpoolctl import threadpool_limits
 
     from pin_env.core.ranking import rank_pinnings
 
     rows = {name: [] for name in ["oracle", *agents]}
     seconds = dict.fromkeys(rows, 0.0)
+    not_largest = 0
     with threadpool_limits(1):
         for sc in scenarios:
             t = time.perf_counter()
             ranking = rank_pinnings(sc.system, sc.period, sc.gains)
             seconds["oracle"] += time.perf_counter() - t
             b_star = ranking.best_speed
+            not_largest += sc.gains[ranking.best_index[1]] < max(sc.gains)
             rows["oracle"].append((True, 0.0))
             for name, agent in agents.items():
                 t = time.perf_counter()
@@ -65,7 +71,9 @@ def compare_single(scenarios, agents: dict) -> dict[str, dict]:
                 b = float(ranking.speeds[pin.nodes[0], list(sc.gains).index(pin.gains[0])])
                 rows[name].append((b <= b_star + AGREE_RTOL * max(1.0, abs(b_star)),
                                    (b - b_star) / max(abs(b_star), 1e-12)))
-    return {name: _summary(r, seconds[name]) for name, r in rows.items()}
+    out = {name: _summary(r, seconds[name]) for name, r in rows.items()}
+    out["oracle"]["best_gain_not_largest"] = not_largest / max(1, len(scenarios))
+    return out
 
 
 def compare_sets(scenarios, k: int, gain: float, agents: dict, scorer=None,

@@ -34,8 +34,36 @@ def spec_of(spec: dict, i: int) -> dict:
     return spec["mixture"][i % len(spec["mixture"])] if "mixture" in spec else spec
 
 
-def label_shard(spec: dict, seed: int, start: int, stop: int) -> dict[str, np.ndarray]:
-    """The records of scenarios ``start .. stop-1`` with their exact speed tables, as ragged arrays."""
+def pair_records(system, period: float, gain: float, rng: np.random.Generator) -> list[dict]:
+    """Two-pin labels at gain w from the speed of every pair {i, j} (``sync_speeds``):
+
+    * nothing pinned, label of node i: min_j b({i, j}) (the best pair containing i: a first pick trained on
+      it aims at the best pair, not at the best single node);
+    * node i pinned (i = each node of the best pair, and one random other node), label of node j:
+      b({i, j}) (NaN for j = i).
+    """
+    from pin_env.core.speed import sync_speeds
+
+    N = system.num_nodes
+    iu, ju = np.triu_indices(N, 1)
+    w = np.zeros((iu.size, N))
+    w[np.arange(iu.size), iu] = gain
+    w[np.arange(iu.size), ju] = gain
+    pair = np.full((N, N), np.nan)
+    pair[iu, ju] = pair[ju, iu] = sync_speeds(system, w, period)
+    out = [scenario_record(system, period, [gain], np.nanmin(pair, axis=1))]
+    best = np.unravel_index(int(np.nanargmin(pair)), pair.shape)
+    others = [x for x in range(N) if x not in best]
+    for i in [*best, *(rng.choice(others, 1) if others else [])]:
+        rec = scenario_record(system, period, [gain], pair[i])
+        rec["pinned"] = np.where(np.arange(N) == i, gain, 0.0)
+        out.append(rec)
+    return out
+
+
+def label_shard(spec: dict, seed: int, start: int, stop: int, pair_gain: float | None = None) -> dict[str, np.ndarray]:
+    """The records of scenarios ``start .. stop-1`` with their exact speed tables, as ragged arrays
+    (with ``pair_gain``: the two-pin records of :func:`pair_records` instead)."""
     from threadpoolctl import threadpool_limits
 
     from pin_env.core.ranking import rank_pinnings
@@ -45,8 +73,13 @@ def label_shard(spec: dict, seed: int, start: int, stop: int) -> dict[str, np.nd
     with threadpool_limits(1):
         for i in range(start, stop):
             sc = generate_scenario(spec_of(spec, i), np.random.default_rng([seed, i]))
+            if pair_gain is not None:
+                records += pair_records(sc.system, sc.period, pair_gain, np.random.default_rng([seed, i, 1]))
+                continue
             ranking = rank_pinnings(sc.system, sc.period, sc.gains)
-            records.append(scenario_record(sc.system, sc.period, sc.gains, ranking.speeds))
+            rec = scenario_record(sc.system, sc.period, sc.gains, ranking.speeds)
+            rec["pinned"] = np.zeros(sc.system.num_nodes)
+            records.append(rec)
     return pack_records(records)
 
 
@@ -81,11 +114,11 @@ def unpack_records(data) -> list[dict]:
 
 
 def _job(args):
-    spec, seed, start, stop, path = args
+    spec, seed, start, stop, path, pair_gain = args
     if path.exists():
         return path, 0.0
     t = time.perf_counter()
-    arrays = label_shard(spec, seed, start, stop)
+    arrays = label_shard(spec, seed, start, stop, pair_gain)
     tmp = path.with_suffix(".tmp.npz")
     np.savez_compressed(tmp, **arrays)
     os.replace(tmp, path)
@@ -118,6 +151,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", required=True)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--shard", type=int, default=SHARD)
+    p.add_argument("--pairs", type=float, default=None, metavar="GAIN",
+                   help="two-pin labels at this gain (every pair's b) instead of single-pin tables")
     args = p.parse_args(argv)
     text = Path(args.spec).read_text() if os.path.exists(args.spec) else args.spec
     spec = json.loads(text)
@@ -127,8 +162,8 @@ def main(argv: list[str] | None = None) -> int:
         spec = validate_spec(spec, "spec")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "spec.json").write_text(json.dumps({"spec": spec, "seed": args.seed}, indent=2) + "\n")
-    jobs = [(spec, args.seed, s, min(s + args.shard, args.count), out / f"shard-{s // args.shard:05d}.npz")
+    (out / "spec.json").write_text(json.dumps({"spec": spec, "seed": args.seed, "pairs": args.pairs}, indent=2) + "\n")
+    jobs = [(spec, args.seed, s, min(s + args.shard, args.count), out / f"shard-{s // args.shard:05d}.npz", args.pairs)
             for s in range(0, args.count, args.shard)]
     start = time.perf_counter()
     if args.workers > 1:

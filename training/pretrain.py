@@ -44,6 +44,18 @@ def oracle_metrics(scores: np.ndarray, speeds: np.ndarray) -> dict[str, float]:
             "normalized_regret": float(reg.mean()), "median_normalized_regret": float(np.median(reg))}
 
 
+def epoch_order(records: list[dict], batch: int, rng: np.random.Generator, chunk: int = 16) -> np.ndarray:
+    """A shuffled order of the records in which each run of ``batch`` has similar N (less padding): shuffle,
+    sort runs of ``chunk`` batches by N, then shuffle the batches."""
+    order = rng.permutation(len(records))
+    sizes = np.array([int(records[i]["num_nodes"]) for i in order])
+    for s in range(0, len(order), batch * chunk):
+        part = slice(s, s + batch * chunk)
+        order[part] = order[part][np.argsort(sizes[part], kind="stable")]
+    batches = [order[s:s + batch] for s in range(0, len(order) - batch + 1, batch)]
+    return np.concatenate([batches[i] for i in rng.permutation(len(batches))]) if batches else order
+
+
 def evaluate(net, records, rotations: int = 1, batch: int = 256) -> dict[str, float]:
     from pin_env.policies.batch import batch_from_records
     from pin_env.policies.network import predict_scores
@@ -124,8 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     elif (out / "eval.csv").exists():
         (out / "eval.csv").unlink()
     writer = SummaryWriter(str(out / "tb"))
-    rng = np.random.default_rng([args.seed, state["epoch"]])
-    order = rng.permutation(len(train))
+    order = epoch_order(train, args.batch, np.random.default_rng([args.seed, state["epoch"]]))
     pos = (state["samples"] % max(1, len(train)))
 
     def checkpoint() -> None:
@@ -152,12 +163,12 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         if pos + args.batch > len(order):
             state["epoch"] += 1
-            order = np.random.default_rng([args.seed, state["epoch"]]).permutation(len(train))
+            order = epoch_order(train, args.batch, np.random.default_rng([args.seed, state["epoch"]]))
             pos = 0
         recs = [train[i] for i in order[pos:pos + args.batch]]
         pos += args.batch
         t = to_tensors(batch_from_records(recs))
-        valid = t["node_mask"][:, :, None] & t["gain_mask"][:, None, :]
+        valid = t["node_mask"][:, :, None] & t["gain_mask"][:, None, :] & ~th.isnan(t["speeds"])
         for group in opt.param_groups:
             group["lr"] = float(args.lr * 0.5 * (1 + np.cos(np.pi * min(1.0, state["seconds"] / budget))))
         s, s0 = net(t)
@@ -181,7 +192,8 @@ def main(argv: list[str] | None = None) -> int:
     final = do_eval(float(np.mean(losses[-200:])) if losses else float("nan"))
     checkpoint()
     final_tta = evaluate(net, val, rotations=args.rotations)
-    meta = {"spec": specs[0]["spec"] if len(specs) == 1 else [s["spec"] for s in specs], "k": 1,
+    k = 2 if any(s.get("pairs") for s in specs) else 1  # pair labels: a greedy two-pin model
+    meta = {"spec": specs[0]["spec"] if len(specs) == 1 else [s["spec"] for s in specs], "k": k,
             "rotations": args.rotations, "trained_on": "supervised oracle labels"}
     save_model(out / "model.pt", net, meta)
     info = {"command": "python -m training.pretrain " + " ".join(sys.argv[1:] if argv is None else argv),

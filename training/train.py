@@ -74,11 +74,16 @@ def _eval_policy_kwargs(text: str | dict | None) -> dict:
 
 
 def _resolve_policy(name):
-    """An SB3 alias ("MlpPolicy") stays a string; a class of :mod:`training.policies` is looked up."""
+    """An SB3 alias ("MlpPolicy") stays a string; a class of :mod:`training.policies` or of
+    :mod:`pin_env.policies.sb3` (``GraphActorCriticPolicy``) is looked up."""
     from training import policies
 
     if isinstance(name, str) and name.split(".")[-1] in policies.__all__ and name.endswith("Policy"):
         return getattr(policies, name.split(".")[-1])
+    if isinstance(name, str) and name.split(".")[-1] == "GraphActorCriticPolicy":
+        from pin_env.policies.sb3 import GraphActorCriticPolicy
+
+        return GraphActorCriticPolicy
     return name
 
 

@@ -112,12 +112,12 @@ class PinningBudgetEnv(PinningEnvBase):
                  gains: object = None, max_nodes: int | None = None, pool_size: int = DEFAULT_POOL_SIZE,
                  observation_format: str = "flat", spectral_features: bool = True, reward: str = "speed",
                  gain_cost: float = 0.0, oracle_in_info: bool = False, invalid_action: str = "noop",
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, max_topologies: int | None = None):
         self._gain_arg = gain
         super().__init__(scenario, period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size,
                          observation_format=observation_format, spectral_features=spectral_features,
                          reward=reward, gain_cost=gain_cost, oracle_in_info=oracle_in_info,
-                         invalid_action=invalid_action, render_mode=render_mode)
+                         invalid_action=invalid_action, render_mode=render_mode, max_topologies=max_topologies)
         self.k = check_int(k, "k", 1, self._source.min_nodes)
         self.action_space = spaces.Discrete(self.max_nodes)
         self._pinned_idx = self._layout.node_column_indices("pinned")

@@ -57,7 +57,8 @@ def mode_features(A: np.ndarray, coupling: np.ndarray) -> np.ndarray:
 
 def scenario_record(system: SwitchedSystem, period: float, gains: Sequence[float],
                     speeds: np.ndarray | None = None) -> dict[str, np.ndarray]:
-    """A compact record of one scenario (edges as (topology, i, j, weight) rows) and its speed table."""
+    """A compact record of one scenario (edges as (topology, i, j, weight) rows) and its speed table
+    (a record may also hold ``"pinned"``: the gains already on the nodes, shape (N,))."""
     adj = system.adjacency
     k, i, j = np.nonzero(adj)
     rec = {"num_nodes": np.int32(system.num_nodes), "num_topologies": np.int32(system.num_topologies),
@@ -122,6 +123,8 @@ def batch_from_records(records: Sequence[dict], max_nodes: int | None = None,
         out.gain_mask[b, :g] = True
         if "speeds" in rec:
             out.speeds[b, :N, :g] = np.asarray(rec["speeds"]).reshape(N, g)
+        if "pinned" in rec:
+            out.pinned[b, :N] = rec["pinned"]
     return out
 
 

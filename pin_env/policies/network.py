@@ -19,7 +19,7 @@ Architecture (no weight depends on N, p or G):
 2. **Candidate stage.** For every candidate (i, g), a state z ∈ R^{M×d₂} seeded from h and a marker on
    node i carrying gain g (w, ln(1 + w τ_k), w · min Re λ(Λ)) runs through the same ordered steps with
    its own shared MLP ψ. With more than ``max_candidates`` candidates only the best ``max_candidates``
-   by a node-stage head get this stage (large N).
+   by a node-stage head get this stage (large N); the others rank after them, by that head.
 3. **Readout.** ŝ[i, g] = χ(z_i, mean_j z_j, h_i, gain features, c) (the node-stage head ŝ⁰ uses h_i only).
 
 Permuting the nodes permutes the outputs (every operation is a per-node map or a sum over
@@ -53,6 +53,8 @@ class NetConfig:
     max_candidates: int = 64
     #: candidates are (node, gain) pairs (True) or nodes, the gain entering at the readout (False, G× cheaper)
     candidate_gains: bool = True
+    #: candidates in the candidate stage while training (0: all; else the best by the node-stage head)
+    train_candidates: int = 0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -152,7 +154,8 @@ class SwitchingGraphNet(nn.Module):
         # candidates: all (i, g) (or all nodes i), or the best max_candidates by s0
         Gc = G if cfg.candidate_gains else 1
         flat0 = s0.reshape(B, M, G // Gc, Gc).amin(2).reshape(B, M * Gc)
-        C = M * Gc if self.training else min(M * Gc, cfg.max_candidates)
+        limit = (cfg.train_candidates or M * Gc) if self.training else cfg.max_candidates
+        C = min(M * Gc, limit)
         cand = th.topk(-flat0.detach(), C, dim=1).indices if C < M * Gc else th.arange(M * Gc).expand(B, M * Gc)
         ci, cg = cand // Gc, cand % Gc  # (B, C)
         onehot = nn.functional.one_hot(ci, M).float()  # (B, C, M)
