@@ -33,9 +33,10 @@ def _net(seed: int = 0, **kw) -> SwitchingGraphNet:
     return SwitchingGraphNet(NetConfig(**(TINY | kw))).eval()
 
 
-@pytest.mark.parametrize("candidate_gains", [True, False])
-def test_scores_permute_with_the_nodes(rng, candidate_gains):
-    net = _net(candidate_gains=candidate_gains)
+@pytest.mark.parametrize("config", [{"candidate_gains": True}, {"candidate_gains": False},
+                                    {"candidate_gains": False, "marker_gain_from_head": True}])
+def test_scores_permute_with_the_nodes(rng, config):
+    net = _net(**config)
     system = random_system(rng, N=6, p=3)
     perm = rng.permutation(6)
     gains = [1.0, 4.0]

@@ -25,11 +25,37 @@ CONF = Path(__file__).resolve().parent / "hyperparams" / "ppo_gnn.yml"
 BUDGET_ENVS = ("pin_env/PinningBudget-v0",)
 
 
-def merged_eval_rows(pretrain_csv: Path, ppo_csv: Path, pretrain_seconds: float) -> list[dict]:
+def pretrained_baseline(model, pretrained: Path, env_id: str, ppo_run: Path, episodes: int) -> dict:
+    """The PPO run's oracle evaluation (same env kwargs, same held-out seeds) of the pretrained network
+    before any PPO update: the step-0 row of the PPO phase."""
+    import gymnasium as gym
+
+    from pin_env.policies.agent import load_model
+    from training.callbacks import evaluate_on_env
+
+    info = json.loads(ppo_run.read_text())
+    kwargs = dict(info["env_kwargs"], oracle_in_info=True)
+    seeds = list(range(10**6, 10**6 + episodes))  # training.train's default --eval-seed
+    net, _ = load_model(pretrained)
+    trained = {k: v.clone() for k, v in model.policy.net.state_dict().items()}
+    model.policy.net.load_state_dict(net.state_dict())
+    try:
+        return evaluate_on_env(model, lambda: gym.make(env_id, **kwargs), seeds)
+    finally:
+        model.policy.net.load_state_dict(trained)
+
+
+def merged_eval_rows(pretrain_csv: Path, ppo_csv: Path, pretrain_seconds: float,
+                     baseline: dict | None = None) -> list[dict]:
     """The pretraining rows, then the PPO rows in the same columns (``samples``: env steps after
-    pretraining's samples; ``seconds``: wall time since PPO started plus the pretraining time)."""
+    pretraining's samples; ``seconds``: wall time since PPO started plus the pretraining time); ``baseline``
+    (the pretrained network on PPO's evaluation seeds) is PPO's step-0 row."""
     rows = list(csv.DictReader(pretrain_csv.open())) if pretrain_csv.exists() else []
     base = int(rows[-1]["samples"]) if rows else 0
+    if baseline is not None:
+        rows.append({"phase": "ppo", "step": 0, "samples": base, "seconds": pretrain_seconds,
+                     "top1": baseline["top1"], "within_1pct": "", "normalized_regret": baseline["normalized_regret"],
+                     "median_normalized_regret": "", "loss": ""})
     if ppo_csv.exists():
         ppo = list(csv.DictReader(ppo_csv.open()))
         t0 = float(ppo[0]["wall_time"]) if ppo else 0.0
@@ -86,11 +112,12 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3 import PPO
 
     model = PPO.load(out / "ppo" / "model.zip", device="cpu")
+    baseline = pretrained_baseline(model, pre / "model.pt", args.env, out / "ppo" / "run.json", args.eval_episodes)
     save_model(out / "model.pt", model.policy.net, dict(meta, k=2 if budget else meta.get("k", 1),
                                                         trained_on="supervised oracle labels, then PPO"))
     pre_info = json.loads((pre / "run.json").read_text())
     ppo_info = json.loads((out / "ppo" / "run.json").read_text())
-    rows = merged_eval_rows(pre / "eval.csv", out / "ppo" / "eval.csv", pre_info["train_seconds_total"])
+    rows = merged_eval_rows(pre / "eval.csv", out / "ppo" / "eval.csv", pre_info["train_seconds_total"], baseline)
     with (out / "eval.csv").open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=EVAL_FIELDS)
         w.writeheader()

@@ -2,8 +2,8 @@
 
     python -m training.gnn_report --out docs/ [--workers 2] [--scale 1.0]
 
-Scores every shipped ``training/models/gnn-*`` model (and, where a folder has one, its pretraining-only
-network ``pretrain/model.pt``, so that what PPO adds is a row of its own) with
+Scores every shipped ``training/models/gnn-*`` model (and, where a folder has them, its pretraining-only
+network ``pretrain/model.pt`` and its network after PPO ``ppo/model.pt``, so that what PPO adds is a row) with
 :func:`training.compare.compare_single` on the sets of :data:`training.gnn_sets.EVAL_SETS` plus gnn-n10's
 own distribution, and the two-pin models with :func:`training.compare.compare_sets` against the exact best
 pair. Writes ``OUT/results/gnn.json`` and replaces the block between ``<!-- gnn:begin -->`` and
@@ -24,7 +24,8 @@ HEURISTICS = ("average_system", "grounded_laplacian", "out_degree", "pagerank")
 BEGIN, END = "<!-- gnn:begin -->", "<!-- gnn:end -->"
 #: (set name, spec key in EVAL_SETS or "n10", count, seed, models scored on it)
 PLAN = [
-    ("gnn-n10 distribution", "n10", 2000, 2024, ("gnn-n10", "gnn-n10 (pretrain only)", "gnn-mixed")),
+    ("gnn-n10 distribution", "n10", 2000, 2024, ("gnn-n10", "gnn-n10 (pretrain only)", "gnn-n10 (after PPO)",
+                                                 "gnn-mixed")),
     ("er-directed-n10", "er-directed-n10", 400, 3001, ("gnn-mixed", "gnn-n10")),
     ("er-undirected-n10", "er-undirected-n10", 400, 3002, ("gnn-mixed", "gnn-n10")),
     ("ba-n20", "ba-n20", 400, 3003, ("gnn-mixed",)),
@@ -49,6 +50,8 @@ def model_paths() -> dict[str, Path]:
             out[folder.name] = folder / "model.pt"
         if (folder / "pretrain" / "model.pt").is_file():
             out[f"{folder.name} (pretrain only)"] = folder / "pretrain" / "model.pt"
+        if (folder / "ppo" / "model.pt").is_file():
+            out[f"{folder.name} (after PPO)"] = folder / "ppo" / "model.pt"
     return out
 
 

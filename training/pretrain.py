@@ -103,6 +103,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-every", type=float, default=60.0, help="seconds between evaluations")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--init", default=None, help="start from this model.pt's weights (same parameter shapes; "
+                   "--config may change flags such as marker_gain_from_head)")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
@@ -123,6 +125,10 @@ def main(argv: list[str] | None = None) -> int:
     config = NetConfig(**json.loads(args.config))
     th.manual_seed(args.seed)
     net = SwitchingGraphNet(config)
+    if args.init:
+        from pin_env.policies.agent import load_model
+
+        net.load_state_dict(load_model(args.init)[0].state_dict())
     opt = th.optim.Adam(net.parameters(), lr=args.lr)
     budget = args.minutes * 60.0
     state = {"step": 0, "samples": 0, "seconds": 0.0, "epoch": 0}

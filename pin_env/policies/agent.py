@@ -40,6 +40,7 @@ def save_model(path: str | Path, net: SwitchingGraphNet, meta: dict | None = Non
     os.close(fd)
     try:
         th.save(data, tmp)
+        os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

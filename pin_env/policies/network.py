@@ -55,6 +55,9 @@ class NetConfig:
     candidate_gains: bool = True
     #: candidates in the candidate stage while training (0: all; else the best by the node-stage head)
     train_candidates: int = 0
+    #: with node candidates: the marker carries each node's best gain by the node-stage head (True) or the
+    #: grid's largest gain (False); True matters where a smaller gain can be faster (Λ with Re λ < 0)
+    marker_gain_from_head: bool = False
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -162,6 +165,10 @@ class SwitchingGraphNet(nn.Module):
         if cfg.candidate_gains:
             gfeat = th.gather(gain, 1, cg[..., None].expand(B, C, gain.shape[-1]))  # (B, C, wf)
             w_c = th.gather(t["gains"], 1, cg)  # (B, C)
+        elif cfg.marker_gain_from_head:  # the marker carries the node's best gain by the node-stage head
+            g_best = th.gather(s0.detach().argmin(2), 1, ci)  # (B, C)
+            gfeat = th.gather(gain, 1, g_best[..., None].expand(B, C, gain.shape[-1]))
+            w_c = th.gather(t["gains"], 1, g_best)
         else:  # the marker carries the largest gain
             gfeat = gain.amax(1, keepdim=True).expand(B, C, -1)
             w_c = t["gains"].amax(1, keepdim=True).expand(B, C)
