@@ -61,7 +61,7 @@ def main() -> int:
         spec = er_spec(100)
         for i in range(args.count):
             sc = generate_scenario(spec, np.random.default_rng([args.seed, i]))
-            t_oracle, ranking = timed(lambda s=sc: rank_pinnings(s.system, s.period, s.gains))
+            t_oracle, ranking = timed(lambda s=sc: rank_pinnings(s.system, s.period, s.gains, n_jobs=1))
             t_pol, pin = timed(lambda s=sc: agent.select(s.system, s.period, s.gains))
             t_plain, pin1 = timed(lambda s=sc: plain.select(s.system, s.period, s.gains))
             best = ranking.best
@@ -75,7 +75,7 @@ def main() -> int:
             sc = generate_scenario(spec, np.random.default_rng([args.seed + 1, i]))
             S, T = sc.system, sc.period
             t_pol, pin = timed(lambda S=S, T=T: plain.select(S, T, [10.0]))
-            t_screen, res = timed(lambda S=S, T=T: screen_pinnings(S, T, 10.0, top=10))
+            t_screen, res = timed(lambda S=S, T=T: screen_pinnings(S, T, 10.0, top=10, n_jobs=1))
             w = np.zeros((1, S.num_nodes))
             w[0, pin.nodes[0]] = 10.0
             b_pol = float(sync_speeds(S, w, T)[0])

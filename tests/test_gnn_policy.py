@@ -247,3 +247,14 @@ def test_pair_labels_are_the_best_pair_through_each_node(rng):
     valid = t["node_mask"][:, :, None] & t["gain_mask"][:, None, :] & ~th.isnan(t["speeds"])
     s, _ = _net().train()(t)
     assert th.isfinite(listwise_loss(s, t["speeds"], valid))
+
+
+def test_graph_net_agent_in_the_evaluation_harness(tmp_path):
+    from agents.graph import GraphNetAgent
+    from training.evaluate import evaluate_agents, make_suite
+
+    save_model(tmp_path / "m.pt", _net(2), {"rotations": 2})
+    agent = GraphNetAgent(tmp_path / "m.pt", name="gnn")
+    assert agent.policy.rotations == 2
+    result = evaluate_agents({"gnn": agent}, make_suite("directed-erdos-renyi-10", count=3))
+    assert "gnn" in result.table()

@@ -33,6 +33,7 @@ def _evaluate_models(out: Path, count: int) -> None:
     """Single pins through the evaluation harness (training/evaluate.py, report.py); k = 2 sets through
     training/compare.py (the harness scores single pins only)."""
     from agents import make_agent
+    from agents.graph import GraphNetAgent
     from training.compare import HEURISTICS, SPEC, compare_sets, format_table, held_out, plot_results
     from training.evaluate import build_agents, evaluate_agents
     from training.policies import MultiControllerAgent, NodeScoringAgent
@@ -43,19 +44,23 @@ def _evaluate_models(out: Path, count: int) -> None:
     jobs = [  # (model folder, N, k, scenarios)
         ("ppo-scorer-n10", 10, 1, count),
         ("ppo-scorer-sizes", 50, 1, max(5, count // 10)),
-        ("ppo-scorer-budget-k2", 10, 2, max(10, count // 2)),
         ("ppo-marl-k2", 10, 2, max(10, count // 2)),
+        ("gnn-n10", 10, 1, count),
+        ("gnn-budget-k2", 10, 2, max(10, count // 2)),
     ]
     for name, N, k, n_sc in jobs:
-        path = MODELS / name / "model.zip"
+        path = MODELS / name / ("model.pt" if name.startswith("gnn-") else "model.zip")
         if not path.exists():
             print(f"(no shipped model {path.relative_to(ROOT)}; skipped)")
             continue
         start = time.perf_counter()
         scenarios = held_out(dict(SPEC, num_nodes=N), n_sc)
         run = json.loads((path.parent / "run.json").read_text())
-        scorer = (MultiControllerAgent(path, name=name) if run["env"] in MULTI_AGENT_ENVS
-                  else NodeScoringAgent(path, name=name))
+        if path.suffix == ".pt":
+            scorer = GraphNetAgent(path, name=name)
+        else:
+            scorer = (MultiControllerAgent(path, name=name) if run["env"] in MULTI_AGENT_ENVS
+                      else NodeScoringAgent(path, name=name))
         title = (f"{name}: N = {N}, k = {k}, {n_sc} held-out Erdős–Rényi scenarios (p = 4, edge prob 0.3, "
                  f"T ~ U[0.5, 8], gains {{1, 5, 10}}{', w = 10' if k > 1 else ''})")
         if k == 1:

@@ -17,6 +17,7 @@ import argparse
 import json
 import multiprocessing as mp
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 MODELS = Path(__file__).resolve().parent / "models"
@@ -156,9 +157,9 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     jobs = [(n, k, max(2, int(c * args.scale)), s, m) for n, k, c, s, m in PLAN]
     start = time.perf_counter()
-    if args.workers > 1:
-        with mp.get_context("spawn").Pool(args.workers) as pool:
-            sets = pool.map(run_set, jobs, chunksize=1)
+    if args.workers > 1:  # not a multiprocessing.Pool: its daemonic workers may not start the core's own pool
+        with ProcessPoolExecutor(args.workers, mp_context=mp.get_context("spawn")) as pool:
+            sets = list(pool.map(run_set, jobs))
     else:
         sets = [run_set(j) for j in jobs]
     pairs = run_pairs(max(2, int(PAIR_COUNT * args.scale)))

@@ -9,7 +9,7 @@ Scenario ``i`` is ``generate_scenario(spec, numpy.random.default_rng([seed, i]))
 stopped (existing shards are kept), plus ``spec.json``. A shard stores the scenarios compactly (ragged
 arrays with offsets; the edges of every topology as (topology, i, j, weight) rows) — see
 :func:`pin_env.policies.batch.ScenarioBatch` for how they are padded into a batch. Workers are a
-``multiprocessing`` pool started with ``spawn`` (safe in any host process).
+``concurrent.futures`` process pool started with ``spawn`` (safe in any host process).
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import json
 import multiprocessing as mp
 import os
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -166,9 +167,9 @@ def main(argv: list[str] | None = None) -> int:
     jobs = [(spec, args.seed, s, min(s + args.shard, args.count), out / f"shard-{s // args.shard:05d}.npz", args.pairs)
             for s in range(0, args.count, args.shard)]
     start = time.perf_counter()
-    if args.workers > 1:
-        with mp.get_context("spawn").Pool(args.workers) as pool:
-            for _ in tqdm(pool.imap_unordered(_job, jobs), total=len(jobs), desc="label shards"):
+    if args.workers > 1:  # not a multiprocessing.Pool: its daemonic workers may not start the core's own pool
+        with ProcessPoolExecutor(args.workers, mp_context=mp.get_context("spawn")) as pool:
+            for _ in tqdm(as_completed([pool.submit(_job, j) for j in jobs]), total=len(jobs), desc="label shards"):
                 pass
     else:
         for job in tqdm(jobs, desc="label shards"):
