@@ -133,13 +133,22 @@ def test_the_report_files(tmp_path):
 
 
 def test_the_k2_section_scores_both_kinds_of_two_pin_policy(tmp_path, capsys):
+    import gymnasium as gym
     import torch
+    from stable_baselines3 import PPO
+
+    from training.policies import NodeScoringPolicy
 
     torch.set_num_threads(1)
     models = ROOT / "training" / "models"
+    # a small (untrained) greedy budget policy: the shipped one was dropped (gnn-budget-k2 replaces it)
+    env = gym.make("pin_env/PinningBudget-v0", k=2, gain=10.0, pool_size=2)
+    PPO(NodeScoringPolicy, env, device="cpu", n_steps=8, batch_size=8,
+        policy_kwargs={"num_topologies": 4, "state_dim": 2, "num_gains": 1, "budget": True, "hidden": 8}
+        ).save(tmp_path / "greedy.zip")
     rc = cli_main(["evaluate", "--suite", "paper-system-1", "--count", "2", "--agents", "oracle",
                    "--pair-policy", f"marl={models / 'ppo-marl-k2'}",
-                   "--pair-policy", f"greedy={models / 'ppo-scorer-budget-k2' / 'model.zip'}",
+                   "--pair-policy", f"greedy={tmp_path / 'greedy.zip'}",
                    "--pair-count", "3", "--out", str(tmp_path), "--no-progress"])
     assert rc == 0, capsys.readouterr().err
     text = (tmp_path / "results.md").read_text()

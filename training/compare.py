@@ -9,7 +9,9 @@ SPEC is a generator spec (a JSON file or inline JSON) of any family, N or p.
 
 Top-1 agreement: the agent's b is within 1e-9 (relative) of b*. Normalized regret: (b − b*) / |b*|; within 1 %:
 b − b* ≤ 0.01 |b*|.
-Held-out scenarios come from ``numpy.random.default_rng([seed, i])``, a stream no training pool uses.
+Held-out scenarios come from ``numpy.random.default_rng([seed, i])``, a stream no training pool uses. Every
+oracle computation runs in this process with one BLAS thread (``n_jobs=1``), so its time compares one thread
+with one thread, and the harness is safe inside worker processes.
 """
 
 from __future__ import annotations
@@ -59,7 +61,7 @@ def compare_single(scenarios, agents: dict) -> dict[str, dict]:
     with threadpool_limits(1):
         for sc in scenarios:
             t = time.perf_counter()
-            ranking = rank_pinnings(sc.system, sc.period, sc.gains)
+            ranking = rank_pinnings(sc.system, sc.period, sc.gains, n_jobs=1)
             seconds["oracle"] += time.perf_counter() - t
             b_star = ranking.best_speed
             not_largest += sc.gains[ranking.best_index[1]] < max(sc.gains)
@@ -99,7 +101,7 @@ def compare_sets(scenarios, k: int, gain: float, agents: dict, scorer=None,
         for sc in scenarios:
             S, T, N = sc.system, sc.period, sc.system.num_nodes
             t = time.perf_counter()
-            best = best_pinning_set(S, T, k, gain)
+            best = best_pinning_set(S, T, k, gain, n_jobs=1)
             seconds["oracle"] += time.perf_counter() - t
             b_star = best.speed
             choices = {}
@@ -122,7 +124,7 @@ def compare_sets(scenarios, k: int, gain: float, agents: dict, scorer=None,
             w = np.zeros((len(choices), N))
             for row, nodes in enumerate(choices.values()):
                 np.add.at(w[row], list(nodes), gain)  # a node chosen twice (two controllers) gets 2 w
-            speeds = sync_speeds(S, w, T)
+            speeds = sync_speeds(S, w, T, n_jobs=1)
             rows["oracle"].append((True, 0.0))
             for name, b in zip(choices, speeds, strict=True):
                 rows[name].append((b <= b_star + AGREE_RTOL * max(1.0, abs(b_star)),

@@ -108,7 +108,9 @@ def markdown(sets: list[dict], pairs: dict | None, command: str) -> str:
              "A graph network over the switching sequence (`pin_env/policies/network.py`): every topology's "
              "adjacency in switching order, message passing with weights shared across topologies, a per-candidate "
              "stage; pretrained on oracle labels of the whole b table (`training/pretrain.py`), then PPO "
-             "(`training/finetune.py`). `(pretrain only)` rows are the network before PPO. Columns as above; "
+             "(`training/finetune.py`). A `(pretrain only)` row is a network before PPO, an `(after PPO)` row "
+             "the network after it (for gnn-n10 PPO lowered top-1, so the shipped `gnn-n10` is the pretrained "
+             "network). Columns as above; "
              "within 1 %: b − b* ≤ 0.01·|b*|. The heuristics pin with the grid's largest gain. Regenerate with",
              "", "```sh", command, "```", ""]
     lines += ["| set | N | p | scenarios | best gain not the largest | `average_system` | best gnn | gnn − avg |",
