@@ -103,6 +103,13 @@ def _row(name: str, r: dict) -> str:
             f"{1000 * r['seconds_per_scenario']:.3g} |")
 
 
+def _table(res: dict) -> list[str]:
+    """One set's agents, the oracle first, then by top-1."""
+    head = ["| agent | top-1 | within 1 % | mean (b − b*)/\\|b*\\| | median | ms / decision |",
+            "|:---|---:|---:|---:|---:|---:|"]
+    return head + [_row(n, res[n]) for n in sorted(res, key=lambda n: (n != "oracle", -res[n]["top1"]))]
+
+
 def markdown(sets: list[dict], pairs: dict | None, command: str) -> str:
     lines = [BEGIN, "## Switching-graph network policies (`gnn-*`, `pin_env.policies`)", "",
              "A graph network over the switching sequence (`pin_env/policies/network.py`): every topology's "
@@ -129,24 +136,12 @@ def markdown(sets: list[dict], pairs: dict | None, command: str) -> str:
         lines += [f"### {s['set']}", "", f"{s['count']} scenarios, seed {s['seed']}, "
                   f"{s['results']['oracle']['best_gain_not_largest']:.1%} of them with a best gain that is not the "
                   f"grid's largest; wall time {s['wall_seconds']} s. Spec:", "", "```json",
-                  json.dumps(s["spec"]), "```", "",
-                  "| agent | top-1 | within 1 % | mean (b − b*)/\\|b*\\| | median | ms / decision |",
-                  "|:---|---:|---:|---:|---:|---:|"]
-        res = s["results"]
-        for name in sorted(res, key=lambda n: (n != "oracle", -res[n]["top1"])):
-            lines.append(_row(name, res[name]))
-        lines.append("")
+                  json.dumps(s["spec"]), "```", "", *_table(s["results"]), ""]
     if pairs:
         lines += [f"### k = 2 pins (w = {pairs['gain']:g}) against the exact best pair", "",
                   f"{pairs['count']} scenarios of the gnn-n10 distribution, seed {pairs['seed']} (the same as the "
                   "k = 2 section above); the gnn model picks greedily, each pick scored with the earlier one "
-                  "pinned, trained on pair labels.", "",
-                  "| agent | top-1 | within 1 % | mean (b − b*)/\\|b*\\| | median | ms / decision |",
-                  "|:---|---:|---:|---:|---:|---:|"]
-        res = pairs["results"]
-        for name in sorted(res, key=lambda n: (n != "oracle", -res[n]["top1"])):
-            lines.append(_row(name, res[name]))
-        lines.append("")
+                  "pinned, trained on pair labels.", "", *_table(pairs["results"]), ""]
     lines.append(END)
     return "\n".join(lines) + "\n"
 

@@ -297,8 +297,8 @@ class SwitchedSystem:
                 raise ValidationError("dwell", _describe(dwell), f"a list of {p} positive reals") from None
             if dwell_arr.shape != (p,):
                 raise ValidationError("dwell", f"{dwell_arr.size} values", f"{p} values, one per topology")
-            if not np.all(np.isfinite(dwell_arr)) or np.any(dwell_arr <= 0):
-                raise ValidationError("dwell", _describe(list(dwell)), "positive finite fractions")
+            if not np.all(np.isfinite(dwell_arr)) or np.any(dwell_arr <= 0) or np.any(dwell_arr > 1):
+                raise ValidationError("dwell", _describe(list(dwell)), "positive finite fractions (each ≤ 1)")
             if abs(dwell_arr.sum() - 1.0) > DWELL_SUM_TOL:
                 raise ValidationError("dwell", f"{_describe(list(dwell))} (sum {dwell_arr.sum()!r})",
                                       "fractions summing to 1")
