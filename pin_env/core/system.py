@@ -355,8 +355,8 @@ class SwitchedSystem:
             check_number_leaves(dwell, "dwell", 1)
             if dwell_arr.shape != (p,):
                 raise ValidationError("dwell", f"{dwell_arr.size} values", f"{p} values, one per topology")
-            if not np.all(np.isfinite(dwell_arr)) or np.any(dwell_arr <= 0):
-                raise ValidationError("dwell", describe_value(dwell), "positive finite fractions")
+            if not np.all(np.isfinite(dwell_arr)) or np.any(dwell_arr <= 0) or np.any(dwell_arr > 1):
+                raise ValidationError("dwell", describe_value(dwell), "positive finite fractions (each ≤ 1)")
             if abs(dwell_arr.sum() - 1.0) > DWELL_SUM_TOL:
                 raise ValidationError("dwell", f"{describe_value(dwell)} (sum {dwell_arr.sum()!r})",
                                       "fractions summing to 1")
