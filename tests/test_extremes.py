@@ -142,3 +142,20 @@ def test_gains_from_1e7_to_9e7():
         system = SwitchedSystem.from_adjacency(adj, A, lam, r=r, check_assumption=False)
         w = np.array([g, 0.0])
         assert_close(sync_speeds(system, w, T)[0], reference_speed(system, w, T, dps=80))
+
+
+@pytest.mark.parametrize("period, w_max", [(1.259940671497598e-241, 3.0964006070380634e154),
+                                           (1.259940671497598e-241, 2.6053958182724444e114),
+                                           (1.0, 1e-320)])
+def test_optimal_gain_at_extreme_periods_and_gains(period, w_max):
+    """Found by the fuzz harness after the merge of issues 13-18: overflow warnings inside R - I and Brent."""
+    from pin_env.core.ranking import optimal_gain
+    from pin_env.scenarios import load_scenario
+
+    system = load_scenario("paper-system-1").system
+    try:
+        w, b = optimal_gain(system, 1, period, 0.0, w_max, grid=5)
+    except PinEnvError as exc:          # a clear refusal is allowed; a warning or a non-finite answer is not
+        assert "extreme" in str(exc) or "period" in str(exc), exc
+    else:
+        assert 0.0 <= w <= w_max and np.isfinite(b)

@@ -100,7 +100,7 @@ def _scaled_expm1(G: np.ndarray, tau: float, scale: float) -> np.ndarray:
         phi = eye + (X @ phi) / j
     Y = (h / scale) * (G @ phi)                          # (e^X - I)/s
     for _ in range(doublings):                           # E(2X) = E^2 + 2E, in units of s
-        Y = scale * (Y @ Y) + 2.0 * Y
+        Y = (scale * Y) @ Y + 2.0 * Y             # scale first: Y alone may be huge
     return Y
 
 
@@ -138,7 +138,7 @@ def log_rho_near_identity(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
     sigma = _scaled_expm1(G[:, 0], float(taus[0]), scale)
     for k in range(1, p):
         Y = _scaled_expm1(G[:, k], float(taus[k]), scale)
-        sigma = Y + sigma + scale * (Y @ sigma)
+        sigma = Y + sigma + (scale * Y) @ sigma       # scale first: Y @ sigma may overflow
     if not np.all(np.isfinite(sigma)):
         raise PinEnvError("R - I of the period map is not finite in double precision; "
                           "the inputs are too extreme")

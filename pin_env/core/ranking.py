@@ -317,10 +317,13 @@ def optimal_gain(system: SwitchedSystem, node: int, period: object, w_min: float
 
     import scipy.optimize  # on first use: scipy.optimize is 40 % of `import pin_env` (benchmarks/bench_import.py)
 
-    res = scipy.optimize.minimize_scalar(speed_at, bounds=(left, right), method="bounded",
-                                         options={"xatol": xtol * max(1.0, right)})
+    if right <= xtol:                    # the whole bracket is below the tolerance: the grid point stands
+        return float(points[i]), float(b[i])
+    # searched in u = w / right (in [left/right, 1]): Brent's arithmetic overflows for gains near 1e154
+    res = scipy.optimize.minimize_scalar(lambda u: speed_at(u * right), bounds=(left / right, 1.0),
+                                         method="bounded", options={"xatol": xtol * max(1.0, right) / right})
     if res.fun < b[i]:
-        return float(res.x), float(res.fun)
+        return float(res.x * right), float(res.fun)
     return float(points[i]), float(b[i])
 
 
