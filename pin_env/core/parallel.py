@@ -238,7 +238,7 @@ class _Pool:
             self.close(kill=True)
             raise
 
-    def run(self, function: Callable, args_list: Sequence[tuple]) -> list:
+    def run(self, function: Callable, args_list: Sequence[tuple], on_done: Callable[[], Any] | None = None) -> list:
         """Results of ``function(*args)`` for every ``args`` in order; one task in flight per worker."""
         results: list[Any] = [None] * len(args_list)
         todo = iter(range(len(args_list)))
@@ -272,6 +272,8 @@ class _Pool:
                 if not ok:
                     raise value
                 results[index] = value
+                if on_done is not None:
+                    on_done()
                 assign(worker)
             for fd, (worker, _) in list(busy.items()):
                 if fd not in ready and worker.process.poll() is not None:
@@ -309,8 +311,11 @@ def _pool_of(size: int) -> _Pool:
     return _pool
 
 
-def map_tasks(function: Callable, args_list: Sequence[tuple], workers: int) -> list:
+def map_tasks(function: Callable, args_list: Sequence[tuple], workers: int,
+              on_done: Callable[[], Any] | None = None) -> list:
     """``[function(*args) for args in args_list]``, over ``workers`` worker processes.
+
+    ``on_done()``, if given, is called in this process after each finished task (progress bars).
 
     ``function`` must be a module-level function of an importable module (it is pickled
     by name) and its arguments and results picklable. Serial when ``workers <= 1``,
@@ -319,10 +324,15 @@ def map_tasks(function: Callable, args_list: Sequence[tuple], workers: int) -> l
     re-raised; the next call starts new ones.
     """
     if workers <= 1 or len(args_list) <= 1 or not parallel_allowed():
-        return [function(*args) for args in args_list]
+        results = []
+        for args in args_list:
+            results.append(function(*args))
+            if on_done is not None:
+                on_done()
+        return results
     with _lock:
         try:
-            return _pool_of(min(workers, len(args_list))).run(function, args_list)
+            return _pool_of(min(workers, len(args_list))).run(function, args_list, on_done)
         except BaseException:
             _kill()
             raise

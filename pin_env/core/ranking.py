@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pin_env.core.backends import Backend, map_shards, using_backend
 from pin_env.core.batched import batched_pays, candidate_stack, stacked_log_rho
 from pin_env.core.speed import _log_rho_auto, check_period
 from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real, describe_value
@@ -152,7 +153,8 @@ class Ranking:
 
 def rank_pinnings(system: SwitchedSystem, period: object, gains: object = (5.0,),
                   nodes: Sequence[int] | None = None, n_jobs: int | None = None,
-                  method: str = "auto", dense_max: int | None = None) -> Ranking:
+                  method: str = "auto", dense_max: int | None = None, backend: str | Backend | None = None,
+                  shards: int | None = None, on_done=None) -> Ranking:
     """Exact b of every single-node pinning on a gain grid, in one batched call.
 
     Parameters
@@ -174,6 +176,14 @@ def rank_pinnings(system: SwitchedSystem, period: object, gains: object = (5.0,)
         :mod:`pin_env.core.sparse`; ``system`` may be a ``SparseSwitchedSystem``).
     dense_max : int, optional
         Override of that threshold.
+    backend : {"serial", "processes", "ray"} or Backend, optional
+        Shard the candidates as tasks of this :mod:`pin_env.core.backends` backend (a name
+        is opened and closed around the call; "processes" uses ``n_jobs`` workers, "ray"
+        a local Ray or ``RAY_ADDRESS``'s; pass a ``RayBackend(address)`` to join another
+        cluster). Default: the ``n_jobs`` path. The speeds are bit-for-bit the same.
+    shards : int, optional
+        Number of tasks with ``backend`` (default: 4 per parallel slot); ``on_done()`` is
+        called after each.
 
     Returns
     -------
@@ -197,8 +207,14 @@ def rank_pinnings(system: SwitchedSystem, period: object, gains: object = (5.0,)
     w = np.zeros((cand.size * grid.size, system.num_nodes))
     rows = np.arange(w.shape[0])
     w[rows, np.repeat(cand, grid.size)] = np.tile(grid, cand.size)
-    log_rho = _log_rho_auto(system, w, T, n_jobs=n_jobs, method=method,
-                            dense_max=dense_max).reshape(cand.size, grid.size)
+    if backend is None:
+        log_rho = _log_rho_auto(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max)
+    else:
+        with using_backend(backend, workers=n_jobs) as runner:
+            parts = map_shards(runner, _log_rho_auto, w.shape[0],
+                               lambda a, b: (system, w[a:b], T, 1, method, dense_max), shards, on_done)
+        log_rho = np.concatenate(parts)
+    log_rho = log_rho.reshape(cand.size, grid.size)
     return Ranking(period=T, nodes=cand, gains=grid, log_radius=log_rho)
 
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pin_env.core.average import single_node_gain_matrix
+from pin_env.core.backends import Backend, map_shards, using_backend
 from pin_env.core.ranking import tie_tolerance
 from pin_env.core.speed import (
     _CHUNK_BYTES,
@@ -210,7 +211,8 @@ class SpeedSweep:
 
 
 def speed_sweep(system: SwitchedSystem, periods: object, gains: object = (5.0,),
-                nodes: Sequence[int] | None = None) -> SpeedSweep:
+                nodes: Sequence[int] | None = None, backend: str | Backend | None = None,
+                shards: int | None = None, on_done=None) -> SpeedSweep:
     """b_i(T) for every single-node candidate and gain on a grid of periods.
 
     Parameters
@@ -222,6 +224,10 @@ def speed_sweep(system: SwitchedSystem, periods: object, gains: object = (5.0,),
         Gain grid (default ``(5.0,)``).
     nodes : sequence of int, optional
         Candidate nodes (default: all).
+    backend : {"serial", "processes", "ray"} or Backend, optional
+        Shard the periods as tasks of this :mod:`pin_env.core.backends` backend (default:
+        in this process); ``shards`` tasks (default: 4 per parallel slot), ``on_done()``
+        after each. The speeds are bit-for-bit the same.
 
     Returns
     -------
@@ -239,5 +245,11 @@ def speed_sweep(system: SwitchedSystem, periods: object, gains: object = (5.0,),
     """
     T = check_periods(periods)
     w, cand, grid = single_node_gain_matrix(system, gains, nodes)
-    log_rho = log_radius_grid(system, w, T).reshape(T.size, cand.size, grid.size)
+    if backend is None:
+        log_rho = log_radius_grid(system, w, T)
+    else:
+        with using_backend(backend) as runner:
+            log_rho = np.concatenate(map_shards(runner, log_radius_grid, T.size, lambda a, b: (system, w, T[a:b]),
+                                                shards, on_done))
+    log_rho = log_rho.reshape(T.size, cand.size, grid.size)
     return SpeedSweep(periods=T, nodes=cand, gains=grid, log_radius=log_rho)
