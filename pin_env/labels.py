@@ -48,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from pin_env.core.backends import Backend, SerialBackend, default_shards, shard_ranges, using_backend
 from pin_env.core.ranking import rank_many
 from pin_env.errors import PinEnvError, ValidationError
 from pin_env.scenarios.generate import generate_scenario, validate_spec
@@ -82,7 +83,8 @@ def labelled_scenario(spec: dict, seed: int, index: int) -> Scenario:
 
 
 def label_scenarios(spec: dict, count: int, seed: int = 0, *,
-                    progress: Callable[[int], Any] | bool = False) -> dict[str, np.ndarray]:
+                    progress: Callable[[int], Any] | bool = False, backend: str | Backend | None = None,
+                    shards: int | None = None) -> dict[str, np.ndarray]:
     """Draw ``count`` scenarios from a generator spec and label them with the exact b of every candidate.
 
     Parameters
@@ -95,7 +97,13 @@ def label_scenarios(spec: dict, count: int, seed: int = 0, *,
         Scenario i is ``generate_scenario(spec, numpy.random.default_rng([seed, i]))``.
     progress : bool or callable
         True: a tqdm bar on stderr (if tqdm is installed); a callable is called with the
-        number of scenarios finished after every batch.
+        number of scenarios finished after every batch (every task with a backend).
+    backend : {"serial", "processes", "ray"} or Backend, optional
+        Shard the scenarios as tasks of this :mod:`pin_env.core.backends` backend
+        (default: serial, BATCH scenarios at a time); ``shards`` tasks (default: 4 per
+        parallel slot). The arrays are bit-for-bit those of the serial run
+        (:func:`~pin_env.core.ranking.rank_many` gives each scenario the same values
+        whatever else is in its batch).
 
     Returns
     -------
@@ -134,34 +142,51 @@ def label_scenarios(spec: dict, count: int, seed: int = 0, *,
         "coupling": np.zeros((C, n, n)),
         "gains": np.zeros((C, G)),
     }
-    bar, report = _progress(progress, C)
-    try:
-        for start in range(0, C, BATCH):
-            stop = min(C, start + BATCH)
-            scenarios = [labelled_scenario(full, s, i) for i in range(start, stop)]
-            speeds = rank_many([(sc.system, sc.period, sc.gains) for sc in scenarios])
-            for c, (sc, b) in enumerate(zip(scenarios, speeds, strict=True), start=start):
-                system = sc.system
-                N, p = system.num_nodes, system.num_topologies
-                out["speeds"][c, :N] = b
-                out["num_nodes"][c] = N
-                out["adjacency"][c, :p, :N, :N] = system.adjacency
-                out["topology_mask"][c, :p] = True
-                out["dwell"][c, :p] = system.dwell
-                out["period"][c] = sc.period
-                out["r"][c] = system.r
-                out["A"][c] = system.A
-                out["coupling"][c] = system.coupling
-                out["gains"][c] = sc.gains
-            report(stop)
-    finally:
-        if bar is not None:
-            bar.close()
+    with using_backend(backend) as runner:
+        bar, report = _progress(progress, C)
+        done = [0]
+        ranges = [(a, min(C, a + BATCH)) for a in range(0, C, BATCH)]
+        if shards is not None or not isinstance(runner, SerialBackend):   # finer tasks for a parallel backend
+            ranges = shard_ranges(C, shards or default_shards(runner, C))
+
+        def finished() -> None:
+            done[0] += 1
+            report(sum(b - a for a, b in ranges[:done[0]]))   # scenarios in the tasks finished so far
+
+        try:
+            parts = runner.map(_label_range, [(full, s, a, b) for a, b in ranges], on_done=finished)
+        finally:
+            if bar is not None:
+                bar.close()
+    for (start, _), rows in zip(ranges, parts, strict=True):
+        for c, (sc, b) in enumerate(rows, start=start):
+            system = sc.system
+            N, p = system.num_nodes, system.num_topologies
+            out["speeds"][c, :N] = b
+            out["num_nodes"][c] = N
+            out["adjacency"][c, :p, :N, :N] = system.adjacency
+            out["topology_mask"][c, :p] = True
+            out["dwell"][c, :p] = system.dwell
+            out["period"][c] = sc.period
+            out["r"][c] = system.r
+            out["A"][c] = system.A
+            out["coupling"][c] = system.coupling
+            out["gains"][c] = sc.gains
     if out["topology_mask"].all():
         del out["topology_mask"]
     out["spec"] = np.array(json.dumps(full, sort_keys=True))
     out["seed"] = np.array(s, dtype=np.int64)
     return out
+
+
+def _label_range(full: dict, seed: int, start: int, stop: int) -> list[tuple[Scenario, np.ndarray]]:
+    """(scenario, b of its candidates) for scenarios start..stop−1, ranked BATCH at a time (one task)."""
+    rows: list[tuple[Scenario, np.ndarray]] = []
+    for a in range(start, stop, BATCH):
+        scenarios = [labelled_scenario(full, seed, i) for i in range(a, min(stop, a + BATCH))]
+        speeds = rank_many([(sc.system, sc.period, sc.gains) for sc in scenarios])
+        rows.extend(zip(scenarios, speeds, strict=True))
+    return rows
 
 
 def _progress(progress: Callable[[int], Any] | bool, total: int):

@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import copy
 import math
-import multiprocessing
 import os
 import sys
 import time
@@ -48,6 +47,8 @@ import numpy as np
 
 from agents.base import Agent, make_agent, registered_agents
 from agents.loading import load_model
+from pin_env.cli import backend_from_args
+from pin_env.core.backends import Backend, SerialBackend, default_shards, shard_ranges, using_backend
 from pin_env.core.ranking import Ranking, rank_pinnings
 from pin_env.core.speed import sync_speed
 from pin_env.core.system import Pinning
@@ -285,21 +286,16 @@ def _evaluate_scenario(agents: Mapping[str, Agent], scenario: Scenario, seed: in
     return rows
 
 
-# --- worker processes (fork: the agents are inherited, not pickled) -----------------------------
-_WORK: tuple | None = None
-
-
-def _init_worker() -> None:
-    from threadpoolctl import threadpool_limits
-
-    threadpool_limits(limits=1)
+# --- shards (tasks of a pin_env.core.backends backend) -----------------------------------------
+def _evaluate_shard(agents: Mapping[str, Agent], scenarios: Sequence[Scenario], seeds: Sequence[int],
+                    start: int) -> list[dict]:
+    """The rows of scenarios ``start``, ``start + 1``, ... (one task: the agents travel pickled)."""
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
-
-
-def _work(index: int) -> tuple[int, list[dict]]:
-    agents, scenarios, seeds = _WORK
-    return index, _evaluate_scenario(agents, scenarios[index], seeds[index], index)
+    rows: list[dict] = []
+    for offset, (scenario, seed) in enumerate(zip(scenarios, seeds, strict=True)):
+        rows.extend(_evaluate_scenario(agents, scenario, seed, start + offset))
+    return rows
 
 
 def default_workers() -> int:
@@ -425,7 +421,8 @@ def _incompatible(agent: Agent, scenarios: Sequence[Scenario]) -> str | None:
 
 def evaluate_agents(agents: Mapping[str, Agent], scenarios: Suite | Sequence[Scenario], *,
                     seeds: Sequence[int] | None = None, workers: int = 1, progress: bool = False,
-                    name: str | None = None, skip_incompatible: bool = True) -> Evaluation:
+                    name: str | None = None, skip_incompatible: bool = True,
+                    backend: str | Backend | None = None, shards: int | None = None) -> Evaluation:
     """Score every agent on every scenario against the exact oracle.
 
     Parameters
@@ -437,9 +434,15 @@ def evaluate_agents(agents: Mapping[str, Agent], scenarios: Suite | Sequence[Sce
     seeds : sequence of int, optional
         The seed each agent is reset with before each scenario (default: the suite's, or 0..n−1).
     workers : int
-        Processes over scenarios (fork; 1: this process). The results do not depend on it.
+        Processes over scenarios with the default backend (1: this process; k: the local
+        worker pool of :mod:`pin_env.core.parallel`, the agents pickled). The results do not
+        depend on it.
     progress : bool
-        A tqdm bar over scenarios.
+        A tqdm bar over scenarios (advanced as each task finishes).
+    backend : {"serial", "processes", "ray"} or Backend, optional
+        Where the scenario shards run (:mod:`pin_env.core.backends`; default: "processes"
+        if ``workers > 1`` else "serial"). Every row but ``time_ms`` is bit-for-bit the
+        same whatever the backend and ``shards`` (default: 4 per parallel slot).
     skip_incompatible : bool
         Skip (and report) an agent with ``incompatibility()`` (a policy) whose layout some
         scenario does not fit; False: raise.
@@ -483,23 +486,17 @@ def evaluate_agents(agents: Mapping[str, Agent], scenarios: Suite | Sequence[Sce
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(items), desc=label, unit="scenario", disable=not progress, leave=True)
-        use_fork = workers > 1 and len(items) > 1 and "fork" in multiprocessing.get_all_start_methods()
-        with threadpool_limits(limits=1), bar:
-            if use_fork:
-                global _WORK
-                _WORK = (active, items, seeds)
-                try:
-                    ctx = multiprocessing.get_context("fork")
-                    with ctx.Pool(min(workers, len(items)), initializer=_init_worker) as pool:
-                        for _, rows in pool.imap(_work, range(len(items))):
-                            records.extend(rows)
-                            bar.update()
-                finally:
-                    _WORK = None
-            else:
-                for i, sc in enumerate(items):
-                    records.extend(_evaluate_scenario(active, sc, seeds[i], i))
-                    bar.update()
+        if backend is None:
+            backend = "processes" if workers > 1 and len(items) > 1 else "serial"
+        with threadpool_limits(limits=1), bar, using_backend(backend, workers=workers) as runner:
+            serial = isinstance(runner, SerialBackend)       # serially: one scenario a task (a smooth bar)
+            ranges = shard_ranges(len(items), shards or (len(items) if serial else default_shards(runner, len(items))))
+            sizes = iter([stop - first for first, stop in ranges])
+            parts = runner.map(_evaluate_shard, [(active, items[first:stop], seeds[first:stop], first)
+                                                 for first, stop in ranges],
+                               on_done=lambda: bar.update(next(sizes)))
+        for rows in parts:
+            records.extend(rows)
     return Evaluation(name=label, agents=list(active), records=records, skipped=skipped, suite=suite,
                       wall_seconds=time.perf_counter() - start)
 
@@ -577,11 +574,16 @@ def run_cli(args) -> int:
     suites = suites_from_args(args)
     results = []
     total = time.perf_counter()
-    for suite in suites:
-        result = evaluate_agents(agents, suite, workers=workers, progress=not args.no_progress)
-        results.append(result)
-        print(f"\n## {suite.title} ({len(suite)} scenarios, {result.wall_seconds:.1f} s)\n")
-        print(result.table())
+    backend = backend_from_args(args, workers=workers if args.backend != "ray" else args.workers)
+    try:
+        for suite in suites:
+            result = evaluate_agents(agents, suite, workers=workers, progress=not args.no_progress, backend=backend)
+            results.append(result)
+            print(f"\n## {suite.title} ({len(suite)} scenarios, {result.wall_seconds:.1f} s)\n")
+            print(result.table())
+    finally:
+        if backend is not None:
+            backend.close()
     pairs = None
     if args.pair_policy:
         pairs = evaluate_pairs(args.pair_policy, _check_count(args.pair_count, "--pair-count"))
@@ -649,7 +651,9 @@ def _command_line(args) -> str:
     for name in args.suite or []:
         parts += ["--suite", name]
     for flag, value in (("--count", args.count), ("--seed", args.seed), ("--spec", args.spec),
-                        ("--scenario", args.scenario), ("--agents", args.agents), ("--workers", args.workers)):
+                        ("--scenario", args.scenario), ("--agents", args.agents), ("--workers", args.workers),
+                        ("--backend", getattr(args, "backend", None)),
+                        ("--ray-address", getattr(args, "ray_address", None))):
         if value is not None:
             parts += [flag, str(value)]
     if args.periods is not None:

@@ -86,7 +86,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.simplefilter("default")
         try:
             status = int(args.run(args) or 0)
-        except (PinEnvError, ValueError, OSError) as exc:      # the error line alone, no warnings before it
+        except (PinEnvError, ValueError, OSError, UsageError) as exc:  # the error line alone, no warnings before it
             return _fail(str(exc))
         except RecursionError:
             return _fail("the input is nested too deeply")
@@ -98,6 +98,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     for warning in caught:                                    # after the output, one line each
         print(f"pin-env: warning: {printable(warning.message)}", file=sys.stderr)
     return status
+
+
+def add_backend_arguments(p: argparse.ArgumentParser) -> None:
+    """``--backend serial|processes|ray`` and ``--ray-address ADDR`` (see :mod:`pin_env.core.backends`)."""
+    p.add_argument("--backend", choices=("serial", "processes", "ray"), default=None,
+                   help="where the shards run: serial, the local worker processes, or Ray (a local Ray, or the "
+                   "cluster of --ray-address / RAY_ADDRESS); the results are the same")
+    p.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="with --backend ray: join the Ray cluster at HOST:PORT (default: RAY_ADDRESS, else start "
+                   "a local Ray for this command and stop it after)")
+
+
+def backend_from_args(args: argparse.Namespace, workers: int | None = None):
+    """The open backend ``--backend``/``--ray-address`` name (None without --backend); the caller closes it."""
+    from pin_env.core.backends import make_backend
+
+    if args.backend is None:
+        if args.ray_address is not None:
+            raise UsageError("--ray-address needs --backend ray")
+        return None
+    if args.ray_address is not None and args.backend != "ray":
+        raise UsageError("--ray-address needs --backend ray")
+    return make_backend(args.backend, workers=workers, address=args.ray_address)
 
 
 def load_scenario_arg(source: str):

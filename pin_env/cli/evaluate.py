@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 
+from pin_env.cli import add_backend_arguments
 from pin_env.errors import PinEnvError
 
 #: The scenario sets of ``training.evaluate.SUITES`` (listed here so that --help needs no checkout).
@@ -50,7 +51,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pair-count", type=int, default=100, metavar="N",
                    help="scenarios of the k = 2 section (default 100)")
     p.add_argument("--workers", type=int, default=None, metavar="K",
-                   help="processes over scenarios (default: min(2, CPUs)); results do not depend on it")
+                   help="processes over scenarios (default: min(2, CPUs)); results do not depend on it; with "
+                   "--backend ray: the CPUs of a local Ray")
+    add_backend_arguments(p)
     p.add_argument("--out", default=None, metavar="DIR",
                    help="write DIR/results.md, DIR/results/*.csv and DIR/figures/results_*.png")
     p.add_argument("--no-plots", action="store_true", help="with --out: no figures")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from pin_env.cli import add_backend_arguments, backend_from_args
 from pin_env.errors import ValidationError
 from pin_env.labels import check_output_path, label_scenarios, write_labels
 from pin_env.scenarios.generate import load_spec
@@ -21,6 +22,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="FILE.npz", help="output file (written atomically)")
     p.add_argument("--force", action="store_true", help="replace an existing output file")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_backend_arguments(p)
+    p.add_argument("--jobs", type=int, default=None, metavar="K",
+                   help="with --backend processes/ray: the worker processes / the CPUs of a local Ray")
     p.set_defaults(run=run)
 
 
@@ -31,7 +35,12 @@ def run(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise ValidationError("--seed", args.seed, "an integer ≥ 0")
     check_output_path(args.out, args.force)          # fail before the work, not after it
-    data = label_scenarios(spec, args.count, args.seed, progress=not args.no_progress)
+    backend = backend_from_args(args, workers=args.jobs)
+    if backend is None:
+        data = label_scenarios(spec, args.count, args.seed, progress=not args.no_progress)
+    else:
+        with backend:
+            data = label_scenarios(spec, args.count, args.seed, progress=not args.no_progress, backend=backend)
     path = write_labels(args.out, data, force=args.force)
     print(f"wrote {data['speeds'].shape[0]} labelled scenarios to {path}", file=sys.stderr)
     return 0

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from pin_env.cli import load_scenario_arg, print_json, printable
+from pin_env.cli import add_backend_arguments, backend_from_args, load_scenario_arg, print_json, printable
+from pin_env.core.backends import default_shards, task_bar
 from pin_env.core.ranking import rank_pinnings
 
 
@@ -18,7 +19,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="a pinning gain; repeat for a grid (default: the scenario's gains)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--jobs", type=int, default=None, metavar="K",
-                   help="worker processes: 1 serial, -1 every core (default: automatic, by the estimated work)")
+                   help="worker processes: 1 serial, -1 every core (default: automatic, by the estimated work); "
+                   "with --backend processes/ray: the workers / the CPUs of a local Ray")
+    add_backend_arguments(p)
+    p.add_argument("--no-progress", action="store_true", help="with --backend: no progress bar over tasks")
     p.set_defaults(run=run)
 
 
@@ -26,7 +30,19 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario_arg(args.scenario)
     period = scenario.require_period(args.period)
     gains = args.gain if args.gain else scenario.gains
-    ranking = rank_pinnings(scenario.system, period, gains, n_jobs=args.jobs)
+    backend = backend_from_args(args, workers=args.jobs)
+    if backend is None:
+        ranking = rank_pinnings(scenario.system, period, gains, n_jobs=args.jobs)
+    else:
+        with backend:
+            shards = default_shards(backend, scenario.system.num_nodes * len(gains))
+            bar, on_done = task_bar(shards, "rank", enabled=not args.no_progress)
+            try:
+                ranking = rank_pinnings(scenario.system, period, gains, n_jobs=args.jobs, backend=backend,
+                                        shards=shards, on_done=on_done)
+            finally:
+                if bar is not None:
+                    bar.close()
     if args.json:
         print_json(ranking.to_dict())
         return 0

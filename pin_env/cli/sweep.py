@@ -9,7 +9,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pin_env.cli import load_scenario_arg, printable
+from pin_env.cli import add_backend_arguments, backend_from_args, load_scenario_arg, printable
+from pin_env.core.backends import default_shards, task_bar
 from pin_env.core.sweep import period_grid, speed_sweep
 from pin_env.errors import ValidationError
 
@@ -26,6 +27,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="a pinning gain; repeat for a grid (default: the scenario's gains)")
     p.add_argument("--csv", metavar="FILE", default=None, help="write the sweep as CSV to FILE")
     p.add_argument("--plot", metavar="FILE", default=None, help="write the figure to FILE (.png or .svg)")
+    add_backend_arguments(p)
+    p.add_argument("--jobs", type=int, default=None, metavar="K",
+                   help="with --backend processes/ray: the worker processes / the CPUs of a local Ray")
+    p.add_argument("--no-progress", action="store_true", help="with --backend: no progress bar over tasks")
     p.set_defaults(run=run)
 
 
@@ -50,7 +55,18 @@ def run(args: argparse.Namespace) -> int:
     gains = args.gain if args.gain else scenario.gains
     if args.plot is not None and Path(args.plot).suffix.lower() not in (".png", ".svg", ".pdf"):
         raise ValidationError("--plot", repr(args.plot), "a file name ending in .png, .svg or .pdf")
-    sweep = speed_sweep(scenario.system, periods, gains)
+    backend = backend_from_args(args, workers=args.jobs)
+    if backend is None:
+        sweep = speed_sweep(scenario.system, periods, gains)
+    else:
+        with backend:
+            shards = default_shards(backend, periods.size)
+            bar, on_done = task_bar(shards, "sweep", enabled=not args.no_progress)
+            try:
+                sweep = speed_sweep(scenario.system, periods, gains, backend=backend, shards=shards, on_done=on_done)
+            finally:
+                if bar is not None:
+                    bar.close()
     if args.csv is not None:
         Path(args.csv).write_text(sweep.to_csv(), encoding="utf-8")
     if args.plot is not None:
