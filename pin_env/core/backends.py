@@ -27,7 +27,8 @@ running cluster (``ray start --head``). An unreachable address fails within
 A task that raises is retried once (``max_retries=1, retry_exceptions=True``); a second
 failure raises :class:`~pin_env.errors.PinEnvError` naming the task. Any exception while
 waiting (``KeyboardInterrupt`` included) cancels the pending tasks (``ray.cancel(...,
-force=True)``) and, if this backend started Ray, shuts it down before it is re-raised.
+force=True)``); a ``KeyboardInterrupt`` also shuts down a Ray this backend started before
+it is re-raised (the commands close their backend on every exit).
 Ray workers get one BLAS thread each and the checkout on ``PYTHONPATH`` (so that the
 ``training`` and ``agents`` packages of a checkout import there); on a multi-machine
 cluster pin_env must be installed on every node (see docs/scale-out.md).
@@ -181,7 +182,9 @@ class RayBackend(Backend):
         self._ray = ray
         self.started = False       # this backend started a local Ray (and shuts it down)
         self.connected = False     # this backend called ray.init (and disconnects)
-        if ray.is_initialized():
+        if address not in (None, "local", "auto"):
+            _check_reachable(address)
+        if ray.is_initialized():   # this process is connected already: that Ray runs the tasks
             return
         address = address or os.environ.get("RAY_ADDRESS") or None
         package_root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -191,7 +194,7 @@ class RayBackend(Backend):
                    "configure_logging": True}
         if address not in (None, "local"):
             if address != "auto":
-                _check_reachable(address)
+                _check_reachable(address)   # RAY_ADDRESS's (ray.init would retry for a minute)
             try:
                 ray.init(address=address, **options)
             except (ConnectionError, RuntimeError) as exc:
@@ -229,11 +232,11 @@ class RayBackend(Backend):
                                           ) from None
                     if on_done is not None:
                         on_done()
-        except BaseException:
+        except BaseException as exc:
             for ref in pending:
                 with contextlib.suppress(Exception):
                     ray.cancel(ref, force=True)
-            if self.started:
+            if self.started and isinstance(exc, KeyboardInterrupt):   # Ctrl-C: stop the Ray started here
                 self.close()
             raise
         return results

@@ -88,10 +88,28 @@ def stiff(norm_total: np.ndarray, log_rho: np.ndarray) -> np.ndarray:
 
 
 def _scaled_expm1(G: np.ndarray, tau: float, scale: float) -> np.ndarray:
-    """:math:`(e^{\\tau G} - I)/s` for a stack G (C, m, m), s = ``scale``, never forming :math:`e^{\\tau G}`."""
+    """:math:`(e^{\\tau G} - I)/s` for a stack G (C, m, m), s = ``scale``, never forming :math:`e^{\\tau G}`.
+
+    The number of squarings is chosen per matrix (by its own norm), so each slice of the
+    result is the same whatever else is in the stack (sharded and batched runs agree bit for bit).
+    """
     C, m, _ = G.shape
-    norm = float(tau * np.abs(G).sum(axis=1).max()) if G.size else 0.0
-    doublings = max(0, math.ceil(math.log2(norm / _PHI_THETA))) if norm > _PHI_THETA else 0
+    norms = tau * np.abs(G).sum(axis=1).max(axis=1) if G.size else np.zeros(C)
+    doublings = np.zeros(C, dtype=int)
+    big = norms > _PHI_THETA
+    doublings[big] = [max(0, math.ceil(math.log2(float(x) / _PHI_THETA))) for x in norms[big]]
+    if not big.any():
+        return _scaled_expm1_squarings(G, tau, scale, 0)
+    out = np.empty(G.shape, dtype=np.result_type(G.dtype, float))
+    for d in np.unique(doublings):
+        rows = doublings == d
+        out[rows] = _scaled_expm1_squarings(G[rows], tau, scale, int(d))
+    return out
+
+
+def _scaled_expm1_squarings(G: np.ndarray, tau: float, scale: float, doublings: int) -> np.ndarray:
+    """:func:`_scaled_expm1` of a stack with a fixed number of squarings."""
+    m = G.shape[-1]
     h = tau / 2.0**doublings
     X = h * G
     eye = np.eye(m, dtype=G.dtype)
