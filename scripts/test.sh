@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# The test command: set up .venv if needed, then lint and run the whole test suite.
+# The test command: set up .venv if needed, then lint and run the whole test suite; then the RLlib
+# tests in their own venv (.venv-rllib: RLlib pins another gymnasium; about 75 s to build, 1.7 GB).
+# PIN_ENV_SKIP_RLLIB=1 leaves the RLlib step out (local runs only; CI runs it).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -7,3 +9,7 @@ bash scripts/setup.sh
 export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 MPLBACKEND=Agg
 .venv/bin/ruff check .
 .venv/bin/python -m pytest -n "${PYTEST_WORKERS:-2}" "$@"
+if [ "${PIN_ENV_SKIP_RLLIB:-0}" != "1" ]; then
+  bash scripts/setup.sh --rllib
+  .venv-rllib/bin/python -m pytest -p no:cacheprovider tests_rllib
+fi
