@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from process_marks import marked_processes, wait_gone
 
 import training.evaluate as ev
 from pin_env.cli import main
@@ -162,36 +163,11 @@ def test_unreachable_address_is_one_line_and_status_2(capsys):
 
 
 # --- the command line, in a subprocess that starts its own Ray ----------------------------------
-def _marked_processes(mark: str) -> list[int]:
-    """PIDs of live processes whose environment holds ``PIN_ENV_TEST_MARK=mark`` (the command and its Ray)."""
-    needle = f"PIN_ENV_TEST_MARK={mark}".encode()
-    pids = []
-    for pid in os.listdir("/proc"):
-        if not pid.isdigit():
-            continue
-        try:
-            with open(f"/proc/{pid}/environ", "rb") as f:
-                if needle in f.read().split(b"\0"):
-                    with open(f"/proc/{pid}/stat") as s:
-                        if s.read().rsplit(")", 1)[1].split()[0] != "Z":
-                            pids.append(int(pid))
-        except OSError:
-            continue
-    return pids
-
-
 def _cli(args: list[str], mark: str, temp: str) -> subprocess.Popen:
     env = dict(os.environ, PIN_ENV_TEST_MARK=mark, RAY_TMPDIR=temp, PYTHONPATH=str(ROOT))
     env.pop("RAY_ADDRESS", None)
     return subprocess.Popen([sys.executable, "-m", "pin_env", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env, cwd=ROOT, start_new_session=True)
-
-
-def _wait_gone(mark: str, seconds: float = 30.0) -> list[int]:
-    deadline = time.monotonic() + seconds
-    while (left := _marked_processes(mark)) and time.monotonic() < deadline:
-        time.sleep(0.2)
-    return left
 
 
 def _kill_group(proc: subprocess.Popen) -> None:
@@ -214,7 +190,7 @@ def test_cli_on_ray_matches_serial_and_leaves_no_ray_process():
     serial = subprocess.run([sys.executable, "-m", "pin_env", *args], capture_output=True, text=True, cwd=ROOT,
                             timeout=120)
     assert out == serial.stdout
-    assert _wait_gone(mark) == [], "Ray processes outlived the command that started them"
+    assert wait_gone(mark) == [], "Ray processes outlived the command that started them"
 
 
 @pytest.mark.slow
@@ -227,7 +203,7 @@ def test_ctrl_c_cancels_the_tasks_and_stops_the_ray_the_command_started():
         deadline = time.monotonic() + 120
         tasks = []
         while time.monotonic() < deadline and proc.poll() is None and not tasks:
-            tasks = [p for p in _marked_processes(mark) if _cmdline(p).startswith("ray::run_task")]
+            tasks = [p for p in marked_processes(mark) if _cmdline(p).startswith("ray::run_task")]
             time.sleep(0.2)
         assert tasks, "no Ray task started"
         os.killpg(proc.pid, signal.SIGINT)                  # a terminal's Ctrl-C: the command's process group
@@ -236,7 +212,7 @@ def test_ctrl_c_cancels_the_tasks_and_stops_the_ray_the_command_started():
         _kill_group(proc)
     assert proc.returncode == 130, err
     assert err.strip().splitlines()[-1] == "pin-env: interrupted"
-    assert _wait_gone(mark) == [], "Ray processes outlived the interrupted command"
+    assert wait_gone(mark) == [], "Ray processes outlived the interrupted command"
 
 
 def _cmdline(pid: int) -> str:

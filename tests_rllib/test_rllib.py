@@ -12,30 +12,16 @@ import json
 import os
 import subprocess
 import sys
-import time
 import uuid
 from pathlib import Path
 
 import pytest
 
+from tests.process_marks import wait_gone
+
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--num-env-runners", "1", "--batch-size", "64", "--minibatch-size", "32", "--epochs", "1",
          "--eval-episodes", "4"]
-
-
-def _marked(mark: str) -> list[int]:
-    needle = f"PIN_ENV_TEST_MARK={mark}".encode()
-    found = []
-    for pid in filter(str.isdigit, os.listdir("/proc")):
-        try:
-            with open(f"/proc/{pid}/environ", "rb") as f:
-                if needle in f.read().split(b"\0"):
-                    with open(f"/proc/{pid}/stat") as s:
-                        if s.read().rsplit(")", 1)[1].split()[0] != "Z":
-                            found.append(int(pid))
-        except OSError:
-            continue
-    return found
 
 
 def _train(*args: str) -> subprocess.CompletedProcess:
@@ -44,10 +30,7 @@ def _train(*args: str) -> subprocess.CompletedProcess:
     env.pop("RAY_ADDRESS", None)
     out = subprocess.run([sys.executable, "-m", "training.rllib", *args, *SMALL], capture_output=True, text=True,
                          cwd=ROOT, env=env, timeout=300, start_new_session=True)
-    deadline = time.monotonic() + 30
-    while _marked(mark) and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert _marked(mark) == [], "Ray processes outlived training.rllib"
+    assert wait_gone(mark) == [], "Ray processes outlived training.rllib"
     return out
 
 

@@ -122,12 +122,7 @@ class SerialBackend(Backend):
     name = "serial"
 
     def map(self, function, args_list, on_done=None):
-        out = []
-        for args in args_list:
-            out.append(function(*args))
-            if on_done is not None:
-                on_done()
-        return out
+        return map_tasks(function, args_list, 1, on_done=on_done)    # workers=1: in this process, in order
 
 
 class ProcessBackend(Backend):
