@@ -191,7 +191,10 @@ def load_scorer(path: str, spec: dict, k: int | None):
         from pin_env.policies.agent import load_model as load_network
 
         net, meta = load_network(path)
-        agent = GraphPolicyAgent(net, rotations=int(meta.get("rotations", 1)), name="policy")
+        agent = GraphPolicyAgent(net, rotations=int(meta.get("rotations", 1)), name="policy",
+                                 controllers=int(meta.get("controllers", 0)), rounds=int(meta.get("rounds", 1)))
+        if agent.controllers and k is not None and k != agent.controllers:
+            raise _ModelMismatch(f"--k {k}: {path} plays k = {agent.controllers} controllers")
         return agent, int(meta.get("k", 1)) if k is None else k
     from stable_baselines3 import PPO
 

@@ -22,6 +22,8 @@ from pathlib import Path
 from training.pretrain import EVAL_FIELDS
 
 CONF = Path(__file__).resolve().parent / "hyperparams" / "ppo_gnn.yml"
+#: ``--env pin_env/multi_pinning-v0``: the k controllers (MultiControllerGraphPolicy), through SuperSuit.
+MARL_CONF = Path(__file__).resolve().parent / "hyperparams" / "gnn_marl.yml"
 BUDGET_ENVS = ("pin_env/PinningBudget-v0",)
 
 
@@ -33,6 +35,9 @@ def pretrained_baseline(model, pretrained: Path, env_id: str, ppo_run: Path, epi
     from pin_env.policies.agent import load_model
     from training.callbacks import evaluate_on_env
 
+    from training.callbacks import evaluate_on_parallel_env
+    from training.train import MULTI_AGENT_ENVS
+
     info = json.loads(ppo_run.read_text())
     kwargs = dict(info["env_kwargs"], oracle_in_info=True)
     seeds = list(range(10**6, 10**6 + episodes))  # training.train's default --eval-seed
@@ -40,9 +45,18 @@ def pretrained_baseline(model, pretrained: Path, env_id: str, ppo_run: Path, epi
     trained = {k: v.clone() for k, v in model.policy.net.state_dict().items()}
     model.policy.net.load_state_dict(net.state_dict())
     try:
+        if env_id in MULTI_AGENT_ENVS:
+            from pin_env.envs import multi_pinning
+
+            return evaluate_on_parallel_env(model, lambda: multi_pinning.parallel_env(**kwargs), seeds)
         return evaluate_on_env(model, lambda: gym.make(env_id, **kwargs), seeds)
     finally:
         model.policy.net.load_state_dict(trained)
+
+
+def _read_csv(path: Path) -> list[dict]:
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
 
 
 def merged_eval_rows(pretrain_csv: Path, ppo_csv: Path, pretrain_seconds: float,
@@ -50,14 +64,14 @@ def merged_eval_rows(pretrain_csv: Path, ppo_csv: Path, pretrain_seconds: float,
     """The pretraining rows, then the PPO rows in the same columns (``samples``: env steps after
     pretraining's samples; ``seconds``: wall time since PPO started plus the pretraining time); ``baseline``
     (the pretrained network on PPO's evaluation seeds) is PPO's step-0 row."""
-    rows = list(csv.DictReader(pretrain_csv.open())) if pretrain_csv.exists() else []
+    rows = _read_csv(pretrain_csv) if pretrain_csv.exists() else []
     base = int(rows[-1]["samples"]) if rows else 0
     if baseline is not None:
         rows.append({"phase": "ppo", "step": 0, "samples": base, "seconds": pretrain_seconds,
                      "top1": baseline["top1"], "within_1pct": "", "normalized_regret": baseline["normalized_regret"],
                      "median_normalized_regret": "", "loss": ""})
     if ppo_csv.exists():
-        ppo = list(csv.DictReader(ppo_csv.open()))
+        ppo = _read_csv(ppo_csv)
         t0 = float(ppo[0]["wall_time"]) if ppo else 0.0
         for r in ppo:
             rows.append({"phase": "ppo", "step": r["timesteps"], "samples": base + int(r["timesteps"]),
@@ -91,9 +105,18 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     _, meta = load_model(pre / "model.pt")
-    section = dict(yaml.safe_load(CONF.read_text())[args.env])
+    multi = args.env in train.MULTI_AGENT_ENVS
+    section = dict(yaml.safe_load((MARL_CONF if multi else CONF).read_text())[args.env])
     budget = args.env in BUDGET_ENVS
-    section["policy_kwargs"] = f"dict(pretrained={str(pre / 'model.pt')!r}, budget={budget})"
+    if multi:  # the controllers and rounds of the env section
+        env_kwargs = section["env_kwargs"]
+        k, rounds = int(env_kwargs.get("num_controllers", 2)), int(env_kwargs.get("rounds", 1))
+        section["policy_kwargs"] = (f"dict(pretrained={str(pre / 'model.pt')!r}, controllers={k}, "
+                                    f"rounds={rounds}, temperature=0.25)")
+        extra = {"k": k, "controllers": k, "rounds": rounds}
+    else:
+        section["policy_kwargs"] = f"dict(pretrained={str(pre / 'model.pt')!r}, budget={budget})"
+        extra = {"k": 2 if budget else meta.get("k", 1)}
     conf = out / "ppo_conf.yml"
     conf.write_text(yaml.safe_dump({args.env: section}, sort_keys=False))
     cmd = ["--algo", "ppo", "--env", args.env, "--conf-file", str(conf), "--timesteps", str(args.timesteps),
@@ -113,8 +136,7 @@ def main(argv: list[str] | None = None) -> int:
 
     model = PPO.load(out / "ppo" / "model.zip", device="cpu")
     baseline = pretrained_baseline(model, pre / "model.pt", args.env, out / "ppo" / "run.json", args.eval_episodes)
-    save_model(out / "model.pt", model.policy.net, dict(meta, k=2 if budget else meta.get("k", 1),
-                                                        trained_on="supervised oracle labels, then PPO"))
+    save_model(out / "model.pt", model.policy.net, dict(meta, **extra, trained_on="supervised oracle labels, then PPO"))
     pre_info = json.loads((pre / "run.json").read_text())
     ppo_info = json.loads((out / "ppo" / "run.json").read_text())
     rows = merged_eval_rows(pre / "eval.csv", out / "ppo" / "eval.csv", pre_info["train_seconds_total"], baseline)

@@ -139,15 +139,15 @@ def parse_policy_kwargs(text: str | dict | None) -> dict:
 
 def _resolve_policy(name):
     """An SB3 alias ("MlpPolicy") stays a string; a class of :mod:`training.policies` or of
-    :mod:`pin_env.policies.sb3` (``GraphActorCriticPolicy``) is looked up."""
+    :mod:`pin_env.policies.sb3` (``GraphActorCriticPolicy``, ``MultiControllerGraphPolicy``) is looked up."""
     from training import policies
 
     if isinstance(name, str) and name.split(".")[-1] in policies.__all__ and name.endswith("Policy"):
         return getattr(policies, name.split(".")[-1])
-    if isinstance(name, str) and name.split(".")[-1] == "GraphActorCriticPolicy":
-        from pin_env.policies.sb3 import GraphActorCriticPolicy
+    if isinstance(name, str) and name.split(".")[-1] in ("GraphActorCriticPolicy", "MultiControllerGraphPolicy"):
+        from pin_env.policies import sb3
 
-        return GraphActorCriticPolicy
+        return getattr(sb3, name.split(".")[-1])
     return name
 
 

@@ -3,8 +3,10 @@
 A model file (``model.pt``) is ``torch.save`` of a dict of plain types and tensors:
 ``{"format": "pin_env.switching-graph-net/1", "config": {...}, "state_dict": {...}, "meta": {...}}``,
 read back with ``torch.load(..., weights_only=True)`` (no pickled code is run). ``meta`` records the
-training distribution (``"spec"``), ``"k"`` (pins per scenario) and ``"rotations"`` (test-time
-augmentation: scores averaged over that many cyclic rotations of the topology order).
+training distribution (``"spec"``), ``"k"`` (pins per scenario), ``"rotations"`` (test-time
+augmentation: scores averaged over that many cyclic rotations of the topology order) and, for the k
+controllers of ``pin_env/multi_pinning-v0``, ``"controllers"`` (k) and ``"rounds"`` (see
+:mod:`pin_env.policies.controllers`).
 
 The agent needs no environment: it reads any (system, period, gains): any N, any p, any n, any gain grid.
 """
@@ -20,7 +22,8 @@ import torch as th
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.errors import ValidationError
 from pin_env.policies.batch import batch_from_systems
-from pin_env.policies.network import NetConfig, SwitchingGraphNet, predict_scores
+from pin_env.policies.controllers import controller_scores
+from pin_env.policies.network import NetConfig, SwitchingGraphNet, predict_scores, rotate_topologies, to_tensors
 
 __all__ = ["FORMAT", "GraphPolicyAgent", "load_model", "save_model"]
 
@@ -74,17 +77,26 @@ class GraphPolicyAgent:
     rotations : int
         Average the scores over this many cyclic rotations of the topology order (≤ p).
     name : str
+    controllers : int
+        k > 0: :meth:`select_set` plays the k controllers of ``pin_env/multi_pinning-v0``
+        (:meth:`select_controllers`) instead of the greedy picks.
+    rounds : int
+        The controllers' rounds.
     """
 
-    def __init__(self, net: SwitchingGraphNet, rotations: int = 1, name: str = "policy"):
+    def __init__(self, net: SwitchingGraphNet, rotations: int = 1, name: str = "policy", controllers: int = 0,
+                 rounds: int = 1):
         self.net = net
         self.rotations = int(rotations)
         self.name = name
+        self.controllers = int(controllers)
+        self.rounds = int(rounds)
 
     @classmethod
     def load(cls, path: str | Path, rotations: int | None = None, name: str = "policy") -> GraphPolicyAgent:
         net, meta = load_model(path)
-        return cls(net, rotations=meta.get("rotations", 1) if rotations is None else rotations, name=name)
+        return cls(net, rotations=meta.get("rotations", 1) if rotations is None else rotations, name=name,
+                   controllers=int(meta.get("controllers", 0)), rounds=int(meta.get("rounds", 1)))
 
     def candidate_scores(self, system: SwitchedSystem, period: float, gains: Sequence[float],
                          pinned: np.ndarray | None = None) -> np.ndarray:
@@ -98,8 +110,48 @@ class GraphPolicyAgent:
         i, g = np.unravel_index(int(np.argmax(s)), s.shape)
         return Pinning.single(int(i), float(gains[g]))
 
+    def _score(self, t: dict[str, th.Tensor]) -> th.Tensor:
+        """ŝ (B, M, G) averaged over the agent's rotations (smaller is better)."""
+        p_min = int(t["topology_mask"].sum(1).min())
+        shifts = range(max(1, min(self.rotations, p_min)))
+        return sum(self.net(rotate_topologies(t, s))[0] for s in shifts) / len(shifts)
+
+    @th.no_grad()
+    def select_controllers(self, system: SwitchedSystem, period: float, gains: Sequence[float], k: int,
+                           rounds: int = 1) -> tuple[Pinning, list[list[tuple[int, int]]]]:
+        """The joint pinning of k controllers of ``pin_env/multi_pinning-v0`` after ``rounds`` rounds
+        (:mod:`pin_env.policies.controllers`: the rule of
+        :class:`~pin_env.policies.sb3.MultiControllerGraphPolicy`, deterministic), and every round's
+        (node, gain index) per controller. Nodes pinned twice would add their gains (never happens: the
+        rule masks the others' nodes)."""
+        self.net.eval()
+        t = to_tensors(batch_from_systems([system], [period], [gains]))
+        N, M = system.num_nodes, t["node_mask"].shape[1]
+        G = len(gains)
+        pins: list[tuple[int, int]] = []
+        history = []
+        for done in range(rounds):
+            own = th.zeros(k, M)
+            total = th.zeros(M)
+            for node, g in pins:
+                total[node] += float(gains[g])
+            for j, (node, g) in enumerate(pins):
+                own[j, node] = float(gains[g])
+            tk = {key: v.expand(k, *v.shape[1:]) for key, v in t.items()}
+            s = controller_scores(self._score, tk, th.arange(k), own, total[None, :] - own,
+                                  th.full((k,), done, dtype=th.long), k)
+            flat = s[:, :N, :G].reshape(k, N * G).argmin(1)
+            pins = [divmod(int(a), G) for a in flat]
+            history.append(list(pins))
+        return Pinning(tuple(n for n, _ in pins), tuple(float(gains[g]) for _, g in pins)), history
+
     def select_set(self, system: SwitchedSystem, period: float, gain: float, k: int) -> Pinning:
-        """k distinct nodes at gain ``gain``, greedily: each pick scored with the earlier picks pinned."""
+        """k nodes at gain ``gain``: the k controllers' joint pinning if this is a multi-controller model
+        (``controllers == k``), else greedily: each pick scored with the earlier picks pinned."""
+        if self.controllers:
+            if k != self.controllers:
+                raise ValidationError("k", k, f"{self.controllers} (this model plays {self.controllers} controllers)")
+            return self.select_controllers(system, period, [gain], k, self.rounds)[0]
         w = np.zeros(system.num_nodes)
         nodes: list[int] = []
         for _ in range(min(k, system.num_nodes)):
@@ -114,4 +166,5 @@ class GraphPolicyAgent:
         """Deterministic: nothing to reset."""
 
     def __repr__(self) -> str:
-        return f"GraphPolicyAgent(rotations={self.rotations})"
+        extra = f", controllers={self.controllers}, rounds={self.rounds}" if self.controllers else ""
+        return f"GraphPolicyAgent(rotations={self.rotations}{extra})"

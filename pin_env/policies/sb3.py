@@ -21,9 +21,10 @@ from torch import nn
 
 from pin_env.errors import ValidationError
 from pin_env.policies.agent import load_model
+from pin_env.policies.controllers import controller_scores
 from pin_env.policies.network import NetConfig, SwitchingGraphNet
 
-__all__ = ["GraphActorCriticPolicy", "tensors_from_observation"]
+__all__ = ["GraphActorCriticPolicy", "MultiControllerGraphPolicy", "tensors_from_observation"]
 
 REQUIRED_KEYS = ("globals", "nodes", "adjacency", "node_mask", "topology_mask", "dwell", "A", "coupling", "gains")
 _NEG = -1e8
@@ -96,6 +97,10 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
         if self.budget:
             valid = valid & (t["pinned"] <= 0)[:, :, None]
         logits = th.where(valid, -s / self.temperature, th.full_like(s, _NEG)).reshape(B, -1)
+        return logits, self._value(logits, valid, obs)
+
+    def _value(self, logits: th.Tensor, valid: th.Tensor, obs) -> th.Tensor:
+        B = logits.shape[0]
         v = valid.reshape(B, -1).float()
         n = v.sum(1).clamp(min=1)
         x = th.where(v > 0, logits, th.zeros_like(logits))
@@ -103,7 +108,7 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
         std = (((x - mean[:, None]) * v) ** 2).sum(1).div(n).sqrt()
         feats = th.stack([logits.amax(1) * self.temperature, mean * self.temperature, std * self.temperature,
                           obs["globals"][:, 1], n.log()], -1)
-        return logits, self.value_head(feats).squeeze(-1)
+        return self.value_head(feats).squeeze(-1)
 
     def forward(self, obs, deterministic: bool = False):
         logits, values = self._logits_values(obs)
@@ -122,3 +127,72 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
 
     def predict_values(self, obs):
         return self._logits_values(obs)[1][:, None]
+
+
+class MultiControllerGraphPolicy(GraphActorCriticPolicy):
+    """The switching-graph network as the shared policy of the k controllers of ``pin_env/multi_pinning-v0``
+    (``observation_format="dict"``, SuperSuit's parameter sharing: one vector slot per controller).
+
+    The controller id (``agent_id``) and the round choose the pinned context the network scores with
+    (:mod:`pin_env.policies.controllers`): in the first round controller j plays step j of the network's
+    greedy chain; in a later round one controller best-responds to the others' pins (``pinned_gain`` minus
+    ``own_gain``) and the others keep theirs (their logit is the kept pin's). ``rounds`` must be the env's
+    (its ``rounds_left`` entry counts the rounds); with ``rounds > 1`` the layout's last node columns are
+    ``pinned_gain``, ``own_gain`` and its last global is ``rounds_left``. Logits −ŝ / ``temperature``; the
+    value as :class:`GraphActorCriticPolicy`.
+
+        PPO(MultiControllerGraphPolicy, venv, policy_kwargs={"pretrained": "gnn-budget-k2/model.pt",
+                                                             "controllers": 2, "rounds": 2})
+    """
+
+    def __init__(self, observation_space, action_space, lr_schedule, controllers: int = 2, rounds: int = 1,
+                 **kwargs):
+        if not isinstance(observation_space, spaces.Dict) or "agent_id" not in observation_space.spaces:
+            raise ValidationError("observation_space", type(observation_space).__name__,
+                                  "the Dict observation of pin_env/multi_pinning-v0 (observation_format='dict', "
+                                  "with the key 'agent_id')")
+        if observation_space["agent_id"].shape != (int(controllers),):
+            raise ValidationError("controllers", int(controllers),
+                                  f"the env's number of controllers, {observation_space['agent_id'].shape[0]}")
+        if int(rounds) < 1:
+            raise ValidationError("rounds", rounds, "the env's rounds, an integer ≥ 1")
+        self.controllers = int(controllers)
+        self.rounds = int(rounds)
+        kwargs.pop("budget", None)
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
+
+    def _get_constructor_parameters(self) -> dict:
+        data = super()._get_constructor_parameters()
+        data.pop("budget", None)
+        data.update(controllers=self.controllers, rounds=self.rounds)
+        return data
+
+    def _logits_values(self, obs) -> tuple[th.Tensor, th.Tensor]:
+        t = tensors_from_observation(obs)
+        own, others, done = pins_from_observation(obs, self.controllers, self.rounds)
+        controller = obs["agent_id"].argmax(1)
+        s = controller_scores(lambda x: self.net(x)[0], t, controller, own, others, done, self.controllers)
+        B = s.shape[0]
+        valid = t["node_mask"][:, :, None] & t["gain_mask"][:, None, :]
+        logits = th.where(valid, -s / self.temperature, th.full_like(s, _NEG)).reshape(B, -1)
+        # the value reads the candidates still open (a kept pin's row has none: a constant value)
+        return logits, self._value(logits, valid & (s.abs() < 1e5), obs)
+
+
+def pins_from_observation(obs: dict[str, th.Tensor], controllers: int, rounds: int):
+    """(own (B, M), others (B, M), rounds done (B,)) from a multi_pinning-v0 dict observation: the node
+    columns ``pinned_gain`` (total gain / (k · max gain)) and ``own_gain`` (own gain / max gain), the global
+    ``rounds_left`` ((R − done) / R); all zero with ``rounds == 1``."""
+    nodes = obs["nodes"]
+    B, M = nodes.shape[:2]
+    if rounds == 1:
+        zero = th.zeros(B, M)
+        return zero, zero, th.zeros(B, dtype=th.long)
+    wmax = obs["gains"].amax(1, keepdim=True)
+    own = nodes[..., -1] * wmax
+    others = nodes[..., -2] * controllers * wmax - own
+    tiny = 1e-3 * wmax
+    own = th.where(own > tiny, own, th.zeros_like(own))
+    others = th.where(others > tiny, others, th.zeros_like(others))
+    done = th.round(rounds * (1 - obs["globals"][:, -1])).long()
+    return own, others, done
