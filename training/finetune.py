@@ -33,9 +33,7 @@ def pretrained_baseline(model, pretrained: Path, env_id: str, ppo_run: Path, epi
     import gymnasium as gym
 
     from pin_env.policies.agent import load_model
-    from training.callbacks import evaluate_on_env
-
-    from training.callbacks import evaluate_on_parallel_env
+    from training.callbacks import evaluate_on_env, evaluate_on_parallel_env
     from training.train import MULTI_AGENT_ENVS
 
     info = json.loads(ppo_run.read_text())
