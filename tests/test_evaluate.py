@@ -215,3 +215,35 @@ def test_the_cli_lists_the_suites_of_training_evaluate():
     from pin_env.cli.evaluate import SUITE_NAMES
 
     assert SUITE_NAMES == ev.RESULTS_SUITES == tuple(ev.SUITES)
+
+
+def test_policy_and_pair_policy_take_a_graph_network_model(tmp_path, capsys):
+    """``--policy NAME=model.pt`` and ``--pair-policy NAME=model.pt``: a switching-graph network enters the
+    harness as a row (the same picks as the network's own agent); a broken .pt is one line, exit 2."""
+    import torch
+
+    from agents.graph import GraphNetAgent
+    from pin_env.policies.agent import GraphPolicyAgent, save_model
+    from pin_env.policies.network import NetConfig, SwitchingGraphNet
+
+    torch.manual_seed(0)
+    net = SwitchingGraphNet(NetConfig(hidden=8, candidate_hidden=4))
+    save_model(tmp_path / "g" / "model.pt", net, {"k": 1})
+    save_model(tmp_path / "m.pt", net, {"k": 2, "controllers": 2, "rounds": 2})
+    built = ev.build_agents(["oracle"], [f"gnn={tmp_path / 'g'}"])
+    assert isinstance(built["gnn"], GraphNetAgent)
+    own = GraphPolicyAgent.load(tmp_path / "g" / "model.pt")
+    for sc in ev.make_suite("directed-erdos-renyi-10", count=3).scenarios:
+        assert built["gnn"].select(sc.system, sc.period, sc.gains) == own.select(sc.system, sc.period, sc.gains)
+    rc = cli_main(["evaluate", "--suite", "paper-system-1", "--count", "2", "--agents", "oracle",
+                   "--policy", f"gnn={tmp_path / 'g' / 'model.pt'}", "--pair-policy", f"marl={tmp_path / 'm.pt'}",
+                   "--pair-count", "2", "--out", str(tmp_path / "out"), "--no-progress"])
+    assert rc == 0, capsys.readouterr().err
+    text = (tmp_path / "out" / "results.md").read_text()
+    assert "| `gnn` | 2 |" in text and "`marl`" in text
+    (tmp_path / "bad.pt").write_bytes(b"not a model")
+    capsys.readouterr()
+    assert cli_main(["evaluate", "--suite", "paper-system-1", "--count", "1", "--agents", "oracle",
+                     "--policy", f"x={tmp_path / 'bad.pt'}", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "bad.pt" in err and "\n" not in err

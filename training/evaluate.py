@@ -530,10 +530,27 @@ def build_agents(names: Sequence[str] | None = None, policies: Sequence[str] = (
         name, path, algo = _parse_policy(text)
         if name in out:
             raise ValidationError("--policy", repr(name), "a name not used by another row")
+        graph = _graph_model(path)
+        if graph is not None:
+            from agents.graph import GraphNetAgent
+
+            out[name] = GraphNetAgent(graph, name=name)
+            continue
         from agents.policy import PolicyAgent
 
         out[name] = PolicyAgent.load(path, algo, name=name)
     return out
+
+
+def _graph_model(path: str):
+    """The ``model.pt`` of a switching-graph network (:mod:`pin_env.policies`) that ``path`` names (the
+    file, or a folder holding model.pt and no model.zip), else None (an SB3 zip or run folder)."""
+    from pathlib import Path
+
+    file = Path(path)
+    if file.is_dir() and (file / "model.pt").is_file() and not (file / "model.zip").is_file():
+        file = file / "model.pt"
+    return file if file.suffix == ".pt" else None
 
 
 def _load_spec(text: str) -> dict:
@@ -601,7 +618,8 @@ PAIR_GAIN = 10.0
 
 
 def _pair_agent(text: str):
-    """A ``--pair-policy NAME=PATH``: a budget policy (greedy picks) or a multi-controller policy."""
+    """A ``--pair-policy NAME=PATH``: a budget policy (greedy picks), a multi-controller policy, or a
+    switching-graph network ``model.pt`` (greedy picks, or its controllers if its meta has them)."""
     from pathlib import Path
 
     from stable_baselines3 import PPO
@@ -609,6 +627,15 @@ def _pair_agent(text: str):
     from training.policies import MultiControllerAgent, NodeScoringAgent
 
     name, path, _ = _parse_policy(text)
+    graph = _graph_model(path)
+    if graph is not None:
+        from agents.graph import GraphNetAgent
+
+        agent = GraphNetAgent(graph, name=name)
+        if agent.policy.controllers not in (0, 2):
+            raise ValidationError("--pair-policy", repr(text), "a graph network for k = 2 (its model plays "
+                                  f"{agent.policy.controllers} controllers)")
+        return name, agent
     file = Path(path)
     if file.is_dir():
         file = file / "model.zip"

@@ -40,11 +40,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="registered agents to evaluate, comma-separated (default: the oracle, the average system "
                    "and every heuristic; add oracle_continuous for the continuous-gain oracle)")
     p.add_argument("--policy", action="append", metavar="NAME=PATH[:ALGO]",
-                   help="add a saved SB3 model as row NAME: a model .zip or a training run folder; ALGO one of "
-                   "ppo, a2c, dqn, maskable_ppo (default: the run's run.json) (repeatable)")
+                   help="add a saved model as row NAME: an SB3 model .zip or a training run folder (ALGO one of "
+                   "ppo, a2c, dqn, maskable_ppo; default: the run's run.json), or a switching-graph network "
+                   "model.pt (pin_env.policies; any N, p, gain grid) or its folder (repeatable)")
     p.add_argument("--pair-policy", action="append", metavar="NAME=PATH",
                    help="add a k = 2 section: this saved two-pin policy (a PinningBudget-v0 or multi_pinning-v0 "
-                   "node-scoring model .zip or run folder) against the exact best pair, the average system's best "
+                   "node-scoring model .zip or run folder, or a switching-graph network model.pt) against the exact best pair, the average system's best "
                    "pair and the heuristics' top two, on --pair-count directed Erdős–Rényi N = 10 scenarios "
                    "(repeatable)")
     p.add_argument("--pair-count", type=int, default=100, metavar="N",
