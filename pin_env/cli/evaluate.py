@@ -45,7 +45,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "model.pt (pin_env.policies; any N, p, gain grid) or its folder (repeatable)")
     p.add_argument("--pair-policy", action="append", metavar="NAME=PATH",
                    help="add a k = 2 section: this saved two-pin policy (a PinningBudget-v0 or multi_pinning-v0 "
-                   "node-scoring model .zip or run folder, or a switching-graph network model.pt) against the exact best pair, the average system's best "
+                   "node-scoring model .zip or run folder, or a switching-graph network model.pt) against the exact "
+                   "best pair, the average system's best "
                    "pair and the heuristics' top two, on --pair-count directed Erdős–Rényi N = 10 scenarios "
                    "(repeatable)")
     p.add_argument("--pair-count", type=int, default=100, metavar="N",
