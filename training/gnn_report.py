@@ -39,7 +39,7 @@ PLAN = [
     ("er-n50", "er-n50", 200, 3010, ("gnn-mixed", "gnn-n10")),
     ("er-n100", "er-n100", 100, 3011, ("gnn-mixed", "gnn-n10")),
 ]
-PAIR_MODELS = ("gnn-budget-k2",)
+PAIR_MODELS = ("gnn-budget-k2", "gnn-marl-k2", "gnn-marl-k2 (after PPO)")
 PAIR_COUNT, PAIR_SEED, PAIR_GAIN = 400, 606, 10.0
 
 
@@ -140,8 +140,13 @@ def markdown(sets: list[dict], pairs: dict | None, command: str) -> str:
     if pairs:
         lines += [f"### k = 2 pins (w = {pairs['gain']:g}) against the exact best pair", "",
                   f"{pairs['count']} scenarios of the gnn-n10 distribution, seed {pairs['seed']} (the same as the "
-                  "k = 2 section above); the gnn model picks greedily, each pick scored with the earlier one "
-                  "pinned, trained on pair labels.", "", *_table(pairs["results"]), ""]
+                  "k = 2 section above); `gnn-budget-k2` picks greedily, each pick scored with the earlier one "
+                  "pinned, trained on pair labels; `gnn-marl-k2` is that network as the two controllers of "
+                  "`multi_pinning-v0` (round 1: controller j plays step j of the network's greedy chain; round 2: "
+                  "controller 0 best-responds to controller 1's pin); `gnn-marl-k2 (after PPO)` is it after PPO "
+                  "as those controllers (SuperSuit), which lowered validation top-1, so it is not the shipped "
+                  "network.", "",
+                  *_table(pairs["results"]), ""]
     lines.append(END)
     return "\n".join(lines) + "\n"
 
@@ -151,10 +156,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="docs")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--scale", type=float, default=1.0, help="multiply every set's scenario count (quick runs)")
+    p.add_argument("--pairs-only", action="store_true",
+                   help="recompute only the k = 2 table; the single-pin sets are read from OUT/results/gnn.json")
     args = p.parse_args(argv)
     jobs = [(n, k, max(2, int(c * args.scale)), s, m) for n, k, c, s, m in PLAN]
     start = time.perf_counter()
-    if args.workers > 1:  # not a multiprocessing.Pool: its daemonic workers may not start the core's own pool
+    if args.pairs_only:
+        sets = json.loads((Path(args.out) / "results" / "gnn.json").read_text(encoding="utf-8"))["sets"]
+    elif args.workers > 1:  # not a multiprocessing.Pool: its daemonic workers may not start the core's own pool
         with ProcessPoolExecutor(args.workers, mp_context=mp.get_context("spawn")) as pool:
             sets = list(pool.map(run_set, jobs))
     else:
