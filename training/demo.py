@@ -4,8 +4,9 @@
    threshold of the threshold example (``pin-env threshold``).
 2. The shipped policies (``training/models/``) against the exact oracle and the graph heuristics on
    held-out random scenarios: single pin at N = 10, the size-generalising policy at N = 50, and
-   k = 2 pins against the exact best pair (the budget env's greedy policy and the two controllers of
-   the PettingZoo policy); tables printed, JSON and plots written.
+   k = 2 pins against the exact best pair (the greedy graph network ``gnn-budget-k2`` and the two
+   PettingZoo controllers of ``gnn-marl-k2``, which replaces the node-scoring ``ppo-marl-k2``: 0.728 against
+   0.562 on the 400-scenario k = 2 set); tables printed, JSON and plots written.
 3. Optionally (``--train-seconds S``, at most 180) a short PPO run of the node-scoring policy.
 
 Everything is written under ``--out`` (default ``outputs/demo``).
@@ -44,9 +45,9 @@ def _evaluate_models(out: Path, count: int) -> None:
     jobs = [  # (model folder, N, k, scenarios)
         ("ppo-scorer-n10", 10, 1, count),
         ("ppo-scorer-sizes", 50, 1, max(5, count // 10)),
-        ("ppo-marl-k2", 10, 2, max(10, count // 2)),
         ("gnn-n10", 10, 1, count),
         ("gnn-budget-k2", 10, 2, max(10, count // 2)),
+        ("gnn-marl-k2", 10, 2, max(10, count // 2)),
     ]
     for name, N, k, n_sc in jobs:
         path = MODELS / name / ("model.pt" if name.startswith("gnn-") else "model.zip")
