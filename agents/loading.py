@@ -44,9 +44,12 @@ def _warn_once(path: str | Path) -> None:
     if _warned or is_project_file(path):
         return
     _warned = True
-    warnings.warn(f"loading {str(path)[:200]}: SB3 model zips and .pkl files unpickle Python objects, which can "
-                  "run code; load only files you trust (this warning is shown once)", UntrustedFileWarning,
-                  stacklevel=3)
+    warnings.warn(
+        f"loading {str(path)[:200]}: SB3 model zips and .pkl files unpickle Python objects, which can "
+        "run code; load only files you trust (this warning is shown once)",
+        UntrustedFileWarning,
+        stacklevel=3,
+    )
 
 
 def load_model(cls: Any, path: str | Path, **kwargs: Any) -> Any:

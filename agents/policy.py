@@ -109,8 +109,9 @@ def _agent_action(base: PinningEnvBase, agent: Agent) -> np.ndarray:
     system, period, N = base.system, base.period, base.system.num_nodes
     if isinstance(base, PinningBudgetEnv):
         if not isinstance(agent, NodeScoreAgent):
-            raise ValidationError("agent", type(agent).__name__,
-                                  "an agent that scores nodes (a NodeScoreAgent) for PinningBudget-v0")
+            raise ValidationError(
+                "agent", type(agent).__name__, "an agent that scores nodes (a NodeScoreAgent) for PinningBudget-v0"
+            )
         scores = np.asarray(agent.scores(system, period), dtype=float)[:N]
         scores = np.where(np.isfinite(scores) & base.action_masks()[:N], scores, -np.inf)
         best = scores.max()
@@ -163,8 +164,16 @@ class PolicyAgent(Agent):
 
     name = "policy"
 
-    def __init__(self, model: Any, env: Any, *, vecnormalize: Any = None, deterministic: bool = True,
-                 masked: bool | None = None, name: str | None = None):
+    def __init__(
+        self,
+        model: Any,
+        env: Any,
+        *,
+        vecnormalize: Any = None,
+        deterministic: bool = True,
+        masked: bool | None = None,
+        name: str | None = None,
+    ):
         self.model = model
         self.env = _base_env(env)
         self.vecnormalize = vecnormalize
@@ -176,14 +185,25 @@ class PolicyAgent(Agent):
             self.name = name
         space = getattr(model, "observation_space", None)
         if space is not None and getattr(space, "shape", None) != self.env.observation_space.shape:
-            raise ValidationError("env", f"an observation of shape {self.env.observation_space.shape}",
-                                  f"the model's observation shape {space.shape} (build the env with the "
-                                  "kwargs the model was trained with)")
+            raise ValidationError(
+                "env",
+                f"an observation of shape {self.env.observation_space.shape}",
+                f"the model's observation shape {space.shape} (build the env with the "
+                "kwargs the model was trained with)",
+            )
 
     @classmethod
-    def load(cls, path: str | Path, algo: str | None = None, *, env_id: str | None = None,
-             env_kwargs: dict | None = None, vecnormalize: str | Path | None = None, deterministic: bool = True,
-             name: str | None = None) -> PolicyAgent:
+    def load(
+        cls,
+        path: str | Path,
+        algo: str | None = None,
+        *,
+        env_id: str | None = None,
+        env_kwargs: dict | None = None,
+        vecnormalize: str | Path | None = None,
+        deterministic: bool = True,
+        name: str | None = None,
+    ) -> PolicyAgent:
         """Load a saved model: a ``model.zip`` (or checkpoint zip) or a run folder of ``training/train.py``.
 
         A run folder (or the folder of the zip) may hold ``run.json`` (``algo``, ``env``,
@@ -212,8 +232,11 @@ class PolicyAgent(Agent):
             raise ValidationError("policy", f"{folder / 'run.json'}: env = {str(env_id)[:60]!r}", "an env id string")
         kwargs = (run.get("env_kwargs") or {}) if env_kwargs is None else env_kwargs
         if not isinstance(kwargs, dict):
-            raise ValidationError("policy", f"env_kwargs = {str(kwargs)[:60]!r} (from {folder / 'run.json'})",
-                                  "a JSON object of env kwargs")
+            raise ValidationError(
+                "policy",
+                f"env_kwargs = {str(kwargs)[:60]!r} (from {folder / 'run.json'})",
+                "a JSON object of env kwargs",
+            )
         kwargs = dict(kwargs)
         if algo == "dqn" and env_id == DEFAULT_ENV_ID:
             kwargs.setdefault("action_format", "discrete")
@@ -228,18 +251,21 @@ class PolicyAgent(Agent):
         try:
             env = make_env()
         except gym.error.Error as exc:
-            raise ValidationError("policy", f"env {env_id!r} ({exc.__class__.__name__})",
-                                  "a registered environment id (run.json's 'env')") from None
+            raise ValidationError(
+                "policy", f"env {env_id!r} ({exc.__class__.__name__})", "a registered environment id (run.json's 'env')"
+            ) from None
         except TypeError as exc:
-            raise ValidationError("policy", f"env_kwargs of {env_id!r} ({exc})",
-                                  "the env's keyword arguments") from None
+            raise ValidationError(
+                "policy", f"env_kwargs of {env_id!r} ({exc})", "the env's keyword arguments"
+            ) from None
         try:
             model = load_model(cls_, model_path)
         except (ValidationError, PinEnvError):
             raise
         except Exception as exc:  # noqa: BLE001 - a broken file can fail anywhere inside SB3, torch or pickle
-            raise ValidationError("policy", f"{model_path} (unreadable: {exc.__class__.__name__})",
-                                  f"a {algo} model zip saved by SB3") from None
+            raise ValidationError(
+                "policy", f"{model_path} (unreadable: {exc.__class__.__name__})", f"a {algo} model zip saved by SB3"
+            ) from None
         stats = None
         vec_path = Path(vecnormalize) if vecnormalize is not None else folder / "vecnormalize.pkl"
         if vecnormalize is not None or vec_path.is_file():
@@ -250,13 +276,21 @@ class PolicyAgent(Agent):
             try:
                 stats = load_vecnormalize(vec_path, DummyVecEnv([make_env]))
             except Exception as exc:  # noqa: BLE001 - a broken pickle can raise anything
-                raise ValidationError("vecnormalize", f"{vec_path} (unreadable: {exc.__class__.__name__})",
-                                      "VecNormalize statistics saved by SB3") from None
+                raise ValidationError(
+                    "vecnormalize",
+                    f"{vec_path} (unreadable: {exc.__class__.__name__})",
+                    "VecNormalize statistics saved by SB3",
+                ) from None
             stats.training = False
             stats.norm_reward = False
         agent = cls(model, env, vecnormalize=stats, deterministic=deterministic, name=name)
-        agent.source = {"path": str(model_path), "algo": algo, "env": env_id, "env_kwargs": kwargs,
-                        "vecnormalize": str(vec_path) if stats is not None else None}
+        agent.source = {
+            "path": str(model_path),
+            "algo": algo,
+            "env": env_id,
+            "env_kwargs": kwargs,
+            "vecnormalize": str(vec_path) if stats is not None else None,
+        }
         return agent
 
     # --- the agent interface -------------------------------------------------------------------

@@ -30,8 +30,12 @@ def contention(start: list[int] | None, end: list[int] | None) -> dict:
         load = os.getloadavg()
     except OSError:
         load = (float("nan"),) * 3
-    return {"busy": (total - idle - steal) / total, "idle": idle / total, "steal": steal / total,
-            "loadavg_1_5_15": list(load)}
+    return {
+        "busy": (total - idle - steal) / total,
+        "idle": idle / total,
+        "steal": steal / total,
+        "loadavg_1_5_15": list(load),
+    }
 
 
 def cpu_model() -> str:
@@ -47,5 +51,7 @@ def cpu_model() -> str:
 
 def contention_line(load: dict) -> str:
     """One line describing :func:`contention`'s result for the benchmark reports."""
-    return (f"CPU during the run: busy {load['busy']:.0%} (this benchmark included), idle {load['idle']:.0%}, "
-            f"stolen by the host {load['steal']:.0%}; load average {load['loadavg_1_5_15'][0]:.1f}")
+    return (
+        f"CPU during the run: busy {load['busy']:.0%} (this benchmark included), idle {load['idle']:.0%}, "
+        f"stolen by the host {load['steal']:.0%}; load average {load['loadavg_1_5_15'][0]:.1f}"
+    )

@@ -63,8 +63,11 @@ def time_single(env: gym.Env, transitions: int, seed: int) -> float:
     rng = np.random.default_rng(seed)
     env.action_space.seed(seed)
     obs, info = env.reset()
-    actions = [valid_action(env, info, rng) for _ in range(64)] if not isinstance(
-        env.action_space, gym.spaces.Discrete) else None
+    actions = (
+        [valid_action(env, info, rng) for _ in range(64)]
+        if not isinstance(env.action_space, gym.spaces.Discrete)
+        else None
+    )
     start = time.perf_counter()
     for t in range(transitions):
         action = actions[t % 64] if actions is not None else valid_action(env, info, rng)
@@ -76,8 +79,9 @@ def time_single(env: gym.Env, transitions: int, seed: int) -> float:
 
 def time_vector(env_id: str, num_envs: int, transitions: int, seed: int, mode, **kwargs) -> float:
     """Transitions per second of a SyncVectorEnv (autoreset-only sub-steps not counted)."""
-    venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync",
-                        vector_kwargs={"autoreset_mode": mode}, **kwargs)
+    venv = gym.make_vec(
+        env_id, num_envs=num_envs, vectorization_mode="sync", vector_kwargs={"autoreset_mode": mode}, **kwargs
+    )
     obs, info = venv.reset(seed=seed)
     for sub in venv.envs:  # fill every copy's pool (a reset without a seed keeps the pool)
         fill_pool(sub, None)
@@ -111,10 +115,11 @@ def main(argv: list[str] | None = None) -> int:
     fill_pool_size = 32 if args.quick else 256
     timing = {"pool_size": 8 if args.quick else 32}
     modes = (gym.vector.AutoresetMode.NEXT_STEP, gym.vector.AutoresetMode.SAME_STEP)
-    print(f"transitions per second (one process), {n} per figure; "
-          f"sync: {args.num_envs} copies")
-    print(f"{'environment':<28s} {'fill (pool ' + str(fill_pool_size) + ')':>24s} {'single':>8s} "
-          f"{'sync next':>10s} {'ratio':>6s} {'sync same':>10s} {'ratio':>6s} {'fresh':>7s}")
+    print(f"transitions per second (one process), {n} per figure; sync: {args.num_envs} copies")
+    print(
+        f"{'environment':<28s} {'fill (pool ' + str(fill_pool_size) + ')':>24s} {'single':>8s} "
+        f"{'sync next':>10s} {'ratio':>6s} {'sync same':>10s} {'ratio':>6s} {'fresh':>7s}"
+    )
     # (the environments limit BLAS to one thread around their core calls themselves)
     for env_id, extra in [(i, {}) for i in IDS] + [(IDS[2], {"gain_levels": 33})]:
         fill_env = gym.make(env_id, pool_size=fill_pool_size, **extra)
@@ -128,10 +133,14 @@ def main(argv: list[str] | None = None) -> int:
         fresh = time_single(fresh_env, max(100, n // 100), 3)
         label = env_id.split("/")[1] + ("" if not extra else " " + ",".join(f"{k}={v}" for k, v in extra.items()))
         fill_text = f"{fill_s:5.1f} s {fill_resets:5d} r {1e3 * fill_s / fill_pool_size:5.1f} ms"
-        print(f"{label:<28s} {fill_text:>24s} {single:8.0f} {vec[0]:10.0f} {single / vec[0]:6.2f} "
-              f"{vec[1]:10.0f} {single / vec[1]:6.2f} {fresh:7.0f}")
-    print("fill: seconds and resets until the pool was full, and ms per scenario; "
-          "ratio: single / SyncVectorEnv (same run)")
+        print(
+            f"{label:<28s} {fill_text:>24s} {single:8.0f} {vec[0]:10.0f} {single / vec[0]:6.2f} "
+            f"{vec[1]:10.0f} {single / vec[1]:6.2f} {fresh:7.0f}"
+        )
+    print(
+        "fill: seconds and resets until the pool was full, and ms per scenario; "
+        "ratio: single / SyncVectorEnv (same run)"
+    )
     return 0
 
 

@@ -65,10 +65,20 @@ def main() -> int:
             t_pol, pin = timed(lambda s=sc: agent.select(s.system, s.period, s.gains))
             t_plain, pin1 = timed(lambda s=sc: plain.select(s.system, s.period, s.gains))
             best = ranking.best
-            rows.append({"N": 100, "oracle_s": t_oracle, "policy_s": t_pol, "policy_no_rotation_s": t_plain,
-                         "agrees": pin == best, "agrees_no_rotation": pin1 == best})
-            print(f"N = 100 #{i}: oracle {t_oracle:.3f} s, policy {t_pol:.3f} s ({agent.rotations} rotations), "
-                  f"{t_plain:.3f} s (none); pick = oracle's: {pin == best} / {pin1 == best}")
+            rows.append(
+                {
+                    "N": 100,
+                    "oracle_s": t_oracle,
+                    "policy_s": t_pol,
+                    "policy_no_rotation_s": t_plain,
+                    "agrees": pin == best,
+                    "agrees_no_rotation": pin1 == best,
+                }
+            )
+            print(
+                f"N = 100 #{i}: oracle {t_oracle:.3f} s, policy {t_pol:.3f} s ({agent.rotations} rotations), "
+                f"{t_plain:.3f} s (none); pick = oracle's: {pin == best} / {pin1 == best}"
+            )
         large = []
         spec = er_spec(1000) | {"gains": [10.0]}
         for i in range(args.large_count):
@@ -79,25 +89,42 @@ def main() -> int:
             w = np.zeros((1, S.num_nodes))
             w[0, pin.nodes[0]] = 10.0
             b_pol = float(sync_speeds(S, w, T)[0])
-            large.append({"N": 1000, "policy_s": t_pol, "screening_s": t_screen,
-                          "same_node": pin.nodes[0] == res.best.nodes[0], "policy_b": b_pol,
-                          "screening_b": float(res.best_speed)})
-            print(f"N = 1000 #{i}: policy {t_pol:.2f} s (b = {b_pol:+.5f}), screening {t_screen:.2f} s "
-                  f"(b = {res.best_speed:+.5f}); same node: {pin.nodes[0] == res.best.nodes[0]}")
+            large.append(
+                {
+                    "N": 1000,
+                    "policy_s": t_pol,
+                    "screening_s": t_screen,
+                    "same_node": pin.nodes[0] == res.best.nodes[0],
+                    "policy_b": b_pol,
+                    "screening_b": float(res.best_speed),
+                }
+            )
+            print(
+                f"N = 1000 #{i}: policy {t_pol:.2f} s (b = {b_pol:+.5f}), screening {t_screen:.2f} s "
+                f"(b = {res.best_speed:+.5f}); same node: {pin.nodes[0] == res.best.nodes[0]}"
+            )
     summary = {
-        "cpu": cpu_model(), "contention": contention(stat, cpu_times()), "model": args.model,
+        "cpu": cpu_model(),
+        "contention": contention(stat, cpu_times()),
+        "model": args.model,
         "rotations": agent.rotations,
-        "n100": {"oracle_s": statistics.median(r["oracle_s"] for r in rows),
-                 "policy_s": statistics.median(r["policy_s"] for r in rows),
-                 "policy_no_rotation_s": statistics.median(r["policy_no_rotation_s"] for r in rows),
-                 "agreement": float(np.mean([r["agrees"] for r in rows])),
-                 "agreement_no_rotation": float(np.mean([r["agrees_no_rotation"] for r in rows]))},
-        "n1000": large, "rows": rows}
+        "n100": {
+            "oracle_s": statistics.median(r["oracle_s"] for r in rows),
+            "policy_s": statistics.median(r["policy_s"] for r in rows),
+            "policy_no_rotation_s": statistics.median(r["policy_no_rotation_s"] for r in rows),
+            "agreement": float(np.mean([r["agrees"] for r in rows])),
+            "agreement_no_rotation": float(np.mean([r["agrees_no_rotation"] for r in rows])),
+        },
+        "n1000": large,
+        "rows": rows,
+    }
     n = summary["n100"]
     n["speedup"] = n["oracle_s"] / n["policy_s"]
     n["speedup_no_rotation"] = n["oracle_s"] / n["policy_no_rotation_s"]
-    print(f"N = 100: oracle / policy = {n['speedup']:.1f}x ({agent.rotations} rotations), "
-          f"{n['speedup_no_rotation']:.1f}x (none)")
+    print(
+        f"N = 100: oracle / policy = {n['speedup']:.1f}x ({agent.rotations} rotations), "
+        f"{n['speedup_no_rotation']:.1f}x (none)"
+    )
     if args.json:
         Path(args.json).write_text(json.dumps(summary, indent=2) + "\n")
     return 0

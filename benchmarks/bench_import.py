@@ -32,22 +32,26 @@ HEAVY = ("networkx", "scipy.optimize", "scipy.integrate", "torch", "matplotlib",
 
 def time_import(statement: str, path: str | None = None) -> tuple[float, float]:
     """(wall, CPU) seconds of ``statement`` in a fresh interpreter."""
-    code = ("import time; t, c = time.perf_counter(), time.process_time(); "
-            f"{statement}; print(time.perf_counter() - t, time.process_time() - c)")
+    code = (
+        "import time; t, c = time.perf_counter(), time.process_time(); "
+        f"{statement}; print(time.perf_counter() - t, time.process_time() - c)"
+    )
     env = dict(os.environ)
     if path is not None:
         env["PYTHONPATH"] = path
     # cwd: a neutral folder, so that '' on sys.path does not pick a checkout in the current directory
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env,
-                         cwd=tempfile.gettempdir())
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env, cwd=tempfile.gettempdir()
+    )
     wall, cpu = out.stdout.split()
     return float(wall), float(cpu)
 
 
 def loaded_modules() -> list[str]:
     code = f"import sys, pin_env; print(' '.join(m for m in {HEAVY!r} if m in sys.modules))"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                         cwd=tempfile.gettempdir())
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=tempfile.gettempdir()
+    )
     return out.stdout.split()
 
 
@@ -60,25 +64,31 @@ def main() -> None:
     if args.baseline:
         cases["baseline"] = ("import pin_env", args.baseline)
         CASES["baseline"] = f"import pin_env from {args.baseline}"
-    for statement, path in cases.values():          # warm the file cache and the bytecode
+    for statement, path in cases.values():  # warm the file cache and the bytecode
         time_import(statement, path)
     results: dict[str, list[float]] = {}
-    for _ in range(args.runs):                      # interleaved, so that load changes hit all alike
+    for _ in range(args.runs):  # interleaved, so that load changes hit all alike
         for name, (statement, path) in cases.items():
             results.setdefault(name, []).append(time_import(statement, path))
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"{args.runs} fresh interpreters each, {os.cpu_count()} cores, load average {load:.2f} "
-          "(CPU time is what the import costs on an idle machine; wall time includes waiting for a core)")
+    print(
+        f"{args.runs} fresh interpreters each, {os.cpu_count()} cores, load average {load:.2f} "
+        "(CPU time is what the import costs on an idle machine; wall time includes waiting for a core)"
+    )
     median = {}
     for name, runs in results.items():
         wall, cpu = (sorted(r[i] for r in runs) for i in (0, 1))
         median[name] = statistics.median(wall), statistics.median(cpu)
-        print(f"{name:>13}: wall median {median[name][0]:.3f} s (min {wall[0]:.3f}), "
-              f"CPU median {median[name][1]:.3f} s (min {cpu[0]:.3f})   ({CASES[name]})")
+        print(
+            f"{name:>13}: wall median {median[name][0]:.3f} s (min {wall[0]:.3f}), "
+            f"CPU median {median[name][1]:.3f} s (min {cpu[0]:.3f})   ({CASES[name]})"
+        )
     for other in ("dependencies", "baseline"):
         if other in median:
-            print(f"ratio pin_env / {other}: wall {median['pin_env'][0] / median[other][0]:.2f}, "
-                  f"CPU {median['pin_env'][1] / median[other][1]:.2f}")
+            print(
+                f"ratio pin_env / {other}: wall {median['pin_env'][0] / median[other][0]:.2f}, "
+                f"CPU {median['pin_env'][1] / median[other][1]:.2f}"
+            )
     verdict = "meets" if median["pin_env"][1] <= 0.5 else "misses"
     print(f"import pin_env {verdict} the 0.5 s target (median CPU time {median['pin_env'][1]:.3f} s)")
     print(f"heavy modules loaded by import pin_env: {loaded_modules() or 'none'}")

@@ -63,11 +63,21 @@ _PADE_PRODUCTS = {3: 2, 5: 3, 7: 4, 9: 5, 13: 6}
 # --- machine ---------------------------------------------------------------------------------------
 def machine_info() -> dict:
     model = cpu_model()
-    blas = [{k: d.get(k) for k in ("internal_api", "version", "architecture", "num_threads", "threading_layer")}
-            for d in threadpool_info() if d.get("user_api") == "blas"]
-    return {"nproc": os.cpu_count(), "affinity": parallel.available_cores(), "cpu": model,
-            "python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
-            "blas": blas, "platform": platform.platform()}
+    blas = [
+        {k: d.get(k) for k in ("internal_api", "version", "architecture", "num_threads", "threading_layer")}
+        for d in threadpool_info()
+        if d.get("user_api") == "blas"
+    ]
+    return {
+        "nproc": os.cpu_count(),
+        "affinity": parallel.available_cores(),
+        "cpu": model,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "blas": blas,
+        "platform": platform.platform(),
+    }
 
 
 def _dgemm_rate(m: int, seconds: float) -> float:
@@ -96,8 +106,12 @@ def dgemm_rates(seconds: float = 3.0) -> dict:
     ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     with ctx.Pool(2) as pool:
         two_procs = sum(pool.map(_dgemm_one_thread, [(1024, seconds)] * 2))
-    return {"one_thread": one / 1e9, "two_blas_threads": two_threads / 1e9, "two_processes": two_procs / 1e9,
-            "both_cores": max(two_threads, two_procs) / 1e9}
+    return {
+        "one_thread": one / 1e9,
+        "two_blas_threads": two_threads / 1e9,
+        "two_processes": two_procs / 1e9,
+        "both_cores": max(two_threads, two_procs) / 1e9,
+    }
 
 
 # --- problems --------------------------------------------------------------------------------------
@@ -197,10 +211,18 @@ def flop_model(system: SwitchedSystem, period: float, gain: float, sample: int =
             for norm in tau * col.max(axis=(1, 2)):
                 degree, block, squarings = speed_module._kron2_plan(float(norm))
                 expm += ((block - 1) + 2 * (degree // block) + 5 * squarings + 1) * mm / nodes.size
-        F = np.stack([speed_module._kron2_factor(system.A, system.coupling,
-                                                 np.broadcast_to(system.r * L, (nodes.size, N, N)) + w[:, None, :]
-                                                 * np.eye(N)[None], tau)[0]
-                      for L, tau in zip(system.laplacians, taus, strict=True)], axis=1)
+        F = np.stack(
+            [
+                speed_module._kron2_factor(
+                    system.A,
+                    system.coupling,
+                    np.broadcast_to(system.r * L, (nodes.size, N, N)) + w[:, None, :] * np.eye(N)[None],
+                    tau,
+                )[0]
+                for L, tau in zip(system.laplacians, taus, strict=True)
+            ],
+            axis=1,
+        )
         total = expm + (p - 1) * 2.0 * (2 * N) ** 3 + _dominant_flops(_products(F))
         m = 2 * N
     elif groups is not None and N >= speed_module._RANK1_FROM:
@@ -230,8 +252,9 @@ def flop_model(system: SwitchedSystem, period: float, gain: float, sample: int =
             idx = np.arange(m)
             X[:, :, idx, idx] -= np.diagonal(X, axis1=2, axis2=3).mean(axis=2)[:, :, None]
             factor = 4.0 if np.iscomplexobj(X) else 1.0
-            expm = np.mean([sum(_expm_flops(m, *_pade_structure(X[c, k])) for k in range(p))
-                            for c in range(nodes.size)])
+            expm = np.mean(
+                [sum(_expm_flops(m, *_pade_structure(X[c, k])) for k in range(p)) for c in range(nodes.size)]
+            )
             total += factor * (expm + (p - 1) * 2.0 * m**3 + _dominant_flops(_products(scipy.linalg.expm(X))))
     return {"naive": float(naive), "pin_env": float(total), "m_naive": m_naive, "m_pin_env": m}
 
@@ -262,25 +285,32 @@ def main() -> None:
 
     stat_start = cpu_times()
     info = machine_info()
-    print(f"machine: {info['nproc']} cores ({info['affinity']} usable), {info['cpu']}; python {info['python']}, "
-          f"numpy {info['numpy']}, scipy {info['scipy']}, BLAS {info['blas']}")
+    print(
+        f"machine: {info['nproc']} cores ({info['affinity']} usable), {info['cpu']}; python {info['python']}, "
+        f"numpy {info['numpy']}, scipy {info['scipy']}, BLAS {info['blas']}"
+    )
     rates = dgemm_rates()
-    print(f"DGEMM: one thread {rates['one_thread']:.1f} GFLOP/s, two BLAS threads {rates['two_blas_threads']:.1f}, "
-          f"two one-thread processes {rates['two_processes']:.1f} (both cores: {rates['both_cores']:.1f})")
+    print(
+        f"DGEMM: one thread {rates['one_thread']:.1f} GFLOP/s, two BLAS threads {rates['two_blas_threads']:.1f}, "
+        f"two one-thread processes {rates['two_processes']:.1f} (both cores: {rates['both_cores']:.1f})"
+    )
     start = time.perf_counter()
     rank_pinnings(make_system(24, GENERAL_COUPLING, 0), PERIOD, [GAIN], n_jobs=2, method="dense")
     print(f"process pool start (first parallel call, N = 24): {time.perf_counter() - start:.2f} s")
 
     rows = []
-    header = (f"{'N':>4} {'Lambda':>8} {'naive s':>9} {'dense 1p':>9} {'dense':>8} {'auto':>15} "
-              f"{'x dense1p':>9} {'x dense':>8} {'x auto':>7} {'max rel db':>10} {'max rel auto':>12} "
-              f"{'GF naive':>8} {'GF dense':>8} {'%1core':>6} {'%2core':>6}")
+    header = (
+        f"{'N':>4} {'Lambda':>8} {'naive s':>9} {'dense 1p':>9} {'dense':>8} {'auto':>15} "
+        f"{'x dense1p':>9} {'x dense':>8} {'x auto':>7} {'max rel db':>10} {'max rel auto':>12} "
+        f"{'GF naive':>8} {'GF dense':>8} {'%1core':>6} {'%2core':>6}"
+    )
     print(header)
     for N in sizes:
         for label, coupling in (("general", GENERAL_COUPLING), ("I", np.eye(2))):
             system = make_system(N, coupling, args.seed + N)
-            t_naive, naive_runs, b_naive = timed(lambda s=system: naive_speeds(s, PERIOD, GAIN),
-                                                 args.naive_repeats, 0.0)
+            t_naive, naive_runs, b_naive = timed(
+                lambda s=system: naive_speeds(s, PERIOD, GAIN), args.naive_repeats, 0.0
+            )
             budget = 60.0
 
             def run(n_jobs: int | None, method: str, s: SwitchedSystem = system) -> np.ndarray:
@@ -296,32 +326,64 @@ def main() -> None:
             gf_naive = flops["naive"] * N / t_naive / 1e9
             gf_dense = flops["pin_env"] * N / t_dense / 1e9
             jobs = parallel.resolve_n_jobs(None, speed_module._estimated_seconds(system, N), N)
-            row = {"N": N, "coupling": label, "naive_s": t_naive, "naive_runs": naive_runs,
-                   "dense_serial_s": t_serial, "dense_serial_runs": serial_runs, "dense_s": t_dense,
-                   "dense_runs": dense_runs, "dense_jobs": jobs, "auto_s": t_auto, "auto_runs": auto_runs,
-                   "auto_path": "dense" if use_dense(system) else "sparse",
-                   "ratio_dense_serial": t_naive / t_serial, "ratio_dense": t_naive / t_dense,
-                   "ratio_auto": t_naive / t_auto, "max_rel_diff_dense": rel, "max_rel_diff_dense_serial": rel_serial,
-                   "max_rel_diff_auto": rel_auto, "flops_per_candidate": flops, "gflops_naive": gf_naive,
-                   "gflops_dense": gf_dense, "pct_one_core_naive": 100 * gf_naive / rates["one_thread"],
-                   "pct_both_cores_dense": 100 * gf_dense / rates["both_cores"]}
+            row = {
+                "N": N,
+                "coupling": label,
+                "naive_s": t_naive,
+                "naive_runs": naive_runs,
+                "dense_serial_s": t_serial,
+                "dense_serial_runs": serial_runs,
+                "dense_s": t_dense,
+                "dense_runs": dense_runs,
+                "dense_jobs": jobs,
+                "auto_s": t_auto,
+                "auto_runs": auto_runs,
+                "auto_path": "dense" if use_dense(system) else "sparse",
+                "ratio_dense_serial": t_naive / t_serial,
+                "ratio_dense": t_naive / t_dense,
+                "ratio_auto": t_naive / t_auto,
+                "max_rel_diff_dense": rel,
+                "max_rel_diff_dense_serial": rel_serial,
+                "max_rel_diff_auto": rel_auto,
+                "flops_per_candidate": flops,
+                "gflops_naive": gf_naive,
+                "gflops_dense": gf_dense,
+                "pct_one_core_naive": 100 * gf_naive / rates["one_thread"],
+                "pct_both_cores_dense": 100 * gf_dense / rates["both_cores"],
+            }
             rows.append(row)
             auto_text = f"{t_auto:.3f} ({row['auto_path']})"
-            print(f"{N:>4} {label:>8} {t_naive:>9.3f} {t_serial:>9.3f} {t_dense:>8.3f} {auto_text:>15} "
-                  f"{row['ratio_dense_serial']:>9.2f} {row['ratio_dense']:>8.2f} {row['ratio_auto']:>7.2f} "
-                  f"{rel:>10.1e} {rel_auto:>12.1e} {gf_naive:>8.1f} {gf_dense:>8.1f} "
-                  f"{row['pct_one_core_naive']:>6.0f} {row['pct_both_cores_dense']:>6.0f}", flush=True)
-    print("columns: times are medians in s; 'dense 1p' = rank_pinnings(method='dense', n_jobs=1), 'dense' = "
-          "method='dense' with the automatic pool, 'auto' = rank_pinnings defaults; x = naive / pin_env; "
-          "max rel db = max |b - b_naive| / |b_naive| (dense, auto); GF = model GFLOP/s (see the docstring); "
-          "%1core = naive vs one-thread DGEMM, %2core = pin_env dense vs both-cores DGEMM")
+            print(
+                f"{N:>4} {label:>8} {t_naive:>9.3f} {t_serial:>9.3f} {t_dense:>8.3f} {auto_text:>15} "
+                f"{row['ratio_dense_serial']:>9.2f} {row['ratio_dense']:>8.2f} {row['ratio_auto']:>7.2f} "
+                f"{rel:>10.1e} {rel_auto:>12.1e} {gf_naive:>8.1f} {gf_dense:>8.1f} "
+                f"{row['pct_one_core_naive']:>6.0f} {row['pct_both_cores_dense']:>6.0f}",
+                flush=True,
+            )
+    print(
+        "columns: times are medians in s; 'dense 1p' = rank_pinnings(method='dense', n_jobs=1), 'dense' = "
+        "method='dense' with the automatic pool, 'auto' = rank_pinnings defaults; x = naive / pin_env; "
+        "max rel db = max |b - b_naive| / |b_naive| (dense, auto); GF = model GFLOP/s (see the docstring); "
+        "%1core = naive vs one-thread DGEMM, %2core = pin_env dense vs both-cores DGEMM"
+    )
     load = contention(stat_start, cpu_times())
     if load:
         print(contention_line(load))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"machine": info, "dgemm_gflops": rates, "period": PERIOD, "gain": GAIN, "rows": rows,
-                       "contention": load, "command": " ".join(sys.argv)}, fh, indent=1)
+            json.dump(
+                {
+                    "machine": info,
+                    "dgemm_gflops": rates,
+                    "period": PERIOD,
+                    "gain": GAIN,
+                    "rows": rows,
+                    "contention": load,
+                    "command": " ".join(sys.argv),
+                },
+                fh,
+                indent=1,
+            )
 
 
 if __name__ == "__main__":

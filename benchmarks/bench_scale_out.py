@@ -28,10 +28,22 @@ from pin_env.core.sweep import speed_sweep
 from pin_env.labels import label_scenarios
 from pin_env.scenarios.generate import generate_scenario
 
-LABEL_SPEC = {"family": "erdos_renyi", "num_nodes": [6, 10], "num_topologies": 3, "edge_prob": 0.4,
-              "period": {"uniform": [0.5, 8.0]}, "gains": [1.0, 5.0]}
-RANK_SPEC = {"family": "erdos_renyi", "num_nodes": 120, "num_topologies": 3, "edge_prob": 0.05,
-             "period": 4.0, "gains": [1.0, 5.0, 10.0]}
+LABEL_SPEC = {
+    "family": "erdos_renyi",
+    "num_nodes": [6, 10],
+    "num_topologies": 3,
+    "edge_prob": 0.4,
+    "period": {"uniform": [0.5, 8.0]},
+    "gains": [1.0, 5.0],
+}
+RANK_SPEC = {
+    "family": "erdos_renyi",
+    "num_nodes": 120,
+    "num_topologies": 3,
+    "edge_prob": 0.05,
+    "period": 4.0,
+    "gains": [1.0, 5.0, 10.0],
+}
 
 
 def best_of(fn, repeat: int) -> tuple[float, object]:
@@ -64,20 +76,22 @@ def main() -> None:
     suite = ev.make_suite("erdos-renyi-10", count=40)
     strip = lambda res: [repr({k: v for k, v in r.items() if k != "time_ms"}) for r in res.records]
     workloads = {
-        "rank N=120 (360 candidates)": lambda b: rank_pinnings(rank_sc.system, rank_sc.period, rank_sc.gains,
-                                                                 backend=b).log_radius,
-        "sweep 4000 periods x 24": lambda b: speed_sweep(sweep_sc.system, periods, sweep_sc.gains,
-                                                         backend=b).log_radius,
+        "rank N=120 (360 candidates)": lambda b: (
+            rank_pinnings(rank_sc.system, rank_sc.period, rank_sc.gains, backend=b).log_radius
+        ),
+        "sweep 4000 periods x 24": lambda b: (
+            speed_sweep(sweep_sc.system, periods, sweep_sc.gains, backend=b).log_radius
+        ),
         "label 2000 scenarios": lambda b: label_scenarios(LABEL_SPEC, 2000, seed=3, backend=b),
         "evaluate 40 scenarios x 4 agents": lambda b: strip(ev.evaluate_agents(agents, suite, backend=b)),
     }
     start = time.perf_counter()
     processes = ProcessBackend(args.cpus)
-    processes.map(abs, [(i,) for i in range(args.cpus)])            # start the workers
+    processes.map(abs, [(i,) for i in range(args.cpus)])  # start the workers
     pool_start = time.perf_counter() - start
     start = time.perf_counter()
     ray_backend = RayBackend(num_cpus=args.cpus)
-    ray_backend.map(abs, [(i,) for i in range(args.cpus)])          # start Ray's workers
+    ray_backend.map(abs, [(i,) for i in range(args.cpus)])  # start Ray's workers
     ray_start = time.perf_counter() - start
     backends = {"serial": SerialBackend(), "processes": processes, "ray": ray_backend}
     try:
@@ -94,9 +108,11 @@ def main() -> None:
             for name, backend in backends.items():
                 times[name], values[name] = best_of(lambda work=work, backend=backend: work(backend), args.repeat)
             identical = all(same(values["serial"], values[n]) for n in ("processes", "ray"))
-            print(f"| {label} | {times['serial']:.2f} s | {times['processes']:.2f} s | {times['ray']:.2f} s | "
-                  f"{times['serial'] / times['processes']:.2f}x | {times['serial'] / times['ray']:.2f}x | "
-                  f"{'yes' if identical else 'NO'} |")
+            print(
+                f"| {label} | {times['serial']:.2f} s | {times['processes']:.2f} s | {times['ray']:.2f} s | "
+                f"{times['serial'] / times['processes']:.2f}x | {times['serial'] / times['ray']:.2f}x | "
+                f"{'yes' if identical else 'NO'} |"
+            )
     finally:
         ray_backend.close()
     print("\n" + contention_line(contention(before, cpu_times())))

@@ -51,8 +51,15 @@ from pin_env.core.ranking import rank_pinnings  # noqa: E402
 from pin_env.labels import label_scenarios  # noqa: E402
 from pin_env.scenarios.generate import generate_scenario  # noqa: E402
 
-SPEC = {"family": "erdos_renyi", "num_nodes": 10, "num_topologies": 4, "edge_prob": 0.3, "directed": True,
-        "period": {"uniform": [0.5, 8.0]}, "gains": [1.0, 5.0, 10.0]}
+SPEC = {
+    "family": "erdos_renyi",
+    "num_nodes": 10,
+    "num_topologies": 4,
+    "edge_prob": 0.3,
+    "directed": True,
+    "period": {"uniform": [0.5, 8.0]},
+    "gains": [1.0, 5.0, 10.0],
+}
 
 
 def naive_ranking(system, period: float, gains) -> np.ndarray:
@@ -85,8 +92,10 @@ def bench_label(count: int, naive_count: int, repeats: int, seed: int) -> dict:
     def core(n: int) -> list[np.ndarray]:
         speed_module.USE_BATCHED = False
         try:
-            return [rank_pinnings(sc.system, sc.period, sc.gains, n_jobs=1).speeds
-                    for sc in (generate_scenario(SPEC, np.random.default_rng([seed, i])) for i in range(n))]
+            return [
+                rank_pinnings(sc.system, sc.period, sc.gains, n_jobs=1).speeds
+                for sc in (generate_scenario(SPEC, np.random.default_rng([seed, i])) for i in range(n))
+            ]
         finally:
             speed_module.USE_BATCHED = True
 
@@ -101,18 +110,30 @@ def bench_label(count: int, naive_count: int, repeats: int, seed: int) -> dict:
         for i in range(n):
             generate_scenario(SPEC, np.random.default_rng([seed, i]))
 
-    cases = {"pin_env": lambda: label_scenarios(SPEC, count, seed), "core": lambda: core(naive_count),
-             "naive": lambda: naive(naive_count), "generate": lambda: generate_only(count)}
+    cases = {
+        "pin_env": lambda: label_scenarios(SPEC, count, seed),
+        "core": lambda: core(naive_count),
+        "naive": lambda: naive(naive_count),
+        "generate": lambda: generate_only(count),
+    }
     times = timed_rounds(cases, repeats)
-    per = {name: statistics.median(t) / (count if name in ("pin_env", "generate") else naive_count)
-           for name, t in times.items()}
+    per = {
+        name: statistics.median(t) / (count if name in ("pin_env", "generate") else naive_count)
+        for name, t in times.items()
+    }
     data = label_scenarios(SPEC, naive_count, seed)
     reference = naive(naive_count)
     err = max(relative(data["speeds"][i], reference[i], float(data["period"][i])) for i in range(naive_count))
-    return {"count": count, "naive_count": naive_count, "seconds_per_scenario": per, "runs": times,
-            "scenarios_per_s": {k: 1.0 / v for k, v in per.items()},
-            "ratio_vs_naive": per["naive"] / per["pin_env"], "ratio_vs_core": per["core"] / per["pin_env"],
-            "max_rel_diff_vs_naive": err}
+    return {
+        "count": count,
+        "naive_count": naive_count,
+        "seconds_per_scenario": per,
+        "runs": times,
+        "scenarios_per_s": {k: 1.0 / v for k, v in per.items()},
+        "ratio_vs_naive": per["naive"] / per["pin_env"],
+        "ratio_vs_core": per["core"] / per["pin_env"],
+        "max_rel_diff_vs_naive": err,
+    }
 
 
 def bench_rank16(repeats: int, seed: int) -> list[dict]:
@@ -127,14 +148,25 @@ def bench_rank16(repeats: int, seed: int) -> list[dict]:
             finally:
                 speed_module.USE_BATCHED = True
 
-        cases = {"pin_env": lambda s=system: rank_pinnings(s, 6.0, [5.0], n_jobs=1).speeds[:, 0], "core": old,
-                 "naive": lambda s=system: naive_speeds(s, 6.0, 5.0)}
+        cases = {
+            "pin_env": lambda s=system: rank_pinnings(s, 6.0, [5.0], n_jobs=1).speeds[:, 0],
+            "core": old,
+            "naive": lambda s=system: naive_speeds(s, 6.0, 5.0),
+        }
         times = timed_rounds(cases, repeats)
         med = {k: statistics.median(v) for k, v in times.items()}
         b = rank_pinnings(system, 6.0, [5.0], n_jobs=1).speeds[:, 0]
-        rows.append({"N": 16, "coupling": label, "seconds": med, "runs": times,
-                     "ratio_vs_naive": med["naive"] / med["pin_env"], "ratio_vs_core": med["core"] / med["pin_env"],
-                     "max_rel_diff_vs_naive": relative(b, naive_speeds(system, 6.0, 5.0), 6.0)})
+        rows.append(
+            {
+                "N": 16,
+                "coupling": label,
+                "seconds": med,
+                "runs": times,
+                "ratio_vs_naive": med["naive"] / med["pin_env"],
+                "ratio_vs_core": med["core"] / med["pin_env"],
+                "max_rel_diff_vs_naive": relative(b, naive_speeds(system, 6.0, 5.0), 6.0),
+            }
+        )
     return rows
 
 
@@ -162,13 +194,16 @@ def bench_continuous(steps: int, repeats: int) -> dict:
         env = gym.make("pin_env/PinningContinuous-v0", pool_size=32, **kwargs)
         env.reset(seed=0)
         env.action_space.seed(0)
-        _steps_per_s(env, 300)           # fills the pool (32 scenarios) and warms up
+        _steps_per_s(env, 300)  # fills the pool (32 scenarios) and warms up
         return env
 
     rates: dict[str, list[float]] = {"pin_env": [], "old": [], "table": []}
     for _ in range(repeats):
-        for name, kwargs, evaluator in (("pin_env", {}, SingleNodeSpeeds), ("old", {}, _ThroughCore),
-                                        ("table", {"gain_levels": 17}, SingleNodeSpeeds)):
+        for name, kwargs, evaluator in (
+            ("pin_env", {}, SingleNodeSpeeds),
+            ("old", {}, _ThroughCore),
+            ("table", {"gain_levels": 17}, SingleNodeSpeeds),
+        ):
             env = make(kwargs, evaluator)
             rates[name].append(_steps_per_s(env, steps))
             env.close()
@@ -186,34 +221,54 @@ def main() -> None:
     args = parser.parse_args()
     count, naive_count, steps = (512, 8, 1000) if args.quick else (2048, 24, 4000)
     stat_start = cpu_times()
-    print(f"machine: {os.cpu_count()} cores, {cpu_model()}; numpy {np.__version__}; one BLAS thread; "
-          f"shared with other sessions (see the CPU line at the end)", flush=True)
+    print(
+        f"machine: {os.cpu_count()} cores, {cpu_model()}; numpy {np.__version__}; one BLAS thread; "
+        f"shared with other sessions (see the CPU line at the end)",
+        flush=True,
+    )
     with threadpool_limits(1, user_api="blas"):
         label = bench_label(count, naive_count, args.repeats, args.seed)
         per, rate = label["seconds_per_scenario"], label["scenarios_per_s"]
-        print(f"label N=10 (30 candidates, generation included): pin_env {rate['pin_env']:.0f} scenarios/s "
-              f"({per['pin_env'] * 1e3:.3f} ms), core path {rate['core']:.0f}/s, naive {rate['naive']:.1f}/s, "
-              f"generation alone {rate['generate']:.0f}/s; x naive {label['ratio_vs_naive']:.1f}, "
-              f"x core {label['ratio_vs_core']:.2f}; max rel db vs naive {label['max_rel_diff_vs_naive']:.1e}",
-              flush=True)
+        print(
+            f"label N=10 (30 candidates, generation included): pin_env {rate['pin_env']:.0f} scenarios/s "
+            f"({per['pin_env'] * 1e3:.3f} ms), core path {rate['core']:.0f}/s, naive {rate['naive']:.1f}/s, "
+            f"generation alone {rate['generate']:.0f}/s; x naive {label['ratio_vs_naive']:.1f}, "
+            f"x core {label['ratio_vs_core']:.2f}; max rel db vs naive {label['max_rel_diff_vs_naive']:.1e}",
+            flush=True,
+        )
         rank16 = bench_rank16(args.repeats, args.seed)
         for row in rank16:
             s = row["seconds"]
-            print(f"rank N=16 Lambda={row['coupling']:>7}: pin_env {s['pin_env'] * 1e3:.2f} ms, core "
-                  f"{s['core'] * 1e3:.2f} ms, naive {s['naive'] * 1e3:.2f} ms; x naive {row['ratio_vs_naive']:.1f}, "
-                  f"x core {row['ratio_vs_core']:.2f}; max rel db {row['max_rel_diff_vs_naive']:.1e}", flush=True)
+            print(
+                f"rank N=16 Lambda={row['coupling']:>7}: pin_env {s['pin_env'] * 1e3:.2f} ms, core "
+                f"{s['core'] * 1e3:.2f} ms, naive {s['naive'] * 1e3:.2f} ms; x naive {row['ratio_vs_naive']:.1f}, "
+                f"x core {row['ratio_vs_core']:.2f}; max rel db {row['max_rel_diff_vs_naive']:.1e}",
+                flush=True,
+            )
     cont = bench_continuous(steps, args.repeats)
     r = cont["steps_per_s"]
-    print(f"PinningContinuous-v0 exact: pin_env {r['pin_env']:.0f} steps/s, old (sync_speeds per step) "
-          f"{r['old']:.0f}/s, x {cont['ratio_vs_old']:.2f}; gain_levels table mode {r['table']:.0f}/s "
-          f"(the environment's own cost)", flush=True)
+    print(
+        f"PinningContinuous-v0 exact: pin_env {r['pin_env']:.0f} steps/s, old (sync_speeds per step) "
+        f"{r['old']:.0f}/s, x {cont['ratio_vs_old']:.2f}; gain_levels table mode {r['table']:.0f}/s "
+        f"(the environment's own cost)",
+        flush=True,
+    )
     load = contention(stat_start, cpu_times())
     if load:
         print(contention_line(load))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"label": label, "rank16": rank16, "continuous": cont, "contention": load,
-                       "command": " ".join(sys.argv)}, fh, indent=1)
+            json.dump(
+                {
+                    "label": label,
+                    "rank16": rank16,
+                    "continuous": cont,
+                    "contention": load,
+                    "command": " ".join(sys.argv),
+                },
+                fh,
+                indent=1,
+            )
 
 
 if __name__ == "__main__":

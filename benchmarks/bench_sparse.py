@@ -73,8 +73,10 @@ def barabasi_albert(N: int, rng: np.random.Generator, weighted: bool = False) ->
 
 def make_system(kind: str, N: int, seed: int, weighted: bool = False) -> SparseSwitchedSystem:
     rng = np.random.default_rng(seed)
-    adj = [er_directed(N, 4.0, rng, weighted) if kind == "er" else barabasi_albert(N, rng, weighted)
-           for _ in range(TOPOLOGIES)]
+    adj = [
+        er_directed(N, 4.0, rng, weighted) if kind == "er" else barabasi_albert(N, rng, weighted)
+        for _ in range(TOPOLOGIES)
+    ]
     return SparseSwitchedSystem.from_adjacency(adj, PAPER_A, np.eye(2), r=1.0, check_assumption=False)
 
 
@@ -98,17 +100,27 @@ def one_candidate(kind: str, N: int, repeats: int, seed: int) -> dict:
         value = sparse_sync_speed(system, pin, PERIOD)
         times.append(time.perf_counter() - start)
         cpu.append(time.process_time() - start_cpu)
-    fresh = make_system(kind, N, seed)          # memory of a cold run (preparation included)
+    fresh = make_system(kind, N, seed)  # memory of a cold run (preparation included)
     tracemalloc.start()
     sparse_sync_speed(fresh, pin, PERIOD)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     lap_mib = sum(L.data.nbytes + L.indices.nbytes + L.indptr.nbytes for L in system.laplacians) / 2**20
-    return {"kind": kind, "N": N, "node": pin.nodes[0], "b": value, "seconds": statistics.median(times),
-            "runs": times, "cpu_seconds": statistics.median(cpu), "cpu_runs": cpu, "build_seconds": build,
-            "tracemalloc_peak_mib": peak / 2**20,
-            "laplacians_mib": lap_mib, "peak_rss_mib": peak_rss_mib(),
-            "dense_nn_matrix_would_be_gib": (2 * N) ** 2 * 8 / 2**30}
+    return {
+        "kind": kind,
+        "N": N,
+        "node": pin.nodes[0],
+        "b": value,
+        "seconds": statistics.median(times),
+        "runs": times,
+        "cpu_seconds": statistics.median(cpu),
+        "cpu_runs": cpu,
+        "build_seconds": build,
+        "tracemalloc_peak_mib": peak / 2**20,
+        "laplacians_mib": lap_mib,
+        "peak_rss_mib": peak_rss_mib(),
+        "dense_nn_matrix_would_be_gib": (2 * N) ** 2 * 8 / 2**30,
+    }
 
 
 def check_against_dense(N: int, seed: int) -> list[dict]:
@@ -128,8 +140,16 @@ def check_against_dense(N: int, seed: int) -> list[dict]:
             sparse = sync_speeds(system, w, PERIOD, method="sparse", n_jobs=1)
             t_sparse = time.perf_counter() - start
             rel = float(np.max(np.abs(sparse - dense) / np.maximum(np.abs(dense), 1.0 / PERIOD)))
-            out.append({"kind": kind, "coupling": label, "N": N, "max_rel_diff": rel,
-                        "dense_s_per_candidate": t_dense / 6, "sparse_s_per_candidate": t_sparse / 6})
+            out.append(
+                {
+                    "kind": kind,
+                    "coupling": label,
+                    "N": N,
+                    "max_rel_diff": rel,
+                    "dense_s_per_candidate": t_dense / 6,
+                    "sparse_s_per_candidate": t_sparse / 6,
+                }
+            )
     return out
 
 
@@ -140,9 +160,18 @@ def screening_large(N: int, seed: int) -> list[dict]:
         start = time.perf_counter()
         res = screen_pinnings(system, PERIOD, GAIN, top=10)
         total = time.perf_counter() - start
-        out.append({"kind": kind, "N": N, "best": res.best.nodes[0], "b": res.best_speed, "seconds": total,
-                    "screen_seconds": res.screen_seconds, "exact_seconds": res.exact_seconds,
-                    "score": res.kind})
+        out.append(
+            {
+                "kind": kind,
+                "N": N,
+                "best": res.best.nodes[0],
+                "b": res.best_speed,
+                "seconds": total,
+                "screen_seconds": res.screen_seconds,
+                "exact_seconds": res.exact_seconds,
+                "score": res.kind,
+            }
+        )
     return out
 
 
@@ -165,15 +194,30 @@ def screening_quality(sizes: list[int], seeds: int, top: int) -> list[dict]:
                 screened = int(res.best.nodes[0])
                 gap = float(res.best_speed - exact[best])
                 tie = abs(gap) <= 1e-9 * max(abs(exact[best]), 1.0 / PERIOD)
-                out.append({"kind": kind, "N": N, "seed": seed, "exhaustive_best": best, "screened_best": screened,
-                            "match": screened == best or tie, "exact_match": screened == best, "b_gap": gap,
-                            "rank_of_screened": int(np.flatnonzero(order == screened)[0]) + 1,
-                            "recall_top10": recall, "spearman": float(spearmanr(res.scores, -exact).statistic),
-                            "exhaustive_seconds": t_exhaustive, "screen_seconds": t_screen})
+                out.append(
+                    {
+                        "kind": kind,
+                        "N": N,
+                        "seed": seed,
+                        "exhaustive_best": best,
+                        "screened_best": screened,
+                        "match": screened == best or tie,
+                        "exact_match": screened == best,
+                        "b_gap": gap,
+                        "rank_of_screened": int(np.flatnonzero(order == screened)[0]) + 1,
+                        "recall_top10": recall,
+                        "spearman": float(spearmanr(res.scores, -exact).statistic),
+                        "exhaustive_seconds": t_exhaustive,
+                        "screen_seconds": t_screen,
+                    }
+                )
                 row = out[-1]
-                print(f"  {kind} N={N:<5} seed={seed} best={best:<5} screened={screened:<5} match={row['match']!s:<5} "
-                      f"recall@10={recall:.1f} spearman={row['spearman']:.3f} exhaustive {t_exhaustive:6.1f} s, "
-                      f"screen {t_screen:5.2f} s", flush=True)
+                print(
+                    f"  {kind} N={N:<5} seed={seed} best={best:<5} screened={screened:<5} match={row['match']!s:<5} "
+                    f"recall@10={recall:.1f} spearman={row['spearman']:.3f} exhaustive {t_exhaustive:6.1f} s, "
+                    f"screen {t_screen:5.2f} s",
+                    flush=True,
+                )
     return out
 
 
@@ -192,9 +236,16 @@ def main() -> None:
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     stat_start = cpu_times()
-    results: dict = {"command": " ".join(sys.argv),
-                     "machine": {"nproc": os.cpu_count(), "cpu": cpu_model(), "python": platform.python_version(),
-                                 "numpy": np.__version__, "scipy": scipy.__version__}}
+    results: dict = {
+        "command": " ".join(sys.argv),
+        "machine": {
+            "nproc": os.cpu_count(),
+            "cpu": cpu_model(),
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "scipy": scipy.__version__,
+        },
+    }
     print(f"machine: {os.cpu_count()} cores, {cpu_model()}, numpy {np.__version__}, scipy {scipy.__version__}")
 
     print(f"one candidate, N = {args.n}, p = {TOPOLOGIES}, n = 2, Lambda = I, T = {PERIOD}, gain {GAIN}:")
@@ -203,41 +254,51 @@ def main() -> None:
         row = one_candidate(kind, args.n, args.repeats, args.seed)
         results["one_candidate"].append(row)
         runs = ", ".join(f"{t:.2f}" for t in row["runs"])
-        print(f"  {kind}: b = {row['b']:.12f}  time {row['seconds']:.2f} s (runs {runs}; "
-              f"CPU {row['cpu_seconds']:.2f} s), "
-              f"peak traced memory {row['tracemalloc_peak_mib']:.0f} MiB (Laplacians {row['laplacians_mib']:.0f} MiB; "
-              f"a dense Nn x Nn matrix would be {row['dense_nn_matrix_would_be_gib']:.0f} GiB), "
-              f"process peak RSS {row['peak_rss_mib']:.0f} MiB; graph generation {row['build_seconds']:.1f} s",
-              flush=True)
+        print(
+            f"  {kind}: b = {row['b']:.12f}  time {row['seconds']:.2f} s (runs {runs}; "
+            f"CPU {row['cpu_seconds']:.2f} s), "
+            f"peak traced memory {row['tracemalloc_peak_mib']:.0f} MiB (Laplacians {row['laplacians_mib']:.0f} MiB; "
+            f"a dense Nn x Nn matrix would be {row['dense_nn_matrix_would_be_gib']:.0f} GiB), "
+            f"process peak RSS {row['peak_rss_mib']:.0f} MiB; graph generation {row['build_seconds']:.1f} s",
+            flush=True,
+        )
     if args.check_n:
         print(f"sparse vs dense path, N = {args.check_n}, 6 candidates (gains 0.5 ... 50), weighted graphs:")
         results["check"] = check_against_dense(args.check_n, args.seed)
         for row in results["check"]:
-            print(f"  {row['kind']} Lambda={row['coupling']:<8} max rel diff {row['max_rel_diff']:.1e}  "
-                  f"dense {row['dense_s_per_candidate']:.3f} s/candidate, sparse {row['sparse_s_per_candidate']:.3f}",
-                  flush=True)
+            print(
+                f"  {row['kind']} Lambda={row['coupling']:<8} max rel diff {row['max_rel_diff']:.1e}  "
+                f"dense {row['dense_s_per_candidate']:.3f} s/candidate, sparse {row['sparse_s_per_candidate']:.3f}",
+                flush=True,
+            )
     if args.screen:
         print(f"screening (top {args.top} evaluated exactly), N = {args.screen_n}:")
         results["screen_large"] = screening_large(args.screen_n, args.seed)
         for row in results["screen_large"]:
-            print(f"  {row['kind']} ({row['score']}): best node {row['best']}, b = {row['b']:.9f}, "
-                  f"{row['seconds']:.2f} s (screen {row['screen_seconds']:.2f} s + exact {row['exact_seconds']:.2f} s)",
-                  flush=True)
+            print(
+                f"  {row['kind']} ({row['score']}): best node {row['best']}, b = {row['b']:.9f}, "
+                f"{row['seconds']:.2f} s (screen {row['screen_seconds']:.2f} s + exact {row['exact_seconds']:.2f} s)",
+                flush=True,
+            )
         print(f"screened vs exhaustive best, N in {args.screen_sizes}, {args.screen_seeds} seeds, weighted graphs:")
         rows = screening_quality(args.screen_sizes, args.screen_seeds, args.top)
         results["screen_quality"] = rows
         for kind in ("er", "ba"):
             sel = [r for r in rows if r["kind"] == kind]
-            print(f"  {kind}: {len(sel)} graphs, best found {sum(r['match'] for r in sel)}/{len(sel)} "
-                  f"(exact index {sum(r['exact_match'] for r in sel)}), mean recall@10 "
-                  f"{np.mean([r['recall_top10'] for r in sel]):.2f}, mean Spearman "
-                  f"{np.mean([r['spearman'] for r in sel]):.3f}, worst rank of the screened best "
-                  f"{max(r['rank_of_screened'] for r in sel)}")
+            print(
+                f"  {kind}: {len(sel)} graphs, best found {sum(r['match'] for r in sel)}/{len(sel)} "
+                f"(exact index {sum(r['exact_match'] for r in sel)}), mean recall@10 "
+                f"{np.mean([r['recall_top10'] for r in sel]):.2f}, mean Spearman "
+                f"{np.mean([r['spearman'] for r in sel]):.3f}, worst rank of the screened best "
+                f"{max(r['rank_of_screened'] for r in sel)}"
+            )
     load = contention(stat_start, cpu_times())
     results["contention"] = load
     if load:
-        print(f"CPU during the run: busy {load['busy']:.0%} (this benchmark included), idle {load['idle']:.0%}, "
-              f"stolen by the host {load['steal']:.0%}; load average {load['loadavg_1_5_15'][0]:.1f}")
+        print(
+            f"CPU during the run: busy {load['busy']:.0%} (this benchmark included), idle {load['idle']:.0%}, "
+            f"stolen by the host {load['steal']:.0%}; load average {load['loadavg_1_5_15'][0]:.1f}"
+        )
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=1, default=float)

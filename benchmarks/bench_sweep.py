@@ -43,8 +43,10 @@ def main() -> None:
         t_sweep = best_of(lambda s=system: speed_sweep(s, periods), args.repeat)
         t_loop = best_of(lambda s=system, w=W: [sync_speeds(s, w, T) for T in periods], args.repeat)
         path = "Lambda = cI (N x N)" if system.coupling_scalar is not None else "general Lambda (Nn x Nn)"
-        print(f"{name:<24} {path:<26} {args.periods} periods x {system.num_nodes} nodes: "
-              f"sweep {t_sweep:.3f} s, per-period loop {t_loop:.3f} s, ratio {t_loop / t_sweep:.1f}x")
+        print(
+            f"{name:<24} {path:<26} {args.periods} periods x {system.num_nodes} nodes: "
+            f"sweep {t_sweep:.3f} s, per-period loop {t_loop:.3f} s, ratio {t_loop / t_sweep:.1f}x"
+        )
 
 
 if __name__ == "__main__":

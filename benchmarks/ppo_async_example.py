@@ -24,8 +24,14 @@ import numpy as np
 import torch
 from gymnasium.vector import AutoresetMode
 
-SPEC = {"family": "erdos_renyi", "num_nodes": 60, "edge_prob": 0.1, "num_topologies": 4,
-        "period": {"log_uniform": [0.5, 10.0]}, "gains": [1.0, 5.0, 10.0]}
+SPEC = {
+    "family": "erdos_renyi",
+    "num_nodes": 60,
+    "edge_prob": 0.1,
+    "num_topologies": 4,
+    "period": {"log_uniform": [0.5, 10.0]},
+    "gains": [1.0, 5.0, 10.0],
+}
 
 
 def descendants(pid: int) -> list[int]:
@@ -35,7 +41,7 @@ def descendants(pid: int) -> list[int]:
         if entry.name.isdigit():
             try:
                 stat = (entry / "stat").read_text()
-                fields = stat[stat.rindex(")") + 2:].split()
+                fields = stat[stat.rindex(")") + 2 :].split()
                 if fields[0] != "Z":
                     parents[int(entry.name)] = int(fields[1])
             except (OSError, ValueError):
@@ -58,12 +64,22 @@ def main() -> None:
     torch.manual_seed(args.seed)
     torch.set_num_threads(1)
     start = time.perf_counter()
-    envs = gym.make_vec("pin_env:pin_env/Pinning-v0", num_envs=args.envs, vectorization_mode="async",
-                        vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP}, scenario=SPEC,
-                        action_format="discrete", pool_size=args.pool_size, n_jobs=2, oracle_in_info=True)
+    envs = gym.make_vec(
+        "pin_env:pin_env/Pinning-v0",
+        num_envs=args.envs,
+        vectorization_mode="async",
+        vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP},
+        scenario=SPEC,
+        action_format="discrete",
+        pool_size=args.pool_size,
+        n_jobs=2,
+        oracle_in_info=True,
+    )
     obs_dim, n_actions = envs.single_observation_space.shape[0], envs.single_action_space.n
-    print(f"async vector env: {args.envs} x Pinning-v0, N = 60, observation {obs_dim} floats, {n_actions} actions, "
-          f"{len(descendants(os.getpid()))} worker processes")
+    print(
+        f"async vector env: {args.envs} x Pinning-v0, N = 60, observation {obs_dim} floats, {n_actions} actions, "
+        f"{len(descendants(os.getpid()))} worker processes"
+    )
     policy = torch.nn.Sequential(torch.nn.Linear(obs_dim, 64), torch.nn.Tanh(), torch.nn.Linear(64, n_actions))
     value = torch.nn.Sequential(torch.nn.Linear(obs_dim, 64), torch.nn.Tanh(), torch.nn.Linear(64, 1))
     optimizer = torch.optim.Adam([*policy.parameters(), *value.parameters()], lr=1e-3)
@@ -81,14 +97,14 @@ def main() -> None:
                 d = distribution(o, m)
                 action = d.sample()
             obs, reward, terminated, truncated, infos = envs.step(action.numpy())
-            assert terminated.all()                   # same-step autoreset: no dead reset steps
+            assert terminated.all()  # same-step autoreset: no dead reset steps
             final = infos["final_info"]
             batch["obs"].append(o)
             batch["mask"].append(m)
             batch["action"].append(action)
             batch["logp"].append(d.log_prob(action))
             batch["reward"].append(torch.as_tensor(reward, dtype=torch.float32))
-            batch["regret"].append(final["speed"] - final["oracle_speed"])    # b - b* >= 0
+            batch["regret"].append(final["speed"] - final["oracle_speed"])  # b - b* >= 0
         o, m, a, logp_old, r = (torch.cat(batch[k]) for k in ("obs", "mask", "action", "logp", "reward"))
         # one-step episodes: the return is the reward; the advantage is the reward minus the value baseline
         for _ in range(4):
@@ -105,9 +121,11 @@ def main() -> None:
         regret = np.concatenate(batch["regret"])
         if iteration % 4 and iteration + 1 < args.iterations:
             continue
-        print(f"iteration {iteration + 1:2d}: {r.numel():4d} transitions, mean reward {r.mean().item():+.4f}, "
-              f"mean regret b - b* {regret.mean():.4f}, optimal {np.mean(regret <= 1e-12):.2f}, "
-              f"{time.perf_counter() - start:6.1f} s")
+        print(
+            f"iteration {iteration + 1:2d}: {r.numel():4d} transitions, mean reward {r.mean().item():+.4f}, "
+            f"mean regret b - b* {regret.mean():.4f}, optimal {np.mean(regret <= 1e-12):.2f}, "
+            f"{time.perf_counter() - start:6.1f} s"
+        )
     closing = time.perf_counter()
     envs.close()
     closed = time.perf_counter() - closing

@@ -61,8 +61,10 @@ def _register_multi_agent_envs() -> None:
     except ImportError:
         return
     register = getattr(pettingzoo, "register", None)
-    registries = {"parallel": getattr(pettingzoo, "parallel_registry", None),
-                  "aec": getattr(pettingzoo, "aec_registry", None)}
+    registries = {
+        "parallel": getattr(pettingzoo, "parallel_registry", None),
+        "aec": getattr(pettingzoo, "aec_registry", None),
+    }
     if register is None or any(r is None for r in registries.values()):
         return
     for env_type, env_id, entry_point in MULTI_AGENT_ENV_IDS:

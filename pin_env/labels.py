@@ -57,8 +57,20 @@ from pin_env.scenarios.io import Scenario
 __all__ = ["LABEL_KEYS", "label_scenarios", "labelled_scenario", "write_labels"]
 
 #: The keys of a labelled dataset, in the order they are written (``topology_mask`` only when p varies).
-LABEL_KEYS = ("speeds", "num_nodes", "adjacency", "topology_mask", "dwell", "period", "r", "A", "coupling",
-              "gains", "spec", "seed")
+LABEL_KEYS = (
+    "speeds",
+    "num_nodes",
+    "adjacency",
+    "topology_mask",
+    "dwell",
+    "period",
+    "r",
+    "A",
+    "coupling",
+    "gains",
+    "spec",
+    "seed",
+)
 #: Scenarios drawn, then ranked together, per batch.
 BATCH = 256
 #: Largest dataset label_scenarios builds in memory (bytes of its arrays).
@@ -82,9 +94,15 @@ def labelled_scenario(spec: dict, seed: int, index: int) -> Scenario:
     return generate_scenario(spec, np.random.default_rng([seed, index]))
 
 
-def label_scenarios(spec: dict, count: int, seed: int = 0, *,
-                    progress: Callable[[int], Any] | bool = False, backend: str | Backend | None = None,
-                    shards: int | None = None) -> dict[str, np.ndarray]:
+def label_scenarios(
+    spec: dict,
+    count: int,
+    seed: int = 0,
+    *,
+    progress: Callable[[int], Any] | bool = False,
+    backend: str | Backend | None = None,
+    shards: int | None = None,
+) -> dict[str, np.ndarray]:
     """Draw ``count`` scenarios from a generator spec and label them with the exact b of every candidate.
 
     Parameters
@@ -128,8 +146,12 @@ def label_scenarios(spec: dict, count: int, seed: int = 0, *,
     G = len(full["gains"])
     per_scenario = 8 * (n_max * G + p_max * n_max * n_max + 2 * p_max + 4 + 2 * n * n + G)
     if C * per_scenario > MAX_BYTES:
-        raise ValidationError("count", C, f"at most {MAX_BYTES // per_scenario} scenarios of this spec (the arrays "
-                              f"take {per_scenario} bytes each; label in several files)")
+        raise ValidationError(
+            "count",
+            C,
+            f"at most {MAX_BYTES // per_scenario} scenarios of this spec (the arrays "
+            f"take {per_scenario} bytes each; label in several files)",
+        )
     out = {
         "speeds": np.full((C, n_max, G), np.nan),
         "num_nodes": np.zeros(C, dtype=np.int64),
@@ -146,12 +168,12 @@ def label_scenarios(spec: dict, count: int, seed: int = 0, *,
         bar, report = _progress(progress, C)
         done = [0]
         ranges = [(a, min(C, a + BATCH)) for a in range(0, C, BATCH)]
-        if shards is not None or not isinstance(runner, SerialBackend):   # finer tasks for a parallel backend
+        if shards is not None or not isinstance(runner, SerialBackend):  # finer tasks for a parallel backend
             ranges = shard_ranges(C, shards or default_shards(runner, C))
 
         def finished() -> None:
             done[0] += 1
-            report(sum(b - a for a, b in ranges[:done[0]]))   # scenarios in the tasks finished so far
+            report(sum(b - a for a, b in ranges[: done[0]]))  # scenarios in the tasks finished so far
 
         try:
             parts = runner.map(_label_range, [(full, s, a, b) for a, b in ranges], on_done=finished)
@@ -229,12 +251,13 @@ def write_labels(path: str | os.PathLike, data: dict[str, np.ndarray], force: bo
     writing fails. Load it with ``numpy.load(path)`` (no pickles inside).
     """
     target = check_output_path(path, force)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent if str(target.parent)
-                               else ".")
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{target.name}.", suffix=".tmp", dir=target.parent if str(target.parent) else "."
+    )
     try:
         with os.fdopen(fd, "wb") as fh:
             np.savez(fh, **{k: data[k] for k in LABEL_KEYS if k in data})
-        if target.exists() and not force:   # appeared while we computed
+        if target.exists() and not force:  # appeared while we computed
             raise PinEnvError(f"--out: {target} appeared while labelling; not replaced (use --force)")
         os.replace(tmp, target)
     except BaseException:

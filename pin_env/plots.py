@@ -59,9 +59,17 @@ def _fmt_period(T: float) -> str:
     return f"{T:.4g}" if 1e-2 <= T < 1e3 else f"{T:.2e}"
 
 
-def plot_speed_sweep(sweep, period: float | None = None, threshold: float | None = None,
-                     switches: Sequence = (), title: str | None = None, log_x: bool | None = None,
-                     figsize: tuple[float, float] = (7.5, 5.0), ax=None, legend: bool = True):
+def plot_speed_sweep(
+    sweep,
+    period: float | None = None,
+    threshold: float | None = None,
+    switches: Sequence = (),
+    title: str | None = None,
+    log_x: bool | None = None,
+    figsize: tuple[float, float] = (7.5, 5.0),
+    ax=None,
+    legend: bool = True,
+):
     """b_i(T) of every candidate against the period (the paper's Figs 2 and 4).
 
     Parameters
@@ -118,25 +126,43 @@ def plot_speed_sweep(sweep, period: float | None = None, threshold: float | None
     if inside(period):
         ax.axvline(period, color="k", ls="--", lw=1.1, label=f"chosen period T = {_fmt_period(period)}")
     if inside(threshold):
-        ax.axvline(threshold, color="tab:purple", ls=":", lw=1.8,
-                   label=f"Theorem 3 estimate $T_0$ = {_fmt_period(threshold)}")
-        ax.annotate(f"$T_0$ = {_fmt_period(threshold)}", (threshold, 1.0), xycoords=("data", "axes fraction"),
-                    xytext=(3, -3), textcoords="offset points", ha="left", va="top", fontsize=8,
-                    color="tab:purple")
+        ax.axvline(
+            threshold, color="tab:purple", ls=":", lw=1.8, label=f"Theorem 3 estimate $T_0$ = {_fmt_period(threshold)}"
+        )
+        ax.annotate(
+            f"$T_0$ = {_fmt_period(threshold)}",
+            (threshold, 1.0),
+            xycoords=("data", "axes fraction"),
+            xytext=(3, -3),
+            textcoords="offset points",
+            ha="left",
+            va="top",
+            fontsize=8,
+            color="tab:purple",
+        )
     shown = [s for s in switches if inside(s.period)]
     for k, sw in enumerate(shown):
-        ax.axvline(sw.period, color="0.55", lw=0.8, ls="-", zorder=1,
-                   label="best node switches" if k == 0 else None)
+        ax.axvline(sw.period, color="0.55", lw=0.8, ls="-", zorder=1, label="best node switches" if k == 0 else None)
         key = (sw.after.nodes[0], sw.after.gains[0]) if sw.after.nodes else None
-        b_at = np.interp(np.log(sw.period) if log_x else sw.period, np.log(T) if log_x else T,
-                         speeds[:, list(sweep.nodes).index(key[0]), list(sweep.gains).index(key[1])])
+        b_at = np.interp(
+            np.log(sw.period) if log_x else sw.period,
+            np.log(T) if log_x else T,
+            speeds[:, list(sweep.nodes).index(key[0]), list(sweep.gains).index(key[1])],
+        )
         ax.plot([sw.period], [b_at], "o", ms=5, mfc="white", mec=colors.get(key, "k"), mew=1.5, zorder=5)
-        where = (np.log(sw.period / T[0]) / np.log(T[-1] / T[0]) if log_x
-                 else (sw.period - T[0]) / (T[-1] - T[0]))
+        where = np.log(sw.period / T[0]) / np.log(T[-1] / T[0]) if log_x else (sw.period - T[0]) / (T[-1] - T[0])
         right_edge = where > 0.92  # label left of the line there, so it is not clipped
-        ax.annotate(_fmt_period(sw.period), (sw.period, 1.0), xycoords=("data", "axes fraction"),
-                    xytext=(-2 if right_edge else 2, -3 - 11 * (k % 2)), textcoords="offset points",
-                    ha="right" if right_edge else "left", va="top", fontsize=8, color="0.25")
+        ax.annotate(
+            _fmt_period(sw.period),
+            (sw.period, 1.0),
+            xycoords=("data", "axes fraction"),
+            xytext=(-2 if right_edge else 2, -3 - 11 * (k % 2)),
+            textcoords="offset points",
+            ha="right" if right_edge else "left",
+            va="top",
+            fontsize=8,
+            color="0.25",
+        )
     ax.set_xlabel("switching period T")
     ax.set_ylabel("synchronization speed b = ln ρ(R) / T")
     ax.grid(True, which="major", alpha=0.3)
@@ -147,13 +173,25 @@ def plot_speed_sweep(sweep, period: float | None = None, threshold: float | None
         for each in fig.axes:
             for handle, label in zip(*each.get_legend_handles_labels(), strict=True):
                 entries.setdefault(label, handle)
-        fig.legend(list(entries.values()), list(entries), loc="outside lower center",
-                   ncols=min(4, len(entries)), fontsize=8, frameon=False)
+        fig.legend(
+            list(entries.values()),
+            list(entries),
+            loc="outside lower center",
+            ncols=min(4, len(entries)),
+            fontsize=8,
+            frameon=False,
+        )
     return fig
 
 
-def plot_error_norms(trajectories: Iterable, speeds: Sequence[float] | None = None, ncols: int = 2,
-                     log_y: bool = True, title: str | None = None, panel_size: tuple[float, float] = (4.4, 3.0)):
+def plot_error_norms(
+    trajectories: Iterable,
+    speeds: Sequence[float] | None = None,
+    ncols: int = 2,
+    log_y: bool = True,
+    title: str | None = None,
+    panel_size: tuple[float, float] = (4.4, 3.0),
+):
     """Per-agent error norms :math:`\\|e_i(t)\\|` against time, one panel per trajectory (the paper's Fig. 3).
 
     Parameters

@@ -51,8 +51,10 @@ def main() -> None:
     out = Path(parser.parse_args().out)
     out.mkdir(parents=True, exist_ok=True)
 
-    for name, stem, label in [("paper-system-1", "system1_speed", "System 1"),
-                              ("paper-system-2", "system2_speed", "System 2")]:
+    for name, stem, label in [
+        ("paper-system-1", "system1_speed", "System 1"),
+        ("paper-system-2", "system2_speed", "System 2"),
+    ]:
         fig, scan = speed_figure(name, 0.1, 10.0, 400, f"{label} ($\\Lambda = I$): speed against period")
         save_figure(fig, out / stem, FORMATS)
         print(f"{stem}: switches at {[round(s.period, 4) for s in scan.switches]}")
@@ -62,12 +64,24 @@ def main() -> None:
     T0 = switch_period_threshold(sc.system, sc.gains).threshold
     fig = _figure((7.5, 8.0))
     top, bottom = fig.subplots(2, 1)
-    plot_speed_sweep(speed_sweep(sc.system, period_grid(1e-4, 10.0, 600, log=True), sc.gains), period=sc.period,
-                     threshold=T0, switches=scan.switches, ax=top, legend=False,
-                     title="Threshold example: b against T (log axis: the average-system limit and $T_0$)")
-    plot_speed_sweep(speed_sweep(sc.system, period_grid(0.02, 8.0, 600), sc.gains), period=sc.period,
-                     threshold=T0, switches=scan.switches, ax=bottom, log_x=False,
-                     title="Threshold example: b against T (linear axis: the switches of the best node)")
+    plot_speed_sweep(
+        speed_sweep(sc.system, period_grid(1e-4, 10.0, 600, log=True), sc.gains),
+        period=sc.period,
+        threshold=T0,
+        switches=scan.switches,
+        ax=top,
+        legend=False,
+        title="Threshold example: b against T (log axis: the average-system limit and $T_0$)",
+    )
+    plot_speed_sweep(
+        speed_sweep(sc.system, period_grid(0.02, 8.0, 600), sc.gains),
+        period=sc.period,
+        threshold=T0,
+        switches=scan.switches,
+        ax=bottom,
+        log_x=False,
+        title="Threshold example: b against T (linear axis: the switches of the best node)",
+    )
     save_figure(fig, out / "threshold_speed", FORMATS)
     print(f"threshold_speed: T0 = {T0:.4g}, switches at {[round(s.period, 4) for s in scan.switches]}")
 

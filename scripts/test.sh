@@ -8,6 +8,7 @@ bash scripts/setup.sh
 # one BLAS thread per test worker: faster here than BLAS threads competing for 2 cores
 export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 MPLBACKEND=Agg
 .venv/bin/ruff check .
+.venv/bin/ruff format --check .
 .venv/bin/python -m pytest -n "${PYTEST_WORKERS:-2}" "$@"
 if [ "${PIN_ENV_SKIP_RLLIB:-0}" != "1" ]; then
   bash scripts/setup.sh --rllib

@@ -13,8 +13,9 @@ settings.register_profile("ci", deadline=None, max_examples=60)
 settings.load_profile("ci")
 
 
-def random_system(rng: np.random.Generator, N: int = 5, n: int = 2, p: int = 3, identity_coupling: bool = False,
-                  density: float = 0.5) -> SwitchedSystem:
+def random_system(
+    rng: np.random.Generator, N: int = 5, n: int = 2, p: int = 3, identity_coupling: bool = False, density: float = 0.5
+) -> SwitchedSystem:
     """A random directed, weighted switched system (Assumption 1 not enforced)."""
     adj = rng.uniform(0.2, 2.0, size=(p, N, N)) * (rng.random((p, N, N)) < density)
     adj[:, np.arange(N), np.arange(N)] = 0.0
@@ -22,8 +23,9 @@ def random_system(rng: np.random.Generator, N: int = 5, n: int = 2, p: int = 3, 
     coupling = np.eye(n) if identity_coupling else rng.normal(size=(n, n)) + 1.5 * np.eye(n)
     dwell = rng.dirichlet(np.ones(p) * 2.0)
     dwell = dwell / dwell.sum()
-    return SwitchedSystem.from_adjacency(list(adj), A, coupling, r=float(rng.uniform(0.5, 2.0)), dwell=dwell,
-                                         check_assumption=False)
+    return SwitchedSystem.from_adjacency(
+        list(adj), A, coupling, r=float(rng.uniform(0.5, 2.0)), dwell=dwell, check_assumption=False
+    )
 
 
 def brute_force_speed(system: SwitchedSystem, w: np.ndarray, period: float) -> float:

@@ -49,8 +49,9 @@ def test_fast_path_and_general_path_agree_with_the_definition(coupling_scale):
     rng = np.random.default_rng(7)
     system = random_system(rng, N=5, n=2, p=3)
     if coupling_scale is not None:  # Λ = c I takes the N x N path
-        system = SwitchedSystem(system.A, coupling_scale * np.eye(2), system.r, system.laplacians, system.dwell,
-                                check_assumption=False)
+        system = SwitchedSystem(
+            system.A, coupling_scale * np.eye(2), system.r, system.laplacians, system.dwell, check_assumption=False
+        )
         assert system.coupling_scalar == coupling_scale
     gains = [0.5, 3.0]
     got = average_speeds(system, gains, nodes=[0, 3, 4])

@@ -29,11 +29,17 @@ from pin_env.errors import PinEnvError
 from pin_env.labels import label_scenarios
 from pin_env.scenarios import load_scenario
 
-ray = pytest.importorskip("ray")   # the "ray" extra (installed by scripts/setup.sh, so never skipped in CI)
+ray = pytest.importorskip("ray")  # the "ray" extra (installed by scripts/setup.sh, so never skipped in CI)
 
 ROOT = Path(__file__).resolve().parents[1]
-SPEC = {"family": "erdos_renyi", "num_nodes": [4, 7], "num_topologies": 3, "edge_prob": 0.4,
-        "period": {"uniform": [0.5, 8.0]}, "gains": [1.0, 5.0]}
+SPEC = {
+    "family": "erdos_renyi",
+    "num_nodes": [4, 7],
+    "num_topologies": 3,
+    "edge_prob": 0.4,
+    "period": {"uniform": [0.5, 8.0]},
+    "gains": [1.0, 5.0],
+}
 FAST = ["oracle", "out_degree", "pagerank", "random"]
 
 
@@ -134,14 +140,17 @@ def test_a_failed_task_is_retried_once_then_named(on_ray, tmp_path):
 def test_progress_reports_each_finished_task(on_ray):
     for backend in backends(on_ray):
         done: list[int] = []
-        assert backend.map(pow, [(2, k) for k in range(6)], on_done=lambda d=done: d.append(1)
-                           ) == [2**k for k in range(6)]
+        assert backend.map(pow, [(2, k) for k in range(6)], on_done=lambda d=done: d.append(1)) == [
+            2**k for k in range(6)
+        ]
         assert len(done) == 6, backend.name
 
 
 def test_ray_is_not_imported_by_pin_env():
-    code = ("import sys, pin_env, pin_env.core.backends, pin_env.cli; pin_env.cli.build_parser(); "
-            "print('ray' in sys.modules)")
+    code = (
+        "import sys, pin_env, pin_env.core.backends, pin_env.cli; pin_env.cli.build_parser(); "
+        "print('ray' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.stdout.strip() == "False", out.stderr
 
@@ -166,8 +175,15 @@ def test_unreachable_address_is_one_line_and_status_2(capsys):
 def _cli(args: list[str], mark: str, temp: str) -> subprocess.Popen:
     env = dict(os.environ, PIN_ENV_TEST_MARK=mark, RAY_TMPDIR=temp, PYTHONPATH=str(ROOT))
     env.pop("RAY_ADDRESS", None)
-    return subprocess.Popen([sys.executable, "-m", "pin_env", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env, cwd=ROOT, start_new_session=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "pin_env", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=ROOT,
+        start_new_session=True,
+    )
 
 
 def _kill_group(proc: subprocess.Popen) -> None:
@@ -180,15 +196,16 @@ def _kill_group(proc: subprocess.Popen) -> None:
 @pytest.mark.slow
 def test_cli_on_ray_matches_serial_and_leaves_no_ray_process():
     args = ["rank", "paper-system-1", "--period", "6", "--gain", "1", "--gain", "5", "--json"]
-    mark, temp = uuid.uuid4().hex, tempfile.mkdtemp(prefix="r", dir="/tmp")   # short: Ray's socket paths
+    mark, temp = uuid.uuid4().hex, tempfile.mkdtemp(prefix="r", dir="/tmp")  # short: Ray's socket paths
     proc = _cli([*args, "--backend", "ray", "--jobs", "1", "--no-progress"], mark, temp)
     try:
         out, err = proc.communicate(timeout=180)
     finally:
         _kill_group(proc)
     assert proc.returncode == 0, err
-    serial = subprocess.run([sys.executable, "-m", "pin_env", *args], capture_output=True, text=True, cwd=ROOT,
-                            timeout=120)
+    serial = subprocess.run(
+        [sys.executable, "-m", "pin_env", *args], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
     assert out == serial.stdout
     assert wait_gone(mark) == [], "Ray processes outlived the command that started them"
 
@@ -196,9 +213,23 @@ def test_cli_on_ray_matches_serial_and_leaves_no_ray_process():
 @pytest.mark.slow
 def test_ctrl_c_cancels_the_tasks_and_stops_the_ray_the_command_started():
     mark, temp = uuid.uuid4().hex, tempfile.mkdtemp(prefix="r", dir="/tmp")
-    gains = [x for g in range(1, 9) for x in ("--gain", str(g))]      # about 90 s of work: interrupted early
-    proc = _cli(["sweep", "paper-system-1", "--periods", "0.1:10:100000", *gains, "--backend", "ray", "--jobs", "2",
-                 "--no-progress"], mark, temp)
+    gains = [x for g in range(1, 9) for x in ("--gain", str(g))]  # about 90 s of work: interrupted early
+    proc = _cli(
+        [
+            "sweep",
+            "paper-system-1",
+            "--periods",
+            "0.1:10:100000",
+            *gains,
+            "--backend",
+            "ray",
+            "--jobs",
+            "2",
+            "--no-progress",
+        ],
+        mark,
+        temp,
+    )
     try:
         deadline = time.monotonic() + 120
         tasks = []
@@ -206,7 +237,7 @@ def test_ctrl_c_cancels_the_tasks_and_stops_the_ray_the_command_started():
             tasks = [p for p in marked_processes(mark) if _cmdline(p).startswith("ray::run_task")]
             time.sleep(0.2)
         assert tasks, "no Ray task started"
-        os.killpg(proc.pid, signal.SIGINT)                  # a terminal's Ctrl-C: the command's process group
+        os.killpg(proc.pid, signal.SIGINT)  # a terminal's Ctrl-C: the command's process group
         out, err = proc.communicate(timeout=60)
     finally:
         _kill_group(proc)

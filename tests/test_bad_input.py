@@ -62,7 +62,7 @@ def test_bad_scenario_files_exit_2_naming_the_field(case, tmp_path, capsys):
 
 
 def test_surrogates_in_the_name(tmp_path, capsys):
-    text = json.dumps(dict(PAPER, name="x\ud800"))            # json escapes it: "x\\ud800"
+    text = json.dumps(dict(PAPER, name="x\ud800"))  # json escapes it: "x\\ud800"
     status, _, err = _run(capsys, ["rank", _file(tmp_path, text)])
     assert status == 2 and len(err) == 1 and "name" in err[0]
 
@@ -74,12 +74,15 @@ def test_control_characters_in_the_name_are_escaped(tmp_path, capsys):
     assert "\x1b" not in out and "\u202e" not in out and "evil\\x1b[31mred\\u202e" in out
 
 
-@pytest.mark.parametrize("argv, field", [
-    (["sweep", "paper-system-1", "--periods", "1:2:10000000000000"], "periods count"),
-    (["simulate", "paper-system-1", "--node", "1", "--samples", "10000000000000"], "--samples"),
-    (["simulate", "paper-system-1", "--node", "0", "--t-end", "1e5"], "t_end"),
-    (["rank", "paper-system-1", "--period", "1e-320"], "period"),
-])
+@pytest.mark.parametrize(
+    "argv, field",
+    [
+        (["sweep", "paper-system-1", "--periods", "1:2:10000000000000"], "periods count"),
+        (["simulate", "paper-system-1", "--node", "1", "--samples", "10000000000000"], "--samples"),
+        (["simulate", "paper-system-1", "--node", "0", "--t-end", "1e5"], "t_end"),
+        (["rank", "paper-system-1", "--period", "1e-320"], "period"),
+    ],
+)
 def test_huge_counts_and_overflowing_simulations(argv, field, capsys):
     status, out, err = _run(capsys, argv)
     assert status == 2 and len(err) == 1 and field in err[0], err
@@ -90,7 +93,7 @@ def test_json_output_is_strict_json(capsys):
     status, out, _ = _run(capsys, ["rank", "paper-system-1", "--period", "1e4", "--json"])
     assert status == 0 and "Infinity" not in out and "NaN" not in out
     data = json.loads(out)
-    assert any(c["spectral_radius"] is None for c in data["candidates"])       # rho(R) = e^880 is not a double
+    assert any(c["spectral_radius"] is None for c in data["candidates"])  # rho(R) = e^880 is not a double
     assert all(math.isfinite(c["speed"]) for c in data["candidates"])
 
 
@@ -122,11 +125,14 @@ def test_budget_env_counts_subsets_before_listing_them():
     assert math.isfinite(reward)
 
 
-@pytest.mark.parametrize("env_id, kwargs, field", [
-    ("pin_env/PinningContinuous-v0", {"gain_levels": 10**9}, "gain_levels"),
-    ("pin_env/PinningContinuous-v0", {"oracle_grid": 10**12}, "oracle_grid"),
-    ("pin_env/PinningContinuous-v0", {"gain_levels": 10**5000}, "gain_levels"),
-])
+@pytest.mark.parametrize(
+    "env_id, kwargs, field",
+    [
+        ("pin_env/PinningContinuous-v0", {"gain_levels": 10**9}, "gain_levels"),
+        ("pin_env/PinningContinuous-v0", {"oracle_grid": 10**12}, "oracle_grid"),
+        ("pin_env/PinningContinuous-v0", {"gain_levels": 10**5000}, "gain_levels"),
+    ],
+)
 def test_env_size_limits(env_id, kwargs, field):
     with pytest.raises(ValidationError, match=f"^{field}"):
         gym.make(env_id, **kwargs)
@@ -145,17 +151,48 @@ def run_folder(tmp_path_factory):
     from training.train import main
 
     out = tmp_path_factory.mktemp("runs") / "ok"
-    kwargs = json.dumps({"scenario": {"family": "erdos_renyi", "num_nodes": 5, "num_topologies": 2,
-                                      "period": {"uniform": [0.5, 4.0]}, "gains": [1.0, 5.0]}, "pool_size": 2})
-    assert main(["--algo", "ppo", "--env-kwargs", kwargs, "--timesteps", "0", "--out", str(out),
-                 "--eval-freq", "0", "--no-progress"]) == 0
+    kwargs = json.dumps(
+        {
+            "scenario": {
+                "family": "erdos_renyi",
+                "num_nodes": 5,
+                "num_topologies": 2,
+                "period": {"uniform": [0.5, 4.0]},
+                "gains": [1.0, 5.0],
+            },
+            "pool_size": 2,
+        }
+    )
+    assert (
+        main(
+            [
+                "--algo",
+                "ppo",
+                "--env-kwargs",
+                kwargs,
+                "--timesteps",
+                "0",
+                "--out",
+                str(out),
+                "--eval-freq",
+                "0",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     return out
 
 
-@pytest.mark.parametrize("damage, field", [
-    ("truncated zip", "policy"), ("garbage vecnormalize.pkl", "vecnormalize"),
-    ("unknown env id", "policy"), ("env_kwargs a list", "policy"),
-])
+@pytest.mark.parametrize(
+    "damage, field",
+    [
+        ("truncated zip", "policy"),
+        ("garbage vecnormalize.pkl", "vecnormalize"),
+        ("unknown env id", "policy"),
+        ("env_kwargs a list", "policy"),
+    ],
+)
 def test_evaluate_with_a_broken_run_folder(damage, field, run_folder, tmp_path, capsys):
     folder = tmp_path / "run"
     shutil.copytree(run_folder, folder)
@@ -168,8 +205,20 @@ def test_evaluate_with_a_broken_run_folder(damage, field, run_folder, tmp_path, 
         (folder / "run.json").write_text(json.dumps(dict(run, env="pin_env/Nope-v0")))
     else:
         (folder / "run.json").write_text(json.dumps(dict(run, env_kwargs=[1, 2])))
-    status, _, err = _run(capsys, ["evaluate", "--policy", f"x={folder}", "--count", "2", "--no-plots",
-                                   "--no-progress", "--out", str(tmp_path / "ev")])
+    status, _, err = _run(
+        capsys,
+        [
+            "evaluate",
+            "--policy",
+            f"x={folder}",
+            "--count",
+            "2",
+            "--no-plots",
+            "--no-progress",
+            "--out",
+            str(tmp_path / "ev"),
+        ],
+    )
     assert status == 2 and len(err) == 1 and err[0].startswith(f"pin-env: error: {field}"), err
 
 

@@ -52,17 +52,23 @@ def test_small_systems_agree_with_brute_force(coupling):
     computed = total = 0
     for trial in range(12):
         N = int(rng.integers(2, 13))
-        base = random_system(rng, N=N, n=2, p=int(rng.integers(1, 5)), identity_coupling=coupling != "general",
-                             density=float(rng.uniform(0.1, 0.8)))
+        base = random_system(
+            rng,
+            N=N,
+            n=2,
+            p=int(rng.integers(1, 5)),
+            identity_coupling=coupling != "general",
+            density=float(rng.uniform(0.1, 0.8)),
+        )
         lam = {"identity": np.eye(2), "scalar": 2.5 * np.eye(2), "general": base.coupling}[coupling]
         system = SwitchedSystem(PAPER_A, lam, base.r, base.laplacians, base.dwell, check_assumption=False)
         period = float(rng.choice([0.2, 1.0, 6.0, 20.0]))
         w = np.zeros((N + 2, N))
         w[np.arange(N), np.arange(N)] = rng.choice([0.0, 0.5, 5.0, 50.0], N)
-        w[N:] = rng.uniform(0.0, 5.0, (2, N))                         # multi-node pinnings too
+        w[N:] = rng.uniform(0.0, 5.0, (2, N))  # multi-node pinnings too
         got = batched.small_system_log_rho(system, w, period)
         assert got is not None
-        done = ~np.isnan(got)                                          # declined: wide segments (large T w)
+        done = ~np.isnan(got)  # declined: wide segments (large T w)
         computed, total = computed + done.sum(), total + done.size
         if done.any():
             expected = np.array([brute_force_speed(system, row, period) for row in w[done]])
@@ -75,8 +81,14 @@ def test_property_batched_equals_core_dense_path(seed):
     """Random directed weighted systems, both couplings: the dispatching sync_speeds against the dense path."""
     rng = np.random.default_rng(seed)
     N = int(rng.integers(2, 11))
-    system = random_system(rng, N=N, n=int(rng.integers(1, 3)), p=int(rng.integers(1, 5)),
-                           identity_coupling=bool(rng.integers(2)), density=float(rng.uniform(0.1, 0.9)))
+    system = random_system(
+        rng,
+        N=N,
+        n=int(rng.integers(1, 3)),
+        p=int(rng.integers(1, 5)),
+        identity_coupling=bool(rng.integers(2)),
+        density=float(rng.uniform(0.1, 0.9)),
+    )
     period = float(np.exp(rng.uniform(np.log(0.05), np.log(30.0))))
     w = np.diag(rng.uniform(0.0, 20.0, N))
     fast = sync_speeds(system, w, period, n_jobs=1)
@@ -87,7 +99,7 @@ def test_property_batched_equals_core_dense_path(seed):
 def test_tiny_exponents_and_wide_segments_are_declined():
     system = random_system(np.random.default_rng(5), N=6, identity_coupling=True)
     w = np.eye(6) * 2.0
-    assert np.isnan(batched.small_system_log_rho(system, w, 1e-6)).all()     # rho(R) -> 1: the core's path
+    assert np.isnan(batched.small_system_log_rho(system, w, 1e-6)).all()  # rho(R) -> 1: the core's path
     assert np.isnan(batched.small_system_log_rho(system, w * 1e4, 10.0)).all()  # Gershgorin width > 600
     assert not np.isnan(batched.small_system_log_rho(system, w, 1.0)).any()
     # the dispatching core still answers them, and agrees with the brute force
@@ -107,13 +119,13 @@ def test_dominant_eigenvalue_certificate_against_mpmath():
         V = rng.standard_normal((m, m))
         lam = rng.uniform(0.1, 0.5, m)
         if kind == 1:
-            lam[:2] = [0.9, 0.9 * (1 - 1e-9)]                          # a tiny gap
+            lam[:2] = [0.9, 0.9 * (1 - 1e-9)]  # a tiny gap
         elif kind == 2:
-            lam[:3] = 0.9                                              # a cluster
+            lam[:3] = 0.9  # a cluster
         P = V @ np.diag(lam) @ np.linalg.inv(V)
-        if kind == 3:                                                  # a dominant complex pair
+        if kind == 3:  # a dominant complex pair
             P[:2, :2] = [[0.6, -0.7], [0.7, 0.6]]
-        if kind == 4:                                                  # strongly non-normal: rho << ||P||
+        if kind == 4:  # strongly non-normal: rho << ||P||
             P = np.triu(rng.standard_normal((m, m)) * 50, 1) + np.diag(lam)
         cases.append(P / np.abs(P).max())
     P = np.stack(cases)
@@ -125,8 +137,13 @@ def test_dominant_eigenvalue_certificate_against_mpmath():
 
 
 def test_commuting_nonscalar_coupling_is_left_to_the_core():
-    system = SwitchedSystem(np.diag([0.2, -0.3]), np.diag([1.0, 0.5]), 1.0, random_system(
-        np.random.default_rng(2), N=4).laplacians, check_assumption=False)
+    system = SwitchedSystem(
+        np.diag([0.2, -0.3]),
+        np.diag([1.0, 0.5]),
+        1.0,
+        random_system(np.random.default_rng(2), N=4).laplacians,
+        check_assumption=False,
+    )
     assert batched.stack_size(system) is None and not batched.batched_pays(system)
     assert batched.small_system_log_rho(system, np.eye(4), 1.0) is None
 
@@ -136,20 +153,25 @@ def test_results_do_not_depend_on_the_batch():
     system = random_system(rng, N=9, identity_coupling=False)
     w = np.diag(rng.uniform(0.5, 9.0, 9))
     whole = batched.small_system_log_rho(system, w, 3.0)
-    parts = np.concatenate([batched.small_system_log_rho(system, w[i:i + 2], 3.0) for i in range(0, 9, 2)])
+    parts = np.concatenate([batched.small_system_log_rho(system, w[i : i + 2], 3.0) for i in range(0, 9, 2)])
     np.testing.assert_array_equal(whole, parts)
 
 
 def test_rank_many_equals_rank_pinnings():
-    spec = {"family": "erdos_renyi", "num_nodes": [3, 9], "num_topologies": 3, "period": {"uniform": [0.5, 8.0]},
-            "gains": [1.0, 5.0, 10.0]}
+    spec = {
+        "family": "erdos_renyi",
+        "num_nodes": [3, 9],
+        "num_topologies": 3,
+        "period": {"uniform": [0.5, 8.0]},
+        "gains": [1.0, 5.0, 10.0],
+    }
     problems = []
     for i in range(20):
         sc = generate_scenario(spec, np.random.default_rng([1, i]))
         problems.append((sc.system, sc.period, sc.gains))
     general = generate_scenario(dict(spec, coupling={"min_re_eig": 0.5, "scale": 1.0}), np.random.default_rng(4))
     problems.append((general.system, general.period, general.gains))
-    big = generate_scenario(dict(spec, num_nodes=40), np.random.default_rng(5))      # not batched: the core path
+    big = generate_scenario(dict(spec, num_nodes=40), np.random.default_rng(5))  # not batched: the core path
     problems.append((big.system, big.period, big.gains))
     for (system, T, gains), got in zip(problems, rank_many(problems), strict=True):
         expected = rank_pinnings(system, T, gains).speeds
@@ -164,8 +186,9 @@ def test_single_node_speeds_memo_and_fallback():
     value = speeds.log_rho(3, 4.5)
     assert abs(value / 2.0 - brute_force_speed(system, w, 2.0)) < 1e-10 * max(1.0, abs(value / 2.0))
     assert speeds.log_rho(3, 4.5) == value and len(speeds._memo) == 1
-    commuting = SwitchedSystem(np.diag([0.2, -0.3]), np.diag([1.0, 0.5]), 1.0, system.laplacians,
-                               check_assumption=False)
+    commuting = SwitchedSystem(
+        np.diag([0.2, -0.3]), np.diag([1.0, 0.5]), 1.0, system.laplacians, check_assumption=False
+    )
     assert math.isnan(batched.SingleNodeSpeeds(commuting, 2.0).log_rho(0, 1.0))
 
 

@@ -56,8 +56,9 @@ def test_sweep_table_csv_and_plot(capsys, tmp_path):
     assert rows[0].split()[:2] == ["period", "b_node0_gain5"] and len(rows) == 6
     assert rows[-1].split()[0] == "10" and rows[-1].split()[-1] == "1"
     csv_path, png = tmp_path / "s.csv", tmp_path / "s.png"
-    status, out, _ = run_cli(capsys, "sweep", "paper-threshold-example", "--periods", "0.5:3:40",
-                             "--csv", str(csv_path), "--plot", str(png))
+    status, out, _ = run_cli(
+        capsys, "sweep", "paper-threshold-example", "--periods", "0.5:3:40", "--csv", str(csv_path), "--plot", str(png)
+    )
     assert status == 0 and "wrote" in out
     lines = csv_path.read_text().splitlines()
     assert len(lines) == 41 and lines[0].startswith("period,b_node0_gain5")
@@ -66,8 +67,21 @@ def test_sweep_table_csv_and_plot(capsys, tmp_path):
 
 def test_simulate_text_csv_and_plot(capsys, tmp_path):
     csv_path, svg = tmp_path / "e.csv", tmp_path / "e.svg"
-    status, out, _ = run_cli(capsys, "simulate", "paper-system-1", "--node", "1", "--t-end", "120",
-                             "--samples", "121", "--csv", str(csv_path), "--plot", str(svg))
+    status, out, _ = run_cli(
+        capsys,
+        "simulate",
+        "paper-system-1",
+        "--node",
+        "1",
+        "--t-end",
+        "120",
+        "--samples",
+        "121",
+        "--csv",
+        str(csv_path),
+        "--plot",
+        str(svg),
+    )
     assert status == 0
     assert "b = ln rho(R)/T = -0.142997" in out
     lines = csv_path.read_text().splitlines()
@@ -115,7 +129,13 @@ def test_bad_input_exits_2_with_one_line(capsys, argv, needle):
 
 def test_threshold_as_a_subprocess():
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.run([sys.executable, "-m", "pin_env", "threshold", "paper-threshold-example", "--json"],
-                          capture_output=True, text=True, env=env, cwd=ROOT, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "pin_env", "threshold", "paper-threshold-example", "--json"],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=ROOT,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["average_best"]["nodes"] == [2]

@@ -19,8 +19,14 @@ from pin_env.scenarios import generate_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV_IDS = ["pin_env/Pinning-v0", "pin_env/PinningBudget-v0", "pin_env/PinningContinuous-v0"]
-SPEC = {"family": "erdos_renyi", "num_nodes": [6, 9], "num_topologies": 3, "directed": True,
-        "period": {"log_uniform": [0.5, 8.0]}, "gains": [1.0, 5.0]}
+SPEC = {
+    "family": "erdos_renyi",
+    "num_nodes": [6, 9],
+    "num_topologies": 3,
+    "directed": True,
+    "period": {"log_uniform": [0.5, 8.0]},
+    "gains": [1.0, 5.0],
+}
 
 DIGEST_SCRIPT = r"""
 import hashlib, json, sys
@@ -51,8 +57,14 @@ print(h.hexdigest())
 
 def run_digest(hash_seed: int) -> str:
     env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONHASHSEED=str(hash_seed))  # different hash seeds
-    proc = subprocess.run([sys.executable, "-c", DIGEST_SCRIPT, json.dumps(SPEC)], capture_output=True, text=True,
-                          env=env, cwd=ROOT, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-c", DIGEST_SCRIPT, json.dumps(SPEC)],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=ROOT,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     return proc.stdout.strip()
 
@@ -113,8 +125,9 @@ def test_training_with_the_same_seed_reproduces_its_first_rollouts():
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     digests = []
     for _ in range(2):
-        proc = subprocess.run([sys.executable, "-c", ROLLOUT_SCRIPT], capture_output=True, text=True, env=env,
-                              cwd=ROOT, timeout=300)
+        proc = subprocess.run(
+            [sys.executable, "-c", ROLLOUT_SCRIPT], capture_output=True, text=True, env=env, cwd=ROOT, timeout=300
+        )
         assert proc.returncode == 0, proc.stderr
         digests.append(proc.stdout.strip().splitlines()[-1])
     assert digests[0] == digests[1]

@@ -16,8 +16,14 @@ from pin_env.envs.common import info_pinning
 from pin_env.errors import PinEnvError, UnknownArgumentError, ValidationError
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "environments.md"
-SPEC = {"family": "erdos_renyi", "num_nodes": [5, 8], "num_topologies": 2, "edge_prob": 0.4, "period": 3.0,
-        "gains": [1.0, 5.0]}
+SPEC = {
+    "family": "erdos_renyi",
+    "num_nodes": [5, 8],
+    "num_topologies": 2,
+    "edge_prob": 0.4,
+    "period": 3.0,
+    "gains": [1.0, 5.0],
+}
 ENVS = [
     ("pin_env/Pinning-v0", {}),
     ("pin_env/Pinning-v0", {"action_format": "discrete"}),
@@ -74,7 +80,7 @@ def test_info_has_the_documented_fixed_keys_and_numpy_values(env_id, kwargs, ora
             assert i["nodes"].shape == i["gains"].shape == (K,) and i["node_mask"].shape == (9,)
             assert i["num_nodes"] == i["node_mask"].sum()
             assert i["synchronizes"] == (i["speed"] < 0)
-        assert info_pinning(infos[0]).nodes == ()           # nothing pinned at reset
+        assert info_pinning(infos[0]).nodes == ()  # nothing pinned at reset
         assert np.all(infos[0]["nodes"] == -1) and infos[0]["speed"] == env.unwrapped._entry.unpinned_speed
 
 
@@ -84,7 +90,7 @@ def test_multidiscrete_info_mask_is_what_the_sampler_takes():
     for seed in range(5):
         _, info = env.reset(seed=seed)
         node_mask, gain_mask = info["action_mask"]
-        flat = env.unwrapped.action_masks()                 # MaskablePPO: one flat bool array
+        flat = env.unwrapped.action_masks()  # MaskablePPO: one flat bool array
         assert flat.dtype == bool and np.array_equal(flat, np.concatenate([node_mask, gain_mask]).astype(bool))
         nodes = {int(env.action_space.sample(mask=info["action_mask"])[0]) for _ in range(60)}
         assert nodes <= set(range(int(info["num_nodes"]))) and len(nodes) > 1
@@ -99,16 +105,19 @@ def test_torchrl_example_runs():
     exec(compile(doc_example("torchrl"), str(DOCS), "exec"), {})
 
 
-@pytest.mark.parametrize(("env_id", "typo", "meant"), [
-    ("pin_env/Pinning-v0", "pool_sise", "pool_size"),
-    ("pin_env/PinningBudget-v0", "n_job", "n_jobs"),
-    ("pin_env/PinningContinuous-v0", "gain_rnge", "gain_range"),
-])
+@pytest.mark.parametrize(
+    ("env_id", "typo", "meant"),
+    [
+        ("pin_env/Pinning-v0", "pool_sise", "pool_size"),
+        ("pin_env/PinningBudget-v0", "n_job", "n_jobs"),
+        ("pin_env/PinningContinuous-v0", "gain_rnge", "gain_range"),
+    ],
+)
 def test_unknown_arguments_suggest_the_closest(env_id, typo, meant):
     expected = f"{typo}: got an unexpected keyword argument '{typo}'.*did you mean '{meant}'"
     with pytest.raises(UnknownArgumentError, match=expected):
         gym.make(env_id, **{typo: 1})
-    with pytest.raises(TypeError):                           # still what Python raises for an unknown keyword
+    with pytest.raises(TypeError):  # still what Python raises for an unknown keyword
         gym.make(env_id, **{typo: 1})
     with pytest.raises(ValidationError, match="zzz: got an unexpected keyword argument 'zzz'") as err:
         gym.make(env_id, zzz=1)
@@ -121,8 +130,11 @@ def test_multi_agent_arguments_and_id():
 
     with pytest.raises(UnknownArgumentError, match="did you mean 'num_controllers'"):
         parallel_env(num_controler=2)
-    with pytest.raises(PinEnvError, match=r'PettingZoo environment.*pettingzoo\.make\("parallel", '
-                                          r'"pin_env/multi_pinning-v0"'):
+    with pytest.raises(
+        PinEnvError,
+        match=r'PettingZoo environment.*pettingzoo\.make\("parallel", '
+        r'"pin_env/multi_pinning-v0"',
+    ):
         gym.make("pin_env:pin_env/multi_pinning-v0")
 
 
@@ -139,7 +151,7 @@ def test_n_jobs_gives_the_same_tables_and_close_stops_the_workers():
     for seed in range(2):
         serial.reset(seed=seed)
         pooled.reset(seed=seed)
-        assert serial._entry.tables["sets"] == pooled._entry.tables["sets"]       # bit-identical
+        assert serial._entry.tables["sets"] == pooled._entry.tables["sets"]  # bit-identical
     assert parallel.running_workers() == 2
     pooled.close()
     assert parallel.running_workers() == 0

@@ -21,8 +21,14 @@ from pin_env.errors import PinEnvError, ValidationError
 
 ROOT = Path(__file__).resolve().parents[1]
 IDS = ["pin_env/Pinning-v0", "pin_env/PinningBudget-v0", "pin_env/PinningContinuous-v0"]
-SMALL = {"family": "erdos_renyi", "num_nodes": [5, 7], "num_topologies": 3, "edge_prob": 0.4,
-         "period": {"log_uniform": [0.5, 8.0]}, "gains": [1.0, 5.0]}
+SMALL = {
+    "family": "erdos_renyi",
+    "num_nodes": [5, 7],
+    "num_topologies": 3,
+    "edge_prob": 0.4,
+    "period": {"log_uniform": [0.5, 8.0]},
+    "gains": [1.0, 5.0],
+}
 
 #: (id, kwargs) variants that every checker runs on.
 VARIANTS = [
@@ -30,21 +36,21 @@ VARIANTS = [
     ("pin_env/Pinning-v0", {"action_format": "discrete", "scenario": SMALL, "reward": "regret"}),
     ("pin_env/Pinning-v0", {"observation_format": "dict", "scenario": SMALL, "spectral_features": False}),
     ("pin_env/Pinning-v0", {"scenario": "paper-system-1", "oracle_in_info": True, "gain_cost": 0.01}),
-    ("pin_env/Pinning-v0", {"scenario": "paper-threshold-example", "period": {"log_uniform": [0.1, 10.0]},
-                            "gains": [1.0, 5.0]}),
+    (
+        "pin_env/Pinning-v0",
+        {"scenario": "paper-threshold-example", "period": {"log_uniform": [0.1, 10.0]}, "gains": [1.0, 5.0]},
+    ),
     ("pin_env/PinningBudget-v0", {}),
     ("pin_env/PinningBudget-v0", {"scenario": SMALL, "k": 3, "reward": "regret", "observation_format": "dict"}),
     ("pin_env/PinningContinuous-v0", {}),
-    ("pin_env/PinningContinuous-v0", {"scenario": SMALL, "gain_levels": 5, "reward": "regret",
-                                      "oracle_in_info": True}),
+    ("pin_env/PinningContinuous-v0", {"scenario": SMALL, "gain_levels": 5, "reward": "regret", "oracle_in_info": True}),
 ]
 VARIANT_IDS = [f"{i.split('/')[1]}-{n}" for n, (i, _) in enumerate(VARIANTS)]
 
 
 def env_subprocess(code: str) -> str:
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT,
-                         timeout=120)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT, timeout=120)
     assert out.returncode == 0, out.stderr
     return out.stdout
 
@@ -104,7 +110,7 @@ def rollout(env: gym.Env, seed: int, episodes: int) -> list:
         done = False
         while not done:
             mask = info.get("action_mask")
-            if mask is not None:   # what the sampler takes: a tuple per dimension for MultiDiscrete
+            if mask is not None:  # what the sampler takes: a tuple per dimension for MultiDiscrete
                 action = env.action_space.sample(mask=mask)
             else:
                 action = env.action_space.sample()
@@ -216,8 +222,14 @@ def test_make_vec(env_id, mode):
 
 
 def test_sync_vector_env_matches_single_envs():
-    venv = gym.make_vec("pin_env/Pinning-v0", num_envs=3, vectorization_mode="sync", scenario=SMALL, pool_size=4,
-                        vector_kwargs={"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP})
+    venv = gym.make_vec(
+        "pin_env/Pinning-v0",
+        num_envs=3,
+        vectorization_mode="sync",
+        scenario=SMALL,
+        pool_size=4,
+        vector_kwargs={"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP},
+    )
     singles = [gym.make("pin_env/Pinning-v0", scenario=SMALL, pool_size=4) for _ in range(3)]
     obs, _ = venv.reset(seed=10)
     single_obs = [e.reset(seed=10 + i)[0] for i, e in enumerate(singles)]
@@ -233,34 +245,37 @@ def test_sync_vector_env_matches_single_envs():
 
 
 # --- bad kwargs and bad actions --------------------------------------------------------------------
-@pytest.mark.parametrize("env_id,kwargs,field", [
-    ("pin_env/Pinning-v0", {"scenario": 5}, "scenario"),
-    ("pin_env/Pinning-v0", {"scenario": "no-such-scenario"}, "scenario"),
-    ("pin_env/Pinning-v0", {"scenario": {"family": "grid"}}, "scenario.family"),
-    ("pin_env/Pinning-v0", {"scenario": {"family": "ring", "num_nodes": 1}}, "scenario.num_nodes"),
-    ("pin_env/Pinning-v0", {"action_format": "box"}, "action_format"),
-    ("pin_env/Pinning-v0", {"observation_format": "graph"}, "observation_format"),
-    ("pin_env/Pinning-v0", {"reward": "time"}, "reward"),
-    ("pin_env/Pinning-v0", {"pool_size": -1}, "pool_size"),
-    ("pin_env/Pinning-v0", {"pool_size": 2.5}, "pool_size"),
-    ("pin_env/Pinning-v0", {"gain_cost": -0.1}, "gain_cost"),
-    ("pin_env/Pinning-v0", {"max_nodes": 4}, "max_nodes"),
-    ("pin_env/Pinning-v0", {"spectral_features": "yes"}, "spectral_features"),
-    ("pin_env/Pinning-v0", {"oracle_in_info": 1}, "oracle_in_info"),
-    ("pin_env/Pinning-v0", {"invalid_action": "ignore"}, "invalid_action"),
-    ("pin_env/Pinning-v0", {"render_mode": "video"}, "render_mode"),
-    ("pin_env/Pinning-v0", {"period": -1.0}, "period"),
-    ("pin_env/Pinning-v0", {"scenario": "paper-system-1", "period": {"log_uniform": [3, 1]}}, "period"),
-    ("pin_env/Pinning-v0", {"scenario": "paper-system-1", "gains": []}, "gains"),
-    ("pin_env/PinningBudget-v0", {"k": 0}, "k"),
-    ("pin_env/PinningBudget-v0", {"k": 11}, "k"),
-    ("pin_env/PinningBudget-v0", {"scenario": SMALL, "k": 6}, "k"),
-    ("pin_env/PinningBudget-v0", {"gain": -1}, "gain"),
-    ("pin_env/PinningContinuous-v0", {"gain_range": [0.0, 10.0]}, "gain_range"),
-    ("pin_env/PinningContinuous-v0", {"gain_range": 5}, "gain_range"),
-    ("pin_env/PinningContinuous-v0", {"gain_levels": 1}, "gain_levels"),
-    ("pin_env/PinningContinuous-v0", {"oracle_grid": 0}, "oracle_grid"),
-])
+@pytest.mark.parametrize(
+    "env_id,kwargs,field",
+    [
+        ("pin_env/Pinning-v0", {"scenario": 5}, "scenario"),
+        ("pin_env/Pinning-v0", {"scenario": "no-such-scenario"}, "scenario"),
+        ("pin_env/Pinning-v0", {"scenario": {"family": "grid"}}, "scenario.family"),
+        ("pin_env/Pinning-v0", {"scenario": {"family": "ring", "num_nodes": 1}}, "scenario.num_nodes"),
+        ("pin_env/Pinning-v0", {"action_format": "box"}, "action_format"),
+        ("pin_env/Pinning-v0", {"observation_format": "graph"}, "observation_format"),
+        ("pin_env/Pinning-v0", {"reward": "time"}, "reward"),
+        ("pin_env/Pinning-v0", {"pool_size": -1}, "pool_size"),
+        ("pin_env/Pinning-v0", {"pool_size": 2.5}, "pool_size"),
+        ("pin_env/Pinning-v0", {"gain_cost": -0.1}, "gain_cost"),
+        ("pin_env/Pinning-v0", {"max_nodes": 4}, "max_nodes"),
+        ("pin_env/Pinning-v0", {"spectral_features": "yes"}, "spectral_features"),
+        ("pin_env/Pinning-v0", {"oracle_in_info": 1}, "oracle_in_info"),
+        ("pin_env/Pinning-v0", {"invalid_action": "ignore"}, "invalid_action"),
+        ("pin_env/Pinning-v0", {"render_mode": "video"}, "render_mode"),
+        ("pin_env/Pinning-v0", {"period": -1.0}, "period"),
+        ("pin_env/Pinning-v0", {"scenario": "paper-system-1", "period": {"log_uniform": [3, 1]}}, "period"),
+        ("pin_env/Pinning-v0", {"scenario": "paper-system-1", "gains": []}, "gains"),
+        ("pin_env/PinningBudget-v0", {"k": 0}, "k"),
+        ("pin_env/PinningBudget-v0", {"k": 11}, "k"),
+        ("pin_env/PinningBudget-v0", {"scenario": SMALL, "k": 6}, "k"),
+        ("pin_env/PinningBudget-v0", {"gain": -1}, "gain"),
+        ("pin_env/PinningContinuous-v0", {"gain_range": [0.0, 10.0]}, "gain_range"),
+        ("pin_env/PinningContinuous-v0", {"gain_range": 5}, "gain_range"),
+        ("pin_env/PinningContinuous-v0", {"gain_levels": 1}, "gain_levels"),
+        ("pin_env/PinningContinuous-v0", {"oracle_grid": 0}, "oracle_grid"),
+    ],
+)
 def test_invalid_kwargs_raise_at_make(env_id, kwargs, field):
     with pytest.raises(ValidationError) as err, warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*not in the possible render_modes")  # gym.make's own warning
@@ -268,23 +283,26 @@ def test_invalid_kwargs_raise_at_make(env_id, kwargs, field):
     assert err.value.field == field, str(err.value)
 
 
-@pytest.mark.parametrize("env_id,kwargs,action", [
-    ("pin_env/Pinning-v0", {}, np.array([10, 0])),
-    ("pin_env/Pinning-v0", {}, np.array([0, 3])),
-    ("pin_env/Pinning-v0", {}, np.array([-1, 0])),
-    ("pin_env/Pinning-v0", {}, np.array([0.5, 0.0])),
-    ("pin_env/Pinning-v0", {}, np.array([1, 2, 0])),
-    ("pin_env/Pinning-v0", {}, 3),
-    ("pin_env/Pinning-v0", {"action_format": "discrete"}, 30),
-    ("pin_env/Pinning-v0", {"action_format": "discrete"}, -1),
-    ("pin_env/Pinning-v0", {"action_format": "discrete"}, 1.0),
-    ("pin_env/Pinning-v0", {"action_format": "discrete"}, True),
-    ("pin_env/PinningBudget-v0", {}, 10),
-    ("pin_env/PinningBudget-v0", {}, "a"),
-    ("pin_env/PinningContinuous-v0", {}, np.array([1.5, 0.0], dtype=np.float32)),
-    ("pin_env/PinningContinuous-v0", {}, np.array([np.nan, 0.0])),
-    ("pin_env/PinningContinuous-v0", {}, np.zeros(3)),
-])
+@pytest.mark.parametrize(
+    "env_id,kwargs,action",
+    [
+        ("pin_env/Pinning-v0", {}, np.array([10, 0])),
+        ("pin_env/Pinning-v0", {}, np.array([0, 3])),
+        ("pin_env/Pinning-v0", {}, np.array([-1, 0])),
+        ("pin_env/Pinning-v0", {}, np.array([0.5, 0.0])),
+        ("pin_env/Pinning-v0", {}, np.array([1, 2, 0])),
+        ("pin_env/Pinning-v0", {}, 3),
+        ("pin_env/Pinning-v0", {"action_format": "discrete"}, 30),
+        ("pin_env/Pinning-v0", {"action_format": "discrete"}, -1),
+        ("pin_env/Pinning-v0", {"action_format": "discrete"}, 1.0),
+        ("pin_env/Pinning-v0", {"action_format": "discrete"}, True),
+        ("pin_env/PinningBudget-v0", {}, 10),
+        ("pin_env/PinningBudget-v0", {}, "a"),
+        ("pin_env/PinningContinuous-v0", {}, np.array([1.5, 0.0], dtype=np.float32)),
+        ("pin_env/PinningContinuous-v0", {}, np.array([np.nan, 0.0])),
+        ("pin_env/PinningContinuous-v0", {}, np.zeros(3)),
+    ],
+)
 def test_actions_outside_the_space_raise(env_id, kwargs, action):
     env = gym.make(env_id, pool_size=2, **kwargs).unwrapped
     env.reset(seed=0)
@@ -315,7 +333,7 @@ def test_variable_n_is_padded_and_masked():
         seen.add(N)
         mask_col = obs[env.layout.node_column_indices("mask")]
         np.testing.assert_array_equal(mask_col, (np.arange(9) < N).astype(np.float32))
-        node_mask, gain_mask = info["action_mask"]                # one mask per MultiDiscrete dimension
+        node_mask, gain_mask = info["action_mask"]  # one mask per MultiDiscrete dimension
         np.testing.assert_array_equal(node_mask, (np.arange(9) < N).astype(np.int8))
         assert node_mask.dtype == gain_mask.dtype == np.int8 and gain_mask.tolist() == [1, 1]
         np.testing.assert_array_equal(info["node_mask"], np.arange(9) < N)

@@ -12,9 +12,18 @@ import pytest
 from pin_env.core import Pinning, SwitchedSystem, best_pinning_set, sync_speed
 from pin_env.scenarios import load_scenario
 
-SPEC = {"family": "erdos_renyi", "num_nodes": [5, 7], "num_topologies": 3, "edge_prob": 0.4,
-        "period": {"log_uniform": [0.5, 8.0]}, "gains": [1.0, 5.0], "weights": [0.5, 1.5],
-        "dwell": {"dirichlet": 3.0}, "A": {"max_re_eig": 0.2}, "r": {"uniform": [0.5, 1.5]}}
+SPEC = {
+    "family": "erdos_renyi",
+    "num_nodes": [5, 7],
+    "num_topologies": 3,
+    "edge_prob": 0.4,
+    "period": {"log_uniform": [0.5, 8.0]},
+    "gains": [1.0, 5.0],
+    "weights": [0.5, 1.5],
+    "dwell": {"dirichlet": 3.0},
+    "A": {"max_re_eig": 0.2},
+    "r": {"uniform": [0.5, 1.5]},
+}
 
 
 def test_paper_system_1_best_action_has_the_largest_reward():
@@ -56,8 +65,9 @@ def test_regret_gain_cost_and_oracle_info():
         _, info0 = speed_env.reset(seed=seed)
         regret_env.reset(seed=seed)
         system, T = speed_env.unwrapped.system, speed_env.unwrapped.period
-        b_all = np.array([[sync_speed(system, Pinning.single(i, w), T) for w in SPEC["gains"]]
-                          for i in range(system.num_nodes)])
+        b_all = np.array(
+            [[sync_speed(system, Pinning.single(i, w), T) for w in SPEC["gains"]] for i in range(system.num_nodes)]
+        )
         assert info0["oracle_speed"] == pytest.approx(b_all.min(), rel=1e-9)
         a = np.array([seed % system.num_nodes, seed % 2])
         _, r_speed, _, _, info = speed_env.step(a)
@@ -69,8 +79,9 @@ def test_regret_gain_cost_and_oracle_info():
         assert r_speed == pytest.approx(-b_all[a[0], a[1]], rel=1e-9)
     regret_env.reset(seed=0)
     oracle = regret_env.unwrapped._oracle()
-    assert regret_env.step(np.array([oracle["nodes"][0], SPEC["gains"].index(oracle["gains"][0])]))[1] == \
-        pytest.approx(-0.02 * oracle["gains"][0])
+    assert regret_env.step(np.array([oracle["nodes"][0], SPEC["gains"].index(oracle["gains"][0])]))[1] == pytest.approx(
+        -0.02 * oracle["gains"][0]
+    )
 
 
 def test_observation_carries_everything_the_reward_depends_on():
@@ -90,8 +101,9 @@ def test_observation_carries_everything_the_reward_depends_on():
         adj = [[[value[f"adjacency[{k}][{i}][{j}]"] for j in range(N)] for i in range(N)] for k in range(3)]
         T = math.exp(value["globals.log_period"])
         gains = [value[f"globals.gains[{g}]"] for g in range(2)]
-        rebuilt = SwitchedSystem.from_adjacency(adj, A, coupling, value["globals.r"], dwell / dwell.sum(),
-                                                check_assumption=False)
+        rebuilt = SwitchedSystem.from_adjacency(
+            adj, A, coupling, value["globals.r"], dwell / dwell.sum(), check_assumption=False
+        )
         _, reward, _, _, _ = env.step(np.array([1, 1]))
         assert reward == pytest.approx(-sync_speed(rebuilt, Pinning.single(1, gains[1]), T), rel=2e-4, abs=1e-5)
         degrees = obs[lay.node_column_indices("in_degree[0]")][:N]
@@ -112,7 +124,7 @@ def test_budget_rewards_telescope_to_the_decrease_of_b():
             _, r, terminated, _, info = env.step(node)
             total += r
             total_regret += regret.step(node)[1]
-            b_set = sync_speed(system, Pinning(picks[:t + 1], [w] * (t + 1)), T)
+            b_set = sync_speed(system, Pinning(picks[: t + 1], [w] * (t + 1)), T)
             assert info["speed"] == pytest.approx(b_set, rel=1e-9)
             assert terminated == (t == 2)
         b0 = sync_speed(system, None, T)
@@ -138,7 +150,7 @@ def test_continuous_action_mapping_and_exact_reward():
     env = gym.make("pin_env/PinningContinuous-v0", scenario="paper-system-1", gain_range=[0.5, 50.0]).unwrapped
     system = load_scenario("paper-system-1").system
     for a0, node in [(-1.0, 0), (-0.51, 0), (-0.49, 1), (0.0, 2), (0.49, 2), (0.5, 3), (1.0, 3)]:
-        for a1, gain in [(-1.0, 0.5), (0.0, 5.0), (1.0, 50.0), (0.5, 50 ** 0.75 * 0.5 ** 0.25)]:
+        for a1, gain in [(-1.0, 0.5), (0.0, 5.0), (1.0, 50.0), (0.5, 50**0.75 * 0.5**0.25)]:
             env.reset(seed=0)
             _, reward, _, _, info = env.step(np.array([a0, a1], dtype=np.float32))
             assert info["nodes"] == [node]
@@ -147,8 +159,9 @@ def test_continuous_action_mapping_and_exact_reward():
 
 
 def test_continuous_gain_levels_use_the_table_and_regret_is_zero_at_the_oracle():
-    env = gym.make("pin_env/PinningContinuous-v0", scenario=SPEC, pool_size=2, gain_levels=5, reward="regret",
-                   oracle_in_info=True).unwrapped
+    env = gym.make(
+        "pin_env/PinningContinuous-v0", scenario=SPEC, pool_size=2, gain_levels=5, reward="regret", oracle_in_info=True
+    ).unwrapped
     env.reset(seed=0)
     system, T = env.system, env.period
     levels = np.geomspace(0.5, 50.0, 5)

@@ -19,8 +19,14 @@ from pin_env.scenarios import Scenario, load_scenario
 from training import evaluate as ev
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL_SPEC = {"family": "erdos_renyi", "num_nodes": 5, "num_topologies": 3, "edge_prob": 0.4,
-              "period": {"log_uniform": [0.5, 8.0]}, "gains": [1.0, 4.0]}
+SMALL_SPEC = {
+    "family": "erdos_renyi",
+    "num_nodes": 5,
+    "num_topologies": 3,
+    "edge_prob": 0.4,
+    "period": {"log_uniform": [0.5, 8.0]},
+    "gains": [1.0, 4.0],
+}
 #: The agents of the reproducibility checks: the report's (the continuous-gain oracle is not among them).
 FAST = list(ev.DEFAULT_AGENTS)
 
@@ -60,8 +66,11 @@ def test_a_node_zero_agent_gets_the_regret_computed_independently():
     for sc, rec in zip(suite.scenarios, result.records):
         N, T = sc.system.num_nodes, sc.period
         # independent: expm of every segment, product, eigenvalues (tests/conftest.py), every candidate
-        table = {(i, w): brute_force_speed(sc.system, Pinning.single(i, w).gain_vector(N), T)
-                 for i in range(N) for w in sc.gains}
+        table = {
+            (i, w): brute_force_speed(sc.system, Pinning.single(i, w).gain_vector(N), T)
+            for i in range(N)
+            for w in sc.gains
+        }
         b_star = min(table.values())
         b = table[(0, max(sc.gains))]
         assert rec["nodes"] == "0"
@@ -114,16 +123,26 @@ def test_a_policy_that_does_not_fit_is_skipped_and_reported():
 
 
 def test_the_report_files(tmp_path):
-    results = [ev.evaluate_agents(ev.build_agents(["oracle", "average_system", "out_degree", "random"]), suite)
-               for suite in (ev.make_suite("paper-threshold-example", count=6), ev.generated_suite(
-                   "small", SMALL_SPEC, count=6, seed=2, title="Small directed ER"))]
+    results = [
+        ev.evaluate_agents(ev.build_agents(["oracle", "average_system", "out_degree", "random"]), suite)
+        for suite in (
+            ev.make_suite("paper-threshold-example", count=6),
+            ev.generated_suite("small", SMALL_SPEC, count=6, seed=2, title="Small directed ER"),
+        )
+    ]
     from training.report import write_report
 
     paths = write_report(results, tmp_path, command="python -m training.evaluate --test")
     names = {p.relative_to(tmp_path).as_posix() for p in paths}
-    assert {"results.md", "results/summary.csv", "results/small.csv", "results/paper-threshold-example.csv",
-            "figures/results_regret.png", "figures/results_period.png",
-            "figures/results_paper-threshold-example.png"} <= names
+    assert {
+        "results.md",
+        "results/summary.csv",
+        "results/small.csv",
+        "results/paper-threshold-example.csv",
+        "figures/results_regret.png",
+        "figures/results_period.png",
+        "figures/results_paper-threshold-example.png",
+    } <= names
     text = (tmp_path / "results.md").read_text()
     assert "python -m training.evaluate --test" in text and "default_rng([2, i])" in text
     assert '"edge_prob": 0.4' in text and "| `oracle` | 6 | 1.000 |" in text
@@ -143,13 +162,34 @@ def test_the_k2_section_scores_both_kinds_of_two_pin_policy(tmp_path, capsys):
     models = ROOT / "training" / "models"
     # a small (untrained) greedy budget policy: the shipped one was dropped (gnn-budget-k2 replaces it)
     env = gym.make("pin_env/PinningBudget-v0", k=2, gain=10.0, pool_size=2)
-    PPO(NodeScoringPolicy, env, device="cpu", n_steps=8, batch_size=8,
-        policy_kwargs={"num_topologies": 4, "state_dim": 2, "num_gains": 1, "budget": True, "hidden": 8}
-        ).save(tmp_path / "greedy.zip")
-    rc = cli_main(["evaluate", "--suite", "paper-system-1", "--count", "2", "--agents", "oracle",
-                   "--pair-policy", f"marl={models / 'ppo-marl-k2'}",
-                   "--pair-policy", f"greedy={tmp_path / 'greedy.zip'}",
-                   "--pair-count", "3", "--out", str(tmp_path), "--no-progress"])
+    PPO(
+        NodeScoringPolicy,
+        env,
+        device="cpu",
+        n_steps=8,
+        batch_size=8,
+        policy_kwargs={"num_topologies": 4, "state_dim": 2, "num_gains": 1, "budget": True, "hidden": 8},
+    ).save(tmp_path / "greedy.zip")
+    rc = cli_main(
+        [
+            "evaluate",
+            "--suite",
+            "paper-system-1",
+            "--count",
+            "2",
+            "--agents",
+            "oracle",
+            "--pair-policy",
+            f"marl={models / 'ppo-marl-k2'}",
+            "--pair-policy",
+            f"greedy={tmp_path / 'greedy.zip'}",
+            "--pair-count",
+            "3",
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+        ]
+    )
     assert rc == 0, capsys.readouterr().err
     text = (tmp_path / "results.md").read_text()
     assert "## k = 2 pins (w = 10) against the exact best pair" in text and "default_rng([606, i])" in text
@@ -164,30 +204,61 @@ def test_the_k2_section_scores_both_kinds_of_two_pin_policy(tmp_path, capsys):
 
 def test_the_k2_section_refuses_a_single_pin_policy(capsys):
     model = ROOT / "training" / "models" / "ppo-scorer-n10"
-    assert cli_main(["evaluate", "--suite", "paper-system-1", "--count", "1", "--agents", "oracle",
-                     "--pair-policy", f"x={model}", "--no-progress"]) == 2
+    assert (
+        cli_main(
+            [
+                "evaluate",
+                "--suite",
+                "paper-system-1",
+                "--count",
+                "1",
+                "--agents",
+                "oracle",
+                "--pair-policy",
+                f"x={model}",
+                "--no-progress",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.strip()
     assert "--pair-policy" in err and "PinningBudget-v0" in err and "\n" not in err
 
 
 def test_the_cli_runs_a_small_evaluation(capsys):
-    rc = cli_main(["evaluate", "--scenario", "paper-system-1", "--periods", "1", "10", "--count", "3",
-                   "--agents", "oracle,out_degree", "--no-progress"])
+    rc = cli_main(
+        [
+            "evaluate",
+            "--scenario",
+            "paper-system-1",
+            "--periods",
+            "1",
+            "10",
+            "--count",
+            "3",
+            "--agents",
+            "oracle,out_degree",
+            "--no-progress",
+        ]
+    )
     out = capsys.readouterr().out
     assert rc == 0 and "| `oracle` | 3 | 1.000 |" in out and "`out_degree`" in out
 
 
-@pytest.mark.parametrize("argv, field", [
-    (["--suite", "nope"], "--suite"),
-    (["--count", "0"], "--count"),
-    (["--agents", "oracle,nope"], "--agents"),
-    (["--policy", "no-equals-sign"], "--policy"),
-    (["--policy", "p=/nonexistent/model.zip:ppo"], "policy"),
-    (["--periods", "1", "2"], "--periods"),
-    (["--spec", '{"family": "lattice"}'], "--spec.family"),
-    (["--scenario", "paper-system-1", "--periods", "5", "1"], "periods"),
-    (["--workers", "0", "--suite", "paper-system-1"], "--workers"),
-])
+@pytest.mark.parametrize(
+    "argv, field",
+    [
+        (["--suite", "nope"], "--suite"),
+        (["--count", "0"], "--count"),
+        (["--agents", "oracle,nope"], "--agents"),
+        (["--policy", "no-equals-sign"], "--policy"),
+        (["--policy", "p=/nonexistent/model.zip:ppo"], "policy"),
+        (["--periods", "1", "2"], "--periods"),
+        (["--spec", '{"family": "lattice"}'], "--spec.family"),
+        (["--scenario", "paper-system-1", "--periods", "5", "1"], "periods"),
+        (["--workers", "0", "--suite", "paper-system-1"], "--workers"),
+    ],
+)
 def test_the_cli_rejects_bad_input_with_exit_2_and_one_line(argv, field, capsys):
     assert cli_main(["evaluate", *argv, "--no-progress"]) == 2
     err = capsys.readouterr().err.strip()
@@ -204,9 +275,25 @@ def test_the_cli_says_so_in_one_line_outside_a_checkout(monkeypatch, capsys):
 
 def test_python_m_training_evaluate():
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.run([sys.executable, "-m", "training.evaluate", "--scenario", "paper-threshold-example",
-                           "--count", "2", "--agents", "oracle", "--no-progress"], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "training.evaluate",
+            "--scenario",
+            "paper-threshold-example",
+            "--count",
+            "2",
+            "--agents",
+            "oracle",
+            "--no-progress",
+        ],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "| `oracle` | 2 | 1.000 |" in proc.stdout
 
@@ -235,15 +322,47 @@ def test_policy_and_pair_policy_take_a_graph_network_model(tmp_path, capsys):
     own = GraphPolicyAgent.load(tmp_path / "g" / "model.pt")
     for sc in ev.make_suite("directed-erdos-renyi-10", count=3).scenarios:
         assert built["gnn"].select(sc.system, sc.period, sc.gains) == own.select(sc.system, sc.period, sc.gains)
-    rc = cli_main(["evaluate", "--suite", "paper-system-1", "--count", "2", "--agents", "oracle",
-                   "--policy", f"gnn={tmp_path / 'g' / 'model.pt'}", "--pair-policy", f"marl={tmp_path / 'm.pt'}",
-                   "--pair-count", "2", "--out", str(tmp_path / "out"), "--no-progress"])
+    rc = cli_main(
+        [
+            "evaluate",
+            "--suite",
+            "paper-system-1",
+            "--count",
+            "2",
+            "--agents",
+            "oracle",
+            "--policy",
+            f"gnn={tmp_path / 'g' / 'model.pt'}",
+            "--pair-policy",
+            f"marl={tmp_path / 'm.pt'}",
+            "--pair-count",
+            "2",
+            "--out",
+            str(tmp_path / "out"),
+            "--no-progress",
+        ]
+    )
     assert rc == 0, capsys.readouterr().err
     text = (tmp_path / "out" / "results.md").read_text()
     assert "| `gnn` | 2 |" in text and "`marl`" in text
     (tmp_path / "bad.pt").write_bytes(b"not a model")
     capsys.readouterr()
-    assert cli_main(["evaluate", "--suite", "paper-system-1", "--count", "1", "--agents", "oracle",
-                     "--policy", f"x={tmp_path / 'bad.pt'}", "--no-progress"]) == 2
+    assert (
+        cli_main(
+            [
+                "evaluate",
+                "--suite",
+                "paper-system-1",
+                "--count",
+                "1",
+                "--agents",
+                "oracle",
+                "--policy",
+                f"x={tmp_path / 'bad.pt'}",
+                "--no-progress",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.strip()
     assert "bad.pt" in err and "\n" not in err

@@ -79,8 +79,8 @@ def test_products_far_outside_double_range(bT):
 
 def test_nearly_defective_coupling_and_dynamics():
     eps = 1e-9
-    A = np.array([[0.1, 1.0], [eps, 0.1]])           # a Jordan block, perturbed
-    lam = np.array([[1.0, 1e3], [0.0, 1.0 + eps]])   # nearly defective, badly non-normal
+    A = np.array([[0.1, 1.0], [eps, 0.1]])  # a Jordan block, perturbed
+    lam = np.array([[1.0, 1e3], [0.0, 1.0 + eps]])  # nearly defective, badly non-normal
     adj = [[[0, 1, 0], [0, 0, 1], [1, 0, 0]], [[0, 0, 1], [1, 0, 0], [0, 1, 0]]]
     system = SwitchedSystem.from_adjacency(adj, A, lam, r=0.7)
     for T in (0.01, 1.0, 10.0):
@@ -116,8 +116,11 @@ NEARLY_DEFECTIVE = np.array([[1.0, 1e3], [0.0, 1.0 + 1e-9]])
 CYCLES = [[[0, 1, 0], [0, 0, 1], [1, 0, 0]], [[0, 0, 1], [1, 0, 0], [0, 1, 0]]]
 
 
-@pytest.mark.parametrize("A", [np.zeros((2, 2)), np.eye(2), np.array([[0.1, 1.0], [1e-9, 0.1]]),
-                               np.array([[0.32, 0.304], [-0.544, 0.112]])], ids=["zero", "eye", "jordan", "paper"])
+@pytest.mark.parametrize(
+    "A",
+    [np.zeros((2, 2)), np.eye(2), np.array([[0.1, 1.0], [1e-9, 0.1]]), np.array([[0.32, 0.304], [-0.544, 0.112]])],
+    ids=["zero", "eye", "jordan", "paper"],
+)
 @pytest.mark.parametrize("r, T", [(100.0, 300.0), (2.4e5, 2.7e3)])
 def test_strongly_non_normal_coupling_at_large_r_T(A, r, T):
     """Λ = [[1, 1000], [0, 1 + 1e-9]] (issue 18: 11.64 for 3.938, 2.8e-3 at r = 100, T = 300), 200 digits."""
@@ -144,9 +147,10 @@ def test_gains_from_1e7_to_9e7():
         assert_close(sync_speeds(system, w, T)[0], reference_speed(system, w, T, dps=80))
 
 
-@pytest.mark.parametrize("period, w_max", [(1.259940671497598e-241, 3.0964006070380634e154),
-                                           (1.259940671497598e-241, 2.6053958182724444e114),
-                                           (1.0, 1e-320)])
+@pytest.mark.parametrize(
+    "period, w_max",
+    [(1.259940671497598e-241, 3.0964006070380634e154), (1.259940671497598e-241, 2.6053958182724444e114), (1.0, 1e-320)],
+)
 def test_optimal_gain_at_extreme_periods_and_gains(period, w_max):
     """Found by the fuzz harness after the merge of issues 13-18: overflow warnings inside R - I and Brent."""
     from pin_env.core.ranking import optimal_gain
@@ -155,7 +159,7 @@ def test_optimal_gain_at_extreme_periods_and_gains(period, w_max):
     system = load_scenario("paper-system-1").system
     try:
         w, b = optimal_gain(system, 1, period, 0.0, w_max, grid=5)
-    except PinEnvError as exc:          # a clear refusal is allowed; a warning or a non-finite answer is not
+    except PinEnvError as exc:  # a clear refusal is allowed; a warning or a non-finite answer is not
         assert "extreme" in str(exc) or "period" in str(exc), exc
     else:
         assert 0.0 <= w <= w_max and np.isfinite(b)

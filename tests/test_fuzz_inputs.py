@@ -57,23 +57,45 @@ def teardown_module(module):
     print("\ninputs tried:", TRIED, "total", sum(TRIED.values()))
 
 
-HUGE_INTS = st.one_of(st.sampled_from([10**400, -10**400, 10**5000, 2**1024, 2**63]),
-                     st.integers(min_value=2**1000, max_value=10**600))
+HUGE_INTS = st.one_of(
+    st.sampled_from([10**400, -(10**400), 10**5000, 2**1024, 2**63]), st.integers(min_value=2**1000, max_value=10**600)
+)
 scalars = st.one_of(
-    st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True, allow_infinity=True),
-    st.text(max_size=5), st.sampled_from([0, -1, 1e-320, 1e308, -0.0, float("nan"), float("inf"), "1.0", "5"]),
-    HUGE_INTS)
+    st.none(),
+    st.booleans(),
+    st.integers(-(10**6), 10**6),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=5),
+    st.sampled_from([0, -1, 1e-320, 1e308, -0.0, float("nan"), float("inf"), "1.0", "5"]),
+    HUGE_INTS,
+)
 matrices = st.one_of(
     scalars,
     st.lists(scalars, max_size=4),
     st.lists(st.lists(st.one_of(st.floats(-1e6, 1e6), scalars), min_size=0, max_size=4), max_size=4),
-    st.integers(1, 4).flatmap(lambda k: st.lists(st.lists(st.floats(-1e3, 1e3), min_size=k, max_size=k),
-                                                 min_size=k, max_size=k)))
+    st.integers(1, 4).flatmap(
+        lambda k: st.lists(st.lists(st.floats(-1e3, 1e3), min_size=k, max_size=k), min_size=k, max_size=k)
+    ),
+)
 topologies = st.one_of(
-    matrices, st.lists(matrices, max_size=3),
-    st.integers(2, 4).flatmap(lambda N: st.lists(
-        st.lists(st.lists(st.one_of(st.floats(-2, 1e6), st.sampled_from([0.0, 0.0, 1.0, -1.0, float("nan")])),
-                          min_size=N, max_size=N), min_size=N, max_size=N), min_size=1, max_size=3)))
+    matrices,
+    st.lists(matrices, max_size=3),
+    st.integers(2, 4).flatmap(
+        lambda N: st.lists(
+            st.lists(
+                st.lists(
+                    st.one_of(st.floats(-2, 1e6), st.sampled_from([0.0, 0.0, 1.0, -1.0, float("nan")])),
+                    min_size=N,
+                    max_size=N,
+                ),
+                min_size=N,
+                max_size=N,
+            ),
+            min_size=1,
+            max_size=3,
+        )
+    ),
+)
 FIELDS = ["name", "A", "coupling", "r", "adjacency", "laplacians", "dwell", "period", "gains", "bogus"]
 
 
@@ -116,14 +138,23 @@ def test_scenario_loader(data):
             pass
 
 
-PERIODS = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([1e-9, 1e-6, 1e4, 1e6]),
-                    st.integers(-5, 5), st.none(), st.text(max_size=3))
+PERIODS = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([1e-9, 1e-6, 1e4, 1e6]),
+    st.integers(-5, 5),
+    st.none(),
+    st.text(max_size=3),
+)
 GAINS = st.one_of(scalars, st.lists(st.one_of(st.floats(-1, 1e7), scalars), max_size=4))
 
 
 @FUZZ
-@given(st.sampled_from(["paper-system-1", "paper-threshold-example"]), PERIODS, GAINS,
-       st.one_of(st.none(), st.lists(st.integers(-3, 6), max_size=4), scalars))
+@given(
+    st.sampled_from(["paper-system-1", "paper-threshold-example"]),
+    PERIODS,
+    GAINS,
+    st.one_of(st.none(), st.lists(st.integers(-3, 6), max_size=4), scalars),
+)
 def test_core_functions(name, period, gains, nodes):
     count("core functions")
     system = load_scenario(name).system
@@ -139,8 +170,12 @@ def test_core_functions(name, period, gains, nodes):
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck))
-@given(PERIODS, st.one_of(st.integers(-2, 6), scalars), st.one_of(scalars, st.floats(0, 1e4)),
-       st.one_of(scalars, st.floats(0, 1e4)))
+@given(
+    PERIODS,
+    st.one_of(st.integers(-2, 6), scalars),
+    st.one_of(scalars, st.floats(0, 1e4)),
+    st.one_of(scalars, st.floats(0, 1e4)),
+)
 def test_set_and_gain_search(period, k, w_min, w_max):
     count("best set / optimal gain")
     system = load_scenario("paper-system-1").system
@@ -157,10 +192,33 @@ def test_set_and_gain_search(period, k, w_min, w_max):
             pass
 
 
-ARG = st.one_of(st.sampled_from(["rank", "paper-system-1", "paper-system-2", "--json", "--period", "--gain",
-                                 "-1", "0", "nan", "inf", "1e308", "5", "--help-me", "", "x.json", "-", "1e-300",
-                                 "1e-15", "1e-18", "1" + "0" * 400]),
-                st.text(max_size=6))
+ARG = st.one_of(
+    st.sampled_from(
+        [
+            "rank",
+            "paper-system-1",
+            "paper-system-2",
+            "--json",
+            "--period",
+            "--gain",
+            "-1",
+            "0",
+            "nan",
+            "inf",
+            "1e308",
+            "5",
+            "--help-me",
+            "",
+            "x.json",
+            "-",
+            "1e-300",
+            "1e-15",
+            "1e-18",
+            "1" + "0" * 400,
+        ]
+    ),
+    st.text(max_size=6),
+)
 
 
 @FUZZ
@@ -183,14 +241,40 @@ def test_cli_never_tracebacks(argv, capsys):
 # --- environments ------------------------------------------------------------------------------
 
 ENV_IDS = ["pin_env/Pinning-v0", "pin_env/PinningBudget-v0", "pin_env/PinningContinuous-v0"]
-SPEC_KEYS = ["family", "num_nodes", "num_topologies", "edge_prob", "directed", "variation", "weights", "dwell",
-             "period", "r", "A", "coupling", "gains", "ensure_spanning_tree", "max_attempts", "m", "k", "beta"]
+SPEC_KEYS = [
+    "family",
+    "num_nodes",
+    "num_topologies",
+    "edge_prob",
+    "directed",
+    "variation",
+    "weights",
+    "dwell",
+    "period",
+    "r",
+    "A",
+    "coupling",
+    "gains",
+    "ensure_spanning_tree",
+    "max_attempts",
+    "m",
+    "k",
+    "beta",
+]
 ENV_KWARGS = {
-    "scenario": st.one_of(st.sampled_from(["paper-system-1", "nope", "", "paper-threshold-example"]), scalars,
-                          st.dictionaries(st.sampled_from(SPEC_KEYS), st.one_of(scalars, matrices), max_size=4)
-                          .map(lambda d: {"family": d.pop("family", "erdos_renyi"), "num_nodes": 5, **d})),
-    "period": st.one_of(scalars, st.dictionaries(st.sampled_from(["uniform", "log_uniform", "x"]),
-                                                 st.lists(st.floats(-5, 50), max_size=3), max_size=2)),
+    "scenario": st.one_of(
+        st.sampled_from(["paper-system-1", "nope", "", "paper-threshold-example"]),
+        scalars,
+        st.dictionaries(st.sampled_from(SPEC_KEYS), st.one_of(scalars, matrices), max_size=4).map(
+            lambda d: {"family": d.pop("family", "erdos_renyi"), "num_nodes": 5, **d}
+        ),
+    ),
+    "period": st.one_of(
+        scalars,
+        st.dictionaries(
+            st.sampled_from(["uniform", "log_uniform", "x"]), st.lists(st.floats(-5, 50), max_size=3), max_size=2
+        ),
+    ),
     "gains": GAINS,
     "max_nodes": st.one_of(scalars, st.integers(-2, 30)),
     "pool_size": st.one_of(scalars, st.integers(-2, 8)),
@@ -237,9 +321,11 @@ def test_env_constructors(env_id, kwargs):
 
 
 ACTIONS = st.one_of(
-    scalars, st.lists(st.one_of(st.integers(-3, 12), st.floats(-2, 2), scalars), max_size=4),
+    scalars,
+    st.lists(st.one_of(st.integers(-3, 12), st.floats(-2, 2), scalars), max_size=4),
     st.builds(lambda a: np.asarray(a), st.lists(st.integers(-3, 12), min_size=0, max_size=3)),
-    st.builds(lambda a: np.asarray(a, dtype=np.float32), st.lists(st.floats(-3, 3, width=32), max_size=3)))
+    st.builds(lambda a: np.asarray(a, dtype=np.float32), st.lists(st.floats(-3, 3, width=32), max_size=3)),
+)
 
 
 @settings(max_examples=2000, deadline=None, suppress_health_check=list(HealthCheck))
@@ -283,10 +369,18 @@ def hostile_json(draw):
         text = json.dumps(data)
         return text[:-1] + f', "{key}": ' + json.dumps(data.get(key, 1.0)) + "}"
     elif kind == "types":
-        data[key] = draw(st.one_of(
-            st.booleans(), st.text(max_size=4), st.dictionaries(st.text(max_size=2), st.integers(), max_size=2),
-            st.lists(st.booleans(), max_size=3), st.just([[True, False], [False, True]]),
-            st.just([[0.25, 0.25], [0.25, 0.25]]), st.just("1.0"), st.none()))
+        data[key] = draw(
+            st.one_of(
+                st.booleans(),
+                st.text(max_size=4),
+                st.dictionaries(st.text(max_size=2), st.integers(), max_size=2),
+                st.lists(st.booleans(), max_size=3),
+                st.just([[True, False], [False, True]]),
+                st.just([[0.25, 0.25], [0.25, 0.25]]),
+                st.just("1.0"),
+                st.none(),
+            )
+        )
         return json.dumps(data)
     else:
         data[key] = draw(st.sampled_from(["__VALUE__", ["__VALUE__"], [["__VALUE__", 0.0], [0.0, 1.0]]]))
@@ -317,11 +411,44 @@ def test_hostile_scenario_files(text, capsys):
         assert all(math.isfinite(c["speed"]) for c in data["candidates"])
 
 
-SUBCOMMAND_ARGS = st.lists(st.one_of(
-    st.sampled_from(["paper-system-1", "--periods", "1:2:3", "1:2:10000000000000", "1e-15:1e-9:3", "--log",
-                     "--node", "0", "1", "--samples", "10000000000000", "3", "--t-end", "1e5", "10", "--t-min",
-                     "1e-15", "--t-max", "1e4", "--period", "1e-18", "1e-320", "1" + "0" * 400, "--gain", "1e8",
-                     "--json", "--method", "ode"]), st.text(max_size=4)), max_size=7)
+SUBCOMMAND_ARGS = st.lists(
+    st.one_of(
+        st.sampled_from(
+            [
+                "paper-system-1",
+                "--periods",
+                "1:2:3",
+                "1:2:10000000000000",
+                "1e-15:1e-9:3",
+                "--log",
+                "--node",
+                "0",
+                "1",
+                "--samples",
+                "10000000000000",
+                "3",
+                "--t-end",
+                "1e5",
+                "10",
+                "--t-min",
+                "1e-15",
+                "--t-max",
+                "1e4",
+                "--period",
+                "1e-18",
+                "1e-320",
+                "1" + "0" * 400,
+                "--gain",
+                "1e8",
+                "--json",
+                "--method",
+                "ode",
+            ]
+        ),
+        st.text(max_size=4),
+    ),
+    max_size=7,
+)
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck))

@@ -39,8 +39,14 @@ def test_every_family_generates_a_valid_scenario(family, directed):
 
 
 def test_same_generator_state_same_scenario_and_different_seeds_differ():
-    spec = {"family": "erdos_renyi", "num_nodes": [5, 9], "period": {"log_uniform": [0.5, 10]},
-            "weights": [0.5, 2.0], "A": {"max_re_eig": 0.3}, "dwell": {"dirichlet": 2.0}}
+    spec = {
+        "family": "erdos_renyi",
+        "num_nodes": [5, 9],
+        "period": {"log_uniform": [0.5, 10]},
+        "weights": [0.5, 2.0],
+        "A": {"max_re_eig": 0.3},
+        "dwell": {"dirichlet": 2.0},
+    }
     a, b = generate_scenario(spec, rng(3)), generate_scenario(spec, rng(3))
     assert a == b and a.period == b.period
     c = generate_scenario(spec, rng(4))
@@ -48,8 +54,14 @@ def test_same_generator_state_same_scenario_and_different_seeds_differ():
 
 
 def test_num_nodes_range_and_period_distributions():
-    spec = {"family": "erdos_renyi", "num_nodes": [4, 6], "edge_prob": 0.6, "num_topologies": 2,
-            "period": {"log_uniform": [0.1, 10.0]}, "r": {"uniform": [0.5, 1.5]}}
+    spec = {
+        "family": "erdos_renyi",
+        "num_nodes": [4, 6],
+        "edge_prob": 0.6,
+        "num_topologies": 2,
+        "period": {"log_uniform": [0.1, 10.0]},
+        "r": {"uniform": [0.5, 1.5]},
+    }
     g = rng(5)
     draws = [generate_scenario(spec, g) for _ in range(60)]
     assert {d.system.num_nodes for d in draws} == {4, 5, 6}
@@ -64,8 +76,7 @@ def test_num_nodes_range_and_period_distributions():
 def test_weights_fixed_and_range():
     fixed = generate_scenario({"family": "complete", "num_nodes": 4, "weights": 2.5}, rng())
     assert set(np.unique(fixed.system.adjacency)) == {0.0, 2.5}
-    ranged = generate_scenario({"family": "complete", "num_nodes": 5, "weights": [0.5, 1.5], "directed": False},
-                               rng())
+    ranged = generate_scenario({"family": "complete", "num_nodes": 5, "weights": [0.5, 1.5], "directed": False}, rng())
     w = ranged.system.adjacency[ranged.system.adjacency > 0]
     assert w.min() >= 0.5 and w.max() <= 1.5 and w.std() > 0
     assert np.array_equal(ranged.system.adjacency, ranged.system.adjacency.transpose(0, 2, 1))
@@ -82,8 +93,14 @@ def test_directed_ring_and_star_structure():
 
 
 def test_dropout_keeps_subsets_of_one_base_graph():
-    spec = {"family": "erdos_renyi", "num_nodes": 8, "edge_prob": 0.5, "num_topologies": 4,
-            "variation": "dropout", "dropout_prob": 0.4}
+    spec = {
+        "family": "erdos_renyi",
+        "num_nodes": 8,
+        "edge_prob": 0.5,
+        "num_topologies": 4,
+        "variation": "dropout",
+        "dropout_prob": 0.4,
+    }
     s = generate_scenario(spec, rng(7)).system
     union = set().union(*(edges(a) for a in s.adjacency))
     assert all(edges(a) <= union for a in s.adjacency)
@@ -93,8 +110,16 @@ def test_dropout_keeps_subsets_of_one_base_graph():
 
 
 def test_rewiring_preserves_edge_counts_and_out_neighbour_counts():
-    spec = {"family": "watts_strogatz", "num_nodes": 10, "k": 4, "beta": 0.0, "num_topologies": 3,
-            "variation": "rewire", "rewire_prob": 0.5, "directed": True}
+    spec = {
+        "family": "watts_strogatz",
+        "num_nodes": 10,
+        "k": 4,
+        "beta": 0.0,
+        "num_topologies": 3,
+        "variation": "rewire",
+        "rewire_prob": 0.5,
+        "directed": True,
+    }
     s = generate_scenario(spec, rng(8)).system
     # a rewired arc u -> v becomes u -> w: every node keeps its number of listeners
     counts = [(a > 0).sum(axis=0) for a in s.adjacency]
@@ -115,8 +140,13 @@ def test_family_parameters_are_used(family, key, value):
 
 
 def test_random_A_and_coupling_hit_the_requested_eigenvalues():
-    spec = {"family": "ring", "num_nodes": 4, "A": {"max_re_eig": -0.25, "scale": 2.0},
-            "coupling": {"min_re_eig": 0.5}, "state_dim": 3}
+    spec = {
+        "family": "ring",
+        "num_nodes": 4,
+        "A": {"max_re_eig": -0.25, "scale": 2.0},
+        "coupling": {"min_re_eig": 0.5},
+        "state_dim": 3,
+    }
     g = rng(9)
     for _ in range(5):
         s = generate_scenario(spec, g).system
@@ -126,8 +156,9 @@ def test_random_A_and_coupling_hit_the_requested_eigenvalues():
 
 
 def test_named_and_explicit_matrices():
-    s = generate_scenario({"family": "ring", "num_nodes": 4, "A": "paper-system-2", "coupling": "paper-threshold"},
-                          rng()).system
+    s = generate_scenario(
+        {"family": "ring", "num_nodes": 4, "A": "paper-system-2", "coupling": "paper-threshold"}, rng()
+    ).system
     np.testing.assert_array_equal(s.A, load_scenario("paper-system-2").system.A)
     np.testing.assert_array_equal(s.coupling, load_scenario("paper-threshold-example").system.coupling)
     s = generate_scenario({"family": "ring", "num_nodes": 3, "A": [[0.1]], "coupling": [[2.0]]}, rng()).system
@@ -149,43 +180,46 @@ def test_assumption_1_failure_is_a_clear_error_and_can_be_switched_off():
     assert not has_spanning_tree(sc.system.adjacency.sum(axis=0))
 
 
-@pytest.mark.parametrize("spec,key", [
-    ({"num_nodes": 5}, "spec.family"),
-    ({"family": "lattice"}, "spec.family"),
-    ({"family": "ring", "num_nodes": 1}, "spec.num_nodes"),
-    ({"family": "ring", "num_nodes": [6, 4]}, "spec.num_nodes"),
-    ({"family": "ring", "num_nodes": 4.0}, "spec.num_nodes"),
-    ({"family": "ring", "num_topologies": 0}, "spec.num_topologies"),
-    ({"family": "ring", "colour": "red"}, "spec.colour"),
-    ({"family": "ring", "edge_prob": 0.3}, "spec.edge_prob"),
-    ({"family": "erdos_renyi", "edge_prob": 1.5}, "spec.edge_prob"),
-    ({"family": "barabasi_albert", "num_nodes": 4, "m": 4}, "spec.m"),
-    ({"family": "watts_strogatz", "k": 1}, "spec.k"),
-    ({"family": "watts_strogatz", "beta": -0.1}, "spec.beta"),
-    ({"family": "ring", "directed": "yes"}, "spec.directed"),
-    ({"family": "ring", "variation": "shuffle"}, "spec.variation"),
-    ({"family": "ring", "dropout_prob": 0.2}, "spec.dropout_prob"),
-    ({"family": "ring", "variation": "dropout", "dropout_prob": 1.0}, "spec.dropout_prob"),
-    ({"family": "ring", "variation": "rewire", "rewire_prob": 2}, "spec.rewire_prob"),
-    ({"family": "ring", "weights": 0}, "spec.weights"),
-    ({"family": "ring", "weights": [2, 1]}, "spec.weights"),
-    ({"family": "ring", "dwell": [0.5, 0.6, 0.1, 0.1]}, "spec.dwell"),
-    ({"family": "ring", "dwell": {"dirichlet": 0}}, "spec.dwell.dirichlet"),
-    ({"family": "ring", "period": -1}, "spec.period"),
-    ({"family": "ring", "period": {"normal": [1, 2]}}, "spec.period"),
-    ({"family": "ring", "r": {"uniform": [2, 1]}}, "spec.r"),
-    ({"family": "ring", "A": "identity"}, "spec.A"),
-    ({"family": "ring", "A": {"max_re_eig": "big"}}, "spec.A.max_re_eig"),
-    ({"family": "ring", "A": {"max_re_eig": 0.1, "scale": 0}}, "spec.A.scale"),
-    ({"family": "ring", "A": [[1, 2]]}, "spec.A"),
-    ({"family": "ring", "coupling": [[1.0]]}, "spec.coupling"),
-    ({"family": "ring", "state_dim": 3}, "spec.state_dim"),
-    ({"family": "ring", "gains": []}, "spec.gains"),
-    ({"family": "ring", "gains": [-1]}, "spec.gains"),
-    ({"family": "ring", "ensure_spanning_tree": 1}, "spec.ensure_spanning_tree"),
-    ({"family": "ring", "max_attempts": 0}, "spec.max_attempts"),
-    ({"family": "ring", "name": 3}, "spec.name"),
-])
+@pytest.mark.parametrize(
+    "spec,key",
+    [
+        ({"num_nodes": 5}, "spec.family"),
+        ({"family": "lattice"}, "spec.family"),
+        ({"family": "ring", "num_nodes": 1}, "spec.num_nodes"),
+        ({"family": "ring", "num_nodes": [6, 4]}, "spec.num_nodes"),
+        ({"family": "ring", "num_nodes": 4.0}, "spec.num_nodes"),
+        ({"family": "ring", "num_topologies": 0}, "spec.num_topologies"),
+        ({"family": "ring", "colour": "red"}, "spec.colour"),
+        ({"family": "ring", "edge_prob": 0.3}, "spec.edge_prob"),
+        ({"family": "erdos_renyi", "edge_prob": 1.5}, "spec.edge_prob"),
+        ({"family": "barabasi_albert", "num_nodes": 4, "m": 4}, "spec.m"),
+        ({"family": "watts_strogatz", "k": 1}, "spec.k"),
+        ({"family": "watts_strogatz", "beta": -0.1}, "spec.beta"),
+        ({"family": "ring", "directed": "yes"}, "spec.directed"),
+        ({"family": "ring", "variation": "shuffle"}, "spec.variation"),
+        ({"family": "ring", "dropout_prob": 0.2}, "spec.dropout_prob"),
+        ({"family": "ring", "variation": "dropout", "dropout_prob": 1.0}, "spec.dropout_prob"),
+        ({"family": "ring", "variation": "rewire", "rewire_prob": 2}, "spec.rewire_prob"),
+        ({"family": "ring", "weights": 0}, "spec.weights"),
+        ({"family": "ring", "weights": [2, 1]}, "spec.weights"),
+        ({"family": "ring", "dwell": [0.5, 0.6, 0.1, 0.1]}, "spec.dwell"),
+        ({"family": "ring", "dwell": {"dirichlet": 0}}, "spec.dwell.dirichlet"),
+        ({"family": "ring", "period": -1}, "spec.period"),
+        ({"family": "ring", "period": {"normal": [1, 2]}}, "spec.period"),
+        ({"family": "ring", "r": {"uniform": [2, 1]}}, "spec.r"),
+        ({"family": "ring", "A": "identity"}, "spec.A"),
+        ({"family": "ring", "A": {"max_re_eig": "big"}}, "spec.A.max_re_eig"),
+        ({"family": "ring", "A": {"max_re_eig": 0.1, "scale": 0}}, "spec.A.scale"),
+        ({"family": "ring", "A": [[1, 2]]}, "spec.A"),
+        ({"family": "ring", "coupling": [[1.0]]}, "spec.coupling"),
+        ({"family": "ring", "state_dim": 3}, "spec.state_dim"),
+        ({"family": "ring", "gains": []}, "spec.gains"),
+        ({"family": "ring", "gains": [-1]}, "spec.gains"),
+        ({"family": "ring", "ensure_spanning_tree": 1}, "spec.ensure_spanning_tree"),
+        ({"family": "ring", "max_attempts": 0}, "spec.max_attempts"),
+        ({"family": "ring", "name": 3}, "spec.name"),
+    ],
+)
 def test_bad_specs_name_the_key(spec, key):
     with pytest.raises(ValidationError) as err:
         validate_spec(spec)
@@ -196,9 +230,17 @@ def test_bad_specs_name_the_key(spec, key):
 def test_validate_is_idempotent_and_plain_json():
     import json
 
-    spec = {"family": "watts_strogatz", "num_nodes": [6, 9], "k": 2, "variation": "rewire",
-            "period": {"uniform": [1, 3]}, "A": {"max_re_eig": 0.1}, "coupling": "paper-threshold",
-            "weights": [1, 2], "dwell": [0.5, 0.25, 0.125, 0.125]}
+    spec = {
+        "family": "watts_strogatz",
+        "num_nodes": [6, 9],
+        "k": 2,
+        "variation": "rewire",
+        "period": {"uniform": [1, 3]},
+        "A": {"max_re_eig": 0.1},
+        "coupling": "paper-threshold",
+        "weights": [1, 2],
+        "dwell": [0.5, 0.25, 0.125, 0.125],
+    }
     out = validate_spec(spec)
     assert validate_spec(out) == out
     assert json.loads(json.dumps(out)) == out
@@ -207,9 +249,17 @@ def test_validate_is_idempotent_and_plain_json():
 
 
 def test_spec_limits_bound_every_generated_scenario():
-    spec = {"family": "erdos_renyi", "num_nodes": [3, 7], "weights": [0.2, 3.0], "r": {"uniform": [0.5, 2]},
-            "period": {"log_uniform": [0.2, 20]}, "A": {"max_re_eig": 0.5, "scale": 1.5},
-            "coupling": {"min_re_eig": 0.2, "scale": 0.7}, "state_dim": 3, "edge_prob": 0.5}
+    spec = {
+        "family": "erdos_renyi",
+        "num_nodes": [3, 7],
+        "weights": [0.2, 3.0],
+        "r": {"uniform": [0.5, 2]},
+        "period": {"log_uniform": [0.2, 20]},
+        "A": {"max_re_eig": 0.5, "scale": 1.5},
+        "coupling": {"min_re_eig": 0.2, "scale": 0.7},
+        "state_dim": 3,
+        "edge_prob": 0.5,
+    }
     lim = spec_limits(spec)
     assert (lim.max_nodes, lim.num_topologies, lim.state_dim) == (7, 4, 3)
     g = rng(11)
@@ -239,8 +289,14 @@ def test_gnp_edges_are_networkx_draws(directed):
 
 def test_generated_laplacians_are_from_adjacency():
     sc = generate_scenario({"family": "erdos_renyi", "num_nodes": 8, "weights": [0.5, 2.0]}, np.random.default_rng(3))
-    rebuilt = SwitchedSystem.from_adjacency(list(sc.system.adjacency), sc.system.A, sc.system.coupling,
-                                            r=sc.system.r, dwell=sc.system.dwell, check_assumption=False)
+    rebuilt = SwitchedSystem.from_adjacency(
+        list(sc.system.adjacency),
+        sc.system.A,
+        sc.system.coupling,
+        r=sc.system.r,
+        dwell=sc.system.dwell,
+        check_assumption=False,
+    )
     assert rebuilt == sc.system
     assert not np.signbit(sc.system.laplacians[sc.system.laplacians == 0]).any()
 

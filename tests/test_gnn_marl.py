@@ -15,10 +15,24 @@ from tests.conftest import random_system
 
 pytest.importorskip("supersuit")
 
-SPEC = {"family": "erdos_renyi", "num_nodes": 6, "num_topologies": 3, "edge_prob": 0.4, "directed": True,
-        "period": {"uniform": [0.5, 6.0]}, "gains": [5.0]}
-ENV = {"num_controllers": 2, "rounds": 2, "reward": "regret", "pool_size": 8, "observation_format": "dict",
-       "scenario": SPEC, "oracle_in_info": True}
+SPEC = {
+    "family": "erdos_renyi",
+    "num_nodes": 6,
+    "num_topologies": 3,
+    "edge_prob": 0.4,
+    "directed": True,
+    "period": {"uniform": [0.5, 6.0]},
+    "gains": [5.0],
+}
+ENV = {
+    "num_controllers": 2,
+    "rounds": 2,
+    "reward": "regret",
+    "pool_size": 8,
+    "observation_format": "dict",
+    "scenario": SPEC,
+    "oracle_in_info": True,
+}
 
 
 def _net(seed: int = 0) -> SwitchingGraphNet:
@@ -34,8 +48,16 @@ def _ppo(tmp_path, controllers: int = 2, rounds: int = 2):
 
     save_model(tmp_path / "pre.pt", _net(1))
     venv = multi_pinning.make_sb3_vec_env(2, seed=0, **dict(ENV, rounds=rounds, num_controllers=controllers))
-    return PPO(MultiControllerGraphPolicy, venv, n_steps=8, batch_size=16, n_epochs=1, device="cpu", seed=0,
-               policy_kwargs={"pretrained": str(tmp_path / "pre.pt"), "controllers": controllers, "rounds": rounds})
+    return PPO(
+        MultiControllerGraphPolicy,
+        venv,
+        n_steps=8,
+        batch_size=16,
+        n_epochs=1,
+        device="cpu",
+        seed=0,
+        policy_kwargs={"pretrained": str(tmp_path / "pre.pt"), "controllers": controllers, "rounds": rounds},
+    )
 
 
 def test_controllers_in_the_env_play_what_the_agent_plays(tmp_path):
@@ -107,8 +129,9 @@ def test_multi_controller_policy_refuses_other_spaces(tmp_path):
     from pin_env.envs import multi_pinning
     from pin_env.policies.sb3 import MultiControllerGraphPolicy
 
-    env = gym.make("pin_env/Pinning-v0", scenario=SPEC, observation_format="dict", action_format="discrete",
-                   pool_size=4)
+    env = gym.make(
+        "pin_env/Pinning-v0", scenario=SPEC, observation_format="dict", action_format="discrete", pool_size=4
+    )
     with pytest.raises(ValidationError, match="agent_id"):
         PPO(MultiControllerGraphPolicy, env, device="cpu")
     venv = multi_pinning.make_sb3_vec_env(1, seed=0, **ENV)
@@ -135,17 +158,49 @@ def test_finetune_cli_on_the_multi_controller_env(tmp_path, monkeypatch):
     (tmp_path / "conf.yml").write_text(yaml.safe_dump(conf))
     monkeypatch.setattr(finetune, "MARL_CONF", tmp_path / "conf.yml")
     out = tmp_path / "out"
-    assert finetune.main(["--pretrained", str(pre), "--out", str(out), "--env", "pin_env/multi_pinning-v0",
-                          "--timesteps", "16", "--eval-freq", "16", "--eval-episodes", "3", "--no-progress"]) == 0
+    assert (
+        finetune.main(
+            [
+                "--pretrained",
+                str(pre),
+                "--out",
+                str(out),
+                "--env",
+                "pin_env/multi_pinning-v0",
+                "--timesteps",
+                "16",
+                "--eval-freq",
+                "16",
+                "--eval-episodes",
+                "3",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     agent = GraphPolicyAgent.load(out / "model.pt")
     assert (agent.controllers, agent.rounds) == (2, 2)
     rows = (out / "eval.csv").read_text().splitlines()
     assert len(rows) >= 3 and rows[1].startswith("ppo,0,")
     spec = dict(SPEC, gains=[1.0, 5.0])
     js = tmp_path / "k2.json"
-    assert compare.main(["--model", str(out / "model.pt"), "--spec", json.dumps(spec), "--count", "2",
-                         "--heuristics", "out_degree", "--json", str(js)]) == 0
+    assert (
+        compare.main(
+            [
+                "--model",
+                str(out / "model.pt"),
+                "--spec",
+                json.dumps(spec),
+                "--count",
+                "2",
+                "--heuristics",
+                "out_degree",
+                "--json",
+                str(js),
+            ]
+        )
+        == 0
+    )
     result = json.loads(js.read_text())
     assert result["k"] == 2 and set(result["results"]) == {"oracle", "policy", "average_system_set", "out_degree"}
-    assert compare.main(["--model", str(out / "model.pt"), "--spec", json.dumps(spec), "--count", "2",
-                         "--k", "3"]) == 2
+    assert compare.main(["--model", str(out / "model.pt"), "--spec", json.dumps(spec), "--count", "2", "--k", "3"]) == 2

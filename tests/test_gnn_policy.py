@@ -33,8 +33,10 @@ def _net(seed: int = 0, **kw) -> SwitchingGraphNet:
     return SwitchingGraphNet(NetConfig(**(TINY | kw))).eval()
 
 
-@pytest.mark.parametrize("config", [{"candidate_gains": True}, {"candidate_gains": False},
-                                    {"candidate_gains": False, "marker_gain_from_head": True}])
+@pytest.mark.parametrize(
+    "config",
+    [{"candidate_gains": True}, {"candidate_gains": False}, {"candidate_gains": False, "marker_gain_from_head": True}],
+)
 def test_scores_permute_with_the_nodes(rng, config):
     net = _net(**config)
     system = random_system(rng, N=6, p=3)
@@ -139,8 +141,11 @@ def test_dict_observation_with_a_topology_axis_passes_the_checkers():
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*(unconventional shape|image).*")
         sb3_check_env(env.unwrapped)
-    venv = make_vec_env("pin_env/Pinning-v0", n_envs=2, env_kwargs={"scenario": SPEC, "observation_format": "dict",
-                                                                     "max_topologies": 5, "pool_size": 4})
+    venv = make_vec_env(
+        "pin_env/Pinning-v0",
+        n_envs=2,
+        env_kwargs={"scenario": SPEC, "observation_format": "dict", "max_topologies": 5, "pool_size": 4},
+    )
     assert venv.reset()["topology_mask"].shape == (2, 5)
     with pytest.raises(ValidationError, match="max_topologies"):
         gym.make("pin_env/Pinning-v0", scenario=SPEC, max_topologies=2)
@@ -157,11 +162,28 @@ def test_sb3_policy_scores_equal_the_agent_scores_and_ppo_learns(tmp_path):
     env = _dict_env()
     obs, _ = env.reset(seed=3)
     base = env.unwrapped
-    venv = make_vec_env("pin_env/Pinning-v0", n_envs=2, env_kwargs={"scenario": SPEC, "observation_format": "dict",
-                                                                     "action_format": "discrete", "max_topologies": 5,
-                                                                     "pool_size": 4, "reward": "regret"})
-    model = PPO(GraphActorCriticPolicy, venv, n_steps=8, batch_size=8, n_epochs=1, device="cpu", seed=0,
-                policy_kwargs={"pretrained": str(tmp_path / "pre.pt")})
+    venv = make_vec_env(
+        "pin_env/Pinning-v0",
+        n_envs=2,
+        env_kwargs={
+            "scenario": SPEC,
+            "observation_format": "dict",
+            "action_format": "discrete",
+            "max_topologies": 5,
+            "pool_size": 4,
+            "reward": "regret",
+        },
+    )
+    model = PPO(
+        GraphActorCriticPolicy,
+        venv,
+        n_steps=8,
+        batch_size=8,
+        n_epochs=1,
+        device="cpu",
+        seed=0,
+        policy_kwargs={"pretrained": str(tmp_path / "pre.pt")},
+    )
     with th.no_grad():
         t = tensors_from_observation({k: th.as_tensor(v)[None] for k, v in obs.items()})
         s_env = -model.policy.net(t)[0][0].numpy()
@@ -189,13 +211,31 @@ def test_label_pretrain_resume_and_compare_contract(tmp_path, capsys):
     from training import compare, label, pretrain
 
     spec = {"family": "erdos_renyi", "num_nodes": 5, "num_topologies": 2, "edge_prob": 0.5, "gains": [1.0, 5.0]}
-    assert label.main(["--spec", json.dumps(spec), "--count", "24", "--shard", "10", "--out",
-                       str(tmp_path / "lab")]) == 0
+    assert (
+        label.main(["--spec", json.dumps(spec), "--count", "24", "--shard", "10", "--out", str(tmp_path / "lab")]) == 0
+    )
     records = label.load_labels(tmp_path / "lab")
     assert len(records) == 24 and records[0]["speeds"].shape == (5 * 2,)
     run = tmp_path / "run"
-    args = ["--labels", str(tmp_path / "lab"), "--out", str(run), "--minutes", "0.01", "--val", "8", "--batch", "8",
-            "--config", json.dumps(TINY), "--eval-every", "0.2", "--no-progress", "--rotations", "2"]
+    args = [
+        "--labels",
+        str(tmp_path / "lab"),
+        "--out",
+        str(run),
+        "--minutes",
+        "0.01",
+        "--val",
+        "8",
+        "--batch",
+        "8",
+        "--config",
+        json.dumps(TINY),
+        "--eval-every",
+        "0.2",
+        "--no-progress",
+        "--rotations",
+        "2",
+    ]
     assert pretrain.main(args) == 0
     info = json.loads((run / "run.json").read_text())
     assert info["train_scenarios"] == 16 and 0 <= info["final_eval"]["top1"] <= 1
@@ -207,19 +247,57 @@ def test_label_pretrain_resume_and_compare_contract(tmp_path, capsys):
     other = {"family": "watts_strogatz", "num_nodes": 7, "num_topologies": 5, "k": 2, "gains": [1.0, 5.0, 10.0]}
     (tmp_path / "spec.json").write_text(json.dumps(other))
     out = tmp_path / "out.json"
-    assert compare.main(["--model", str(run / "model.pt"), "--spec", str(tmp_path / "spec.json"), "--count", "3",
-                         "--seed", "5", "--heuristics", "average_system,out_degree", "--json", str(out)]) == 0
+    assert (
+        compare.main(
+            [
+                "--model",
+                str(run / "model.pt"),
+                "--spec",
+                str(tmp_path / "spec.json"),
+                "--count",
+                "3",
+                "--seed",
+                "5",
+                "--heuristics",
+                "average_system,out_degree",
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
     result = json.loads(out.read_text())
     assert set(result) == {"spec", "k", "results"} and result["k"] == 1
     assert set(result["results"]) == {"oracle", "policy", "average_system", "out_degree"}
     for row in result["results"].values():
         assert {"top1", "normalized_regret", "median_normalized_regret"} <= set(row)
-    assert compare.main(["--model", str(run / "model.pt"), "--spec", json.dumps(spec), "--count", "2", "--k", "2",
-                         "--heuristics", "", "--json", str(out)]) == 0
+    assert (
+        compare.main(
+            [
+                "--model",
+                str(run / "model.pt"),
+                "--spec",
+                json.dumps(spec),
+                "--count",
+                "2",
+                "--k",
+                "2",
+                "--heuristics",
+                "",
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert json.loads(out.read_text())["k"] == 2
     capsys.readouterr()
-    assert compare.main(["--model", "training/models/ppo-scorer-n10/model.zip", "--spec", json.dumps(other),
-                         "--count", "2"]) == 2
+    assert (
+        compare.main(
+            ["--model", "training/models/ppo-scorer-n10/model.zip", "--spec", json.dumps(other), "--count", "2"]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.strip()
     assert "num_topologies" in err and "ppo-scorer-n10" in err and "'num_topologies': 5" in err
     assert compare.main(["--model", str(tmp_path / "nothing.pt"), "--spec", json.dumps(spec), "--count", "2"]) == 2

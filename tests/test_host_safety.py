@@ -25,8 +25,10 @@ TIME_LIMIT = 150
 #: Seconds the workers of a finished case get to notice that their parent is gone.
 GRACE = 5.0
 
-SPEC_60 = ('{"family": "erdos_renyi", "num_nodes": 60, "edge_prob": 0.2, "num_topologies": 4, '
-           '"period": 6.0, "gains": [1.0, 5.0, 10.0]}')
+SPEC_60 = (
+    '{"family": "erdos_renyi", "num_nodes": 60, "edge_prob": 0.2, "num_topologies": 4, '
+    '"period": 6.0, "gains": [1.0, 5.0, 10.0]}'
+)
 
 
 def group_members(pgid: int) -> list[str]:
@@ -37,7 +39,7 @@ def group_members(pgid: int) -> list[str]:
             continue
         try:
             stat = (entry / "stat").read_text()
-            fields = stat[stat.rindex(")") + 2:].split()
+            fields = stat[stat.rindex(")") + 2 :].split()
             if int(fields[2]) != pgid or fields[0] == "Z":
                 continue
             cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
@@ -56,8 +58,9 @@ def wait_group_empty(pgid: int) -> list[str]:
 
 def start(args: list[str]) -> subprocess.Popen:
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONPATH=str(ROOT))
-    return subprocess.Popen(args, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            start_new_session=True)
+    return subprocess.Popen(
+        args, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+    )
 
 
 def finish(proc: subprocess.Popen, timeout: float = TIME_LIMIT) -> tuple[int, str, str]:
@@ -69,8 +72,10 @@ def finish(proc: subprocess.Popen, timeout: float = TIME_LIMIT) -> tuple[int, st
         left = group_members(proc.pid)
         os.killpg(proc.pid, signal.SIGKILL)
         out, err = proc.communicate()
-        pytest.fail(f"hang: still running after {timeout} s; processes in the group: {left}\n"
-                    f"stdout: {out.decode()[-2000:]}\nstderr: {err.decode()[-3000:]}")
+        pytest.fail(
+            f"hang: still running after {timeout} s; processes in the group: {left}\n"
+            f"stdout: {out.decode()[-2000:]}\nstderr: {err.decode()[-3000:]}"
+        )
     left = wait_group_empty(proc.pid)
     if left:
         os.killpg(proc.pid, signal.SIGKILL)
@@ -90,7 +95,9 @@ def test_gymnasium_async_vector_env_at_n60(tmp_path):
     """Async workers are daemonic: the pool would be refused there (before: AssertionError 'daemonic
     processes are not allowed to have children'); they compute serially, bit-identical to the parent's
     pool, which the forked workers do not inherit."""
-    out = run_case(tmp_path, f"""
+    out = run_case(
+        tmp_path,
+        f"""
         import os
         import gymnasium as gym
         import numpy as np
@@ -119,14 +126,17 @@ def test_gymnasium_async_vector_env_at_n60(tmp_path):
         venv.close()
         sync.close()
         print("ok", reward)
-    """)
+    """,
+    )
     assert out.startswith("ok")
 
 
 def test_fork_after_the_parent_used_the_pool(tmp_path):
     """A child forked after the parent's pool ran gets its own workers (before: it waited forever in
     Future.result on the copied pool); its workers exit when it does (os._exit, no atexit)."""
-    out = run_case(tmp_path, f"""
+    out = run_case(
+        tmp_path,
+        f"""
         import os
         import numpy as np
         from pin_env.core import parallel
@@ -148,13 +158,16 @@ def test_fork_after_the_parent_used_the_pool(tmp_path):
         assert np.array_equal(again, parent)
         assert np.array_equal(rank_pinnings(sc.system, sc.period, sc.gains, n_jobs=1).speeds, parent)
         print("ok")
-    """)
+    """,
+    )
     assert out.startswith("ok")
 
 
 def test_sb3_subproc_vec_env_budget_at_n30(tmp_path):
     """SB3's SubprocVecEnv workers are daemonic (before: the worker died, EOFError in the parent)."""
-    out = run_case(tmp_path, """
+    out = run_case(
+        tmp_path,
+        """
         import gymnasium as gym
         import numpy as np
         import pin_env
@@ -174,14 +187,17 @@ def test_sb3_subproc_vec_env_budget_at_n30(tmp_path):
                 obs, rewards, dones, infos = venv.step(np.array([1, 2]))
             venv.close()
             print("ok", rewards)
-    """)
+    """,
+    )
     assert out.startswith("ok")
 
 
 def test_supersuit_num_cpus_2_after_a_parent_reset(tmp_path):
     """SuperSuit's ProcConcatVec forks non-daemonic workers from a parent whose pool ran (before: reset hung;
     after close() 4 pool workers stayed orphaned, holding the parent's stdout, and close took ~10 s)."""
-    out = run_case(tmp_path, f"""
+    out = run_case(
+        tmp_path,
+        f"""
         import numpy as np
         import supersuit as ss
         from pin_env.core import parallel
@@ -199,7 +215,8 @@ def test_supersuit_num_cpus_2_after_a_parent_reset(tmp_path):
         par.close()
         assert parallel.running_workers() == 0
         print("ok", obs.shape)
-    """)
+    """,
+    )
     assert out.startswith("ok")
 
 
@@ -209,14 +226,20 @@ def big_rank(tmp_path: Path) -> subprocess.Popen:
 
     from pin_env.scenarios import generate_scenario, save_scenario
 
-    spec = {"family": "erdos_renyi", "num_nodes": 300, "edge_prob": 0.02, "num_topologies": 2, "period": 6.0,
-            "gains": [5.0]}
+    spec = {
+        "family": "erdos_renyi",
+        "num_nodes": 300,
+        "edge_prob": 0.02,
+        "num_topologies": 2,
+        "period": 6.0,
+        "gains": [5.0],
+    }
     path = tmp_path / "n300.json"
     save_scenario(generate_scenario(spec, np.random.default_rng(0)), path)
     proc = start([sys.executable, "-m", "pin_env", "rank", str(path), "--jobs", "2"])
     deadline = time.monotonic() + 60
     while len(group_members(proc.pid)) < 3 and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.05)                  # until both workers run
+        time.sleep(0.05)  # until both workers run
     time.sleep(0.5)
     assert proc.poll() is None, "the ranking ended before the signal"
     assert len(group_members(proc.pid)) >= 3, group_members(proc.pid)
@@ -245,13 +268,14 @@ def test_busy_workers_exit_when_their_host_is_killed(tmp_path):
     """Workers in the middle of a 60 s task exit within their parent-watch period once the host is
     SIGKILLed: nothing else (pipe EOF, atexit) could stop them in time."""
     script = tmp_path / "case.py"
-    script.write_text("import time\nfrom pin_env.core import parallel\n"
-                      "parallel.map_tasks(time.sleep, [(60,), (60,)], 2)\n")
+    script.write_text(
+        "import time\nfrom pin_env.core import parallel\nparallel.map_tasks(time.sleep, [(60,), (60,)], 2)\n"
+    )
     proc = start([sys.executable, str(script)])
     deadline = time.monotonic() + 60
     while len(group_members(proc.pid)) < 3 and time.monotonic() < deadline:
         time.sleep(0.05)
-    time.sleep(1.0)                        # both workers are asleep in their task
+    time.sleep(1.0)  # both workers are asleep in their task
     assert len(group_members(proc.pid)) == 3, group_members(proc.pid)
     proc.kill()
     rc, _, _ = finish(proc, timeout=10)

@@ -15,24 +15,55 @@ from pin_env.errors import ValidationError
 from pin_env.labels import labelled_scenario
 from pin_env.scenarios.generate import generate_scenario, validate_spec
 
-SPEC = {"family": "erdos_renyi", "num_nodes": [4, 7], "num_topologies": 3, "edge_prob": 0.4,
-        "period": {"uniform": [0.5, 8.0]}, "gains": [1.0, 5.0]}
-GENERAL = {"family": "watts_strogatz", "num_nodes": 6, "num_topologies": 2, "k": 2, "beta": 0.3,
-           "coupling": {"min_re_eig": 0.5, "scale": 1.0}, "weights": [0.5, 1.5], "dwell": {"dirichlet": 2.0},
-           "gains": [0.5, 20.0]}
+SPEC = {
+    "family": "erdos_renyi",
+    "num_nodes": [4, 7],
+    "num_topologies": 3,
+    "edge_prob": 0.4,
+    "period": {"uniform": [0.5, 8.0]},
+    "gains": [1.0, 5.0],
+}
+GENERAL = {
+    "family": "watts_strogatz",
+    "num_nodes": 6,
+    "num_topologies": 2,
+    "k": 2,
+    "beta": 0.3,
+    "coupling": {"min_re_eig": 0.5, "scale": 1.0},
+    "weights": [0.5, 1.5],
+    "dwell": {"dirichlet": 2.0},
+    "gains": [0.5, 20.0],
+}
 
 
 def _system_of(data: dict, c: int) -> SwitchedSystem:
     N = int(data["num_nodes"][c])
     p = data["dwell"].shape[1]
-    return SwitchedSystem.from_adjacency(list(data["adjacency"][c, :p, :N, :N]), data["A"][c], data["coupling"][c],
-                                         r=float(data["r"][c]), dwell=data["dwell"][c, :p], check_assumption=False)
+    return SwitchedSystem.from_adjacency(
+        list(data["adjacency"][c, :p, :N, :N]),
+        data["A"][c],
+        data["coupling"][c],
+        r=float(data["r"][c]),
+        dwell=data["dwell"][c, :p],
+        check_assumption=False,
+    )
 
 
 def test_contract_keys_shapes_and_padding():
     data = label_scenarios(SPEC, 12, seed=5)
-    assert set(data) == {"speeds", "num_nodes", "adjacency", "dwell", "period", "r", "A", "coupling", "gains",
-                         "spec", "seed"}                      # p is fixed: no topology_mask
+    assert set(data) == {
+        "speeds",
+        "num_nodes",
+        "adjacency",
+        "dwell",
+        "period",
+        "r",
+        "A",
+        "coupling",
+        "gains",
+        "spec",
+        "seed",
+    }  # p is fixed: no topology_mask
     assert data["speeds"].shape == (12, 7, 2) and data["adjacency"].shape == (12, 3, 7, 7)
     assert data["dwell"].shape == (12, 3) and data["period"].shape == data["r"].shape == (12,)
     assert data["A"].shape == data["coupling"].shape == (12, 2, 2) and data["gains"].shape == (12, 2)
@@ -82,7 +113,7 @@ def test_progress_callback_and_bad_arguments():
         label_scenarios(SPEC, 2, seed=-1)
     with pytest.raises(ValidationError, match="spec.family"):
         label_scenarios({"family": "lattice"}, 2)
-    with pytest.raises(ValidationError, match="at most"):            # would need terabytes: refused up front
+    with pytest.raises(ValidationError, match="at most"):  # would need terabytes: refused up front
         label_scenarios({"family": "ring", "num_nodes": 5000}, 10**6)
 
 
@@ -101,7 +132,7 @@ def test_write_is_atomic_and_loads_without_pickle(tmp_path, monkeypatch):
     monkeypatch.setattr(np, "savez", broken)
     with pytest.raises(OSError, match="disk full"):
         write_labels(tmp_path / "e.npz", data)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz"]      # no partial or temporary file
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz"]  # no partial or temporary file
 
 
 def test_cli_writes_the_file(capsys, tmp_path):
@@ -119,15 +150,25 @@ def test_cli_writes_the_file(capsys, tmp_path):
     capsys.readouterr()
 
 
-@pytest.mark.parametrize("argv, needle", [
-    (['{"family": "lattice"}', "--count", "2"], "SPEC.family"),
-    (["no-such-spec.json", "--count", "2"], "SPEC"),
-    (['{"family": "ring"}', "--count", "0"], "--count"),
-    (['{"family": "ring"}', "--count", "-3"], "--count"),
-    (['{"family": "ring"}', "--count", "2", "--seed", "-1"], "--seed"),
-    (['{"family": "ring", "num_nodes": 6, "directed": true, "variation": "dropout", "dropout_prob": 0.99,'
-      ' "num_topologies": 1, "max_attempts": 2}', "--count", "2"], "spanning tree"),
-])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (['{"family": "lattice"}', "--count", "2"], "SPEC.family"),
+        (["no-such-spec.json", "--count", "2"], "SPEC"),
+        (['{"family": "ring"}', "--count", "0"], "--count"),
+        (['{"family": "ring"}', "--count", "-3"], "--count"),
+        (['{"family": "ring"}', "--count", "2", "--seed", "-1"], "--seed"),
+        (
+            [
+                '{"family": "ring", "num_nodes": 6, "directed": true, "variation": "dropout", "dropout_prob": 0.99,'
+                ' "num_topologies": 1, "max_attempts": 2}',
+                "--count",
+                "2",
+            ],
+            "spanning tree",
+        ),
+    ],
+)
 def test_cli_bad_input_exits_2_with_one_line(capsys, tmp_path, argv, needle):
     out = tmp_path / "x.npz"
     status = main(["label", *argv, "--out", str(out), "--no-progress"])

@@ -40,10 +40,21 @@ from pin_env.envs import multi_pinning as mp  # noqa: E402
 from pin_env.errors import PinEnvError, ValidationError  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-SPEC = {"family": "erdos_renyi", "num_nodes": 6, "num_topologies": 3, "edge_prob": 0.4,
-        "period": {"log_uniform": [0.5, 8.0]}, "gains": [1.0, 5.0]}
-SPEC8 = {"family": "erdos_renyi", "num_nodes": 8, "num_topologies": 3, "edge_prob": 0.35,
-         "period": {"log_uniform": [0.5, 8.0]}}
+SPEC = {
+    "family": "erdos_renyi",
+    "num_nodes": 6,
+    "num_topologies": 3,
+    "edge_prob": 0.4,
+    "period": {"log_uniform": [0.5, 8.0]},
+    "gains": [1.0, 5.0],
+}
+SPEC8 = {
+    "family": "erdos_renyi",
+    "num_nodes": 8,
+    "num_topologies": 3,
+    "edge_prob": 0.35,
+    "period": {"log_uniform": [0.5, 8.0]},
+}
 RANGE_SPEC = dict(SPEC, num_nodes=[4, 7])
 ID = "pin_env/multi_pinning-v0"
 
@@ -62,13 +73,17 @@ def joint_actions(env: mp.MultiPinningEnv, flat_actions) -> dict:
 
 
 # --- PettingZoo's checkers ---------------------------------------------------------------------------
-@pytest.mark.parametrize("kwargs", [
-    {},
-    {"rounds": 3},
-    {"rounds": 2, "action_format": "multi_discrete", "num_controllers": 3},
-    {"observation_format": "dict", "rounds": 2},
-    {"scenario": RANGE_SPEC, "num_controllers": 3},
-], ids=["one-shot", "rounds", "multi-discrete", "dict", "padded"])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {"rounds": 3},
+        {"rounds": 2, "action_format": "multi_discrete", "num_controllers": 3},
+        {"observation_format": "dict", "rounds": 2},
+        {"scenario": RANGE_SPEC, "num_controllers": 3},
+    ],
+    ids=["one-shot", "rounds", "multi-discrete", "dict", "padded"],
+)
 def test_parallel_api_test(kwargs):
     kwargs = {"scenario": SPEC, "pool_size": 8, **kwargs}
     parallel_api_test(mp.parallel_env(**kwargs), num_cycles=50)
@@ -92,8 +107,9 @@ def test_api_test_with_multi_discrete_warns_only_about_the_action_space_class():
         warnings.simplefilter("always")
         api_test(mp.env(SPEC, pool_size=4, action_format="multi_discrete"), num_cycles=10)
     messages = {str(w.message) for w in caught}
-    assert messages == {"Action space for each agent probably should be gymnasium.spaces.box or "
-                        "gymnasium.spaces.discrete"}
+    assert messages == {
+        "Action space for each agent probably should be gymnasium.spaces.box or gymnasium.spaces.discrete"
+    }
 
 
 def test_max_cycles_test_with_enough_rounds():
@@ -101,7 +117,8 @@ def test_max_cycles_test_with_enough_rounds():
     # (rounds=1) always ends after one round, so the layout allows it only with rounds > 4.
     module = types.SimpleNamespace(
         parallel_env=functools.partial(mp.parallel_env, SPEC, rounds=10, pool_size=4),
-        env=functools.partial(mp.env, SPEC, rounds=10, pool_size=4))
+        env=functools.partial(mp.env, SPEC, rounds=10, pool_size=4),
+    )
     max_cycles_test(module)
 
 
@@ -149,8 +166,18 @@ def test_dict_observations_add_the_agent_id():
     env = mp.parallel_env(SPEC, pool_size=4, observation_format="dict", rounds=2)
     obs, _ = env.reset(seed=0)
     for j, a in enumerate(env.possible_agents):
-        assert set(obs[a]) == {"globals", "nodes", "adjacency", "node_mask", "topology_mask", "dwell", "A", "coupling",
-                               "gains", "agent_id"}
+        assert set(obs[a]) == {
+            "globals",
+            "nodes",
+            "adjacency",
+            "node_mask",
+            "topology_mask",
+            "dwell",
+            "A",
+            "coupling",
+            "gains",
+            "agent_id",
+        }
         np.testing.assert_array_equal(obs[a]["agent_id"], np.eye(2)[j])
         assert env.observation_space(a).contains(obs[a])
     assert env.state_space.contains(env.state())
@@ -306,8 +333,10 @@ def test_regret_and_oracle_in_info():
     _, infos = env.reset(seed=2)
     oracle = infos["controller_0"]
     G = len(env.gains)
-    best = {a: n * G + env.gains.index(g) for a, n, g in
-            zip(env.possible_agents, oracle["oracle_nodes"], oracle["oracle_gains"], strict=True)}
+    best = {
+        a: n * G + env.gains.index(g)
+        for a, n, g in zip(env.possible_agents, oracle["oracle_nodes"], oracle["oracle_gains"], strict=True)
+    }
     _, rewards, _, _, infos = env.step(best)
     assert rewards["controller_0"] == pytest.approx(0.0, abs=1e-12)
     assert infos["controller_0"]["speed"] == pytest.approx(oracle["oracle_speed"], rel=1e-12)
@@ -332,8 +361,9 @@ def test_rounds_move_pins_and_the_return_is_the_last_potential():
     returns = dict.fromkeys(env.possible_agents, 0.0)
     plan = [(0, 3), (2, 3), (2, 2)]  # node choices per round; gain index 1 (w = 5)
     for t, (n0, n1) in enumerate(plan, start=1):
-        obs, rewards, terminations, truncations, infos = env.step({"controller_0": n0 * G + 1,
-                                                                   "controller_1": n1 * G + 1})
+        obs, rewards, terminations, truncations, infos = env.step(
+            {"controller_0": n0 * G + 1, "controller_1": n1 * G + 1}
+        )
         for a in env.possible_agents:
             returns[a] += rewards[a]
         assert infos["controller_0"]["round"] == t
@@ -390,11 +420,16 @@ def test_invalid_actions_and_calls():
         raising.step({"controller_0": N * G, "controller_1": 0})
     with pytest.raises(ValidationError, match="options"):
         env.reset(options=3)
-    for kwargs, field in [({"num_controllers": 0}, "num_controllers"), ({"rounds": 0}, "rounds"),
-                          ({"max_cycles": 0}, "max_cycles"), ({"action_format": "box"}, "action_format"),
-                          ({"gain_cost_mode": "x"}, "gain_cost_mode"), ({"reward": "time"}, "reward"),
-                          ({"precompute": "yes"}, "precompute"),
-                          ({"scenario": dict(SPEC, num_nodes=1)}, "scenario.num_nodes")]:
+    for kwargs, field in [
+        ({"num_controllers": 0}, "num_controllers"),
+        ({"rounds": 0}, "rounds"),
+        ({"max_cycles": 0}, "max_cycles"),
+        ({"action_format": "box"}, "action_format"),
+        ({"gain_cost_mode": "x"}, "gain_cost_mode"),
+        ({"reward": "time"}, "reward"),
+        ({"precompute": "yes"}, "precompute"),
+        ({"scenario": dict(SPEC, num_nodes=1)}, "scenario.num_nodes"),
+    ]:
         with pytest.raises(ValidationError, match=f"^{field}: "):
             mp.parallel_env(**{"scenario": SPEC, **kwargs})
 
@@ -446,8 +481,9 @@ def test_registered_in_pettingzoos_registry_idempotently():
 
 def run_python(code: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
-    return subprocess.run([sys.executable, "-W", "error", "-c", code], capture_output=True, text=True, env=env,
-                          cwd=ROOT, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-W", "error", "-c", code], capture_output=True, text=True, env=env, cwd=ROOT, timeout=120
+    )
 
 
 def test_pin_env_imports_without_pettingzoo():
@@ -468,10 +504,12 @@ def test_pin_env_imports_without_pettingzoo():
 
 
 def test_pettingzoo_make_in_a_fresh_process():
-    out = run_python("import pin_env, pettingzoo\n"
-                     "env = pettingzoo.make('parallel', 'pin_env/multi_pinning-v0', scenario='paper-system-1')\n"
-                     "obs, infos = env.reset(seed=0)\n"
-                     "print(sorted(obs))\n")
+    out = run_python(
+        "import pin_env, pettingzoo\n"
+        "env = pettingzoo.make('parallel', 'pin_env/multi_pinning-v0', scenario='paper-system-1')\n"
+        "obs, infos = env.reset(seed=0)\n"
+        "print(sorted(obs))\n"
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "['controller_0', 'controller_1']"
 
@@ -523,8 +561,15 @@ def test_make_sb3_vec_env_seeds_and_flags_truncation():
 def test_ppo_learns_through_supersuit_for_2000_steps(one_torch_thread):
     from stable_baselines3 import PPO
 
-    kwargs = dict(n_steps=100, batch_size=100, n_epochs=2, learning_rate=1e-3, policy_kwargs={"net_arch": [16]},
-                  device="cpu", verbose=0)
+    kwargs = dict(
+        n_steps=100,
+        batch_size=100,
+        n_epochs=2,
+        learning_rate=1e-3,
+        policy_kwargs={"net_arch": [16]},
+        device="cpu",
+        verbose=0,
+    )
     # the plain SuperSuit path of PettingZoo's tutorials (no seed: SuperSuit's vec env has no seed())
     model = PPO("MlpPolicy", supersuit_sb3_env(2), **kwargs)
     model.learn(total_timesteps=2000)

@@ -59,15 +59,19 @@ def relative(a: np.ndarray, b: np.ndarray, period: float = 1.0) -> float:
 def test_dense_paths_equal_naive_brute_force(coupling, monkeypatch, seed=0):
     """Every dense path (Nn x Nn, N x N reduction, commuting split, the N x N single-node Padé updates,
     the n = 2 Cayley–Hamilton exponentials) equals expm/eigvals to 1e-10."""
-    monkeypatch.setattr(speed_module, "_RANK1_FROM", 4)     # exercise the fast paths on small N too
+    monkeypatch.setattr(speed_module, "_RANK1_FROM", 4)  # exercise the fast paths on small N too
     monkeypatch.setattr(speed_module, "_KRON2_FROM", 4)
     rng = np.random.default_rng(sum(map(ord, coupling)) + seed)
     for trial in range(4):
         N = int(rng.integers(4, 30))
         base = random_system(rng, N=N, n=2, p=int(rng.integers(1, 5)), density=0.3)
         A = base.A
-        lam = {"general": base.coupling, "identity": np.eye(2), "scalar": 2.0 * np.eye(2),
-               "commuting-complex": np.eye(2) + 0.3 * PAPER_A}.get(coupling)
+        lam = {
+            "general": base.coupling,
+            "identity": np.eye(2),
+            "scalar": 2.0 * np.eye(2),
+            "commuting-complex": np.eye(2) + 0.3 * PAPER_A,
+        }.get(coupling)
         if coupling == "commuting-real":
             A, lam = np.diag([0.2, -0.3]), np.diag([1.0, 0.5])
         if coupling == "commuting-complex":
@@ -88,9 +92,10 @@ def test_rank1_pade_updates_equal_plain_path(monkeypatch):
     rng = np.random.default_rng(59)
     for trial in range(10):
         N = int(rng.integers(4, 40))
-        base = random_system(rng, N=N, n=2, p=int(rng.integers(1, 5)), identity_coupling=True,
-                             density=float(rng.uniform(0.05, 0.7)))
-        coupling = (np.eye(2) + 0.3 * PAPER_A) if trial % 2 else 1.5 * np.eye(2)    # complex and real λ
+        base = random_system(
+            rng, N=N, n=2, p=int(rng.integers(1, 5)), identity_coupling=True, density=float(rng.uniform(0.05, 0.7))
+        )
+        coupling = (np.eye(2) + 0.3 * PAPER_A) if trial % 2 else 1.5 * np.eye(2)  # complex and real λ
         system = SwitchedSystem(PAPER_A, coupling, base.r, base.laplacians, base.dwell, check_assumption=False)
         period = float(rng.choice([0.1, 1.0, 6.0, 20.0]))
         w = np.diag(rng.choice([0.0, 0.5, 5.0, 50.0], N))
@@ -148,8 +153,8 @@ def test_dominant_eigenvalue_solver_equals_eigvals():
     got = _dominant_log_modulus(P, squarings)
     expected = np.log(np.abs(np.linalg.eigvals(P)).max(axis=1))
     assert np.max(np.abs(got - expected)) < 1e-10
-    assert squarings[0] > 0 and squarings[1] > 0      # certified by the subspace step
-    assert squarings[2] == -1                          # 12 eigenvalues of equal modulus: eigvals fallback
+    assert squarings[0] > 0 and squarings[1] > 0  # certified by the subspace step
+    assert squarings[2] == -1  # 12 eigenvalues of equal modulus: eigvals fallback
 
 
 def test_parallel_equals_serial_exactly():
@@ -164,9 +169,9 @@ def test_parallel_equals_serial_exactly():
 
 
 def test_n_jobs_resolution():
-    assert resolve_n_jobs(None, 0.01, 100) == 1                 # small work stays serial
+    assert resolve_n_jobs(None, 0.01, 100) == 1  # small work stays serial
     assert resolve_n_jobs(1, 100.0, 100) == 1
-    assert resolve_n_jobs(3, 100.0, 2) == 2                     # never more than the tasks
+    assert resolve_n_jobs(3, 100.0, 2) == 2  # never more than the tasks
     assert resolve_n_jobs(None, 1e6, 100) == parallel_module.available_cores()
     for bad in (0, -2, 1.5, True, "2"):
         with pytest.raises(ValidationError, match="n_jobs"):
@@ -184,7 +189,7 @@ def test_extreme_speeds_stay_finite(undirected):
     system = SwitchedSystem.from_adjacency([adj], A=[[0.0]], coupling=[[1.0]], r=1.0)
     pin = Pinning.single(0, 20.0)
     M = system.laplacians[0] + np.diag([20.0, 0.0, 0.0])
-    closed = float(np.max(np.linalg.eigvals(-M).real))     # one topology: b = max Re eig(-(L + W))
+    closed = float(np.max(np.linalg.eigvals(-M).real))  # one topology: b = max Re eig(-(L + W))
     T = 900.0 / abs(closed)
     assert np.exp(closed * T) == 0.0
     assert sync_speed(system, pin, T, method="dense") == pytest.approx(closed, rel=1e-9)
@@ -199,8 +204,7 @@ def test_sparse_equals_dense(undirected, identity):
     N = 90
     adj = [random_sparse_adjacency(rng, N, 4.0, undirected) for _ in range(3)]
     coupling = np.eye(2) if identity else np.array([[1.0, 0.3], [0.1, 0.8]])
-    dense = SwitchedSystem.from_adjacency(adj, PAPER_A, coupling, r=1.3, dwell=[0.2, 0.5, 0.3],
-                                          check_assumption=False)
+    dense = SwitchedSystem.from_adjacency(adj, PAPER_A, coupling, r=1.3, dwell=[0.2, 0.5, 0.3], check_assumption=False)
     sparse = SparseSwitchedSystem.from_system(dense)
     nodes = rng.choice(N, 4, replace=False)
     w = np.zeros((4, N))
@@ -217,8 +221,9 @@ def test_sparse_closed_forms_single_topology():
     N = 150
     for undirected in (False, True):
         adj = random_sparse_adjacency(rng, N, 5.0, undirected)
-        system = SparseSwitchedSystem.from_adjacency([scipy.sparse.csr_array(adj)], A=PAPER_A,
-                                                     coupling=2.0 * np.eye(2), r=0.7, check_assumption=False)
+        system = SparseSwitchedSystem.from_adjacency(
+            [scipy.sparse.csr_array(adj)], A=PAPER_A, coupling=2.0 * np.eye(2), r=0.7, check_assumption=False
+        )
         assert system.symmetric == (undirected,)
         w = np.zeros(N)
         w[[3, 40]] = [4.0, 1.0]
@@ -233,8 +238,9 @@ def test_sparse_system_matches_dense_system():
     for _ in range(5):
         adj = [random_sparse_adjacency(rng, 30, 1.2) for _ in range(2)]
         dense = SwitchedSystem.from_adjacency(adj, [[0.0]], [[1.0]], check_assumption=False)
-        sparse = SparseSwitchedSystem.from_adjacency([scipy.sparse.csr_array(a) for a in adj], [[0.0]], [[1.0]],
-                                                     check_assumption=False)
+        sparse = SparseSwitchedSystem.from_adjacency(
+            [scipy.sparse.csr_array(a) for a in adj], [[0.0]], [[1.0]], check_assumption=False
+        )
         assert sparse.has_spanning_tree() == dense.has_spanning_tree() == has_spanning_tree(sum(adj))
         np.testing.assert_allclose(sparse.to_dense().laplacians, dense.laplacians, rtol=1e-15, atol=1e-15)
         np.testing.assert_allclose(sparse.average_laplacian.toarray(), dense.average_laplacian)
@@ -264,22 +270,25 @@ def test_sparse_validation():
 # --- automatic choice ----------------------------------------------------------------------------
 def test_automatic_choice_of_path():
     rng = np.random.default_rng(31)
-    small = SwitchedSystem.from_adjacency([random_sparse_adjacency(rng, 20, 3.0)], PAPER_A,
-                                          [[1.0, 0.3], [0.1, 0.8]], check_assumption=False)
+    small = SwitchedSystem.from_adjacency(
+        [random_sparse_adjacency(rng, 20, 3.0)], PAPER_A, [[1.0, 0.3], [0.1, 0.8]], check_assumption=False
+    )
     assert dense_size(small) == 40 and use_dense(small)
     assert not use_dense(small, "sparse") and not use_dense(small, dense_max=39)
-    big = SparseSwitchedSystem.from_adjacency([scipy.sparse.csr_array(random_sparse_adjacency(rng, 300, 3.0))],
-                                              [[0.0]], [[1.0]], check_assumption=False)
+    big = SparseSwitchedSystem.from_adjacency(
+        [scipy.sparse.csr_array(random_sparse_adjacency(rng, 300, 3.0))], [[0.0]], [[1.0]], check_assumption=False
+    )
     assert dense_size(big) == 300 > DENSE_MAX_SIZE and not use_dense(big)
     assert use_dense(big, dense_max=300) and use_dense(big, "dense")
     dense_graph = SwitchedSystem.from_adjacency([np.ones((300, 300)) - np.eye(300)], [[0.0]], [[1.0]])
-    assert use_dense(dense_graph)                  # dense graphs stay on the dense path up to DENSE_HARD_MAX
+    assert use_dense(dense_graph)  # dense graphs stay on the dense path up to DENSE_HARD_MAX
     with pytest.raises(ValidationError, match="dense_max"):
         use_dense(small, dense_max=-1)
 
 
 def test_sparse_path_builds_no_dense_state_matrix(monkeypatch):
     """Above the threshold nothing of the dense path (generators, expm, products) runs."""
+
     def forbidden(*args, **kwargs):
         raise AssertionError("dense path used")
 
@@ -302,15 +311,15 @@ def test_rank_pinnings_sparse_equals_dense():
     system = SwitchedSystem.from_adjacency(adj, PAPER_A, np.eye(2), check_assumption=False)
     nodes = [0, 3, 7, 11, 19, 23, 31, 39]
     dense = rank_pinnings(system, 4.0, [2.0, 6.0], nodes=nodes, method="dense", n_jobs=1)
-    sparse = rank_pinnings(SparseSwitchedSystem.from_system(system), 4.0, [2.0, 6.0], nodes=nodes,
-                           method="sparse", n_jobs=1)
+    sparse = rank_pinnings(
+        SparseSwitchedSystem.from_system(system), 4.0, [2.0, 6.0], nodes=nodes, method="sparse", n_jobs=1
+    )
     assert relative(sparse.speeds, dense.speeds, 4.0) < SPARSE_RTOL
     assert sparse.best == dense.best
 
 
 def test_sparse_rejects_exponents_out_of_range():
-    system = SparseSwitchedSystem.from_adjacency([scipy.sparse.csr_array([[0.0, 1e20], [0.0, 0.0]])],
-                                                 [[0.0]], [[1.0]])
+    system = SparseSwitchedSystem.from_adjacency([scipy.sparse.csr_array([[0.0, 1e20], [0.0, 0.0]])], [[0.0]], [[1.0]])
     with pytest.raises(PinEnvError, match="exponents"):
         sparse_log_spectral_radius(system, None, 1.0)
 
@@ -332,7 +341,7 @@ def test_screening_returns_valid_nodes_and_exact_speeds():
         assert node in res.candidates
         assert res.best_speed == pytest.approx(sync_speed(system, Pinning.single(node, 5.0), 6.0), rel=1e-12)
         assert res.best_speed == res.speeds.min()
-        full = screen_pinnings(system, 6.0, gain=5.0, top=N, n_jobs=1)      # top = N is exhaustive
+        full = screen_pinnings(system, 6.0, gain=5.0, top=N, n_jobs=1)  # top = N is exhaustive
         exhaustive = rank_pinnings(system, 6.0, [5.0], n_jobs=1)
         assert full.best == exhaustive.best
 

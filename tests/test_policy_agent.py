@@ -20,8 +20,14 @@ from training import evaluate as ev
 torch = pytest.importorskip("torch")
 sb3 = pytest.importorskip("stable_baselines3")
 
-SPEC = {"family": "erdos_renyi", "num_nodes": 5, "num_topologies": 2, "edge_prob": 0.4,
-        "period": {"log_uniform": [0.5, 8.0]}, "gains": [1.0, 5.0]}
+SPEC = {
+    "family": "erdos_renyi",
+    "num_nodes": 5,
+    "num_topologies": 2,
+    "edge_prob": 0.4,
+    "period": {"log_uniform": [0.5, 8.0]},
+    "gains": [1.0, 5.0],
+}
 #: N varies, so observations and actions are padded to 5 nodes and the masks matter.
 PADDED = dict(SPEC, num_nodes=[3, 5])
 ENV_ID = "pin_env/Pinning-v0"
@@ -92,8 +98,9 @@ def test_dqn_with_discrete_actions_and_vecnormalize_statistics(tmp_path):
     from stable_baselines3.common.env_util import make_vec_env
 
     venv = VecNormalize(make_vec_env(ENV_ID, n_envs=1, seed=0, env_kwargs=env_kwargs), norm_reward=False)
-    model = sb3.DQN("MlpPolicy", venv, seed=0, device="cpu", learning_starts=32, buffer_size=500,
-                    policy_kwargs={"net_arch": [16]}).learn(96)
+    model = sb3.DQN(
+        "MlpPolicy", venv, seed=0, device="cpu", learning_starts=32, buffer_size=500, policy_kwargs={"net_arch": [16]}
+    ).learn(96)
     model.save(tmp_path / "model.zip")
     venv.save(str(tmp_path / "vecnormalize.pkl"))
     agent = PolicyAgent.load(tmp_path / "model.zip", "dqn", env_kwargs=env_kwargs)  # finds vecnormalize.pkl
@@ -145,8 +152,15 @@ def test_the_oracle_acting_in_pinning_v0_gets_the_best_reward(kwargs):
 
 @pytest.mark.parametrize("levels", [None, 5])
 def test_the_oracle_acting_in_the_continuous_env_meets_its_grid_oracle(levels):
-    env = gym.make("pin_env/PinningContinuous-v0", scenario=SPEC, pool_size=0, oracle_in_info=True,
-                   gain_range=[0.5, 20.0], gain_levels=levels, oracle_grid=5)
+    env = gym.make(
+        "pin_env/PinningContinuous-v0",
+        scenario=SPEC,
+        pool_size=0,
+        oracle_in_info=True,
+        gain_range=[0.5, 20.0],
+        gain_levels=levels,
+        oracle_grid=5,
+    )
     assert env_gains(env) == pytest.approx(np.geomspace(0.5, 20.0, 5).tolist())
     for seed in range(4):
         env.reset(seed=seed)
@@ -173,11 +187,17 @@ def test_a_node_scoring_agent_acts_in_the_budget_env_without_repeats():
         agent_action(env, agents.OracleAgent())
 
 
-@pytest.mark.parametrize("env_id, kwargs", [
-    (ENV_ID, {}), (ENV_ID, {"action_format": "discrete", "observation_format": "dict"}),
-    ("pin_env/PinningBudget-v0", {"k": 2}), ("pin_env/PinningBudget-v0", {"observation_format": "dict"}),
-    ("pin_env/PinningContinuous-v0", {}), ("pin_env/PinningContinuous-v0", {"gain_levels": 4}),
-])
+@pytest.mark.parametrize(
+    "env_id, kwargs",
+    [
+        (ENV_ID, {}),
+        (ENV_ID, {"action_format": "discrete", "observation_format": "dict"}),
+        ("pin_env/PinningBudget-v0", {"k": 2}),
+        ("pin_env/PinningBudget-v0", {"observation_format": "dict"}),
+        ("pin_env/PinningContinuous-v0", {}),
+        ("pin_env/PinningContinuous-v0", {"gain_levels": 4}),
+    ],
+)
 def test_observe_and_action_maps_agree_with_reset_and_step(env_id, kwargs):
     env = gym.make(env_id, scenario=PADDED, pool_size=0, **kwargs)
     u = env.unwrapped

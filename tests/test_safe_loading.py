@@ -45,7 +45,11 @@ def test_shipped_yaml_strings_parse_as_eval_would_have():
                 assert parse_policy_kwargs(text) == reference, (file, text)
     assert seen >= 4
     assert parse_policy_kwargs("dict(activation_fn=nn.Tanh, net_arch=[64, -1.5], x=(1, 'a'), y={'k': None})") == {
-        "activation_fn": nn.Tanh, "net_arch": [64, -1.5], "x": (1, "a"), "y": {"k": None}}
+        "activation_fn": nn.Tanh,
+        "net_arch": [64, -1.5],
+        "x": (1, "a"),
+        "y": {"k": None},
+    }
 
 
 @pytest.mark.parametrize("payload", PAYLOADS)
@@ -59,11 +63,30 @@ def test_payloads_are_refused_by_the_grammar(payload, tmp_path):
 def test_train_cli_refuses_a_payload_in_the_conf_file(tmp_path, capsys):
     marker = tmp_path / "pwned"
     conf = tmp_path / "evil.yml"
-    conf.write_text(yaml.safe_dump({"default": {"policy": "MlpPolicy", "policy_kwargs":
-                    f"dict(net_arch=[().__class__.__base__.__subclasses__(), open('{marker}', 'w')])"}}))
+    conf.write_text(
+        yaml.safe_dump(
+            {
+                "default": {
+                    "policy": "MlpPolicy",
+                    "policy_kwargs": f"dict(net_arch=[().__class__.__base__.__subclasses__(), open('{marker}', 'w')])",
+                }
+            }
+        )
+    )
     with pytest.raises(SystemExit) as exc:
-        main(["--algo", "ppo", "--conf-file", str(conf), "--timesteps", "0", "--out", str(tmp_path / "run"),
-              "--no-progress"])
+        main(
+            [
+                "--algo",
+                "ppo",
+                "--conf-file",
+                str(conf),
+                "--timesteps",
+                "0",
+                "--out",
+                str(tmp_path / "run"),
+                "--no-progress",
+            ]
+        )
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "policy_kwargs" in err[0]
@@ -81,8 +104,7 @@ def test_latest_json_may_name_only_files_in_its_own_folder(tmp_path, name):
     (folder / "latest.json").write_text(json.dumps({"timesteps": 1, "model": name}))
     with pytest.raises(ValueError, match="latest.json"):
         latest_checkpoint(folder)
-    (folder / "latest.json").write_text(json.dumps({"timesteps": 1, "model": "model_1.zip",
-                                                    "vecnormalize": name}))
+    (folder / "latest.json").write_text(json.dumps({"timesteps": 1, "model": "model_1.zip", "vecnormalize": name}))
     with pytest.raises(ValueError, match="latest.json"):
         latest_checkpoint(folder)
     (folder / "latest.json").write_text(json.dumps({"timesteps": 1, "model": "model_1.zip"}))
@@ -109,7 +131,7 @@ def test_loading_from_outside_the_checkout_warns_once(tmp_path, monkeypatch):
     monkeypatch.setattr(agents.loading, "_warned", False)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        agents.loading.load_model(Loader, ROOT / "training" / "models" / "x" / "model.zip")   # the project's own
+        agents.loading.load_model(Loader, ROOT / "training" / "models" / "x" / "model.zip")  # the project's own
         assert not caught
         agents.loading.load_model(Loader, tmp_path / "model.zip")
         agents.loading.load_model(Loader, tmp_path / "other.zip")

@@ -34,9 +34,16 @@ def test_round_trip_of_laplacians_and_awkward_floats(tmp_path):
     adj = rng.uniform(0, 1, (2, 4, 4)) * (rng.random((2, 4, 4)) < 0.7)
     adj[:, range(4), range(4)] = 0
     laps = [np.diag(a.sum(1)) - a for a in adj]
-    data = {"name": "x", "A": (rng.normal(size=(2, 2)) / 3).tolist(), "coupling": [[0.1, 0.2], [0.3, 1 / 3]],
-            "r": 0.1 + 0.2, "laplacians": [m.tolist() for m in laps], "dwell": [1 / 3, 2 / 3],
-            "period": 1e-7, "gains": [0.0, 1 / 7]}
+    data = {
+        "name": "x",
+        "A": (rng.normal(size=(2, 2)) / 3).tolist(),
+        "coupling": [[0.1, 0.2], [0.3, 1 / 3]],
+        "r": 0.1 + 0.2,
+        "laplacians": [m.tolist() for m in laps],
+        "dwell": [1 / 3, 2 / 3],
+        "period": 1e-7,
+        "gains": [0.0, 1 / 7],
+    }
     sc = scenario_from_dict(data, check_assumption=False)
     assert sc.topology_format == "laplacians"
     save_scenario(sc, tmp_path / "s.json")

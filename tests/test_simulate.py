@@ -21,12 +21,11 @@ from pin_env.scenarios import load_scenario
 def walk(system: SwitchedSystem, w: np.ndarray, period: float, t: float, e0: np.ndarray) -> np.ndarray:
     """e(t) by walking every switch from 0 to t, one expm per piece."""
     N = system.num_nodes
-    D = [np.kron(np.eye(N), system.A) - np.kron(system.r * L + np.diag(w), system.coupling)
-         for L in system.laplacians]
+    D = [np.kron(np.eye(N), system.A) - np.kron(system.r * L + np.diag(w), system.coupling) for L in system.laplacians]
     e, k, m = e0.reshape(-1).copy(), 0, 0
     while True:
         start = m * period + period * float(np.sum(system.dwell[:k]))
-        end = m * period + period * float(np.sum(system.dwell[:k + 1]))
+        end = m * period + period * float(np.sum(system.dwell[: k + 1]))
         if t <= end:
             return (scipy.linalg.expm((t - start) * D[k]) @ e).reshape(N, -1)
         e = scipy.linalg.expm((end - start) * D[k]) @ e
@@ -42,8 +41,9 @@ def test_exact_stepping_matches_a_walk_through_every_switch():
     traj = simulate_errors(system, Pinning.single(3, 5.0), 1.3, times)
     e0 = initial_error(system)
     for s, t in enumerate(times):
-        np.testing.assert_allclose(traj.errors[s], walk(system, np.array([0, 0, 0, 5.0]), 1.3, t, e0),
-                                   rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(
+            traj.errors[s], walk(system, np.array([0, 0, 0, 5.0]), 1.3, t, e0), rtol=1e-10, atol=1e-12
+        )
 
 
 def test_ode_option_agrees_with_exact_stepping():
@@ -64,8 +64,7 @@ def test_identical_topologies_have_a_closed_form():
     traj = simulate_errors(system, Pinning.single(2, 5.0), 2.0, times)
     e0 = initial_error(system).reshape(-1)
     for s, t in enumerate(times):
-        np.testing.assert_allclose(traj.errors[s].reshape(-1), scipy.linalg.expm(t * D) @ e0, rtol=1e-10,
-                                   atol=1e-12)
+        np.testing.assert_allclose(traj.errors[s].reshape(-1), scipy.linalg.expm(t * D) @ e0, rtol=1e-10, atol=1e-12)
 
 
 @pytest.mark.parametrize("name, period, periods", [("paper-system-1", 6.0, 100), ("paper-threshold-example", 1.0, 300)])
@@ -85,8 +84,9 @@ def test_paper_initial_states_and_norms():
     traj = simulate_errors(system, Pinning.single(0, 5.0), 6.0, [0.0, 1.0])
     np.testing.assert_allclose(traj.node_norms[0], np.linalg.norm(e0, axis=1))
     assert traj.total_norm[0] == pytest.approx(np.sqrt(76.0))
-    custom = simulate_errors(system, Pinning.single(0, 5.0), 6.0, [0.0], initial_states=np.zeros((4, 2)),
-                             reference_state=[1.0, -1.0])
+    custom = simulate_errors(
+        system, Pinning.single(0, 5.0), 6.0, [0.0], initial_states=np.zeros((4, 2)), reference_state=[1.0, -1.0]
+    )
     np.testing.assert_array_equal(custom.errors[0], np.tile([-1.0, 1.0], (4, 1)))
     lines = traj.to_csv().splitlines()
     assert lines[0].startswith("t,norm_node0,") and len(lines) == 3

@@ -46,8 +46,9 @@ def test_random_systems_against_mpmath_at_small_periods():
         N, n = 3, 1 + case % 2
         adj = [rng.uniform(0, 1, (N, N)) * (rng.random((N, N)) < 0.7) * (1 - np.eye(N)) for _ in range(2)]
         lam = np.eye(n) if case < 2 else rng.normal(size=(n, n)) + 2 * np.eye(n)
-        system = SwitchedSystem.from_adjacency(adj, rng.normal(size=(n, n)), lam, r=float(10 ** rng.uniform(-1, 1)),
-                                               check_assumption=False)
+        system = SwitchedSystem.from_adjacency(
+            adj, rng.normal(size=(n, n)), lam, r=float(10 ** rng.uniform(-1, 1)), check_assumption=False
+        )
         w = np.array([float(10 ** rng.uniform(-1, 1)), 0.0, 0.0])
         for T in (1e-15, 1e-8, 1e-3):
             ref = reference_speed(system, w, T, dps=100)
@@ -94,7 +95,7 @@ def test_best_node_and_ties_at_tiny_periods():
     assert ranking.best.nodes == (2,)
     assert ranking.synchronizes.all()
     assert argmin_lowest_index(np.array([3e-13, 1e-13, 2e-13])) == 1
-    assert argmin_lowest_index(np.array([1.0, 1.0 - 1e-13])) == 0       # a relative tie still ties
+    assert argmin_lowest_index(np.array([1.0, 1.0 - 1e-13])) == 0  # a relative tie still ties
 
 
 def test_cli_rank_at_1e_18(capsys):

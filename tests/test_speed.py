@@ -25,8 +25,9 @@ from pin_env.errors import ValidationError
 def test_matches_brute_force_on_random_directed_weighted(identity):
     rng = np.random.default_rng(7)
     for trial in range(6):
-        system = random_system(rng, N=int(rng.integers(2, 7)), n=2, p=int(rng.integers(1, 5)),
-                               identity_coupling=identity)
+        system = random_system(
+            rng, N=int(rng.integers(2, 7)), n=2, p=int(rng.integers(1, 5)), identity_coupling=identity
+        )
         period = float(rng.uniform(0.2, 5.0))
         w = rng.uniform(0.0, 4.0, size=system.num_nodes) * (rng.random(system.num_nodes) < 0.5)
         expected = brute_force_speed(system, w, period)
@@ -64,8 +65,7 @@ def test_identical_topologies_equal_static_case_for_any_dwell():
     single = random_system(rng, N=5, n=2, p=1)
     L = single.laplacians[0]
     for dwell in ([0.5, 0.5], [0.1, 0.2, 0.7], [0.9, 0.1]):
-        system = SwitchedSystem(single.A, single.coupling, single.r, [L] * len(dwell), dwell,
-                                check_assumption=False)
+        system = SwitchedSystem(single.A, single.coupling, single.r, [L] * len(dwell), dwell, check_assumption=False)
         w = np.array([0.0, 0.0, 4.0, 0.0, 0.0])
         D = np.kron(np.eye(5), single.A) - np.kron(single.r * L + np.diag(w), single.coupling)
         expected = np.linalg.eigvals(D).real.max()
@@ -138,8 +138,9 @@ def test_monodromy_is_the_ordered_product():
 
 
 def test_segment_matrix_layout():
-    system = SwitchedSystem.from_adjacency([[[0, 2.0], [0, 0]]], A=[[1.0, 0], [0, 2.0]],
-                                           coupling=[[1.0, 1.0], [0, 1.0]], r=0.5)
+    system = SwitchedSystem.from_adjacency(
+        [[[0, 2.0], [0, 0]]], A=[[1.0, 0], [0, 2.0]], coupling=[[1.0, 1.0], [0, 1.0]], r=0.5
+    )
     D = segment_matrices(system, Pinning.single(0, 3.0))[0]
     L = np.array([[2.0, -2.0], [0, 0]])
     expected = np.kron(np.eye(2), system.A) - np.kron(0.5 * L + np.diag([3.0, 0.0]), system.coupling)
@@ -174,9 +175,12 @@ def test_bad_pinning_is_rejected():
 # --- properties ----------------------------------------------------------------------------
 
 systems = st.builds(
-    lambda seed, N, p, identity: random_system(np.random.default_rng(seed), N=N, n=2, p=p,
-                                               identity_coupling=identity),
-    st.integers(0, 2**31), st.integers(2, 6), st.integers(1, 4), st.booleans())
+    lambda seed, N, p, identity: random_system(np.random.default_rng(seed), N=N, n=2, p=p, identity_coupling=identity),
+    st.integers(0, 2**31),
+    st.integers(2, 6),
+    st.integers(1, 4),
+    st.booleans(),
+)
 
 
 @given(systems, st.floats(0.05, 20.0), st.integers(0, 2**31))
@@ -191,22 +195,34 @@ def test_relabeling_nodes_permutes_speeds(system, period, seed):
 @given(systems, st.floats(0.05, 20.0), st.floats(-3.0, 3.0))
 def test_adding_cI_to_A_shifts_every_speed_by_c(system, period, c):
     """I⊗(A + cI) = I⊗A + cI commutes with everything, for any Λ: an additive shift (Prop. 1)."""
-    shifted = SwitchedSystem(system.A + c * np.eye(system.state_dim), system.coupling, system.r,
-                             system.laplacians, system.dwell, check_assumption=False)
+    shifted = SwitchedSystem(
+        system.A + c * np.eye(system.state_dim),
+        system.coupling,
+        system.r,
+        system.laplacians,
+        system.dwell,
+        check_assumption=False,
+    )
     w = np.eye(system.num_nodes) * 1.5
-    np.testing.assert_allclose(sync_speeds(shifted, w, period), sync_speeds(system, w, period) + c,
-                               rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(
+        sync_speeds(shifted, w, period), sync_speeds(system, w, period) + c, rtol=1e-8, atol=1e-9
+    )
 
 
 @given(systems, st.floats(0.05, 20.0), st.integers(1, 3))
 def test_cyclic_rotation_of_the_switching_order_keeps_speeds(system, period, k):
     """eig(F_p ... F_1) = eig(F_1 F_p ... F_2): starting the period elsewhere changes nothing."""
     k = k % system.num_topologies
-    rotated = SwitchedSystem(system.A, system.coupling, system.r, np.roll(system.laplacians, k, axis=0),
-                             np.roll(system.dwell, k), check_assumption=False)
+    rotated = SwitchedSystem(
+        system.A,
+        system.coupling,
+        system.r,
+        np.roll(system.laplacians, k, axis=0),
+        np.roll(system.dwell, k),
+        check_assumption=False,
+    )
     w = np.eye(system.num_nodes) * 2.0
-    np.testing.assert_allclose(sync_speeds(rotated, w, period), sync_speeds(system, w, period),
-                               rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(sync_speeds(rotated, w, period), sync_speeds(system, w, period), rtol=1e-7, atol=1e-9)
 
 
 @given(systems, st.floats(0.01, 50.0))

@@ -23,8 +23,12 @@ def spectral_norm_bounds(system: SwitchedSystem, gain: float) -> np.ndarray:
     for i in range(N):
         W = np.zeros((N, N))
         W[i, i] = gain
-        out.append(max(np.linalg.norm(np.kron(np.eye(N), system.A) - np.kron(system.r * L + W, system.coupling), 2)
-                       for L in system.laplacians))
+        out.append(
+            max(
+                np.linalg.norm(np.kron(np.eye(N), system.A) - np.kron(system.r * L + W, system.coupling), 2)
+                for L in system.laplacians
+            )
+        )
     return np.array(out)
 
 
@@ -112,6 +116,7 @@ def test_tied_average_winner_has_zero_threshold_and_no_spurious_switches():
 
 
 # --- random 6-node instances against a brute-force fine grid ------------------------------------------------
+
 
 def random_instance(seed: int, n: int) -> SwitchedSystem:
     rng = np.random.default_rng(seed)

@@ -20,8 +20,14 @@ import pin_env  # noqa: F401  (registers the IDs)
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = sorted(p for p in (ROOT / "training" / "models").glob("*") if (p / "model.zip").exists())
-TINY_SPEC = {"family": "erdos_renyi", "num_nodes": 6, "num_topologies": 3, "edge_prob": 0.4,
-             "period": {"uniform": [0.5, 8.0]}, "gains": [1.0, 5.0]}
+TINY_SPEC = {
+    "family": "erdos_renyi",
+    "num_nodes": 6,
+    "num_topologies": 3,
+    "edge_prob": 0.4,
+    "period": {"uniform": [0.5, 8.0]},
+    "gains": [1.0, 5.0],
+}
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -36,9 +42,28 @@ def _env():
 
 def _tiny_args(out: Path, timesteps: int, *extra: str) -> list[str]:
     kwargs = json.dumps({"scenario": TINY_SPEC, "pool_size": 8})
-    return ["--algo", "ppo", "--env", "pin_env/Pinning-v0", "--env-kwargs", kwargs, "--timesteps", str(timesteps),
-            "--seed", "0", "--out", str(out), "--checkpoint-freq", "512", "--eval-freq", "512",
-            "--eval-episodes", "4", "--no-progress", *extra]
+    return [
+        "--algo",
+        "ppo",
+        "--env",
+        "pin_env/Pinning-v0",
+        "--env-kwargs",
+        kwargs,
+        "--timesteps",
+        str(timesteps),
+        "--seed",
+        "0",
+        "--out",
+        str(out),
+        "--checkpoint-freq",
+        "512",
+        "--eval-freq",
+        "512",
+        "--eval-episodes",
+        "4",
+        "--no-progress",
+        *extra,
+    ]
 
 
 def _rows(path: Path) -> list[dict]:
@@ -76,8 +101,10 @@ def test_vecnormalize_statistics_are_checkpointed_saved_and_resumed(tmp_path):
     from training.train import main
 
     conf = tmp_path / "ppo.yml"
-    conf.write_text("pin_env/Pinning-v0:\n  n_envs: 2\n  policy: 'MlpPolicy'\n  n_steps: 64\n  batch_size: 64\n"
-                    "  n_epochs: 1\n  normalize: true\n")
+    conf.write_text(
+        "pin_env/Pinning-v0:\n  n_envs: 2\n  policy: 'MlpPolicy'\n  n_steps: 64\n  batch_size: 64\n"
+        "  n_epochs: 1\n  normalize: true\n"
+    )
     out = tmp_path / "run"
     args = [*_tiny_args(out, 256), "--conf-file", str(conf)]
     assert main(args) == 0
@@ -129,21 +156,48 @@ def test_sigkill_then_resume(tmp_path):
         assert _load_ppo(zip_path).num_timesteps == int(zip_path.stem.split("_")[1])
     rows = _rows(out / "eval.csv")
     assert rows and all(float(r["top1"]) >= 0 and r["episodes"] == "4" for r in rows)
-    done = subprocess.run([sys.executable, "-m", "training.train", *_tiny_args(out, saved + 512, "--resume")],
-                          cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-m", "training.train", *_tiny_args(out, saved + 512, "--resume")],
+        cwd=ROOT,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 0, done.stderr
     assert f"at {saved} steps" in done.stdout
     assert _load_ppo(out / "model.zip").num_timesteps == saved + 512
     after = _rows(out / "eval.csv")
-    assert after[:len(rows)] == rows and int(after[-1]["timesteps"]) == saved + 512
+    assert after[: len(rows)] == rows and int(after[-1]["timesteps"]) == saved + 512
 
 
 @pytest.mark.slow
 def test_rl_zoo3_reads_our_yaml(tmp_path):
-    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "pin_env/Pinning-v0",
-           "--gym-packages", "pin_env", "--conf-file", str(ROOT / "training" / "hyperparams" / "ppo.yml"),
-           "-n", "512", "-f", str(tmp_path / "logs"), "--seed", "0", "--eval-freq", "-1", "--device", "cpu",
-           "--n-eval-envs", "1"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "rl_zoo3.train",
+        "--algo",
+        "ppo",
+        "--env",
+        "pin_env/Pinning-v0",
+        "--gym-packages",
+        "pin_env",
+        "--conf-file",
+        str(ROOT / "training" / "hyperparams" / "ppo.yml"),
+        "-n",
+        "512",
+        "-f",
+        str(tmp_path / "logs"),
+        "--seed",
+        "0",
+        "--eval-freq",
+        "-1",
+        "--device",
+        "cpu",
+        "--n-eval-envs",
+        "1",
+    ]
     done = subprocess.run(cmd, cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stderr[-3000:]
     assert list((tmp_path / "logs").rglob("*.zip"))
@@ -158,10 +212,16 @@ def _scorer_model(env_id="pin_env/Pinning-v0", **env_kwargs):
     env = gym.make(env_id, **env_kwargs)
     budget = env_id.endswith("Budget-v0")
     G = 1 if budget else len(env.unwrapped._source.gains)
-    kwargs = dict(num_topologies=env.unwrapped.layout.num_topologies, state_dim=env.unwrapped.layout.state_dim,
-                  num_gains=G, budget=budget, hidden=16)
-    return PPO(NodeScoringPolicy, env, n_steps=32, batch_size=32, n_epochs=1, policy_kwargs=kwargs, device="cpu",
-               seed=0), env
+    kwargs = dict(
+        num_topologies=env.unwrapped.layout.num_topologies,
+        state_dim=env.unwrapped.layout.state_dim,
+        num_gains=G,
+        budget=budget,
+        hidden=16,
+    )
+    return PPO(
+        NodeScoringPolicy, env, n_steps=32, batch_size=32, n_epochs=1, policy_kwargs=kwargs, device="cpu", seed=0
+    ), env
 
 
 def test_policy_kwargs_from_yaml_strings():
@@ -207,8 +267,9 @@ def test_candidate_speeds_match_the_observation_and_the_core():
     out = candidate_speeds(obs, ObsSpec(3, 2, 2))
     avg = obs[[layout.names().index(f"nodes[{i}].avg_speed[{g}]") for i in range(6) for g in range(2)]]
     np.testing.assert_allclose(out[0].ravel(), avg, rtol=1e-4, atol=1e-4)
-    one = SwitchedSystem(system.A, system.coupling, system.r, system.laplacians[1:2], dwell=[1.0],
-                         check_assumption=False)
+    one = SwitchedSystem(
+        system.A, system.coupling, system.r, system.laplacians[1:2], dwell=[1.0], check_assumption=False
+    )
     np.testing.assert_allclose(out[2], average_speeds(one, [1.0, 5.0]), rtol=1e-4, atol=1e-4)
 
 
@@ -281,11 +342,30 @@ def test_train_multi_agent_through_supersuit_resume_and_play(tmp_path):
     conf.write_text(
         "pin_env/multi_pinning-v0:\n  n_envs: 2\n  policy: 'NodeScoringPolicy'\n  n_steps: 64\n"
         "  batch_size: 64\n  n_epochs: 1\n  gamma: 1.0\n"
-        "  policy_kwargs: \"dict(num_topologies=3, state_dim=2, num_gains=1, controllers=2, multi_round=True, "
-        "hidden=8)\"\n")
-    args = ["--algo", "ppo", "--env", "pin_env/multi_pinning-v0", "--conf-file", str(conf), "--env-kwargs",
-            json.dumps(dict(MARL_KWARGS, reward="regret")), "--seed", "0", "--out", str(out),
-            "--checkpoint-freq", "256", "--eval-freq", "256", "--eval-episodes", "3", "--no-progress"]
+        '  policy_kwargs: "dict(num_topologies=3, state_dim=2, num_gains=1, controllers=2, multi_round=True, '
+        'hidden=8)"\n'
+    )
+    args = [
+        "--algo",
+        "ppo",
+        "--env",
+        "pin_env/multi_pinning-v0",
+        "--conf-file",
+        str(conf),
+        "--env-kwargs",
+        json.dumps(dict(MARL_KWARGS, reward="regret")),
+        "--seed",
+        "0",
+        "--out",
+        str(out),
+        "--checkpoint-freq",
+        "256",
+        "--eval-freq",
+        "256",
+        "--eval-episodes",
+        "3",
+        "--no-progress",
+    ]
     assert main([*args, "--timesteps", "256"]) == 0
     assert main([*args, "--timesteps", "512", "--resume"]) == 0
     model = _load_ppo(out / "model.zip")
@@ -306,8 +386,18 @@ def test_train_refuses_dqn_on_the_multi_agent_env(tmp_path, capsys):
     from training.train import main
 
     with pytest.raises(SystemExit) as exc:
-        main(["--algo", "dqn", "--env", "pin_env/multi_pinning-v0", "--out", str(tmp_path / "x"),
-              "--conf-file", str(ROOT / "training" / "hyperparams" / "ppo_marl.yml")])
+        main(
+            [
+                "--algo",
+                "dqn",
+                "--env",
+                "pin_env/multi_pinning-v0",
+                "--out",
+                str(tmp_path / "x"),
+                "--conf-file",
+                str(ROOT / "training" / "hyperparams" / "ppo_marl.yml"),
+            ]
+        )
     assert exc.value.code == 2 and "not supported" in capsys.readouterr().err
 
 
@@ -360,8 +450,19 @@ def test_learning_curves_figure_from_the_shipped_eval_csvs(tmp_path, capsys):
     data = read_eval_csv(ROOT / "training" / "models" / "ppo-marl-k2")
     assert data["timesteps"] == sorted(data["timesteps"]) and all(0 <= t <= 1 for t in data["top1"])
     out = tmp_path / "curves.png"
-    assert main([f"marl={ROOT / 'training' / 'models' / 'ppo-marl-k2'}", str(ROOT / "training" / "models" /
-                 "ppo-scorer-n10" / "eval.csv"), "--reference", "ceiling=0.744", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                f"marl={ROOT / 'training' / 'models' / 'ppo-marl-k2'}",
+                str(ROOT / "training" / "models" / "ppo-scorer-n10" / "eval.csv"),
+                "--reference",
+                "ceiling=0.744",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert out.stat().st_size > 1000
     with pytest.raises(SystemExit):
         main([str(tmp_path / "nowhere"), "--out", str(out)])

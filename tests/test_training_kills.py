@@ -21,8 +21,14 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SPEC = {"family": "erdos_renyi", "num_nodes": 5, "num_topologies": 2, "edge_prob": 0.5,
-        "period": {"uniform": [0.5, 4.0]}, "gains": [1.0, 5.0]}
+SPEC = {
+    "family": "erdos_renyi",
+    "num_nodes": 5,
+    "num_topologies": 2,
+    "edge_prob": 0.5,
+    "period": {"uniform": [0.5, 4.0]},
+    "gains": [1.0, 5.0],
+}
 TOTAL, CKPT, EVAL = 3072, 512, 256
 
 
@@ -34,10 +40,29 @@ def _env():
 
 
 def _cmd(out: Path, timesteps: int = TOTAL) -> list[str]:
-    return [sys.executable, "-m", "training.train", "--algo", "ppo", "--env-kwargs",
-            json.dumps({"scenario": SPEC, "pool_size": 4}), "--timesteps", str(timesteps), "--seed", "0",
-            "--out", str(out), "--checkpoint-freq", str(CKPT), "--eval-freq", str(EVAL), "--eval-episodes", "2",
-            "--no-progress", "--resume"]
+    return [
+        sys.executable,
+        "-m",
+        "training.train",
+        "--algo",
+        "ppo",
+        "--env-kwargs",
+        json.dumps({"scenario": SPEC, "pool_size": 4}),
+        "--timesteps",
+        str(timesteps),
+        "--seed",
+        "0",
+        "--out",
+        str(out),
+        "--checkpoint-freq",
+        str(CKPT),
+        "--eval-freq",
+        str(EVAL),
+        "--eval-episodes",
+        "2",
+        "--no-progress",
+        "--resume",
+    ]
 
 
 def _eval_steps(out: Path) -> list[int]:
@@ -46,7 +71,7 @@ def _eval_steps(out: Path) -> list[int]:
         return []
     with path.open(newline="", encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
-    for row in rows:                      # every row complete
+    for row in rows:  # every row complete
         assert all(row[k] not in (None, "") for k in ("timesteps", "top1", "regret", "wall_time")), row
     return [int(r["timesteps"]) for r in rows]
 
@@ -68,22 +93,24 @@ def test_random_kills_then_resume(tmp_path):
     started = 0
     for _ in range(4):
         began = time.time()
-        proc = subprocess.Popen(_cmd(out), cwd=ROOT, env=_env(), stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL)
+        proc = subprocess.Popen(_cmd(out), cwd=ROOT, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         started += 1
-        if rng.random() < 0.2:                   # during start-up
+        if rng.random() < 0.2:  # during start-up
             time.sleep(float(rng.uniform(0.5, 3.0)))
-        else:                                    # during training: once this session's clock has started
+        else:  # during training: once this session's clock has started
             clock = out / "sessions.json"
             deadline = time.monotonic() + 30
-            while (not clock.exists() or clock.stat().st_mtime < began) and time.monotonic() < deadline \
-                    and proc.poll() is None:
+            while (
+                (not clock.exists() or clock.stat().st_mtime < began)
+                and time.monotonic() < deadline
+                and proc.poll() is None
+            ):
                 time.sleep(0.02)
             time.sleep(float(rng.uniform(0.0, 1.5)))
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         steps = _eval_steps(out)
-        assert steps == sorted(set(steps)), steps                         # in order, no duplicates
+        assert steps == sorted(set(steps)), steps  # in order, no duplicates
         latest = out / "checkpoints" / "latest.json"
         if latest.exists():
             record = json.loads(latest.read_text())
@@ -102,7 +129,7 @@ def test_random_kills_then_resume(tmp_path):
     assert info["train_seconds_total"] == pytest.approx(sum(s["train_seconds"] for s in sessions), abs=0.06)
     assert info["train_seconds_total"] > info["train_seconds_this_session"]
     modes = {(out / name).stat().st_mode & 0o777 for name in ("model.zip", "run.json", "checkpoints/latest.json")}
-    assert len(modes) == 1                      # checkpoints and models alike: an ordinary file's mode
+    assert len(modes) == 1  # checkpoints and models alike: an ordinary file's mode
 
     # a finished run resumes (nothing left to train): no new row, no error
     again = subprocess.run(_cmd(out), cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=300)
@@ -122,7 +149,7 @@ def test_timesteps_zero_and_a_stale_temporary_file(tmp_path):
     assert main(argv) == 0
     assert not stale.exists()
     assert _eval_steps(out) == [0]
-    assert main(argv) == 0                      # resumed with nothing to do: still one row
+    assert main(argv) == 0  # resumed with nothing to do: still one row
     assert _eval_steps(out) == [0]
 
 
@@ -131,13 +158,12 @@ def test_eval_log_drops_rows_of_lost_work_and_makes_the_missed_evaluation(tmp_pa
     from training.callbacks import OracleEvalCallback
 
     cb = OracleEvalCallback(lambda: None, [0], 128, tmp_path / "eval.csv")
-    row = {"top1": 1.0, "regret": 0.0, "median_regret": 0.0, "normalized_regret": 0.0, "episodes": 1,
-           "wall_time": 0.0}
+    row = {"top1": 1.0, "regret": 0.0, "median_regret": 0.0, "normalized_regret": 0.0, "episodes": 1, "wall_time": 0.0}
     cb._write([dict(row, timesteps=t) for t in (128, 256, 384)])
-    assert cb.resume_at(256) is False             # the row of 256 is there; 384 was lost work
+    assert cb.resume_at(256) is False  # the row of 256 is there; 384 was lost work
     assert [int(r["timesteps"]) for r in cb.rows()] == [128, 256]
     cb._write([dict(row, timesteps=128)])
-    assert cb.resume_at(256) is True              # killed between the checkpoint at 256 and its evaluation
+    assert cb.resume_at(256) is True  # killed between the checkpoint at 256 and its evaluation
     assert cb.resume_at(200) is False
 
 

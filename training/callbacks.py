@@ -21,10 +21,13 @@ def _oracle_scores(pairs: list[tuple[float, float]]) -> dict:
     regret (b − b*)/|b*| of (b, b*) pairs, one per episode."""
     b, b_star = np.array(pairs, dtype=float).reshape(-1, 2).T
     regret = b - b_star
-    return {"top1": float(np.mean(b <= b_star + AGREE_RTOL * np.maximum(1.0, np.abs(b_star)))),
-            "regret": float(np.mean(regret)), "median_regret": float(np.median(regret)),
-            "normalized_regret": float(np.mean(regret / np.maximum(np.abs(b_star), 1e-12))),
-            "episodes": len(pairs)}
+    return {
+        "top1": float(np.mean(b <= b_star + AGREE_RTOL * np.maximum(1.0, np.abs(b_star)))),
+        "regret": float(np.mean(regret)),
+        "median_regret": float(np.median(regret)),
+        "normalized_regret": float(np.mean(regret / np.maximum(np.abs(b_star), 1e-12))),
+        "episodes": len(pairs),
+    }
 
 
 def evaluate_on_env(model, make_env: Callable[[], gym.Env], seeds: list[int], masked: bool = False) -> dict:
@@ -88,8 +91,16 @@ class OracleEvalCallback(BaseCallback):
 
     FIELDS = ("timesteps", "top1", "regret", "median_regret", "normalized_regret", "episodes", "wall_time")
 
-    def __init__(self, make_env: Callable[[], gym.Env], seeds: list[int], eval_freq: int, log_path: Path,
-                 masked: bool = False, verbose: int = 0, parallel: bool = False):
+    def __init__(
+        self,
+        make_env: Callable[[], gym.Env],
+        seeds: list[int],
+        eval_freq: int,
+        log_path: Path,
+        masked: bool = False,
+        verbose: int = 0,
+        parallel: bool = False,
+    ):
         super().__init__(verbose)
         self.parallel = parallel  # make_env builds a PettingZoo ParallelEnv
         self.make_env = make_env
@@ -141,20 +152,22 @@ class OracleEvalCallback(BaseCallback):
     # --- evaluation --------------------------------------------------------------------------------
     def evaluate(self, model) -> dict:
         """Evaluate ``model`` now and append its row (whether or not training runs)."""
-        result = (evaluate_on_parallel_env(model, self.make_env, self.seeds) if self.parallel
-                  else evaluate_on_env(model, self.make_env, self.seeds, self.masked))
+        result = (
+            evaluate_on_parallel_env(model, self.make_env, self.seeds)
+            if self.parallel
+            else evaluate_on_env(model, self.make_env, self.seeds, self.masked)
+        )
         steps = int(model.num_timesteps)
         self.last = result
         self.last_timesteps = steps
-        if getattr(self, "model", None) is model:          # attached to a training run: TensorBoard too
+        if getattr(self, "model", None) is model:  # attached to a training run: TensorBoard too
             for key in ("top1", "regret", "normalized_regret"):
                 self.logger.record(f"eval/{key}", result[key])
         row = dict(result, timesteps=steps, wall_time=time.time())
         rows = [r for r in self.rows() if int(r["timesteps"]) < steps]
         self._write(rows + [row])
         if self.verbose:
-            print(f"eval at {steps}: top-1 {result['top1']:.3f}, "
-                  f"normalized regret {result['normalized_regret']:.4f}")
+            print(f"eval at {steps}: top-1 {result['top1']:.3f}, normalized regret {result['normalized_regret']:.4f}")
         return result
 
     def _on_training_start(self) -> None:

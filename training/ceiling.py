@@ -56,8 +56,7 @@ def _labelled(job: tuple[int, int, int, int]) -> list[tuple[np.ndarray, np.ndarr
 
 def labelled_scenarios(seed: int, which: int, count: int, workers: int) -> list:
     """``count`` labelled scenarios, computed in ``workers`` processes (one BLAS thread each)."""
-    chunks = [(seed, which, len(part), int(part[0])) for part in np.array_split(np.arange(count), workers)
-              if len(part)]
+    chunks = [(seed, which, len(part), int(part[0])) for part in np.array_split(np.arange(count), workers) if len(part)]
     if workers <= 1 or len(chunks) == 1:
         return [row for chunk in chunks for row in _labelled(chunk)]
     ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
@@ -72,8 +71,12 @@ def _score(picks: np.ndarray, speeds: np.ndarray) -> dict:
     b_star = flat.min(axis=1)
     regret = (b - b_star) / np.maximum(np.abs(b_star), 1e-12)
     agree = b <= b_star + AGREE_RTOL * np.maximum(1.0, np.abs(b_star))
-    return {"top1": float(agree.mean()), "normalized_regret": float(regret.mean()),
-            "median_normalized_regret": float(np.median(regret)), "scenarios": len(b)}
+    return {
+        "top1": float(agree.mean()),
+        "normalized_regret": float(regret.mean()),
+        "median_normalized_regret": float(np.median(regret)),
+        "scenarios": len(b),
+    }
 
 
 def fit(train: list, test: list, epochs: int, hidden: int, seed: int, lr: float = 1e-3) -> dict:
@@ -107,8 +110,11 @@ def fit(train: list, test: list, epochs: int, hidden: int, seed: int, lr: float 
         pick_tr = scorer.scores_from_features(x_tr, v_tr).reshape(len(b_tr), -1).argmax(1).numpy()
         pick_te = scorer.scores_from_features(x_te, v_te).reshape(len(b_te), -1).argmax(1).numpy()
     avg = np.stack([r[2] for r in test])
-    return {"supervised_scorer_train": _score(pick_tr, b_tr), "supervised_scorer_held_out": _score(pick_te, b_te),
-            "average_system_held_out": _score(avg.reshape(len(avg), -1).argmin(axis=1), b_te)}
+    return {
+        "supervised_scorer_train": _score(pick_tr, b_tr),
+        "supervised_scorer_held_out": _score(pick_te, b_te),
+        "average_system_held_out": _score(avg.reshape(len(avg), -1).argmin(axis=1), b_te),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -132,15 +138,16 @@ def main(argv: list[str] | None = None) -> int:
     test = labelled_scenarios(args.seed, 1, args.test, args.workers)
     label_seconds = time.perf_counter() - start
     results = fit(train, test, args.epochs, args.hidden, args.seed)
-    print(f"supervised ceiling of the node-scoring features: {args.train} labelled training scenarios, "
-          f"{args.test} held out, {args.epochs} epochs (labelling {label_seconds:.0f} s, "
-          f"total {time.perf_counter() - start:.0f} s)")
+    print(
+        f"supervised ceiling of the node-scoring features: {args.train} labelled training scenarios, "
+        f"{args.test} held out, {args.epochs} epochs (labelling {label_seconds:.0f} s, "
+        f"total {time.perf_counter() - start:.0f} s)"
+    )
     print(f"{'':34s} {'top-1':>7s} {'mean norm. regret':>18s} {'median':>8s}")
     for name, r in results.items():
         print(f"{name:34s} {r['top1']:7.3f} {r['normalized_regret']:18.4f} {r['median_normalized_regret']:8.4f}")
     if args.json:
-        Path(args.json).write_text(json.dumps({"args": vars(args), "spec": SPEC, "results": results}, indent=2)
-                                   + "\n")
+        Path(args.json).write_text(json.dumps({"args": vars(args), "spec": SPEC, "results": results}, indent=2) + "\n")
     return 0
 
 

@@ -139,17 +139,26 @@ def latest_checkpoint(folder: Path) -> dict[str, Any] | None:
         record = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         raise ValueError(f"{path}: not a readable checkpoint record ({exc.__class__.__name__})") from None
-    if not isinstance(record, dict) or not isinstance(record.get("model"), str) \
-            or isinstance(record.get("timesteps"), bool) or not isinstance(record.get("timesteps"), int):
-        raise ValueError(f"{path}: expected {{\"timesteps\": int, \"model\": file name, ...}}")
+    if (
+        not isinstance(record, dict)
+        or not isinstance(record.get("model"), str)
+        or isinstance(record.get("timesteps"), bool)
+        or not isinstance(record.get("timesteps"), int)
+    ):
+        raise ValueError(f'{path}: expected {{"timesteps": int, "model": file name, ...}}')
     root = folder.resolve()
     for key in ("model", "vecnormalize", "replay_buffer"):
         if key not in record:
             continue
         name = record[key]
         target = (folder / name).resolve() if isinstance(name, str) else None
-        if (target is None or Path(name).name != name or name in ("", ".", "..") or target.parent != root
-                or not target.is_file()):
+        if (
+            target is None
+            or Path(name).name != name
+            or name in ("", ".", "..")
+            or target.parent != root
+            or not target.is_file()
+        ):
             raise ValueError(f"{path}: {key!r} is {str(name)[:80]!r}; expected the name of a file inside {folder}")
         record[key] = str(folder / name)
     return record
@@ -207,8 +216,13 @@ def read_sessions(folder: Path) -> list[dict[str, Any]]:
         return []
     if not isinstance(data, list):
         return []
-    return [s for s in data if isinstance(s, dict) and isinstance(s.get("train_seconds"), (int, float))
-            and not isinstance(s.get("train_seconds"), bool)]
+    return [
+        s
+        for s in data
+        if isinstance(s, dict)
+        and isinstance(s.get("train_seconds"), (int, float))
+        and not isinstance(s.get("train_seconds"), bool)
+    ]
 
 
 class AtomicCheckpointCallback(BaseCallback):

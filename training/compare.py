@@ -27,10 +27,26 @@ import numpy as np
 
 from agents.loading import load_model
 
-HEURISTICS = ("average_system", "grounded_laplacian", "out_degree", "pagerank", "eigenvector", "left_eigenvector",
-              "closeness", "betweenness", "random")
-SPEC = {"family": "erdos_renyi", "num_nodes": 10, "num_topologies": 4, "edge_prob": 0.3, "directed": True,
-        "period": {"uniform": [0.5, 8.0]}, "gains": [1.0, 5.0, 10.0]}
+HEURISTICS = (
+    "average_system",
+    "grounded_laplacian",
+    "out_degree",
+    "pagerank",
+    "eigenvector",
+    "left_eigenvector",
+    "closeness",
+    "betweenness",
+    "random",
+)
+SPEC = {
+    "family": "erdos_renyi",
+    "num_nodes": 10,
+    "num_topologies": 4,
+    "edge_prob": 0.3,
+    "directed": True,
+    "period": {"uniform": [0.5, 8.0]},
+    "gains": [1.0, 5.0, 10.0],
+}
 AGREE_RTOL = 1e-9
 
 
@@ -43,10 +59,14 @@ def held_out(spec: dict, count: int, seed: int = 2024):
 
 def _summary(rows: list[tuple[bool, float]], seconds: float) -> dict:
     a = np.array(rows, dtype=float)
-    return {"top1": float(a[:, 0].mean()), "within_1pct": float(np.mean(a[:, 1] <= 0.01)),
-            "normalized_regret": float(a[:, 1].mean()),
-            "median_normalized_regret": float(np.median(a[:, 1])), "seconds_per_scenario": seconds / len(rows),
-            "scenarios": len(rows)}
+    return {
+        "top1": float(a[:, 0].mean()),
+        "within_1pct": float(np.mean(a[:, 1] <= 0.01)),
+        "normalized_regret": float(a[:, 1].mean()),
+        "median_normalized_regret": float(np.median(a[:, 1])),
+        "seconds_per_scenario": seconds / len(rows),
+        "scenarios": len(rows),
+    }
 
 
 def compare_single(scenarios, agents: dict) -> dict[str, dict]:
@@ -73,15 +93,17 @@ def compare_single(scenarios, agents: dict) -> dict[str, dict]:
                 pin = agent.select(sc.system, sc.period, sc.gains)
                 seconds[name] += time.perf_counter() - t
                 b = float(ranking.speeds[pin.nodes[0], list(sc.gains).index(pin.gains[0])])
-                rows[name].append((b <= b_star + AGREE_RTOL * max(1.0, abs(b_star)),
-                                   (b - b_star) / max(abs(b_star), 1e-12)))
+                rows[name].append(
+                    (b <= b_star + AGREE_RTOL * max(1.0, abs(b_star)), (b - b_star) / max(abs(b_star), 1e-12))
+                )
     out = {name: _summary(r, seconds[name]) for name, r in rows.items()}
     out["oracle"]["best_gain_not_largest"] = not_largest / max(1, len(scenarios))
     return out
 
 
-def compare_sets(scenarios, k: int, gain: float, agents: dict, scorer=None,
-                 scorers: dict | None = None) -> dict[str, dict]:
+def compare_sets(
+    scenarios, k: int, gain: float, agents: dict, scorer=None, scorers: dict | None = None
+) -> dict[str, dict]:
     """k pinned nodes at gain w: the exact best set (:func:`pin_env.core.ranking.best_pinning_set`) against
     the scorer's picks (``scorer.select_set``: the budget policy's greedy picks or the k controllers of a
     :class:`training.policies.MultiControllerAgent`), the top-k of each heuristic's scores, and the
@@ -129,8 +151,9 @@ def compare_sets(scenarios, k: int, gain: float, agents: dict, scorer=None,
             speeds = sync_speeds(S, w, T, n_jobs=1)
             rows["oracle"].append((True, 0.0))
             for name, b in zip(choices, speeds, strict=True):
-                rows[name].append((b <= b_star + AGREE_RTOL * max(1.0, abs(b_star)),
-                                   (b - b_star) / max(abs(b_star), 1e-12)))
+                rows[name].append(
+                    (b <= b_star + AGREE_RTOL * max(1.0, abs(b_star)), (b - b_star) / max(abs(b_star), 1e-12))
+                )
     return {name: _summary(r, seconds[name]) for name, r in rows.items()}
 
 
@@ -140,13 +163,16 @@ def format_table(results: dict[str, dict], title: str = "") -> str:
     order = sorted(results, key=lambda n: (n != "oracle", -results[n]["top1"], results[n]["normalized_regret"]))
     for name in order:
         r = results[name]
-        lines.append(f"{name:22s} {r['top1']:7.3f} {r['normalized_regret']:18.4f} "
-                     f"{r['median_normalized_regret']:9.4f} {r['seconds_per_scenario']:11.4f}")
+        lines.append(
+            f"{name:22s} {r['top1']:7.3f} {r['normalized_regret']:18.4f} "
+            f"{r['median_normalized_regret']:9.4f} {r['seconds_per_scenario']:11.4f}"
+        )
     return "\n".join(lines)
 
 
-def plot_results(results: dict[str, dict], path: Path, title: str,
-                 highlight: tuple[str, ...] = ("policy", "node_scorer")) -> None:
+def plot_results(
+    results: dict[str, dict], path: Path, title: str, highlight: tuple[str, ...] = ("policy", "node_scorer")
+) -> None:
     """Bar charts of top-1 agreement and mean normalized regret per agent (``highlight`` in red)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -191,8 +217,13 @@ def load_scorer(path: str, spec: dict, k: int | None):
         from pin_env.policies.agent import load_model as load_network
 
         net, meta = load_network(path)
-        agent = GraphPolicyAgent(net, rotations=int(meta.get("rotations", 1)), name="policy",
-                                 controllers=int(meta.get("controllers", 0)), rounds=int(meta.get("rounds", 1)))
+        agent = GraphPolicyAgent(
+            net,
+            rotations=int(meta.get("rotations", 1)),
+            name="policy",
+            controllers=int(meta.get("controllers", 0)),
+            rounds=int(meta.get("rounds", 1)),
+        )
         if agent.controllers and k is not None and k != agent.controllers:
             raise _ModelMismatch(f"--k {k}: {path} plays k = {agent.controllers} controllers")
         return agent, int(meta.get("k", 1)) if k is None else k
@@ -204,10 +235,18 @@ def load_scorer(path: str, spec: dict, k: int | None):
     obs_spec = getattr(model.policy, "obs_spec", None)
     if obs_spec is None:
         raise _ModelMismatch(f"{path} is not a NodeScoringPolicy model (policy {type(model.policy).__name__})")
-    n = 2 if spec["A"] in ("paper", "paper-system-2") else len(spec["A"]) if isinstance(spec["A"], list) \
+    n = (
+        2
+        if spec["A"] in ("paper", "paper-system-2")
+        else len(spec["A"])
+        if isinstance(spec["A"], list)
         else spec.get("state_dim", 2)
-    want = {"num_topologies": spec["num_topologies"], "state_dim": n,
-            "num_gains": len(spec["gains"]) if (k or 1) == 1 and not obs_spec.controllers else 1}
+    )
+    want = {
+        "num_topologies": spec["num_topologies"],
+        "state_dim": n,
+        "num_gains": len(spec["gains"]) if (k or 1) == 1 and not obs_spec.controllers else 1,
+    }
     have = {key: getattr(obs_spec, key) for key in want}
     if want != have:
         raise _ModelMismatch(f"{path} was built for observations with {have}; the spec gives {want}")
@@ -224,15 +263,24 @@ def main(argv: list[str] | None = None) -> int:
     from pin_env.errors import PinEnvError
 
     p = argparse.ArgumentParser(prog="python -m training.compare", description=__doc__.split("\n\n")[0])
-    p.add_argument("--model", required=True, help="a switching-graph network model.pt (pin_env.policies) or a "
-                   "NodeScoringPolicy model.zip (single pin, budget or multi-controller)")
-    p.add_argument("--spec", default=None, help="a generator spec of the held-out scenarios: a JSON file or "
-                   "inline JSON, any family, N or p (default: the N = 10 set, with --num-nodes)")
+    p.add_argument(
+        "--model",
+        required=True,
+        help="a switching-graph network model.pt (pin_env.policies) or a "
+        "NodeScoringPolicy model.zip (single pin, budget or multi-controller)",
+    )
+    p.add_argument(
+        "--spec",
+        default=None,
+        help="a generator spec of the held-out scenarios: a JSON file or "
+        "inline JSON, any family, N or p (default: the N = 10 set, with --num-nodes)",
+    )
     p.add_argument("--num-nodes", type=int, default=10, help="N of the default set (without --spec)")
     p.add_argument("--count", type=int, default=200)
     p.add_argument("--seed", type=int, default=2024)
-    p.add_argument("--k", type=int, default=None,
-                   help="pinned nodes (default: the model's; k > 1: k nodes at gain --gain)")
+    p.add_argument(
+        "--k", type=int, default=None, help="pinned nodes (default: the model's; k > 1: k nodes at gain --gain)"
+    )
     p.add_argument("--gain", type=float, default=None, help="the gain of k > 1 (default: the spec's largest)")
     p.add_argument("--heuristics", default=",".join(HEURISTICS))
     p.add_argument("--json", default=None, help="write the results here")
@@ -254,8 +302,9 @@ def main(argv: list[str] | None = None) -> int:
             results = compare_single(scenarios, {"policy": scorer, **{n: make_agent(n) for n in names}})
         else:
             gain = args.gain if args.gain is not None else max(spec["gains"])
-            results = compare_sets(scenarios, k, gain, {n: make_agent(n) for n in names if n != "average_system"},
-                                   scorer)
+            results = compare_sets(
+                scenarios, k, gain, {n: make_agent(n) for n in names if n != "average_system"}, scorer
+            )
     except (PinEnvError, _ModelMismatch) as exc:
         print(f"compare: error: {exc}", file=sys.stderr)
         return 2

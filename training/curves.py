@@ -27,16 +27,23 @@ def read_eval_csv(path: str | Path) -> dict[str, list[float]]:
     with path.open(newline="", encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
     if rows and {"phase", "samples", "top1", "normalized_regret"} <= set(rows[0]):  # training.pretrain / finetune
-        return {"timesteps": [float(r["samples"]) for r in rows], "top1": [float(r["top1"]) for r in rows],
-                "normalized_regret": [float(r["normalized_regret"]) for r in rows],
-                "phase": [r["phase"] for r in rows]}
+        return {
+            "timesteps": [float(r["samples"]) for r in rows],
+            "top1": [float(r["top1"]) for r in rows],
+            "normalized_regret": [float(r["normalized_regret"]) for r in rows],
+            "phase": [r["phase"] for r in rows],
+        }
     if not rows or not {"timesteps", "top1", "normalized_regret"} <= set(rows[0]):
         raise ValueError(f"{path}: expected the columns timesteps, top1, normalized_regret (training.train's eval.csv)")
     return {key: [float(r[key]) for r in rows] for key in ("timesteps", "top1", "normalized_regret")}
 
 
-def plot_curves(runs: dict[str, dict[str, list[float]]], path: str | Path,
-                references: dict[str, float] | None = None, title: str = "") -> Path:
+def plot_curves(
+    runs: dict[str, dict[str, list[float]]],
+    path: str | Path,
+    references: dict[str, float] | None = None,
+    title: str = "",
+) -> Path:
     """Top-1 and normalized regret against steps, one line per run; returns the written path."""
     from pin_env.plots import new_figure, save_figure
 
@@ -55,13 +62,23 @@ def plot_curves(runs: dict[str, dict[str, list[float]]], path: str | Path,
                 style["color"] = color
             (line,) = ax1.plot([data["timesteps"][i] for i in idx], [data["top1"][i] for i in idx], **style)
             color = line.get_color()
-            ax2.plot([data["timesteps"][i] for i in idx], [data["normalized_regret"][i] for i in idx],
-                     **(style | {"color": color}))
+            ax2.plot(
+                [data["timesteps"][i] for i in idx],
+                [data["normalized_regret"][i] for i in idx],
+                **(style | {"color": color}),
+            )
     refs = sorted((references or {}).items(), key=lambda item: -item[1])
     for i, (name, value) in enumerate(refs):  # the highest label above its line, the others below theirs
         ax1.axhline(value, ls="--", lw=1, color="gray")
-        ax1.annotate(name, (0.99, value), xycoords=("axes fraction", "data"), fontsize=8, color="gray",
-                     ha="right", va="bottom" if i == 0 else "top")
+        ax1.annotate(
+            name,
+            (0.99, value),
+            xycoords=("axes fraction", "data"),
+            fontsize=8,
+            color="gray",
+            ha="right",
+            va="bottom" if i == 0 else "top",
+        )
     ax1.set_xlabel("training samples (labelled scenarios, then environment steps)")
     ax1.set_ylabel("top-1 agreement with the oracle")
     ax1.set_ylim(0, 1)
@@ -86,8 +103,14 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m training.curves", description=__doc__.split("\n\n")[0])
     p.add_argument("runs", nargs="+", help="run folders (or eval.csv files); NAME=PATH names the line")
     p.add_argument("--out", required=True, help="the PNG to write")
-    p.add_argument("--reference", action="append", type=_reference, default=[], metavar="NAME=TOP1",
-                   help="a horizontal reference line in the top-1 panel (repeatable)")
+    p.add_argument(
+        "--reference",
+        action="append",
+        type=_reference,
+        default=[],
+        metavar="NAME=TOP1",
+        help="a horizontal reference line in the top-1 panel (repeatable)",
+    )
     p.add_argument("--title", default="")
     args = p.parse_args(argv)
     runs = {}

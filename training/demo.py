@@ -60,10 +60,15 @@ def _evaluate_models(out: Path, count: int) -> None:
         if path.suffix == ".pt":
             scorer = GraphNetAgent(path, name=name)
         else:
-            scorer = (MultiControllerAgent(path, name=name) if run["env"] in MULTI_AGENT_ENVS
-                      else NodeScoringAgent(path, name=name))
-        title = (f"{name}: N = {N}, k = {k}, {n_sc} held-out Erdős–Rényi scenarios (p = 4, edge prob 0.3, "
-                 f"T ~ U[0.5, 8], gains {{1, 5, 10}}{', w = 10' if k > 1 else ''})")
+            scorer = (
+                MultiControllerAgent(path, name=name)
+                if run["env"] in MULTI_AGENT_ENVS
+                else NodeScoringAgent(path, name=name)
+            )
+        title = (
+            f"{name}: N = {N}, k = {k}, {n_sc} held-out Erdős–Rényi scenarios (p = 4, edge prob 0.3, "
+            f"T ~ U[0.5, 8], gains {{1, 5, 10}}{', w = 10' if k > 1 else ''})"
+        )
         if k == 1:
             agents = {"oracle": make_agent("oracle"), name: scorer, **build_agents(list(HEURISTICS))}
             result = evaluate_agents(agents, scenarios, name=f"{name}-N{N}")
@@ -71,12 +76,14 @@ def _evaluate_models(out: Path, count: int) -> None:
             print(title)
             print(result.table())
         else:
-            results = compare_sets(scenarios, k, 10.0, {h: make_agent(h) for h in HEURISTICS
-                                                        if h != "average_system"}, scorer)
+            results = compare_sets(
+                scenarios, k, 10.0, {h: make_agent(h) for h in HEURISTICS if h != "average_system"}, scorer
+            )
             print(format_table(results, title))
             stem = f"eval-{name}-N{N}-k{k}"
-            (out / f"{stem}.json").write_text(json.dumps({"model": name, "num_nodes": N, "k": k,
-                                                          "results": results}, indent=2) + "\n")
+            (out / f"{stem}.json").write_text(
+                json.dumps({"model": name, "num_nodes": N, "k": k, "results": results}, indent=2) + "\n"
+            )
             plot_results(results, out / f"{stem}.png", title)
         print(f"({time.perf_counter() - start:.1f} s)")
         print()
@@ -88,8 +95,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="outputs/demo", help="output folder (default: outputs/demo)")
     parser.add_argument("--count", type=int, default=100, help="held-out scenarios at N = 10 (default 100)")
-    parser.add_argument("--train-seconds", type=float, default=0.0,
-                        help="also run a short PPO training of this many seconds (at most 180; default 0: none)")
+    parser.add_argument(
+        "--train-seconds",
+        type=float,
+        default=0.0,
+        help="also run a short PPO training of this many seconds (at most 180; default 0: none)",
+    )
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -122,17 +133,39 @@ def main(argv: list[str] | None = None) -> int:
         _section(f"A short training run ({seconds:.0f} s) of the node-scoring policy")
         from training.train import main as train_main
 
-        status = train_main(["--algo", "ppo", "--conf-file", str(ROOT / "training" / "hyperparams" / "ppo_scorer.yml"),
-                             "--env-kwargs", json.dumps({"pool_size": 128}), "--timesteps", str(int(seconds * 150)),
-                             "--max-seconds", str(seconds), "--seed", "0", "--out", str(out / "train"),
-                             "--eval-freq", "10000", "--eval-episodes", "100", "--checkpoint-freq", "10000"])
+        status = train_main(
+            [
+                "--algo",
+                "ppo",
+                "--conf-file",
+                str(ROOT / "training" / "hyperparams" / "ppo_scorer.yml"),
+                "--env-kwargs",
+                json.dumps({"pool_size": 128}),
+                "--timesteps",
+                str(int(seconds * 150)),
+                "--max-seconds",
+                str(seconds),
+                "--seed",
+                "0",
+                "--out",
+                str(out / "train"),
+                "--eval-freq",
+                "10000",
+                "--eval-episodes",
+                "100",
+                "--checkpoint-freq",
+                "10000",
+            ]
+        )
         if status:
             return status
 
     _section("Done")
     trained = ", train/ (model.zip, eval.csv, tb/)" if args.train_seconds > 0 else ""
-    print(f"outputs in {out.resolve()} ({time.perf_counter() - start:.1f} s): rank-*.json, results.md, "
-          f"results/*.csv and figures/*.png (single pins), eval-*-k2.json/.png (k = 2){trained}")
+    print(
+        f"outputs in {out.resolve()} ({time.perf_counter() - start:.1f} s): rank-*.json, results.md, "
+        f"results/*.csv and figures/*.png (single pins), eval-*-k2.json/.png (k = 2){trained}"
+    )
     return 0
 
 

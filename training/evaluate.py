@@ -77,8 +77,18 @@ AGREE_RTOL = 1e-9
 #: The registered agents of the report, in its row order. ``oracle_continuous`` is left out: on these sets
 #: the best gain of the grid is always its largest (see the report), where b(w) keeps decreasing, so the
 #: continuous-gain oracle matched the grid oracle on every scenario checked, at 20-50 times its cost.
-DEFAULT_AGENTS = ("oracle", "average_system", "grounded_laplacian", "left_eigenvector",
-                  "out_degree", "betweenness", "closeness", "eigenvector", "pagerank", "random")
+DEFAULT_AGENTS = (
+    "oracle",
+    "average_system",
+    "grounded_laplacian",
+    "left_eigenvector",
+    "out_degree",
+    "betweenness",
+    "closeness",
+    "eigenvector",
+    "pagerank",
+    "random",
+)
 
 #: Period and gain grid of the random sets: those of the environments' DEFAULT_SCENARIO, so that
 #: policies trained on the default environment can be evaluated on them.
@@ -90,36 +100,74 @@ RANDOM_GAINS = [1.0, 5.0, 10.0]
 SUITES: dict[str, dict[str, Any]] = {
     "paper-system-1": {
         "short": "paper System 1 across T",
-        "kind": "period_sweep", "scenario": "paper-system-1", "periods": [0.1, 10.0], "count": 200, "seed": 601,
+        "kind": "period_sweep",
+        "scenario": "paper-system-1",
+        "periods": [0.1, 10.0],
+        "count": 200,
+        "seed": 601,
         "title": "The paper's example (System 1), T in [0.1, 10]",
     },
     "paper-threshold-example": {
         "short": "paper threshold example across T",
-        "kind": "period_sweep", "scenario": "paper-threshold-example", "periods": [0.1, 10.0], "count": 200,
-        "seed": 602, "title": "The paper's threshold example (non-identity coupling), T in [0.1, 10]",
+        "kind": "period_sweep",
+        "scenario": "paper-threshold-example",
+        "periods": [0.1, 10.0],
+        "count": 200,
+        "seed": 602,
+        "title": "The paper's threshold example (non-identity coupling), T in [0.1, 10]",
     },
     "erdos-renyi-10": {
         "short": "undirected ER, N = 10",
-        "kind": "generated", "count": 200, "seed": 603,
+        "kind": "generated",
+        "count": 200,
+        "seed": 603,
         "title": "Random undirected Erdős–Rényi graphs, N = 10, p = 4",
-        "spec": {"family": "erdos_renyi", "num_nodes": 10, "num_topologies": 4, "edge_prob": 0.3,
-                 "directed": False, "period": RANDOM_PERIOD, "gains": RANDOM_GAINS, "name": "erdos-renyi-10"},
+        "spec": {
+            "family": "erdos_renyi",
+            "num_nodes": 10,
+            "num_topologies": 4,
+            "edge_prob": 0.3,
+            "directed": False,
+            "period": RANDOM_PERIOD,
+            "gains": RANDOM_GAINS,
+            "name": "erdos-renyi-10",
+        },
     },
     "barabasi-albert-20": {
         "short": "undirected BA, N = 20, r = 2",
-        "kind": "generated", "count": 200, "seed": 604,
+        "kind": "generated",
+        "count": 200,
+        "seed": 604,
         "title": "Random undirected Barabási–Albert graphs, N = 20, m = 2, p = 4, r = 2",
         # r = 2: with r = 1 the best single pinning synchronizes in only ~3 % of these draws
-        "spec": {"family": "barabasi_albert", "num_nodes": 20, "num_topologies": 4, "m": 2, "r": 2.0,
-                 "directed": False, "period": RANDOM_PERIOD, "gains": RANDOM_GAINS, "name": "barabasi-albert-20"},
+        "spec": {
+            "family": "barabasi_albert",
+            "num_nodes": 20,
+            "num_topologies": 4,
+            "m": 2,
+            "r": 2.0,
+            "directed": False,
+            "period": RANDOM_PERIOD,
+            "gains": RANDOM_GAINS,
+            "name": "barabasi-albert-20",
+        },
     },
     "directed-erdos-renyi-10": {
         "short": "directed ER, N = 10",
-        "kind": "generated", "count": 200, "seed": 605,
+        "kind": "generated",
+        "count": 200,
+        "seed": 605,
         "title": "Random directed Erdős–Rényi graphs, N = 10, p = 4 (the environments' default scenario)",
-        "spec": {"family": "erdos_renyi", "num_nodes": 10, "num_topologies": 4, "edge_prob": 0.3,
-                 "directed": True, "period": RANDOM_PERIOD, "gains": RANDOM_GAINS,
-                 "name": "directed-erdos-renyi-10"},
+        "spec": {
+            "family": "erdos_renyi",
+            "num_nodes": 10,
+            "num_topologies": 4,
+            "edge_prob": 0.3,
+            "directed": True,
+            "period": RANDOM_PERIOD,
+            "gains": RANDOM_GAINS,
+            "name": "directed-erdos-renyi-10",
+        },
     },
 }
 #: ``--suite results``: every set of the committed report.
@@ -177,22 +225,40 @@ def _check_seed(seed: object, field_name: str = "seed") -> int:
     return int(seed)
 
 
-def generated_suite(name: str, spec: dict, count: int, seed: int, title: str | None = None,
-                    short: str | None = None) -> Suite:
+def generated_suite(
+    name: str, spec: dict, count: int, seed: int, title: str | None = None, short: str | None = None
+) -> Suite:
     """``count`` scenarios of a generator spec: scenario i from ``default_rng([seed, i])``."""
     count, seed = _check_count(count), _check_seed(seed)
     full = validate_spec(spec)
     scenarios = tuple(generate_scenario(full, np.random.default_rng([seed, i])) for i in range(count))
-    description = {"kind": "generated", "spec": copy.deepcopy(spec), "count": count, "seed": seed,
-                   "draw": f"scenario i = generate_scenario(spec, numpy.random.default_rng([{seed}, i])), "
-                           f"i = 0..{count - 1}"}
-    return Suite(name, title or name, scenarios, tuple(agent_seed(seed, i) for i in range(count)), description,
-                 short=short or name)
+    description = {
+        "kind": "generated",
+        "spec": copy.deepcopy(spec),
+        "count": count,
+        "seed": seed,
+        "draw": f"scenario i = generate_scenario(spec, numpy.random.default_rng([{seed}, i])), i = 0..{count - 1}",
+    }
+    return Suite(
+        name,
+        title or name,
+        scenarios,
+        tuple(agent_seed(seed, i) for i in range(count)),
+        description,
+        short=short or name,
+    )
 
 
-def period_sweep_suite(name: str, scenario: str | dict | Scenario, periods: Sequence[float] = (0.1, 10.0),
-                       count: int = 200, seed: int = 0, title: str | None = None,
-                       gains: Sequence[float] | None = None, short: str | None = None) -> Suite:
+def period_sweep_suite(
+    name: str,
+    scenario: str | dict | Scenario,
+    periods: Sequence[float] = (0.1, 10.0),
+    count: int = 200,
+    seed: int = 0,
+    title: str | None = None,
+    gains: Sequence[float] | None = None,
+    short: str | None = None,
+) -> Suite:
     """One fixed scenario at ``count`` log-spaced periods in ``[lo, hi]`` (its own gain grid unless given)."""
     count, seed = _check_count(count), _check_seed(seed)
     base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
@@ -206,12 +272,24 @@ def period_sweep_suite(name: str, scenario: str | dict | Scenario, periods: Sequ
     Ts = np.geomspace(lo, hi, count)
     scenarios = tuple(Scenario(system=base.system, period=float(T), gains=grid, name=base.name) for T in Ts)
     label = scenario if isinstance(scenario, str) else (base.name or "scenario")
-    description = {"kind": "period_sweep", "scenario": label, "periods": [lo, hi], "count": count, "seed": seed,
-                   "gains": list(grid),
-                   "draw": f"T_i = numpy.geomspace({lo:g}, {hi:g}, {count})[i]; the seed only re-seeds random agents"}
-    return Suite(name, title or name, scenarios, tuple(agent_seed(seed, i) for i in range(count)), description,
-                 base=Scenario(system=base.system, period=base.period, gains=grid, name=base.name),
-                 short=short or name)
+    description = {
+        "kind": "period_sweep",
+        "scenario": label,
+        "periods": [lo, hi],
+        "count": count,
+        "seed": seed,
+        "gains": list(grid),
+        "draw": f"T_i = numpy.geomspace({lo:g}, {hi:g}, {count})[i]; the seed only re-seeds random agents",
+    }
+    return Suite(
+        name,
+        title or name,
+        scenarios,
+        tuple(agent_seed(seed, i) for i in range(count)),
+        description,
+        base=Scenario(system=base.system, period=base.period, gains=grid, name=base.name),
+        short=short or name,
+    )
 
 
 def make_suite(name: str, count: int | None = None, seed: int | None = None) -> Suite:
@@ -223,8 +301,9 @@ def make_suite(name: str, count: int | None = None, seed: int | None = None) -> 
     seed = entry["seed"] if seed is None else seed
     if entry["kind"] == "generated":
         return generated_suite(name, entry["spec"], count, seed, entry["title"], entry["short"])
-    return period_sweep_suite(name, entry["scenario"], entry["periods"], count, seed, entry["title"],
-                              short=entry["short"])
+    return period_sweep_suite(
+        name, entry["scenario"], entry["periods"], count, seed, entry["title"], short=entry["short"]
+    )
 
 
 # --- scoring ------------------------------------------------------------------------------------
@@ -255,10 +334,15 @@ def score_choice(scenario: Scenario, ranking: Ranking, pinning: Pinning) -> dict
         b = float(sync_speed(scenario.system, pinning, ranking.period))
     tol = AGREE_RTOL * max(1.0, abs(b_star))
     regret = b - b_star
-    return {"speed": b, "best_speed": b_star, "regret": regret,
-            "normalized_regret": regret / max(abs(b_star), 1e-12),
-            "rank": int(1 + np.count_nonzero(ranking.speeds < b - tol)),
-            "agrees": bool(b <= b_star + tol), "synchronizes": bool(b < 0)}
+    return {
+        "speed": b,
+        "best_speed": b_star,
+        "regret": regret,
+        "normalized_regret": regret / max(abs(b_star), 1e-12),
+        "rank": int(1 + np.count_nonzero(ranking.speeds < b - tol)),
+        "agrees": bool(b <= b_star + tol),
+        "synchronizes": bool(b < 0),
+    }
 
 
 def _describe_pinning(pinning: Pinning) -> tuple[str, str]:
@@ -277,9 +361,17 @@ def _evaluate_scenario(agents: Mapping[str, Agent], scenario: Scenario, seed: in
         pinning = agent.select(scenario.system, scenario.period, scenario.gains)
         elapsed = time.perf_counter() - start
         nodes, gains = _describe_pinning(pinning)
-        row = {"scenario": index, "period": float(scenario.period), "num_nodes": scenario.system.num_nodes,
-               "agent": name, "nodes": nodes, "gains": gains, "oracle_node": best.nodes[0],
-               "oracle_gain": best.gains[0], "num_candidates": int(ranking.speeds.size)}
+        row = {
+            "scenario": index,
+            "period": float(scenario.period),
+            "num_nodes": scenario.system.num_nodes,
+            "agent": name,
+            "nodes": nodes,
+            "gains": gains,
+            "oracle_node": best.nodes[0],
+            "oracle_gain": best.gains[0],
+            "num_candidates": int(ranking.speeds.size),
+        }
         row.update(score_choice(scenario, ranking, pinning))
         row["time_ms"] = 1e3 * elapsed
         rows.append(row)
@@ -287,8 +379,9 @@ def _evaluate_scenario(agents: Mapping[str, Agent], scenario: Scenario, seed: in
 
 
 # --- shards (tasks of a pin_env.core.backends backend) -----------------------------------------
-def _evaluate_shard(agents: Mapping[str, Agent], scenarios: Sequence[Scenario], seeds: Sequence[int],
-                    start: int) -> list[dict]:
+def _evaluate_shard(
+    agents: Mapping[str, Agent], scenarios: Sequence[Scenario], seeds: Sequence[int], start: int
+) -> list[dict]:
     """The rows of scenarios ``start``, ``start + 1``, ... (one task: the agents travel pickled)."""
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
@@ -321,9 +414,25 @@ SUMMARY_COLUMNS = (
     ("time_ms", "ms / decision"),
 )
 #: Columns of the per-scenario records CSV.
-RECORD_COLUMNS = ("scenario", "period", "num_nodes", "agent", "nodes", "gains", "speed", "best_speed", "regret",
-                  "normalized_regret", "rank", "num_candidates", "agrees", "synchronizes", "oracle_node",
-                  "oracle_gain", "time_ms")
+RECORD_COLUMNS = (
+    "scenario",
+    "period",
+    "num_nodes",
+    "agent",
+    "nodes",
+    "gains",
+    "speed",
+    "best_speed",
+    "regret",
+    "normalized_regret",
+    "rank",
+    "num_candidates",
+    "agrees",
+    "synchronizes",
+    "oracle_node",
+    "oracle_gain",
+    "time_ms",
+)
 
 
 @dataclass
@@ -364,16 +473,20 @@ class Evaluation:
         for agent in self.agents:
             rows = self.of(agent)
             regret = np.array([r["regret"] for r in rows])
-            out.append({
-                "agent": agent, "scenarios": len(rows),
-                "top1": float(np.mean([r["agrees"] for r in rows])),
-                "mean_regret": float(regret.mean()), "median_regret": float(np.median(regret)),
-                "mean_normalized_regret": float(np.mean([r["normalized_regret"] for r in rows])),
-                "mean_rank": float(np.mean([r["rank"] for r in rows])),
-                "num_candidates": float(np.mean([r["num_candidates"] for r in rows])),
-                "synchronizes": float(np.mean([r["synchronizes"] for r in rows])),
-                "time_ms": float(np.mean([r["time_ms"] for r in rows])),
-            })
+            out.append(
+                {
+                    "agent": agent,
+                    "scenarios": len(rows),
+                    "top1": float(np.mean([r["agrees"] for r in rows])),
+                    "mean_regret": float(regret.mean()),
+                    "median_regret": float(np.median(regret)),
+                    "mean_normalized_regret": float(np.mean([r["normalized_regret"] for r in rows])),
+                    "mean_rank": float(np.mean([r["rank"] for r in rows])),
+                    "num_candidates": float(np.mean([r["num_candidates"] for r in rows])),
+                    "synchronizes": float(np.mean([r["synchronizes"] for r in rows])),
+                    "time_ms": float(np.mean([r["time_ms"] for r in rows])),
+                }
+            )
         return out
 
     def table(self, timing: bool = True) -> str:
@@ -383,8 +496,10 @@ class Evaluation:
         cands = sorted({round(s["num_candidates"], 2) for s in summary})
         rank_head = f"mean rank (of {cands[0]:g})" if len(cands) == 1 else "mean rank"
         heads = [rank_head if key == "mean_rank" else head for key, head in columns]
-        lines = ["| " + " | ".join(heads) + " |",
-                 "|" + "|".join(":---" if key == "agent" else "---:" for key, _ in columns) + "|"]
+        lines = [
+            "| " + " | ".join(heads) + " |",
+            "|" + "|".join(":---" if key == "agent" else "---:" for key, _ in columns) + "|",
+        ]
         for row in summary:
             lines.append("| " + " | ".join(_format(key, row[key]) for key, _ in columns) + " |")
         for agent, why in self.skipped.items():
@@ -419,10 +534,18 @@ def _incompatible(agent: Agent, scenarios: Sequence[Scenario]) -> str | None:
     return None
 
 
-def evaluate_agents(agents: Mapping[str, Agent], scenarios: Suite | Sequence[Scenario], *,
-                    seeds: Sequence[int] | None = None, workers: int = 1, progress: bool = False,
-                    name: str | None = None, skip_incompatible: bool = True,
-                    backend: str | Backend | None = None, shards: int | None = None) -> Evaluation:
+def evaluate_agents(
+    agents: Mapping[str, Agent],
+    scenarios: Suite | Sequence[Scenario],
+    *,
+    seeds: Sequence[int] | None = None,
+    workers: int = 1,
+    progress: bool = False,
+    name: str | None = None,
+    skip_incompatible: bool = True,
+    backend: str | Backend | None = None,
+    shards: int | None = None,
+) -> Evaluation:
     """Score every agent on every scenario against the exact oracle.
 
     Parameters
@@ -489,16 +612,24 @@ def evaluate_agents(agents: Mapping[str, Agent], scenarios: Suite | Sequence[Sce
         if backend is None:
             backend = "processes" if workers > 1 and len(items) > 1 else "serial"
         with threadpool_limits(limits=1), bar, using_backend(backend, workers=workers) as runner:
-            serial = isinstance(runner, SerialBackend)       # serially: one scenario a task (a smooth bar)
+            serial = isinstance(runner, SerialBackend)  # serially: one scenario a task (a smooth bar)
             ranges = shard_ranges(len(items), shards or (len(items) if serial else default_shards(runner, len(items))))
             sizes = iter([stop - first for first, stop in ranges])
-            parts = runner.map(_evaluate_shard, [(active, items[first:stop], seeds[first:stop], first)
-                                                 for first, stop in ranges],
-                               on_done=lambda: bar.update(next(sizes)))
+            parts = runner.map(
+                _evaluate_shard,
+                [(active, items[first:stop], seeds[first:stop], first) for first, stop in ranges],
+                on_done=lambda: bar.update(next(sizes)),
+            )
         for rows in parts:
             records.extend(rows)
-    return Evaluation(name=label, agents=list(active), records=records, skipped=skipped, suite=suite,
-                      wall_seconds=time.perf_counter() - start)
+    return Evaluation(
+        name=label,
+        agents=list(active),
+        records=records,
+        skipped=skipped,
+        suite=suite,
+        wall_seconds=time.perf_counter() - start,
+    )
 
 
 # --- the command line (pin-env evaluate) --------------------------------------------------------
@@ -565,7 +696,7 @@ def suites_from_args(args) -> list[Suite]:
         names = ["results"]
     wanted: list[str] = []
     for name in names:
-        for n in (RESULTS_SUITES if name == "results" else [name]):
+        for n in RESULTS_SUITES if name == "results" else [name]:
             if n not in SUITES:
                 raise ValidationError("--suite", repr(n), f"one of {list(SUITES)} or 'results'")
             if n not in wanted:
@@ -576,8 +707,16 @@ def suites_from_args(args) -> list[Suite]:
         out.append(generated_suite("custom", spec, count or 200, 0 if seed is None else seed, "Scenarios of --spec"))
     if args.scenario is not None:
         periods = args.periods if args.periods is not None else (0.1, 10.0)
-        out.append(period_sweep_suite("sweep", args.scenario, periods, count or 200, 0 if seed is None else seed,
-                                      f"{args.scenario} across T in [{periods[0]:g}, {periods[1]:g}]"))
+        out.append(
+            period_sweep_suite(
+                "sweep",
+                args.scenario,
+                periods,
+                count or 200,
+                0 if seed is None else seed,
+                f"{args.scenario} across T in [{periods[0]:g}, {periods[1]:g}]",
+            )
+        )
     return out
 
 
@@ -608,8 +747,15 @@ def run_cli(args) -> int:
         print(report.pairs_table(pairs))
     elapsed = time.perf_counter() - total
     if args.out is not None:
-        written = report.write_report(results, args.out, plots=not args.no_plots, wall_seconds=elapsed,
-                                      workers=workers, command=_command_line(args), pairs=pairs)
+        written = report.write_report(
+            results,
+            args.out,
+            plots=not args.no_plots,
+            wall_seconds=elapsed,
+            workers=workers,
+            command=_command_line(args),
+            pairs=pairs,
+        )
         print("\nwrote " + ", ".join(str(p) for p in written))
     return 0
 
@@ -635,8 +781,11 @@ def _pair_agent(text: str):
 
         agent = GraphNetAgent(graph, name=name)
         if agent.policy.controllers not in (0, 2):
-            raise ValidationError("--pair-policy", repr(text), "a graph network for k = 2 (its model plays "
-                                  f"{agent.policy.controllers} controllers)")
+            raise ValidationError(
+                "--pair-policy",
+                repr(text),
+                f"a graph network for k = 2 (its model plays {agent.policy.controllers} controllers)",
+            )
         return name, agent
     file = Path(path)
     if file.is_dir():
@@ -646,8 +795,11 @@ def _pair_agent(text: str):
     model = load_model(PPO, file)
     spec = getattr(model.policy, "obs_spec", None)
     if spec is None or not (spec.budget or spec.controllers == 2):
-        raise ValidationError("--pair-policy", repr(text), "a NodeScoringPolicy trained on PinningBudget-v0 or on "
-                              "multi_pinning-v0 with 2 controllers")
+        raise ValidationError(
+            "--pair-policy",
+            repr(text),
+            "a NodeScoringPolicy trained on PinningBudget-v0 or on multi_pinning-v0 with 2 controllers",
+        )
     return name, (MultiControllerAgent(model, name=name) if spec.controllers else NodeScoringAgent(model, name=name))
 
 
@@ -664,10 +816,19 @@ def evaluate_pairs(policies: Sequence[str], count: int) -> dict:
     if len(scorers) != len(policies):
         raise ValidationError("--pair-policy", list(policies), "NAME=PATH entries with different names")
     rows = compare_sets(scenarios, 2, PAIR_GAIN, heuristics, scorers=scorers)
-    title = (f"k = 2 pins (w = {PAIR_GAIN:g}) against the exact best pair, directed Erdős–Rényi N = 10, "
-             f"p = 4, T ~ U[0.5, 8]")
-    return {"title": title, "count": count, "seed": PAIR_SEED, "gain": PAIR_GAIN, "spec": SPEC,
-            "results": rows, "policies": list(policies), "wall_seconds": time.perf_counter() - start}
+    title = (
+        f"k = 2 pins (w = {PAIR_GAIN:g}) against the exact best pair, directed Erdős–Rényi N = 10, p = 4, T ~ U[0.5, 8]"
+    )
+    return {
+        "title": title,
+        "count": count,
+        "seed": PAIR_SEED,
+        "gain": PAIR_GAIN,
+        "spec": SPEC,
+        "results": rows,
+        "policies": list(policies),
+        "wall_seconds": time.perf_counter() - start,
+    }
 
 
 def _command_line(args) -> str:
@@ -677,10 +838,16 @@ def _command_line(args) -> str:
     parts = ["python -m training.evaluate"]
     for name in args.suite or []:
         parts += ["--suite", name]
-    for flag, value in (("--count", args.count), ("--seed", args.seed), ("--spec", args.spec),
-                        ("--scenario", args.scenario), ("--agents", args.agents), ("--workers", args.workers),
-                        ("--backend", getattr(args, "backend", None)),
-                        ("--ray-address", getattr(args, "ray_address", None))):
+    for flag, value in (
+        ("--count", args.count),
+        ("--seed", args.seed),
+        ("--spec", args.spec),
+        ("--scenario", args.scenario),
+        ("--agents", args.agents),
+        ("--workers", args.workers),
+        ("--backend", getattr(args, "backend", None)),
+        ("--ray-address", getattr(args, "ray_address", None)),
+    ):
         if value is not None:
             parts += [flag, str(value)]
     if args.periods is not None:

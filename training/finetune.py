@@ -57,25 +57,45 @@ def _read_csv(path: Path) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
-def merged_eval_rows(pretrain_csv: Path, ppo_csv: Path, pretrain_seconds: float,
-                     baseline: dict | None = None) -> list[dict]:
+def merged_eval_rows(
+    pretrain_csv: Path, ppo_csv: Path, pretrain_seconds: float, baseline: dict | None = None
+) -> list[dict]:
     """The pretraining rows, then the PPO rows in the same columns (``samples``: env steps after
     pretraining's samples; ``seconds``: wall time since PPO started plus the pretraining time); ``baseline``
     (the pretrained network on PPO's evaluation seeds) is PPO's step-0 row."""
     rows = _read_csv(pretrain_csv) if pretrain_csv.exists() else []
     base = int(rows[-1]["samples"]) if rows else 0
     if baseline is not None:
-        rows.append({"phase": "ppo", "step": 0, "samples": base, "seconds": pretrain_seconds,
-                     "top1": baseline["top1"], "within_1pct": "", "normalized_regret": baseline["normalized_regret"],
-                     "median_normalized_regret": "", "loss": ""})
+        rows.append(
+            {
+                "phase": "ppo",
+                "step": 0,
+                "samples": base,
+                "seconds": pretrain_seconds,
+                "top1": baseline["top1"],
+                "within_1pct": "",
+                "normalized_regret": baseline["normalized_regret"],
+                "median_normalized_regret": "",
+                "loss": "",
+            }
+        )
     if ppo_csv.exists():
         ppo = _read_csv(ppo_csv)
         t0 = float(ppo[0]["wall_time"]) if ppo else 0.0
         for r in ppo:
-            rows.append({"phase": "ppo", "step": r["timesteps"], "samples": base + int(r["timesteps"]),
-                         "seconds": round(pretrain_seconds + float(r["wall_time"]) - t0, 1), "top1": r["top1"],
-                         "within_1pct": "", "normalized_regret": r["normalized_regret"],
-                         "median_normalized_regret": "", "loss": ""})
+            rows.append(
+                {
+                    "phase": "ppo",
+                    "step": r["timesteps"],
+                    "samples": base + int(r["timesteps"]),
+                    "seconds": round(pretrain_seconds + float(r["wall_time"]) - t0, 1),
+                    "top1": r["top1"],
+                    "within_1pct": "",
+                    "normalized_regret": r["normalized_regret"],
+                    "median_normalized_regret": "",
+                    "loss": "",
+                }
+            )
     return rows
 
 
@@ -109,18 +129,37 @@ def main(argv: list[str] | None = None) -> int:
     if multi:  # the controllers and rounds of the env section
         env_kwargs = section["env_kwargs"]
         k, rounds = int(env_kwargs.get("num_controllers", 2)), int(env_kwargs.get("rounds", 1))
-        section["policy_kwargs"] = (f"dict(pretrained={str(pre / 'model.pt')!r}, controllers={k}, "
-                                    f"rounds={rounds}, temperature=0.25)")
+        section["policy_kwargs"] = (
+            f"dict(pretrained={str(pre / 'model.pt')!r}, controllers={k}, rounds={rounds}, temperature=0.25)"
+        )
         extra = {"k": k, "controllers": k, "rounds": rounds}
     else:
         section["policy_kwargs"] = f"dict(pretrained={str(pre / 'model.pt')!r}, budget={budget})"
         extra = {"k": 2 if budget else meta.get("k", 1)}
     conf = out / "ppo_conf.yml"
     conf.write_text(yaml.safe_dump({args.env: section}, sort_keys=False))
-    cmd = ["--algo", "ppo", "--env", args.env, "--conf-file", str(conf), "--timesteps", str(args.timesteps),
-           "--seed", str(args.seed), "--out", str(out / "ppo"), "--eval-freq", str(args.eval_freq),
-           "--eval-episodes", str(args.eval_episodes), "--env-kwargs", args.env_kwargs,
-           "--checkpoint-freq", str(args.eval_freq)]
+    cmd = [
+        "--algo",
+        "ppo",
+        "--env",
+        args.env,
+        "--conf-file",
+        str(conf),
+        "--timesteps",
+        str(args.timesteps),
+        "--seed",
+        str(args.seed),
+        "--out",
+        str(out / "ppo"),
+        "--eval-freq",
+        str(args.eval_freq),
+        "--eval-episodes",
+        str(args.eval_episodes),
+        "--env-kwargs",
+        args.env_kwargs,
+        "--checkpoint-freq",
+        str(args.eval_freq),
+    ]
     if args.max_seconds is not None:
         cmd += ["--max-seconds", str(args.max_seconds)]
     if args.resume:
@@ -142,12 +181,17 @@ def main(argv: list[str] | None = None) -> int:
         w = csv.DictWriter(fh, fieldnames=EVAL_FIELDS)
         w.writeheader()
         w.writerows(rows)
-    info = {"command": "python -m training.finetune " + " ".join(sys.argv[1:] if argv is None else argv),
-            "pretrain": pre_info, "ppo": ppo_info,
-            "train_seconds_total": round(pre_info["train_seconds_total"] + ppo_info["train_seconds_total"], 1)}
+    info = {
+        "command": "python -m training.finetune " + " ".join(sys.argv[1:] if argv is None else argv),
+        "pretrain": pre_info,
+        "ppo": ppo_info,
+        "train_seconds_total": round(pre_info["train_seconds_total"] + ppo_info["train_seconds_total"], 1),
+    }
     atomic_write_text(out / "run.json", json.dumps(info, indent=2) + "\n")
-    print(f"saved {out / 'model.pt'} (pretraining {pre_info['train_seconds_total']:.0f} s + PPO "
-          f"{ppo_info['train_seconds_total']:.0f} s)")
+    print(
+        f"saved {out / 'model.pt'} (pretraining {pre_info['train_seconds_total']:.0f} s + PPO "
+        f"{ppo_info['train_seconds_total']:.0f} s)"
+    )
     return 0
 
 

@@ -17,17 +17,31 @@ MEAN_DEGREE = 3.0
 PERIOD = {"uniform": [0.5, 8.0]}
 GAINS = [1.0, 5.0, 10.0]
 #: ppo-scorer-n10's distribution (the issue's gnn-n10 target).
-N10_SPEC = {"family": "erdos_renyi", "num_nodes": 10, "num_topologies": 4, "edge_prob": 0.3, "directed": True,
-            "period": PERIOD, "gains": GAINS}
+N10_SPEC = {
+    "family": "erdos_renyi",
+    "num_nodes": 10,
+    "num_topologies": 4,
+    "edge_prob": 0.3,
+    "directed": True,
+    "period": PERIOD,
+    "gains": GAINS,
+}
 REVERSING = {"min_re_eig": -0.3, "scale": 1.0}
 POSITIVE = {"min_re_eig": 0.5, "scale": 1.0}
 
 
 def er_spec(N: int, directed: bool = True, **extra) -> dict:
     """Erdős–Rényi at mean degree :data:`MEAN_DEGREE` (edge probability 3 / (N − 1), at most 0.6)."""
-    return {"family": "erdos_renyi", "num_nodes": N, "num_topologies": 4,
-            "edge_prob": round(min(0.6, MEAN_DEGREE / (N - 1)), 6), "directed": directed, "period": PERIOD,
-            "gains": GAINS, **extra}
+    return {
+        "family": "erdos_renyi",
+        "num_nodes": N,
+        "num_topologies": 4,
+        "edge_prob": round(min(0.6, MEAN_DEGREE / (N - 1)), 6),
+        "directed": directed,
+        "period": PERIOD,
+        "gains": GAINS,
+        **extra,
+    }
 
 
 def _family(kind: str, N: int) -> dict:
@@ -37,8 +51,15 @@ def _family(kind: str, N: int) -> dict:
         return er_spec(N, False)
     if kind == "barabasi_albert":
         return {"family": "barabasi_albert", "num_nodes": N, "m": 2, "directed": True, "period": PERIOD, "gains": GAINS}
-    return {"family": "watts_strogatz", "num_nodes": N, "k": 4, "beta": 0.2, "directed": True, "period": PERIOD,
-            "gains": GAINS}
+    return {
+        "family": "watts_strogatz",
+        "num_nodes": N,
+        "k": 4,
+        "beta": 0.2,
+        "directed": True,
+        "period": PERIOD,
+        "gains": GAINS,
+    }
 
 
 def mixed_mixture(count: int = 240, seed: int = 13) -> dict:

@@ -107,7 +107,7 @@ def unpack_records(data) -> list[dict]:
         for key in keys:
             if key + "_offsets" in data:
                 o = data[key + "_offsets"]
-                rec[key] = data[key][o[i]:o[i + 1]]
+                rec[key] = data[key][o[i] : o[i + 1]]
             else:
                 rec[key] = data[key][i]
         out.append(rec)
@@ -145,15 +145,21 @@ def main(argv: list[str] | None = None) -> int:
     from pin_env.scenarios.generate import validate_spec
 
     p = argparse.ArgumentParser(prog="python -m training.label", description=__doc__.split("\n\n")[0])
-    p.add_argument("--spec", required=True, help='a generator spec or {"mixture": [spec, ...]}: a JSON file or '
-                   "inline JSON")
+    p.add_argument(
+        "--spec", required=True, help='a generator spec or {"mixture": [spec, ...]}: a JSON file or inline JSON'
+    )
     p.add_argument("--count", type=int, required=True)
     p.add_argument("--seed", type=int, default=100)
     p.add_argument("--out", required=True)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--shard", type=int, default=SHARD)
-    p.add_argument("--pairs", type=float, default=None, metavar="GAIN",
-                   help="two-pin labels at this gain (every pair's b) instead of single-pin tables")
+    p.add_argument(
+        "--pairs",
+        type=float,
+        default=None,
+        metavar="GAIN",
+        help="two-pin labels at this gain (every pair's b) instead of single-pin tables",
+    )
     args = p.parse_args(argv)
     text = Path(args.spec).read_text() if os.path.exists(args.spec) else args.spec
     spec = json.loads(text)
@@ -164,8 +170,10 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "spec.json").write_text(json.dumps({"spec": spec, "seed": args.seed, "pairs": args.pairs}, indent=2) + "\n")
-    jobs = [(spec, args.seed, s, min(s + args.shard, args.count), out / f"shard-{s // args.shard:05d}.npz", args.pairs)
-            for s in range(0, args.count, args.shard)]
+    jobs = [
+        (spec, args.seed, s, min(s + args.shard, args.count), out / f"shard-{s // args.shard:05d}.npz", args.pairs)
+        for s in range(0, args.count, args.shard)
+    ]
     start = time.perf_counter()
     if args.workers > 1:  # not a multiprocessing.Pool: its daemonic workers may not start the core's own pool
         with ProcessPoolExecutor(args.workers, mp_context=mp.get_context("spawn")) as pool:

@@ -112,13 +112,13 @@ class ObsSpec:
         B, size = obs.shape
         M = self.max_nodes(size)
         g, F, p = self.num_globals, self.num_node_features, self.num_topologies
-        nodes = obs[:, g:g + M * F].reshape(B, M, F)
-        adjacency = obs[:, g + M * F:g + M * F + p * M * M].reshape(B, p, M, M)
+        nodes = obs[:, g : g + M * F].reshape(B, M, F)
+        adjacency = obs[:, g + M * F : g + M * F + p * M * M].reshape(B, p, M, M)
         return obs[:, :g], nodes, adjacency
 
     def agent_id(self, obs):
         """The one-hot agent id (B, k) of a batch of multi-controller observations."""
-        return obs[:, obs.shape[1] - self.controllers:]
+        return obs[:, obs.shape[1] - self.controllers :]
 
     # global entries
     def period_index(self) -> int:
@@ -176,8 +176,7 @@ def candidate_speeds(row: np.ndarray, spec: ObsSpec) -> np.ndarray:
     for g in range(G):
         w[np.arange(N) * G + g, np.arange(N)] += gains[g]  # row i G + g: S ∪ {i} at gain g (last row: S)
     systems = [SwitchedSystem(A, coupling, r, laps, dwell=dwell, check_assumption=False)]
-    systems += [SwitchedSystem(A, coupling, r, laps[k:k + 1], dwell=[1.0], check_assumption=False)
-                for k in range(p)]
+    systems += [SwitchedSystem(A, coupling, r, laps[k : k + 1], dwell=[1.0], check_assumption=False) for k in range(p)]
     out = np.empty((p + 1, M, G))
     for s, system in enumerate(systems):
         b = average_speeds_of(system, w)
@@ -245,8 +244,9 @@ class NodeScorer(nn.Module):
         self.embed = nn.Sequential(nn.Linear(self.input_dim, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh())
         # one output per controller in the multi-controller env (the agent id picks it): a shared trunk
         # with separately initialised heads, so that identical controllers can learn different roles
-        self.score = nn.Sequential(nn.Linear(3 * hidden, hidden), nn.Tanh(),
-                                   nn.Linear(hidden, max(1, spec.controllers)))
+        self.score = nn.Sequential(
+            nn.Linear(3 * hidden, hidden), nn.Tanh(), nn.Linear(hidden, max(1, spec.controllers))
+        )
         self.critic = nn.Sequential(nn.Linear(2 * hidden, hidden), nn.Tanh())
         self.latent_dim_vf = hidden
         self.latent_dim_pi = 1  # set by the policy to the number of logits
@@ -263,7 +263,7 @@ class NodeScorer(nn.Module):
         valid_node = real & ~pinned
         realf = real.to(obs.dtype)
         n_real = realf.sum(dim=1, keepdim=True).clamp(min=1)
-        ins, outs = nodes[:, :, 1:1 + p], nodes[:, :, 1 + p:1 + 2 * p]
+        ins, outs = nodes[:, :, 1 : 1 + p], nodes[:, :, 1 + p : 1 + 2 * p]
         mean_deg = (ins * realf[..., None]).sum(dim=1, keepdim=True) / n_real[..., None]
         scale = mean_deg.clamp(min=1e-6)
         node_feats = [ins / scale, outs / scale, (ins <= 1e-9).to(obs.dtype)]
@@ -287,7 +287,7 @@ class NodeScorer(nn.Module):
             speeds = th.as_tensor(memo(obs.detach().cpu().numpy(), spec), dtype=obs.dtype, device=obs.device)
             avg = speeds[:, 0]
         else:
-            avg = nodes[:, :, 1 + 2 * p:1 + 2 * p + G]
+            avg = nodes[:, :, 1 + 2 * p : 1 + 2 * p + G]
         mn, sd = _masked_stats(avg, valid, (1, 2))
         sd = sd.clamp(min=1e-6)
         speed_x = [(avg - mn) / sd, th.tanh((avg - mn) / mn.abs().clamp(min=1e-6))]
@@ -316,9 +316,15 @@ class NodeScorer(nn.Module):
         if spec.controllers:
             glob_x.append(spec.agent_id(obs))
         glob_x = th.cat(glob_x, dim=-1)
-        x = th.cat([node_x[:, :, None, :].expand(B, M, G, node_x.shape[-1]), speed_x,
-                    gain_x[:, None, :, :].expand(B, M, G, 2),
-                    glob_x[:, None, None, :].expand(B, M, G, glob_x.shape[-1])], dim=-1)
+        x = th.cat(
+            [
+                node_x[:, :, None, :].expand(B, M, G, node_x.shape[-1]),
+                speed_x,
+                gain_x[:, None, :, :].expand(B, M, G, 2),
+                glob_x[:, None, None, :].expand(B, M, G, glob_x.shape[-1]),
+            ],
+            dim=-1,
+        )
         return x, valid
 
     def _embed(self, obs: th.Tensor):
@@ -349,7 +355,7 @@ class NodeScorer(nn.Module):
         out = self.score(th.cat([h, ctx[:, None, None, :].expand(B, M, G, 2 * H)], dim=-1))
         if not self.spec.controllers:
             return out.squeeze(-1)
-        agent = x[:, :1, :1, -self.spec.controllers:]  # (B, 1, 1, k)
+        agent = x[:, :1, :1, -self.spec.controllers :]  # (B, 1, 1, k)
         return (out * agent).sum(dim=-1)
 
     def _logits(self, s: th.Tensor) -> th.Tensor:
@@ -389,9 +395,21 @@ class NodeScoringPolicy(ActorCriticPolicy):
         Include the per-topology average speeds (memoised core calls).
     """
 
-    def __init__(self, observation_space, action_space, lr_schedule, num_topologies: int = 4, state_dim: int = 2,
-                 num_gains: int = 3, budget: bool = False, hidden: int = 64, topology_features: bool = True,
-                 controllers: int = 0, multi_round: bool = False, **kwargs):
+    def __init__(
+        self,
+        observation_space,
+        action_space,
+        lr_schedule,
+        num_topologies: int = 4,
+        state_dim: int = 2,
+        num_gains: int = 3,
+        budget: bool = False,
+        hidden: int = 64,
+        topology_features: bool = True,
+        controllers: int = 0,
+        multi_round: bool = False,
+        **kwargs,
+    ):
         self.obs_spec = ObsSpec(num_topologies, state_dim, num_gains, budget, controllers, multi_round)
         self.hidden = hidden
         self.topology_features = topology_features
@@ -403,8 +421,9 @@ class NodeScoringPolicy(ActorCriticPolicy):
         elif isinstance(action_space, spaces.Discrete) and int(action_space.n) == M * num_gains:
             self.action_mode, self.num_logits = "flat", M * num_gains
         else:
-            raise ValueError(f"action space {action_space} is not Discrete({M * num_gains}) nor "
-                             f"MultiDiscrete([{M}, {num_gains}])")
+            raise ValueError(
+                f"action space {action_space} is not Discrete({M * num_gains}) nor MultiDiscrete([{M}, {num_gains}])"
+            )
         kwargs.setdefault("ortho_init", False)
         super().__init__(observation_space, action_space, lr_schedule, **kwargs)
 
@@ -423,28 +442,53 @@ class NodeScoringPolicy(ActorCriticPolicy):
     def _get_constructor_parameters(self) -> dict:
         data = super()._get_constructor_parameters()
         s = self.obs_spec
-        data.update(num_topologies=s.num_topologies, state_dim=s.state_dim, num_gains=s.num_gains,
-                    budget=s.budget, hidden=self.hidden, topology_features=self.topology_features,
-                    controllers=s.controllers, multi_round=s.multi_round)
+        data.update(
+            num_topologies=s.num_topologies,
+            state_dim=s.state_dim,
+            num_gains=s.num_gains,
+            budget=s.budget,
+            hidden=self.hidden,
+            topology_features=self.topology_features,
+            controllers=s.controllers,
+            multi_round=s.multi_round,
+        )
         return data
 
 
 # --- an agent that applies a trained scorer to any N ---------------------------------------------------
-def observation_for(system: SwitchedSystem, period: float, gains: Sequence[float], spectral: bool = True,
-                    pinned: Sequence[int] = (), picks_left: float | None = None) -> np.ndarray:
+def observation_for(
+    system: SwitchedSystem,
+    period: float,
+    gains: Sequence[float],
+    spectral: bool = True,
+    pinned: Sequence[int] = (),
+    picks_left: float | None = None,
+) -> np.ndarray:
     """The flat observation of ``Pinning-v0`` (or, with ``picks_left``, ``PinningBudget-v0``) for one
     scenario, padded to exactly N nodes (built by the environments' own layout)."""
     from pin_env.envs.common import ObservationLayout
     from pin_env.scenarios.generate import SpecLimits
 
     N = system.num_nodes
-    limits = SpecLimits(max_nodes=N, num_topologies=system.num_topologies, state_dim=system.state_dim,
-                        weight_max=max(float(system.adjacency.max()), 1.0), period=(period, period),
-                        r=(system.r, system.r), A_bound=float(np.abs(system.A).max()) + 1.0,
-                        coupling_bound=float(np.abs(system.coupling).max()) + 1.0)
+    limits = SpecLimits(
+        max_nodes=N,
+        num_topologies=system.num_topologies,
+        state_dim=system.state_dim,
+        weight_max=max(float(system.adjacency.max()), 1.0),
+        period=(period, period),
+        r=(system.r, system.r),
+        A_bound=float(np.abs(system.A).max()) + 1.0,
+        coupling_bound=float(np.abs(system.coupling).max()) + 1.0,
+    )
     budget = picks_left is not None
-    layout = ObservationLayout(limits, N, tuple(float(g) for g in gains), spectral,
-                               ("picks_left",) if budget else (), ("pinned",) if budget else ())
+    layout = ObservationLayout(
+        limits,
+        N,
+        tuple(float(g) for g in gains),
+        spectral,
+        ("picks_left",) if budget else (),
+        ("pinned",) if budget else (),
+    )
     parts = layout.static_parts(system, period)
     if budget:
         parts["globals"][-1] = picks_left
@@ -522,13 +566,16 @@ class MultiControllerAgent:
         self.model = _load_ppo(model)
         spec = self.model.policy.obs_spec
         if not spec.controllers:
-            raise ValueError("MultiControllerAgent needs a policy trained on pin_env/multi_pinning-v0 "
-                             f"(its ObsSpec has controllers = 0: {spec})")
+            raise ValueError(
+                "MultiControllerAgent needs a policy trained on pin_env/multi_pinning-v0 "
+                f"(its ObsSpec has controllers = 0: {spec})"
+            )
         self.k = spec.controllers
         self.rounds = int(rounds) if rounds is not None else (2 if spec.multi_round else 1)
         if spec.multi_round != (self.rounds > 1):
-            raise ValueError(f"rounds = {self.rounds} does not match the policy's layout (multi_round = "
-                             f"{spec.multi_round})")
+            raise ValueError(
+                f"rounds = {self.rounds} does not match the policy's layout (multi_round = {spec.multi_round})"
+            )
         if name:
             self.name = name
 

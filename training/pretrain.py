@@ -22,8 +22,17 @@ from pathlib import Path
 
 import numpy as np
 
-EVAL_FIELDS = ["phase", "step", "samples", "seconds", "top1", "within_1pct", "normalized_regret",
-               "median_normalized_regret", "loss"]
+EVAL_FIELDS = [
+    "phase",
+    "step",
+    "samples",
+    "seconds",
+    "top1",
+    "within_1pct",
+    "normalized_regret",
+    "median_normalized_regret",
+    "loss",
+]
 
 
 def oracle_metrics(scores: np.ndarray, speeds: np.ndarray) -> dict[str, float]:
@@ -39,9 +48,12 @@ def oracle_metrics(scores: np.ndarray, speeds: np.ndarray) -> dict[str, float]:
     b_star = np.nanmin(flat_b, axis=1)
     scale = np.maximum(np.abs(b_star), 1e-12)
     reg = (b - b_star) / scale
-    return {"top1": float(np.mean(b <= b_star + AGREE_RTOL * np.maximum(1.0, np.abs(b_star)))),
-            "within_1pct": float(np.mean(b - b_star <= 0.01 * np.abs(b_star))),
-            "normalized_regret": float(reg.mean()), "median_normalized_regret": float(np.median(reg))}
+    return {
+        "top1": float(np.mean(b <= b_star + AGREE_RTOL * np.maximum(1.0, np.abs(b_star)))),
+        "within_1pct": float(np.mean(b - b_star <= 0.01 * np.abs(b_star))),
+        "normalized_regret": float(reg.mean()),
+        "median_normalized_regret": float(np.median(reg)),
+    }
 
 
 def epoch_order(records: list[dict], batch: int, rng: np.random.Generator, chunk: int = 16) -> np.ndarray:
@@ -52,7 +64,7 @@ def epoch_order(records: list[dict], batch: int, rng: np.random.Generator, chunk
     for s in range(0, len(order), batch * chunk):
         part = slice(s, s + batch * chunk)
         order[part] = order[part][np.argsort(sizes[part], kind="stable")]
-    batches = [order[s:s + batch] for s in range(0, len(order) - batch + 1, batch)]
+    batches = [order[s : s + batch] for s in range(0, len(order) - batch + 1, batch)]
     return np.concatenate([batches[i] for i in rng.permutation(len(batches))]) if batches else order
 
 
@@ -62,7 +74,7 @@ def evaluate(net, records, rotations: int = 1, batch: int = 256) -> dict[str, fl
 
     rows = []
     for s in range(0, len(records), batch):
-        b = batch_from_records(records[s:s + batch])
+        b = batch_from_records(records[s : s + batch])
         m = oracle_metrics(predict_scores(net, b, rotations), b.speeds)
         rows.append((m, len(b)))
     n = sum(c for _, c in rows)
@@ -103,8 +115,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-every", type=float, default=60.0, help="seconds between evaluations")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--init", default=None, help="start from this model.pt's weights (same parameter shapes; "
-                   "--config may change flags such as marker_gain_from_head)")
+    p.add_argument(
+        "--init",
+        default=None,
+        help="start from this model.pt's weights (same parameter shapes; "
+        "--config may change flags such as marker_gain_from_head)",
+    )
     p.add_argument("--resume", action="store_true")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
@@ -143,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
         (out / "eval.csv").unlink()
     writer = SummaryWriter(str(out / "tb"))
     order = epoch_order(train, args.batch, np.random.default_rng([args.seed, state["epoch"]]))
-    pos = (state["samples"] % max(1, len(train)))
+    pos = state["samples"] % max(1, len(train))
 
     def checkpoint() -> None:
         payload = {"net": net.state_dict(), "opt": opt.state_dict(), "state": dict(state)}
@@ -152,8 +168,14 @@ def main(argv: list[str] | None = None) -> int:
     def do_eval(loss: float) -> dict:
         m = evaluate(net, val)
         net.train()
-        row = {"phase": "pretrain", "step": state["step"], "samples": state["samples"],
-               "seconds": round(state["seconds"], 1), "loss": round(loss, 5), **{k: round(v, 5) for k, v in m.items()}}
+        row = {
+            "phase": "pretrain",
+            "step": state["step"],
+            "samples": state["samples"],
+            "seconds": round(state["seconds"], 1),
+            "loss": round(loss, 5),
+            **{k: round(v, 5) for k, v in m.items()},
+        }
         append_eval(out / "eval.csv", row)
         for k, v in m.items():
             writer.add_scalar(f"pretrain/{k}", v, state["samples"])
@@ -171,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
             state["epoch"] += 1
             order = epoch_order(train, args.batch, np.random.default_rng([args.seed, state["epoch"]]))
             pos = 0
-        recs = [train[i] for i in order[pos:pos + args.batch]]
+        recs = [train[i] for i in order[pos : pos + args.batch]]
         pos += args.batch
         t = to_tensors(batch_from_records(recs))
         valid = t["node_mask"][:, :, None] & t["gain_mask"][:, None, :] & ~th.isnan(t["speeds"])
@@ -199,19 +221,37 @@ def main(argv: list[str] | None = None) -> int:
     checkpoint()
     final_tta = evaluate(net, val, rotations=args.rotations)
     k = 2 if any(s.get("pairs") for s in specs) else 1  # pair labels: a greedy two-pin model
-    meta = {"spec": specs[0]["spec"] if len(specs) == 1 else [s["spec"] for s in specs], "k": k,
-            "rotations": args.rotations, "trained_on": "supervised oracle labels"}
+    meta = {
+        "spec": specs[0]["spec"] if len(specs) == 1 else [s["spec"] for s in specs],
+        "k": k,
+        "rotations": args.rotations,
+        "trained_on": "supervised oracle labels",
+    }
     save_model(out / "model.pt", net, meta)
-    info = {"command": "python -m training.pretrain " + " ".join(sys.argv[1:] if argv is None else argv),
-            "phase": "pretrain", "labels": folders, "label_specs": specs, "train_scenarios": len(train),
-            "val_scenarios": len(val), "config": config.to_dict(), "batch": args.batch, "lr": args.lr,
-            "steps": state["step"], "samples": state["samples"], "epochs": round(state["samples"] / len(train), 2),
-            "train_seconds_total": round(state["seconds"], 1), "threads": args.threads,
-            "final_eval": final, "final_eval_rotations": {"rotations": args.rotations, **final_tta},
-            "versions": package_versions()}
+    info = {
+        "command": "python -m training.pretrain " + " ".join(sys.argv[1:] if argv is None else argv),
+        "phase": "pretrain",
+        "labels": folders,
+        "label_specs": specs,
+        "train_scenarios": len(train),
+        "val_scenarios": len(val),
+        "config": config.to_dict(),
+        "batch": args.batch,
+        "lr": args.lr,
+        "steps": state["step"],
+        "samples": state["samples"],
+        "epochs": round(state["samples"] / len(train), 2),
+        "train_seconds_total": round(state["seconds"], 1),
+        "threads": args.threads,
+        "final_eval": final,
+        "final_eval_rotations": {"rotations": args.rotations, **final_tta},
+        "versions": package_versions(),
+    }
     atomic_write_text(out / "run.json", json.dumps(info, indent=2) + "\n")
-    print(f"saved {out / 'model.pt'}: held-out top-1 {final['top1']:.3f} "
-          f"({final_tta['top1']:.3f} with {args.rotations} rotations)")
+    print(
+        f"saved {out / 'model.pt'}: held-out top-1 {final['top1']:.3f} "
+        f"({final_tta['top1']:.3f} with {args.rotations} rotations)"
+    )
     return 0
 
 

@@ -94,11 +94,21 @@ def plot_regret(results: Sequence[Evaluation], path: str | Path) -> Path:
         pos = np.arange(len(names))[::-1]
         import inspect
 
-        horizontal = ({"orientation": "horizontal"} if "orientation" in inspect.signature(ax.boxplot).parameters
-                      else {"vert": False})  # matplotlib < 3.10 has only vert
-        box = ax.boxplot(data, positions=pos, widths=0.6, patch_artist=True, showfliers=True, **horizontal,
-                         flierprops={"marker": ".", "markersize": 3, "alpha": 0.5},
-                         medianprops={"color": "black"})
+        horizontal = (
+            {"orientation": "horizontal"}
+            if "orientation" in inspect.signature(ax.boxplot).parameters
+            else {"vert": False}
+        )  # matplotlib < 3.10 has only vert
+        box = ax.boxplot(
+            data,
+            positions=pos,
+            widths=0.6,
+            patch_artist=True,
+            showfliers=True,
+            **horizontal,
+            flierprops={"marker": ".", "markersize": 3, "alpha": 0.5},
+            medianprops={"color": "black"},
+        )
         for patch, a in zip(box["boxes"], names):
             patch.set_facecolor(_style(a, agents)[0])
             patch.set_alpha(0.55)
@@ -118,8 +128,11 @@ def plot_regret(results: Sequence[Evaluation], path: str | Path) -> Path:
             ax.legend(loc="lower right", fontsize=7)
     for k in range(n, rows * cols):
         axes[k // cols][k % cols].set_visible(False)
-    fig.suptitle("Regret of each agent's choice against the exact oracle (0 = the oracle's speed; "
-                 "box: quartiles, whiskers: 1.5 IQR, ◆ mean)", fontsize=10)
+    fig.suptitle(
+        "Regret of each agent's choice against the exact oracle (0 = the oracle's speed; "
+        "box: quartiles, whiskers: 1.5 IQR, ◆ mean)",
+        fontsize=10,
+    )
     return _save(fig, path)
 
 
@@ -136,9 +149,11 @@ def plot_period_bins(results: Sequence[Evaluation], path: str | Path, bins: int 
     axes = fig.subplots(2, n, squeeze=False, sharex="col")
     for k, result in enumerate(results):
         periods = result.column(result.agents[0], "period")
-        lo, hi = (result.suite.description["spec"]["period"]["log_uniform"]
-                  if result.suite and "log_uniform" in result.suite.description.get("spec", {}).get("period", {})
-                  else (periods.min(), periods.max()))
+        lo, hi = (
+            result.suite.description["spec"]["period"]["log_uniform"]
+            if result.suite and "log_uniform" in result.suite.description.get("spec", {}).get("period", {})
+            else (periods.min(), periods.max())
+        )
         edges = _bins(lo, hi, bins)
         centres = np.sqrt(edges[:-1] * edges[1:])
         which = np.clip(np.searchsorted(edges, periods, side="right") - 1, 0, bins - 1)
@@ -186,8 +201,15 @@ def plot_period_sweep(result: Evaluation, path: str | Path) -> Path:
     grid = np.array([result.column(a, "agrees").astype(float) for a in agents])
     from matplotlib.colors import ListedColormap
 
-    top.pcolormesh(edges, np.arange(len(agents) + 1), grid[::-1], cmap=ListedColormap(["#f2c4c4", "#3a8f3a"]),
-                   vmin=0, vmax=1, shading="flat")
+    top.pcolormesh(
+        edges,
+        np.arange(len(agents) + 1),
+        grid[::-1],
+        cmap=ListedColormap(["#f2c4c4", "#3a8f3a"]),
+        vmin=0,
+        vmax=1,
+        shading="flat",
+    )
     top.set_yticks(np.arange(len(agents)) + 0.5, agents[::-1], fontsize=8)
     top.set_title("green: the agent's choice is as fast as the oracle's (top-1), red: slower", fontsize=9)
     seen: dict[bytes, str] = {}
@@ -199,8 +221,9 @@ def plot_period_sweep(result: Evaluation, path: str | Path) -> Path:
             continue
         twin = seen.setdefault(result.column(a, "nodes").astype(str).tobytes(), a)
         label = a if twin == a else f"{a} (= {twin})"
-        bottom.plot(T, y, color=color, ls=ls, lw=1.4, label=label, marker=marker,
-                    markevery=max(1, len(T) // 12), markersize=4)
+        bottom.plot(
+            T, y, color=color, ls=ls, lw=1.4, label=label, marker=marker, markevery=max(1, len(T) // 12), markersize=4
+        )
     _symlog(bottom.set_yscale)
     _symlog_floor(bottom.set_ylim, [result.column(a, "normalized_regret") for a in agents])
     bottom.set_ylabel("normalized regret (b − b*)/|b*|  (symlog)")
@@ -211,14 +234,23 @@ def plot_period_sweep(result: Evaluation, path: str | Path) -> Path:
     for k, s in enumerate(switches):
         for ax in (top, bottom):
             ax.axvline(s.period, color="black", ls="--", lw=0.9)
-        bottom.annotate(f"{s.period:.4g}: {s.before.nodes[0]} → {s.after.nodes[0]}", (s.period, 0.99 - 0.07 * (k % 3)),
-                        xycoords=("data", "axes fraction"), xytext=(3, 0), textcoords="offset points",
-                        va="top", fontsize=7.5, bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none",
-                                                       "alpha": 0.8})
+        bottom.annotate(
+            f"{s.period:.4g}: {s.before.nodes[0]} → {s.after.nodes[0]}",
+            (s.period, 0.99 - 0.07 * (k % 3)),
+            xycoords=("data", "axes fraction"),
+            xytext=(3, 0),
+            textcoords="offset points",
+            va="top",
+            fontsize=7.5,
+            bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8},
+        )
     bottom.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     name = suite.title if suite else result.name
-    marks = ("dashed: the exact periods where the best node switches (T: old → new)" if switches
-             else "the best pinning does not switch in this range")
+    marks = (
+        "dashed: the exact periods where the best node switches (T: old → new)"
+        if switches
+        else "the best pinning does not switch in this range"
+    )
     fig.suptitle(f"{name}\n{len(T)} periods; {marks}", fontsize=10)
     return _save(fig, path)
 
@@ -272,8 +304,10 @@ def _best_rows(result: Evaluation) -> str:
         return ""
     best = min(rows, key=lambda s: (s["mean_normalized_regret"], -s["top1"]))
     top = max(rows, key=lambda s: (s["top1"], -s["mean_normalized_regret"]))
-    text = (f"Lowest mean normalized regret apart from the oracles: `{best['agent']}` "
-            f"({best['mean_normalized_regret']:.4f}, top-1 {best['top1']:.3f}).")
+    text = (
+        f"Lowest mean normalized regret apart from the oracles: `{best['agent']}` "
+        f"({best['mean_normalized_regret']:.4f}, top-1 {best['top1']:.3f})."
+    )
     if top["agent"] != best["agent"]:
         text += f" Highest top-1: `{top['agent']}` ({top['top1']:.3f})."
     return text
@@ -284,22 +318,35 @@ def _suite_section(result: Evaluation, csv_name: str, figure: str | None) -> str
     d = suite.description if suite else {}
     lines = [f"### {suite.title if suite else result.name}", ""]
     if d.get("kind") == "generated":
-        lines += [f"`{result.name}`: {d['count']} scenarios, seed {d['seed']}; {d['draw']}. Generator spec "
-                  "(`pin_env.scenarios.generate_scenario`; omitted keys take their defaults: A = the paper's A1, "
-                  "Λ = I, r = 1, equal dwell, independent topologies, redrawn until the averaged graph has a "
-                  "directed spanning tree):", "", "```json", json.dumps(d["spec"]), "```", ""]
+        lines += [
+            f"`{result.name}`: {d['count']} scenarios, seed {d['seed']}; {d['draw']}. Generator spec "
+            "(`pin_env.scenarios.generate_scenario`; omitted keys take their defaults: A = the paper's A1, "
+            "Λ = I, r = 1, equal dwell, independent topologies, redrawn until the averaged graph has a "
+            "directed spanning tree):",
+            "",
+            "```json",
+            json.dumps(d["spec"]),
+            "```",
+            "",
+        ]
     elif d.get("kind") == "period_sweep":
-        lines += [f"`{result.name}`: the packaged scenario `{d['scenario']}` at {d['count']} periods; "
-                  f"{d['draw']} (seed {d['seed']}). Gain grid {d['gains']}.", ""]
+        lines += [
+            f"`{result.name}`: the packaged scenario `{d['scenario']}` at {d['count']} periods; "
+            f"{d['draw']} (seed {d['seed']}). Gain grid {d['gains']}.",
+            "",
+        ]
     lines += [result.table(), ""]
     oracle_rows = result.of(result.agents[0]) if result.agents else []
     if oracle_rows and suite is not None:
         top = max(suite.scenarios[0].gains)
         at_top = sum(abs(r["oracle_gain"] - top) <= 1e-12 * top for r in oracle_rows)
-        lines.append(f"The oracle's best gain is the grid's largest (w = {top:g}) in {at_top} of "
-                     f"{len(oracle_rows)} scenarios.")
-    lines.append(f"{_best_rows(result)} Per-scenario records: [`results/{csv_name}`](results/{csv_name}). "
-                 f"Wall time {result.wall_seconds:.1f} s.")
+        lines.append(
+            f"The oracle's best gain is the grid's largest (w = {top:g}) in {at_top} of {len(oracle_rows)} scenarios."
+        )
+    lines.append(
+        f"{_best_rows(result)} Per-scenario records: [`results/{csv_name}`](results/{csv_name}). "
+        f"Wall time {result.wall_seconds:.1f} s."
+    )
     if figure:
         lines += ["", f"![{result.name}](figures/{figure})"]
     return "\n".join(lines) + "\n"
@@ -335,17 +382,19 @@ cost.
 """
 
 
-PAIR_COLUMNS = (("top1", "top-1", ".3f"), ("normalized_regret", "mean (b − b*)/\\|b*\\|", ".4f"),
-                ("median_normalized_regret", "median (b − b*)/\\|b*\\|", ".4f"),
-                ("seconds_per_scenario", "ms / decision", "ms"))
+PAIR_COLUMNS = (
+    ("top1", "top-1", ".3f"),
+    ("normalized_regret", "mean (b − b*)/\\|b*\\|", ".4f"),
+    ("median_normalized_regret", "median (b − b*)/\\|b*\\|", ".4f"),
+    ("seconds_per_scenario", "ms / decision", "ms"),
+)
 
 
 def pairs_table(pairs: dict) -> str:
     """The Markdown table of a k = 2 evaluation (:func:`training.evaluate.evaluate_pairs`), best top-1 first."""
     rows = pairs["results"]
     order = sorted(rows, key=lambda n: (n != "oracle", -rows[n]["top1"], rows[n]["normalized_regret"]))
-    lines = ["| agent | " + " | ".join(h for _, h, _ in PAIR_COLUMNS) + " |",
-             "|:---|" + "---:|" * len(PAIR_COLUMNS)]
+    lines = ["| agent | " + " | ".join(h for _, h, _ in PAIR_COLUMNS) + " |", "|:---|" + "---:|" * len(PAIR_COLUMNS)]
     for name in order:
         cells = []
         for key, _, fmt in PAIR_COLUMNS:
@@ -358,26 +407,42 @@ def pairs_table(pairs: dict) -> str:
 def _pairs_section(pairs: dict, figure: str | None) -> str:
     import json
 
-    lines = [f"## {pairs['title']}", "",
-             f"{pairs['count']} scenarios, scenario i = generate_scenario(spec, numpy.random.default_rng("
-             f"[{pairs['seed']}, i])); both pins at w = {pairs['gain']:g}. The exact best pair "
-             "(`pin_env.core.ranking.best_pinning_set`, all C(10, 2) = 45 pairs) is the oracle; "
-             "`average_system_set` is the pair with the best average-system speed b̄ (all 45 pairs); each graph "
-             "heuristic pins its two top-scored nodes; the policies are "
-             + ", ".join(f"`{t.split('=', 1)[0]}` (`{t.split('=', 1)[1]}`)" for t in pairs["policies"])
-             + " (a `PinningBudget-v0` policy picks greedily, one node per step; the two controllers of a "
-             "`multi_pinning-v0` policy play its rounds and may both pin one node, whose gains then add). "
-             "Top-1: b ≤ b* + 1e-9·max(1, |b*|). Generator spec:", "", "```json", json.dumps(pairs["spec"]),
-             "```", "", pairs_table(pairs), "",
-             f"Wall time {pairs['wall_seconds']:.1f} s. All numbers: [`results/pairs-k2.csv`](results/pairs-k2.csv)."]
+    lines = [
+        f"## {pairs['title']}",
+        "",
+        f"{pairs['count']} scenarios, scenario i = generate_scenario(spec, numpy.random.default_rng("
+        f"[{pairs['seed']}, i])); both pins at w = {pairs['gain']:g}. The exact best pair "
+        "(`pin_env.core.ranking.best_pinning_set`, all C(10, 2) = 45 pairs) is the oracle; "
+        "`average_system_set` is the pair with the best average-system speed b̄ (all 45 pairs); each graph "
+        "heuristic pins its two top-scored nodes; the policies are "
+        + ", ".join(f"`{t.split('=', 1)[0]}` (`{t.split('=', 1)[1]}`)" for t in pairs["policies"])
+        + " (a `PinningBudget-v0` policy picks greedily, one node per step; the two controllers of a "
+        "`multi_pinning-v0` policy play its rounds and may both pin one node, whose gains then add). "
+        "Top-1: b ≤ b* + 1e-9·max(1, |b*|). Generator spec:",
+        "",
+        "```json",
+        json.dumps(pairs["spec"]),
+        "```",
+        "",
+        pairs_table(pairs),
+        "",
+        f"Wall time {pairs['wall_seconds']:.1f} s. All numbers: [`results/pairs-k2.csv`](results/pairs-k2.csv).",
+    ]
     if figure:
         lines += ["", f"![k = 2](figures/{figure})"]
     return "\n".join(lines) + "\n"
 
 
-def write_report(results: Sequence[Evaluation], out: str | Path, *, plots: bool = True, wall_seconds: float = 0.0,
-                 workers: int = 1, command: str = "python -m training.evaluate", pairs: dict | None = None
-                 ) -> list[Path]:
+def write_report(
+    results: Sequence[Evaluation],
+    out: str | Path,
+    *,
+    plots: bool = True,
+    wall_seconds: float = 0.0,
+    workers: int = 1,
+    command: str = "python -m training.evaluate",
+    pairs: dict | None = None,
+) -> list[Path]:
     """Write ``results.md``, the CSVs and (``plots``) the figures under ``out``; returns the paths.
 
     ``pairs`` (from :func:`training.evaluate.evaluate_pairs`) adds a k = 2 section, its CSV and figure."""
@@ -404,15 +469,34 @@ def write_report(results: Sequence[Evaluation], out: str | Path, *, plots: bool 
             if r.agents and r.suite and r.suite.base is not None:
                 figures[r.name] = f"results_{r.name}.png"
                 written.append(plot_period_sweep(r, out / "figures" / figures[r.name]))
-    lines = [INTRO, "Regenerate this file, its CSVs and figures with", "", "```sh", command, "```", "",
-             f"({len(results)} sets, {sum(len(r.suite) if r.suite else 0 for r in results)} scenarios, "
-             f"{wall_seconds:.0f} s wall time with {workers} worker process(es) on {platform.machine()} "
-             f"({_versions()}).)", ""]
+    lines = [
+        INTRO,
+        "Regenerate this file, its CSVs and figures with",
+        "",
+        "```sh",
+        command,
+        "```",
+        "",
+        f"({len(results)} sets, {sum(len(r.suite) if r.suite else 0 for r in results)} scenarios, "
+        f"{wall_seconds:.0f} s wall time with {workers} worker process(es) on {platform.machine()} "
+        f"({_versions()}).)",
+        "",
+    ]
     if len(results) > 1:
-        lines += ["## Summary across the sets", "", "Top-1 agreement with the oracle:", "",
-                  _matrix(results, "top1", ".3f"), "", "Mean normalized regret (b − b*)/|b*|:", "",
-                  _matrix(results, "mean_normalized_regret", ".4f"), "", "All numbers: "
-                  "[`results/summary.csv`](results/summary.csv).", ""]
+        lines += [
+            "## Summary across the sets",
+            "",
+            "Top-1 agreement with the oracle:",
+            "",
+            _matrix(results, "top1", ".3f"),
+            "",
+            "Mean normalized regret (b − b*)/|b*|:",
+            "",
+            _matrix(results, "mean_normalized_regret", ".4f"),
+            "",
+            "All numbers: [`results/summary.csv`](results/summary.csv).",
+            "",
+        ]
     if plots and "results_regret.png" in {p.name for p in written}:
         lines += ["![normalized regret per agent](figures/results_regret.png)", ""]
     if plots and generated:
@@ -422,17 +506,22 @@ def write_report(results: Sequence[Evaluation], out: str | Path, *, plots: bool 
         lines.append(_suite_section(r, csv_names[r.name], figures.get(r.name)))
     if pairs is not None:
         rows = [{"agent": name, **r} for name, r in pairs["results"].items()]
-        written.append(_write_csv(out / "results" / "pairs-k2.csv", rows,
-                                  ("agent", "top1", "normalized_regret", "median_normalized_regret",
-                                   "seconds_per_scenario", "scenarios")))
+        written.append(
+            _write_csv(
+                out / "results" / "pairs-k2.csv",
+                rows,
+                ("agent", "top1", "normalized_regret", "median_normalized_regret", "seconds_per_scenario", "scenarios"),
+            )
+        )
         figure = None
         if plots:
             from training.compare import plot_results
 
             figure = "results_pairs_k2.png"
             path = out / "figures" / figure
-            plot_results(pairs["results"], path, pairs["title"],
-                         highlight=tuple(t.split("=", 1)[0] for t in pairs["policies"]))
+            plot_results(
+                pairs["results"], path, pairs["title"], highlight=tuple(t.split("=", 1)[0] for t in pairs["policies"])
+            )
             written.append(path)
         lines.append(_pairs_section(pairs, figure))
     report = out / "results.md"

@@ -55,16 +55,24 @@ def _masked_parallel_env(**kwargs):
     class MaskInObservation(BaseParallelWrapper):
         def __init__(self, env):
             super().__init__(env)
-            self._spaces = {a: gym.spaces.Dict({
-                "action_mask": gym.spaces.Box(0.0, 1.0, (env.action_space(a).n,), dtype=np.float32),
-                "observations": env.observation_space(a)}) for a in env.possible_agents}
+            self._spaces = {
+                a: gym.spaces.Dict(
+                    {
+                        "action_mask": gym.spaces.Box(0.0, 1.0, (env.action_space(a).n,), dtype=np.float32),
+                        "observations": env.observation_space(a),
+                    }
+                )
+                for a in env.possible_agents
+            }
 
         def observation_space(self, agent):
             return self._spaces[agent]
 
         def _wrap(self, observations, infos):
-            return {a: {"action_mask": np.asarray(infos[a]["action_mask"], dtype=np.float32),
-                        "observations": o} for a, o in observations.items()}
+            return {
+                a: {"action_mask": np.asarray(infos[a]["action_mask"], dtype=np.float32), "observations": o}
+                for a, o in observations.items()
+            }
 
         def reset(self, seed=None, options=None):
             observations, infos = self.env.reset(seed=seed, options=options)
@@ -108,8 +116,12 @@ def build_config(args: argparse.Namespace):
         .api_stack(enable_rl_module_and_learner=True, enable_env_runner_and_connector_v2=True)
         .environment(_register(args.env), env_config={})
         .env_runners(num_env_runners=args.num_env_runners, num_envs_per_env_runner=1)
-        .training(train_batch_size_per_learner=args.batch_size, minibatch_size=min(args.minibatch_size,
-                  args.batch_size), num_epochs=args.epochs, lr=args.lr)
+        .training(
+            train_batch_size_per_learner=args.batch_size,
+            minibatch_size=min(args.minibatch_size, args.batch_size),
+            num_epochs=args.epochs,
+            lr=args.lr,
+        )
         .debugging(seed=args.seed)
     )
     if args.env == "pin_env/multi_pinning-v0":
@@ -118,9 +130,15 @@ def build_config(args: argparse.Namespace):
         from ray.rllib.examples.rl_modules.classes.action_masking_rlm import ActionMaskingTorchRLModule
 
         config = config.multi_agent(policies={SHARED}, policy_mapping_fn=lambda agent_id, *a, **k: SHARED)
-        config = config.rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs={
-            SHARED: RLModuleSpec(module_class=ActionMaskingTorchRLModule,
-                                 model_config={"head_fcnet_hiddens": [64, 64]})}))
+        config = config.rl_module(
+            rl_module_spec=MultiRLModuleSpec(
+                rl_module_specs={
+                    SHARED: RLModuleSpec(
+                        module_class=ActionMaskingTorchRLModule, model_config={"head_fcnet_hiddens": [64, 64]}
+                    )
+                }
+            )
+        )
     return config
 
 
@@ -180,13 +198,20 @@ def _write_json(path: Path, data: dict) -> None:
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m training.rllib", description="PPO on RLlib's new API stack for "
-                                "pin_env/Pinning-v0 or pin_env/multi_pinning-v0, with oracle evaluation.")
+    p = argparse.ArgumentParser(
+        prog="python -m training.rllib",
+        description="PPO on RLlib's new API stack for "
+        "pin_env/Pinning-v0 or pin_env/multi_pinning-v0, with oracle evaluation.",
+    )
     p.add_argument("--env", required=True, choices=sorted(ENVS))
     p.add_argument("--iterations", type=int, required=True, metavar="K", help="training iterations in all")
     p.add_argument("--out", required=True, metavar="DIR")
-    p.add_argument("--ray-address", default=None, metavar="ADDR",
-                   help="join the Ray cluster at HOST:PORT (default: RAY_ADDRESS, else a local Ray)")
+    p.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDR",
+        help="join the Ray cluster at HOST:PORT (default: RAY_ADDRESS, else a local Ray)",
+    )
     p.add_argument("--num-env-runners", type=int, default=1, metavar="R", help="env runner actors (default 1)")
     p.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint")
     p.add_argument("--seed", type=int, default=0)
@@ -197,8 +222,14 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--eval-episodes", type=int, default=50, help="held-out scenarios per evaluation (0: none)")
     p.add_argument("--eval-seed", type=int, default=10**6, help="first seed of the held-out scenarios")
     args = p.parse_args(argv)
-    for name, low in (("iterations", 0), ("num_env_runners", 0), ("batch_size", 1), ("minibatch_size", 1),
-                      ("epochs", 1), ("eval_episodes", 0)):
+    for name, low in (
+        ("iterations", 0),
+        ("num_env_runners", 0),
+        ("batch_size", 1),
+        ("minibatch_size", 1),
+        ("epochs", 1),
+        ("eval_episodes", 0),
+    ):
         if getattr(args, name) < low:
             raise ValidationError("--" + name.replace("_", "-"), getattr(args, name), f"an integer ≥ {low}")
     return args
@@ -223,8 +254,9 @@ def run(args: argparse.Namespace) -> dict:
     eval_kwargs = {"oracle_in_info": True}
     seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
     multi = args.env == "pin_env/multi_pinning-v0"
-    evaluator = OracleEvalCallback(lambda: make_env(args.env, **eval_kwargs), seeds, 1, out / "eval.csv",
-                                   parallel=multi)
+    evaluator = OracleEvalCallback(
+        lambda: make_env(args.env, **eval_kwargs), seeds, 1, out / "eval.csv", parallel=multi
+    )
     evaluator.resume_at(int(progress["env_steps"]))
     with RayBackend(address=args.ray_address, num_cpus=args.num_env_runners + 1):
         algo = build_config(args).build_algo()
@@ -238,12 +270,16 @@ def run(args: argparse.Namespace) -> dict:
             while progress["iterations"] < args.iterations:
                 start = time.perf_counter()
                 result = algo.train()
-                progress = {"iterations": progress["iterations"] + 1,
-                            "env_steps": _env_steps(result) or progress["env_steps"] + args.batch_size}
+                progress = {
+                    "iterations": progress["iterations"] + 1,
+                    "env_steps": _env_steps(result) or progress["env_steps"] + args.batch_size,
+                }
                 _save_atomically(algo, out)
                 _write_json(progress_path, progress)
-                line = f"iteration {progress['iterations']}: {progress['env_steps']} env steps, " \
-                       f"{time.perf_counter() - start:.1f} s"
+                line = (
+                    f"iteration {progress['iterations']}: {progress['env_steps']} env steps, "
+                    f"{time.perf_counter() - start:.1f} s"
+                )
                 if seeds:
                     module = algo.get_module(SHARED if multi else "default_policy")
                     score = evaluator.evaluate(GreedyPolicy(module, progress["env_steps"], action_space))

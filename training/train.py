@@ -37,8 +37,19 @@ from pathlib import Path
 from typing import Any
 
 ALGOS = ("ppo", "a2c", "dqn", "maskable_ppo")
-ZOO_KEYS = {"n_envs", "n_timesteps", "policy", "policy_kwargs", "normalize", "normalize_kwargs", "env_kwargs",
-            "env_wrapper", "callback", "frame_stack", "vec_env_wrapper"}
+ZOO_KEYS = {
+    "n_envs",
+    "n_timesteps",
+    "policy",
+    "policy_kwargs",
+    "normalize",
+    "normalize_kwargs",
+    "env_kwargs",
+    "env_wrapper",
+    "callback",
+    "frame_stack",
+    "vec_env_wrapper",
+}
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
 #: PettingZoo environments, trained through SuperSuit (parameter sharing) instead of ``gym.make``.
 MULTI_AGENT_ENVS = ("pin_env/multi_pinning-v0",)
@@ -87,8 +98,10 @@ def parse_policy_kwargs(text: str | dict | None) -> dict:
     if isinstance(text, dict):
         return text
     if not isinstance(text, str) or len(text) > _KWARGS_MAX_CHARS:
-        raise ValueError(f"policy_kwargs: got {str(text)[:80]!r}; expected a dict or a string "
-                         f"\"dict(...)\" of at most {_KWARGS_MAX_CHARS} characters")
+        raise ValueError(
+            f"policy_kwargs: got {str(text)[:80]!r}; expected a dict or a string "
+            f'"dict(...)" of at most {_KWARGS_MAX_CHARS} characters'
+        )
     import ast
 
     import torch.nn.modules.activation as activations
@@ -97,16 +110,22 @@ def parse_policy_kwargs(text: str | dict | None) -> dict:
 
     def fail(node, why: str):
         snippet = ast.get_source_segment(text, node) if hasattr(node, "lineno") else text
-        raise ValueError(f"policy_kwargs: got {str(snippet)[:80]!r} ({why}); expected literals, dict(...), "
-                         "nn.<activation> or policies.<name>")
+        raise ValueError(
+            f"policy_kwargs: got {str(snippet)[:80]!r} ({why}); expected literals, dict(...), "
+            "nn.<activation> or policies.<name>"
+        )
 
     def value(node, depth: int):
         if depth > _KWARGS_MAX_DEPTH:
             fail(node, "nested too deeply")
         if isinstance(node, ast.Constant) and (node.value is None or isinstance(node.value, (bool, int, float, str))):
             return node.value
-        if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)) \
-                and isinstance(node.operand, ast.Constant) and type(node.operand.value) in (int, float):
+        if (
+            isinstance(node, ast.UnaryOp)
+            and isinstance(node.op, (ast.USub, ast.UAdd))
+            and isinstance(node.operand, ast.Constant)
+            and type(node.operand.value) in (int, float)
+        ):
             return -node.operand.value if isinstance(node.op, ast.USub) else node.operand.value
         if isinstance(node, (ast.List, ast.Tuple)):
             items = [value(e, depth + 1) for e in node.elts]
@@ -129,8 +148,9 @@ def parse_policy_kwargs(text: str | dict | None) -> dict:
     try:
         tree = ast.parse(text.strip(), mode="eval")
     except (SyntaxError, ValueError, RecursionError, MemoryError) as exc:
-        raise ValueError(f"policy_kwargs: got {text[:80]!r} (not parsable: {exc.__class__.__name__}); "
-                         "expected a string \"dict(...)\"") from None
+        raise ValueError(
+            f'policy_kwargs: got {text[:80]!r} (not parsable: {exc.__class__.__name__}); expected a string "dict(...)"'
+        ) from None
     result = value(tree.body, 0)
     if not isinstance(result, dict):
         raise ValueError(f"policy_kwargs: got {text[:80]!r}; expected a dict(...)")
@@ -177,12 +197,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-freq", type=int, default=10_000, help="steps between oracle evaluations (0: none)")
     p.add_argument("--eval-episodes", type=int, default=200, help="held-out scenarios per evaluation")
     p.add_argument("--eval-seed", type=int, default=10**6, help="first seed of the held-out scenarios")
-    p.add_argument("--max-seconds", type=float, default=None,
-                   help="stop training after this many seconds of this session (a checkpoint is written)")
+    p.add_argument(
+        "--max-seconds",
+        type=float,
+        default=None,
+        help="stop training after this many seconds of this session (a checkpoint is written)",
+    )
     p.add_argument("--threads", type=int, default=1, help="torch threads (1: the env uses the other core)")
-    p.add_argument("--env-workers", type=int, default=0,
-                   help="processes stepping the envs (0 or 1: in this process; more: SB3's SubprocVecEnv, "
-                        "or SuperSuit's processes for the multi-controller env)")
+    p.add_argument(
+        "--env-workers",
+        type=int,
+        default=0,
+        help="processes stepping the envs (0 or 1: in this process; more: SB3's SubprocVecEnv, "
+        "or SuperSuit's processes for the multi-controller env)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--verbose", type=int, default=0)
     return p
@@ -204,8 +232,10 @@ def _run_folder(path: Path) -> Path:
         probe.unlink()
     except (OSError, ValueError) as exc:
         why = getattr(exc, "strerror", None) or exc
-        raise _fail(f"--out: got {str(path)[:200]!r} ({exc.__class__.__name__}: {why}); "
-                    "expected a folder that can be created and written") from None
+        raise _fail(
+            f"--out: got {str(path)[:200]!r} ({exc.__class__.__name__}: {why}); "
+            "expected a folder that can be created and written"
+        ) from None
     return path
 
 
@@ -262,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
     short = args.env.split("/")[-1].split("-")[0].lower()
     out = _run_folder(Path(args.out or f"runs/{args.algo}-{short}-s{args.seed}"))
     ckpt_dir = out / "checkpoints"
-    for folder in (out, ckpt_dir):               # what a killed atomic write left behind
+    for folder in (out, ckpt_dir):  # what a killed atomic write left behind
         remove_temporaries(folder)
     try:
         record = latest_checkpoint(ckpt_dir) if args.resume else None
@@ -284,15 +314,23 @@ def main(argv: list[str] | None = None) -> int:
             from stable_baselines3.common.vec_env import SubprocVecEnv
 
             vec_env_cls = SubprocVecEnv
-        venv = make_vec_env(args.env, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs,
-                            vec_env_cls=vec_env_cls,
-                            vec_env_kwargs={"start_method": "fork"} if vec_env_cls is not None else None)
+        venv = make_vec_env(
+            args.env,
+            n_envs=n_envs,
+            seed=args.seed,
+            env_kwargs=env_kwargs,
+            vec_env_cls=vec_env_cls,
+            vec_env_kwargs={"start_method": "fork"} if vec_env_cls is not None else None,
+        )
     if args.resume and record is None:
         print(f"no checkpoint in {ckpt_dir}: starting from scratch")
     if normalize:
         nk = {"norm_reward": False} | (normalize_kwargs if isinstance(normalize_kwargs, dict) else {})
-        venv = load_vecnormalize(record["vecnormalize"], venv) if record and "vecnormalize" in record \
+        venv = (
+            load_vecnormalize(record["vecnormalize"], venv)
+            if record and "vecnormalize" in record
             else VecNormalize(venv, **nk)
+        )
     cls = algo_class(args.algo)
     if record:
         model = load_model(cls, record["model"], env=venv)
@@ -300,8 +338,16 @@ def main(argv: list[str] | None = None) -> int:
             model.load_replay_buffer(record["replay_buffer"])
         print(f"resumed from {record['model']} at {model.num_timesteps} steps")
     else:
-        model = cls(policy, venv, seed=args.seed, device="cpu", tensorboard_log=str(out / "tb"),
-                    policy_kwargs=policy_kwargs, verbose=args.verbose, **hp)
+        model = cls(
+            policy,
+            venv,
+            seed=args.seed,
+            device="cpu",
+            tensorboard_log=str(out / "tb"),
+            policy_kwargs=policy_kwargs,
+            verbose=args.verbose,
+            **hp,
+        )
     remaining = total - int(model.num_timesteps)
 
     clock = SessionClock(out, resume=args.resume)
@@ -316,17 +362,29 @@ def main(argv: list[str] | None = None) -> int:
             make_eval = lambda: multi_pinning.parallel_env(**eval_kwargs)
         else:
             make_eval = lambda: gym.make(args.env, **eval_kwargs)
-        eval_cb = OracleEvalCallback(make_eval, seeds, args.eval_freq, out / "eval.csv",
-                                     masked=args.algo == "maskable_ppo", verbose=1, parallel=multi_agent)
+        eval_cb = OracleEvalCallback(
+            make_eval,
+            seeds,
+            args.eval_freq,
+            out / "eval.csv",
+            masked=args.algo == "maskable_ppo",
+            verbose=1,
+            parallel=multi_agent,
+        )
         callbacks.append(eval_cb)
 
     if args.max_seconds is not None:
         callbacks.append(StopAfterSeconds(args.max_seconds))
     start = time.perf_counter()
     if remaining > 0:
-        model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=record is None,
-                    tb_log_name="run", progress_bar=not args.no_progress)
-    else:                                        # finished already (or --timesteps 0): nothing to train
+        model.learn(
+            remaining,
+            callback=CallbackList(callbacks),
+            reset_num_timesteps=record is None,
+            tb_log_name="run",
+            progress_bar=not args.no_progress,
+        )
+    else:  # finished already (or --timesteps 0): nothing to train
         clock.write()
         if eval_cb is not None:
             eval_cb.resume_at(int(model.num_timesteps))
@@ -339,21 +397,29 @@ def main(argv: list[str] | None = None) -> int:
         eval_cb.evaluate(model)
     elif eval_cb is not None and eval_cb.last is None:
         eval_cb.last = {k: float(v) for k, v in eval_cb.rows()[-1].items() if k != "timesteps"}
-    info = {"command": "python -m training.train " + " ".join(sys.argv[1:] if argv is None else argv),
-            "algo": args.algo, "env": args.env, "env_kwargs": env_kwargs, "seed": args.seed,
-            "timesteps": int(model.num_timesteps),
-            "train_seconds_this_session": round(clock.entry["train_seconds"], 1),
-            "hyperparams": {k: (v if isinstance(v, (int, float, str, bool)) else str(v)) for k, v in hp.items()},
-            "policy": getattr(policy, "__name__", str(policy)), "policy_kwargs": str(policy_kwargs),
-            "versions": package_versions(),
-            "final_eval": eval_cb.last if eval_cb is not None else None}
-    info["train_seconds_total"] = round(clock.total_seconds, 1)   # every session of the run, kills included
+    info = {
+        "command": "python -m training.train " + " ".join(sys.argv[1:] if argv is None else argv),
+        "algo": args.algo,
+        "env": args.env,
+        "env_kwargs": env_kwargs,
+        "seed": args.seed,
+        "timesteps": int(model.num_timesteps),
+        "train_seconds_this_session": round(clock.entry["train_seconds"], 1),
+        "hyperparams": {k: (v if isinstance(v, (int, float, str, bool)) else str(v)) for k, v in hp.items()},
+        "policy": getattr(policy, "__name__", str(policy)),
+        "policy_kwargs": str(policy_kwargs),
+        "versions": package_versions(),
+        "final_eval": eval_cb.last if eval_cb is not None else None,
+    }
+    info["train_seconds_total"] = round(clock.total_seconds, 1)  # every session of the run, kills included
     info["sessions"] = len(clock.sessions)
     atomic_write_text(out / "run.json", json.dumps(info, indent=2) + "\n")
     print(f"saved {out / 'model.zip'} after {model.num_timesteps} steps ({elapsed:.0f} s)")
     if eval_cb is not None and eval_cb.last:
-        print(f"oracle agreement {eval_cb.last['top1']:.3f}, "
-              f"mean normalized regret {eval_cb.last['normalized_regret']:.4f}")
+        print(
+            f"oracle agreement {eval_cb.last['top1']:.3f}, "
+            f"mean normalized regret {eval_cb.last['normalized_regret']:.4f}"
+        )
     return 0
 
 

@@ -38,8 +38,10 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
     from pin_env import __version__
 
-    parser = _Parser(prog="pin-env", description="Find the driver node that makes a periodically "
-                     "switched multi-agent system synchronize fastest.")
+    parser = _Parser(
+        prog="pin-env",
+        description="Find the driver node that makes a periodically switched multi-agent system synchronize fastest.",
+    )
     parser.add_argument("--version", action="version", version=f"pin-env {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
@@ -92,22 +94,30 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _fail("the input is nested too deeply")
         except MemoryError:
             return _fail("the input is too large for this machine's memory")
-        except KeyboardInterrupt:                              # one line, no traceback (Ctrl-C)
+        except KeyboardInterrupt:  # one line, no traceback (Ctrl-C)
             print("pin-env: interrupted", file=sys.stderr)
             return INTERRUPTED
-    for warning in caught:                                    # after the output, one line each
+    for warning in caught:  # after the output, one line each
         print(f"pin-env: warning: {printable(warning.message)}", file=sys.stderr)
     return status
 
 
 def add_backend_arguments(p: argparse.ArgumentParser) -> None:
     """``--backend serial|processes|ray`` and ``--ray-address ADDR`` (see :mod:`pin_env.core.backends`)."""
-    p.add_argument("--backend", choices=("serial", "processes", "ray"), default=None,
-                   help="where the shards run: serial, the local worker processes, or Ray (a local Ray, or the "
-                   "cluster of --ray-address / RAY_ADDRESS); the results are the same")
-    p.add_argument("--ray-address", default=None, metavar="ADDR",
-                   help="with --backend ray: join the Ray cluster at HOST:PORT (default: RAY_ADDRESS, else start "
-                   "a local Ray for this command and stop it after)")
+    p.add_argument(
+        "--backend",
+        choices=("serial", "processes", "ray"),
+        default=None,
+        help="where the shards run: serial, the local worker processes, or Ray (a local Ray, or the "
+        "cluster of --ray-address / RAY_ADDRESS); the results are the same",
+    )
+    p.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDR",
+        help="with --backend ray: join the Ray cluster at HOST:PORT (default: RAY_ADDRESS, else start "
+        "a local Ray for this command and stop it after)",
+    )
 
 
 def backend_from_args(args: argparse.Namespace, workers: int | None = None):

@@ -12,10 +12,13 @@ from pin_env.scenarios.generate import load_spec
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("label", help="label generated scenarios with the exact b of every single-node pinning",
-                       description="Draw C scenarios from a generator spec (scenario i from "
-                       "numpy.random.default_rng([S, i]), the evaluation's stream) and write them with the exact "
-                       "b of every single-node pinning and gain to an .npz file (keys: see docs/labels.md).")
+    p = sub.add_parser(
+        "label",
+        help="label generated scenarios with the exact b of every single-node pinning",
+        description="Draw C scenarios from a generator spec (scenario i from "
+        "numpy.random.default_rng([S, i]), the evaluation's stream) and write them with the exact "
+        "b of every single-node pinning and gain to an .npz file (keys: see docs/labels.md).",
+    )
     p.add_argument("spec", metavar="SPEC", help="a generator spec: a JSON object or a JSON file")
     p.add_argument("--count", type=int, required=True, metavar="C", help="number of scenarios (≥ 1)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the scenario stream (default 0)")
@@ -23,8 +26,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--force", action="store_true", help="replace an existing output file")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_backend_arguments(p)
-    p.add_argument("--jobs", type=int, default=None, metavar="K",
-                   help="with --backend processes/ray: the worker processes / the CPUs of a local Ray")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        metavar="K",
+        help="with --backend processes/ray: the worker processes / the CPUs of a local Ray",
+    )
     p.set_defaults(run=run)
 
 
@@ -34,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValidationError("--count", args.count, "an integer ≥ 1")
     if args.seed < 0:
         raise ValidationError("--seed", args.seed, "an integer ≥ 0")
-    check_output_path(args.out, args.force)          # fail before the work, not after it
+    check_output_path(args.out, args.force)  # fail before the work, not after it
     backend = backend_from_args(args, workers=args.jobs)
     if backend is None:
         data = label_scenarios(spec, args.count, args.seed, progress=not args.no_progress)

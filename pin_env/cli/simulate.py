@@ -20,17 +20,21 @@ from pin_env.errors import ValidationError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("simulate", help="error trajectories e(t) with one node pinned",
-                       description="Simulate the error e(t) = x(t) - c(t) from the paper's initial states "
-                       "with node I pinned; print the norms, the fitted decay rate and b.")
+    p = sub.add_parser(
+        "simulate",
+        help="error trajectories e(t) with one node pinned",
+        description="Simulate the error e(t) = x(t) - c(t) from the paper's initial states "
+        "with node I pinned; print the norms, the fitted decay rate and b.",
+    )
     p.add_argument("scenario", metavar="SCENARIO", help="a scenario file or a packaged name")
     p.add_argument("--node", type=int, required=True, metavar="I", help="the pinned node (0-based)")
     p.add_argument("--gain", type=float, default=None, metavar="W", help="its gain (default: the scenario's first)")
     p.add_argument("--period", type=float, default=None, metavar="T", help="switching period (default: the scenario's)")
     p.add_argument("--t-end", type=float, default=None, metavar="S", help="end time (default: 10 periods)")
     p.add_argument("--samples", type=int, default=601, metavar="K", help="sample times from 0 to S (default 601)")
-    p.add_argument("--method", choices=("expm", "ode"), default="expm",
-                   help="exact matrix exponentials (default) or an ODE solver")
+    p.add_argument(
+        "--method", choices=("expm", "ode"), default="expm", help="exact matrix exponentials (default) or an ODE solver"
+    )
     p.add_argument("--csv", metavar="FILE", default=None, help="write t, the norms and e(t) as CSV to FILE")
     p.add_argument("--plot", metavar="FILE", default=None, help="write the error-norm figure to FILE (.png or .svg)")
     p.set_defaults(run=run)
@@ -47,8 +51,11 @@ def run(args: argparse.Namespace) -> int:
     t_end = as_positive_real(args.t_end, "--t-end") if args.t_end is not None else 10.0 * period
     limit = max_samples(system)
     if not 2 <= args.samples <= limit:
-        raise ValidationError("--samples", args.samples if abs(args.samples) < 10**30 else "a huge integer",
-                              f"an integer from 2 to {limit} (for this system)")
+        raise ValidationError(
+            "--samples",
+            args.samples if abs(args.samples) < 10**30 else "a huge integer",
+            f"an integer from 2 to {limit} (for this system)",
+        )
     if args.plot is not None and Path(args.plot).suffix.lower() not in (".png", ".svg", ".pdf"):
         raise ValidationError("--plot", repr(args.plot), "a file name ending in .png, .svg or .pdf")
     times = np.linspace(0.0, t_end, args.samples)
@@ -59,24 +66,32 @@ def run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         from pin_env.plots import plot_error_norms, save_figure
 
-        fig = plot_error_norms([traj], speeds=[b], ncols=1,
-                               title=f"{printable(scenario.name or args.scenario)}, T = {period:g}")
+        fig = plot_error_norms(
+            [traj], speeds=[b], ncols=1, title=f"{printable(scenario.name or args.scenario)}, T = {period:g}"
+        )
         save_figure(fig, args.plot)
     N = system.num_nodes
     title = printable(scenario.name or args.scenario)
-    print(f"{title}: node {args.node} pinned with gain {gain:g}, T = {period:g}, t in [0, {t_end:g}] "
-          f"({args.samples} samples, {args.method})")
+    print(
+        f"{title}: node {args.node} pinned with gain {gain:g}, T = {period:g}, t in [0, {t_end:g}] "
+        f"({args.samples} samples, {args.method})"
+    )
     print(f"{'t':>10}  " + "  ".join(f"{f'|e_{i}|':>11}" for i in range(N)) + f"  {'|e|':>11}")
     rows = np.unique(np.linspace(0, times.size - 1, min(11, times.size)).round().astype(int))
     for k in rows:
-        print(f"{times[k]:>10.4g}  " + "  ".join(f"{v:>11.4e}" for v in traj.node_norms[k])
-              + f"  {traj.total_norm[k]:>11.4e}")
+        print(
+            f"{times[k]:>10.4g}  "
+            + "  ".join(f"{v:>11.4e}" for v in traj.node_norms[k])
+            + f"  {traj.total_norm[k]:>11.4e}"
+        )
     try:
         rate = f"{traj.decay_rate():.6g}"
     except ValidationError:
         rate = "n/a (norm reached 0)"
-    print(f"b = ln rho(R)/T = {b:.6g}; fitted decay rate of |e| over the second half = {rate}"
-          f" ({'synchronizes' if b < 0 else 'does not synchronize'})")
+    print(
+        f"b = ln rho(R)/T = {b:.6g}; fitted decay rate of |e| over the second half = {rate}"
+        f" ({'synchronizes' if b < 0 else 'does not synchronize'})"
+    )
     written = [f for f in (args.csv, args.plot) if f is not None]
     if written:
         print(f"wrote {', '.join(written)}")

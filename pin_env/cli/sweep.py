@@ -16,20 +16,38 @@ from pin_env.errors import ValidationError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("sweep", help="b of every single-node pinning on a grid of periods",
-                       description="Exact synchronization speed b_i(T) of every single-node pinning for "
-                       "COUNT periods from START to STOP.")
+    p = sub.add_parser(
+        "sweep",
+        help="b of every single-node pinning on a grid of periods",
+        description="Exact synchronization speed b_i(T) of every single-node pinning for "
+        "COUNT periods from START to STOP.",
+    )
     p.add_argument("scenario", metavar="SCENARIO", help="a scenario file or a packaged name")
-    p.add_argument("--periods", required=True, metavar="START:STOP:COUNT",
-                   help="COUNT periods from START to STOP, both included (e.g. 0.1:10:400)")
+    p.add_argument(
+        "--periods",
+        required=True,
+        metavar="START:STOP:COUNT",
+        help="COUNT periods from START to STOP, both included (e.g. 0.1:10:400)",
+    )
     p.add_argument("--log", action="store_true", help="log-spaced periods (default: linear)")
-    p.add_argument("--gain", type=float, action="append", default=None, metavar="W",
-                   help="a pinning gain; repeat for a grid (default: the scenario's gains)")
+    p.add_argument(
+        "--gain",
+        type=float,
+        action="append",
+        default=None,
+        metavar="W",
+        help="a pinning gain; repeat for a grid (default: the scenario's gains)",
+    )
     p.add_argument("--csv", metavar="FILE", default=None, help="write the sweep as CSV to FILE")
     p.add_argument("--plot", metavar="FILE", default=None, help="write the figure to FILE (.png or .svg)")
     add_backend_arguments(p)
-    p.add_argument("--jobs", type=int, default=None, metavar="K",
-                   help="with --backend processes/ray: the worker processes / the CPUs of a local Ray")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        metavar="K",
+        help="with --backend processes/ray: the worker processes / the CPUs of a local Ray",
+    )
     p.add_argument("--no-progress", action="store_true", help="with --backend: no progress bar over tasks")
     p.set_defaults(run=run)
 
@@ -73,19 +91,29 @@ def run(args: argparse.Namespace) -> int:
         from pin_env.core.threshold import switch_period_threshold, switch_periods
         from pin_env.plots import plot_speed_sweep, save_figure
 
-        switches = switch_periods(scenario.system, gains, t_min=periods.min(), t_max=periods.max()).switches \
-            if periods.max() > periods.min() else ()
+        switches = (
+            switch_periods(scenario.system, gains, t_min=periods.min(), t_max=periods.max()).switches
+            if periods.max() > periods.min()
+            else ()
+        )
         T0 = switch_period_threshold(scenario.system, gains).threshold
-        fig = plot_speed_sweep(sweep, period=scenario.period, threshold=T0, switches=switches,
-                               title=f"{printable(scenario.name or args.scenario)}: speed against period",
-                               log_x=True if args.log else None)
+        fig = plot_speed_sweep(
+            sweep,
+            period=scenario.period,
+            threshold=T0,
+            switches=switches,
+            title=f"{printable(scenario.name or args.scenario)}: speed against period",
+            log_x=True if args.log else None,
+        )
         save_figure(fig, args.plot)
     if args.csv is not None or args.plot is not None:
         written = [f for f in (args.csv, args.plot) if f is not None]
         best = sweep.best()
-        print(f"{len(periods)} periods x {sweep.nodes.size * sweep.gains.size} candidates; "
-              f"best at T = {periods[0]:g}: node {best[0].nodes[0]}, at T = {periods[-1]:g}: node "
-              f"{best[-1].nodes[0]}; wrote {', '.join(written)}")
+        print(
+            f"{len(periods)} periods x {sweep.nodes.size * sweep.gains.size} candidates; "
+            f"best at T = {periods[0]:g}: node {best[0].nodes[0]}, at T = {periods[-1]:g}: node "
+            f"{best[-1].nodes[0]}; wrote {', '.join(written)}"
+        )
         return 0
     labels = sweep.labels()
     width = max(13, *(len(s) for s in labels))

@@ -17,16 +17,24 @@ from pin_env.errors import ValidationError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("threshold", help="average-system winner, Theorem 3's T0 and the exact switch periods",
-                       description="The best pinning of the average system (T -> 0), Theorem 3's threshold "
-                       "estimate T0 (d_i = max_k ||D_k,i||_2), and every period in [t_min, t_max] where the "
-                       "best single-node pinning changes or some b crosses 0 (bisected to 1e-6 relative).")
+    p = sub.add_parser(
+        "threshold",
+        help="average-system winner, Theorem 3's T0 and the exact switch periods",
+        description="The best pinning of the average system (T -> 0), Theorem 3's threshold "
+        "estimate T0 (d_i = max_k ||D_k,i||_2), and every period in [t_min, t_max] where the "
+        "best single-node pinning changes or some b crosses 0 (bisected to 1e-6 relative).",
+    )
     p.add_argument("scenario", metavar="SCENARIO", help="a scenario file or a packaged name")
     p.add_argument("--t-max", type=float, default=10.0, metavar="T", help="largest period scanned (default 10)")
-    p.add_argument("--t-min", type=float, default=None, metavar="T",
-                   help="smallest period scanned (default t_max * 1e-4)")
-    p.add_argument("--variant", choices=("theorem", "remark"), default="theorem",
-                   help="T0 as in Theorem 3 (default) or in the Remark (Lambda = I only)")
+    p.add_argument(
+        "--t-min", type=float, default=None, metavar="T", help="smallest period scanned (default t_max * 1e-4)"
+    )
+    p.add_argument(
+        "--variant",
+        choices=("theorem", "remark"),
+        default="theorem",
+        help="T0 as in Theorem 3 (default) or in the Remark (Lambda = I only)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.set_defaults(run=run)
 
@@ -48,25 +56,29 @@ def run(args: argparse.Namespace) -> int:
     scan = switch_periods(system, gains, t_min=t_min, t_max=t_max)
     T0 = estimate.threshold
     if args.json:
-        print_json({
-            "average_speeds": bbar.tolist(),
-            "average_best": best.to_dict(),
-            "threshold_estimate": T0 if math.isfinite(T0) else None,
-            "switch_periods": [s.to_dict() for s in scan.switches],
-            "candidates": [c.to_dict() for c in estimate.candidates()],
-            "variant": args.variant,
-            "threshold_speeds": estimate.average_speeds.ravel().tolist(),
-            "norm_bounds": estimate.norm_bounds.ravel().tolist(),
-            "threshold_rival": estimate.rival.to_dict() if estimate.rival is not None else None,
-            "t_min": scan.t_min,
-            "t_max": scan.t_max,
-            "best_at_t_min": scan.best_at_t_min.to_dict(),
-            "zero_crossings": [z.to_dict() for z in scan.zero_crossings],
-        })
+        print_json(
+            {
+                "average_speeds": bbar.tolist(),
+                "average_best": best.to_dict(),
+                "threshold_estimate": T0 if math.isfinite(T0) else None,
+                "switch_periods": [s.to_dict() for s in scan.switches],
+                "candidates": [c.to_dict() for c in estimate.candidates()],
+                "variant": args.variant,
+                "threshold_speeds": estimate.average_speeds.ravel().tolist(),
+                "norm_bounds": estimate.norm_bounds.ravel().tolist(),
+                "threshold_rival": estimate.rival.to_dict() if estimate.rival is not None else None,
+                "t_min": scan.t_min,
+                "t_max": scan.t_max,
+                "best_at_t_min": scan.best_at_t_min.to_dict(),
+                "zero_crossings": [z.to_dict() for z in scan.zero_crossings],
+            }
+        )
         return 0
     title = printable(scenario.name or args.scenario)
-    print(f"{title}: N = {system.num_nodes}, n = {system.state_dim}, p = {system.num_topologies}, "
-          f"gains {', '.join(f'{g:g}' for g in gains)}")
+    print(
+        f"{title}: N = {system.num_nodes}, n = {system.state_dim}, p = {system.num_topologies}, "
+        f"gains {', '.join(f'{g:g}' for g in gains)}"
+    )
     d_name = "d (Theorem 3)" if args.variant == "theorem" else "d (Remark)"
     extra = "" if args.variant == "theorem" else f"  {'b_avg (Remark)':>14}"
     print(f"{'node':>4}  {'gain':>8}  {'b_avg':>12}  {d_name:>14}{extra}")

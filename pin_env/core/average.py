@@ -43,8 +43,9 @@ __all__ = [
 ]
 
 
-def single_node_gain_matrix(system: SwitchedSystem, gains: object = (5.0,),
-                            nodes: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def single_node_gain_matrix(
+    system: SwitchedSystem, gains: object = (5.0,), nodes: Sequence[int] | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """W diagonals of every single-node candidate, node-major.
 
     Parameters
@@ -110,7 +111,7 @@ def _average_log_speeds(system: SwitchedSystem, w: np.ndarray) -> np.ndarray:
     M[:, idx, idx] += w
     c = system.coupling_scalar
     if c is not None:
-        mu = np.linalg.eigvals(M).real                      # (C, N)
+        mu = np.linalg.eigvals(M).real  # (C, N)
         edge = mu.min(axis=1) if c >= 0 else mu.max(axis=1)
         return float(np.linalg.eigvals(system.A).real.max()) - c * edge
     N, n = system.num_nodes, system.state_dim
@@ -143,8 +144,7 @@ def average_speed(system: SwitchedSystem, pinning: Pinning | None = None) -> flo
     return float(_average_log_speeds(system, w)[0])
 
 
-def average_speeds(system: SwitchedSystem, gains: object = (5.0,),
-                   nodes: Sequence[int] | None = None) -> np.ndarray:
+def average_speeds(system: SwitchedSystem, gains: object = (5.0,), nodes: Sequence[int] | None = None) -> np.ndarray:
     """:math:`\\bar b` of every single-node pinning on a gain grid.
 
     Parameters
@@ -193,8 +193,9 @@ def average_speeds_of(system: SwitchedSystem, pinnings: object) -> np.ndarray:
     return _average_log_speeds(system, _gain_matrix(system, pinnings))
 
 
-def average_best(system: SwitchedSystem, gains: object = (5.0,),
-                 nodes: Sequence[int] | None = None) -> tuple[Pinning, float]:
+def average_best(
+    system: SwitchedSystem, gains: object = (5.0,), nodes: Sequence[int] | None = None
+) -> tuple[Pinning, float]:
     """The average system's most influential single-node pinning (smallest :math:`\\bar b`).
 
     Ties (relative 1e-12) go to the first candidate in node-major order (the lowest

@@ -45,9 +45,23 @@ from typing import Any
 from pin_env.core.parallel import available_cores, map_tasks
 from pin_env.errors import PinEnvError, ValidationError
 
-__all__ = ["BACKENDS", "CONNECT_TIMEOUT_SECONDS", "RAY_EXTRA", "Backend", "ProcessBackend", "RayBackend",
-           "SerialBackend", "check_backend", "default_shards", "make_backend", "map_shards", "run_task",
-           "shard_ranges", "task_bar", "using_backend"]
+__all__ = [
+    "BACKENDS",
+    "CONNECT_TIMEOUT_SECONDS",
+    "RAY_EXTRA",
+    "Backend",
+    "ProcessBackend",
+    "RayBackend",
+    "SerialBackend",
+    "check_backend",
+    "default_shards",
+    "make_backend",
+    "map_shards",
+    "run_task",
+    "shard_ranges",
+    "task_bar",
+    "using_backend",
+]
 
 #: The backend names of ``--backend``.
 BACKENDS = ("serial", "processes", "ray")
@@ -96,8 +110,7 @@ class Backend:
 
     name = "serial"
 
-    def map(self, function: Callable, args_list: Sequence[tuple],
-            on_done: Callable[[], Any] | None = None) -> list:
+    def map(self, function: Callable, args_list: Sequence[tuple], on_done: Callable[[], Any] | None = None) -> list:
         """``[function(*args) for args in args_list]``; ``on_done()`` after each finished task."""
         raise NotImplementedError
 
@@ -122,7 +135,7 @@ class SerialBackend(Backend):
     name = "serial"
 
     def map(self, function, args_list, on_done=None):
-        return map_tasks(function, args_list, 1, on_done=on_done)    # workers=1: in this process, in order
+        return map_tasks(function, args_list, 1, on_done=on_done)  # workers=1: in this process, in order
 
 
 class ProcessBackend(Backend):
@@ -154,14 +167,17 @@ def _check_reachable(address: str) -> None:
     target = address.split("://", 1)[-1]
     host, sep, port = target.rpartition(":")
     if not sep or not port.isdigit():
-        raise PinEnvError(f"--ray-address {address!r}: expected HOST:PORT of a running Ray cluster "
-                          "(the address 'ray start --head' prints)")
+        raise PinEnvError(
+            f"--ray-address {address!r}: expected HOST:PORT of a running Ray cluster "
+            "(the address 'ray start --head' prints)"
+        )
     try:
         with socket.create_connection((host or "127.0.0.1", int(port)), timeout=CONNECT_TIMEOUT_SECONDS):
             pass
     except OSError as exc:
-        raise PinEnvError(f"--ray-address {address!r}: no Ray cluster reachable there ({exc.strerror or exc})"
-                          ) from None
+        raise PinEnvError(
+            f"--ray-address {address!r}: no Ray cluster reachable there ({exc.strerror or exc})"
+        ) from None
 
 
 class RayBackend(Backend):
@@ -175,21 +191,25 @@ class RayBackend(Backend):
     def __init__(self, address: str | None = None, num_cpus: int | None = None):
         ray = _ray_module()
         self._ray = ray
-        self.started = False       # this backend started a local Ray (and shuts it down)
-        self.connected = False     # this backend called ray.init (and disconnects)
+        self.started = False  # this backend started a local Ray (and shuts it down)
+        self.connected = False  # this backend called ray.init (and disconnects)
         if address not in (None, "local", "auto"):
             _check_reachable(address)
-        if ray.is_initialized():   # this process is connected already: that Ray runs the tasks
+        if ray.is_initialized():  # this process is connected already: that Ray runs the tasks
             return
         address = address or os.environ.get("RAY_ADDRESS") or None
         package_root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
         path = os.pathsep.join([package_root] + [p for p in [os.environ.get("PYTHONPATH")] if p])
         runtime_env = {"env_vars": {**_ONE_THREAD, "PYTHONPATH": path}}
-        options = {"runtime_env": runtime_env, "logging_level": "ERROR", "log_to_driver": False,
-                   "configure_logging": True}
+        options = {
+            "runtime_env": runtime_env,
+            "logging_level": "ERROR",
+            "log_to_driver": False,
+            "configure_logging": True,
+        }
         if address not in (None, "local"):
             if address != "auto":
-                _check_reachable(address)   # RAY_ADDRESS's (ray.init would retry for a minute)
+                _check_reachable(address)  # RAY_ADDRESS's (ray.init would retry for a minute)
             try:
                 ray.init(address=address, **options)
             except (ConnectionError, RuntimeError) as exc:
@@ -219,19 +239,22 @@ class RayBackend(Backend):
                         results[i] = ray.get(ref)
                     except ray.exceptions.RayTaskError as exc:
                         cause = exc.cause if getattr(exc, "cause", None) is not None else exc
-                        raise PinEnvError(f"Ray task {i} of {len(refs)} ({function.__name__}) failed twice: "
-                                          f"{type(cause).__name__}: {cause}") from None
+                        raise PinEnvError(
+                            f"Ray task {i} of {len(refs)} ({function.__name__}) failed twice: "
+                            f"{type(cause).__name__}: {cause}"
+                        ) from None
                     except ray.exceptions.RayError as exc:
-                        raise PinEnvError(f"Ray task {i} of {len(refs)} ({function.__name__}) failed twice: "
-                                          f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
-                                          ) from None
+                        raise PinEnvError(
+                            f"Ray task {i} of {len(refs)} ({function.__name__}) failed twice: "
+                            f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+                        ) from None
                     if on_done is not None:
                         on_done()
         except BaseException as exc:
             for ref in pending:
                 with contextlib.suppress(Exception):
                     ray.cancel(ref, force=True)
-            if self.started and isinstance(exc, KeyboardInterrupt):   # Ctrl-C: stop the Ray started here
+            if self.started and isinstance(exc, KeyboardInterrupt):  # Ctrl-C: stop the Ray started here
                 self.close()
             raise
         return results
@@ -255,8 +278,9 @@ def make_backend(name: str | Backend | None, workers: int | None = None, address
 
 
 @contextlib.contextmanager
-def using_backend(backend: str | Backend | None, workers: int | None = None,
-                  address: str | None = None) -> Iterator[Backend]:
+def using_backend(
+    backend: str | Backend | None, workers: int | None = None, address: str | None = None
+) -> Iterator[Backend]:
     """The backend for one call: made and closed here if named, borrowed if already open."""
     made = make_backend(backend, workers=workers, address=address)
     try:
@@ -273,8 +297,14 @@ def default_shards(backend: Backend, count: int) -> int:
     return max(1, min(int(count), 4 * backend.parallelism))
 
 
-def map_shards(backend: Backend, function: Callable, count: int, shard_args: Callable[[int, int], tuple],
-               shards: int | None = None, on_done: Callable[[], Any] | None = None) -> list:
+def map_shards(
+    backend: Backend,
+    function: Callable,
+    count: int,
+    shard_args: Callable[[int, int], tuple],
+    shards: int | None = None,
+    on_done: Callable[[], Any] | None = None,
+) -> list:
     """``function(*shard_args(start, stop))`` for contiguous shards of ``range(count)``, results in order."""
     if shards is not None and (isinstance(shards, bool) or not isinstance(shards, int) or shards < 1):
         raise ValidationError("shards", repr(shards), "None (automatic) or an integer ≥ 1")

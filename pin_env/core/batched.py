@@ -120,6 +120,7 @@ def taylor_theta(degree: int, tol: float = 2.0**-53) -> float:
     >>> round(taylor_theta(18), 4)
     1.1433
     """
+
     def excess(x: float) -> float:
         return math.log(scipy.special.gammainc(degree + 1, x)) + x - math.log(tol)
 
@@ -159,7 +160,7 @@ def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
     blocks[:, :, idx, idx] += _BLOCKS[:, :1, None]
     if _BLOCKS[-1, 1:].any():
         E, rest = blocks[-1], blocks.shape[0] - 2
-    else:                                    # the top block is c_K I: its product with Y^q is a scaling
+    else:  # the top block is c_K I: its product with Y^q is a scaling
         E, rest = _BLOCKS[-1, 0] * top_power + blocks[-2], blocks.shape[0] - 3
     for b in range(rest, -1, -1):
         E = E @ top_power
@@ -169,7 +170,7 @@ def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
             E = E @ E
         return E
     firsts = np.searchsorted(s, np.arange(int(s[-1])), side="right").tolist()
-    for first in firsts:                                             # squaring j: the matrices with s > j
+    for first in firsts:  # squaring j: the matrices with s > j
         E[first:] = E[first:] @ E[first:]
     out = np.empty_like(E)
     out[order] = E
@@ -180,15 +181,15 @@ def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Normalised :math:`e^{X}` of a stack X (B, p, m, m): (F, ln of the scales (B,), declined (B,) bool)."""
     B, p, m, _ = X.shape
     idx = np.arange(m)
-    diag = X[:, :, idx, idx]                                         # (B, p, m)
-    mu = diag.mean(axis=2)                                           # (B, p): trace shift
+    diag = X[:, :, idx, idx]  # (B, p, m)
+    mu = diag.mean(axis=2)  # (B, p): trace shift
     absx = np.abs(X)
     abs_diag = np.abs(diag)
     radius = absx.sum(axis=3) - abs_diag
     wide = ((diag + radius).max(axis=2) - (diag - radius).min(axis=2) > GERSHGORIN_SPAN).any(axis=1)
-    columns = absx.sum(axis=2) - abs_diag                            # off-diagonal column sums
+    columns = absx.sum(axis=2) - abs_diag  # off-diagonal column sums
     shifted_diag = diag - mu[:, :, None]
-    norms = (columns + np.abs(shifted_diag)).max(axis=2)             # (B, p): ||X_k - mu_k I||_1
+    norms = (columns + np.abs(shifted_diag)).max(axis=2)  # (B, p): ||X_k - mu_k I||_1
     tiny = (columns + abs_diag).max(axis=2).sum(axis=1) < DECLINE_NORM
     theta = taylor_theta(TAYLOR_DEGREE)
     s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / theta))).astype(int)
@@ -196,7 +197,7 @@ def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     s = np.minimum(s, 1000)
     Y = X * np.exp2(-s)[:, :, None, None]
     Y[:, :, idx, idx] = shifted_diag * np.exp2(-s)[:, :, None]
-    Y[wide] = 0.0                                                    # declined: computed harmlessly, then dropped
+    Y[wide] = 0.0  # declined: computed harmlessly, then dropped
     E = _exponentials(Y.reshape(B * p, m, m), s.reshape(-1)).reshape(B, p, m, m)
     scale = np.abs(E).max(axis=(2, 3))
     bad = ~np.isfinite(scale).all(axis=1) | ~(scale > 0).all(axis=1)
@@ -225,24 +226,25 @@ def _omega(m: int) -> np.ndarray:
     return np.random.default_rng(20240528).standard_normal((m, 2))
 
 
-def _ritz_certified(P: np.ndarray, p_norm: np.ndarray, Z: np.ndarray, log_z: np.ndarray,
-                    power: float) -> tuple[np.ndarray, np.ndarray]:
+def _ritz_certified(
+    P: np.ndarray, p_norm: np.ndarray, Z: np.ndarray, log_z: np.ndarray, power: float
+) -> tuple[np.ndarray, np.ndarray]:
     """(ln|θ|, accepted) of the dominant Ritz value of P on span(Z Ω), per matrix (see the module notes)."""
     m = P.shape[-1]
-    V = Z @ _omega(m)                                                # (b, m, 2)
+    V = Z @ _omega(m)  # (b, m, 2)
     v1, v2 = V[:, :, 0], V[:, :, 1]
     n1 = np.sqrt(np.einsum("bi,bi->b", v1, v1))
     ok = n1 > 0
     q1 = v1 / np.where(ok, n1, 1.0)[:, None]
     n2_before = np.sqrt(np.einsum("bi,bi->b", v2, v2))
-    for _ in range(2):                                               # Gram–Schmidt, twice
+    for _ in range(2):  # Gram–Schmidt, twice
         v2 = v2 - q1 * np.einsum("bi,bi->b", q1, v2)[:, None]
     n2 = np.sqrt(np.einsum("bi,bi->b", v2, v2))
     keep2 = n2 > 1e-13 * np.maximum(n2_before, 1e-300)
     q2 = np.where(keep2[:, None], v2 / np.where(keep2, n2, 1.0)[:, None], 0.0)
-    Q = np.stack([q1, q2], axis=2)                                   # (b, m, 2)
+    Q = np.stack([q1, q2], axis=2)  # (b, m, 2)
     PQ = P @ Q
-    H = np.swapaxes(Q, 1, 2) @ PQ                                    # (b, 2, 2)
+    H = np.swapaxes(Q, 1, 2) @ PQ  # (b, 2, 2)
     a, b, c, d = H[:, 0, 0], H[:, 0, 1], H[:, 1, 0], H[:, 1, 1]
     half = 0.5 * (a + d)
     disc = np.sqrt((0.25 * (a - d) ** 2 + b * c).astype(complex))
@@ -250,7 +252,7 @@ def _ritz_certified(P: np.ndarray, p_norm: np.ndarray, Z: np.ndarray, log_z: np.
     y1 = np.stack([b + 0j, theta - a], axis=1)
     y2 = np.stack([theta - d, c + 0j], axis=1)
     y = np.where((np.linalg.norm(y1, axis=1) >= np.linalg.norm(y2, axis=1))[:, None], y1, y2)
-    none = np.linalg.norm(y, axis=1) == 0                            # H = θ I: any vector
+    none = np.linalg.norm(y, axis=1) == 0  # H = θ I: any vector
     y[none] = [1.0, 0.0]
     x = np.einsum("bij,bj->bi", Q, y)
     res = np.einsum("bij,bj->bi", PQ, y) - theta[:, None] * x
@@ -281,7 +283,7 @@ def dominant_log_modulus(P: np.ndarray, direct: bool = False) -> np.ndarray:
         Z = Z @ Z
         zs = np.abs(Z).max(axis=(1, 2))
         alive = np.isfinite(zs) & (zs > 0)
-        if not alive.all():                                          # nilpotent-like: leave to eigvals
+        if not alive.all():  # nilpotent-like: leave to eigvals
             todo, Z, zs, log_z = todo[alive], Z[alive], zs[alive], log_z[alive]
         Z = Z / zs[:, None, None]
         log_z = 2.0 * log_z + np.log(zs)
@@ -328,7 +330,7 @@ def stacked_log_rho(X: np.ndarray, direct_eigvals: bool = False) -> np.ndarray:
     [-1.5, -1.5, nan]
     """
     X = np.asarray(X, dtype=float)
-    with np.errstate(all="ignore"):          # under- and overflow are detected and declined explicitly
+    with np.errstate(all="ignore"):  # under- and overflow are detected and declined explicitly
         return _stacked_log_rho(X, direct_eigvals)
 
 
@@ -344,7 +346,7 @@ def _stacked_log_rho(X: np.ndarray, direct_eigvals: bool) -> np.ndarray:
         products[rows], log_acc[rows], lost = _product(F, acc)
         declined[rows] = dropped | lost
     out = np.empty(B)
-    step = max(1, PRODUCT_CHUNK_BYTES // (m * m * 8))                # the eigenvalue step: larger chunks
+    step = max(1, PRODUCT_CHUNK_BYTES // (m * m * 8))  # the eigenvalue step: larger chunks
     for start in range(0, B, step):
         rows = slice(start, start + step)
         out[rows] = dominant_log_modulus(products[rows], direct_eigvals) + log_acc[rows]
@@ -389,7 +391,7 @@ def candidate_stack(system: SwitchedSystem, w: np.ndarray, period: float) -> tup
     idx = np.arange(N)
     c0 = lam[0, 0]
     if size == N and np.array_equal(lam, c0 * np.eye(n)):
-        base = -c0 * system.r * system.laplacians                       # (p, N, N)
+        base = -c0 * system.r * system.laplacians  # (p, N, N)
         X = np.broadcast_to(base, (C,) + base.shape).copy()
         X[:, :, idx, idx] -= c0 * w[:, None, :]
         X *= taus[None, :, None, None]
@@ -427,8 +429,9 @@ def _one_log_rho(X: np.ndarray) -> float:
     columns = absx.sum(axis=1) - abs_diag
     shifted = diag - mu[:, None]
     norms = (columns + np.abs(shifted)).max(axis=1)
-    if (((diag + radius).max(axis=1) - (diag - radius).min(axis=1)).max() > GERSHGORIN_SPAN
-            or (columns + abs_diag).max(axis=1).sum() < DECLINE_NORM):
+    if ((diag + radius).max(axis=1) - (diag - radius).min(axis=1)).max() > GERSHGORIN_SPAN or (columns + abs_diag).max(
+        axis=1
+    ).sum() < DECLINE_NORM:
         return math.nan
     s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / taylor_theta(TAYLOR_DEGREE)))).astype(int)
     scale = np.exp2(-s)
@@ -488,23 +491,23 @@ class SingleNodeSpeeds:
             return
         self._base, self._offset = candidate_stack(system, np.zeros((1, N)), period)
         taus = system.dwell * period
-        if self._base.shape[-1] == N:                                 # Λ = cI: -c τ_k w at (i, i)
+        if self._base.shape[-1] == N:  # Λ = cI: -c τ_k w at (i, i)
             self._n = 1
             self._step = (-system.coupling[0, 0] * taus)[:, None, None]
             self._prepare_reduced()
-        else:                                                         # -τ_k w Λ on block (i, i)
+        else:  # -τ_k w Λ on block (i, i)
             self._n = system.state_dim
             self._step = -taus[:, None, None] * system.coupling[None]
 
     def _prepare_reduced(self) -> None:
         """Per-segment invariants of the N x N stack: a query changes one diagonal entry per segment only."""
-        X0 = self._base[0]                                            # (p, m, m)
+        X0 = self._base[0]  # (p, m, m)
         p, m, _ = X0.shape
         self._idx = np.arange(m)
-        self._diag = X0[:, self._idx, self._idx].copy()              # (p, m)
+        self._diag = X0[:, self._idx, self._idx].copy()  # (p, m)
         absx = np.abs(X0)
-        self._off_columns = absx.sum(axis=1) - np.abs(self._diag)     # off-diagonal column sums
-        self._radius = absx.sum(axis=2) - np.abs(self._diag)          # off-diagonal row sums
+        self._off_columns = absx.sum(axis=1) - np.abs(self._diag)  # off-diagonal column sums
+        self._radius = absx.sum(axis=2) - np.abs(self._diag)  # off-diagonal row sums
         hi, lo = self._diag + self._radius, self._diag - self._radius
         # the bounds of the Gershgorin interval over every row but i, per (segment, i)
         self._hi_other = np.stack([np.delete(hi, i, axis=1).max(axis=1, initial=-np.inf) for i in range(m)], axis=1)
@@ -515,14 +518,15 @@ class SingleNodeSpeeds:
     def _reduced_log_rho(self, node: int, gain: float) -> float:
         """:func:`stacked_log_rho`'s steps for one N x N candidate, with the segment invariants precomputed and
         one number of squarings s (the largest the segments need) for all p exponentials."""
-        changed = self._diag[:, node] + gain * self._step_flat        # (p,)
-        width = (np.maximum(self._hi_other[:, node], changed + self._radius[:, node])
-                 - np.minimum(self._lo_other[:, node], changed - self._radius[:, node]))
+        changed = self._diag[:, node] + gain * self._step_flat  # (p,)
+        width = np.maximum(self._hi_other[:, node], changed + self._radius[:, node]) - np.minimum(
+            self._lo_other[:, node], changed - self._radius[:, node]
+        )
         diag = self._diag.copy()
         diag[:, node] = changed
         if width.max() > GERSHGORIN_SPAN or (self._off_columns + np.abs(diag)).max(axis=1).sum() < DECLINE_NORM:
             return math.nan
-        mu = diag.mean(axis=1)                                        # (p,)
+        mu = diag.mean(axis=1)  # (p,)
         norm = float((self._off_columns + np.abs(diag - mu[:, None])).max())
         s = max(0, math.ceil(math.log2(max(norm, 1e-300) / taylor_theta(TAYLOR_DEGREE))))
         scaled = self._scaled.get(s)
@@ -536,7 +540,7 @@ class SingleNodeSpeeds:
         P = E[0] / sizes[0]
         for k in range(1, E.shape[0]):
             P = (E[k] / sizes[k]) @ P
-        size = float(np.abs(P).max())                                 # p normalised m x m factors: no overflow
+        size = float(np.abs(P).max())  # p normalised m x m factors: no overflow
         if not 1e-250 < size < math.inf:
             return math.nan
         rho = float(np.abs(np.linalg.eigvals(P / size)).max())
@@ -561,4 +565,3 @@ class SingleNodeSpeeds:
                 self._memo.clear()
             self._memo[key] = value
         return value
-

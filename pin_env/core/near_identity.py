@@ -51,8 +51,7 @@ import numpy as np
 
 from pin_env.errors import PinEnvError
 
-__all__ = ["NEAR_IDENTITY_NORM", "STIFF_MAX_GROWTH", "STIFF_RATIO", "log_rho_near_identity", "near_identity",
-           "stiff"]
+__all__ = ["NEAR_IDENTITY_NORM", "STIFF_MAX_GROWTH", "STIFF_RATIO", "log_rho_near_identity", "near_identity", "stiff"]
 
 #: Candidates with sum_k ||tau_k G_k||_1 at most this use :func:`log_rho_near_identity`.
 NEAR_IDENTITY_NORM = 1.0
@@ -68,7 +67,7 @@ STIFF_MAX_GROWTH = 2.0
 
 def near_identity(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
     """Which candidates of ``G`` (C, p, m, m) have :math:`\\sum_k \\|\\tau_k G_k\\|_1` ≤ :data:`NEAR_IDENTITY_NORM`."""
-    norms = np.abs(G).sum(axis=2).max(axis=2)          # (C, p): 1-norms of G_k
+    norms = np.abs(G).sum(axis=2).max(axis=2)  # (C, p): 1-norms of G_k
     return (norms * np.asarray(taus)[None, :]).sum(axis=1) <= NEAR_IDENTITY_NORM
 
 
@@ -113,12 +112,12 @@ def _scaled_expm1_squarings(G: np.ndarray, tau: float, scale: float, doublings: 
     h = tau / 2.0**doublings
     X = h * G
     eye = np.eye(m, dtype=G.dtype)
-    phi = eye + X / (_PHI_DEGREE + 1)                   # Horner: phi_1(X) = I + X/2 (I + X/3 (...))
+    phi = eye + X / (_PHI_DEGREE + 1)  # Horner: phi_1(X) = I + X/2 (I + X/3 (...))
     for j in range(_PHI_DEGREE, 1, -1):
         phi = eye + (X @ phi) / j
-    Y = (h / scale) * (G @ phi)                          # (e^X - I)/s
-    for _ in range(doublings):                           # E(2X) = E^2 + 2E, in units of s
-        Y = (scale * Y) @ Y + 2.0 * Y             # scale first: Y alone may be huge
+    Y = (h / scale) * (G @ phi)  # (e^X - I)/s
+    for _ in range(doublings):  # E(2X) = E^2 + 2E, in units of s
+        Y = (scale * Y) @ Y + 2.0 * Y  # scale first: Y alone may be huge
     return Y
 
 
@@ -156,16 +155,17 @@ def log_rho_near_identity(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
     sigma = _scaled_expm1(G[:, 0], float(taus[0]), scale)
     for k in range(1, p):
         Y = _scaled_expm1(G[:, k], float(taus[k]), scale)
-        sigma = Y + sigma + (scale * Y) @ sigma       # scale first: Y @ sigma may overflow
+        sigma = Y + sigma + (scale * Y) @ sigma  # scale first: Y @ sigma may overflow
     if not np.all(np.isfinite(sigma)):
-        raise PinEnvError("R - I of the period map is not finite in double precision; "
-                          "the inputs are too extreme")
-    nu = np.linalg.eigvals(sigma)                        # eigenvalues of R are 1 + s nu
+        raise PinEnvError("R - I of the period map is not finite in double precision; the inputs are too extreme")
+    nu = np.linalg.eigvals(sigma)  # eigenvalues of R are 1 + s nu
     with np.errstate(divide="ignore", invalid="ignore"):
         x = 2.0 * scale * nu.real + (scale * np.abs(nu)) ** 2
         values = 0.5 * np.log1p(x)
     out = values.max(axis=1)
     if not np.all(np.isfinite(out)):
-        raise PinEnvError("the period map R is numerically singular near the identity; "
-                          "the inputs are too extreme for double precision")
+        raise PinEnvError(
+            "the period map R is numerically singular near the identity; "
+            "the inputs are too extreme for double precision"
+        )
     return out

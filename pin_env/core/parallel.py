@@ -95,12 +95,20 @@ PARENT_POLL_SECONDS = 0.2
 #: How long :func:`shutdown` waits for a worker to finish after closing its pipe, before killing it.
 _EXIT_WAIT_SECONDS = 1.0
 #: The environment variables that keep BLAS/OpenMP to one thread in a worker.
-_ONE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
-                   "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+_ONE_THREAD_ENV = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "BLIS_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+)
 _HEADER = struct.Struct("<Q")
 #: A worker's program: SIGINT is ignored before anything is imported (the host handles Ctrl-C).
-_WORKER_COMMAND = ("import signal; signal.signal(signal.SIGINT, signal.SIG_IGN); "
-                   "from pin_env.core.parallel import worker_main; worker_main()")
+_WORKER_COMMAND = (
+    "import signal; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+    "from pin_env.core.parallel import worker_main; worker_main()"
+)
 
 _in_worker = False
 
@@ -116,14 +124,18 @@ def available_cores() -> int:
 
 def parallel_allowed() -> bool:
     """Whether this process may start workers: not a daemonic process, not a worker, POSIX."""
-    return not _in_worker and os.name == "posix" and not multiprocessing.current_process().daemon \
-        and bool(sys.executable)
+    return (
+        not _in_worker and os.name == "posix" and not multiprocessing.current_process().daemon and bool(sys.executable)
+    )
 
 
 def check_n_jobs(n_jobs: object, field: str = "n_jobs") -> int | None:
     """Validate ``n_jobs``: None (automatic), -1 (every core) or an integer ≥ 1."""
-    if n_jobs is not None and (isinstance(n_jobs, (bool, np.bool_)) or not isinstance(n_jobs, (int, np.integer))
-                               or not (n_jobs >= 1 or n_jobs == -1)):
+    if n_jobs is not None and (
+        isinstance(n_jobs, (bool, np.bool_))
+        or not isinstance(n_jobs, (int, np.integer))
+        or not (n_jobs >= 1 or n_jobs == -1)
+    ):
         raise ValidationError(field, repr(n_jobs), "None (automatic), -1 (all cores) or an integer ≥ 1")
     return None if n_jobs is None else int(n_jobs)
 
@@ -154,7 +166,7 @@ def resolve_n_jobs(n_jobs: int | None, work_seconds: float, tasks: int) -> int:
 def _write_frame(fd: int, payload: bytes) -> None:
     view = memoryview(_HEADER.pack(len(payload)) + payload)
     while view:
-        view = view[os.write(fd, view):]
+        view = view[os.write(fd, view) :]
 
 
 def _read_exact(fd: int, size: int) -> bytes | None:
@@ -185,9 +197,15 @@ class _Worker:
         package_root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
         env["PYTHONPATH"] = os.pathsep.join([package_root] + [p for p in [env.get("PYTHONPATH")] if p])
         env["PIN_ENV_PARENT_PID"] = str(os.getpid())
-        self.process = subprocess.Popen([sys.executable, "-c", _WORKER_COMMAND], stdin=subprocess.PIPE,
-                                        stdout=subprocess.PIPE, bufsize=0, env=env, close_fds=True,
-                                        cwd=package_root)  # so that '' on sys.path finds this pin_env
+        self.process = subprocess.Popen(
+            [sys.executable, "-c", _WORKER_COMMAND],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            bufsize=0,
+            env=env,
+            close_fds=True,
+            cwd=package_root,
+        )  # so that '' on sys.path finds this pin_env
         self.task_fd = self.process.stdin.fileno()
         self.result_fd = self.process.stdout.fileno()
 
@@ -242,7 +260,7 @@ class _Pool:
         """Results of ``function(*args)`` for every ``args`` in order; one task in flight per worker."""
         results: list[Any] = [None] * len(args_list)
         todo = iter(range(len(args_list)))
-        busy: dict[int, tuple[_Worker, int]] = {}   # result fd -> (worker, task index)
+        busy: dict[int, tuple[_Worker, int]] = {}  # result fd -> (worker, task index)
 
         def assign(worker: _Worker) -> None:
             index = next(todo, None)
@@ -311,8 +329,9 @@ def _pool_of(size: int) -> _Pool:
     return _pool
 
 
-def map_tasks(function: Callable, args_list: Sequence[tuple], workers: int,
-              on_done: Callable[[], Any] | None = None) -> list:
+def map_tasks(
+    function: Callable, args_list: Sequence[tuple], workers: int, on_done: Callable[[], Any] | None = None
+) -> list:
     """``[function(*args) for args in args_list]``, over ``workers`` worker processes.
 
     ``on_done()``, if given, is called in this process after each finished task (progress bars).
@@ -392,7 +411,7 @@ def worker_main() -> None:
     parent = int(os.environ.get("PIN_ENV_PARENT_PID", os.getppid()))
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True, name="pin_env-watch-parent").start()
     task_fd, result_fd = 0, os.dup(1)
-    os.dup2(2, 1)                    # anything a task prints goes to stderr, not into the result pipe
+    os.dup2(2, 1)  # anything a task prints goes to stderr, not into the result pipe
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(limits=1)

@@ -140,8 +140,15 @@ class Ranking:
         speeds, rho, sync = self.speeds, self.spectral_radius, self.synchronizes
         for a, node in enumerate(self.nodes):
             for g, gain in enumerate(self.gains):
-                out.append({"nodes": [int(node)], "gains": [float(gain)], "speed": float(speeds[a, g]),
-                            "spectral_radius": float(rho[a, g]), "synchronizes": bool(sync[a, g])})
+                out.append(
+                    {
+                        "nodes": [int(node)],
+                        "gains": [float(gain)],
+                        "speed": float(speeds[a, g]),
+                        "spectral_radius": float(rho[a, g]),
+                        "synchronizes": bool(sync[a, g]),
+                    }
+                )
         return out
 
     def to_dict(self) -> dict:
@@ -151,10 +158,18 @@ class Ranking:
         return {"period": self.period, "candidates": self.candidates(), "best": best}
 
 
-def rank_pinnings(system: SwitchedSystem, period: object, gains: object = (5.0,),
-                  nodes: Sequence[int] | None = None, n_jobs: int | None = None,
-                  method: str = "auto", dense_max: int | None = None, backend: str | Backend | None = None,
-                  shards: int | None = None, on_done=None) -> Ranking:
+def rank_pinnings(
+    system: SwitchedSystem,
+    period: object,
+    gains: object = (5.0,),
+    nodes: Sequence[int] | None = None,
+    n_jobs: int | None = None,
+    method: str = "auto",
+    dense_max: int | None = None,
+    backend: str | Backend | None = None,
+    shards: int | None = None,
+    on_done=None,
+) -> Ranking:
     """Exact b of every single-node pinning on a gain grid, in one batched call.
 
     Parameters
@@ -211,8 +226,14 @@ def rank_pinnings(system: SwitchedSystem, period: object, gains: object = (5.0,)
         log_rho = _log_rho_auto(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max)
     else:
         with using_backend(backend, workers=n_jobs) as runner:
-            parts = map_shards(runner, _log_rho_auto, w.shape[0],
-                               lambda a, b: (system, w[a:b], T, 1, method, dense_max), shards, on_done)
+            parts = map_shards(
+                runner,
+                _log_rho_auto,
+                w.shape[0],
+                lambda a, b: (system, w[a:b], T, 1, method, dense_max),
+                shards,
+                on_done,
+            )
         log_rho = np.concatenate(parts)
     log_rho = log_rho.reshape(cand.size, grid.size)
     return Ranking(period=T, nodes=cand, gains=grid, log_radius=log_rho)
@@ -240,9 +261,16 @@ class PinningSetResult:
     evaluated: int
 
 
-def best_pinning_set(system: SwitchedSystem, period: object, k: int, gain: float = 5.0,
-                     max_exact: int = MAX_EXACT_SUBSETS, n_jobs: int | None = None,
-                     method: str = "auto", dense_max: int | None = None) -> PinningSetResult:
+def best_pinning_set(
+    system: SwitchedSystem,
+    period: object,
+    k: int,
+    gain: float = 5.0,
+    max_exact: int = MAX_EXACT_SUBSETS,
+    n_jobs: int | None = None,
+    method: str = "auto",
+    dense_max: int | None = None,
+) -> PinningSetResult:
     """The k pinned nodes (each with gain ``gain``) that give the smallest b.
 
     If :math:`\\binom{N}{k} \\le` ``max_exact`` every subset is evaluated and the result
@@ -289,9 +317,18 @@ def best_pinning_set(system: SwitchedSystem, period: object, k: int, gain: float
     return PinningSetResult(Pinning(tuple(chosen), (w_val,) * k), log_best / T, False, evaluated)
 
 
-def optimal_gain(system: SwitchedSystem, node: int, period: object, w_min: float = 0.0,
-                 w_max: float = 50.0, grid: int = 41, xtol: float = 1e-8, n_jobs: int | None = None,
-                 method: str = "auto", dense_max: int | None = None) -> tuple[float, float]:
+def optimal_gain(
+    system: SwitchedSystem,
+    node: int,
+    period: object,
+    w_min: float = 0.0,
+    w_max: float = 50.0,
+    grid: int = 41,
+    xtol: float = 1e-8,
+    n_jobs: int | None = None,
+    method: str = "auto",
+    dense_max: int | None = None,
+) -> tuple[float, float]:
     """The gain w in [w_min, w_max] minimizing b when ``node`` alone is pinned.
 
     b(w) need not be convex or even unimodal, so b is first evaluated on ``grid``
@@ -333,11 +370,15 @@ def optimal_gain(system: SwitchedSystem, node: int, period: object, w_min: float
 
     import scipy.optimize  # on first use: scipy.optimize is 40 % of `import pin_env` (benchmarks/bench_import.py)
 
-    if right <= xtol:                    # the whole bracket is below the tolerance: the grid point stands
+    if right <= xtol:  # the whole bracket is below the tolerance: the grid point stands
         return float(points[i]), float(b[i])
     # searched in u = w / right (in [left/right, 1]): Brent's arithmetic overflows for gains near 1e154
-    res = scipy.optimize.minimize_scalar(lambda u: speed_at(u * right), bounds=(left / right, 1.0),
-                                         method="bounded", options={"xatol": xtol * max(1.0, right) / right})
+    res = scipy.optimize.minimize_scalar(
+        lambda u: speed_at(u * right),
+        bounds=(left / right, 1.0),
+        method="bounded",
+        options={"xatol": xtol * max(1.0, right) / right},
+    )
     if res.fun < b[i]:
         return float(res.x * right), float(res.fun)
     return float(points[i]), float(b[i])
@@ -394,7 +435,7 @@ def rank_many(problems: Sequence[tuple[SwitchedSystem, float, Sequence[float]]])
         start = 0
         for i in members:
             X, offset = prepared[i][4]
-            log_rho[i] = values[start:start + X.shape[0]] + offset
+            log_rho[i] = values[start : start + X.shape[0]] + offset
             start += X.shape[0]
     out = []
     for (system, T, grid, w, _), value in zip(prepared, log_rho, strict=True):

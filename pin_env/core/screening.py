@@ -125,6 +125,7 @@ def _exact(step: _TaylorStep, v: np.ndarray) -> np.ndarray:
 
 def _left_perron(steps_t: list[_TaylorStep], N: int) -> np.ndarray:
     """Left Perron vector u >= 0 of Q(0), u^T 1 = 1, from ARPACK on Q(0)^T = F_1^T ... F_p^T."""
+
     def apply(v: np.ndarray) -> np.ndarray:
         x = np.asarray(v, dtype=float).reshape(-1)
         for step in reversed(steps_t):
@@ -140,12 +141,11 @@ def _left_perron(steps_t: list[_TaylorStep], N: int) -> np.ndarray:
         return u / u.sum()
     op = scipy.sparse.linalg.LinearOperator((N, N), matvec=apply, dtype=float)
     v0 = np.ones(N)
-    for _ in range(3):                   # a few power steps: a positive, well-aligned start
+    for _ in range(3):  # a few power steps: a positive, well-aligned start
         v0 = apply(v0)
         v0 /= np.abs(v0).max()
     try:
-        _, vec = scipy.sparse.linalg.eigs(op, k=1, which="LM", v0=v0, ncv=min(N - 1, 12), tol=1e-10,
-                                          maxiter=500)
+        _, vec = scipy.sparse.linalg.eigs(op, k=1, which="LM", v0=v0, ncv=min(N - 1, 12), tol=1e-10, maxiter=500)
         u = np.real(vec[:, 0])
     except scipy.sparse.linalg.ArpackNoConvergence:
         u = v0
@@ -168,8 +168,10 @@ def _directed_scores(system: AnySystem, period: float) -> np.ndarray:
         raise ValidationError("coupling", f"c = {c}", "Λ = cI with c > 0 for the directed screen")
     N = system.num_nodes
     taus = [float(f * period) for f in system.dwell]
-    steps_t = [_TaylorStep(scipy.sparse.csr_array(-c * system.r * lap.T), tau)
-               for lap, tau in zip(data.laplacians, taus, strict=True)]
+    steps_t = [
+        _TaylorStep(scipy.sparse.csr_array(-c * system.r * lap.T), tau)
+        for lap, tau in zip(data.laplacians, taus, strict=True)
+    ]
     u = _left_perron(steps_t, N)
     sens = np.zeros(N)
     u_k = u
@@ -177,9 +179,12 @@ def _directed_scores(system: AnySystem, period: float) -> np.ndarray:
     last[N] = 1.0
     for k in range(len(steps_t) - 1, -1, -1):
         X = scipy.sparse.csr_array(-c * taus[k] * system.r * data.laplacians[k].T)
-        aug = scipy.sparse.csr_array(scipy.sparse.block_array([[X, scipy.sparse.csr_array(u_k[:, None])],
-                                                               [None, scipy.sparse.csr_array((1, 1))]]))
-        phi = _exact(_TaylorStep(aug, 1.0), last)[:N]        # phi_1(X) u_k
+        aug = scipy.sparse.csr_array(
+            scipy.sparse.block_array(
+                [[X, scipy.sparse.csr_array(u_k[:, None])], [None, scipy.sparse.csr_array((1, 1))]]
+            )
+        )
+        phi = _exact(_TaylorStep(aug, 1.0), last)[:N]  # phi_1(X) u_k
         sens += -c * taus[k] * phi
         u_k = _exact(steps_t[k], u_k)
     return -sens
@@ -245,8 +250,9 @@ def _undirected_scores(system: AnySystem, probes: int, refine: int, seed: int) -
     return -diag
 
 
-def screen_scores(system: AnySystem, period: object, probes: int = 64, refine: int = 40,
-                  seed: int = 0) -> tuple[np.ndarray, str]:
+def screen_scores(
+    system: AnySystem, period: object, probes: int = 64, refine: int = 40, seed: int = 0
+) -> tuple[np.ndarray, str]:
     """Screening scores of every node (higher = more promising) and their kind.
 
     Parameters
@@ -286,9 +292,17 @@ def screen_scores(system: AnySystem, period: object, probes: int = 64, refine: i
         return _directed_scores(system, T), "sensitivity"
 
 
-def screen_pinnings(system: AnySystem, period: object, gain: float = 5.0, top: int = 10,
-                    probes: int = 64, seed: int = 0, n_jobs: int | None = None,
-                    method: str = "auto", dense_max: int | None = None) -> Screening:
+def screen_pinnings(
+    system: AnySystem,
+    period: object,
+    gain: float = 5.0,
+    top: int = 10,
+    probes: int = 64,
+    seed: int = 0,
+    n_jobs: int | None = None,
+    method: str = "auto",
+    dense_max: int | None = None,
+) -> Screening:
     """Best single driver node by screening, then exact b of the ``top`` best-scored nodes.
 
     Parameters
@@ -330,12 +344,19 @@ def screen_pinnings(system: AnySystem, period: object, gain: float = 5.0, top: i
     scores, kind = screen_scores(system, T, probes=probes, refine=max(4 * int(top), 40), seed=seed)
     screen_seconds = time.perf_counter() - start
     order = np.argsort(-scores, kind="stable")
-    candidates = order[:min(int(top), N)]
+    candidates = order[: min(int(top), N)]
     w = np.zeros((candidates.size, N))
     w[np.arange(candidates.size), candidates] = w_val
     start = time.perf_counter()
     speeds = _log_rho_auto(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max) / T
     exact_seconds = time.perf_counter() - start
-    return Screening(period=T, gain=w_val, kind=kind, scores=scores, candidates=candidates.astype(int),
-                     speeds=speeds, screen_seconds=screen_seconds, exact_seconds=exact_seconds)
-
+    return Screening(
+        period=T,
+        gain=w_val,
+        kind=kind,
+        scores=scores,
+        candidates=candidates.astype(int),
+        speeds=speeds,
+        screen_seconds=screen_seconds,
+        exact_seconds=exact_seconds,
+    )

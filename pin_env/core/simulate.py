@@ -74,8 +74,9 @@ def initial_error(system: SwitchedSystem, initial_states: object = None, referen
     N, n = system.num_nodes, system.state_dim
     if initial_states is None:
         if (N, n) != (4, 2):
-            raise ValidationError("initial_states", "nothing",
-                                  f"x(0) of shape ({N}, {n}) (the paper's defaults fit only N = 4, n = 2)")
+            raise ValidationError(
+                "initial_states", "nothing", f"x(0) of shape ({N}, {n}) (the paper's defaults fit only N = 4, n = 2)"
+            )
         x0 = np.array(PAPER_INITIAL_STATES)
     else:
         x0 = as_real_matrix(initial_states, "initial_states", shape=(N, n), square=False)
@@ -85,8 +86,9 @@ def initial_error(system: SwitchedSystem, initial_states: object = None, referen
         try:
             c0 = np.asarray(reference_state, dtype=float)
         except (TypeError, ValueError, OverflowError):
-            raise ValidationError("reference_state", describe_value(reference_state),
-                                  f"c(0), {n} real numbers") from None
+            raise ValidationError(
+                "reference_state", describe_value(reference_state), f"c(0), {n} real numbers"
+            ) from None
         if c0.shape != (n,) or not np.all(np.isfinite(c0)):
             raise ValidationError("reference_state", f"an array of shape {c0.shape}", f"c(0), {n} finite reals")
     return x0 - c0[None, :]
@@ -159,26 +161,34 @@ class ErrorTrajectory:
         S, N, n = self.errors.shape
         buf = io.StringIO()
         writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(["t", *(f"norm_node{i}" for i in range(N)), "norm_total",
-                         *(f"e{i}_{k}" for i in range(N) for k in range(n))])
-        for t, norms, total, e in zip(self.times, self.node_norms, self.total_norm, self.errors.reshape(S, -1),
-                                      strict=True):
-            writer.writerow([repr(float(t)), *(repr(float(v)) for v in norms), repr(float(total)),
-                             *(repr(float(v)) for v in e)])
+        writer.writerow(
+            [
+                "t",
+                *(f"norm_node{i}" for i in range(N)),
+                "norm_total",
+                *(f"e{i}_{k}" for i in range(N) for k in range(n)),
+            ]
+        )
+        for t, norms, total, e in zip(
+            self.times, self.node_norms, self.total_norm, self.errors.reshape(S, -1), strict=True
+        ):
+            writer.writerow(
+                [repr(float(t)), *(repr(float(v)) for v in norms), repr(float(total)), *(repr(float(v)) for v in e)]
+            )
         return buf.getvalue()
 
 
 def _simulate_expm(D: np.ndarray, taus: np.ndarray, period: float, times: np.ndarray, e0: np.ndarray) -> np.ndarray:
     p, m, _ = D.shape
     E = scipy.linalg.expm(D * taus[:, None, None])
-    prefix = [np.eye(m)]                                   # E_{k-1} ... E_1 for k = 0..p-1
+    prefix = [np.eye(m)]  # E_{k-1} ... E_1 for k = 0..p-1
     for k in range(p - 1):
         prefix.append(E[k] @ prefix[-1])
     R = E[p - 1] @ prefix[-1]
     starts = np.concatenate([[0.0], np.cumsum(taus)[:-1]])
     periods_done = np.floor(times / period).astype(np.int64)
     offsets = times - periods_done * period
-    over = offsets >= period                               # rounding at a period boundary
+    over = offsets >= period  # rounding at a period boundary
     periods_done[over] += 1
     offsets[over] -= period
     offsets = np.maximum(offsets, 0.0)
@@ -192,35 +202,37 @@ def _simulate_expm(D: np.ndarray, taus: np.ndarray, period: float, times: np.nda
             state = np.linalg.matrix_power(R, int(target - done)) @ state
             done = int(target)
         at_period[j] = state
-    partial = scipy.linalg.expm(D[seg] * (offsets - starts[seg])[:, None, None])      # (S, m, m)
+    partial = scipy.linalg.expm(D[seg] * (offsets - starts[seg])[:, None, None])  # (S, m, m)
     within = np.einsum("sij,sj->si", np.stack(prefix)[seg], at_period[inverse])
     return np.einsum("sij,sj->si", partial, within)
 
 
-def _simulate_ode(D: np.ndarray, taus: np.ndarray, period: float, times: np.ndarray, e0: np.ndarray,
-                  rtol: float, atol: float) -> np.ndarray:
+def _simulate_ode(
+    D: np.ndarray, taus: np.ndarray, period: float, times: np.ndarray, e0: np.ndarray, rtol: float, atol: float
+) -> np.ndarray:
     p = taus.size
     starts = np.concatenate([[0.0], np.cumsum(taus)])
     starts[-1] = period
     out = np.empty((times.size, e0.size))
     state = e0.copy()
-    j = int(np.searchsorted(times, 0.0, side="right"))   # samples at t = 0
+    j = int(np.searchsorted(times, 0.0, side="right"))  # samples at t = 0
     out[:j] = state
     m = k = 0
     while j < times.size:
         t0, t1 = m * period + starts[k], m * period + starts[k + 1]
         count = int(np.searchsorted(times, t1, side="right")) - j
-        t_eval = times[j:j + count]
+        t_eval = times[j : j + count]
         if count == 0 or t_eval[-1] < t1:
             t_eval = np.append(t_eval, t1)
         Dk = D[k]
         import scipy.integrate  # on first use: it is slow to import (benchmarks/bench_import.py)
 
-        sol = scipy.integrate.solve_ivp(lambda _t, y, M=Dk: M @ y, (t0, t1), state, method="DOP853",
-                                        t_eval=t_eval, rtol=rtol, atol=atol)
+        sol = scipy.integrate.solve_ivp(
+            lambda _t, y, M=Dk: M @ y, (t0, t1), state, method="DOP853", t_eval=t_eval, rtol=rtol, atol=atol
+        )
         if not sol.success:  # pragma: no cover - DOP853 on a linear system
             raise PinEnvError(f"the ODE solver failed on [{t0}, {t1}]: {sol.message}")
-        out[j:j + count] = sol.y[:, :count].T
+        out[j : j + count] = sol.y[:, :count].T
         state = sol.y[:, -1]
         j += count
         k += 1
@@ -229,9 +241,18 @@ def _simulate_ode(D: np.ndarray, taus: np.ndarray, period: float, times: np.ndar
     return out
 
 
-def simulate_errors(system: SwitchedSystem, pinning: Pinning, period: object, times: object,
-                    initial_states: object = None, reference_state: object = None, error0: object = None,
-                    method: str = "expm", rtol: float = 1e-10, atol: float = 1e-13) -> ErrorTrajectory:
+def simulate_errors(
+    system: SwitchedSystem,
+    pinning: Pinning,
+    period: object,
+    times: object,
+    initial_states: object = None,
+    reference_state: object = None,
+    error0: object = None,
+    method: str = "expm",
+    rtol: float = 1e-10,
+    atol: float = 1e-13,
+) -> ErrorTrajectory:
     """The error :math:`e(t)` of the pinned switched system at the requested sample times.
 
     Parameters
@@ -279,22 +300,25 @@ def simulate_errors(system: SwitchedSystem, pinning: Pinning, period: object, ti
     D = segment_matrices(system, pinning)
     taus = system.dwell * T
     with np.errstate(over="ignore", invalid="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)     # overflow is reported below, as an error
+        warnings.simplefilter("ignore", RuntimeWarning)  # overflow is reported below, as an error
         try:
             if method == "expm":
                 flat = _simulate_expm(D, taus, T, t, e0.reshape(-1))
             else:
-                flat = _simulate_ode(D, taus, T, t, e0.reshape(-1), as_positive_real(rtol, "rtol"),
-                                     as_positive_real(atol, "atol"))
-        except ValueError as exc:                         # scipy's solver refusing a non-finite state
+                flat = _simulate_ode(
+                    D, taus, T, t, e0.reshape(-1), as_positive_real(rtol, "rtol"), as_positive_real(atol, "atol")
+                )
+        except ValueError as exc:  # scipy's solver refusing a non-finite state
             if isinstance(exc, ValidationError):
                 raise
             flat = np.full((t.size, N * n), np.nan)
         norms = np.linalg.norm(flat, axis=1)
     if not np.all(np.isfinite(norms)):
         first = float(t[np.flatnonzero(~np.isfinite(norms))[0]])
-        raise PinEnvError(f"t_end: the error norm |e(t)| overflows double precision by t = {first:.4g} "
-                          f"(it grows like exp(b t) with b = ln rho(R)/T > 0); simulate a shorter time span")
+        raise PinEnvError(
+            f"t_end: the error norm |e(t)| overflows double precision by t = {first:.4g} "
+            f"(it grows like exp(b t) with b = ln rho(R)/T > 0); simulate a shorter time span"
+        )
     return ErrorTrajectory(times=t, errors=flat.reshape(t.size, N, n), pinning=pinning, period=T, method=method)
 
 

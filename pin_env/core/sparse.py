@@ -169,7 +169,7 @@ def _sparse_laplacian_from_adjacency(adjacency: object, field: str) -> scipy.spa
 
 def _spanning_tree_sparse(adjacency: scipy.sparse.csr_array) -> bool:
     """Directed spanning tree of ``adjacency`` (``adj[i, j] > 0``: j → i): one source component."""
-    flow = scipy.sparse.csr_array((adjacency > 0).T.astype(np.int8))   # flow[j, i]: edge j -> i
+    flow = scipy.sparse.csr_array((adjacency > 0).T.astype(np.int8))  # flow[j, i]: edge j -> i
     count, labels = scipy.sparse.csgraph.connected_components(flow, directed=True, connection="strong")
     coo = flow.tocoo()
     cross = labels[coo.row] != labels[coo.col]
@@ -210,9 +210,16 @@ class SparseSwitchedSystem:
     (2, 1, (True,))
     """
 
-    def __init__(self, A: object, coupling: object, r: object, laplacians: Sequence[object],
-                 dwell: Sequence[float] | None = None, name: str | None = None,
-                 check_assumption: bool = True):
+    def __init__(
+        self,
+        A: object,
+        coupling: object,
+        r: object,
+        laplacians: Sequence[object],
+        dwell: Sequence[float] | None = None,
+        name: str | None = None,
+        check_assumption: bool = True,
+    ):
         A_arr = as_real_matrix(A, "A")
         n = A_arr.shape[0]
         if n < 1:
@@ -230,8 +237,11 @@ class SparseSwitchedSystem:
         for k, lap in enumerate(laps_in):
             csr = _as_sparse_laplacian(lap, f"laplacians[{k}]")
             if k and csr.shape != laps[0].shape:
-                raise ValidationError(f"laplacians[{k}]", f"a {csr.shape[0]}x{csr.shape[1]} matrix",
-                                      f"the {laps[0].shape[0]}x{laps[0].shape[0]} shape of laplacians[0]")
+                raise ValidationError(
+                    f"laplacians[{k}]",
+                    f"a {csr.shape[0]}x{csr.shape[1]} matrix",
+                    f"the {laps[0].shape[0]}x{laps[0].shape[0]} shape of laplacians[0]",
+                )
             laps.append(csr)
         N = laps[0].shape[0]
         if N < 2:
@@ -261,12 +271,21 @@ class SparseSwitchedSystem:
             warnings.warn(
                 f"system {name or ''!s}: the average graph has no directed spanning tree "
                 "(the paper's Assumption 1); no single pinned node can synchronize every agent",
-                AssumptionWarning, stacklevel=2)
+                AssumptionWarning,
+                stacklevel=2,
+            )
 
     @classmethod
-    def from_adjacency(cls, adjacency: Sequence[object], A: object, coupling: object, r: object = 1.0,
-                       dwell: Sequence[float] | None = None, name: str | None = None,
-                       check_assumption: bool = True) -> SparseSwitchedSystem:
+    def from_adjacency(
+        cls,
+        adjacency: Sequence[object],
+        A: object,
+        coupling: object,
+        r: object = 1.0,
+        dwell: Sequence[float] | None = None,
+        name: str | None = None,
+        check_assumption: bool = True,
+    ) -> SparseSwitchedSystem:
         """Build from p sparse (or dense) adjacency matrices (``adjacency[k][i, j] > 0``: i listens to j)."""
         try:
             adj_list = list(adjacency)
@@ -278,10 +297,18 @@ class SparseSwitchedSystem:
         return cls(A, coupling, r, laps, dwell=dwell, name=name, check_assumption=check_assumption)
 
     @classmethod
-    def from_networkx(cls, graphs: Iterable[object], A: object, coupling: object, r: object = 1.0,
-                      dwell: Sequence[float] | None = None, weight: str | None = "weight",
-                      nodelist: Sequence[object] | None = None, name: str | None = None,
-                      check_assumption: bool = True) -> SparseSwitchedSystem:
+    def from_networkx(
+        cls,
+        graphs: Iterable[object],
+        A: object,
+        coupling: object,
+        r: object = 1.0,
+        dwell: Sequence[float] | None = None,
+        weight: str | None = "weight",
+        nodelist: Sequence[object] | None = None,
+        name: str | None = None,
+        check_assumption: bool = True,
+    ) -> SparseSwitchedSystem:
         """Build from networkx graphs (same conventions as :meth:`SwitchedSystem.from_networkx`)."""
         import networkx as nx
 
@@ -302,13 +329,27 @@ class SparseSwitchedSystem:
     @classmethod
     def from_system(cls, system: SwitchedSystem) -> SparseSwitchedSystem:
         """The sparse form of a dense :class:`SwitchedSystem`."""
-        return cls(system.A, system.coupling, system.r, [scipy.sparse.csr_array(L) for L in system.laplacians],
-                   dwell=system.dwell, name=system.name, check_assumption=False)
+        return cls(
+            system.A,
+            system.coupling,
+            system.r,
+            [scipy.sparse.csr_array(L) for L in system.laplacians],
+            dwell=system.dwell,
+            name=system.name,
+            check_assumption=False,
+        )
 
     def to_dense(self) -> SwitchedSystem:
         """The same system as a dense :class:`SwitchedSystem` (N x N Laplacians)."""
-        return SwitchedSystem(self._A, self._coupling, self._r, [L.toarray() for L in self._laplacians],
-                              dwell=self._dwell, name=self.name, check_assumption=False)
+        return SwitchedSystem(
+            self._A,
+            self._coupling,
+            self._r,
+            [L.toarray() for L in self._laplacians],
+            dwell=self._dwell,
+            name=self.name,
+            check_assumption=False,
+        )
 
     @property
     def A(self) -> np.ndarray:
@@ -378,8 +419,9 @@ class SparseSwitchedSystem:
 
     def __repr__(self) -> str:
         label = f"{self.name!r}, " if self.name else ""
-        return (f"SparseSwitchedSystem({label}N={self.num_nodes}, n={self.state_dim}, "
-                f"p={self.num_topologies}, r={self._r})")
+        return (
+            f"SparseSwitchedSystem({label}N={self.num_nodes}, n={self.state_dim}, p={self.num_topologies}, r={self._r})"
+        )
 
 
 AnySystem = SwitchedSystem | SparseSwitchedSystem
@@ -398,8 +440,9 @@ class _SparseData:
             symmetric = tuple(bool(np.array_equal(L, L.T)) for L in system.laplacians)
         self.laplacians = laps
         self.symmetric = symmetric
-        self.lmax = tuple(_symmetric_lmax_bound(system.r * lap) if sym else math.nan
-                          for lap, sym in zip(laps, symmetric, strict=True))
+        self.lmax = tuple(
+            _symmetric_lmax_bound(system.r * lap) if sym else math.nan for lap, sym in zip(laps, symmetric, strict=True)
+        )
 
 
 def _sparse_data(system: AnySystem) -> _SparseData:
@@ -484,7 +527,7 @@ class _TaylorStep:
             _, degree, substeps = best
         self.degree, self.substeps = degree, substeps
         self.h = tau / substeps
-        self.matrix = scipy.sparse.csr_array(self.h * shifted)    # h (G - mu)
+        self.matrix = scipy.sparse.csr_array(self.h * shifted)  # h (G - mu)
         hi = _gershgorin_upper(G)
         # sub-step j returns e^{h(G - mu)} v * e^{s_j}; e^{tau G} = e^{tau mu} prod_j e^{h(G - mu)}.
         # s_j = h(Re mu - hi) <= 0 makes each sub-step non-expanding in the infinity norm
@@ -507,7 +550,7 @@ class _TaylorStep:
             x += term
             size = np.linalg.norm(term)
             if size + previous <= _SERIES_TOL * x_norm:
-                x_norm = np.linalg.norm(x)       # confirm with the current sum
+                x_norm = np.linalg.norm(x)  # confirm with the current sum
                 if size + previous <= _SERIES_TOL * x_norm:
                     break
             previous = size
@@ -528,8 +571,8 @@ class _ChebyshevStep:
 
             coef = scipy.special.ive(np.arange(k_max + 1), z)
             coef[1:] *= 2.0
-            tail = np.cumsum(coef[::-1])[::-1]        # tail[k] = sum_{j >= k} coef[j]
-            beyond = np.flatnonzero(tail <= _SERIES_TOL)   # |T_k| <= 1 on the interval
+            tail = np.cumsum(coef[::-1])[::-1]  # tail[k] = sum_{j >= k} coef[j]
+            beyond = np.flatnonzero(tail <= _SERIES_TOL)  # |T_k| <= 1 on the interval
             degree = int(beyond[0]) if beyond.size else k_max
             self.coef = coef[:degree]
             # 2 Y with Y = (G - center) / half, whose spectrum lies in [-1, 1]
@@ -538,11 +581,11 @@ class _ChebyshevStep:
             self.coef = np.array([1.0])
             self.matrix = None
         self.degree = self.coef.size - 1
-        self.base_log = tau * hi               # e^{tau G} = e^{tau hi} e^{tau (G - hi)}
+        self.base_log = tau * hi  # e^{tau G} = e^{tau hi} e^{tau (G - hi)}
         self.step_log_scales = np.zeros(1)
         self.matvecs_per_apply = self.degree
         self.tau = tau
-        self.source = None                     # (M, lam, lower, upper) of G = -lam M, for tightening
+        self.source = None  # (M, lam, lower, upper) of G = -lam M, for tightening
 
     def sub_steps(self) -> int:
         return 1
@@ -552,14 +595,14 @@ class _ChebyshevStep:
         x = c[0] * v
         if c.size > 1:
             t_prev, t_cur = v, self.matrix @ v
-            t_cur *= 0.5                                  # T_1 = Y v
+            t_cur *= 0.5  # T_1 = Y v
             x += c[1] * t_cur
             axpy = _daxpy if x.dtype == np.float64 and x.flags.c_contiguous else None
             for k in range(2, c.size):
-                t_next = self.matrix @ t_cur              # T_k = 2 Y T_{k-1} - T_{k-2}
+                t_next = self.matrix @ t_cur  # T_k = 2 Y T_{k-1} - T_{k-2}
                 t_next -= t_prev
                 if axpy is not None:
-                    axpy(t_next, x, a=c[k])               # x += c_k T_k in place (one pass)
+                    axpy(t_next, x, a=c[k])  # x += c_k T_k in place (one pass)
                 else:
                     x += c[k] * t_next
                 t_prev, t_cur = t_cur, t_next
@@ -585,8 +628,9 @@ def _symmetric_lmin_bound(M: scipy.sparse.csr_array) -> float:
     if m <= 64:
         return float(np.linalg.eigvalsh(M.toarray())[0]) - 1e-12 * max(1.0, abs(M).max())
     try:
-        values, vectors = scipy.sparse.linalg.eigsh(M, k=1, which="SA", tol=1e-10, ncv=min(m - 1, 40),
-                                                    maxiter=2000, v0=np.ones(m))
+        values, vectors = scipy.sparse.linalg.eigsh(
+            M, k=1, which="SA", tol=1e-10, ncv=min(m - 1, 40), maxiter=2000, v0=np.ones(m)
+        )
     except scipy.sparse.linalg.ArpackNoConvergence:
         return -np.inf
     x = vectors[:, 0]
@@ -607,8 +651,9 @@ def _symmetric_lmax_bound(L: scipy.sparse.csr_array) -> float:
     if m < 3 or gersh == 0:
         return gersh
     try:
-        _, vec = scipy.sparse.linalg.eigsh(absolute, k=1, which="LA", v0=np.ones(m), tol=1e-4,
-                                           ncv=min(m - 1, 20), maxiter=300)
+        _, vec = scipy.sparse.linalg.eigsh(
+            absolute, k=1, which="LA", v0=np.ones(m), tol=1e-4, ncv=min(m - 1, 20), maxiter=300
+        )
         x = np.abs(vec[:, 0])
         x = np.maximum(x, 1e-12 * x.max())
         bound = float(((absolute @ x) / x).max())
@@ -629,8 +674,9 @@ class _PeriodMap:
             tau = float(f * period)
             M = scipy.sparse.csr_array(system.r * lap + W)
             if lam is None:
-                G = scipy.sparse.csr_array(scipy.sparse.kron(scipy.sparse.eye_array(N), system.A)
-                                           - scipy.sparse.kron(M, system.coupling))
+                G = scipy.sparse.csr_array(
+                    scipy.sparse.kron(scipy.sparse.eye_array(N), system.A) - scipy.sparse.kron(M, system.coupling)
+                )
                 self.steps.append(_TaylorStep(G, tau))
             elif sym and not isinstance(lam, complex):
                 # spectrum of M = rL + W in [min w, λmax(rL) + max w] (Gershgorin, Weyl)
@@ -650,9 +696,13 @@ class _PeriodMap:
         # Chebyshev step decays by more than e^{c tau_k (mean w - min w)}. Within these bounds the
         # scales built in are safe and calibrating is not needed.
         spread, lift = float(w.max() - w.min()), float(w.mean() - w.min())
-        self.needs_calibration = not (lam is not None and not isinstance(lam, complex) and lam > 0
-                                      and lam * period * spread <= 300.0
-                                      and lam * float(max(system.dwell)) * period * lift <= _CHEBYSHEV_DECAY)
+        self.needs_calibration = not (
+            lam is not None
+            and not isinstance(lam, complex)
+            and lam > 0
+            and lam * period * spread <= 300.0
+            and lam * float(max(system.dwell)) * period * lift <= _CHEBYSHEV_DECAY
+        )
 
     @property
     def log_scale(self) -> float:
@@ -688,13 +738,20 @@ class _PeriodMap:
                     for j in range(step.sub_steps()):
                         y = step.apply_sub(x, j)
                         size = float(np.abs(y).max())
-                        if attempt == 0 and period == 0 and isinstance(step, _ChebyshevStep) \
-                                and step.source is not None and not size > math.exp(-_CHEBYSHEV_DECAY):
-                            tighten.append(step)       # skip it for now: rebuilt below, then recalibrated
+                        if (
+                            attempt == 0
+                            and period == 0
+                            and isinstance(step, _ChebyshevStep)
+                            and step.source is not None
+                            and not size > math.exp(-_CHEBYSHEV_DECAY)
+                        ):
+                            tighten.append(step)  # skip it for now: rebuilt below, then recalibrated
                             size, y = 1.0, x
                         if not (size > 0 and np.isfinite(size)):
-                            raise PinEnvError("the sparse period map lost all precision (zero or non-finite); "
-                                              "the inputs are too extreme for double precision")
+                            raise PinEnvError(
+                                "the sparse period map lost all precision (zero or non-finite); "
+                                "the inputs are too extreme for double precision"
+                            )
                         step.step_log_scales[j] -= math.log(size)
                         x = y / size
                     self.matvecs += step.matvecs_per_apply
@@ -724,7 +781,7 @@ def _dominant(op: _PeriodMap, v0: np.ndarray, tol: float) -> complex:
     The first Krylov dimension is the one that needed the fewest period maps in measurements
     (N = 3e4..1e5, one pinned node): 3 when every segment is symmetric, 4 otherwise.
     """
-    if op.size <= _EXPLICIT_MAX:        # tiny maps: the matrix itself from op.size products
+    if op.size <= _EXPLICIT_MAX:  # tiny maps: the matrix itself from op.size products
         explicit = np.stack([op.apply(e) for e in np.eye(op.size, dtype=op.dtype)], axis=1)
         values = np.linalg.eigvals(explicit)
         return complex(values[int(np.argmax(np.abs(values)))])
@@ -733,13 +790,15 @@ def _dominant(op: _PeriodMap, v0: np.ndarray, tol: float) -> complex:
     for ncv in ((3,) if op.symmetric else (4,)) + _NCV_TRIES:
         ncv = min(ncv, op.size)
         try:
-            values = scipy.sparse.linalg.eigs(linop, k=1, which="LM", v0=v0, ncv=ncv, tol=tol,
-                                              maxiter=max(300, 20 * ncv), return_eigenvectors=False)
+            values = scipy.sparse.linalg.eigs(
+                linop, k=1, which="LM", v0=v0, ncv=ncv, tol=tol, maxiter=max(300, 20 * ncv), return_eigenvectors=False
+            )
             return complex(values[0])
         except scipy.sparse.linalg.ArpackNoConvergence as exc:
             last_error = exc
-    raise PinEnvError(f"ARPACK did not converge on the period map ({last_error}); "
-                      "try a larger tol or the dense path (method='dense')")
+    raise PinEnvError(
+        f"ARPACK did not converge on the period map ({last_error}); try a larger tol or the dense path (method='dense')"
+    )
 
 
 # --- public functions ---------------------------------------------------------------------------
@@ -798,13 +857,16 @@ def _check_exponent_range_sparse(system: AnySystem, w: np.ndarray, period: float
     gen = np.abs(system.A).max() + np.abs(system.coupling).max() * (system.r * lap + (w.max() if w.size else 0.0))
     biggest = float(np.max(system.dwell * period * gen))
     if not biggest <= MAX_EXPONENT_ENTRY:
-        raise PinEnvError(f"the exponents f_k T D_k have entries up to {biggest:.3g}; pin_env computes b only "
-                          f"while they stay below {MAX_EXPONENT_ENTRY:.0e} (double precision): reduce T, r, "
-                          "the gains or A")
+        raise PinEnvError(
+            f"the exponents f_k T D_k have entries up to {biggest:.3g}; pin_env computes b only "
+            f"while they stay below {MAX_EXPONENT_ENTRY:.0e} (double precision): reduce T, r, "
+            "the gains or A"
+        )
 
 
-def _sparse_log_rho_batch(system: AnySystem, w: np.ndarray, period: float, tol: float = SPARSE_TOL,
-                          n_jobs: int | None = None) -> np.ndarray:
+def _sparse_log_rho_batch(
+    system: AnySystem, w: np.ndarray, period: float, tol: float = SPARSE_TOL, n_jobs: int | None = None
+) -> np.ndarray:
     """ln ρ(R) for each row of ``w`` (C, N); over worker processes when that pays.
 
     ``n_jobs=None``: the first candidate is timed and the rest run in parallel if they
@@ -828,8 +890,9 @@ def _sparse_log_rho_batch(system: AnySystem, w: np.ndarray, period: float, tol: 
     return np.concatenate([first, *results])
 
 
-def sparse_log_spectral_radius(system: AnySystem, pinning: Pinning | None, period: object,
-                               tol: float = SPARSE_TOL) -> float:
+def sparse_log_spectral_radius(
+    system: AnySystem, pinning: Pinning | None, period: object, tol: float = SPARSE_TOL
+) -> float:
     """:math:`\\ln \\rho(R)` by the sparse path (ARPACK on the period map), finite.
 
     Parameters
@@ -856,8 +919,7 @@ def sparse_log_spectral_radius(system: AnySystem, pinning: Pinning | None, perio
     return float(_sparse_log_rho_batch(system, w, T, _check_tol(tol), n_jobs=1)[0])
 
 
-def sparse_sync_speed(system: AnySystem, pinning: Pinning | None, period: object,
-                      tol: float = SPARSE_TOL) -> float:
+def sparse_sync_speed(system: AnySystem, pinning: Pinning | None, period: object, tol: float = SPARSE_TOL) -> float:
     """Synchronization speed :math:`b = \\ln\\rho(R)/T` by the sparse path."""
     from pin_env.core.speed import check_period
 
@@ -865,8 +927,9 @@ def sparse_sync_speed(system: AnySystem, pinning: Pinning | None, period: object
     return sparse_log_spectral_radius(system, pinning, T, tol) / T
 
 
-def sparse_sync_speeds(system: AnySystem, pinnings: object, period: object, tol: float = SPARSE_TOL,
-                       n_jobs: int | None = None) -> np.ndarray:
+def sparse_sync_speeds(
+    system: AnySystem, pinnings: object, period: object, tol: float = SPARSE_TOL, n_jobs: int | None = None
+) -> np.ndarray:
     """b for many pinnings (a Pinning, a list, or W diagonals (C, N)) by the sparse path.
 
     Candidates run over worker processes when the first one shows the rest would take

@@ -203,9 +203,13 @@ def check_period(period: object) -> float:
     """Validate a switching period :math:`T` (finite, at least :data:`MIN_PERIOD`)."""
     T = as_positive_real(period, "period")
     if T < MIN_PERIOD:
-        raise ValidationError("period", repr(T), f"T ≥ {MIN_PERIOD:g}: below it ln ρ(R) = b T leaves double "
-                              "precision's normal range (b tends to the average system's b̄, "
-                              "pin_env.core.average.average_speeds_of)")
+        raise ValidationError(
+            "period",
+            repr(T),
+            f"T ≥ {MIN_PERIOD:g}: below it ln ρ(R) = b T leaves double "
+            "precision's normal range (b tends to the average system's b̄, "
+            "pin_env.core.average.average_speeds_of)",
+        )
     return T
 
 
@@ -219,8 +223,9 @@ def _gain_matrix(system: SwitchedSystem, gains: object) -> np.ndarray:
     try:
         w = np.array(gains, dtype=float)
     except (TypeError, ValueError, OverflowError):
-        raise ValidationError("gains", describe_value(gains),
-                              "a Pinning, a list of Pinnings or an array of W diagonals") from None
+        raise ValidationError(
+            "gains", describe_value(gains), "a Pinning, a list of Pinnings or an array of W diagonals"
+        ) from None
     if w.ndim == 1:
         w = w[None, :]
     if w.ndim != 2 or w.shape[1] != N:
@@ -259,8 +264,7 @@ def _general_generators(system: SwitchedSystem, w: np.ndarray) -> np.ndarray:
     """Generators D for candidates ``w`` (C, N): shape (C, p, Nn, Nn)."""
     N, n, p = system.num_nodes, system.state_dim, system.num_topologies
     eye_n = np.eye(N)
-    base = np.stack([np.kron(eye_n, system.A) - system.r * np.kron(L, system.coupling)
-                     for L in system.laplacians])
+    base = np.stack([np.kron(eye_n, system.A) - system.r * np.kron(L, system.coupling) for L in system.laplacians])
     D = np.broadcast_to(base, (w.shape[0], p, N * n, N * n)).copy()
     D6 = D.reshape(w.shape[0], p, N, n, N, n)
     idx = np.arange(N)
@@ -293,7 +297,7 @@ def _commuting_split(A: np.ndarray, coupling: np.ndarray) -> list[tuple[complex,
     a_max, c_max = np.abs(A).max(), np.abs(coupling).max()
     if a_max == 0 or c_max == 0:
         return _triangular_split(A, coupling)
-    As, Cs = A / a_max, coupling / c_max    # the relative commutator is scale-free; no overflow in the norms
+    As, Cs = A / a_max, coupling / c_max  # the relative commutator is scale-free; no overflow in the norms
     if np.linalg.norm(As @ Cs - Cs @ As) > _COMMUTATOR_TOL * np.linalg.norm(As) * np.linalg.norm(Cs):
         return _triangular_split(A, coupling)
     # a generic combination has the common eigenvectors (if both are diagonalisable)
@@ -305,8 +309,9 @@ def _commuting_split(A: np.ndarray, coupling: np.ndarray) -> list[tuple[complex,
     a_mat = Vinv @ A @ V
     off = ~np.eye(n, dtype=bool)
     tol = 1e-12
-    if (np.abs(lam_mat[off]).max(initial=0.0) > tol * max(np.abs(coupling).max(), 1e-300)
-            or np.abs(a_mat[off]).max(initial=0.0) > tol * max(np.abs(A).max(), 1e-300)):
+    if np.abs(lam_mat[off]).max(initial=0.0) > tol * max(np.abs(coupling).max(), 1e-300) or np.abs(a_mat[off]).max(
+        initial=0.0
+    ) > tol * max(np.abs(A).max(), 1e-300):
         return None
     return _split_groups(np.diag(lam_mat), np.diag(a_mat))
 
@@ -348,8 +353,9 @@ def _triangular_split(A: np.ndarray, coupling: np.ndarray) -> list[tuple[complex
         except (ValueError, np.linalg.LinAlgError):
             continue
         lam_t, a_t = U.conj().T @ coupling @ U, U.conj().T @ A @ U
-        if (np.abs(lam_t[lower]).max(initial=0.0) <= _COMMUTATOR_TOL * norm_l
-                and np.abs(a_t[lower]).max(initial=0.0) <= _COMMUTATOR_TOL * max(norm_a, 1e-300)):
+        if np.abs(lam_t[lower]).max(initial=0.0) <= _COMMUTATOR_TOL * norm_l and np.abs(a_t[lower]).max(
+            initial=0.0
+        ) <= _COMMUTATOR_TOL * max(norm_a, 1e-300):
             return _split_groups(np.diag(lam_t), np.diag(a_t))
     return None
 
@@ -370,13 +376,13 @@ def _dominant_log_modulus(P: np.ndarray, squarings: np.ndarray | None = None) ->
         omega = np.random.default_rng(20240528).standard_normal((m, k))
         p_norm = np.linalg.norm(P, axis=(1, 2))
         Z = P.copy()
-        log_z = np.zeros(C)                      # ln maxabs(P^(2^j)) after j squarings
+        log_z = np.zeros(C)  # ln maxabs(P^(2^j)) after j squarings
         todo = np.arange(C)
         for j in range(1, _MAX_SQUARINGS + 1):
             Z = Z @ Z
             zs = np.abs(Z).max(axis=(1, 2))
             if not np.all(np.isfinite(zs)) or np.any(zs == 0):
-                break                            # nilpotent-like or overflow: let eigvals decide
+                break  # nilpotent-like or overflow: let eigvals decide
             Z /= zs[:, None, None]
             log_z[todo] = 2 * log_z[todo] + np.log(zs)
             if j < 2:
@@ -413,8 +419,10 @@ def _dominant_log_modulus(P: np.ndarray, squarings: np.ndarray | None = None) ->
     if rest.size:
         rho = np.abs(np.linalg.eigvals(P[rest])).max(axis=1)
         if np.any(~(rho > 0)) or not np.all(np.isfinite(rho)):
-            raise PinEnvError("the spectral radius of the transition matrix could not be resolved "
-                              "in double precision (product numerically nilpotent or non-finite)")
+            raise PinEnvError(
+                "the spectral radius of the transition matrix could not be resolved "
+                "in double precision (product numerically nilpotent or non-finite)"
+            )
         out[rest] = np.log(rho)
     return out
 
@@ -427,8 +435,10 @@ def _product_log_rho(F: np.ndarray, log_acc: np.ndarray) -> np.ndarray:
         P = F[:, k] @ P
         scale = np.abs(P).max(axis=(1, 2))
         if np.any(~(scale > 0)) or not np.all(np.isfinite(scale)):
-            raise PinEnvError("the transition matrix product lost all precision "
-                              "(zero or non-finite); the inputs are too extreme for double precision")
+            raise PinEnvError(
+                "the transition matrix product lost all precision "
+                "(zero or non-finite); the inputs are too extreme for double precision"
+            )
         P /= scale[:, None, None]
         log_acc = log_acc + np.log(scale)
     return log_acc + _dominant_log_modulus(P)
@@ -438,8 +448,10 @@ def _normalised(F: np.ndarray, log_acc: np.ndarray) -> tuple[np.ndarray, np.ndar
     """Scale every factor F[c, k] to max-abs entry 1, adding the logs of the scales to log_acc (C,)."""
     factor_scale = np.abs(F).max(axis=(2, 3))
     if np.any(~(factor_scale > 0)) or not np.all(np.isfinite(factor_scale)):
-        raise PinEnvError("a transition matrix factor lost all precision "
-                          "(zero or non-finite); the inputs are too extreme for double precision")
+        raise PinEnvError(
+            "a transition matrix factor lost all precision "
+            "(zero or non-finite); the inputs are too extreme for double precision"
+        )
     F /= factor_scale[:, :, None, None]
     return F, log_acc + np.log(factor_scale).sum(axis=1)
 
@@ -458,7 +470,7 @@ def _log_rho_products(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
     """
     C, p, m, _ = G.shape
     near = near_identity(G, taus)
-    if np.any(near):                            # R close to I: through R - I (small T)
+    if np.any(near):  # R close to I: through R - I (small T)
         out = np.empty(C)
         out[near] = log_rho_near_identity(G[near], taus)
         if np.any(~near):
@@ -467,20 +479,20 @@ def _log_rho_products(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
     X = G * taus[None, :, None, None]
     diag = np.diagonal(X, axis1=2, axis2=3)
     radius = np.abs(X).sum(axis=3) - np.abs(diag)
-    hi = (diag.real + radius).max(axis=2)       # (C, p): bounds of Re eig(τ_k G_k)
+    hi = (diag.real + radius).max(axis=2)  # (C, p): bounds of Re eig(τ_k G_k)
     lo = (diag.real - radius).min(axis=2)
-    shift = diag.mean(axis=2)                   # trace shift: smallest norm for expm
+    shift = diag.mean(axis=2)  # trace shift: smallest norm for expm
     wide = (hi - lo) > _GERSHGORIN_SPAN
     if np.any(wide):
         eig = np.linalg.eigvals(X[wide])
         shift[wide] = eig.real.max(axis=1)
     idx = np.arange(m)
-    norm_total = np.abs(X).sum(axis=2).max(axis=2).sum(axis=1)          # sum_k ||tau_k G_k||_1
+    norm_total = np.abs(X).sum(axis=2).max(axis=2).sum(axis=1)  # sum_k ||tau_k G_k||_1
     X[:, :, idx, idx] -= shift[:, :, None]
     F, log_acc = _normalised(scipy.linalg.expm(X), shift.real.sum(axis=1))
     out = _product_log_rho(F, log_acc)
     redo = stiff(norm_total, out) & (np.maximum(hi, 0.0).sum(axis=1) <= STIFF_MAX_GROWTH)
-    if np.any(redo):                            # huge gain, slow dominant mode: R - I in that mode
+    if np.any(redo):  # huge gain, slow dominant mode: R - I in that mode
         out[redo] = log_rho_near_identity(G[redo], taus)
     return out
 
@@ -490,6 +502,7 @@ def _taylor_thetas(tol: float, max_degree: int) -> np.ndarray:
     """theta[K]: largest x with sum_{j>K} x^j / j! <= tol (remainder of e^x's Taylor series)."""
     thetas = np.zeros(max_degree + 1)
     for degree in range(1, max_degree + 1):
+
         def remainder(x: float, degree: int = degree) -> float:
             term = x ** (degree + 1) / math.factorial(degree + 1)
             total, j = term, degree + 1
@@ -518,14 +531,14 @@ def _poly_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Product of polynomials given by coefficient rows (C, a) and (C, b): (C, a + b - 1)."""
     out = np.zeros((p.shape[0], p.shape[1] + q.shape[1] - 1))
     for i in range(q.shape[1]):
-        out[:, i:i + p.shape[1]] += p * q[:, i:i + 1]
+        out[:, i : i + p.shape[1]] += p * q[:, i : i + 1]
     return out
 
 
 def _poly_add(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     out = np.zeros((p.shape[0], max(p.shape[1], q.shape[1])))
-    out[:, :p.shape[1]] += p
-    out[:, :q.shape[1]] += q
+    out[:, : p.shape[1]] += p
+    out[:, : q.shape[1]] += q
     return out
 
 
@@ -569,9 +582,9 @@ def _kron2_factor(A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float
     """
     C, N, _ = M.shape
     eye2 = np.eye(2)
-    diag_m = np.diagonal(M, axis1=1, axis2=2)                             # (C, N)
+    diag_m = np.diagonal(M, axis1=1, axis2=2)  # (C, N)
     mu = tau * (np.trace(A) / 2.0 - np.trace(coupling) * diag_m.sum(axis=1) / (2.0 * N))
-    Ap = A[None] - (mu / tau)[:, None, None] * eye2[None]                 # A - (mu / tau) I, (C, 2, 2)
+    Ap = A[None] - (mu / tau)[:, None, None] * eye2[None]  # A - (mu / tau) I, (C, 2, 2)
     # 1-norm of tau D' - mu: column (b, j) sums tau sum_a |A'_ab - Λ_ab M_jj| + |Λ_ab| sum_{i != j} |M_ij|
     off_col = np.abs(M).sum(axis=1) - np.abs(diag_m)
     col = np.zeros((C, 2, N))
@@ -580,7 +593,7 @@ def _kron2_factor(A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float
             col[:, b] += np.abs(Ap[:, a, b][:, None] - coupling[a, b] * diag_m) + abs(coupling[a, b]) * off_col
     norms = tau * col.max(axis=(1, 2))
     plans = [_kron2_plan(float(v)) for v in norms]
-    if len(set(plans)) > 1:              # each candidate gets its own plan: results independent of batching
+    if len(set(plans)) > 1:  # each candidate gets its own plan: results independent of batching
         F = np.empty((C, 2 * N, 2 * N))
         for plan in set(plans):
             rows = np.array([i for i, q in enumerate(plans) if q == plan])
@@ -591,8 +604,12 @@ def _kron2_factor(A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float
     y = h * M
     tr_a = Ap[:, 0, 0] + Ap[:, 1, 1]
     det_a = Ap[:, 0, 0] * Ap[:, 1, 1] - Ap[:, 0, 1] * Ap[:, 1, 0]
-    mixed = (Ap[:, 0, 0] * coupling[1, 1] + Ap[:, 1, 1] * coupling[0, 0]
-             - Ap[:, 0, 1] * coupling[1, 0] - Ap[:, 1, 0] * coupling[0, 1])
+    mixed = (
+        Ap[:, 0, 0] * coupling[1, 1]
+        + Ap[:, 1, 1] * coupling[0, 0]
+        - Ap[:, 0, 1] * coupling[1, 0]
+        - Ap[:, 1, 0] * coupling[0, 1]
+    )
     tr_l = float(np.trace(coupling))
     det_l = float(np.linalg.det(coupling))
     # t = h tr A' - tr Λ y, d = h^2 det A' - h mixed y + det Λ y^2 (coefficients in y)
@@ -649,7 +666,7 @@ def _kron2_factor(A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float
             blockval = (h * Ap[:, a, b])[:, None, None] * g - coupling[a, b] * gy
             if a == b:
                 blockval += f
-            F[:, a * N:(a + 1) * N, b * N:(b + 1) * N] = blockval
+            F[:, a * N : (a + 1) * N, b * N : (b + 1) * N] = blockval
     return F, mu
 
 
@@ -709,8 +726,12 @@ def _log_rho_kron2(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray) -> n
 # --- single-node candidates of the N x N problem: one Padé per segment + rank-13 updates ----------------
 #: Padé degree 13 and its 1-norm bound (Higham, SIAM J. Matrix Anal. Appl. 26 (2005) 1179, Table 2.3).
 _PADE13_THETA = 5.371920351148152
-_PADE13 = np.array([math.factorial(26 - j) * math.factorial(13)
-                    / (math.factorial(26) * math.factorial(j) * math.factorial(13 - j)) for j in range(14)])
+_PADE13 = np.array(
+    [
+        math.factorial(26 - j) * math.factorial(13) / (math.factorial(26) * math.factorial(j) * math.factorial(13 - j))
+        for j in range(14)
+    ]
+)
 #: The shared-Padé path needs at least this many nodes (below it the plain batch is as fast).
 _RANK1_FROM = 32
 
@@ -723,9 +744,9 @@ def _hankel_core(phi: np.ndarray, g: np.ndarray, alpha: np.ndarray) -> np.ndarra
     """
     D = g.shape[1]
     n, k = np.meshgrid(np.arange(D), np.arange(D), indexing="ij")
-    phi_table = np.where(n + k + 1 <= D, phi[np.minimum(n + k + 1, D)], 0.0)     # (n, k)
+    phi_table = np.where(n + k + 1 <= D, phi[np.minimum(n + k + 1, D)], 0.0)  # (n, k)
     gamma = -alpha[:, None] * (g @ phi_table)
-    index = n + k                                       # reused as (row j, column l) of Γ
+    index = n + k  # reused as (row j, column l) of Γ
     return np.where((index < D)[None], gamma[:, np.minimum(index, D - 1)], 0.0)
 
 
@@ -765,32 +786,33 @@ def _rank1_factors(X0: np.ndarray, nodes: np.ndarray, alphas: np.ndarray, squari
     powers = [np.eye(N, dtype=B.dtype), B]
     for _ in range(2, D + 1):
         powers.append(powers[-1] @ B)
-    P = np.stack(powers)                                   # (14, N, N)
+    P = np.stack(powers)  # (14, N, N)
     signs = (-1.0) ** np.arange(D + 1)
     p0 = np.tensordot(_PADE13, P, axes=1)
     q0 = np.tensordot(_PADE13 * signs, P, axes=1)
     q_inv = np.linalg.inv(q0)
     R0 = q_inv @ p0
-    S = q_inv @ P[:D]                                      # q0^-1 B^j, j < 13
-    T = P[:D] @ R0                                         # B^j R0
-    Kc = P[:D][:, :, nodes].transpose(2, 1, 0)             # (C, N, 13): columns B^j e_i
-    Kr = P[:D][:, nodes, :].transpose(1, 2, 0)             # (C, N, 13): rows e_i^T B^j (as columns)
-    Sc = S[:, :, nodes].transpose(2, 1, 0)                 # (C, N, 13): q0^-1 B^j e_i
-    KrR0 = T[:, nodes, :].transpose(1, 0, 2)               # (C, 13, N): e_i^T B^j R0
-    mu = Kc[np.arange(nodes.size), nodes, :]               # (C, 13): e_i^T B^k e_i
+    S = q_inv @ P[:D]  # q0^-1 B^j, j < 13
+    T = P[:D] @ R0  # B^j R0
+    Kc = P[:D][:, :, nodes].transpose(2, 1, 0)  # (C, N, 13): columns B^j e_i
+    Kr = P[:D][:, nodes, :].transpose(1, 2, 0)  # (C, N, 13): rows e_i^T B^j (as columns)
+    Sc = S[:, :, nodes].transpose(2, 1, 0)  # (C, N, 13): q0^-1 B^j e_i
+    KrR0 = T[:, nodes, :].transpose(1, 0, 2)  # (C, 13, N): e_i^T B^j R0
+    mu = Kc[np.arange(nodes.size), nodes, :]  # (C, 13): e_i^T B^k e_i
     g = np.zeros((nodes.size, D), dtype=np.result_type(mu, alpha))
     g[:, 0] = 1.0
     for n in range(1, D):
-        g[:, n] = -alpha * np.einsum("ck,ck->c", mu[:, :n], g[:, n - 1::-1][:, :n])
+        g[:, n] = -alpha * np.einsum("ck,ck->c", mu[:, :n], g[:, n - 1 :: -1][:, :n])
     gamma_p = _hankel_core(_PADE13, g, alpha)
     gamma_q = _hankel_core(_PADE13 * signs, g, alpha)
-    Z = np.swapaxes(Kr, 1, 2) @ Sc                          # (C, 13, 13): K_r^T q0^-1 K_c
+    Z = np.swapaxes(Kr, 1, 2) @ Sc  # (C, 13, 13): K_r^T q0^-1 K_c
     W = np.eye(D)[None] + Z @ gamma_q
-    Y = Sc @ gamma_q                                       # (C, N, 13)
+    Y = Sc @ gamma_q  # (C, N, 13)
     left = Sc @ gamma_p - Y @ np.linalg.solve(W, Z @ gamma_p)
     # R = R0 + left K_r^T - Y W^-1 K_r^T R0, as one product of (C, N, 26) and (C, 26, N)
-    outer = np.concatenate([left, -Y], axis=2) @ np.concatenate([np.swapaxes(Kr, 1, 2), np.linalg.solve(W, KrR0)],
-                                                                 axis=1)
+    outer = np.concatenate([left, -Y], axis=2) @ np.concatenate(
+        [np.swapaxes(Kr, 1, 2), np.linalg.solve(W, KrR0)], axis=1
+    )
     outer += R0
     R, spare = outer, np.empty_like(outer)
     for _ in range(squarings):
@@ -808,8 +830,9 @@ def _single_node_candidates(w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | No
     return nodes, w[np.arange(w.shape[0]), nodes]
 
 
-def _log_rho_reduced_rank1(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray, lam: complex,
-                           nodes: np.ndarray, gains: np.ndarray) -> np.ndarray:
+def _log_rho_reduced_rank1(
+    system: SwitchedSystem, w: np.ndarray, taus: np.ndarray, lam: complex, nodes: np.ndarray, gains: np.ndarray
+) -> np.ndarray:
     """ln ρ(Q) of the N x N problem :math:`Q = \\prod_k e^{-\\lambda \\tau_k (r L_k + W)}` for single-node W.
 
     Per segment one shared Padé evaluation and :func:`_rank1_factors` per candidate;
@@ -849,14 +872,15 @@ def _log_rho_reduced_rank1(system: SwitchedSystem, w: np.ndarray, taus: np.ndarr
     if np.any(ok):
         F, acc = _normalised(factors[ok], log_acc[ok])
         out[ok] = _product_log_rho(F, acc)
-        plain |= ok & stiff(bound, out)            # recomputed below (R - I where that is accurate)
+        plain |= ok & stiff(bound, out)  # recomputed below (R - I where that is accurate)
     if np.any(plain):
         out[plain] = _log_rho_products(_reduced_generators(system, w[plain], lam), taus)
     return out
 
 
-def _exponent_norm_bound(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray,
-                         lam: complex | None = None) -> np.ndarray:
+def _exponent_norm_bound(
+    system: SwitchedSystem, w: np.ndarray, taus: np.ndarray, lam: complex | None = None
+) -> np.ndarray:
     """Per candidate (C,): an upper bound of :math:`\\sum_k \\|\\tau_k G_k\\|_1` (candidates with a small
     one, or :func:`~pin_env.core.near_identity.stiff` ones, go to the plain path, which uses
     :func:`~pin_env.core.near_identity.log_rho_near_identity`).
@@ -864,8 +888,8 @@ def _exponent_norm_bound(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray
     With ``lam`` the reduced problem :math:`G_k = -\\lambda(rL_k + W)`; without it the full
     :math:`D_k`, bounded by :math:`\\tau_k(\\|A\\|_1 + \\|rL_k + W\\|_1\\|\\Lambda\\|_1)`.
     """
-    col = np.abs(system.r * system.laplacians).sum(axis=1)            # (p, N): column sums of |r L_k|
-    total = (col[None, :, :] + w[:, None, :]).max(axis=2) @ taus       # sum_k tau_k ||r L_k + W||_1
+    col = np.abs(system.r * system.laplacians).sum(axis=1)  # (p, N): column sums of |r L_k|
+    total = (col[None, :, :] + w[:, None, :]).max(axis=2) @ taus  # sum_k tau_k ||r L_k + W||_1
     if lam is not None:
         return abs(lam) * total
     return total * np.abs(system.coupling).sum(axis=0).max() + taus.sum() * np.abs(system.A).sum(axis=0).max()
@@ -878,9 +902,11 @@ def _check_exponent_range(system: SwitchedSystem, w: np.ndarray, taus: np.ndarra
         gen = np.abs(system.A).max() + np.abs(system.coupling).max() * (system.r * lap + (w.max() if w.size else 0.0))
         biggest = float(np.max(taus * gen))
     if not biggest <= MAX_EXPONENT_ENTRY:
-        raise PinEnvError(f"the exponents f_k T D_k have entries up to {biggest:.3g}; pin_env computes b only "
-                          f"while they stay below {MAX_EXPONENT_ENTRY:.0e} (double precision): reduce T, r, "
-                          "the gains or A")
+        raise PinEnvError(
+            f"the exponents f_k T D_k have entries up to {biggest:.3g}; pin_env computes b only "
+            f"while they stay below {MAX_EXPONENT_ENTRY:.0e} (double precision): reduce T, r, "
+            "the gains or A"
+        )
 
 
 def _problem_size(system: SwitchedSystem) -> tuple[int, int, bool]:
@@ -901,14 +927,16 @@ def balanced_system(system: SwitchedSystem) -> SwitchedSystem:
     exponentials and their product are then accurate at large r T where the unbalanced
     ones lose digits. Returns ``system`` itself when S = I.
     """
-    _, (scale, _) = scipy.linalg.matrix_balance(np.abs(system.A) + np.abs(system.coupling), permute=False,
-                                                separate=True)
+    _, (scale, _) = scipy.linalg.matrix_balance(
+        np.abs(system.A) + np.abs(system.coupling), permute=False, separate=True
+    )
     if np.all(scale == 1.0):
         return system
     A = system.A * scale[None, :] / scale[:, None]
     coupling = system.coupling * scale[None, :] / scale[:, None]
-    return SwitchedSystem(A, coupling, system.r, system.laplacians, dwell=system.dwell, name=system.name,
-                          check_assumption=False)
+    return SwitchedSystem(
+        A, coupling, system.r, system.laplacians, dwell=system.dwell, name=system.name, check_assumption=False
+    )
 
 
 def _log_rho_serial(system: SwitchedSystem, w: np.ndarray, period: float) -> np.ndarray:
@@ -936,8 +964,9 @@ def _log_rho_dense(system: SwitchedSystem, w: np.ndarray, period: float) -> np.n
         system = balanced_system(system)
     if groups is not None:
         m = system.num_nodes
-        problems = [(lambda chunk, lam=lam: _reduced_generators(system, chunk, lam), period * alpha)
-                    for lam, alpha in groups]
+        problems = [
+            (lambda chunk, lam=lam: _reduced_generators(system, chunk, lam), period * alpha) for lam, alpha in groups
+        ]
     else:
         m = system.num_nodes * system.state_dim
         problems = [(lambda chunk: _general_generators(system, chunk), 0.0)]
@@ -947,24 +976,24 @@ def _log_rho_dense(system: SwitchedSystem, w: np.ndarray, period: float) -> np.n
     kron2 = groups is None and system.state_dim == 2 and USE_KRON2 and system.num_nodes >= _KRON2_FROM
 
     single = _single_node_candidates(w) if groups is not None and m >= _RANK1_FROM and USE_RANK1 else None
-    if single is not None:               # shared Padé per segment: larger chunks amortise it better
+    if single is not None:  # shared Padé per segment: larger chunks amortise it better
         step = max(1, _RANK1_CHUNK_BYTES // ((system.num_topologies + 3) * m * m * 16))
 
     def run() -> None:
         for start in range(0, w.shape[0], step):
-            chunk = w[start:start + step]
+            chunk = w[start : start + step]
             if kron2:
-                out[start:start + step] = _log_rho_kron2(system, chunk, taus)
+                out[start : start + step] = _log_rho_kron2(system, chunk, taus)
                 continue
             for (build, offset), (lam, _) in zip(problems, groups or [(None, 0.0)] * len(problems), strict=True):
                 if single is not None:
-                    nodes, gains = single[0][start:start + step], single[1][start:start + step]
+                    nodes, gains = single[0][start : start + step], single[1][start : start + step]
                     value = _log_rho_reduced_rank1(system, chunk, taus, lam, nodes, gains) + offset
                 else:
                     value = _log_rho_products(build(chunk), taus) + offset
-                out[start:start + step] = np.maximum(out[start:start + step], value)
+                out[start : start + step] = np.maximum(out[start : start + step], value)
 
-    with _blas_one_thread():      # always: a second BLAS thread only adds latency at these sizes (14 us)
+    with _blas_one_thread():  # always: a second BLAS thread only adds latency at these sizes (14 us)
         run()
     return out
 
@@ -1001,8 +1030,14 @@ def _log_rho_batch(system: SwitchedSystem, w: np.ndarray, period: float, n_jobs:
     return np.concatenate(results)
 
 
-def _log_rho_auto(system: object, w: np.ndarray, period: float, n_jobs: int | None = None,
-                  method: str = "auto", dense_max: int | None = None) -> np.ndarray:
+def _log_rho_auto(
+    system: object,
+    w: np.ndarray,
+    period: float,
+    n_jobs: int | None = None,
+    method: str = "auto",
+    dense_max: int | None = None,
+) -> np.ndarray:
     """ln ρ(R) for the W diagonals ``w`` (C, N) by the dense or the sparse path (see :mod:`pin_env.core.sparse`)."""
     from pin_env.core.sparse import SparseSwitchedSystem, _sparse_log_rho_batch, use_dense
 
@@ -1013,8 +1048,14 @@ def _log_rho_auto(system: object, w: np.ndarray, period: float, n_jobs: int | No
     return _sparse_log_rho_batch(system, w, period, n_jobs=n_jobs)
 
 
-def sync_speeds(system: SwitchedSystem, pinnings: object, period: object, n_jobs: int | None = None,
-                method: str = "auto", dense_max: int | None = None) -> np.ndarray:
+def sync_speeds(
+    system: SwitchedSystem,
+    pinnings: object,
+    period: object,
+    n_jobs: int | None = None,
+    method: str = "auto",
+    dense_max: int | None = None,
+) -> np.ndarray:
     """Synchronization speeds :math:`b = \\ln\\rho(R)/T` of many pinnings at once.
 
     Parameters
@@ -1053,8 +1094,9 @@ def sync_speeds(system: SwitchedSystem, pinnings: object, period: object, n_jobs
     return _log_rho_auto(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max) / T
 
 
-def log_spectral_radius(system: SwitchedSystem, pinning: Pinning | None, period: object,
-                        method: str = "auto", dense_max: int | None = None) -> float:
+def log_spectral_radius(
+    system: SwitchedSystem, pinning: Pinning | None, period: object, method: str = "auto", dense_max: int | None = None
+) -> float:
     """:math:`\\ln \\rho(R)` of the monodromy matrix, finite even where ρ(R) is not a double.
 
     Parameters
@@ -1075,8 +1117,9 @@ def log_spectral_radius(system: SwitchedSystem, pinning: Pinning | None, period:
     return float(_log_rho_auto(system, w, T, n_jobs=1, method=method, dense_max=dense_max)[0])
 
 
-def sync_speed(system: SwitchedSystem, pinning: Pinning | None, period: object,
-               method: str = "auto", dense_max: int | None = None) -> float:
+def sync_speed(
+    system: SwitchedSystem, pinning: Pinning | None, period: object, method: str = "auto", dense_max: int | None = None
+) -> float:
     """Synchronization speed :math:`b = \\ln \\rho(R) / T` (smaller is faster; b < 0 synchronizes).
 
     Parameters

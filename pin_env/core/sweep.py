@@ -72,8 +72,9 @@ def period_grid(start: float, stop: float, count: int, log: bool = False) -> np.
     if hi < lo:
         raise ValidationError("periods stop", hi, f"a value ≥ start = {lo}")
     if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or not 1 <= count <= MAX_PERIODS:
-        raise ValidationError("periods count", count if abs(count) < 10**30 else "a huge integer",
-                              f"an integer from 1 to {MAX_PERIODS}")
+        raise ValidationError(
+            "periods count", count if abs(count) < 10**30 else "a huge integer", f"an integer from 1 to {MAX_PERIODS}"
+        )
     if count == 1:
         return np.array([lo])
     return np.geomspace(lo, hi, count) if log else np.linspace(lo, hi, count)
@@ -119,9 +120,9 @@ class _Evaluator:
 
         def run() -> None:
             for start in range(0, periods.size, self._step):
-                Ts = periods[start:start + self._step]
-                X = Ts[:, None, None, None] * self.G[candidates[start:start + self._step]]
-                out[start:start + self._step] = _log_rho_products(X, self.dwell)
+                Ts = periods[start : start + self._step]
+                X = Ts[:, None, None, None] * self.G[candidates[start : start + self._step]]
+                out[start : start + self._step] = _log_rho_products(X, self.dwell)
 
         with _blas_one_thread():
             run()
@@ -205,14 +206,22 @@ class SpeedSweep:
 
     def to_dict(self) -> dict:
         """Plain-JSON form: periods, candidates (node-major) and speeds[t][candidate]."""
-        return {"periods": self.periods.tolist(),
-                "candidates": [{"nodes": [int(i)], "gains": [float(w)]} for i in self.nodes for w in self.gains],
-                "speeds": self.speeds.reshape(self.periods.size, -1).tolist()}
+        return {
+            "periods": self.periods.tolist(),
+            "candidates": [{"nodes": [int(i)], "gains": [float(w)]} for i in self.nodes for w in self.gains],
+            "speeds": self.speeds.reshape(self.periods.size, -1).tolist(),
+        }
 
 
-def speed_sweep(system: SwitchedSystem, periods: object, gains: object = (5.0,),
-                nodes: Sequence[int] | None = None, backend: str | Backend | None = None,
-                shards: int | None = None, on_done=None) -> SpeedSweep:
+def speed_sweep(
+    system: SwitchedSystem,
+    periods: object,
+    gains: object = (5.0,),
+    nodes: Sequence[int] | None = None,
+    backend: str | Backend | None = None,
+    shards: int | None = None,
+    on_done=None,
+) -> SpeedSweep:
     """b_i(T) for every single-node candidate and gain on a grid of periods.
 
     Parameters
@@ -249,7 +258,8 @@ def speed_sweep(system: SwitchedSystem, periods: object, gains: object = (5.0,),
         log_rho = log_radius_grid(system, w, T)
     else:
         with using_backend(backend) as runner:
-            log_rho = np.concatenate(map_shards(runner, log_radius_grid, T.size, lambda a, b: (system, w, T[a:b]),
-                                                shards, on_done))
+            log_rho = np.concatenate(
+                map_shards(runner, log_radius_grid, T.size, lambda a, b: (system, w, T[a:b]), shards, on_done)
+            )
     log_rho = log_rho.reshape(T.size, cand.size, grid.size)
     return SpeedSweep(periods=T, nodes=cand, gains=grid, log_radius=log_rho)

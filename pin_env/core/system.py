@@ -56,7 +56,7 @@ def describe_value(value: object) -> str:
         return f"an integer of about {int(value.bit_length() * 0.30103)} digits"
     try:
         text = repr(value)
-    except (ValueError, RecursionError):      # e.g. an int past Python's digit limit, deep nesting
+    except (ValueError, RecursionError):  # e.g. an int past Python's digit limit, deep nesting
         return f"a {type(value).__name__}"
     text = "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text[:200])
     return text if len(text) <= 80 else text[:77] + "..."
@@ -87,8 +87,7 @@ def check_number_leaves(value: object, field: str, max_depth: int = _MAX_NESTING
             raise ValidationError(field, describe_value(item), "real numbers (not booleans, strings or objects)")
 
 
-def as_real_matrix(value: object, field: str, shape: tuple[int, int] | None = None,
-                   square: bool = True) -> np.ndarray:
+def as_real_matrix(value: object, field: str, shape: tuple[int, int] | None = None, square: bool = True) -> np.ndarray:
     """Convert ``value`` to a finite 2-D float array or raise :class:`ValidationError`.
 
     Parameters
@@ -117,8 +116,7 @@ def as_real_matrix(value: object, field: str, shape: tuple[int, int] | None = No
     if square and arr.shape[0] != arr.shape[1]:
         raise ValidationError(field, f"a {arr.shape[0]}x{arr.shape[1]} matrix", "a square matrix")
     if shape is not None and arr.shape != tuple(shape):
-        raise ValidationError(field, f"a {arr.shape[0]}x{arr.shape[1]} matrix",
-                              f"a {shape[0]}x{shape[1]} matrix")
+        raise ValidationError(field, f"a {arr.shape[0]}x{arr.shape[1]} matrix", f"a {shape[0]}x{shape[1]} matrix")
     if not np.all(np.isfinite(arr)):
         raise ValidationError(field, "a matrix with NaN or infinite entries", "finite entries")
     return arr
@@ -135,8 +133,9 @@ def as_positive_real(value: object, field: str, allow_zero: bool = False) -> flo
     except OverflowError:
         raise ValidationError(field, describe_value(value), "a finite real number (|x| < 1.8e308)") from None
     if not np.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
-        raise ValidationError(field, describe_value(value),
-                              "a finite real number ≥ 0" if allow_zero else "a finite real number > 0")
+        raise ValidationError(
+            field, describe_value(value), "a finite real number ≥ 0" if allow_zero else "a finite real number > 0"
+        )
     return x
 
 
@@ -204,17 +203,18 @@ def has_spanning_tree(adjacency: object) -> bool:
     >>> has_spanning_tree([[0, 0], [0, 0]])
     False
     """
-    edges = np.asarray(adjacency, dtype=float) > 0                 # edges[i, j]: j -> i
+    edges = np.asarray(adjacency, dtype=float) > 0  # edges[i, j]: j -> i
     N = edges.shape[0]
-    if N <= _CLOSURE_MAX_NODES:      # small: transitive closure by boolean squaring, reach[i, j]: j reaches i
+    if N <= _CLOSURE_MAX_NODES:  # small: transitive closure by boolean squaring, reach[i, j]: j reaches i
         reach = (edges | np.eye(N, dtype=bool)).astype(float)
         for _ in range(max(1, math.ceil(math.log2(max(N, 2))))):
             reach = ((reach @ reach) > 0).astype(float)
         return bool((reach > 0).all(axis=0).any())
-    count, labels = scipy.sparse.csgraph.connected_components(scipy.sparse.csr_array(edges.T), directed=True,
-                                                              connection="strong")
+    count, labels = scipy.sparse.csgraph.connected_components(
+        scipy.sparse.csr_array(edges.T), directed=True, connection="strong"
+    )
     i, j = np.nonzero(edges)
-    reached = np.zeros(count, dtype=bool)                            # components with an edge from another one
+    reached = np.zeros(count, dtype=bool)  # components with an edge from another one
     reached[labels[i][labels[i] != labels[j]]] = True
     return int(count - reached.sum()) == 1
 
@@ -243,8 +243,9 @@ class Pinning:
         nodes = tuple(self.nodes)
         gains = tuple(self.gains)
         if len(nodes) != len(gains):
-            raise ValidationError("pinning.gains", f"{len(gains)} gains for {len(nodes)} nodes",
-                                  "one gain per pinned node")
+            raise ValidationError(
+                "pinning.gains", f"{len(gains)} gains for {len(nodes)} nodes", "one gain per pinned node"
+            )
         clean_nodes = []
         for node in nodes:
             if isinstance(node, bool) or not isinstance(node, (int, np.integer)) or node < 0:
@@ -314,9 +315,16 @@ class SwitchedSystem:
     (2, 1, 1)
     """
 
-    def __init__(self, A: object, coupling: object, r: object, laplacians: Sequence[object],
-                 dwell: Sequence[float] | None = None, name: str | None = None,
-                 check_assumption: bool = True):
+    def __init__(
+        self,
+        A: object,
+        coupling: object,
+        r: object,
+        laplacians: Sequence[object],
+        dwell: Sequence[float] | None = None,
+        name: str | None = None,
+        check_assumption: bool = True,
+    ):
         A_arr = as_real_matrix(A, "A")
         n = A_arr.shape[0]
         if n < 1:
@@ -335,8 +343,11 @@ class SwitchedSystem:
         for k, lap in enumerate(laps_in):
             arr = as_real_matrix(lap, f"laplacians[{k}]")
             if k and arr.shape != laps[0].shape:
-                raise ValidationError(f"laplacians[{k}]", f"a {arr.shape[0]}x{arr.shape[1]} matrix",
-                                      f"the {laps[0].shape[0]}x{laps[0].shape[0]} shape of laplacians[0]")
+                raise ValidationError(
+                    f"laplacians[{k}]",
+                    f"a {arr.shape[0]}x{arr.shape[1]} matrix",
+                    f"the {laps[0].shape[0]}x{laps[0].shape[0]} shape of laplacians[0]",
+                )
             _check_laplacian(arr, f"laplacians[{k}]")
             laps.append(arr)
         N = laps[0].shape[0]
@@ -358,8 +369,9 @@ class SwitchedSystem:
             if not np.all(np.isfinite(dwell_arr)) or np.any(dwell_arr <= 0) or np.any(dwell_arr > 1):
                 raise ValidationError("dwell", describe_value(dwell), "positive finite fractions (each ≤ 1)")
             if abs(dwell_arr.sum() - 1.0) > DWELL_SUM_TOL:
-                raise ValidationError("dwell", f"{describe_value(dwell)} (sum {dwell_arr.sum()!r})",
-                                      "fractions summing to 1")
+                raise ValidationError(
+                    "dwell", f"{describe_value(dwell)} (sum {dwell_arr.sum()!r})", "fractions summing to 1"
+                )
         self._A = A_arr
         self._coupling = coupling_arr
         self._r = r_val
@@ -372,13 +384,22 @@ class SwitchedSystem:
             warnings.warn(
                 f"system {name or ''!s}: the average graph has no directed spanning tree "
                 "(the paper's Assumption 1); no single pinned node can synchronize every agent",
-                AssumptionWarning, stacklevel=2)
+                AssumptionWarning,
+                stacklevel=2,
+            )
 
     # --- constructors -------------------------------------------------------------
     @classmethod
-    def from_adjacency(cls, adjacency: Sequence[object], A: object, coupling: object, r: object = 1.0,
-                       dwell: Sequence[float] | None = None, name: str | None = None,
-                       check_assumption: bool = True) -> SwitchedSystem:
+    def from_adjacency(
+        cls,
+        adjacency: Sequence[object],
+        A: object,
+        coupling: object,
+        r: object = 1.0,
+        dwell: Sequence[float] | None = None,
+        name: str | None = None,
+        check_assumption: bool = True,
+    ) -> SwitchedSystem:
         """Build from p adjacency matrices (``adjacency[k][i][j] > 0``: i listens to j)."""
         if isinstance(adjacency, np.ndarray) and adjacency.ndim == 2:
             raise ValidationError("adjacency", "a single matrix", "a list of p N x N matrices")
@@ -391,15 +412,26 @@ class SwitchedSystem:
         laps = [laplacian_from_adjacency(a, f"adjacency[{k}]") for k, a in enumerate(adj_list)]
         for k, lap in enumerate(laps[1:], start=1):
             if lap.shape != laps[0].shape:
-                raise ValidationError(f"adjacency[{k}]", f"a {lap.shape[0]}x{lap.shape[1]} matrix",
-                                      f"the {laps[0].shape[0]}x{laps[0].shape[0]} shape of adjacency[0]")
+                raise ValidationError(
+                    f"adjacency[{k}]",
+                    f"a {lap.shape[0]}x{lap.shape[1]} matrix",
+                    f"the {laps[0].shape[0]}x{laps[0].shape[0]} shape of adjacency[0]",
+                )
         return cls(A, coupling, r, laps, dwell=dwell, name=name, check_assumption=check_assumption)
 
     @classmethod
-    def from_networkx(cls, graphs: Iterable[nx.Graph], A: object, coupling: object, r: object = 1.0,
-                      dwell: Sequence[float] | None = None, weight: str | None = "weight",
-                      nodelist: Sequence[object] | None = None, name: str | None = None,
-                      check_assumption: bool = True) -> SwitchedSystem:
+    def from_networkx(
+        cls,
+        graphs: Iterable[nx.Graph],
+        A: object,
+        coupling: object,
+        r: object = 1.0,
+        dwell: Sequence[float] | None = None,
+        weight: str | None = "weight",
+        nodelist: Sequence[object] | None = None,
+        name: str | None = None,
+        check_assumption: bool = True,
+    ) -> SwitchedSystem:
         """Build from networkx graphs, one per topology.
 
         A ``DiGraph`` edge ``(u, v)`` means information flows u → v (v listens to u);
@@ -417,14 +449,14 @@ class SwitchedSystem:
         adjs = []
         for k, g in enumerate(graphs):
             if set(g.nodes) != set(order):
-                raise ValidationError(f"graphs[{k}]", f"nodes {sorted(map(str, g.nodes))}",
-                                      f"the node set {sorted(map(str, order))}")
+                raise ValidationError(
+                    f"graphs[{k}]", f"nodes {sorted(map(str, g.nodes))}", f"the node set {sorted(map(str, order))}"
+                )
             if any(u == v for u, v in g.edges()):
                 raise ValidationError(f"graphs[{k}]", "a self-loop", "graphs without self-loops")
             mat = nx.to_numpy_array(g, nodelist=order, weight=weight, dtype=float)
             adjs.append(mat.T)  # networkx: mat[u, v] for edge u -> v; ours: adj[v, u]
-        return cls.from_adjacency(adjs, A, coupling, r, dwell=dwell, name=name,
-                                  check_assumption=check_assumption)
+        return cls.from_adjacency(adjs, A, coupling, r, dwell=dwell, name=name, check_assumption=check_assumption)
 
     # --- data -----------------------------------------------------------------------
     @property
@@ -501,19 +533,23 @@ class SwitchedSystem:
         if sorted(perm.tolist()) != list(range(self.num_nodes)):
             raise ValidationError("perm", describe_value(perm.tolist()), f"a permutation of 0..{self.num_nodes - 1}")
         laps = self._laplacians[:, perm][:, :, perm]
-        return SwitchedSystem(self._A, self._coupling, self._r, laps, self._dwell, name=self.name,
-                              check_assumption=False)
+        return SwitchedSystem(
+            self._A, self._coupling, self._r, laps, self._dwell, name=self.name, check_assumption=False
+        )
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, SwitchedSystem):
             return NotImplemented
-        return (np.array_equal(self._A, other._A) and np.array_equal(self._coupling, other._coupling)
-                and self._r == other._r and np.array_equal(self._laplacians, other._laplacians)
-                and np.array_equal(self._dwell, other._dwell))
+        return (
+            np.array_equal(self._A, other._A)
+            and np.array_equal(self._coupling, other._coupling)
+            and self._r == other._r
+            and np.array_equal(self._laplacians, other._laplacians)
+            and np.array_equal(self._dwell, other._dwell)
+        )
 
     __hash__ = None  # type: ignore[assignment]
 
     def __repr__(self) -> str:
         label = f"{self.name!r}, " if self.name else ""
-        return (f"SwitchedSystem({label}N={self.num_nodes}, n={self.state_dim}, "
-                f"p={self.num_topologies}, r={self._r})")
+        return f"SwitchedSystem({label}N={self.num_nodes}, n={self.state_dim}, p={self.num_topologies}, r={self._r})"

@@ -120,16 +120,16 @@ class ThresholdEstimate:
 def _norm_bounds(system: SwitchedSystem, w: np.ndarray, variant: str) -> tuple[np.ndarray, np.ndarray]:
     """(:math:`\\bar b`, d) for the candidates ``w`` (C, N)."""
     if variant == "theorem":
-        D = _general_generators(system, w)                       # (C, p, Nn, Nn)
+        D = _general_generators(system, w)  # (C, p, Nn, Nn)
         d = np.linalg.norm(D, ord=2, axis=(-2, -1)).max(axis=1)
         return _average_log_speeds(system, w), d
     c = system.coupling_scalar
     if c is None or c <= 0:
-        raise ValidationError("coupling", "a coupling matrix that is not c I with c > 0",
-                              "Λ = I (or c I, c > 0) for the Remark's variant")
+        raise ValidationError(
+            "coupling", "a coupling matrix that is not c I with c > 0", "Λ = I (or c I, c > 0) for the Remark's variant"
+        )
     idx = np.arange(system.num_nodes)
-    M_av = np.broadcast_to(system.r * system.average_laplacian, (w.shape[0], system.num_nodes,
-                                                                  system.num_nodes)).copy()
+    M_av = np.broadcast_to(system.r * system.average_laplacian, (w.shape[0], system.num_nodes, system.num_nodes)).copy()
     M_av[:, idx, idx] += w
     bbar = -c * np.linalg.eigvals(M_av).real.min(axis=1)
     M = np.broadcast_to(system.r * system.laplacians, (w.shape[0],) + system.laplacians.shape).copy()
@@ -184,8 +184,9 @@ def _first_root(bbar: np.ndarray, d: np.ndarray, i0: int) -> tuple[float, int | 
     return math.inf, int(rivals[argmin_lowest_index(lower_envelope(prev))])
 
 
-def switch_period_threshold(system: SwitchedSystem, gains: object = (5.0,), nodes: Sequence[int] | None = None,
-                            variant: str = "theorem") -> ThresholdEstimate:
+def switch_period_threshold(
+    system: SwitchedSystem, gains: object = (5.0,), nodes: Sequence[int] | None = None, variant: str = "theorem"
+) -> ThresholdEstimate:
     """Theorem 3's estimate :math:`T_0`: below it the average system's best pinning stays best.
 
     Solves, for the average winner :math:`i_0` and all rivals :math:`j \\ne i_0`,
@@ -247,10 +248,16 @@ def switch_period_threshold(system: SwitchedSystem, gains: object = (5.0,), node
         a, g = divmod(k, grid.size)
         return Pinning.single(int(cand[a]), float(grid[g]))
 
-    return ThresholdEstimate(variant=variant, nodes=cand, gains=grid,
-                             average_speeds=bbar.reshape(cand.size, grid.size),
-                             norm_bounds=d.reshape(cand.size, grid.size), winner=pin(i0),
-                             threshold=root, rival=None if rival is None else pin(rival))
+    return ThresholdEstimate(
+        variant=variant,
+        nodes=cand,
+        gains=grid,
+        average_speeds=bbar.reshape(cand.size, grid.size),
+        norm_bounds=d.reshape(cand.size, grid.size),
+        winner=pin(i0),
+        threshold=root,
+        rival=None if rival is None else pin(rival),
+    )
 
 
 @dataclass(frozen=True)
@@ -339,7 +346,7 @@ def _needs_refinement(T: np.ndarray, B: np.ndarray, min_rwidth: float) -> np.nda
     left = best[:-1]
     rows = np.arange(B.shape[0] - 1)
     atol = 1e3 * np.finfo(float).eps * (1.0 + np.abs(B).max())
-    g0 = B[:-1] - B[rows, left][:, None]            # every candidate's gap to the left end's best
+    g0 = B[:-1] - B[rows, left][:, None]  # every candidate's gap to the left end's best
     g1 = B[1:] - B[rows + 1, left][:, None]
     rival = np.ones(g0.shape, dtype=bool)
     rival[rows, left] = False
@@ -349,9 +356,16 @@ def _needs_refinement(T: np.ndarray, B: np.ndarray, min_rwidth: float) -> np.nda
     return wide & (gap_close | zero_close)
 
 
-def switch_periods(system: SwitchedSystem, gains: object = (5.0,), t_min: float = 1e-3, t_max: float = 10.0,
-                   nodes: Sequence[int] | None = None, rtol: float = 1e-6,
-                   points_per_decade: int = 40, max_evaluations: int = 2_000_000) -> SwitchPeriods:
+def switch_periods(
+    system: SwitchedSystem,
+    gains: object = (5.0,),
+    t_min: float = 1e-3,
+    t_max: float = 10.0,
+    nodes: Sequence[int] | None = None,
+    rtol: float = 1e-6,
+    points_per_decade: int = 40,
+    max_evaluations: int = 2_000_000,
+) -> SwitchPeriods:
     """Every period in [t_min, t_max] where the best pinning changes, and where any b crosses 0.
 
     The best pinning is :math:`\\arg\\min b(T)` over the single-node candidates (ties
@@ -395,8 +409,11 @@ def switch_periods(system: SwitchedSystem, gains: object = (5.0,), t_min: float 
     if hi <= lo:
         raise ValidationError("t_max", hi, f"a period > t_min = {lo}")
     rtol = as_positive_real(rtol, "rtol")
-    if isinstance(points_per_decade, bool) or not isinstance(points_per_decade, (int, np.integer)) \
-            or points_per_decade < 2:
+    if (
+        isinstance(points_per_decade, bool)
+        or not isinstance(points_per_decade, (int, np.integer))
+        or points_per_decade < 2
+    ):
         raise ValidationError("points_per_decade", describe_value(points_per_decade), "an integer ≥ 2")
     w, cand, grid = single_node_gain_matrix(system, gains, nodes)
     ev = _Evaluator(system, w)
@@ -466,5 +483,11 @@ def switch_periods(system: SwitchedSystem, gains: object = (5.0,), t_min: float 
         for k in range(rows.size):
             zeros.append(SpeedZero(float(np.sqrt(zlo[k] * zhi[k])), pin(cols[k]), bool(not neg_lo[k])))
         zeros.sort(key=lambda z: (z.period, z.pinning.nodes, z.pinning.gains))
-    return SwitchPeriods(t_min=lo, t_max=hi, best_at_t_min=pin(best[0]), switches=tuple(switches),
-                         zero_crossings=tuple(zeros), evaluations=ev.count)
+    return SwitchPeriods(
+        t_min=lo,
+        t_max=hi,
+        best_at_t_min=pin(best[0]),
+        switches=tuple(switches),
+        zero_crossings=tuple(zeros),
+        evaluations=ev.count,
+    )

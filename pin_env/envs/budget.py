@@ -113,17 +113,43 @@ class PinningBudgetEnv(PinningEnvBase):
     _extra_globals = ("picks_left",)
     _extra_node_columns = ("pinned",)
 
-    def __init__(self, scenario: object = None, *, k: int = 2, gain: float | None = None, period: object = None,
-                 gains: object = None, max_nodes: int | None = None, pool_size: int = DEFAULT_POOL_SIZE,
-                 n_jobs: int | None = 1,
-                 observation_format: str = "flat", spectral_features: bool = True, reward: str = "speed",
-                 gain_cost: float = 0.0, oracle_in_info: bool = False, invalid_action: str = "noop",
-                 render_mode: str | None = None, max_topologies: int | None = None):
+    def __init__(
+        self,
+        scenario: object = None,
+        *,
+        k: int = 2,
+        gain: float | None = None,
+        period: object = None,
+        gains: object = None,
+        max_nodes: int | None = None,
+        pool_size: int = DEFAULT_POOL_SIZE,
+        n_jobs: int | None = 1,
+        observation_format: str = "flat",
+        spectral_features: bool = True,
+        reward: str = "speed",
+        gain_cost: float = 0.0,
+        oracle_in_info: bool = False,
+        invalid_action: str = "noop",
+        render_mode: str | None = None,
+        max_topologies: int | None = None,
+    ):
         self._gain_arg = gain
-        super().__init__(scenario, period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size, n_jobs=n_jobs,
-                         observation_format=observation_format, spectral_features=spectral_features,
-                         reward=reward, gain_cost=gain_cost, oracle_in_info=oracle_in_info,
-                         invalid_action=invalid_action, render_mode=render_mode, max_topologies=max_topologies)
+        super().__init__(
+            scenario,
+            period=period,
+            gains=gains,
+            max_nodes=max_nodes,
+            pool_size=pool_size,
+            n_jobs=n_jobs,
+            observation_format=observation_format,
+            spectral_features=spectral_features,
+            reward=reward,
+            gain_cost=gain_cost,
+            oracle_in_info=oracle_in_info,
+            invalid_action=invalid_action,
+            render_mode=render_mode,
+            max_topologies=max_topologies,
+        )
         self.k = check_int(k, "k", 1, self._source.min_nodes)
         self.action_space = spaces.Discrete(self.max_nodes)
         self._pinned_idx = self._layout.node_column_indices("pinned")
@@ -140,7 +166,7 @@ class PinningBudgetEnv(PinningEnvBase):
     # --- tables -------------------------------------------------------------------------------
     def _prepare_tables(self, entry: PreparedScenario) -> None:
         N = entry.num_nodes
-        if sum(math.comb(N, j) for j in range(1, self.k + 1)) <= PRECOMPUTE_SETS:   # counted before listing
+        if sum(math.comb(N, j) for j in range(1, self.k + 1)) <= PRECOMPUTE_SETS:  # counted before listing
             subsets = [s for j in range(1, self.k + 1) for s in itertools.combinations(range(N), j)]
             # every set an episode can reach, in one batched core call
             w = np.zeros((len(subsets), N))
@@ -170,8 +196,12 @@ class PinningBudgetEnv(PinningEnvBase):
         if oracle is None:
             with one_blas_thread():
                 res = best_pinning_set(e.system, e.period, self.k, self.gain, n_jobs=self.n_jobs)
-            oracle = e.tables["oracle"] = {"nodes": list(res.pinning.nodes), "gains": list(res.pinning.gains),
-                                           "speed": res.speed, "exact": res.exact}
+            oracle = e.tables["oracle"] = {
+                "nodes": list(res.pinning.nodes),
+                "gains": list(res.pinning.gains),
+                "speed": res.speed,
+                "exact": res.exact,
+            }
         return oracle
 
     def _add_oracle(self, info: dict) -> None:
@@ -248,8 +278,9 @@ class PinningBudgetEnv(PinningEnvBase):
     def _decode(self, action: object) -> int:
         M = self.max_nodes
         if isinstance(action, (bool, np.bool_)) or not (
-                isinstance(action, (int, np.integer))
-                or (isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu")):
+            isinstance(action, (int, np.integer))
+            or (isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu")
+        ):
             raise ValidationError("action", describe_value(action), f"a node index, an integer in [0, {M - 1}]")
         node = int(action)
         if not 0 <= node < M:
@@ -284,5 +315,4 @@ class PinningBudgetEnv(PinningEnvBase):
         return self._observation(), float(reward), terminated, False, info
 
     def _render_lines(self) -> list[str]:
-        return [f"budget k = {self.k}, gain w = {self.gain:.4g}, picks made {self._picks}, "
-                f"pinned {self._chosen}"]
+        return [f"budget k = {self.k}, gain w = {self.gain:.4g}, picks made {self._picks}, pinned {self._chosen}"]

@@ -143,8 +143,12 @@ def check_bool(value: object, field_name: str) -> bool:
 
 
 def check_int(value: object, field_name: str, lo: int, hi: int | None = None) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) \
-            or value < lo or (hi is not None and value > hi):
+    if (
+        isinstance(value, (bool, np.bool_))
+        or not isinstance(value, (int, np.integer))
+        or value < lo
+        or (hi is not None and value > hi)
+    ):
         expected = f"an integer in [{lo}, {hi}]" if hi is not None else f"an integer ≥ {lo}"
         raise ValidationError(field_name, _describe(value), expected)
     return int(value)
@@ -156,15 +160,20 @@ MAX_ENV_NODES = 512
 
 
 def check_nonneg(value: object, field_name: str) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or abs(value) > 1e308 or not math.isfinite(value) or value < 0:
+    if (
+        isinstance(value, (bool, np.bool_))
+        or not isinstance(value, (int, float, np.integer, np.floating))
+        or abs(value) > 1e308
+        or not math.isfinite(value)
+        or value < 0
+    ):
         raise ValidationError(field_name, _describe(value), "a finite real number ≥ 0")
     return float(value)
 
 
 def _padded(values: list, size: int, fill: float, dtype: type) -> np.ndarray:
     out = np.full(size, fill, dtype=dtype)
-    out[:len(values)] = values
+    out[: len(values)] = values
     return out
 
 
@@ -183,8 +192,9 @@ def suggest_arguments(init):
     params = list(inspect.signature(init).parameters.values())[1:]
     if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
         return init
-    known = [p.name for p in params if p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD,
-                                                    inspect.Parameter.KEYWORD_ONLY)]
+    known = [
+        p.name for p in params if p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    ]
 
     @functools.wraps(init)
     def checked(self, *args, **kwargs):
@@ -194,8 +204,11 @@ def suggest_arguments(init):
                 close = difflib.get_close_matches(name, known, n=3, cutoff=0.6)
                 hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
                 # Python's own wording is kept: clients match "unexpected keyword argument 'x'" (TorchRL does)
-                raise UnknownArgumentError(name, f"an unexpected keyword argument {name!r} for {owner}",
-                                           f"one of its arguments ({', '.join(known)}){hint}")
+                raise UnknownArgumentError(
+                    name,
+                    f"an unexpected keyword argument {name!r} for {owner}",
+                    f"one of its arguments ({', '.join(known)}){hint}",
+                )
         return init(self, *args, **kwargs)
 
     return checked
@@ -204,10 +217,12 @@ def suggest_arguments(init):
 def not_a_gymnasium_env(**kwargs: Any):
     """The Gymnasium entry point of ``pin_env/multi_pinning-v0``: it is a PettingZoo environment, so this
     raises a :class:`~pin_env.errors.PinEnvError` saying how to make it."""
-    raise PinEnvError('pin_env/multi_pinning-v0 is a PettingZoo environment (several controllers), not a '
-                      'Gymnasium one: use pettingzoo.make("parallel", "pin_env/multi_pinning-v0", ...) or '
-                      'pin_env.envs.multi_pinning.parallel_env(...); for one controller use '
-                      'gym.make("pin_env/Pinning-v0") (see docs/multi_agent.md)')
+    raise PinEnvError(
+        "pin_env/multi_pinning-v0 is a PettingZoo environment (several controllers), not a "
+        'Gymnasium one: use pettingzoo.make("parallel", "pin_env/multi_pinning-v0", ...) or '
+        "pin_env.envs.multi_pinning.parallel_env(...); for one controller use "
+        'gym.make("pin_env/Pinning-v0") (see docs/multi_agent.md)'
+    )
 
 
 # --- scenarios ----------------------------------------------------------------------------------
@@ -251,19 +266,30 @@ class ScenarioSource:
             elif sc.period is not None:
                 self.period = {"fixed": sc.period}
             else:
-                raise ValidationError("period", "none (the scenario gives no period)",
-                                      'a period: a number > 0, {"uniform": [lo, hi]} or {"log_uniform": [lo, hi]}')
+                raise ValidationError(
+                    "period",
+                    "none (the scenario gives no period)",
+                    'a period: a number > 0, {"uniform": [lo, hi]} or {"log_uniform": [lo, hi]}',
+                )
             self.gains = check_gains(gains, "gains") if gains is not None else tuple(sc.gains)
             adj_max = float(system.adjacency.max())
             self.limits = SpecLimits(
-                max_nodes=system.num_nodes, num_topologies=system.num_topologies, state_dim=system.state_dim,
-                weight_max=adj_max if adj_max > 0 else 1.0, period=real_param_range(self.period),
-                r=(system.r, system.r), A_bound=float(np.abs(system.A).max()),
-                coupling_bound=float(np.abs(system.coupling).max()))
+                max_nodes=system.num_nodes,
+                num_topologies=system.num_topologies,
+                state_dim=system.state_dim,
+                weight_max=adj_max if adj_max > 0 else 1.0,
+                period=real_param_range(self.period),
+                r=(system.r, system.r),
+                A_bound=float(np.abs(system.A).max()),
+                coupling_bound=float(np.abs(system.coupling).max()),
+            )
         else:
-            raise ValidationError("scenario", _describe(scenario),
-                                  "a packaged scenario name, a scenario file path, a scenario dict, "
-                                  "or a generator spec (a dict with a 'family' key)")
+            raise ValidationError(
+                "scenario",
+                _describe(scenario),
+                "a packaged scenario name, a scenario file path, a scenario dict, "
+                "or a generator spec (a dict with a 'family' key)",
+            )
         self.limits = dataclasses.replace(self.limits, period=real_param_range(self.period))
 
     @property
@@ -311,9 +337,16 @@ class ObservationLayout:
     (f_k, 0 on padding), ``A`` (n, n), ``coupling`` (Λ, n × n) and ``gains`` (G,).
     """
 
-    def __init__(self, limits: SpecLimits, max_nodes: int, gains: tuple[float, ...], spectral_features: bool,
-                 extra_globals: tuple[str, ...] = (), extra_node_columns: tuple[str, ...] = (),
-                 max_topologies: int | None = None):
+    def __init__(
+        self,
+        limits: SpecLimits,
+        max_nodes: int,
+        gains: tuple[float, ...],
+        spectral_features: bool,
+        extra_globals: tuple[str, ...] = (),
+        extra_node_columns: tuple[str, ...] = (),
+        max_topologies: int | None = None,
+    ):
         M, p, n, G = max_nodes, limits.num_topologies, limits.state_dim, len(gains)
         self.max_nodes, self.num_topologies, self.state_dim = M, p, n
         self.max_topologies = p if max_topologies is None else max_topologies
@@ -324,15 +357,16 @@ class ObservationLayout:
         degree_max = (M - 1) * wmax
         g_max = float(self.gains.max())
         # |Re λ| ≤ ||I⊗A − (r L_av + W)⊗Λ||_∞ ≤ n a + (2 r (M−1) w + g) n c
-        speed_bound = (n * limits.A_bound + (2 * limits.r[1] * degree_max + g_max) * n * limits.coupling_bound)
+        speed_bound = n * limits.A_bound + (2 * limits.r[1] * degree_max + g_max) * n * limits.coupling_bound
         speed_bound = 1.01 * speed_bound + 1e-6
         glob: list[tuple[str, float, float]] = [("num_nodes_frac", 0.0, 1.0)]
         glob.append(("log_period", math.log(limits.period[0]), math.log(limits.period[1])))
         glob.append(("r", limits.r[0], limits.r[1]))
         glob += [(f"dwell[{k}]", 0.0, 1.0) for k in range(p)]
         glob += [(f"A[{i}][{j}]", -limits.A_bound, limits.A_bound) for i in range(n) for j in range(n)]
-        glob += [(f"coupling[{i}][{j}]", -limits.coupling_bound, limits.coupling_bound)
-                 for i in range(n) for j in range(n)]
+        glob += [
+            (f"coupling[{i}][{j}]", -limits.coupling_bound, limits.coupling_bound) for i in range(n) for j in range(n)
+        ]
         glob += [(f"gains[{g}]", 0.0, g_max) for g in range(G)]
         glob += [(name, 0.0, 1.0) for name in extra_globals]
         cols: list[tuple[str, float, float]] = [("mask", 0.0, 1.0)]
@@ -352,9 +386,12 @@ class ObservationLayout:
         named += [("nodes." + c[0], b) for c, b in zip(cols, self._col_bounds.T)] + [("adjacency", [0.0, wmax])]
         for name, bound in named:
             if not np.all(np.abs(bound) < limit):
-                raise ValidationError(f"observation entry {name}", f"a bound of {max(map(abs, bound)):.3g}",
-                                      "values that fit a float32 observation (below 1.7e38): use smaller gains, "
-                                      "weights, r, A or coupling")
+                raise ValidationError(
+                    f"observation entry {name}",
+                    f"a bound of {max(map(abs, bound)):.3g}",
+                    "values that fit a float32 observation (below 1.7e38): use smaller gains, "
+                    "weights, r, A or coupling",
+                )
         self.nodes_offset = self.num_globals
         self.adjacency_offset = self.num_globals + M * self.num_node_features
         self.size = self.adjacency_offset + p * M * M
@@ -365,8 +402,11 @@ class ObservationLayout:
         f32 = np.float32
         return {
             "globals": spaces.Box(self._glob_bounds[0].astype(f32), self._glob_bounds[1].astype(f32), dtype=f32),
-            "nodes": spaces.Box(np.tile(self._col_bounds[0], (M, 1)).astype(f32),
-                                np.tile(self._col_bounds[1], (M, 1)).astype(f32), dtype=f32),
+            "nodes": spaces.Box(
+                np.tile(self._col_bounds[0], (M, 1)).astype(f32),
+                np.tile(self._col_bounds[1], (M, 1)).astype(f32),
+                dtype=f32,
+            ),
             "adjacency": spaces.Box(0.0, self._wmax, (p, M, M), dtype=f32),
             "node_mask": spaces.Box(0.0, 1.0, (M,), dtype=f32),
         }
@@ -422,17 +462,17 @@ class ObservationLayout:
         glob[0] = N / M
         glob[1] = math.log(period)
         glob[2] = system.r
-        glob[3:3 + p] = system.dwell
-        glob[3 + p:3 + p + n * n] = system.A.ravel()
-        glob[3 + p + n * n:3 + p + 2 * n * n] = system.coupling.ravel()
-        glob[3 + p + 2 * n * n:3 + p + 2 * n * n + G] = self.gains
+        glob[3 : 3 + p] = system.dwell
+        glob[3 + p : 3 + p + n * n] = system.A.ravel()
+        glob[3 + p + n * n : 3 + p + 2 * n * n] = system.coupling.ravel()
+        glob[3 + p + 2 * n * n : 3 + p + 2 * n * n + G] = self.gains
         adj = system.adjacency
         nodes = np.zeros((M, self.num_node_features))
         nodes[:N, 0] = 1.0
-        nodes[:N, 1:1 + p] = adj.sum(axis=2).T
-        nodes[:N, 1 + p:1 + 2 * p] = adj.sum(axis=1).T
+        nodes[:N, 1 : 1 + p] = adj.sum(axis=2).T
+        nodes[:N, 1 + p : 1 + 2 * p] = adj.sum(axis=1).T
         if self.spectral_features:
-            nodes[:N, 1 + 2 * p:1 + 2 * p + G] = average_speeds(system, self.gains)
+            nodes[:N, 1 + 2 * p : 1 + 2 * p + G] = average_speeds(system, self.gains)
         P = self.max_topologies
         adjacency = np.zeros((P, M, M))
         adjacency[:p, :N, :N] = adj
@@ -442,12 +482,20 @@ class ObservationLayout:
         topology_mask[:p] = 1.0
         dwell[:p] = system.dwell
         f32 = np.float32
-        return {"globals": glob.astype(f32), "nodes": nodes.astype(f32), "adjacency": adjacency.astype(f32),
-                "node_mask": mask.astype(f32), "topology_mask": topology_mask.astype(f32), "dwell": dwell.astype(f32),
-                "A": system.A.astype(f32), "coupling": system.coupling.astype(f32), "gains": self.gains.astype(f32)}
+        return {
+            "globals": glob.astype(f32),
+            "nodes": nodes.astype(f32),
+            "adjacency": adjacency.astype(f32),
+            "node_mask": mask.astype(f32),
+            "topology_mask": topology_mask.astype(f32),
+            "dwell": dwell.astype(f32),
+            "A": system.A.astype(f32),
+            "coupling": system.coupling.astype(f32),
+            "gains": self.gains.astype(f32),
+        }
 
     def flatten(self, parts: dict[str, np.ndarray]) -> np.ndarray:
-        adjacency = parts["adjacency"][:self.num_topologies]
+        adjacency = parts["adjacency"][: self.num_topologies]
         return np.concatenate([parts["globals"], parts["nodes"].ravel(), adjacency.ravel()])
 
 
@@ -506,46 +554,73 @@ class PinningEnvBase(gym.Env):
 
     def __init_subclass__(cls, **kwargs: Any):
         super().__init_subclass__(**kwargs)
-        if "__init__" in cls.__dict__:      # every environment's own arguments get "did you mean"
+        if "__init__" in cls.__dict__:  # every environment's own arguments get "did you mean"
             cls.__init__ = suggest_arguments(cls.__dict__["__init__"])
 
     #: Extra global entries and node columns of the subclass's observation (all in [0, 1]).
     _extra_globals: tuple[str, ...] = ()
     _extra_node_columns: tuple[str, ...] = ()
 
-    def __init__(self, scenario: object = None, *, period: object = None, gains: object = None,
-                 max_nodes: int | None = None, pool_size: int = DEFAULT_POOL_SIZE, n_jobs: int | None = 1,
-                 observation_format: str = "flat", spectral_features: bool = True, reward: str = "speed",
-                 gain_cost: float = 0.0, oracle_in_info: bool = False, invalid_action: str = "noop",
-                 render_mode: str | None = None, max_topologies: int | None = None):
+    def __init__(
+        self,
+        scenario: object = None,
+        *,
+        period: object = None,
+        gains: object = None,
+        max_nodes: int | None = None,
+        pool_size: int = DEFAULT_POOL_SIZE,
+        n_jobs: int | None = 1,
+        observation_format: str = "flat",
+        spectral_features: bool = True,
+        reward: str = "speed",
+        gain_cost: float = 0.0,
+        oracle_in_info: bool = False,
+        invalid_action: str = "noop",
+        render_mode: str | None = None,
+        max_topologies: int | None = None,
+    ):
         self._source = ScenarioSource(DEFAULT_SCENARIO if scenario is None else scenario, period, gains)
         self.observation_format = check_choice(observation_format, "observation_format", OBSERVATION_FORMATS)
         self.spectral_features = check_bool(spectral_features, "spectral_features")
         self.reward_mode = check_choice(reward, "reward", REWARDS)
         self.gain_cost = check_nonneg(gain_cost, "gain_cost")
         if not math.isfinite(self.gain_cost * max(self._source.gains)):
-            raise ValidationError("gain_cost", _describe(gain_cost),
-                                  f"a cost whose product with the largest gain ({max(self._source.gains)!r}) is finite")
+            raise ValidationError(
+                "gain_cost",
+                _describe(gain_cost),
+                f"a cost whose product with the largest gain ({max(self._source.gains)!r}) is finite",
+            )
         self.oracle_in_info = check_bool(oracle_in_info, "oracle_in_info")
         self.invalid_action = check_choice(invalid_action, "invalid_action", INVALID_ACTIONS)
-        self.pool_size = check_int(pool_size, "pool_size", 0, 2**31)   # a lazily filled pool: any size up to this
+        self.pool_size = check_int(pool_size, "pool_size", 0, 2**31)  # a lazily filled pool: any size up to this
         self.n_jobs = check_n_jobs(n_jobs)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValidationError("render_mode", _describe(render_mode),
-                                  f"None or one of {self.metadata['render_modes']}")
+            raise ValidationError(
+                "render_mode", _describe(render_mode), f"None or one of {self.metadata['render_modes']}"
+            )
         self.render_mode = render_mode
         need = self._source.limits.max_nodes
         if need > MAX_ENV_NODES:
-            raise ValidationError("scenario.num_nodes", need, f"at most {MAX_ENV_NODES} nodes in an environment "
-                                  "(dense observations and an exact oracle per scenario)")
+            raise ValidationError(
+                "scenario.num_nodes",
+                need,
+                f"at most {MAX_ENV_NODES} nodes in an environment "
+                "(dense observations and an exact oracle per scenario)",
+            )
         self.max_nodes = need if max_nodes is None else check_int(max_nodes, "max_nodes", need)
         if self.max_nodes > MAX_ENV_NODES:
             raise ValidationError("max_nodes", self.max_nodes, f"an integer in [{need}, {MAX_ENV_NODES}]")
         p = self._source.limits.num_topologies
         max_topologies = p if max_topologies is None else check_int(max_topologies, "max_topologies", p)
-        self._layout = ObservationLayout(self._source.limits, self.max_nodes, self._feature_gains(),
-                                         self.spectral_features, self._extra_globals, self._extra_node_columns,
-                                         max_topologies)
+        self._layout = ObservationLayout(
+            self._source.limits,
+            self.max_nodes,
+            self._feature_gains(),
+            self.spectral_features,
+            self._extra_globals,
+            self._extra_node_columns,
+            max_topologies,
+        )
         self.observation_space = self._layout.space(self.observation_format)
         self._pool: dict[int, PreparedScenario] = {}
         self._pool_key: int | None = None
@@ -553,7 +628,7 @@ class PinningEnvBase(gym.Env):
         self._entry: PreparedScenario | None = None
         self._done = True
         self._last: dict[str, Any] | None = None
-        if self.n_jobs != 1:            # may use the worker processes: counted until close()
+        if self.n_jobs != 1:  # may use the worker processes: counted until close()
             PinningEnvBase._parallel_envs += 1
             self._holds_workers = True
 
@@ -600,14 +675,21 @@ class PinningEnvBase(gym.Env):
         if not isinstance(system, SwitchedSystem):
             raise ValidationError("system", _describe(system), "a SwitchedSystem")
         if system.num_nodes > self.max_nodes:
-            raise ValidationError("system.num_nodes", system.num_nodes,
-                                  f"at most max_nodes = {self.max_nodes} (this environment's observation size)")
+            raise ValidationError(
+                "system.num_nodes",
+                system.num_nodes,
+                f"at most max_nodes = {self.max_nodes} (this environment's observation size)",
+            )
         if system.num_topologies != lay.num_topologies:
-            raise ValidationError("system.num_topologies", system.num_topologies,
-                                  f"p = {lay.num_topologies}, as in this environment's observation")
+            raise ValidationError(
+                "system.num_topologies",
+                system.num_topologies,
+                f"p = {lay.num_topologies}, as in this environment's observation",
+            )
         if system.state_dim != lay.state_dim:
-            raise ValidationError("system.state_dim", system.state_dim,
-                                  f"n = {lay.state_dim}, as in this environment's observation")
+            raise ValidationError(
+                "system.state_dim", system.state_dim, f"n = {lay.state_dim}, as in this environment's observation"
+            )
         return check_period(period)
 
     def observe(self, system: SwitchedSystem, period: float) -> np.ndarray | dict[str, np.ndarray]:
@@ -649,8 +731,15 @@ class PinningEnvBase(gym.Env):
         mask = np.zeros(self.max_nodes, dtype=bool)
         mask[:N] = True
         unpinned = float(sync_speeds(system, np.zeros((1, N)), period)[0])
-        entry = PreparedScenario(system=system, period=period, num_nodes=N, parts=parts,
-                                 flat=self._layout.flatten(parts), node_mask=mask, unpinned_speed=unpinned)
+        entry = PreparedScenario(
+            system=system,
+            period=period,
+            num_nodes=N,
+            parts=parts,
+            flat=self._layout.flatten(parts),
+            node_mask=mask,
+            unpinned_speed=unpinned,
+        )
         self._prepare_tables(entry)
         return entry
 
@@ -697,11 +786,16 @@ class PinningEnvBase(gym.Env):
         """The info of a reset or a step: the same keys every time, numpy scalars and fixed-shape arrays
         (documented in docs/environments.md, "Info")."""
         e = self._entry
-        info: dict[str, Any] = {"num_nodes": np.int64(e.num_nodes), "period": np.float64(e.period),
-                                "nodes": _padded(nodes, self._info_slots, -1, np.int64),
-                                "gains": _padded(gains, self._info_slots, 0.0, np.float64),
-                                "speed": np.float64(speed), "synchronizes": np.bool_(speed < 0),
-                                "valid": np.bool_(valid), "node_mask": e.node_mask.copy()}
+        info: dict[str, Any] = {
+            "num_nodes": np.int64(e.num_nodes),
+            "period": np.float64(e.period),
+            "nodes": _padded(nodes, self._info_slots, -1, np.int64),
+            "gains": _padded(gains, self._info_slots, 0.0, np.float64),
+            "speed": np.float64(speed),
+            "synchronizes": np.bool_(speed < 0),
+            "valid": np.bool_(valid),
+            "node_mask": e.node_mask.copy(),
+        }
         info.update(extra)
         mask = self._action_mask()
         if mask is not None:
@@ -732,8 +826,9 @@ class PinningEnvBase(gym.Env):
             value = self._oracle()["speed"] - speed
         value = float(value - self.gain_cost * gain)
         if not math.isfinite(value):
-            raise PinEnvError(f"the reward overflows: gain_cost * w = {self.gain_cost!r} * {gain!r}; "
-                              "use a smaller gain_cost")
+            raise PinEnvError(
+                f"the reward overflows: gain_cost * w = {self.gain_cost!r} * {gain!r}; use a smaller gain_cost"
+            )
         return value
 
     def _add_oracle(self, info: dict) -> None:
@@ -748,7 +843,7 @@ class PinningEnvBase(gym.Env):
     def close(self) -> None:
         self._pool = {}
         self._single = None
-        if self._holds_workers:         # the last open env with n_jobs != 1 stops the worker processes
+        if self._holds_workers:  # the last open env with n_jobs != 1 stops the worker processes
             self._holds_workers = False
             PinningEnvBase._parallel_envs = max(0, PinningEnvBase._parallel_envs - 1)  # copies never counted
             if PinningEnvBase._parallel_envs == 0:
@@ -779,8 +874,10 @@ class PinningEnvBase(gym.Env):
         e = self._entry
         s = e.system
         nodes, gains = self._pinned()
-        head = (f"{type(self).__name__}: {self._source.name or 'scenario'}  N={e.num_nodes} p={s.num_topologies} "
-                f"n={s.state_dim} T={e.period:.4g} r={s.r:.4g}  b(unpinned)={e.unpinned_speed:+.5f}")
+        head = (
+            f"{type(self).__name__}: {self._source.name or 'scenario'}  N={e.num_nodes} p={s.num_topologies} "
+            f"n={s.state_dim} T={e.period:.4g} r={s.r:.4g}  b(unpinned)={e.unpinned_speed:+.5f}"
+        )
         adj = s.adjacency
         rows = [head, "node  in-degree per topology   out-degree per topology   pinned"]
         for i in range(e.num_nodes):
@@ -812,8 +909,17 @@ class PinningEnvBase(gym.Env):
             g = nx.DiGraph()
             g.add_nodes_from(range(N))
             g.add_edges_from((j, i) for i, j in zip(*np.nonzero(adj), strict=True))  # information flows j -> i
-            nx.draw_networkx(g, pos=pos, ax=ax, node_color=colors, node_size=180, font_size=7,
-                             font_color="white", arrowsize=8, width=0.8)
+            nx.draw_networkx(
+                g,
+                pos=pos,
+                ax=ax,
+                node_color=colors,
+                node_size=180,
+                font_size=7,
+                font_color="white",
+                arrowsize=8,
+                width=0.8,
+            )
             ax.set_title(f"topology {k} (f={s.dwell[k]:.2f})", fontsize=8)
             ax.set_axis_off()
         if self._last is not None:

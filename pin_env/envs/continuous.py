@@ -107,16 +107,31 @@ class PinningContinuousEnv(PinningEnvBase):
     * v0: initial version.
     """
 
-    def __init__(self, scenario: object = None, *, gain_range: object = (0.5, 50.0), gain_levels: int | None = None,
-                 oracle_grid: int = 17, period: object = None, gains: object = None, max_nodes: int | None = None,
-                 pool_size: int = DEFAULT_POOL_SIZE, n_jobs: int | None = 1, observation_format: str = "flat",
-                 spectral_features: bool = True, reward: str = "speed", gain_cost: float = 0.0,
-                 oracle_in_info: bool = False, render_mode: str | None = None):
+    def __init__(
+        self,
+        scenario: object = None,
+        *,
+        gain_range: object = (0.5, 50.0),
+        gain_levels: int | None = None,
+        oracle_grid: int = 17,
+        period: object = None,
+        gains: object = None,
+        max_nodes: int | None = None,
+        pool_size: int = DEFAULT_POOL_SIZE,
+        n_jobs: int | None = 1,
+        observation_format: str = "flat",
+        spectral_features: bool = True,
+        reward: str = "speed",
+        gain_cost: float = 0.0,
+        oracle_in_info: bool = False,
+        render_mode: str | None = None,
+    ):
         try:
             lo, hi = (float(x) for x in gain_range)  # type: ignore[union-attr]
         except (TypeError, ValueError, OverflowError):
-            raise ValidationError("gain_range", describe_value(gain_range),
-                                  "[w_min, w_max] with 0 < w_min < w_max") from None
+            raise ValidationError(
+                "gain_range", describe_value(gain_range), "[w_min, w_max] with 0 < w_min < w_max"
+            ) from None
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
             raise ValidationError("gain_range", describe_value(gain_range), "[w_min, w_max] with 0 < w_min < w_max")
         self.gain_range = (lo, hi)
@@ -124,10 +139,21 @@ class PinningContinuousEnv(PinningEnvBase):
         self.oracle_grid = check_int(oracle_grid, "oracle_grid", 2, MAX_GAIN_GRID)
         self._log_lo, self._log_span = math.log(lo), math.log(hi) - math.log(lo)
         self._levels = None if self.gain_levels is None else np.geomspace(lo, hi, self.gain_levels)
-        super().__init__(scenario, period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size, n_jobs=n_jobs,
-                         observation_format=observation_format, spectral_features=spectral_features,
-                         reward=reward, gain_cost=gain_cost, oracle_in_info=oracle_in_info,
-                         invalid_action="noop", render_mode=render_mode)
+        super().__init__(
+            scenario,
+            period=period,
+            gains=gains,
+            max_nodes=max_nodes,
+            pool_size=pool_size,
+            n_jobs=n_jobs,
+            observation_format=observation_format,
+            spectral_features=spectral_features,
+            reward=reward,
+            gain_cost=gain_cost,
+            oracle_in_info=oracle_in_info,
+            invalid_action="noop",
+            render_mode=render_mode,
+        )
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
 
     # --- tables -------------------------------------------------------------------------------
@@ -201,7 +227,7 @@ class PinningContinuousEnv(PinningEnvBase):
                 exact = e.tables["exact"] = SingleNodeSpeeds(e.system, e.period)
             with one_blas_thread():
                 speed = exact.log_rho(node, gain) / e.period
-                if math.isnan(speed):           # declined by the batched kernel: the core's own path
+                if math.isnan(speed):  # declined by the batched kernel: the core's own path
                     w = np.zeros((1, e.num_nodes))
                     w[0, node] = gain
                     speed = float(sync_speeds(e.system, w, e.period)[0])

@@ -51,8 +51,10 @@ try:
     from pettingzoo.utils import wrappers
     from pettingzoo.utils.conversions import parallel_to_aec
 except ImportError as exc:  # pragma: no cover - exercised in a subprocess test
-    raise ImportError("pin_env.envs.multi_pinning needs PettingZoo: pip install 'pin-env[marl]' "
-                      "(importing pin_env itself works without it)") from exc
+    raise ImportError(
+        "pin_env.envs.multi_pinning needs PettingZoo: pip install 'pin-env[marl]' "
+        "(importing pin_env itself works without it)"
+    ) from exc
 
 from pin_env.core.ranking import argmin_lowest_index
 from pin_env.core.speed import sync_speeds
@@ -104,8 +106,16 @@ class MultiPinningScenarios(PinningEnvBase):
     (memoised per scenario) and the joint oracle. It is never stepped as a Gymnasium env.
     """
 
-    def __init__(self, scenario: object, *, num_controllers: int, precompute: bool | None,
-                 extra_globals: tuple[str, ...], extra_node_columns: tuple[str, ...], **kwargs: Any):
+    def __init__(
+        self,
+        scenario: object,
+        *,
+        num_controllers: int,
+        precompute: bool | None,
+        extra_globals: tuple[str, ...],
+        extra_node_columns: tuple[str, ...],
+        **kwargs: Any,
+    ):
         self._extra_globals = extra_globals
         self._extra_node_columns = extra_node_columns
         self.num_controllers = num_controllers
@@ -182,9 +192,12 @@ class MultiPinningScenarios(PinningEnvBase):
             memo.setdefault(tuple(divmod(a, G) for a in combo), float(b))
         best = combos[argmin_lowest_index(speeds)]
         oracle = entry.tables["oracle"] = {
-            "nodes": [a // G for a in best], "gains": [self.gains[a % G] for a in best],
-            "gain_indices": [a % G for a in best], "speed": float(memo[tuple(divmod(a, G) for a in best)]),
-            "evaluated": len(combos)}
+            "nodes": [a // G for a in best],
+            "gains": [self.gains[a % G] for a in best],
+            "gain_indices": [a % G for a in best],
+            "speed": float(memo[tuple(divmod(a, G) for a in best)]),
+            "evaluated": len(combos),
+        }
         return oracle
 
     def set_rendered(self, nodes: list[int], gains: list[float], speed: float, lines: list[str]) -> None:
@@ -322,17 +335,37 @@ class MultiPinningEnv(ParallelEnv):
     * v0: initial version.
     """
 
-    metadata = {"name": "multi_pinning_v0", "render_modes": ["ansi", "rgb_array"], "render_fps": 1,
-                "is_parallelizable": True}
+    metadata = {
+        "name": "multi_pinning_v0",
+        "render_modes": ["ansi", "rgb_array"],
+        "render_fps": 1,
+        "is_parallelizable": True,
+    }
 
     @suggest_arguments
-    def __init__(self, scenario: object = None, *, num_controllers: int = 2, rounds: int = 1,
-                 max_cycles: int | None = None, action_format: str = "discrete", period: object = None,
-                 gains: object = None, max_nodes: int | None = None, pool_size: int = DEFAULT_POOL_SIZE,
-                 n_jobs: int | None = 1,
-                 observation_format: str = "flat", spectral_features: bool = True, reward: str = "speed",
-                 gain_cost: float = 0.0, gain_cost_mode: str = "own", oracle_in_info: bool = False,
-                 precompute: bool | None = None, invalid_action: str = "noop", render_mode: str | None = None):
+    def __init__(
+        self,
+        scenario: object = None,
+        *,
+        num_controllers: int = 2,
+        rounds: int = 1,
+        max_cycles: int | None = None,
+        action_format: str = "discrete",
+        period: object = None,
+        gains: object = None,
+        max_nodes: int | None = None,
+        pool_size: int = DEFAULT_POOL_SIZE,
+        n_jobs: int | None = 1,
+        observation_format: str = "flat",
+        spectral_features: bool = True,
+        reward: str = "speed",
+        gain_cost: float = 0.0,
+        gain_cost_mode: str = "own",
+        oracle_in_info: bool = False,
+        precompute: bool | None = None,
+        invalid_action: str = "noop",
+        render_mode: str | None = None,
+    ):
         k = _check_int(num_controllers, "num_controllers", 1, MAX_CONTROLLERS)
         if precompute is not None:
             precompute = check_bool(precompute, "precompute")
@@ -342,13 +375,24 @@ class MultiPinningEnv(ParallelEnv):
         self.gain_cost_mode = check_choice(gain_cost_mode, "gain_cost_mode", GAIN_COST_MODES)
         multi_round = self.rounds > 1
         self._scenarios = MultiPinningScenarios(
-            scenario, num_controllers=k, precompute=precompute,
+            scenario,
+            num_controllers=k,
+            precompute=precompute,
             extra_globals=("rounds_left",) if multi_round else (),
             extra_node_columns=("pinned_gain", "own_gain") if multi_round else (),
-            period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size, n_jobs=n_jobs,
-            observation_format=observation_format, spectral_features=spectral_features, reward=reward,
-            gain_cost=gain_cost, oracle_in_info=oracle_in_info, invalid_action=invalid_action,
-            render_mode=render_mode)
+            period=period,
+            gains=gains,
+            max_nodes=max_nodes,
+            pool_size=pool_size,
+            n_jobs=n_jobs,
+            observation_format=observation_format,
+            spectral_features=spectral_features,
+            reward=reward,
+            gain_cost=gain_cost,
+            oracle_in_info=oracle_in_info,
+            invalid_action=invalid_action,
+            render_mode=render_mode,
+        )
         sc = self._scenarios
         self.num_controllers = k
         self.gains = sc.gains
@@ -364,11 +408,19 @@ class MultiPinningEnv(ParallelEnv):
         if self.reward_mode == "regret" or self.oracle_in_info or precompute:
             count = math.comb(M * G + k - 1, k)
             if count > MAX_JOINT_ENUMERATION:
-                field, value = (("reward", "'regret'") if self.reward_mode == "regret" else
-                                ("oracle_in_info", "True") if self.oracle_in_info else ("precompute", "True"))
-                raise ValidationError(field, f"{value} with C({M}·{G} + {k} − 1, {k}) = {count} joint pinnings",
-                                      f"at most {MAX_JOINT_ENUMERATION} joint pinnings for the oracle "
-                                      "(fewer controllers, nodes or gains; or reward='speed')")
+                field, value = (
+                    ("reward", "'regret'")
+                    if self.reward_mode == "regret"
+                    else ("oracle_in_info", "True")
+                    if self.oracle_in_info
+                    else ("precompute", "True")
+                )
+                raise ValidationError(
+                    field,
+                    f"{value} with C({M}·{G} + {k} − 1, {k}) = {count} joint pinnings",
+                    f"at most {MAX_JOINT_ENUMERATION} joint pinnings for the oracle "
+                    "(fewer controllers, nodes or gains; or reward='speed')",
+                )
         self.possible_agents = [f"controller_{i}" for i in range(k)]
         self.agents: list[str] = []
         self._agent_index = {a: i for i, a in enumerate(self.possible_agents)}
@@ -472,8 +524,11 @@ class MultiPinningEnv(ParallelEnv):
         observations = {a: self._observe(a) for a in self.agents}
         infos = {}
         for a in self.agents:
-            info: dict[str, Any] = {"num_nodes": entry.num_nodes, "period": entry.period,
-                                    "action_mask": self._info_mask()}
+            info: dict[str, Any] = {
+                "num_nodes": entry.num_nodes,
+                "period": entry.period,
+                "action_mask": self._info_mask(),
+            }
             if self.oracle_in_info:
                 self._add_oracle(info, oracle)
             infos[a] = info
@@ -485,18 +540,20 @@ class MultiPinningEnv(ParallelEnv):
         if self.action_format == "multi_discrete":
             a = np.asarray(action)
             if a.shape != (2,) or a.dtype.kind not in "iu":
-                raise ValidationError(field, _short(action),
-                                      f"an integer pair (node, gain index) in {self.action_spaces[agent]}")
+                raise ValidationError(
+                    field, _short(action), f"an integer pair (node, gain index) in {self.action_spaces[agent]}"
+                )
             node, g = int(a[0]), int(a[1])
             if not (0 <= node < M and 0 <= g < G):
-                raise ValidationError(field, _short(action),
-                                      f"node in [0, {M - 1}] and gain index in [0, {G - 1}]")
+                raise ValidationError(field, _short(action), f"node in [0, {M - 1}] and gain index in [0, {G - 1}]")
             return node, g
         if isinstance(action, (bool, np.bool_)) or not (
-                isinstance(action, (int, np.integer))
-                or (isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu")):
-            raise ValidationError(field, _short(action),
-                                  f"an integer in [0, {M * G - 1}] ({self.action_spaces[agent]})")
+            isinstance(action, (int, np.integer))
+            or (isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu")
+        ):
+            raise ValidationError(
+                field, _short(action), f"an integer in [0, {M * G - 1}] ({self.action_spaces[agent]})"
+            )
         flat = int(action)
         if not 0 <= flat < M * G:
             raise ValidationError(field, flat, f"an integer in [0, {M * G - 1}] ({self.action_spaces[agent]})")
@@ -515,8 +572,11 @@ class MultiPinningEnv(ParallelEnv):
             if node < e.num_nodes:
                 pins[a] = (node, g)
             elif self.invalid_action == "raise":
-                raise ValidationError(f"actions[{a!r}]", _short(actions[a]),
-                                      f"a real node: index < N = {e.num_nodes} (nodes ≥ N are padding)")
+                raise ValidationError(
+                    f"actions[{a!r}]",
+                    _short(actions[a]),
+                    f"a real node: index < N = {e.num_nodes} (nodes ≥ N are padding)",
+                )
             else:
                 pins[a] = None
         self._pins = pins
@@ -544,17 +604,31 @@ class MultiPinningEnv(ParallelEnv):
         infos = {}
         for a in self.agents:
             pin = pins[a]
-            info: dict[str, Any] = {"nodes": list(nodes), "gains": list(gains), "speed": speed,
-                                    "synchronizes": speed < 0, "node": None if pin is None else pin[0],
-                                    "gain": 0.0 if pin is None else self.gains[pin[1]], "valid": pin is not None,
-                                    "round": self._round, "action_mask": self._info_mask()}
+            info: dict[str, Any] = {
+                "nodes": list(nodes),
+                "gains": list(gains),
+                "speed": speed,
+                "synchronizes": speed < 0,
+                "node": None if pin is None else pin[0],
+                "gain": 0.0 if pin is None else self.gains[pin[1]],
+                "valid": pin is not None,
+                "round": self._round,
+                "action_mask": self._info_mask(),
+            }
             if self.oracle_in_info:
                 self._add_oracle(info, oracle)
             infos[a] = info
         terminations = dict.fromkeys(self.agents, terminated)
         truncations = dict.fromkeys(self.agents, truncated)
-        lines = [f"{a}: " + ("nothing (invalid action)" if pins[a] is None
-                             else f"node {pins[a][0]}, w = {self.gains[pins[a][1]]:.4g}") for a in self.agents]
+        lines = [
+            f"{a}: "
+            + (
+                "nothing (invalid action)"
+                if pins[a] is None
+                else f"node {pins[a][0]}, w = {self.gains[pins[a][1]]:.4g}"
+            )
+            for a in self.agents
+        ]
         lines.append(f"round {self._round} of {self.rounds}")
         self._scenarios.set_rendered(nodes, gains, speed, lines)
         if terminated or truncated:
@@ -725,8 +799,9 @@ def _sb3_vec_env_class():
     return SeededSB3VecEnvWrapper
 
 
-def make_sb3_vec_env(num_vec_envs: int = 1, *, seed: int | None = None, num_cpus: int = 0, monitor: bool = True,
-                     **env_kwargs: Any):
+def make_sb3_vec_env(
+    num_vec_envs: int = 1, *, seed: int | None = None, num_cpus: int = 0, monitor: bool = True, **env_kwargs: Any
+):
     """A Stable-Baselines3 VecEnv of ``num_vec_envs`` copies of the parallel env, one slot per controller.
 
     SuperSuit's ``pettingzoo_env_to_vec_env_v1`` makes each controller a slot of a

@@ -162,17 +162,42 @@ class PinningEnv(PinningEnvBase):
     * v0: initial version.
     """
 
-    def __init__(self, scenario: object = None, *, action_format: str = "multi_discrete", period: object = None,
-                 gains: object = None, max_nodes: int | None = None, pool_size: int = DEFAULT_POOL_SIZE,
-                 n_jobs: int | None = 1,
-                 observation_format: str = "flat", spectral_features: bool = True, reward: str = "speed",
-                 gain_cost: float = 0.0, oracle_in_info: bool = False, invalid_action: str = "noop",
-                 render_mode: str | None = None, max_topologies: int | None = None):
+    def __init__(
+        self,
+        scenario: object = None,
+        *,
+        action_format: str = "multi_discrete",
+        period: object = None,
+        gains: object = None,
+        max_nodes: int | None = None,
+        pool_size: int = DEFAULT_POOL_SIZE,
+        n_jobs: int | None = 1,
+        observation_format: str = "flat",
+        spectral_features: bool = True,
+        reward: str = "speed",
+        gain_cost: float = 0.0,
+        oracle_in_info: bool = False,
+        invalid_action: str = "noop",
+        render_mode: str | None = None,
+        max_topologies: int | None = None,
+    ):
         self.action_format = check_choice(action_format, "action_format", ACTION_FORMATS)
-        super().__init__(scenario, period=period, gains=gains, max_nodes=max_nodes, pool_size=pool_size, n_jobs=n_jobs,
-                         observation_format=observation_format, spectral_features=spectral_features,
-                         reward=reward, gain_cost=gain_cost, oracle_in_info=oracle_in_info,
-                         invalid_action=invalid_action, render_mode=render_mode, max_topologies=max_topologies)
+        super().__init__(
+            scenario,
+            period=period,
+            gains=gains,
+            max_nodes=max_nodes,
+            pool_size=pool_size,
+            n_jobs=n_jobs,
+            observation_format=observation_format,
+            spectral_features=spectral_features,
+            reward=reward,
+            gain_cost=gain_cost,
+            oracle_in_info=oracle_in_info,
+            invalid_action=invalid_action,
+            render_mode=render_mode,
+            max_topologies=max_topologies,
+        )
         self.gains = tuple(self._source.gains)
         M, G = self.max_nodes, len(self.gains)
         self._num_gains = G
@@ -202,8 +227,8 @@ class PinningEnv(PinningEnvBase):
         return self._entry.tables["mask"]
 
     def _sampler_mask(self, mask: np.ndarray) -> np.ndarray | tuple[np.ndarray, ...]:
-        if self.action_format == "multi_discrete":   # one mask per dimension, as MultiDiscrete.sample takes it
-            return mask[:self.max_nodes].astype(np.int8), mask[self.max_nodes:].astype(np.int8)
+        if self.action_format == "multi_discrete":  # one mask per dimension, as MultiDiscrete.sample takes it
+            return mask[: self.max_nodes].astype(np.int8), mask[self.max_nodes :].astype(np.int8)
         return mask.astype(np.int8)
 
     def action_masks(self) -> np.ndarray:
@@ -218,16 +243,21 @@ class PinningEnv(PinningEnvBase):
         if self.action_format == "multi_discrete":
             a = np.asarray(action)
             if a.shape != (2,) or a.dtype.kind not in "iu":
-                raise ValidationError("action", _short(action),
-                                      f"an integer pair (node, gain index) in {self.action_space}")
+                raise ValidationError(
+                    "action", _short(action), f"an integer pair (node, gain index) in {self.action_space}"
+                )
             node, g = int(a[0]), int(a[1])
             if not (0 <= node < M and 0 <= g < G):
-                raise ValidationError("action", _short(action),
-                                      f"node in [0, {M - 1}] and gain index in [0, {G - 1}] ({self.action_space})")
+                raise ValidationError(
+                    "action",
+                    _short(action),
+                    f"node in [0, {M - 1}] and gain index in [0, {G - 1}] ({self.action_space})",
+                )
             return node, g
         if isinstance(action, (bool, np.bool_)) or not (
-                isinstance(action, (int, np.integer))
-                or (isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu")):
+            isinstance(action, (int, np.integer))
+            or (isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu")
+        ):
             raise ValidationError("action", _short(action), f"an integer in [0, {M * G - 1}] ({self.action_space})")
         flat = int(action)
         if not 0 <= flat < M * G:
@@ -262,8 +292,9 @@ class PinningEnv(PinningEnvBase):
             gain = self.gains[g]
             nodes, gains = [node], [gain]
         elif self.invalid_action == "raise":
-            raise ValidationError("action", _short(action),
-                                  f"a real node: index < N = {e.num_nodes} (nodes ≥ N are padding)")
+            raise ValidationError(
+                "action", _short(action), f"a real node: index < N = {e.num_nodes} (nodes ≥ N are padding)"
+            )
         else:
             speed, gain, nodes, gains = e.unpinned_speed, 0.0, [], []
         reward = self._reward(speed, gain)
@@ -292,4 +323,3 @@ def _grid_index(gain: float, grid: tuple[float, ...]) -> int:
 
 
 _short = describe_value
-

@@ -37,8 +37,12 @@ def save_model(path: str | Path, net: SwitchingGraphNet, meta: dict | None = Non
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    data = {"format": FORMAT, "config": net.config.to_dict(),
-            "state_dict": {k: v.detach().clone() for k, v in net.state_dict().items()}, "meta": dict(meta or {})}
+    data = {
+        "format": FORMAT,
+        "config": net.config.to_dict(),
+        "state_dict": {k: v.detach().clone() for k, v in net.state_dict().items()},
+        "meta": dict(meta or {}),
+    }
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
     os.close(fd)
     try:
@@ -58,8 +62,9 @@ def load_model(path: str | Path) -> tuple[SwitchingGraphNet, dict]:
     try:
         data = th.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001 - any unreadable file is the same user error
-        raise ValidationError("model", str(path), f"a model.pt file written by save_model ({exc.__class__.__name__})") \
-            from None
+        raise ValidationError(
+            "model", str(path), f"a model.pt file written by save_model ({exc.__class__.__name__})"
+        ) from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise ValidationError("model", str(path), f"a model file of format {FORMAT!r}")
     net = SwitchingGraphNet(NetConfig(**data["config"]))
@@ -84,8 +89,9 @@ class GraphPolicyAgent:
         The controllers' rounds.
     """
 
-    def __init__(self, net: SwitchingGraphNet, rotations: int = 1, name: str = "policy", controllers: int = 0,
-                 rounds: int = 1):
+    def __init__(
+        self, net: SwitchingGraphNet, rotations: int = 1, name: str = "policy", controllers: int = 0, rounds: int = 1
+    ):
         self.net = net
         self.rotations = int(rotations)
         self.name = name
@@ -95,14 +101,20 @@ class GraphPolicyAgent:
     @classmethod
     def load(cls, path: str | Path, rotations: int | None = None, name: str = "policy") -> GraphPolicyAgent:
         net, meta = load_model(path)
-        return cls(net, rotations=meta.get("rotations", 1) if rotations is None else rotations, name=name,
-                   controllers=int(meta.get("controllers", 0)), rounds=int(meta.get("rounds", 1)))
+        return cls(
+            net,
+            rotations=meta.get("rotations", 1) if rotations is None else rotations,
+            name=name,
+            controllers=int(meta.get("controllers", 0)),
+            rounds=int(meta.get("rounds", 1)),
+        )
 
-    def candidate_scores(self, system: SwitchedSystem, period: float, gains: Sequence[float],
-                         pinned: np.ndarray | None = None) -> np.ndarray:
+    def candidate_scores(
+        self, system: SwitchedSystem, period: float, gains: Sequence[float], pinned: np.ndarray | None = None
+    ) -> np.ndarray:
         """Scores (N, G), larger is better; ``pinned``: gains already on the nodes."""
         batch = batch_from_systems([system], [period], [gains], None if pinned is None else [pinned])
-        return predict_scores(self.net, batch, self.rotations)[0, :system.num_nodes, :len(gains)]
+        return predict_scores(self.net, batch, self.rotations)[0, : system.num_nodes, : len(gains)]
 
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
         """The best (node, gain) by the network (ties: lowest node, then lowest gain index)."""
@@ -117,8 +129,9 @@ class GraphPolicyAgent:
         return sum(self.net(rotate_topologies(t, s))[0] for s in shifts) / len(shifts)
 
     @th.no_grad()
-    def select_controllers(self, system: SwitchedSystem, period: float, gains: Sequence[float], k: int,
-                           rounds: int = 1) -> tuple[Pinning, list[list[tuple[int, int]]]]:
+    def select_controllers(
+        self, system: SwitchedSystem, period: float, gains: Sequence[float], k: int, rounds: int = 1
+    ) -> tuple[Pinning, list[list[tuple[int, int]]]]:
         """The joint pinning of k controllers of ``pin_env/multi_pinning-v0`` after ``rounds`` rounds
         (:mod:`pin_env.policies.controllers`: the rule of
         :class:`~pin_env.policies.sb3.MultiControllerGraphPolicy`, deterministic), and every round's
@@ -138,8 +151,9 @@ class GraphPolicyAgent:
             for j, (node, g) in enumerate(pins):
                 own[j, node] = float(gains[g])
             tk = {key: v.expand(k, *v.shape[1:]) for key, v in t.items()}
-            s = controller_scores(self._score, tk, th.arange(k), own, total[None, :] - own,
-                                  th.full((k,), done, dtype=th.long), k)
+            s = controller_scores(
+                self._score, tk, th.arange(k), own, total[None, :] - own, th.full((k,), done, dtype=th.long), k
+            )
             flat = s[:, :N, :G].reshape(k, N * G).argmin(1)
             pins = [divmod(int(a), G) for a in flat]
             history.append(list(pins))

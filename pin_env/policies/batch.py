@@ -51,22 +51,38 @@ def mode_features(A: np.ndarray, coupling: np.ndarray) -> np.ndarray:
     """
     a = np.linalg.eigvals(np.asarray(A, dtype=float))
     c = np.linalg.eigvals(np.asarray(coupling, dtype=float))
-    return np.array([a.real.max(), a.real.min(), np.abs(a.imag).max(), c.real.min(), c.real.max(), c.real.mean(),
-                     np.abs(c.imag).max(), min(0.0, c.real.min())], dtype=np.float32)
+    return np.array(
+        [
+            a.real.max(),
+            a.real.min(),
+            np.abs(a.imag).max(),
+            c.real.min(),
+            c.real.max(),
+            c.real.mean(),
+            np.abs(c.imag).max(),
+            min(0.0, c.real.min()),
+        ],
+        dtype=np.float32,
+    )
 
 
-def scenario_record(system: SwitchedSystem, period: float, gains: Sequence[float],
-                    speeds: np.ndarray | None = None) -> dict[str, np.ndarray]:
+def scenario_record(
+    system: SwitchedSystem, period: float, gains: Sequence[float], speeds: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
     """A compact record of one scenario (edges as (topology, i, j, weight) rows) and its speed table
     (a record may also hold ``"pinned"``: the gains already on the nodes, shape (N,))."""
     adj = system.adjacency
     k, i, j = np.nonzero(adj)
-    rec = {"num_nodes": np.int32(system.num_nodes), "num_topologies": np.int32(system.num_topologies),
-           "period": np.float64(period), "r": np.float64(system.r),
-           "dwell": np.asarray(system.dwell, dtype=np.float64),
-           "modes": mode_features(system.A, system.coupling),
-           "gains": np.asarray(gains, dtype=np.float64),
-           "edges": np.stack([k, i, j, adj[k, i, j]], axis=1).astype(np.float32).reshape(-1, 4)}
+    rec = {
+        "num_nodes": np.int32(system.num_nodes),
+        "num_topologies": np.int32(system.num_topologies),
+        "period": np.float64(period),
+        "r": np.float64(system.r),
+        "dwell": np.asarray(system.dwell, dtype=np.float64),
+        "modes": mode_features(system.A, system.coupling),
+        "gains": np.asarray(gains, dtype=np.float64),
+        "edges": np.stack([k, i, j, adj[k, i, j]], axis=1).astype(np.float32).reshape(-1, 4),
+    }
     if speeds is not None:
         rec["speeds"] = np.asarray(speeds, dtype=np.float64).ravel()
     return rec
@@ -94,15 +110,23 @@ class ScenarioBatch:
 
 def _empty(B: int, M: int, P: int, G: int) -> ScenarioBatch:
     return ScenarioBatch(
-        adjacency=np.zeros((B, P, M, M), np.float32), node_mask=np.zeros((B, M), bool),
-        topology_mask=np.zeros((B, P), bool), dwell=np.zeros((B, P), np.float32),
-        period=np.ones(B, np.float32), r=np.ones(B, np.float32), modes=np.zeros((B, NUM_MODE_FEATURES), np.float32),
-        gains=np.zeros((B, G), np.float32), gain_mask=np.zeros((B, G), bool), pinned=np.zeros((B, M), np.float32),
-        speeds=np.full((B, M, G), np.nan, np.float32))
+        adjacency=np.zeros((B, P, M, M), np.float32),
+        node_mask=np.zeros((B, M), bool),
+        topology_mask=np.zeros((B, P), bool),
+        dwell=np.zeros((B, P), np.float32),
+        period=np.ones(B, np.float32),
+        r=np.ones(B, np.float32),
+        modes=np.zeros((B, NUM_MODE_FEATURES), np.float32),
+        gains=np.zeros((B, G), np.float32),
+        gain_mask=np.zeros((B, G), bool),
+        pinned=np.zeros((B, M), np.float32),
+        speeds=np.full((B, M, G), np.nan, np.float32),
+    )
 
 
-def batch_from_records(records: Sequence[dict], max_nodes: int | None = None,
-                       max_topologies: int | None = None) -> ScenarioBatch:
+def batch_from_records(
+    records: Sequence[dict], max_nodes: int | None = None, max_topologies: int | None = None
+) -> ScenarioBatch:
     """Pad :func:`scenario_record` records into one batch."""
     B = len(records)
     M = max(int(r["num_nodes"]) for r in records) if max_nodes is None else max_nodes
@@ -128,12 +152,16 @@ def batch_from_records(records: Sequence[dict], max_nodes: int | None = None,
     return out
 
 
-def batch_from_systems(systems: Sequence[SwitchedSystem], periods: Sequence[float],
-                       gains: Sequence[Sequence[float]], pinned: Sequence[np.ndarray] | None = None) -> ScenarioBatch:
+def batch_from_systems(
+    systems: Sequence[SwitchedSystem],
+    periods: Sequence[float],
+    gains: Sequence[Sequence[float]],
+    pinned: Sequence[np.ndarray] | None = None,
+) -> ScenarioBatch:
     """A batch of systems (``pinned[b]``: gains already on the nodes of system b, or None)."""
     batch = batch_from_records([scenario_record(s, T, g) for s, T, g in zip(systems, periods, gains, strict=True)])
     if pinned is not None:
         for b, w in enumerate(pinned):
             if w is not None:
-                batch.pinned[b, :len(w)] = w
+                batch.pinned[b, : len(w)] = w
     return batch

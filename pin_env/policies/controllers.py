@@ -62,8 +62,15 @@ def greedy_chain(score: Scorer, t: dict[str, th.Tensor], base: th.Tensor, steps:
     return out
 
 
-def controller_scores(score: Scorer, t: dict[str, th.Tensor], controller: th.Tensor, own: th.Tensor,
-                      others: th.Tensor, rounds_done: th.Tensor, k: int) -> th.Tensor:
+def controller_scores(
+    score: Scorer,
+    t: dict[str, th.Tensor],
+    controller: th.Tensor,
+    own: th.Tensor,
+    others: th.Tensor,
+    rounds_done: th.Tensor,
+    k: int,
+) -> th.Tensor:
     """Scores ŝ (B, M, G), smaller is better, of controller ``controller[b]`` in each row b.
 
     Parameters

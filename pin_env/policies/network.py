@@ -118,16 +118,24 @@ class SwitchingGraphNet(nn.Module):
         a_in = adj / d_in.clamp(min=1e-6)[..., None]
         a_out = adj.transpose(-1, -2) / d_out.clamp(min=1e-6)[..., None]
         pinned = t["pinned"][:, None, :].expand(B, P, M)
-        node = th.stack([th.log1p(d_in), th.log1p(d_out), (d_in <= 0).float(), th.log1p(rt[..., None] * d_in),
-                         th.log1p(rt[..., None] * d_out), th.log1p(pinned * tau[..., None])], -1)
+        node = th.stack(
+            [
+                th.log1p(d_in),
+                th.log1p(d_out),
+                (d_in <= 0).float(),
+                th.log1p(rt[..., None] * d_in),
+                th.log1p(rt[..., None] * d_out),
+                th.log1p(pinned * tau[..., None]),
+            ],
+            -1,
+        )
         node = node * (nmask[:, None, :, None] * t["topology_mask"].float()[:, :, None, None])
         step = th.stack([t["dwell"], th.log(tau), th.log(rt.clamp(min=1e-6)), tau / (1 + tau)], -1)
         glob = th.cat([th.log(t["period"])[:, None], th.log(t["r"].clamp(min=1e-6))[:, None], t["modes"]], -1)
         w = t["gains"]  # (B, G)
         wmax = w.max(1, keepdim=True).values.clamp(min=1e-6)
         lam_min = t["modes"][:, 3:4]
-        gain = th.stack([w / wmax, th.log1p(w), th.log1p(w * t["period"][:, None]), w * th.clamp(lam_min, max=0.0)],
-                        -1)
+        gain = th.stack([w / wmax, th.log1p(w), th.log1p(w * t["period"][:, None]), w * th.clamp(lam_min, max=0.0)], -1)
         return a_in, a_out, node, step, glob, gain, tau
 
     # --- forward -------------------------------------------------------------------------------
@@ -144,13 +152,20 @@ class SwitchingGraphNet(nn.Module):
         h = self.seed(th.cat([mean_node, gb], -1)) * nmask
         for _ in range(cfg.rounds):
             for k in range(P):
-                x = th.cat([h, a_in[:, k] @ h, a_out[:, k] @ h, node[:, k],
-                            step[:, k, None, :].expand(B, M, -1), gb], -1)
+                x = th.cat(
+                    [h, a_in[:, k] @ h, a_out[:, k] @ h, node[:, k], step[:, k, None, :].expand(B, M, -1), gb], -1
+                )
                 h_new = (h + self.step(x)) * nmask
                 h = th.where(tmask[:, k, None, None], h_new, h)
         # node-stage head
-        hg = th.cat([h[:, :, None, :].expand(B, M, G, -1), gain[:, None].expand(B, M, G, -1),
-                     glob[:, None, None, :].expand(B, M, G, -1)], -1)
+        hg = th.cat(
+            [
+                h[:, :, None, :].expand(B, M, G, -1),
+                gain[:, None].expand(B, M, G, -1),
+                glob[:, None, None, :].expand(B, M, G, -1),
+            ],
+            -1,
+        )
         s0 = self.head0(hg).squeeze(-1)
         invalid = ~(t["node_mask"][:, :, None] & t["gain_mask"][:, None, :])
         s0 = s0.masked_fill(invalid, _BIG)
@@ -178,9 +193,18 @@ class SwitchingGraphNet(nn.Module):
         for _ in range(cfg.candidate_rounds):
             for k in range(P):
                 mark = th.stack([onehot, onehot * th.log1p(w_c[..., None] * tau[:, k, None, None])], -1)
-                x = th.cat([z, a_in[:, k, None] @ z, a_out[:, k, None] @ z, mark,
-                            node[:, k, None].expand(B, C, M, -1), step[:, k, None, None, :].expand(B, C, M, -1), gc],
-                           -1)
+                x = th.cat(
+                    [
+                        z,
+                        a_in[:, k, None] @ z,
+                        a_out[:, k, None] @ z,
+                        mark,
+                        node[:, k, None].expand(B, C, M, -1),
+                        step[:, k, None, None, :].expand(B, C, M, -1),
+                        gc,
+                    ],
+                    -1,
+                )
                 z_new = (z + self.cand_step(x)) * nmask[:, None]
                 z = th.where(tmask[:, k, None, None, None], z_new, z)
         z_at = (onehot[..., None] * z).sum(2)  # (B, C, d2)
@@ -191,9 +215,16 @@ class SwitchingGraphNet(nn.Module):
             s_c = self.head(feats).squeeze(-1)  # (B, C)
             idx = cand
         else:  # one readout per gain of each node candidate
-            feats = th.cat([z_at[:, :, None].expand(B, C, G, -1), z_mean[:, :, None].expand(B, C, G, -1),
-                            h_at[:, :, None].expand(B, C, G, -1), gain[:, None].expand(B, C, G, -1),
-                            glob[:, None, None, :].expand(B, C, G, -1)], -1)
+            feats = th.cat(
+                [
+                    z_at[:, :, None].expand(B, C, G, -1),
+                    z_mean[:, :, None].expand(B, C, G, -1),
+                    h_at[:, :, None].expand(B, C, G, -1),
+                    gain[:, None].expand(B, C, G, -1),
+                    glob[:, None, None, :].expand(B, C, G, -1),
+                ],
+                -1,
+            )
             s_c = self.head(feats).squeeze(-1).reshape(B, C * G)
             idx = (ci[..., None] * G + th.arange(G)).reshape(B, C * G)
         s = th.full((B, M * G), _BIG, dtype=s_c.dtype).scatter(1, idx, s_c).reshape(B, M, G)

@@ -33,8 +33,16 @@ _NEG = -1e8
 def _modes(A: th.Tensor, coupling: th.Tensor) -> th.Tensor:
     """The eigenvalue summary of :func:`pin_env.policies.batch.mode_features`, batched in torch."""
     a, c = th.linalg.eigvals(A.double()), th.linalg.eigvals(coupling.double())
-    feats = [a.real.amax(-1), a.real.amin(-1), a.imag.abs().amax(-1), c.real.amin(-1), c.real.amax(-1),
-             c.real.mean(-1), c.imag.abs().amax(-1), c.real.amin(-1).clamp(max=0.0)]
+    feats = [
+        a.real.amax(-1),
+        a.real.amin(-1),
+        a.imag.abs().amax(-1),
+        c.real.amin(-1),
+        c.real.amax(-1),
+        c.real.mean(-1),
+        c.imag.abs().amax(-1),
+        c.real.amin(-1).clamp(max=0.0),
+    ]
     return th.stack(feats, -1).float()
 
 
@@ -45,27 +53,50 @@ def tensors_from_observation(obs: dict[str, th.Tensor], budget: bool = False) ->
     pinned = th.zeros_like(obs["node_mask"])
     if budget:
         pinned = obs["nodes"][..., -1] * gains[:, :1]
-    return {"adjacency": obs["adjacency"], "node_mask": obs["node_mask"] > 0.5,
-            "topology_mask": obs["topology_mask"] > 0.5, "dwell": obs["dwell"], "period": th.exp(obs["globals"][:, 1]),
-            "r": obs["globals"][:, 2], "modes": _modes(obs["A"], obs["coupling"]), "gains": gains,
-            "gain_mask": th.ones_like(gains, dtype=th.bool), "pinned": pinned}
+    return {
+        "adjacency": obs["adjacency"],
+        "node_mask": obs["node_mask"] > 0.5,
+        "topology_mask": obs["topology_mask"] > 0.5,
+        "dwell": obs["dwell"],
+        "period": th.exp(obs["globals"][:, 1]),
+        "r": obs["globals"][:, 2],
+        "modes": _modes(obs["A"], obs["coupling"]),
+        "gains": gains,
+        "gain_mask": th.ones_like(gains, dtype=th.bool),
+        "pinned": pinned,
+    }
 
 
 class GraphActorCriticPolicy(ActorCriticPolicy):
     """See the module docstring. ``net_config``: :class:`NetConfig` fields (ignored with ``pretrained``)."""
 
-    def __init__(self, observation_space, action_space, lr_schedule, net_config: dict | None = None,
-                 pretrained: str | None = None, temperature: float = 0.25, budget: bool = False, **kwargs):
-        if not isinstance(observation_space, spaces.Dict) or any(k not in observation_space.spaces
-                                                                  for k in REQUIRED_KEYS):
-            raise ValidationError("observation_space", type(observation_space).__name__,
-                                  f"a Dict space with keys {list(REQUIRED_KEYS)} (observation_format='dict')")
+    def __init__(
+        self,
+        observation_space,
+        action_space,
+        lr_schedule,
+        net_config: dict | None = None,
+        pretrained: str | None = None,
+        temperature: float = 0.25,
+        budget: bool = False,
+        **kwargs,
+    ):
+        if not isinstance(observation_space, spaces.Dict) or any(
+            k not in observation_space.spaces for k in REQUIRED_KEYS
+        ):
+            raise ValidationError(
+                "observation_space",
+                type(observation_space).__name__,
+                f"a Dict space with keys {list(REQUIRED_KEYS)} (observation_format='dict')",
+            )
         M = observation_space["node_mask"].shape[0]
         G = observation_space["gains"].shape[0]
         if not isinstance(action_space, spaces.Discrete) or int(action_space.n) != M * G:
-            raise ValidationError("action_space", str(action_space),
-                                  f"Discrete({M * G}) = max_nodes · G (Pinning-v0 with action_format='discrete', "
-                                  "or PinningBudget-v0)")
+            raise ValidationError(
+                "action_space",
+                str(action_space),
+                f"Discrete({M * G}) = max_nodes · G (Pinning-v0 with action_format='discrete', or PinningBudget-v0)",
+            )
         self._pretrained_state = None
         if pretrained is not None:
             net, _ = load_model(pretrained)
@@ -106,8 +137,16 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
         x = th.where(v > 0, logits, th.zeros_like(logits))
         mean = x.sum(1) / n
         std = (((x - mean[:, None]) * v) ** 2).sum(1).div(n).sqrt()
-        feats = th.stack([logits.amax(1) * self.temperature, mean * self.temperature, std * self.temperature,
-                          obs["globals"][:, 1], n.log()], -1)
+        feats = th.stack(
+            [
+                logits.amax(1) * self.temperature,
+                mean * self.temperature,
+                std * self.temperature,
+                obs["globals"][:, 1],
+                n.log(),
+            ],
+            -1,
+        )
         return self.value_head(feats).squeeze(-1)
 
     def forward(self, obs, deterministic: bool = False):
@@ -145,15 +184,19 @@ class MultiControllerGraphPolicy(GraphActorCriticPolicy):
                                                              "controllers": 2, "rounds": 2})
     """
 
-    def __init__(self, observation_space, action_space, lr_schedule, controllers: int = 2, rounds: int = 1,
-                 **kwargs):
+    def __init__(self, observation_space, action_space, lr_schedule, controllers: int = 2, rounds: int = 1, **kwargs):
         if not isinstance(observation_space, spaces.Dict) or "agent_id" not in observation_space.spaces:
-            raise ValidationError("observation_space", type(observation_space).__name__,
-                                  "the Dict observation of pin_env/multi_pinning-v0 (observation_format='dict', "
-                                  "with the key 'agent_id')")
+            raise ValidationError(
+                "observation_space",
+                type(observation_space).__name__,
+                "the Dict observation of pin_env/multi_pinning-v0 (observation_format='dict', with the key 'agent_id')",
+            )
         if observation_space["agent_id"].shape != (int(controllers),):
-            raise ValidationError("controllers", int(controllers),
-                                  f"the env's number of controllers, {observation_space['agent_id'].shape[0]}")
+            raise ValidationError(
+                "controllers",
+                int(controllers),
+                f"the env's number of controllers, {observation_space['agent_id'].shape[0]}",
+            )
         if int(rounds) < 1:
             raise ValidationError("rounds", rounds, "the env's rounds, an integer ≥ 1")
         self.controllers = int(controllers)

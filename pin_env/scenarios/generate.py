@@ -129,16 +129,26 @@ DEFAULT_SPEC: dict[str, Any] = {
     "name": "generated",
 }
 #: Keys that belong to one family or one variation, with their defaults.
-_FAMILY_KEYS = {"erdos_renyi": {"edge_prob": 0.3}, "barabasi_albert": {"m": 2},
-                "watts_strogatz": {"k": 4, "beta": 0.2}, "ring": {}, "star": {}, "complete": {}}
+_FAMILY_KEYS = {
+    "erdos_renyi": {"edge_prob": 0.3},
+    "barabasi_albert": {"m": 2},
+    "watts_strogatz": {"k": 4, "beta": 0.2},
+    "ring": {},
+    "star": {},
+    "complete": {},
+}
 _VARIATION_KEYS = {"independent": {}, "dropout": {"dropout_prob": 0.3}, "rewire": {"rewire_prob": 0.2}}
 #: Size limits of generated scenarios (memory and time stay bounded; larger systems can be built directly).
 MAX_NODES = 100_000
 MAX_TOPOLOGIES = 64
 MAX_STATE_DIM = 16
 
-_ALL_KEYS = ({"family", "state_dim"} | set(DEFAULT_SPEC)
-             | {k for d in _FAMILY_KEYS.values() for k in d} | {k for d in _VARIATION_KEYS.values() for k in d})
+_ALL_KEYS = (
+    {"family", "state_dim"}
+    | set(DEFAULT_SPEC)
+    | {k for d in _FAMILY_KEYS.values() for k in d}
+    | {k for d in _VARIATION_KEYS.values() for k in d}
+)
 _NAMED_A = {"paper": "paper-system-1", "paper-system-2": "paper-system-2"}
 _NAMED_COUPLING = {"paper-threshold": "paper-threshold-example"}
 
@@ -167,8 +177,12 @@ def _int_or_range(spec: dict, key: str, field: str, lo_min: int) -> list[int]:
         if value < lo_min:
             raise _bad(field, key, value, f"an integer ≥ {lo_min}")
         return [value, value]
-    if (isinstance(value, list) and len(value) == 2 and all(_is_int(v) for v in value)
-            and lo_min <= value[0] <= value[1]):
+    if (
+        isinstance(value, list)
+        and len(value) == 2
+        and all(_is_int(v) for v in value)
+        and lo_min <= value[0] <= value[1]
+    ):
         return list(value)
     raise _bad(field, key, value, f"an integer ≥ {lo_min} or a range [lo, hi] of integers with {lo_min} ≤ lo ≤ hi")
 
@@ -194,9 +208,14 @@ def validate_real_param(value: object, field: str) -> dict:
     if _is_number(value) and value > 0:
         return {"fixed": float(value)}
     if isinstance(value, dict) and len(value) == 1:
-        (kind, bounds), = value.items()
-        if (kind in ("uniform", "log_uniform") and isinstance(bounds, list) and len(bounds) == 2
-                and all(_is_number(b) for b in bounds) and 0 < bounds[0] <= bounds[1]):
+        ((kind, bounds),) = value.items()
+        if (
+            kind in ("uniform", "log_uniform")
+            and isinstance(bounds, list)
+            and len(bounds) == 2
+            and all(_is_number(b) for b in bounds)
+            and 0 < bounds[0] <= bounds[1]
+        ):
             return {kind: [float(bounds[0]), float(bounds[1])]}
         if kind == "fixed" and _is_number(bounds) and bounds > 0:
             return {"fixed": float(bounds)}
@@ -205,13 +224,13 @@ def validate_real_param(value: object, field: str) -> dict:
 
 def real_param_range(param: dict) -> tuple[float, float]:
     """(lo, hi) of a normalised real parameter (see :func:`validate_spec`)."""
-    (kind, value), = param.items()
+    ((kind, value),) = param.items()
     return (value, value) if kind == "fixed" else (value[0], value[1])
 
 
 def draw_real_param(param: dict, rng: np.random.Generator) -> float:
     """One draw of a normalised real parameter (no draw is made for a fixed value)."""
-    (kind, value), = param.items()
+    ((kind, value),) = param.items()
     if kind == "fixed":
         return float(value)
     lo, hi = value
@@ -222,13 +241,16 @@ def draw_real_param(param: dict, rng: np.random.Generator) -> float:
     return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
 
 
-def _matrix_param(spec: dict, key: str, field: str, named: dict[str, str], extremes: tuple[str, ...],
-                  identity_ok: bool) -> tuple[Any, int | None]:
+def _matrix_param(
+    spec: dict, key: str, field: str, named: dict[str, str], extremes: tuple[str, ...], identity_ok: bool
+) -> tuple[Any, int | None]:
     """Normalise A or coupling; returns (normalised value, its dimension or None if random)."""
     value = spec[key]
     names = (["identity"] if identity_ok else []) + sorted(named)
-    expected = (f"one of {names}, an n x n matrix, or a dict "
-                f"{{{' or '.join(repr(e) for e in extremes)}: v, 'scale': s > 0}} for a random matrix")
+    expected = (
+        f"one of {names}, an n x n matrix, or a dict "
+        f"{{{' or '.join(repr(e) for e in extremes)}: v, 'scale': s > 0}} for a random matrix"
+    )
     if isinstance(value, str):
         if value == "identity" and identity_ok:
             return "identity", None
@@ -354,8 +376,12 @@ def validate_spec(spec: object, field: str = "spec") -> dict[str, Any]:
     weights = full["weights"]
     if _is_number(weights) and weights > 0:
         out["weights"] = [float(weights), float(weights)]
-    elif (isinstance(weights, list) and len(weights) == 2 and all(_is_number(w) for w in weights)
-          and 0 < weights[0] <= weights[1]):
+    elif (
+        isinstance(weights, list)
+        and len(weights) == 2
+        and all(_is_number(w) for w in weights)
+        and 0 < weights[0] <= weights[1]
+    ):
         out["weights"] = [float(weights[0]), float(weights[1])]
     else:
         raise _bad(field, "weights", weights, "a weight > 0 or a range [lo, hi] with 0 < lo ≤ hi")
@@ -369,8 +395,7 @@ def validate_spec(spec: object, field: str = "spec") -> dict[str, Any]:
             raise _bad(field, "dwell.dirichlet", alpha, "a concentration > 0")
         out["dwell"] = {"dirichlet": float(alpha)}
     elif isinstance(dwell, list):
-        if (len(dwell) != p or not all(_is_number(f) and f > 0 for f in dwell)
-                or abs(sum(dwell) - 1.0) > 1e-9):
+        if len(dwell) != p or not all(_is_number(f) and f > 0 for f in dwell) or abs(sum(dwell) - 1.0) > 1e-9:
             raise _bad(field, "dwell", dwell, f"{p} positive fractions summing to 1 (one per topology)")
         out["dwell"] = [float(f) for f in dwell]
     else:
@@ -380,16 +405,21 @@ def validate_spec(spec: object, field: str = "spec") -> dict[str, Any]:
     out["r"] = _real_param(full, "r", field)
 
     out["A"], dim_a = _matrix_param(full, "A", field, _NAMED_A, ("max_re_eig",), identity_ok=False)
-    out["coupling"], dim_c = _matrix_param(full, "coupling", field, _NAMED_COUPLING,
-                                           ("max_re_eig", "min_re_eig"), identity_ok=True)
+    out["coupling"], dim_c = _matrix_param(
+        full, "coupling", field, _NAMED_COUPLING, ("max_re_eig", "min_re_eig"), identity_ok=True
+    )
     dims = {d for d in (dim_a, dim_c) if d is not None}
     if len(dims) > 1:
         raise _bad(field, "coupling", spec.get("coupling"), f"a {dim_a} x {dim_a} matrix, the size of A")
     if "state_dim" in spec:
         n = spec["state_dim"]
         if not _is_int(n) or not 1 <= n <= MAX_STATE_DIM or (dims and n not in dims):
-            raise _bad(field, "state_dim", n,
-                       f"an integer in [1, {MAX_STATE_DIM}]{' equal to ' + str(dims.pop()) if dims else ''}")
+            raise _bad(
+                field,
+                "state_dim",
+                n,
+                f"an integer in [1, {MAX_STATE_DIM}]{' equal to ' + str(dims.pop()) if dims else ''}",
+            )
     else:
         n = dims.pop() if dims else 2
     out["state_dim"] = n
@@ -479,10 +509,16 @@ def spec_limits(spec: dict) -> SpecLimits:
     """Bounds on every scenario that ``spec`` (validated) can generate; used for observation spaces."""
     spec = validate_spec(spec)
     n = spec["state_dim"]
-    return SpecLimits(max_nodes=spec["num_nodes"][1], num_topologies=spec["num_topologies"], state_dim=n,
-                      weight_max=spec["weights"][1], period=real_param_range(spec["period"]),
-                      r=real_param_range(spec["r"]), A_bound=_matrix_bound(spec["A"], n),
-                      coupling_bound=_matrix_bound(spec["coupling"], n))
+    return SpecLimits(
+        max_nodes=spec["num_nodes"][1],
+        num_topologies=spec["num_topologies"],
+        state_dim=n,
+        weight_max=spec["weights"][1],
+        period=real_param_range(spec["period"]),
+        r=real_param_range(spec["r"]),
+        A_bound=_matrix_bound(spec["A"], n),
+        coupling_bound=_matrix_bound(spec["coupling"], n),
+    )
 
 
 # --- generation ------------------------------------------------------------------------------
@@ -568,8 +604,9 @@ def _to_adjacency(units: list[tuple[int, int]], weights: np.ndarray, N: int, dir
     return adj
 
 
-def _rewire(units: list[tuple[int, int]], N: int, prob: float, directed: bool,
-            rng: np.random.Generator) -> list[tuple[int, int]]:
+def _rewire(
+    units: list[tuple[int, int]], N: int, prob: float, directed: bool, rng: np.random.Generator
+) -> list[tuple[int, int]]:
     present = set(units) if directed else set(units) | {(v, u) for u, v in units}
     out = []
     moves = rng.random(len(units)) < prob
@@ -697,7 +734,8 @@ def generate_scenario(spec: dict, rng: np.random.Generator) -> Scenario:
             f"generator spec {spec['name']!r} ({spec['family']}, N={N}, p={p}): no draw in "
             f"{spec['max_attempts']} attempts had an average graph with a directed spanning tree "
             "(the paper's Assumption 1); use denser graphs, more topologies, a larger max_attempts, "
-            "or ensure_spanning_tree: false")
+            "or ensure_spanning_tree: false"
+        )
     dwell = spec["dwell"]
     if dwell == "equal":
         fractions = None
@@ -712,9 +750,8 @@ def generate_scenario(spec: dict, rng: np.random.Generator) -> Scenario:
     n = spec["state_dim"]
     A = _draw_matrix(spec["A"], n, rng, "A")
     coupling = _draw_matrix(spec["coupling"], n, rng, "coupling")
-    laplacians = np.subtract(0.0, np.stack(adjs))    # L_k = diag(Adj_k 1) - Adj_k, as from_adjacency builds it
+    laplacians = np.subtract(0.0, np.stack(adjs))  # L_k = diag(Adj_k 1) - Adj_k, as from_adjacency builds it
     idx = np.arange(N)
     laplacians[:, idx, idx] = np.stack(adjs).sum(axis=2)
     system = SwitchedSystem(A, coupling, r, laplacians, dwell=fractions, name=spec["name"], check_assumption=False)
     return Scenario(system=system, period=period, gains=tuple(spec["gains"]), name=spec["name"])
-

@@ -48,8 +48,12 @@ def check_gains(gains: object, field_name: str = "gains") -> tuple[float, ...]:
         raise ValidationError(field_name, "a dict", "a list of gains ≥ 0")
     if isinstance(gains, (str, bytes)) or not hasattr(gains, "__iter__"):
         gains = [gains]
-    if isinstance(gains, np.ndarray) and gains.ndim > 1 or isinstance(gains, (list, tuple)) and any(
-            isinstance(g, (list, tuple, dict, np.ndarray)) for g in gains):
+    if (
+        isinstance(gains, np.ndarray)
+        and gains.ndim > 1
+        or isinstance(gains, (list, tuple))
+        and any(isinstance(g, (list, tuple, dict, np.ndarray)) for g in gains)
+    ):
         raise ValidationError(field_name, _short(gains), "a flat list of gains ≥ 0")
     values = list(gains)  # type: ignore[arg-type]
     if not values:
@@ -95,8 +99,9 @@ class Scenario:
         if period is not None:
             return as_positive_real(period, "period")
         if self.period is None:
-            raise ValidationError("period", "none (the scenario has no default period)",
-                                  "a period T > 0 (pass --period)")
+            raise ValidationError(
+                "period", "none (the scenario has no default period)", "a period T > 0 (pass --period)"
+            )
         return self.period
 
     def to_dict(self) -> dict[str, Any]:
@@ -121,8 +126,12 @@ class Scenario:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Scenario):
             return NotImplemented
-        return (self.system == other.system and self.period == other.period
-                and self.gains == other.gains and self.name == other.name)
+        return (
+            self.system == other.system
+            and self.period == other.period
+            and self.gains == other.gains
+            and self.name == other.name
+        )
 
     __hash__ = None  # type: ignore[assignment]
 
@@ -149,15 +158,19 @@ def scenario_from_dict(data: object, source: str = "scenario", check_assumption:
         raise ValidationError(source, type(data).__name__, "a JSON object with the scenario fields")
     unknown = sorted(set(map(str, data)) - _FIELDS)
     if unknown:
-        raise ValidationError(f"{source}: field {unknown[0]!r}", "an unknown field",
-                              f"only the fields {sorted(_FIELDS)}")
+        raise ValidationError(
+            f"{source}: field {unknown[0]!r}", "an unknown field", f"only the fields {sorted(_FIELDS)}"
+        )
     for key in ("A", "coupling", "r"):
         if key not in data:
             raise ValidationError(f"{source}: {key}", "nothing (missing)", f"the required field {key!r}")
     has_adj, has_lap = "adjacency" in data, "laplacians" in data
     if has_adj == has_lap:
-        raise ValidationError(f"{source}: adjacency/laplacians",
-                              "both" if has_adj else "neither", "exactly one of 'adjacency' and 'laplacians'")
+        raise ValidationError(
+            f"{source}: adjacency/laplacians",
+            "both" if has_adj else "neither",
+            "exactly one of 'adjacency' and 'laplacians'",
+        )
     name = data.get("name")
     if name is not None and not isinstance(name, str):
         raise ValidationError(f"{source}: name", _short(name), "a string")
@@ -166,14 +179,25 @@ def scenario_from_dict(data: object, source: str = "scenario", check_assumption:
             name.encode("utf-8")
         except UnicodeEncodeError:
             raise ValidationError(f"{source}: name", _short(name), "text without lone surrogates") from None
-    kwargs = dict(A=data["A"], coupling=data["coupling"], r=data["r"], dwell=data.get("dwell"),
-                  name=name, check_assumption=check_assumption)
+    kwargs = dict(
+        A=data["A"],
+        coupling=data["coupling"],
+        r=data["r"],
+        dwell=data.get("dwell"),
+        name=name,
+        check_assumption=check_assumption,
+    )
     if has_adj:
         system = SwitchedSystem.from_adjacency(data["adjacency"], **kwargs)
     else:
         system = SwitchedSystem(laplacians=data["laplacians"], **kwargs)
-    return Scenario(system=system, period=data.get("period"), gains=data.get("gains", DEFAULT_GAINS),
-                    name=name, topology_format="adjacency" if has_adj else "laplacians")
+    return Scenario(
+        system=system,
+        period=data.get("period"),
+        gains=data.get("gains", DEFAULT_GAINS),
+        name=name,
+        topology_format="adjacency" if has_adj else "laplacians",
+    )
 
 
 def packaged_scenarios() -> list[str]:
@@ -210,8 +234,11 @@ def load_scenario(source: str | os.PathLike | dict, check_assumption: bool = Tru
         text = resources.files(_DATA).joinpath(f"{source}.json").read_text(encoding="utf-8")
         label = str(source)
     else:
-        raise ValidationError("scenario", repr(str(source)),
-                              f"an existing scenario file or a packaged name, one of {packaged_scenarios()}")
+        raise ValidationError(
+            "scenario",
+            repr(str(source)),
+            f"an existing scenario file or a packaged name, one of {packaged_scenarios()}",
+        )
     data = parse_json(text, label)
     return scenario_from_dict(data, source=label, check_assumption=check_assumption)
 
@@ -252,11 +279,13 @@ def parse_json(text: str, label: str = "JSON") -> Any:
     try:
         return json.loads(text, parse_int=_parse_int, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as exc:
-        raise ValidationError(label, f"invalid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})",
-                              "a JSON scenario file") from None
+        raise ValidationError(
+            label, f"invalid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})", "a JSON scenario file"
+        ) from None
     except RecursionError:
-        raise ValidationError(label, "JSON nested too deeply", "a scenario file (nesting depth of a few levels)") \
-            from None
+        raise ValidationError(
+            label, "JSON nested too deeply", "a scenario file (nesting depth of a few levels)"
+        ) from None
     except ValidationError as exc:
         raise ValidationError(f"{label}: {exc.field}", exc.got, exc.expected) from None
 
@@ -268,8 +297,9 @@ def _read(path: Path) -> str:
     try:
         return path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
-        raise ValidationError(str(path), f"an unreadable file ({exc.__class__.__name__})",
-                              "a readable UTF-8 JSON file") from None
+        raise ValidationError(
+            str(path), f"an unreadable file ({exc.__class__.__name__})", "a readable UTF-8 JSON file"
+        ) from None
 
 
 def save_scenario(scenario: Scenario, path: str | os.PathLike) -> None:
