@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 from test_extremes import reference_speed
 
+from pin_env.checks import MIN_PERIOD
 from pin_env.cli import main as cli_main
 from pin_env.core.average import average_speeds_of
 from pin_env.core.near_identity import NEAR_IDENTITY_NORM, log_rho_near_identity
 from pin_env.core.ranking import argmin_lowest_index, rank_pinnings
-from pin_env.core.speed import MIN_PERIOD, segment_matrices, sync_speeds
+from pin_env.core.speed import segment_matrices, sync_speeds
 from pin_env.core.sweep import speed_sweep
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.errors import ValidationError

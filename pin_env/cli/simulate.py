@@ -12,10 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
+from pin_env.checks import check_positive_real
 from pin_env.cli import load_scenario_arg, printable
 from pin_env.core.simulate import max_samples, simulate_errors
 from pin_env.core.speed import sync_speed
-from pin_env.core.system import Pinning, as_positive_real
+from pin_env.core.system import Pinning
 from pin_env.errors import ValidationError
 
 
@@ -48,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     if not 0 <= args.node < system.num_nodes:
         raise ValidationError("--node", args.node, f"a node index in [0, {system.num_nodes - 1}]")
     pinning = Pinning.single(args.node, gain)
-    t_end = as_positive_real(args.t_end, "--t-end") if args.t_end is not None else 10.0 * period
+    t_end = check_positive_real(args.t_end, "--t-end") if args.t_end is not None else 10.0 * period
     limit = max_samples(system)
     if not 2 <= args.samples <= limit:
         raise ValidationError(

@@ -9,9 +9,9 @@ from __future__ import annotations
 import argparse
 import math
 
+from pin_env.checks import check_positive_real
 from pin_env.cli import load_scenario_arg, print_json, printable
 from pin_env.core.average import average_best, average_speeds
-from pin_env.core.system import as_positive_real
 from pin_env.core.threshold import switch_period_threshold, switch_periods
 from pin_env.errors import ValidationError
 
@@ -46,8 +46,8 @@ def _label(pinning) -> str:
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario_arg(args.scenario)
     system, gains = scenario.system, scenario.gains
-    t_max = as_positive_real(args.t_max, "--t-max")
-    t_min = as_positive_real(args.t_min, "--t-min") if args.t_min is not None else t_max * 1e-4
+    t_max = check_positive_real(args.t_max, "--t-max")
+    t_min = check_positive_real(args.t_min, "--t-min") if args.t_min is not None else t_max * 1e-4
     if t_min >= t_max:
         raise ValidationError("--t-min", t_min, f"a period < --t-max = {t_max:g}")
     estimate = switch_period_threshold(system, gains, variant=args.variant)

@@ -29,7 +29,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from pin_env.core.ranking import _check_gains, _check_nodes, argmin_lowest_index
+from pin_env.checks import check_gains, check_nodes
+from pin_env.core.ranking import argmin_lowest_index
 from pin_env.core.speed import _gain_matrix
 from pin_env.core.system import Pinning, SwitchedSystem
 
@@ -70,8 +71,8 @@ def single_node_gain_matrix(
     >>> w.tolist()
     [[1.0, 0.0, 0.0, 0.0], [5.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 5.0, 0.0]]
     """
-    grid = _check_gains(gains)
-    cand = _check_nodes(nodes, system.num_nodes)
+    grid = np.array(check_gains(gains))
+    cand = check_nodes(nodes, system.num_nodes)
     w = np.zeros((cand.size * grid.size, system.num_nodes))
     w[np.arange(w.shape[0]), np.repeat(cand, grid.size)] = np.tile(grid, cand.size)
     return w, cand, grid

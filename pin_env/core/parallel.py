@@ -68,9 +68,8 @@ import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
-import numpy as np
-
-from pin_env.errors import PinEnvError, ValidationError
+from pin_env.checks import check_n_jobs
+from pin_env.errors import PinEnvError
 
 __all__ = [
     "COLD_START_SECONDS",
@@ -127,17 +126,6 @@ def parallel_allowed() -> bool:
     return (
         not _in_worker and os.name == "posix" and not multiprocessing.current_process().daemon and bool(sys.executable)
     )
-
-
-def check_n_jobs(n_jobs: object, field: str = "n_jobs") -> int | None:
-    """Validate ``n_jobs``: None (automatic), -1 (every core) or an integer ≥ 1."""
-    if n_jobs is not None and (
-        isinstance(n_jobs, (bool, np.bool_))
-        or not isinstance(n_jobs, (int, np.integer))
-        or not (n_jobs >= 1 or n_jobs == -1)
-    ):
-        raise ValidationError(field, repr(n_jobs), "None (automatic), -1 (all cores) or an integer ≥ 1")
-    return None if n_jobs is None else int(n_jobs)
 
 
 def resolve_n_jobs(n_jobs: int | None, work_seconds: float, tasks: int) -> int:

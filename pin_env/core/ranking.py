@@ -14,10 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pin_env.checks import check_gains, check_nodes, check_period, check_positive_real, short_repr
 from pin_env.core.backends import Backend, map_shards, using_backend
 from pin_env.core.batched import batched_pays, candidate_stack, stacked_log_rho
-from pin_env.core.speed import _log_rho_auto, check_period
-from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real, describe_value
+from pin_env.core.speed import _log_rho_auto
+from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.errors import ValidationError
 
 __all__ = [
@@ -36,26 +37,6 @@ __all__ = [
 TIE_RTOL = 1e-12
 #: best_pinning_set enumerates all k-subsets up to this many; beyond it, it is greedy.
 MAX_EXACT_SUBSETS = 5000
-
-
-def _check_gains(gains: object) -> np.ndarray:
-    from pin_env.scenarios.io import check_gains
-
-    return np.array(check_gains(gains))
-
-
-def _check_nodes(nodes: object, N: int, field: str = "nodes") -> np.ndarray:
-    if nodes is None:
-        return np.arange(N)
-    values = np.atleast_1d(np.asarray(nodes))
-    if values.size == 0 or values.dtype.kind not in "iu" or values.ndim != 1:
-        raise ValidationError(field, describe_value(nodes), f"a non-empty list of node indices in [0, {N - 1}]")
-    if values.min() < 0 or values.max() >= N:
-        bad = int(values[(values < 0) | (values >= N)][0])
-        raise ValidationError(field, bad, f"a node index in [0, {N - 1}]")
-    if len(set(values.tolist())) != values.size:
-        raise ValidationError(field, values.tolist(), "distinct node indices")
-    return values.astype(int)
 
 
 def tie_tolerance(best: object, rtol: float = TIE_RTOL) -> np.ndarray:
@@ -217,8 +198,8 @@ def rank_pinnings(
     [1, 3, 2, 0]
     """
     T = check_period(period)
-    grid = _check_gains(gains)
-    cand = _check_nodes(nodes, system.num_nodes)
+    grid = np.array(check_gains(gains))
+    cand = check_nodes(nodes, system.num_nodes)
     w = np.zeros((cand.size * grid.size, system.num_nodes))
     rows = np.arange(w.shape[0])
     w[rows, np.repeat(cand, grid.size)] = np.tile(grid, cand.size)
@@ -289,8 +270,8 @@ def best_pinning_set(
     T = check_period(period)
     N = system.num_nodes
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= N:
-        raise ValidationError("k", describe_value(k), f"an integer number of pinned nodes in [1, {N}]")
-    w_val = as_positive_real(gain, "gain", allow_zero=True)
+        raise ValidationError("k", short_repr(k), f"an integer number of pinned nodes in [1, {N}]")
+    w_val = check_positive_real(gain, "gain", allow_zero=True)
     if math.comb(N, k) <= max_exact:
         subsets = list(itertools.combinations(range(N), k))
         w = np.zeros((len(subsets), N))
@@ -349,13 +330,13 @@ def optimal_gain(
     """
     T = check_period(period)
     N = system.num_nodes
-    node_idx = int(_check_nodes([node], N, "node")[0])
-    lo = as_positive_real(w_min, "w_min", allow_zero=True)
-    hi = as_positive_real(w_max, "w_max")
+    node_idx = int(check_nodes([node], N, "node")[0])
+    lo = check_positive_real(w_min, "w_min", allow_zero=True)
+    hi = check_positive_real(w_max, "w_max")
     if hi <= lo:
         raise ValidationError("w_max", hi, f"a value > w_min = {lo}")
     if isinstance(grid, bool) or not isinstance(grid, (int, np.integer)) or grid < 3:
-        raise ValidationError("grid", describe_value(grid), "an integer ≥ 3")
+        raise ValidationError("grid", short_repr(grid), "an integer ≥ 3")
     points = np.geomspace(lo, hi, grid) if lo > 0 else np.linspace(lo, hi, grid)
     w = np.zeros((grid, N))
     w[:, node_idx] = points
@@ -419,7 +400,7 @@ def rank_many(problems: Sequence[tuple[SwitchedSystem, float, Sequence[float]]])
     groups: dict[tuple[int, ...], list[int]] = {}
     for index, (system, period, gains) in enumerate(problems):
         T = check_period(period)
-        grid = _check_gains(gains)
+        grid = np.array(check_gains(gains))
         N = system.num_nodes
         w = np.zeros((N * grid.size, N))
         w[np.arange(w.shape[0]), np.repeat(np.arange(N), grid.size)] = np.tile(grid, N)

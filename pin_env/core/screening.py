@@ -55,6 +55,7 @@ import scipy.sparse
 import scipy.sparse.csgraph
 import scipy.sparse.linalg
 
+from pin_env.checks import check_positive_real, short_repr
 from pin_env.core.ranking import argmin_lowest_index
 from pin_env.core.sparse import (
     AnySystem,
@@ -63,7 +64,7 @@ from pin_env.core.sparse import (
     _TaylorStep,
 )
 from pin_env.core.speed import _blas_one_thread, _log_rho_auto, check_period
-from pin_env.core.system import Pinning, as_positive_real, describe_value
+from pin_env.core.system import Pinning
 from pin_env.errors import PinEnvError, ValidationError
 
 __all__ = ["Screening", "screen_pinnings", "screen_scores"]
@@ -284,7 +285,7 @@ def screen_scores(
     T = check_period(period)
     for value, field in ((probes, "probes"), (refine, "refine")):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValidationError(field, describe_value(value), "an integer ≥ 1")
+            raise ValidationError(field, short_repr(value), "an integer ≥ 1")
     data = _sparse_data(system)
     with _blas_one_thread():
         if all(data.symmetric):
@@ -336,9 +337,9 @@ def screen_pinnings(
     Pinning(nodes=(0,), gains=(5.0,))
     """
     T = check_period(period)
-    w_val = as_positive_real(gain, "gain")
+    w_val = check_positive_real(gain, "gain")
     if isinstance(top, bool) or not isinstance(top, (int, np.integer)) or top < 1:
-        raise ValidationError("top", describe_value(top), "an integer ≥ 1")
+        raise ValidationError("top", short_repr(top), "an integer ≥ 1")
     N = system.num_nodes
     start = time.perf_counter()
     scores, kind = screen_scores(system, T, probes=probes, refine=max(4 * int(top), 40), seed=seed)

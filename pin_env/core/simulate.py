@@ -35,8 +35,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from pin_env.checks import check_positive_real, short_repr
 from pin_env.core.speed import check_period, segment_matrices
-from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real, as_real_matrix, describe_value
+from pin_env.core.system import Pinning, SwitchedSystem, as_real_matrix
 from pin_env.errors import PinEnvError, ValidationError
 
 __all__ = [
@@ -86,9 +87,7 @@ def initial_error(system: SwitchedSystem, initial_states: object = None, referen
         try:
             c0 = np.asarray(reference_state, dtype=float)
         except (TypeError, ValueError, OverflowError):
-            raise ValidationError(
-                "reference_state", describe_value(reference_state), f"c(0), {n} real numbers"
-            ) from None
+            raise ValidationError("reference_state", short_repr(reference_state), f"c(0), {n} real numbers") from None
         if c0.shape != (n,) or not np.all(np.isfinite(c0)):
             raise ValidationError("reference_state", f"an array of shape {c0.shape}", f"c(0), {n} finite reals")
     return x0 - c0[None, :]
@@ -110,7 +109,7 @@ def _check_times(times: object, limit: int | None = None) -> np.ndarray:
     try:
         t = np.atleast_1d(np.asarray(times, dtype=float))
     except (TypeError, ValueError, OverflowError):
-        raise ValidationError("times", describe_value(times), "a list of sample times ≥ 0") from None
+        raise ValidationError("times", short_repr(times), "a list of sample times ≥ 0") from None
     if limit is not None and t.size > limit:
         raise ValidationError("times", f"{t.size} sample times", f"at most {limit} for this system")
     if t.ndim != 1 or t.size == 0:
@@ -291,7 +290,7 @@ def simulate_errors(
         raise ValidationError("pinning", type(pinning).__name__, "a Pinning")
     t = _check_times(times, max_samples(system))
     if method not in ("expm", "ode"):
-        raise ValidationError("method", describe_value(method), '"expm" or "ode"')
+        raise ValidationError("method", short_repr(method), '"expm" or "ode"')
     N, n = system.num_nodes, system.state_dim
     if error0 is not None:
         e0 = as_real_matrix(error0, "error0", shape=(N, n), square=False)
@@ -306,7 +305,7 @@ def simulate_errors(
                 flat = _simulate_expm(D, taus, T, t, e0.reshape(-1))
             else:
                 flat = _simulate_ode(
-                    D, taus, T, t, e0.reshape(-1), as_positive_real(rtol, "rtol"), as_positive_real(atol, "atol")
+                    D, taus, T, t, e0.reshape(-1), check_positive_real(rtol, "rtol"), check_positive_real(atol, "atol")
                 )
         except ValueError as exc:  # scipy's solver refusing a non-finite state
             if isinstance(exc, ValidationError):

@@ -79,9 +79,9 @@ from pin_env.core.system import (
     ROW_SUM_RTOL,
     Pinning,
     SwitchedSystem,
-    as_positive_real,
     as_real_matrix,
-    describe_value,
+    check_positive_real,
+    short_repr,
 )
 from pin_env.errors import AssumptionWarning, PinEnvError, ValidationError
 
@@ -226,11 +226,11 @@ class SparseSwitchedSystem:
             raise ValidationError("A", "an empty matrix", "an n x n matrix with n ≥ 1")
         self._A = A_arr
         self._coupling = as_real_matrix(coupling, "coupling", shape=(n, n))
-        self._r = as_positive_real(r, "r")
+        self._r = check_positive_real(r, "r")
         try:
             laps_in = list(laplacians)
         except TypeError:
-            raise ValidationError("laplacians", describe_value(laplacians), "a list of p N x N matrices") from None
+            raise ValidationError("laplacians", short_repr(laplacians), "a list of p N x N matrices") from None
         if not laps_in:
             raise ValidationError("laplacians", "an empty list", "at least one topology")
         laps = []
@@ -253,11 +253,11 @@ class SparseSwitchedSystem:
             try:
                 dwell_arr = np.array(dwell, dtype=float).reshape(-1)
             except (TypeError, ValueError, OverflowError):
-                raise ValidationError("dwell", describe_value(dwell), f"a list of {p} positive reals") from None
+                raise ValidationError("dwell", short_repr(dwell), f"a list of {p} positive reals") from None
             if dwell_arr.shape != (p,):
                 raise ValidationError("dwell", f"{dwell_arr.size} values", f"{p} values, one per topology")
             if not np.all(np.isfinite(dwell_arr)) or np.any(dwell_arr <= 0):
-                raise ValidationError("dwell", describe_value(list(dwell)), "positive finite fractions")
+                raise ValidationError("dwell", short_repr(list(dwell)), "positive finite fractions")
             if abs(dwell_arr.sum() - 1.0) > DWELL_SUM_TOL:
                 raise ValidationError("dwell", f"sum {dwell_arr.sum()!r}", "fractions summing to 1")
         self._laplacians = tuple(laps)
@@ -290,7 +290,7 @@ class SparseSwitchedSystem:
         try:
             adj_list = list(adjacency)
         except TypeError:
-            raise ValidationError("adjacency", describe_value(adjacency), "a list of p N x N matrices") from None
+            raise ValidationError("adjacency", short_repr(adjacency), "a list of p N x N matrices") from None
         if not adj_list:
             raise ValidationError("adjacency", "an empty list", "at least one topology")
         laps = [_sparse_laplacian_from_adjacency(a, f"adjacency[{k}]") for k, a in enumerate(adj_list)]
@@ -479,12 +479,12 @@ def use_dense(system: AnySystem, method: str = "auto", dense_max: int | None = N
     :data:`DENSE_HARD_MAX` it is always the sparse path.
     """
     if method not in ("auto", "dense", "sparse"):
-        raise ValidationError("method", describe_value(method), '"auto", "dense" or "sparse"')
+        raise ValidationError("method", short_repr(method), '"auto", "dense" or "sparse"')
     if method != "auto":
         return method == "dense"
     limit = DENSE_MAX_SIZE if dense_max is None else dense_max
     if isinstance(limit, bool) or not isinstance(limit, (int, np.integer)) or limit < 0:
-        raise ValidationError("dense_max", describe_value(dense_max), "an integer matrix size ≥ 0")
+        raise ValidationError("dense_max", short_repr(dense_max), "an integer matrix size ≥ 0")
     m = dense_size(system)
     if m <= limit:
         return True
@@ -814,7 +814,7 @@ def _start_vector(size: int, n: int | None, dtype: type) -> np.ndarray:
 
 
 def _check_tol(tol: object) -> float:
-    value = as_positive_real(tol, "tol")
+    value = check_positive_real(tol, "tol")
     if value >= 1e-2:
         raise ValidationError("tol", value, "a relative tolerance in (0, 0.01)")
     return value

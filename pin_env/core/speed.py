@@ -49,8 +49,8 @@ Small periods: when :math:`\\sum_k \\|f_k T D_k\\|_1 \\le 1` the product is clos
 identity and forming it would cost about :math:`10^{-16}/T` of relative accuracy in b;
 such candidates go through :func:`pin_env.core.near_identity.log_rho_near_identity`
 (:math:`R - I` formed directly, ``log1p`` of its eigenvalues), which keeps b accurate
-to about 1e-14 relative down to :data:`MIN_PERIOD` and tends to the average system's
-:math:`\\bar b` as :math:`T \\to 0`. Periods below :data:`MIN_PERIOD` are refused.
+to about 1e-14 relative down to :data:`~pin_env.checks.MIN_PERIOD` and tends to the average system's
+:math:`\\bar b` as :math:`T \\to 0`. Periods below :data:`~pin_env.checks.MIN_PERIOD` are refused.
 
 The dominant eigenvalue of the (renormalised) product :math:`P` is found by repeated
 squaring, :math:`Z = P^{2^j}` (renormalised), until :math:`Z` has numerical rank below
@@ -128,6 +128,7 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.linalg
 
+from pin_env.checks import check_period, short_repr
 from pin_env.core import batched
 from pin_env.core.near_identity import (
     NEAR_IDENTITY_NORM,
@@ -137,7 +138,7 @@ from pin_env.core.near_identity import (
     stiff,
 )
 from pin_env.core.parallel import map_tasks, resolve_n_jobs
-from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real, describe_value
+from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.errors import PinEnvError, ValidationError
 
 __all__ = [
@@ -151,8 +152,6 @@ __all__ = [
 
 #: The trace shift is used when tau * (Gershgorin width of the real parts) is at most this.
 _GERSHGORIN_SPAN = 600.0
-#: Smallest period T for which b is computed (ln ρ(R) = b T must stay a normal double).
-MIN_PERIOD = 1e-250
 #: Largest |entry| of f_k T D_k for which b is computed (double precision's working range).
 MAX_EXPONENT_ENTRY = 1e15
 #: Bytes of segment matrices built at once; larger candidate batches are processed in chunks.
@@ -199,20 +198,6 @@ def _blas_one_thread():
     return _controller.limit(limits=1, user_api="blas")
 
 
-def check_period(period: object) -> float:
-    """Validate a switching period :math:`T` (finite, at least :data:`MIN_PERIOD`)."""
-    T = as_positive_real(period, "period")
-    if T < MIN_PERIOD:
-        raise ValidationError(
-            "period",
-            repr(T),
-            f"T ≥ {MIN_PERIOD:g}: below it ln ρ(R) = b T leaves double "
-            "precision's normal range (b tends to the average system's b̄, "
-            "pin_env.core.average.average_speeds_of)",
-        )
-    return T
-
-
 def _gain_matrix(system: SwitchedSystem, gains: object) -> np.ndarray:
     """Normalise pinnings to an array of W diagonals, shape (C, N)."""
     N = system.num_nodes
@@ -224,7 +209,7 @@ def _gain_matrix(system: SwitchedSystem, gains: object) -> np.ndarray:
         w = np.array(gains, dtype=float)
     except (TypeError, ValueError, OverflowError):
         raise ValidationError(
-            "gains", describe_value(gains), "a Pinning, a list of Pinnings or an array of W diagonals"
+            "gains", short_repr(gains), "a Pinning, a list of Pinnings or an array of W diagonals"
         ) from None
     if w.ndim == 1:
         w = w[None, :]

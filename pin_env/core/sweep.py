@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pin_env.checks import check_positive_real, short_repr
 from pin_env.core.average import single_node_gain_matrix
 from pin_env.core.backends import Backend, map_shards, using_backend
 from pin_env.core.ranking import tie_tolerance
@@ -28,7 +29,7 @@ from pin_env.core.speed import (
     _log_rho_products,
     _reduced_generators,
 )
-from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real, describe_value
+from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.errors import ValidationError
 
 __all__ = [
@@ -48,7 +49,7 @@ def check_periods(periods: object, field: str = "periods") -> np.ndarray:
     try:
         arr = np.atleast_1d(np.asarray(periods, dtype=float))
     except (TypeError, ValueError, OverflowError):
-        raise ValidationError(field, describe_value(periods), "a list of periods T > 0") from None
+        raise ValidationError(field, short_repr(periods), "a list of periods T > 0") from None
     if arr.size > MAX_PERIODS:
         raise ValidationError(field, f"{arr.size} periods", f"at most {MAX_PERIODS}")
     if arr.ndim != 1 or arr.size == 0:
@@ -67,8 +68,8 @@ def period_grid(start: float, stop: float, count: int, log: bool = False) -> np.
     >>> period_grid(0.1, 10, 3, log=True).tolist()
     [0.1, 1.0, 10.0]
     """
-    lo = as_positive_real(start, "periods start")
-    hi = as_positive_real(stop, "periods stop")
+    lo = check_positive_real(start, "periods start")
+    hi = check_positive_real(stop, "periods stop")
     if hi < lo:
         raise ValidationError("periods stop", hi, f"a value ≥ start = {lo}")
     if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or not 1 <= count <= MAX_PERIODS:

@@ -30,7 +30,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 import scipy.sparse.csgraph
 
+from pin_env.checks import check_positive_real, short_repr
 from pin_env.errors import AssumptionWarning, ValidationError
+
+# former names of pin_env.checks.short_repr / check_positive_real, for callers outside the core
+describe_value = short_repr
+as_positive_real = check_positive_real
 
 if TYPE_CHECKING:
     import networkx as nx
@@ -48,18 +53,6 @@ __all__ = [
 ROW_SUM_RTOL = 1e-9
 #: Tolerance for "the dwell fractions sum to one".
 DWELL_SUM_TOL = 1e-9
-
-
-def describe_value(value: object) -> str:
-    """A short, printable, never-failing description of ``value`` for error messages (80 characters at most)."""
-    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 256:
-        return f"an integer of about {int(value.bit_length() * 0.30103)} digits"
-    try:
-        text = repr(value)
-    except (ValueError, RecursionError):  # e.g. an int past Python's digit limit, deep nesting
-        return f"a {type(value).__name__}"
-    text = "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text[:200])
-    return text if len(text) <= 80 else text[:77] + "..."
 
 
 #: Deepest nesting of lists accepted where numbers are expected (a stack of matrices is 3).
@@ -84,7 +77,7 @@ def check_number_leaves(value: object, field: str, max_depth: int = _MAX_NESTING
                 raise ValidationError(field, f"lists nested deeper than {max_depth}", "numbers or lists of numbers")
             stack.extend((x, depth + 1) for x in item)
         elif isinstance(item, (bool, np.bool_)) or not isinstance(item, (int, float, np.integer, np.floating)):
-            raise ValidationError(field, describe_value(item), "real numbers (not booleans, strings or objects)")
+            raise ValidationError(field, short_repr(item), "real numbers (not booleans, strings or objects)")
 
 
 def as_real_matrix(value: object, field: str, shape: tuple[int, int] | None = None, square: bool = True) -> np.ndarray:
@@ -109,7 +102,7 @@ def as_real_matrix(value: object, field: str, shape: tuple[int, int] | None = No
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError, OverflowError, RecursionError):
-        raise ValidationError(field, describe_value(value), "a real matrix (nested lists of finite numbers)") from None
+        raise ValidationError(field, short_repr(value), "a real matrix (nested lists of finite numbers)") from None
     check_number_leaves(value, field, 2)
     if arr.ndim != 2:
         raise ValidationError(field, f"an array of shape {arr.shape}", "a 2-D matrix")
@@ -120,23 +113,6 @@ def as_real_matrix(value: object, field: str, shape: tuple[int, int] | None = No
     if not np.all(np.isfinite(arr)):
         raise ValidationError(field, "a matrix with NaN or infinite entries", "finite entries")
     return arr
-
-
-def as_positive_real(value: object, field: str, allow_zero: bool = False) -> float:
-    """Convert ``value`` to a finite float > 0 (or ≥ 0) or raise :class:`ValidationError`."""
-    if isinstance(value, (bool, np.bool_, str, bytes)):
-        raise ValidationError(field, describe_value(value), "a real number (not a boolean or a string)")
-    try:
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ValidationError(field, describe_value(value), "a real number") from None
-    except OverflowError:
-        raise ValidationError(field, describe_value(value), "a finite real number (|x| < 1.8e308)") from None
-    if not np.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
-        raise ValidationError(
-            field, describe_value(value), "a finite real number ≥ 0" if allow_zero else "a finite real number > 0"
-        )
-    return x
 
 
 def laplacian_from_adjacency(adjacency: object, field: str = "adjacency") -> np.ndarray:
@@ -249,9 +225,9 @@ class Pinning:
         clean_nodes = []
         for node in nodes:
             if isinstance(node, bool) or not isinstance(node, (int, np.integer)) or node < 0:
-                raise ValidationError("pinning.nodes", describe_value(node), "a node index, an integer ≥ 0")
+                raise ValidationError("pinning.nodes", short_repr(node), "a node index, an integer ≥ 0")
             clean_nodes.append(int(node))
-        clean_gains = tuple(as_positive_real(g, "pinning.gains", allow_zero=True) for g in gains)
+        clean_gains = tuple(check_positive_real(g, "pinning.gains", allow_zero=True) for g in gains)
         object.__setattr__(self, "nodes", tuple(clean_nodes))
         object.__setattr__(self, "gains", clean_gains)
 
@@ -330,13 +306,13 @@ class SwitchedSystem:
         if n < 1:
             raise ValidationError("A", "an empty matrix", "an n x n matrix with n ≥ 1")
         coupling_arr = as_real_matrix(coupling, "coupling", shape=(n, n))
-        r_val = as_positive_real(r, "r")
+        r_val = check_positive_real(r, "r")
         if isinstance(laplacians, np.ndarray) and laplacians.ndim == 2:
             raise ValidationError("laplacians", "a single matrix", "a list of p N x N matrices")
         try:
             laps_in = list(laplacians)
         except TypeError:
-            raise ValidationError("laplacians", describe_value(laplacians), "a list of p N x N matrices") from None
+            raise ValidationError("laplacians", short_repr(laplacians), "a list of p N x N matrices") from None
         if not laps_in:
             raise ValidationError("laplacians", "an empty list", "at least one topology")
         laps = []
@@ -360,17 +336,17 @@ class SwitchedSystem:
             try:
                 dwell_arr = np.array(dwell, dtype=float)
             except (TypeError, ValueError, OverflowError, RecursionError):
-                raise ValidationError("dwell", describe_value(dwell), f"a list of {p} positive reals") from None
+                raise ValidationError("dwell", short_repr(dwell), f"a list of {p} positive reals") from None
             if dwell_arr.ndim != 1:
-                raise ValidationError("dwell", describe_value(dwell), f"a flat list of {p} positive reals")
+                raise ValidationError("dwell", short_repr(dwell), f"a flat list of {p} positive reals")
             check_number_leaves(dwell, "dwell", 1)
             if dwell_arr.shape != (p,):
                 raise ValidationError("dwell", f"{dwell_arr.size} values", f"{p} values, one per topology")
             if not np.all(np.isfinite(dwell_arr)) or np.any(dwell_arr <= 0) or np.any(dwell_arr > 1):
-                raise ValidationError("dwell", describe_value(dwell), "positive finite fractions (each ≤ 1)")
+                raise ValidationError("dwell", short_repr(dwell), "positive finite fractions (each ≤ 1)")
             if abs(dwell_arr.sum() - 1.0) > DWELL_SUM_TOL:
                 raise ValidationError(
-                    "dwell", f"{describe_value(dwell)} (sum {dwell_arr.sum()!r})", "fractions summing to 1"
+                    "dwell", f"{short_repr(dwell)} (sum {dwell_arr.sum()!r})", "fractions summing to 1"
                 )
         self._A = A_arr
         self._coupling = coupling_arr
@@ -406,7 +382,7 @@ class SwitchedSystem:
         try:
             adj_list = list(adjacency)
         except TypeError:
-            raise ValidationError("adjacency", describe_value(adjacency), "a list of p N x N matrices") from None
+            raise ValidationError("adjacency", short_repr(adjacency), "a list of p N x N matrices") from None
         if not adj_list:
             raise ValidationError("adjacency", "an empty list", "at least one topology")
         laps = [laplacian_from_adjacency(a, f"adjacency[{k}]") for k, a in enumerate(adj_list)]
@@ -531,7 +507,7 @@ class SwitchedSystem:
         """
         perm = np.asarray(perm)
         if sorted(perm.tolist()) != list(range(self.num_nodes)):
-            raise ValidationError("perm", describe_value(perm.tolist()), f"a permutation of 0..{self.num_nodes - 1}")
+            raise ValidationError("perm", short_repr(perm.tolist()), f"a permutation of 0..{self.num_nodes - 1}")
         laps = self._laplacians[:, perm][:, :, perm]
         return SwitchedSystem(
             self._A, self._coupling, self._r, laps, self._dwell, name=self.name, check_assumption=False

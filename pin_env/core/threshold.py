@@ -42,11 +42,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pin_env.checks import check_positive_real, short_repr
 from pin_env.core.average import _average_log_speeds, single_node_gain_matrix
 from pin_env.core.ranking import argmin_lowest_index, tie_tolerance
 from pin_env.core.speed import _general_generators
 from pin_env.core.sweep import _Evaluator
-from pin_env.core.system import Pinning, SwitchedSystem, as_positive_real, describe_value
+from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.errors import ValidationError
 
 __all__ = [
@@ -238,7 +239,7 @@ def switch_period_threshold(
     (Pinning(nodes=(2,), gains=(5.0,)), '3.865e-04')
     """
     if variant not in ("theorem", "remark"):
-        raise ValidationError("variant", describe_value(variant), '"theorem" or "remark"')
+        raise ValidationError("variant", short_repr(variant), '"theorem" or "remark"')
     w, cand, grid = single_node_gain_matrix(system, gains, nodes)
     bbar, d = _norm_bounds(system, w, variant)
     i0 = argmin_lowest_index(bbar)
@@ -404,17 +405,17 @@ def switch_periods(
     >>> round(first.period, 3), first.before.nodes, first.after.nodes
     (1.557, (2,), (1,))
     """
-    lo = as_positive_real(t_min, "t_min")
-    hi = as_positive_real(t_max, "t_max")
+    lo = check_positive_real(t_min, "t_min")
+    hi = check_positive_real(t_max, "t_max")
     if hi <= lo:
         raise ValidationError("t_max", hi, f"a period > t_min = {lo}")
-    rtol = as_positive_real(rtol, "rtol")
+    rtol = check_positive_real(rtol, "rtol")
     if (
         isinstance(points_per_decade, bool)
         or not isinstance(points_per_decade, (int, np.integer))
         or points_per_decade < 2
     ):
-        raise ValidationError("points_per_decade", describe_value(points_per_decade), "an integer ≥ 2")
+        raise ValidationError("points_per_decade", short_repr(points_per_decade), "an integer ≥ 2")
     w, cand, grid = single_node_gain_matrix(system, gains, nodes)
     ev = _Evaluator(system, w)
 

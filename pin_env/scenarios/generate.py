@@ -86,7 +86,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pin_env.core.system import SwitchedSystem, as_real_matrix, describe_value, has_spanning_tree
+from pin_env.checks import short_repr
+from pin_env.core.system import SwitchedSystem, as_real_matrix, has_spanning_tree
 from pin_env.errors import PinEnvError, ValidationError
 from pin_env.scenarios.io import Scenario, load_scenario
 
@@ -160,7 +161,7 @@ def is_generator_spec(value: object) -> bool:
 
 # --- validation -------------------------------------------------------------------------
 def _bad(field: str, key: str, got: object, expected: str) -> ValidationError:
-    return ValidationError(f"{field}.{key}", describe_value(got), expected)
+    return ValidationError(f"{field}.{key}", short_repr(got), expected)
 
 
 def _is_number(x: object) -> bool:
@@ -219,7 +220,7 @@ def validate_real_param(value: object, field: str) -> dict:
             return {kind: [float(bounds[0]), float(bounds[1])]}
         if kind == "fixed" and _is_number(bounds) and bounds > 0:
             return {"fixed": float(bounds)}
-    raise ValidationError(field, describe_value(value), expected)
+    raise ValidationError(field, short_repr(value), expected)
 
 
 def real_param_range(param: dict) -> tuple[float, float]:

@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from pin_env.core.system import SwitchedSystem, as_positive_real, describe_value
+from pin_env.checks import check_gains, check_positive_real, short_repr
+from pin_env.core.system import SwitchedSystem
 from pin_env.errors import ValidationError
 
 __all__ = [
@@ -36,31 +37,8 @@ __all__ = [
 
 #: Gains used when a scenario file gives none.
 DEFAULT_GAINS: tuple[float, ...] = (5.0,)
-#: Most gains in a gain grid.
-MAX_GAINS = 10_000
 _FIELDS = {"name", "A", "coupling", "r", "adjacency", "laplacians", "dwell", "period", "gains"}
 _DATA = "pin_env.scenarios.data"
-
-
-def check_gains(gains: object, field_name: str = "gains") -> tuple[float, ...]:
-    """Validate a non-empty list of finite gains ≥ 0."""
-    if isinstance(gains, dict):
-        raise ValidationError(field_name, "a dict", "a list of gains ≥ 0")
-    if isinstance(gains, (str, bytes)) or not hasattr(gains, "__iter__"):
-        gains = [gains]
-    if (
-        isinstance(gains, np.ndarray)
-        and gains.ndim > 1
-        or isinstance(gains, (list, tuple))
-        and any(isinstance(g, (list, tuple, dict, np.ndarray)) for g in gains)
-    ):
-        raise ValidationError(field_name, _short(gains), "a flat list of gains ≥ 0")
-    values = list(gains)  # type: ignore[arg-type]
-    if not values:
-        raise ValidationError(field_name, "an empty list", "at least one gain ≥ 0")
-    if len(values) > MAX_GAINS:
-        raise ValidationError(field_name, f"{len(values)} gains", f"at most {MAX_GAINS}")
-    return tuple(as_positive_real(g, field_name, allow_zero=True) for g in values)
 
 
 @dataclass(frozen=True)
@@ -89,7 +67,7 @@ class Scenario:
         if not isinstance(self.system, SwitchedSystem):
             raise ValidationError("system", type(self.system).__name__, "a SwitchedSystem")
         if self.period is not None:
-            object.__setattr__(self, "period", as_positive_real(self.period, "period"))
+            object.__setattr__(self, "period", check_positive_real(self.period, "period"))
         object.__setattr__(self, "gains", check_gains(self.gains))
         if self.topology_format not in ("adjacency", "laplacians"):
             raise ValidationError("topology_format", repr(self.topology_format), '"adjacency" or "laplacians"')
@@ -97,7 +75,7 @@ class Scenario:
     def require_period(self, period: float | None = None) -> float:
         """``period`` if given, else the scenario's, else a clear error."""
         if period is not None:
-            return as_positive_real(period, "period")
+            return check_positive_real(period, "period")
         if self.period is None:
             raise ValidationError(
                 "period", "none (the scenario has no default period)", "a period T > 0 (pass --period)"
@@ -173,12 +151,12 @@ def scenario_from_dict(data: object, source: str = "scenario", check_assumption:
         )
     name = data.get("name")
     if name is not None and not isinstance(name, str):
-        raise ValidationError(f"{source}: name", _short(name), "a string")
+        raise ValidationError(f"{source}: name", short_repr(name), "a string")
     if name is not None:
         try:
             name.encode("utf-8")
         except UnicodeEncodeError:
-            raise ValidationError(f"{source}: name", _short(name), "text without lone surrogates") from None
+            raise ValidationError(f"{source}: name", short_repr(name), "text without lone surrogates") from None
     kwargs = dict(
         A=data["A"],
         coupling=data["coupling"],
@@ -256,7 +234,7 @@ def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in pairs:
         if key in out:
-            raise ValidationError(f"field {_short(key)}", "twice in one object", "each field at most once")
+            raise ValidationError(f"field {short_repr(key)}", "twice in one object", "each field at most once")
         out[key] = value
     return out
 
@@ -288,9 +266,6 @@ def parse_json(text: str, label: str = "JSON") -> Any:
         ) from None
     except ValidationError as exc:
         raise ValidationError(f"{label}: {exc.field}", exc.got, exc.expected) from None
-
-
-_short = describe_value
 
 
 def _read(path: Path) -> str:
