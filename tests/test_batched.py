@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import mpmath
@@ -13,7 +14,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import pin_env.core.batched as batched
-import pin_env.core.speed as speed_module
+import pin_env.core.log_rho as log_rho_module
+import pin_env.core.plan as plan_module
 from pin_env.core.ranking import rank_many, rank_pinnings
 from pin_env.core.speed import sync_speeds
 from pin_env.core.system import SwitchedSystem
@@ -92,7 +94,8 @@ def test_property_batched_equals_core_dense_path(seed):
     period = float(np.exp(rng.uniform(np.log(0.05), np.log(30.0))))
     w = np.diag(rng.uniform(0.0, 20.0, N))
     fast = sync_speeds(system, w, period, n_jobs=1)
-    reference = speed_module._log_rho_dense(system, w, period) / period
+    plan = dataclasses.replace(plan_module.plan_for(system, w, n_jobs=1), batched=False)
+    reference = log_rho_module.run_plan(plan, w, period) / period
     assert relative(fast, reference, period) < 1e-10
 
 

@@ -10,10 +10,13 @@ import scipy.linalg
 import scipy.sparse
 from conftest import brute_force_speed, random_system
 
+import pin_env.core.log_rho as log_rho_module
 import pin_env.core.parallel as parallel_module
-import pin_env.core.speed as speed_module
+import pin_env.core.plan as plan_module
+from pin_env.core.dominant import dominant_log_modulus
 from pin_env.core.parallel import resolve_n_jobs
 from pin_env.core.ranking import rank_pinnings
+from pin_env.core.reduction import commuting_split
 from pin_env.core.screening import screen_pinnings, screen_scores
 from pin_env.core.sparse import (
     DENSE_MAX_SIZE,
@@ -24,12 +27,7 @@ from pin_env.core.sparse import (
     sparse_sync_speeds,
     use_dense,
 )
-from pin_env.core.speed import (
-    _commuting_split,
-    _dominant_log_modulus,
-    sync_speed,
-    sync_speeds,
-)
+from pin_env.core.speed import sync_speed, sync_speeds
 from pin_env.core.system import Pinning, SwitchedSystem, has_spanning_tree
 from pin_env.errors import PinEnvError, ValidationError
 
@@ -59,8 +57,8 @@ def relative(a: np.ndarray, b: np.ndarray, period: float = 1.0) -> float:
 def test_dense_paths_equal_naive_brute_force(coupling, monkeypatch, seed=0):
     """Every dense path (Nn x Nn, N x N reduction, commuting split, the N x N single-node Padé updates,
     the n = 2 Cayley–Hamilton exponentials) equals expm/eigvals to 1e-10."""
-    monkeypatch.setattr(speed_module, "_RANK1_FROM", 4)  # exercise the fast paths on small N too
-    monkeypatch.setattr(speed_module, "_KRON2_FROM", 4)
+    monkeypatch.setattr(plan_module, "RANK1_FROM", 4)  # exercise the fast paths on small N too
+    monkeypatch.setattr(plan_module, "KRON2_FROM", 4)
     rng = np.random.default_rng(sum(map(ord, coupling)) + seed)
     for trial in range(4):
         N = int(rng.integers(4, 30))
@@ -77,7 +75,7 @@ def test_dense_paths_equal_naive_brute_force(coupling, monkeypatch, seed=0):
         if coupling == "commuting-complex":
             A = PAPER_A
         system = SwitchedSystem(A, lam, base.r, base.laplacians, base.dwell, check_assumption=False)
-        assert (_commuting_split(system.A, system.coupling) is None) == (coupling == "general")
+        assert (commuting_split(system.A, system.coupling) is None) == (coupling == "general")
         period = float(rng.choice([0.3, 2.0, 6.0]))
         w = np.zeros((N, N))
         w[np.arange(N), np.arange(N)] = rng.uniform(0.5, 8.0, N)
@@ -88,7 +86,7 @@ def test_dense_paths_equal_naive_brute_force(coupling, monkeypatch, seed=0):
 
 def test_rank1_pade_updates_equal_plain_path(monkeypatch):
     """N x N problems, single-node candidates: shared Padé + rank-13 updates against scipy's expm per candidate."""
-    monkeypatch.setattr(speed_module, "_RANK1_FROM", 4)
+    monkeypatch.setattr(plan_module, "RANK1_FROM", 4)
     rng = np.random.default_rng(59)
     for trial in range(10):
         N = int(rng.integers(4, 40))
@@ -100,16 +98,16 @@ def test_rank1_pade_updates_equal_plain_path(monkeypatch):
         period = float(rng.choice([0.1, 1.0, 6.0, 20.0]))
         w = np.diag(rng.choice([0.0, 0.5, 5.0, 50.0], N))
         fast = sync_speeds(system, w, period, n_jobs=1)
-        monkeypatch.setattr(speed_module, "USE_RANK1", False)
+        monkeypatch.setattr(plan_module, "USE_RANK1", False)
         reference = sync_speeds(system, w, period, n_jobs=1)
-        monkeypatch.setattr(speed_module, "USE_RANK1", True)
+        monkeypatch.setattr(plan_module, "USE_RANK1", True)
         assert relative(fast, reference, period) < 1e-11, trial
 
 
 def test_kron2_exponential_equals_scipy_path(monkeypatch):
     """n = 2, Λ not commuting with A: the Cayley–Hamilton N x N exponentials against scipy's expm of Nn x Nn."""
     rng = np.random.default_rng(53)
-    monkeypatch.setattr(speed_module, "_KRON2_FROM", 2)
+    monkeypatch.setattr(plan_module, "KRON2_FROM", 2)
     for trial in range(12):
         N = int(rng.integers(3, 25))
         system = random_system(rng, N=N, n=2, p=int(rng.integers(1, 5)), density=float(rng.uniform(0.1, 0.8)))
@@ -117,9 +115,9 @@ def test_kron2_exponential_equals_scipy_path(monkeypatch):
         w = np.zeros((3, N))
         w[np.arange(3), rng.choice(N, 3)] = rng.choice([0.5, 5.0, 50.0], 3)
         fast = sync_speeds(system, w, period, n_jobs=1)
-        monkeypatch.setattr(speed_module, "USE_KRON2", False)
+        monkeypatch.setattr(plan_module, "USE_KRON2", False)
         reference = sync_speeds(system, w, period, n_jobs=1)
-        monkeypatch.setattr(speed_module, "USE_KRON2", True)
+        monkeypatch.setattr(plan_module, "USE_KRON2", True)
         assert relative(fast, reference, period) < 1e-11, trial
 
 
@@ -150,7 +148,7 @@ def test_dominant_eigenvalue_solver_equals_eigvals():
     mats.append(jordan)
     P = np.stack([M / np.abs(M).max() for M in mats])
     squarings = np.zeros(P.shape[0], dtype=int)
-    got = _dominant_log_modulus(P, squarings)
+    got = dominant_log_modulus(P, squarings)
     expected = np.log(np.abs(np.linalg.eigvals(P)).max(axis=1))
     assert np.max(np.abs(got - expected)) < 1e-10
     assert squarings[0] > 0 and squarings[1] > 0  # certified by the subspace step
@@ -292,8 +290,8 @@ def test_sparse_path_builds_no_dense_state_matrix(monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("dense path used")
 
-    for name in ("_general_generators", "_reduced_generators", "_log_rho_products"):
-        monkeypatch.setattr(speed_module, name, forbidden)
+    for name in ("general_generators", "reduced_generators", "log_rho_products"):
+        monkeypatch.setattr(log_rho_module, name, forbidden)
     monkeypatch.setattr(scipy.linalg, "expm", forbidden)
     rng = np.random.default_rng(37)
     N = 300

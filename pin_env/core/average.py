@@ -30,8 +30,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from pin_env.checks import check_gains, check_nodes
+from pin_env.core.generators import gain_matrix
 from pin_env.core.ranking import argmin_lowest_index
-from pin_env.core.speed import _gain_matrix
 from pin_env.core.system import Pinning, SwitchedSystem
 
 __all__ = [
@@ -99,12 +99,12 @@ def average_generator(system: SwitchedSystem, pinning: Pinning | None = None) ->
     array([[-1.5,  0.5],
            [ 0.5, -0.5]])
     """
-    w = _gain_matrix(system, pinning if pinning is not None else Pinning.none())[0]
+    w = gain_matrix(system, pinning if pinning is not None else Pinning.none())[0]
     M = system.r * system.average_laplacian + np.diag(w)
     return np.kron(np.eye(system.num_nodes), system.A) - np.kron(M, system.coupling)
 
 
-def _average_log_speeds(system: SwitchedSystem, w: np.ndarray) -> np.ndarray:
+def average_log_speeds(system: SwitchedSystem, w: np.ndarray) -> np.ndarray:
     """:math:`\\bar b` for every W diagonal in ``w`` (C, N), shape (C,)."""
     L = system.r * system.average_laplacian
     M = np.broadcast_to(L, (w.shape[0],) + L.shape).copy()
@@ -141,8 +141,8 @@ def average_speed(system: SwitchedSystem, pinning: Pinning | None = None) -> flo
     >>> round(average_speed(sys, Pinning.single(2, 5.0)), 4)
     -0.3481
     """
-    w = _gain_matrix(system, pinning if pinning is not None else Pinning.none())
-    return float(_average_log_speeds(system, w)[0])
+    w = gain_matrix(system, pinning if pinning is not None else Pinning.none())
+    return float(average_log_speeds(system, w)[0])
 
 
 def average_speeds(system: SwitchedSystem, gains: object = (5.0,), nodes: Sequence[int] | None = None) -> np.ndarray:
@@ -168,7 +168,7 @@ def average_speeds(system: SwitchedSystem, gains: object = (5.0,), nodes: Sequen
     array([-0.1322, -0.1731, -0.3481, -0.1236])
     """
     w, cand, grid = single_node_gain_matrix(system, gains, nodes)
-    return _average_log_speeds(system, w).reshape(cand.size, grid.size)
+    return average_log_speeds(system, w).reshape(cand.size, grid.size)
 
 
 def average_speeds_of(system: SwitchedSystem, pinnings: object) -> np.ndarray:
@@ -191,7 +191,7 @@ def average_speeds_of(system: SwitchedSystem, pinnings: object) -> np.ndarray:
     >>> np.round(average_speeds_of(sys, [Pinning.single(2, 5.0), Pinning((0, 1), (5.0, 5.0))]), 4)
     array([-0.3481, -0.5747])
     """
-    return _average_log_speeds(system, _gain_matrix(system, pinnings))
+    return average_log_speeds(system, gain_matrix(system, pinnings))
 
 
 def average_best(
@@ -214,7 +214,7 @@ def average_best(
     (Pinning(nodes=(2,), gains=(5.0,)), -0.3481)
     """
     w, cand, grid = single_node_gain_matrix(system, gains, nodes)
-    speeds = _average_log_speeds(system, w)
+    speeds = average_log_speeds(system, w)
     k = argmin_lowest_index(speeds)
     a, g = divmod(k, grid.size)
     return Pinning.single(int(cand[a]), float(grid[g])), float(speeds[k])

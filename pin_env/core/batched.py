@@ -69,6 +69,7 @@ import numpy as np
 import scipy.optimize
 import scipy.special
 
+from pin_env.core.reduction import COMMUTATOR_TOL
 from pin_env.core.system import SwitchedSystem
 
 __all__ = [
@@ -96,8 +97,6 @@ DECLINE_NORM = 1e-3
 MAX_REDUCED_SIZE = 32
 #: ... and Nn x Nn problems (Λ not commuting with A).
 MAX_FULL_SIZE = 48
-#: A and Λ with a relative commutator below this count as commuting (as in pin_env.core.speed).
-COMMUTATOR_TOL = 1e-14
 #: Squarings of the dominant-eigenvalue step before the eigvals fallback.
 MAX_SQUARINGS = 12
 #: Certificate tolerances: the residual tolerance is tighter than the core's 1e-12 (whose eigenvalue error can

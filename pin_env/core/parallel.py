@@ -78,6 +78,7 @@ __all__ = [
     "available_cores",
     "check_n_jobs",
     "map_tasks",
+    "one_blas_thread",
     "parallel_allowed",
     "resolve_n_jobs",
     "running_workers",
@@ -126,6 +127,29 @@ def parallel_allowed() -> bool:
     return (
         not _in_worker and os.name == "posix" and not multiprocessing.current_process().daemon and bool(sys.executable)
     )
+
+
+_controller = None
+
+
+def one_blas_thread():
+    """A context limiting BLAS to one thread (cached threadpoolctl controller).
+
+    The core's kernels work on many small matrices, where a second BLAS thread only adds
+    latency; every in-process kernel call runs inside it.
+
+    Returns
+    -------
+    contextlib.AbstractContextManager
+        ``threadpoolctl``'s limit context.
+    """
+    global _controller
+    if _controller is None:
+        # imported on first use: threadpoolctl costs about 20 ms at import (benchmarks/bench_import.py)
+        from threadpoolctl import ThreadpoolController
+
+        _controller = ThreadpoolController()
+    return _controller.limit(limits=1, user_api="blas")
 
 
 def resolve_n_jobs(n_jobs: int | None, work_seconds: float, tasks: int) -> int:

@@ -17,7 +17,7 @@ import numpy as np
 from pin_env.checks import check_gains, check_nodes, check_period, check_positive_real, short_repr
 from pin_env.core.backends import Backend, map_shards, using_backend
 from pin_env.core.batched import batched_pays, candidate_stack, stacked_log_rho
-from pin_env.core.speed import _log_rho_auto
+from pin_env.core.log_rho import log_spectral_radii
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.errors import ValidationError
 
@@ -204,12 +204,12 @@ def rank_pinnings(
     rows = np.arange(w.shape[0])
     w[rows, np.repeat(cand, grid.size)] = np.tile(grid, cand.size)
     if backend is None:
-        log_rho = _log_rho_auto(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max)
+        log_rho = log_spectral_radii(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max)
     else:
         with using_backend(backend, workers=n_jobs) as runner:
             parts = map_shards(
                 runner,
-                _log_rho_auto,
+                log_spectral_radii,
                 w.shape[0],
                 lambda a, b: (system, w[a:b], T, 1, method, dense_max),
                 shards,
@@ -277,7 +277,7 @@ def best_pinning_set(
         w = np.zeros((len(subsets), N))
         for row, subset in enumerate(subsets):
             w[row, list(subset)] = w_val
-        log_rho = _log_rho_auto(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max)
+        log_rho = log_spectral_radii(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max)
         best = argmin_lowest_index(log_rho)
         chosen = subsets[best]
         return PinningSetResult(Pinning(chosen, (w_val,) * k), float(log_rho[best] / T), True, len(subsets))
@@ -289,7 +289,7 @@ def best_pinning_set(
         w = np.zeros((len(rest), N))
         w[:, chosen] = w_val
         w[np.arange(len(rest)), rest] = w_val
-        log_rho = _log_rho_auto(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max)
+        log_rho = log_spectral_radii(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max)
         evaluated += len(rest)
         pick = argmin_lowest_index(log_rho)
         chosen.append(rest[pick])
@@ -340,14 +340,14 @@ def optimal_gain(
     points = np.geomspace(lo, hi, grid) if lo > 0 else np.linspace(lo, hi, grid)
     w = np.zeros((grid, N))
     w[:, node_idx] = points
-    b = _log_rho_auto(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max) / T
+    b = log_spectral_radii(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max) / T
     i = argmin_lowest_index(b)
     left, right = points[max(i - 1, 0)], points[min(i + 1, grid - 1)]
 
     def speed_at(x: float) -> float:
         vec = np.zeros((1, N))
         vec[0, node_idx] = x
-        return float(_log_rho_auto(system, vec, T, n_jobs=1, method=method, dense_max=dense_max)[0] / T)
+        return float(log_spectral_radii(system, vec, T, n_jobs=1, method=method, dense_max=dense_max)[0] / T)
 
     import scipy.optimize  # on first use: scipy.optimize is 40 % of `import pin_env` (benchmarks/bench_import.py)
 
@@ -421,10 +421,10 @@ def rank_many(problems: Sequence[tuple[SwitchedSystem, float, Sequence[float]]])
     out = []
     for (system, T, grid, w, _), value in zip(prepared, log_rho, strict=True):
         if value is None:
-            value = _log_rho_auto(system, w, T, n_jobs=1)
+            value = log_spectral_radii(system, w, T, n_jobs=1)
         else:
             rest = np.isnan(value)
             if rest.any():
-                value[rest] = _log_rho_auto(system, w[rest], T, n_jobs=1)
+                value[rest] = log_spectral_radii(system, w[rest], T, n_jobs=1)
         out.append((value / T).reshape(system.num_nodes, grid.size))
     return out

@@ -55,15 +55,16 @@ import scipy.sparse
 import scipy.sparse.csgraph
 import scipy.sparse.linalg
 
-from pin_env.checks import check_positive_real, short_repr
+from pin_env.checks import check_period, check_positive_real, short_repr
+from pin_env.core.log_rho import log_spectral_radii
+from pin_env.core.parallel import one_blas_thread
 from pin_env.core.ranking import argmin_lowest_index
 from pin_env.core.sparse import (
     AnySystem,
     SparseSwitchedSystem,  # noqa: F401 (used by the doctests)
-    _sparse_data,
-    _TaylorStep,
+    TaylorStep,
+    sparse_data,
 )
-from pin_env.core.speed import _blas_one_thread, _log_rho_auto, check_period
 from pin_env.core.system import Pinning
 from pin_env.errors import PinEnvError, ValidationError
 
@@ -117,14 +118,14 @@ class Screening:
         return int(order[argmin_lowest_index(self.speeds[order])])
 
 
-def _exact(step: _TaylorStep, v: np.ndarray) -> np.ndarray:
+def _exact(step: TaylorStep, v: np.ndarray) -> np.ndarray:
     """e^{tau G} v exactly (undoing the step's fixed scales)."""
     for j in range(step.sub_steps()):
         v = step.apply_sub(v, j)
     return v * math.exp(step.base_log - step.step_log_scales.sum())
 
 
-def _left_perron(steps_t: list[_TaylorStep], N: int) -> np.ndarray:
+def _left_perron(steps_t: list[TaylorStep], N: int) -> np.ndarray:
     """Left Perron vector u >= 0 of Q(0), u^T 1 = 1, from ARPACK on Q(0)^T = F_1^T ... F_p^T."""
 
     def apply(v: np.ndarray) -> np.ndarray:
@@ -163,14 +164,14 @@ def _left_perron(steps_t: list[_TaylorStep], N: int) -> np.ndarray:
 
 def _directed_scores(system: AnySystem, period: float) -> np.ndarray:
     """-dρ/dw_i at W = 0 for every node (see the module notes)."""
-    data = _sparse_data(system)
+    data = sparse_data(system)
     c = system.coupling_scalar if system.coupling_scalar is not None else 1.0
     if c <= 0:
         raise ValidationError("coupling", f"c = {c}", "Λ = cI with c > 0 for the directed screen")
     N = system.num_nodes
     taus = [float(f * period) for f in system.dwell]
     steps_t = [
-        _TaylorStep(scipy.sparse.csr_array(-c * system.r * lap.T), tau)
+        TaylorStep(scipy.sparse.csr_array(-c * system.r * lap.T), tau)
         for lap, tau in zip(data.laplacians, taus, strict=True)
     ]
     u = _left_perron(steps_t, N)
@@ -185,7 +186,7 @@ def _directed_scores(system: AnySystem, period: float) -> np.ndarray:
                 [[X, scipy.sparse.csr_array(u_k[:, None])], [None, scipy.sparse.csr_array((1, 1))]]
             )
         )
-        phi = _exact(_TaylorStep(aug, 1.0), last)[:N]  # phi_1(X) u_k
+        phi = _exact(TaylorStep(aug, 1.0), last)[:N]  # phi_1(X) u_k
         sens += -c * taus[k] * phi
         u_k = _exact(steps_t[k], u_k)
     return -sens
@@ -230,7 +231,7 @@ def _block_cg(L: scipy.sparse.csr_array, B: np.ndarray, labels: np.ndarray, rtol
 
 def _undirected_scores(system: AnySystem, probes: int, refine: int, seed: int) -> np.ndarray:
     """-diag(L_av^+): Hutchinson estimate, refined exactly for the ``refine`` best nodes."""
-    data = _sparse_data(system)
+    data = sparse_data(system)
     L = data.laplacians[0] * system.dwell[0]
     for f, lap in zip(system.dwell[1:], data.laplacians[1:], strict=True):
         L = L + f * lap
@@ -286,8 +287,8 @@ def screen_scores(
     for value, field in ((probes, "probes"), (refine, "refine")):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise ValidationError(field, short_repr(value), "an integer ≥ 1")
-    data = _sparse_data(system)
-    with _blas_one_thread():
+    data = sparse_data(system)
+    with one_blas_thread():
         if all(data.symmetric):
             return _undirected_scores(system, int(probes), int(refine), int(seed)), "resistance"
         return _directed_scores(system, T), "sensitivity"
@@ -349,7 +350,7 @@ def screen_pinnings(
     w = np.zeros((candidates.size, N))
     w[np.arange(candidates.size), candidates] = w_val
     start = time.perf_counter()
-    speeds = _log_rho_auto(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max) / T
+    speeds = log_spectral_radii(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max) / T
     exact_seconds = time.perf_counter() - start
     return Screening(
         period=T,

@@ -72,8 +72,10 @@ import scipy.sparse.csgraph
 import scipy.sparse.linalg
 from scipy.linalg.blas import daxpy as _daxpy
 
-from pin_env.core.parallel import map_tasks, resolve_n_jobs
-from pin_env.core.speed import _taylor_thetas
+from pin_env.checks import check_period
+from pin_env.core.generators import check_exponent_bound, gain_matrix
+from pin_env.core.parallel import map_tasks, one_blas_thread, resolve_n_jobs
+from pin_env.core.reduction import Groups, commuting_split
 from pin_env.core.system import (
     DWELL_SUM_TOL,
     ROW_SUM_RTOL,
@@ -83,6 +85,7 @@ from pin_env.core.system import (
     check_positive_real,
     short_repr,
 )
+from pin_env.core.taylor import taylor_thetas
 from pin_env.errors import AssumptionWarning, PinEnvError, ValidationError
 
 __all__ = [
@@ -445,7 +448,7 @@ class _SparseData:
         )
 
 
-def _sparse_data(system: AnySystem) -> _SparseData:
+def sparse_data(system: AnySystem) -> _SparseData:
     if isinstance(system, SparseSwitchedSystem):
         if system._sparse_cache is None:
             system._sparse_cache = _SparseData(system)
@@ -454,10 +457,18 @@ def _sparse_data(system: AnySystem) -> _SparseData:
 
 
 def dense_size(system: AnySystem) -> int:
-    """Size m of the matrices the dense path would build: N if the problem reduces to N x N, else N n."""
-    from pin_env.core.speed import _commuting_split
+    """Size m of the matrices the dense path would build: N if the problem reduces to N x N, else N n.
 
-    if _commuting_split(system.A, system.coupling) is not None:
+    Parameters
+    ----------
+    system : SparseSwitchedSystem or SwitchedSystem
+        The system.
+
+    Returns
+    -------
+    int
+    """
+    if commuting_split(system.A, system.coupling) is not None:
         return system.num_nodes
     return system.num_nodes * system.state_dim
 
@@ -469,7 +480,7 @@ def _mean_row_nonzeros(system: AnySystem) -> float:
     return float(max(np.count_nonzero(L) for L in system.laplacians)) / system.num_nodes
 
 
-def use_dense(system: AnySystem, method: str = "auto", dense_max: int | None = None) -> bool:
+def use_dense(system: AnySystem, method: str = "auto", dense_max: int | None = None, size: int | None = None) -> bool:
     """Whether ``method`` ("auto", "dense" or "sparse") means the dense path for ``system``.
 
     "auto": with m = :func:`dense_size`, the dense path iff m <= ``dense_max`` (default
@@ -485,7 +496,7 @@ def use_dense(system: AnySystem, method: str = "auto", dense_max: int | None = N
     limit = DENSE_MAX_SIZE if dense_max is None else dense_max
     if isinstance(limit, bool) or not isinstance(limit, (int, np.integer)) or limit < 0:
         raise ValidationError("dense_max", short_repr(dense_max), "an integer matrix size ≥ 0")
-    m = dense_size(system)
+    m = dense_size(system) if size is None else size
     if m <= limit:
         return True
     if m > max(limit, DENSE_HARD_MAX):
@@ -494,7 +505,7 @@ def use_dense(system: AnySystem, method: str = "auto", dense_max: int | None = N
 
 
 # --- series for e^{tau G} v ---------------------------------------------------------------------
-_THETAS = _taylor_thetas(_SERIES_TOL, _TAYLOR_MAX_DEGREE)
+_THETAS = taylor_thetas(_SERIES_TOL, _TAYLOR_MAX_DEGREE)
 
 
 def _one_norm(G: scipy.sparse.csr_array) -> float:
@@ -504,7 +515,7 @@ def _one_norm(G: scipy.sparse.csr_array) -> float:
     return float(np.bincount(G.indices, weights=np.abs(G.data), minlength=G.shape[1]).max())
 
 
-class _TaylorStep:
+class TaylorStep:
     """:math:`e^{h(G - \\mu)} v` by a degree-l Taylor polynomial, repeated s times (s sub-steps)."""
 
     def __init__(self, G: scipy.sparse.csr_array, tau: float):
@@ -666,7 +677,7 @@ class _PeriodMap:
     """The scaled period map v -> e^{tau_p G_p} ... e^{tau_1 G_1} v (one problem of the split)."""
 
     def __init__(self, system: AnySystem, w: np.ndarray, period: float, lam: complex | None):
-        data = _sparse_data(system)
+        data = sparse_data(system)
         N, n = system.num_nodes, system.state_dim
         W = scipy.sparse.diags_array(w)
         self.steps = []
@@ -677,7 +688,7 @@ class _PeriodMap:
                 G = scipy.sparse.csr_array(
                     scipy.sparse.kron(scipy.sparse.eye_array(N), system.A) - scipy.sparse.kron(M, system.coupling)
                 )
-                self.steps.append(_TaylorStep(G, tau))
+                self.steps.append(TaylorStep(G, tau))
             elif sym and not isinstance(lam, complex):
                 # spectrum of M = rL + W in [min w, λmax(rL) + max w] (Gershgorin, Weyl)
                 mlo, mhi = float(w.min()), lmax + float(w.max())
@@ -686,7 +697,7 @@ class _PeriodMap:
                 step.source = (M, lam, mlo, mhi)
                 self.steps.append(step)
             else:
-                self.steps.append(_TaylorStep(scipy.sparse.csr_array(-lam * M), tau))
+                self.steps.append(TaylorStep(scipy.sparse.csr_array(-lam * M), tau))
         self.size = N if lam is not None else N * n
         self.dtype = complex if isinstance(lam, complex) else float
         self.matvecs = 0
@@ -769,7 +780,7 @@ class _PeriodMap:
     def _reset_scales(self) -> None:
         """Back to the scales the steps were built with (before calibration)."""
         for step in self.steps:
-            if isinstance(step, _TaylorStep):
+            if isinstance(step, TaylorStep):
                 step.step_log_scales[:] = step.initial_log_scales
             else:
                 step.step_log_scales[:] = 0.0
@@ -820,11 +831,8 @@ def _check_tol(tol: object) -> float:
     return value
 
 
-def _log_rho_one(system: AnySystem, w: np.ndarray, period: float, tol: float) -> float:
-    """ln ρ(R) of one W diagonal ``w`` (N,) by the sparse path."""
-    from pin_env.core.speed import _commuting_split
-
-    groups = _commuting_split(system.A, system.coupling)
+def _log_rho_one(system: AnySystem, w: np.ndarray, period: float, tol: float, groups: Groups | None) -> float:
+    """ln ρ(R) of one W diagonal ``w`` (N,) by the sparse path (``groups``: the commuting split)."""
     problems = [(None, 0.0)] if groups is None else [(lam, period * alpha) for lam, alpha in groups]
     best = -np.inf
     for lam, offset in problems:
@@ -839,54 +847,71 @@ def _log_rho_one(system: AnySystem, w: np.ndarray, period: float, tol: float) ->
     return float(best)
 
 
-def _log_rho_rows(system: AnySystem, w: np.ndarray, period: float, tol: float) -> np.ndarray:
+def _log_rho_rows(system: AnySystem, w: np.ndarray, period: float, tol: float, groups: Groups | None) -> np.ndarray:
     """ln ρ(R) for each row of ``w`` (C, N), serially, with one BLAS thread (the vector
     operations here are too small for a second thread, which only adds latency)."""
-    from pin_env.core.speed import _blas_one_thread
-
-    with _blas_one_thread():
-        return np.array([_log_rho_one(system, row, period, tol) for row in w])
+    with one_blas_thread():
+        return np.array([_log_rho_one(system, row, period, tol, groups) for row in w])
 
 
 def _check_exponent_range_sparse(system: AnySystem, w: np.ndarray, period: float) -> None:
-    """The dense path's range check (:data:`pin_env.core.speed.MAX_EXPONENT_ENTRY`) on sparse data."""
-    from pin_env.core.speed import MAX_EXPONENT_ENTRY
-
-    laps = _sparse_data(system).laplacians
+    """The dense path's range check (:func:`pin_env.core.generators.check_exponent_bound`) on sparse data."""
+    laps = sparse_data(system).laplacians
     lap = np.array([np.abs(L.data).max() if L.nnz else 0.0 for L in laps])
     gen = np.abs(system.A).max() + np.abs(system.coupling).max() * (system.r * lap + (w.max() if w.size else 0.0))
-    biggest = float(np.max(system.dwell * period * gen))
-    if not biggest <= MAX_EXPONENT_ENTRY:
-        raise PinEnvError(
-            f"the exponents f_k T D_k have entries up to {biggest:.3g}; pin_env computes b only "
-            f"while they stay below {MAX_EXPONENT_ENTRY:.0e} (double precision): reduce T, r, "
-            "the gains or A"
-        )
+    check_exponent_bound(float(np.max(system.dwell * period * gen)))
 
 
-def _sparse_log_rho_batch(
-    system: AnySystem, w: np.ndarray, period: float, tol: float = SPARSE_TOL, n_jobs: int | None = None
+def sparse_log_rho_batch(
+    system: AnySystem,
+    w: np.ndarray,
+    period: float,
+    tol: float = SPARSE_TOL,
+    n_jobs: int | None = None,
+    groups: Groups | None | str = "compute",
 ) -> np.ndarray:
-    """ln ρ(R) for each row of ``w`` (C, N); over worker processes when that pays.
+    """ln ρ(R) for each row of ``w`` (C, N) by the sparse path; over worker processes when that pays.
 
     ``n_jobs=None``: the first candidate is timed and the rest run in parallel if they
     would take more than :func:`pin_env.core.parallel.resolve_n_jobs` allows serially.
+
+    Parameters
+    ----------
+    system : SparseSwitchedSystem or SwitchedSystem
+        The system.
+    w : numpy.ndarray, shape (C, N)
+        W diagonals, one per candidate.
+    period : float
+        T, already validated.
+    tol : float
+        ARPACK's relative tolerance, already validated.
+    n_jobs : int, optional
+        Worker processes, as in :func:`pin_env.core.speed.sync_speeds`.
+    groups : list of (λ, max Re a), None or "compute"
+        The commuting split of (A, Λ) (:func:`pin_env.core.reduction.commuting_split`) when the
+        caller has it; "compute" (default) computes it here.
+
+    Returns
+    -------
+    numpy.ndarray, shape (C,)
     """
     C = w.shape[0]
     if C == 0:
         return np.empty(0)
+    if isinstance(groups, str):
+        groups = commuting_split(system.A, system.coupling)
     _check_exponent_range_sparse(system, w, period)
     jobs = resolve_n_jobs(n_jobs, 0.0, C) if n_jobs is not None else None
     if jobs == 1 or C == 1:
-        return _log_rho_rows(system, w, period, tol)
+        return _log_rho_rows(system, w, period, tol, groups)
     start = time.perf_counter()
-    first = _log_rho_rows(system, w[:1], period, tol)
+    first = _log_rho_rows(system, w[:1], period, tol, groups)
     if jobs is None:
         jobs = resolve_n_jobs(None, (time.perf_counter() - start) * (C - 1), C - 1)
     if jobs == 1:
-        return np.concatenate([first, _log_rho_rows(system, w[1:], period, tol)])
+        return np.concatenate([first, _log_rho_rows(system, w[1:], period, tol, groups)])
     pieces = np.array_split(np.arange(1, C), min(C - 1, 4 * jobs))
-    results = map_tasks(_log_rho_rows, [(system, w[rows], period, tol) for rows in pieces], jobs)
+    results = map_tasks(_log_rho_rows, [(system, w[rows], period, tol, groups) for rows in pieces], jobs)
     return np.concatenate([first, *results])
 
 
@@ -912,17 +937,13 @@ def sparse_log_spectral_radius(
     >>> round(sparse_log_spectral_radius(sys, Pinning.single(0, 5.0), 2.0), 6)
     -0.011189
     """
-    from pin_env.core.speed import _gain_matrix, check_period
-
     T = check_period(period)
-    w = _gain_matrix(system, pinning if pinning is not None else Pinning.none())
-    return float(_sparse_log_rho_batch(system, w, T, _check_tol(tol), n_jobs=1)[0])
+    w = gain_matrix(system, pinning if pinning is not None else Pinning.none())
+    return float(sparse_log_rho_batch(system, w, T, _check_tol(tol), n_jobs=1)[0])
 
 
 def sparse_sync_speed(system: AnySystem, pinning: Pinning | None, period: object, tol: float = SPARSE_TOL) -> float:
     """Synchronization speed :math:`b = \\ln\\rho(R)/T` by the sparse path."""
-    from pin_env.core.speed import check_period
-
     T = check_period(period)
     return sparse_log_spectral_radius(system, pinning, T, tol) / T
 
@@ -936,8 +957,6 @@ def sparse_sync_speeds(
     longer than :data:`pin_env.core.parallel.PARALLEL_MIN_SECONDS` (``n_jobs`` as in
     :func:`pin_env.core.speed.sync_speeds`).
     """
-    from pin_env.core.speed import _gain_matrix, check_period
-
     T = check_period(period)
-    w = _gain_matrix(system, pinnings)
-    return _sparse_log_rho_batch(system, w, T, _check_tol(tol), n_jobs=n_jobs) / T
+    w = gain_matrix(system, pinnings)
+    return sparse_log_rho_batch(system, w, T, _check_tol(tol), n_jobs=n_jobs) / T

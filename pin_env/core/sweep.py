@@ -20,15 +20,9 @@ import numpy as np
 from pin_env.checks import check_positive_real, short_repr
 from pin_env.core.average import single_node_gain_matrix
 from pin_env.core.backends import Backend, map_shards, using_backend
+from pin_env.core.log_rho import log_spectral_radii
+from pin_env.core.plan import plan_for
 from pin_env.core.ranking import tie_tolerance
-from pin_env.core.speed import (
-    _CHUNK_BYTES,
-    _blas_one_thread,
-    _check_exponent_range,
-    _general_generators,
-    _log_rho_products,
-    _reduced_generators,
-)
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.errors import ValidationError
 
@@ -81,63 +75,6 @@ def period_grid(start: float, stop: float, count: int, log: bool = False) -> np.
     return np.geomspace(lo, hi, count) if log else np.linspace(lo, hi, count)
 
 
-class _Evaluator:
-    """Batched :math:`\\ln\\rho(R)` of fixed candidates at arbitrary periods.
-
-    Builds the generators :math:`D_k` (or, for :math:`\\Lambda = cI`, the reduced
-    :math:`-c(rL_k + W)`) once; each call scales them by the periods and runs the
-    core's robust product kernel on the whole batch, with one BLAS thread: the batches
-    are many small products, where BLAS threads only contend (on a loaded 2-core machine
-    a 400 x 4 sweep took 5-14 s instead of 0.13 s without the limit).
-    """
-
-    def __init__(self, system: SwitchedSystem, w: np.ndarray):
-        c = system.coupling_scalar
-        if c is not None:
-            self.G = _reduced_generators(system, w, c)
-            self.a_max = float(np.linalg.eigvals(system.A).real.max())
-        else:
-            self.G = _general_generators(system, w)
-            self.a_max = 0.0
-        self.system = system
-        self.w = w
-        self.dwell = system.dwell
-        self.count = 0  # (period, candidate) pairs evaluated
-        C, p, m, _ = self.G.shape
-        self._step = max(1, _CHUNK_BYTES // (3 * p * m * m * 8))
-
-    @property
-    def num_candidates(self) -> int:
-        return self.G.shape[0]
-
-    def pairs(self, periods: np.ndarray, candidates: np.ndarray) -> np.ndarray:
-        """ln ρ(R) of candidate ``candidates[j]`` at ``periods[j]``, shape (J,)."""
-        periods = np.asarray(periods, dtype=float)
-        candidates = np.asarray(candidates, dtype=int)
-        if periods.size:
-            _check_exponent_range(self.system, self.w, self.dwell * periods.max())
-        out = np.empty(periods.size)
-        _, p, m, _ = self.G.shape
-
-        def run() -> None:
-            for start in range(0, periods.size, self._step):
-                Ts = periods[start : start + self._step]
-                X = Ts[:, None, None, None] * self.G[candidates[start : start + self._step]]
-                out[start : start + self._step] = _log_rho_products(X, self.dwell)
-
-        with _blas_one_thread():
-            run()
-        self.count += periods.size
-        return out + periods * self.a_max
-
-    def grid(self, periods: np.ndarray) -> np.ndarray:
-        """ln ρ(R) of every candidate at every period, shape (M, C)."""
-        periods = np.asarray(periods, dtype=float)
-        C = self.num_candidates
-        flat = self.pairs(np.repeat(periods, C), np.tile(np.arange(C), periods.size))
-        return flat.reshape(periods.size, C)
-
-
 def log_radius_grid(system: SwitchedSystem, w: np.ndarray, periods: np.ndarray) -> np.ndarray:
     """:math:`\\ln\\rho(R)` for every period and candidate W diagonal, batched.
 
@@ -154,7 +91,11 @@ def log_radius_grid(system: SwitchedSystem, w: np.ndarray, periods: np.ndarray) 
     ndarray, shape (M, C)
         Agrees with :func:`pin_env.core.speed.log_spectral_radius` to rounding.
     """
-    return _Evaluator(system, np.asarray(w, dtype=float)).grid(periods)
+    w = np.asarray(w, dtype=float)
+    periods = np.asarray(periods, dtype=float)
+    plan = plan_for(system, w, 1, "dense")
+    pairs = log_spectral_radii(plan, np.tile(w, (periods.size, 1)), np.repeat(periods, w.shape[0]))
+    return pairs.reshape(periods.size, w.shape[0])
 
 
 @dataclass(frozen=True)

@@ -43,10 +43,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from pin_env.checks import check_positive_real, short_repr
-from pin_env.core.average import _average_log_speeds, single_node_gain_matrix
+from pin_env.core.average import average_log_speeds, single_node_gain_matrix
+from pin_env.core.generators import general_generators
+from pin_env.core.log_rho import log_spectral_radii
+from pin_env.core.plan import SpeedPlan, plan_for
 from pin_env.core.ranking import argmin_lowest_index, tie_tolerance
-from pin_env.core.speed import _general_generators
-from pin_env.core.sweep import _Evaluator
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.errors import ValidationError
 
@@ -118,12 +119,31 @@ class ThresholdEstimate:
         return [Pinning.single(int(i), float(w)) for i in self.nodes for w in self.gains]
 
 
+class _Evaluations:
+    """ln ρ(R) of fixed candidates at many periods through one plan, counting the (period, candidate) pairs."""
+
+    def __init__(self, plan: SpeedPlan, w: np.ndarray):
+        self.plan, self.w, self.count = plan, w, 0
+
+    def pairs(self, periods: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+        """ln ρ(R) of candidate ``candidates[j]`` at ``periods[j]``, shape (J,)."""
+        periods = np.asarray(periods, dtype=float)
+        self.count += periods.size
+        return log_spectral_radii(self.plan, self.w[np.asarray(candidates, dtype=int)], periods)
+
+    def grid(self, periods: np.ndarray) -> np.ndarray:
+        """ln ρ(R) of every candidate at every period, shape (M, C)."""
+        C = self.w.shape[0]
+        flat = self.pairs(np.repeat(periods, C), np.tile(np.arange(C), np.size(periods)))
+        return flat.reshape(np.size(periods), C)
+
+
 def _norm_bounds(system: SwitchedSystem, w: np.ndarray, variant: str) -> tuple[np.ndarray, np.ndarray]:
     """(:math:`\\bar b`, d) for the candidates ``w`` (C, N)."""
     if variant == "theorem":
-        D = _general_generators(system, w)  # (C, p, Nn, Nn)
+        D = general_generators(system, w)  # (C, p, Nn, Nn)
         d = np.linalg.norm(D, ord=2, axis=(-2, -1)).max(axis=1)
-        return _average_log_speeds(system, w), d
+        return average_log_speeds(system, w), d
     c = system.coupling_scalar
     if c is None or c <= 0:
         raise ValidationError(
@@ -417,7 +437,7 @@ def switch_periods(
     ):
         raise ValidationError("points_per_decade", short_repr(points_per_decade), "an integer ≥ 2")
     w, cand, grid = single_node_gain_matrix(system, gains, nodes)
-    ev = _Evaluator(system, w)
+    ev = _Evaluations(plan_for(system, w, 1, "dense"), w)
 
     def pin(k: int) -> Pinning:
         a, g = divmod(int(k), grid.size)
