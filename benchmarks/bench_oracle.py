@@ -49,8 +49,13 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _machine import contention, contention_line, cpu_model, cpu_times  # noqa: E402
 
 from pin_env.core import parallel
-from pin_env.core import speed as speed_module
+from pin_env.core import plan as plan_module
+from pin_env.core.dominant import dominant_log_modulus
+from pin_env.core.generators import general_generators, reduced_generators
+from pin_env.core.kron2 import kron2_factor, kron2_plan
+from pin_env.core.rank1 import PADE13_THETA
 from pin_env.core.ranking import rank_pinnings
+from pin_env.core.reduction import commuting_split
 from pin_env.core.sparse import use_dense
 from pin_env.core.system import SwitchedSystem
 
@@ -160,7 +165,7 @@ def _dominant_flops(P: np.ndarray) -> float:
     """Mean model flops of pin_env's dominant-eigenvalue step on the products P (C, m, m)."""
     m = P.shape[-1]
     squarings = np.zeros(P.shape[0], dtype=int)
-    speed_module._dominant_log_modulus(P, squarings)
+    dominant_log_modulus(P, squarings)
     return float(np.mean([2.0 * m**3 * s if s >= 0 else 2.0 * m**3 * 10 + 10.0 * m**3 for s in squarings]))
 
 
@@ -179,7 +184,7 @@ def flop_model(system: SwitchedSystem, period: float, gain: float, sample: int =
     (13 + 12 + 12 products, an inverse, 2 more; divided by the N candidates), two rank-26
     outer products and s squarings per segment; n = 2 with a general Λ: the
     Cayley–Hamilton exponentials ((q - 1) + 2 floor(K/q) + 5 s + 1 N x N products per
-    segment, ``_kron2_plan``); then the 2N x 2N (or N x N) products and the dominant step.
+    segment, ``kron2_plan``); then the 2N x 2N (or N x N) products and the dominant step.
     """
     N, n, p = system.num_nodes, system.state_dim, system.num_topologies
     taus = system.dwell * period
@@ -188,10 +193,10 @@ def flop_model(system: SwitchedSystem, period: float, gain: float, sample: int =
     w[np.arange(nodes.size), nodes] = gain
     # naive: expm of tau_k D_k as is (Nn x Nn), 3 products, eigvals
     m_naive = N * n
-    D = speed_module._general_generators(system, w) * taus[None, :, None, None]
+    D = general_generators(system, w) * taus[None, :, None, None]
     naive = np.mean([sum(_expm_flops(m_naive, *_pade_structure(D[c, k])) for k in range(p)) for c in range(nodes.size)])
     naive += (p - 1) * 2.0 * m_naive**3 + 10.0 * m_naive**3
-    groups = speed_module._commuting_split(system.A, system.coupling)
+    groups = commuting_split(system.A, system.coupling)
     mm = 2.0 * N**3
     if groups is None and n == 2:
         idx = np.arange(N)
@@ -199,7 +204,7 @@ def flop_model(system: SwitchedSystem, period: float, gain: float, sample: int =
         for L, tau in zip(system.laplacians, taus, strict=True):
             M = np.broadcast_to(system.r * L, (nodes.size, N, N)).copy()
             M[:, idx, idx] += w
-            Ap = system.A  # the norm below is what _kron2_factor uses, up to the trace shift
+            Ap = system.A  # the norm below is what kron2_factor uses, up to the trace shift
             diag_m = np.diagonal(M, axis1=1, axis2=2)
             mu = tau * (np.trace(Ap) / 2.0 - np.trace(system.coupling) * diag_m.sum(axis=1) / (2.0 * N))
             off_col = np.abs(M).sum(axis=1) - np.abs(diag_m)
@@ -209,11 +214,11 @@ def flop_model(system: SwitchedSystem, period: float, gain: float, sample: int =
                     shifted = Ap[a, b] - (mu / tau)[:, None] * (a == b)
                     col[:, b] += np.abs(shifted - system.coupling[a, b] * diag_m) + abs(system.coupling[a, b]) * off_col
             for norm in tau * col.max(axis=(1, 2)):
-                degree, block, squarings = speed_module._kron2_plan(float(norm))
+                degree, block, squarings = kron2_plan(float(norm))
                 expm += ((block - 1) + 2 * (degree // block) + 5 * squarings + 1) * mm / nodes.size
         F = np.stack(
             [
-                speed_module._kron2_factor(
+                kron2_factor(
                     system.A,
                     system.coupling,
                     np.broadcast_to(system.r * L, (nodes.size, N, N)) + w[:, None, :] * np.eye(N)[None],
@@ -225,7 +230,7 @@ def flop_model(system: SwitchedSystem, period: float, gain: float, sample: int =
         )
         total = expm + (p - 1) * 2.0 * (2 * N) ** 3 + _dominant_flops(_products(F))
         m = 2 * N
-    elif groups is not None and N >= speed_module._RANK1_FROM:
+    elif groups is not None and N >= plan_module.RANK1_FROM:
         total, m = 0.0, N
         for lam, _ in groups:
             factor = 4.0 if isinstance(lam, complex) else 1.0
@@ -235,17 +240,17 @@ def flop_model(system: SwitchedSystem, period: float, gain: float, sample: int =
                 X0 = X0 - X0.diagonal().mean() * np.eye(N)
                 norm0 = np.abs(X0).sum(axis=0).max()
                 for a in lam * tau * w[np.arange(nodes.size), nodes]:
-                    s = max(0, math.ceil(math.log2((norm0 + abs(a)) / speed_module._PADE13_THETA)))
+                    s = max(0, math.ceil(math.log2((norm0 + abs(a)) / PADE13_THETA)))
                     expm += s * mm + 2 * 2.0 * 26 * N**2 + (13 + 12 + 12 + 2 + 1) * mm / N
             expm /= nodes.size
-            G = speed_module._reduced_generators(system, w, lam) * taus[None, :, None, None]
+            G = reduced_generators(system, w, lam) * taus[None, :, None, None]
             F = scipy.linalg.expm(G)
             total += factor * (expm + (p - 1) * mm + _dominant_flops(_products(F)))
     else:
         if groups is None:
-            builds, m = [speed_module._general_generators(system, w)], N * n
+            builds, m = [general_generators(system, w)], N * n
         else:
-            builds, m = [speed_module._reduced_generators(system, w, lam) for lam, _ in groups], N
+            builds, m = [reduced_generators(system, w, lam) for lam, _ in groups], N
         total = 0.0
         for G in builds:
             X = G * taus[None, :, None, None]
@@ -325,7 +330,8 @@ def main() -> None:
             flops = flop_model(system, PERIOD, GAIN)
             gf_naive = flops["naive"] * N / t_naive / 1e9
             gf_dense = flops["pin_env"] * N / t_dense / 1e9
-            jobs = parallel.resolve_n_jobs(None, speed_module._estimated_seconds(system, N), N)
+            groups = commuting_split(system.A, system.coupling)
+            jobs = parallel.resolve_n_jobs(None, plan_module.estimated_seconds(system, groups, N), N)
             row = {
                 "N": N,
                 "coupling": label,

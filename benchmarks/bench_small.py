@@ -13,7 +13,7 @@ run, case by case, repeats interleaved (median of ``--repeats``):
   T ~ U[0.5, 8], gains {1, 5, 10}: 30 candidates each), generation included.
   ``pin_env``: ``label_scenarios(spec, count, seed)`` (batched generator + ``rank_many``);
   ``core``: ``generate_scenario`` + ``rank_pinnings`` per scenario with the batched kernels
-  switched off (``speed.USE_BATCHED = False``: the dense path as before this module);
+  switched off (``plan.USE_BATCHED = False``: the dense path as before this module);
   ``naive``: ``generate_scenario`` + the per-candidate loop of ``bench_oracle.naive_speeds``
   (``scipy.linalg.expm`` of every f_k T D_k, Nn x Nn, ordered product, ``eigvals``).
   Agreement: max |b - b_naive| / max(|b_naive|, 1/T) over all labels.
@@ -45,7 +45,7 @@ from bench_oracle import GENERAL_COUPLING, make_system, naive_speeds  # noqa: E4
 
 import pin_env  # noqa: E402,F401
 import pin_env.envs.continuous as continuous_module  # noqa: E402
-from pin_env.core import speed as speed_module  # noqa: E402
+from pin_env.core import plan as plan_module  # noqa: E402
 from pin_env.core.batched import SingleNodeSpeeds  # noqa: E402
 from pin_env.core.ranking import rank_pinnings  # noqa: E402
 from pin_env.labels import label_scenarios  # noqa: E402
@@ -90,14 +90,14 @@ def timed_rounds(cases: dict, repeats: int) -> dict[str, list[float]]:
 
 def bench_label(count: int, naive_count: int, repeats: int, seed: int) -> dict:
     def core(n: int) -> list[np.ndarray]:
-        speed_module.USE_BATCHED = False
+        plan_module.USE_BATCHED = False
         try:
             return [
                 rank_pinnings(sc.system, sc.period, sc.gains, n_jobs=1).speeds
                 for sc in (generate_scenario(SPEC, np.random.default_rng([seed, i])) for i in range(n))
             ]
         finally:
-            speed_module.USE_BATCHED = True
+            plan_module.USE_BATCHED = True
 
     def naive(n: int) -> list[np.ndarray]:
         out = []
@@ -142,11 +142,11 @@ def bench_rank16(repeats: int, seed: int) -> list[dict]:
         system = make_system(16, coupling, seed + 16)
 
         def old(s=system) -> np.ndarray:
-            speed_module.USE_BATCHED = False
+            plan_module.USE_BATCHED = False
             try:
                 return rank_pinnings(s, 6.0, [5.0], n_jobs=1).speeds[:, 0]
             finally:
-                speed_module.USE_BATCHED = True
+                plan_module.USE_BATCHED = True
 
         cases = {
             "pin_env": lambda s=system: rank_pinnings(s, 6.0, [5.0], n_jobs=1).speeds[:, 0],
