@@ -48,11 +48,22 @@ def _text(got: object) -> str:
 
 
 class UnknownArgumentError(ValidationError, TypeError):
-    """An argument a function or environment does not take, with the closest known names ("did you
-    mean"). Also a ``TypeError``, what Python raises for an unexpected keyword argument.
+    """An argument a function or environment does not take, with the closest known names.
+
+    The message says "did you mean" the closest names. Also a ``TypeError``, what Python raises
+    for an unexpected keyword argument.
 
     ``UnknownArgumentError(message)`` with one argument keeps a whole message (Gymnasium's ``make``
     re-raises ``type(e)(message)`` with the env id added).
+
+    Parameters
+    ----------
+    field : str
+        The unknown argument's name, or a whole message (with no other argument).
+    got : object, optional
+        What was received.
+    expected : str, optional
+        The known arguments, with the closest names.
     """
 
     def __init__(self, field: str, got: object = None, expected: str | None = None):

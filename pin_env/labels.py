@@ -1,9 +1,9 @@
-"""Labelled datasets: scenarios drawn from a generator spec with the exact b of every candidate.
+r"""Labelled datasets: scenarios drawn from a generator spec with the exact b of every candidate.
 
 Scenario ``i`` of ``label_scenarios(spec, count, seed)`` is
 ``generate_scenario(spec, numpy.random.default_rng([seed, i]))`` — the stream the
 evaluation harness uses for its held-out sets (``training.evaluate``) — and its labels
-are the exact speeds :math:`b = \\ln\\rho(R)/T` of every single-node pinning on the
+are the exact speeds :math:`b = \ln\rho(R)/T` of every single-node pinning on the
 spec's gain grid, the numbers :func:`pin_env.core.ranking.rank_pinnings` gives (computed
 in batches by :func:`pin_env.core.ranking.rank_many`).
 
@@ -90,7 +90,17 @@ def _check_seed(seed: object) -> int:
 
 
 def labelled_scenario(spec: dict, seed: int, index: int) -> Scenario:
-    """Scenario ``index`` of the labelled stream: ``generate_scenario(spec, default_rng([seed, index]))``."""
+    """Scenario ``index`` of the labelled stream: ``generate_scenario(spec, default_rng([seed, index]))``.
+
+    Parameters
+    ----------
+    spec : dict
+        A generator spec (see docs/scenario-format.md).
+    seed : int
+        The seed.
+    index : int
+        The position of the scenario in the labelled set.
+    """
     return generate_scenario(spec, np.random.default_rng([seed, index]))
 
 
@@ -122,6 +132,8 @@ def label_scenarios(
         parallel slot). The arrays are bit-for-bit those of the serial run
         (:func:`~pin_env.core.ranking.rank_many` gives each scenario the same values
         whatever else is in its batch).
+    shards : int, optional
+        Number of tasks (default: 4 per parallel slot of the backend).
 
     Returns
     -------
@@ -230,7 +242,15 @@ def _progress(progress: Callable[[int], Any] | bool, total: int):
 
 
 def check_output_path(path: str | os.PathLike, force: bool = False) -> Path:
-    """Check that ``path`` can be written (its folder exists and is writable; no file there unless ``force``)."""
+    """Check that ``path`` can be written (its folder exists and is writable; no file there unless ``force``).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file path.
+    force : bool
+        Overwrite an existing file.
+    """
     target = Path(path)
     if target.is_dir():
         raise ValidationError("--out", str(target), "a file path (it is a folder)")
@@ -249,6 +269,15 @@ def write_labels(path: str | os.PathLike, data: dict[str, np.ndarray], force: bo
 
     A file already at ``path`` is an error unless ``force``. Nothing is left behind if
     writing fails. Load it with ``numpy.load(path)`` (no pickles inside).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file path.
+    data : dict
+        The data.
+    force : bool
+        Overwrite an existing file.
     """
     target = check_output_path(path, force)
     fd, tmp = tempfile.mkstemp(

@@ -29,7 +29,13 @@ LOG_AXIS_RATIO = 20.0
 
 
 def new_figure(figsize: tuple[float, float]):
-    """A matplotlib Figure with an Agg canvas (no pyplot, no global backend change)."""
+    """Return a matplotlib Figure with an Agg canvas (no pyplot, no global backend change).
+
+    Parameters
+    ----------
+    figsize : tuple of float
+        Figure size in inches.
+    """
     try:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
@@ -192,7 +198,7 @@ def plot_error_norms(
     title: str | None = None,
     panel_size: tuple[float, float] = (4.4, 3.0),
 ):
-    """Per-agent error norms :math:`\\|e_i(t)\\|` against time, one panel per trajectory (the paper's Fig. 3).
+    r"""Per-agent error norms :math:`\|e_i(t)\|` against time, one panel per trajectory (the paper's Fig. 3).
 
     Parameters
     ----------
@@ -255,6 +261,17 @@ def save_figure(fig, path: str | os.PathLike, formats: Sequence[str] | None = No
     """Write ``fig`` to ``path``; with ``formats`` (e.g. ``("png", "svg")``) write one file per format.
 
     The format of a single file comes from its suffix (``.png`` or ``.svg``; ``.pdf`` also works).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : str or os.PathLike
+        The file path.
+    formats : sequence of str, optional
+        File formats (default: the suffix of ``path``).
+    dpi : int
+        Resolution of raster formats.
 
     Returns
     -------

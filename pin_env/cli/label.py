@@ -12,6 +12,13 @@ from pin_env.scenarios.generate import load_spec
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Add the ``label`` subcommand to the ``pin-env`` parser.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subparsers of ``pin-env``.
+    """
     p = sub.add_parser(
         "label",
         help="label generated scenarios with the exact b of every single-node pinning",
@@ -37,6 +44,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``pin-env label``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line.
+
+    Returns
+    -------
+    int
+        The exit status (0).
+    """
     spec = load_spec(args.spec, "SPEC")
     if args.count < 1:
         raise ValidationError("--count", args.count, "an integer ≥ 1")

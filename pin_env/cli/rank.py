@@ -10,6 +10,13 @@ from pin_env.core.ranking import rank_pinnings
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Add the ``rank`` subcommand to the ``pin-env`` parser.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subparsers of ``pin-env``.
+    """
     p = sub.add_parser(
         "rank",
         help="rank every single-node pinning by synchronization speed b",
@@ -41,6 +48,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``pin-env rank``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line.
+
+    Returns
+    -------
+    int
+        The exit status (0).
+    """
     scenario = load_scenario_arg(args.scenario)
     period = scenario.require_period(args.period)
     gains = args.gain if args.gain else scenario.gains

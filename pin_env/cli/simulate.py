@@ -21,6 +21,13 @@ from pin_env.errors import ValidationError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Add the ``simulate`` subcommand to the ``pin-env`` parser.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subparsers of ``pin-env``.
+    """
     p = sub.add_parser(
         "simulate",
         help="error trajectories e(t) with one node pinned",
@@ -42,6 +49,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``pin-env simulate``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line.
+
+    Returns
+    -------
+    int
+        The exit status (0).
+    """
     scenario = load_scenario_arg(args.scenario)
     system = scenario.system
     period = scenario.require_period(args.period)

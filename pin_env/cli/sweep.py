@@ -16,6 +16,13 @@ from pin_env.errors import ValidationError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Add the ``sweep`` subcommand to the ``pin-env`` parser.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subparsers of ``pin-env``.
+    """
     p = sub.add_parser(
         "sweep",
         help="b of every single-node pinning on a grid of periods",
@@ -53,7 +60,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def parse_periods(text: str) -> tuple[float, float, int]:
-    """``"START:STOP:COUNT"`` → (start, stop, count)."""
+    """``"START:STOP:COUNT"`` → (start, stop, count).
+
+    Parameters
+    ----------
+    text : str
+        The text to parse.
+    """
     parts = text.split(":")
     expected = "START:STOP:COUNT with 0 < START <= STOP and an integer COUNT >= 1 (e.g. 0.1:10:400)"
     if len(parts) != 3:
@@ -67,6 +80,18 @@ def parse_periods(text: str) -> tuple[float, float, int]:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``pin-env sweep``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line.
+
+    Returns
+    -------
+    int
+        The exit status (0).
+    """
     scenario = load_scenario_arg(args.scenario)
     start, stop, count = parse_periods(args.periods)
     periods = period_grid(start, stop, count, log=args.log)

@@ -17,6 +17,13 @@ from pin_env.errors import ValidationError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Add the ``threshold`` subcommand to the ``pin-env`` parser.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subparsers of ``pin-env``.
+    """
     p = sub.add_parser(
         "threshold",
         help="average-system winner, Theorem 3's T0 and the exact switch periods",
@@ -44,6 +51,18 @@ def _label(pinning) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``pin-env threshold``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line.
+
+    Returns
+    -------
+    int
+        The exit status (0).
+    """
     scenario = load_scenario_arg(args.scenario)
     system, gains = scenario.system, scenario.gains
     t_max = check_positive_real(args.t_max, "--t-max")

@@ -1,25 +1,25 @@
-"""The average system: the limit of fast switching (T → 0).
+r"""The average system: the limit of fast switching (T → 0).
 
-Averaging the Laplacians over one period, :math:`L_{av} = \\sum_k f_k L_k`, gives
+Averaging the Laplacians over one period, :math:`L_{av} = \sum_k f_k L_k`, gives
 the paper's average error matrix for a pinning :math:`W`
 
 .. math::
 
-    \\bar D = I_N \\otimes A - (r L_{av} + W) \\otimes \\Lambda ,
+    \bar D = I_N \otimes A - (r L_{av} + W) \otimes \Lambda ,
 
 and the average system's speed
 
 .. math::
 
-    \\bar b = \\max \\operatorname{Re} \\lambda(\\bar D) .
+    \bar b = \max \operatorname{Re} \lambda(\bar D) .
 
-Because :math:`\\lim_{T\\to 0} \\ln R(T) / T = \\bar D`, the exact speed b(T) of
-:mod:`pin_env.core.speed` tends to :math:`\\bar b` as T → 0, and the best driver node
+Because :math:`\lim_{T\to 0} \ln R(T) / T = \bar D`, the exact speed b(T) of
+:mod:`pin_env.core.speed` tends to :math:`\bar b` as T → 0, and the best driver node
 for fast switching is the average system's best node (the paper's Theorem 3 starts
 from it; :mod:`pin_env.core.threshold` estimates how long it stays best).
 
-When :math:`\\Lambda = cI` the eigenvalues of :math:`\\bar D` are
-:math:`\\lambda_a(A) - c\\,\\mu_j(r L_{av} + W)`, so :math:`\\bar b` is computed from the
+When :math:`\Lambda = cI` the eigenvalues of :math:`\bar D` are
+:math:`\lambda_a(A) - c\,\mu_j(r L_{av} + W)`, so :math:`\bar b` is computed from the
 N x N matrix alone.
 """
 
@@ -79,7 +79,7 @@ def single_node_gain_matrix(
 
 
 def average_generator(system: SwitchedSystem, pinning: Pinning | None = None) -> np.ndarray:
-    """The average error matrix :math:`\\bar D = I_N \\otimes A - (r L_{av} + W) \\otimes \\Lambda`.
+    r"""Return the average error matrix :math:`\bar D = I_N \otimes A - (r L_{av} + W) \otimes \Lambda`.
 
     Parameters
     ----------
@@ -105,7 +105,15 @@ def average_generator(system: SwitchedSystem, pinning: Pinning | None = None) ->
 
 
 def average_log_speeds(system: SwitchedSystem, w: np.ndarray) -> np.ndarray:
-    """:math:`\\bar b` for every W diagonal in ``w`` (C, N), shape (C,)."""
+    r""":math:`\bar b` for every W diagonal in ``w`` (C, N), shape (C,).
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    w : numpy.ndarray, shape (C, N)
+        W diagonals, one per candidate.
+    """
     L = system.r * system.average_laplacian
     M = np.broadcast_to(L, (w.shape[0],) + L.shape).copy()
     idx = np.arange(system.num_nodes)
@@ -121,7 +129,9 @@ def average_log_speeds(system: SwitchedSystem, w: np.ndarray) -> np.ndarray:
 
 
 def average_speed(system: SwitchedSystem, pinning: Pinning | None = None) -> float:
-    """The average system's speed :math:`\\bar b = \\max\\operatorname{Re}\\lambda(\\bar D)` (the limit of b as T → 0).
+    r"""Return the average system's speed :math:`\bar b = \max\operatorname{Re}\lambda(\bar D)`.
+
+    :math:`\bar b` is the limit of b as T → 0.
 
     Parameters
     ----------
@@ -132,7 +142,7 @@ def average_speed(system: SwitchedSystem, pinning: Pinning | None = None) -> flo
     Returns
     -------
     float
-        :math:`\\bar b`; smaller is faster, < 0 means the average system synchronizes.
+        :math:`\bar b`; smaller is faster, < 0 means the average system synchronizes.
 
     Examples
     --------
@@ -146,7 +156,7 @@ def average_speed(system: SwitchedSystem, pinning: Pinning | None = None) -> flo
 
 
 def average_speeds(system: SwitchedSystem, gains: object = (5.0,), nodes: Sequence[int] | None = None) -> np.ndarray:
-    """:math:`\\bar b` of every single-node pinning on a gain grid.
+    r""":math:`\bar b` of every single-node pinning on a gain grid.
 
     Parameters
     ----------
@@ -159,7 +169,7 @@ def average_speeds(system: SwitchedSystem, gains: object = (5.0,), nodes: Sequen
     Returns
     -------
     numpy.ndarray, shape (K, G)
-        ``out[a, g]`` is :math:`\\bar b` with node ``nodes[a]`` pinned at gain ``gains[g]``.
+        ``out[a, g]`` is :math:`\bar b` with node ``nodes[a]`` pinned at gain ``gains[g]``.
 
     Examples
     --------
@@ -172,7 +182,7 @@ def average_speeds(system: SwitchedSystem, gains: object = (5.0,), nodes: Sequen
 
 
 def average_speeds_of(system: SwitchedSystem, pinnings: object) -> np.ndarray:
-    """:math:`\\bar b` of arbitrary pinnings in one batch.
+    r""":math:`\bar b` of arbitrary pinnings in one batch.
 
     Parameters
     ----------
@@ -197,10 +207,19 @@ def average_speeds_of(system: SwitchedSystem, pinnings: object) -> np.ndarray:
 def average_best(
     system: SwitchedSystem, gains: object = (5.0,), nodes: Sequence[int] | None = None
 ) -> tuple[Pinning, float]:
-    """The average system's most influential single-node pinning (smallest :math:`\\bar b`).
+    r"""Return the average system's most influential single-node pinning (smallest :math:`\bar b`).
 
     Ties (relative 1e-12) go to the first candidate in node-major order (the lowest
     node, then the lowest gain, for sorted inputs), as in :func:`pin_env.core.ranking.rank_pinnings`.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    gains : float or sequence of float
+        The gain grid.
+    nodes : sequence of int, optional
+        Candidate nodes (default: all).
 
     Returns
     -------

@@ -75,7 +75,15 @@ _ONE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_
 
 
 def check_backend(name: object, field: str = "backend") -> str:
-    """Validate a backend name (one of :data:`BACKENDS`)."""
+    """Validate a backend name (one of :data:`BACKENDS`).
+
+    Parameters
+    ----------
+    name : str or Backend or None
+        A backend name, an open Backend, or None.
+    field : str
+        The field named in error messages.
+    """
     if name not in BACKENDS:
         raise ValidationError(field, repr(name), "one of " + ", ".join(BACKENDS))
     return str(name)
@@ -84,6 +92,15 @@ def check_backend(name: object, field: str = "backend") -> str:
 def shard_ranges(count: int, shards: int) -> list[tuple[int, int]]:
     """``shards`` contiguous (start, stop) ranges covering ``range(count)`` (fewer if count is smaller).
 
+    Parameters
+    ----------
+    count : int
+        Number of items.
+    shards : int, optional
+        Number of tasks (default: 4 per parallel slot of the backend).
+
+    Examples
+    --------
     >>> shard_ranges(10, 3)
     [(0, 4), (4, 7), (7, 10)]
     """
@@ -98,7 +115,15 @@ def shard_ranges(count: int, shards: int) -> list[tuple[int, int]]:
 
 
 def run_task(function: Callable, args: tuple) -> Any:
-    """``function(*args)`` with one BLAS thread (the body of every Ray task)."""
+    """``function(*args)`` with one BLAS thread (the body of every Ray task).
+
+    Parameters
+    ----------
+    function : callable
+        A module-level function (picklable by reference).
+    args : tuple
+        ``function``'s arguments.
+    """
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1):
@@ -111,7 +136,17 @@ class Backend:
     name = "serial"
 
     def map(self, function: Callable, args_list: Sequence[tuple], on_done: Callable[[], Any] | None = None) -> list:
-        """``[function(*args) for args in args_list]``; ``on_done()`` after each finished task."""
+        """``[function(*args) for args in args_list]``; ``on_done()`` after each finished task.
+
+        Parameters
+        ----------
+        function : callable
+            A module-level function (picklable by reference).
+        args_list : sequence of tuple
+            One tuple of ``function``'s arguments per task.
+        on_done : callable, optional
+            Called with no arguments after each task.
+        """
         raise NotImplementedError
 
     @property
@@ -135,11 +170,33 @@ class SerialBackend(Backend):
     name = "serial"
 
     def map(self, function, args_list, on_done=None):
+        """Run ``function(*args)`` for each ``args`` of ``args_list`` in this process, in order.
+
+        Parameters
+        ----------
+        function : callable
+            A module-level function (picklable by reference).
+        args_list : sequence of tuple
+            One tuple of ``function``'s arguments per task.
+        on_done : callable, optional
+            Called with no arguments after each task.
+
+        Returns
+        -------
+        list
+            The results, in the order of ``args_list``.
+        """
         return map_tasks(function, args_list, 1, on_done=on_done)  # workers=1: in this process, in order
 
 
 class ProcessBackend(Backend):
-    """The local worker pool of :mod:`pin_env.core.parallel` (serial where that is not allowed)."""
+    """The local worker pool of :mod:`pin_env.core.parallel` (serial where that is not allowed).
+
+    Parameters
+    ----------
+    workers : int, optional
+        Worker processes (None or -1: every core).
+    """
 
     name = "processes"
 
@@ -148,9 +205,26 @@ class ProcessBackend(Backend):
 
     @property
     def parallelism(self) -> int:
+        """The number of worker processes."""
         return self.workers
 
     def map(self, function, args_list, on_done=None):
+        """Run ``function(*args)`` for each ``args`` of ``args_list`` over the worker processes.
+
+        Parameters
+        ----------
+        function : callable
+            A module-level function (picklable by reference).
+        args_list : sequence of tuple
+            One tuple of ``function``'s arguments per task.
+        on_done : callable, optional
+            Called with no arguments after each task.
+
+        Returns
+        -------
+        list
+            The results, in the order of ``args_list``.
+        """
         return map_tasks(function, args_list, self.workers, on_done=on_done)
 
 
@@ -183,7 +257,12 @@ def _check_reachable(address: str) -> None:
 class RayBackend(Backend):
     """Tasks on a Ray cluster: a local one started here, ``RAY_ADDRESS``'s, or ``address``'s.
 
-    ``num_cpus`` applies to a local Ray started here (default: the cores available).
+    Parameters
+    ----------
+    address : str, optional
+        A cluster's address ("local", "auto" or None: ``RAY_ADDRESS`` or a local Ray).
+    num_cpus : int, optional
+        CPUs of a local Ray started here (default: the cores available).
     """
 
     name = "ray"
@@ -221,9 +300,26 @@ class RayBackend(Backend):
 
     @property
     def parallelism(self) -> int:
+        """The CPUs of the cluster."""
         return max(1, int(self._ray.cluster_resources().get("CPU", 1)))
 
     def map(self, function, args_list, on_done=None):
+        """Run ``function(*args)`` for each ``args`` of ``args_list`` as Ray tasks (one CPU each).
+
+        Parameters
+        ----------
+        function : callable
+            A module-level function (picklable by reference).
+        args_list : sequence of tuple
+            One tuple of ``function``'s arguments per task.
+        on_done : callable, optional
+            Called with no arguments after each task.
+
+        Returns
+        -------
+        list
+            The results, in the order of ``args_list``.
+        """
         ray = self._ray
         remote = ray.remote(num_cpus=1, max_retries=1, retry_exceptions=True)(run_task)
         refs = [remote.remote(function, tuple(args)) for args in args_list]
@@ -260,13 +356,24 @@ class RayBackend(Backend):
         return results
 
     def close(self) -> None:
+        """Disconnect from Ray (and shut down a local Ray this backend started)."""
         if self.connected:
             self.connected = self.started = False
             self._ray.shutdown()
 
 
 def make_backend(name: str | Backend | None, workers: int | None = None, address: str | None = None) -> Backend:
-    """A backend by name (``None``: serial); an open :class:`Backend` is returned as it is."""
+    """Return a backend by name (``None``: serial); an open :class:`Backend` is returned as it is.
+
+    Parameters
+    ----------
+    name : str or Backend or None
+        A backend name, an open Backend, or None.
+    workers : int, optional
+        Worker processes (None or -1: every core).
+    address : str, optional
+        A Ray cluster's address (default: a local Ray).
+    """
     if isinstance(name, Backend):
         return name
     name = check_backend("serial" if name is None else name)
@@ -281,7 +388,21 @@ def make_backend(name: str | Backend | None, workers: int | None = None, address
 def using_backend(
     backend: str | Backend | None, workers: int | None = None, address: str | None = None
 ) -> Iterator[Backend]:
-    """The backend for one call: made and closed here if named, borrowed if already open."""
+    """Return the backend for one call: made and closed here if named, borrowed if already open.
+
+    Parameters
+    ----------
+    backend : str or Backend or None
+        A backend name (serial, processes, ray), an open Backend, or None (serial).
+    workers : int, optional
+        Worker processes of a backend made here.
+    address : str, optional
+        A Ray cluster's address, for a Ray backend made here.
+
+    Yields
+    ------
+    Backend
+    """
     made = make_backend(backend, workers=workers, address=address)
     try:
         yield made
@@ -291,7 +412,15 @@ def using_backend(
 
 
 def default_shards(backend: Backend, count: int) -> int:
-    """Shards of ``count`` independent items: 1 serially, else 4 per parallel slot (load balance), ≤ count."""
+    """Shards of ``count`` independent items: 1 serially, else 4 per parallel slot (load balance), ≤ count.
+
+    Parameters
+    ----------
+    backend : str or Backend or None
+        A backend name (serial, processes, ray), an open Backend, or None (serial).
+    count : int
+        Number of items.
+    """
     if isinstance(backend, SerialBackend):
         return 1
     return max(1, min(int(count), 4 * backend.parallelism))
@@ -305,7 +434,23 @@ def map_shards(
     shards: int | None = None,
     on_done: Callable[[], Any] | None = None,
 ) -> list:
-    """``function(*shard_args(start, stop))`` for contiguous shards of ``range(count)``, results in order."""
+    """``function(*shard_args(start, stop))`` for contiguous shards of ``range(count)``, results in order.
+
+    Parameters
+    ----------
+    backend : str or Backend or None
+        A backend name (serial, processes, ray), an open Backend, or None (serial).
+    function : callable
+        A module-level function (picklable by reference).
+    count : int
+        Number of items.
+    shard_args : callable
+        ``shard_args(start, stop)`` gives the arguments of the task of items [start, stop).
+    shards : int, optional
+        Number of tasks (default: 4 per parallel slot of the backend).
+    on_done : callable, optional
+        Called with no arguments after each task.
+    """
     if shards is not None and (isinstance(shards, bool) or not isinstance(shards, int) or shards < 1):
         raise ValidationError("shards", repr(shards), "None (automatic) or an integer ≥ 1")
     ranges = shard_ranges(count, shards or default_shards(backend, count))
@@ -313,7 +458,17 @@ def map_shards(
 
 
 def task_bar(total: int, desc: str, enabled: bool = True):
-    """(bar or None, on_done) of a tqdm bar over ``total`` tasks on stderr (no bar without tqdm)."""
+    """(bar or None, on_done) of a tqdm bar over ``total`` tasks on stderr (no bar without tqdm).
+
+    Parameters
+    ----------
+    total : int
+        Number of tasks.
+    desc : str
+        The label of the bar.
+    enabled : bool
+        Show the bar (False: a no-op).
+    """
     if not enabled:
         return None, None
     try:

@@ -1,52 +1,52 @@
-"""Many small systems at once: :math:`\\ln\\rho(R)` of a whole stack of candidates in batched array operations.
+r"""Many small systems at once: :math:`\ln\rho(R)` of a whole stack of candidates in batched array operations.
 
 At N = 10 the exact oracle's work is a few hundred exponentials of 10 x 10 (or 20 x 20)
 matrices, and one call per candidate (or per scenario) is all Python overhead. Here every
 candidate of every scenario in a batch becomes one slice of a stack ``X`` of shape
-(B, p, m, m), :math:`X_{b,k} = \\tau_k D_{b,k}`, and
+(B, p, m, m), :math:`X_{b,k} = \tau_k D_{b,k}`, and
 
 .. math::
 
-    \\ln \\rho\\bigl(e^{X_{b,p}} \\cdots e^{X_{b,1}}\\bigr), \\qquad b = 1, \\dots, B,
+    \ln \rho\bigl(e^{X_{b,p}} \cdots e^{X_{b,1}}\bigr), \qquad b = 1, \dots, B,
 
 is computed with a fixed number of NumPy calls, whatever B is:
 
-1. **Exponentials.** Trace shift :math:`\\mu = \\operatorname{tr} X / m` (exact: scalar
+1. **Exponentials.** Trace shift :math:`\mu = \operatorname{tr} X / m` (exact: scalar
    shifts commute), scaling by :math:`2^{-s}` with s chosen per matrix so that
-   :math:`\\|2^{-s}(X - \\mu I)\\|_1 \\le \\theta_{16}`, the degree-16 Taylor polynomial
+   :math:`\|2^{-s}(X - \mu I)\|_1 \le \theta_{16}`, the degree-16 Taylor polynomial
    (Paterson–Stockmeyer with blocks of 4: 6 products, no solve; of the degrees that need no
    solve, 16 has the fewest products per unit of log-norm), s squarings (per matrix, on the
    stack sorted by s). The
    truncation error of the Taylor polynomial is below :math:`2^{-53}` relative to
-   :math:`e^{\\|Y\\|}` (:math:`\\theta_K` solves
-   :math:`e^{\\theta}P(K+1, \\theta) = 2^{-53}`, P the regularised lower incomplete gamma
+   :math:`e^{\|Y\|}` (:math:`\theta_K` solves
+   :math:`e^{\theta}P(K+1, \theta) = 2^{-53}`, P the regularised lower incomplete gamma
    function, :func:`taylor_theta`).
-2. **Product.** :math:`P = F_p \\cdots F_1` of the factors scaled to max-abs entry 1,
+2. **Product.** :math:`P = F_p \cdots F_1` of the factors scaled to max-abs entry 1,
    renormalised after every product; the logarithms of the scales are summed.
 3. **Dominant eigenvalue.** Repeated squaring :math:`Z = P^{2^j}` (renormalised) and a
-   Rayleigh–Ritz step with P on the two-dimensional space :math:`\\operatorname{span}(Z\\Omega)`
+   Rayleigh–Ritz step with P on the two-dimensional space :math:`\operatorname{span}(Z\Omega)`
    (Ω two fixed random vectors), which holds a dominant real eigenvalue or a dominant
    complex pair. A Ritz value θ is accepted only with a certificate: relative residual
-   :math:`\\|P Q y - \\theta Q y\\| / (|\\theta| \\|Qy\\|) \\le 10^{-14}` (relative to
-   |θ|, not to :math:`\\|P\\|`: products of non-normal factors can have
-   :math:`\\rho(P) \\ll \\|P\\|`), and every eigenvalue
-   outside the space provably smaller, :math:`|\\mu|^{2^j} \\le m \\, \\|Z - QQ^TZ\\|_F / \\|Z\\|_F
-   \\cdot \\max|P^{2^j}|` (the certificate of :mod:`pin_env.core.speed`, on a subspace of
+   :math:`\|P Q y - \theta Q y\| / (|\theta| \|Qy\|) \le 10^{-14}` (relative to
+   |θ|, not to :math:`\|P\|`: products of non-normal factors can have
+   :math:`\rho(P) \ll \|P\|`), and every eigenvalue
+   outside the space provably smaller, :math:`|\mu|^{2^j} \le m \, \|Z - QQ^TZ\|_F / \|Z\|_F
+   \cdot \max|P^{2^j}|` (the certificate of :mod:`pin_env.core.speed`, on a subspace of
    dimension 2). Stacks without a certificate (clusters of eigenvalues of equal modulus,
    tiny gaps) fall back to ``numpy.linalg.eigvals``.
 
 Candidates are **declined** (NaN in the result; :mod:`pin_env.core.speed` computes them on
 its own path) where this scheme would lose digits: a segment whose Gershgorin interval of
-:math:`\\operatorname{Re}\\lambda(X_k)` is wider than 600 (a mode of :math:`e^{X_k - \\mu}`
-would under- or overflow), and tiny exponents, :math:`\\sum_k \\|X_k\\|_1 < 10^{-3}`
-(:math:`T\\|D\\|` small), where :math:`\\rho(R) \\to 1` and
-:math:`\\ln\\rho` is better computed by the core's small-T path.
+:math:`\operatorname{Re}\lambda(X_k)` is wider than 600 (a mode of :math:`e^{X_k - \mu}`
+would under- or overflow), and tiny exponents, :math:`\sum_k \|X_k\|_1 < 10^{-3}`
+(:math:`T\|D\|` small), where :math:`\rho(R) \to 1` and
+:math:`\ln\rho` is better computed by the core's small-T path.
 
 Two reductions build the stacks from a :class:`~pin_env.core.system.SwitchedSystem`
-(:func:`candidate_stack`): :math:`\\Lambda = cI` gives the N x N generators
-:math:`-c(rL_k + W)` and the additive shift :math:`T \\max\\operatorname{Re}\\lambda(A)`
+(:func:`candidate_stack`): :math:`\Lambda = cI` gives the N x N generators
+:math:`-c(rL_k + W)` and the additive shift :math:`T \max\operatorname{Re}\lambda(A)`
 (Proposition 1); any other Λ that does not commute with A gives the full Nn x Nn
-:math:`D_k = I_N \\otimes A - (rL_k + W) \\otimes \\Lambda`. Commuting non-scalar Λ is
+:math:`D_k = I_N \otimes A - (rL_k + W) \otimes \Lambda`. Commuting non-scalar Λ is
 left to :mod:`pin_env.core.speed` (its split into N x N problems).
 
 Every candidate is computed by the same per-slice operations (the Taylor degree is fixed,
@@ -110,11 +110,11 @@ PRODUCT_CHUNK_BYTES = 1 * 2**20
 
 @cache
 def taylor_theta(degree: int, tol: float = 2.0**-53) -> float:
-    """Largest x with :math:`\\sum_{j > K} x^j / j! \\le` ``tol`` (K = ``degree``).
+    r"""Largest x with :math:`\sum_{j > K} x^j / j! \le` ``tol`` (K = ``degree``).
 
     The remainder of :math:`e^x`'s Taylor series is :math:`e^x P(K + 1, x)` with P the
     regularised lower incomplete gamma function, so θ is the root of
-    :math:`\\ln P(K+1, x) + x = \\ln tol`.
+    :math:`\ln P(K+1, x) + x = \ln tol`.
 
     >>> round(taylor_theta(18), 4)
     1.1433
@@ -139,10 +139,10 @@ _BLOCKS = _block_coefficients()
 
 
 def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
-    """:math:`T_{16}(Y)^{2^s}` per matrix of the stack ``Y`` (B, m, m) (already scaled by :math:`2^{-s}`).
+    r""":math:`T_{16}(Y)^{2^s}` per matrix of the stack ``Y`` (B, m, m) (already scaled by :math:`2^{-s}`).
 
     Paterson–Stockmeyer with block q = 4: the powers :math:`Y^2, Y^3, Y^4`, all the blocks
-    :math:`\\sum_i c_{qb+i} Y^i` in one contraction, then Horner in :math:`Y^4` (6 products). The
+    :math:`\sum_i c_{qb+i} Y^i` in one contraction, then Horner in :math:`Y^4` (6 products). The
     squarings run on the stack sorted by s, each on a contiguous tail.
     """
     B, m, _ = Y.shape
@@ -206,7 +206,7 @@ def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _product(F: np.ndarray, log_acc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:math:`F_p \\cdots F_1` renormalised (B, m, m), the logs added to ``log_acc``, and which lost precision."""
+    r""":math:`F_p \cdots F_1` renormalised (B, m, m), the logs added to ``log_acc``, and which lost precision."""
     P = F[:, 0]
     bad = np.zeros(F.shape[0], dtype=bool)
     for k in range(1, F.shape[1]):
@@ -266,11 +266,18 @@ def _ritz_certified(
 
 
 def dominant_log_modulus(P: np.ndarray, direct: bool = False) -> np.ndarray:
-    """:math:`\\ln\\rho(P)` of a stack P (B, m, m) with max-abs entries 1 (NaN where it is not resolvable).
+    r""":math:`\ln\rho(P)` of a stack P (B, m, m) with max-abs entries 1 (NaN where it is not resolvable).
 
     Squaring + two-dimensional Rayleigh–Ritz with a certificate, ``numpy.linalg.eigvals``
     for the rest (see the module notes); ``direct=True``: ``eigvals`` for all (cheaper for a
     handful of matrices, whose squaring loop is all fixed cost).
+
+    Parameters
+    ----------
+    P : numpy.ndarray, shape (C, m, m)
+        Products with max-abs entries near 1.
+    direct : bool
+        Use ``eigvals`` directly, without the squaring step.
     """
     B, m, _ = P.shape
     out = np.full(B, np.nan)
@@ -302,12 +309,12 @@ def dominant_log_modulus(P: np.ndarray, direct: bool = False) -> np.ndarray:
 
 
 def stacked_log_rho(X: np.ndarray, direct_eigvals: bool = False) -> np.ndarray:
-    """:math:`\\ln\\rho(e^{X_{b,p}} \\cdots e^{X_{b,1}})` for every b of a real stack X (B, p, m, m).
+    r""":math:`\ln\rho(e^{X_{b,p}} \cdots e^{X_{b,1}})` for every b of a real stack X (B, p, m, m).
 
     Parameters
     ----------
     X : ndarray, shape (B, p, m, m)
-        The exponents :math:`\\tau_k D_k` of each candidate, in switching order.
+        The exponents :math:`\tau_k D_k` of each candidate, in switching order.
     direct_eigvals : bool
         The dominant eigenvalue by ``numpy.linalg.eigvals`` for every product (faster for
         a few candidates; agrees with the default to about 1e-13).
@@ -315,7 +322,7 @@ def stacked_log_rho(X: np.ndarray, direct_eigvals: bool = False) -> np.ndarray:
     Returns
     -------
     ndarray, shape (B,)
-        :math:`\\ln\\rho` of each product; NaN where the candidate is declined (wide
+        :math:`\ln\rho` of each product; NaN where the candidate is declined (wide
         Gershgorin interval, tiny exponents, lost precision: see the module notes).
 
     Examples
@@ -354,7 +361,13 @@ def _stacked_log_rho(X: np.ndarray, direct_eigvals: bool) -> np.ndarray:
 
 
 def stack_size(system: SwitchedSystem) -> int | None:
-    """Matrix size m of :func:`candidate_stack`'s exponents (N for Λ = cI, Nn otherwise); None if unsupported."""
+    """Matrix size m of :func:`candidate_stack`'s exponents (N for Λ = cI, Nn otherwise); None if unsupported.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    """
     A, lam = system.A, system.coupling
     if np.array_equal(lam, lam[0, 0] * np.eye(A.shape[0])):
         return system.num_nodes
@@ -365,7 +378,13 @@ def stack_size(system: SwitchedSystem) -> int | None:
 
 
 def batched_pays(system: SwitchedSystem) -> bool:
-    """Whether this module is the faster dense path for ``system`` (Λ supported, matrix size below the crossover)."""
+    """Whether this module is the faster dense path for ``system`` (Λ supported, matrix size below the crossover).
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    """
     size = stack_size(system)
     if size is None:
         return False
@@ -373,12 +392,21 @@ def batched_pays(system: SwitchedSystem) -> bool:
 
 
 def candidate_stack(system: SwitchedSystem, w: np.ndarray, period: float) -> tuple[np.ndarray, float] | None:
-    """The exponent stack of candidates ``w`` (C, N) and the additive shift of ln ρ, or None.
+    r"""Return the exponent stack of candidates ``w`` (C, N) and the additive shift of ln ρ, or None.
 
-    ``(X, offset)`` with X (C, p, m, m): for :math:`\\Lambda = cI` the N x N exponents
-    :math:`-c\\tau_k(rL_k + W)` and offset :math:`T\\max\\operatorname{Re}\\lambda(A)`;
-    for a Λ that does not commute with A the Nn x Nn exponents :math:`\\tau_k D_k`
+    ``(X, offset)`` with X (C, p, m, m): for :math:`\Lambda = cI` the N x N exponents
+    :math:`-c\tau_k(rL_k + W)` and offset :math:`T\max\operatorname{Re}\lambda(A)`;
+    for a Λ that does not commute with A the Nn x Nn exponents :math:`\tau_k D_k`
     (agent-major) and offset 0. None for a commuting non-scalar Λ (left to the core).
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    w : numpy.ndarray, shape (C, N)
+        W diagonals, one per candidate.
+    period : float
+        Switching period T > 0.
     """
     size = stack_size(system)
     if size is None:
@@ -404,9 +432,18 @@ def candidate_stack(system: SwitchedSystem, w: np.ndarray, period: float) -> tup
 
 
 def small_system_log_rho(system: SwitchedSystem, w: np.ndarray, period: float) -> np.ndarray | None:
-    """:math:`\\ln\\rho(R)` of the candidates ``w`` (C, N) by :func:`stacked_log_rho`; NaN where declined.
+    r""":math:`\ln\rho(R)` of the candidates ``w`` (C, N) by :func:`stacked_log_rho`; NaN where declined.
 
     None if the system's Λ is a commuting non-scalar matrix (see :func:`candidate_stack`).
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    w : numpy.ndarray, shape (C, N)
+        W diagonals, one per candidate.
+    period : float
+        Switching period T > 0.
     """
     stack = candidate_stack(system, np.asarray(w, dtype=float), period)
     if stack is None:
@@ -416,8 +453,10 @@ def small_system_log_rho(system: SwitchedSystem, w: np.ndarray, period: float) -
 
 
 def _one_log_rho(X: np.ndarray) -> float:
-    """:func:`stacked_log_rho` of one candidate X (p, m, m) with the fewest NumPy calls (dominant eigenvalue by
-    ``eigvals``); NaN where that declines it."""
+    """Compute :func:`stacked_log_rho` of one candidate X (p, m, m) with the fewest NumPy calls.
+
+    The dominant eigenvalue comes from ``eigvals``; NaN where that declines it.
+    """
     p, m, _ = X.shape
     idx = np.arange(m)
     diag = X[:, idx, idx]
@@ -455,11 +494,11 @@ def _one_log_rho(X: np.ndarray) -> float:
 
 
 class SingleNodeSpeeds:
-    """Exact :math:`\\ln\\rho(R)` of single-node pinnings of one system at one period, query by query.
+    r"""Exact :math:`\ln\rho(R)` of single-node pinnings of one system at one period, query by query.
 
     For callers that ask for one (node, gain) at a time (``PinningContinuous-v0``'s exact
     mode): the exponent stack of the unpinned system is built once, a query adds
-    :math:`\\tau_k w` at the pinned node and runs the steps of :func:`stacked_log_rho` on it
+    :math:`\tau_k w` at the pinned node and runs the steps of :func:`stacked_log_rho` on it
     with the fewest NumPy calls (dominant eigenvalue by ``eigvals``: one candidate), and
     every answer is memoised (the same
     (node, gain) again costs a dict lookup). Agrees with :func:`pin_env.core.speed.sync_speeds`
@@ -515,8 +554,11 @@ class SingleNodeSpeeds:
         self._scaled: dict[int, np.ndarray] = {}
 
     def _reduced_log_rho(self, node: int, gain: float) -> float:
-        """:func:`stacked_log_rho`'s steps for one N x N candidate, with the segment invariants precomputed and
-        one number of squarings s (the largest the segments need) for all p exponentials."""
+        """Run :func:`stacked_log_rho`'s steps for one N x N candidate.
+
+        The segment invariants are precomputed, and one number of squarings s (the largest the
+        segments need) serves all p exponentials.
+        """
         changed = self._diag[:, node] + gain * self._step_flat  # (p,)
         width = np.maximum(self._hi_other[:, node], changed + self._radius[:, node]) - np.minimum(
             self._lo_other[:, node], changed - self._radius[:, node]
@@ -546,7 +588,15 @@ class SingleNodeSpeeds:
         return log_acc + math.log(size) + math.log(rho) if 0.0 < rho < math.inf else math.nan
 
     def log_rho(self, node: int, gain: float) -> float:
-        """:math:`\\ln\\rho(R)` with node ``node`` pinned alone with gain ``gain``; NaN where declined."""
+        r""":math:`\ln\rho(R)` with node ``node`` pinned alone with gain ``gain``; NaN where declined.
+
+        Parameters
+        ----------
+        node : int
+            The pinned node.
+        gain : float
+            The pinning gain.
+        """
         key = (node, gain)
         value = self._memo.get(key)
         if value is None:

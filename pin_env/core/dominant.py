@@ -30,11 +30,18 @@ _RITZ_TOL = 1e-12
 
 
 def dominant_log_modulus(P: np.ndarray, squarings: np.ndarray | None = None) -> np.ndarray:
-    """:math:`\\ln \\rho(P)` for a stack ``P`` (C, m, m) with max-abs entries near 1.
+    r""":math:`\ln \rho(P)` for a stack ``P`` (C, m, m) with max-abs entries near 1.
 
     Repeated squaring + Rayleigh–Ritz with a certificate (see the module notes);
     candidates without a certificate fall back to ``numpy.linalg.eigvals`` (marked -1 in
     ``squarings``, if given: an int array (C,) receiving the squarings each one needed).
+
+    Parameters
+    ----------
+    P : numpy.ndarray, shape (C, m, m)
+        Products with max-abs entries near 1.
+    squarings : numpy.ndarray of int, shape (C,), optional
+        Receives the squarings each candidate needed (-1: eigvals fallback).
     """
     C, m, _ = P.shape
     out = np.full(C, np.nan)
@@ -97,7 +104,15 @@ def dominant_log_modulus(P: np.ndarray, squarings: np.ndarray | None = None) -> 
 
 
 def product_log_rho(F: np.ndarray, log_acc: np.ndarray) -> np.ndarray:
-    """Ln ρ(F_p ... F_1) + log_acc for normalised factors F (C, p, m, m)."""
+    """Ln ρ(F_p ... F_1) + log_acc for normalised factors F (C, p, m, m).
+
+    Parameters
+    ----------
+    F : numpy.ndarray, shape (C, p, m, m)
+        The factors of the products (or their product, as documented).
+    log_acc : numpy.ndarray, shape (C,)
+        Logarithms of the scales taken out so far.
+    """
     p = F.shape[1]
     P = F[:, 0]
     for k in range(1, p):
@@ -114,7 +129,15 @@ def product_log_rho(F: np.ndarray, log_acc: np.ndarray) -> np.ndarray:
 
 
 def normalised_factors(F: np.ndarray, log_acc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Scale every factor F[c, k] to max-abs entry 1, adding the logs of the scales to log_acc (C,)."""
+    """Scale every factor F[c, k] to max-abs entry 1, adding the logs of the scales to log_acc (C,).
+
+    Parameters
+    ----------
+    F : numpy.ndarray, shape (C, p, m, m)
+        The factors of the products (or their product, as documented).
+    log_acc : numpy.ndarray, shape (C,)
+        Logarithms of the scales taken out so far.
+    """
     factor_scale = np.abs(F).max(axis=(2, 3))
     if np.any(~(factor_scale > 0)) or not np.all(np.isfinite(factor_scale)):
         raise PinEnvError(

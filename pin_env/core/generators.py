@@ -1,5 +1,7 @@
-"""The generators of the error dynamics and their checks: W diagonals, :math:`D_k`, the reduced
-:math:`-\\lambda(rL_k + W)`, exponent bounds and the balancing similarity.
+r"""The generators of the error dynamics and their checks.
+
+W diagonals, :math:`D_k`, the reduced :math:`-\lambda(rL_k + W)`, exponent bounds and the
+balancing similarity.
 
 Every kernel of the dense path (:mod:`pin_env.core.log_rho`) starts from these arrays.
 """
@@ -31,7 +33,15 @@ MAX_EXPONENT_ENTRY = 1e15
 
 
 def gain_matrix(system: SwitchedSystem, gains: object) -> np.ndarray:
-    """Normalise pinnings to an array of W diagonals, shape (C, N)."""
+    """Normalise pinnings to an array of W diagonals, shape (C, N).
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    gains : float or sequence of float
+        The gain grid.
+    """
     N = system.num_nodes
     if isinstance(gains, Pinning):
         return gains.gain_vector(N)[None, :]
@@ -53,7 +63,15 @@ def gain_matrix(system: SwitchedSystem, gains: object) -> np.ndarray:
 
 
 def general_generators(system: SwitchedSystem, w: np.ndarray) -> np.ndarray:
-    """Generators D for candidates ``w`` (C, N): shape (C, p, Nn, Nn)."""
+    """Build the generators D for candidates ``w`` (C, N): shape (C, p, Nn, Nn).
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    w : numpy.ndarray, shape (C, N)
+        W diagonals, one per candidate.
+    """
     N, n, p = system.num_nodes, system.state_dim, system.num_topologies
     eye_n = np.eye(N)
     base = np.stack([np.kron(eye_n, system.A) - system.r * np.kron(L, system.coupling) for L in system.laplacians])
@@ -66,7 +84,17 @@ def general_generators(system: SwitchedSystem, w: np.ndarray) -> np.ndarray:
 
 
 def reduced_generators(system: SwitchedSystem, w: np.ndarray, c: complex) -> np.ndarray:
-    """Reduced generators :math:`-c(r L_k + W)` (c real or complex), shape (C, p, N, N)."""
+    """Reduced generators :math:`-c(r L_k + W)` (c real or complex), shape (C, p, N, N).
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    w : numpy.ndarray, shape (C, N)
+        W diagonals, one per candidate.
+    c : float or complex
+        The factor c of the reduced generators -c(rL_k + W).
+    """
     M = -c * system.r * system.laplacians
     G = np.broadcast_to(M, (w.shape[0],) + M.shape).copy()
     idx = np.arange(system.num_nodes)
@@ -77,12 +105,24 @@ def reduced_generators(system: SwitchedSystem, w: np.ndarray, c: complex) -> np.
 def exponent_norm_bound(
     system: SwitchedSystem, w: np.ndarray, taus: np.ndarray, lam: complex | None = None
 ) -> np.ndarray:
-    """Per candidate (C,): an upper bound of :math:`\\sum_k \\|\\tau_k G_k\\|_1` (candidates with a small
-    one, or :func:`~pin_env.core.near_identity.stiff` ones, go to the plain path, which uses
-    :func:`~pin_env.core.near_identity.log_rho_near_identity`).
+    r"""Bound :math:`\sum_k \|\tau_k G_k\|_1` from above, per candidate (C,).
 
-    With ``lam`` the reduced problem :math:`G_k = -\\lambda(rL_k + W)`; without it the full
-    :math:`D_k`, bounded by :math:`\\tau_k(\\|A\\|_1 + \\|rL_k + W\\|_1\\|\\Lambda\\|_1)`.
+    Candidates with a small bound, or :func:`~pin_env.core.near_identity.stiff` ones, go to the
+    plain path, which uses :func:`~pin_env.core.near_identity.log_rho_near_identity`.
+
+    With ``lam`` the reduced problem :math:`G_k = -\lambda(rL_k + W)`; without it the full
+    :math:`D_k`, bounded by :math:`\tau_k(\|A\|_1 + \|rL_k + W\|_1\|\Lambda\|_1)`.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    w : numpy.ndarray, shape (C, N)
+        W diagonals, one per candidate.
+    taus : numpy.ndarray, shape (p,)
+        Segment durations :math:`\tau_k = f_k T`.
+    lam : complex or None
+        The eigenvalue λ of Λ of the reduced problem (None: the full D_k).
     """
     col = np.abs(system.r * system.laplacians).sum(axis=1)  # (p, N): column sums of |r L_k|
     total = (col[None, :, :] + w[:, None, :]).max(axis=2) @ taus  # sum_k tau_k ||r L_k + W||_1
@@ -126,14 +166,19 @@ def check_exponent_range(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray
 
 
 def balanced_system(system: SwitchedSystem) -> SwitchedSystem:
-    """The same system with A and Λ replaced by :math:`S^{-1} A S`, :math:`S^{-1} \\Lambda S`, S diagonal.
+    r"""Return the same system with A and Λ replaced by :math:`S^{-1} A S`, :math:`S^{-1} \Lambda S`, S diagonal.
 
-    S (powers of two: the similarity is exact in floating point) balances :math:`|A| + |\\Lambda|`
-    (``scipy.linalg.matrix_balance``); :math:`(I_N \\otimes S)` then carries every
+    S (powers of two: the similarity is exact in floating point) balances :math:`|A| + |\Lambda|`
+    (``scipy.linalg.matrix_balance``); :math:`(I_N \otimes S)` then carries every
     :math:`D_k` into the balanced one, so R keeps its spectrum exactly, while a strongly
     non-normal Λ (say [[1, 1000], [0, 1 + 1e-9]]) loses most of its non-normality; the
     exponentials and their product are then accurate at large r T where the unbalanced
     ones lose digits. Returns ``system`` itself when S = I.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
     """
     _, (scale, _) = scipy.linalg.matrix_balance(
         np.abs(system.A) + np.abs(system.coupling), permute=False, separate=True

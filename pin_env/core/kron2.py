@@ -1,5 +1,7 @@
-"""n = 2 with a Λ that does not commute with A: the exponential by Cayley–Hamilton over the
-commutative algebra of :math:`M = rL_k + W` (see the module notes of :mod:`pin_env.core.speed`).
+"""The n = 2 exponential by Cayley–Hamilton, for a Λ that does not commute with A.
+
+It works over the commutative algebra of :math:`M = rL_k + W` (see the module notes of
+:mod:`pin_env.core.speed`).
 """
 
 from __future__ import annotations
@@ -40,7 +42,13 @@ def _poly_add(p: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 
 def kron2_plan(norm: float) -> tuple[int, int, int]:
-    """(Taylor degree, Paterson–Stockmeyer block, squarings) of least cost with ||X_s||_1 <= theta."""
+    """(Taylor degree, Paterson–Stockmeyer block, squarings) of least cost with ||X_s||_1 <= theta.
+
+    Parameters
+    ----------
+    norm : float
+        The 1-norm of the scaled exponent.
+    """
     best = None
     for degree, block in _KRON2_DEGREES:
         squarings = max(0, math.ceil(math.log2(norm / _KRON2_THETAS[degree]))) if norm > 0 else 0
@@ -51,19 +59,19 @@ def kron2_plan(norm: float) -> tuple[int, int, int]:
 
 
 def kron2_factor(A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray]:
-    """:math:`e^{\\tau D'}` with :math:`D' = A \\otimes I_N - \\Lambda \\otimes M_c` (component-major), n = 2.
+    r""":math:`e^{\tau D'}` with :math:`D' = A \otimes I_N - \Lambda \otimes M_c` (component-major), n = 2.
 
-    The blocks :math:`A_{ab} I - \\Lambda_{ab} M` all lie in the commutative algebra of
+    The blocks :math:`A_{ab} I - \Lambda_{ab} M` all lie in the commutative algebra of
     polynomials in :math:`M`, so :math:`D'` is a 2 x 2 matrix over it and Cayley–Hamilton
-    holds there: :math:`X^2 = t X - d` with :math:`t = \\operatorname{tr}`,
-    :math:`d = \\det` (N x N, polynomials in M). With the trace shift μ, scaling
-    :math:`X_s = (\\tau D' - \\mu)/2^s` and :math:`y = \\tau M / 2^s`, the degree-K Taylor
-    polynomial of :math:`e^{X_s}` is :math:`\\alpha(y) + \\beta(y) X_s` (α, β scalar
+    holds there: :math:`X^2 = t X - d` with :math:`t = \operatorname{tr}`,
+    :math:`d = \det` (N x N, polynomials in M). With the trace shift μ, scaling
+    :math:`X_s = (\tau D' - \mu)/2^s` and :math:`y = \tau M / 2^s`, the degree-K Taylor
+    polynomial of :math:`e^{X_s}` is :math:`\alpha(y) + \beta(y) X_s` (α, β scalar
     polynomials from the recursion :math:`X_s^{j+1} = -b_j d + (a_j + b_j t) X_s`),
     evaluated by Paterson–Stockmeyer; then s squarings
     :math:`(f + gX_s)^2 = (f^2 - g^2 d) + (2fg + g^2 t) X_s`. Every product is N x N
     (5 per squaring against 8 for the 2N x 2N matrix; no 2N x 2N solve), K and s are
-    chosen so that :math:`\\|X_s\\|_1 \\le \\theta_K` (truncation below :math:`2^{-53}`).
+    chosen so that :math:`\|X_s\|_1 \le \theta_K` (truncation below :math:`2^{-53}`).
 
     Parameters
     ----------
@@ -75,7 +83,7 @@ def kron2_factor(A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float)
     Returns
     -------
     (F, mu) : ((C, 2N, 2N), (C,))
-        :math:`e^{\\tau D' - \\mu}` and the shifts: :math:`e^{\\tau D'} = e^{\\mu} F`.
+        :math:`e^{\tau D' - \mu}` and the shifts: :math:`e^{\tau D'} = e^{\mu} F`.
     """
     C, N, _ = M.shape
     eye2 = np.eye(2)
@@ -168,11 +176,22 @@ def kron2_factor(A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float)
 
 
 def kron2_narrow(A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float) -> np.ndarray:
-    """Per candidate (C,): Gershgorin width of Re eig(tau D') at most :data:`_KRON2_SPAN`.
+    r"""Per candidate (C,): Gershgorin width of Re eig(tau D') at most :data:`_KRON2_SPAN`.
 
     The representation f + g X cancels in the fast-decaying directions; its relative error
     grows with the dynamic range of the exponential (measured: about 1e-12 in b up to a
     width of 300, 3e-11 at 600), so wider segments use ``scipy.linalg.expm``.
+
+    Parameters
+    ----------
+    A : numpy.ndarray, shape (n, n)
+        The agent dynamics A.
+    coupling : numpy.ndarray, shape (n, n)
+        The inner coupling Λ.
+    M : numpy.ndarray, shape (C, N, N)
+        :math:`r L_k + W` for each candidate.
+    tau : float
+        The segment duration :math:`\tau_k`.
     """
     diag_m = np.diagonal(M, axis1=1, axis2=2)
     off_row = np.abs(M).sum(axis=2) - np.abs(diag_m)
@@ -187,9 +206,18 @@ def kron2_narrow(A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float)
 
 
 def log_rho_kron2(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray) -> np.ndarray:
-    """Ln ρ(R) for n = 2 by :func:`kron2_factor` (component-major: the same spectrum as R).
+    r"""Ln ρ(R) for n = 2 by :func:`kron2_factor` (component-major: the same spectrum as R).
 
     Candidates with a segment wider than :data:`_KRON2_SPAN` use ``scipy.linalg.expm`` instead.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    w : numpy.ndarray, shape (C, N)
+        W diagonals, one per candidate.
+    taus : numpy.ndarray, shape (p,)
+        Segment durations :math:`\tau_k = f_k T`.
     """
     C, N = w.shape
     idx = np.arange(N)

@@ -1,4 +1,4 @@
-"""The one seam of the core: :math:`\\ln\\rho(R)` of many candidates, whatever the kernel.
+r"""The one seam of the core: :math:`\ln\rho(R)` of many candidates, whatever the kernel.
 
 :func:`log_spectral_radii` is the package-internal function behind every speed of
 pin_env: :func:`~pin_env.core.speed.sync_speeds`, the rankings of
@@ -41,7 +41,7 @@ __all__ = ["log_spectral_radii", "run_plan"]
 
 
 def _generators(plan: SpeedPlan, w: np.ndarray, lam: complex | None) -> np.ndarray:
-    """The m x m generators of one problem of ``plan`` for the candidates ``w``: (C, p, m, m)."""
+    """Return the m x m generators of one problem of ``plan`` for the candidates ``w``: (C, p, m, m)."""
     if lam is None:
         return general_generators(plan.system, w)
     return reduced_generators(plan.system, w, lam)
@@ -126,7 +126,7 @@ def log_spectral_radii(
     method: str = "auto",
     dense_max: int | None = None,
 ) -> np.ndarray:
-    """:math:`\\ln\\rho(R)` for the W diagonals ``w``, by the dense or the sparse path.
+    r""":math:`\ln\rho(R)` for the W diagonals ``w``, by the dense or the sparse path.
 
     Parameters
     ----------

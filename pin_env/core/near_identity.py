@@ -1,43 +1,43 @@
-"""ln ρ(R) with full relative accuracy when the period map is close to the identity (small T).
+r"""ln ρ(R) with full relative accuracy when the period map is close to the identity (small T).
 
-For a small period every factor :math:`e^{\\tau_k G_k}` is close to :math:`I`, so is
-:math:`R`, and :math:`\\ln\\rho(R) \\approx T\\,\\bar b` is a tiny number; forming
-:math:`R` and taking :math:`\\ln\\rho(R)` loses about :math:`10^{-16}/T` of relative
-accuracy in :math:`b = \\ln\\rho(R)/T` (the rounding of :math:`1 + T\\bar b`). Here
+For a small period every factor :math:`e^{\tau_k G_k}` is close to :math:`I`, so is
+:math:`R`, and :math:`\ln\rho(R) \approx T\,\bar b` is a tiny number; forming
+:math:`R` and taking :math:`\ln\rho(R)` loses about :math:`10^{-16}/T` of relative
+accuracy in :math:`b = \ln\rho(R)/T` (the rounding of :math:`1 + T\bar b`). Here
 :math:`R - I` is formed directly instead, scaled by :math:`1/s` with
-:math:`s = \\sum_k \\tau_k` (= T):
+:math:`s = \sum_k \tau_k` (= T):
 
 .. math::
 
-    Y_k = \\frac{e^{\\tau_k G_k} - I}{s} = \\frac{\\tau_k}{s} G_k\\,\\varphi_1(\\tau_k G_k),
-    \\qquad \\varphi_1(X) = \\sum_{j \\ge 0} \\frac{X^j}{(j+1)!},
+    Y_k = \frac{e^{\tau_k G_k} - I}{s} = \frac{\tau_k}{s} G_k\,\varphi_1(\tau_k G_k),
+    \qquad \varphi_1(X) = \sum_{j \ge 0} \frac{X^j}{(j+1)!},
 
-(a Taylor polynomial of :math:`\\varphi_1` after scaling :math:`X` down by
-:math:`2^{j}`, then j doublings :math:`E \\leftarrow E^2 + 2E` of
+(a Taylor polynomial of :math:`\varphi_1` after scaling :math:`X` down by
+:math:`2^{j}`, then j doublings :math:`E \leftarrow E^2 + 2E` of
 :math:`E = e^X - I`, which never forms :math:`I + E`), and the product by
 
 .. math::
 
-    \\Sigma \\leftarrow Y_k + \\Sigma + s\\,Y_k \\Sigma ,
-    \\qquad \\Sigma = (R - I)/s .
+    \Sigma \leftarrow Y_k + \Sigma + s\,Y_k \Sigma ,
+    \qquad \Sigma = (R - I)/s .
 
-The eigenvalues of :math:`R` are :math:`1 + s\\nu` for the eigenvalues :math:`\\nu` of
-:math:`\\Sigma`, so
+The eigenvalues of :math:`R` are :math:`1 + s\nu` for the eigenvalues :math:`\nu` of
+:math:`\Sigma`, so
 
 .. math::
 
-    \\ln\\rho(R) = \\max_\\nu \\tfrac12 \\operatorname{log1p}\\bigl(2 s \\operatorname{Re}\\nu
-    + s^2 |\\nu|^2\\bigr),
+    \ln\rho(R) = \max_\nu \tfrac12 \operatorname{log1p}\bigl(2 s \operatorname{Re}\nu
+    + s^2 |\nu|^2\bigr),
 
-which keeps the relative accuracy of :math:`\\nu` (backward-stable eigenvalues of
-:math:`\\Sigma`: about :math:`10^{-16}\\,\\kappa\\,\\|\\Sigma\\|` absolute) for every
-:math:`T`. As :math:`T \\to 0`, :math:`\\Sigma \\to \\sum_k f_k G_k` and
-:math:`b \\to \\bar b`, the speed of the average system (:mod:`pin_env.core.average`).
+which keeps the relative accuracy of :math:`\nu` (backward-stable eigenvalues of
+:math:`\Sigma`: about :math:`10^{-16}\,\kappa\,\|\Sigma\|` absolute) for every
+:math:`T`. As :math:`T \to 0`, :math:`\Sigma \to \sum_k f_k G_k` and
+:math:`b \to \bar b`, the speed of the average system (:mod:`pin_env.core.average`).
 
 :mod:`pin_env.core.speed` uses this for every candidate whose total exponent
-:math:`\\sum_k \\|\\tau_k G_k\\|_1` is at most :data:`NEAR_IDENTITY_NORM`, where it is at
+:math:`\sum_k \|\tau_k G_k\|_1` is at most :data:`NEAR_IDENTITY_NORM`, where it is at
 least as accurate as the scaled product (which has an absolute error of a few ulps in
-:math:`\\ln\\rho`, i.e. about :math:`10^{-16}/T` in b); above it :math:`R` is far enough
+:math:`\ln\rho`, i.e. about :math:`10^{-16}/T` in b); above it :math:`R` is far enough
 from :math:`I` for the scaled product, except in stiff cases (a huge gain, a slow dominant
 mode: :func:`stiff`), which are recomputed here when no factor grows by more than
 :math:`e^{2}` (:data:`STIFF_MAX_GROWTH`; decaying modes, however fast, are harmless here).
@@ -66,28 +66,43 @@ STIFF_MAX_GROWTH = 2.0
 
 
 def near_identity(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
-    """Which candidates of ``G`` (C, p, m, m) have :math:`\\sum_k \\|\\tau_k G_k\\|_1` ≤ :data:`NEAR_IDENTITY_NORM`."""
+    r"""Which candidates of ``G`` (C, p, m, m) have :math:`\sum_k \|\tau_k G_k\|_1` ≤ :data:`NEAR_IDENTITY_NORM`.
+
+    Parameters
+    ----------
+    G : numpy.ndarray
+        Generators, shape (C, p, m, m) (a sparse matrix for the sparse path).
+    taus : numpy.ndarray, shape (p,)
+        Segment durations :math:`\tau_k = f_k T`.
+    """
     norms = np.abs(G).sum(axis=2).max(axis=2)  # (C, p): 1-norms of G_k
     return (norms * np.asarray(taus)[None, :]).sum(axis=1) <= NEAR_IDENTITY_NORM
 
 
 def stiff(norm_total: np.ndarray, log_rho: np.ndarray) -> np.ndarray:
-    """Where a scaled-product result ``log_rho`` is too close to 0 for the size of the exponents.
+    r"""Where a scaled-product result ``log_rho`` is too close to 0 for the size of the exponents.
 
-    The scaled product has an absolute error of about :math:`10^{-16}\\sum_k\\|\\tau_k G_k\\|`
-    (times a modest factor) in :math:`\\ln\\rho(R)`: with a huge gain and a slow dominant
-    mode (:math:`|\\ln\\rho(R)| \\ll \\|\\tau G\\|`) that costs relative accuracy although
+    The scaled product has an absolute error of about :math:`10^{-16}\sum_k\|\tau_k G_k\|`
+    (times a modest factor) in :math:`\ln\rho(R)`: with a huge gain and a slow dominant
+    mode (:math:`|\ln\rho(R)| \ll \|\tau G\|`) that costs relative accuracy although
     R is near the identity in the dominant direction. True where ``norm_total`` exceeds
-    :data:`STIFF_RATIO` ``* |log_rho|`` and :math:`|\\ln\\rho| \\le 1`; such candidates are
+    :data:`STIFF_RATIO` ``* |log_rho|`` and :math:`|\ln\rho| \le 1`; such candidates are
     recomputed with :func:`log_rho_near_identity` when no factor can grow much (see
     :func:`pin_env.core.speed` notes).
+
+    Parameters
+    ----------
+    norm_total : numpy.ndarray, shape (C,)
+        :math:`\sum_k \|\tau_k G_k\|_1` per candidate.
+    log_rho : numpy.ndarray, shape (C,)
+        ln ρ(R) per candidate.
     """
     log_rho = np.asarray(log_rho)
     return (np.asarray(norm_total) > STIFF_RATIO * np.abs(log_rho)) & (np.abs(log_rho) <= 1.0)
 
 
 def _scaled_expm1(G: np.ndarray, tau: float, scale: float) -> np.ndarray:
-    """:math:`(e^{\\tau G} - I)/s` for a stack G (C, m, m), s = ``scale``, never forming :math:`e^{\\tau G}`.
+    r""":math:`(e^{\tau G} - I)/s` for a stack G (C, m, m), s = ``scale``, never forming :math:`e^{\tau G}`.
 
     The number of squarings is chosen per matrix (by its own norm), so each slice of the
     result is the same whatever else is in the stack (sharded and batched runs agree bit for bit).
@@ -122,11 +137,11 @@ def _scaled_expm1_squarings(G: np.ndarray, tau: float, scale: float, doublings: 
 
 
 def log_rho_near_identity(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
-    """:math:`\\ln\\rho(e^{\\tau_p G_p} \\cdots e^{\\tau_1 G_1})` through :math:`R - I` (module notes).
+    r""":math:`\ln\rho(e^{\tau_p G_p} \cdots e^{\tau_1 G_1})` through :math:`R - I` (module notes).
 
-    Accurate to about :math:`10^{-16}\\kappa\\|\\bar G\\|/|\\bar b|` relative in
-    :math:`\\ln\\rho(R)/T` however small T is; meant for
-    :math:`\\sum_k\\|\\tau_k G_k\\|_1 \\lesssim 1` (see :func:`near_identity`), where it
+    Accurate to about :math:`10^{-16}\kappa\|\bar G\|/|\bar b|` relative in
+    :math:`\ln\rho(R)/T` however small T is; meant for
+    :math:`\sum_k\|\tau_k G_k\|_1 \lesssim 1` (see :func:`near_identity`), where it
     costs about as much as the exponentials.
 
     Parameters
@@ -134,7 +149,7 @@ def log_rho_near_identity(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
     G : ndarray, shape (C, p, m, m), real or complex
         Generators :math:`G_k` of every candidate.
     taus : ndarray, shape (p,)
-        Dwell times :math:`\\tau_k = f_k T > 0`.
+        Dwell times :math:`\tau_k = f_k T > 0`.
 
     Returns
     -------

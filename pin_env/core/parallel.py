@@ -133,7 +133,7 @@ _controller = None
 
 
 def one_blas_thread():
-    """A context limiting BLAS to one thread (cached threadpoolctl controller).
+    """Return a context limiting BLAS to one thread (cached threadpoolctl controller).
 
     The core's kernels work on many small matrices, where a second BLAS thread only adds
     latency; every in-process kernel call runs inside it.
@@ -153,13 +153,22 @@ def one_blas_thread():
 
 
 def resolve_n_jobs(n_jobs: int | None, work_seconds: float, tasks: int) -> int:
-    """Number of worker processes for ``tasks`` independent tasks.
+    """Choose the number of worker processes for ``tasks`` independent tasks.
 
     ``None``: 1 if ``work_seconds`` (estimated single-core time) is below
     :data:`PARALLEL_MIN_SECONDS` (below :data:`COLD_START_SECONDS` while no worker is
     running), else every available core; ``-1``: every core; ``k >= 1``: k. Never more
     than ``tasks``; 1 where :func:`parallel_allowed` is False (daemonic processes,
     workers).
+
+    Parameters
+    ----------
+    n_jobs : int, optional
+        Worker processes, as in :func:`pin_env.core.speed.sync_speeds`.
+    work_seconds : float
+        Estimated single-core seconds of all tasks.
+    tasks : int
+        Number of independent tasks.
     """
     n_jobs = check_n_jobs(n_jobs)
     if tasks <= 1 or not parallel_allowed():
@@ -328,7 +337,7 @@ _lock = threading.Lock()
 
 
 def running_workers() -> int:
-    """Number of worker processes this process has running (0 before the first parallel call)."""
+    """Count the worker processes this process has running (0 before the first parallel call)."""
     return len(_pool.workers) if _pool is not None and _pool.owner == os.getpid() else 0
 
 
@@ -353,6 +362,17 @@ def map_tasks(
     with one task, or where :func:`parallel_allowed` is False. Any exception while
     waiting (KeyboardInterrupt included) or from a task kills the workers and is
     re-raised; the next call starts new ones.
+
+    Parameters
+    ----------
+    function : callable
+        A module-level function (picklable by reference).
+    args_list : sequence of tuple
+        One tuple of ``function``'s arguments per task.
+    workers : int, optional
+        Worker processes (None or -1: every core).
+    on_done : callable, optional
+        Called with no arguments after each task.
     """
     if workers <= 1 or len(args_list) <= 1 or not parallel_allowed():
         results = []
@@ -412,7 +432,7 @@ def _watch_parent(parent: int) -> None:
 
 
 def worker_main() -> None:
-    """The loop of a worker process: read a task from stdin, write its result to stdout, until EOF.
+    """Return the loop of a worker process: read a task from stdin, write its result to stdout, until EOF.
 
     Started by the pool (not for direct use). Exits when stdin closes or the parent dies;
     ignores SIGINT (the host handles Ctrl-C and kills its workers).
@@ -440,7 +460,7 @@ def worker_main() -> None:
 
 
 def _error_reply(exc: BaseException) -> bytes:
-    """The pickled exception, if it survives the round trip; else a PinEnvError with its text."""
+    """Return the pickled exception, if it survives the round trip; else a PinEnvError with its text."""
     try:
         reply = pickle.dumps((False, exc), protocol=pickle.HIGHEST_PROTOCOL)
         pickle.loads(reply)

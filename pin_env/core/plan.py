@@ -1,7 +1,7 @@
-"""One plan per call: which reduction, which kernel, what chunks and how many processes.
+r"""One plan per call: which reduction, which kernel, what chunks and how many processes.
 
 :func:`plan_for` decides, once for a batch of candidates, everything the evaluation of
-:math:`\\ln\\rho(R)` needs (:func:`pin_env.core.log_rho.log_spectral_radii` runs it):
+:math:`\ln\rho(R)` needs (:func:`pin_env.core.log_rho.log_spectral_radii` runs it):
 
 * the **reduction**: the commuting split of (A, Λ) (:func:`pin_env.core.reduction.commuting_split`:
   N x N problems, one per distinct eigenvalue λ of Λ) or the full Nn x Nn product of the
@@ -76,7 +76,7 @@ KERNELS = ("sparse", "kron2", "rank1", "products")
 class SpeedPlan:
     """The decisions of one call (see the module notes).
 
-    Attributes
+    Parameters
     ----------
     system : SwitchedSystem or SparseSwitchedSystem
         What the kernel works on: the balanced system for the full Nn x Nn product, the
@@ -165,7 +165,7 @@ def plan_for(
     method: str = "auto",
     dense_max: int | None = None,
 ) -> SpeedPlan:
-    """The plan for the candidates ``w`` of ``system`` (see the module notes).
+    """Return the plan for the candidates ``w`` of ``system`` (see the module notes).
 
     Parameters
     ----------

@@ -1,5 +1,6 @@
-"""Single-node candidates of the N x N problem: one shared Padé evaluation per segment and
-rank-13 (Woodbury) updates per candidate.
+"""Single-node candidates of the N x N problem by rank-13 updates.
+
+One shared Padé evaluation per segment and rank-13 (Woodbury) updates per candidate.
 """
 
 from __future__ import annotations
@@ -26,10 +27,10 @@ _PADE13 = np.array(
 
 
 def _hankel_core(phi: np.ndarray, g: np.ndarray, alpha: np.ndarray) -> np.ndarray:
-    """Γ (C, 13, 13) with φ(B - α e e^T) - φ(B) = K_c Γ K_r^T (see :func:`rank1_factors`).
+    r"""Γ (C, 13, 13) with φ(B - α e e^T) - φ(B) = K_c Γ K_r^T (see :func:`rank1_factors`).
 
-    :math:`\\gamma_k = -\\alpha \\sum_{n + k + 1 \\le 13} \\varphi_{n+k+1} g_n` and
-    :math:`\\Gamma_{jl} = \\gamma_{j+l}` (zero for j + l >= 13).
+    :math:`\gamma_k = -\alpha \sum_{n + k + 1 \le 13} \varphi_{n+k+1} g_n` and
+    :math:`\Gamma_{jl} = \gamma_{j+l}` (zero for j + l >= 13).
     """
     D = g.shape[1]
     n, k = np.meshgrid(np.arange(D), np.arange(D), indexing="ij")
@@ -40,7 +41,7 @@ def _hankel_core(phi: np.ndarray, g: np.ndarray, alpha: np.ndarray) -> np.ndarra
 
 
 def rank1_factors(X0: np.ndarray, nodes: np.ndarray, alphas: np.ndarray, squarings: int) -> np.ndarray:
-    """:math:`r_{13}(B_c)^{2^s}` for :math:`B_c = B - \\alpha_c e_{i_c} e_{i_c}^T`, :math:`B = X_0 / 2^s`.
+    r""":math:`r_{13}(B_c)^{2^s}` for :math:`B_c = B - \alpha_c e_{i_c} e_{i_c}^T`, :math:`B = X_0 / 2^s`.
 
     Every candidate differs from the shared base B by one diagonal entry, so for any
     polynomial φ of degree D = 13 (the Padé numerator p and denominator q), with the
@@ -48,12 +49,12 @@ def rank1_factors(X0: np.ndarray, nodes: np.ndarray, alphas: np.ndarray, squarin
 
     .. math::
 
-        \\varphi(B_c) - \\varphi(B) = K_c \\Gamma K_r^T, \\quad
-        K_c = [e, Be, \\dots, B^{12} e], \\; K_r = [e, B^T e, \\dots, (B^T)^{12} e],
-        \\; \\Gamma_{jl} = \\gamma_{j+l},
-        \\; \\gamma_k = -\\alpha \\sum_{d > k} \\varphi_d\\, g_{d-k-1},
+        \varphi(B_c) - \varphi(B) = K_c \Gamma K_r^T, \quad
+        K_c = [e, Be, \dots, B^{12} e], \; K_r = [e, B^T e, \dots, (B^T)^{12} e],
+        \; \Gamma_{jl} = \gamma_{j+l},
+        \; \gamma_k = -\alpha \sum_{d > k} \varphi_d\, g_{d-k-1},
 
-    where :math:`\\sum_n g_n z^{-n} = 1/(1 + \\alpha\\, e^T (zI - B)^{-1} e)`, from the
+    where :math:`\sum_n g_n z^{-n} = 1/(1 + \alpha\, e^T (zI - B)^{-1} e)`, from the
     moments :math:`e^T B^k e`. The Padé approximant :math:`q(B_c)^{-1} p(B_c)` follows from
     the shared :math:`q(B)^{-1}`, :math:`q(B)^{-1} p(B)` by Woodbury's identity with a
     13 x 13 capacitance matrix: O(N^2) per candidate instead of a Padé evaluation, then the
@@ -62,11 +63,13 @@ def rank1_factors(X0: np.ndarray, nodes: np.ndarray, alphas: np.ndarray, squarin
     Parameters
     ----------
     X0 : (N, N)
-        The shifted, unscaled base :math:`\\tau G_0 - \\mu I`.
-    nodes : (C,) int, alphas : (C,)
-        Pinned node and :math:`\\lambda \\tau w` of each candidate (before scaling).
+        The shifted, unscaled base :math:`\tau G_0 - \mu I`.
+    nodes : numpy.ndarray of int, shape (C,)
+        Pinned node of each candidate.
+    alphas : numpy.ndarray, shape (C,)
+        :math:`\lambda \tau w` of each candidate (before scaling).
     squarings : int
-        s, the same for all of them (:math:`\\|B_c\\|_1 \\le \\theta_{13}`).
+        s, the same for all of them (:math:`\|B_c\|_1 \le \theta_{13}`).
     """
     N = X0.shape[0]
     D = 13
@@ -111,7 +114,13 @@ def rank1_factors(X0: np.ndarray, nodes: np.ndarray, alphas: np.ndarray, squarin
 
 
 def single_node_candidates(w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """(node, gain) of each row of ``w`` if every row has at most one nonzero, else None."""
+    """(node, gain) of each row of ``w`` if every row has at most one nonzero, else None.
+
+    Parameters
+    ----------
+    w : numpy.ndarray, shape (C, N)
+        W diagonals, one per candidate.
+    """
     nonzero = np.count_nonzero(w, axis=1)
     if np.any(nonzero > 1):
         return None
@@ -122,10 +131,25 @@ def single_node_candidates(w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | Non
 def log_rho_reduced_rank1(
     system: SwitchedSystem, w: np.ndarray, taus: np.ndarray, lam: complex, nodes: np.ndarray, gains: np.ndarray
 ) -> np.ndarray:
-    """Ln ρ(Q) of the N x N problem :math:`Q = \\prod_k e^{-\\lambda \\tau_k (r L_k + W)}` for single-node W.
+    r"""Ln ρ(Q) of the N x N problem :math:`Q = \prod_k e^{-\lambda \tau_k (r L_k + W)}` for single-node W.
 
     Per segment one shared Padé evaluation and :func:`rank1_factors` per candidate;
     candidates whose segment is "wide" (Gershgorin) use the plain batch instead.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    w : numpy.ndarray, shape (C, N)
+        W diagonals, one per candidate.
+    taus : numpy.ndarray, shape (p,)
+        Segment durations :math:`\tau_k = f_k T`.
+    lam : complex or None
+        The eigenvalue λ of Λ of the reduced problem (None: the full D_k).
+    nodes : sequence of int, optional
+        Candidate nodes (default: all).
+    gains : float or sequence of float
+        The gain grid.
     """
     C, N = w.shape
     factors = np.empty((C, len(taus), N, N), dtype=np.result_type(float, lam))

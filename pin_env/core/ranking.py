@@ -44,12 +44,27 @@ def tie_tolerance(best: object, rtol: float = TIE_RTOL) -> np.ndarray:
 
     Relative in b (equivalently in ln ρ(R) = b T at one period), so it means the same at
     every period: an absolute floor would make every candidate tie once T b is tiny.
+
+    Parameters
+    ----------
+    best : float or array_like
+        The smallest value(s).
+    rtol : float
+        Relative tolerance.
     """
     return rtol * np.abs(np.asarray(best, dtype=float))
 
 
 def argmin_lowest_index(values: np.ndarray, rtol: float = TIE_RTOL) -> int:
-    """Index of the smallest value, ties (within ``rtol`` relative, :func:`tie_tolerance`) to the lowest index."""
+    """Index of the smallest value, ties (within ``rtol`` relative, :func:`tie_tolerance`) to the lowest index.
+
+    Parameters
+    ----------
+    values : array_like
+        The values.
+    rtol : float
+        Relative tolerance.
+    """
     flat = np.asarray(values, dtype=float).ravel()
     best = flat.min()
     return int(np.flatnonzero(flat <= best + tie_tolerance(best, rtol))[0])
@@ -57,9 +72,9 @@ def argmin_lowest_index(values: np.ndarray, rtol: float = TIE_RTOL) -> int:
 
 @dataclass(frozen=True)
 class Ranking:
-    """Speeds of every single-node candidate at one period.
+    r"""Speeds of every single-node candidate at one period.
 
-    Attributes
+    Parameters
     ----------
     period : float
         T.
@@ -68,7 +83,7 @@ class Ranking:
     gains : ndarray, shape (G,)
         Candidate gains.
     log_radius : ndarray, shape (K, G)
-        :math:`\\ln\\rho(R)` for node ``nodes[a]`` pinned with gain ``gains[g]``.
+        :math:`\ln\rho(R)` for node ``nodes[a]`` pinned with gain ``gains[g]``.
     """
 
     period: float
@@ -78,7 +93,7 @@ class Ranking:
 
     @property
     def speeds(self) -> np.ndarray:
-        """b = ln ρ(R)/T, shape (K, G)."""
+        """B = ln ρ(R)/T, shape (K, G)."""
         return self.log_radius / self.period
 
     @property
@@ -106,7 +121,7 @@ class Ranking:
 
     @property
     def best_speed(self) -> float:
-        """b of :attr:`best`."""
+        """B of :attr:`best`."""
         a, g = self.best_index
         return float(self.speeds[a, g])
 
@@ -133,7 +148,7 @@ class Ranking:
         return out
 
     def to_dict(self) -> dict:
-        """The JSON form printed by ``pin-env rank --json``."""
+        """Return the JSON form printed by ``pin-env rank --json``."""
         best = self.best.to_dict()
         best["speed"] = self.best_speed
         return {"period": self.period, "candidates": self.candidates(), "best": best}
@@ -180,6 +195,8 @@ def rank_pinnings(
     shards : int, optional
         Number of tasks with ``backend`` (default: 4 per parallel slot); ``on_done()`` is
         called after each.
+    on_done : callable, optional
+        Called with no arguments after each task.
 
     Returns
     -------
@@ -224,7 +241,7 @@ def rank_pinnings(
 class PinningSetResult:
     """Result of :func:`best_pinning_set`.
 
-    Attributes
+    Parameters
     ----------
     pinning : Pinning
         The best set found.
@@ -252,13 +269,32 @@ def best_pinning_set(
     method: str = "auto",
     dense_max: int | None = None,
 ) -> PinningSetResult:
-    """The k pinned nodes (each with gain ``gain``) that give the smallest b.
+    r"""Return the k pinned nodes (each with gain ``gain``) that give the smallest b.
 
-    If :math:`\\binom{N}{k} \\le` ``max_exact`` every subset is evaluated and the result
+    If :math:`\binom{N}{k} \le` ``max_exact`` every subset is evaluated and the result
     is exact (ties to the lexicographically first subset). Otherwise a greedy search
     adds, k times, the node that most lowers b given the nodes already chosen; that is
     a heuristic with no optimality guarantee (``result.exact`` is False).
     ``n_jobs``, ``method`` and ``dense_max`` are as in :func:`rank_pinnings`.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    period : float
+        Switching period T > 0.
+    k : int
+        Number of pinned nodes, in [1, N].
+    gain : float
+        The pinning gain.
+    max_exact : int
+        Enumerate every k-subset up to this many; beyond it, greedy.
+    n_jobs : int, optional
+        Worker processes, as in :func:`pin_env.core.speed.sync_speeds`.
+    method : {"auto", "dense", "sparse"}
+        Dense or sparse path, as in :func:`pin_env.core.speed.sync_speeds`.
+    dense_max : int, optional
+        Size threshold of "auto".
 
     Examples
     --------
@@ -310,12 +346,35 @@ def optimal_gain(
     method: str = "auto",
     dense_max: int | None = None,
 ) -> tuple[float, float]:
-    """The gain w in [w_min, w_max] minimizing b when ``node`` alone is pinned.
+    """Return the gain w in [w_min, w_max] minimizing b when ``node`` alone is pinned.
 
     b(w) need not be convex or even unimodal, so b is first evaluated on ``grid``
     points (log-spaced if w_min > 0, else linear), then refined by a bounded scalar
     search (Brent) between the neighbours of the best grid point. ``n_jobs`` (for the
     grid), ``method`` and ``dense_max`` are as in :func:`rank_pinnings`.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    node : int
+        The pinned node.
+    period : float
+        Switching period T > 0.
+    w_min : float
+        Smallest gain searched (≥ 0).
+    w_max : float
+        Largest gain searched.
+    grid : int
+        Points of the coarse grid before the bounded refinement (≥ 3).
+    xtol : float
+        Tolerance in w of the refinement.
+    n_jobs : int, optional
+        Worker processes, as in :func:`pin_env.core.speed.sync_speeds`.
+    method : {"auto", "dense", "sparse"}
+        Dense or sparse path, as in :func:`pin_env.core.speed.sync_speeds`.
+    dense_max : int, optional
+        Size threshold of "auto".
 
     Returns
     -------

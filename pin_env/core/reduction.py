@@ -1,5 +1,7 @@
-"""Reductions of the Nn x Nn problem to N x N ones: the commuting split (Proposition 1 and its
-generalisation to commuting, simultaneously diagonalisable or triangularisable A and Λ).
+"""Reductions of the Nn x Nn problem to N x N ones: the commuting split.
+
+Proposition 1 and its generalisation to commuting, simultaneously diagonalisable or
+triangularisable A and Λ.
 
 See the "Reductions to N x N" notes of :mod:`pin_env.core.speed`.
 """
@@ -20,12 +22,19 @@ Groups = list[tuple[complex, float]]
 
 
 def commuting_split(A: np.ndarray, coupling: np.ndarray) -> list[tuple[complex, float]] | None:
-    """Groups :math:`(\\lambda, \\max \\operatorname{Re} a)` of the split, or None if it does not apply.
+    r"""Return the groups :math:`(\lambda, \max \operatorname{Re} a)` of the split, or None if it does not apply.
 
-    :math:`\\Lambda = cI` gives ``[(c, max Re eig(A))]`` exactly. Otherwise A and Λ must
+    :math:`\Lambda = cI` gives ``[(c, max Re eig(A))]`` exactly. Otherwise A and Λ must
     commute (relative commutator <= 1e-14) and be diagonalised by one V with
     cond(V) <= 1e3 (checked on the residuals). One entry per distinct λ, conjugate
     pairs once (they give conjugate products of equal spectral radius).
+
+    Parameters
+    ----------
+    A : numpy.ndarray, shape (n, n)
+        The agent dynamics A.
+    coupling : numpy.ndarray, shape (n, n)
+        The inner coupling Λ.
     """
     n = A.shape[0]
     c = coupling[0, 0]
@@ -73,10 +82,10 @@ def _split_groups(lam: np.ndarray, a: np.ndarray) -> list[tuple[complex, float]]
 
 
 def _triangular_split(A: np.ndarray, coupling: np.ndarray) -> list[tuple[complex, float]] | None:
-    """The split of :func:`commuting_split` from one unitary Schur basis that triangularises both A and Λ.
+    r"""Return the split of :func:`commuting_split` from one unitary Schur basis that triangularises both A and Λ.
 
     Then :math:`D_k` is block upper triangular (component-major) with diagonal blocks
-    :math:`a_{jj} I - \\lambda_{jj}(rL_k + W)`, and the spectrum of R is the union of the
+    :math:`a_{jj} I - \lambda_{jj}(rL_k + W)`, and the spectrum of R is the union of the
     diagonal blocks' spectra: exact, and well-conditioned even where Λ is nearly defective
     (its eigenvectors, which :func:`commuting_split` would use, are not). Tried with the
     Schur vectors of Λ, of A and of a generic combination; None if none triangularises both

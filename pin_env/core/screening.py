@@ -1,4 +1,4 @@
-"""Screening: the best single driver node of a large graph without ranking every node exactly.
+r"""Screening: the best single driver node of a large graph without ranking every node exactly.
 
 An exhaustive ranking costs one exact evaluation of b per node (N of them). Screening
 scores every node with one cheap computation, then evaluates b exactly only for the
@@ -8,25 +8,25 @@ Scores (higher = more promising)
 --------------------------------
 **Directed graphs** (some :math:`L_k` not symmetric): the first-order sensitivity of the
 switched system's Perron root to the gain at the *unpinned* system. For
-:math:`\\Lambda = cI`, :math:`Q(w) = \\prod_k e^{-c\\tau_k(rL_k + W)}` has
-:math:`Q(0)\\mathbf 1 = \\mathbf 1`, :math:`\\rho(Q(0)) = 1`; with the left Perron vector
-:math:`u^T Q(0) = u^T`, :math:`u^T\\mathbf 1 = 1`, and
-:math:`\\tilde u_k^T = u^T F_p \\cdots F_{k+1}`,
+:math:`\Lambda = cI`, :math:`Q(w) = \prod_k e^{-c\tau_k(rL_k + W)}` has
+:math:`Q(0)\mathbf 1 = \mathbf 1`, :math:`\rho(Q(0)) = 1`; with the left Perron vector
+:math:`u^T Q(0) = u^T`, :math:`u^T\mathbf 1 = 1`, and
+:math:`\tilde u_k^T = u^T F_p \cdots F_{k+1}`,
 
 .. math::
 
-    \\frac{\\partial \\rho}{\\partial w_i}\\Big|_{W=0}
-    = -c \\sum_k \\tau_k \\Bigl[\\varphi_1(-c\\tau_k r L_k^T)\\, \\tilde u_k\\Bigr]_i,
-    \\qquad \\varphi_1(X) = \\int_0^1 e^{sX} ds,
+    \frac{\partial \rho}{\partial w_i}\Big|_{W=0}
+    = -c \sum_k \tau_k \Bigl[\varphi_1(-c\tau_k r L_k^T)\, \tilde u_k\Bigr]_i,
+    \qquad \varphi_1(X) = \int_0^1 e^{sX} ds,
 
 computed exactly with sparse products (``phi_1`` by the exponential of an augmented
-matrix); the score is :math:`-\\partial\\rho/\\partial w_i \\ge 0`. Its cost is about
+matrix); the score is :math:`-\partial\rho/\partial w_i \ge 0`. Its cost is about
 that of two exact candidates. A and Λ are ignored when Λ is not cI (then the score is
 a heuristic on the Laplacians alone).
 
-**Undirected graphs** (every :math:`L_k` symmetric): there :math:`u = \\mathbf 1/N` and
+**Undirected graphs** (every :math:`L_k` symmetric): there :math:`u = \mathbf 1/N` and
 the first-order score is :math:`cT/N` for every node, no information. The score is
-:math:`-\\operatorname{diag}(L_{av}^+)_i` (nodes central in the resistance distance of
+:math:`-\operatorname{diag}(L_{av}^+)_i` (nodes central in the resistance distance of
 the average graph first), estimated by Hutchinson's method (``probes`` Rademacher
 vectors, block conjugate gradients with a Jacobi preconditioner), then recomputed
 exactly (one CG solve each) for the ``max(4 * top, 40)`` best-estimated nodes; the
@@ -78,7 +78,7 @@ CG_RTOL = 1e-8
 class Screening:
     """Result of :func:`screen_pinnings`.
 
-    Attributes
+    Parameters
     ----------
     period, gain : float
     kind : str
@@ -109,7 +109,7 @@ class Screening:
 
     @property
     def best_speed(self) -> float:
-        """b of :attr:`best`."""
+        """B of :attr:`best`."""
         return float(self.speeds[self._best_position])
 
     @property

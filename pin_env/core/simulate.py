@@ -1,20 +1,20 @@
-"""Error trajectories e(t) of the pinned, periodically switched system (the paper's Fig. 3).
+r"""Error trajectories e(t) of the pinned, periodically switched system (the paper's Fig. 3).
 
-The error :math:`e = x - c` of every agent against the reference :math:`\\dot c = A c`
+The error :math:`e = x - c` of every agent against the reference :math:`\dot c = A c`
 obeys the piecewise-constant linear system
 
 .. math::
 
-    \\dot e = D_k e, \\qquad D_k = I_N \\otimes A - (r L_k + W) \\otimes \\Lambda
+    \dot e = D_k e, \qquad D_k = I_N \otimes A - (r L_k + W) \otimes \Lambda
 
 while topology k holds, so it is computed *exactly* (up to rounding) by matrix
-exponentials: with :math:`E_k = e^{\\tau_k D_k}` and the monodromy
-:math:`R = E_p \\cdots E_1`, the error at time :math:`t = mT + s`, s in segment k
+exponentials: with :math:`E_k = e^{\tau_k D_k}` and the monodromy
+:math:`R = E_p \cdots E_1`, the error at time :math:`t = mT + s`, s in segment k
 starting at :math:`s_k`, is
 
 .. math::
 
-    e(t) = e^{(s - s_k) D_k}\\, E_{k-1} \\cdots E_1\\, R^m\\, e(0).
+    e(t) = e^{(s - s_k) D_k}\, E_{k-1} \cdots E_1\, R^m\, e(0).
 
 An ODE solver (``method="ode"``, :func:`scipy.integrate.solve_ivp`, restarted at
 every switch) is available as an independent check.
@@ -22,7 +22,7 @@ every switch) is available as an independent check.
 The paper's simulation starts from :math:`x_1(0) = [-2, 5]`, :math:`x_2(0) = [-2, 1]`,
 :math:`x_3(0) = [-4, 1]`, :math:`x_4(0) = [-3, 2]` and :math:`c(0) = [1, 1]`
 (:data:`PAPER_INITIAL_STATES`, :data:`PAPER_REFERENCE_STATE`); they are the default
-for any system with N = 4 agents in :math:`\\mathbb R^2` (the packaged paper examples).
+for any system with N = 4 agents in :math:`\mathbb R^2` (the packaged paper examples).
 """
 
 from __future__ import annotations
@@ -98,7 +98,13 @@ MAX_SAMPLE_BYTES = 2**30
 
 
 def max_samples(system: SwitchedSystem) -> int:
-    """Most sample times :func:`simulate_errors` takes for ``system`` (an (Nn)^2 matrix per sample)."""
+    """Most sample times :func:`simulate_errors` takes for ``system`` (an (Nn)^2 matrix per sample).
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    """
     m = system.num_nodes * system.state_dim
     return max(2, MAX_SAMPLE_BYTES // (8 * (m * m + 2 * m)))
 
@@ -125,7 +131,7 @@ def _check_times(times: object, limit: int | None = None) -> np.ndarray:
 class ErrorTrajectory:
     """Sampled error :math:`e(t)` of one pinning.
 
-    Attributes
+    Parameters
     ----------
     times : ndarray, shape (S,)
     errors : ndarray, shape (S, N, n)
@@ -143,16 +149,22 @@ class ErrorTrajectory:
 
     @property
     def node_norms(self) -> np.ndarray:
-        """:math:`\\|e_i(t)\\|_2` per agent, shape (S, N)."""
+        r""":math:`\|e_i(t)\|_2` per agent, shape (S, N)."""
         return np.linalg.norm(self.errors, axis=2)
 
     @property
     def total_norm(self) -> np.ndarray:
-        """:math:`\\|e(t)\\|_2` of the stacked error, shape (S,)."""
+        r""":math:`\|e(t)\|_2` of the stacked error, shape (S,)."""
         return np.linalg.norm(self.errors.reshape(self.times.size, -1), axis=1)
 
     def decay_rate(self, start_fraction: float = 0.5) -> float:
-        """Late-time decay rate of :math:`\\|e(t)\\|` (see :func:`decay_rate`); ≈ b."""
+        r"""Late-time decay rate of :math:`\|e(t)\|` (see :func:`decay_rate`); ≈ b.
+
+        Parameters
+        ----------
+        start_fraction : float
+            Fraction of the run skipped before the fit.
+        """
         return decay_rate(self.times, self.total_norm, period=self.period, start_fraction=start_fraction)
 
     def to_csv(self) -> str:
@@ -252,7 +264,7 @@ def simulate_errors(
     rtol: float = 1e-10,
     atol: float = 1e-13,
 ) -> ErrorTrajectory:
-    """The error :math:`e(t)` of the pinned switched system at the requested sample times.
+    """Return the error :math:`e(t)` of the pinned switched system at the requested sample times.
 
     Parameters
     ----------
@@ -271,6 +283,10 @@ def simulate_errors(
         ``"expm"`` (default): exact piecewise matrix exponentials. ``"ode"``:
         :func:`scipy.integrate.solve_ivp` (DOP853, ``rtol``/``atol``), restarted at every
         switch; much slower, for cross-checks.
+    rtol : float
+        Relative tolerance.
+    atol : float
+        Absolute tolerance.
 
     Returns
     -------
@@ -322,10 +338,10 @@ def simulate_errors(
 
 
 def decay_rate(times: object, norms: object, period: float | None = None, start_fraction: float = 0.5) -> float:
-    """Least-squares slope of :math:`\\ln\\|e(t)\\|` against t over the late samples.
+    r"""Least-squares slope of :math:`\ln\|e(t)\|` against t over the late samples.
 
     For a trajectory of the switched system this tends to the synchronization speed
-    :math:`b = \\ln\\rho(R)/T` (the paper's Definition 2) as the window moves out.
+    :math:`b = \ln\rho(R)/T` (the paper's Definition 2) as the window moves out.
 
     Parameters
     ----------

@@ -1,42 +1,42 @@
-"""Exact b of a pinning on large sparse graphs, without any dense N n x N n matrix.
+r"""Exact b of a pinning on large sparse graphs, without any dense N n x N n matrix.
 
-The dense path (:mod:`pin_env.core.speed`) forms every :math:`e^{\\tau_k D_k}` and
+The dense path (:mod:`pin_env.core.speed`) forms every :math:`e^{\tau_k D_k}` and
 their product: memory :math:`O((Nn)^2)`, time :math:`O((Nn)^3)` per candidate. For
 large sparse graphs this module computes the same
 
 .. math::
 
-    b = \\ln \\rho(R) / T, \\qquad R = e^{\\tau_p D_p} \\cdots e^{\\tau_1 D_1},
+    b = \ln \rho(R) / T, \qquad R = e^{\tau_p D_p} \cdots e^{\tau_1 D_1},
 
 from products :math:`R v` only: ARPACK (``scipy.sparse.linalg.eigs``, largest
 modulus) on a ``LinearOperator`` that applies the period map segment by segment.
-Each segment applies :math:`e^{\\tau_k G_k} v` for the sparse generator
+Each segment applies :math:`e^{\tau_k G_k} v` for the sparse generator
 :math:`G_k` with series whose parameters are computed once per segment:
 
-* **symmetric segments** (undirected :math:`L_k` and :math:`\\Lambda = cI`, the
-  paper's case): a Chebyshev expansion of :math:`e^{\\tau x}` on an interval that
+* **symmetric segments** (undirected :math:`L_k` and :math:`\Lambda = cI`, the
+  paper's case): a Chebyshev expansion of :math:`e^{\tau x}` on an interval that
   provably contains the spectrum of :math:`G_k = -c(rL_k + W)` (upper end from the
   Gershgorin bound, lower end from a Collatz–Wielandt bound on the signless
-  Laplacian). Its degree grows like :math:`\\sqrt{\\tau \\lambda_{max}}`, which matters
+  Laplacian). Its degree grows like :math:`\sqrt{\tau \lambda_{max}}`, which matters
   on graphs with hubs (Barabási–Albert);
-* **other segments** (directed graphs, general :math:`\\Lambda`): a truncated Taylor
+* **other segments** (directed graphs, general :math:`\Lambda`): a truncated Taylor
   series in s sub-steps with the trace shift, degree and s chosen from the exact
-  norm :math:`\\|G - \\mu I\\|_1` so that the truncation error is at most
-  :math:`2^{-53}\\|v\\|` per sub-step, and early termination when two consecutive
+  norm :math:`\|G - \mu I\|_1` so that the truncation error is at most
+  :math:`2^{-53}\|v\|` per sub-step, and early termination when two consecutive
   terms are below that (Al-Mohy & Higham's scheme without the power-norm estimates).
 
-When :math:`\\Lambda = cI` (or A and Λ commute, see :mod:`pin_env.core.speed`) the
-operator is N x N (Proposition 1); otherwise :math:`G_k = I \\otimes A - (rL_k + W)
-\\otimes \\Lambda` is a sparse Nn x Nn matrix. Every step carries a fixed scalar
+When :math:`\Lambda = cI` (or A and Λ commute, see :mod:`pin_env.core.speed`) the
+operator is N x N (Proposition 1); otherwise :math:`G_k = I \otimes A - (rL_k + W)
+\otimes \Lambda` is a sparse Nn x Nn matrix. Every step carries a fixed scalar
 scale (Gershgorin shift, then a calibration by two power-iteration periods), so
 vectors neither over- nor underflow and :math:`b` stays finite where
-:math:`\\rho(R)` is not a double.
+:math:`\rho(R)` is not a double.
 
 Tolerance
 ---------
 ARPACK stops when the Ritz residual is below ``tol`` (default :data:`SPARSE_TOL` =
 1e-12) relative to the Ritz value; with the series' truncation below
-:math:`2^{-53}` per step, :math:`\\ln \\rho(R)` is then accurate to about
+:math:`2^{-53}` per step, :math:`\ln \rho(R)` is then accurate to about
 ``tol`` times the condition number of the dominant eigenvalue. The documented
 tolerance of the sparse path is **1e-9 relative in b** (or 1e-9 / T absolute when
 :math:`|bT| < 1`); the tests check it against the dense path on random directed and
@@ -45,7 +45,7 @@ undirected instances, where the observed difference is around 1e-12.
 Dense or sparse
 ---------------
 :func:`use_dense` decides ("auto"): the dense path when the matrices it would build
-have size :math:`m \\le` :data:`DENSE_MAX_SIZE` (256; m = N when the problem reduces
+have size :math:`m \le` :data:`DENSE_MAX_SIZE` (256; m = N when the problem reduces
 to N x N, m = Nn otherwise), the sparse path above it, except for dense graphs
 (more than max(5 % of N, 32) nonzeros per row, :data:`DENSE_ROW_FRACTION`), which stay
 on the dense path up to :data:`DENSE_HARD_MAX` = 2048. The default was measured on this
@@ -182,7 +182,7 @@ def _spanning_tree_sparse(adjacency: scipy.sparse.csr_array) -> bool:
 
 
 class SparseSwitchedSystem:
-    """A periodically switched multi-agent system with sparse Laplacians.
+    r"""A periodically switched multi-agent system with sparse Laplacians.
 
     The same model as :class:`pin_env.core.system.SwitchedSystem` (same conventions,
     same validation), stored as ``scipy.sparse`` CSR matrices so graphs of
@@ -194,7 +194,7 @@ class SparseSwitchedSystem:
     ----------
     A : array_like, shape (n, n)
     coupling : array_like, shape (n, n)
-        :math:`\\Lambda`.
+        :math:`\Lambda`.
     r : float
     laplacians : sequence of sparse or dense (N, N) matrices
         Rows sum to 0, off-diagonals ≤ 0.
@@ -331,7 +331,7 @@ class SparseSwitchedSystem:
 
     @classmethod
     def from_system(cls, system: SwitchedSystem) -> SparseSwitchedSystem:
-        """The sparse form of a dense :class:`SwitchedSystem`."""
+        """Return the sparse form of a dense :class:`SwitchedSystem`."""
         return cls(
             system.A,
             system.coupling,
@@ -343,7 +343,7 @@ class SparseSwitchedSystem:
         )
 
     def to_dense(self) -> SwitchedSystem:
-        """The same system as a dense :class:`SwitchedSystem` (N x N Laplacians)."""
+        """Return the same system as a dense :class:`SwitchedSystem` (N x N Laplacians)."""
         return SwitchedSystem(
             self._A,
             self._coupling,
@@ -361,7 +361,7 @@ class SparseSwitchedSystem:
 
     @property
     def coupling(self) -> np.ndarray:
-        """Inner coupling :math:`\\Lambda`, shape (n, n)."""
+        r"""Inner coupling :math:`\Lambda`, shape (n, n)."""
         return self._coupling
 
     @property
@@ -371,7 +371,7 @@ class SparseSwitchedSystem:
 
     @property
     def laplacians(self) -> tuple[scipy.sparse.csr_array, ...]:
-        """:math:`L_1, \\dots, L_p` as CSR matrices (do not modify)."""
+        r""":math:`L_1, \dots, L_p` as CSR matrices (do not modify)."""
         return self._laplacians
 
     @property
@@ -391,23 +391,23 @@ class SparseSwitchedSystem:
 
     @property
     def state_dim(self) -> int:
-        """n."""
+        """N."""
         return self._A.shape[0]
 
     @property
     def num_topologies(self) -> int:
-        """p."""
+        """P."""
         return len(self._laplacians)
 
     @property
     def coupling_scalar(self) -> float | None:
-        """c if :math:`\\Lambda = cI` exactly, else None."""
+        r"""C if :math:`\Lambda = cI` exactly, else None."""
         c = self._coupling[0, 0]
         return float(c) if np.array_equal(self._coupling, c * np.eye(self.state_dim)) else None
 
     @property
     def average_laplacian(self) -> scipy.sparse.csr_array:
-        """:math:`L_{av} = \\sum_k f_k L_k` (CSR)."""
+        r""":math:`L_{av} = \sum_k f_k L_k` (CSR)."""
         total = self._dwell[0] * self._laplacians[0]
         for f, L in zip(self._dwell[1:], self._laplacians[1:], strict=True):
             total = total + f * L
@@ -431,9 +431,11 @@ AnySystem = SwitchedSystem | SparseSwitchedSystem
 
 
 class _SparseData:
-    """Per-system data of the sparse path, computed once: CSR Laplacians, symmetry flags, and
-    λmax bounds of r L_k for symmetric L_k. (Relabelling by reverse Cuthill–McKee was tried:
-    no measurable gain in the products here.)"""
+    """Per-system data of the sparse path, computed once.
+
+    CSR Laplacians, symmetry flags, and λmax bounds of r L_k for symmetric L_k. (Relabelling
+    by reverse Cuthill–McKee was tried: no measurable gain in the products here.)
+    """
 
     def __init__(self, system: AnySystem):
         if isinstance(system, SparseSwitchedSystem):
@@ -449,6 +451,17 @@ class _SparseData:
 
 
 def sparse_data(system: AnySystem) -> _SparseData:
+    """Return the per-system data of the sparse path (cached on a :class:`SparseSwitchedSystem`).
+
+    Parameters
+    ----------
+    system : SparseSwitchedSystem or SwitchedSystem
+        The system.
+
+    Returns
+    -------
+    _SparseData
+    """
     if isinstance(system, SparseSwitchedSystem):
         if system._sparse_cache is None:
             system._sparse_cache = _SparseData(system)
@@ -488,6 +501,17 @@ def use_dense(system: AnySystem, method: str = "auto", dense_max: int | None = N
     max(:data:`DENSE_ROW_FRACTION` N, 32) nonzeros per row on average, where the sparse
     products cost about as much as dense ones) and m <= :data:`DENSE_HARD_MAX`. Above
     :data:`DENSE_HARD_MAX` it is always the sparse path.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    method : {"auto", "dense", "sparse"}
+        Dense or sparse path, as in :func:`pin_env.core.speed.sync_speeds`.
+    dense_max : int, optional
+        Size threshold of "auto".
+    size : int, optional
+        The size m when the caller has it (default: :func:`dense_size`).
     """
     if method not in ("auto", "dense", "sparse"):
         raise ValidationError("method", short_repr(method), '"auto", "dense" or "sparse"')
@@ -509,14 +533,22 @@ _THETAS = taylor_thetas(_SERIES_TOL, _TAYLOR_MAX_DEGREE)
 
 
 def _one_norm(G: scipy.sparse.csr_array) -> float:
-    """max column sum of |G| (no index sorting: works on the unsorted output of a product)."""
+    """Max column sum of |G| (no index sorting: works on the unsorted output of a product)."""
     if not G.nnz:
         return 0.0
     return float(np.bincount(G.indices, weights=np.abs(G.data), minlength=G.shape[1]).max())
 
 
 class TaylorStep:
-    """:math:`e^{h(G - \\mu)} v` by a degree-l Taylor polynomial, repeated s times (s sub-steps)."""
+    r""":math:`e^{h(G - \mu)} v` by a degree-l Taylor polynomial, repeated s times (s sub-steps).
+
+    Parameters
+    ----------
+    G : scipy.sparse.csr_array
+        The (sparse) generator.
+    tau : float
+        The segment duration.
+    """
 
     def __init__(self, G: scipy.sparse.csr_array, tau: float):
         m = G.shape[0]
@@ -548,9 +580,23 @@ class TaylorStep:
         self.matvecs_per_apply = degree * substeps
 
     def sub_steps(self) -> int:
+        """Return s, the number of sub-steps."""
         return self.substeps
 
     def apply_sub(self, v: np.ndarray, j: int) -> np.ndarray:
+        """Apply sub-step ``j`` to ``v``.
+
+        Parameters
+        ----------
+        v : numpy.ndarray
+            The vector(s).
+        j : int
+            The sub-step, in [0, s).
+
+        Returns
+        -------
+        numpy.ndarray
+        """
         x = v.copy()
         term = v
         previous = np.inf
@@ -570,7 +616,7 @@ class TaylorStep:
 
 
 class _ChebyshevStep:
-    """:math:`e^{\\tau (G - hi)} v` for symmetric G with spectrum in [lo, hi], by Chebyshev's series."""
+    r""":math:`e^{\tau (G - hi)} v` for symmetric G with spectrum in [lo, hi], by Chebyshev's series."""
 
     def __init__(self, G: scipy.sparse.csr_array, tau: float, lo: float, hi: float):
         m = G.shape[0]
@@ -630,7 +676,7 @@ def _gershgorin_upper(G: scipy.sparse.csr_array) -> float:
 
 
 def _symmetric_lmin_bound(M: scipy.sparse.csr_array) -> float:
-    """A lower bound of λmin(M) for symmetric M: the smallest Lanczos Ritz value minus its residual.
+    """Return a lower bound of λmin(M) for symmetric M: the smallest Lanczos Ritz value minus its residual.
 
     (The Ritz value is ≥ λmin and within its residual of an eigenvalue; taken as a bound of
     λmin, which holds when Lanczos found the smallest one. Exact for m <= 64.)
@@ -650,7 +696,7 @@ def _symmetric_lmin_bound(M: scipy.sparse.csr_array) -> float:
 
 
 def _symmetric_lmax_bound(L: scipy.sparse.csr_array) -> float:
-    """A rigorous, nearly tight upper bound of λmax(L) for a symmetric Laplacian L (weights ≥ 0).
+    """Return a rigorous, nearly tight upper bound of λmax(L) for a symmetric Laplacian L (weights ≥ 0).
 
     λmax(L) ≤ ρ(|L|) (|L| = D + Adj dominates L entrywise in modulus) ≤ max_i (|L| x)_i / x_i
     for every x > 0 (Collatz–Wielandt), with x an approximate Perron vector of |L| from a few
@@ -717,7 +763,7 @@ class _PeriodMap:
 
     @property
     def log_scale(self) -> float:
-        """ln ρ(R) = this + ln ρ(scaled map) (phases of complex shifts do not change moduli)."""
+        """Ln ρ(R) = this + ln ρ(scaled map) (phases of complex shifts do not change moduli)."""
         return float(sum(step.base_log - step.step_log_scales.sum() for step in self.steps))
 
     def apply(self, v: np.ndarray) -> np.ndarray:
@@ -832,7 +878,7 @@ def _check_tol(tol: object) -> float:
 
 
 def _log_rho_one(system: AnySystem, w: np.ndarray, period: float, tol: float, groups: Groups | None) -> float:
-    """ln ρ(R) of one W diagonal ``w`` (N,) by the sparse path (``groups``: the commuting split)."""
+    """Ln ρ(R) of one W diagonal ``w`` (N,) by the sparse path (``groups``: the commuting split)."""
     problems = [(None, 0.0)] if groups is None else [(lam, period * alpha) for lam, alpha in groups]
     best = -np.inf
     for lam, offset in problems:
@@ -848,14 +894,16 @@ def _log_rho_one(system: AnySystem, w: np.ndarray, period: float, tol: float, gr
 
 
 def _log_rho_rows(system: AnySystem, w: np.ndarray, period: float, tol: float, groups: Groups | None) -> np.ndarray:
-    """ln ρ(R) for each row of ``w`` (C, N), serially, with one BLAS thread (the vector
-    operations here are too small for a second thread, which only adds latency)."""
+    """Compute ln ρ(R) for each row of ``w`` (C, N), serially, with one BLAS thread.
+
+    The vector operations here are too small for a second thread, which only adds latency.
+    """
     with one_blas_thread():
         return np.array([_log_rho_one(system, row, period, tol, groups) for row in w])
 
 
 def _check_exponent_range_sparse(system: AnySystem, w: np.ndarray, period: float) -> None:
-    """The dense path's range check (:func:`pin_env.core.generators.check_exponent_bound`) on sparse data."""
+    """Return the dense path's range check (:func:`pin_env.core.generators.check_exponent_bound`) on sparse data."""
     laps = sparse_data(system).laplacians
     lap = np.array([np.abs(L.data).max() if L.nnz else 0.0 for L in laps])
     gen = np.abs(system.A).max() + np.abs(system.coupling).max() * (system.r * lap + (w.max() if w.size else 0.0))
@@ -870,7 +918,7 @@ def sparse_log_rho_batch(
     n_jobs: int | None = None,
     groups: Groups | None | str = "compute",
 ) -> np.ndarray:
-    """ln ρ(R) for each row of ``w`` (C, N) by the sparse path; over worker processes when that pays.
+    """Ln ρ(R) for each row of ``w`` (C, N) by the sparse path; over worker processes when that pays.
 
     ``n_jobs=None``: the first candidate is timed and the rest run in parallel if they
     would take more than :func:`pin_env.core.parallel.resolve_n_jobs` allows serially.
@@ -918,7 +966,7 @@ def sparse_log_rho_batch(
 def sparse_log_spectral_radius(
     system: AnySystem, pinning: Pinning | None, period: object, tol: float = SPARSE_TOL
 ) -> float:
-    """:math:`\\ln \\rho(R)` by the sparse path (ARPACK on the period map), finite.
+    r""":math:`\ln \rho(R)` by the sparse path (ARPACK on the period map), finite.
 
     Parameters
     ----------
@@ -943,7 +991,19 @@ def sparse_log_spectral_radius(
 
 
 def sparse_sync_speed(system: AnySystem, pinning: Pinning | None, period: object, tol: float = SPARSE_TOL) -> float:
-    """Synchronization speed :math:`b = \\ln\\rho(R)/T` by the sparse path."""
+    r"""Compute the synchronization speed :math:`b = \ln\rho(R)/T` by the sparse path.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    pinning : Pinning or None
+        Pinned nodes and gains; None is the unpinned system.
+    period : float
+        Switching period T > 0.
+    tol : float
+        ARPACK's relative tolerance (see :mod:`pin_env.core.sparse`).
+    """
     T = check_period(period)
     return sparse_log_spectral_radius(system, pinning, T, tol) / T
 
@@ -951,11 +1011,24 @@ def sparse_sync_speed(system: AnySystem, pinning: Pinning | None, period: object
 def sparse_sync_speeds(
     system: AnySystem, pinnings: object, period: object, tol: float = SPARSE_TOL, n_jobs: int | None = None
 ) -> np.ndarray:
-    """b for many pinnings (a Pinning, a list, or W diagonals (C, N)) by the sparse path.
+    """B for many pinnings (a Pinning, a list, or W diagonals (C, N)) by the sparse path.
 
     Candidates run over worker processes when the first one shows the rest would take
     longer than :data:`pin_env.core.parallel.PARALLEL_MIN_SECONDS` (``n_jobs`` as in
     :func:`pin_env.core.speed.sync_speeds`).
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    pinnings : Pinning, list of Pinning or array_like of shape (C, N)
+        The candidates.
+    period : float
+        Switching period T > 0.
+    tol : float
+        ARPACK's relative tolerance (see :mod:`pin_env.core.sparse`).
+    n_jobs : int, optional
+        Worker processes, as in :func:`pin_env.core.speed.sync_speeds`.
     """
     T = check_period(period)
     w = gain_matrix(system, pinnings)

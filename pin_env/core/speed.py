@@ -1,94 +1,94 @@
-"""Exact synchronization speed of a periodically switched system (Theorem 1).
+r"""Exact synchronization speed of a periodically switched system (Theorem 1).
 
 For a pinning :math:`W` the error dynamics hold the segment matrix
 
 .. math::
 
-    D_k = I_N \\otimes A - (r L_k + W) \\otimes \\Lambda \\qquad (Nn \\times Nn)
+    D_k = I_N \otimes A - (r L_k + W) \otimes \Lambda \qquad (Nn \times Nn)
 
-for the time :math:`\\tau_k = f_k T` in every period :math:`T`. The one-period
+for the time :math:`\tau_k = f_k T` in every period :math:`T`. The one-period
 transition (monodromy) matrix is the *ordered product*
 
 .. math::
 
-    R = e^{\\tau_p D_p} \\cdots e^{\\tau_2 D_2} e^{\\tau_1 D_1}
+    R = e^{\tau_p D_p} \cdots e^{\tau_2 D_2} e^{\tau_1 D_1}
 
 (the paper's eq. (3) writes it as an integral; it is this product). The system
-synchronizes iff :math:`\\rho(R) < 1` (Theorem 1) and its synchronization speed is
+synchronizes iff :math:`\rho(R) < 1` (Theorem 1) and its synchronization speed is
 
 .. math::
 
-    b = \\ln \\rho(R) / T ,
+    b = \ln \rho(R) / T ,
 
 smaller (more negative) being faster.
 
 Numerics
 --------
-:math:`\\rho(R)` under- or overflows double precision long before :math:`b` stops
+:math:`\rho(R)` under- or overflows double precision long before :math:`b` stops
 being well defined (``b*T = -2000`` is a fine answer, ``exp(-2000)`` is not a
 double). Every factor is therefore shifted by a scalar :math:`s_k`,
-:math:`F_k = e^{\\tau_k (D_k - s_k I)}`, scaled to max-abs entry 1 (factor
+:math:`F_k = e^{\tau_k (D_k - s_k I)}`, scaled to max-abs entry 1 (factor
 :math:`c_k`), the product is renormalised after every multiplication (factors
 :math:`d_j`), and
 
 .. math::
 
-    \\ln \\rho(R) = \\sum_k \\tau_k \\operatorname{Re} s_k + \\sum_k \\ln c_k + \\sum_j \\ln d_j
-    + \\ln \\rho(\\textstyle\\prod_k F_k / (c\\,d)),
+    \ln \rho(R) = \sum_k \tau_k \operatorname{Re} s_k + \sum_k \ln c_k + \sum_j \ln d_j
+    + \ln \rho(\textstyle\prod_k F_k / (c\,d)),
 
 which is exact because scalar shifts commute with everything. :math:`s_k` is the mean
 of the diagonal of :math:`D_k` (Higham's trace shift: it lowers the norm the scaling and
 squaring of ``scipy.linalg.expm`` sees, so it needs fewer squarings) when the Gershgorin
-interval of the real parts of the eigenvalues of :math:`\\tau_k D_k` is narrow
+interval of the real parts of the eigenvalues of :math:`\tau_k D_k` is narrow
 (width <= 600, so no mode of :math:`F_k` under- or overflows), and
-:math:`\\max \\operatorname{Re} \\lambda(D_k)` otherwise. No eigendecomposition of
+:math:`\max \operatorname{Re} \lambda(D_k)` otherwise. No eigendecomposition of
 :math:`D_k` is reused across periods: the :math:`D_k` are often nearly defective and
 that shortcut is badly wrong.
 
-Small periods: when :math:`\\sum_k \\|f_k T D_k\\|_1 \\le 1` the product is close to the
+Small periods: when :math:`\sum_k \|f_k T D_k\|_1 \le 1` the product is close to the
 identity and forming it would cost about :math:`10^{-16}/T` of relative accuracy in b;
 such candidates go through :func:`pin_env.core.near_identity.log_rho_near_identity`
 (:math:`R - I` formed directly, ``log1p`` of its eigenvalues), which keeps b accurate
 to about 1e-14 relative down to :data:`~pin_env.checks.MIN_PERIOD` and tends to the average system's
-:math:`\\bar b` as :math:`T \\to 0`. Periods below :data:`~pin_env.checks.MIN_PERIOD` are refused.
+:math:`\bar b` as :math:`T \to 0`. Periods below :data:`~pin_env.checks.MIN_PERIOD` are refused.
 
 The dominant eigenvalue of the (renormalised) product :math:`P` is found by repeated
 squaring, :math:`Z = P^{2^j}` (renormalised), until :math:`Z` has numerical rank below
 8; a Rayleigh–Ritz step with :math:`P` itself on the range of :math:`Z` then gives the
 eigenvalue of largest modulus, accepted only with a certificate (relative residual of
 the Ritz pair below 1e-12 and every eigenvalue outside the subspace provably smaller,
-from :math:`\\|Z - QQ^T Z\\|` and the growth of :math:`\\|P^{2^j}\\|`). Products that
+from :math:`\|Z - QQ^T Z\|` and the growth of :math:`\|P^{2^j}\|`). Products that
 fail the certificate (clusters of more than 7 eigenvalues of equal modulus, tiny gaps)
 fall back to ``numpy.linalg.eigvals``. This is 2–4x cheaper than ``eigvals`` for
-N n >= 64 and agrees with it to about 1e-13 in :math:`\\ln\\rho`.
+N n >= 64 and agrees with it to about 1e-13 in :math:`\ln\rho`.
 
 Reductions to N x N
 -------------------
-Proposition 1 fast path: when :math:`\\Lambda = c I` (the paper's case is c = 1),
+Proposition 1 fast path: when :math:`\Lambda = c I` (the paper's case is c = 1),
 
 .. math::
 
-    e^{\\tau D_k} = e^{-c\\tau (r L_k + W)} \\otimes e^{\\tau A}, \\quad
-    b = \\ln \\rho(Q)/T + \\max \\operatorname{Re} \\lambda(A), \\quad
-    Q = \\prod_k e^{-c f_k T (r L_k + W)},
+    e^{\tau D_k} = e^{-c\tau (r L_k + W)} \otimes e^{\tau A}, \quad
+    b = \ln \rho(Q)/T + \max \operatorname{Re} \lambda(A), \quad
+    Q = \prod_k e^{-c f_k T (r L_k + W)},
 
 computed on N x N matrices instead of Nn x Nn. :math:`A` shifts every b by the same
 amount (the paper's proof writes this as a product and a scaling; it is an additive
 shift), so it never changes the ranking.
 
-More generally, when :math:`A\\Lambda = \\Lambda A` and both are diagonalised by one
-well-conditioned :math:`V` (:math:`V^{-1} A V = \\operatorname{diag}(a_j)`,
-:math:`V^{-1} \\Lambda V = \\operatorname{diag}(\\lambda_j)`), :math:`D_k` is similar to
-the direct sum of the N x N matrices :math:`a_j I - \\lambda_j (r L_k + W)`, and
+More generally, when :math:`A\Lambda = \Lambda A` and both are diagonalised by one
+well-conditioned :math:`V` (:math:`V^{-1} A V = \operatorname{diag}(a_j)`,
+:math:`V^{-1} \Lambda V = \operatorname{diag}(\lambda_j)`), :math:`D_k` is similar to
+the direct sum of the N x N matrices :math:`a_j I - \lambda_j (r L_k + W)`, and
 
 .. math::
 
-    \\ln\\rho(R) = \\max_j \\bigl[T \\operatorname{Re} a_j
-    + \\ln\\rho\\bigl(\\textstyle\\prod_k e^{-\\lambda_j \\tau_k (r L_k + W)}\\bigr)\\bigr],
+    \ln\rho(R) = \max_j \bigl[T \operatorname{Re} a_j
+    + \ln\rho\bigl(\textstyle\prod_k e^{-\lambda_j \tau_k (r L_k + W)}\bigr)\bigr],
 
-one (possibly complex) N x N problem per distinct :math:`\\lambda_j` (a conjugate pair
+one (possibly complex) N x N problem per distinct :math:`\lambda_j` (a conjugate pair
 counts once). This is used when the commutator is below 1e-14 relative and
-:math:`\\operatorname{cond}(V) \\le 10^3`. Otherwise, if one unitary Schur basis
+:math:`\operatorname{cond}(V) \le 10^3`. Otherwise, if one unitary Schur basis
 triangularises both A and Λ (commuting but nearly defective, or both triangular), the
 same formula holds with the diagonals of the triangular forms (D_k is then block
 triangular and the spectrum of R is the union of the diagonal blocks'); this is exact and
@@ -99,13 +99,13 @@ similarity on the n-dimensional factor that removes most of a strongly non-norma
 non-normality).
 
 For n = 2 and a Λ that does not commute with A the product stays 2N x 2N, but each
-factor :math:`e^{\\tau D_k}` is computed from N x N products only: in component-major
-order every block :math:`A_{ab} I - \\Lambda_{ab} M` of :math:`D_k` is a polynomial in
+factor :math:`e^{\tau D_k}` is computed from N x N products only: in component-major
+order every block :math:`A_{ab} I - \Lambda_{ab} M` of :math:`D_k` is a polynomial in
 :math:`M = rL_k + W`, so :math:`D_k` is a 2 x 2 matrix over a commutative algebra and
 :math:`e^{X} = f(M) + g(M) X` (Cayley–Hamilton there); f and g come from a Taylor
 polynomial (Paterson–Stockmeyer) and scaling and squaring in that representation (see
 :func:`pin_env.core.kron2.kron2_factor`). It agrees with ``scipy.linalg.expm`` to about 1e-12 in b; segments
-with a Gershgorin width of :math:`\\operatorname{Re}\\lambda(\\tau_k D_k)` above 100,
+with a Gershgorin width of :math:`\operatorname{Re}\lambda(\tau_k D_k)` above 100,
 where the representation cancels badly, use ``scipy.linalg.expm``.
 
 Parallelism
@@ -150,7 +150,7 @@ __all__ = [
 
 
 def segment_matrices(system: SwitchedSystem, pinning: Pinning | None = None) -> np.ndarray:
-    """The segment matrices :math:`D_k = I_N \\otimes A - (r L_k + W) \\otimes \\Lambda`.
+    r"""Return the segment matrices :math:`D_k = I_N \otimes A - (r L_k + W) \otimes \Lambda`.
 
     Parameters
     ----------
@@ -182,7 +182,7 @@ def sync_speeds(
     method: str = "auto",
     dense_max: int | None = None,
 ) -> np.ndarray:
-    """Synchronization speeds :math:`b = \\ln\\rho(R)/T` of many pinnings at once.
+    r"""Compute the synchronization speeds :math:`b = \ln\rho(R)/T` of many pinnings at once.
 
     Parameters
     ----------
@@ -223,7 +223,7 @@ def sync_speeds(
 def log_spectral_radius(
     system: SwitchedSystem, pinning: Pinning | None, period: object, method: str = "auto", dense_max: int | None = None
 ) -> float:
-    """:math:`\\ln \\rho(R)` of the monodromy matrix, finite even where ρ(R) is not a double.
+    r""":math:`\ln \rho(R)` of the monodromy matrix, finite even where ρ(R) is not a double.
 
     Parameters
     ----------
@@ -246,7 +246,7 @@ def log_spectral_radius(
 def sync_speed(
     system: SwitchedSystem, pinning: Pinning | None, period: object, method: str = "auto", dense_max: int | None = None
 ) -> float:
-    """Synchronization speed :math:`b = \\ln \\rho(R) / T` (smaller is faster; b < 0 synchronizes).
+    r"""Compute the synchronization speed :math:`b = \ln \rho(R) / T` (smaller is faster; b < 0 synchronizes).
 
     Parameters
     ----------
@@ -275,17 +275,36 @@ def sync_speed(
 
 
 def spectral_radius(system: SwitchedSystem, pinning: Pinning | None, period: object) -> float:
-    """:math:`\\rho(R)`; 0.0 or inf only where it truly under- or overflows a double."""
+    r""":math:`\rho(R)`; 0.0 or inf only where it truly under- or overflows a double.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    pinning : Pinning or None
+        Pinned nodes and gains; None is the unpinned system.
+    period : float
+        Switching period T > 0.
+    """
     with np.errstate(over="ignore", under="ignore"):
         return float(np.exp(log_spectral_radius(system, pinning, period)))
 
 
 def monodromy(system: SwitchedSystem, pinning: Pinning | None, period: object) -> np.ndarray:
-    """The monodromy matrix :math:`R = e^{f_p T D_p} \\cdots e^{f_1 T D_1}`, shape (Nn, Nn).
+    r"""Return the monodromy matrix :math:`R = e^{f_p T D_p} \cdots e^{f_1 T D_1}`, shape (Nn, Nn).
 
     The plain ordered product, with no rescaling: its entries may under- or overflow
     for extreme periods or gains. Use :func:`log_spectral_radius` or
     :func:`sync_speed` for the speed.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    pinning : Pinning or None
+        Pinned nodes and gains; None is the unpinned system.
+    period : float
+        Switching period T > 0.
 
     Examples
     --------

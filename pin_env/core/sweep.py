@@ -1,7 +1,7 @@
-"""Speed against period: b_i(T) for every candidate on a grid of periods.
+r"""Speed against period: b_i(T) for every candidate on a grid of periods.
 
 The analog of the paper's Figs 2 and 4. Every (period, candidate) pair is one
-ordered product :math:`R = e^{f_p T D_p} \\cdots e^{f_1 T D_1}`; since
+ordered product :math:`R = e^{f_p T D_p} \cdots e^{f_1 T D_1}`; since
 :math:`e^{f_k T D_k} = e^{f_k (T D_k)}`, the whole grid is one batch of the core's
 robust product kernel (:mod:`pin_env.core.speed`) with generators :math:`T D_k`
 and times :math:`f_k`, so a sweep costs a few batched ``expm`` calls, not one call
@@ -39,7 +39,15 @@ MAX_PERIODS = 100_000
 
 
 def check_periods(periods: object, field: str = "periods") -> np.ndarray:
-    """Validate a 1-D, non-empty array of at most :data:`MAX_PERIODS` periods T > 0."""
+    """Validate a 1-D, non-empty array of at most :data:`MAX_PERIODS` periods T > 0.
+
+    Parameters
+    ----------
+    periods : array_like
+        The periods.
+    field : str
+        The field named in error messages.
+    """
     try:
         arr = np.atleast_1d(np.asarray(periods, dtype=float))
     except (TypeError, ValueError, OverflowError):
@@ -56,6 +64,17 @@ def check_periods(periods: object, field: str = "periods") -> np.ndarray:
 
 def period_grid(start: float, stop: float, count: int, log: bool = False) -> np.ndarray:
     """``count`` periods from ``start`` to ``stop`` (both included), linear or log-spaced.
+
+    Parameters
+    ----------
+    start : float
+        First period (> 0).
+    stop : float
+        Last period (≥ start).
+    count : int
+        Number of items.
+    log : bool
+        Log-spaced (default: linear).
 
     Examples
     --------
@@ -76,7 +95,7 @@ def period_grid(start: float, stop: float, count: int, log: bool = False) -> np.
 
 
 def log_radius_grid(system: SwitchedSystem, w: np.ndarray, periods: np.ndarray) -> np.ndarray:
-    """:math:`\\ln\\rho(R)` for every period and candidate W diagonal, batched.
+    r""":math:`\ln\rho(R)` for every period and candidate W diagonal, batched.
 
     Parameters
     ----------
@@ -100,15 +119,15 @@ def log_radius_grid(system: SwitchedSystem, w: np.ndarray, periods: np.ndarray) 
 
 @dataclass(frozen=True)
 class SpeedSweep:
-    """b of every single-node candidate on a grid of periods.
+    r"""b of every single-node candidate on a grid of periods.
 
-    Attributes
+    Parameters
     ----------
     periods : ndarray, shape (M,)
     nodes : ndarray of int, shape (K,)
     gains : ndarray, shape (G,)
     log_radius : ndarray, shape (M, K, G)
-        :math:`\\ln\\rho(R)` at ``periods[t]`` with node ``nodes[a]`` pinned at gain ``gains[g]``.
+        :math:`\ln\rho(R)` at ``periods[t]`` with node ``nodes[a]`` pinned at gain ``gains[g]``.
     """
 
     periods: np.ndarray
@@ -118,7 +137,7 @@ class SpeedSweep:
 
     @property
     def speeds(self) -> np.ndarray:
-        """b = ln ρ(R)/T, shape (M, K, G)."""
+        """B = ln ρ(R)/T, shape (M, K, G)."""
         return self.log_radius / self.periods[:, None, None]
 
     def best_indices(self) -> np.ndarray:
@@ -129,7 +148,7 @@ class SpeedSweep:
         return np.stack(np.divmod(k, self.gains.size), axis=1)
 
     def best(self) -> list[Pinning]:
-        """The best single-node pinning at each period."""
+        """Return the best single-node pinning at each period."""
         return [Pinning.single(int(self.nodes[a]), float(self.gains[g])) for a, g in self.best_indices()]
 
     def labels(self) -> list[str]:
@@ -179,6 +198,10 @@ def speed_sweep(
         Shard the periods as tasks of this :mod:`pin_env.core.backends` backend (default:
         in this process); ``shards`` tasks (default: 4 per parallel slot), ``on_done()``
         after each. The speeds are bit-for-bit the same.
+    shards : int, optional
+        Number of tasks (default: 4 per parallel slot of the backend).
+    on_done : callable, optional
+        Called with no arguments after each task.
 
     Returns
     -------

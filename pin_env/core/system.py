@@ -1,12 +1,12 @@
-"""The model: a periodically switched multi-agent system and a pinning.
+r"""The model: a periodically switched multi-agent system and a pinning.
 
 A :class:`SwitchedSystem` holds the data of the paper's error dynamics
 
 .. math::
 
-    \\dot e = \\bigl(I_N \\otimes A - (r L(t) + W) \\otimes \\Lambda\\bigr)\\, e,
+    \dot e = \bigl(I_N \otimes A - (r L(t) + W) \otimes \Lambda\bigr)\, e,
 
-where :math:`L(t)` cycles through the Laplacians :math:`L_1, \\dots, L_p`, topology
+where :math:`L(t)` cycles through the Laplacians :math:`L_1, \dots, L_p`, topology
 :math:`k` holding for the fraction :math:`f_k` of every period :math:`T`. A
 :class:`Pinning` holds :math:`W`: which nodes are pinned and with what gains.
 
@@ -14,7 +14,7 @@ Conventions (used everywhere in pin_env):
 
 * nodes are numbered from 0 (the paper numbers them from 1);
 * ``adjacency[k][i, j] > 0`` means node *i* listens to node *j* (information flows
-  j → i), and :math:`L_k = \\operatorname{diag}(\\text{row sums}) - \\text{Adj}_k`, so
+  j → i), and :math:`L_k = \operatorname{diag}(\text{row sums}) - \text{Adj}_k`, so
   every row of :math:`L_k` sums to 0 and its off-diagonal entries are ≤ 0;
 * within a period the topologies hold in list order.
 """
@@ -65,6 +65,15 @@ def check_number_leaves(value: object, field: str, max_depth: int = _MAX_NESTING
     ``value`` is a number, a numeric numpy array or (nested up to ``max_depth``) lists and
     tuples of them. Booleans, strings (also numeric ones like ``"1.0"``), dicts and None are
     refused, which ``numpy.array(value, dtype=float)`` would silently convert or misread.
+
+    Parameters
+    ----------
+    value : object
+        The value to check.
+    field : str
+        The field named in error messages.
+    max_depth : int
+        Deepest nesting of lists accepted.
     """
     stack = [(value, 0)]
     while stack:
@@ -116,7 +125,7 @@ def as_real_matrix(value: object, field: str, shape: tuple[int, int] | None = No
 
 
 def laplacian_from_adjacency(adjacency: object, field: str = "adjacency") -> np.ndarray:
-    """Laplacian :math:`L = \\operatorname{diag}(\\text{Adj}\\,\\mathbf 1) - \\text{Adj}`.
+    r"""Laplacian :math:`L = \operatorname{diag}(\text{Adj}\,\mathbf 1) - \text{Adj}`.
 
     Parameters
     ----------
@@ -172,6 +181,11 @@ def has_spanning_tree(adjacency: object) -> bool:
     has exactly one source component (the paper's Assumption 1, applied to
     :math:`L_{av}`).
 
+    Parameters
+    ----------
+    adjacency : array_like, shape (N, N)
+        Adjacency weights; ``adjacency[i, j] > 0`` means i listens to j.
+
     Examples
     --------
     >>> has_spanning_tree([[0, 0], [1, 0]])
@@ -197,7 +211,7 @@ def has_spanning_tree(adjacency: object) -> bool:
 
 @dataclass(frozen=True)
 class Pinning:
-    """Pinned nodes and their gains: :math:`W = \\operatorname{diag}(w)`.
+    r"""Pinned nodes and their gains: :math:`W = \operatorname{diag}(w)`.
 
     Parameters
     ----------
@@ -238,11 +252,17 @@ class Pinning:
 
     @classmethod
     def none(cls) -> Pinning:
-        """The unpinned system (W = 0)."""
+        """Return the unpinned system (W = 0)."""
         return cls((), ())
 
     def gain_vector(self, num_nodes: int) -> np.ndarray:
-        """The diagonal of :math:`W`, shape ``(num_nodes,)``."""
+        """Return the diagonal of :math:`W`, shape ``(num_nodes,)``.
+
+        Parameters
+        ----------
+        num_nodes : int
+            N, the number of nodes.
+        """
         w = np.zeros(num_nodes)
         for node, gain in zip(self.nodes, self.gains):
             if node >= num_nodes:
@@ -256,22 +276,25 @@ class Pinning:
 
 
 class SwitchedSystem:
-    """A periodically switched multi-agent system (the paper's eq. (2) without W).
+    r"""A periodically switched multi-agent system (the paper's eq. (2) without W).
 
     Parameters
     ----------
     A : array_like, shape (n, n)
         Node dynamics :math:`A`.
     coupling : array_like, shape (n, n)
-        Inner coupling matrix :math:`\\Lambda`.
+        Inner coupling matrix :math:`\Lambda`.
     r : float
         Coupling strength :math:`r > 0`.
     laplacians : sequence of array_like, each (N, N)
-        :math:`L_1, \\dots, L_p` in switching order: rows sum to 0, off-diagonals ≤ 0.
+        :math:`L_1, \dots, L_p` in switching order: rows sum to 0, off-diagonals ≤ 0.
     dwell : sequence of float, optional
         Fractions :math:`f_k > 0` of the period, summing to 1. Default: equal.
     name : str, optional
         A label.
+    check_assumption : bool
+        Warn (:class:`~pin_env.errors.AssumptionWarning`) when the average graph has no directed
+        spanning tree (the paper's Assumption 1).
 
     Raises
     ------
@@ -442,7 +465,7 @@ class SwitchedSystem:
 
     @property
     def coupling(self) -> np.ndarray:
-        """Inner coupling :math:`\\Lambda`, shape (n, n) (read-only)."""
+        r"""Inner coupling :math:`\Lambda`, shape (n, n) (read-only)."""
         return self._coupling
 
     @property
@@ -452,7 +475,7 @@ class SwitchedSystem:
 
     @property
     def laplacians(self) -> np.ndarray:
-        """:math:`L_1, \\dots, L_p`, shape (p, N, N) (read-only)."""
+        r""":math:`L_1, \dots, L_p`, shape (p, N, N) (read-only)."""
         return self._laplacians
 
     @property
@@ -485,12 +508,12 @@ class SwitchedSystem:
 
     @property
     def average_laplacian(self) -> np.ndarray:
-        """:math:`L_{av} = \\sum_k f_k L_k`, shape (N, N)."""
+        r""":math:`L_{av} = \sum_k f_k L_k`, shape (N, N)."""
         return np.tensordot(self._dwell, self._laplacians, axes=1)
 
     @property
     def coupling_scalar(self) -> float | None:
-        """c if :math:`\\Lambda = c I` exactly (Proposition 1's case is c = 1), else None."""
+        r"""C if :math:`\Lambda = c I` exactly (Proposition 1's case is c = 1), else None."""
         c = self._coupling[0, 0]
         if np.array_equal(self._coupling, c * np.eye(self.state_dim)):
             return float(c)
@@ -501,9 +524,14 @@ class SwitchedSystem:
         return has_spanning_tree(-self.average_laplacian)
 
     def relabeled(self, perm: Sequence[int]) -> SwitchedSystem:
-        """The same system with node ``perm[i]`` renamed to ``i``.
+        """Return the same system with node ``perm[i]`` renamed to ``i``.
 
         Node ``i`` of the result is node ``perm[i]`` of ``self``.
+
+        Parameters
+        ----------
+        perm : sequence of int
+            A permutation of the nodes.
         """
         perm = np.asarray(perm)
         if sorted(perm.tolist()) != list(range(self.num_nodes)):

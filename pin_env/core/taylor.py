@@ -10,7 +10,15 @@ __all__ = ["taylor_thetas"]
 
 
 def taylor_thetas(tol: float, max_degree: int) -> np.ndarray:
-    """theta[K]: largest x with sum_{j>K} x^j / j! <= tol (remainder of e^x's Taylor series)."""
+    """theta[K]: largest x with sum_{j>K} x^j / j! <= tol (remainder of e^x's Taylor series).
+
+    Parameters
+    ----------
+    tol : float
+        ARPACK's relative tolerance (see :mod:`pin_env.core.sparse`).
+    max_degree : int
+        The largest Taylor degree.
+    """
     thetas = np.zeros(max_degree + 1)
     for degree in range(1, max_degree + 1):
 

@@ -1,4 +1,4 @@
-"""When does the best driver node change with the period? Theorem 3's T0 and the exact switch periods.
+r"""When does the best driver node change with the period? Theorem 3's T0 and the exact switch periods.
 
 Two answers to one question:
 
@@ -6,32 +6,32 @@ Two answers to one question:
   :math:`T_0` below which the average system's best node :math:`i_0` is guaranteed to
   stay best. It needs only eigenvalues and norms, no transition matrix.
 * :func:`switch_periods` is the *exact* answer: every period in
-  :math:`[T_{min}, T_{max}]` at which :math:`\\arg\\min b` changes (the bifurcation
+  :math:`[T_{min}, T_{max}]` at which :math:`\arg\min b` changes (the bifurcation
   points of the paper's Fig. 4), and every period at which a candidate's b crosses 0
   (synchronization won or lost), computed from the exact b(T).
 
 Theorem 3
 ---------
-With :math:`\\bar b_i` the average speed (:mod:`pin_env.core.average`) and
-:math:`d_i \\ge \\|D_{k,i}\\|` for every topology k, the proof bounds, for the average
-winner :math:`i_0` and every rival :math:`j \\ne i_0`,
+With :math:`\bar b_i` the average speed (:mod:`pin_env.core.average`) and
+:math:`d_i \ge \|D_{k,i}\|` for every topology k, the proof bounds, for the average
+winner :math:`i_0` and every rival :math:`j \ne i_0`,
 
 .. math::
 
-    \\|e_{T,i_0}(T)\\| \\le \\bigl(e^{\\bar b_{i_0} T} + 2(e^{d_{i_0} T} - 1 - d_{i_0} T)\\bigr)\\|e(0)\\|,
-    \\qquad
-    \\|e_{T,j}(T)\\| \\ge \\bigl(e^{\\bar b_j T} - 2(e^{d_j T} - 1 - d_j T)\\bigr)\\|e(0)\\|,
+    \|e_{T,i_0}(T)\| \le \bigl(e^{\bar b_{i_0} T} + 2(e^{d_{i_0} T} - 1 - d_{i_0} T)\bigr)\|e(0)\|,
+    \qquad
+    \|e_{T,j}(T)\| \ge \bigl(e^{\bar b_j T} - 2(e^{d_j T} - 1 - d_j T)\bigr)\|e(0)\|,
 
 and :math:`T_0` is the first positive root of
 
 .. math::
 
-    e^{\\bar b_{i_0} T} + 2(e^{d_{i_0} T} - 1 - d_{i_0} T)
-    = \\min_{j \\ne i_0} \\bigl[e^{\\bar b_j T} - 2(e^{d_j T} - 1 - d_j T)\\bigr] .
+    e^{\bar b_{i_0} T} + 2(e^{d_{i_0} T} - 1 - d_{i_0} T)
+    = \min_{j \ne i_0} \bigl[e^{\bar b_j T} - 2(e^{d_j T} - 1 - d_j T)\bigr] .
 
 The paper leaves the norm unspecified; pin_env uses the spectral norm,
-:math:`d_i = \\max_k \\|D_{k,i}\\|_2` with
-:math:`D_{k,i} = I_N \\otimes A - (r L_k + W_i) \\otimes \\Lambda`.
+:math:`d_i = \max_k \|D_{k,i}\|_2` with
+:math:`D_{k,i} = I_N \otimes A - (r L_k + W_i) \otimes \Lambda`.
 """
 
 from __future__ import annotations
@@ -84,20 +84,20 @@ def _phi(x: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class ThresholdEstimate:
-    """Theorem 3's threshold :math:`T_0` and the quantities it is built from.
+    r"""Theorem 3's threshold :math:`T_0` and the quantities it is built from.
 
-    Attributes
+    Parameters
     ----------
     variant : {"theorem", "remark"}
-        Which definition of :math:`\\bar b_i` and :math:`d_i` was used.
+        Which definition of :math:`\bar b_i` and :math:`d_i` was used.
     nodes : ndarray of int, shape (K,)
     gains : ndarray, shape (G,)
     average_speeds : ndarray, shape (K, G)
-        :math:`\\bar b` of each candidate, as used in the inequality.
+        :math:`\bar b` of each candidate, as used in the inequality.
     norm_bounds : ndarray, shape (K, G)
         :math:`d` of each candidate.
     winner : Pinning
-        :math:`i_0`, the smallest :math:`\\bar b` (ties to the lowest node, then gain).
+        :math:`i_0`, the smallest :math:`\bar b` (ties to the lowest node, then gain).
     threshold : float
         :math:`T_0` (0.0 if the average winner is tied, within a relative 1e-12; inf if the
         bounds never meet).
@@ -115,7 +115,7 @@ class ThresholdEstimate:
     rival: Pinning | None
 
     def candidates(self) -> list[Pinning]:
-        """The candidates, node-major (the order of ``average_speeds.ravel()``)."""
+        """Return the candidates, node-major (the order of ``average_speeds.ravel()``)."""
         return [Pinning.single(int(i), float(w)) for i in self.nodes for w in self.gains]
 
 
@@ -126,20 +126,20 @@ class _Evaluations:
         self.plan, self.w, self.count = plan, w, 0
 
     def pairs(self, periods: np.ndarray, candidates: np.ndarray) -> np.ndarray:
-        """ln ρ(R) of candidate ``candidates[j]`` at ``periods[j]``, shape (J,)."""
+        """Ln ρ(R) of candidate ``candidates[j]`` at ``periods[j]``, shape (J,)."""
         periods = np.asarray(periods, dtype=float)
         self.count += periods.size
         return log_spectral_radii(self.plan, self.w[np.asarray(candidates, dtype=int)], periods)
 
     def grid(self, periods: np.ndarray) -> np.ndarray:
-        """ln ρ(R) of every candidate at every period, shape (M, C)."""
+        """Ln ρ(R) of every candidate at every period, shape (M, C)."""
         C = self.w.shape[0]
         flat = self.pairs(np.repeat(periods, C), np.tile(np.arange(C), np.size(periods)))
         return flat.reshape(np.size(periods), C)
 
 
 def _norm_bounds(system: SwitchedSystem, w: np.ndarray, variant: str) -> tuple[np.ndarray, np.ndarray]:
-    """(:math:`\\bar b`, d) for the candidates ``w`` (C, N)."""
+    r"""(:math:`\bar b`, d) for the candidates ``w`` (C, N)."""
     if variant == "theorem":
         D = general_generators(system, w)  # (C, p, Nn, Nn)
         d = np.linalg.norm(D, ord=2, axis=(-2, -1)).max(axis=1)
@@ -208,18 +208,18 @@ def _first_root(bbar: np.ndarray, d: np.ndarray, i0: int) -> tuple[float, int | 
 def switch_period_threshold(
     system: SwitchedSystem, gains: object = (5.0,), nodes: Sequence[int] | None = None, variant: str = "theorem"
 ) -> ThresholdEstimate:
-    """Theorem 3's estimate :math:`T_0`: below it the average system's best pinning stays best.
+    r"""Theorem 3's estimate :math:`T_0`: below it the average system's best pinning stays best.
 
-    Solves, for the average winner :math:`i_0` and all rivals :math:`j \\ne i_0`,
+    Solves, for the average winner :math:`i_0` and all rivals :math:`j \ne i_0`,
 
     .. math::
 
-        e^{\\bar b_{i_0} T} + 2(e^{d_{i_0} T} - 1 - d_{i_0} T)
-        = \\min_{j \\ne i_0} \\bigl[e^{\\bar b_j T} - 2(e^{d_j T} - 1 - d_j T)\\bigr]
+        e^{\bar b_{i_0} T} + 2(e^{d_{i_0} T} - 1 - d_{i_0} T)
+        = \min_{j \ne i_0} \bigl[e^{\bar b_j T} - 2(e^{d_j T} - 1 - d_j T)\bigr]
 
     for its first positive root (a geometric scan brackets it, then Brent's method).
     The left side minus the right is negative just above 0 because
-    :math:`\\bar b_{i_0} < \\bar b_j`, and its :math:`2(\\cdot)` terms make it grow.
+    :math:`\bar b_{i_0} < \bar b_j`, and its :math:`2(\cdot)` terms make it grow.
 
     Parameters
     ----------
@@ -229,16 +229,16 @@ def switch_period_threshold(
     nodes : sequence of int, optional
         Candidate nodes (default: all).
     variant : {"theorem", "remark"}
-        ``"theorem"`` (default): :math:`\\bar b_i = \\max\\operatorname{Re}\\lambda(\\bar D_i)`
-        and :math:`d_i = \\max_k \\|D_{k,i}\\|_2`, the **spectral** norm of
-        :math:`D_{k,i} = I_N \\otimes A - (r L_k + W_i) \\otimes \\Lambda` (the paper does not
+        ``"theorem"`` (default): :math:`\bar b_i = \max\operatorname{Re}\lambda(\bar D_i)`
+        and :math:`d_i = \max_k \|D_{k,i}\|_2`, the **spectral** norm of
+        :math:`D_{k,i} = I_N \otimes A - (r L_k + W_i) \otimes \Lambda` (the paper does not
         name the norm).
-        ``"remark"``: the Remark after Theorem 3, for :math:`\\Lambda = I` (the A-free
-        system): :math:`\\bar b_i = -\\min\\operatorname{Re}\\lambda(r L_{av} + W_i)` and
-        :math:`d_i = \\max_k \\|r L_k + W_i\\|_2`. The paper's Remark writes
-        :math:`\\bar b_i = \\rho(r L_{av} + W_i)`, a slip: a spectral radius is ≥ 0 and
-        would rank the nodes backwards; the speed of :math:`\\dot e = -(r L_{av} + W_i) e`
-        is minus the smallest real part. For :math:`\\Lambda = cI` with c > 0 both are
+        ``"remark"``: the Remark after Theorem 3, for :math:`\Lambda = I` (the A-free
+        system): :math:`\bar b_i = -\min\operatorname{Re}\lambda(r L_{av} + W_i)` and
+        :math:`d_i = \max_k \|r L_k + W_i\|_2`. The paper's Remark writes
+        :math:`\bar b_i = \rho(r L_{av} + W_i)`, a slip: a spectral radius is ≥ 0 and
+        would rank the nodes backwards; the speed of :math:`\dot e = -(r L_{av} + W_i) e`
+        is minus the smallest real part. For :math:`\Lambda = cI` with c > 0 both are
         scaled by c (c = 1 is the Remark).
 
     Returns
@@ -283,7 +283,15 @@ def switch_period_threshold(
 
 @dataclass(frozen=True)
 class Switch:
-    """The best pinning changes at ``period``: ``before`` is best just below it, ``after`` just above."""
+    """The best pinning changes at ``period``: ``before`` is best just below it, ``after`` just above.
+
+    Parameters
+    ----------
+    period : float
+        The switching period where the best pinning changes.
+    before, after : Pinning
+        The best pinning just below and just above ``period``.
+    """
 
     period: float
     before: Pinning
@@ -296,13 +304,24 @@ class Switch:
 
 @dataclass(frozen=True)
 class SpeedZero:
-    """b of ``pinning`` crosses 0 at ``period``; ``synchronizes_above`` says whether b < 0 just above it."""
+    """b of ``pinning`` crosses 0 at ``period``; ``synchronizes_above`` says whether b < 0 just above it.
+
+    Parameters
+    ----------
+    period : float
+        Where b crosses 0.
+    pinning : Pinning
+        The pinning.
+    synchronizes_above : bool
+        Whether b < 0 just above ``period``.
+    """
 
     period: float
     pinning: Pinning
     synchronizes_above: bool
 
     def to_dict(self) -> dict:
+        """Plain-JSON form: the pinning's nodes and gains, ``period`` and ``synchronizes_above``."""
         out = self.pinning.to_dict()
         out.update(period=self.period, synchronizes_above=self.synchronizes_above)
         return out
@@ -312,7 +331,7 @@ class SpeedZero:
 class SwitchPeriods:
     """Result of :func:`switch_periods`.
 
-    Attributes
+    Parameters
     ----------
     t_min, t_max : float
         The scanned range.
@@ -387,9 +406,9 @@ def switch_periods(
     points_per_decade: int = 40,
     max_evaluations: int = 2_000_000,
 ) -> SwitchPeriods:
-    """Every period in [t_min, t_max] where the best pinning changes, and where any b crosses 0.
+    r"""Every period in [t_min, t_max] where the best pinning changes, and where any b crosses 0.
 
-    The best pinning is :math:`\\arg\\min b(T)` over the single-node candidates (ties
+    The best pinning is :math:`\arg\min b(T)` over the single-node candidates (ties
     within a relative 1e-9 to the lowest node, then gain). The exact b(T)
     (:mod:`pin_env.core.speed`, batched) is scanned on a log grid, refined where the
     gap between the best and a rival (or a candidate's |b|) becomes small compared

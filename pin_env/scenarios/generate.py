@@ -1,4 +1,4 @@
-"""Random scenarios from a generator spec (plain JSON), seeded by a NumPy ``Generator``.
+r"""Random scenarios from a generator spec (plain JSON), seeded by a NumPy ``Generator``.
 
 A *generator spec* is a dict of plain JSON types that describes a distribution over
 scenarios: a networkx graph family, the number of agents N, the number p of
@@ -68,8 +68,8 @@ How a scenario is drawn (in this order, all from ``rng``):
    ``max_attempts`` times in all, else :class:`~pin_env.errors.PinEnvError`.
 3. The dwell fractions, the period T, r, A and Λ.
 
-A random A is :math:`M - (\\max \\operatorname{Re} \\lambda(M) - v) I` with the
-entries of M uniform in [-s, s], so that :math:`\\max \\operatorname{Re} \\lambda(A) = v`
+A random A is :math:`M - (\max \operatorname{Re} \lambda(M) - v) I` with the
+entries of M uniform in [-s, s], so that :math:`\max \operatorname{Re} \lambda(A) = v`
 exactly; a random Λ likewise (``max_re_eig`` or ``min_re_eig``).
 """
 
@@ -155,7 +155,13 @@ _NAMED_COUPLING = {"paper-threshold": "paper-threshold-example"}
 
 
 def is_generator_spec(value: object) -> bool:
-    """Whether ``value`` is a generator spec (a dict with a ``"family"`` key), not a scenario dict."""
+    """Whether ``value`` is a generator spec (a dict with a ``"family"`` key), not a scenario dict.
+
+    Parameters
+    ----------
+    value : object
+        The value to check.
+    """
     return isinstance(value, dict) and "family" in value
 
 
@@ -193,10 +199,17 @@ def _real_param(spec: dict, key: str, field: str) -> dict:
 
 
 def validate_real_param(value: object, field: str) -> dict:
-    """A positive real parameter: a number, ``{"uniform": [lo, hi]}`` or ``{"log_uniform": [lo, hi]}``.
+    """Return a positive real parameter: a number, ``{"uniform": [lo, hi]}`` or ``{"log_uniform": [lo, hi]}``.
 
     Returns the normalised form ``{"fixed": x}``, ``{"uniform": [lo, hi]}`` or
     ``{"log_uniform": [lo, hi]}`` (which it also accepts).
+
+    Parameters
+    ----------
+    value : object
+        The value to check.
+    field : str
+        The field named in error messages.
 
     Examples
     --------
@@ -224,13 +237,27 @@ def validate_real_param(value: object, field: str) -> dict:
 
 
 def real_param_range(param: dict) -> tuple[float, float]:
-    """(lo, hi) of a normalised real parameter (see :func:`validate_spec`)."""
+    """(lo, hi) of a normalised real parameter (see :func:`validate_spec`).
+
+    Parameters
+    ----------
+    param : dict
+        A normalised real parameter (:func:`validate_real_param`).
+    """
     ((kind, value),) = param.items()
     return (value, value) if kind == "fixed" else (value[0], value[1])
 
 
 def draw_real_param(param: dict, rng: np.random.Generator) -> float:
-    """One draw of a normalised real parameter (no draw is made for a fixed value)."""
+    """One draw of a normalised real parameter (no draw is made for a fixed value).
+
+    Parameters
+    ----------
+    param : dict
+        A normalised real parameter (:func:`validate_real_param`).
+    rng : numpy.random.Generator
+        The random generator.
+    """
     ((kind, value),) = param.items()
     if kind == "fixed":
         return float(value)
@@ -445,11 +472,20 @@ def validate_spec(spec: object, field: str = "spec") -> dict[str, Any]:
 
 
 def load_spec(text: str, field: str = "spec") -> dict[str, Any]:
-    """A generator spec from inline JSON text or from a JSON file's path, validated (for command lines).
+    """Return a generator spec from inline JSON text or from a JSON file's path, validated (for command lines).
 
     Returns the spec as given (not normalised). Raises :class:`ValidationError` naming
     ``field`` for text that is neither JSON nor a readable JSON file, or for a bad spec.
 
+    Parameters
+    ----------
+    text : str
+        The text to parse.
+    field : str
+        The field named in error messages.
+
+    Examples
+    --------
     >>> load_spec('{"family": "ring", "num_nodes": 5}')
     {'family': 'ring', 'num_nodes': 5}
     """
@@ -471,7 +507,7 @@ def load_spec(text: str, field: str = "spec") -> dict[str, Any]:
 class SpecLimits:
     """Bounds that hold for every scenario a spec can generate.
 
-    Attributes
+    Parameters
     ----------
     max_nodes, num_topologies, state_dim : int
     weight_max : float
@@ -507,7 +543,13 @@ def _matrix_bound(value: Any, n: int) -> float:
 
 
 def spec_limits(spec: dict) -> SpecLimits:
-    """Bounds on every scenario that ``spec`` (validated) can generate; used for observation spaces."""
+    """Bounds on every scenario that ``spec`` (validated) can generate; used for observation spaces.
+
+    Parameters
+    ----------
+    spec : dict
+        A generator spec (see docs/scenario-format.md).
+    """
     spec = validate_spec(spec)
     n = spec["state_dim"]
     return SpecLimits(
@@ -528,9 +570,12 @@ def _seed(rng: np.random.Generator) -> int:
 
 
 def _gnp_edges(N: int, prob: float, seed: int, directed: bool) -> list[tuple[int, int]]:
-    """The edges of a G(N, p) draw: ordered (directed) or unordered pairs in lexicographic order, each kept
-    when its uniform from ``random.Random(seed)`` is below p — the draw ``networkx.gnp_random_graph(N, p,
-    seed=seed, directed=directed)`` makes (the tests check that they agree), without building a graph."""
+    """Return the edges of a G(N, p) draw, without building a graph.
+
+    Ordered (directed) or unordered pairs in lexicographic order, each kept when its uniform from
+    ``random.Random(seed)`` is below p: the draw ``networkx.gnp_random_graph(N, p, seed=seed,
+    directed=directed)`` makes (the tests check that they agree).
+    """
     if prob >= 1:
         return list((itertools.permutations if directed else itertools.combinations)(range(N), 2))
     pairs = (itertools.permutations if directed else itertools.combinations)(range(N), 2)

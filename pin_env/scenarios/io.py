@@ -45,7 +45,7 @@ _DATA = "pin_env.scenarios.data"
 class Scenario:
     """A switched system with a default period and gain grid.
 
-    Attributes
+    Parameters
     ----------
     system : SwitchedSystem
     period : float or None
@@ -73,7 +73,13 @@ class Scenario:
             raise ValidationError("topology_format", repr(self.topology_format), '"adjacency" or "laplacians"')
 
     def require_period(self, period: float | None = None) -> float:
-        """``period`` if given, else the scenario's, else a clear error."""
+        """``period`` if given, else the scenario's, else a clear error.
+
+        Parameters
+        ----------
+        period : float
+            Switching period T > 0.
+        """
         if period is not None:
             return check_positive_real(period, "period")
         if self.period is None:
@@ -83,7 +89,7 @@ class Scenario:
         return self.period
 
     def to_dict(self) -> dict[str, Any]:
-        """The scenario as plain JSON types, in the file format."""
+        """Return the scenario as plain JSON types, in the file format."""
         s = self.system
         out: dict[str, Any] = {}
         if self.name is not None:
@@ -125,6 +131,16 @@ def _plain(value: Any) -> Any:
 
 def scenario_from_dict(data: object, source: str = "scenario", check_assumption: bool = True) -> Scenario:
     """Validate a scenario given as a dict in the file format.
+
+    Parameters
+    ----------
+    data : dict
+        The data.
+    source : str
+        Where the data came from (for error messages).
+    check_assumption : bool
+        Warn (:class:`~pin_env.errors.AssumptionWarning`) when the average graph has no directed
+        spanning tree (the paper's Assumption 1).
 
     Raises
     ------
@@ -246,6 +262,13 @@ def parse_json(text: str, label: str = "JSON") -> Any:
     the field it is in, which is named), ``NaN``/``Infinity`` literals are read as such and
     refused by the field checks too.
 
+    Parameters
+    ----------
+    text : str
+        The text to parse.
+    label : str
+        What the text is (for error messages).
+
     Raises
     ------
     ValidationError
@@ -278,6 +301,14 @@ def _read(path: Path) -> str:
 
 
 def save_scenario(scenario: Scenario, path: str | os.PathLike) -> None:
-    """Write ``scenario`` as JSON (exact: loading the file gives an equal scenario)."""
+    """Write ``scenario`` as JSON (exact: loading the file gives an equal scenario).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    path : str or os.PathLike
+        The file path.
+    """
     text = json.dumps(scenario.to_dict(), indent=2)
     Path(path).write_text(text + "\n", encoding="utf-8")
