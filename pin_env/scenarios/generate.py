@@ -337,6 +337,46 @@ def validate_spec(spec: object, field: str = "spec") -> dict[str, Any]:
     ...
     pin_env.errors.ValidationError: spec.family: got 'lattice'; expected one of ('erdos_renyi', ...
     """
+    family, variation = _spec_kinds(spec, field)
+    full = {**DEFAULT_SPEC, **_FAMILY_KEYS[family], **_VARIATION_KEYS[variation], **copy.deepcopy(spec)}
+    out: dict[str, Any] = {"family": family}
+    out["num_nodes"] = _int_or_range(full, "num_nodes", field, 2)
+    if out["num_nodes"][1] > MAX_NODES:
+        raise _bad(field, "num_nodes", full["num_nodes"], f"at most {MAX_NODES} nodes")
+    p = full["num_topologies"]
+    if not _is_int(p) or not 1 <= p <= MAX_TOPOLOGIES:
+        raise _bad(field, "num_topologies", p, f"an integer in [1, {MAX_TOPOLOGIES}]")
+    out["num_topologies"] = p
+    out.update(_family_params(full, family, out["num_nodes"][0], field))
+    out["directed"] = _flag(full, "directed", field)
+    out["variation"] = variation
+    out.update(_variation_params(full, variation, field))
+    out["weights"] = _weights(full["weights"], field)
+    out["dwell"] = _dwell(full["dwell"], p, field)
+    out["period"] = _real_param(full, "period", field)
+    out["r"] = _real_param(full, "r", field)
+    out["A"], dim_a = _matrix_param(full, "A", field, _NAMED_A, ("max_re_eig",), identity_ok=False)
+    out["coupling"], dim_c = _matrix_param(
+        full, "coupling", field, _NAMED_COUPLING, ("max_re_eig", "min_re_eig"), identity_ok=True
+    )
+    out["state_dim"] = _state_dim(spec, dim_a, dim_c, field)
+    gains = full["gains"]
+    if not isinstance(gains, list) or not gains or not all(_is_number(g) and g >= 0 for g in gains):
+        raise _bad(field, "gains", gains, "a non-empty list of finite gains ≥ 0")
+    out["gains"] = [float(g) for g in gains]
+    out["ensure_spanning_tree"] = _flag(full, "ensure_spanning_tree", field)
+    attempts = full["max_attempts"]
+    if not _is_int(attempts) or not 1 <= attempts <= 10_000:
+        raise _bad(field, "max_attempts", attempts, "an integer in [1, 10000]")
+    out["max_attempts"] = attempts
+    if not isinstance(full["name"], str):
+        raise _bad(field, "name", full["name"], "a string")
+    out["name"] = full["name"]
+    return out
+
+
+def _spec_kinds(spec: object, field: str) -> tuple[str, str]:
+    """(family, variation) of a spec, after checking its keys belong to them."""
     if not isinstance(spec, dict):
         raise ValidationError(field, type(spec).__name__, "a generator spec: a dict with a 'family' key")
     for key in spec:
@@ -355,120 +395,97 @@ def validate_spec(spec: object, field: str = "spec") -> dict[str, Any]:
             for key in keys:
                 if key in spec and other != owner and key not in table[owner]:
                     raise _bad(field, key, spec[key], f"no {key!r} key: it belongs to {what} {other!r}")
-    out: dict[str, Any] = {"family": family}
-    full = {**DEFAULT_SPEC, **_FAMILY_KEYS[family], **_VARIATION_KEYS[variation], **copy.deepcopy(spec)}
+    return family, variation
 
-    out["num_nodes"] = _int_or_range(full, "num_nodes", field, 2)
-    if out["num_nodes"][1] > MAX_NODES:
-        raise _bad(field, "num_nodes", full["num_nodes"], f"at most {MAX_NODES} nodes")
-    n_lo = out["num_nodes"][0]
-    p = full["num_topologies"]
-    if not _is_int(p) or not 1 <= p <= MAX_TOPOLOGIES:
-        raise _bad(field, "num_topologies", p, f"an integer in [1, {MAX_TOPOLOGIES}]")
-    out["num_topologies"] = p
 
+def _flag(full: dict, key: str, field: str) -> bool:
+    if not isinstance(full[key], bool):
+        raise _bad(field, key, full[key], "true or false")
+    return full[key]
+
+
+def _probability(full: dict, key: str, field: str, low_open: bool, high_open: bool) -> float:
+    """``full[key]`` as a probability in the interval (or [ ... ]) the flags say."""
+    q = full[key]
+    ok = _is_number(q) and (0 < q if low_open else 0 <= q) and (q < 1 if high_open else q <= 1)
+    if not ok:
+        interval = ("(" if low_open else "[") + "0, 1" + (")" if high_open else "]")
+        raise _bad(field, key, q, f"a probability in {interval}")
+    return float(q)
+
+
+def _family_params(full: dict, family: str, n_lo: int, field: str) -> dict[str, Any]:
+    """Check the family's own keys (``n_lo``: the smallest num_nodes)."""
     if family == "erdos_renyi":
-        q = full["edge_prob"]
-        if not _is_number(q) or not 0 < q <= 1:
-            raise _bad(field, "edge_prob", q, "a probability in (0, 1]")
-        out["edge_prob"] = float(q)
-    elif family == "barabasi_albert":
+        return {"edge_prob": _probability(full, "edge_prob", field, True, False)}
+    if family == "barabasi_albert":
         m = full["m"]
         if not _is_int(m) or not 1 <= m < n_lo:
             raise _bad(field, "m", m, f"an integer with 1 ≤ m < the smallest num_nodes ({n_lo})")
-        out["m"] = m
-    elif family == "watts_strogatz":
-        k, beta = full["k"], full["beta"]
+        return {"m": m}
+    if family == "watts_strogatz":
+        k = full["k"]
         if not _is_int(k) or not 2 <= k < n_lo:
             raise _bad(field, "k", k, f"an integer with 2 ≤ k < the smallest num_nodes ({n_lo})")
-        if not _is_number(beta) or not 0 <= beta <= 1:
-            raise _bad(field, "beta", beta, "a probability in [0, 1]")
-        out["k"], out["beta"] = k, float(beta)
+        return {"k": k, "beta": _probability(full, "beta", field, False, False)}
+    return {}
 
-    directed = full["directed"]
-    if not isinstance(directed, bool):
-        raise _bad(field, "directed", directed, "true or false")
-    out["directed"] = directed
-    out["variation"] = variation
+
+def _variation_params(full: dict, variation: str, field: str) -> dict[str, Any]:
+    """Check the variation's own keys."""
     if variation == "dropout":
-        q = full["dropout_prob"]
-        if not _is_number(q) or not 0 <= q < 1:
-            raise _bad(field, "dropout_prob", q, "a probability in [0, 1)")
-        out["dropout_prob"] = float(q)
-    elif variation == "rewire":
-        q = full["rewire_prob"]
-        if not _is_number(q) or not 0 <= q <= 1:
-            raise _bad(field, "rewire_prob", q, "a probability in [0, 1]")
-        out["rewire_prob"] = float(q)
+        return {"dropout_prob": _probability(full, "dropout_prob", field, False, True)}
+    if variation == "rewire":
+        return {"rewire_prob": _probability(full, "rewire_prob", field, False, False)}
+    return {}
 
-    weights = full["weights"]
+
+def _weights(weights: object, field: str) -> list[float]:
+    """``weights`` as a range [lo, hi] (a single weight w is [w, w])."""
     if _is_number(weights) and weights > 0:
-        out["weights"] = [float(weights), float(weights)]
-    elif (
+        return [float(weights), float(weights)]
+    if (
         isinstance(weights, list)
         and len(weights) == 2
         and all(_is_number(w) for w in weights)
         and 0 < weights[0] <= weights[1]
     ):
-        out["weights"] = [float(weights[0]), float(weights[1])]
-    else:
-        raise _bad(field, "weights", weights, "a weight > 0 or a range [lo, hi] with 0 < lo ≤ hi")
+        return [float(weights[0]), float(weights[1])]
+    raise _bad(field, "weights", weights, "a weight > 0 or a range [lo, hi] with 0 < lo ≤ hi")
 
-    dwell = full["dwell"]
+
+def _dwell(dwell: object, p: int, field: str) -> object:
+    """``dwell`` normalised: "equal", p fractions, or ``{"dirichlet": alpha}``."""
     if dwell == "equal":
-        out["dwell"] = "equal"
-    elif isinstance(dwell, dict) and set(dwell) == {"dirichlet"}:
+        return "equal"
+    if isinstance(dwell, dict) and set(dwell) == {"dirichlet"}:
         alpha = dwell["dirichlet"]
         if not _is_number(alpha) or alpha <= 0:
             raise _bad(field, "dwell.dirichlet", alpha, "a concentration > 0")
-        out["dwell"] = {"dirichlet": float(alpha)}
-    elif isinstance(dwell, list):
+        return {"dirichlet": float(alpha)}
+    if isinstance(dwell, list):
         if len(dwell) != p or not all(_is_number(f) and f > 0 for f in dwell) or abs(sum(dwell) - 1.0) > 1e-9:
             raise _bad(field, "dwell", dwell, f"{p} positive fractions summing to 1 (one per topology)")
-        out["dwell"] = [float(f) for f in dwell]
-    else:
-        raise _bad(field, "dwell", dwell, '"equal", a list of p fractions or {"dirichlet": alpha}')
+        return [float(f) for f in dwell]
+    raise _bad(field, "dwell", dwell, '"equal", a list of p fractions or {"dirichlet": alpha}')
 
-    out["period"] = _real_param(full, "period", field)
-    out["r"] = _real_param(full, "r", field)
 
-    out["A"], dim_a = _matrix_param(full, "A", field, _NAMED_A, ("max_re_eig",), identity_ok=False)
-    out["coupling"], dim_c = _matrix_param(
-        full, "coupling", field, _NAMED_COUPLING, ("max_re_eig", "min_re_eig"), identity_ok=True
-    )
+def _state_dim(spec: dict, dim_a: int | None, dim_c: int | None, field: str) -> int:
+    """n: the spec's ``state_dim`` (checked against the sizes of A and Λ) or the size they give (default 2)."""
     dims = {d for d in (dim_a, dim_c) if d is not None}
     if len(dims) > 1:
         raise _bad(field, "coupling", spec.get("coupling"), f"a {dim_a} x {dim_a} matrix, the size of A")
-    if "state_dim" in spec:
-        n = spec["state_dim"]
-        if not _is_int(n) or not 1 <= n <= MAX_STATE_DIM or (dims and n not in dims):
-            raise _bad(
-                field,
-                "state_dim",
-                n,
-                f"an integer in [1, {MAX_STATE_DIM}]{' equal to ' + str(dims.pop()) if dims else ''}",
-            )
-    else:
-        n = dims.pop() if dims else 2
-    out["state_dim"] = n
-
-    gains = full["gains"]
-    if not isinstance(gains, list) or not gains or not all(_is_number(g) and g >= 0 for g in gains):
-        raise _bad(field, "gains", gains, "a non-empty list of finite gains ≥ 0")
-    out["gains"] = [float(g) for g in gains]
-
-    for key in ("ensure_spanning_tree",):
-        if not isinstance(full[key], bool):
-            raise _bad(field, key, full[key], "true or false")
-        out[key] = full[key]
-    attempts = full["max_attempts"]
-    if not _is_int(attempts) or not 1 <= attempts <= 10_000:
-        raise _bad(field, "max_attempts", attempts, "an integer in [1, 10000]")
-    out["max_attempts"] = attempts
-    if not isinstance(full["name"], str):
-        raise _bad(field, "name", full["name"], "a string")
-    out["name"] = full["name"]
-    return out
+    if "state_dim" not in spec:
+        return dims.pop() if dims else 2
+    n = spec["state_dim"]
+    if not _is_int(n) or not 1 <= n <= MAX_STATE_DIM or (dims and n not in dims):
+        raise _bad(
+            field,
+            "state_dim",
+            n,
+            f"an integer in [1, {MAX_STATE_DIM}]{' equal to ' + str(dims.pop()) if dims else ''}",
+        )
+    return n
 
 
 def load_spec(text: str, field: str = "spec") -> dict[str, Any]:
