@@ -29,6 +29,62 @@ _RANK_TOL = 1e-10
 _RITZ_TOL = 1e-12
 
 
+def _ritz_certified(
+    Pc: np.ndarray, Zt: np.ndarray, Ut: np.ndarray, svt: np.ndarray, p_norm: float, log_z: float, j: int
+) -> float | None:
+    """Return ln |θ| of the dominant Ritz value of one candidate on the range of Z = P^(2^j), if certified, else None."""
+    m = Pc.shape[0]
+    rank = int(np.count_nonzero(svt > _RANK_TOL * svt[0]))
+    if rank >= _SUBSPACE_DIM:
+        return None
+    Q = Ut[:, :rank]
+    PQ = Pc @ Q
+    theta, Y = np.linalg.eig(Q.conj().T @ PQ)
+    i = int(np.argmax(np.abs(theta)))
+    y = Y[:, i]
+    residual = np.linalg.norm(PQ @ y - theta[i] * (Q @ y)) / (p_norm * np.linalg.norm(y))
+    if not residual <= _RITZ_TOL:
+        return None
+    outside = np.linalg.norm(Zt - Q @ (Q.conj().T @ Zt)) / np.linalg.norm(Zt)
+    # every eigenvalue mu outside span(Q): |mu|^(2^j) <= m * outside * maxabs(P^(2^j))
+    bound = (np.log(outside + _RANK_TOL) + log_z + np.log(m)) / 2.0**j
+    value = np.log(np.abs(theta[i]))
+    return value if value > bound else None
+
+
+def _squaring_ritz(P: np.ndarray, out: np.ndarray, squarings: np.ndarray | None) -> None:
+    """Fill ``out`` (NaN: not certified) by repeated squaring + Rayleigh–Ritz (see :func:`dominant_log_modulus`)."""
+    C, m, _ = P.shape
+    omega = np.random.default_rng(20240528).standard_normal((m, _SUBSPACE_DIM))
+    p_norm = np.linalg.norm(P, axis=(1, 2))
+    Z = P.copy()
+    log_z = np.zeros(C)  # ln maxabs(P^(2^j)) after j squarings
+    todo = np.arange(C)
+    for j in range(1, _MAX_SQUARINGS + 1):
+        Z = Z @ Z
+        zs = np.abs(Z).max(axis=(1, 2))
+        if not np.all(np.isfinite(zs)) or np.any(zs == 0):
+            break  # nilpotent-like or overflow: let eigvals decide
+        Z /= zs[:, None, None]
+        log_z[todo] = 2 * log_z[todo] + np.log(zs)
+        if j < 2:
+            continue
+        U, sv, _ = np.linalg.svd(Z @ omega, full_matrices=False)
+        done = np.zeros(todo.size, dtype=bool)
+        for t, cand in enumerate(todo):
+            value = _ritz_certified(P[cand], Z[t], U[t], sv[t], p_norm[cand], log_z[cand], j)
+            if value is not None:
+                out[cand] = value
+                done[t] = True
+                if squarings is not None:
+                    squarings[cand] = j
+        if np.any(done):
+            keep = ~done
+            todo, Z = todo[keep], Z[keep]
+        if not todo.size:
+            break
+
+
 def dominant_log_modulus(P: np.ndarray, squarings: np.ndarray | None = None) -> np.ndarray:
     r""":math:`\ln \rho(P)` for a stack ``P`` (C, m, m) with max-abs entries near 1.
 
@@ -47,50 +103,8 @@ def dominant_log_modulus(P: np.ndarray, squarings: np.ndarray | None = None) -> 
     out = np.full(C, np.nan)
     if squarings is not None:
         squarings[:] = -1
-    k = _SUBSPACE_DIM
     if m >= _SUBSPACE_FROM:
-        omega = np.random.default_rng(20240528).standard_normal((m, k))
-        p_norm = np.linalg.norm(P, axis=(1, 2))
-        Z = P.copy()
-        log_z = np.zeros(C)  # ln maxabs(P^(2^j)) after j squarings
-        todo = np.arange(C)
-        for j in range(1, _MAX_SQUARINGS + 1):
-            Z = Z @ Z
-            zs = np.abs(Z).max(axis=(1, 2))
-            if not np.all(np.isfinite(zs)) or np.any(zs == 0):
-                break  # nilpotent-like or overflow: let eigvals decide
-            Z /= zs[:, None, None]
-            log_z[todo] = 2 * log_z[todo] + np.log(zs)
-            if j < 2:
-                continue
-            U, sv, _ = np.linalg.svd(Z @ omega, full_matrices=False)
-            power = 2.0**j
-            done = np.zeros(todo.size, dtype=bool)
-            for t, cand in enumerate(todo):
-                rank = int(np.count_nonzero(sv[t] > _RANK_TOL * sv[t, 0]))
-                if rank >= k:
-                    continue
-                Q = U[t, :, :rank]
-                PQ = P[cand] @ Q
-                theta, Y = np.linalg.eig(Q.conj().T @ PQ)
-                i = int(np.argmax(np.abs(theta)))
-                y = Y[:, i]
-                residual = np.linalg.norm(PQ @ y - theta[i] * (Q @ y)) / (p_norm[cand] * np.linalg.norm(y))
-                if not residual <= _RITZ_TOL:
-                    continue
-                outside = np.linalg.norm(Z[t] - Q @ (Q.conj().T @ Z[t])) / np.linalg.norm(Z[t])
-                # every eigenvalue mu outside span(Q): |mu|^(2^j) <= m * outside * maxabs(P^(2^j))
-                bound = (np.log(outside + _RANK_TOL) + log_z[cand] + np.log(m)) / power
-                if np.log(np.abs(theta[i])) > bound:
-                    out[cand] = np.log(np.abs(theta[i]))
-                    done[t] = True
-                    if squarings is not None:
-                        squarings[cand] = j
-            if np.any(done):
-                keep = ~done
-                todo, Z = todo[keep], Z[keep]
-            if not todo.size:
-                break
+        _squaring_ritz(P, out, squarings)
     rest = np.flatnonzero(np.isnan(out))
     if rest.size:
         rho = np.abs(np.linalg.eigvals(P[rest])).max(axis=1)

@@ -86,17 +86,7 @@ def kron2_factor(A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float)
         :math:`e^{\tau D' - \mu}` and the shifts: :math:`e^{\tau D'} = e^{\mu} F`.
     """
     C, N, _ = M.shape
-    eye2 = np.eye(2)
-    diag_m = np.diagonal(M, axis1=1, axis2=2)  # (C, N)
-    mu = tau * (np.trace(A) / 2.0 - np.trace(coupling) * diag_m.sum(axis=1) / (2.0 * N))
-    Ap = A[None] - (mu / tau)[:, None, None] * eye2[None]  # A - (mu / tau) I, (C, 2, 2)
-    # 1-norm of tau D' - mu: column (b, j) sums tau sum_a |A'_ab - Λ_ab M_jj| + |Λ_ab| sum_{i != j} |M_ij|
-    off_col = np.abs(M).sum(axis=1) - np.abs(diag_m)
-    col = np.zeros((C, 2, N))
-    for b in range(2):
-        for a in range(2):
-            col[:, b] += np.abs(Ap[:, a, b][:, None] - coupling[a, b] * diag_m) + abs(coupling[a, b]) * off_col
-    norms = tau * col.max(axis=(1, 2))
+    mu, Ap, norms = _shift_and_norms(A, coupling, M, tau)
     plans = [kron2_plan(float(v)) for v in norms]
     if len(set(plans)) > 1:  # each candidate gets its own plan: results independent of batching
         F = np.empty((C, 2 * N, 2 * N))
@@ -107,19 +97,55 @@ def kron2_factor(A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float)
     degree, block, squarings = plans[0]
     h = tau / 2.0**squarings
     y = h * M
-    tr_a = Ap[:, 0, 0] + Ap[:, 1, 1]
-    det_a = Ap[:, 0, 0] * Ap[:, 1, 1] - Ap[:, 0, 1] * Ap[:, 1, 0]
-    mixed = (
-        Ap[:, 0, 0] * coupling[1, 1]
-        + Ap[:, 1, 1] * coupling[0, 0]
-        - Ap[:, 0, 1] * coupling[1, 0]
-        - Ap[:, 1, 0] * coupling[0, 1]
-    )
-    tr_l = float(np.trace(coupling))
-    det_l = float(np.linalg.det(coupling))
+    inv = _invariants(Ap, coupling)
+    alpha, beta = _taylor_coefficients(inv, h, degree, C)
+    powers = [np.broadcast_to(np.eye(N), (C, N, N)), y]
+    for _ in range(2, block + 1):
+        powers.append(powers[-1] @ y)
+    f, g = _paterson_stockmeyer(alpha, powers, block), _paterson_stockmeyer(beta, powers, block)
+    f, g = _square(f, g, y, powers[2], inv, h, squarings)
+    return _assemble(f, g, y, h, Ap, coupling), mu
+
+
+def _shift_and_norms(
+    A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(μ, A - (μ/τ) I, ||τ D' - μ||_1) per candidate: the trace shift and the norm the plan needs."""
+    C, N, _ = M.shape
+    eye2 = np.eye(2)
+    diag_m = np.diagonal(M, axis1=1, axis2=2)  # (C, N)
+    mu = tau * (np.trace(A) / 2.0 - np.trace(coupling) * diag_m.sum(axis=1) / (2.0 * N))
+    Ap = A[None] - (mu / tau)[:, None, None] * eye2[None]  # A - (mu / tau) I, (C, 2, 2)
+    # 1-norm of tau D' - mu: column (b, j) sums tau sum_a |A'_ab - Λ_ab M_jj| + |Λ_ab| sum_{i != j} |M_ij|
+    off_col = np.abs(M).sum(axis=1) - np.abs(diag_m)
+    col = np.zeros((C, 2, N))
+    for b in range(2):
+        for a in range(2):
+            col[:, b] += np.abs(Ap[:, a, b][:, None] - coupling[a, b] * diag_m) + abs(coupling[a, b]) * off_col
+    return mu, Ap, tau * col.max(axis=(1, 2))
+
+
+def _invariants(Ap: np.ndarray, coupling: np.ndarray) -> dict[str, np.ndarray | float]:
+    """Traces, determinants and the mixed term of A' and Λ (t and d of Cayley–Hamilton come from them)."""
+    return {
+        "tr_a": Ap[:, 0, 0] + Ap[:, 1, 1],
+        "det_a": Ap[:, 0, 0] * Ap[:, 1, 1] - Ap[:, 0, 1] * Ap[:, 1, 0],
+        "mixed": (
+            Ap[:, 0, 0] * coupling[1, 1]
+            + Ap[:, 1, 1] * coupling[0, 0]
+            - Ap[:, 0, 1] * coupling[1, 0]
+            - Ap[:, 1, 0] * coupling[0, 1]
+        ),
+        "tr_l": float(np.trace(coupling)),
+        "det_l": float(np.linalg.det(coupling)),
+    }
+
+
+def _taylor_coefficients(inv: dict, h: float, degree: int, C: int) -> tuple[np.ndarray, np.ndarray]:
+    """Coefficient rows (in y) of α and β, the degree-K Taylor polynomial of :math:`e^{X_s}` = α + β X_s."""
     # t = h tr A' - tr Λ y, d = h^2 det A' - h mixed y + det Λ y^2 (coefficients in y)
-    t_poly = np.stack([h * tr_a, np.full(C, -tr_l)], axis=1)
-    d_poly = np.stack([h * h * det_a, -h * mixed, np.full(C, det_l)], axis=1)
+    t_poly = np.stack([h * inv["tr_a"], np.full(C, -inv["tr_l"])], axis=1)
+    d_poly = np.stack([h * h * inv["det_a"], -h * inv["mixed"], np.full(C, inv["det_l"])], axis=1)
     a_j, b_j = np.ones((C, 1)), np.zeros((C, 1))
     alpha, beta = a_j.copy(), b_j.copy()
     factorial = 1.0
@@ -127,32 +153,37 @@ def kron2_factor(A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float)
         a_j, b_j = -_poly_mul(b_j, d_poly), _poly_add(a_j, _poly_mul(b_j, t_poly))
         factorial *= j
         alpha, beta = _poly_add(alpha, a_j / factorial), _poly_add(beta, b_j / factorial)
-    powers = [np.broadcast_to(np.eye(N), (C, N, N)), y]
-    for _ in range(2, block + 1):
-        powers.append(powers[-1] @ y)
+    return alpha, beta
 
-    def evaluate(coef: np.ndarray) -> np.ndarray:
-        top = (coef.shape[1] - 1) // block
 
-        def chunk(b: int) -> np.ndarray:
-            out = np.zeros((C, N, N))
-            for i in range(block):
-                k = b * block + i
-                if k < coef.shape[1]:
-                    out += coef[:, k, None, None] * powers[i]
-            return out
+def _paterson_stockmeyer(coef: np.ndarray, powers: list[np.ndarray], block: int) -> np.ndarray:
+    """Evaluate the polynomial with coefficient rows ``coef`` (C, K + 1) at y; ``powers`` = [I, y, ..., y^q]."""
+    C, N, _ = powers[1].shape
+    top = (coef.shape[1] - 1) // block
 
-        result = chunk(top)
-        for b in range(top - 1, -1, -1):
-            result = result @ powers[block]
-            result += chunk(b)
-        return result
+    def chunk(b: int) -> np.ndarray:
+        out = np.zeros((C, N, N))
+        for i in range(block):
+            k = b * block + i
+            if k < coef.shape[1]:
+                out += coef[:, k, None, None] * powers[i]
+        return out
 
-    f, g = evaluate(alpha), evaluate(beta)
-    y2 = powers[2]
-    c_g2 = (h * h * det_a)[:, None, None]
-    c_g2y = (h * mixed)[:, None, None]
-    t_g2 = (h * tr_a)[:, None, None]
+    result = chunk(top)
+    for b in range(top - 1, -1, -1):
+        result = result @ powers[block]
+        result += chunk(b)
+    return result
+
+
+def _square(
+    f: np.ndarray, g: np.ndarray, y: np.ndarray, y2: np.ndarray, inv: dict, h: float, squarings: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Square s times, :math:`(f + gX_s)^2 = (f^2 - g^2 d) + (2fg + g^2 t) X_s`, N x N products only."""
+    c_g2 = (h * h * inv["det_a"])[:, None, None]
+    c_g2y = (h * inv["mixed"])[:, None, None]
+    t_g2 = (h * inv["tr_a"])[:, None, None]
+    det_l, tr_l = inv["det_l"], inv["tr_l"]
     for _ in range(squarings):
         g2 = g @ g
         g2y = g2 @ y
@@ -164,6 +195,14 @@ def kron2_factor(A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float)
         g = 2.0 * fg
         g += t_g2 * g2
         g -= tr_l * g2y
+    return f, g
+
+
+def _assemble(
+    f: np.ndarray, g: np.ndarray, y: np.ndarray, h: float, Ap: np.ndarray, coupling: np.ndarray
+) -> np.ndarray:
+    """Form the 2N x 2N matrix f + g X_s, block by block (component-major)."""
+    C, N, _ = f.shape
     gy = g @ y
     F = np.empty((C, 2 * N, 2 * N))
     for a in range(2):
@@ -172,7 +211,7 @@ def kron2_factor(A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float)
             if a == b:
                 blockval += f
             F[:, a * N : (a + 1) * N, b * N : (b + 1) * N] = blockval
-    return F, mu
+    return F
 
 
 def kron2_narrow(A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float) -> np.ndarray:
