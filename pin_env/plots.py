@@ -65,6 +65,32 @@ def _fmt_period(T: float) -> str:
     return f"{T:.4g}" if 1e-2 <= T < 1e3 else f"{T:.2e}"
 
 
+def _mark_switches(ax, shown: Sequence, sweep, T: np.ndarray, speeds: np.ndarray, colors: dict, log_x: bool) -> None:
+    """Mark the switches ``shown`` on the curves of ``plot_speed_sweep``, each labelled with its period."""
+    for k, sw in enumerate(shown):
+        ax.axvline(sw.period, color="0.55", lw=0.8, ls="-", zorder=1, label="best node switches" if k == 0 else None)
+        key = (sw.after.nodes[0], sw.after.gains[0]) if sw.after.nodes else None
+        b_at = np.interp(
+            np.log(sw.period) if log_x else sw.period,
+            np.log(T) if log_x else T,
+            speeds[:, list(sweep.nodes).index(key[0]), list(sweep.gains).index(key[1])],
+        )
+        ax.plot([sw.period], [b_at], "o", ms=5, mfc="white", mec=colors.get(key, "k"), mew=1.5, zorder=5)
+        where = np.log(sw.period / T[0]) / np.log(T[-1] / T[0]) if log_x else (sw.period - T[0]) / (T[-1] - T[0])
+        right_edge = where > 0.92  # label left of the line there, so it is not clipped
+        ax.annotate(
+            _fmt_period(sw.period),
+            (sw.period, 1.0),
+            xycoords=("data", "axes fraction"),
+            xytext=(-2 if right_edge else 2, -3 - 11 * (k % 2)),
+            textcoords="offset points",
+            ha="right" if right_edge else "left",
+            va="top",
+            fontsize=8,
+            color="0.25",
+        )
+
+
 def plot_speed_sweep(
     sweep,
     period: float | None = None,
@@ -146,29 +172,7 @@ def plot_speed_sweep(
             fontsize=8,
             color="tab:purple",
         )
-    shown = [s for s in switches if inside(s.period)]
-    for k, sw in enumerate(shown):
-        ax.axvline(sw.period, color="0.55", lw=0.8, ls="-", zorder=1, label="best node switches" if k == 0 else None)
-        key = (sw.after.nodes[0], sw.after.gains[0]) if sw.after.nodes else None
-        b_at = np.interp(
-            np.log(sw.period) if log_x else sw.period,
-            np.log(T) if log_x else T,
-            speeds[:, list(sweep.nodes).index(key[0]), list(sweep.gains).index(key[1])],
-        )
-        ax.plot([sw.period], [b_at], "o", ms=5, mfc="white", mec=colors.get(key, "k"), mew=1.5, zorder=5)
-        where = np.log(sw.period / T[0]) / np.log(T[-1] / T[0]) if log_x else (sw.period - T[0]) / (T[-1] - T[0])
-        right_edge = where > 0.92  # label left of the line there, so it is not clipped
-        ax.annotate(
-            _fmt_period(sw.period),
-            (sw.period, 1.0),
-            xycoords=("data", "axes fraction"),
-            xytext=(-2 if right_edge else 2, -3 - 11 * (k % 2)),
-            textcoords="offset points",
-            ha="right" if right_edge else "left",
-            va="top",
-            fontsize=8,
-            color="0.25",
-        )
+    _mark_switches(ax, [s for s in switches if inside(s.period)], sweep, T, speeds, colors, log_x)
     ax.set_xlabel("switching period T")
     ax.set_ylabel("synchronization speed b = ln ρ(R) / T")
     ax.grid(True, which="major", alpha=0.3)

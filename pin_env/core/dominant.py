@@ -32,7 +32,7 @@ _RITZ_TOL = 1e-12
 def _ritz_certified(
     Pc: np.ndarray, Zt: np.ndarray, Ut: np.ndarray, svt: np.ndarray, p_norm: float, log_z: float, j: int
 ) -> float | None:
-    """Return ln |θ| of the dominant Ritz value of one candidate on the range of Z = P^(2^j), if certified, else None."""
+    """Return ln |θ| of the dominant Ritz value on the range of Z = P^(2^j), if certified, else None."""
     m = Pc.shape[0]
     rank = int(np.count_nonzero(svt > _RANK_TOL * svt[0]))
     if rank >= _SUBSPACE_DIM:

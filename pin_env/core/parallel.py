@@ -264,6 +264,21 @@ class _Worker:
         self.process.returncode = 0  # never waited for (or warned about) here: it is not this process's child
 
 
+def _receive(worker: _Worker, fd: int) -> Any:
+    """Return the result a worker sent on ``fd`` (its exception re-raised; PinEnvError if it died)."""
+    frame = _read_frame(fd)
+    if frame is None:
+        try:
+            worker.process.wait(_EXIT_WAIT_SECONDS)
+        except subprocess.TimeoutExpired:
+            pass
+        raise PinEnvError(f"a worker process of the parallel computation {worker.describe_exit()}")
+    ok, value = pickle.loads(frame)
+    if not ok:
+        raise value
+    return value
+
+
 class _Pool:
     """Worker processes owned by one process (``owner``)."""
 
@@ -300,17 +315,7 @@ class _Pool:
             ready, _, _ = select.select(list(busy), [], [], PARENT_POLL_SECONDS)
             for fd in ready:
                 worker, index = busy.pop(fd)
-                frame = _read_frame(fd)
-                if frame is None:
-                    try:
-                        worker.process.wait(_EXIT_WAIT_SECONDS)
-                    except subprocess.TimeoutExpired:
-                        pass
-                    raise PinEnvError(f"a worker process of the parallel computation {worker.describe_exit()}")
-                ok, value = pickle.loads(frame)
-                if not ok:
-                    raise value
-                results[index] = value
+                results[index] = _receive(worker, fd)
                 if on_done is not None:
                     on_done()
                 assign(worker)

@@ -63,7 +63,6 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 from collections.abc import Iterable, Sequence
 
 import numpy as np
@@ -72,21 +71,22 @@ import scipy.sparse.csgraph
 import scipy.sparse.linalg
 from scipy.linalg.blas import daxpy as _daxpy
 
-from pin_env.checks import check_period
+from pin_env.checks import check_period, check_positive_real, short_repr
 from pin_env.core.generators import check_exponent_bound, gain_matrix
 from pin_env.core.parallel import map_tasks, one_blas_thread, resolve_n_jobs
 from pin_env.core.reduction import Groups, commuting_split
 from pin_env.core.system import (
-    DWELL_SUM_TOL,
     ROW_SUM_RTOL,
     Pinning,
     SwitchedSystem,
     as_real_matrix,
-    check_positive_real,
-    short_repr,
+    check_dwell,
+    check_dynamics,
+    check_topologies,
+    warn_no_spanning_tree,
 )
 from pin_env.core.taylor import taylor_thetas
-from pin_env.errors import AssumptionWarning, PinEnvError, ValidationError
+from pin_env.errors import PinEnvError, ValidationError
 
 __all__ = [
     "DENSE_MAX_SIZE",
@@ -223,60 +223,17 @@ class SparseSwitchedSystem:
         name: str | None = None,
         check_assumption: bool = True,
     ):
-        A_arr = as_real_matrix(A, "A")
-        n = A_arr.shape[0]
-        if n < 1:
-            raise ValidationError("A", "an empty matrix", "an n x n matrix with n ≥ 1")
-        self._A = A_arr
-        self._coupling = as_real_matrix(coupling, "coupling", shape=(n, n))
-        self._r = check_positive_real(r, "r")
-        try:
-            laps_in = list(laplacians)
-        except TypeError:
-            raise ValidationError("laplacians", short_repr(laplacians), "a list of p N x N matrices") from None
-        if not laps_in:
-            raise ValidationError("laplacians", "an empty list", "at least one topology")
-        laps = []
-        for k, lap in enumerate(laps_in):
-            csr = _as_sparse_laplacian(lap, f"laplacians[{k}]")
-            if k and csr.shape != laps[0].shape:
-                raise ValidationError(
-                    f"laplacians[{k}]",
-                    f"a {csr.shape[0]}x{csr.shape[1]} matrix",
-                    f"the {laps[0].shape[0]}x{laps[0].shape[0]} shape of laplacians[0]",
-                )
-            laps.append(csr)
-        N = laps[0].shape[0]
-        if N < 2:
-            raise ValidationError("laplacians", f"N = {N} nodes", "at least 2 nodes")
-        p = len(laps)
-        if dwell is None:
-            dwell_arr = np.full(p, 1.0 / p)
-        else:
-            try:
-                dwell_arr = np.array(dwell, dtype=float).reshape(-1)
-            except (TypeError, ValueError, OverflowError):
-                raise ValidationError("dwell", short_repr(dwell), f"a list of {p} positive reals") from None
-            if dwell_arr.shape != (p,):
-                raise ValidationError("dwell", f"{dwell_arr.size} values", f"{p} values, one per topology")
-            if not np.all(np.isfinite(dwell_arr)) or np.any(dwell_arr <= 0):
-                raise ValidationError("dwell", short_repr(list(dwell)), "positive finite fractions")
-            if abs(dwell_arr.sum() - 1.0) > DWELL_SUM_TOL:
-                raise ValidationError("dwell", f"sum {dwell_arr.sum()!r}", "fractions summing to 1")
+        self._A, self._coupling, self._r = check_dynamics(A, coupling, r)
+        laps = check_topologies(laplacians, _as_sparse_laplacian)
         self._laplacians = tuple(laps)
-        self._dwell = dwell_arr
+        self._dwell = check_dwell(dwell, len(laps))
         self._symmetric = tuple(bool(abs(lap - lap.T).max() == 0) if lap.nnz else True for lap in laps)
         self._sparse_cache = None
         self.name = name
         for arr in (self._A, self._coupling, self._dwell):
             arr.setflags(write=False)
         if check_assumption and not self.has_spanning_tree():
-            warnings.warn(
-                f"system {name or ''!s}: the average graph has no directed spanning tree "
-                "(the paper's Assumption 1); no single pinned node can synchronize every agent",
-                AssumptionWarning,
-                stacklevel=2,
-            )
+            warn_no_spanning_tree(name)
 
     @classmethod
     def from_adjacency(

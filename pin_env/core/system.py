@@ -44,7 +44,11 @@ __all__ = [
     "Pinning",
     "SwitchedSystem",
     "has_spanning_tree",
+    "check_dwell",
+    "check_dynamics",
     "check_number_leaves",
+    "check_topologies",
+    "warn_no_spanning_tree",
     "describe_value",
     "laplacian_from_adjacency",
 ]
@@ -275,6 +279,116 @@ class Pinning:
         return {"nodes": list(self.nodes), "gains": list(self.gains)}
 
 
+def check_dynamics(A: object, coupling: object, r: object) -> tuple[np.ndarray, np.ndarray, float]:
+    """Check the agent dynamics A (n x n, n ≥ 1), the inner coupling Λ (n x n) and r > 0.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        Agent dynamics.
+    coupling : array_like, shape (n, n)
+        Inner coupling Λ.
+    r : float
+        Coupling strength.
+
+    Returns
+    -------
+    (A, coupling, r) : (numpy.ndarray, numpy.ndarray, float)
+    """
+    A_arr = as_real_matrix(A, "A")
+    n = A_arr.shape[0]
+    if n < 1:
+        raise ValidationError("A", "an empty matrix", "an n x n matrix with n ≥ 1")
+    return A_arr, as_real_matrix(coupling, "coupling", shape=(n, n)), check_positive_real(r, "r")
+
+
+def check_topologies(laplacians: object, convert) -> list:
+    """Check a non-empty list of p Laplacians of one shape N x N, N ≥ 2, each by ``convert``.
+
+    Parameters
+    ----------
+    laplacians : sequence
+        The Laplacians (or what ``convert`` turns into them).
+    convert : callable
+        ``convert(value, field)`` returns one checked matrix (dense or sparse) with a ``shape``.
+
+    Returns
+    -------
+    list
+        The converted matrices.
+    """
+    if isinstance(laplacians, np.ndarray) and laplacians.ndim == 2:
+        raise ValidationError("laplacians", "a single matrix", "a list of p N x N matrices")
+    try:
+        laps_in = list(laplacians)  # type: ignore[arg-type]
+    except TypeError:
+        raise ValidationError("laplacians", short_repr(laplacians), "a list of p N x N matrices") from None
+    if not laps_in:
+        raise ValidationError("laplacians", "an empty list", "at least one topology")
+    laps: list = []
+    for k, lap in enumerate(laps_in):
+        arr = convert(lap, f"laplacians[{k}]")
+        if k and arr.shape != laps[0].shape:
+            raise ValidationError(
+                f"laplacians[{k}]",
+                f"a {arr.shape[0]}x{arr.shape[1]} matrix",
+                f"the {laps[0].shape[0]}x{laps[0].shape[0]} shape of laplacians[0]",
+            )
+        laps.append(arr)
+    N = laps[0].shape[0]
+    if N < 2:
+        raise ValidationError("laplacians", f"N = {N} nodes", "at least 2 nodes")
+    return laps
+
+
+def check_dwell(dwell: object, p: int) -> np.ndarray:
+    r"""Check the dwell fractions :math:`f_1, \dots, f_p` (None: equal), positive and summing to 1.
+
+    Parameters
+    ----------
+    dwell : sequence of float or None
+        The fractions of the period each topology holds.
+    p : int
+        The number of topologies.
+
+    Returns
+    -------
+    numpy.ndarray, shape (p,)
+    """
+    if dwell is None:
+        return np.full(p, 1.0 / p)
+    try:
+        dwell_arr = np.array(dwell, dtype=float)
+    except (TypeError, ValueError, OverflowError, RecursionError):
+        raise ValidationError("dwell", short_repr(dwell), f"a list of {p} positive reals") from None
+    if dwell_arr.ndim != 1:
+        raise ValidationError("dwell", short_repr(dwell), f"a flat list of {p} positive reals")
+    check_number_leaves(dwell, "dwell", 1)
+    if dwell_arr.shape != (p,):
+        raise ValidationError("dwell", f"{dwell_arr.size} values", f"{p} values, one per topology")
+    if not np.all(np.isfinite(dwell_arr)) or np.any(dwell_arr <= 0) or np.any(dwell_arr > 1):
+        raise ValidationError("dwell", short_repr(dwell), "positive finite fractions (each ≤ 1)")
+    if abs(dwell_arr.sum() - 1.0) > DWELL_SUM_TOL:
+        raise ValidationError("dwell", f"{short_repr(dwell)} (sum {dwell_arr.sum()!r})", "fractions summing to 1")
+    return dwell_arr
+
+
+def warn_no_spanning_tree(name: str | None) -> None:
+    """Warn (:class:`~pin_env.errors.AssumptionWarning`) that the average graph has no directed spanning tree.
+
+    Parameters
+    ----------
+    name : str or None
+        The system's name, for the message.
+    """
+    warnings.warn(
+        f"system {name or ''!s}: the average graph has no directed spanning tree "
+        "(the paper's Assumption 1); no single pinned node can synchronize every agent",
+        AssumptionWarning,
+        stacklevel=3,
+    )
+
+
 class SwitchedSystem:
     r"""A periodically switched multi-agent system (the paper's eq. (2) without W).
 
@@ -324,68 +438,21 @@ class SwitchedSystem:
         name: str | None = None,
         check_assumption: bool = True,
     ):
-        A_arr = as_real_matrix(A, "A")
-        n = A_arr.shape[0]
-        if n < 1:
-            raise ValidationError("A", "an empty matrix", "an n x n matrix with n ≥ 1")
-        coupling_arr = as_real_matrix(coupling, "coupling", shape=(n, n))
-        r_val = check_positive_real(r, "r")
-        if isinstance(laplacians, np.ndarray) and laplacians.ndim == 2:
-            raise ValidationError("laplacians", "a single matrix", "a list of p N x N matrices")
-        try:
-            laps_in = list(laplacians)
-        except TypeError:
-            raise ValidationError("laplacians", short_repr(laplacians), "a list of p N x N matrices") from None
-        if not laps_in:
-            raise ValidationError("laplacians", "an empty list", "at least one topology")
-        laps = []
-        for k, lap in enumerate(laps_in):
-            arr = as_real_matrix(lap, f"laplacians[{k}]")
-            if k and arr.shape != laps[0].shape:
-                raise ValidationError(
-                    f"laplacians[{k}]",
-                    f"a {arr.shape[0]}x{arr.shape[1]} matrix",
-                    f"the {laps[0].shape[0]}x{laps[0].shape[0]} shape of laplacians[0]",
-                )
-            _check_laplacian(arr, f"laplacians[{k}]")
-            laps.append(arr)
-        N = laps[0].shape[0]
-        if N < 2:
-            raise ValidationError("laplacians", f"N = {N} nodes", "at least 2 nodes")
-        p = len(laps)
-        if dwell is None:
-            dwell_arr = np.full(p, 1.0 / p)
-        else:
-            try:
-                dwell_arr = np.array(dwell, dtype=float)
-            except (TypeError, ValueError, OverflowError, RecursionError):
-                raise ValidationError("dwell", short_repr(dwell), f"a list of {p} positive reals") from None
-            if dwell_arr.ndim != 1:
-                raise ValidationError("dwell", short_repr(dwell), f"a flat list of {p} positive reals")
-            check_number_leaves(dwell, "dwell", 1)
-            if dwell_arr.shape != (p,):
-                raise ValidationError("dwell", f"{dwell_arr.size} values", f"{p} values, one per topology")
-            if not np.all(np.isfinite(dwell_arr)) or np.any(dwell_arr <= 0) or np.any(dwell_arr > 1):
-                raise ValidationError("dwell", short_repr(dwell), "positive finite fractions (each ≤ 1)")
-            if abs(dwell_arr.sum() - 1.0) > DWELL_SUM_TOL:
-                raise ValidationError(
-                    "dwell", f"{short_repr(dwell)} (sum {dwell_arr.sum()!r})", "fractions summing to 1"
-                )
-        self._A = A_arr
-        self._coupling = coupling_arr
-        self._r = r_val
+        self._A, self._coupling, self._r = check_dynamics(A, coupling, r)
+
+        def dense(lap: object, field: str) -> np.ndarray:
+            arr = as_real_matrix(lap, field)
+            _check_laplacian(arr, field)
+            return arr
+
+        laps = check_topologies(laplacians, dense)
         self._laplacians = np.stack(laps)
-        self._dwell = dwell_arr
+        self._dwell = check_dwell(dwell, len(laps))
         self.name = name
         for arr in (self._A, self._coupling, self._laplacians, self._dwell):
             arr.setflags(write=False)
         if check_assumption and not self.has_spanning_tree():
-            warnings.warn(
-                f"system {name or ''!s}: the average graph has no directed spanning tree "
-                "(the paper's Assumption 1); no single pinned node can synchronize every agent",
-                AssumptionWarning,
-                stacklevel=2,
-            )
+            warn_no_spanning_tree(name)
 
     # --- constructors -------------------------------------------------------------
     @classmethod

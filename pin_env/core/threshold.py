@@ -462,10 +462,25 @@ def switch_periods(
         a, g = divmod(int(k), grid.size)
         return Pinning.single(int(cand[a]), float(grid[g]))
 
+    T, B = _scan(ev, lo, hi, points_per_decade, max(MIN_SCAN_RWIDTH, rtol), max_evaluations)
+    best = _argmin_rows(B)
+    return SwitchPeriods(
+        t_min=lo,
+        t_max=hi,
+        best_at_t_min=pin(best[0]),
+        switches=tuple(_bisect_switches(ev, T, best, rtol, pin)),
+        zero_crossings=tuple(_bisect_zeros(ev, T, B, rtol, pin)),
+        evaluations=ev.count,
+    )
+
+
+def _scan(
+    ev: _Evaluations, lo: float, hi: float, points_per_decade: int, min_rwidth: float, max_evaluations: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """(T, b(T)): the log grid, refined where a switch or a zero may hide (:func:`_needs_refinement`)."""
     count = max(3, math.ceil(points_per_decade * math.log10(hi / lo)) + 1)
     T = np.geomspace(lo, hi, count)
     B = ev.grid(T) / T[:, None]
-    min_rwidth = max(MIN_SCAN_RWIDTH, rtol)
     while ev.count < max_evaluations:
         refine = _needs_refinement(T, B, min_rwidth)
         if not np.any(refine):
@@ -475,8 +490,11 @@ def switch_periods(
         order = np.argsort(np.concatenate([T, mids]), kind="stable")
         T = np.concatenate([T, mids])[order]
         B = np.concatenate([B, Bm])[order]
+    return T, B
 
-    best = _argmin_rows(B)
+
+def _bisect_switches(ev: _Evaluations, T: np.ndarray, best: np.ndarray, rtol: float, pin) -> list[Switch]:
+    """Every change of the best candidate between scan points, bisected (batched) to relative width ``rtol``."""
     switches: list[Switch] = []
     # brackets: (lo, hi, from-candidate, hi-end candidate)
     brackets = [(T[i], T[i + 1], int(best[i]), int(best[i + 1])) for i in np.flatnonzero(best[:-1] != best[1:])]
@@ -504,30 +522,28 @@ def switch_periods(
             if his_best[k] != end_best:  # another change between this one and the scan point
                 brackets.append((his[k], end_T, int(his_best[k]), end_best))
     switches.sort(key=lambda s: s.period)
+    return switches
 
+
+def _bisect_zeros(ev: _Evaluations, T: np.ndarray, B: np.ndarray, rtol: float, pin) -> list[SpeedZero]:
+    """Every sign change of a candidate's b between scan points, bisected to relative width ``rtol``."""
     zeros: list[SpeedZero] = []
     rows, cols = np.nonzero((B[:-1] < 0) != (B[1:] < 0))
-    if rows.size:
-        zlo, zhi = T[rows].copy(), T[rows + 1].copy()
-        neg_lo = B[rows, cols] < 0
-        while True:
-            active = zhi > zlo * (1.0 + rtol)
-            if not np.any(active):
-                break
-            mids = np.sqrt(zlo[active] * zhi[active])
-            neg = ev.pairs(mids, cols[active]) < 0
-            idx = np.flatnonzero(active)
-            like_lo = neg == neg_lo[active]
-            zlo[idx[like_lo]] = mids[like_lo]
-            zhi[idx[~like_lo]] = mids[~like_lo]
-        for k in range(rows.size):
-            zeros.append(SpeedZero(float(np.sqrt(zlo[k] * zhi[k])), pin(cols[k]), bool(not neg_lo[k])))
-        zeros.sort(key=lambda z: (z.period, z.pinning.nodes, z.pinning.gains))
-    return SwitchPeriods(
-        t_min=lo,
-        t_max=hi,
-        best_at_t_min=pin(best[0]),
-        switches=tuple(switches),
-        zero_crossings=tuple(zeros),
-        evaluations=ev.count,
-    )
+    if not rows.size:
+        return zeros
+    zlo, zhi = T[rows].copy(), T[rows + 1].copy()
+    neg_lo = B[rows, cols] < 0
+    while True:
+        active = zhi > zlo * (1.0 + rtol)
+        if not np.any(active):
+            break
+        mids = np.sqrt(zlo[active] * zhi[active])
+        neg = ev.pairs(mids, cols[active]) < 0
+        idx = np.flatnonzero(active)
+        like_lo = neg == neg_lo[active]
+        zlo[idx[like_lo]] = mids[like_lo]
+        zhi[idx[~like_lo]] = mids[~like_lo]
+    for k in range(rows.size):
+        zeros.append(SpeedZero(float(np.sqrt(zlo[k] * zhi[k])), pin(cols[k]), bool(not neg_lo[k])))
+    zeros.sort(key=lambda z: (z.period, z.pinning.nodes, z.pinning.gains))
+    return zeros
