@@ -6,18 +6,19 @@ import argparse
 import sys
 
 from pin_env.cli import add_backend_arguments, backend_from_args
+from pin_env.cli.options import JOBS_WITH_BACKEND, add_jobs
 from pin_env.errors import ValidationError
 from pin_env.labels import check_output_path, label_scenarios, write_labels
 from pin_env.scenarios.generate import load_spec
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    """Add the ``label`` subcommand to the ``pin-env`` parser.
+    """Add ``pin-env label``: generated scenarios with the exact b of every candidate, to an .npz file.
 
     Parameters
     ----------
     sub : argparse._SubParsersAction
-        The subparsers of ``pin-env``.
+        The ``pin-env`` subparsers.
     """
     p = sub.add_parser(
         "label",
@@ -33,28 +34,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--force", action="store_true", help="replace an existing output file")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_backend_arguments(p)
-    p.add_argument(
-        "--jobs",
-        type=int,
-        default=None,
-        metavar="K",
-        help="with --backend processes/ray: the worker processes / the CPUs of a local Ray",
-    )
+    add_jobs(p, JOBS_WITH_BACKEND, backend=False)
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``pin-env label``.
+    """Label ``--count`` scenarios of the spec and write them to ``--out`` (atomically).
 
     Parameters
     ----------
     args : argparse.Namespace
-        The parsed command line.
-
-    Returns
-    -------
-    int
-        The exit status (0).
+        ``pin-env label``'s options.
     """
     spec = load_spec(args.spec, "SPEC")
     if args.count < 1:

@@ -3,80 +3,57 @@
 from __future__ import annotations
 
 import argparse
+import functools
 
-from pin_env.cli import add_backend_arguments, backend_from_args, load_scenario_arg, print_json, printable
-from pin_env.core.backends import default_shards, task_bar
+from pin_env.cli import backend_from_args, load_scenario_arg, print_json, printable
+from pin_env.cli.options import add_gain_grid, add_jobs, run_sharded, subcommand
 from pin_env.core.ranking import rank_pinnings
+
+#: The one-line help and the description of ``pin-env rank``.
+HELP = "rank every single-node pinning by synchronization speed b"
+DESCRIPTION = (
+    "Exact synchronization speed b = ln rho(R)/T of every single-node "
+    "pinning and gain; the smallest b is the most influential driver node."
+)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    """Add the ``rank`` subcommand to the ``pin-env`` parser.
+    """Add ``pin-env rank``: the exact b of every single-node pinning, best first.
 
     Parameters
     ----------
     sub : argparse._SubParsersAction
-        The subparsers of ``pin-env``.
+        ``pin-env``'s subparsers; ``rank`` is added to them.
     """
-    p = sub.add_parser(
-        "rank",
-        help="rank every single-node pinning by synchronization speed b",
-        description="Exact synchronization speed b = ln rho(R)/T of every single-node "
-        "pinning and gain; the smallest b is the most influential driver node.",
-    )
-    p.add_argument("scenario", metavar="SCENARIO", help="a scenario file or a packaged name (e.g. paper-system-1)")
+    p = subcommand(sub, "rank", run, HELP, DESCRIPTION)
     p.add_argument("--period", type=float, default=None, metavar="T", help="switching period (default: the scenario's)")
-    p.add_argument(
-        "--gain",
-        type=float,
-        action="append",
-        default=None,
-        metavar="W",
-        help="a pinning gain; repeat for a grid (default: the scenario's gains)",
-    )
+    add_gain_grid(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
-    p.add_argument(
-        "--jobs",
-        type=int,
-        default=None,
-        metavar="K",
-        help="worker processes: 1 serial, -1 every core (default: automatic, by the estimated work); "
+    add_jobs(
+        p,
+        "worker processes: 1 serial, -1 every core (default: automatic, by the estimated work); "
         "with --backend processes/ray: the workers / the CPUs of a local Ray",
     )
-    add_backend_arguments(p)
-    p.add_argument("--no-progress", action="store_true", help="with --backend: no progress bar over tasks")
-    p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``pin-env rank``.
+    """Print the ranking of ``args.scenario`` at its period as a table, or as JSON with ``--json``.
 
     Parameters
     ----------
     args : argparse.Namespace
-        The parsed command line.
-
-    Returns
-    -------
-    int
-        The exit status (0).
+        ``pin-env rank``'s options.
     """
     scenario = load_scenario_arg(args.scenario)
     period = scenario.require_period(args.period)
     gains = args.gain if args.gain else scenario.gains
     backend = backend_from_args(args, workers=args.jobs)
+    call = functools.partial(rank_pinnings, scenario.system, period, gains, n_jobs=args.jobs)
     if backend is None:
-        ranking = rank_pinnings(scenario.system, period, gains, n_jobs=args.jobs)
+        ranking = call()
     else:
-        with backend:
-            shards = default_shards(backend, scenario.system.num_nodes * len(gains))
-            bar, on_done = task_bar(shards, "rank", enabled=not args.no_progress)
-            try:
-                ranking = rank_pinnings(
-                    scenario.system, period, gains, n_jobs=args.jobs, backend=backend, shards=shards, on_done=on_done
-                )
-            finally:
-                if bar is not None:
-                    bar.close()
+        count = scenario.system.num_nodes * len(gains)
+        ranking = run_sharded(backend, count, "rank", not args.no_progress, call)
     if args.json:
         print_json(ranking.to_dict())
         return 0

@@ -14,27 +14,29 @@ import numpy as np
 
 from pin_env.checks import check_positive_real
 from pin_env.cli import load_scenario_arg, printable
+from pin_env.cli.options import check_plot_path, subcommand
 from pin_env.core.simulate import max_samples, simulate_errors
 from pin_env.core.speed import sync_speed
 from pin_env.core.system import Pinning
 from pin_env.errors import ValidationError
 
+#: The one-line help and the description of ``pin-env simulate``.
+HELP = "error trajectories e(t) with one node pinned"
+DESCRIPTION = (
+    "Simulate the error e(t) = x(t) - c(t) from the paper's initial states "
+    "with node I pinned; print the norms, the fitted decay rate and b."
+)
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    """Add the ``simulate`` subcommand to the ``pin-env`` parser.
+    """Add ``pin-env simulate``: the error e(t) with one node pinned, its norms and decay rate.
 
     Parameters
     ----------
     sub : argparse._SubParsersAction
-        The subparsers of ``pin-env``.
+        Subparsers of the ``pin-env`` command line, to which ``simulate`` is added.
     """
-    p = sub.add_parser(
-        "simulate",
-        help="error trajectories e(t) with one node pinned",
-        description="Simulate the error e(t) = x(t) - c(t) from the paper's initial states "
-        "with node I pinned; print the norms, the fitted decay rate and b.",
-    )
-    p.add_argument("scenario", metavar="SCENARIO", help="a scenario file or a packaged name")
+    p = subcommand(sub, "simulate", run, HELP, DESCRIPTION)
     p.add_argument("--node", type=int, required=True, metavar="I", help="the pinned node (0-based)")
     p.add_argument("--gain", type=float, default=None, metavar="W", help="its gain (default: the scenario's first)")
     p.add_argument("--period", type=float, default=None, metavar="T", help="switching period (default: the scenario's)")
@@ -45,21 +47,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--csv", metavar="FILE", default=None, help="write t, the norms and e(t) as CSV to FILE")
     p.add_argument("--plot", metavar="FILE", default=None, help="write the error-norm figure to FILE (.png or .svg)")
-    p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``pin-env simulate``.
+    """Simulate e(t) with ``--node`` pinned; print norms, decay rate and b, or write ``--csv``/``--plot``.
 
     Parameters
     ----------
     args : argparse.Namespace
-        The parsed command line.
-
-    Returns
-    -------
-    int
-        The exit status (0).
+        ``pin-env simulate``'s options.
     """
     scenario = load_scenario_arg(args.scenario)
     system = scenario.system
@@ -76,8 +72,7 @@ def run(args: argparse.Namespace) -> int:
             args.samples if abs(args.samples) < 10**30 else "a huge integer",
             f"an integer from 2 to {limit} (for this system)",
         )
-    if args.plot is not None and Path(args.plot).suffix.lower() not in (".png", ".svg", ".pdf"):
-        raise ValidationError("--plot", repr(args.plot), "a file name ending in .png, .svg or .pdf")
+    check_plot_path(args.plot)
     times = np.linspace(0.0, t_end, args.samples)
     traj = simulate_errors(system, pinning, period, times, method=args.method)
     b = sync_speed(system, pinning, period)

@@ -7,56 +7,34 @@ CSV file, and optionally the speed-against-period figure (PNG or SVG).
 from __future__ import annotations
 
 import argparse
+import functools
 from pathlib import Path
 
-from pin_env.cli import add_backend_arguments, backend_from_args, load_scenario_arg, printable
-from pin_env.core.backends import default_shards, task_bar
+from pin_env.cli import backend_from_args, load_scenario_arg, printable
+from pin_env.cli.options import JOBS_WITH_BACKEND, add_gain_grid, add_jobs, check_plot_path, run_sharded, subcommand
 from pin_env.core.sweep import period_grid, speed_sweep
 from pin_env.errors import ValidationError
 
+#: The one-line help and the description of ``pin-env sweep``.
+HELP = "b of every single-node pinning on a grid of periods"
+DESCRIPTION = "Exact synchronization speed b_i(T) of every single-node pinning for COUNT periods from START to STOP."
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    """Add the ``sweep`` subcommand to the ``pin-env`` parser.
+    """Add ``pin-env sweep``: b_i(T) on a grid of periods, as a table, a CSV file or a figure.
 
     Parameters
     ----------
     sub : argparse._SubParsersAction
-        The subparsers of ``pin-env``.
+        The subparsers (``sweep`` joins them).
     """
-    p = sub.add_parser(
-        "sweep",
-        help="b of every single-node pinning on a grid of periods",
-        description="Exact synchronization speed b_i(T) of every single-node pinning for "
-        "COUNT periods from START to STOP.",
-    )
-    p.add_argument("scenario", metavar="SCENARIO", help="a scenario file or a packaged name")
-    p.add_argument(
-        "--periods",
-        required=True,
-        metavar="START:STOP:COUNT",
-        help="COUNT periods from START to STOP, both included (e.g. 0.1:10:400)",
-    )
+    p = subcommand(sub, "sweep", run, HELP, DESCRIPTION)
+    p.add_argument("--periods", required=True, metavar="START:STOP:COUNT", help=PERIODS_HELP)
     p.add_argument("--log", action="store_true", help="log-spaced periods (default: linear)")
-    p.add_argument(
-        "--gain",
-        type=float,
-        action="append",
-        default=None,
-        metavar="W",
-        help="a pinning gain; repeat for a grid (default: the scenario's gains)",
-    )
+    add_gain_grid(p)
     p.add_argument("--csv", metavar="FILE", default=None, help="write the sweep as CSV to FILE")
     p.add_argument("--plot", metavar="FILE", default=None, help="write the figure to FILE (.png or .svg)")
-    add_backend_arguments(p)
-    p.add_argument(
-        "--jobs",
-        type=int,
-        default=None,
-        metavar="K",
-        help="with --backend processes/ray: the worker processes / the CPUs of a local Ray",
-    )
-    p.add_argument("--no-progress", action="store_true", help="with --backend: no progress bar over tasks")
-    p.set_defaults(run=run)
+    add_jobs(p, JOBS_WITH_BACKEND)
 
 
 def parse_periods(text: str) -> tuple[float, float, int]:
@@ -80,36 +58,21 @@ def parse_periods(text: str) -> tuple[float, float, int]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``pin-env sweep``.
+    """Sweep ``args.scenario`` over ``--periods``; print a table, or write ``--csv`` and ``--plot``.
 
     Parameters
     ----------
     args : argparse.Namespace
-        The parsed command line.
-
-    Returns
-    -------
-    int
-        The exit status (0).
+        ``pin-env sweep``'s options.
     """
     scenario = load_scenario_arg(args.scenario)
     start, stop, count = parse_periods(args.periods)
     periods = period_grid(start, stop, count, log=args.log)
     gains = args.gain if args.gain else scenario.gains
-    if args.plot is not None and Path(args.plot).suffix.lower() not in (".png", ".svg", ".pdf"):
-        raise ValidationError("--plot", repr(args.plot), "a file name ending in .png, .svg or .pdf")
+    check_plot_path(args.plot)
     backend = backend_from_args(args, workers=args.jobs)
-    if backend is None:
-        sweep = speed_sweep(scenario.system, periods, gains)
-    else:
-        with backend:
-            shards = default_shards(backend, periods.size)
-            bar, on_done = task_bar(shards, "sweep", enabled=not args.no_progress)
-            try:
-                sweep = speed_sweep(scenario.system, periods, gains, backend=backend, shards=shards, on_done=on_done)
-            finally:
-                if bar is not None:
-                    bar.close()
+    call = functools.partial(speed_sweep, scenario.system, periods, gains)
+    sweep = call() if backend is None else run_sharded(backend, periods.size, "sweep", not args.no_progress, call)
     if args.csv is not None:
         Path(args.csv).write_text(sweep.to_csv(), encoding="utf-8")
     if args.plot is not None:

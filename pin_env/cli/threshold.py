@@ -11,27 +11,29 @@ import math
 
 from pin_env.checks import check_positive_real
 from pin_env.cli import load_scenario_arg, print_json, printable
+from pin_env.cli.options import subcommand
 from pin_env.core.average import average_best, average_speeds
 from pin_env.core.threshold import switch_period_threshold, switch_periods
 from pin_env.errors import ValidationError
 
+#: The one-line help and the description of ``pin-env threshold``.
+HELP = "average-system winner, Theorem 3's T0 and the exact switch periods"
+DESCRIPTION = (
+    "The best pinning of the average system (T -> 0), Theorem 3's threshold "
+    "estimate T0 (d_i = max_k ||D_k,i||_2), and every period in [t_min, t_max] where the "
+    "best single-node pinning changes or some b crosses 0 (bisected to 1e-6 relative)."
+)
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    """Add the ``threshold`` subcommand to the ``pin-env`` parser.
+    """Add ``pin-env threshold``: the average-system winner, T0 and the switch periods.
 
     Parameters
     ----------
     sub : argparse._SubParsersAction
-        The subparsers of ``pin-env``.
+        Where the ``threshold`` subcommand goes.
     """
-    p = sub.add_parser(
-        "threshold",
-        help="average-system winner, Theorem 3's T0 and the exact switch periods",
-        description="The best pinning of the average system (T -> 0), Theorem 3's threshold "
-        "estimate T0 (d_i = max_k ||D_k,i||_2), and every period in [t_min, t_max] where the "
-        "best single-node pinning changes or some b crosses 0 (bisected to 1e-6 relative).",
-    )
-    p.add_argument("scenario", metavar="SCENARIO", help="a scenario file or a packaged name")
+    p = subcommand(sub, "threshold", run, HELP, DESCRIPTION)
     p.add_argument("--t-max", type=float, default=10.0, metavar="T", help="largest period scanned (default 10)")
     p.add_argument(
         "--t-min", type=float, default=None, metavar="T", help="smallest period scanned (default t_max * 1e-4)"
@@ -43,7 +45,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="T0 as in Theorem 3 (default) or in the Remark (Lambda = I only)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
-    p.set_defaults(run=run)
 
 
 def _label(pinning) -> str:
@@ -51,17 +52,12 @@ def _label(pinning) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``pin-env threshold``.
+    """Print the average-system winner, Theorem 3's T0, the switches and zero crossings (or JSON).
 
     Parameters
     ----------
     args : argparse.Namespace
-        The parsed command line.
-
-    Returns
-    -------
-    int
-        The exit status (0).
+        ``pin-env threshold``'s options: ``scenario``, ``t_min``, ``t_max``, ``variant``, ``json``.
     """
     scenario = load_scenario_arg(args.scenario)
     system, gains = scenario.system, scenario.gains
