@@ -18,6 +18,7 @@ from pin_env.errors import ValidationError
 #: The one-line help and the description of ``pin-env sweep``.
 HELP = "b of every single-node pinning on a grid of periods"
 DESCRIPTION = "Exact synchronization speed b_i(T) of every single-node pinning for COUNT periods from START to STOP."
+PERIODS_HELP = "COUNT periods from START to STOP, both included (e.g. 0.1:10:400)"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
