@@ -110,9 +110,8 @@ def average_log_speeds(system: SwitchedSystem, w: np.ndarray) -> np.ndarray:
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     w : numpy.ndarray, shape (C, N)
-        W diagonals, one per candidate.
+        One W diagonal a row; each gives the average system :math:`\bar D` of its candidate.
     """
     L = system.r * system.average_laplacian
     M = np.broadcast_to(L, (w.shape[0],) + L.shape).copy()
@@ -215,7 +214,6 @@ def average_best(
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     gains : float or sequence of float
         The gain grid.
     nodes : sequence of int, optional

@@ -366,7 +366,6 @@ def stack_size(system: SwitchedSystem) -> int | None:
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     """
     A, lam = system.A, system.coupling
     if np.array_equal(lam, lam[0, 0] * np.eye(A.shape[0])):
@@ -383,7 +382,6 @@ def batched_pays(system: SwitchedSystem) -> bool:
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     """
     size = stack_size(system)
     if size is None:
@@ -402,9 +400,8 @@ def candidate_stack(system: SwitchedSystem, w: np.ndarray, period: float) -> tup
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     w : numpy.ndarray, shape (C, N)
-        W diagonals, one per candidate.
+        The W diagonal of each candidate.
     period : float
         Switching period T > 0.
     """
@@ -439,9 +436,8 @@ def small_system_log_rho(system: SwitchedSystem, w: np.ndarray, period: float) -
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     w : numpy.ndarray, shape (C, N)
-        W diagonals, one per candidate.
+        Candidates (W diagonals), a row each; declined rows come back NaN.
     period : float
         Switching period T > 0.
     """

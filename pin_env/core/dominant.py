@@ -118,7 +118,7 @@ def dominant_log_modulus(P: np.ndarray, squarings: np.ndarray | None = None) -> 
 
 
 def product_log_rho(F: np.ndarray, log_acc: np.ndarray) -> np.ndarray:
-    """Ln ρ(F_p ... F_1) + log_acc for normalised factors F (C, p, m, m).
+    """Compute ln ρ(F_p ... F_1) + log_acc for normalised factors F (C, p, m, m).
 
     Parameters
     ----------
@@ -163,7 +163,7 @@ def normalised_factors(F: np.ndarray, log_acc: np.ndarray) -> tuple[np.ndarray, 
 
 
 def log_rho_products(G: np.ndarray, taus: np.ndarray) -> np.ndarray:
-    """Ln ρ(e^{τ_p G_p} ... e^{τ_1 G_1}) for a batch of generator sequences.
+    """Compute ln ρ(e^{τ_p G_p} ... e^{τ_1 G_1}) for a batch of generator sequences.
 
     Parameters
     ----------

@@ -38,7 +38,6 @@ def gain_matrix(system: SwitchedSystem, gains: object) -> np.ndarray:
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     gains : float or sequence of float
         The gain grid.
     """
@@ -68,9 +67,8 @@ def general_generators(system: SwitchedSystem, w: np.ndarray) -> np.ndarray:
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     w : numpy.ndarray, shape (C, N)
-        W diagonals, one per candidate.
+        W diagonals; row c gives the p generators of candidate c.
     """
     N, n, p = system.num_nodes, system.state_dim, system.num_topologies
     eye_n = np.eye(N)
@@ -89,9 +87,8 @@ def reduced_generators(system: SwitchedSystem, w: np.ndarray, c: complex) -> np.
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     w : numpy.ndarray, shape (C, N)
-        W diagonals, one per candidate.
+        The pinning gains, a row per candidate.
     c : float or complex
         The factor c of the reduced generators -c(rL_k + W).
     """
@@ -116,9 +113,8 @@ def exponent_norm_bound(
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     w : numpy.ndarray, shape (C, N)
-        W diagonals, one per candidate.
+        W diagonals (their largest entries enter the bound).
     taus : numpy.ndarray, shape (p,)
         Segment durations :math:`\tau_k = f_k T`.
     lam : complex or None
@@ -153,7 +149,6 @@ def check_exponent_range(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     w : numpy.ndarray, shape (C, N)
         W diagonals.
     taus : numpy.ndarray, shape (p,)
@@ -178,7 +173,6 @@ def balanced_system(system: SwitchedSystem) -> SwitchedSystem:
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     """
     _, (scale, _) = scipy.linalg.matrix_balance(
         np.abs(system.A) + np.abs(system.coupling), permute=False, separate=True

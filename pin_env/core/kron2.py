@@ -245,16 +245,15 @@ def kron2_narrow(A: np.ndarray, coupling: np.ndarray, M: np.ndarray, tau: float)
 
 
 def log_rho_kron2(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray) -> np.ndarray:
-    r"""Ln ρ(R) for n = 2 by :func:`kron2_factor` (component-major: the same spectrum as R).
+    r"""Compute ln ρ(R) for n = 2 by :func:`kron2_factor` (component-major: the same spectrum as R).
 
     Candidates with a segment wider than :data:`_KRON2_SPAN` use ``scipy.linalg.expm`` instead.
 
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     w : numpy.ndarray, shape (C, N)
-        W diagonals, one per candidate.
+        W diagonals; n = 2 and Λ not commuting with A.
     taus : numpy.ndarray, shape (p,)
         Segment durations :math:`\tau_k = f_k T`.
     """

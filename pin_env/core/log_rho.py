@@ -48,7 +48,7 @@ def _generators(plan: SpeedPlan, w: np.ndarray, lam: complex | None) -> np.ndarr
 
 
 def _dense_chunk(plan: SpeedPlan, w: np.ndarray, taus: np.ndarray, period: float) -> np.ndarray:
-    """Ln ρ(R) of one chunk of candidates by the plan's dense kernel."""
+    """Compute ln ρ(R) of one chunk of candidates by the plan's dense kernel."""
     if plan.kernel == "kron2":
         return log_rho_kron2(plan.system, w, taus)
     out = np.full(w.shape[0], -np.inf)
@@ -63,7 +63,7 @@ def _dense_chunk(plan: SpeedPlan, w: np.ndarray, taus: np.ndarray, period: float
 
 
 def _dense(plan: SpeedPlan, w: np.ndarray, period: float) -> np.ndarray:
-    """Ln ρ(R) of the candidates ``w`` by the plan's dense kernel, chunk by chunk."""
+    """Compute ln ρ(R) of the candidates ``w`` by the plan's dense kernel, chunk by chunk."""
     taus = plan.system.dwell * period
     out = np.empty(w.shape[0])
     for start in range(0, w.shape[0], plan.chunk):
@@ -72,7 +72,7 @@ def _dense(plan: SpeedPlan, w: np.ndarray, period: float) -> np.ndarray:
 
 
 def run_plan(plan: SpeedPlan, w: np.ndarray, period: float) -> np.ndarray:
-    """Ln ρ(R) of the candidates ``w`` in this process, one BLAS thread (the body of every worker task).
+    """Compute ln ρ(R) of the candidates ``w`` in this process, one BLAS thread (the body of every worker task).
 
     The batched kernels first where the plan says so; the candidates they decline, and
     everything else, go to the plan's dense kernel.
@@ -101,7 +101,7 @@ def run_plan(plan: SpeedPlan, w: np.ndarray, period: float) -> np.ndarray:
 
 
 def _pairs(plan: SpeedPlan, w: np.ndarray, periods: np.ndarray) -> np.ndarray:
-    """Ln ρ(R) of candidate ``w[j]`` at ``periods[j]`` by the plain product kernel, batched over j."""
+    """Compute ln ρ(R) of candidate ``w[j]`` at ``periods[j]`` by the plain product kernel, batched over j."""
     if not periods.size:
         return np.empty(0)
     check_exponent_range(plan.source, w, plan.source.dwell * periods.max())

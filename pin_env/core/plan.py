@@ -125,7 +125,6 @@ def estimated_seconds(system: SwitchedSystem, groups: Groups | None, candidates:
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     groups : list of (λ, max Re a) or None
         Its commuting split.
     candidates : int
@@ -170,7 +169,6 @@ def plan_for(
     Parameters
     ----------
     system : SwitchedSystem or SparseSwitchedSystem
-        The system.
     w : numpy.ndarray, shape (C, N)
         W diagonals, one per candidate (already validated).
     n_jobs : int, optional

@@ -119,7 +119,7 @@ def single_node_candidates(w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | Non
     Parameters
     ----------
     w : numpy.ndarray, shape (C, N)
-        W diagonals, one per candidate.
+        Rows with at most one nonzero entry (else the answer is None).
     """
     nonzero = np.count_nonzero(w, axis=1)
     if np.any(nonzero > 1):
@@ -131,7 +131,7 @@ def single_node_candidates(w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | Non
 def log_rho_reduced_rank1(
     system: SwitchedSystem, w: np.ndarray, taus: np.ndarray, lam: complex, nodes: np.ndarray, gains: np.ndarray
 ) -> np.ndarray:
-    r"""Ln ρ(Q) of the N x N problem :math:`Q = \prod_k e^{-\lambda \tau_k (r L_k + W)}` for single-node W.
+    r"""Compute ln ρ(Q) of the N x N problem :math:`Q = \prod_k e^{-\lambda \tau_k (r L_k + W)}` for single-node W.
 
     Per segment one shared Padé evaluation and :func:`rank1_factors` per candidate;
     candidates whose segment is "wide" (Gershgorin) use the plain batch instead.
@@ -139,9 +139,8 @@ def log_rho_reduced_rank1(
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     w : numpy.ndarray, shape (C, N)
-        W diagonals, one per candidate.
+        Single-node W diagonals (one nonzero a row, at ``nodes``).
     taus : numpy.ndarray, shape (p,)
         Segment durations :math:`\tau_k = f_k T`.
     lam : complex or None

@@ -93,7 +93,7 @@ class Ranking:
 
     @property
     def speeds(self) -> np.ndarray:
-        """B = ln ρ(R)/T, shape (K, G)."""
+        """Speeds b = ln ρ(R)/T, shape (K, G)."""
         return self.log_radius / self.period
 
     @property
@@ -121,7 +121,7 @@ class Ranking:
 
     @property
     def best_speed(self) -> float:
-        """B of :attr:`best`."""
+        """The speed b of :attr:`best`."""
         a, g = self.best_index
         return float(self.speeds[a, g])
 
@@ -280,7 +280,6 @@ def best_pinning_set(
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     period : float
         Switching period T > 0.
     k : int
@@ -356,7 +355,6 @@ def optimal_gain(
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     node : int
         The pinned node.
     period : float

@@ -109,7 +109,7 @@ class Screening:
 
     @property
     def best_speed(self) -> float:
-        """B of :attr:`best`."""
+        """The speed b of :attr:`best`."""
         return float(self.speeds[self._best_position])
 
     @property

@@ -103,7 +103,6 @@ def max_samples(system: SwitchedSystem) -> int:
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     """
     m = system.num_nodes * system.state_dim
     return max(2, MAX_SAMPLE_BYTES // (8 * (m * m + 2 * m)))

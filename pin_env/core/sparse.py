@@ -79,6 +79,7 @@ from pin_env.core.system import (
     ROW_SUM_RTOL,
     Pinning,
     SwitchedSystem,
+    SystemData,
     as_real_matrix,
     check_dwell,
     check_dynamics,
@@ -181,7 +182,7 @@ def _spanning_tree_sparse(adjacency: scipy.sparse.csr_array) -> bool:
     return int(np.count_nonzero(~has_in)) == 1
 
 
-class SparseSwitchedSystem:
+class SparseSwitchedSystem(SystemData):
     r"""A periodically switched multi-agent system with sparse Laplacians.
 
     The same model as :class:`pin_env.core.system.SwitchedSystem` (same conventions,
@@ -312,55 +313,14 @@ class SparseSwitchedSystem:
         )
 
     @property
-    def A(self) -> np.ndarray:
-        """Node dynamics :math:`A`, shape (n, n)."""
-        return self._A
-
-    @property
-    def coupling(self) -> np.ndarray:
-        r"""Inner coupling :math:`\Lambda`, shape (n, n)."""
-        return self._coupling
-
-    @property
-    def r(self) -> float:
-        """Coupling strength r."""
-        return self._r
-
-    @property
     def laplacians(self) -> tuple[scipy.sparse.csr_array, ...]:
         r""":math:`L_1, \dots, L_p` as CSR matrices (do not modify)."""
         return self._laplacians
 
     @property
-    def dwell(self) -> np.ndarray:
-        """Dwell fractions :math:`f_k`, shape (p,)."""
-        return self._dwell
-
-    @property
     def symmetric(self) -> tuple[bool, ...]:
         """Whether each :math:`L_k` is symmetric (an undirected topology)."""
         return self._symmetric
-
-    @property
-    def num_nodes(self) -> int:
-        """N."""
-        return self._laplacians[0].shape[0]
-
-    @property
-    def state_dim(self) -> int:
-        """N."""
-        return self._A.shape[0]
-
-    @property
-    def num_topologies(self) -> int:
-        """P."""
-        return len(self._laplacians)
-
-    @property
-    def coupling_scalar(self) -> float | None:
-        r"""C if :math:`\Lambda = cI` exactly, else None."""
-        c = self._coupling[0, 0]
-        return float(c) if np.array_equal(self._coupling, c * np.eye(self.state_dim)) else None
 
     @property
     def average_laplacian(self) -> scipy.sparse.csr_array:
@@ -413,7 +373,6 @@ def sparse_data(system: AnySystem) -> _SparseData:
     Parameters
     ----------
     system : SparseSwitchedSystem or SwitchedSystem
-        The system.
 
     Returns
     -------
@@ -432,7 +391,6 @@ def dense_size(system: AnySystem) -> int:
     Parameters
     ----------
     system : SparseSwitchedSystem or SwitchedSystem
-        The system.
 
     Returns
     -------
@@ -462,7 +420,6 @@ def use_dense(system: AnySystem, method: str = "auto", dense_max: int | None = N
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     method : {"auto", "dense", "sparse"}
         Dense or sparse path, as in :func:`pin_env.core.speed.sync_speeds`.
     dense_max : int, optional
@@ -720,7 +677,7 @@ class _PeriodMap:
 
     @property
     def log_scale(self) -> float:
-        """Ln ρ(R) = this + ln ρ(scaled map) (phases of complex shifts do not change moduli)."""
+        """Compute ln ρ(R) = this + ln ρ(scaled map) (phases of complex shifts do not change moduli)."""
         return float(sum(step.base_log - step.step_log_scales.sum() for step in self.steps))
 
     def apply(self, v: np.ndarray) -> np.ndarray:
@@ -835,7 +792,7 @@ def _check_tol(tol: object) -> float:
 
 
 def _log_rho_one(system: AnySystem, w: np.ndarray, period: float, tol: float, groups: Groups | None) -> float:
-    """Ln ρ(R) of one W diagonal ``w`` (N,) by the sparse path (``groups``: the commuting split)."""
+    """Compute ln ρ(R) of one W diagonal ``w`` (N,) by the sparse path (``groups``: the commuting split)."""
     problems = [(None, 0.0)] if groups is None else [(lam, period * alpha) for lam, alpha in groups]
     best = -np.inf
     for lam, offset in problems:
@@ -875,7 +832,7 @@ def sparse_log_rho_batch(
     n_jobs: int | None = None,
     groups: Groups | None | str = "compute",
 ) -> np.ndarray:
-    """Ln ρ(R) for each row of ``w`` (C, N) by the sparse path; over worker processes when that pays.
+    """Compute ln ρ(R) for each row of ``w`` (C, N) by the sparse path; over worker processes when that pays.
 
     ``n_jobs=None``: the first candidate is timed and the rest run in parallel if they
     would take more than :func:`pin_env.core.parallel.resolve_n_jobs` allows serially.
@@ -883,9 +840,8 @@ def sparse_log_rho_batch(
     Parameters
     ----------
     system : SparseSwitchedSystem or SwitchedSystem
-        The system.
     w : numpy.ndarray, shape (C, N)
-        W diagonals, one per candidate.
+        The candidates: one W diagonal a row, evaluated one by one.
     period : float
         T, already validated.
     tol : float
@@ -953,7 +909,6 @@ def sparse_sync_speed(system: AnySystem, pinning: Pinning | None, period: object
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     pinning : Pinning or None
         Pinned nodes and gains; None is the unpinned system.
     period : float
@@ -968,7 +923,7 @@ def sparse_sync_speed(system: AnySystem, pinning: Pinning | None, period: object
 def sparse_sync_speeds(
     system: AnySystem, pinnings: object, period: object, tol: float = SPARSE_TOL, n_jobs: int | None = None
 ) -> np.ndarray:
-    """B for many pinnings (a Pinning, a list, or W diagonals (C, N)) by the sparse path.
+    """Compute b for many pinnings (a Pinning, a list, or W diagonals (C, N)) by the sparse path.
 
     Candidates run over worker processes when the first one shows the rest would take
     longer than :data:`pin_env.core.parallel.PARALLEL_MIN_SECONDS` (``n_jobs`` as in
@@ -977,7 +932,6 @@ def sparse_sync_speeds(
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     pinnings : Pinning, list of Pinning or array_like of shape (C, N)
         The candidates.
     period : float

@@ -280,7 +280,6 @@ def spectral_radius(system: SwitchedSystem, pinning: Pinning | None, period: obj
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     pinning : Pinning or None
         Pinned nodes and gains; None is the unpinned system.
     period : float
@@ -300,7 +299,6 @@ def monodromy(system: SwitchedSystem, pinning: Pinning | None, period: object) -
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
     pinning : Pinning or None
         Pinned nodes and gains; None is the unpinned system.
     period : float

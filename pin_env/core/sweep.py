@@ -137,7 +137,7 @@ class SpeedSweep:
 
     @property
     def speeds(self) -> np.ndarray:
-        """B = ln ρ(R)/T, shape (M, K, G)."""
+        """Speeds b = ln ρ(R)/T, shape (M, K, G)."""
         return self.log_radius / self.periods[:, None, None]
 
     def best_indices(self) -> np.ndarray:

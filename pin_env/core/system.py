@@ -43,6 +43,7 @@ if TYPE_CHECKING:
 __all__ = [
     "Pinning",
     "SwitchedSystem",
+    "SystemData",
     "has_spanning_tree",
     "check_dwell",
     "check_dynamics",
@@ -389,7 +390,65 @@ def warn_no_spanning_tree(name: str | None) -> None:
     )
 
 
-class SwitchedSystem:
+class SystemData:
+    r"""What every switched system holds: A, Λ, r, the dwell fractions and the p Laplacians.
+
+    The base of :class:`SwitchedSystem` (dense Laplacians) and
+    :class:`pin_env.core.sparse.SparseSwitchedSystem` (CSR Laplacians); its properties are
+    read-only views of the checked data.
+    """
+
+    _A: np.ndarray
+    _coupling: np.ndarray
+    _r: float
+    _dwell: np.ndarray
+    _laplacians: Sequence
+
+    @property
+    def A(self) -> np.ndarray:
+        """Node dynamics :math:`A`, shape (n, n) (read-only)."""
+        return self._A
+
+    @property
+    def coupling(self) -> np.ndarray:
+        r"""Inner coupling :math:`\Lambda`, shape (n, n) (read-only)."""
+        return self._coupling
+
+    @property
+    def r(self) -> float:
+        """Coupling strength :math:`r`."""
+        return self._r
+
+    @property
+    def dwell(self) -> np.ndarray:
+        """Dwell fractions :math:`f_k`, shape (p,) (read-only)."""
+        return self._dwell
+
+    @property
+    def num_nodes(self) -> int:
+        """Return N, the number of agents."""
+        return self._laplacians[0].shape[0]
+
+    @property
+    def state_dim(self) -> int:
+        """Return n, the dimension of each agent's state."""
+        return self._A.shape[0]
+
+    @property
+    def num_topologies(self) -> int:
+        """Return p, the number of topologies in a period."""
+        return len(self._laplacians)
+
+    @property
+    def coupling_scalar(self) -> float | None:
+        r"""Return c if :math:`\Lambda = c I` exactly (Proposition 1's case is c = 1), else None."""
+        c = self._coupling[0, 0]
+        if np.array_equal(self._coupling, c * np.eye(self.state_dim)):
+            return float(c)
+        return None
+
+
+class SwitchedSystem(SystemData):
     r"""A periodically switched multi-agent system (the paper's eq. (2) without W).
 
     Parameters
@@ -526,21 +585,6 @@ class SwitchedSystem:
 
     # --- data -----------------------------------------------------------------------
     @property
-    def A(self) -> np.ndarray:
-        """Node dynamics :math:`A`, shape (n, n) (read-only)."""
-        return self._A
-
-    @property
-    def coupling(self) -> np.ndarray:
-        r"""Inner coupling :math:`\Lambda`, shape (n, n) (read-only)."""
-        return self._coupling
-
-    @property
-    def r(self) -> float:
-        """Coupling strength :math:`r`."""
-        return self._r
-
-    @property
     def laplacians(self) -> np.ndarray:
         r""":math:`L_1, \dots, L_p`, shape (p, N, N) (read-only)."""
         return self._laplacians
@@ -554,37 +598,9 @@ class SwitchedSystem:
         return adj + 0.0  # turn -0.0 into 0.0
 
     @property
-    def dwell(self) -> np.ndarray:
-        """Dwell fractions :math:`f_k`, shape (p,) (read-only)."""
-        return self._dwell
-
-    @property
-    def num_nodes(self) -> int:
-        """N, the number of agents."""
-        return self._laplacians.shape[1]
-
-    @property
-    def state_dim(self) -> int:
-        """n, the dimension of each agent's state."""
-        return self._A.shape[0]
-
-    @property
-    def num_topologies(self) -> int:
-        """p, the number of topologies in a period."""
-        return self._laplacians.shape[0]
-
-    @property
     def average_laplacian(self) -> np.ndarray:
         r""":math:`L_{av} = \sum_k f_k L_k`, shape (N, N)."""
         return np.tensordot(self._dwell, self._laplacians, axes=1)
-
-    @property
-    def coupling_scalar(self) -> float | None:
-        r"""C if :math:`\Lambda = c I` exactly (Proposition 1's case is c = 1), else None."""
-        c = self._coupling[0, 0]
-        if np.array_equal(self._coupling, c * np.eye(self.state_dim)):
-            return float(c)
-        return None
 
     def has_spanning_tree(self) -> bool:
         """Assumption 1: the average graph :math:`L_{av}` contains a directed spanning tree."""

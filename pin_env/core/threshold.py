@@ -126,13 +126,13 @@ class _Evaluations:
         self.plan, self.w, self.count = plan, w, 0
 
     def pairs(self, periods: np.ndarray, candidates: np.ndarray) -> np.ndarray:
-        """Ln ρ(R) of candidate ``candidates[j]`` at ``periods[j]``, shape (J,)."""
+        """Compute ln ρ(R) of candidate ``candidates[j]`` at ``periods[j]``, shape (J,)."""
         periods = np.asarray(periods, dtype=float)
         self.count += periods.size
         return log_spectral_radii(self.plan, self.w[np.asarray(candidates, dtype=int)], periods)
 
     def grid(self, periods: np.ndarray) -> np.ndarray:
-        """Ln ρ(R) of every candidate at every period, shape (M, C)."""
+        """Compute ln ρ(R) of every candidate at every period, shape (M, C)."""
         C = self.w.shape[0]
         flat = self.pairs(np.repeat(periods, C), np.tile(np.arange(C), np.size(periods)))
         return flat.reshape(np.size(periods), C)
