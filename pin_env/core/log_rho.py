@@ -139,11 +139,10 @@ def log_spectral_radii(
         T > 0; an array gives each row of ``w`` its own period (validated by the caller),
         evaluated as (period, candidate) pairs by the plain product kernel of the dense path.
     n_jobs : int, optional
-        Worker processes, as in :func:`pin_env.core.speed.sync_speeds`.
-    method : {"auto", "dense", "sparse"}
-        Dense or sparse path, as in :func:`pin_env.core.speed.sync_speeds`.
-    dense_max : int, optional
-        Size threshold of "auto".
+        Worker processes (None: by the plan's cost model; the result does not depend on it).
+    method, dense_max
+        The path ("auto", "dense" or "sparse") and the size threshold of "auto", as in
+        :func:`pin_env.core.speed.sync_speeds`.
 
     Returns
     -------

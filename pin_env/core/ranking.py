@@ -288,12 +288,8 @@ def best_pinning_set(
         The pinning gain.
     max_exact : int
         Enumerate every k-subset up to this many; beyond it, greedy.
-    n_jobs : int, optional
-        Worker processes, as in :func:`pin_env.core.speed.sync_speeds`.
-    method : {"auto", "dense", "sparse"}
-        Dense or sparse path, as in :func:`pin_env.core.speed.sync_speeds`.
-    dense_max : int, optional
-        Size threshold of "auto".
+    n_jobs, method, dense_max
+        Processes and the dense or sparse path, as in :func:`pin_env.core.speed.sync_speeds`.
 
     Examples
     --------
@@ -367,12 +363,8 @@ def optimal_gain(
         Points of the coarse grid before the bounded refinement (≥ 3).
     xtol : float
         Tolerance in w of the refinement.
-    n_jobs : int, optional
-        Worker processes, as in :func:`pin_env.core.speed.sync_speeds`.
-    method : {"auto", "dense", "sparse"}
-        Dense or sparse path, as in :func:`pin_env.core.speed.sync_speeds`.
-    dense_max : int, optional
-        Size threshold of "auto".
+    n_jobs, method, dense_max
+        Processes and the dense or sparse path, as in :func:`pin_env.core.speed.sync_speeds`.
 
     Returns
     -------

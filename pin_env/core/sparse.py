@@ -81,10 +81,6 @@ from pin_env.core.system import (
     SwitchedSystem,
     SystemData,
     as_real_matrix,
-    check_dwell,
-    check_dynamics,
-    check_topologies,
-    warn_no_spanning_tree,
 )
 from pin_env.core.taylor import taylor_thetas
 from pin_env.errors import PinEnvError, ValidationError
@@ -214,48 +210,15 @@ class SparseSwitchedSystem(SystemData):
     (2, 1, (True,))
     """
 
-    def __init__(
-        self,
-        A: object,
-        coupling: object,
-        r: object,
-        laplacians: Sequence[object],
-        dwell: Sequence[float] | None = None,
-        name: str | None = None,
-        check_assumption: bool = True,
-    ):
-        self._A, self._coupling, self._r = check_dynamics(A, coupling, r)
-        laps = check_topologies(laplacians, _as_sparse_laplacian)
+    def _checked_laplacian(self, lap: object, field: str) -> scipy.sparse.csr_array:
+        return _as_sparse_laplacian(lap, field)
+
+    def _store(self, laps: list) -> None:
         self._laplacians = tuple(laps)
-        self._dwell = check_dwell(dwell, len(laps))
         self._symmetric = tuple(bool(abs(lap - lap.T).max() == 0) if lap.nnz else True for lap in laps)
         self._sparse_cache = None
-        self.name = name
-        for arr in (self._A, self._coupling, self._dwell):
-            arr.setflags(write=False)
-        if check_assumption and not self.has_spanning_tree():
-            warn_no_spanning_tree(name)
 
-    @classmethod
-    def from_adjacency(
-        cls,
-        adjacency: Sequence[object],
-        A: object,
-        coupling: object,
-        r: object = 1.0,
-        dwell: Sequence[float] | None = None,
-        name: str | None = None,
-        check_assumption: bool = True,
-    ) -> SparseSwitchedSystem:
-        """Build from p sparse (or dense) adjacency matrices (``adjacency[k][i, j] > 0``: i listens to j)."""
-        try:
-            adj_list = list(adjacency)
-        except TypeError:
-            raise ValidationError("adjacency", short_repr(adjacency), "a list of p N x N matrices") from None
-        if not adj_list:
-            raise ValidationError("adjacency", "an empty list", "at least one topology")
-        laps = [_sparse_laplacian_from_adjacency(a, f"adjacency[{k}]") for k, a in enumerate(adj_list)]
-        return cls(A, coupling, r, laps, dwell=dwell, name=name, check_assumption=check_assumption)
+    _laplacian_of = staticmethod(_sparse_laplacian_from_adjacency)
 
     @classmethod
     def from_networkx(
@@ -908,11 +871,8 @@ def sparse_sync_speed(system: AnySystem, pinning: Pinning | None, period: object
 
     Parameters
     ----------
-    system : SwitchedSystem
-    pinning : Pinning or None
-        Pinned nodes and gains; None is the unpinned system.
-    period : float
-        Switching period T > 0.
+    system, pinning, period
+        As in :func:`sparse_log_spectral_radius`.
     tol : float
         ARPACK's relative tolerance (see :mod:`pin_env.core.sparse`).
     """

@@ -279,11 +279,8 @@ def spectral_radius(system: SwitchedSystem, pinning: Pinning | None, period: obj
 
     Parameters
     ----------
-    system : SwitchedSystem
-    pinning : Pinning or None
-        Pinned nodes and gains; None is the unpinned system.
-    period : float
-        Switching period T > 0.
+    system, pinning, period
+        As in :func:`log_spectral_radius`.
     """
     with np.errstate(over="ignore", under="ignore"):
         return float(np.exp(log_spectral_radius(system, pinning, period)))
@@ -300,9 +297,9 @@ def monodromy(system: SwitchedSystem, pinning: Pinning | None, period: object) -
     ----------
     system : SwitchedSystem
     pinning : Pinning or None
-        Pinned nodes and gains; None is the unpinned system.
+        W (None: unpinned).
     period : float
-        Switching period T > 0.
+        T; every factor is :math:`e^{f_k T D_k}` as is.
 
     Examples
     --------

@@ -396,6 +396,12 @@ class SystemData:
     The base of :class:`SwitchedSystem` (dense Laplacians) and
     :class:`pin_env.core.sparse.SparseSwitchedSystem` (CSR Laplacians); its properties are
     read-only views of the checked data.
+
+    Parameters
+    ----------
+    A, coupling, r, laplacians, dwell, name, check_assumption
+        The fields, as :class:`SwitchedSystem` documents them (the sparse system takes CSR
+        Laplacians); each is checked, with a ValidationError naming it.
     """
 
     _A: np.ndarray
@@ -403,6 +409,59 @@ class SystemData:
     _r: float
     _dwell: np.ndarray
     _laplacians: Sequence
+
+    def __init__(
+        self,
+        A: object,
+        coupling: object,
+        r: object,
+        laplacians: Sequence[object],
+        dwell: Sequence[float] | None = None,
+        name: str | None = None,
+        check_assumption: bool = True,
+    ):
+        self._A, self._coupling, self._r = check_dynamics(A, coupling, r)
+        laps = check_topologies(laplacians, self._checked_laplacian)
+        self._dwell = check_dwell(dwell, len(laps))
+        self.name = name
+        self._store(laps)
+        for arr in (self._A, self._coupling, self._dwell):
+            arr.setflags(write=False)
+        if check_assumption and not self.has_spanning_tree():
+            warn_no_spanning_tree(name)
+
+    @classmethod
+    def from_adjacency(
+        cls,
+        adjacency: Sequence[object],
+        A: object,
+        coupling: object,
+        r: object = 1.0,
+        dwell: Sequence[float] | None = None,
+        name: str | None = None,
+        check_assumption: bool = True,
+    ) -> SystemData:
+        """Build from p adjacency matrices (``adjacency[k][i][j] > 0``: i listens to j).
+
+        The sparse system takes sparse (or dense) matrices; see the class for the other arguments.
+        """
+        if isinstance(adjacency, np.ndarray) and adjacency.ndim == 2:
+            raise ValidationError("adjacency", "a single matrix", "a list of p N x N matrices")
+        try:
+            adj_list = list(adjacency)
+        except TypeError:
+            raise ValidationError("adjacency", short_repr(adjacency), "a list of p N x N matrices") from None
+        if not adj_list:
+            raise ValidationError("adjacency", "an empty list", "at least one topology")
+        laps = [cls._laplacian_of(a, f"adjacency[{k}]") for k, a in enumerate(adj_list)]
+        for k, lap in enumerate(laps[1:], start=1):
+            if lap.shape != laps[0].shape:
+                raise ValidationError(
+                    f"adjacency[{k}]",
+                    f"a {lap.shape[0]}x{lap.shape[1]} matrix",
+                    f"the {laps[0].shape[0]}x{laps[0].shape[0]} shape of adjacency[0]",
+                )
+        return cls(A, coupling, r, laps, dwell=dwell, name=name, check_assumption=check_assumption)
 
     @property
     def A(self) -> np.ndarray:
@@ -487,62 +546,17 @@ class SwitchedSystem(SystemData):
     (2, 1, 1)
     """
 
-    def __init__(
-        self,
-        A: object,
-        coupling: object,
-        r: object,
-        laplacians: Sequence[object],
-        dwell: Sequence[float] | None = None,
-        name: str | None = None,
-        check_assumption: bool = True,
-    ):
-        self._A, self._coupling, self._r = check_dynamics(A, coupling, r)
+    def _checked_laplacian(self, lap: object, field: str) -> np.ndarray:
+        arr = as_real_matrix(lap, field)
+        _check_laplacian(arr, field)
+        return arr
 
-        def dense(lap: object, field: str) -> np.ndarray:
-            arr = as_real_matrix(lap, field)
-            _check_laplacian(arr, field)
-            return arr
-
-        laps = check_topologies(laplacians, dense)
+    def _store(self, laps: list) -> None:
         self._laplacians = np.stack(laps)
-        self._dwell = check_dwell(dwell, len(laps))
-        self.name = name
-        for arr in (self._A, self._coupling, self._laplacians, self._dwell):
-            arr.setflags(write=False)
-        if check_assumption and not self.has_spanning_tree():
-            warn_no_spanning_tree(name)
+        self._laplacians.setflags(write=False)
 
     # --- constructors -------------------------------------------------------------
-    @classmethod
-    def from_adjacency(
-        cls,
-        adjacency: Sequence[object],
-        A: object,
-        coupling: object,
-        r: object = 1.0,
-        dwell: Sequence[float] | None = None,
-        name: str | None = None,
-        check_assumption: bool = True,
-    ) -> SwitchedSystem:
-        """Build from p adjacency matrices (``adjacency[k][i][j] > 0``: i listens to j)."""
-        if isinstance(adjacency, np.ndarray) and adjacency.ndim == 2:
-            raise ValidationError("adjacency", "a single matrix", "a list of p N x N matrices")
-        try:
-            adj_list = list(adjacency)
-        except TypeError:
-            raise ValidationError("adjacency", short_repr(adjacency), "a list of p N x N matrices") from None
-        if not adj_list:
-            raise ValidationError("adjacency", "an empty list", "at least one topology")
-        laps = [laplacian_from_adjacency(a, f"adjacency[{k}]") for k, a in enumerate(adj_list)]
-        for k, lap in enumerate(laps[1:], start=1):
-            if lap.shape != laps[0].shape:
-                raise ValidationError(
-                    f"adjacency[{k}]",
-                    f"a {lap.shape[0]}x{lap.shape[1]} matrix",
-                    f"the {laps[0].shape[0]}x{laps[0].shape[0]} shape of adjacency[0]",
-                )
-        return cls(A, coupling, r, laps, dwell=dwell, name=name, check_assumption=check_assumption)
+    _laplacian_of = staticmethod(laplacian_from_adjacency)
 
     @classmethod
     def from_networkx(
