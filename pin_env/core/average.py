@@ -136,7 +136,7 @@ def average_speed(system: SwitchedSystem, pinning: Pinning | None = None) -> flo
     ----------
     system : SwitchedSystem
     pinning : Pinning, optional
-        Default: no pinning.
+        The pinned nodes and gains of :math:`W` in :math:`\bar D` (default: none).
 
     Returns
     -------

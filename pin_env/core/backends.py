@@ -141,12 +141,20 @@ class Backend:
         Parameters
         ----------
         function : callable
-            A module-level function (picklable by reference).
+            What each task runs: a module-level function, so that worker processes and Ray
+            can pickle it by reference.
         args_list : sequence of tuple
-            One tuple of ``function``'s arguments per task.
+            The tasks: ``function(*args)`` for each ``args``, results in this order.
         on_done : callable, optional
-            Called with no arguments after each task.
+            Called with no arguments as each task finishes (progress bars).
+
+        Returns
+        -------
+        list
         """
+        return self._map(function, list(args_list), on_done)
+
+    def _map(self, function: Callable, args_list: list, on_done: Callable[[], Any] | None) -> list:
         raise NotImplementedError
 
     @property
@@ -169,23 +177,8 @@ class SerialBackend(Backend):
 
     name = "serial"
 
-    def map(self, function, args_list, on_done=None):
-        """Run ``function(*args)`` for each ``args`` of ``args_list`` in this process, in order.
-
-        Parameters
-        ----------
-        function : callable
-            A module-level function (picklable by reference).
-        args_list : sequence of tuple
-            One tuple of ``function``'s arguments per task.
-        on_done : callable, optional
-            Called with no arguments after each task.
-
-        Returns
-        -------
-        list
-            The results, in the order of ``args_list``.
-        """
+    def _map(self, function, args_list, on_done):
+        # runs ``function(*args)`` for each ``args`` of ``args_list`` in this process, in order.
         return map_tasks(function, args_list, 1, on_done=on_done)  # workers=1: in this process, in order
 
 
@@ -208,23 +201,8 @@ class ProcessBackend(Backend):
         """The number of worker processes."""
         return self.workers
 
-    def map(self, function, args_list, on_done=None):
-        """Run ``function(*args)`` for each ``args`` of ``args_list`` over the worker processes.
-
-        Parameters
-        ----------
-        function : callable
-            A module-level function (picklable by reference).
-        args_list : sequence of tuple
-            One tuple of ``function``'s arguments per task.
-        on_done : callable, optional
-            Called with no arguments after each task.
-
-        Returns
-        -------
-        list
-            The results, in the order of ``args_list``.
-        """
+    def _map(self, function, args_list, on_done):
+        # runs ``function(*args)`` for each ``args`` of ``args_list`` over the worker processes.
         return map_tasks(function, args_list, self.workers, on_done=on_done)
 
 
@@ -303,23 +281,8 @@ class RayBackend(Backend):
         """The CPUs of the cluster."""
         return max(1, int(self._ray.cluster_resources().get("CPU", 1)))
 
-    def map(self, function, args_list, on_done=None):
-        """Run ``function(*args)`` for each ``args`` of ``args_list`` as Ray tasks (one CPU each).
-
-        Parameters
-        ----------
-        function : callable
-            A module-level function (picklable by reference).
-        args_list : sequence of tuple
-            One tuple of ``function``'s arguments per task.
-        on_done : callable, optional
-            Called with no arguments after each task.
-
-        Returns
-        -------
-        list
-            The results, in the order of ``args_list``.
-        """
+    def _map(self, function, args_list, on_done):
+        # runs ``function(*args)`` for each ``args`` of ``args_list`` as Ray tasks (one CPU each).
         ray = self._ray
         remote = ray.remote(num_cpus=1, max_retries=1, retry_exceptions=True)(run_task)
         refs = [remote.remote(function, tuple(args)) for args in args_list]

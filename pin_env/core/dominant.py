@@ -143,14 +143,14 @@ def product_log_rho(F: np.ndarray, log_acc: np.ndarray) -> np.ndarray:
 
 
 def normalised_factors(F: np.ndarray, log_acc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Scale every factor F[c, k] to max-abs entry 1, adding the logs of the scales to log_acc (C,).
+    r"""Scale every factor F[c, k] to max-abs entry 1, adding the logs of the scales to log_acc (C,).
 
     Parameters
     ----------
     F : numpy.ndarray, shape (C, p, m, m)
-        The factors of the products (or their product, as documented).
+        The factors :math:`e^{\tau_k G_k - s_k}` of each candidate, scaled in place.
     log_acc : numpy.ndarray, shape (C,)
-        Logarithms of the scales taken out so far.
+        The running ln of everything divided out; the factor scales are added to it.
     """
     factor_scale = np.abs(F).max(axis=(2, 3))
     if np.any(~(factor_scale > 0)) or not np.all(np.isfinite(factor_scale)):

@@ -31,10 +31,8 @@ def commuting_split(A: np.ndarray, coupling: np.ndarray) -> list[tuple[complex, 
 
     Parameters
     ----------
-    A : numpy.ndarray, shape (n, n)
-        The agent dynamics A.
-    coupling : numpy.ndarray, shape (n, n)
-        The inner coupling Λ.
+    A, coupling : numpy.ndarray, shape (n, n)
+        The agent dynamics A and the inner coupling Λ whose common structure is sought.
     """
     n = A.shape[0]
     c = coupling[0, 0]

@@ -63,7 +63,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterable, Sequence
 
 import numpy as np
 import scipy.sparse
@@ -220,35 +219,9 @@ class SparseSwitchedSystem(SystemData):
 
     _laplacian_of = staticmethod(_sparse_laplacian_from_adjacency)
 
-    @classmethod
-    def from_networkx(
-        cls,
-        graphs: Iterable[object],
-        A: object,
-        coupling: object,
-        r: object = 1.0,
-        dwell: Sequence[float] | None = None,
-        weight: str | None = "weight",
-        nodelist: Sequence[object] | None = None,
-        name: str | None = None,
-        check_assumption: bool = True,
-    ) -> SparseSwitchedSystem:
-        """Build from networkx graphs (same conventions as :meth:`SwitchedSystem.from_networkx`)."""
-        import networkx as nx
-
-        graphs = list(graphs)
-        if not graphs:
-            raise ValidationError("graphs", "an empty list", "at least one networkx graph")
-        order = list(nodelist) if nodelist is not None else list(graphs[0].nodes)
-        adjs = []
-        for k, g in enumerate(graphs):
-            if set(g.nodes) != set(order):
-                raise ValidationError(f"graphs[{k}]", "a different node set", "the node set of graphs[0]")
-            if nx.number_of_selfloops(g):
-                raise ValidationError(f"graphs[{k}]", "a self-loop", "graphs without self-loops")
-            mat = nx.to_scipy_sparse_array(g, nodelist=order, weight=weight, dtype=float, format="csr")
-            adjs.append(mat.T)  # networkx: mat[u, v] for edge u -> v; ours: adj[v, u]
-        return cls.from_adjacency(adjs, A, coupling, r, dwell=dwell, name=name, check_assumption=check_assumption)
+    @staticmethod
+    def _graph_matrix(nx, graph: object, order: list, weight: str | None) -> scipy.sparse.csr_array:
+        return nx.to_scipy_sparse_array(graph, nodelist=order, weight=weight, dtype=float, format="csr")
 
     @classmethod
     def from_system(cls, system: SwitchedSystem) -> SparseSwitchedSystem:

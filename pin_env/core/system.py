@@ -463,6 +463,45 @@ class SystemData:
                 )
         return cls(A, coupling, r, laps, dwell=dwell, name=name, check_assumption=check_assumption)
 
+    @classmethod
+    def from_networkx(
+        cls,
+        graphs: Iterable[nx.Graph],
+        A: object,
+        coupling: object,
+        r: object = 1.0,
+        dwell: Sequence[float] | None = None,
+        weight: str | None = "weight",
+        nodelist: Sequence[object] | None = None,
+        name: str | None = None,
+        check_assumption: bool = True,
+    ) -> SystemData:
+        """Build from networkx graphs, one per topology.
+
+        A ``DiGraph`` edge ``(u, v)`` means information flows u → v (v listens to u);
+        an undirected edge goes both ways. Edge weights come from the attribute
+        ``weight`` (1 where missing; ``weight=None`` ignores weights). Nodes are
+        ordered as ``nodelist`` (default: the first graph's node order); every
+        graph must have the same node set.
+        """
+        graphs = list(graphs)
+        if not graphs:
+            raise ValidationError("graphs", "an empty list", "at least one networkx graph")
+        import networkx as nx  # on first use (see has_spanning_tree)
+
+        order = list(nodelist) if nodelist is not None else list(graphs[0].nodes)
+        adjs = []
+        for k, g in enumerate(graphs):
+            if set(g.nodes) != set(order):
+                raise ValidationError(
+                    f"graphs[{k}]", f"nodes {sorted(map(str, g.nodes))}", f"the node set {sorted(map(str, order))}"
+                )
+            if any(u == v for u, v in g.edges()):
+                raise ValidationError(f"graphs[{k}]", "a self-loop", "graphs without self-loops")
+            mat = cls._graph_matrix(nx, g, order, weight)
+            adjs.append(mat.T)  # networkx: mat[u, v] for edge u -> v; ours: adj[v, u]
+        return cls.from_adjacency(adjs, A, coupling, r, dwell=dwell, name=name, check_assumption=check_assumption)
+
     @property
     def A(self) -> np.ndarray:
         """Node dynamics :math:`A`, shape (n, n) (read-only)."""
@@ -558,44 +597,9 @@ class SwitchedSystem(SystemData):
     # --- constructors -------------------------------------------------------------
     _laplacian_of = staticmethod(laplacian_from_adjacency)
 
-    @classmethod
-    def from_networkx(
-        cls,
-        graphs: Iterable[nx.Graph],
-        A: object,
-        coupling: object,
-        r: object = 1.0,
-        dwell: Sequence[float] | None = None,
-        weight: str | None = "weight",
-        nodelist: Sequence[object] | None = None,
-        name: str | None = None,
-        check_assumption: bool = True,
-    ) -> SwitchedSystem:
-        """Build from networkx graphs, one per topology.
-
-        A ``DiGraph`` edge ``(u, v)`` means information flows u → v (v listens to u);
-        an undirected edge goes both ways. Edge weights come from the attribute
-        ``weight`` (1 where missing; ``weight=None`` ignores weights). Nodes are
-        ordered as ``nodelist`` (default: the first graph's node order); every
-        graph must have the same node set.
-        """
-        graphs = list(graphs)
-        if not graphs:
-            raise ValidationError("graphs", "an empty list", "at least one networkx graph")
-        import networkx as nx  # on first use (see has_spanning_tree)
-
-        order = list(nodelist) if nodelist is not None else list(graphs[0].nodes)
-        adjs = []
-        for k, g in enumerate(graphs):
-            if set(g.nodes) != set(order):
-                raise ValidationError(
-                    f"graphs[{k}]", f"nodes {sorted(map(str, g.nodes))}", f"the node set {sorted(map(str, order))}"
-                )
-            if any(u == v for u, v in g.edges()):
-                raise ValidationError(f"graphs[{k}]", "a self-loop", "graphs without self-loops")
-            mat = nx.to_numpy_array(g, nodelist=order, weight=weight, dtype=float)
-            adjs.append(mat.T)  # networkx: mat[u, v] for edge u -> v; ours: adj[v, u]
-        return cls.from_adjacency(adjs, A, coupling, r, dwell=dwell, name=name, check_assumption=check_assumption)
+    @staticmethod
+    def _graph_matrix(nx, graph: object, order: list, weight: str | None) -> np.ndarray:
+        return nx.to_numpy_array(graph, nodelist=order, weight=weight, dtype=float)
 
     # --- data -----------------------------------------------------------------------
     @property

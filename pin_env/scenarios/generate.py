@@ -207,9 +207,9 @@ def validate_real_param(value: object, field: str) -> dict:
     Parameters
     ----------
     value : object
-        The value to check.
+        The parameter as the spec gives it.
     field : str
-        The field named in error messages.
+        Its name, for error messages (``"spec.period"``).
 
     Examples
     --------

@@ -139,8 +139,7 @@ def scenario_from_dict(data: object, source: str = "scenario", check_assumption:
     source : str
         Where the data came from (for error messages).
     check_assumption : bool
-        Warn (:class:`~pin_env.errors.AssumptionWarning`) when the average graph has no directed
-        spanning tree (the paper's Assumption 1).
+        Passed on to :class:`~pin_env.core.system.SwitchedSystem` (warn when Assumption 1 fails).
 
     Raises
     ------
