@@ -99,7 +99,7 @@ def check_positive_real(value: object, field: str, allow_zero: bool = False) -> 
     value : object
         A real number (a Python or numpy int or float); booleans and strings are refused.
     field : str
-        The field named in the error message.
+        The name the error message gives the value.
     allow_zero : bool, default False
         Accept 0.
 
@@ -133,9 +133,9 @@ def check_nonneg(value: object, field: str) -> float:
     Parameters
     ----------
     value : object
-        The value to check.
+        A number (bools, strings and non-finite values are refused).
     field : str
-        The field named in the error message.
+        Its name in the error message.
 
     Returns
     -------
@@ -165,7 +165,7 @@ def check_int(value: object, field: str, lo: int, hi: int | None = None) -> int:
     value : object
         The value to check (a Python or numpy integer).
     field : str
-        The field named in the error message.
+        Named in the error message (an env kwarg, a CLI option, ...).
     lo : int
         Smallest value accepted.
     hi : int, optional
@@ -192,9 +192,9 @@ def check_bool(value: object, field: str) -> bool:
     Parameters
     ----------
     value : object
-        The value to check.
+        The flag.
     field : str
-        The field named in the error message.
+        The name of the flag in the error message.
 
     Returns
     -------
@@ -216,9 +216,9 @@ def check_choice(value: object, field: str, choices: tuple) -> Any:
     Parameters
     ----------
     value : object
-        The value to check.
+        The option.
     field : str
-        The field named in the error message.
+        The name of the option, for the error message.
     choices : tuple of str
         The accepted values.
 
@@ -245,7 +245,7 @@ def check_gains(gains: object, field: str = "gains") -> tuple[float, ...]:
     gains : number or sequence of numbers
         The gain grid.
     field : str, default "gains"
-        The field named in the error message.
+        Names the grid in the error message.
 
     Returns
     -------
@@ -285,7 +285,7 @@ def check_nodes(nodes: object, num_nodes: int, field: str = "nodes") -> np.ndarr
     num_nodes : int
         N, the number of nodes.
     field : str, default "nodes"
-        The field named in the error message.
+        Names the candidates in the error message.
 
     Returns
     -------
@@ -319,7 +319,7 @@ def check_period(period: object, field: str = "period") -> float:
     period : object
         The period.
     field : str, default "period"
-        The field named in the error message.
+        Names the period in the error message.
 
     Returns
     -------
@@ -348,9 +348,9 @@ def check_n_jobs(n_jobs: object, field: str = "n_jobs") -> int | None:
     Parameters
     ----------
     n_jobs : object
-        The value to check.
+        None, -1 or a positive integer (a bool is refused).
     field : str, default "n_jobs"
-        The field named in the error message.
+        Names the option in the error message.
 
     Returns
     -------
