@@ -48,9 +48,8 @@ Dense or sparse
 have size :math:`m \le` :data:`DENSE_MAX_SIZE` (256; m = N when the problem reduces
 to N x N, m = Nn otherwise), the sparse path above it, except for dense graphs
 (more than max(5 % of N, 32) nonzeros per row, :data:`DENSE_ROW_FRACTION`), which stay
-on the dense path up to :data:`DENSE_HARD_MAX` = 2048. The default was measured on this
-machine with graphs of mean degree 4 (per candidate, Λ = I: N = 128 dense 8 ms / sparse 15 ms,
-N = 256 dense 51 ms / sparse 16 ms; general Λ, N = 128: 60 ms / 36 ms).
+on the dense path up to :data:`DENSE_HARD_MAX` = 2048. The default comes from timings on
+graphs of mean degree 4 (docs/performance.md, "Core (issue 15a)").
 ``method="dense"`` / ``"sparse"`` in :func:`pin_env.core.speed.sync_speeds`,
 :func:`pin_env.core.speed.sync_speed` and :func:`pin_env.core.ranking.rank_pinnings`
 override it, as does ``dense_max``. On the sparse path no dense N n x N n matrix is
@@ -96,7 +95,7 @@ __all__ = [
 ]
 
 #: "auto" uses the dense path up to this matrix size m (N if the problem reduces to N x N, else N n).
-#: Measured here on graphs of mean degree 4: the sparse path is faster per candidate from m ~ 200.
+#: On graphs of mean degree 4 the sparse path is faster per candidate from m ~ 200 (docs/performance.md).
 DENSE_MAX_SIZE = 256
 #: Above DENSE_MAX_SIZE, graphs with more nonzeros per row than this fraction of N stay dense ...
 DENSE_ROW_FRACTION = 0.05

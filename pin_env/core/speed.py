@@ -59,8 +59,8 @@ eigenvalue of largest modulus, accepted only with a certificate (relative residu
 the Ritz pair below 1e-12 and every eigenvalue outside the subspace provably smaller,
 from :math:`\|Z - QQ^T Z\|` and the growth of :math:`\|P^{2^j}\|`). Products that
 fail the certificate (clusters of more than 7 eigenvalues of equal modulus, tiny gaps)
-fall back to ``numpy.linalg.eigvals``. This is 2–4x cheaper than ``eigvals`` for
-N n >= 64 and agrees with it to about 1e-13 in :math:`\ln\rho`.
+fall back to ``numpy.linalg.eigvals``. It agrees with ``eigvals`` to about 1e-13 in
+:math:`\ln\rho` (its cost against ``eigvals``: docs/performance.md).
 
 Reductions to N x N
 -------------------
