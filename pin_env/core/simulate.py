@@ -35,8 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from pin_env.checks import check_positive_real, short_repr
-from pin_env.core.speed import check_period, segment_matrices
+from pin_env.checks import check_period, check_positive_real, short_repr
+from pin_env.core.speed import segment_matrices
 from pin_env.core.system import Pinning, SwitchedSystem, as_real_matrix
 from pin_env.errors import PinEnvError, ValidationError
 
