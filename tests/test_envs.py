@@ -61,7 +61,7 @@ def test_ids_are_registered_and_registration_is_idempotent():
         assert env_id in gym.registry
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        pin_env._register_envs()  # a second registration would warn "Overriding environment"
+        pin_env.registry.register_envs()  # a second registration would warn "Overriding environment"
 
 
 def test_make_with_module_prefix_in_a_fresh_subprocess():
@@ -171,11 +171,11 @@ def test_pool_semantics():
     pooled.reset(seed=1)
     for _ in range(30):
         pooled.reset()
-    assert len(pooled._pool) == 3
+    assert len(pooled.pool) == 3
     fixed = gym.make("pin_env/Pinning-v0", scenario="paper-system-1").unwrapped
     fixed.reset(seed=0)
     fixed.reset(seed=1)
-    assert fixed._pool == {} and fixed.period == 6.0
+    assert len(fixed.pool) == 0 and fixed.period == 6.0
 
 
 # --- pickling, specs, vector envs ------------------------------------------------------------------

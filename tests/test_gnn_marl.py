@@ -47,7 +47,9 @@ def _ppo(tmp_path, controllers: int = 2, rounds: int = 2):
     from pin_env.policies.sb3 import MultiControllerGraphPolicy
 
     save_model(tmp_path / "pre.pt", _net(1))
-    venv = multi_pinning.make_sb3_vec_env(2, seed=0, **dict(ENV, rounds=rounds, num_controllers=controllers))
+    from pin_env.policies.sb3_marl import make_sb3_vec_env
+
+    venv = make_sb3_vec_env(2, seed=0, **dict(ENV, rounds=rounds, num_controllers=controllers))
     return PPO(
         MultiControllerGraphPolicy,
         venv,
@@ -72,7 +74,7 @@ def test_controllers_in_the_env_play_what_the_agent_plays(tmp_path):
     env = multi_pinning.parallel_env(**ENV)
     for seed in range(6):
         obs, _ = env.reset(seed=seed)
-        e = env.unwrapped._scenarios.entry
+        e = env.unwrapped.entry
         _, history = agent.select_controllers(e.system, e.period, [5.0], 2, rounds=2)
         for r in range(2):
             actions = {a: int(model.predict(o, deterministic=True)[0]) for a, o in obs.items()}
@@ -134,7 +136,9 @@ def test_multi_controller_policy_refuses_other_spaces(tmp_path):
     )
     with pytest.raises(ValidationError, match="agent_id"):
         PPO(MultiControllerGraphPolicy, env, device="cpu")
-    venv = multi_pinning.make_sb3_vec_env(1, seed=0, **ENV)
+    from pin_env.policies.sb3_marl import make_sb3_vec_env
+
+    venv = make_sb3_vec_env(1, seed=0, **ENV)
     with pytest.raises(ValidationError, match="controllers"):
         PPO(MultiControllerGraphPolicy, venv, device="cpu", policy_kwargs={"controllers": 3, "rounds": 2})
 

@@ -471,7 +471,7 @@ def test_registered_in_pettingzoos_registry_idempotently():
     assert ID in pettingzoo.parallel_registry and ID in pettingzoo.aec_registry
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        pin_env._register_multi_agent_envs()  # registering again would warn "Overriding environment"
+        pin_env.registry.register_multi_agent_envs()  # registering again would warn "Overriding environment"
     par = pettingzoo.make("parallel", ID, scenario="paper-system-1")
     assert isinstance(par, mp.MultiPinningEnv)
     aec = pettingzoo.make("aec", ID, scenario="paper-system-1", rounds=10, max_cycles=3)
@@ -536,8 +536,11 @@ def test_supersuits_sb3_vec_env_needs_the_workarounds():
 
 
 def test_make_sb3_vec_env_seeds_and_flags_truncation():
-    a = mp.make_sb3_vec_env(2, seed=5, scenario=SPEC, pool_size=4, rounds=3, max_cycles=2)
-    b = mp.make_sb3_vec_env(2, seed=5, scenario=SPEC, pool_size=4, rounds=3, max_cycles=2)
+    pytest.importorskip("supersuit")
+    from pin_env.policies.sb3_marl import make_sb3_vec_env
+
+    a = make_sb3_vec_env(2, seed=5, scenario=SPEC, pool_size=4, rounds=3, max_cycles=2)
+    b = make_sb3_vec_env(2, seed=5, scenario=SPEC, pool_size=4, rounds=3, max_cycles=2)
     assert a.num_envs == 4
     oa, ob = a.reset(), b.reset()
     np.testing.assert_array_equal(oa, ob)
@@ -552,13 +555,16 @@ def test_make_sb3_vec_env_seeds_and_flags_truncation():
     ref = mp.parallel_env(SPEC, pool_size=4, rounds=3, max_cycles=2)
     obs, _ = ref.reset(seed=5)
     np.testing.assert_array_equal(oa[0], obs["controller_0"])
-    c = mp.make_sb3_vec_env(1, scenario=SPEC, pool_size=4)
+    c = make_sb3_vec_env(1, scenario=SPEC, pool_size=4)
     _, _, dones, infos = (c.reset(), *c.step(np.zeros(2, dtype=np.int64)))[1:]
     assert dones.all() and not any(info["TimeLimit.truncated"] for info in infos)  # terminated
 
 
 @pytest.mark.slow
 def test_ppo_learns_through_supersuit_for_2000_steps(one_torch_thread):
+    pytest.importorskip("supersuit")
+    from pin_env.policies.sb3_marl import make_sb3_vec_env
+
     from stable_baselines3 import PPO
 
     kwargs = dict(
@@ -575,7 +581,7 @@ def test_ppo_learns_through_supersuit_for_2000_steps(one_torch_thread):
     model.learn(total_timesteps=2000)
     assert model.num_timesteps >= 2000
     # the helper: seeded, a few rounds
-    venv = mp.make_sb3_vec_env(2, seed=0, scenario=SPEC, pool_size=16, rounds=2)
+    venv = make_sb3_vec_env(2, seed=0, scenario=SPEC, pool_size=16, rounds=2)
     model = PPO("MlpPolicy", venv, seed=0, **kwargs)
     model.learn(total_timesteps=2000)
     assert model.num_timesteps >= 2000

@@ -21,7 +21,7 @@ buffer, which unpickle Python objects (SB3's format) and can run code; resume on
 Bad arguments exit with status 2 and one line on stderr.
 
 ``--env pin_env/multi_pinning-v0`` trains the PettingZoo multi-controller env through SuperSuit
-(:func:`pin_env.envs.multi_pinning.make_sb3_vec_env`: one vector slot per controller, one shared
+(:func:`pin_env.policies.sb3_marl.make_sb3_vec_env`: one vector slot per controller, one shared
 policy that tells the controllers apart by the observation's one-hot id); its oracle evaluation
 compares the joint pinning after the last round with the exact best joint pinning.
 """
@@ -303,10 +303,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.algo in ("dqn", "maskable_ppo"):
             raise _fail(f"--algo {args.algo} is not supported for {args.env} (use ppo or a2c)")
         from pin_env.envs import multi_pinning
+        from pin_env.policies.sb3_marl import make_sb3_vec_env
 
         multi_pinning.parallel_env(**env_kwargs).close()  # fail fast on bad kwargs
         # SuperSuit: one vector slot per controller, one policy shared by all (n_envs copies of the env)
-        venv = multi_pinning.make_sb3_vec_env(n_envs, seed=args.seed, num_cpus=args.env_workers, **env_kwargs)
+        venv = make_sb3_vec_env(n_envs, seed=args.seed, num_cpus=args.env_workers, **env_kwargs)
     else:
         gym.make(args.env, **env_kwargs).close()  # fail fast on bad kwargs, before any worker starts
         vec_env_cls = None

@@ -7,20 +7,15 @@ import math
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 
 from pin_env.core.ranking import best_pinning_set, rank_pinnings
 from pin_env.core.speed import sync_speeds
-from pin_env.core.system import Pinning, describe_value
-from pin_env.envs.common import (
-    DEFAULT_POOL_SIZE,
-    PinningEnvBase,
-    PreparedScenario,
-    check_int,
-    check_nonneg,
-    one_blas_thread,
-    single_real_pin,
-)
+from pin_env.core.system import Pinning
+from pin_env.envs.actions import GridActions
+from pin_env.envs.common import PinningEnvBase, check_int, check_nonneg, one_blas_thread, single_real_pin
+from pin_env.envs.layout import BUDGET_EXTRAS
+from pin_env.envs.pool import PreparedScenario, ScenarioSource
+from pin_env.envs.render import Pins
 from pin_env.errors import ValidationError
 
 __all__ = ["PRECOMPUTE_SETS", "PinningBudgetEnv"]
@@ -110,56 +105,35 @@ class PinningBudgetEnv(PinningEnvBase):
     * v0: initial version.
     """
 
-    _extra_globals = ("picks_left",)
-    _extra_node_columns = ("pinned",)
+    _extras = BUDGET_EXTRAS
 
-    def __init__(
-        self,
-        scenario: object = None,
-        *,
-        k: int = 2,
-        gain: float | None = None,
-        period: object = None,
-        gains: object = None,
-        max_nodes: int | None = None,
-        pool_size: int = DEFAULT_POOL_SIZE,
-        n_jobs: int | None = 1,
-        observation_format: str = "flat",
-        spectral_features: bool = True,
-        reward: str = "speed",
-        gain_cost: float = 0.0,
-        oracle_in_info: bool = False,
-        invalid_action: str = "noop",
-        render_mode: str | None = None,
-        max_topologies: int | None = None,
-    ):
+    def __init__(self, scenario: object = None, *, k: int = 2, gain: float | None = None, **options: Any):
+        """Make the environment (the Arguments tables above have every argument and its default).
+
+        Parameters
+        ----------
+        scenario : str or dict, optional
+            A packaged name, a file path, a scenario dict, or a generator spec.
+        k : int
+            The number of picks, 1 ≤ k ≤ the smallest N.
+        gain : float, optional
+            w of every pinned node (default the middle entry of the gain grid).
+        **options
+            The shared arguments of ``pin_env/Pinning-v0`` (:class:`~pin_env.envs.common.EnvOptions`).
+        """
         self._gain_arg = gain
-        super().__init__(
-            scenario,
-            period=period,
-            gains=gains,
-            max_nodes=max_nodes,
-            pool_size=pool_size,
-            n_jobs=n_jobs,
-            observation_format=observation_format,
-            spectral_features=spectral_features,
-            reward=reward,
-            gain_cost=gain_cost,
-            oracle_in_info=oracle_in_info,
-            invalid_action=invalid_action,
-            render_mode=render_mode,
-            max_topologies=max_topologies,
-        )
+        super().__init__(scenario, **options)
         self.k = check_int(k, "k", 1, self._source.min_nodes)
-        self.action_space = spaces.Discrete(self.max_nodes)
+        self.actions = GridActions(self.max_nodes, 1, "discrete")
+        self.action_space = self.actions.space
         self._pinned_idx = self._layout.node_column_indices("pinned")
         self._picks_idx = self._layout.global_index("picks_left")
         self._chosen: list[int] = []
         self._picks = 0
         self._speed = 0.0
 
-    def _feature_gains(self) -> tuple[float, ...]:
-        grid = self._source.gains
+    def _feature_gains(self, source: ScenarioSource) -> tuple[float, ...]:
+        grid = source.gains
         self.gain = grid[(len(grid) - 1) // 2] if self._gain_arg is None else check_nonneg(self._gain_arg, "gain")
         return (self.gain,)
 
@@ -262,7 +236,7 @@ class PinningBudgetEnv(PinningEnvBase):
     def pinning_of(self, action: object, num_nodes: int) -> Pinning:
         """The one-node pinning (gain w) a first pick ``action`` means on a scenario with ``num_nodes``
         real nodes (``Pinning.none()`` for a padded node)."""
-        node = self._decode(action)
+        node, _ = self.actions.decode(action)
         N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
         return Pinning.single(node, self.gain) if node < N else Pinning.none()
 
@@ -273,23 +247,11 @@ class PinningBudgetEnv(PinningEnvBase):
         node, gain = single_real_pin(pinning, N)
         if abs(gain - self.gain) > 1e-12 * max(1.0, self.gain):
             raise ValidationError("pinning.gains", gain, f"this environment's gain w = {self.gain}")
-        return np.array(node, dtype=np.int64)
-
-    def _decode(self, action: object) -> int:
-        M = self.max_nodes
-        if isinstance(action, (bool, np.bool_)) or not (
-            isinstance(action, (int, np.integer))
-            or (isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu")
-        ):
-            raise ValidationError("action", describe_value(action), f"a node index, an integer in [0, {M - 1}]")
-        node = int(action)
-        if not 0 <= node < M:
-            raise ValidationError("action", node, f"a node index, an integer in [0, {M - 1}]")
-        return node
+        return self.actions.encode(node, 0)
 
     def step(self, action: object):
         self._check_running()
-        node = self._decode(action)
+        node, _ = self.actions.decode(action)
         e = self._entry
         valid = node < e.num_nodes and node not in self._chosen
         before = self._speed
@@ -310,7 +272,7 @@ class PinningBudgetEnv(PinningEnvBase):
             reward += self._oracle()["speed"] - e.unpinned_speed
         self._done = terminated
         gains = [self.gain] * len(self._chosen)
-        self._last = {"nodes": list(self._chosen), "gains": gains, "speed": after, "synchronizes": after < 0}
+        self._last = Pins(list(self._chosen), gains, after)
         info = self._info(list(self._chosen), gains, after, valid, pick=np.int64(node))
         return self._observation(), float(reward), terminated, False, info
 

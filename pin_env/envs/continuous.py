@@ -6,20 +6,15 @@ import math
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 
 from pin_env.core.batched import SingleNodeSpeeds
 from pin_env.core.ranking import rank_pinnings
 from pin_env.core.speed import sync_speeds
 from pin_env.core.system import Pinning, describe_value
-from pin_env.envs.common import (
-    DEFAULT_POOL_SIZE,
-    PinningEnvBase,
-    PreparedScenario,
-    check_int,
-    one_blas_thread,
-    single_real_pin,
-)
+from pin_env.envs.actions import ContinuousActions
+from pin_env.envs.common import PinningEnvBase, check_int, one_blas_thread, single_real_pin
+from pin_env.envs.pool import PreparedScenario
+from pin_env.envs.render import Pins
 from pin_env.errors import ValidationError
 
 #: Most gains in ``gain_levels`` and ``oracle_grid`` (each is ranked exactly at every reset).
@@ -107,6 +102,8 @@ class PinningContinuousEnv(PinningEnvBase):
     * v0: initial version.
     """
 
+    _excluded_options = ("invalid_action", "max_topologies")
+
     def __init__(
         self,
         scenario: object = None,
@@ -114,18 +111,24 @@ class PinningContinuousEnv(PinningEnvBase):
         gain_range: object = (0.5, 50.0),
         gain_levels: int | None = None,
         oracle_grid: int = 17,
-        period: object = None,
-        gains: object = None,
-        max_nodes: int | None = None,
-        pool_size: int = DEFAULT_POOL_SIZE,
-        n_jobs: int | None = 1,
-        observation_format: str = "flat",
-        spectral_features: bool = True,
-        reward: str = "speed",
-        gain_cost: float = 0.0,
-        oracle_in_info: bool = False,
-        render_mode: str | None = None,
+        **options: Any,
     ):
+        """Make the environment (the Arguments tables above have every argument and its default).
+
+        Parameters
+        ----------
+        scenario : str or dict, optional
+            A packaged name, a file path, a scenario dict, or a generator spec.
+        gain_range : tuple of float
+            [w_min, w_max], 0 < w_min < w_max.
+        gain_levels : int, optional
+            Snap w to this many log-spaced levels (≥ 2) and use cached tables.
+        oracle_grid : int
+            Gains in the oracle's grid when ``gain_levels`` is None.
+        **options
+            The shared arguments of ``pin_env/Pinning-v0`` (:class:`~pin_env.envs.common.EnvOptions`)
+            except ``invalid_action`` and ``max_topologies``.
+        """
         try:
             lo, hi = (float(x) for x in gain_range)  # type: ignore[union-attr]
         except (TypeError, ValueError, OverflowError):
@@ -137,24 +140,10 @@ class PinningContinuousEnv(PinningEnvBase):
         self.gain_range = (lo, hi)
         self.gain_levels = None if gain_levels is None else check_int(gain_levels, "gain_levels", 2, MAX_GAIN_GRID)
         self.oracle_grid = check_int(oracle_grid, "oracle_grid", 2, MAX_GAIN_GRID)
-        self._log_lo, self._log_span = math.log(lo), math.log(hi) - math.log(lo)
-        self._levels = None if self.gain_levels is None else np.geomspace(lo, hi, self.gain_levels)
-        super().__init__(
-            scenario,
-            period=period,
-            gains=gains,
-            max_nodes=max_nodes,
-            pool_size=pool_size,
-            n_jobs=n_jobs,
-            observation_format=observation_format,
-            spectral_features=spectral_features,
-            reward=reward,
-            gain_cost=gain_cost,
-            oracle_in_info=oracle_in_info,
-            invalid_action="noop",
-            render_mode=render_mode,
-        )
-        self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        self.actions = ContinuousActions(self.gain_range, self.gain_levels)
+        self._levels = self.actions.levels
+        super().__init__(scenario, invalid_action="noop", **options)
+        self.action_space = self.actions.space
 
     # --- tables -------------------------------------------------------------------------------
     def _prepare_tables(self, entry: PreparedScenario) -> None:
@@ -177,50 +166,65 @@ class PinningContinuousEnv(PinningEnvBase):
 
     # --- actions ---------------------------------------------------------------------------------
     def decode(self, action: object) -> tuple[int, float]:
-        """(node, gain) of a continuous action for the current scenario."""
-        return self._decode_for(action, self._entry.num_nodes)
+        """The node and gain of a continuous action for the current scenario.
 
-    def _decode_for(self, action: object, N: int) -> tuple[int, float]:
-        expected = "a finite float array of shape (2,) in [-1, 1]"
-        try:
-            a = np.asarray(action, dtype=float) if not isinstance(action, np.ndarray) else action
-        except (TypeError, ValueError, OverflowError):
-            raise ValidationError("action", describe_value(action), expected) from None
-        if a.shape != (2,) or a.dtype.kind != "f" or not np.all(np.isfinite(a)) or np.any(np.abs(a) > 1.0):
-            raise ValidationError("action", describe_value(action), expected)
-        node = min(int((float(a[0]) + 1.0) / 2.0 * N), N - 1)
-        u = (float(a[1]) + 1.0) / 2.0
-        if self._levels is not None:
-            level = int(round(u * (self.gain_levels - 1)))
-            return node, float(self._levels[level])
-        return node, float(math.exp(self._log_lo + u * self._log_span))
+        Parameters
+        ----------
+        action : array_like of float, shape (2,)
+            An action in [-1, 1]².
+
+        Returns
+        -------
+        tuple
+            ``(node, gain)``.
+        """
+        return self.actions.decode(action, self._entry.num_nodes)
 
     def pinning_of(self, action: object, num_nodes: int) -> Pinning:
-        """The pinning ``action`` means on a scenario with ``num_nodes`` real nodes."""
-        node, gain = self._decode_for(action, check_int(num_nodes, "num_nodes", 1, self.max_nodes))
+        """The pinning ``action`` means on a scenario with ``num_nodes`` real nodes.
+
+        Parameters
+        ----------
+        action : array_like of float, shape (2,)
+            An action in [-1, 1]².
+        num_nodes : int
+            N.
+
+        Returns
+        -------
+        Pinning
+            One node and its gain.
+        """
+        node, gain = self.actions.decode(action, check_int(num_nodes, "num_nodes", 1, self.max_nodes))
         return Pinning.single(node, gain)
 
     def action_of(self, pinning: Pinning, num_nodes: int) -> np.ndarray:
-        """A float32 action that pins ``pinning`` (one real node, a gain in [w_min, w_max]): the node's
-        bin centre and the gain's log-scale position (the nearest level with ``gain_levels``). The
-        inverse of :meth:`pinning_of` up to float32 rounding of the gain (relative ~1e-6)."""
+        """A float32 action that pins ``pinning``: the inverse of :meth:`pinning_of`.
+
+        Parameters
+        ----------
+        pinning : Pinning
+            One real node, a gain in [w_min, w_max].
+        num_nodes : int
+            N.
+
+        Returns
+        -------
+        ndarray of float32, shape (2,)
+            The node's bin centre and the gain's log-scale position (the nearest level with
+            ``gain_levels``); the inverse up to float32 rounding of the gain (relative ~1e-6).
+        """
         N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
         node, gain = single_real_pin(pinning, N)
-        lo, hi = self.gain_range
-        if not lo * (1 - 1e-12) <= gain <= hi * (1 + 1e-12):
-            raise ValidationError("pinning.gains", gain, f"a gain in gain_range [{lo:g}, {hi:g}]")
-        u = min(1.0, max(0.0, (math.log(gain) - self._log_lo) / self._log_span))
-        if self._levels is not None:
-            u = int(np.argmin(np.abs(self._levels - gain))) / (self.gain_levels - 1)
-        return np.array([(2 * node + 1) / N - 1, 2 * u - 1], dtype=np.float32)
+        return self.actions.encode(node, gain, N)
 
     def step(self, action: object):
+        """Pin the action's node with its gain and end the episode; Gymnasium's ``step``."""
         self._check_running()
         node, gain = self.decode(action)
         e = self._entry
         if self._levels is not None:
-            level = int(np.argmin(np.abs(self._levels - gain)))
-            speed = float(e.tables["levels"].speeds[node, level])
+            speed = float(e.tables["levels"].speeds[node, self.actions.level_of(gain)])
         else:
             exact = e.tables.get("exact")
             if exact is None:
@@ -233,7 +237,7 @@ class PinningContinuousEnv(PinningEnvBase):
                     speed = float(sync_speeds(e.system, w, e.period)[0])
         reward = self._reward(speed, gain)
         self._done = True
-        self._last = {"nodes": [node], "gains": [gain], "speed": speed, "synchronizes": speed < 0}
+        self._last = Pins([node], [gain], speed)
         return self._observation(), reward, True, False, self._info([node], [gain], speed, True)
 
     def _render_lines(self) -> list[str]:

@@ -28,8 +28,14 @@ Factories, in PettingZoo's layout:
 * :func:`raw_env` → the AEC form (PettingZoo's ``parallel_to_aec``);
 * :func:`env` → ``raw_env`` with PettingZoo's ``AssertOutOfBoundsWrapper`` and
   ``OrderEnforcingWrapper``;
-* :func:`make_sb3_vec_env` → a Stable-Baselines3 VecEnv (SuperSuit, one policy shared by
-  all controllers), with SuperSuit's missing ``seed()`` and truncation flag worked around.
+
+A Stable-Baselines3 VecEnv of it (SuperSuit, one policy shared by all controllers) is
+:func:`pin_env.policies.sb3_marl.make_sb3_vec_env` (the ``train`` and ``marl`` extras).
+
+The environment is composed of the parts of the Gymnasium environments: a
+:class:`~pin_env.envs.pool.ScenarioSource` and :class:`~pin_env.envs.pool.ScenarioPool`, an
+:class:`~pin_env.envs.layout.ObservationLayout` and one :class:`~pin_env.envs.actions.GridActions`
+codec per controller.
 
 The environment does no linear algebra of its own: every b comes from
 :func:`pin_env.core.speed.sync_speeds`. See docs/multi_agent.md.
@@ -37,7 +43,6 @@ The environment does no linear algebra of its own: every b comes from
 
 from __future__ import annotations
 
-import functools
 import itertools
 import math
 from typing import Any
@@ -58,17 +63,21 @@ except ImportError as exc:  # pragma: no cover - exercised in a subprocess test
 
 from pin_env.core.ranking import argmin_lowest_index
 from pin_env.core.speed import sync_speeds
-from pin_env.core.system import describe_value
+from pin_env.core.system import SwitchedSystem, describe_value
+from pin_env.envs.actions import GridActions
 from pin_env.envs.common import (
-    DEFAULT_POOL_SIZE,
-    PinningEnvBase,
-    PreparedScenario,
+    EnvOptions,
+    build_parts,
     check_bool,
     check_choice,
+    check_int,
     one_blas_thread,
+    prepare_scenario,
     suggest_arguments,
 )
-from pin_env.envs.common import check_int as _check_int
+from pin_env.envs.layout import ROUNDS_EXTRAS, Extras
+from pin_env.envs.pool import PreparedScenario, ScenarioPool
+from pin_env.envs.render import RENDER_MODES, Pins, render_ansi, render_rgb
 from pin_env.errors import PinEnvError, ValidationError
 
 __all__ = [
@@ -76,7 +85,6 @@ __all__ = [
     "PRECOMPUTE_JOINT",
     "MultiPinningEnv",
     "env",
-    "make_sb3_vec_env",
     "parallel_env",
     "raw_env",
 ]
@@ -94,122 +102,32 @@ MAX_CONTROLLERS = 64
 PRECOMPUTE_JOINT = 512
 
 
-_short = describe_value
+def _joint_weights(combos: list[tuple[int, ...]], num_nodes: int, gains: tuple[float, ...]) -> np.ndarray:
+    """The pinning gains (rows) of joint flat actions (a = node · G + gain index); gains on one node add."""
+    G = len(gains)
+    w = np.zeros((len(combos), num_nodes))
+    for row, combo in enumerate(combos):
+        for a in combo:
+            w[row, a // G] += gains[a % G]
+    return w
 
 
-class MultiPinningScenarios(PinningEnvBase):
-    """The Gymnasium environments' scenario machinery, used by :class:`MultiPinningEnv`.
-
-    Scenario source (packaged names, files, dicts, generator specs), the scenario pool,
-    the observation layout, the spectral features and the rendering are those of
-    :class:`~pin_env.envs.common.PinningEnvBase`; this subclass adds the joint speeds
-    (memoised per scenario) and the joint oracle. It is never stepped as a Gymnasium env.
-    """
-
-    def __init__(
-        self,
-        scenario: object,
-        *,
-        num_controllers: int,
-        precompute: bool | None,
-        extra_globals: tuple[str, ...],
-        extra_node_columns: tuple[str, ...],
-        **kwargs: Any,
-    ):
-        self._extra_globals = extra_globals
-        self._extra_node_columns = extra_node_columns
-        self.num_controllers = num_controllers
-        self.precompute = precompute
-        super().__init__(scenario, **kwargs)
-        self.gains = tuple(self._source.gains)
-        self.controller_lines: list[str] = []
-
-    @property
-    def entry(self) -> PreparedScenario | None:
-        """The current episode's prepared scenario."""
-        return self._entry
-
-    def _prepare_tables(self, entry: PreparedScenario) -> None:
-        entry.tables["joint_speeds"] = {}
-        N, G, k = entry.num_nodes, len(self.gains), self.num_controllers
-        if self.precompute or (self.precompute is None and math.comb(N * G + k - 1, k) <= PRECOMPUTE_JOINT):
-            self._enumerate(entry)
-
-    def draw(self, rng: np.random.Generator, seeded: bool) -> PreparedScenario:
-        """The next episode's scenario, every random choice from ``rng`` (the pool of the base class)."""
-        self.np_random = rng
-        self._entry = self._next_entry(seeded)
-        self._done = False
-        self._last = None
-        self.controller_lines = []
-        return self._entry
-
-    def joint_speed(self, key: tuple[tuple[int, int], ...]) -> float:
-        """b of the joint pinning ``key``: sorted (node, gain index) pairs, gains on one node added."""
-        e = self._entry
-        if not key:
-            return e.unpinned_speed
-        memo = e.tables["joint_speeds"]
-        speed = memo.get(key)
-        if speed is None:
-            w = np.zeros((1, e.num_nodes))
-            for node, g in key:
-                w[0, node] += self.gains[g]
-            with one_blas_thread():
-                speed = memo[key] = float(sync_speeds(e.system, w, e.period)[0])
-        return speed
-
-    def observation(self) -> np.ndarray | dict[str, np.ndarray]:
-        """A fresh copy of the current scenario's static observation (flat or dict, extras zero)."""
-        return self._observation()
-
-    def flat_observation(self) -> np.ndarray:
-        """A fresh copy of the current scenario's static flat observation (extras zero)."""
-        return self._entry.flat.copy()
-
-    def oracle(self) -> dict[str, Any]:
-        """The best joint pinning (see :meth:`MultiPinningEnv.joint_oracle`)."""
-        return self._oracle()
-
-    def _oracle(self) -> dict[str, Any]:
-        oracle = self._entry.tables.get("oracle")
-        if oracle is None:
-            with one_blas_thread():
-                oracle = self._enumerate(self._entry)
-        return oracle
-
-    def _enumerate(self, entry: PreparedScenario) -> dict[str, Any]:
-        """b of every joint pinning in one batched core call (memoised), and the best one."""
-        N, G, k = entry.num_nodes, len(self.gains), self.num_controllers
-        combos = list(itertools.combinations_with_replacement(range(N * G), k))
-        w = np.zeros((len(combos), N))
-        for row, combo in enumerate(combos):
-            for a in combo:
-                w[row, a // G] += self.gains[a % G]
-        speeds = sync_speeds(entry.system, w, entry.period, n_jobs=self.n_jobs)
-        memo = entry.tables["joint_speeds"]
-        for combo, b in zip(combos, speeds, strict=True):
-            memo.setdefault(tuple(divmod(a, G) for a in combo), float(b))
-        best = combos[argmin_lowest_index(speeds)]
-        oracle = entry.tables["oracle"] = {
-            "nodes": [a // G for a in best],
-            "gains": [self.gains[a % G] for a in best],
-            "gain_indices": [a % G for a in best],
-            "speed": float(memo[tuple(divmod(a, G) for a in best)]),
-            "evaluated": len(combos),
-        }
-        return oracle
-
-    def set_rendered(self, nodes: list[int], gains: list[float], speed: float, lines: list[str]) -> None:
-        """What :meth:`render` shows after a step."""
-        self._last = {"nodes": list(nodes), "gains": list(gains), "speed": speed, "synchronizes": speed < 0}
-        self.controller_lines = list(lines)
-
-    def _render_lines(self) -> list[str]:
-        return self.controller_lines
-
-    def _render_ansi(self) -> str:
-        return super()._render_ansi().replace(type(self).__name__, "MultiPinningEnv", 1)
+def _check_enumerable(options: EnvOptions, precompute: bool | None, count: int, shape: str) -> None:
+    """Refuse the options that need the joint oracle when there are too many joint pinnings."""
+    if not (options.reward == "regret" or options.oracle_in_info or precompute) or count <= MAX_JOINT_ENUMERATION:
+        return
+    if options.reward == "regret":
+        field, value = "reward", "'regret'"
+    elif options.oracle_in_info:
+        field, value = "oracle_in_info", "True"
+    else:
+        field, value = "precompute", "True"
+    raise ValidationError(
+        field,
+        f"{value} with {shape} = {count} joint pinnings",
+        f"at most {MAX_JOINT_ENUMERATION} joint pinnings for the oracle "
+        "(fewer controllers, nodes or gains; or reward='speed')",
+    )
 
 
 class MultiPinningEnv(ParallelEnv):
@@ -337,12 +255,12 @@ class MultiPinningEnv(ParallelEnv):
 
     metadata = {
         "name": "multi_pinning_v0",
-        "render_modes": ["ansi", "rgb_array"],
+        "render_modes": list(RENDER_MODES),
         "render_fps": 1,
         "is_parallelizable": True,
     }
 
-    @suggest_arguments
+    @suggest_arguments(exclude=("max_topologies",))
     def __init__(
         self,
         scenario: object = None,
@@ -351,96 +269,69 @@ class MultiPinningEnv(ParallelEnv):
         rounds: int = 1,
         max_cycles: int | None = None,
         action_format: str = "discrete",
-        period: object = None,
-        gains: object = None,
-        max_nodes: int | None = None,
-        pool_size: int = DEFAULT_POOL_SIZE,
-        n_jobs: int | None = 1,
-        observation_format: str = "flat",
-        spectral_features: bool = True,
-        reward: str = "speed",
-        gain_cost: float = 0.0,
         gain_cost_mode: str = "own",
-        oracle_in_info: bool = False,
         precompute: bool | None = None,
-        invalid_action: str = "noop",
-        render_mode: str | None = None,
+        **options: Any,
     ):
-        k = _check_int(num_controllers, "num_controllers", 1, MAX_CONTROLLERS)
+        """Make the environment (the Arguments table above has every argument and its default).
+
+        Parameters
+        ----------
+        scenario : str or dict, optional
+            A packaged name, a file path, a scenario dict, or a generator spec.
+        num_controllers : int
+            k, the number of controllers (agents).
+        rounds : int
+            Decisions per episode.
+        max_cycles : int, optional
+            Truncate after this many rounds.
+        action_format : {"discrete", "multi_discrete"}
+            Every controller's action space.
+        gain_cost_mode : {"own", "team"}
+            Who pays for which gain.
+        precompute : bool, optional
+            All joint speeds at once: None if ≤ 512 of them, True always, False never.
+        **options
+            The shared arguments of ``pin_env/Pinning-v0`` (:class:`~pin_env.envs.common.EnvOptions`)
+            except ``max_topologies``.
+        """
+        k = check_int(num_controllers, "num_controllers", 1, MAX_CONTROLLERS)
         if precompute is not None:
             precompute = check_bool(precompute, "precompute")
-        self.rounds = _check_int(rounds, "rounds", 1)
-        self.max_cycles = None if max_cycles is None else _check_int(max_cycles, "max_cycles", 1)
+        self.rounds = check_int(rounds, "rounds", 1)
+        self.max_cycles = None if max_cycles is None else check_int(max_cycles, "max_cycles", 1)
         self.action_format = check_choice(action_format, "action_format", ACTION_FORMATS)
         self.gain_cost_mode = check_choice(gain_cost_mode, "gain_cost_mode", GAIN_COST_MODES)
-        multi_round = self.rounds > 1
-        self._scenarios = MultiPinningScenarios(
-            scenario,
-            num_controllers=k,
-            precompute=precompute,
-            extra_globals=("rounds_left",) if multi_round else (),
-            extra_node_columns=("pinned_gain", "own_gain") if multi_round else (),
-            period=period,
-            gains=gains,
-            max_nodes=max_nodes,
-            pool_size=pool_size,
-            n_jobs=n_jobs,
-            observation_format=observation_format,
-            spectral_features=spectral_features,
-            reward=reward,
-            gain_cost=gain_cost,
-            oracle_in_info=oracle_in_info,
-            invalid_action=invalid_action,
-            render_mode=render_mode,
-        )
-        sc = self._scenarios
-        self.num_controllers = k
-        self.gains = sc.gains
-        self.max_nodes = sc.max_nodes
-        self.observation_format = sc.observation_format
-        self.reward_mode = sc.reward_mode
-        self.gain_cost = sc.gain_cost
-        self.oracle_in_info = sc.oracle_in_info
-        self.invalid_action = sc.invalid_action
-        self.render_mode = sc.render_mode
-        M, G = self.max_nodes, len(self.gains)
-        self.precompute = precompute
-        if self.reward_mode == "regret" or self.oracle_in_info or precompute:
-            count = math.comb(M * G + k - 1, k)
-            if count > MAX_JOINT_ENUMERATION:
-                field, value = (
-                    ("reward", "'regret'")
-                    if self.reward_mode == "regret"
-                    else ("oracle_in_info", "True")
-                    if self.oracle_in_info
-                    else ("precompute", "True")
-                )
-                raise ValidationError(
-                    field,
-                    f"{value} with C({M}·{G} + {k} − 1, {k}) = {count} joint pinnings",
-                    f"at most {MAX_JOINT_ENUMERATION} joint pinnings for the oracle "
-                    "(fewer controllers, nodes or gains; or reward='speed')",
-                )
+        self.num_controllers, self.precompute = k, precompute
+        opts = EnvOptions(**options)
+        opts.apply(self)
+        extras = ROUNDS_EXTRAS if self.rounds > 1 else Extras()
+        self._source, self.layout = build_parts(scenario, opts, extras)
+        self.gains = tuple(self._source.gains)
+        self.max_nodes = M = self.layout.max_nodes
+        G = len(self.gains)
+        _check_enumerable(opts, precompute, math.comb(M * G + k - 1, k), f"C({M}·{G} + {k} − 1, {k})")
+        self._pool = ScenarioPool(self._source, self.pool_size, self._prepare)
         self.possible_agents = [f"controller_{i}" for i in range(k)]
         self.agents: list[str] = []
         self._agent_index = {a: i for i, a in enumerate(self.possible_agents)}
-        layout = sc.layout
-        self.state_space = layout.space("flat")
-        self.observation_spaces = {a: self._agent_observation_space(layout) for a in self.possible_agents}
-        if self.action_format == "discrete":
-            self.action_spaces = {a: spaces.Discrete(M * G) for a in self.possible_agents}
-        else:
-            self.action_spaces = {a: spaces.MultiDiscrete([M, G]) for a in self.possible_agents}
-        if multi_round:
-            self._rounds_left_idx = layout.global_index("rounds_left")
-            self._pinned_idx = layout.node_column_indices("pinned_gain")
-            self._own_idx = layout.node_column_indices("own_gain")
-            self._pinned_col = layout.node_columns.index("pinned_gain")
-            self._own_col = layout.node_columns.index("own_gain")
+        self.state_space = self.layout.space("flat")
+        self.observation_spaces = {a: self._agent_observation_space(self.layout) for a in self.possible_agents}
+        self._codecs = {a: GridActions(M, G, self.action_format, f"actions[{a!r}]") for a in self.possible_agents}
+        self.action_spaces = {a: codec.space for a, codec in self._codecs.items()}
+        if self.rounds > 1:
+            self._rounds_left_idx = self.layout.global_index("rounds_left")
+            self._pinned_idx = self.layout.node_column_indices("pinned_gain")
+            self._own_idx = self.layout.node_column_indices("own_gain")
+            self._pinned_col = self.layout.node_columns.index("pinned_gain")
+            self._own_col = self.layout.node_columns.index("own_gain")
         g_max = max(self.gains)
         self._gain_scale = g_max if g_max > 0 else 1.0
         self._np_random: np.random.Generator | None = None
         self._np_random_seed: int | None = None
+        self._entry: PreparedScenario | None = None
+        self._rendered: Pins | None = None
+        self._lines: list[str] = []
         self._round = 0
         self._pins: dict[str, tuple[int, int] | None] = {}
         self._potential: dict[str, float] = {}
@@ -472,19 +363,19 @@ class MultiPinningEnv(ParallelEnv):
 
     # --- read-only views ---------------------------------------------------------------------------
     @property
-    def layout(self):
-        """The scenario part's observation layout (:class:`~pin_env.envs.common.ObservationLayout`)."""
-        return self._scenarios.layout
+    def entry(self) -> PreparedScenario | None:
+        """The current episode's prepared scenario (None before the first reset)."""
+        return self._entry
 
     @property
-    def system(self):
+    def system(self) -> SwitchedSystem | None:
         """The current episode's system (None before the first reset)."""
-        return self._scenarios.system
+        return None if self._entry is None else self._entry.system
 
     @property
     def period(self) -> float | None:
         """The current episode's period T (None before the first reset)."""
-        return self._scenarios.period
+        return None if self._entry is None else self._entry.period
 
     @property
     def np_random(self) -> np.random.Generator:
@@ -498,29 +389,85 @@ class MultiPinningEnv(ParallelEnv):
         """The seed of :attr:`np_random` (None if unseeded so far)."""
         return self._np_random_seed
 
+    # --- scenarios and joint speeds ---------------------------------------------------------------------
+    def _prepare(self, system: SwitchedSystem, period: float) -> PreparedScenario:
+        entry = prepare_scenario(system, period, self.layout)
+        entry.tables["joint_speeds"] = {}
+        N, G, k = entry.num_nodes, len(self.gains), self.num_controllers
+        if self.precompute or (self.precompute is None and math.comb(N * G + k - 1, k) <= PRECOMPUTE_JOINT):
+            with one_blas_thread():
+                self._enumerate(entry)
+        return entry
+
+    def _joint_speed(self, key: tuple[tuple[int, int], ...]) -> float:
+        """b of the joint pinning ``key``: sorted (node, gain index) pairs, gains on one node added."""
+        e = self._entry
+        if not key:
+            return e.unpinned_speed
+        memo = e.tables["joint_speeds"]
+        speed = memo.get(key)
+        if speed is None:
+            G = len(self.gains)
+            w = _joint_weights([tuple(node * G + g for node, g in key)], e.num_nodes, self.gains)
+            with one_blas_thread():
+                speed = memo[key] = float(sync_speeds(e.system, w, e.period)[0])
+        return speed
+
+    def _oracle(self) -> dict[str, Any]:
+        oracle = self._entry.tables.get("oracle")
+        if oracle is None:
+            with one_blas_thread():
+                oracle = self._enumerate(self._entry)
+        return oracle
+
+    def _enumerate(self, entry: PreparedScenario) -> dict[str, Any]:
+        """b of every joint pinning in one batched core call (memoised), and the best one."""
+        N, G, k = entry.num_nodes, len(self.gains), self.num_controllers
+        combos = list(itertools.combinations_with_replacement(range(N * G), k))
+        speeds = sync_speeds(entry.system, _joint_weights(combos, N, self.gains), entry.period, n_jobs=self.n_jobs)
+        memo = entry.tables["joint_speeds"]
+        for combo, b in zip(combos, speeds, strict=True):
+            memo.setdefault(tuple(divmod(a, G) for a in combo), float(b))
+        best = combos[argmin_lowest_index(speeds)]
+        oracle = entry.tables["oracle"] = {
+            "nodes": [a // G for a in best],
+            "gains": [self.gains[a % G] for a in best],
+            "gain_indices": [a % G for a in best],
+            "speed": float(memo[tuple(divmod(a, G) for a in best)]),
+            "evaluated": len(combos),
+        }
+        return oracle
+
     def joint_oracle(self) -> dict[str, Any]:
         """The best joint pinning of the current scenario: ``{"nodes", "gains", "gain_indices", "speed", "evaluated"}``.
 
         Every joint choice (a multiset of k (node, gain) pairs, C(N·G + k − 1, k) of them)
         in one batched :func:`~pin_env.core.speed.sync_speeds` call, cached with the
         scenario; ties go to the first in lexicographic order.
+
+        Returns
+        -------
+        dict
+            A copy of the oracle.
         """
-        if self._scenarios.entry is None:
+        if self._entry is None:
             raise PinEnvError("joint_oracle() called before reset()")
-        return dict(self._scenarios.oracle())
+        return dict(self._oracle())
 
     # --- the PettingZoo API -------------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict | None = None):
+        """Start an episode on the next scenario; PettingZoo's ``reset`` (``options`` are ignored)."""
         if options is not None and not isinstance(options, dict):
-            raise ValidationError("options", _short(options), "None or a dict (reset ignores options)")
+            raise ValidationError("options", describe_value(options), "None or a dict (reset ignores options)")
         if seed is not None or self._np_random is None:
             self._np_random, self._np_random_seed = seeding.np_random(seed)
-        entry = self._scenarios.draw(self._np_random, seeded=seed is not None)
+        self._entry = entry = self._pool.next(self._np_random, seeded=seed is not None)
+        self._rendered, self._lines = None, []
         self.agents = list(self.possible_agents)
         self._round = 0
         self._pins = dict.fromkeys(self.agents)
         self._potential = dict.fromkeys(self.agents, 0.0)
-        oracle = self._scenarios.oracle() if self.reward_mode == "regret" or self.oracle_in_info else None
+        oracle = self._oracle() if self.reward_mode == "regret" or self.oracle_in_info else None
         observations = {a: self._observe(a) for a in self.agents}
         infos = {}
         for a in self.agents:
@@ -534,61 +481,33 @@ class MultiPinningEnv(ParallelEnv):
             infos[a] = info
         return observations, infos
 
-    def _decode(self, agent: str, action: object) -> tuple[int, int]:
-        M, G = self.max_nodes, len(self.gains)
-        field = f"actions[{agent!r}]"
-        if self.action_format == "multi_discrete":
-            a = np.asarray(action)
-            if a.shape != (2,) or a.dtype.kind not in "iu":
-                raise ValidationError(
-                    field, _short(action), f"an integer pair (node, gain index) in {self.action_spaces[agent]}"
-                )
-            node, g = int(a[0]), int(a[1])
-            if not (0 <= node < M and 0 <= g < G):
-                raise ValidationError(field, _short(action), f"node in [0, {M - 1}] and gain index in [0, {G - 1}]")
-            return node, g
-        if isinstance(action, (bool, np.bool_)) or not (
-            isinstance(action, (int, np.integer))
-            or (isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu")
-        ):
-            raise ValidationError(
-                field, _short(action), f"an integer in [0, {M * G - 1}] ({self.action_spaces[agent]})"
-            )
-        flat = int(action)
-        if not 0 <= flat < M * G:
-            raise ValidationError(field, flat, f"an integer in [0, {M * G - 1}] ({self.action_spaces[agent]})")
-        return divmod(flat, G)
-
-    def step(self, actions: dict[str, object]):
-        if not self.agents:
-            raise PinEnvError("step() called before reset() or after the episode ended; call reset() first")
+    def _decode_actions(self, actions: dict[str, object]) -> dict[str, tuple[int, int] | None]:
+        """Every live controller's (node, gain index), None for a padded node (``invalid_action="noop"``)."""
         if not isinstance(actions, dict) or set(actions) != set(self.agents):
-            got = sorted(map(str, actions)) if isinstance(actions, dict) else _short(actions)
+            got = sorted(map(str, actions)) if isinstance(actions, dict) else describe_value(actions)
             raise ValidationError("actions", got, f"a dict with one action for each of {self.agents}")
-        e = self._scenarios.entry
+        N = self._entry.num_nodes
         pins: dict[str, tuple[int, int] | None] = {}
         for a in self.agents:
-            node, g = self._decode(a, actions[a])
-            if node < e.num_nodes:
+            node, g = self._codecs[a].decode(actions[a])
+            if node < N:
                 pins[a] = (node, g)
             elif self.invalid_action == "raise":
                 raise ValidationError(
                     f"actions[{a!r}]",
-                    _short(actions[a]),
-                    f"a real node: index < N = {e.num_nodes} (nodes ≥ N are padding)",
+                    describe_value(actions[a]),
+                    f"a real node: index < N = {N} (nodes ≥ N are padding)",
                 )
             else:
                 pins[a] = None
-        self._pins = pins
-        key = tuple(sorted(p for p in pins.values() if p is not None))
-        speed = self._scenarios.joint_speed(key)
-        self._round += 1
+        return pins
+
+    def _rewards(self, speed: float) -> dict[str, float]:
+        """Every controller's reward Φ_t − Φ_{t−1} (see Rewards); updates the potentials."""
         base = -speed
-        oracle = None
-        if self.reward_mode == "regret" or self.oracle_in_info:
-            oracle = self._scenarios.oracle()
         if self.reward_mode == "regret":
-            base += oracle["speed"]
+            base += self._oracle()["speed"]
+        pins = self._pins
         total_gain = sum(self.gains[p[1]] for p in pins.values() if p is not None)
         rewards: dict[str, float] = {}
         for a in self.agents:
@@ -596,41 +515,46 @@ class MultiPinningEnv(ParallelEnv):
             potential = base - self.gain_cost * (own if self.gain_cost_mode == "own" else total_gain)
             rewards[a] = float(potential - self._potential[a])
             self._potential[a] = potential
+        return rewards
+
+    def _step_info(self, agent: str, nodes: list[int], gains: list[float], speed: float) -> dict[str, Any]:
+        pin = self._pins[agent]
+        info: dict[str, Any] = {
+            "nodes": list(nodes),
+            "gains": list(gains),
+            "speed": speed,
+            "synchronizes": speed < 0,
+            "node": None if pin is None else pin[0],
+            "gain": 0.0 if pin is None else self.gains[pin[1]],
+            "valid": pin is not None,
+            "round": self._round,
+            "action_mask": self._info_mask(),
+        }
+        if self.oracle_in_info:
+            self._add_oracle(info, self._oracle())
+        return info
+
+    def step(self, actions: dict[str, object]):
+        """Pin every controller's choice, one round; PettingZoo's ``step``."""
+        if not self.agents:
+            raise PinEnvError("step() called before reset() or after the episode ended; call reset() first")
+        self._pins = pins = self._decode_actions(actions)
+        speed = self._joint_speed(tuple(sorted(p for p in pins.values() if p is not None)))
+        self._round += 1
+        rewards = self._rewards(speed)
         terminated = self._round >= self.rounds
         truncated = not terminated and self.max_cycles is not None and self._round >= self.max_cycles
         nodes = [pins[a][0] for a in self.agents if pins[a] is not None]
         gains = [self.gains[pins[a][1]] for a in self.agents if pins[a] is not None]
         observations = {a: self._observe(a) for a in self.agents}
-        infos = {}
-        for a in self.agents:
-            pin = pins[a]
-            info: dict[str, Any] = {
-                "nodes": list(nodes),
-                "gains": list(gains),
-                "speed": speed,
-                "synchronizes": speed < 0,
-                "node": None if pin is None else pin[0],
-                "gain": 0.0 if pin is None else self.gains[pin[1]],
-                "valid": pin is not None,
-                "round": self._round,
-                "action_mask": self._info_mask(),
-            }
-            if self.oracle_in_info:
-                self._add_oracle(info, oracle)
-            infos[a] = info
+        infos = {a: self._step_info(a, nodes, gains, speed) for a in self.agents}
         terminations = dict.fromkeys(self.agents, terminated)
         truncations = dict.fromkeys(self.agents, truncated)
-        lines = [
-            f"{a}: "
-            + (
-                "nothing (invalid action)"
-                if pins[a] is None
-                else f"node {pins[a][0]}, w = {self.gains[pins[a][1]]:.4g}"
-            )
-            for a in self.agents
-        ]
-        lines.append(f"round {self._round} of {self.rounds}")
-        self._scenarios.set_rendered(nodes, gains, speed, lines)
+        self._rendered = Pins(nodes, gains, speed)
+        self._lines = [
+            f"{a}: " + ("nothing (invalid action)" if p is None else f"node {p[0]}, w = {self.gains[p[1]]:.4g}")
+            for a, p in pins.items()
+        ] + [f"round {self._round} of {self.rounds}"]
         if terminated or truncated:
             self.agents = []
         return observations, rewards, terminations, truncations, infos
@@ -654,7 +578,8 @@ class MultiPinningEnv(ParallelEnv):
         return total, own
 
     def _scenario_observation(self, agent: str):
-        obs = self._scenarios.observation()
+        e = self._entry
+        obs = e.flat.copy() if self.observation_format == "flat" else {k: v.copy() for k, v in e.parts.items()}
         if self.rounds == 1:
             return obs
         total, own = self._pin_columns()
@@ -683,43 +608,42 @@ class MultiPinningEnv(ParallelEnv):
 
     def state(self) -> np.ndarray:
         """The global state (``state_space``): the flat scenario observation with the pins, no agent id."""
-        if self._scenarios.entry is None:
+        if self._entry is None:
             raise PinEnvError("state() called before reset()")
-        obs = self._scenarios.flat_observation()
+        obs = self._entry.flat.copy()
         if self.rounds > 1:
             total, _ = self._pin_columns()
             obs[self._rounds_left_idx] = (self.rounds - self._round) / self.rounds
             obs[self._pinned_idx] = total
         return obs
 
-    def _bool_masks(self) -> tuple[np.ndarray, np.ndarray]:
-        node_mask = self._scenarios.entry.node_mask
-        return node_mask, np.ones(len(self.gains), dtype=bool)
-
     def _info_mask(self):
-        node_mask, gain_mask = self._bool_masks()
-        if self.action_format == "discrete":
-            return np.repeat(node_mask, len(self.gains)).astype(np.int8)
-        return node_mask.astype(np.int8), gain_mask.astype(np.int8)
+        codec = self._codecs[self.possible_agents[0]]  # every controller has the same space and mask
+        return codec.sampler_mask(codec.mask(self._entry.node_mask))
 
     def action_masks(self, agent: str) -> np.ndarray:
         """Valid actions of ``agent`` as a bool array: per flat action, or node mask then gain mask."""
         if agent not in self._agent_index:
-            raise ValidationError("agent", _short(agent), f"one of {self.possible_agents}")
-        if self._scenarios.entry is None:
+            raise ValidationError("agent", describe_value(agent), f"one of {self.possible_agents}")
+        if self._entry is None:
             raise ValidationError("action_masks", "a call before reset()", "reset() first")
-        node_mask, gain_mask = self._bool_masks()
-        if self.action_format == "discrete":
-            return np.repeat(node_mask, len(self.gains))
-        return np.concatenate([node_mask, gain_mask])
+        return self._codecs[agent].mask(self._entry.node_mask)
 
     # --- rendering and closing ----------------------------------------------------------------------------
     def render(self):
         """``"ansi"``: a text table with every controller's pin; ``"rgb_array"``: the topologies, pins in red."""
-        return self._scenarios.render()
+        if self.render_mode is None:
+            return None
+        if self._entry is None:
+            raise PinEnvError("render() called before reset()")
+        if self.render_mode == "ansi":
+            title = f"{type(self).__name__}: {self._source.name or 'scenario'}"
+            return render_ansi(title, self._entry, self._rendered, self._lines)
+        return render_rgb(self._entry, self._rendered)
 
     def close(self) -> None:
-        self._scenarios.close()
+        """Drop the scenario pool."""
+        self._pool.clear()
 
 
 # --- factories (PettingZoo's module layout) ----------------------------------------------------------------
@@ -738,116 +662,3 @@ def env(scenario: object = None, **kwargs: Any):
     aec = raw_env(scenario, **kwargs)
     aec = wrappers.AssertOutOfBoundsWrapper(aec)
     return wrappers.OrderEnforcingWrapper(aec)
-
-
-# --- Stable-Baselines3 through SuperSuit ------------------------------------------------------------------------
-@functools.cache
-def _sb3_vec_env_class():
-    """SuperSuit's ``SB3VecEnvWrapper`` with a working ``seed()`` and SB3's truncation flag (built on first use)."""
-    from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
-
-    class SeededSB3VecEnvWrapper(SB3VecEnvWrapper):
-        """SuperSuit's SB3 VecEnv, fixed for SB3 2.x.
-
-        * ``seed(s)``: SuperSuit's wrapper forwards ``seed`` to its Gymnasium vector env,
-          which has none (AttributeError; SB3 calls it for ``PPO(..., seed=s)``). Here the
-          seed is kept and passed to the next ``reset`` as ``reset(seed=s)``; SuperSuit's
-          ``ConcatVecEnv`` then resets copy i with seed s + i, and all k controllers of a
-          copy share that copy's parallel env.
-        * ``step_wait``: SuperSuit merges terminations and truncations into ``dones``; here
-          ``info["TimeLimit.truncated"]`` (truncated and not terminated) is added, so that
-          SB3 bootstraps from ``info["terminal_observation"]`` (which SuperSuit's
-          ``MarkovVectorEnv`` sets) on truncation.
-        * ``get_attr("render_mode")`` answers (SuperSuit's raises AttributeError, and SB3's
-          ``VecMonitor`` then warns).
-        """
-
-        def __init__(self, venv, num_controllers: int = 1):
-            super().__init__(venv)
-            self.num_controllers = num_controllers
-            self._next_seed: int | None = None
-
-        def get_attr(self, attr_name: str, indices=None) -> list:
-            # SB3's VecEnvWrapper (VecMonitor, VecNormalize) asks for render_mode through
-            # get_attr, which SuperSuit forwards to a vector env without get_attr.
-            if attr_name == "render_mode":
-                return [self.render_mode] * len(list(self._get_indices(indices)))
-            return super().get_attr(attr_name, indices)
-
-        def seed(self, seed: int | None = None):
-            if seed is None:
-                seed = int(np.random.default_rng().integers(np.iinfo(np.uint32).max))
-            self._next_seed = int(seed)
-            return [self._next_seed + i // self.num_controllers for i in range(self.num_envs)]
-
-        def reset(self, seed: int | None = None, options: dict | None = None):
-            if seed is not None:
-                self._next_seed = int(seed)
-            seed, self._next_seed = self._next_seed, None
-            observations, self.reset_infos = self.venv.reset(seed=seed, options=options)
-            return observations
-
-        def step_wait(self):
-            observations, rewards, terminations, truncations, infos = self.venv.step_wait()
-            terminations = np.asarray(terminations, dtype=bool)
-            truncations = np.asarray(truncations, dtype=bool)
-            dones = terminations | truncations
-            for i, info in enumerate(infos):
-                info["TimeLimit.truncated"] = bool(truncations[i] and not terminations[i])
-            return observations, rewards, dones, infos
-
-    return SeededSB3VecEnvWrapper
-
-
-def make_sb3_vec_env(
-    num_vec_envs: int = 1, *, seed: int | None = None, num_cpus: int = 0, monitor: bool = True, **env_kwargs: Any
-):
-    """A Stable-Baselines3 VecEnv of ``num_vec_envs`` copies of the parallel env, one slot per controller.
-
-    SuperSuit's ``pettingzoo_env_to_vec_env_v1`` makes each controller a slot of a
-    vector env (one policy shared by all controllers: parameter sharing, which the
-    identical spaces allow; the one-hot id tells the controllers apart), and
-    ``concat_vec_envs_v1(..., base_class="stable_baselines3")`` concatenates the copies:
-    ``num_envs = num_vec_envs · num_controllers``. Two workarounds (see
-    ``SeededSB3VecEnvWrapper``): ``seed()`` works (SuperSuit's raises AttributeError),
-    and ``info["TimeLimit.truncated"]`` is set. With ``monitor`` the result is wrapped in
-    SB3's ``VecMonitor`` (episode returns for the logger; an episode's return is counted
-    per controller slot).
-
-    Parameters
-    ----------
-    num_vec_envs : int
-        Copies of the parallel env.
-    seed : int, optional
-        Seed of the first reset (copy i gets seed + i). Without it each copy seeds itself
-        from the OS at its first reset; ``model = PPO(..., seed=s)`` seeds it too.
-    num_cpus : int
-        0 or 1: one process. More: SuperSuit's ``ProcConcatVec``, copies spread over
-        processes; its seeds overlap between processes (process j's copy i gets
-        seed + j + i), so give each process one copy (``num_cpus = num_vec_envs``).
-    monitor : bool
-        Wrap in ``VecMonitor``.
-    **env_kwargs
-        Arguments of :class:`MultiPinningEnv`.
-
-    Examples
-    --------
-    >>> venv = make_sb3_vec_env(2, seed=0, scenario="paper-system-1", num_controllers=2)
-    >>> venv.num_envs, venv.reset().shape
-    (4, (4, 122))
-    """
-    import supersuit as ss
-
-    copies = _check_int(num_vec_envs, "num_vec_envs", 1)
-    _check_int(num_cpus, "num_cpus", 0)
-    par_env = parallel_env(**env_kwargs)
-    venv = ss.pettingzoo_env_to_vec_env_v1(par_env)
-    venv = ss.concat_vec_envs_v1(venv, copies, num_cpus=num_cpus, base_class="stable_baselines3")
-    venv = _sb3_vec_env_class()(venv.venv, par_env.num_controllers)
-    if seed is not None:
-        venv.seed(seed)
-    if monitor:
-        from stable_baselines3.common.vec_env import VecMonitor
-
-        venv = VecMonitor(venv)
-    return venv

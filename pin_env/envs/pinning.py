@@ -5,23 +5,16 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 
 from pin_env.core.ranking import rank_pinnings
 from pin_env.core.system import Pinning, describe_value
-from pin_env.envs.common import (
-    DEFAULT_POOL_SIZE,
-    PinningEnvBase,
-    PreparedScenario,
-    check_choice,
-    check_int,
-    single_real_pin,
-)
+from pin_env.envs.actions import ACTION_FORMATS, GridActions, grid_index
+from pin_env.envs.common import PinningEnvBase, check_choice, check_int, single_real_pin
+from pin_env.envs.pool import PreparedScenario
+from pin_env.envs.render import Pins
 from pin_env.errors import ValidationError
 
 __all__ = ["PinningEnv"]
-
-ACTION_FORMATS = ("multi_discrete", "discrete")
 
 
 class PinningEnv(PinningEnvBase):
@@ -162,49 +155,26 @@ class PinningEnv(PinningEnvBase):
     * v0: initial version.
     """
 
-    def __init__(
-        self,
-        scenario: object = None,
-        *,
-        action_format: str = "multi_discrete",
-        period: object = None,
-        gains: object = None,
-        max_nodes: int | None = None,
-        pool_size: int = DEFAULT_POOL_SIZE,
-        n_jobs: int | None = 1,
-        observation_format: str = "flat",
-        spectral_features: bool = True,
-        reward: str = "speed",
-        gain_cost: float = 0.0,
-        oracle_in_info: bool = False,
-        invalid_action: str = "noop",
-        render_mode: str | None = None,
-        max_topologies: int | None = None,
-    ):
+    def __init__(self, scenario: object = None, *, action_format: str = "multi_discrete", **options: Any):
+        """Make the environment (the Arguments table above has every argument and its default).
+
+        Parameters
+        ----------
+        scenario : str or dict, optional
+            A packaged name, a file path, a scenario dict, or a generator spec (default ``DEFAULT_SCENARIO``).
+        action_format : {"multi_discrete", "discrete"}
+            ``MultiDiscrete([max_nodes, G])`` or ``Discrete(max_nodes · G)``.
+        **options
+            The shared arguments (:class:`~pin_env.envs.common.EnvOptions`): ``period``, ``gains``,
+            ``max_nodes``, ``max_topologies``, ``pool_size``, ``n_jobs``, ``observation_format``,
+            ``spectral_features``, ``reward``, ``gain_cost``, ``oracle_in_info``, ``invalid_action``,
+            ``render_mode``.
+        """
         self.action_format = check_choice(action_format, "action_format", ACTION_FORMATS)
-        super().__init__(
-            scenario,
-            period=period,
-            gains=gains,
-            max_nodes=max_nodes,
-            pool_size=pool_size,
-            n_jobs=n_jobs,
-            observation_format=observation_format,
-            spectral_features=spectral_features,
-            reward=reward,
-            gain_cost=gain_cost,
-            oracle_in_info=oracle_in_info,
-            invalid_action=invalid_action,
-            render_mode=render_mode,
-            max_topologies=max_topologies,
-        )
+        super().__init__(scenario, **options)
         self.gains = tuple(self._source.gains)
-        M, G = self.max_nodes, len(self.gains)
-        self._num_gains = G
-        if self.action_format == "multi_discrete":
-            self.action_space = spaces.MultiDiscrete([M, G])
-        else:
-            self.action_space = spaces.Discrete(M * G)
+        self.actions = GridActions(self.max_nodes, len(self.gains), self.action_format)
+        self.action_space = self.actions.space
 
     # --- tables -------------------------------------------------------------------------------
     def _prepare_tables(self, entry: PreparedScenario) -> None:
@@ -214,9 +184,7 @@ class PinningEnv(PinningEnvBase):
         entry.tables["mask"] = self._mask_for_nodes(entry.node_mask)
 
     def _mask_for_nodes(self, node_mask: np.ndarray) -> np.ndarray:
-        if self.action_format == "multi_discrete":
-            return np.concatenate([node_mask, np.ones(len(self.gains), dtype=bool)])
-        return np.repeat(node_mask, len(self.gains))
+        return self.actions.mask(node_mask)
 
     def _oracle(self) -> dict[str, Any]:
         e = self._entry
@@ -227,64 +195,63 @@ class PinningEnv(PinningEnvBase):
         return self._entry.tables["mask"]
 
     def _sampler_mask(self, mask: np.ndarray) -> np.ndarray | tuple[np.ndarray, ...]:
-        if self.action_format == "multi_discrete":  # one mask per dimension, as MultiDiscrete.sample takes it
-            return mask[: self.max_nodes].astype(np.int8), mask[self.max_nodes :].astype(np.int8)
-        return mask.astype(np.int8)
+        return self.actions.sampler_mask(mask)
 
     def action_masks(self) -> np.ndarray:
-        """Valid actions as a bool array (sb3-contrib MaskablePPO): real nodes, every gain."""
+        """Valid actions as a bool array (sb3-contrib MaskablePPO): real nodes, every gain.
+
+        Returns
+        -------
+        ndarray of bool
+            One entry per flat action, or the node mask then the gain mask (MultiDiscrete).
+        """
         if self._entry is None:
             raise ValidationError("action_masks", "a call before reset()", "reset() first")
         return self._entry.tables["mask"].copy()
 
     # --- actions ---------------------------------------------------------------------------------
-    def _decode(self, action: object) -> tuple[int, int]:
-        M, G = self.max_nodes, self._num_gains
-        if self.action_format == "multi_discrete":
-            a = np.asarray(action)
-            if a.shape != (2,) or a.dtype.kind not in "iu":
-                raise ValidationError(
-                    "action", _short(action), f"an integer pair (node, gain index) in {self.action_space}"
-                )
-            node, g = int(a[0]), int(a[1])
-            if not (0 <= node < M and 0 <= g < G):
-                raise ValidationError(
-                    "action",
-                    _short(action),
-                    f"node in [0, {M - 1}] and gain index in [0, {G - 1}] ({self.action_space})",
-                )
-            return node, g
-        if isinstance(action, (bool, np.bool_)) or not (
-            isinstance(action, (int, np.integer))
-            or (isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu")
-        ):
-            raise ValidationError("action", _short(action), f"an integer in [0, {M * G - 1}] ({self.action_space})")
-        flat = int(action)
-        if not 0 <= flat < M * G:
-            raise ValidationError("action", _short(action), f"an integer in [0, {M * G - 1}] ({self.action_space})")
-        return divmod(flat, G)
-
     def pinning_of(self, action: object, num_nodes: int) -> Pinning:
-        """The pinning ``action`` means on a scenario with ``num_nodes`` real nodes
-        (``Pinning.none()`` for a padded node, the no-op of ``invalid_action="noop"``)."""
-        node, g = self._decode(action)
+        """The pinning ``action`` means on a scenario with ``num_nodes`` real nodes.
+
+        Parameters
+        ----------
+        action : int or ndarray
+            An action of the action space.
+        num_nodes : int
+            N.
+
+        Returns
+        -------
+        Pinning
+            One node and its gain; ``Pinning.none()`` for a padded node (the no-op of ``invalid_action="noop"``).
+        """
+        node, g = self.actions.decode(action)
         N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
         return Pinning.single(node, self.gains[g]) if node < N else Pinning.none()
 
     def action_of(self, pinning: Pinning, num_nodes: int) -> np.ndarray:
-        """The action that pins ``pinning`` (one real node, a gain of the grid): the inverse of
-        :meth:`pinning_of`. An int64 array ``[node, gain index]``, or a 0-d int64 array for
-        ``action_format="discrete"``."""
+        """The action that pins ``pinning``: the inverse of :meth:`pinning_of`.
+
+        Parameters
+        ----------
+        pinning : Pinning
+            One real node and a gain of the grid.
+        num_nodes : int
+            N.
+
+        Returns
+        -------
+        ndarray of int64
+            ``[node, gain index]``, or a 0-d array for ``action_format="discrete"``.
+        """
         N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
         node, gain = single_real_pin(pinning, N)
-        g = _grid_index(gain, self.gains)
-        if self.action_format == "multi_discrete":
-            return np.array([node, g], dtype=np.int64)
-        return np.array(node * len(self.gains) + g, dtype=np.int64)
+        return self.actions.encode(node, grid_index(gain, self.gains))
 
     def step(self, action: object):
+        """Pin the action's node with its gain and end the episode; Gymnasium's ``step``."""
         self._check_running()
-        node, g = self._decode(action)
+        node, g = self.actions.decode(action)
         e = self._entry
         valid = node < e.num_nodes
         if valid:
@@ -293,13 +260,13 @@ class PinningEnv(PinningEnvBase):
             nodes, gains = [node], [gain]
         elif self.invalid_action == "raise":
             raise ValidationError(
-                "action", _short(action), f"a real node: index < N = {e.num_nodes} (nodes ≥ N are padding)"
+                "action", describe_value(action), f"a real node: index < N = {e.num_nodes} (nodes ≥ N are padding)"
             )
         else:
             speed, gain, nodes, gains = e.unpinned_speed, 0.0, [], []
         reward = self._reward(speed, gain)
         self._done = True
-        self._last = {"nodes": list(nodes), "gains": list(gains), "speed": speed, "synchronizes": speed < 0}
+        self._last = Pins(list(nodes), list(gains), speed)
         return self._observation(), reward, True, False, self._info(nodes, gains, speed, valid)
 
     def _render_lines(self) -> list[str]:
@@ -312,14 +279,3 @@ class PinningEnv(PinningEnvBase):
             rows.append(f"{i:4d}  " + "  ".join(f"{speeds[i, j]:+10.5f}" for j in range(len(self.gains))) + mark)
         rows.append(f"best: node {a}, w = {self.gains[g]:.4g}, b* = {speeds[a, g]:+.6f}")
         return rows
-
-
-def _grid_index(gain: float, grid: tuple[float, ...]) -> int:
-    """Index of ``gain`` in the gain grid (relative tolerance 1e-12)."""
-    for g, w in enumerate(grid):
-        if abs(gain - w) <= 1e-12 * max(1.0, abs(w)):
-            return g
-    raise ValidationError("pinning.gains", gain, f"a gain of this environment's grid {list(grid)}")
-
-
-_short = describe_value
