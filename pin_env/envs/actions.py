@@ -19,7 +19,7 @@ import math
 import numpy as np
 from gymnasium import spaces
 
-from pin_env.core.system import describe_value
+from pin_env.checks import short_repr
 from pin_env.errors import ValidationError
 
 __all__ = ["ACTION_FORMATS", "ContinuousActions", "GridActions", "grid_index"]
@@ -130,18 +130,18 @@ class GridActions:
             a = np.asarray(action)
             if a.shape != (2,) or a.dtype.kind not in "iu":
                 raise ValidationError(
-                    self.field, describe_value(action), f"an integer pair (node, gain index) in {self.space}"
+                    self.field, short_repr(action), f"an integer pair (node, gain index) in {self.space}"
                 )
             node, g = int(a[0]), int(a[1])
             if not (0 <= node < M and 0 <= g < G):
                 raise ValidationError(
                     self.field,
-                    describe_value(action),
+                    short_repr(action),
                     f"node in [0, {M - 1}] and gain index in [0, {G - 1}] ({self.space})",
                 )
             return node, g
         if not _is_integer_scalar(action) or not 0 <= int(action) < M * G:
-            raise ValidationError(self.field, describe_value(action), f"an integer in [0, {M * G - 1}] ({self.space})")
+            raise ValidationError(self.field, short_repr(action), f"an integer in [0, {M * G - 1}] ({self.space})")
         return divmod(int(action), G)
 
     def encode(self, node: int, gain_index: int) -> np.ndarray:
@@ -248,9 +248,9 @@ class ContinuousActions:
         try:
             a = np.asarray(action, dtype=float) if not isinstance(action, np.ndarray) else action
         except (TypeError, ValueError, OverflowError):
-            raise ValidationError("action", describe_value(action), expected) from None
+            raise ValidationError("action", short_repr(action), expected) from None
         if a.shape != (2,) or a.dtype.kind != "f" or not np.all(np.isfinite(a)) or np.any(np.abs(a) > 1.0):
-            raise ValidationError("action", describe_value(action), expected)
+            raise ValidationError("action", short_repr(action), expected)
         node = min(int((float(a[0]) + 1.0) / 2.0 * num_nodes), num_nodes - 1)
         u = (float(a[1]) + 1.0) / 2.0
         if self.levels is not None:

@@ -32,10 +32,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from pin_env.core.parallel import check_n_jobs
+from pin_env.checks import check_bool, check_choice, check_int, check_n_jobs, check_nonneg, check_period, short_repr
 from pin_env.core.parallel import shutdown as shutdown_workers
-from pin_env.core.speed import check_period, sync_speeds
-from pin_env.core.system import Pinning, SwitchedSystem, describe_value
+from pin_env.core.speed import sync_speeds
+from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.envs.layout import Extras, ObservationLayout
 from pin_env.envs.pool import DEFAULT_POOL_SIZE, DEFAULT_SCENARIO, PreparedScenario, ScenarioPool, ScenarioSource
 from pin_env.envs.render import RENDER_MODES, Pins, render_ansi, render_rgb
@@ -80,47 +80,6 @@ def one_blas_thread():
 
         _controller = ThreadpoolController()
     return _controller.limit(limits=1, user_api="blas")
-
-
-# --- kwarg checks -----------------------------------------------------------------------------
-def check_choice(value: object, field_name: str, choices: tuple) -> Any:
-    """Check one of ``choices`` (a string); a ``ValidationError`` naming ``field_name`` otherwise."""
-    if not isinstance(value, str) or value not in choices:
-        raise ValidationError(field_name, describe_value(value), f"one of {list(choices)}")
-    return value
-
-
-def check_bool(value: object, field_name: str) -> bool:
-    """Check True or False (or a NumPy bool)."""
-    if not isinstance(value, (bool, np.bool_)):
-        raise ValidationError(field_name, describe_value(value), "True or False")
-    return bool(value)
-
-
-def check_int(value: object, field_name: str, lo: int, hi: int | None = None) -> int:
-    """Check an integer in [lo, hi] (no upper bound when ``hi`` is None)."""
-    if (
-        isinstance(value, (bool, np.bool_))
-        or not isinstance(value, (int, np.integer))
-        or value < lo
-        or (hi is not None and value > hi)
-    ):
-        expected = f"an integer in [{lo}, {hi}]" if hi is not None else f"an integer ≥ {lo}"
-        raise ValidationError(field_name, describe_value(value), expected)
-    return int(value)
-
-
-def check_nonneg(value: object, field_name: str) -> float:
-    """Check a finite real number ≥ 0."""
-    if (
-        isinstance(value, (bool, np.bool_))
-        or not isinstance(value, (int, float, np.integer, np.floating))
-        or abs(value) > 1e308
-        or not math.isfinite(value)
-        or value < 0
-    ):
-        raise ValidationError(field_name, describe_value(value), "a finite real number ≥ 0")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -183,9 +142,7 @@ class EnvOptions:
             "n_jobs": check_n_jobs(self.n_jobs),
         }
         if self.render_mode is not None and self.render_mode not in RENDER_MODES:
-            raise ValidationError(
-                "render_mode", describe_value(self.render_mode), f"None or one of {list(RENDER_MODES)}"
-            )
+            raise ValidationError("render_mode", short_repr(self.render_mode), f"None or one of {list(RENDER_MODES)}")
         for name, value in checked.items():
             object.__setattr__(self, name, value)
 
@@ -248,7 +205,7 @@ def build_parts(
     if not math.isfinite(options.gain_cost * max(source.gains)):
         raise ValidationError(
             "gain_cost",
-            describe_value(options.gain_cost),
+            short_repr(options.gain_cost),
             f"a cost whose product with the largest gain ({max(source.gains)!r}) is finite",
         )
     need = source.limits.max_nodes
@@ -312,7 +269,7 @@ def single_real_pin(pinning: object, num_nodes: int) -> tuple[int, float]:
         ``(node, gain)``.
     """
     if not isinstance(pinning, Pinning) or len(pinning.nodes) != 1:
-        raise ValidationError("pinning", describe_value(pinning), "a Pinning of exactly one node")
+        raise ValidationError("pinning", short_repr(pinning), "a Pinning of exactly one node")
     node = pinning.nodes[0]
     if node >= num_nodes:
         raise ValidationError("pinning.nodes", node, f"a real node, an index in [0, {num_nodes - 1}]")
@@ -532,7 +489,7 @@ class PinningEnvBase(gym.Env):
         """
         lay = self._layout
         if not isinstance(system, SwitchedSystem):
-            raise ValidationError("system", describe_value(system), "a SwitchedSystem")
+            raise ValidationError("system", short_repr(system), "a SwitchedSystem")
         if system.num_nodes > self.max_nodes:
             raise ValidationError(
                 "system.num_nodes",
@@ -611,7 +568,7 @@ class PinningEnvBase(gym.Env):
         """Start an episode on the next scenario (see the class docs); Gymnasium's ``reset``."""
         super().reset(seed=seed)
         if options:
-            raise ValidationError("options", describe_value(options), "None or {} (reset takes no options)")
+            raise ValidationError("options", short_repr(options), "None or {} (reset takes no options)")
         self._entry = self._pool.next(self.np_random, seeded=seed is not None)
         self._done = False
         self._last = None

@@ -7,12 +7,13 @@ from typing import Any
 
 import numpy as np
 
+from pin_env.checks import check_int, short_repr
 from pin_env.core.batched import SingleNodeSpeeds
 from pin_env.core.ranking import rank_pinnings
 from pin_env.core.speed import sync_speeds
-from pin_env.core.system import Pinning, describe_value
+from pin_env.core.system import Pinning
 from pin_env.envs.actions import ContinuousActions
-from pin_env.envs.common import PinningEnvBase, check_int, one_blas_thread, single_real_pin
+from pin_env.envs.common import PinningEnvBase, one_blas_thread, single_real_pin
 from pin_env.envs.pool import PreparedScenario
 from pin_env.envs.render import Pins
 from pin_env.errors import ValidationError
@@ -133,10 +134,10 @@ class PinningContinuousEnv(PinningEnvBase):
             lo, hi = (float(x) for x in gain_range)  # type: ignore[union-attr]
         except (TypeError, ValueError, OverflowError):
             raise ValidationError(
-                "gain_range", describe_value(gain_range), "[w_min, w_max] with 0 < w_min < w_max"
+                "gain_range", short_repr(gain_range), "[w_min, w_max] with 0 < w_min < w_max"
             ) from None
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-            raise ValidationError("gain_range", describe_value(gain_range), "[w_min, w_max] with 0 < w_min < w_max")
+            raise ValidationError("gain_range", short_repr(gain_range), "[w_min, w_max] with 0 < w_min < w_max")
         self.gain_range = (lo, hi)
         self.gain_levels = None if gain_levels is None else check_int(gain_levels, "gain_levels", 2, MAX_GAIN_GRID)
         self.oracle_grid = check_int(oracle_grid, "oracle_grid", 2, MAX_GAIN_GRID)

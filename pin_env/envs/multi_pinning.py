@@ -61,20 +61,12 @@ except ImportError as exc:  # pragma: no cover - exercised in a subprocess test
         "(importing pin_env itself works without it)"
     ) from exc
 
+from pin_env.checks import check_bool, check_choice, check_int, short_repr
 from pin_env.core.ranking import argmin_lowest_index
 from pin_env.core.speed import sync_speeds
-from pin_env.core.system import SwitchedSystem, describe_value
+from pin_env.core.system import SwitchedSystem
 from pin_env.envs.actions import GridActions
-from pin_env.envs.common import (
-    EnvOptions,
-    build_parts,
-    check_bool,
-    check_choice,
-    check_int,
-    one_blas_thread,
-    prepare_scenario,
-    suggest_arguments,
-)
+from pin_env.envs.common import EnvOptions, build_parts, one_blas_thread, prepare_scenario, suggest_arguments
 from pin_env.envs.layout import ROUNDS_EXTRAS, Extras
 from pin_env.envs.pool import PreparedScenario, ScenarioPool
 from pin_env.envs.render import RENDER_MODES, Pins, render_ansi, render_rgb
@@ -458,7 +450,7 @@ class MultiPinningEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         """Start an episode on the next scenario; PettingZoo's ``reset`` (``options`` are ignored)."""
         if options is not None and not isinstance(options, dict):
-            raise ValidationError("options", describe_value(options), "None or a dict (reset ignores options)")
+            raise ValidationError("options", short_repr(options), "None or a dict (reset ignores options)")
         if seed is not None or self._np_random is None:
             self._np_random, self._np_random_seed = seeding.np_random(seed)
         self._entry = entry = self._pool.next(self._np_random, seeded=seed is not None)
@@ -484,7 +476,7 @@ class MultiPinningEnv(ParallelEnv):
     def _decode_actions(self, actions: dict[str, object]) -> dict[str, tuple[int, int] | None]:
         """Every live controller's (node, gain index), None for a padded node (``invalid_action="noop"``)."""
         if not isinstance(actions, dict) or set(actions) != set(self.agents):
-            got = sorted(map(str, actions)) if isinstance(actions, dict) else describe_value(actions)
+            got = sorted(map(str, actions)) if isinstance(actions, dict) else short_repr(actions)
             raise ValidationError("actions", got, f"a dict with one action for each of {self.agents}")
         N = self._entry.num_nodes
         pins: dict[str, tuple[int, int] | None] = {}
@@ -495,7 +487,7 @@ class MultiPinningEnv(ParallelEnv):
             elif self.invalid_action == "raise":
                 raise ValidationError(
                     f"actions[{a!r}]",
-                    describe_value(actions[a]),
+                    short_repr(actions[a]),
                     f"a real node: index < N = {N} (nodes ≥ N are padding)",
                 )
             else:
@@ -624,7 +616,7 @@ class MultiPinningEnv(ParallelEnv):
     def action_masks(self, agent: str) -> np.ndarray:
         """Valid actions of ``agent`` as a bool array: per flat action, or node mask then gain mask."""
         if agent not in self._agent_index:
-            raise ValidationError("agent", describe_value(agent), f"one of {self.possible_agents}")
+            raise ValidationError("agent", short_repr(agent), f"one of {self.possible_agents}")
         if self._entry is None:
             raise ValidationError("action_masks", "a call before reset()", "reset() first")
         return self._codecs[agent].mask(self._entry.node_mask)

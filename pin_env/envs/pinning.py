@@ -6,10 +6,11 @@ from typing import Any
 
 import numpy as np
 
+from pin_env.checks import check_choice, check_int, short_repr
 from pin_env.core.ranking import rank_pinnings
-from pin_env.core.system import Pinning, describe_value
+from pin_env.core.system import Pinning
 from pin_env.envs.actions import ACTION_FORMATS, GridActions, grid_index
-from pin_env.envs.common import PinningEnvBase, check_choice, check_int, single_real_pin
+from pin_env.envs.common import PinningEnvBase, single_real_pin
 from pin_env.envs.pool import PreparedScenario
 from pin_env.envs.render import Pins
 from pin_env.errors import ValidationError
@@ -260,7 +261,7 @@ class PinningEnv(PinningEnvBase):
             nodes, gains = [node], [gain]
         elif self.invalid_action == "raise":
             raise ValidationError(
-                "action", describe_value(action), f"a real node: index < N = {e.num_nodes} (nodes ≥ N are padding)"
+                "action", short_repr(action), f"a real node: index < N = {e.num_nodes} (nodes ≥ N are padding)"
             )
         else:
             speed, gain, nodes, gains = e.unpinned_speed, 0.0, [], []

@@ -33,7 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from pin_env.core.system import SwitchedSystem, describe_value
+from pin_env.checks import check_gains, short_repr
+from pin_env.core.system import SwitchedSystem
 from pin_env.errors import ValidationError
 from pin_env.scenarios.generate import (
     SpecLimits,
@@ -45,7 +46,7 @@ from pin_env.scenarios.generate import (
     validate_real_param,
     validate_spec,
 )
-from pin_env.scenarios.io import check_gains, load_scenario
+from pin_env.scenarios.io import load_scenario
 
 __all__ = ["DEFAULT_POOL_SIZE", "DEFAULT_SCENARIO", "PreparedScenario", "ScenarioPool", "ScenarioSource"]
 
@@ -139,7 +140,7 @@ class ScenarioSource:
         else:
             raise ValidationError(
                 "scenario",
-                describe_value(scenario),
+                short_repr(scenario),
                 "a packaged scenario name, a scenario file path, a scenario dict, "
                 "or a generator spec (a dict with a 'family' key)",
             )

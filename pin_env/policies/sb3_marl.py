@@ -14,7 +14,7 @@ import supersuit as ss
 from stable_baselines3.common.vec_env import VecMonitor
 from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
 
-from pin_env.envs.common import check_int
+from pin_env.checks import check_int
 from pin_env.envs.multi_pinning import parallel_env
 
 __all__ = ["SeededSB3VecEnvWrapper", "make_sb3_vec_env"]
