@@ -156,7 +156,7 @@ def test_the_k2_section_scores_both_kinds_of_two_pin_policy(tmp_path, capsys):
     import torch
     from stable_baselines3 import PPO
 
-    from training.policies import NodeScoringPolicy
+    from pin_env.policies.scorer import NodeScoringPolicy
 
     torch.set_num_threads(1)
     models = ROOT / "training" / "models"

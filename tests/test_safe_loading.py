@@ -12,7 +12,7 @@ import torch.nn as nn
 import yaml
 
 import agents.loading
-from training import policies
+from pin_env.policies import scorer as policies
 from training.checkpoints import latest_checkpoint
 from training.train import main, parse_policy_kwargs
 

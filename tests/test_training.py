@@ -207,7 +207,7 @@ def test_rl_zoo3_reads_our_yaml(tmp_path):
 def _scorer_model(env_id="pin_env/Pinning-v0", **env_kwargs):
     from stable_baselines3 import PPO
 
-    from training.policies import NodeScoringPolicy
+    from pin_env.policies.scorer import NodeScoringPolicy
 
     env = gym.make(env_id, **env_kwargs)
     budget = env_id.endswith("Budget-v0")
@@ -225,7 +225,7 @@ def _scorer_model(env_id="pin_env/Pinning-v0", **env_kwargs):
 
 
 def test_policy_kwargs_from_yaml_strings():
-    from training.policies import NodeScoringPolicy
+    from pin_env.policies.scorer import NodeScoringPolicy
     from training.train import _resolve_policy, load_hyperparams, parse_policy_kwargs
 
     hp = load_hyperparams("ppo", "pin_env/Pinning-v0", str(ROOT / "training" / "hyperparams" / "ppo_scorer.yml"))
@@ -259,7 +259,7 @@ def test_scorer_is_permutation_equivariant_and_masks_padding():
 def test_candidate_speeds_match_the_observation_and_the_core():
     from pin_env.core.average import average_speeds
     from pin_env.core.system import SwitchedSystem
-    from training.policies import ObsSpec, candidate_speeds
+    from pin_env.policies.scorer import ObsSpec, candidate_speeds
 
     env = gym.make("pin_env/Pinning-v0", scenario=TINY_SPEC, pool_size=4)
     obs, _ = env.reset(seed=1)
@@ -275,7 +275,7 @@ def test_candidate_speeds_match_the_observation_and_the_core():
 
 def test_scoring_agent_works_at_any_size_and_agrees_with_the_env():
     from pin_env.scenarios.generate import generate_scenario
-    from training.policies import NodeScoringAgent
+    from agents.scorer import NodeScoringAgent
 
     model, env = _scorer_model(scenario=TINY_SPEC, action_format="discrete", pool_size=4)
     agent = NodeScoringAgent(model)
@@ -290,7 +290,7 @@ def test_scoring_agent_works_at_any_size_and_agrees_with_the_env():
 
 def test_budget_scorer_never_repeats_a_node():
     from pin_env.scenarios.generate import generate_scenario
-    from training.policies import NodeScoringAgent
+    from agents.scorer import NodeScoringAgent
 
     model, env = _scorer_model("pin_env/PinningBudget-v0", scenario=TINY_SPEC, k=3, pool_size=4)
     obs, _ = env.reset(seed=0)
@@ -311,7 +311,7 @@ MARL_KWARGS = {"scenario": dict(TINY_SPEC, gains=[5.0]), "num_controllers": 2, "
 def test_multi_controller_layout_and_candidate_speeds_match_the_env_and_the_core():
     from pin_env.core.average import average_speeds_of
     from pin_env.envs import multi_pinning
-    from training.policies import ObsSpec, candidate_speeds
+    from pin_env.policies.scorer import ObsSpec, candidate_speeds
 
     env = multi_pinning.parallel_env(**MARL_KWARGS)
     spec = ObsSpec(3, 2, 1, controllers=2, multi_round=True)
@@ -334,7 +334,7 @@ def test_multi_controller_layout_and_candidate_speeds_match_the_env_and_the_core
 def test_train_multi_agent_through_supersuit_resume_and_play(tmp_path):
     from pin_env.scenarios.generate import generate_scenario
     from training.compare import compare_sets
-    from training.policies import MultiControllerAgent
+    from agents.scorer import MultiControllerAgent
     from training.train import main
 
     out = tmp_path / "marl"
@@ -404,7 +404,7 @@ def test_train_refuses_dqn_on_the_multi_agent_env(tmp_path, capsys):
 # --- shipped models ------------------------------------------------------------------------------------------
 def _check_shipped_multi_agent(model, info):
     from pin_env.envs import multi_pinning
-    from training.policies import MultiControllerAgent
+    from agents.scorer import MultiControllerAgent
 
     env = multi_pinning.parallel_env(**dict(info["env_kwargs"], pool_size=4))
     for seed in range(3):
@@ -420,7 +420,7 @@ def _check_shipped_multi_agent(model, info):
 
 @pytest.mark.parametrize("folder", MODELS, ids=[m.name for m in MODELS])
 def test_shipped_model_loads_and_acts_validly(folder):
-    from training.policies import NodeScoringAgent
+    from agents.scorer import NodeScoringAgent
     from training.train import MULTI_AGENT_ENVS
 
     assert (folder / "model.zip").stat().st_size < 5 * 2**20

@@ -2,7 +2,7 @@
 
     python -m training.ceiling --train 8000 --test 500 --epochs 60 --seed 0
 
-The same :class:`training.policies.NodeScorer` (same features, same shared MLP) that PPO trains is
+The same :class:`pin_env.policies.scorer.NodeScorer` (same features, same shared MLP) that PPO trains is
 fitted here *with the oracle's labels*: every training scenario's exact ranking
 (:func:`pin_env.core.ranking.rank_pinnings`) gives the best candidate, and the scorer's softmax over
 candidates is trained by cross-entropy on it (Adam, full information, many more scenarios than a
@@ -83,7 +83,7 @@ def fit(train: list, test: list, epochs: int, hidden: int, seed: int, lr: float 
     """Fit a fresh NodeScorer to the oracle's labels; its train / held-out scores and the average system's."""
     import torch as th
 
-    from training.policies import NodeScorer, ObsSpec
+    from pin_env.policies.scorer import NodeScorer, ObsSpec
 
     th.manual_seed(seed)
     spec = ObsSpec(num_topologies=4, state_dim=2, num_gains=3)

@@ -106,7 +106,7 @@ def compare_sets(
 ) -> dict[str, dict]:
     """k pinned nodes at gain w: the exact best set (:func:`pin_env.core.ranking.best_pinning_set`) against
     the scorer's picks (``scorer.select_set``: the budget policy's greedy picks or the k controllers of a
-    :class:`training.policies.MultiControllerAgent`), the top-k of each heuristic's scores, and the
+    :class:`agents.scorer.MultiControllerAgent`), the top-k of each heuristic's scores, and the
     average system's best set. ``scorer`` is the row ``policy``; ``scorers`` adds more such rows by name,
     all scored on the same scenarios against one oracle computation."""
     from threadpoolctl import threadpool_limits
@@ -229,7 +229,7 @@ def load_scorer(path: str, spec: dict, k: int | None):
         return agent, int(meta.get("k", 1)) if k is None else k
     from stable_baselines3 import PPO
 
-    from training.policies import MultiControllerAgent, NodeScoringAgent
+    from agents.scorer import MultiControllerAgent, NodeScoringAgent
 
     model = load_model(PPO, path)
     obs_spec = getattr(model.policy, "obs_spec", None)

@@ -37,7 +37,7 @@ def _evaluate_models(out: Path, count: int) -> None:
     from agents.graph import GraphNetAgent
     from training.compare import HEURISTICS, SPEC, compare_sets, format_table, held_out, plot_results
     from training.evaluate import build_agents, evaluate_agents
-    from training.policies import MultiControllerAgent, NodeScoringAgent
+    from agents.scorer import MultiControllerAgent, NodeScoringAgent
     from training.report import write_report
     from training.train import MULTI_AGENT_ENVS
 

@@ -772,7 +772,7 @@ def _pair_agent(text: str):
 
     from stable_baselines3 import PPO
 
-    from training.policies import MultiControllerAgent, NodeScoringAgent
+    from agents.scorer import MultiControllerAgent, NodeScoringAgent
 
     name, path, _ = _parse_policy(text)
     graph = _graph_model(path)

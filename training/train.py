@@ -89,7 +89,7 @@ def parse_policy_kwargs(text: str | dict | None) -> dict:
     The string is parsed with :func:`ast.parse` and only these are accepted: numbers, strings,
     ``True``/``False``/``None``, lists, tuples, dicts with string keys, ``dict(key=value, ...)``,
     ``nn.<activation>`` (a class of ``torch.nn.modules.activation``, e.g. ``nn.ReLU``) and
-    ``policies.<name>`` (a name of :mod:`training.policies`), e.g.
+    ``policies.<name>`` (a name of :mod:`pin_env.policies.scorer`), e.g.
     ``"dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), activation_fn=nn.Tanh)"``. Anything else
     (attribute chains, other calls, names, operators) raises ``ValueError`` naming ``policy_kwargs``.
     """
@@ -106,7 +106,7 @@ def parse_policy_kwargs(text: str | dict | None) -> dict:
 
     import torch.nn.modules.activation as activations
 
-    from training import policies
+    from pin_env.policies import scorer as policies
 
     def fail(node, why: str):
         snippet = ast.get_source_segment(text, node) if hasattr(node, "lineno") else text
@@ -158,9 +158,9 @@ def parse_policy_kwargs(text: str | dict | None) -> dict:
 
 
 def _resolve_policy(name):
-    """An SB3 alias ("MlpPolicy") stays a string; a class of :mod:`training.policies` or of
+    """An SB3 alias ("MlpPolicy") stays a string; a class of :mod:`pin_env.policies.scorer` or of
     :mod:`pin_env.policies.sb3` (``GraphActorCriticPolicy``, ``MultiControllerGraphPolicy``) is looked up."""
-    from training import policies
+    from pin_env.policies import scorer as policies
 
     if isinstance(name, str) and name.split(".")[-1] in policies.__all__ and name.endswith("Policy"):
         return getattr(policies, name.split(".")[-1])

@@ -1,14 +1,14 @@
-"""A permutation-equivariant, size-independent node-scoring policy for SB3.
+"""A permutation-equivariant, size-independent node-scoring policy for SB3 (the ``train`` extra).
 
 :class:`NodeScoringPolicy` is an ``ActorCriticPolicy`` for the flat observation of the pinning
-environments. It cuts the observation into its parts with the layout of
-:class:`pin_env.envs.common.ObservationLayout` (globals, one row per node, adjacency), builds a
+environments. It cuts the observation into its parts with the environment's own layout
+(:class:`pin_env.envs.layout.FeatureLayout`: globals, one row per node, adjacency), builds a
 feature vector for every candidate (node i, gain g), scores every candidate with **one shared
 MLP** and takes a softmax over the candidates; padded nodes (``mask = 0``) and, in the budget
 environment, already pinned nodes get a logit of −1e8, so plain PPO never picks them. The value
 is read from a mean- and max-pooled summary of the candidates. Permuting the nodes permutes the
 logits and leaves the value unchanged; no weight depends on N, so a policy trained at one N
-scores any N (:class:`NodeScoringAgent`).
+scores any N (``agents.scorer.NodeScoringAgent``).
 
 Features of candidate (i, g) (all size-independent):
 
@@ -31,13 +31,14 @@ stay identical and pile onto the same node). With ``multi_round`` (the env's ``r
 *other* controllers' pins (their gains; a pin on an already pinned node adds its gain), and the node
 features add the others' gain on node i, whether i is this controller's own pin, and how much i hears /
 is heard by the others' pins; so in a later round a controller can best-respond to where the others are.
-:class:`MultiControllerAgent` plays a trained policy's controllers on any scenario.
+``agents.scorer.MultiControllerAgent`` plays a trained policy's controllers on any scenario.
 
 Action spaces: ``Discrete(max_nodes · G)`` (``action_format="discrete"``: one logit per node and
 gain), ``Discrete(max_nodes)`` (the budget env, G = 1) and ``MultiDiscrete([max_nodes, G])``
 (node logits = logsumexp over gains, gain logits = logsumexp over nodes).
 
-In a YAML file (``policy_kwargs`` is evaluated with ``dict``, ``nn`` and ``policies`` in scope)::
+The shipped models ``training/models/ppo-*`` were saved with this module's classes. In a YAML file of
+``training.train`` (``policy_kwargs`` is read by a literal grammar with ``dict``, ``nn`` and ``policies``)::
 
     policy: 'NodeScoringPolicy'
     policy_kwargs: "dict(num_topologies=4, state_dim=2, num_gains=3, hidden=64)"
@@ -45,7 +46,7 @@ In a YAML file (``policy_kwargs`` is evaluated with ``dict``, ``nn`` and ``polic
 
 from __future__ import annotations
 
-import math
+import functools
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -56,24 +57,38 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 
-from agents.base import Agent
-from agents.loading import load_model
 from pin_env.core.average import average_speeds_of
 from pin_env.core.system import SwitchedSystem, laplacian_from_adjacency
+from pin_env.envs.layout import BUDGET_EXTRAS, ROUNDS_EXTRAS, Extras, FeatureLayout, ObservationLayout
+from pin_env.scenarios.generate import SpecLimits
 
-__all__ = ["MultiControllerAgent", "NodeScoringAgent", "NodeScoringPolicy", "NodeScorer", "ObsSpec", "candidate_speeds"]
+__all__ = ["NodeScorer", "NodeScoringPolicy", "ObsSpec", "candidate_speeds", "observation_for"]
 
 _NEG = -1e8
 
 
 @dataclass(frozen=True)
 class ObsSpec:
-    """Where things are in a flat observation (see :class:`pin_env.envs.common.ObservationLayout`).
+    """The environment a :class:`NodeScoringPolicy` reads: which flat observation layout, and its p, n, G.
 
-    ``budget`` adds the budget env's extras (global ``picks_left``, node column ``pinned``).
-    ``controllers = k > 0`` is the PettingZoo env ``pin_env/multi_pinning-v0``: k one-hot agent-id
-    entries after the adjacency; with ``multi_round`` (its ``rounds > 1``) also the global
-    ``rounds_left`` and the node columns ``pinned_gain`` and ``own_gain``.
+    The entries' order is the environment's own :class:`~pin_env.envs.layout.FeatureLayout`
+    (:attr:`features`, equal to ``env.unwrapped.layout.features``); the number of nodes M comes from the
+    observation's size, so one policy reads any M.
+
+    Parameters
+    ----------
+    num_topologies : int
+        p.
+    state_dim : int
+        n.
+    num_gains : int
+        G (1 in the budget environment).
+    budget : bool
+        The layout of ``pin_env/PinningBudget-v0`` (:data:`~pin_env.envs.layout.BUDGET_EXTRAS`).
+    controllers : int
+        k > 0: ``pin_env/multi_pinning-v0`` with k controllers: k one-hot agent-id entries after the adjacency.
+    multi_round : bool
+        That environment with ``rounds > 1`` (:data:`~pin_env.envs.layout.ROUNDS_EXTRAS`).
     """
 
     num_topologies: int = 4
@@ -89,58 +104,138 @@ class ObsSpec:
         if self.multi_round and not self.controllers:
             raise ValueError("ObsSpec: multi_round needs controllers > 0 (the multi-controller env)")
 
+    @classmethod
+    def from_layout(cls, layout: ObservationLayout, controllers: int = 0) -> ObsSpec:
+        """The spec of an environment's layout (``env.unwrapped.layout``).
+
+        Parameters
+        ----------
+        layout : ObservationLayout
+            The environment's layout (with spectral features).
+        controllers : int
+            k for ``pin_env/multi_pinning-v0``, else 0.
+
+        Returns
+        -------
+        ObsSpec
+            The spec, whose :attr:`features` equal ``layout.features``.
+        """
+        f = layout.features
+        if not f.spectral_features or f.extras not in (Extras(), BUDGET_EXTRAS, ROUNDS_EXTRAS):
+            raise ValueError(f"ObsSpec: no node-scoring policy reads the layout {f}")
+        spec = cls(
+            f.num_topologies,
+            f.state_dim,
+            f.num_gains,
+            f.extras == BUDGET_EXTRAS,
+            controllers,
+            f.extras == ROUNDS_EXTRAS,
+        )
+        return spec
+
+    @functools.cached_property
+    def features(self) -> FeatureLayout:
+        """The environment's entry order (:class:`~pin_env.envs.layout.FeatureLayout`)."""
+        extras = BUDGET_EXTRAS if self.budget else ROUNDS_EXTRAS if self.multi_round else Extras()
+        return FeatureLayout(self.num_topologies, self.state_dim, self.num_gains, True, extras)
+
     @property
     def num_globals(self) -> int:
-        p, n, G = self.num_topologies, self.state_dim, self.num_gains
-        return 3 + p + 2 * n * n + G + int(self.budget) + int(self.multi_round)
+        """The number of global entries."""
+        return self.features.num_globals
 
     @property
     def num_node_features(self) -> int:
-        return 1 + 2 * self.num_topologies + self.num_gains + int(self.budget) + 2 * int(self.multi_round)
+        """F, the number of node columns."""
+        return self.features.num_node_features
 
     def max_nodes(self, size: int) -> int:
-        """M from the flat size ``num_globals + M F + p M² + controllers`` (raises if it does not fit)."""
-        p, F, g = self.num_topologies, self.num_node_features, self.num_globals
-        size = size - self.controllers
-        M = int(round((-F + math.sqrt(F * F + 4 * p * (size - g))) / (2 * p)))
-        if M < 1 or g + M * F + p * M * M != size:
-            raise ValueError(f"observation size {size + self.controllers} does not fit the layout {self}")
-        return M
+        """M from the flat size ``num_globals + M F + p M² + controllers``.
+
+        Parameters
+        ----------
+        size : int
+            The size of a flat observation.
+
+        Returns
+        -------
+        int
+            M (ValueError if the size does not fit).
+        """
+        return self.features.max_nodes_for(size, self.controllers)
 
     def split(self, obs):
-        """(globals (B, ng), nodes (B, M, F), adjacency (B, p, M, M)) of a batch of flat observations."""
-        B, size = obs.shape
-        M = self.max_nodes(size)
-        g, F, p = self.num_globals, self.num_node_features, self.num_topologies
-        nodes = obs[:, g : g + M * F].reshape(B, M, F)
-        adjacency = obs[:, g + M * F : g + M * F + p * M * M].reshape(B, p, M, M)
-        return obs[:, :g], nodes, adjacency
+        """Cut a batch of flat observations into ``(globals (B, ng), nodes (B, M, F), adjacency (B, p, M, M))``.
+
+        Parameters
+        ----------
+        obs : array or tensor of shape (B, size)
+            Flat observations.
+
+        Returns
+        -------
+        tuple
+            The three parts (the agent id dropped).
+        """
+        return self.features.split(obs, self.controllers)
 
     def agent_id(self, obs):
-        """The one-hot agent id (B, k) of a batch of multi-controller observations."""
+        """The one-hot agent id (B, k) of a batch of multi-controller observations.
+
+        Parameters
+        ----------
+        obs : array or tensor of shape (B, size)
+            Flat observations.
+
+        Returns
+        -------
+        array or tensor of shape (B, k)
+            The trailing k entries.
+        """
         return obs[:, obs.shape[1] - self.controllers :]
 
-    # global entries
-    def period_index(self) -> int:
-        return 1
-
     def slices(self) -> dict[str, slice]:
-        p, n, G = self.num_topologies, self.state_dim, self.num_gains
-        o = 3
-        out = {"dwell": slice(o, o + p)}
-        o += p
-        out["A"] = slice(o, o + n * n)
-        o += n * n
-        out["coupling"] = slice(o, o + n * n)
-        o += n * n
-        out["gains"] = slice(o, o + G)
-        return out
+        """Slices of the global groups (``"log_period"``, ``"r"``, ``"dwell"``, ``"A"``, ``"coupling"``, ``"gains"`` …).
+
+        Returns
+        -------
+        dict of str to slice
+            The layout's :attr:`~pin_env.envs.layout.FeatureLayout.global_slices`.
+        """
+        return self.features.global_slices
+
+    def column(self, name: str) -> int:
+        """The index of a one-entry node column (``"mask"``, ``"pinned"``, ``"pinned_gain"``, ``"own_gain"``).
+
+        Parameters
+        ----------
+        name : str
+            The column.
+
+        Returns
+        -------
+        int
+            Its index in a node row.
+        """
+        return self.features.column_slices[name].start
 
     def others_gain(self, nodes, gains_max):
-        """Multi-round layout: the gain the *other* controllers put on each node, from the node columns
-        ``pinned_gain`` (total / (k · max gain)) and ``own_gain`` (own / max gain); shape (..., M)."""
-        total = nodes[..., -2] * self.controllers * gains_max
-        own = nodes[..., -1] * gains_max
+        """Multi-round layout: the gain the *other* controllers put on each node.
+
+        Parameters
+        ----------
+        nodes : array or tensor of shape (..., M, F)
+            Node rows.
+        gains_max : float or array
+            The largest gain of the grid.
+
+        Returns
+        -------
+        array or tensor of shape (..., M)
+            From the node columns ``pinned_gain`` (total / (k · max gain)) and ``own_gain`` (own / max gain).
+        """
+        total = nodes[..., self.column("pinned_gain")] * self.controllers * gains_max
+        own = nodes[..., self.column("own_gain")] * gains_max
         return (total - own).clip(min=0.0)
 
 
@@ -159,16 +254,16 @@ def candidate_speeds(row: np.ndarray, spec: ObsSpec) -> np.ndarray:
     sl = spec.slices()
     p, n, G = spec.num_topologies, spec.state_dim, spec.num_gains
     M = nodes.shape[0]
-    N = int(round(nodes[:, 0].sum()))
+    N = int(round(nodes[:, spec.column("mask")].sum()))
     A = glob[sl["A"]].reshape(n, n)
     coupling = glob[sl["coupling"]].reshape(n, n)
     gains = glob[sl["gains"]]
-    r = float(glob[2])
+    r = float(glob[sl["r"]][0])
     dwell = np.clip(glob[sl["dwell"]], 0.0, None)
     dwell = dwell / dwell.sum()
     adj = adjacency[:, :N, :N]
     laps = np.stack([laplacian_from_adjacency(a) for a in adj])
-    pinned = nodes[:N, -1] > 0.5 if spec.budget else np.zeros(N, dtype=bool)
+    pinned = nodes[:N, spec.column("pinned")] > 0.5 if spec.budget else np.zeros(N, dtype=bool)
     w = np.zeros((N * G + 1, N))
     w[:, pinned] = gains[0]
     if spec.multi_round:  # S = the other controllers' pins; a pin on a pinned node adds its gain
@@ -255,15 +350,16 @@ class NodeScorer(nn.Module):
     def features(self, obs: th.Tensor):
         """(x (B, M, G, D), valid (B, M, G), context-free globals) for a batch of flat observations."""
         spec = self.spec
-        p, G = spec.num_topologies, spec.num_gains
+        G = spec.num_gains
+        cs = spec.features.column_slices
         glob, nodes, adjacency = spec.split(obs)
         B, M, _ = nodes.shape
-        real = nodes[:, :, 0] > 0.5
-        pinned = nodes[:, :, -1] > 0.5 if spec.budget else th.zeros_like(real)
+        real = nodes[:, :, spec.column("mask")] > 0.5
+        pinned = nodes[:, :, spec.column("pinned")] > 0.5 if spec.budget else th.zeros_like(real)
         valid_node = real & ~pinned
         realf = real.to(obs.dtype)
         n_real = realf.sum(dim=1, keepdim=True).clamp(min=1)
-        ins, outs = nodes[:, :, 1 : 1 + p], nodes[:, :, 1 + p : 1 + 2 * p]
+        ins, outs = nodes[:, :, cs["in_degree"]], nodes[:, :, cs["out_degree"]]
         mean_deg = (ins * realf[..., None]).sum(dim=1, keepdim=True) / n_real[..., None]
         scale = mean_deg.clamp(min=1e-6)
         node_feats = [ins / scale, outs / scale, (ins <= 1e-9).to(obs.dtype)]
@@ -275,7 +371,7 @@ class NodeScorer(nn.Module):
         if spec.multi_round:  # the other controllers' pins (gain / max gain) and this controller's own pin
             gmax_all = glob[:, spec.slices()["gains"]].amax(dim=1, keepdim=True).clamp(min=1e-9)
             others = spec.others_gain(nodes, gmax_all) / gmax_all
-            own = (nodes[:, :, -1] > 1e-6).to(obs.dtype)
+            own = (nodes[:, :, spec.column("own_gain")] > 1e-6).to(obs.dtype)
             hears = th.einsum("bkij,bj->bik", adjacency, others) / scale
             heard = th.einsum("bkij,bi->bjk", adjacency, others) / scale
             node_feats += [others[..., None], own[..., None], hears, heard]
@@ -287,7 +383,7 @@ class NodeScorer(nn.Module):
             speeds = th.as_tensor(memo(obs.detach().cpu().numpy(), spec), dtype=obs.dtype, device=obs.device)
             avg = speeds[:, 0]
         else:
-            avg = nodes[:, :, 1 + 2 * p : 1 + 2 * p + G]
+            avg = nodes[:, :, cs["avg_speed"]]
         mn, sd = _masked_stats(avg, valid, (1, 2))
         sd = sd.clamp(min=1e-6)
         speed_x = [(avg - mn) / sd, th.tanh((avg - mn) / mn.abs().clamp(min=1e-6))]
@@ -308,11 +404,11 @@ class NodeScorer(nn.Module):
         gains = glob[:, sl["gains"]]
         gmax = gains.amax(dim=1, keepdim=True).clamp(min=1e-9)
         gain_x = th.stack([gains / gmax, th.log(gains.clamp(min=1e-6) / gmax).clamp(min=-10)], dim=-1)  # (B, G, 2)
-        log_t = glob[:, 1:2]
+        log_t = glob[:, sl["log_period"]]
         spread = sd.reshape(B, 1)
         glob_x = [log_t, glob[:, sl["dwell"]], th.log(spread), log_t + th.log(spread)]
         if spec.budget or spec.multi_round:
-            glob_x.append(glob[:, -1:])  # picks_left / rounds_left
+            glob_x.append(glob[:, sl["picks_left" if spec.budget else "rounds_left"]])
         if spec.controllers:
             glob_x.append(spec.agent_id(obs))
         glob_x = th.cat(glob_x, dim=-1)
@@ -455,7 +551,7 @@ class NodeScoringPolicy(ActorCriticPolicy):
         return data
 
 
-# --- an agent that applies a trained scorer to any N ---------------------------------------------------
+# --- observations of scenarios given from outside -------------------------------------------------
 def observation_for(
     system: SwitchedSystem,
     period: float,
@@ -466,9 +562,6 @@ def observation_for(
 ) -> np.ndarray:
     """The flat observation of ``Pinning-v0`` (or, with ``picks_left``, ``PinningBudget-v0``) for one
     scenario, padded to exactly N nodes (built by the environments' own layout)."""
-    from pin_env.envs.common import ObservationLayout
-    from pin_env.scenarios.generate import SpecLimits
-
     N = system.num_nodes
     limits = SpecLimits(
         max_nodes=N,
@@ -486,125 +579,10 @@ def observation_for(
         N,
         tuple(float(g) for g in gains),
         spectral,
-        ("picks_left",) if budget else (),
-        ("pinned",) if budget else (),
+        BUDGET_EXTRAS if budget else Extras(),
     )
     parts = layout.static_parts(system, period)
     if budget:
-        parts["globals"][-1] = picks_left
-        parts["nodes"][list(pinned), -1] = 1.0
+        parts["globals"][layout.global_index("picks_left")] = picks_left
+        parts["nodes"][list(pinned), layout.node_columns.index("pinned")] = 1.0
     return layout.flatten(parts).astype(np.float32)
-
-
-def _load_ppo(model):
-    """A PPO model: loaded (on the CPU) from a path (trusted input only: :mod:`agents.loading`), or as given."""
-    if isinstance(model, (str, bytes)) or hasattr(model, "__fspath__"):
-        from stable_baselines3 import PPO
-
-        return load_model(PPO, model)
-    return model
-
-
-class NodeScoringAgent(Agent):
-    """An :class:`agents.base.Agent` that pins the best-scored candidate of a trained
-    :class:`NodeScoringPolicy`, for a system of **any** size N (the scorer's weights do not depend on N).
-
-    ``select(system, period, gains)`` returns a :class:`~pin_env.core.system.Pinning`; with a
-    budget policy, ``select_set(system, period, gain, k)`` picks k nodes greedily by the scorer.
-    """
-
-    name = "node_scorer"
-
-    def __init__(self, model, name: str | None = None):
-        self.model = _load_ppo(model)
-        self.policy = self.model.policy
-        if name:
-            self.name = name
-
-    def _scores(self, obs: np.ndarray) -> np.ndarray:
-        with th.no_grad():
-            return self.policy.mlp_extractor.scores(th.as_tensor(obs[None]))[0].numpy()
-
-    def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]):
-        from pin_env.core.system import Pinning
-
-        gains = [float(g) for g in gains]
-        s = self._scores(observation_for(system, period, gains))
-        i, g = np.unravel_index(int(np.argmax(s)), s.shape)
-        return Pinning.single(int(i), gains[int(g)])
-
-    def select_set(self, system: SwitchedSystem, period: float, gain: float, k: int):
-        from pin_env.core.system import Pinning
-
-        chosen: list[int] = []
-        for t in range(k):
-            obs = observation_for(system, period, [gain], pinned=chosen, picks_left=(k - t) / k)
-            s = self._scores(obs)[:, 0]
-            chosen.append(int(np.argmax(s)))
-        return Pinning(tuple(chosen), tuple([float(gain)] * k))
-
-    def reset(self, seed=None) -> None:
-        return None
-
-    def __repr__(self) -> str:
-        return f"NodeScoringAgent({self.name})"
-
-
-class MultiControllerAgent:
-    """k controllers of a :class:`NodeScoringPolicy` trained on ``pin_env/multi_pinning-v0``, applied to one
-    scenario: ``select_set(system, period, gain, k)`` plays the environment's rounds with every controller
-    acting on its own observation (deterministic policy) and returns the joint pinning of the last round.
-
-    The env is built with ``precompute=False``: only the speeds of the pinnings the controllers reach are
-    computed (for the env's reward), never the joint oracle. Two controllers on one node add their gains
-    (the env's convention), so the result may pin fewer than k distinct nodes.
-    """
-
-    name = "multi_controller"
-
-    def __init__(self, model, rounds: int | None = None, name: str | None = None):
-        self.model = _load_ppo(model)
-        spec = self.model.policy.obs_spec
-        if not spec.controllers:
-            raise ValueError(
-                "MultiControllerAgent needs a policy trained on pin_env/multi_pinning-v0 "
-                f"(its ObsSpec has controllers = 0: {spec})"
-            )
-        self.k = spec.controllers
-        self.rounds = int(rounds) if rounds is not None else (2 if spec.multi_round else 1)
-        if spec.multi_round != (self.rounds > 1):
-            raise ValueError(
-                f"rounds = {self.rounds} does not match the policy's layout (multi_round = {spec.multi_round})"
-            )
-        if name:
-            self.name = name
-
-    def _act(self, obs: np.ndarray) -> int:
-        """The deterministic action (flat index node · G + gain) for an observation of any N: the
-        best-scored candidate (SB3's ``predict`` would insist on the training N's shape)."""
-        with th.no_grad():
-            s = self.model.policy.mlp_extractor.scores(th.as_tensor(obs[None]))[0].numpy()
-        return int(np.argmax(s))
-
-    def select_set(self, system: SwitchedSystem, period: float, gain: float, k: int):
-        from pin_env.core.system import Pinning
-        from pin_env.envs.multi_pinning import parallel_env
-        from pin_env.scenarios.io import Scenario
-
-        if int(k) != self.k:
-            raise ValueError(f"k = {k}: this policy was trained for k = {self.k} controllers")
-        scenario = Scenario(system, float(period), (float(gain),)).to_dict()
-        env = parallel_env(scenario=scenario, num_controllers=self.k, rounds=self.rounds, precompute=False)
-        try:
-            observations, _ = env.reset(seed=0)
-            infos: dict = {}
-            while env.agents:
-                actions = {a: self._act(observations[a]) for a in env.agents}
-                observations, _, _, _, infos = env.step(actions)
-            info = infos[env.possible_agents[0]]
-        finally:
-            env.close()
-        return Pinning(tuple(info["nodes"]), tuple(info["gains"]))
-
-    def __repr__(self) -> str:
-        return f"MultiControllerAgent({self.name}, k={self.k}, rounds={self.rounds})"
