@@ -1,5 +1,5 @@
 # k = 2 controllers of the PettingZoo env pin_env/multi_pinning-v0, trained through SuperSuit with one
-# shared node-scoring policy (training/policies.py, controllers=2). Two rounds: both controllers pin,
+# shared node-scoring policy (pin_env/policies/scorer.py, controllers=2). Two rounds: both controllers pin,
 # then each sees every pin and may move its own. Gain w = 10 for both, as the budget model.
 # python -m training.train --algo ppo --env pin_env/multi_pinning-v0 --conf-file training/hyperparams/ppo_marl.yml
 # (rl-zoo3 does not train PettingZoo envs; this file is read by training/train.py only.)

@@ -1,4 +1,4 @@
-# The node-scoring policy (training/policies.py): one shared MLP scores every (node, gain).
+# The node-scoring policy (pin_env/policies/scorer.py): one shared MLP scores every (node, gain).
 # Read by python -m training.train --conf-file training/hyperparams/ppo_scorer.yml.
 pin_env/Pinning-v0:
   n_envs: 8

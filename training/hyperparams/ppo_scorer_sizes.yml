@@ -1,5 +1,5 @@
 # The node-scoring policy trained on N in [6, 20] (padded to 20 nodes; padding is masked inside the
-# policy), for evaluation at any N (training.policies.NodeScoringAgent).
+# policy), for evaluation at any N (agents.scorer.NodeScoringAgent).
 pin_env/Pinning-v0:
   n_envs: 8
   n_timesteps: !!float 1e5
