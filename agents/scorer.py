@@ -24,7 +24,7 @@ __all__ = ["MultiControllerAgent", "NodeScoringAgent"]
 
 
 def _load_ppo(model):
-    """A PPO model: loaded (on the CPU) from a path (trusted input only: :mod:`agents.loading`), or as given."""
+    """Return a PPO model: loaded (on the CPU) from a path (trusted input only: :mod:`agents.loading`), or as given."""
     if isinstance(model, (str, bytes)) or hasattr(model, "__fspath__"):
         from stable_baselines3 import PPO  # the train extra, imported when a model is loaded
 
@@ -33,7 +33,9 @@ def _load_ppo(model):
 
 
 class NodeScoringAgent(Agent):
-    """An :class:`agents.base.Agent` that pins the best-scored candidate of a trained
+    """An agent that pins the best-scored candidate of a trained node-scoring policy, for any N.
+
+    An :class:`agents.base.Agent` that pins the best-scored candidate of a trained
     :class:`NodeScoringPolicy`, for a system of **any** size N (the scorer's weights do not depend on N).
 
     ``select(system, period, gains)`` returns a :class:`~pin_env.core.system.Pinning`; with a
@@ -74,7 +76,9 @@ class NodeScoringAgent(Agent):
 
 
 class MultiControllerAgent:
-    """k controllers of a :class:`NodeScoringPolicy` trained on ``pin_env/multi_pinning-v0``, applied to one
+    """The k controllers of a node-scoring policy trained on ``pin_env/multi_pinning-v0``, on any scenario.
+
+    k controllers of a :class:`NodeScoringPolicy` trained on ``pin_env/multi_pinning-v0``, applied to one
     scenario: ``select_set(system, period, gain, k)`` plays the environment's rounds with every controller
     acting on its own observation (deterministic policy) and returns the joint pinning of the last round.
 
@@ -103,8 +107,11 @@ class MultiControllerAgent:
             self.name = name
 
     def _act(self, obs: np.ndarray) -> int:
-        """The deterministic action (flat index node · G + gain) for an observation of any N: the
-        best-scored candidate (SB3's ``predict`` would insist on the training N's shape)."""
+        """Return the best-scored candidate's flat action for an observation of any N.
+
+        The deterministic action (flat index node · G + gain) for an observation of any N: the
+        best-scored candidate (SB3's ``predict`` would insist on the training N's shape).
+        """
         with th.no_grad():
             s = self.model.policy.mlp_extractor.scores(th.as_tensor(obs[None]))[0].numpy()
         return int(np.argmax(s))

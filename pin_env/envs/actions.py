@@ -29,7 +29,7 @@ ACTION_FORMATS = ("multi_discrete", "discrete")
 
 
 def grid_index(gain: float, grid: tuple[float, ...], field: str = "pinning.gains") -> int:
-    """The index of ``gain`` in a gain grid (relative tolerance 1e-12).
+    """Return the index of ``gain`` in a gain grid (relative tolerance 1e-12).
 
     Parameters
     ----------
@@ -93,7 +93,7 @@ class GridActions:
             self.space = spaces.Discrete(max_nodes * num_gains)
 
     def with_field(self, field: str) -> GridActions:
-        """The same codec naming the action ``field`` in its errors.
+        """Return the same codec naming the action ``field`` in its errors.
 
         Parameters
         ----------
@@ -108,7 +108,7 @@ class GridActions:
         return GridActions(self.max_nodes, self.num_gains, self.action_format, field)
 
     def decode(self, action: object) -> tuple[int, int]:
-        """The node and gain index of an action of the space.
+        """Return the node and gain index of an action of the space.
 
         Parameters
         ----------
@@ -145,7 +145,7 @@ class GridActions:
         return divmod(int(action), G)
 
     def encode(self, node: int, gain_index: int) -> np.ndarray:
-        """The action of a node and a gain index (the inverse of :meth:`decode`).
+        """Return the action of a node and a gain index (the inverse of :meth:`decode`).
 
         Parameters
         ----------
@@ -164,7 +164,7 @@ class GridActions:
         return np.array(node * self.num_gains + gain_index, dtype=np.int64)
 
     def mask(self, node_mask: np.ndarray) -> np.ndarray:
-        """The valid actions (bool) when the nodes of ``node_mask`` may be pinned, with every gain.
+        """Return the valid actions (bool) when the nodes of ``node_mask`` may be pinned, with every gain.
 
         Parameters
         ----------
@@ -182,7 +182,7 @@ class GridActions:
         return np.repeat(node_mask, self.num_gains)
 
     def sampler_mask(self, mask: np.ndarray) -> np.ndarray | tuple[np.ndarray, ...]:
-        """What ``space.sample(mask=...)`` takes, from the bool mask of :meth:`mask`.
+        """Return what ``space.sample(mask=...)`` takes, from the bool mask of :meth:`mask`.
 
         Parameters
         ----------
@@ -225,7 +225,7 @@ class ContinuousActions:
         self.levels = None if gain_levels is None else np.geomspace(lo, hi, gain_levels)
 
     def decode(self, action: object, num_nodes: int) -> tuple[int, float]:
-        """The node and gain of an action on a scenario with ``num_nodes`` real nodes.
+        """Return the node and gain of an action on a scenario with ``num_nodes`` real nodes.
 
         Parameters
         ----------
@@ -258,7 +258,7 @@ class ContinuousActions:
         return node, float(math.exp(self._log_lo + u * self._log_span))
 
     def level_of(self, gain: float) -> int:
-        """The index of the level nearest to ``gain`` (with ``gain_levels``).
+        """Return the index of the level nearest to ``gain`` (with ``gain_levels``).
 
         Parameters
         ----------
@@ -273,7 +273,7 @@ class ContinuousActions:
         return int(np.argmin(np.abs(self.levels - gain)))
 
     def encode(self, node: int, gain: float, num_nodes: int) -> np.ndarray:
-        """A float32 action that pins ``node`` with ``gain`` (the inverse of :meth:`decode`).
+        """Return a float32 action that pins ``node`` with ``gain`` (the inverse of :meth:`decode`).
 
         Parameters
         ----------

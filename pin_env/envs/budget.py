@@ -28,7 +28,8 @@ PRECOMPUTE_SETS = 512
 
 
 class PinningBudgetEnv(PinningEnvBase):
-    """
+    """Pin k nodes one at a time with one gain; each step's reward is the decrease of b.
+
     ## Description
 
     A budget of k pinned nodes, chosen one per step, each pinned with the same gain
@@ -154,7 +155,7 @@ class PinningBudgetEnv(PinningEnvBase):
             entry.tables["sets"] = {(i,): float(b) for i, b in enumerate(singles)}
 
     def _set_speed(self, nodes: tuple[int, ...]) -> float:
-        """b of pinning ``nodes`` (sorted) with gain w each; memoised per scenario."""
+        """B of pinning ``nodes`` (sorted) with gain w each; memoised per scenario."""
         e = self._entry
         memo = e.tables["sets"]
         speed = memo.get(nodes)
@@ -207,7 +208,7 @@ class PinningBudgetEnv(PinningEnvBase):
         return self._mask_now()
 
     def action_masks(self) -> np.ndarray:
-        """Valid actions as a bool array (sb3-contrib MaskablePPO): real nodes not yet pinned."""
+        """Return the valid actions as a bool array (sb3-contrib MaskablePPO): real nodes not yet pinned."""
         if self._entry is None:
             raise ValidationError("action_masks", "a call before reset()", "reset() first")
         return self._mask_now()
@@ -227,23 +228,32 @@ class PinningBudgetEnv(PinningEnvBase):
         return obs
 
     def observe(self, system, period):
-        """The first observation of an episode on ``(system, period)`` (nothing pinned, k picks left);
-        see :meth:`PinningEnvBase.observe`."""
+        """Return the first observation of an episode on ``(system, period)``.
+
+        The first observation of an episode on ``(system, period)`` (nothing pinned, k picks left);
+        see :meth:`PinningEnvBase.observe`.
+        """
         return self._mark(super().observe(system, period), [], 0)
 
     def _mask_for_nodes(self, node_mask: np.ndarray) -> np.ndarray:
         return node_mask.copy()
 
     def pinning_of(self, action: object, num_nodes: int) -> Pinning:
-        """The one-node pinning (gain w) a first pick ``action`` means on a scenario with ``num_nodes``
-        real nodes (``Pinning.none()`` for a padded node)."""
+        """Return the one-node pinning a first pick ``action`` means.
+
+        The one-node pinning (gain w) a first pick ``action`` means on a scenario with ``num_nodes``
+        real nodes (``Pinning.none()`` for a padded node).
+        """
         node, _ = self.actions.decode(action)
         N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
         return Pinning.single(node, self.gain) if node < N else Pinning.none()
 
     def action_of(self, pinning: Pinning, num_nodes: int) -> np.ndarray:
-        """The pick of the one node of ``pinning`` (its gain must be the environment's w), a 0-d int64
-        array; the inverse of :meth:`pinning_of`."""
+        """Return the pick of the one node of ``pinning``.
+
+        The pick of the one node of ``pinning`` (its gain must be the environment's w), a 0-d int64
+        array; the inverse of :meth:`pinning_of`.
+        """
         N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
         node, gain = single_real_pin(pinning, N)
         if abs(gain - self.gain) > 1e-12 * max(1.0, self.gain):

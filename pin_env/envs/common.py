@@ -36,7 +36,7 @@ from pin_env.checks import check_bool, check_choice, check_int, check_n_jobs, ch
 from pin_env.core.parallel import shutdown as shutdown_workers
 from pin_env.core.speed import sync_speeds
 from pin_env.core.system import Pinning, SwitchedSystem
-from pin_env.envs.layout import Extras, ObservationLayout
+from pin_env.envs.layout import NO_EXTRAS, Extras, ObservationLayout
 from pin_env.envs.pool import DEFAULT_POOL_SIZE, DEFAULT_SCENARIO, PreparedScenario, ScenarioPool, ScenarioSource
 from pin_env.envs.render import RENDER_MODES, Pins, render_ansi, render_rgb
 from pin_env.errors import PinEnvError, UnknownArgumentError, ValidationError
@@ -148,7 +148,7 @@ class EnvOptions:
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
-        """The argument names, in order.
+        """Return the argument names, in order.
 
         Returns
         -------
@@ -180,10 +180,10 @@ class EnvOptions:
 def build_parts(
     scenario: object,
     options: EnvOptions,
-    extras: Extras = Extras(),
+    extras: Extras = NO_EXTRAS,
     feature_gains: Callable[[ScenarioSource], tuple[float, ...]] | None = None,
 ) -> tuple[ScenarioSource, ObservationLayout]:
-    """The scenario source and the observation layout of an environment.
+    """Return the scenario source and the observation layout of an environment.
 
     Parameters
     ----------
@@ -226,7 +226,7 @@ def build_parts(
 
 
 def prepare_scenario(system: SwitchedSystem, period: float, layout: ObservationLayout) -> PreparedScenario:
-    """A drawn scenario's observation, node mask and unpinned b (without the environment's tables).
+    """Return a drawn scenario's observation, node mask and unpinned b (without the environment's tables).
 
     Parameters
     ----------
@@ -254,7 +254,7 @@ def prepare_scenario(system: SwitchedSystem, period: float, layout: ObservationL
 
 
 def single_real_pin(pinning: object, num_nodes: int) -> tuple[int, float]:
-    """The node and gain of a one-node pinning of a real node (the argument of ``action_of``).
+    """Return the node and gain of a one-node pinning of a real node (the argument of ``action_of``).
 
     Parameters
     ----------
@@ -301,7 +301,7 @@ def padded(values: list, size: int, fill: float, dtype: type) -> np.ndarray:
 
 
 def info_pinning(info: dict[str, Any]) -> Pinning:
-    """The pinning an environment's ``info`` reports.
+    """Return the pinning an environment's ``info`` reports.
 
     Parameters
     ----------
@@ -402,7 +402,7 @@ class PinningEnvBase(gym.Env):
     _parallel_envs = 0
     _holds_workers = False
     #: The subclass's own observation entries.
-    _extras = Extras()
+    _extras = NO_EXTRAS
 
     def __init_subclass__(cls, **kwargs: Any):
         super().__init_subclass__(**kwargs)
@@ -428,7 +428,7 @@ class PinningEnvBase(gym.Env):
 
     # --- hooks for subclasses ------------------------------------------------------------------
     def _feature_gains(self, source: ScenarioSource) -> tuple[float, ...]:
-        """The gains in the observation's ``gains`` and ``avg_speed`` entries."""
+        """Return the gains in the observation's ``gains`` and ``avg_speed`` entries."""
         return tuple(source.gains)
 
     def _prepare_tables(self, entry: PreparedScenario) -> None:
@@ -509,7 +509,7 @@ class PinningEnvBase(gym.Env):
         return check_period(period)
 
     def observe(self, system: SwitchedSystem, period: float) -> np.ndarray | dict[str, np.ndarray]:
-        """The observation an episode of this environment on ``(system, period)`` starts with.
+        """Return the observation an episode of this environment on ``(system, period)`` starts with.
 
         Built by the environment's own :class:`~pin_env.envs.layout.ObservationLayout`, exactly as
         ``reset`` builds it (with this environment's gain grid), without the tables a step needs and
@@ -536,7 +536,7 @@ class PinningEnvBase(gym.Env):
         return parts
 
     def action_mask_for(self, num_nodes: int) -> np.ndarray | None:
-        """The valid actions at the start of an episode on a scenario with ``num_nodes`` real nodes.
+        """Return the valid actions at the start of an episode on a scenario with ``num_nodes`` real nodes.
 
         Parameters
         ----------
@@ -554,7 +554,7 @@ class PinningEnvBase(gym.Env):
         return self._mask_for_nodes(node_mask)
 
     def _mask_for_nodes(self, node_mask: np.ndarray) -> np.ndarray | None:
-        """The action mask at the start of an episode, from the mask of real nodes."""
+        """Return the action mask at the start of an episode, from the mask of real nodes."""
         return None
 
     def _prepare(self, system: SwitchedSystem, period: float) -> PreparedScenario:

@@ -25,7 +25,8 @@ __all__ = ["PinningContinuousEnv"]
 
 
 class PinningContinuousEnv(PinningEnvBase):
-    """
+    """Pin one node with a continuous action (node by bins, gain on a log scale); the reward is −b.
+
     ## Description
 
     `pin_env/Pinning-v0` with a continuous action, for SAC, TD3 and PPO: one
@@ -167,7 +168,7 @@ class PinningContinuousEnv(PinningEnvBase):
 
     # --- actions ---------------------------------------------------------------------------------
     def decode(self, action: object) -> tuple[int, float]:
-        """The node and gain of a continuous action for the current scenario.
+        """Return the node and gain of a continuous action for the current scenario.
 
         Parameters
         ----------
@@ -182,7 +183,7 @@ class PinningContinuousEnv(PinningEnvBase):
         return self.actions.decode(action, self._entry.num_nodes)
 
     def pinning_of(self, action: object, num_nodes: int) -> Pinning:
-        """The pinning ``action`` means on a scenario with ``num_nodes`` real nodes.
+        """Return the pinning ``action`` means on a scenario with ``num_nodes`` real nodes.
 
         Parameters
         ----------
@@ -200,7 +201,7 @@ class PinningContinuousEnv(PinningEnvBase):
         return Pinning.single(node, gain)
 
     def action_of(self, pinning: Pinning, num_nodes: int) -> np.ndarray:
-        """A float32 action that pins ``pinning``: the inverse of :meth:`pinning_of`.
+        """Return a float32 action that pins ``pinning``: the inverse of :meth:`pinning_of`.
 
         Parameters
         ----------

@@ -31,6 +31,7 @@ __all__ = [
     "BUDGET_EXTRAS",
     "ROUNDS_EXTRAS",
     "Extras",
+    "NO_EXTRAS",
     "FeatureLayout",
     "ObservationLayout",
 ]
@@ -52,6 +53,8 @@ class Extras:
     node_columns: tuple[str, ...] = ()
 
 
+#: No extra entries (``Pinning-v0``, ``PinningContinuous-v0``, one-round ``multi_pinning-v0``).
+NO_EXTRAS = Extras()
 #: ``pin_env/PinningBudget-v0``: the picks left ((k − picks made) / k) and whether a node is pinned.
 BUDGET_EXTRAS = Extras(("picks_left",), ("pinned",))
 #: ``pin_env/multi_pinning-v0`` with ``rounds > 1``: the rounds left, the total gain on a node
@@ -106,7 +109,7 @@ class FeatureLayout:
     state_dim: int
     num_gains: int
     spectral_features: bool = True
-    extras: Extras = Extras()
+    extras: Extras = NO_EXTRAS
 
     @functools.cached_property
     def _globals(self) -> tuple[dict[str, slice], list[str]]:
@@ -159,7 +162,7 @@ class FeatureLayout:
         return len(self._columns[1])
 
     def flat_size(self, max_nodes: int, trailing: int = 0) -> int:
-        """The size of a flat observation padded to ``max_nodes`` nodes.
+        """Return the size of a flat observation padded to ``max_nodes`` nodes.
 
         Parameters
         ----------
@@ -256,7 +259,7 @@ def _bounds(slices: dict[str, slice], size: int, group_bounds: dict[str, tuple[f
 
 
 class ObservationLayout:
-    """The observation: its parts, their order, their bounds.
+    r"""The observation: its parts, their order, their bounds.
 
     The flat observation is ``concat(globals, nodes.ravel(), adjacency.ravel())`` in the order of
     :class:`FeatureLayout` (:attr:`features`):
@@ -268,7 +271,7 @@ class ObservationLayout:
       ``mask`` (1 for a real node), ``in_degree[k]`` (p; weighted, how much node i
       listens in topology k: the row sum of Adj_k), ``out_degree[k]`` (p; the column
       sum), ``avg_speed[g]`` (G; if ``spectral_features``: the average system's
-      :math:`\\bar b_i` with node i pinned at gain g), then any extras;
+      :math:`\bar b_i` with node i pinned at gain g), then any extras;
     * ``adjacency`` (p, max_nodes, max_nodes): ``adjacency[k][i][j] > 0`` when node i
       listens to node j in topology k (zero padding beyond N).
 
@@ -303,7 +306,7 @@ class ObservationLayout:
         max_nodes: int,
         gains: tuple[float, ...],
         spectral_features: bool,
-        extras: Extras = Extras(),
+        extras: Extras = NO_EXTRAS,
         max_topologies: int | None = None,
     ):
         M, p, n = max_nodes, limits.num_topologies, limits.state_dim
@@ -361,7 +364,7 @@ class ObservationLayout:
         }
 
     def _dict_spaces(self) -> dict[str, spaces.Box]:
-        """The dict observation's parts: the flat parts with the topology axis padded, and the raw scenario."""
+        """Return the dict observation's parts: the flat parts with the topology axis padded, and the raw scenario."""
         parts = self._part_spaces()
         M, P, n, G = self.max_nodes, self.max_topologies, self.state_dim, self.gains.size
         f32 = np.float32
@@ -375,7 +378,7 @@ class ObservationLayout:
         return parts
 
     def space(self, observation_format: str) -> spaces.Space:
-        """The observation space.
+        """Return the observation space.
 
         Parameters
         ----------
@@ -441,7 +444,7 @@ class ObservationLayout:
 
     # values ---------------------------------------------------------------------------------
     def static_parts(self, system: SwitchedSystem, period: float) -> dict[str, np.ndarray]:
-        """The parts of an observation that do not change during an episode (extras zero).
+        """Return the parts of an observation that do not change during an episode (extras zero).
 
         Parameters
         ----------
@@ -495,7 +498,7 @@ class ObservationLayout:
         }
 
     def flatten(self, parts: dict[str, np.ndarray]) -> np.ndarray:
-        """The flat observation of the parts.
+        """Return the flat observation of the parts.
 
         Parameters
         ----------

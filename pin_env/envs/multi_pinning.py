@@ -67,7 +67,7 @@ from pin_env.core.speed import sync_speeds
 from pin_env.core.system import SwitchedSystem
 from pin_env.envs.actions import GridActions
 from pin_env.envs.common import EnvOptions, build_parts, one_blas_thread, prepare_scenario, suggest_arguments
-from pin_env.envs.layout import ROUNDS_EXTRAS, Extras
+from pin_env.envs.layout import NO_EXTRAS, ROUNDS_EXTRAS
 from pin_env.envs.pool import PreparedScenario, ScenarioPool
 from pin_env.envs.render import RENDER_MODES, Pins, render_ansi, render_rgb
 from pin_env.errors import PinEnvError, ValidationError
@@ -95,7 +95,7 @@ PRECOMPUTE_JOINT = 512
 
 
 def _joint_weights(combos: list[tuple[int, ...]], num_nodes: int, gains: tuple[float, ...]) -> np.ndarray:
-    """The pinning gains (rows) of joint flat actions (a = node · G + gain index); gains on one node add."""
+    """Return the pinning gains (rows) of joint flat actions (a = node · G + gain index); gains on one node add."""
     G = len(gains)
     w = np.zeros((len(combos), num_nodes))
     for row, combo in enumerate(combos):
@@ -123,7 +123,8 @@ def _check_enumerable(options: EnvOptions, precompute: bool | None, count: int, 
 
 
 class MultiPinningEnv(ParallelEnv):
-    """
+    """k controllers pin nodes of one switched system at once and share the reward −b (PettingZoo).
+
     ## Description
 
     k controllers (`controller_0` … `controller_{k-1}`) pin nodes of the same
@@ -297,7 +298,7 @@ class MultiPinningEnv(ParallelEnv):
         self.num_controllers, self.precompute = k, precompute
         opts = EnvOptions(**options)
         opts.apply(self)
-        extras = ROUNDS_EXTRAS if self.rounds > 1 else Extras()
+        extras = ROUNDS_EXTRAS if self.rounds > 1 else NO_EXTRAS
         self._source, self.layout = build_parts(scenario, opts, extras)
         self.gains = tuple(self._source.gains)
         self.max_nodes = M = self.layout.max_nodes
@@ -342,15 +343,15 @@ class MultiPinningEnv(ParallelEnv):
         return spaces.Box(low, high, dtype=f32)
 
     def observation_space(self, agent: str) -> spaces.Space:
-        """The observation space of ``agent`` (the same object at every call; equal for every agent)."""
+        """Return the observation space of ``agent`` (the same object at every call; equal for every agent)."""
         return self.observation_spaces[agent]
 
     def action_space(self, agent: str) -> spaces.Space:
-        """The action space of ``agent`` (the same object at every call; equal for every agent)."""
+        """Return the action space of ``agent`` (the same object at every call; equal for every agent)."""
         return self.action_spaces[agent]
 
     def observation_names(self) -> list[str]:
-        """The name of every entry of a flat observation (the layout's names, then ``agent_id[j]``)."""
+        """Return the name of every entry of a flat observation (the layout's names, then ``agent_id[j]``)."""
         return self.layout.names() + [f"agent_id[{j}]" for j in range(self.num_controllers)]
 
     # --- read-only views ---------------------------------------------------------------------------
@@ -392,7 +393,7 @@ class MultiPinningEnv(ParallelEnv):
         return entry
 
     def _joint_speed(self, key: tuple[tuple[int, int], ...]) -> float:
-        """b of the joint pinning ``key``: sorted (node, gain index) pairs, gains on one node added."""
+        """B of the joint pinning ``key``: sorted (node, gain index) pairs, gains on one node added."""
         e = self._entry
         if not key:
             return e.unpinned_speed
@@ -413,7 +414,7 @@ class MultiPinningEnv(ParallelEnv):
         return oracle
 
     def _enumerate(self, entry: PreparedScenario) -> dict[str, Any]:
-        """b of every joint pinning in one batched core call (memoised), and the best one."""
+        """B of every joint pinning in one batched core call (memoised), and the best one."""
         N, G, k = entry.num_nodes, len(self.gains), self.num_controllers
         combos = list(itertools.combinations_with_replacement(range(N * G), k))
         speeds = sync_speeds(entry.system, _joint_weights(combos, N, self.gains), entry.period, n_jobs=self.n_jobs)
@@ -431,7 +432,9 @@ class MultiPinningEnv(ParallelEnv):
         return oracle
 
     def joint_oracle(self) -> dict[str, Any]:
-        """The best joint pinning of the current scenario: ``{"nodes", "gains", "gain_indices", "speed", "evaluated"}``.
+        """Return the best joint pinning of the current scenario.
+
+        ``{"nodes", "gains", "gain_indices", "speed", "evaluated"}``.
 
         Every joint choice (a multiset of k (node, gain) pairs, C(N·G + k − 1, k) of them)
         in one batched :func:`~pin_env.core.speed.sync_speeds` call, cached with the
@@ -599,7 +602,7 @@ class MultiPinningEnv(ParallelEnv):
         return obs
 
     def state(self) -> np.ndarray:
-        """The global state (``state_space``): the flat scenario observation with the pins, no agent id."""
+        """Return the global state (``state_space``): the flat scenario observation with the pins, no agent id."""
         if self._entry is None:
             raise PinEnvError("state() called before reset()")
         obs = self._entry.flat.copy()
@@ -614,7 +617,7 @@ class MultiPinningEnv(ParallelEnv):
         return codec.sampler_mask(codec.mask(self._entry.node_mask))
 
     def action_masks(self, agent: str) -> np.ndarray:
-        """Valid actions of ``agent`` as a bool array: per flat action, or node mask then gain mask."""
+        """Return the valid actions of ``agent`` as a bool array: per flat action, or node mask then gain mask."""
         if agent not in self._agent_index:
             raise ValidationError("agent", short_repr(agent), f"one of {self.possible_agents}")
         if self._entry is None:
@@ -640,17 +643,17 @@ class MultiPinningEnv(ParallelEnv):
 
 # --- factories (PettingZoo's module layout) ----------------------------------------------------------------
 def parallel_env(scenario: object = None, **kwargs: Any) -> MultiPinningEnv:
-    """The ParallelEnv: ``MultiPinningEnv(scenario, **kwargs)``."""
+    """Return the ParallelEnv: ``MultiPinningEnv(scenario, **kwargs)``."""
     return MultiPinningEnv(scenario, **kwargs)
 
 
 def raw_env(scenario: object = None, **kwargs: Any):
-    """The AEC form: PettingZoo's ``parallel_to_aec(parallel_env(...))`` (controllers act in agent order)."""
+    """Return the AEC form: PettingZoo's ``parallel_to_aec(parallel_env(...))`` (controllers act in agent order)."""
     return parallel_to_aec(parallel_env(scenario, **kwargs))
 
 
 def env(scenario: object = None, **kwargs: Any):
-    """The AEC form with PettingZoo's ``AssertOutOfBoundsWrapper`` and ``OrderEnforcingWrapper``."""
+    """Return the AEC form with PettingZoo's ``AssertOutOfBoundsWrapper`` and ``OrderEnforcingWrapper``."""
     aec = raw_env(scenario, **kwargs)
     aec = wrappers.AssertOutOfBoundsWrapper(aec)
     return wrappers.OrderEnforcingWrapper(aec)

@@ -19,7 +19,8 @@ __all__ = ["PinningEnv"]
 
 
 class PinningEnv(PinningEnvBase):
-    """
+    """Pin one node of a switched multi-agent system with one gain; the reward is −b.
+
     ## Description
 
     One decision per episode: which node of a periodically switched multi-agent
@@ -199,7 +200,7 @@ class PinningEnv(PinningEnvBase):
         return self.actions.sampler_mask(mask)
 
     def action_masks(self) -> np.ndarray:
-        """Valid actions as a bool array (sb3-contrib MaskablePPO): real nodes, every gain.
+        """Return the valid actions as a bool array (sb3-contrib MaskablePPO): real nodes, every gain.
 
         Returns
         -------
@@ -212,7 +213,7 @@ class PinningEnv(PinningEnvBase):
 
     # --- actions ---------------------------------------------------------------------------------
     def pinning_of(self, action: object, num_nodes: int) -> Pinning:
-        """The pinning ``action`` means on a scenario with ``num_nodes`` real nodes.
+        """Return the pinning ``action`` means on a scenario with ``num_nodes`` real nodes.
 
         Parameters
         ----------
@@ -231,7 +232,7 @@ class PinningEnv(PinningEnvBase):
         return Pinning.single(node, self.gains[g]) if node < N else Pinning.none()
 
     def action_of(self, pinning: Pinning, num_nodes: int) -> np.ndarray:
-        """The action that pins ``pinning``: the inverse of :meth:`pinning_of`.
+        """Return the action that pins ``pinning``: the inverse of :meth:`pinning_of`.
 
         Parameters
         ----------

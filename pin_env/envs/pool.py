@@ -66,7 +66,7 @@ DEFAULT_POOL_SIZE = 256
 
 
 def _fixed_limits(system: SwitchedSystem) -> SpecLimits:
-    """The bounds of one fixed system (the period range is set by the caller)."""
+    """Return the bounds of one fixed system (the period range is set by the caller)."""
     adj_max = float(system.adjacency.max())
     return SpecLimits(
         max_nodes=system.num_nodes,
@@ -229,7 +229,7 @@ class ScenarioPool:
         self._single: PreparedScenario | None = None
 
     def next(self, rng: np.random.Generator, seeded: bool) -> PreparedScenario:
-        """The scenario of the next episode.
+        """Return the scenario of the next episode.
 
         Parameters
         ----------
@@ -263,7 +263,7 @@ class ScenarioPool:
         return entry
 
     def __len__(self) -> int:
-        """The number of prepared pool entries (generated scenarios filled so far)."""
+        """Return the number of prepared pool entries (generated scenarios filled so far)."""
         return len(self._entries)
 
     def clear(self) -> None:

@@ -38,12 +38,12 @@ class Pins:
 
     @property
     def synchronizes(self) -> bool:
-        """b < 0."""
+        """B < 0."""
         return self.speed < 0
 
 
 def render_ansi(title: str, entry: PreparedScenario, pins: Pins | None, lines: list[str]) -> str:
-    """A text table of a scenario: per node its degrees per topology and its pins.
+    """Return a text table of a scenario: per node its degrees per topology and its pins.
 
     Parameters
     ----------
@@ -81,7 +81,7 @@ def render_ansi(title: str, entry: PreparedScenario, pins: Pins | None, lines: l
 
 
 def render_rgb(entry: PreparedScenario, pins: Pins | None) -> np.ndarray:
-    """An image of the p topologies (information flows j → i), pinned nodes in red.
+    """Return an image of the p topologies (information flows j → i), pinned nodes in red.
 
     Parameters
     ----------

@@ -117,7 +117,7 @@ class GraphPolicyAgent:
         return predict_scores(self.net, batch, self.rotations)[0, : system.num_nodes, : len(gains)]
 
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
-        """The best (node, gain) by the network (ties: lowest node, then lowest gain index)."""
+        """Return the best (node, gain) by the network (ties: lowest node, then lowest gain index)."""
         s = self.candidate_scores(system, period, gains)
         i, g = np.unravel_index(int(np.argmax(s)), s.shape)
         return Pinning.single(int(i), float(gains[g]))
@@ -132,11 +132,14 @@ class GraphPolicyAgent:
     def select_controllers(
         self, system: SwitchedSystem, period: float, gains: Sequence[float], k: int, rounds: int = 1
     ) -> tuple[Pinning, list[list[tuple[int, int]]]]:
-        """The joint pinning of k controllers of ``pin_env/multi_pinning-v0`` after ``rounds`` rounds
+        """Return the joint pinning of k controllers of ``pin_env/multi_pinning-v0``.
+
+        The joint pinning of k controllers of ``pin_env/multi_pinning-v0`` after ``rounds`` rounds
         (:mod:`pin_env.policies.controllers`: the rule of
         :class:`~pin_env.policies.sb3.MultiControllerGraphPolicy`, deterministic), and every round's
         (node, gain index) per controller. Nodes pinned twice would add their gains (never happens: the
-        rule masks the others' nodes)."""
+        rule masks the others' nodes).
+        """
         self.net.eval()
         t = to_tensors(batch_from_systems([system], [period], [gains]))
         N, M = system.num_nodes, t["node_mask"].shape[1]
@@ -160,8 +163,11 @@ class GraphPolicyAgent:
         return Pinning(tuple(n for n, _ in pins), tuple(float(gains[g]) for _, g in pins)), history
 
     def select_set(self, system: SwitchedSystem, period: float, gain: float, k: int) -> Pinning:
-        """k nodes at gain ``gain``: the k controllers' joint pinning if this is a multi-controller model
-        (``controllers == k``), else greedily: each pick scored with the earlier picks pinned."""
+        """Pin k nodes at gain ``gain``.
+
+        K nodes at gain ``gain``: the k controllers' joint pinning if this is a multi-controller model
+        (``controllers == k``), else greedily: each pick scored with the earlier picks pinned.
+        """
         if self.controllers:
             if k != self.controllers:
                 raise ValidationError("k", k, f"{self.controllers} (this model plays {self.controllers} controllers)")

@@ -69,8 +69,11 @@ def mode_features(A: np.ndarray, coupling: np.ndarray) -> np.ndarray:
 def scenario_record(
     system: SwitchedSystem, period: float, gains: Sequence[float], speeds: np.ndarray | None = None
 ) -> dict[str, np.ndarray]:
-    """A compact record of one scenario (edges as (topology, i, j, weight) rows) and its speed table
-    (a record may also hold ``"pinned"``: the gains already on the nodes, shape (N,))."""
+    """Return a compact record of one scenario and its speed table.
+
+    A compact record of one scenario (edges as (topology, i, j, weight) rows) and its speed table
+    (a record may also hold ``"pinned"``: the gains already on the nodes, shape (N,)).
+    """
     adj = system.adjacency
     k, i, j = np.nonzero(adj)
     rec = {
@@ -158,7 +161,7 @@ def batch_from_systems(
     gains: Sequence[Sequence[float]],
     pinned: Sequence[np.ndarray] | None = None,
 ) -> ScenarioBatch:
-    """A batch of systems (``pinned[b]``: gains already on the nodes of system b, or None)."""
+    """Return a batch of systems (``pinned[b]``: gains already on the nodes of system b, or None)."""
     batch = batch_from_records([scenario_record(s, T, g) for s, T, g in zip(systems, periods, gains, strict=True)])
     if pinned is not None:
         for b, w in enumerate(pinned):

@@ -46,8 +46,11 @@ def _masked(s: th.Tensor, t: dict[str, th.Tensor], taken: th.Tensor) -> th.Tenso
 
 
 def greedy_chain(score: Scorer, t: dict[str, th.Tensor], base: th.Tensor, steps: int) -> list[th.Tensor]:
-    """Scores (B, M, G) of ``steps`` greedy picks: step i given ``base`` (B, M) plus picks 0 … i−1 pinned
-    (each pick: the best-scored candidate not pinned yet; its gain joins ``pinned``)."""
+    """Score ``steps`` greedy picks.
+
+    Scores (B, M, G) of ``steps`` greedy picks: step i given ``base`` (B, M) plus picks 0 … i−1 pinned
+    (each pick: the best-scored candidate not pinned yet; its gain joins ``pinned``).
+    """
     pinned = base.clone()
     out = []
     for i in range(steps):

@@ -1,4 +1,4 @@
-"""The switching-graph network: a score for every (node, gain) candidate of a scenario (torch).
+r"""The switching-graph network: a score for every (node, gain) candidate of a scenario (torch).
 
 :class:`SwitchingGraphNet` reads a :class:`~pin_env.policies.batch.ScenarioBatch` (as tensors,
 :func:`to_tensors`) and returns, for every scenario b, node i and gain g, a predicted *standardised*
@@ -10,8 +10,8 @@ Architecture (no weight depends on N, p or G):
 1. **Node stage.** A state h_i ∈ R^d per node, seeded from the node's degrees, is run through the
    topologies *in switching order*, ``rounds`` times: at topology k (held for τ_k = f_k T)
 
-   .. math:: h_i \\leftarrow h_i + \\phi\\big(h_i,\\ \\textstyle\\sum_j \\tfrac{Adj_k[i,j]}{d^{in}_{k,i}} h_j,\\
-             \\sum_j \\tfrac{Adj_k[j,i]}{d^{out}_{k,i}} h_j,\\ x_{k,i},\\ s_k,\\ c\\big)
+   .. math:: h_i \leftarrow h_i + \phi\big(h_i,\ \textstyle\sum_j \tfrac{Adj_k[i,j]}{d^{in}_{k,i}} h_j,\
+             \sum_j \tfrac{Adj_k[j,i]}{d^{out}_{k,i}} h_j,\ x_{k,i},\ s_k,\ c\big)
 
    with one MLP φ shared by all topologies; x_{k,i}: degrees of i in topology k (also scaled by r τ_k),
    s_k: f_k, ln τ_k, ln rτ_k; c: ln T, ln r and the eigenvalue summary of A and Λ. A padded topology
@@ -64,12 +64,12 @@ class NetConfig:
 
 
 def to_tensors(batch: ScenarioBatch) -> dict[str, th.Tensor]:
-    """The batch's arrays as float32 / bool tensors."""
+    """Return the batch's arrays as float32 / bool tensors."""
     return {k: th.as_tensor(np.ascontiguousarray(v)) for k, v in vars(batch).items()}
 
 
 def rotate_topologies(t: dict[str, th.Tensor], shift: int) -> dict[str, th.Tensor]:
-    """The same scenarios with the topology order rotated by ``shift`` (each within its own p)."""
+    """Return the same scenarios with the topology order rotated by ``shift`` (each within its own p)."""
     mask = t["topology_mask"]
     B, P = mask.shape
     p = mask.sum(1, keepdim=True).clamp(min=1)
@@ -246,8 +246,11 @@ def standardise(speeds: th.Tensor, valid: th.Tensor) -> th.Tensor:
 
 
 def listwise_loss(pred: th.Tensor, speeds: th.Tensor, valid: th.Tensor, temperature: float = 0.25) -> th.Tensor:
-    """Cross-entropy between softmax(−target/τ) and softmax(−pred/τ) over each scenario's candidates,
-    plus the mean squared error of pred against the standardised speeds (the target)."""
+    """Return the listwise loss of predicted scores against the speeds.
+
+    Cross-entropy between softmax(−target/τ) and softmax(−pred/τ) over each scenario's candidates,
+    plus the mean squared error of pred against the standardised speeds (the target).
+    """
     target = standardise(speeds, valid)
     neg = th.finfo(pred.dtype).min / 4
     logits = th.where(valid, -pred / temperature, th.full_like(pred, neg)).flatten(1)
@@ -259,8 +262,11 @@ def listwise_loss(pred: th.Tensor, speeds: th.Tensor, valid: th.Tensor, temperat
 
 @th.no_grad()
 def predict_scores(net: SwitchingGraphNet, batch: ScenarioBatch, rotations: int = 1) -> np.ndarray:
-    """Scores (B, M, G), larger is better (−ŝ averaged over ``rotations`` cyclic rotations of the
-    topology order); −inf on padding."""
+    """Return the network's scores of every candidate.
+
+    Scores (B, M, G), larger is better (−ŝ averaged over ``rotations`` cyclic rotations of the
+    topology order); −inf on padding.
+    """
     net.eval()
     t = to_tensors(batch)
     p_min = int(t["topology_mask"].sum(1).min())

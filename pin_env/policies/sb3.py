@@ -31,7 +31,7 @@ _NEG = -1e8
 
 
 def _modes(A: th.Tensor, coupling: th.Tensor) -> th.Tensor:
-    """The eigenvalue summary of :func:`pin_env.policies.batch.mode_features`, batched in torch."""
+    """Return the eigenvalue summary of :func:`pin_env.policies.batch.mode_features`, batched in torch."""
     a, c = th.linalg.eigvals(A.double()), th.linalg.eigvals(coupling.double())
     feats = [
         a.real.amax(-1),
@@ -47,8 +47,11 @@ def _modes(A: th.Tensor, coupling: th.Tensor) -> th.Tensor:
 
 
 def tensors_from_observation(obs: dict[str, th.Tensor], budget: bool = False) -> dict[str, th.Tensor]:
-    """The network's inputs from a batch of dict observations (see ``ObservationLayout``): ln T and r
-    are ``globals[:, 1]`` and ``globals[:, 2]``; in the budget env the last node column marks the picks."""
+    """Return the network's inputs from a batch of dict observations.
+
+    The network's inputs from a batch of dict observations (see ``ObservationLayout``): ln T and r
+    are ``globals[:, 1]`` and ``globals[:, 2]``; in the budget env the last node column marks the picks.
+    """
     gains = obs["gains"]
     pinned = th.zeros_like(obs["node_mask"])
     if budget:
@@ -169,7 +172,9 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
 
 
 class MultiControllerGraphPolicy(GraphActorCriticPolicy):
-    """The switching-graph network as the shared policy of the k controllers of ``pin_env/multi_pinning-v0``
+    """The switching-graph network as the shared policy of the k controllers of ``multi_pinning-v0``.
+
+    The switching-graph network as the shared policy of the k controllers of ``pin_env/multi_pinning-v0``
     (``observation_format="dict"``, SuperSuit's parameter sharing: one vector slot per controller).
 
     The controller id (``agent_id``) and the round choose the pinned context the network scores with
@@ -223,9 +228,12 @@ class MultiControllerGraphPolicy(GraphActorCriticPolicy):
 
 
 def pins_from_observation(obs: dict[str, th.Tensor], controllers: int, rounds: int):
-    """(own (B, M), others (B, M), rounds done (B,)) from a multi_pinning-v0 dict observation: the node
+    """Return the pins a multi_pinning-v0 dict observation shows.
+
+    (own (B, M), others (B, M), rounds done (B,)) from a multi_pinning-v0 dict observation: the node
     columns ``pinned_gain`` (total gain / (k · max gain)) and ``own_gain`` (own gain / max gain), the global
-    ``rounds_left`` ((R − done) / R); all zero with ``rounds == 1``."""
+    ``rounds_left`` ((R − done) / R); all zero with ``rounds == 1``.
+    """
     nodes = obs["nodes"]
     B, M = nodes.shape[:2]
     if rounds == 1:

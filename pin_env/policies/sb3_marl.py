@@ -10,8 +10,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import supersuit as ss
 from stable_baselines3.common.vec_env import VecMonitor
+from supersuit import concat_vec_envs_v1, pettingzoo_env_to_vec_env_v1
 from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
 
 from pin_env.checks import check_int
@@ -74,7 +74,7 @@ class SeededSB3VecEnvWrapper(SB3VecEnvWrapper):
 def make_sb3_vec_env(
     num_vec_envs: int = 1, *, seed: int | None = None, num_cpus: int = 0, monitor: bool = True, **env_kwargs: Any
 ):
-    """A Stable-Baselines3 VecEnv of ``num_vec_envs`` copies of the parallel env, one slot per controller.
+    """Return a Stable-Baselines3 VecEnv of ``num_vec_envs`` copies of the parallel env, one slot per controller.
 
     SuperSuit's ``pettingzoo_env_to_vec_env_v1`` makes each controller a slot of a
     vector env (one policy shared by all controllers: parameter sharing, which the
@@ -111,8 +111,8 @@ def make_sb3_vec_env(
     copies = check_int(num_vec_envs, "num_vec_envs", 1)
     check_int(num_cpus, "num_cpus", 0)
     par_env = parallel_env(**env_kwargs)
-    venv = ss.pettingzoo_env_to_vec_env_v1(par_env)
-    venv = ss.concat_vec_envs_v1(venv, copies, num_cpus=num_cpus, base_class="stable_baselines3")
+    venv = pettingzoo_env_to_vec_env_v1(par_env)
+    venv = concat_vec_envs_v1(venv, copies, num_cpus=num_cpus, base_class="stable_baselines3")
     venv = SeededSB3VecEnvWrapper(venv.venv, par_env.num_controllers)
     if seed is not None:
         venv.seed(seed)

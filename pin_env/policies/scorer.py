@@ -1,4 +1,4 @@
-"""A permutation-equivariant, size-independent node-scoring policy for SB3 (the ``train`` extra).
+r"""A permutation-equivariant, size-independent node-scoring policy for SB3 (the ``train`` extra).
 
 :class:`NodeScoringPolicy` is an ``ActorCriticPolicy`` for the flat observation of the pinning
 environments. It cuts the observation into its parts with the environment's own layout
@@ -14,14 +14,14 @@ Features of candidate (i, g) (all size-independent):
 
 * degrees of node i per topology divided by the mean degree, and whether i hears nobody in a
   topology (in-degree 0);
-* the average system's speed :math:`\\bar b` of the pinned set S ∪ {i} at gain g
+* the average system's speed :math:`\bar b` of the pinned set S ∪ {i} at gain g
   (S = the nodes pinned so far, empty in ``Pinning-v0``) and the same speed of every single
-  topology k alone (:math:`\\max\\operatorname{Re}\\lambda(I\\otimes A-(rL_k+W)\\otimes\\Lambda)`, the
+  topology k alone (:math:`\max\operatorname{Re}\lambda(I\otimes A-(rL_k+W)\otimes\Lambda)`, the
   large-T proxy) and their dwell-weighted mean; each standardised over the real candidates
   ((x − min) / std); these come from :func:`pin_env.core.average.average_speeds_of` on systems
   rebuilt from the observation and are memoised per observation (a scenario pool repeats them);
 * the gain relative to the largest gain; ln T, the dwell fractions, the log-scale of the spread
-  of :math:`\\bar b` and ln(T · spread); in the budget env the picks left and how much node i
+  of :math:`\bar b` and ln(T · spread); in the budget env the picks left and how much node i
   hears / is heard by the pinned nodes.
 
 In the PettingZoo env ``pin_env/multi_pinning-v0`` (``controllers = k``; SuperSuit gives every controller
@@ -106,7 +106,7 @@ class ObsSpec:
 
     @classmethod
     def from_layout(cls, layout: ObservationLayout, controllers: int = 0) -> ObsSpec:
-        """The spec of an environment's layout (``env.unwrapped.layout``).
+        """Return the spec of an environment's layout (``env.unwrapped.layout``).
 
         Parameters
         ----------
@@ -180,7 +180,7 @@ class ObsSpec:
         return self.features.split(obs, self.controllers)
 
     def agent_id(self, obs):
-        """The one-hot agent id (B, k) of a batch of multi-controller observations.
+        """Return the one-hot agent id (B, k) of a batch of multi-controller observations.
 
         Parameters
         ----------
@@ -205,7 +205,7 @@ class ObsSpec:
         return self.features.global_slices
 
     def column(self, name: str) -> int:
-        """The index of a one-entry node column (``"mask"``, ``"pinned"``, ``"pinned_gain"``, ``"own_gain"``).
+        """Return the index of a one-entry node column (``"mask"``, ``"pinned"``, ``"pinned_gain"``, ``"own_gain"``).
 
         Parameters
         ----------
@@ -240,9 +240,9 @@ class ObsSpec:
 
 
 def candidate_speeds(row: np.ndarray, spec: ObsSpec) -> np.ndarray:
-    """Average-system speeds of every candidate, from one flat observation.
+    r"""Average-system speeds of every candidate, from one flat observation.
 
-    Returns ``out`` of shape (p + 1, M, G): ``out[0, i, g]`` is :math:`\\bar b` of S ∪ {i} at gain g
+    Returns ``out`` of shape (p + 1, M, G): ``out[0, i, g]`` is :math:`\bar b` of S ∪ {i} at gain g
     (S the pinned nodes, pinned at the observation's first gain; in the multi-round multi-controller
     env S is the other controllers' pins with their gains, and gains on one node add; in
     ``Pinning-v0`` S is empty and this is the observation's ``avg_speed``), ``out[1 + k, i, g]`` the
@@ -310,7 +310,7 @@ _MEMO: dict[ObsSpec, _Memo] = {}
 
 
 def _masked_stats(x: th.Tensor, valid: th.Tensor, dims: tuple[int, ...]):
-    """min and std of ``x`` over the valid entries along ``dims`` (kept as size-1 dims)."""
+    """Min and std of ``x`` over the valid entries along ``dims`` (kept as size-1 dims)."""
     big = th.finfo(x.dtype).max
     count = valid.sum(dim=dims, keepdim=True).clamp(min=1)
     mn = th.where(valid, x, th.full_like(x, big)).amin(dim=dims, keepdim=True)
@@ -445,8 +445,11 @@ class NodeScorer(nn.Module):
         return self._head(h, ctx, x).masked_fill(~valid, _NEG)
 
     def _head(self, h: th.Tensor, ctx: th.Tensor, x: th.Tensor) -> th.Tensor:
-        """Scores (B, M, G) from the embeddings and the pooled context; with k controllers, the output of
-        the observation's controller (its one-hot id is the last k entries of every candidate's features)."""
+        """Score every candidate from the embeddings and the pooled context.
+
+        Scores (B, M, G) from the embeddings and the pooled context; with k controllers, the output of
+        the observation's controller (its one-hot id is the last k entries of every candidate's features).
+        """
         B, M, G, H = h.shape
         out = self.score(th.cat([h, ctx[:, None, None, :].expand(B, M, G, 2 * H)], dim=-1))
         if not self.spec.controllers:
@@ -560,8 +563,11 @@ def observation_for(
     pinned: Sequence[int] = (),
     picks_left: float | None = None,
 ) -> np.ndarray:
-    """The flat observation of ``Pinning-v0`` (or, with ``picks_left``, ``PinningBudget-v0``) for one
-    scenario, padded to exactly N nodes (built by the environments' own layout)."""
+    """Return the flat observation of ``Pinning-v0`` or ``PinningBudget-v0`` for one scenario.
+
+    The flat observation of ``Pinning-v0`` (or, with ``picks_left``, ``PinningBudget-v0``) for one
+    scenario, padded to exactly N nodes (built by the environments' own layout).
+    """
     N = system.num_nodes
     limits = SpecLimits(
         max_nodes=N,
