@@ -55,12 +55,14 @@ class NodeScoringAgent(Agent):
             return self.policy.mlp_extractor.scores(th.as_tensor(obs[None]))[0].numpy()
 
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]):
+        """Pin the best-scored (node, gain) candidate (see :class:`agents.base.Agent`)."""
         gains = [float(g) for g in gains]
         s = self._scores(observation_for(system, period, gains))
         i, g = np.unravel_index(int(np.argmax(s)), s.shape)
         return Pinning.single(int(i), gains[int(g)])
 
     def select_set(self, system: SwitchedSystem, period: float, gain: float, k: int):
+        """Pick ``k`` nodes at ``gain`` greedily, each scored with the earlier picks pinned (a budget policy)."""
         chosen: list[int] = []
         for t in range(k):
             obs = observation_for(system, period, [gain], pinned=chosen, picks_left=(k - t) / k)
@@ -69,6 +71,7 @@ class NodeScoringAgent(Agent):
         return Pinning(tuple(chosen), tuple([float(gain)] * k))
 
     def reset(self, seed=None) -> None:
+        """Do nothing: the policy is deterministic."""
         return None
 
     def __repr__(self) -> str:
@@ -117,6 +120,7 @@ class MultiControllerAgent:
         return int(np.argmax(s))
 
     def select_set(self, system: SwitchedSystem, period: float, gain: float, k: int):
+        """Play the environment's rounds with the k controllers; the joint pinning of the last round."""
         from pin_env.envs.multi_pinning import parallel_env  # PettingZoo: the marl extra
 
         if int(k) != self.k:

@@ -261,6 +261,7 @@ class PinningBudgetEnv(PinningEnvBase):
         return self.actions.encode(node, 0)
 
     def step(self, action: object):
+        """Pin the action's node (one pick of the budget); Gymnasium's ``step``."""
         self._check_running()
         node, _ = self.actions.decode(action)
         e = self._entry

@@ -100,6 +100,7 @@ class GraphPolicyAgent:
 
     @classmethod
     def load(cls, path: str | Path, rotations: int | None = None, name: str = "policy") -> GraphPolicyAgent:
+        """Load a saved network (:func:`load_model`) as an agent."""
         net, meta = load_model(path)
         return cls(
             net,

@@ -60,6 +60,7 @@ class NetConfig:
     marker_gain_from_head: bool = False
 
     def to_dict(self) -> dict:
+        """Return the configuration as a plain dict (saved with the weights)."""
         return asdict(self)
 
 
@@ -140,6 +141,7 @@ class SwitchingGraphNet(nn.Module):
 
     # --- forward -------------------------------------------------------------------------------
     def forward(self, t: dict[str, th.Tensor]) -> tuple[th.Tensor, th.Tensor]:
+        """Return the scores and the per-scenario summary of a batch (torch's ``forward``)."""
         cfg = self.config
         a_in, a_out, node, step, glob, gain, tau = self._features(t)
         B, P, M, _ = a_in.shape

@@ -153,21 +153,25 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
         return self.value_head(feats).squeeze(-1)
 
     def forward(self, obs, deterministic: bool = False):
+        """Sample actions; SB3's ``forward`` (actions, values, log-probabilities)."""
         logits, values = self._logits_values(obs)
         dist = self.action_dist.proba_distribution(action_logits=logits)
         actions = dist.get_actions(deterministic=deterministic)
         return actions, values[:, None], dist.log_prob(actions)
 
     def evaluate_actions(self, obs, actions):
+        """Return values, log-probabilities and entropies of ``actions``; SB3's ``evaluate_actions``."""
         logits, values = self._logits_values(obs)
         dist = self.action_dist.proba_distribution(action_logits=logits)
         return values[:, None], dist.log_prob(actions), dist.entropy()
 
     def get_distribution(self, obs):
+        """Return the action distribution; SB3's ``get_distribution``."""
         logits, _ = self._logits_values(obs)
         return self.action_dist.proba_distribution(action_logits=logits)
 
     def predict_values(self, obs):
+        """Return the value estimates; SB3's ``predict_values``."""
         return self._logits_values(obs)[1][:, None]
 
 

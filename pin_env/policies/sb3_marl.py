@@ -42,6 +42,7 @@ class SeededSB3VecEnvWrapper(SB3VecEnvWrapper):
         self._next_seed: int | None = None
 
     def get_attr(self, attr_name: str, indices=None) -> list:
+        """Answer ``get_attr("render_mode")`` (SB3's VecMonitor asks it); else SuperSuit's ``get_attr``."""
         # SB3's VecEnvWrapper (VecMonitor, VecNormalize) asks for render_mode through
         # get_attr, which SuperSuit forwards to a vector env without get_attr.
         if attr_name == "render_mode":
@@ -49,12 +50,14 @@ class SeededSB3VecEnvWrapper(SB3VecEnvWrapper):
         return super().get_attr(attr_name, indices)
 
     def seed(self, seed: int | None = None):
+        """Keep ``seed`` for the next ``reset`` (copy i gets seed + i); the seeds of every slot."""
         if seed is None:
             seed = int(np.random.default_rng().integers(np.iinfo(np.uint32).max))
         self._next_seed = int(seed)
         return [self._next_seed + i // self.num_controllers for i in range(self.num_envs)]
 
     def reset(self, seed: int | None = None, options: dict | None = None):
+        """Reset every copy, with the kept seed if there is one; the observations."""
         if seed is not None:
             self._next_seed = int(seed)
         seed, self._next_seed = self._next_seed, None
@@ -62,6 +65,7 @@ class SeededSB3VecEnvWrapper(SB3VecEnvWrapper):
         return observations
 
     def step_wait(self):
+        """Step; ``dones`` are terminated or truncated, and ``info["TimeLimit.truncated"]`` is set."""
         observations, rewards, terminations, truncations, infos = self.venv.step_wait()
         terminations = np.asarray(terminations, dtype=bool)
         truncations = np.asarray(truncations, dtype=bool)

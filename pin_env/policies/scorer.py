@@ -59,7 +59,7 @@ from torch import nn
 
 from pin_env.core.average import average_speeds_of
 from pin_env.core.system import SwitchedSystem, laplacian_from_adjacency
-from pin_env.envs.layout import BUDGET_EXTRAS, ROUNDS_EXTRAS, Extras, FeatureLayout, ObservationLayout
+from pin_env.envs.layout import BUDGET_EXTRAS, NO_EXTRAS, ROUNDS_EXTRAS, FeatureLayout, ObservationLayout
 from pin_env.scenarios.generate import SpecLimits
 
 __all__ = ["NodeScorer", "NodeScoringPolicy", "ObsSpec", "candidate_speeds", "observation_for"]
@@ -121,7 +121,7 @@ class ObsSpec:
             The spec, whose :attr:`features` equal ``layout.features``.
         """
         f = layout.features
-        if not f.spectral_features or f.extras not in (Extras(), BUDGET_EXTRAS, ROUNDS_EXTRAS):
+        if not f.spectral_features or f.extras not in (NO_EXTRAS, BUDGET_EXTRAS, ROUNDS_EXTRAS):
             raise ValueError(f"ObsSpec: no node-scoring policy reads the layout {f}")
         spec = cls(
             f.num_topologies,
@@ -136,7 +136,7 @@ class ObsSpec:
     @functools.cached_property
     def features(self) -> FeatureLayout:
         """The environment's entry order (:class:`~pin_env.envs.layout.FeatureLayout`)."""
-        extras = BUDGET_EXTRAS if self.budget else ROUNDS_EXTRAS if self.multi_round else Extras()
+        extras = BUDGET_EXTRAS if self.budget else ROUNDS_EXTRAS if self.multi_round else NO_EXTRAS
         return FeatureLayout(self.num_topologies, self.state_dim, self.num_gains, True, extras)
 
     @property
@@ -463,12 +463,15 @@ class NodeScorer(nn.Module):
         return s.reshape(s.shape[0], -1)
 
     def forward_actor(self, obs: th.Tensor) -> th.Tensor:
+        """Return the logits of a batch of observations (SB3's ``mlp_extractor`` interface)."""
         return self._logits(self.scores(obs))
 
     def forward_critic(self, obs: th.Tensor) -> th.Tensor:
+        """Return the value latent of a batch of observations (SB3's ``mlp_extractor`` interface)."""
         return self.critic(self._embed(obs)[2])
 
     def forward(self, obs: th.Tensor):
+        """Return the logits and the value latent of a batch of observations."""
         x, valid = self.features(obs)
         h, valid, ctx = self.embed_features(x, valid)
         return self._logits(self._head(h, ctx, x).masked_fill(~valid, _NEG)), self.critic(ctx)
@@ -585,7 +588,7 @@ def observation_for(
         N,
         tuple(float(g) for g in gains),
         spectral,
-        BUDGET_EXTRAS if budget else Extras(),
+        BUDGET_EXTRAS if budget else NO_EXTRAS,
     )
     parts = layout.static_parts(system, period)
     if budget:
