@@ -43,7 +43,6 @@ def _net(seed: int = 0) -> SwitchingGraphNet:
 def _ppo(tmp_path, controllers: int = 2, rounds: int = 2):
     from stable_baselines3 import PPO
 
-    from pin_env.envs import multi_pinning
     from pin_env.policies.sb3 import MultiControllerGraphPolicy
 
     save_model(tmp_path / "pre.pt", _net(1))
@@ -128,7 +127,6 @@ def test_multi_controller_policy_refuses_other_spaces(tmp_path):
     from stable_baselines3 import PPO
 
     import pin_env  # noqa: F401
-    from pin_env.envs import multi_pinning
     from pin_env.policies.sb3 import MultiControllerGraphPolicy
 
     env = gym.make(

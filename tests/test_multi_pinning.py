@@ -563,9 +563,9 @@ def test_make_sb3_vec_env_seeds_and_flags_truncation():
 @pytest.mark.slow
 def test_ppo_learns_through_supersuit_for_2000_steps(one_torch_thread):
     pytest.importorskip("supersuit")
-    from pin_env.policies.sb3_marl import make_sb3_vec_env
-
     from stable_baselines3 import PPO
+
+    from pin_env.policies.sb3_marl import make_sb3_vec_env
 
     kwargs = dict(
         n_steps=100,

@@ -274,8 +274,8 @@ def test_candidate_speeds_match_the_observation_and_the_core():
 
 
 def test_scoring_agent_works_at_any_size_and_agrees_with_the_env():
-    from pin_env.scenarios.generate import generate_scenario
     from agents.scorer import NodeScoringAgent
+    from pin_env.scenarios.generate import generate_scenario
 
     model, env = _scorer_model(scenario=TINY_SPEC, action_format="discrete", pool_size=4)
     agent = NodeScoringAgent(model)
@@ -289,8 +289,8 @@ def test_scoring_agent_works_at_any_size_and_agrees_with_the_env():
 
 
 def test_budget_scorer_never_repeats_a_node():
-    from pin_env.scenarios.generate import generate_scenario
     from agents.scorer import NodeScoringAgent
+    from pin_env.scenarios.generate import generate_scenario
 
     model, env = _scorer_model("pin_env/PinningBudget-v0", scenario=TINY_SPEC, k=3, pool_size=4)
     obs, _ = env.reset(seed=0)
@@ -332,9 +332,9 @@ def test_multi_controller_layout_and_candidate_speeds_match_the_env_and_the_core
 
 
 def test_train_multi_agent_through_supersuit_resume_and_play(tmp_path):
+    from agents.scorer import MultiControllerAgent
     from pin_env.scenarios.generate import generate_scenario
     from training.compare import compare_sets
-    from agents.scorer import MultiControllerAgent
     from training.train import main
 
     out = tmp_path / "marl"
@@ -403,8 +403,8 @@ def test_train_refuses_dqn_on_the_multi_agent_env(tmp_path, capsys):
 
 # --- shipped models ------------------------------------------------------------------------------------------
 def _check_shipped_multi_agent(model, info):
-    from pin_env.envs import multi_pinning
     from agents.scorer import MultiControllerAgent
+    from pin_env.envs import multi_pinning
 
     env = multi_pinning.parallel_env(**dict(info["env_kwargs"], pool_size=4))
     for seed in range(3):

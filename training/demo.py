@@ -35,9 +35,9 @@ def _evaluate_models(out: Path, count: int) -> None:
     training/compare.py (the harness scores single pins only)."""
     from agents import make_agent
     from agents.graph import GraphNetAgent
+    from agents.scorer import MultiControllerAgent, NodeScoringAgent
     from training.compare import HEURISTICS, SPEC, compare_sets, format_table, held_out, plot_results
     from training.evaluate import build_agents, evaluate_agents
-    from agents.scorer import MultiControllerAgent, NodeScoringAgent
     from training.report import write_report
     from training.train import MULTI_AGENT_ENVS
 

@@ -232,6 +232,13 @@ class PinningBudgetEnv(PinningEnvBase):
 
         The first observation of an episode on ``(system, period)`` (nothing pinned, k picks left);
         see :meth:`PinningEnvBase.observe`.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The system (at most ``max_nodes`` nodes, the layout's p and n).
+        period : float
+            T.
         """
         return self._mark(super().observe(system, period), [], 0)
 
@@ -243,6 +250,13 @@ class PinningBudgetEnv(PinningEnvBase):
 
         The one-node pinning (gain w) a first pick ``action`` means on a scenario with ``num_nodes``
         real nodes (``Pinning.none()`` for a padded node).
+
+        Parameters
+        ----------
+        action : int
+            A first pick.
+        num_nodes : int
+            N.
         """
         node, _ = self.actions.decode(action)
         N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
@@ -253,6 +267,13 @@ class PinningBudgetEnv(PinningEnvBase):
 
         The pick of the one node of ``pinning`` (its gain must be the environment's w), a 0-d int64
         array; the inverse of :meth:`pinning_of`.
+
+        Parameters
+        ----------
+        pinning : Pinning
+            One real node, at the environment's gain w.
+        num_nodes : int
+            N.
         """
         N = check_int(num_nodes, "num_nodes", 1, self.max_nodes)
         node, gain = single_real_pin(pinning, N)

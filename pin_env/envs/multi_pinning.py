@@ -617,7 +617,13 @@ class MultiPinningEnv(ParallelEnv):
         return codec.sampler_mask(codec.mask(self._entry.node_mask))
 
     def action_masks(self, agent: str) -> np.ndarray:
-        """Return the valid actions of ``agent`` as a bool array: per flat action, or node mask then gain mask."""
+        """Return the valid actions of ``agent`` as a bool array: per flat action, or node mask then gain mask.
+
+        Parameters
+        ----------
+        agent : str
+            A controller, e.g. ``"controller_0"``.
+        """
         if agent not in self._agent_index:
             raise ValidationError("agent", short_repr(agent), f"one of {self.possible_agents}")
         if self._entry is None:
@@ -643,17 +649,41 @@ class MultiPinningEnv(ParallelEnv):
 
 # --- factories (PettingZoo's module layout) ----------------------------------------------------------------
 def parallel_env(scenario: object = None, **kwargs: Any) -> MultiPinningEnv:
-    """Return the ParallelEnv: ``MultiPinningEnv(scenario, **kwargs)``."""
+    """Return the ParallelEnv: ``MultiPinningEnv(scenario, **kwargs)``.
+
+    Parameters
+    ----------
+    scenario : str or dict, optional
+        A packaged name, a file path, a scenario dict, or a generator spec.
+    **kwargs
+        The other arguments of :class:`MultiPinningEnv`.
+    """
     return MultiPinningEnv(scenario, **kwargs)
 
 
 def raw_env(scenario: object = None, **kwargs: Any):
-    """Return the AEC form: PettingZoo's ``parallel_to_aec(parallel_env(...))`` (controllers act in agent order)."""
+    """Return the AEC form: PettingZoo's ``parallel_to_aec(parallel_env(...))`` (controllers act in agent order).
+
+    Parameters
+    ----------
+    scenario : str or dict, optional
+        As :func:`parallel_env`.
+    **kwargs
+        As :func:`parallel_env`.
+    """
     return parallel_to_aec(parallel_env(scenario, **kwargs))
 
 
 def env(scenario: object = None, **kwargs: Any):
-    """Return the AEC form with PettingZoo's ``AssertOutOfBoundsWrapper`` and ``OrderEnforcingWrapper``."""
+    """Return the AEC form with PettingZoo's ``AssertOutOfBoundsWrapper`` and ``OrderEnforcingWrapper``.
+
+    Parameters
+    ----------
+    scenario : str or dict, optional
+        As :func:`parallel_env`.
+    **kwargs
+        As :func:`parallel_env`.
+    """
     aec = raw_env(scenario, **kwargs)
     aec = wrappers.AssertOutOfBoundsWrapper(aec)
     return wrappers.OrderEnforcingWrapper(aec)

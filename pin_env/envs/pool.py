@@ -179,7 +179,7 @@ class ScenarioSource:
 class PreparedScenario:
     """A scenario with everything its episodes need, computed once (a pool entry).
 
-    Attributes
+    Parameters
     ----------
     system : SwitchedSystem
         The scenario's system.

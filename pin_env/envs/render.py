@@ -22,7 +22,7 @@ RENDER_MODES = ("ansi", "rgb_array")
 class Pins:
     """What is pinned after a step, for rendering.
 
-    Attributes
+    Parameters
     ----------
     nodes : list of int
         The pinned nodes.

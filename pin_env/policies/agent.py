@@ -31,7 +31,17 @@ FORMAT = "pin_env.switching-graph-net/1"
 
 
 def save_model(path: str | Path, net: SwitchingGraphNet, meta: dict | None = None) -> None:
-    """Write ``net`` (config, weights) and ``meta`` to ``path`` atomically."""
+    """Write ``net`` (config, weights) and ``meta`` to ``path`` atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        Where to write the model.pt.
+    net : SwitchingGraphNet
+        The network.
+    meta : dict, optional
+        Metadata saved with it (training set, seed, ...).
+    """
     import os
     import tempfile
 
@@ -55,7 +65,13 @@ def save_model(path: str | Path, net: SwitchingGraphNet, meta: dict | None = Non
 
 
 def load_model(path: str | Path) -> tuple[SwitchingGraphNet, dict]:
-    """(network, meta) of a model file; a ``ValidationError`` naming the file if it is not one."""
+    """(network, meta) of a model file; a ``ValidationError`` naming the file if it is not one.
+
+    Parameters
+    ----------
+    path : str or Path
+        A model.pt of :func:`save_model`.
+    """
     path = Path(path)
     if not path.is_file():
         raise ValidationError("model", str(path), "an existing model.pt file of a switching-graph network")
@@ -113,12 +129,34 @@ class GraphPolicyAgent:
     def candidate_scores(
         self, system: SwitchedSystem, period: float, gains: Sequence[float], pinned: np.ndarray | None = None
     ) -> np.ndarray:
-        """Scores (N, G), larger is better; ``pinned``: gains already on the nodes."""
+        """Scores (N, G), larger is better; ``pinned``: gains already on the nodes.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The system.
+        period : float
+            T.
+        gains : sequence of float
+            The gain grid.
+        pinned : sequence of float, optional
+            Gains already on the nodes (length N).
+        """
         batch = batch_from_systems([system], [period], [gains], None if pinned is None else [pinned])
         return predict_scores(self.net, batch, self.rotations)[0, : system.num_nodes, : len(gains)]
 
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
-        """Return the best (node, gain) by the network (ties: lowest node, then lowest gain index)."""
+        """Return the best (node, gain) by the network (ties: lowest node, then lowest gain index).
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The system.
+        period : float
+            T.
+        gains : sequence of float
+            The gain grid.
+        """
         s = self.candidate_scores(system, period, gains)
         i, g = np.unravel_index(int(np.argmax(s)), s.shape)
         return Pinning.single(int(i), float(gains[g]))
@@ -140,6 +178,19 @@ class GraphPolicyAgent:
         :class:`~pin_env.policies.sb3.MultiControllerGraphPolicy`, deterministic), and every round's
         (node, gain index) per controller. Nodes pinned twice would add their gains (never happens: the
         rule masks the others' nodes).
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The system.
+        period : float
+            T.
+        gains : sequence of float
+            The gain grid.
+        k : int
+            The number of controllers.
+        rounds : int
+            The environment's rounds.
         """
         self.net.eval()
         t = to_tensors(batch_from_systems([system], [period], [gains]))
@@ -168,6 +219,17 @@ class GraphPolicyAgent:
 
         K nodes at gain ``gain``: the k controllers' joint pinning if this is a multi-controller model
         (``controllers == k``), else greedily: each pick scored with the earlier picks pinned.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The system.
+        period : float
+            T.
+        gain : float
+            The gain of every pinned node.
+        k : int
+            The number of nodes.
         """
         if self.controllers:
             if k != self.controllers:
@@ -184,7 +246,13 @@ class GraphPolicyAgent:
         return Pinning(tuple(nodes), (float(gain),) * len(nodes))
 
     def reset(self, seed: int | None = None) -> None:
-        """Deterministic: nothing to reset."""
+        """Deterministic: nothing to reset.
+
+        Parameters
+        ----------
+        seed : int, optional
+            Ignored: the agent is deterministic.
+        """
 
     def __repr__(self) -> str:
         extra = f", controllers={self.controllers}, rounds={self.rounds}" if self.controllers else ""

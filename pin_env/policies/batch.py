@@ -48,6 +48,13 @@ def mode_features(A: np.ndarray, coupling: np.ndarray) -> np.ndarray:
     ``[max Re λ(A), min Re λ(A), max |Im λ(A)|, min Re λ(Λ), max Re λ(Λ), mean Re λ(Λ), max |Im λ(Λ)|,
     min Re λ(Λ) · max(0, −1)]``: the last is nonzero only when Λ has an eigenvalue of negative real
     part (then a larger gain can slow synchronisation).
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        The node dynamics.
+    coupling : ndarray, shape (n, n)
+        The inner coupling Λ.
     """
     a = np.linalg.eigvals(np.asarray(A, dtype=float))
     c = np.linalg.eigvals(np.asarray(coupling, dtype=float))
@@ -73,6 +80,17 @@ def scenario_record(
 
     A compact record of one scenario (edges as (topology, i, j, weight) rows) and its speed table
     (a record may also hold ``"pinned"``: the gains already on the nodes, shape (N,)).
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    period : float
+        T.
+    gains : sequence of float
+        The gain grid.
+    speeds : ndarray, shape (N, G)
+        The exact b of every (node, gain).
     """
     adj = system.adjacency
     k, i, j = np.nonzero(adj)
@@ -93,7 +111,33 @@ def scenario_record(
 
 @dataclass
 class ScenarioBatch:
-    """B scenarios padded to M nodes, P topologies, G gains (see the module docstring)."""
+    """B scenarios padded to M nodes, P topologies, G gains (see the module docstring).
+
+    Parameters
+    ----------
+    adjacency : ndarray, shape (B, P, M, M)
+        Weighted adjacency of every topology, in switching order.
+    node_mask : ndarray of bool, shape (B, M)
+        The real nodes.
+    topology_mask : ndarray of bool, shape (B, P)
+        The real topologies.
+    dwell : ndarray, shape (B, P)
+        Dwell fractions f_k.
+    period : ndarray, shape (B,)
+        T.
+    r : ndarray, shape (B,)
+        The coupling strength.
+    modes : ndarray, shape (B, 8)
+        Eigenvalue summary of A and Λ (:func:`mode_features`).
+    gains : ndarray, shape (B, G)
+        The gain grid.
+    gain_mask : ndarray of bool, shape (B, G)
+        The real gains.
+    pinned : ndarray, shape (B, M)
+        Gains already on the nodes.
+    speeds : ndarray, shape (B, M, G)
+        Exact b of every candidate (NaN where unknown).
+    """
 
     adjacency: np.ndarray
     node_mask: np.ndarray
@@ -130,7 +174,17 @@ def _empty(B: int, M: int, P: int, G: int) -> ScenarioBatch:
 def batch_from_records(
     records: Sequence[dict], max_nodes: int | None = None, max_topologies: int | None = None
 ) -> ScenarioBatch:
-    """Pad :func:`scenario_record` records into one batch."""
+    """Pad :func:`scenario_record` records into one batch.
+
+    Parameters
+    ----------
+    records : sequence of dict
+        Records of :func:`scenario_record`.
+    max_nodes : int, optional
+        Pad to this many nodes (default the largest N).
+    max_topologies : int, optional
+        Pad to this many topologies (default the largest p).
+    """
     B = len(records)
     M = max(int(r["num_nodes"]) for r in records) if max_nodes is None else max_nodes
     P = max(int(r["num_topologies"]) for r in records) if max_topologies is None else max_topologies
@@ -161,7 +215,19 @@ def batch_from_systems(
     gains: Sequence[Sequence[float]],
     pinned: Sequence[np.ndarray] | None = None,
 ) -> ScenarioBatch:
-    """Return a batch of systems (``pinned[b]``: gains already on the nodes of system b, or None)."""
+    """Return a batch of systems (``pinned[b]``: gains already on the nodes of system b, or None).
+
+    Parameters
+    ----------
+    systems : sequence of SwitchedSystem
+        The systems.
+    periods : sequence of float
+        Their T.
+    gains : sequence of float
+        The gain grid (shared).
+    pinned : sequence of array, optional
+        Gains already on the nodes of each system.
+    """
     batch = batch_from_records([scenario_record(s, T, g) for s, T, g in zip(systems, periods, gains, strict=True)])
     if pinned is not None:
         for b, w in enumerate(pinned):

@@ -50,6 +50,17 @@ def greedy_chain(score: Scorer, t: dict[str, th.Tensor], base: th.Tensor, steps:
 
     Scores (B, M, G) of ``steps`` greedy picks: step i given ``base`` (B, M) plus picks 0 … i−1 pinned
     (each pick: the best-scored candidate not pinned yet; its gain joins ``pinned``).
+
+    Parameters
+    ----------
+    score : callable
+        ``score(t, pinned)``: scores (B, M, G) with the gains ``pinned`` (B, M) on the nodes.
+    t : dict of Tensor
+        The network's inputs.
+    base : Tensor, shape (B, M)
+        Gains pinned before the first pick.
+    steps : int
+        The number of picks.
     """
     pinned = base.clone()
     out = []

@@ -44,7 +44,28 @@ _BIG = 1e6
 
 @dataclass(frozen=True)
 class NetConfig:
-    """Sizes of :class:`SwitchingGraphNet`."""
+    """Sizes of :class:`SwitchingGraphNet`.
+
+    Parameters
+    ----------
+    hidden : int
+        Width of the node stage.
+    candidate_hidden : int
+        Width of the candidate stage.
+    rounds : int
+        Message-passing rounds of the node stage.
+    candidate_rounds : int
+        Rounds of the candidate stage.
+    max_candidates : int
+        Most candidates in the candidate stage.
+    candidate_gains : bool
+        Candidates are (node, gain) pairs (True) or nodes, the gain entering at the readout (False, G× cheaper).
+    train_candidates : int
+        Candidates in the candidate stage while training (0: all; else the best by the node-stage head).
+    marker_gain_from_head : bool
+        With node candidates: the marker carries each node's best gain by the node-stage head (True) or
+        the grid's largest gain (False).
+    """
 
     hidden: int = 32
     candidate_hidden: int = 16
@@ -65,12 +86,26 @@ class NetConfig:
 
 
 def to_tensors(batch: ScenarioBatch) -> dict[str, th.Tensor]:
-    """Return the batch's arrays as float32 / bool tensors."""
+    """Return the batch's arrays as float32 / bool tensors.
+
+    Parameters
+    ----------
+    batch : ScenarioBatch
+        A padded batch.
+    """
     return {k: th.as_tensor(np.ascontiguousarray(v)) for k, v in vars(batch).items()}
 
 
 def rotate_topologies(t: dict[str, th.Tensor], shift: int) -> dict[str, th.Tensor]:
-    """Return the same scenarios with the topology order rotated by ``shift`` (each within its own p)."""
+    """Return the same scenarios with the topology order rotated by ``shift`` (each within its own p).
+
+    Parameters
+    ----------
+    t : dict of Tensor
+        The network's inputs.
+    shift : int
+        Rotate the switching order by this many topologies.
+    """
     mask = t["topology_mask"]
     B, P = mask.shape
     p = mask.sum(1, keepdim=True).clamp(min=1)
@@ -87,7 +122,13 @@ def _mlp(i: int, h: int, o: int) -> nn.Sequential:
 
 
 class SwitchingGraphNet(nn.Module):
-    """See the module docstring. ``forward(t)`` → (ŝ (B, M, G), ŝ⁰ (B, M, G))."""
+    """See the module docstring. ``forward(t)`` → (ŝ (B, M, G), ŝ⁰ (B, M, G)).
+
+    Parameters
+    ----------
+    config : NetConfig, optional
+        The sizes (default :class:`NetConfig()`).
+    """
 
     NODE_FEATURES = 6
     STEP_FEATURES = 4
@@ -238,7 +279,15 @@ class SwitchingGraphNet(nn.Module):
 
 
 def standardise(speeds: th.Tensor, valid: th.Tensor) -> th.Tensor:
-    """(b − mean) / std over each scenario's valid candidates (0 where invalid)."""
+    """(b − mean) / std over each scenario's valid candidates (0 where invalid).
+
+    Parameters
+    ----------
+    speeds : Tensor, shape (B, M, G)
+        Exact b of every candidate.
+    valid : Tensor of bool, shape (B, M, G)
+        The real candidates.
+    """
     x = th.where(valid, speeds, th.zeros_like(speeds))
     n = valid.flatten(1).sum(1).clamp(min=1).float()
     mean = x.flatten(1).sum(1) / n
@@ -252,6 +301,17 @@ def listwise_loss(pred: th.Tensor, speeds: th.Tensor, valid: th.Tensor, temperat
 
     Cross-entropy between softmax(−target/τ) and softmax(−pred/τ) over each scenario's candidates,
     plus the mean squared error of pred against the standardised speeds (the target).
+
+    Parameters
+    ----------
+    pred : Tensor, shape (B, M, G)
+        Predicted standardised b.
+    speeds : Tensor, shape (B, M, G)
+        Exact b.
+    valid : Tensor of bool, shape (B, M, G)
+        The real candidates.
+    temperature : float
+        τ of the softmaxes.
     """
     target = standardise(speeds, valid)
     neg = th.finfo(pred.dtype).min / 4
@@ -268,6 +328,15 @@ def predict_scores(net: SwitchingGraphNet, batch: ScenarioBatch, rotations: int 
 
     Scores (B, M, G), larger is better (−ŝ averaged over ``rotations`` cyclic rotations of the
     topology order); −inf on padding.
+
+    Parameters
+    ----------
+    net : SwitchingGraphNet
+        The network.
+    batch : ScenarioBatch
+        The scenarios.
+    rotations : int
+        Average over this many cyclic rotations of the topology order.
     """
     net.eval()
     t = to_tensors(batch)

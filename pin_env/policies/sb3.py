@@ -51,6 +51,13 @@ def tensors_from_observation(obs: dict[str, th.Tensor], budget: bool = False) ->
 
     The network's inputs from a batch of dict observations (see ``ObservationLayout``): ln T and r
     are ``globals[:, 1]`` and ``globals[:, 2]``; in the budget env the last node column marks the picks.
+
+    Parameters
+    ----------
+    obs : dict of Tensor
+        A batch of ``observation_format="dict"`` observations.
+    budget : bool
+        The observations are ``PinningBudget-v0``'s.
     """
     gains = obs["gains"]
     pinned = th.zeros_like(obs["node_mask"])
@@ -71,7 +78,27 @@ def tensors_from_observation(obs: dict[str, th.Tensor], budget: bool = False) ->
 
 
 class GraphActorCriticPolicy(ActorCriticPolicy):
-    """See the module docstring. ``net_config``: :class:`NetConfig` fields (ignored with ``pretrained``)."""
+    """See the module docstring. ``net_config``: :class:`NetConfig` fields (ignored with ``pretrained``).
+
+    Parameters
+    ----------
+    observation_space : gymnasium.spaces.Dict
+        The environment's dict observation space.
+    action_space : gymnasium.spaces.Discrete
+        Its action space.
+    lr_schedule : callable
+        SB3's learning-rate schedule.
+    net_config : dict or NetConfig, optional
+        The network's sizes.
+    pretrained : str, optional
+        A model.pt whose weights initialise the network.
+    temperature : float
+        Logits are −ŝ / temperature.
+    budget : bool
+        The budget environment's observations.
+    **kwargs
+        SB3's ``ActorCriticPolicy`` arguments.
+    """
 
     def __init__(
         self,
@@ -191,6 +218,21 @@ class MultiControllerGraphPolicy(GraphActorCriticPolicy):
 
         PPO(MultiControllerGraphPolicy, venv, policy_kwargs={"pretrained": "gnn-budget-k2/model.pt",
                                                              "controllers": 2, "rounds": 2})
+
+    Parameters
+    ----------
+    observation_space : gymnasium.spaces.Dict
+        The multi-controller env's dict observation space.
+    action_space : gymnasium.spaces.Discrete
+        A controller's action space.
+    lr_schedule : callable
+        SB3's learning-rate schedule.
+    controllers : int
+        k.
+    rounds : int
+        The environment's rounds.
+    **kwargs
+        The arguments of :class:`GraphActorCriticPolicy`.
     """
 
     def __init__(self, observation_space, action_space, lr_schedule, controllers: int = 2, rounds: int = 1, **kwargs):
@@ -237,6 +279,15 @@ def pins_from_observation(obs: dict[str, th.Tensor], controllers: int, rounds: i
     (own (B, M), others (B, M), rounds done (B,)) from a multi_pinning-v0 dict observation: the node
     columns ``pinned_gain`` (total gain / (k · max gain)) and ``own_gain`` (own gain / max gain), the global
     ``rounds_left`` ((R − done) / R); all zero with ``rounds == 1``.
+
+    Parameters
+    ----------
+    obs : dict of Tensor
+        A batch of multi_pinning-v0 dict observations.
+    controllers : int
+        k.
+    rounds : int
+        R.
     """
     nodes = obs["nodes"]
     B, M = nodes.shape[:2]

@@ -34,6 +34,13 @@ class SeededSB3VecEnvWrapper(SB3VecEnvWrapper):
       ``MarkovVectorEnv`` sets) on truncation.
     * ``get_attr("render_mode")`` answers (SuperSuit's raises AttributeError, and SB3's
       ``VecMonitor`` then warns).
+
+    Parameters
+    ----------
+    venv : gymnasium vector env
+        SuperSuit's concatenated vector env.
+    num_controllers : int
+        k: the slots of one copy of the parallel env.
     """
 
     def __init__(self, venv, num_controllers: int = 1):

@@ -248,6 +248,13 @@ def candidate_speeds(row: np.ndarray, spec: ObsSpec) -> np.ndarray:
     ``Pinning-v0`` S is empty and this is the observation's ``avg_speed``), ``out[1 + k, i, g]`` the
     same for topology k alone. Entries of padded or pinned nodes are those of S itself. Computed by the core
     (:func:`pin_env.core.average.average_speeds_of`).
+
+    Parameters
+    ----------
+    row : ndarray
+        One flat observation.
+    spec : ObsSpec
+        Its layout.
     """
     glob, nodes, adjacency = spec.split(np.asarray(row, dtype=np.float64)[None])
     glob, nodes, adjacency = glob[0], nodes[0], adjacency[0]
@@ -324,6 +331,17 @@ class NodeScorer(nn.Module):
 
     Used as the policy's ``mlp_extractor``: ``forward_actor`` returns the logits,
     ``forward_critic`` the value latent. :meth:`scores` works for any number of nodes.
+
+    Parameters
+    ----------
+    spec : ObsSpec
+        The observation layout.
+    action_mode : {"flat", "multi"}
+        One logit per (node, gain), or node logits then gain logits.
+    hidden : int
+        Width of the shared MLPs.
+    topology_features : bool
+        Include the per-topology average speeds.
     """
 
     def __init__(self, spec: ObsSpec, action_mode: str, hidden: int = 64, topology_features: bool = True):
@@ -348,7 +366,13 @@ class NodeScorer(nn.Module):
 
     # features ---------------------------------------------------------------------------------
     def features(self, obs: th.Tensor):
-        """(x (B, M, G, D), valid (B, M, G), context-free globals) for a batch of flat observations."""
+        """(x (B, M, G, D), valid (B, M, G), context-free globals) for a batch of flat observations.
+
+        Parameters
+        ----------
+        obs : Tensor, shape (B, size)
+            Flat observations.
+        """
         spec = self.spec
         G = spec.num_gains
         cs = spec.features.column_slices
@@ -427,7 +451,15 @@ class NodeScorer(nn.Module):
         return self.embed_features(*self.features(obs))
 
     def embed_features(self, x: th.Tensor, valid: th.Tensor):
-        """(per-candidate embeddings (B, M, G, H), valid, pooled context (B, 2H)) from :meth:`features`."""
+        """(per-candidate embeddings (B, M, G, H), valid, pooled context (B, 2H)) from :meth:`features`.
+
+        Parameters
+        ----------
+        x : Tensor, shape (B, M, G, D)
+            Candidate features (:meth:`features`).
+        valid : Tensor of bool, shape (B, M, G)
+            The valid candidates.
+        """
         h = self.embed(x)  # (B, M, G, H)
         v = valid[..., None].to(h.dtype)
         count = v.sum(dim=(1, 2)).clamp(min=1)
@@ -436,11 +468,25 @@ class NodeScorer(nn.Module):
         return h, valid, th.cat([mean, mx], dim=-1)
 
     def scores(self, obs: th.Tensor) -> th.Tensor:
-        """Logits of every (node, gain), shape (B, M, G); invalid candidates get −1e8."""
+        """Logits of every (node, gain), shape (B, M, G); invalid candidates get −1e8.
+
+        Parameters
+        ----------
+        obs : Tensor, shape (B, size)
+            Flat observations.
+        """
         return self.scores_from_features(*self.features(obs))
 
     def scores_from_features(self, x: th.Tensor, valid: th.Tensor) -> th.Tensor:
-        """:meth:`scores` from precomputed :meth:`features` (they have no weights: compute them once)."""
+        """:meth:`scores` from precomputed :meth:`features` (they have no weights: compute them once).
+
+        Parameters
+        ----------
+        x : Tensor, shape (B, M, G, D)
+            Candidate features (:meth:`features`).
+        valid : Tensor of bool, shape (B, M, G)
+            The valid candidates.
+        """
         h, valid, ctx = self.embed_features(x, valid)
         return self._head(h, ctx, x).masked_fill(~valid, _NEG)
 
@@ -463,11 +509,23 @@ class NodeScorer(nn.Module):
         return s.reshape(s.shape[0], -1)
 
     def forward_actor(self, obs: th.Tensor) -> th.Tensor:
-        """Return the logits of a batch of observations (SB3's ``mlp_extractor`` interface)."""
+        """Return the logits of a batch of observations (SB3's ``mlp_extractor`` interface).
+
+        Parameters
+        ----------
+        obs : Tensor, shape (B, size)
+            Flat observations.
+        """
         return self._logits(self.scores(obs))
 
     def forward_critic(self, obs: th.Tensor) -> th.Tensor:
-        """Return the value latent of a batch of observations (SB3's ``mlp_extractor`` interface)."""
+        """Return the value latent of a batch of observations (SB3's ``mlp_extractor`` interface).
+
+        Parameters
+        ----------
+        obs : Tensor, shape (B, size)
+            Flat observations.
+        """
         return self.critic(self._embed(obs)[2])
 
     def forward(self, obs: th.Tensor):
@@ -480,8 +538,14 @@ class NodeScorer(nn.Module):
 class NodeScoringPolicy(ActorCriticPolicy):
     """SB3 actor-critic policy whose actor is a :class:`NodeScorer` (see the module docstring).
 
-    Parameters (``policy_kwargs``)
-    ------------------------------
+    Parameters
+    ----------
+    observation_space : gymnasium.spaces.Box
+        The environment's flat observation space (its size gives M).
+    action_space : gymnasium.spaces.Discrete or gymnasium.spaces.MultiDiscrete
+        ``Discrete(M · G)`` or ``MultiDiscrete([M, G])``.
+    lr_schedule : callable
+        SB3's learning-rate schedule.
     num_topologies, state_dim, num_gains : int
         p, n and G of the environment's layout (G = 1 in the budget env).
     budget : bool
@@ -495,6 +559,8 @@ class NodeScoringPolicy(ActorCriticPolicy):
         Width of the shared MLPs.
     topology_features : bool
         Include the per-topology average speeds (memoised core calls).
+    **kwargs
+        SB3's ``ActorCriticPolicy`` arguments (``policy_kwargs``: every argument above after ``lr_schedule``).
     """
 
     def __init__(
@@ -570,6 +636,21 @@ def observation_for(
 
     The flat observation of ``Pinning-v0`` (or, with ``picks_left``, ``PinningBudget-v0``) for one
     scenario, padded to exactly N nodes (built by the environments' own layout).
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system.
+    period : float
+        T.
+    gains : sequence of float
+        The gain grid (the one gain w in the budget layout).
+    spectral : bool
+        Include the average-system speeds.
+    pinned : sequence of int
+        Nodes already pinned (budget layout).
+    picks_left : float, optional
+        (k − picks made) / k: the budget layout.
     """
     N = system.num_nodes
     limits = SpecLimits(
