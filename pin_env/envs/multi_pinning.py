@@ -234,8 +234,8 @@ class MultiPinningEnv(ParallelEnv):
     A scenario has C(N·G + k − 1, k) joint pinnings (465 for the default N = 10,
     G = 3, k = 2). With `precompute` (the default when there are at most
     `PRECOMPUTE_JOINT` = 512) all their speeds are computed in one batched core call
-    when the scenario enters the pool (~0.1 s for 465), and every later step is a
-    lookup; otherwise each joint pinning's b is computed (one core call, ~1 ms) the
+    when the scenario enters the pool (timings in docs/performance.md), and every later step is a
+    lookup; otherwise each joint pinning's b is computed (one core call) the
     first time an episode reaches it, and memoised with the scenario. The oracle
     (`reward="regret"`, `oracle_in_info=True`, `joint_oracle()`) needs the full
     enumeration; those options and `precompute=True` are refused beyond
