@@ -38,12 +38,13 @@ from pin_env.core.speed import sync_speeds
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.envs.layout import NO_EXTRAS, Extras, ObservationLayout
 from pin_env.envs.pool import DEFAULT_POOL_SIZE, DEFAULT_SCENARIO, PreparedScenario, ScenarioPool, ScenarioSource
-from pin_env.envs.render import RENDER_MODES, Pins, render_ansi, render_rgb
+from pin_env.envs.render import RENDER_MODES, Pins, render_frame
 from pin_env.errors import PinEnvError, UnknownArgumentError, ValidationError
 
 __all__ = [
     "MAX_ENV_NODES",
     "EnvOptions",
+    "EpisodeViews",
     "PinningEnvBase",
     "build_parts",
     "info_pinning",
@@ -386,7 +387,28 @@ def not_a_gymnasium_env(**kwargs: Any):
 
 
 # --- the base environment ------------------------------------------------------------------------
-class PinningEnvBase(gym.Env):
+class EpisodeViews:
+    """Read-only views of the current episode's scenario (``self._entry``), shared by every environment."""
+
+    _entry: PreparedScenario | None = None
+
+    @property
+    def entry(self) -> PreparedScenario | None:
+        """The current episode's prepared scenario (None before the first reset)."""
+        return self._entry
+
+    @property
+    def system(self) -> SwitchedSystem | None:
+        """The current episode's system (None before the first reset)."""
+        return None if self._entry is None else self._entry.system
+
+    @property
+    def period(self) -> float | None:
+        """The current episode's period T (None before the first reset)."""
+        return None if self._entry is None else self._entry.period
+
+
+class PinningEnvBase(EpisodeViews, gym.Env):
     """Shared base of the Gymnasium pinning environments (see :class:`~pin_env.envs.pinning.PinningEnv`).
 
     Parameters
@@ -451,21 +473,6 @@ class PinningEnvBase(gym.Env):
     def pool(self) -> ScenarioPool:
         """The scenario pool (``len(pool)``: the generated scenarios prepared so far)."""
         return self._pool
-
-    @property
-    def entry(self) -> PreparedScenario | None:
-        """The current episode's prepared scenario (None before the first reset)."""
-        return self._entry
-
-    @property
-    def system(self) -> SwitchedSystem | None:
-        """The current episode's system (None before the first reset)."""
-        return None if self._entry is None else self._entry.system
-
-    @property
-    def period(self) -> float | None:
-        """The current episode's period T (None before the first reset)."""
-        return None if self._entry is None else self._entry.period
 
     # --- scenarios from outside: observations and masks for agents and evaluation -------------
     def check_fits(self, system: SwitchedSystem, period: float) -> float:
@@ -658,11 +665,5 @@ class PinningEnvBase(gym.Env):
 
     def render(self):
         """Render the episode: ``"ansi"`` a text table; ``"rgb_array"`` the p topologies, pinned nodes in red."""
-        if self.render_mode is None:
-            return None
-        if self._entry is None:
-            raise PinEnvError("render() called before reset()")
-        if self.render_mode == "ansi":
-            title = f"{type(self).__name__}: {self._source.name or 'scenario'}"
-            return render_ansi(title, self._entry, self._last, self._render_lines())
-        return render_rgb(self._entry, self._last)
+        title = f"{type(self).__name__}: {self._source.name or 'scenario'}"
+        return render_frame(self.render_mode, title, self._entry, self._last, self._render_lines)

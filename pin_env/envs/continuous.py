@@ -188,9 +188,9 @@ class PinningContinuousEnv(PinningEnvBase):
         Parameters
         ----------
         action : array_like of float, shape (2,)
-            An action in [-1, 1]².
+            A point of the action box.
         num_nodes : int
-            N.
+            The scenario's number of real nodes N (the node bins cover them).
 
         Returns
         -------

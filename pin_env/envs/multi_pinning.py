@@ -66,10 +66,17 @@ from pin_env.core.ranking import argmin_lowest_index
 from pin_env.core.speed import sync_speeds
 from pin_env.core.system import SwitchedSystem
 from pin_env.envs.actions import GridActions
-from pin_env.envs.common import EnvOptions, build_parts, one_blas_thread, prepare_scenario, suggest_arguments
+from pin_env.envs.common import (
+    EnvOptions,
+    EpisodeViews,
+    build_parts,
+    one_blas_thread,
+    prepare_scenario,
+    suggest_arguments,
+)
 from pin_env.envs.layout import NO_EXTRAS, ROUNDS_EXTRAS
 from pin_env.envs.pool import PreparedScenario, ScenarioPool
-from pin_env.envs.render import RENDER_MODES, Pins, render_ansi, render_rgb
+from pin_env.envs.render import RENDER_MODES, Pins, render_frame
 from pin_env.errors import PinEnvError, ValidationError
 
 __all__ = [
@@ -122,7 +129,7 @@ def _check_enumerable(options: EnvOptions, precompute: bool | None, count: int, 
     )
 
 
-class MultiPinningEnv(ParallelEnv):
+class MultiPinningEnv(EpisodeViews, ParallelEnv):
     """k controllers pin nodes of one switched system at once and share the reward −b (PettingZoo).
 
     ## Description
@@ -355,21 +362,6 @@ class MultiPinningEnv(ParallelEnv):
         return self.layout.names() + [f"agent_id[{j}]" for j in range(self.num_controllers)]
 
     # --- read-only views ---------------------------------------------------------------------------
-    @property
-    def entry(self) -> PreparedScenario | None:
-        """The current episode's prepared scenario (None before the first reset)."""
-        return self._entry
-
-    @property
-    def system(self) -> SwitchedSystem | None:
-        """The current episode's system (None before the first reset)."""
-        return None if self._entry is None else self._entry.system
-
-    @property
-    def period(self) -> float | None:
-        """The current episode's period T (None before the first reset)."""
-        return None if self._entry is None else self._entry.period
-
     @property
     def np_random(self) -> np.random.Generator:
         """The environment's RNG (``gymnasium.utils.seeding.np_random``; seeded by ``reset(seed=...)``)."""
@@ -633,14 +625,8 @@ class MultiPinningEnv(ParallelEnv):
     # --- rendering and closing ----------------------------------------------------------------------------
     def render(self):
         """``"ansi"``: a text table with every controller's pin; ``"rgb_array"``: the topologies, pins in red."""
-        if self.render_mode is None:
-            return None
-        if self._entry is None:
-            raise PinEnvError("render() called before reset()")
-        if self.render_mode == "ansi":
-            title = f"{type(self).__name__}: {self._source.name or 'scenario'}"
-            return render_ansi(title, self._entry, self._rendered, self._lines)
-        return render_rgb(self._entry, self._rendered)
+        title = f"{type(self).__name__}: {self._source.name or 'scenario'}"
+        return render_frame(self.render_mode, title, self._entry, self._rendered, lambda: self._lines)
 
     def close(self) -> None:
         """Drop the scenario pool."""

@@ -6,13 +6,15 @@ first image (they are needed only for ``render_mode="rgb_array"``).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from pin_env.envs.pool import PreparedScenario
+from pin_env.errors import PinEnvError
 
-__all__ = ["RENDER_MODES", "Pins", "render_ansi", "render_rgb"]
+__all__ = ["RENDER_MODES", "Pins", "render_ansi", "render_frame", "render_rgb"]
 
 #: The render modes of every pinning environment.
 RENDER_MODES = ("ansi", "rgb_array")
@@ -124,3 +126,39 @@ def render_rgb(entry: PreparedScenario, pins: Pins | None) -> np.ndarray:
     fig.subplots_adjust(left=0.02, right=0.98, bottom=0.02, top=0.8, wspace=0.1)
     fig.canvas.draw()
     return np.asarray(fig.canvas.buffer_rgba())[:, :, :3].copy()
+
+
+def render_frame(
+    render_mode: str | None,
+    title: str,
+    entry: PreparedScenario | None,
+    pins: Pins | None,
+    lines: Callable[[], list[str]],
+) -> str | np.ndarray | None:
+    """Render an environment's current episode in its render mode (its ``render()``).
+
+    Parameters
+    ----------
+    render_mode : {None, "ansi", "rgb_array"}
+        The environment's render mode.
+    title : str
+        The text table's header (:func:`render_ansi`).
+    entry : PreparedScenario or None
+        The episode's scenario (None before the first reset: an error).
+    pins : Pins or None
+        What is pinned.
+    lines : callable
+        ``lines()``: the environment's own text lines (called for ``"ansi"`` only).
+
+    Returns
+    -------
+    str or ndarray or None
+        The text, the image, or None without a render mode.
+    """
+    if render_mode is None:
+        return None
+    if entry is None:
+        raise PinEnvError("render() called before reset()")
+    if render_mode == "ansi":
+        return render_ansi(title, entry, pins, lines())
+    return render_rgb(entry, pins)

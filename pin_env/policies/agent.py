@@ -133,12 +133,10 @@ class GraphPolicyAgent:
 
         Parameters
         ----------
-        system : SwitchedSystem
-            The system.
-        period : float
-            T.
+        system, period : SwitchedSystem, float
+            The scenario to score (any N and p) and its switching period T.
         gains : sequence of float
-            The gain grid.
+            The candidate gains.
         pinned : sequence of float, optional
             Gains already on the nodes (length N).
         """
@@ -151,11 +149,11 @@ class GraphPolicyAgent:
         Parameters
         ----------
         system : SwitchedSystem
-            The system.
+            The system to pin (any N).
         period : float
-            T.
+            Its period T.
         gains : sequence of float
-            The gain grid.
+            The gains to choose from.
         """
         s = self.candidate_scores(system, period, gains)
         i, g = np.unravel_index(int(np.argmax(s)), s.shape)
@@ -181,12 +179,10 @@ class GraphPolicyAgent:
 
         Parameters
         ----------
-        system : SwitchedSystem
-            The system.
-        period : float
-            T.
+        system, period : SwitchedSystem, float
+            The scenario the controllers act on.
         gains : sequence of float
-            The gain grid.
+            Their shared gain grid.
         k : int
             The number of controllers.
         rounds : int

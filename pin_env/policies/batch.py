@@ -84,11 +84,11 @@ def scenario_record(
     Parameters
     ----------
     system : SwitchedSystem
-        The system.
+        The scenario's system.
     period : float
-        T.
+        Its period.
     gains : sequence of float
-        The gain grid.
+        The gains of the speed table's columns.
     speeds : ndarray, shape (N, G)
         The exact b of every (node, gain).
     """

@@ -64,7 +64,7 @@ class NetConfig:
         Candidates in the candidate stage while training (0: all; else the best by the node-stage head).
     marker_gain_from_head : bool
         With node candidates: the marker carries each node's best gain by the node-stage head (True) or
-        the grid's largest gain (False).
+        the grid's largest gain (False); True matters where a smaller gain can be faster (Λ with Re λ < 0).
     """
 
     hidden: int = 32
@@ -72,12 +72,8 @@ class NetConfig:
     rounds: int = 2
     candidate_rounds: int = 1
     max_candidates: int = 64
-    #: candidates are (node, gain) pairs (True) or nodes, the gain entering at the readout (False, G× cheaper)
     candidate_gains: bool = True
-    #: candidates in the candidate stage while training (0: all; else the best by the node-stage head)
     train_candidates: int = 0
-    #: with node candidates: the marker carries each node's best gain by the node-stage head (True) or the
-    #: grid's largest gain (False); True matters where a smaller gain can be faster (Λ with Re λ < 0)
     marker_gain_from_head: bool = False
 
     def to_dict(self) -> dict:

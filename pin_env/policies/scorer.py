@@ -170,7 +170,7 @@ class ObsSpec:
         Parameters
         ----------
         obs : array or tensor of shape (B, size)
-            Flat observations.
+            Flat observations of one size (any M).
 
         Returns
         -------
@@ -185,7 +185,7 @@ class ObsSpec:
         Parameters
         ----------
         obs : array or tensor of shape (B, size)
-            Flat observations.
+            Flat multi-controller observations.
 
         Returns
         -------
@@ -482,10 +482,8 @@ class NodeScorer(nn.Module):
 
         Parameters
         ----------
-        x : Tensor, shape (B, M, G, D)
-            Candidate features (:meth:`features`).
-        valid : Tensor of bool, shape (B, M, G)
-            The valid candidates.
+        x, valid : Tensor
+            What :meth:`features` returned for the observations.
         """
         h, valid, ctx = self.embed_features(x, valid)
         return self._head(h, ctx, x).masked_fill(~valid, _NEG)
@@ -639,10 +637,8 @@ def observation_for(
 
     Parameters
     ----------
-    system : SwitchedSystem
-        The system.
-    period : float
-        T.
+    system, period : SwitchedSystem, float
+        The scenario to observe (padded to exactly its N).
     gains : sequence of float
         The gain grid (the one gain w in the budget layout).
     spectral : bool
