@@ -45,6 +45,7 @@ __all__ = [
     "MAX_ENV_NODES",
     "EnvOptions",
     "EpisodeViews",
+    "WorkerAccount",
     "PinningEnvBase",
     "build_parts",
     "info_pinning",
@@ -408,7 +409,26 @@ class EpisodeViews:
         return None if self._entry is None else self._entry.period
 
 
-class PinningEnvBase(EpisodeViews, gym.Env):
+class WorkerAccount:
+    """Count this process's open environments with ``n_jobs != 1``: closing the last one stops the core's workers."""
+
+    _open_parallel = 0  # one count for every environment class
+    _holds_workers = False
+
+    def _hold_workers(self, n_jobs: int | None) -> None:
+        if n_jobs != 1:  # may use the worker processes: counted until close()
+            WorkerAccount._open_parallel += 1
+            self._holds_workers = True
+
+    def _release_workers(self) -> None:
+        if self._holds_workers:  # the last open env with n_jobs != 1 stops the worker processes
+            self._holds_workers = False
+            WorkerAccount._open_parallel = max(0, WorkerAccount._open_parallel - 1)  # copies never counted
+            if WorkerAccount._open_parallel == 0:
+                shutdown_workers()
+
+
+class PinningEnvBase(EpisodeViews, WorkerAccount, gym.Env):
     """Shared base of the Gymnasium pinning environments (see :class:`~pin_env.envs.pinning.PinningEnv`).
 
     Parameters
@@ -420,9 +440,6 @@ class PinningEnvBase(EpisodeViews, gym.Env):
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 1}
-    #: Open environments (in this process) with ``n_jobs != 1``; ``close()`` of the last one stops the workers.
-    _parallel_envs = 0
-    _holds_workers = False
     #: The subclass's own observation entries.
     _extras = NO_EXTRAS
 
@@ -444,9 +461,7 @@ class PinningEnvBase(EpisodeViews, gym.Env):
         self._entry: PreparedScenario | None = None
         self._done = True
         self._last: Pins | None = None
-        if self.n_jobs != 1:  # may use the worker processes: counted until close()
-            PinningEnvBase._parallel_envs += 1
-            self._holds_workers = True
+        self._hold_workers(self.n_jobs)
 
     # --- hooks for subclasses ------------------------------------------------------------------
     def _feature_gains(self, source: ScenarioSource) -> tuple[float, ...]:
@@ -652,11 +667,7 @@ class PinningEnvBase(EpisodeViews, gym.Env):
     def close(self) -> None:
         """Drop the pool and, with the last open ``n_jobs != 1`` environment, stop the worker processes."""
         self._pool.clear()
-        if self._holds_workers:  # the last open env with n_jobs != 1 stops the worker processes
-            self._holds_workers = False
-            PinningEnvBase._parallel_envs = max(0, PinningEnvBase._parallel_envs - 1)  # copies never counted
-            if PinningEnvBase._parallel_envs == 0:
-                shutdown_workers()
+        self._release_workers()
 
     # --- rendering -----------------------------------------------------------------------------------
     def _render_lines(self) -> list[str]:

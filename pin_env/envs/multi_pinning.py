@@ -69,6 +69,7 @@ from pin_env.envs.actions import GridActions
 from pin_env.envs.common import (
     EnvOptions,
     EpisodeViews,
+    WorkerAccount,
     build_parts,
     one_blas_thread,
     prepare_scenario,
@@ -129,7 +130,7 @@ def _check_enumerable(options: EnvOptions, precompute: bool | None, count: int, 
     )
 
 
-class MultiPinningEnv(EpisodeViews, ParallelEnv):
+class MultiPinningEnv(EpisodeViews, WorkerAccount, ParallelEnv):
     """k controllers pin nodes of one switched system at once and share the reward −b (PettingZoo).
 
     ## Description
@@ -312,6 +313,7 @@ class MultiPinningEnv(EpisodeViews, ParallelEnv):
         G = len(self.gains)
         _check_enumerable(opts, precompute, math.comb(M * G + k - 1, k), f"C({M}·{G} + {k} − 1, {k})")
         self._pool = ScenarioPool(self._source, self.pool_size, self._prepare)
+        self._hold_workers(self.n_jobs)
         self.possible_agents = [f"controller_{i}" for i in range(k)]
         self.agents: list[str] = []
         self._agent_index = {a: i for i, a in enumerate(self.possible_agents)}
@@ -629,8 +631,9 @@ class MultiPinningEnv(EpisodeViews, ParallelEnv):
         return render_frame(self.render_mode, title, self._entry, self._rendered, lambda: self._lines)
 
     def close(self) -> None:
-        """Drop the scenario pool."""
+        """Drop the scenario pool and, with the last open ``n_jobs != 1`` environment, stop the worker processes."""
         self._pool.clear()
+        self._release_workers()
 
 
 # --- factories (PettingZoo's module layout) ----------------------------------------------------------------
