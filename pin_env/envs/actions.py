@@ -92,21 +92,6 @@ class GridActions:
         else:
             self.space = spaces.Discrete(max_nodes * num_gains)
 
-    def with_field(self, field: str) -> GridActions:
-        """Return the same codec naming the action ``field`` in its errors.
-
-        Parameters
-        ----------
-        field : str
-            The name.
-
-        Returns
-        -------
-        GridActions
-            A new codec.
-        """
-        return GridActions(self.max_nodes, self.num_gains, self.action_format, field)
-
     def decode(self, action: object) -> tuple[int, int]:
         """Return the node and gain index of an action of the space.
 
