@@ -1,4 +1,4 @@
-"""The switching-graph network: a score for every (node, gain) candidate of a scenario (torch).
+r"""The switching-graph network: a score for every (node, gain) candidate of a scenario (torch).
 
 :class:`SwitchingGraphNet` reads a :class:`~pin_env.policies.batch.ScenarioBatch` (as tensors,
 :func:`to_tensors`) and returns, for every scenario b, node i and gain g, a predicted *standardised*
@@ -10,8 +10,8 @@ Architecture (no weight depends on N, p or G):
 1. **Node stage.** A state h_i ∈ R^d per node, seeded from the node's degrees, is run through the
    topologies *in switching order*, ``rounds`` times: at topology k (held for τ_k = f_k T)
 
-   .. math:: h_i \\leftarrow h_i + \\phi\\big(h_i,\\ \\textstyle\\sum_j \\tfrac{Adj_k[i,j]}{d^{in}_{k,i}} h_j,\\
-             \\sum_j \\tfrac{Adj_k[j,i]}{d^{out}_{k,i}} h_j,\\ x_{k,i},\\ s_k,\\ c\\big)
+   .. math:: h_i \leftarrow h_i + \phi\big(h_i,\ \textstyle\sum_j \tfrac{Adj_k[i,j]}{d^{in}_{k,i}} h_j,\
+             \sum_j \tfrac{Adj_k[j,i]}{d^{out}_{k,i}} h_j,\ x_{k,i},\ s_k,\ c\big)
 
    with one MLP φ shared by all topologies; x_{k,i}: degrees of i in topology k (also scaled by r τ_k),
    s_k: f_k, ln τ_k, ln rτ_k; c: ln T, ln r and the eigenvalue summary of A and Λ. A padded topology
@@ -44,32 +44,64 @@ _BIG = 1e6
 
 @dataclass(frozen=True)
 class NetConfig:
-    """Sizes of :class:`SwitchingGraphNet`."""
+    """Sizes of :class:`SwitchingGraphNet`.
+
+    Parameters
+    ----------
+    hidden : int
+        Width of the node stage.
+    candidate_hidden : int
+        Width of the candidate stage.
+    rounds : int
+        Message-passing rounds of the node stage.
+    candidate_rounds : int
+        Rounds of the candidate stage.
+    max_candidates : int
+        Most candidates in the candidate stage.
+    candidate_gains : bool
+        Candidates are (node, gain) pairs (True) or nodes, the gain entering at the readout (False, G× cheaper).
+    train_candidates : int
+        Candidates in the candidate stage while training (0: all; else the best by the node-stage head).
+    marker_gain_from_head : bool
+        With node candidates: the marker carries each node's best gain by the node-stage head (True) or
+        the grid's largest gain (False); True matters where a smaller gain can be faster (Λ with Re λ < 0).
+    """
 
     hidden: int = 32
     candidate_hidden: int = 16
     rounds: int = 2
     candidate_rounds: int = 1
     max_candidates: int = 64
-    #: candidates are (node, gain) pairs (True) or nodes, the gain entering at the readout (False, G× cheaper)
     candidate_gains: bool = True
-    #: candidates in the candidate stage while training (0: all; else the best by the node-stage head)
     train_candidates: int = 0
-    #: with node candidates: the marker carries each node's best gain by the node-stage head (True) or the
-    #: grid's largest gain (False); True matters where a smaller gain can be faster (Λ with Re λ < 0)
     marker_gain_from_head: bool = False
 
     def to_dict(self) -> dict:
+        """Return the configuration as a plain dict (saved with the weights)."""
         return asdict(self)
 
 
 def to_tensors(batch: ScenarioBatch) -> dict[str, th.Tensor]:
-    """The batch's arrays as float32 / bool tensors."""
+    """Return the batch's arrays as float32 / bool tensors.
+
+    Parameters
+    ----------
+    batch : ScenarioBatch
+        A padded batch.
+    """
     return {k: th.as_tensor(np.ascontiguousarray(v)) for k, v in vars(batch).items()}
 
 
 def rotate_topologies(t: dict[str, th.Tensor], shift: int) -> dict[str, th.Tensor]:
-    """The same scenarios with the topology order rotated by ``shift`` (each within its own p)."""
+    """Return the same scenarios with the topology order rotated by ``shift`` (each within its own p).
+
+    Parameters
+    ----------
+    t : dict of Tensor
+        The network's inputs.
+    shift : int
+        Rotate the switching order by this many topologies.
+    """
     mask = t["topology_mask"]
     B, P = mask.shape
     p = mask.sum(1, keepdim=True).clamp(min=1)
@@ -86,7 +118,13 @@ def _mlp(i: int, h: int, o: int) -> nn.Sequential:
 
 
 class SwitchingGraphNet(nn.Module):
-    """See the module docstring. ``forward(t)`` → (ŝ (B, M, G), ŝ⁰ (B, M, G))."""
+    """See the module docstring. ``forward(t)`` → (ŝ (B, M, G), ŝ⁰ (B, M, G)).
+
+    Parameters
+    ----------
+    config : NetConfig, optional
+        The sizes (default :class:`NetConfig()`).
+    """
 
     NODE_FEATURES = 6
     STEP_FEATURES = 4
@@ -140,6 +178,7 @@ class SwitchingGraphNet(nn.Module):
 
     # --- forward -------------------------------------------------------------------------------
     def forward(self, t: dict[str, th.Tensor]) -> tuple[th.Tensor, th.Tensor]:
+        """Return the scores and the per-scenario summary of a batch (torch's ``forward``)."""
         cfg = self.config
         a_in, a_out, node, step, glob, gain, tau = self._features(t)
         B, P, M, _ = a_in.shape
@@ -236,7 +275,15 @@ class SwitchingGraphNet(nn.Module):
 
 
 def standardise(speeds: th.Tensor, valid: th.Tensor) -> th.Tensor:
-    """(b − mean) / std over each scenario's valid candidates (0 where invalid)."""
+    """(b − mean) / std over each scenario's valid candidates (0 where invalid).
+
+    Parameters
+    ----------
+    speeds : Tensor, shape (B, M, G)
+        Exact b of every candidate.
+    valid : Tensor of bool, shape (B, M, G)
+        The real candidates.
+    """
     x = th.where(valid, speeds, th.zeros_like(speeds))
     n = valid.flatten(1).sum(1).clamp(min=1).float()
     mean = x.flatten(1).sum(1) / n
@@ -246,8 +293,22 @@ def standardise(speeds: th.Tensor, valid: th.Tensor) -> th.Tensor:
 
 
 def listwise_loss(pred: th.Tensor, speeds: th.Tensor, valid: th.Tensor, temperature: float = 0.25) -> th.Tensor:
-    """Cross-entropy between softmax(−target/τ) and softmax(−pred/τ) over each scenario's candidates,
-    plus the mean squared error of pred against the standardised speeds (the target)."""
+    """Return the listwise loss of predicted scores against the speeds.
+
+    Cross-entropy between softmax(−target/τ) and softmax(−pred/τ) over each scenario's candidates,
+    plus the mean squared error of pred against the standardised speeds (the target).
+
+    Parameters
+    ----------
+    pred : Tensor, shape (B, M, G)
+        Predicted standardised b.
+    speeds : Tensor, shape (B, M, G)
+        Exact b.
+    valid : Tensor of bool, shape (B, M, G)
+        The real candidates.
+    temperature : float
+        τ of the softmaxes.
+    """
     target = standardise(speeds, valid)
     neg = th.finfo(pred.dtype).min / 4
     logits = th.where(valid, -pred / temperature, th.full_like(pred, neg)).flatten(1)
@@ -259,8 +320,20 @@ def listwise_loss(pred: th.Tensor, speeds: th.Tensor, valid: th.Tensor, temperat
 
 @th.no_grad()
 def predict_scores(net: SwitchingGraphNet, batch: ScenarioBatch, rotations: int = 1) -> np.ndarray:
-    """Scores (B, M, G), larger is better (−ŝ averaged over ``rotations`` cyclic rotations of the
-    topology order); −inf on padding."""
+    """Return the network's scores of every candidate.
+
+    Scores (B, M, G), larger is better (−ŝ averaged over ``rotations`` cyclic rotations of the
+    topology order); −inf on padding.
+
+    Parameters
+    ----------
+    net : SwitchingGraphNet
+        The network.
+    batch : ScenarioBatch
+        The scenarios.
+    rotations : int
+        Average over this many cyclic rotations of the topology order.
+    """
     net.eval()
     t = to_tensors(batch)
     p_min = int(t["topology_mask"].sum(1).min())

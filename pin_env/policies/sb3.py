@@ -31,7 +31,7 @@ _NEG = -1e8
 
 
 def _modes(A: th.Tensor, coupling: th.Tensor) -> th.Tensor:
-    """The eigenvalue summary of :func:`pin_env.policies.batch.mode_features`, batched in torch."""
+    """Return the eigenvalue summary of :func:`pin_env.policies.batch.mode_features`, batched in torch."""
     a, c = th.linalg.eigvals(A.double()), th.linalg.eigvals(coupling.double())
     feats = [
         a.real.amax(-1),
@@ -47,8 +47,18 @@ def _modes(A: th.Tensor, coupling: th.Tensor) -> th.Tensor:
 
 
 def tensors_from_observation(obs: dict[str, th.Tensor], budget: bool = False) -> dict[str, th.Tensor]:
-    """The network's inputs from a batch of dict observations (see ``ObservationLayout``): ln T and r
-    are ``globals[:, 1]`` and ``globals[:, 2]``; in the budget env the last node column marks the picks."""
+    """Return the network's inputs from a batch of dict observations.
+
+    The network's inputs from a batch of dict observations (see ``ObservationLayout``): ln T and r
+    are ``globals[:, 1]`` and ``globals[:, 2]``; in the budget env the last node column marks the picks.
+
+    Parameters
+    ----------
+    obs : dict of Tensor
+        A batch of ``observation_format="dict"`` observations.
+    budget : bool
+        The observations are ``PinningBudget-v0``'s.
+    """
     gains = obs["gains"]
     pinned = th.zeros_like(obs["node_mask"])
     if budget:
@@ -68,7 +78,27 @@ def tensors_from_observation(obs: dict[str, th.Tensor], budget: bool = False) ->
 
 
 class GraphActorCriticPolicy(ActorCriticPolicy):
-    """See the module docstring. ``net_config``: :class:`NetConfig` fields (ignored with ``pretrained``)."""
+    """See the module docstring. ``net_config``: :class:`NetConfig` fields (ignored with ``pretrained``).
+
+    Parameters
+    ----------
+    observation_space : gymnasium.spaces.Dict
+        The environment's dict observation space.
+    action_space : gymnasium.spaces.Discrete
+        Its action space.
+    lr_schedule : callable
+        SB3's learning-rate schedule.
+    net_config : dict or NetConfig, optional
+        The network's sizes.
+    pretrained : str, optional
+        A model.pt whose weights initialise the network.
+    temperature : float
+        Logits are −ŝ / temperature.
+    budget : bool
+        The budget environment's observations.
+    **kwargs
+        SB3's ``ActorCriticPolicy`` arguments.
+    """
 
     def __init__(
         self,
@@ -150,26 +180,32 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
         return self.value_head(feats).squeeze(-1)
 
     def forward(self, obs, deterministic: bool = False):
+        """Sample actions; SB3's ``forward`` (actions, values, log-probabilities)."""
         logits, values = self._logits_values(obs)
         dist = self.action_dist.proba_distribution(action_logits=logits)
         actions = dist.get_actions(deterministic=deterministic)
         return actions, values[:, None], dist.log_prob(actions)
 
     def evaluate_actions(self, obs, actions):
+        """Return values, log-probabilities and entropies of ``actions``; SB3's ``evaluate_actions``."""
         logits, values = self._logits_values(obs)
         dist = self.action_dist.proba_distribution(action_logits=logits)
         return values[:, None], dist.log_prob(actions), dist.entropy()
 
     def get_distribution(self, obs):
+        """Return the action distribution; SB3's ``get_distribution``."""
         logits, _ = self._logits_values(obs)
         return self.action_dist.proba_distribution(action_logits=logits)
 
     def predict_values(self, obs):
+        """Return the value estimates; SB3's ``predict_values``."""
         return self._logits_values(obs)[1][:, None]
 
 
 class MultiControllerGraphPolicy(GraphActorCriticPolicy):
-    """The switching-graph network as the shared policy of the k controllers of ``pin_env/multi_pinning-v0``
+    """The switching-graph network as the shared policy of the k controllers of ``multi_pinning-v0``.
+
+    The switching-graph network as the shared policy of the k controllers of ``pin_env/multi_pinning-v0``
     (``observation_format="dict"``, SuperSuit's parameter sharing: one vector slot per controller).
 
     The controller id (``agent_id``) and the round choose the pinned context the network scores with
@@ -182,6 +218,21 @@ class MultiControllerGraphPolicy(GraphActorCriticPolicy):
 
         PPO(MultiControllerGraphPolicy, venv, policy_kwargs={"pretrained": "gnn-budget-k2/model.pt",
                                                              "controllers": 2, "rounds": 2})
+
+    Parameters
+    ----------
+    observation_space : gymnasium.spaces.Dict
+        The multi-controller env's dict observation space.
+    action_space : gymnasium.spaces.Discrete
+        A controller's action space.
+    lr_schedule : callable
+        SB3's learning-rate schedule.
+    controllers : int
+        k.
+    rounds : int
+        The environment's rounds.
+    **kwargs
+        The arguments of :class:`GraphActorCriticPolicy`.
     """
 
     def __init__(self, observation_space, action_space, lr_schedule, controllers: int = 2, rounds: int = 1, **kwargs):
@@ -223,9 +274,21 @@ class MultiControllerGraphPolicy(GraphActorCriticPolicy):
 
 
 def pins_from_observation(obs: dict[str, th.Tensor], controllers: int, rounds: int):
-    """(own (B, M), others (B, M), rounds done (B,)) from a multi_pinning-v0 dict observation: the node
+    """Return the pins a multi_pinning-v0 dict observation shows.
+
+    (own (B, M), others (B, M), rounds done (B,)) from a multi_pinning-v0 dict observation: the node
     columns ``pinned_gain`` (total gain / (k · max gain)) and ``own_gain`` (own gain / max gain), the global
-    ``rounds_left`` ((R − done) / R); all zero with ``rounds == 1``."""
+    ``rounds_left`` ((R − done) / R); all zero with ``rounds == 1``.
+
+    Parameters
+    ----------
+    obs : dict of Tensor
+        A batch of multi_pinning-v0 dict observations.
+    controllers : int
+        k.
+    rounds : int
+        R.
+    """
     nodes = obs["nodes"]
     B, M = nodes.shape[:2]
     if rounds == 1:
