@@ -1,4 +1,8 @@
-"""The one interface every agent implements."""
+"""The one interface every agent implements, and the registry of agents by name.
+
+:func:`pin_env.agents.make_agent` (module :mod:`pin_env.agents.factory`) builds a registered agent or a
+shipped model by name.
+"""
 
 from __future__ import annotations
 
@@ -15,7 +19,18 @@ _REGISTRY: dict[str, Callable[..., Agent]] = {}
 
 
 def register(name: str) -> Callable[[type], type]:
-    """Class decorator: make an agent available to :func:`make_agent` under ``name``."""
+    """Class decorator: make an agent available to :func:`pin_env.agents.make_agent` under ``name``.
+
+    Parameters
+    ----------
+    name : str
+        The agent's name (``"oracle"``, ``"out_degree"``, ...).
+
+    Returns
+    -------
+    callable
+        The decorator; it sets the class's ``name`` and returns the class.
+    """
 
     def wrap(cls: type) -> type:
         _REGISTRY[name] = cls
@@ -26,15 +41,30 @@ def register(name: str) -> Callable[[type], type]:
 
 
 def registered_agents() -> list[str]:
-    """Names accepted by :func:`make_agent`."""
+    """Names of the registered agents.
+
+    Returns
+    -------
+    list of str
+        Sorted; every one is accepted by :func:`pin_env.agents.make_agent`.
+    """
     return sorted(_REGISTRY)
 
 
-def make_agent(name: str, **kwargs) -> Agent:
-    """Build a registered agent by name (e.g. ``"oracle"``, ``"out_degree"``)."""
-    if name not in _REGISTRY:
-        raise ValidationError("agent", repr(name), f"one of {registered_agents()}")
-    return _REGISTRY[name](**kwargs)
+def agent_class(name: str) -> Callable[..., Agent] | None:
+    """The class registered under ``name``.
+
+    Parameters
+    ----------
+    name : str
+        A name of :func:`registered_agents`.
+
+    Returns
+    -------
+    type or None
+        The agent class, or None if nothing is registered under ``name``.
+    """
+    return _REGISTRY.get(name)
 
 
 class Agent(ABC):
@@ -49,10 +79,30 @@ class Agent(ABC):
 
     @abstractmethod
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
-        """The pinning this agent chooses; its gain is taken from ``gains``."""
+        """The pinning this agent chooses; its gain is taken from ``gains``.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system (its p graphs, dwell fractions f_k, A, Λ, r).
+        period : float
+            The switching period T.
+        gains : sequence of float
+            The gain grid of the candidates.
+
+        Returns
+        -------
+        Pinning
+        """
 
     def reset(self, seed: int | None = None) -> None:
-        """Re-seed an agent that uses randomness (others ignore it)."""
+        """Re-seed an agent that uses randomness (others ignore it).
+
+        Parameters
+        ----------
+        seed : int, optional
+            The new seed.
+        """
         return None
 
     def __repr__(self) -> str:
@@ -73,9 +123,33 @@ class NodeScoreAgent(Agent):
 
     @abstractmethod
     def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
-        """One score per node, shape (N,); higher is a better driver node."""
+        """One score per node, shape (N,); higher is a better driver node.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system.
+        period : float
+            The switching period T.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (N,).
+        """
 
     def choose_gain(self, gains: Sequence[float]) -> float:
+        """The gain this agent pins with: its ``gain`` (which must be in the grid), else the grid's largest.
+
+        Parameters
+        ----------
+        gains : sequence of float
+            The gain grid.
+
+        Returns
+        -------
+        float
+        """
         grid = check_gains(gains)
         if self.gain is None:
             return max(grid)
@@ -84,6 +158,21 @@ class NodeScoreAgent(Agent):
         return float(self.gain)
 
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
+        """The best-scored node (ties to the lowest index) at :meth:`choose_gain`.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system.
+        period : float
+            The switching period T.
+        gains : sequence of float
+            The gain grid.
+
+        Returns
+        -------
+        Pinning
+        """
         s = np.asarray(self.scores(system, period), dtype=float)
         s = np.where(np.isfinite(s), s, -np.inf)
         best = s.max()

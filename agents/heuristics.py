@@ -13,7 +13,7 @@ import networkx as nx
 import numpy as np
 import scipy.linalg
 
-from agents.base import NodeScoreAgent, register
+from .base import NodeScoreAgent, register
 from pin_env.core.system import SwitchedSystem
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from agents.base import Agent, register
+from .base import Agent, register
 from pin_env.core.average import average_best
 from pin_env.core.ranking import optimal_gain, rank_pinnings
 from pin_env.core.system import Pinning, SwitchedSystem

@@ -17,7 +17,6 @@ SB3, sb3-contrib and torch are imported only when a model is loaded.
 
 from __future__ import annotations
 
-import importlib
 import inspect
 import json
 from collections.abc import Sequence
@@ -26,36 +25,21 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import Agent, NodeScoreAgent
-from agents.loading import load_model, load_vecnormalize
+from .base import Agent, NodeScoreAgent
+from .loading import ALGOS, algorithm_class, load_model, load_vecnormalize
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.envs.budget import PinningBudgetEnv
 from pin_env.envs.common import PinningEnvBase, one_blas_thread
 from pin_env.envs.continuous import PinningContinuousEnv
 from pin_env.envs.pinning import PinningEnv
 from pin_env.errors import PinEnvError, ValidationError
+from pin_env.models import resolve_model
 from pin_env.scenarios.io import check_gains
 
-__all__ = ["ALGORITHMS", "PolicyAgent", "agent_action", "env_gains"]
+__all__ = ["PolicyAgent", "agent_action", "env_gains"]
 
-#: Algorithm names accepted by :meth:`PolicyAgent.load` (the names of ``training/train.py --algo``).
-ALGORITHMS = {
-    "ppo": ("stable_baselines3", "PPO"),
-    "a2c": ("stable_baselines3", "A2C"),
-    "dqn": ("stable_baselines3", "DQN"),
-    "maskable_ppo": ("sb3_contrib", "MaskablePPO"),
-}
+#: The environment of a model without a ``run.json``.
 DEFAULT_ENV_ID = "pin_env/Pinning-v0"
-
-
-def _algorithm_class(algo: str):
-    if algo not in ALGORITHMS:
-        raise ValidationError("algo", repr(algo), f"one of {sorted(ALGORITHMS)}")
-    module, name = ALGORITHMS[algo]
-    try:
-        return getattr(importlib.import_module(module), name)
-    except ImportError as exc:
-        raise PinEnvError(f"loading a {algo} policy needs {module} (pip install 'pin-env[train]'): {exc}") from None
 
 
 def _base_env(env: Any) -> PinningEnvBase:
@@ -134,6 +118,77 @@ def _read_run(folder: Path) -> dict:
     return data if isinstance(data, dict) else {}
 
 
+def _env_of_run(
+    run: dict, folder: Path, algo: str, env_id: str | None, env_kwargs: dict | None
+) -> tuple[str, dict]:
+    """The env id and kwargs of a saved model: the arguments, else its ``run.json``, else the defaults."""
+    env_id = env_id or run.get("env") or DEFAULT_ENV_ID
+    if not isinstance(env_id, str):
+        raise ValidationError("policy", f"{folder / 'run.json'}: env = {str(env_id)[:60]!r}", "an env id string")
+    kwargs = (run.get("env_kwargs") or {}) if env_kwargs is None else env_kwargs
+    if not isinstance(kwargs, dict):
+        raise ValidationError(
+            "policy",
+            f"env_kwargs = {str(kwargs)[:60]!r} (from {folder / 'run.json'})",
+            "a JSON object of env kwargs",
+        )
+    kwargs = dict(kwargs)
+    if algo == "dqn" and env_id == DEFAULT_ENV_ID:
+        kwargs.setdefault("action_format", "discrete")
+    return env_id, kwargs
+
+
+def _env_factory(env_id: str, kwargs: dict):
+    """A function that makes the model's environment, and its first env (a clear error for a bad id)."""
+    import gymnasium as gym
+
+    import pin_env  # noqa: F401  (registers the environment ids)
+
+    def make_env():
+        return gym.make(env_id, **kwargs)
+
+    try:
+        env = make_env()
+    except gym.error.Error as exc:
+        raise ValidationError(
+            "policy", f"env {env_id!r} ({exc.__class__.__name__})", "a registered environment id (run.json's 'env')"
+        ) from None
+    except TypeError as exc:
+        raise ValidationError("policy", f"env_kwargs of {env_id!r} ({exc})", "the env's keyword arguments") from None
+    return make_env, env
+
+
+def _load_sb3(algo_cls: type, algo: str, model_path: Path):
+    """The SB3 model of ``model_path``; an unreadable file is one ValidationError."""
+    try:
+        return load_model(algo_cls, model_path)
+    except (ValidationError, PinEnvError):
+        raise
+    except Exception as exc:  # noqa: BLE001 - a broken file can fail anywhere inside SB3, torch or pickle
+        raise ValidationError(
+            "policy", f"{model_path} (unreadable: {exc.__class__.__name__})", f"a {algo} model zip saved by SB3"
+        ) from None
+
+
+def _load_stats(vec_path: Path, make_env):
+    """VecNormalize statistics for inference (not updated, rewards not normalized)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv  # SB3: the train extra
+
+    if not vec_path.is_file():
+        raise ValidationError("vecnormalize", str(vec_path), "a VecNormalize statistics file")
+    try:
+        stats = load_vecnormalize(vec_path, DummyVecEnv([make_env]))
+    except Exception as exc:  # noqa: BLE001 - a broken pickle can raise anything
+        raise ValidationError(
+            "vecnormalize",
+            f"{vec_path} (unreadable: {exc.__class__.__name__})",
+            "VecNormalize statistics saved by SB3",
+        ) from None
+    stats.training = False
+    stats.norm_reward = False
+    return stats
+
+
 class PolicyAgent(Agent):
     """A trained SB3 policy, evaluated like every other agent.
 
@@ -204,7 +259,8 @@ class PolicyAgent(Agent):
         deterministic: bool = True,
         name: str | None = None,
     ) -> PolicyAgent:
-        """Load a saved model: a ``model.zip`` (or checkpoint zip) or a run folder of ``training/train.py``.
+        """Load a saved model: a ``model.zip`` (or checkpoint zip), a run folder of ``training/train.py``, or a
+        shipped model's name (:mod:`pin_env.models`, e.g. ``"ppo-scorer-n10"``).
 
         A run folder (or the folder of the zip) may hold ``run.json`` (``algo``, ``env``,
         ``env_kwargs``, written by ``training/train.py``) and ``vecnormalize.pkl``; the
@@ -212,77 +268,45 @@ class PolicyAgent(Agent):
         ``pin_env/Pinning-v0`` (with ``action_format="discrete"`` for DQN) and no normalization.
 
         Trusted input only: the model zip and ``vecnormalize.pkl`` unpickle Python objects
-        (SB3's format) and can run code (see :mod:`agents.loading`); a ``vecnormalize.pkl``
+        (SB3's format) and can run code (see :mod:`pin_env.agents.loading`); a ``vecnormalize.pkl``
         beside the model is loaded automatically.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The model zip, its run folder, or a shipped model's name.
+        algo : str, optional
+            A key of :data:`pin_env.agents.loading.ALGOS` (default: ``run.json``'s ``algo``).
+        env_id : str, optional
+            The environment id (default: ``run.json``'s ``env``, else ``pin_env/Pinning-v0``).
+        env_kwargs : dict, optional
+            The environment's kwargs (default: ``run.json``'s ``env_kwargs``).
+        vecnormalize : str or pathlib.Path, optional
+            VecNormalize statistics (default: ``vecnormalize.pkl`` beside the model, if present).
+        deterministic : bool
+            ``predict(deterministic=...)``.
+        name : str, optional
+            The agent's row name.
+
+        Returns
+        -------
+        PolicyAgent
+            The agent; ``agent.source`` records what was loaded.
         """
-        path = Path(path)
-        if path.is_dir():
-            folder, model_path = path, path / "model.zip"
-        else:
-            folder, model_path = path.parent, path
+        path = resolve_model(path, "policy")
+        folder, model_path = (path, path / "model.zip") if path.is_dir() else (path.parent, path)
         if not model_path.is_file():
             raise ValidationError("policy", str(path), "a saved SB3 model (.zip) or a run folder holding model.zip")
         run = _read_run(folder)
         algo = algo or run.get("algo")
         if algo is None:
-            raise ValidationError("algo", "none (no run.json next to the model)", f"one of {sorted(ALGORITHMS)}")
-        cls_ = _algorithm_class(algo)
-        env_id = env_id or run.get("env") or DEFAULT_ENV_ID
-        if not isinstance(env_id, str):
-            raise ValidationError("policy", f"{folder / 'run.json'}: env = {str(env_id)[:60]!r}", "an env id string")
-        kwargs = (run.get("env_kwargs") or {}) if env_kwargs is None else env_kwargs
-        if not isinstance(kwargs, dict):
-            raise ValidationError(
-                "policy",
-                f"env_kwargs = {str(kwargs)[:60]!r} (from {folder / 'run.json'})",
-                "a JSON object of env kwargs",
-            )
-        kwargs = dict(kwargs)
-        if algo == "dqn" and env_id == DEFAULT_ENV_ID:
-            kwargs.setdefault("action_format", "discrete")
-
-        import gymnasium as gym
-
-        import pin_env  # noqa: F401  (registers the environment ids)
-
-        def make_env():
-            return gym.make(env_id, **kwargs)
-
-        try:
-            env = make_env()
-        except gym.error.Error as exc:
-            raise ValidationError(
-                "policy", f"env {env_id!r} ({exc.__class__.__name__})", "a registered environment id (run.json's 'env')"
-            ) from None
-        except TypeError as exc:
-            raise ValidationError(
-                "policy", f"env_kwargs of {env_id!r} ({exc})", "the env's keyword arguments"
-            ) from None
-        try:
-            model = load_model(cls_, model_path)
-        except (ValidationError, PinEnvError):
-            raise
-        except Exception as exc:  # noqa: BLE001 - a broken file can fail anywhere inside SB3, torch or pickle
-            raise ValidationError(
-                "policy", f"{model_path} (unreadable: {exc.__class__.__name__})", f"a {algo} model zip saved by SB3"
-            ) from None
-        stats = None
+            raise ValidationError("algo", "none (no run.json next to the model)", f"one of {sorted(ALGOS)}")
+        algo_cls = algorithm_class(algo)
+        env_id, kwargs = _env_of_run(run, folder, algo, env_id, env_kwargs)
+        make_env, env = _env_factory(env_id, kwargs)
+        model = _load_sb3(algo_cls, algo, model_path)
         vec_path = Path(vecnormalize) if vecnormalize is not None else folder / "vecnormalize.pkl"
-        if vecnormalize is not None or vec_path.is_file():
-            from stable_baselines3.common.vec_env import DummyVecEnv
-
-            if not vec_path.is_file():
-                raise ValidationError("vecnormalize", str(vec_path), "a VecNormalize statistics file")
-            try:
-                stats = load_vecnormalize(vec_path, DummyVecEnv([make_env]))
-            except Exception as exc:  # noqa: BLE001 - a broken pickle can raise anything
-                raise ValidationError(
-                    "vecnormalize",
-                    f"{vec_path} (unreadable: {exc.__class__.__name__})",
-                    "VecNormalize statistics saved by SB3",
-                ) from None
-            stats.training = False
-            stats.norm_reward = False
+        stats = _load_stats(vec_path, make_env) if vecnormalize is not None or vec_path.is_file() else None
         agent = cls(model, env, vecnormalize=stats, deterministic=deterministic, name=name)
         agent.source = {
             "path": str(model_path),

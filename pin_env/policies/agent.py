@@ -21,6 +21,7 @@ import torch as th
 
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.errors import ValidationError
+from pin_env.models import resolve_model
 from pin_env.policies.batch import batch_from_systems
 from pin_env.policies.controllers import controller_scores
 from pin_env.policies.network import NetConfig, SwitchingGraphNet, predict_scores, rotate_topologies, to_tensors
@@ -55,8 +56,8 @@ def save_model(path: str | Path, net: SwitchingGraphNet, meta: dict | None = Non
 
 
 def load_model(path: str | Path) -> tuple[SwitchingGraphNet, dict]:
-    """(network, meta) of a model file; a ``ValidationError`` naming the file if it is not one."""
-    path = Path(path)
+    """(network, meta) of a model file (or a shipped model's name); a ``ValidationError`` naming the file if not one."""
+    path = resolve_model(path)
     if not path.is_file():
         raise ValidationError("model", str(path), "an existing model.pt file of a switching-graph network")
     try:

@@ -1,10 +1,10 @@
-"""The evaluation report: Markdown, CSVs and figures of :mod:`training.evaluate` results.
+"""The evaluation report: Markdown, CSVs and figures of :mod:`pin_env.evaluation` results.
 
 :func:`write_report` writes, under an output folder ``DIR``:
 
 * ``DIR/results.md``: how every set was drawn (spec, seed), one table per set, a summary across sets;
 * ``DIR/results/summary.csv`` (one row per set and agent) and ``DIR/results/<set>.csv``
-  (one row per scenario and agent, :data:`training.evaluate.RECORD_COLUMNS`);
+  (one row per scenario and agent, :data:`pin_env.evaluation.harness.RECORD_COLUMNS`);
 * ``DIR/figures/results_regret.png`` (normalized regret per agent, box plots),
   ``DIR/figures/results_period.png`` (top-1 and regret against T for the generated sets, binned) and
   ``DIR/figures/results_<set>.png`` for every period sweep (agreement and regret against T, with
@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from pin_env.plots import new_figure
-from training.evaluate import RECORD_COLUMNS, SUMMARY_COLUMNS, Evaluation
+from .harness import RECORD_COLUMNS, SUMMARY_COLUMNS, Evaluation
+from .sets import plot_results
 
 __all__ = ["plot_period_bins", "plot_period_sweep", "plot_regret", "write_report"]
 
@@ -391,7 +392,7 @@ PAIR_COLUMNS = (
 
 
 def pairs_table(pairs: dict) -> str:
-    """The Markdown table of a k = 2 evaluation (:func:`training.evaluate.evaluate_pairs`), best top-1 first."""
+    """The Markdown table of a k = 2 evaluation (:func:`pin_env.evaluation.sets.evaluate_pairs`), best top-1 first."""
     rows = pairs["results"]
     order = sorted(rows, key=lambda n: (n != "oracle", -rows[n]["top1"], rows[n]["normalized_regret"]))
     lines = ["| agent | " + " | ".join(h for _, h, _ in PAIR_COLUMNS) + " |", "|:---|" + "---:|" * len(PAIR_COLUMNS)]
@@ -445,7 +446,7 @@ def write_report(
 ) -> list[Path]:
     """Write ``results.md``, the CSVs and (``plots``) the figures under ``out``; returns the paths.
 
-    ``pairs`` (from :func:`training.evaluate.evaluate_pairs`) adds a k = 2 section, its CSV and figure."""
+    ``pairs`` (from :func:`pin_env.evaluation.sets.evaluate_pairs`) adds a k = 2 section, its CSV and figure."""
     out = Path(out)
     written: list[Path] = []
     summary_rows = []
@@ -515,8 +516,6 @@ def write_report(
         )
         figure = None
         if plots:
-            from training.compare import plot_results
-
             figure = "results_pairs_k2.png"
             path = out / "figures" / figure
             plot_results(
