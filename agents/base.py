@@ -11,9 +11,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from pin_env.checks import check_gains
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.errors import ValidationError
-from pin_env.scenarios.io import check_gains
 
 _REGISTRY: dict[str, Callable[..., Agent]] = {}
 
@@ -52,7 +52,7 @@ def registered_agents() -> list[str]:
 
 
 def agent_class(name: str) -> Callable[..., Agent] | None:
-    """The class registered under ``name``.
+    """Return the class registered under ``name``.
 
     Parameters
     ----------
@@ -79,7 +79,7 @@ class Agent(ABC):
 
     @abstractmethod
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
-        """The pinning this agent chooses; its gain is taken from ``gains``.
+        """Return the pinning this agent chooses; its gain is taken from ``gains``.
 
         Parameters
         ----------
@@ -139,7 +139,7 @@ class NodeScoreAgent(Agent):
         """
 
     def choose_gain(self, gains: Sequence[float]) -> float:
-        """The gain this agent pins with: its ``gain`` (which must be in the grid), else the grid's largest.
+        """Return the gain this agent pins with: its ``gain`` (which must be in the grid), else the grid's largest.
 
         Parameters
         ----------
@@ -158,7 +158,7 @@ class NodeScoreAgent(Agent):
         return float(self.gain)
 
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
-        """The best-scored node (ties to the lowest index) at :meth:`choose_gain`.
+        """Return the best-scored node (ties to the lowest index) at :meth:`choose_gain`.
 
         Parameters
         ----------

@@ -9,6 +9,7 @@ OracleAgent()
 
 from __future__ import annotations
 
+from pin_env.checks import short_repr
 from pin_env.errors import ValidationError
 from pin_env.models import model_names, shipped_model
 
@@ -21,7 +22,7 @@ __all__ = ["load_shipped", "make_agent"]
 
 
 def load_shipped(name: str, **kwargs) -> Agent:
-    """A shipped model (:mod:`pin_env.models`) as an agent.
+    """Return a shipped model (:mod:`pin_env.models`) as an agent.
 
     Parameters
     ----------
@@ -68,4 +69,4 @@ def make_agent(name: str, **kwargs) -> Agent:
         return cls(**kwargs)
     if isinstance(name, str) and name in model_names():
         return load_shipped(name, **kwargs)
-    raise ValidationError("agent", repr(name)[:80], f"one of {registered_agents()} or a shipped model {model_names()}")
+    raise ValidationError("agent", short_repr(name), f"one of {registered_agents()} or a shipped model {model_names()}")

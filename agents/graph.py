@@ -5,9 +5,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from .base import Agent
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.models import resolve_model
+
+from .base import Agent
 
 __all__ = ["GraphNetAgent"]
 
@@ -42,7 +43,7 @@ class GraphNetAgent(Agent):
             self.name = name
 
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
-        """The network's choice of one (node, gain).
+        """Return the network's choice of one (node, gain).
 
         Parameters
         ----------
@@ -60,7 +61,7 @@ class GraphNetAgent(Agent):
         return self.policy.select(system, period, gains)
 
     def select_set(self, system: SwitchedSystem, period: float, gain: float, k: int) -> Pinning:
-        """The network's k pins at gain w (greedy picks, or its controllers).
+        """Return the network's k pins at gain w (greedy picks, or its controllers).
 
         Parameters
         ----------

@@ -1,8 +1,8 @@
-"""Classical driver-node heuristics, computed on the averaged graph.
+r"""Classical driver-node heuristics, computed on the averaged graph.
 
-Each rule sees only the graph :math:`L_{av} = \\sum_k f_k L_k` (the period enters only
+Each rule sees only the graph :math:`L_{av} = \sum_k f_k L_k` (the period enters only
 through the averaging), scores every node, and pins the best one with the largest gain
-of the grid (see :class:`agents.base.NodeScoreAgent`). Directed graphs are read with
+of the grid (see :class:`pin_env.agents.base.NodeScoreAgent`). Directed graphs are read with
 information flowing j → i where ``adjacency[i, j] > 0``; "influence" rules measure how
 well a node's signal reaches the others, so they run on the graph of information flow.
 """
@@ -13,12 +13,13 @@ import networkx as nx
 import numpy as np
 import scipy.linalg
 
-from .base import NodeScoreAgent, register
 from pin_env.core.system import SwitchedSystem
+
+from .base import NodeScoreAgent, register
 
 
 def averaged_flow_graph(system: SwitchedSystem) -> nx.DiGraph:
-    """The averaged graph as a networkx DiGraph with an edge j → i of weight Adj_av[i, j]."""
+    """Return the averaged graph as a networkx DiGraph with an edge j → i of weight Adj_av[i, j]."""
     adj = -system.average_laplacian
     np.fill_diagonal(adj, 0.0)
     return nx.from_numpy_array(np.clip(adj, 0.0, None).T, create_using=nx.DiGraph)
@@ -26,9 +27,9 @@ def averaged_flow_graph(system: SwitchedSystem) -> nx.DiGraph:
 
 @register("out_degree")
 class OutDegreeAgent(NodeScoreAgent):
-    """Weighted out-degree in the averaged graph: how much the other nodes listen to the node.
+    r"""Weighted out-degree in the averaged graph: how much the other nodes listen to the node.
 
-    Score of j: :math:`\\sum_i \\text{Adj}_{av}[i, j]`. The classic degree rule of pinning
+    Score of j: :math:`\sum_i \text{Adj}_{av}[i, j]`. The classic degree rule of pinning
     control (e.g. Wang & Chen 2002, "Pinning control of scale-free dynamical networks").
     """
 
@@ -78,7 +79,8 @@ def _power_centrality(graph: nx.DiGraph, kind: str, num_nodes: int) -> np.ndarra
 class EigenvectorAgent(NodeScoreAgent):
     """Eigenvector centrality of the reversed flow graph (a node is influential if it is heard by
     influential nodes); networkx ``eigenvector_centrality_numpy``, falling back to the out-degree
-    where the graph's Perron vector is not defined (e.g. acyclic graphs)."""
+    where the graph's Perron vector is not defined (e.g. acyclic graphs).
+    """
 
     def scores(self, system, period):
         return _power_centrality(averaged_flow_graph(system).reverse(copy=True), "eigenvector", system.num_nodes)
@@ -87,7 +89,8 @@ class EigenvectorAgent(NodeScoreAgent):
 @register("pagerank")
 class PageRankAgent(NodeScoreAgent):
     """PageRank (damping 0.85) of the reversed flow graph: the random surfer follows whom a node
-    is heard by. networkx ``pagerank``."""
+    is heard by. networkx ``pagerank``.
+    """
 
     def scores(self, system, period):
         return _power_centrality(averaged_flow_graph(system).reverse(copy=True), "pagerank", system.num_nodes)
@@ -95,7 +98,7 @@ class PageRankAgent(NodeScoreAgent):
 
 @register("grounded_laplacian")
 class GroundedLaplacianAgent(NodeScoreAgent):
-    """Grounded-Laplacian rule for large gains: maximise :math:`\\lambda_{\\min}` of :math:`r L_{av}`
+    r"""Grounded-Laplacian rule for large gains: maximise :math:`\lambda_{\min}` of :math:`r L_{av}`
     with the node's row and column removed (smallest real part of its eigenvalues).
 
     As w → ∞ the pinned node's error is forced to 0 and the remaining dynamics are those of the
@@ -114,10 +117,10 @@ class GroundedLaplacianAgent(NodeScoreAgent):
 
 @register("left_eigenvector")
 class LeftEigenvectorAgent(NodeScoreAgent):
-    """Left-eigenvector rule for small gains: the largest entry of the left eigenvector of
-    :math:`L_{av}` for eigenvalue 0 (:math:`v^\\top L_{av} = 0`, v ≥ 0).
+    r"""Left-eigenvector rule for small gains: the largest entry of the left eigenvector of
+    :math:`L_{av}` for eigenvalue 0 (:math:`v^\top L_{av} = 0`, v ≥ 0).
 
-    To first order in w, pinning node i moves the zero eigenvalue by :math:`w\\,v_i u_i` with u = 1
+    To first order in w, pinning node i moves the zero eigenvalue by :math:`w\,v_i u_i` with u = 1
     (Han et al. 2019). Nodes outside the root component get 0.
     """
 

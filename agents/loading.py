@@ -25,6 +25,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from pin_env.checks import short_repr
 from pin_env.errors import PinEnvError, ValidationError
 
 __all__ = [
@@ -57,7 +58,7 @@ class UntrustedFileWarning(UserWarning):
 
 
 def algorithm_class(algo: str) -> type:
-    """The SB3 algorithm class of a name of :data:`ALGOS` (imports SB3 or sb3-contrib).
+    """Return the SB3 algorithm class of a name of :data:`ALGOS` (imports SB3 or sb3-contrib).
 
     Parameters
     ----------
@@ -77,7 +78,7 @@ def algorithm_class(algo: str) -> type:
         If its package is not installed.
     """
     if algo not in ALGOS:
-        raise ValidationError("algo", repr(algo)[:80], f"one of {sorted(ALGOS)}")
+        raise ValidationError("algo", short_repr(algo), f"one of {sorted(ALGOS)}")
     module, name = ALGOS[algo]
     try:
         return getattr(importlib.import_module(module), name)

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from .base import Agent, register
+from pin_env.checks import check_gains
 from pin_env.core.average import average_best
 from pin_env.core.ranking import optimal_gain, rank_pinnings
 from pin_env.core.system import Pinning, SwitchedSystem
-from pin_env.scenarios.io import check_gains
+
+from .base import Agent, register
 
 
 @register("oracle")
@@ -49,9 +50,10 @@ class ContinuousOracleAgent(Agent):
 
 @register("average_system")
 class AverageSystemAgent(Agent):
-    """The paper's choice for fast switching: the smallest average-system speed
-    :math:`\\bar b_i = \\max\\operatorname{Re}\\lambda(I\\otimes A - (r L_{av} + W_i)\\otimes\\Lambda)`
-    over every node and gain of the grid (exact as T → 0; Theorem 3 bounds how long it stays exact)."""
+    r"""The paper's choice for fast switching: the smallest average-system speed
+    :math:`\bar b_i = \max\operatorname{Re}\lambda(I\otimes A - (r L_{av} + W_i)\otimes\Lambda)`
+    over every node and gain of the grid (exact as T → 0; Theorem 3 bounds how long it stays exact).
+    """
 
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
         return average_best(system, gains)[0]

@@ -25,8 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from .base import Agent, NodeScoreAgent
-from .loading import ALGOS, algorithm_class, load_model, load_vecnormalize
+from pin_env.checks import check_gains, short_repr
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.envs.budget import PinningBudgetEnv
 from pin_env.envs.common import PinningEnvBase, one_blas_thread
@@ -34,7 +33,9 @@ from pin_env.envs.continuous import PinningContinuousEnv
 from pin_env.envs.pinning import PinningEnv
 from pin_env.errors import PinEnvError, ValidationError
 from pin_env.models import resolve_model
-from pin_env.scenarios.io import check_gains
+
+from .base import Agent, NodeScoreAgent
+from .loading import ALGOS, algorithm_class, load_model, load_vecnormalize
 
 __all__ = ["PolicyAgent", "agent_action", "env_gains"]
 
@@ -50,9 +51,10 @@ def _base_env(env: Any) -> PinningEnvBase:
 
 
 def env_gains(env: Any) -> tuple[float, ...]:
-    """The gain grid an agent is offered inside ``env``: the grid of ``Pinning-v0``; the budget
+    """Return the gain grid an agent is offered inside ``env``: the grid of ``Pinning-v0``; the budget
     env's one gain w; the continuous env's levels (``gain_levels``) or else its oracle's grid of
-    ``oracle_grid`` log-spaced gains in ``gain_range`` (so the oracle agent meets the env's b*)."""
+    ``oracle_grid`` log-spaced gains in ``gain_range`` (so the oracle agent meets the env's b*).
+    """
     base = _base_env(env)
     if isinstance(base, PinningEnv):
         return tuple(base.gains)
@@ -65,7 +67,7 @@ def env_gains(env: Any) -> tuple[float, ...]:
 
 
 def agent_action(env: Any, agent: Agent) -> np.ndarray:
-    """The action of ``env`` that carries out ``agent``'s choice for the env's current scenario.
+    """Return the action of ``env`` that carries out ``agent``'s choice for the env's current scenario.
 
     The agent sees ``(env.system, env.period, env_gains(env))`` and its pinning is encoded by
     the environment's ``action_of``. In ``PinningBudget-v0`` (one node per step) the agent must
@@ -118,18 +120,18 @@ def _read_run(folder: Path) -> dict:
     return data if isinstance(data, dict) else {}
 
 
-def _env_of_run(
-    run: dict, folder: Path, algo: str, env_id: str | None, env_kwargs: dict | None
-) -> tuple[str, dict]:
-    """The env id and kwargs of a saved model: the arguments, else its ``run.json``, else the defaults."""
+def _env_of_run(run: dict, folder: Path, algo: str, env_id: str | None, env_kwargs: dict | None) -> tuple[str, dict]:
+    """Return the env id and kwargs of a saved model: the arguments, else its ``run.json``, else the defaults."""
     env_id = env_id or run.get("env") or DEFAULT_ENV_ID
     if not isinstance(env_id, str):
-        raise ValidationError("policy", f"{folder / 'run.json'}: env = {str(env_id)[:60]!r}", "an env id string")
+        raise ValidationError(
+            "policy", f"{folder / 'run.json'}: env = {short_repr(str(env_id), 60)}", "an env id string"
+        )
     kwargs = (run.get("env_kwargs") or {}) if env_kwargs is None else env_kwargs
     if not isinstance(kwargs, dict):
         raise ValidationError(
             "policy",
-            f"env_kwargs = {str(kwargs)[:60]!r} (from {folder / 'run.json'})",
+            f"env_kwargs = {short_repr(str(kwargs), 60)} (from {folder / 'run.json'})",
             "a JSON object of env kwargs",
         )
     kwargs = dict(kwargs)
@@ -139,7 +141,7 @@ def _env_of_run(
 
 
 def _env_factory(env_id: str, kwargs: dict):
-    """A function that makes the model's environment, and its first env (a clear error for a bad id)."""
+    """Return a function that makes the model's environment, and its first env (a clear error for a bad id)."""
     import gymnasium as gym
 
     import pin_env  # noqa: F401  (registers the environment ids)
@@ -159,7 +161,7 @@ def _env_factory(env_id: str, kwargs: dict):
 
 
 def _load_sb3(algo_cls: type, algo: str, model_path: Path):
-    """The SB3 model of ``model_path``; an unreadable file is one ValidationError."""
+    """Return the SB3 model of ``model_path``; an unreadable file is one ValidationError."""
     try:
         return load_model(algo_cls, model_path)
     except (ValidationError, PinEnvError):
@@ -337,7 +339,7 @@ class PolicyAgent(Agent):
         return None
 
     def predict(self, system: SwitchedSystem, period: float) -> np.ndarray:
-        """The model's action for the first step of an episode on ``(system, period)``."""
+        """Return the model's action for the first step of an episode on ``(system, period)``."""
         obs = self.env.observe(system, period)
         if self.vecnormalize is not None:
             obs = self.vecnormalize.normalize_obs(obs)

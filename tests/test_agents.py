@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from conftest import random_system
 
-import agents
-from agents.base import NodeScoreAgent
+import pin_env.agents as agents
+from pin_env.agents.base import NodeScoreAgent
 from pin_env.core.ranking import rank_pinnings
 from pin_env.core.speed import sync_speed
 from pin_env.core.system import Pinning, SwitchedSystem

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from conftest import brute_force_speed
 
-import agents
-from agents.base import Agent, NodeScoreAgent
+import pin_env.agents as agents
+from pin_env.agents.base import Agent, NodeScoreAgent
 from pin_env.cli import main as cli_main
 from pin_env.core.system import Pinning
 from pin_env.scenarios import Scenario, load_scenario
@@ -309,7 +309,7 @@ def test_policy_and_pair_policy_take_a_graph_network_model(tmp_path, capsys):
     harness as a row (the same picks as the network's own agent); a broken .pt is one line, exit 2."""
     import torch
 
-    from agents.graph import GraphNetAgent
+    from pin_env.agents.graph import GraphNetAgent
     from pin_env.policies.agent import GraphPolicyAgent, save_model
     from pin_env.policies.network import NetConfig, SwitchingGraphNet
 

@@ -8,9 +8,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import agents
 import pin_env  # noqa: F401  (registers the environments)
-from agents.policy import PolicyAgent, agent_action, env_gains
+import pin_env.agents as agents
+from pin_env.agents.policy import PolicyAgent, agent_action, env_gains
 from pin_env.core.system import Pinning
 from pin_env.envs.common import info_pinning
 from pin_env.errors import ValidationError

@@ -11,7 +11,7 @@ import pytest
 import torch.nn as nn
 import yaml
 
-import agents.loading
+import pin_env.agents.loading
 from training import policies
 from training.checkpoints import latest_checkpoint
 from training.train import main, parse_policy_kwargs
@@ -128,19 +128,23 @@ def test_loading_from_outside_the_checkout_warns_once(tmp_path, monkeypatch):
         def load(path, **kwargs):
             return path
 
-    monkeypatch.setattr(agents.loading, "_warned", False)
+    monkeypatch.setattr(pin_env.agents.loading, "_warned", False)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        agents.loading.load_model(Loader, ROOT / "training" / "models" / "x" / "model.zip")  # the project's own
+        pin_env.agents.loading.load_model(Loader, ROOT / "training" / "models" / "x" / "model.zip")  # the project's own
         assert not caught
-        agents.loading.load_model(Loader, tmp_path / "model.zip")
-        agents.loading.load_model(Loader, tmp_path / "other.zip")
-    assert [w.category for w in caught] == [agents.loading.UntrustedFileWarning]
+        pin_env.agents.loading.load_model(Loader, tmp_path / "model.zip")
+        pin_env.agents.loading.load_model(Loader, tmp_path / "other.zip")
+    assert [w.category for w in caught] == [pin_env.agents.loading.UntrustedFileWarning]
     assert "trust" in str(caught[0].message)
 
 
 def test_trusted_input_only_is_documented():
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     assert "trusted input only" in readme.lower() and "vecnormalize.pkl" in readme
-    for module in (agents.loading, __import__("training.checkpoints").checkpoints, __import__("training.train").train):
+    for module in (
+        pin_env.agents.loading,
+        __import__("training.checkpoints").checkpoints,
+        __import__("training.train").train,
+    ):
         assert "trusted input only" in module.__doc__.lower()

@@ -12,22 +12,16 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from pin_env.evaluation.metrics import regret_summary
 from training.checkpoints import atomic_write_text
-from training.compare import AGREE_RTOL  # a choice "agrees" when b ≤ b* + AGREE_RTOL·max(1, |b*|)
 
 
 def _oracle_scores(pairs: list[tuple[float, float]]) -> dict:
     """Top-1 agreement (b ≤ b* up to ``AGREE_RTOL``), mean / median regret b − b* and mean normalized
-    regret (b − b*)/|b*| of (b, b*) pairs, one per episode."""
+    regret (b − b*)/|b*| of (b, b*) pairs, one per episode.
+    """
     b, b_star = np.array(pairs, dtype=float).reshape(-1, 2).T
-    regret = b - b_star
-    return {
-        "top1": float(np.mean(b <= b_star + AGREE_RTOL * np.maximum(1.0, np.abs(b_star)))),
-        "regret": float(np.mean(regret)),
-        "median_regret": float(np.median(regret)),
-        "normalized_regret": float(np.mean(regret / np.maximum(np.abs(b_star), 1e-12))),
-        "episodes": len(pairs),
-    }
+    return {**regret_summary(b, b_star), "episodes": len(pairs)}
 
 
 def evaluate_on_env(model, make_env: Callable[[], gym.Env], seeds: list[int], masked: bool = False) -> dict:
@@ -114,7 +108,7 @@ class OracleEvalCallback(BaseCallback):
 
     # --- the CSV -----------------------------------------------------------------------------------
     def rows(self) -> list[dict]:
-        """The rows of the CSV (those with a valid integer ``timesteps``), in file order."""
+        """Return the rows of the CSV (those with a valid integer ``timesteps``), in file order."""
         try:
             with open(self.log_path, newline="", encoding="utf-8") as fh:
                 rows = list(csv.DictReader(fh))

@@ -27,12 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
-from training.compare import AGREE_RTOL, SPEC
+from pin_env.evaluation.metrics import agrees, normalized_regret
+from pin_env.evaluation.sets import SPEC
 
 
 def _labelled(job: tuple[int, int, int, int]) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """(observation, speeds (N, G), average-system speeds (N, G)) of scenarios ``start .. start + count - 1``
-    of stream ``which``; ``job = (seed, which, count, start)``."""
+    of stream ``which``; ``job = (seed, which, count, start)``.
+    """
     seed, which, count, start = job
     from threadpoolctl import threadpool_limits
 
@@ -69,8 +71,8 @@ def _score(picks: np.ndarray, speeds: np.ndarray) -> dict:
     flat = speeds.reshape(len(speeds), -1)
     b = flat[np.arange(len(flat)), picks]
     b_star = flat.min(axis=1)
-    regret = (b - b_star) / np.maximum(np.abs(b_star), 1e-12)
-    agree = b <= b_star + AGREE_RTOL * np.maximum(1.0, np.abs(b_star))
+    regret = normalized_regret(b, b_star)
+    agree = agrees(b, b_star)
     return {
         "top1": float(agree.mean()),
         "normalized_regret": float(regret.mean()),

@@ -26,6 +26,8 @@ from typing import Any
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
+from pin_env.checks import short_repr
+
 LATEST = "latest.json"
 
 
@@ -124,7 +126,7 @@ def _prune(folder: Path, keep: int) -> None:
 
 
 def latest_checkpoint(folder: Path) -> dict[str, Any] | None:
-    """The record of the last complete checkpoint in ``folder`` (paths made absolute), or None.
+    """Return the record of the last complete checkpoint in ``folder`` (paths made absolute), or None.
 
     Every file ``latest.json`` names must be a plain file name inside ``folder`` (no ``/``,
     no ``..``, not absolute) that exists there; anything else raises ``ValueError``, so a
@@ -159,7 +161,7 @@ def latest_checkpoint(folder: Path) -> dict[str, Any] | None:
             or target.parent != root
             or not target.is_file()
         ):
-            raise ValueError(f"{path}: {key!r} is {str(name)[:80]!r}; expected the name of a file inside {folder}")
+            raise ValueError(f"{path}: {key!r} is {short_repr(str(name))}; expected the name of a file inside {folder}")
         record[key] = str(folder / name)
     return record
 
@@ -208,7 +210,7 @@ class SessionClock(BaseCallback):
 
 
 def read_sessions(folder: Path) -> list[dict[str, Any]]:
-    """The sessions recorded by :class:`SessionClock` in a run folder (empty if none or unreadable)."""
+    """Return the sessions recorded by :class:`SessionClock` in a run folder (empty if none or unreadable)."""
     path = Path(folder) / SessionClock.FILE
     try:
         data = json.loads(path.read_text(encoding="utf-8"))

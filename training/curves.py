@@ -18,7 +18,7 @@ from pathlib import Path
 
 
 def read_eval_csv(path: str | Path) -> dict[str, list[float]]:
-    """The columns ``timesteps``, ``top1`` and ``normalized_regret`` of an ``eval.csv`` (a file or its run folder)."""
+    """Return the columns ``timesteps``, ``top1`` and ``normalized_regret`` of an ``eval.csv`` (a file or its run folder)."""
     path = Path(path)
     if path.is_dir():
         path = path / "eval.csv"

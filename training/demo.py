@@ -32,13 +32,14 @@ def _section(title: str) -> None:
 
 def _evaluate_models(out: Path, count: int) -> None:
     """Single pins through the evaluation harness (training/evaluate.py, report.py); k = 2 sets through
-    training/compare.py (the harness scores single pins only)."""
-    from agents import make_agent
-    from agents.graph import GraphNetAgent
-    from training.compare import HEURISTICS, SPEC, compare_sets, format_table, held_out, plot_results
-    from training.evaluate import build_agents, evaluate_agents
+    training/compare.py (the harness scores single pins only).
+    """
+    from pin_env.agents import make_agent
+    from pin_env.agents.graph import GraphNetAgent
+    from pin_env.evaluation import build_agents, evaluate_agents
+    from pin_env.evaluation.report import write_report
+    from pin_env.evaluation.sets import HEURISTICS, SPEC, compare_sets, format_table, held_out, plot_results
     from training.policies import MultiControllerAgent, NodeScoringAgent
-    from training.report import write_report
     from training.train import MULTI_AGENT_ENVS
 
     evaluations = []

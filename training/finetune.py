@@ -1,6 +1,6 @@
-"""PPO fine-tuning of a pretrained switching-graph network in SB3, then one model folder for both phases.
+r"""PPO fine-tuning of a pretrained switching-graph network in SB3, then one model folder for both phases.
 
-    python -m training.finetune --pretrained runs/gnn-n10-pre --out runs/gnn-n10 --timesteps 200000 \\
+    python -m training.finetune --pretrained runs/gnn-n10-pre --out runs/gnn-n10 --timesteps 200000 \
         --max-seconds 600 [--env pin_env/Pinning-v0] [--resume]
 
 The PPO run is :mod:`training.train` (``--algo ppo``, hyperparameters from ``training/hyperparams/ppo_gnn.yml``
@@ -19,6 +19,7 @@ import json
 import sys
 from pathlib import Path
 
+from pin_env.agents.loading import load_model as load_sb3_model
 from training.pretrain import EVAL_FIELDS
 
 CONF = Path(__file__).resolve().parent / "hyperparams" / "ppo_gnn.yml"
@@ -28,8 +29,9 @@ BUDGET_ENVS = ("pin_env/PinningBudget-v0",)
 
 
 def pretrained_baseline(model, pretrained: Path, env_id: str, ppo_run: Path, episodes: int) -> dict:
-    """The PPO run's oracle evaluation (same env kwargs, same held-out seeds) of the pretrained network
-    before any PPO update: the step-0 row of the PPO phase."""
+    """Return the PPO run's oracle evaluation (same env kwargs, same held-out seeds) of the pretrained network
+    before any PPO update: the step-0 row of the PPO phase.
+    """
     import gymnasium as gym
 
     from pin_env.policies.agent import load_model
@@ -60,9 +62,10 @@ def _read_csv(path: Path) -> list[dict]:
 def merged_eval_rows(
     pretrain_csv: Path, ppo_csv: Path, pretrain_seconds: float, baseline: dict | None = None
 ) -> list[dict]:
-    """The pretraining rows, then the PPO rows in the same columns (``samples``: env steps after
+    """Return the pretraining rows, then the PPO rows in the same columns (``samples``: env steps after
     pretraining's samples; ``seconds``: wall time since PPO started plus the pretraining time); ``baseline``
-    (the pretrained network on PPO's evaluation seeds) is PPO's step-0 row."""
+    (the pretrained network on PPO's evaluation seeds) is PPO's step-0 row.
+    """
     rows = _read_csv(pretrain_csv) if pretrain_csv.exists() else []
     base = int(rows[-1]["samples"]) if rows else 0
     if baseline is not None:
@@ -169,9 +172,7 @@ def main(argv: list[str] | None = None) -> int:
     code = train.main(cmd)
     if code:
         return code
-    from stable_baselines3 import PPO
-
-    model = PPO.load(out / "ppo" / "model.zip", device="cpu")
+    model = load_sb3_model("ppo", out / "ppo" / "model.zip")
     baseline = pretrained_baseline(model, pre / "model.pt", args.env, out / "ppo" / "run.json", args.eval_episodes)
     save_model(out / "model.pt", model.policy.net, dict(meta, **extra, trained_on="supervised oracle labels, then PPO"))
     pre_info = json.loads((pre / "run.json").read_text())

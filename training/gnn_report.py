@@ -4,8 +4,8 @@
 
 Scores every shipped ``training/models/gnn-*`` model (and, where a folder has them, its pretraining-only
 network ``pretrain/model.pt`` and its network after PPO ``ppo/model.pt``, so that what PPO adds is a row) with
-:func:`training.compare.compare_single` on the sets of :data:`training.gnn_sets.EVAL_SETS` plus gnn-n10's
-own distribution, and the two-pin models with :func:`training.compare.compare_sets` against the exact best
+:func:`pin_env.evaluation.sets.compare_single` on the sets of :data:`training.gnn_sets.EVAL_SETS` plus gnn-n10's
+own distribution, and the two-pin models with :func:`pin_env.evaluation.sets.compare_sets` against the exact best
 pair. Writes ``OUT/results/gnn.json`` and replaces the block between ``<!-- gnn:begin -->`` and
 ``<!-- gnn:end -->`` of ``OUT/results.md`` (appended if absent). Scenario i of a set with seed s is
 ``generate_scenario(spec, default_rng([s, i]))``; no training label used these seeds.
@@ -71,9 +71,9 @@ def run_set(job) -> dict:
     name, key, count, seed, models = job
     import torch
 
-    from agents import make_agent
+    from pin_env.agents import make_agent
+    from pin_env.evaluation.sets import compare_single, held_out
     from pin_env.policies.agent import GraphPolicyAgent
-    from training.compare import compare_single, held_out
 
     torch.set_num_threads(1)
     paths = model_paths()
@@ -92,9 +92,9 @@ def run_set(job) -> dict:
 
 
 def run_pairs(count: int) -> dict | None:
-    from agents import make_agent
+    from pin_env.agents import make_agent
+    from pin_env.evaluation.sets import compare_sets, held_out
     from pin_env.policies.agent import GraphPolicyAgent
-    from training.compare import compare_sets, held_out
     from training.gnn_sets import N10_SPEC
 
     paths = model_paths()

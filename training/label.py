@@ -30,8 +30,9 @@ SHARD = 2000
 
 
 def spec_of(spec: dict, i: int) -> dict:
-    """The generator spec of scenario ``i``: ``spec`` itself, or for a mixture ``{"mixture": [s0, s1, ...]}``
-    the spec ``s_(i mod len)``."""
+    """Return the generator spec of scenario ``i``: ``spec`` itself, or for a mixture ``{"mixture": [s0, s1, ...]}``
+    the spec ``s_(i mod len)``.
+    """
     return spec["mixture"][i % len(spec["mixture"])] if "mixture" in spec else spec
 
 
@@ -63,8 +64,9 @@ def pair_records(system, period: float, gain: float, rng: np.random.Generator) -
 
 
 def label_shard(spec: dict, seed: int, start: int, stop: int, pair_gain: float | None = None) -> dict[str, np.ndarray]:
-    """The records of scenarios ``start .. stop-1`` with their exact speed tables, as ragged arrays
-    (with ``pair_gain``: the two-pin records of :func:`pair_records` instead)."""
+    """Return the records of scenarios ``start .. stop-1`` with their exact speed tables, as ragged arrays
+    (with ``pair_gain``: the two-pin records of :func:`pair_records` instead).
+    """
     from threadpoolctl import threadpool_limits
 
     from pin_env.core.ranking import rank_pinnings
@@ -98,7 +100,7 @@ def pack_records(records: list[dict]) -> dict[str, np.ndarray]:
 
 
 def unpack_records(data) -> list[dict]:
-    """The inverse of :func:`pack_records`."""
+    """Return the inverse of :func:`pack_records`."""
     keys = [k for k in data if not k.endswith("_offsets")]
     count = len(data["num_nodes"])
     out = []

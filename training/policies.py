@@ -56,8 +56,8 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 
-from agents.base import Agent
-from agents.loading import load_model
+from pin_env.agents.base import Agent
+from pin_env.agents.loading import load_model
 from pin_env.core.average import average_speeds_of
 from pin_env.core.system import SwitchedSystem, laplacian_from_adjacency
 
@@ -497,7 +497,7 @@ def observation_for(
 
 
 def _load_ppo(model):
-    """A PPO model: loaded (on the CPU) from a path (trusted input only: :mod:`agents.loading`), or as given."""
+    """A PPO model: loaded (on the CPU) from a path (trusted input only: :mod:`pin_env.agents.loading`), or as given."""
     if isinstance(model, (str, bytes)) or hasattr(model, "__fspath__"):
         from stable_baselines3 import PPO
 
@@ -506,7 +506,7 @@ def _load_ppo(model):
 
 
 class NodeScoringAgent(Agent):
-    """An :class:`agents.base.Agent` that pins the best-scored candidate of a trained
+    """An :class:`pin_env.agents.base.Agent` that pins the best-scored candidate of a trained
     :class:`NodeScoringPolicy`, for a system of **any** size N (the scorer's weights do not depend on N).
 
     ``select(system, period, gains)`` returns a :class:`~pin_env.core.system.Pinning`; with a

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pin_env.evaluation.metrics import agrees, normalized_regret
+
 EVAL_FIELDS = [
     "phase",
     "step",
@@ -37,19 +39,17 @@ EVAL_FIELDS = [
 
 def oracle_metrics(scores: np.ndarray, speeds: np.ndarray) -> dict[str, float]:
     """Top-1 (b ≤ b* up to AGREE_RTOL), within 1 %, mean and median normalized regret of each row's
-    argmax of ``scores`` (B, M, G) against the speed table ``speeds`` (NaN on padding)."""
-    from training.compare import AGREE_RTOL
-
+    argmax of ``scores`` (B, M, G) against the speed table ``speeds`` (NaN on padding).
+    """
     B = scores.shape[0]
     flat_s = scores.reshape(B, -1)
     flat_b = speeds.reshape(B, -1)
     pick = np.argmax(np.where(np.isnan(flat_b), -np.inf, flat_s), axis=1)
     b = flat_b[np.arange(B), pick]
     b_star = np.nanmin(flat_b, axis=1)
-    scale = np.maximum(np.abs(b_star), 1e-12)
-    reg = (b - b_star) / scale
+    reg = normalized_regret(b, b_star)
     return {
-        "top1": float(np.mean(b <= b_star + AGREE_RTOL * np.maximum(1.0, np.abs(b_star)))),
+        "top1": float(np.mean(agrees(b, b_star))),
         "within_1pct": float(np.mean(b - b_star <= 0.01 * np.abs(b_star))),
         "normalized_regret": float(reg.mean()),
         "median_normalized_regret": float(np.median(reg)),
@@ -57,8 +57,9 @@ def oracle_metrics(scores: np.ndarray, speeds: np.ndarray) -> dict[str, float]:
 
 
 def epoch_order(records: list[dict], batch: int, rng: np.random.Generator, chunk: int = 16) -> np.ndarray:
-    """A shuffled order of the records in which each run of ``batch`` has similar N (less padding): shuffle,
-    sort runs of ``chunk`` batches by N, then shuffle the batches."""
+    """Return a shuffled order of the records in which each run of ``batch`` has similar N (less padding): shuffle,
+    sort runs of ``chunk`` batches by N, then shuffle the batches.
+    """
     order = rng.permutation(len(records))
     sizes = np.array([int(records[i]["num_nodes"]) for i in order])
     for s in range(0, len(order), batch * chunk):

@@ -1,9 +1,9 @@
-"""PPO on RLlib (the new API stack): ``python -m training.rllib``.
+r"""PPO on RLlib (the new API stack): ``python -m training.rllib``.
 
 ::
 
     python -m training.rllib --env pin_env/Pinning-v0 --iterations 20 --out runs/rllib-pinning
-    python -m training.rllib --env pin_env/multi_pinning-v0 --iterations 20 --out runs/rllib-multi \\
+    python -m training.rllib --env pin_env/multi_pinning-v0 --iterations 20 --out runs/rllib-multi \
         --num-env-runners 4 --ray-address 10.0.0.1:6379
     python -m training.rllib ... --resume          # continue from DIR/checkpoint to --iterations in all
 
@@ -86,7 +86,7 @@ def _masked_parallel_env(**kwargs):
 
 
 def make_env(env_id: str, **kwargs):
-    """The env RLlib runs: the Gymnasium env, or the wrapped PettingZoo env."""
+    """Return the env RLlib runs: the Gymnasium env, or the wrapped PettingZoo env."""
     if env_id == "pin_env/multi_pinning-v0":
         return _masked_parallel_env(**kwargs)
     import pin_env  # noqa: F401 - registers the Gymnasium ids
@@ -108,7 +108,7 @@ def _register(env_id: str) -> str:
 
 
 def build_config(args: argparse.Namespace):
-    """The PPOConfig (new API stack) of a run."""
+    """Return the PPOConfig (new API stack) of a run."""
     from ray.rllib.algorithms.ppo import PPOConfig
 
     config = (

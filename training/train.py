@@ -1,6 +1,6 @@
-"""Train an SB3 policy on a pin_env environment, with atomic checkpoints and ``--resume``.
+r"""Train an SB3 policy on a pin_env environment, with atomic checkpoints and ``--resume``.
 
-    python -m training.train --algo ppo --env pin_env/Pinning-v0 --env-kwargs '{"pool_size": 1024}' \\
+    python -m training.train --algo ppo --env pin_env/Pinning-v0 --env-kwargs '{"pool_size": 1024}' \
         --timesteps 100000 --seed 0 [--resume] [--out runs/ppo-pinning-s0]
 
 Hyperparameters come from ``training/hyperparams/<algo>.yml`` (rl-zoo3's format: a top-level key per env id
@@ -36,7 +36,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-ALGOS = ("ppo", "a2c", "dqn", "maskable_ppo")
+from pin_env.agents.loading import ALGOS, algorithm_class
+from pin_env.checks import short_repr
+
 ZOO_KEYS = {
     "n_envs",
     "n_timesteps",
@@ -55,18 +57,8 @@ HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
 MULTI_AGENT_ENVS = ("pin_env/multi_pinning-v0",)
 
 
-def algo_class(name: str):
-    if name == "maskable_ppo":
-        from sb3_contrib import MaskablePPO
-
-        return MaskablePPO
-    import stable_baselines3 as sb3
-
-    return {"ppo": sb3.PPO, "a2c": sb3.A2C, "dqn": sb3.DQN}[name]
-
-
 def load_hyperparams(algo: str, env_id: str, path: str | None = None) -> dict[str, Any]:
-    """The YAML section for ``env_id`` (or ``default``) of ``hyperparams/<algo>.yml``."""
+    """Return the YAML section for ``env_id`` (or ``default``) of ``hyperparams/<algo>.yml``."""
     import yaml
 
     file = Path(path) if path else HYPERPARAMS / f"{algo}.yml"
@@ -99,7 +91,7 @@ def parse_policy_kwargs(text: str | dict | None) -> dict:
         return text
     if not isinstance(text, str) or len(text) > _KWARGS_MAX_CHARS:
         raise ValueError(
-            f"policy_kwargs: got {str(text)[:80]!r}; expected a dict or a string "
+            f"policy_kwargs: got {short_repr(str(text))}; expected a dict or a string "
             f'"dict(...)" of at most {_KWARGS_MAX_CHARS} characters'
         )
     import ast
@@ -111,7 +103,7 @@ def parse_policy_kwargs(text: str | dict | None) -> dict:
     def fail(node, why: str):
         snippet = ast.get_source_segment(text, node) if hasattr(node, "lineno") else text
         raise ValueError(
-            f"policy_kwargs: got {str(snippet)[:80]!r} ({why}); expected literals, dict(...), "
+            f"policy_kwargs: got {short_repr(str(snippet))} ({why}); expected literals, dict(...), "
             "nn.<activation> or policies.<name>"
         )
 
@@ -149,17 +141,18 @@ def parse_policy_kwargs(text: str | dict | None) -> dict:
         tree = ast.parse(text.strip(), mode="eval")
     except (SyntaxError, ValueError, RecursionError, MemoryError) as exc:
         raise ValueError(
-            f'policy_kwargs: got {text[:80]!r} (not parsable: {exc.__class__.__name__}); expected a string "dict(...)"'
+            f'policy_kwargs: got {short_repr(text)} (not parsable: {exc.__class__.__name__}); expected a string "dict(...)"'
         ) from None
     result = value(tree.body, 0)
     if not isinstance(result, dict):
-        raise ValueError(f"policy_kwargs: got {text[:80]!r}; expected a dict(...)")
+        raise ValueError(f"policy_kwargs: got {short_repr(text)}; expected a dict(...)")
     return result
 
 
 def _resolve_policy(name):
-    """An SB3 alias ("MlpPolicy") stays a string; a class of :mod:`training.policies` or of
-    :mod:`pin_env.policies.sb3` (``GraphActorCriticPolicy``, ``MultiControllerGraphPolicy``) is looked up."""
+    """Return an SB3 alias ("MlpPolicy") stays a string; a class of :mod:`training.policies` or of
+    :mod:`pin_env.policies.sb3` (``GraphActorCriticPolicy``, ``MultiControllerGraphPolicy``) is looked up.
+    """
     from training import policies
 
     if isinstance(name, str) and name.split(".")[-1] in policies.__all__ and name.endswith("Policy"):
@@ -185,7 +178,7 @@ def package_versions() -> dict[str, str]:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m training.train", description=__doc__.split("\n\n")[0])
-    p.add_argument("--algo", choices=ALGOS, required=True)
+    p.add_argument("--algo", choices=tuple(ALGOS), required=True)
     p.add_argument("--env", default="pin_env/Pinning-v0", help="a registered env id (default pin_env/Pinning-v0)")
     p.add_argument("--env-kwargs", default="{}", help="JSON object of env kwargs (merged over the YAML's)")
     p.add_argument("--timesteps", type=int, default=None, help="total environment steps (default: the YAML's)")
@@ -259,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3.common.vec_env import VecNormalize
 
     import pin_env  # noqa: F401  (registers the environments)
-    from agents.loading import load_model, load_vecnormalize
+    from pin_env.agents.loading import load_model, load_vecnormalize  # noqa: F811
     from training.callbacks import OracleEvalCallback, StopAfterSeconds
     from training.checkpoints import (
         AtomicCheckpointCallback,
@@ -331,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
             if record and "vecnormalize" in record
             else VecNormalize(venv, **nk)
         )
-    cls = algo_class(args.algo)
+    cls = algorithm_class(args.algo)
     if record:
         model = load_model(cls, record["model"], env=venv)
         if "replay_buffer" in record:

@@ -35,7 +35,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every subcommand registered."""
+    """Return the argument parser with every subcommand registered."""
     from pin_env import __version__
 
     parser = _Parser(
@@ -121,7 +121,7 @@ def add_backend_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def backend_from_args(args: argparse.Namespace, workers: int | None = None):
-    """The open backend ``--backend``/``--ray-address`` name (None without --backend); the caller closes it."""
+    """Return the open backend ``--backend``/``--ray-address`` name (None without --backend); the caller closes it."""
     from pin_env.core.backends import make_backend
 
     if args.backend is None:

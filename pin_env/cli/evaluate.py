@@ -13,7 +13,9 @@ import argparse
 import shlex
 import time
 
+from pin_env.checks import check_int
 from pin_env.cli import add_backend_arguments, backend_from_args
+from pin_env.errors import ValidationError
 from pin_env.evaluation import (
     RESULTS_SUITES,
     SUITES,
@@ -27,8 +29,6 @@ from pin_env.evaluation import (
     period_sweep_suite,
 )
 from pin_env.evaluation.report import pairs_table, write_report
-from pin_env.evaluation.suites import check_count, check_seed
-from pin_env.errors import ValidationError
 from pin_env.scenarios.generate import load_spec
 
 #: The scenario sets of ``--suite`` (:data:`pin_env.evaluation.suites.SUITES`).
@@ -148,7 +148,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def suites_from_args(args: argparse.Namespace) -> list[Suite]:
-    """The scenario sets a command line asks for (every argument is checked before any set is drawn).
+    """Return the scenario sets a command line asks for (every argument is checked before any set is drawn).
 
     Parameters
     ----------
@@ -159,8 +159,8 @@ def suites_from_args(args: argparse.Namespace) -> list[Suite]:
     -------
     list of Suite
     """
-    count = None if args.count is None else check_count(args.count, "--count")
-    seed = None if args.seed is None else check_seed(args.seed, "--seed")
+    count = None if args.count is None else check_int(args.count, "--count", 1)
+    seed = None if args.seed is None else check_int(args.seed, "--seed", 0)
     if args.periods is not None and args.scenario is None:
         raise ValidationError("--periods", list(args.periods), "--scenario as well (it sets a sweep's range)")
     names = list(args.suite or [])
@@ -205,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
     int
         The exit status (0).
     """
-    workers = default_workers() if args.workers is None else check_count(args.workers, "--workers")
+    workers = default_workers() if args.workers is None else check_int(args.workers, "--workers", 1)
     names = None if args.agents is None else [a.strip() for a in args.agents.split(",") if a.strip()]
     agents = build_agents(names, args.policy or ())
     suites = suites_from_args(args)
@@ -223,7 +223,7 @@ def run(args: argparse.Namespace) -> int:
             backend.close()
     pairs = None
     if args.pair_policy:
-        pairs = evaluate_pairs(args.pair_policy, check_count(args.pair_count, "--pair-count"))
+        pairs = evaluate_pairs(args.pair_policy, check_int(args.pair_count, "--pair-count", 1))
         print(f"\n## {pairs['title']} ({pairs['count']} scenarios, {pairs['wall_seconds']:.1f} s)\n")
         print(pairs_table(pairs))
     elapsed = time.perf_counter() - total
@@ -242,7 +242,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def command_line(args: argparse.Namespace) -> str:
-    """The command that reproduces this run, rebuilt from the parsed arguments.
+    """Return the command that reproduces this run, rebuilt from the parsed arguments.
 
     Parameters
     ----------
@@ -281,5 +281,3 @@ def command_line(args: argparse.Namespace) -> str:
         parts.append("--no-plots")
     parts += ["--out", str(args.out)]
     return " ".join(parts[:1] + [shlex.quote(x) for x in parts[1:]])
-
-

@@ -698,7 +698,7 @@ class PinningEnvBase(gym.Env):
         Built by the environment's own :class:`ObservationLayout`, exactly as ``reset``
         builds it (with this environment's gain grid), without the tables a step needs and
         without touching the current episode. For agents that act on scenarios given from
-        outside (``agents.policy.PolicyAgent``).
+        outside (``pin_env.agents.policy.PolicyAgent``).
         """
         T = self.check_fits(system, period)
         with one_blas_thread():

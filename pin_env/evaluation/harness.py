@@ -36,6 +36,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from pin_env.agents.base import Agent
+from pin_env.checks import check_int
 from pin_env.core.backends import Backend, SerialBackend, default_shards, shard_ranges, using_backend
 from pin_env.core.ranking import Ranking, rank_pinnings
 from pin_env.core.speed import sync_speed
@@ -44,7 +45,7 @@ from pin_env.errors import ValidationError
 from pin_env.scenarios.io import Scenario
 
 from .metrics import agreement_tolerance, agrees, gain_index, normalized_regret
-from .suites import Suite, check_count
+from .suites import Suite
 
 __all__ = [
     "RECORD_COLUMNS",
@@ -58,7 +59,7 @@ __all__ = [
 
 
 def grid_speed(ranking: Ranking, pinning: Pinning) -> float | None:
-    """b of a one-node pinning on the grid, from the ranking table (None if off the grid).
+    """B of a one-node pinning on the grid, from the ranking table (None if off the grid).
 
     Parameters
     ----------
@@ -142,7 +143,7 @@ def _evaluate_scenario(agents: Mapping[str, Agent], scenario: Scenario, seed: in
 def _evaluate_shard(
     agents: Mapping[str, Agent], scenarios: Sequence[Scenario], seeds: Sequence[int], start: int
 ) -> list[dict]:
-    """The rows of scenarios ``start``, ``start + 1``, ... (one task: the agents travel pickled)."""
+    """Return the rows of scenarios ``start``, ``start + 1``, ... (one task: the agents travel pickled)."""
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
     rows: list[dict] = []
@@ -228,7 +229,7 @@ class Evaluation:
     wall_seconds: float = 0.0
 
     def of(self, agent: str) -> list[dict]:
-        """The records of one agent, in scenario order.
+        """Return the records of one agent, in scenario order.
 
         Parameters
         ----------
@@ -285,7 +286,7 @@ class Evaluation:
         return out
 
     def table(self, timing: bool = True) -> str:
-        """The summary as a Markdown table.
+        """Return the summary as a Markdown table.
 
         Parameters
         ----------
@@ -397,7 +398,7 @@ def evaluate_agents(
         raise ValidationError("seeds", f"{len(seeds)} seeds", f"one per scenario ({len(items)})")
     if not agents:
         raise ValidationError("agents", "none", "at least one agent")
-    workers = check_count(workers, "workers")
+    workers = check_int(workers, "workers", 1)
     active: dict[str, Agent] = {}
     skipped: dict[str, str] = {}
     for agent_name, agent in agents.items():
@@ -438,5 +439,3 @@ def evaluate_agents(
         suite=suite,
         wall_seconds=time.perf_counter() - start,
     )
-
-

@@ -15,6 +15,7 @@ from pathlib import Path
 from pin_env.agents import GraphNetAgent, PolicyAgent, make_agent, registered_agents
 from pin_env.agents.base import Agent
 from pin_env.agents.loading import ALGOS, load_model
+from pin_env.checks import short_repr
 from pin_env.errors import ValidationError
 from pin_env.models import model_names, resolve_model
 
@@ -51,19 +52,19 @@ def parse_policy(text: str, field: str = "--policy") -> tuple[str, Path, str | N
             path = Path(text)
             return (path.parent.name if path.stem == "model" else path.stem) or text, path, None
         raise ValidationError(
-            field, repr(text)[:80], f"a shipped model ({', '.join(model_names())}) or NAME=PATH[:ALGO]"
+            field, short_repr(text), f"a shipped model ({', '.join(model_names())}) or NAME=PATH[:ALGO]"
         )
     name, rest = text.split("=", 1)
     algo = None
     if ":" in rest and rest.rsplit(":", 1)[1] in ALGOS:
         rest, algo = rest.rsplit(":", 1)
     if not name or not rest:
-        raise ValidationError(field, repr(text)[:80], "NAME=PATH[:ALGO] with a name and a path")
+        raise ValidationError(field, short_repr(text), "NAME=PATH[:ALGO] with a name and a path")
     return name, resolve_model(rest, field), algo
 
 
 def graph_model(path: str | Path) -> Path | None:
-    """The ``model.pt`` of a switching-graph network that ``path`` names, else None (an SB3 zip or run folder).
+    """Return the ``model.pt`` of a switching-graph network that ``path`` names, else None (an SB3 zip or run folder).
 
     Parameters
     ----------
@@ -81,7 +82,7 @@ def graph_model(path: str | Path) -> Path | None:
 
 
 def build_agents(names: Sequence[str] | None = None, policies: Sequence[str] = ()) -> dict[str, Agent]:
-    """Registered agents by name and saved or shipped policies, as the rows of an evaluation.
+    """Return Registered agents by name and saved or shipped policies, as the rows of an evaluation.
 
     Parameters
     ----------
@@ -98,12 +99,12 @@ def build_agents(names: Sequence[str] | None = None, policies: Sequence[str] = (
     out: dict[str, Agent] = {}
     for n in DEFAULT_AGENTS if names is None else names:
         if n not in registered_agents():
-            raise ValidationError("--agents", repr(n)[:80], f"registered agents {registered_agents()}")
+            raise ValidationError("--agents", short_repr(n), f"registered agents {registered_agents()}")
         out[n] = make_agent(n)
     for text in policies:
         name, path, algo = parse_policy(text)
         if name in out:
-            raise ValidationError("--policy", repr(name)[:80], "a name not used by another row")
+            raise ValidationError("--policy", short_repr(name), "a name not used by another row")
         graph = graph_model(path)
         out[name] = GraphNetAgent(graph, name=name) if graph is not None else PolicyAgent.load(path, algo, name=name)
     return out
@@ -116,7 +117,7 @@ def _scorer_wrappers(model) -> tuple[type, type]:
 
 
 def pair_agent(text: str) -> tuple[str, Agent]:
-    """A ``--pair-policy NAME=PATH``: a two-pin policy for the k = 2 section.
+    """Return a ``--pair-policy NAME=PATH``: a two-pin policy for the k = 2 section.
 
     A budget policy (greedy picks) or a multi-controller policy (an SB3 ``NodeScoringPolicy`` zip), or a
     switching-graph network ``model.pt`` (greedy picks, or its controllers if its meta has them).
@@ -138,19 +139,19 @@ def pair_agent(text: str) -> tuple[str, Agent]:
         if agent.policy.controllers not in (0, 2):
             raise ValidationError(
                 "--pair-policy",
-                repr(text)[:80],
+                short_repr(text),
                 f"a graph network for k = 2 (its model plays {agent.policy.controllers} controllers)",
             )
         return name, agent
     file = path / "model.zip" if path.is_dir() else path
     if not file.is_file():
-        raise ValidationError("--pair-policy", repr(text)[:80], "NAME=PATH with PATH a model .zip or a run folder")
+        raise ValidationError("--pair-policy", short_repr(text), "NAME=PATH with PATH a model .zip or a run folder")
     model = load_model("ppo", file)
     spec = getattr(model.policy, "obs_spec", None)
     if spec is None or not (spec.budget or spec.controllers == 2):
         raise ValidationError(
             "--pair-policy",
-            repr(text)[:80],
+            short_repr(text),
             "a NodeScoringPolicy trained on PinningBudget-v0 or on multi_pinning-v0 with 2 controllers",
         )
     single, multi = _scorer_wrappers(model)

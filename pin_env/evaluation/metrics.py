@@ -1,8 +1,8 @@
-"""The one agreement and regret formula of every evaluation, and the gain-grid match.
+r"""The one agreement and regret formula of every evaluation, and the gain-grid match.
 
 A choice of speed b *agrees* with the exact oracle's best speed b* when
 
-.. math:: b \\le b^* + \\text{AGREE\\_RTOL}\\cdot\\max(1, |b^*|)
+.. math:: b \le b^* + \text{AGREE\_RTOL}\cdot\max(1, |b^*|)
 
 (a tie with the oracle counts as agreement; smaller b is faster). Its *regret* is b − b* and its
 *normalized regret* (b − b*)/|b*|, with |b*| floored at :data:`REGRET_FLOOR`. The evaluation harness
@@ -45,7 +45,7 @@ GAIN_RTOL = 1e-12
 
 
 def agreement_tolerance(b_star):
-    """The slack of the agreement test: AGREE_RTOL·max(1, |b*|).
+    """Return the slack of the agreement test: AGREE_RTOL·max(1, |b*|).
 
     Parameters
     ----------
@@ -78,7 +78,7 @@ def agrees(b, b_star):
 
 
 def normalized_regret(b, b_star):
-    """The normalized regret (b − b*)/|b*|, |b*| floored at :data:`REGRET_FLOOR`.
+    """Return the normalized regret (b − b*)/|b*|, |b*| floored at :data:`REGRET_FLOOR`.
 
     Parameters
     ----------
@@ -121,7 +121,7 @@ def regret_summary(b, b_star) -> dict[str, float]:
 
 
 def gain_index(grid: Sequence[float] | np.ndarray, gain: float) -> int | None:
-    """The index of ``gain`` in a gain grid, up to GAIN_RTOL·max(1, |w|) (None if it is not a grid point).
+    """Return the index of ``gain`` in a gain grid, up to GAIN_RTOL·max(1, |w|) (None if it is not a grid point).
 
     Parameters
     ----------

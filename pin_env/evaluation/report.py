@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from pin_env.plots import new_figure
+
 from .harness import RECORD_COLUMNS, SUMMARY_COLUMNS, Evaluation
 from .sets import plot_results
 
@@ -187,8 +188,9 @@ def plot_period_bins(results: Sequence[Evaluation], path: str | Path, bins: int 
 
 
 def plot_period_sweep(result: Evaluation, path: str | Path) -> Path:
-    """A fixed scenario across T: which agents agree with the oracle (top), their normalized regret
-    (bottom); the exact switch periods of the best pinning are marked."""
+    """Return a fixed scenario across T: which agents agree with the oracle (top), their normalized regret
+    (bottom); the exact switch periods of the best pinning are marked.
+    """
     from pin_env.core.threshold import switch_periods
 
     suite = result.suite
@@ -392,7 +394,7 @@ PAIR_COLUMNS = (
 
 
 def pairs_table(pairs: dict) -> str:
-    """The Markdown table of a k = 2 evaluation (:func:`pin_env.evaluation.sets.evaluate_pairs`), best top-1 first."""
+    """Return the Markdown table of a k = 2 evaluation (:func:`pin_env.evaluation.sets.evaluate_pairs`), best top-1 first."""
     rows = pairs["results"]
     order = sorted(rows, key=lambda n: (n != "oracle", -rows[n]["top1"], rows[n]["normalized_regret"]))
     lines = ["| agent | " + " | ".join(h for _, h, _ in PAIR_COLUMNS) + " |", "|:---|" + "---:|" * len(PAIR_COLUMNS)]
@@ -446,7 +448,8 @@ def write_report(
 ) -> list[Path]:
     """Write ``results.md``, the CSVs and (``plots``) the figures under ``out``; returns the paths.
 
-    ``pairs`` (from :func:`pin_env.evaluation.sets.evaluate_pairs`) adds a k = 2 section, its CSV and figure."""
+    ``pairs`` (from :func:`pin_env.evaluation.sets.evaluate_pairs`) adds a k = 2 section, its CSV and figure.
+    """
     out = Path(out)
     written: list[Path] = []
     summary_rows = []

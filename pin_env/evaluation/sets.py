@@ -100,7 +100,7 @@ def held_out(spec: dict, count: int, seed: int = 2024) -> list:
 
 
 def summarize(rows: list[tuple[bool, float]], seconds: float) -> dict:
-    """The summary of one agent's (agrees, normalized regret) pairs.
+    """Return the summary of one agent's (agrees, normalized regret) pairs.
 
     Parameters
     ----------
@@ -196,7 +196,7 @@ def _top_sets(S, T, k: int, gain: float, scorers: dict, agents: dict, seconds: d
 def compare_sets(
     scenarios: Sequence, k: int, gain: float, agents: dict, scorer=None, scorers: dict | None = None
 ) -> dict[str, dict]:
-    """k pinned nodes at gain w: the exact best set against the scorers, the heuristics and the average system.
+    """K pinned nodes at gain w: the exact best set against the scorers, the heuristics and the average system.
 
     The exact best set is :func:`pin_env.core.ranking.best_pinning_set`; a scorer's picks are its
     ``select_set`` (a budget policy's greedy picks or the k controllers of a multi-controller agent); a
@@ -247,7 +247,7 @@ def compare_sets(
 
 
 def evaluate_pairs(policies: Sequence[str], count: int) -> dict:
-    """The report's k = 2 section: two-pin policies against the exact best pair.
+    """Return the report's k = 2 section: two-pin policies against the exact best pair.
 
     k = 2 pins at w = :data:`PAIR_GAIN` on held-out directed Erdős–Rényi N = 10 scenarios
     (``default_rng([PAIR_SEED, i])``): every ``NAME=PATH`` policy (:func:`pin_env.evaluation.loaders.pair_agent`),
@@ -289,7 +289,7 @@ def evaluate_pairs(policies: Sequence[str], count: int) -> dict:
 
 
 def format_table(results: dict[str, dict], title: str = "") -> str:
-    """A plain-text table of :func:`compare_single` / :func:`compare_sets` results, oracle first, best top-1 next.
+    """Return a plain-text table of :func:`compare_single` / :func:`compare_sets` results, oracle first, best top-1 next.
 
     Parameters
     ----------

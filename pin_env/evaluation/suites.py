@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from pin_env.checks import check_int, short_repr
 from pin_env.errors import ValidationError
 from pin_env.scenarios.generate import generate_scenario, validate_spec
 from pin_env.scenarios.io import Scenario, load_scenario
@@ -34,8 +35,6 @@ __all__ = [
     "SUITES",
     "Suite",
     "agent_seed",
-    "check_count",
-    "check_seed",
     "generated_suite",
     "make_suite",
     "period_sweep_suite",
@@ -142,7 +141,7 @@ RESULTS_SUITES = tuple(SUITES)
 
 
 def agent_seed(seed: int, index: int) -> int:
-    """The seed an agent is reset with before scenario ``index`` of a set with seed ``seed``.
+    """Return the seed an agent is reset with before scenario ``index`` of a set with seed ``seed``.
 
     Parameters
     ----------
@@ -195,44 +194,6 @@ class Suite:
         return len(self.scenarios)
 
 
-def check_count(count: object, field_name: str = "count") -> int:
-    """``count`` as an int ≥ 1, else a ValidationError naming ``field_name``.
-
-    Parameters
-    ----------
-    count : object
-        The value to check.
-    field_name : str
-        The field the error names.
-
-    Returns
-    -------
-    int
-    """
-    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
-        raise ValidationError(field_name, repr(count), "an integer ≥ 1")
-    return int(count)
-
-
-def check_seed(seed: object, field_name: str = "seed") -> int:
-    """``seed`` as an int ≥ 0, else a ValidationError naming ``field_name``.
-
-    Parameters
-    ----------
-    seed : object
-        The value to check.
-    field_name : str
-        The field the error names.
-
-    Returns
-    -------
-    int
-    """
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValidationError(field_name, repr(seed), "an integer ≥ 0")
-    return int(seed)
-
-
 def generated_suite(
     name: str, spec: dict, count: int, seed: int, title: str | None = None, short: str | None = None
 ) -> Suite:
@@ -255,7 +216,7 @@ def generated_suite(
     -------
     Suite
     """
-    count, seed = check_count(count), check_seed(seed)
+    count, seed = check_int(count, "count", 1), check_int(seed, "seed", 0)
     full = validate_spec(spec)
     scenarios = tuple(generate_scenario(full, np.random.default_rng([seed, i])) for i in range(count))
     description = {
@@ -308,12 +269,12 @@ def period_sweep_suite(
     -------
     Suite
     """
-    count, seed = check_count(count), check_seed(seed)
+    count, seed = check_int(count, "count", 1), check_int(seed, "seed", 0)
     base = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     try:
         lo, hi = (float(x) for x in periods)
     except (TypeError, ValueError):
-        raise ValidationError("periods", repr(periods)[:80], "two periods lo < hi") from None
+        raise ValidationError("periods", short_repr(periods), "two periods lo < hi") from None
     if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi) and not (count == 1 and 0 < lo == hi):
         raise ValidationError("periods", [lo, hi], "two finite periods 0 < lo < hi")
     grid = tuple(gains) if gains is not None else base.gains
@@ -341,7 +302,7 @@ def period_sweep_suite(
 
 
 def make_suite(name: str, count: int | None = None, seed: int | None = None) -> Suite:
-    """A set of :data:`SUITES` by name, optionally with another size or seed.
+    """Return a set of :data:`SUITES` by name, optionally with another size or seed.
 
     Parameters
     ----------
@@ -366,4 +327,3 @@ def make_suite(name: str, count: int | None = None, seed: int | None = None) -> 
     return period_sweep_suite(
         name, entry["scenario"], entry["periods"], count, seed, entry["title"], short=entry["short"]
     )
-

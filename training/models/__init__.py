@@ -28,6 +28,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from pin_env.checks import short_repr
 from pin_env.errors import ValidationError
 
 __all__ = ["ShippedModel", "model_names", "models_folder", "resolve_model", "shipped_model", "shipped_models"]
@@ -61,7 +62,7 @@ class ShippedModel:
     path: Path
 
     def line(self) -> str:
-        """The line of ``pin-env models``: name, kind, env and summary, tab-separated.
+        """Return the line of ``pin-env models``: name, kind, env and summary, tab-separated.
 
         Returns
         -------
@@ -72,7 +73,7 @@ class ShippedModel:
 
 
 def models_folder() -> Path:
-    """The folder of the shipped models (inside the installed package, or ``training/models`` of a checkout).
+    """Return the folder of the shipped models (inside the installed package, or ``training/models`` of a checkout).
 
     Returns
     -------
@@ -91,7 +92,7 @@ def _read_run(folder: Path) -> dict[str, Any]:
 
 
 def _headline(run: dict[str, Any]) -> str:
-    """The evaluation ``run.json`` reports last, as one line (top-1 agreement with the exact oracle)."""
+    """Return the evaluation ``run.json`` reports last, as one line (top-1 agreement with the exact oracle)."""
     stages = [("final", run)] + [(key, run[key]) for key in ("pretrain", "stage_2") if isinstance(run.get(key), dict)]
     for stage, data in stages:
         ev = data.get("final_eval")
@@ -134,7 +135,7 @@ def shipped_models() -> dict[str, ShippedModel]:
 
 
 def model_names() -> list[str]:
-    """The names of the shipped models, sorted.
+    """Return the names of the shipped models, sorted.
 
     Returns
     -------
@@ -145,7 +146,7 @@ def model_names() -> list[str]:
 
 
 def shipped_model(name: str, field: str = "model") -> ShippedModel:
-    """A shipped model by name.
+    """Return a shipped model by name.
 
     Parameters
     ----------
@@ -165,12 +166,12 @@ def shipped_model(name: str, field: str = "model") -> ShippedModel:
     """
     models = shipped_models()
     if name not in models:
-        raise ValidationError(field, repr(name)[:80], f"a shipped model ({', '.join(models)}) or a path")
+        raise ValidationError(field, short_repr(name), f"a shipped model ({', '.join(models)}) or a path")
     return models[name]
 
 
 def resolve_model(source: str | Path, field: str = "model") -> Path:
-    """A model path: ``source`` itself if it exists, else the weight file of the shipped model of that name.
+    """Return a model path: ``source`` itself if it exists, else the weight file of the shipped model of that name.
 
     Parameters
     ----------
