@@ -19,7 +19,18 @@ from .base import NodeScoreAgent, register
 
 
 def averaged_flow_graph(system: SwitchedSystem) -> nx.DiGraph:
-    """Return the averaged graph as a networkx DiGraph with an edge j → i of weight Adj_av[i, j]."""
+    r"""Build the averaged graph as a networkx DiGraph with an edge j → i of weight Adj_av[i, j].
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The switched system (its averaged Laplacian :math:`L_{av} = \sum_k f_k L_k`).
+
+    Returns
+    -------
+    networkx.DiGraph
+        The graph of information flow.
+    """
     adj = -system.average_laplacian
     np.fill_diagonal(adj, 0.0)
     return nx.from_numpy_array(np.clip(adj, 0.0, None).T, create_using=nx.DiGraph)
@@ -33,7 +44,21 @@ class OutDegreeAgent(NodeScoreAgent):
     control (e.g. Wang & Chen 2002, "Pinning control of scale-free dynamical networks").
     """
 
-    def scores(self, system, period):
+    def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
+        """Score every node.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system (only its averaged graph is read).
+        period : float
+            The switching period T (unused).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (N,): the weighted out-degree of each node in the averaged graph.
+        """
         adj = -system.average_laplacian
         np.fill_diagonal(adj, 0.0)
         return adj.sum(axis=0)
@@ -46,7 +71,21 @@ class BetweennessAgent(NodeScoreAgent):
     The betweenness rule of driver-node selection (e.g. Qiu et al. 2021, cited by the paper).
     """
 
-    def scores(self, system, period):
+    def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
+        """Score every node.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system (only its averaged graph is read).
+        period : float
+            The switching period T (unused).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (N,): the betweenness centrality of each node in the averaged flow graph.
+        """
         c = nx.betweenness_centrality(averaged_flow_graph(system))
         return np.array([c[i] for i in range(system.num_nodes)])
 
@@ -59,7 +98,21 @@ class ClosenessAgent(NodeScoreAgent):
     graph (Wasserman–Faust normalisation for unreachable nodes).
     """
 
-    def scores(self, system, period):
+    def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
+        """Score every node.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system (only its averaged graph is read).
+        period : float
+            The switching period T (unused).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (N,): the out-closeness of each node (Wasserman–Faust normalised).
+        """
         c = nx.closeness_centrality(averaged_flow_graph(system).reverse(copy=True), wf_improved=True)
         return np.array([c[i] for i in range(system.num_nodes)])
 
@@ -77,35 +130,81 @@ def _power_centrality(graph: nx.DiGraph, kind: str, num_nodes: int) -> np.ndarra
 
 @register("eigenvector")
 class EigenvectorAgent(NodeScoreAgent):
-    """Eigenvector centrality of the reversed flow graph (a node is influential if it is heard by
-    influential nodes); networkx ``eigenvector_centrality_numpy``, falling back to the out-degree
-    where the graph's Perron vector is not defined (e.g. acyclic graphs).
+    """Eigenvector centrality of the reversed flow graph.
+
+    A node is influential if it is heard by influential nodes; networkx ``eigenvector_centrality_numpy``,
+    falling back to the out-degree where the graph's Perron vector is not defined (e.g. acyclic graphs).
     """
 
-    def scores(self, system, period):
+    def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
+        """Score every node.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system (only its averaged graph is read).
+        period : float
+            The switching period T (unused).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (N,): the eigenvector centrality of each node in the reversed flow graph.
+        """
         return _power_centrality(averaged_flow_graph(system).reverse(copy=True), "eigenvector", system.num_nodes)
 
 
 @register("pagerank")
 class PageRankAgent(NodeScoreAgent):
-    """PageRank (damping 0.85) of the reversed flow graph: the random surfer follows whom a node
-    is heard by. networkx ``pagerank``.
+    """PageRank (damping 0.85) of the reversed flow graph.
+
+    The random surfer follows whom a node is heard by (networkx ``pagerank``).
     """
 
-    def scores(self, system, period):
+    def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
+        """Score every node.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system (only its averaged graph is read).
+        period : float
+            The switching period T (unused).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (N,): the PageRank of each node in the reversed flow graph.
+        """
         return _power_centrality(averaged_flow_graph(system).reverse(copy=True), "pagerank", system.num_nodes)
 
 
 @register("grounded_laplacian")
 class GroundedLaplacianAgent(NodeScoreAgent):
-    r"""Grounded-Laplacian rule for large gains: maximise :math:`\lambda_{\min}` of :math:`r L_{av}`
-    with the node's row and column removed (smallest real part of its eigenvalues).
+    r"""Grounded-Laplacian rule for large gains: the node whose removal leaves the largest :math:`\lambda_{\min}`.
+
+    It maximises :math:`\lambda_{\min}` of :math:`r L_{av}` with the node's row and column removed
+    (smallest real part of its eigenvalues).
 
     As w → ∞ the pinned node's error is forced to 0 and the remaining dynamics are those of the
     grounded Laplacian (Liu et al. 2018; Han et al. 2019).
     """
 
-    def scores(self, system, period):
+    def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
+        """Score every node.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system (only its averaged graph is read).
+        period : float
+            The switching period T (unused).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (N,): the smallest real part of the eigenvalues of r L_av with the node's row and column removed.
+        """
         L = system.r * system.average_laplacian
         N = system.num_nodes
         out = np.empty(N)
@@ -117,14 +216,29 @@ class GroundedLaplacianAgent(NodeScoreAgent):
 
 @register("left_eigenvector")
 class LeftEigenvectorAgent(NodeScoreAgent):
-    r"""Left-eigenvector rule for small gains: the largest entry of the left eigenvector of
-    :math:`L_{av}` for eigenvalue 0 (:math:`v^\top L_{av} = 0`, v ≥ 0).
+    r"""Left-eigenvector rule for small gains: the largest entry of the zero left eigenvector of :math:`L_{av}`.
+
+    The left eigenvector of :math:`L_{av}` for eigenvalue 0: :math:`v^\top L_{av} = 0`, v ≥ 0.
 
     To first order in w, pinning node i moves the zero eigenvalue by :math:`w\,v_i u_i` with u = 1
     (Han et al. 2019). Nodes outside the root component get 0.
     """
 
-    def scores(self, system, period):
+    def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
+        """Score every node.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system (only its averaged graph is read).
+        period : float
+            The switching period T (unused).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (N,): the left eigenvector of L_av for eigenvalue 0 (v ≥ 0).
+        """
         L = system.average_laplacian
         vals, vecs = scipy.linalg.eig(L.T)
         k = int(np.argmin(np.abs(vals)))
@@ -136,16 +250,45 @@ class LeftEigenvectorAgent(NodeScoreAgent):
 
 @register("random")
 class RandomAgent(NodeScoreAgent):
-    """A uniformly random node (seeded; ``reset(seed)`` re-seeds), the floor any rule should beat."""
+    """A uniformly random node (seeded; ``reset(seed)`` re-seeds), the floor any rule should beat.
+
+    Parameters
+    ----------
+    gain : float, optional
+        The gain to use; must be in the grid. Default: the largest gain of the grid.
+    seed : int, optional
+        The seed of the node draws.
+    """
 
     def __init__(self, gain: float | None = None, seed: int | None = 0):
         super().__init__(gain)
         self.reset(seed)
 
     def reset(self, seed: int | None = None) -> None:
+        """Re-seed the node draws.
+
+        Parameters
+        ----------
+        seed : int, optional
+            The new seed.
+        """
         self._rng = np.random.default_rng(seed)
 
-    def scores(self, system, period):
+    def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
+        """Score every node.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system (only its averaged graph is read).
+        period : float
+            The switching period T (unused).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (N,): 1 at one uniformly random node, 0 elsewhere.
+        """
         s = np.zeros(system.num_nodes)
         s[self._rng.integers(system.num_nodes)] = 1.0
         return s

@@ -20,6 +20,21 @@ class OracleAgent(Agent):
     """
 
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
+        """Return the exact best (node, gain) of the grid.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system.
+        period : float
+            The switching period T.
+        gains : sequence of float
+            The gain grid.
+
+        Returns
+        -------
+        Pinning
+        """
         return rank_pinnings(system, period, gains).best
 
 
@@ -30,12 +45,32 @@ class ContinuousOracleAgent(Agent):
     For every node, :func:`pin_env.core.ranking.optimal_gain` searches the gain interval
     (grid then bounded refinement); the node and gain with the smallest b win. The chosen
     gain is generally *not* in the grid, so its b can beat :class:`OracleAgent`'s.
+
+    Parameters
+    ----------
+    grid : int
+        Points of the gain search's initial grid (:func:`pin_env.core.ranking.optimal_gain`).
     """
 
     def __init__(self, grid: int = 17):
         self.grid = grid
 
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
+        """Return the exact best node with its best gain in [min(grid), max(grid)].
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system.
+        period : float
+            The switching period T.
+        gains : sequence of float
+            The gain grid.
+
+        Returns
+        -------
+        Pinning
+        """
         grid = check_gains(gains)
         lo, hi = min(grid), max(grid)
         if hi == lo:
@@ -50,10 +85,26 @@ class ContinuousOracleAgent(Agent):
 
 @register("average_system")
 class AverageSystemAgent(Agent):
-    r"""The paper's choice for fast switching: the smallest average-system speed
-    :math:`\bar b_i = \max\operatorname{Re}\lambda(I\otimes A - (r L_{av} + W_i)\otimes\Lambda)`
+    r"""The paper's choice for fast switching: the smallest average-system speed.
+
+    The speed :math:`\bar b_i = \max\operatorname{Re}\lambda(I\otimes A - (r L_{av} + W_i)\otimes\Lambda)`
     over every node and gain of the grid (exact as T → 0; Theorem 3 bounds how long it stays exact).
     """
 
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
+        """Return the (node, gain) of the grid with the smallest average-system speed.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system.
+        period : float
+            The switching period T.
+        gains : sequence of float
+            The gain grid.
+
+        Returns
+        -------
+        Pinning
+        """
         return average_best(system, gains)[0]

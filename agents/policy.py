@@ -51,9 +51,20 @@ def _base_env(env: Any) -> PinningEnvBase:
 
 
 def env_gains(env: Any) -> tuple[float, ...]:
-    """Return the gain grid an agent is offered inside ``env``: the grid of ``Pinning-v0``; the budget
-    env's one gain w; the continuous env's levels (``gain_levels``) or else its oracle's grid of
+    """Return the gain grid an agent is offered inside ``env``.
+
+    The grid of ``Pinning-v0``; the budget env's one gain w; the continuous env's levels (``gain_levels``)
+    or else its oracle's grid of
     ``oracle_grid`` log-spaced gains in ``gain_range`` (so the oracle agent meets the env's b*).
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        A pin_env environment (wrapped or not).
+
+    Returns
+    -------
+    tuple of float
     """
     base = _base_env(env)
     if isinstance(base, PinningEnv):
@@ -73,6 +84,18 @@ def agent_action(env: Any, agent: Agent) -> np.ndarray:
     the environment's ``action_of``. In ``PinningBudget-v0`` (one node per step) the agent must
     score nodes (a :class:`~agents.base.NodeScoreAgent`): the action is its best-scored node
     not pinned yet (ties to the lowest index).
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        A pin_env environment after ``reset()``.
+    agent : Agent
+        The agent whose choice is carried out.
+
+    Returns
+    -------
+    numpy.ndarray
+        The env's action.
 
     Examples
     --------
@@ -121,7 +144,7 @@ def _read_run(folder: Path) -> dict:
 
 
 def _env_of_run(run: dict, folder: Path, algo: str, env_id: str | None, env_kwargs: dict | None) -> tuple[str, dict]:
-    """Return the env id and kwargs of a saved model: the arguments, else its ``run.json``, else the defaults."""
+    """Return the env id and kwargs of a saved model: the arguments, else its ``run.json``, else defaults."""
     env_id = env_id or run.get("env") or DEFAULT_ENV_ID
     if not isinstance(env_id, str):
         raise ValidationError(
@@ -173,7 +196,7 @@ def _load_sb3(algo_cls: type, algo: str, model_path: Path):
 
 
 def _load_stats(vec_path: Path, make_env):
-    """VecNormalize statistics for inference (not updated, rewards not normalized)."""
+    """Load VecNormalize statistics for inference (not updated, rewards not normalized)."""
     from stable_baselines3.common.vec_env import DummyVecEnv  # SB3: the train extra
 
     if not vec_path.is_file():
@@ -207,6 +230,8 @@ class PolicyAgent(Agent):
         ``predict(deterministic=...)`` (default True).
     masked : bool, optional
         Pass ``action_masks`` to ``predict`` (default: if ``predict`` takes them, as MaskablePPO's).
+    name : str, optional
+        The row name (default ``"policy"``).
 
     Notes
     -----
@@ -261,7 +286,9 @@ class PolicyAgent(Agent):
         deterministic: bool = True,
         name: str | None = None,
     ) -> PolicyAgent:
-        """Load a saved model: a ``model.zip`` (or checkpoint zip), a run folder of ``training/train.py``, or a
+        """Load a saved model: a ``model.zip``, a run folder, or a shipped model's name.
+
+        ``path`` is a ``model.zip`` (or checkpoint zip), a run folder of ``training/train.py``, or a
         shipped model's name (:mod:`pin_env.models`, e.g. ``"ppo-scorer-n10"``).
 
         A run folder (or the folder of the zip) may hold ``run.json`` (``algo``, ``env``,
@@ -330,7 +357,21 @@ class PolicyAgent(Agent):
             raise ValidationError("gains", list(grid), f"the policy's gain grid {list(own)} (its actions index it)")
 
     def incompatibility(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> str | None:
-        """Why this policy cannot choose for the scenario (None if it can)."""
+        """Say why this policy cannot choose for the scenario (None if it can).
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system.
+        period : float
+            The switching period T.
+        gains : sequence of float
+            The gain grid.
+
+        Returns
+        -------
+        str or None
+        """
         try:
             self.env.check_fits(system, period)
             self._check_gains(gains)
@@ -339,7 +380,19 @@ class PolicyAgent(Agent):
         return None
 
     def predict(self, system: SwitchedSystem, period: float) -> np.ndarray:
-        """Return the model's action for the first step of an episode on ``(system, period)``."""
+        """Return the model's action for the first step of an episode on ``(system, period)``.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system (it must fit the env's layout).
+        period : float
+            The switching period T.
+
+        Returns
+        -------
+        numpy.ndarray
+        """
         obs = self.env.observe(system, period)
         if self.vecnormalize is not None:
             obs = self.vecnormalize.normalize_obs(obs)
@@ -352,6 +405,21 @@ class PolicyAgent(Agent):
         return action
 
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
+        """Return the model's first action on the scenario, read as a pinning.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system.
+        period : float
+            The switching period T.
+        gains : sequence of float
+            The gain grid (the env's, except for the continuous env).
+
+        Returns
+        -------
+        Pinning
+        """
         self._check_gains(gains)
         return self.env.pinning_of(self.predict(system, period), system.num_nodes)
 

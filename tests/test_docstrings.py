@@ -13,25 +13,20 @@ import importlib
 import inspect
 import pkgutil
 import re
+import tomllib
+from pathlib import Path
 
 import pytest
 
 import pin_env
 
+ROOT = Path(__file__).resolve().parents[1]
+
 # BASELINE (issue 15, temporary): callables not yet documented. Remove names as they are fixed; the set must be
 # empty when issue 15 lands.
 BASELINE: set[str] = {
-    "pin_env.cli.add_backend_arguments",
-    "pin_env.cli.backend_from_args",
-    "pin_env.cli.evaluate.add_arguments",
-    "pin_env.cli.evaluate.add_parser",
-    "pin_env.cli.evaluate.run",
     "pin_env.cli.label.add_parser",
     "pin_env.cli.label.run",
-    "pin_env.cli.load_scenario_arg",
-    "pin_env.cli.main",
-    "pin_env.cli.print_json",
-    "pin_env.cli.printable",
     "pin_env.cli.rank.add_parser",
     "pin_env.cli.rank.run",
     "pin_env.cli.simulate.add_parser",
@@ -189,13 +184,24 @@ BASELINE: set[str] = {
 }
 
 
+def _mapped_packages() -> list[str]:
+    """The subpackages of pin_env whose folders live elsewhere ([tool.setuptools.package-dir]: pin_env.agents)."""
+    with (ROOT / "pyproject.toml").open("rb") as fh:
+        return sorted(tomllib.load(fh)["tool"]["setuptools"].get("package-dir", {}))
+
+
 def _modules():
     names = ["pin_env"]
-    for info in pkgutil.walk_packages(pin_env.__path__, "pin_env."):
-        if info.name.rsplit(".", 1)[-1].startswith("_") or info.name.endswith("__main__"):
-            continue
-        names.append(info.name)
-    return sorted(names)
+    roots = [("pin_env", pin_env.__path__)]
+    for package in _mapped_packages():
+        names.append(package)
+        roots.append((package, importlib.import_module(package).__path__))
+    for prefix, path in roots:
+        for info in pkgutil.walk_packages(path, prefix + "."):
+            if info.name.rsplit(".", 1)[-1].startswith("_") or info.name.endswith("__main__"):
+                continue
+            names.append(info.name)
+    return sorted(set(names))
 
 
 def _documented_names(doc: str) -> set[str] | None:
@@ -271,6 +277,7 @@ CALLABLES = list(_public_callables())
 def test_the_walk_finds_the_package():
     keys = {key for key, _, _ in CALLABLES}
     assert "pin_env.core.ranking.rank_pinnings" in keys
+    assert {"pin_env.agents.factory.make_agent", "pin_env.models.resolve_model"} <= keys
     assert len(keys) > 100
 
 

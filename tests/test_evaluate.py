@@ -1,4 +1,4 @@
-"""The oracle-vs-agent evaluation (training/evaluate.py, training/report.py, pin-env evaluate)."""
+"""The oracle-vs-agent evaluation (pin_env.evaluation, pin-env evaluate, python -m training.evaluate)."""
 
 from __future__ import annotations
 
@@ -130,7 +130,7 @@ def test_the_report_files(tmp_path):
             ev.generated_suite("small", SMALL_SPEC, count=6, seed=2, title="Small directed ER"),
         )
     ]
-    from training.report import write_report
+    from pin_env.evaluation.report import write_report
 
     paths = write_report(results, tmp_path, command="python -m training.evaluate --test")
     names = {p.relative_to(tmp_path).as_posix() for p in paths}

@@ -35,7 +35,12 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """Return the argument parser with every subcommand registered."""
+    """Build the argument parser with every subcommand registered.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
     from pin_env import __version__
 
     parser = _Parser(
@@ -52,7 +57,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def printable(text: object) -> str:
-    """``text`` with every non-printable character escaped (newlines, ANSI escapes, bidi controls)."""
+    """Escape every non-printable character of ``text`` (newlines, ANSI escapes, bidi controls).
+
+    Parameters
+    ----------
+    text : object
+        Anything; its ``str`` is escaped.
+
+    Returns
+    -------
+    str
+    """
     return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in str(text))
 
 
@@ -67,7 +82,13 @@ def _finite_or_none(value):
 
 
 def print_json(data: object) -> None:
-    """Print ``data`` as one line of strict JSON: a non-finite float (ρ(R) = inf, T0 = inf) becomes null."""
+    """Print ``data`` as one line of strict JSON: a non-finite float (ρ(R) = inf, T0 = inf) becomes null.
+
+    Parameters
+    ----------
+    data : object
+        JSON-serialisable data.
+    """
     print(json.dumps(_finite_or_none(data), allow_nan=False))
 
 
@@ -78,7 +99,18 @@ def _fail(message: str) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
+    """Run the command line.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status: 0, 2 for bad input (one line on stderr), 130 after Ctrl-C.
+    """
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -103,7 +135,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def add_backend_arguments(p: argparse.ArgumentParser) -> None:
-    """``--backend serial|processes|ray`` and ``--ray-address ADDR`` (see :mod:`pin_env.core.backends`)."""
+    """Add ``--backend serial|processes|ray`` and ``--ray-address ADDR`` (see :mod:`pin_env.core.backends`).
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The parser of a subcommand.
+    """
     p.add_argument(
         "--backend",
         choices=("serial", "processes", "ray"),
@@ -121,7 +159,19 @@ def add_backend_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def backend_from_args(args: argparse.Namespace, workers: int | None = None):
-    """Return the open backend ``--backend``/``--ray-address`` name (None without --backend); the caller closes it."""
+    """Open the backend ``--backend``/``--ray-address`` name (None without --backend); the caller closes it.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed options with ``backend`` and ``ray_address``.
+    workers : int, optional
+        Worker processes (or a local Ray's CPUs).
+
+    Returns
+    -------
+    pin_env.core.backends.Backend or None
+    """
     from pin_env.core.backends import make_backend
 
     if args.backend is None:
@@ -134,7 +184,17 @@ def backend_from_args(args: argparse.Namespace, workers: int | None = None):
 
 
 def load_scenario_arg(source: str):
-    """Load SCENARIO (a path or a packaged name) for a subcommand."""
+    """Load SCENARIO (a path or a packaged name) for a subcommand.
+
+    Parameters
+    ----------
+    source : str
+        A scenario file or a packaged scenario's name.
+
+    Returns
+    -------
+    Scenario
+    """
     from pin_env.scenarios import load_scenario
 
     return load_scenario(source)

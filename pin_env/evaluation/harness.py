@@ -59,7 +59,7 @@ __all__ = [
 
 
 def grid_speed(ranking: Ranking, pinning: Pinning) -> float | None:
-    """B of a one-node pinning on the grid, from the ranking table (None if off the grid).
+    """Look up b of a one-node pinning on the grid in the ranking table (None if off the grid).
 
     Parameters
     ----------
@@ -90,6 +90,20 @@ def score_choice(scenario: Scenario, ranking: Ranking, pinning: Pinning) -> dict
     than the agreement tolerance), ``agrees`` and ``synchronizes`` (b < 0). A pinning on the
     grid takes its b from the ranking table; any other pinning (a continuous gain, several
     nodes, nothing pinned) is computed with :func:`pin_env.core.speed.sync_speed`.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (its system and period).
+    ranking : Ranking
+        The oracle's ranking of the scenario.
+    pinning : Pinning
+        The choice.
+
+    Returns
+    -------
+    dict
+        The keys above.
     """
     b_star = ranking.best_speed
     b = grid_speed(ranking, pinning)
@@ -205,7 +219,7 @@ RECORD_COLUMNS = (
 class Evaluation:
     """The records of one evaluation: one per (scenario, agent).
 
-    Attributes
+    Parameters
     ----------
     name : str
         The set's name.
@@ -340,6 +354,45 @@ def _incompatible(agent: Agent, scenarios: Sequence[Scenario]) -> str | None:
     return None
 
 
+def _checked_scenarios(
+    suite: Suite | None, scenarios: Sequence[Scenario], seeds: Sequence[int] | None
+) -> tuple[tuple[Scenario, ...], tuple[int, ...]]:
+    """Return the scenarios and their seeds (the suite's, or 0..n−1), checked."""
+    items = tuple(suite.scenarios if suite else scenarios)
+    if not items:
+        raise ValidationError("scenarios", "an empty set", "at least one scenario")
+    for i, sc in enumerate(items):
+        if not isinstance(sc, Scenario) or sc.period is None:
+            raise ValidationError(f"scenarios[{i}]", type(sc).__name__, "a Scenario with a period")
+    if seeds is None:
+        seeds = suite.seeds if suite else tuple(range(len(items)))
+    seeds = tuple(int(s) for s in seeds)
+    if len(seeds) != len(items):
+        raise ValidationError("seeds", f"{len(seeds)} seeds", f"one per scenario ({len(items)})")
+    return items, seeds
+
+
+def _split_agents(
+    agents: Mapping[str, Agent], items: Sequence[Scenario], skip_incompatible: bool
+) -> tuple[dict[str, Agent], dict[str, str]]:
+    """Return (the agents to evaluate, the skipped ones with why): a policy some scenario does not fit is skipped."""
+    if not agents:
+        raise ValidationError("agents", "none", "at least one agent")
+    active: dict[str, Agent] = {}
+    skipped: dict[str, str] = {}
+    for agent_name, agent in agents.items():
+        if not isinstance(agent, Agent):
+            raise ValidationError(f"agents[{agent_name!r}]", type(agent).__name__, "a pin_env.agents.base.Agent")
+        why = _incompatible(agent, items)
+        if why is None:
+            active[agent_name] = agent
+        elif skip_incompatible:
+            skipped[agent_name] = why
+        else:
+            raise ValidationError(f"agents[{agent_name!r}]", why, "scenarios that fit the policy's environment")
+    return active, skipped
+
+
 def evaluate_agents(
     agents: Mapping[str, Agent],
     scenarios: Suite | Sequence[Scenario],
@@ -385,32 +438,9 @@ def evaluate_agents(
     Evaluation
     """
     suite = scenarios if isinstance(scenarios, Suite) else None
-    items = tuple(suite.scenarios if suite else scenarios)
-    if not items:
-        raise ValidationError("scenarios", "an empty set", "at least one scenario")
-    for i, sc in enumerate(items):
-        if not isinstance(sc, Scenario) or sc.period is None:
-            raise ValidationError(f"scenarios[{i}]", type(sc).__name__, "a Scenario with a period")
-    if seeds is None:
-        seeds = suite.seeds if suite else tuple(range(len(items)))
-    seeds = tuple(int(s) for s in seeds)
-    if len(seeds) != len(items):
-        raise ValidationError("seeds", f"{len(seeds)} seeds", f"one per scenario ({len(items)})")
-    if not agents:
-        raise ValidationError("agents", "none", "at least one agent")
+    items, seeds = _checked_scenarios(suite, scenarios, seeds)
     workers = check_int(workers, "workers", 1)
-    active: dict[str, Agent] = {}
-    skipped: dict[str, str] = {}
-    for agent_name, agent in agents.items():
-        if not isinstance(agent, Agent):
-            raise ValidationError(f"agents[{agent_name!r}]", type(agent).__name__, "a pin_env.agents.base.Agent")
-        why = _incompatible(agent, items)
-        if why is None:
-            active[agent_name] = agent
-        elif skip_incompatible:
-            skipped[agent_name] = why
-        else:
-            raise ValidationError(f"agents[{agent_name!r}]", why, "scenarios that fit the policy's environment")
+    active, skipped = _split_agents(agents, items, skip_incompatible)
     label = name or (suite.name if suite else "scenarios")
     records: list[dict] = []
     start = time.perf_counter()

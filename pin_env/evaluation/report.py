@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pin_env.core.threshold import switch_periods
 from pin_env.plots import new_figure
 
 from .harness import RECORD_COLUMNS, SUMMARY_COLUMNS, Evaluation
@@ -81,7 +82,19 @@ def _plain_log_ticks(axis) -> None:
 
 # --- figures ------------------------------------------------------------------------------------
 def plot_regret(results: Sequence[Evaluation], path: str | Path) -> Path:
-    """Box plots of the normalized regret (b − b*)/|b*| of every agent, one panel per set."""
+    """Draw box plots of the normalized regret (b − b*)/|b*| of every agent, one panel per set.
+
+    Parameters
+    ----------
+    results : sequence of Evaluation
+        One evaluation per set.
+    path : str or pathlib.Path
+        The PNG to write.
+
+    Returns
+    -------
+    pathlib.Path
+    """
     results = [r for r in results if r.agents]
     n = len(results)
     cols = min(n, 3)
@@ -143,7 +156,21 @@ def _bins(lo: float, hi: float, count: int = 8) -> np.ndarray:
 
 
 def plot_period_bins(results: Sequence[Evaluation], path: str | Path, bins: int = 8) -> Path:
-    """Top-1 agreement and mean normalized regret against T (log bins), one column per generated set."""
+    """Draw top-1 agreement and mean normalized regret against T (log bins), one column per generated set.
+
+    Parameters
+    ----------
+    results : sequence of Evaluation
+        Evaluations of generated sets.
+    path : str or pathlib.Path
+        The PNG to write.
+    bins : int
+        Log-spaced period bins.
+
+    Returns
+    -------
+    pathlib.Path
+    """
     results = [r for r in results if r.agents]
     n = len(results)
     agents = results[0].agents
@@ -188,11 +215,21 @@ def plot_period_bins(results: Sequence[Evaluation], path: str | Path, bins: int 
 
 
 def plot_period_sweep(result: Evaluation, path: str | Path) -> Path:
-    """Return a fixed scenario across T: which agents agree with the oracle (top), their normalized regret
-    (bottom); the exact switch periods of the best pinning are marked.
-    """
-    from pin_env.core.threshold import switch_periods
+    """Draw a fixed scenario across T: which agents agree with the oracle (top), their normalized regret (bottom).
 
+    The exact switch periods of the best pinning are marked.
+
+    Parameters
+    ----------
+    result : Evaluation
+        The evaluation of a period sweep.
+    path : str or pathlib.Path
+        The PNG to write.
+
+    Returns
+    -------
+    pathlib.Path
+    """
     suite = result.suite
     agents = result.agents
     T = result.column(agents[0], "period")
@@ -394,7 +431,17 @@ PAIR_COLUMNS = (
 
 
 def pairs_table(pairs: dict) -> str:
-    """Return the Markdown table of a k = 2 evaluation (:func:`pin_env.evaluation.sets.evaluate_pairs`), best top-1 first."""
+    """Format the Markdown table of a k = 2 evaluation, best top-1 first.
+
+    Parameters
+    ----------
+    pairs : dict
+        The result of :func:`pin_env.evaluation.sets.evaluate_pairs`.
+
+    Returns
+    -------
+    str
+    """
     rows = pairs["results"]
     order = sorted(rows, key=lambda n: (n != "oracle", -rows[n]["top1"], rows[n]["normalized_regret"]))
     lines = ["| agent | " + " | ".join(h for _, h, _ in PAIR_COLUMNS) + " |", "|:---|" + "---:|" * len(PAIR_COLUMNS)]
@@ -436,6 +483,48 @@ def _pairs_section(pairs: dict, figure: str | None) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _write_csvs(results: Sequence[Evaluation], out: Path) -> tuple[list[Path], dict[str, str]]:
+    """Write ``results/summary.csv`` and one records CSV per set; (paths written, set name → CSV name)."""
+    summary_rows = [{"suite": r.name, **s} for r in results for s in r.summary()]
+    summary_cols = ["suite"] + [k for k, _ in SUMMARY_COLUMNS] + ["num_candidates"]
+    written = [_write_csv(out / "results" / "summary.csv", summary_rows, summary_cols)]
+    csv_names = {}
+    for r in results:
+        csv_names[r.name] = f"{r.name}.csv"
+        rows = [{"suite": r.name, **rec} for rec in r.records]
+        written.append(_write_csv(out / "results" / csv_names[r.name], rows, ("suite",) + RECORD_COLUMNS))
+    return written, csv_names
+
+
+def _write_figures(
+    results: Sequence[Evaluation], generated: Sequence[Evaluation], out: Path, figures: dict[str, str]
+) -> list[Path]:
+    """Draw the regret, period-bin and period-sweep figures; ``figures`` gets set name → sweep figure name."""
+    written = [plot_regret(results, out / "figures" / "results_regret.png")]
+    if generated:
+        written.append(plot_period_bins(generated, out / "figures" / "results_period.png"))
+    for r in results:
+        if r.agents and r.suite and r.suite.base is not None:
+            figures[r.name] = f"results_{r.name}.png"
+            written.append(plot_period_sweep(r, out / "figures" / figures[r.name]))
+    return written
+
+
+def _write_pairs(pairs: dict, out: Path, plots: bool, written: list[Path]) -> str | None:
+    """Write the k = 2 section's CSV (and figure); returns the figure's name (None without plots)."""
+    rows = [{"agent": name, **r} for name, r in pairs["results"].items()]
+    columns = ("agent", "top1", "normalized_regret", "median_normalized_regret", "seconds_per_scenario", "scenarios")
+    written.append(_write_csv(out / "results" / "pairs-k2.csv", rows, columns))
+    if not plots:
+        return None
+    figure = "results_pairs_k2.png"
+    path = out / "figures" / figure
+    highlight = tuple(t.split("=", 1)[0] for t in pairs["policies"])
+    plot_results(pairs["results"], path, pairs["title"], highlight=highlight)
+    written.append(path)
+    return figure
+
+
 def write_report(
     results: Sequence[Evaluation],
     out: str | Path,
@@ -446,33 +535,36 @@ def write_report(
     command: str = "python -m training.evaluate",
     pairs: dict | None = None,
 ) -> list[Path]:
-    """Write ``results.md``, the CSVs and (``plots``) the figures under ``out``; returns the paths.
+    """Write ``results.md``, the CSVs and (``plots``) the figures under ``out``.
 
-    ``pairs`` (from :func:`pin_env.evaluation.sets.evaluate_pairs`) adds a k = 2 section, its CSV and figure.
+    Parameters
+    ----------
+    results : sequence of Evaluation
+        One evaluation per scenario set.
+    out : str or pathlib.Path
+        The output folder (``results.md``, ``results/*.csv``, ``figures/results_*.png``).
+    plots : bool
+        Draw the figures (matplotlib: the plot extra).
+    wall_seconds : float
+        The wall time reported.
+    workers : int
+        The worker processes reported.
+    command : str
+        The command that regenerates the report.
+    pairs : dict, optional
+        A k = 2 section (:func:`pin_env.evaluation.sets.evaluate_pairs`): its table, CSV and figure.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written, ``results.md`` first.
     """
     out = Path(out)
-    written: list[Path] = []
-    summary_rows = []
-    for r in results:
-        for s in r.summary():
-            summary_rows.append({"suite": r.name, **s})
-    summary_cols = ["suite"] + [k for k, _ in SUMMARY_COLUMNS] + ["num_candidates"]
-    written.append(_write_csv(out / "results" / "summary.csv", summary_rows, summary_cols))
-    csv_names = {}
-    for r in results:
-        csv_names[r.name] = f"{r.name}.csv"
-        rows = [{"suite": r.name, **rec} for rec in r.records]
-        written.append(_write_csv(out / "results" / csv_names[r.name], rows, ("suite",) + RECORD_COLUMNS))
-    figures: dict[str, str] = {}
+    written, csv_names = _write_csvs(results, out)
     generated = [r for r in results if r.agents and r.suite and r.suite.description.get("kind") == "generated"]
+    figures: dict[str, str] = {}
     if plots and any(r.agents for r in results):
-        written.append(plot_regret(results, out / "figures" / "results_regret.png"))
-        if generated:
-            written.append(plot_period_bins(generated, out / "figures" / "results_period.png"))
-        for r in results:
-            if r.agents and r.suite and r.suite.base is not None:
-                figures[r.name] = f"results_{r.name}.png"
-                written.append(plot_period_sweep(r, out / "figures" / figures[r.name]))
+        written += _write_figures(results, generated, out, figures)
     lines = [
         INTRO,
         "Regenerate this file, its CSVs and figures with",
@@ -509,22 +601,7 @@ def write_report(
     for r in results:
         lines.append(_suite_section(r, csv_names[r.name], figures.get(r.name)))
     if pairs is not None:
-        rows = [{"agent": name, **r} for name, r in pairs["results"].items()]
-        written.append(
-            _write_csv(
-                out / "results" / "pairs-k2.csv",
-                rows,
-                ("agent", "top1", "normalized_regret", "median_normalized_regret", "seconds_per_scenario", "scenarios"),
-            )
-        )
-        figure = None
-        if plots:
-            figure = "results_pairs_k2.png"
-            path = out / "figures" / figure
-            plot_results(
-                pairs["results"], path, pairs["title"], highlight=tuple(t.split("=", 1)[0] for t in pairs["policies"])
-            )
-            written.append(path)
+        figure = _write_pairs(pairs, out, plots, written)
         lines.append(_pairs_section(pairs, figure))
     report = out / "results.md"
     report.parent.mkdir(parents=True, exist_ok=True)

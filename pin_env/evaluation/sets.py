@@ -289,7 +289,7 @@ def evaluate_pairs(policies: Sequence[str], count: int) -> dict:
 
 
 def format_table(results: dict[str, dict], title: str = "") -> str:
-    """Return a plain-text table of :func:`compare_single` / :func:`compare_sets` results, oracle first, best top-1 next.
+    """Format :func:`compare_single` / :func:`compare_sets` results as plain text, oracle first, best top-1 next.
 
     Parameters
     ----------

@@ -162,7 +162,7 @@ def agent_seed(seed: int, index: int) -> int:
 class Suite:
     """A held-out scenario set.
 
-    Attributes
+    Parameters
     ----------
     name, title : str
         The set's name and the report's title.

@@ -41,7 +41,7 @@ WEIGHT_FILES = (("model.pt", "graph network"), ("model.zip", "SB3"))
 class ShippedModel:
     """One shipped model.
 
-    Attributes
+    Parameters
     ----------
     name : str
         Its folder under :func:`models_folder` (``gnn-n10``, ``gnn-n10/ppo``, ...).
