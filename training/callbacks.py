@@ -17,8 +17,10 @@ from training.checkpoints import atomic_write_text
 
 
 def _oracle_scores(pairs: list[tuple[float, float]]) -> dict:
-    """Top-1 agreement (b ≤ b* up to ``AGREE_RTOL``), mean / median regret b − b* and mean normalized
-    regret (b − b*)/|b*| of (b, b*) pairs, one per episode.
+    """Summarize (b, b*) pairs, one per episode (:func:`pin_env.evaluation.metrics.regret_summary`).
+
+    Top-1 agreement (b ≤ b* up to ``AGREE_RTOL``), mean / median regret b − b* and mean normalized
+    regret (b − b*)/|b*|, and the number of episodes.
     """
     b, b_star = np.array(pairs, dtype=float).reshape(-1, 2).T
     return {**regret_summary(b, b_star), "episodes": len(pairs)}

@@ -32,8 +32,9 @@ from pin_env.evaluation.sets import SPEC
 
 
 def _labelled(job: tuple[int, int, int, int]) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """(observation, speeds (N, G), average-system speeds (N, G)) of scenarios ``start .. start + count - 1``
-    of stream ``which``; ``job = (seed, which, count, start)``.
+    """Label scenarios ``start .. start + count - 1`` of stream ``which``; ``job = (seed, which, count, start)``.
+
+    Returns (observation, speeds (N, G), average-system speeds (N, G)) per scenario.
     """
     seed, which, count, start = job
     from threadpoolctl import threadpool_limits
@@ -120,6 +121,7 @@ def fit(train: list, test: list, epochs: int, hidden: int, seed: int, lr: float 
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``python -m training.ceiling``; return the exit status."""
     p = argparse.ArgumentParser(prog="python -m training.ceiling", description=__doc__.split("\n\n")[0])
     p.add_argument("--train", type=int, default=8000, help="labelled training scenarios (default 8000)")
     p.add_argument("--test", type=int, default=500, help="held-out scenarios (default 500)")

@@ -191,6 +191,7 @@ class SessionClock(BaseCallback):
         self.write()
 
     def write(self) -> None:
+        """Write the run file atomically (this session's training seconds updated)."""
         if self._start is not None:
             self.entry["train_seconds"] = round(time.perf_counter() - self._start, 3)
         atomic_write_text(self.path, json.dumps(self.sessions, indent=1) + "\n")
@@ -206,6 +207,7 @@ class SessionClock(BaseCallback):
 
     @property
     def total_seconds(self) -> float:
+        """Training seconds of every session of the run."""
         return float(sum(s["train_seconds"] for s in self.sessions))
 
 

@@ -136,6 +136,7 @@ def load_scorer(path: str, spec: dict, k: int | None):
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``python -m training.compare``; return the exit status."""
     p = argparse.ArgumentParser(prog="python -m training.compare", description=__doc__.split("\n\n")[0])
     p.add_argument(
         "--model",

@@ -18,7 +18,7 @@ from pathlib import Path
 
 
 def read_eval_csv(path: str | Path) -> dict[str, list[float]]:
-    """Return the columns ``timesteps``, ``top1`` and ``normalized_regret`` of an ``eval.csv`` (a file or its run folder)."""
+    """Read the columns ``timesteps``, ``top1`` and ``normalized_regret`` of an ``eval.csv`` (or its run folder)."""
     path = Path(path)
     if path.is_dir():
         path = path / "eval.csv"
@@ -100,6 +100,7 @@ def _reference(text: str) -> tuple[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``python -m training.curves``; return the exit status."""
     p = argparse.ArgumentParser(prog="python -m training.curves", description=__doc__.split("\n\n")[0])
     p.add_argument("runs", nargs="+", help="run folders (or eval.csv files); NAME=PATH names the line")
     p.add_argument("--out", required=True, help="the PNG to write")

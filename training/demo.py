@@ -31,8 +31,10 @@ def _section(title: str) -> None:
 
 
 def _evaluate_models(out: Path, count: int) -> None:
-    """Single pins through the evaluation harness (training/evaluate.py, report.py); k = 2 sets through
-    training/compare.py (the harness scores single pins only).
+    """Evaluate the demo's models: single pins and k = 2 sets.
+
+    Single pins go through the evaluation harness (:func:`pin_env.evaluation.evaluate_agents` and its
+    report); k = 2 sets through :func:`pin_env.evaluation.sets.compare_sets` (the harness scores single pins only).
     """
     from pin_env.agents import make_agent
     from pin_env.agents.graph import GraphNetAgent
@@ -93,6 +95,7 @@ def _evaluate_models(out: Path, count: int) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``python -m training.demo``; return the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="outputs/demo", help="output folder (default: outputs/demo)")
     parser.add_argument("--count", type=int, default=100, help="held-out scenarios at N = 10 (default 100)")

@@ -29,8 +29,9 @@ BUDGET_ENVS = ("pin_env/PinningBudget-v0",)
 
 
 def pretrained_baseline(model, pretrained: Path, env_id: str, ppo_run: Path, episodes: int) -> dict:
-    """Return the PPO run's oracle evaluation (same env kwargs, same held-out seeds) of the pretrained network
-    before any PPO update: the step-0 row of the PPO phase.
+    """Evaluate the pretrained network before any PPO update: the step-0 row of the PPO phase.
+
+    The PPO run's oracle evaluation (same env kwargs, same held-out seeds) of the pretrained network.
     """
     import gymnasium as gym
 
@@ -62,9 +63,10 @@ def _read_csv(path: Path) -> list[dict]:
 def merged_eval_rows(
     pretrain_csv: Path, ppo_csv: Path, pretrain_seconds: float, baseline: dict | None = None
 ) -> list[dict]:
-    """Return the pretraining rows, then the PPO rows in the same columns (``samples``: env steps after
-    pretraining's samples; ``seconds``: wall time since PPO started plus the pretraining time); ``baseline``
-    (the pretrained network on PPO's evaluation seeds) is PPO's step-0 row.
+    """Merge the pretraining rows and then the PPO rows, in the same columns.
+
+    ``samples``: env steps after pretraining's samples; ``seconds``: wall time since PPO started plus the
+    pretraining time; ``baseline`` (the pretrained network on PPO's evaluation seeds) is PPO's step-0 row.
     """
     rows = _read_csv(pretrain_csv) if pretrain_csv.exists() else []
     base = int(rows[-1]["samples"]) if rows else 0
@@ -103,6 +105,7 @@ def merged_eval_rows(
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``python -m training.finetune``; return the exit status."""
     import yaml
 
     from pin_env.policies.agent import load_model, save_model

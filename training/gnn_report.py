@@ -68,6 +68,7 @@ def _spec(key: str) -> dict:
 
 
 def run_set(job) -> dict:
+    """Compare the graph networks and heuristics on one evaluation set; ``job = (name, key, count, seed, models)``."""
     name, key, count, seed, models = job
     import torch
 
@@ -92,6 +93,7 @@ def run_set(job) -> dict:
 
 
 def run_pairs(count: int) -> dict | None:
+    """Compare the two-pin models with the exact best pair on ``count`` scenarios (None without them)."""
     from pin_env.agents import make_agent
     from pin_env.evaluation.sets import compare_sets, held_out
     from pin_env.policies.agent import GraphPolicyAgent
@@ -138,6 +140,7 @@ def _table(res: dict) -> list[str]:
 
 
 def markdown(sets: list[dict], pairs: dict | None, command: str) -> str:
+    """Format the graph-network section of docs/results.md."""
     lines = [
         BEGIN,
         "## Switching-graph network policies (`gnn-*`, `pin_env.policies`)",
@@ -206,6 +209,7 @@ def markdown(sets: list[dict], pairs: dict | None, command: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``python -m training.gnn_report``; return the exit status."""
     p = argparse.ArgumentParser(prog="python -m training.gnn_report", description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default="docs")
     p.add_argument("--workers", type=int, default=2)

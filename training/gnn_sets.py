@@ -63,8 +63,10 @@ def _family(kind: str, N: int) -> dict:
 
 
 def mixed_mixture(count: int = 240, seed: int = 13) -> dict:
-    """``{"mixture": [...]}`` of ``count`` specs for gnn-mixed: family (directed / undirected ER, BA, WS),
-    N ∈ {6..30}, p ∈ {2..6}, equal or Dirichlet(2) dwell, Λ = I (half), reversing or positive random Λ.
+    """Draw the ``{"mixture": [...]}`` of ``count`` generator specs of gnn-mixed.
+
+    Family (directed / undirected ER, BA, WS), N ∈ {6..30}, p ∈ {2..6}, equal or Dirichlet(2) dwell,
+    Λ = I (half), reversing or positive random Λ.
     """
     rng = np.random.default_rng(seed)
     kinds = ("er_directed", "er_undirected", "barabasi_albert", "watts_strogatz")

@@ -30,14 +30,15 @@ SHARD = 2000
 
 
 def spec_of(spec: dict, i: int) -> dict:
-    """Return the generator spec of scenario ``i``: ``spec`` itself, or for a mixture ``{"mixture": [s0, s1, ...]}``
-    the spec ``s_(i mod len)``.
+    """Return the generator spec of scenario ``i``.
+
+    ``spec`` itself, or for a mixture ``{"mixture": [s0, s1, ...]}`` the spec ``s_(i mod len)``.
     """
     return spec["mixture"][i % len(spec["mixture"])] if "mixture" in spec else spec
 
 
 def pair_records(system, period: float, gain: float, rng: np.random.Generator) -> list[dict]:
-    """Two-pin labels at gain w from the speed of every pair {i, j} (``sync_speeds``):
+    """Label two pins at gain w from the speed of every pair {i, j} (``sync_speeds``).
 
     * nothing pinned, label of node i: min_j b({i, j}) (the best pair containing i: a first pick trained on
       it aims at the best pair, not at the best single node);
@@ -64,8 +65,9 @@ def pair_records(system, period: float, gain: float, rng: np.random.Generator) -
 
 
 def label_shard(spec: dict, seed: int, start: int, stop: int, pair_gain: float | None = None) -> dict[str, np.ndarray]:
-    """Return the records of scenarios ``start .. stop-1`` with their exact speed tables, as ragged arrays
-    (with ``pair_gain``: the two-pin records of :func:`pair_records` instead).
+    """Label scenarios ``start .. stop-1``: their exact speed tables, as ragged arrays.
+
+    With ``pair_gain``: the two-pin records of :func:`pair_records` instead.
     """
     from threadpoolctl import threadpool_limits
 
@@ -142,6 +144,7 @@ def load_labels(folder: str | Path, limit: int | None = None) -> list[dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``python -m training.label``; return the exit status."""
     from tqdm import tqdm
 
     from pin_env.scenarios.generate import validate_spec

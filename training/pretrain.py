@@ -38,8 +38,9 @@ EVAL_FIELDS = [
 
 
 def oracle_metrics(scores: np.ndarray, speeds: np.ndarray) -> dict[str, float]:
-    """Top-1 (b ≤ b* up to AGREE_RTOL), within 1 %, mean and median normalized regret of each row's
-    argmax of ``scores`` (B, M, G) against the speed table ``speeds`` (NaN on padding).
+    """Score each row's argmax of ``scores`` (B, M, G) against the speed table ``speeds`` (NaN on padding).
+
+    Top-1 (:func:`pin_env.evaluation.metrics.agrees`), within 1 %, mean and median normalized regret.
     """
     B = scores.shape[0]
     flat_s = scores.reshape(B, -1)
@@ -57,8 +58,9 @@ def oracle_metrics(scores: np.ndarray, speeds: np.ndarray) -> dict[str, float]:
 
 
 def epoch_order(records: list[dict], batch: int, rng: np.random.Generator, chunk: int = 16) -> np.ndarray:
-    """Return a shuffled order of the records in which each run of ``batch`` has similar N (less padding): shuffle,
-    sort runs of ``chunk`` batches by N, then shuffle the batches.
+    """Return a shuffled order of the records in which each run of ``batch`` has similar N (less padding).
+
+    Shuffle, sort runs of ``chunk`` batches by N, then shuffle the batches.
     """
     order = rng.permutation(len(records))
     sizes = np.array([int(records[i]["num_nodes"]) for i in order])
@@ -70,6 +72,7 @@ def epoch_order(records: list[dict], batch: int, rng: np.random.Generator, chunk
 
 
 def evaluate(net, records, rotations: int = 1, batch: int = 256) -> dict[str, float]:
+    """Score the network on labelled records (:func:`oracle_metrics`), with test-time rotations."""
     from pin_env.policies.batch import batch_from_records
     from pin_env.policies.network import predict_scores
 
@@ -83,6 +86,7 @@ def evaluate(net, records, rotations: int = 1, batch: int = 256) -> dict[str, fl
 
 
 def append_eval(path: Path, row: dict) -> None:
+    """Append one evaluation row to ``eval.csv`` (the header first if the file is new)."""
     new = not path.exists()
     with path.open("a", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=EVAL_FIELDS, extrasaction="ignore")
@@ -92,6 +96,7 @@ def append_eval(path: Path, row: dict) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``python -m training.pretrain``; return the exit status."""
     import torch as th
     from torch.utils.tensorboard import SummaryWriter
     from tqdm import tqdm

@@ -151,9 +151,11 @@ class GreedyPolicy:
         self.nvec = action_space.nvec if isinstance(action_space, gym.spaces.MultiDiscrete) else None
 
     def get_vec_normalize_env(self):
+        """Return None: RLlib policies have no VecNormalize statistics (SB3's interface)."""
         return None
 
     def predict(self, obs, deterministic: bool = True):
+        """Return (action, None) for one observation, as SB3's ``predict``."""
         import torch
         from ray.rllib.core.columns import Columns
 
@@ -198,6 +200,7 @@ def _write_json(path: Path, data: dict) -> None:
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """Parse the command line of ``python -m training.rllib``."""
     p = argparse.ArgumentParser(
         prog="python -m training.rllib",
         description="PPO on RLlib's new API stack for "
@@ -291,6 +294,7 @@ def run(args: argparse.Namespace) -> dict:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``python -m training.rllib``; return the exit status."""
     try:
         run(parse_args(argv))
     except (PinEnvError, ValueError, OSError) as exc:

@@ -29,6 +29,7 @@ compares the joint pinning after the last round with the exact best joint pinnin
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import platform
 import sys
@@ -36,7 +37,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from pin_env.agents.loading import ALGOS, algorithm_class
+from pin_env.agents.loading import ALGOS, algorithm_class, load_model, load_vecnormalize
 from pin_env.checks import short_repr
 
 ZOO_KEYS = {
@@ -94,63 +95,81 @@ def parse_policy_kwargs(text: str | dict | None) -> dict:
             f"policy_kwargs: got {short_repr(str(text))}; expected a dict or a string "
             f'"dict(...)" of at most {_KWARGS_MAX_CHARS} characters'
         )
-    import ast
-
-    import torch.nn.modules.activation as activations
-
-    from training import policies
-
-    def fail(node, why: str):
-        snippet = ast.get_source_segment(text, node) if hasattr(node, "lineno") else text
-        raise ValueError(
-            f"policy_kwargs: got {short_repr(str(snippet))} ({why}); expected literals, dict(...), "
-            "nn.<activation> or policies.<name>"
-        )
-
-    def value(node, depth: int):
-        if depth > _KWARGS_MAX_DEPTH:
-            fail(node, "nested too deeply")
-        if isinstance(node, ast.Constant) and (node.value is None or isinstance(node.value, (bool, int, float, str))):
-            return node.value
-        if (
-            isinstance(node, ast.UnaryOp)
-            and isinstance(node.op, (ast.USub, ast.UAdd))
-            and isinstance(node.operand, ast.Constant)
-            and type(node.operand.value) in (int, float)
-        ):
-            return -node.operand.value if isinstance(node.op, ast.USub) else node.operand.value
-        if isinstance(node, (ast.List, ast.Tuple)):
-            items = [value(e, depth + 1) for e in node.elts]
-            return items if isinstance(node, ast.List) else tuple(items)
-        if isinstance(node, ast.Dict):
-            if any(k is None or not (isinstance(k, ast.Constant) and isinstance(k.value, str)) for k in node.keys):
-                fail(node, "a dict key that is not a string")
-            return {k.value: value(v, depth + 1) for k, v in zip(node.keys, node.values, strict=True)}
-        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict":
-            if node.args or any(k.arg is None for k in node.keywords):
-                fail(node, "dict() takes only key=value arguments here")
-            return {k.arg: value(k.value, depth + 1) for k in node.keywords}
-        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
-            if node.value.id == "nn" and node.attr in activations.__all__:
-                return getattr(activations, node.attr)
-            if node.value.id == "policies" and node.attr in policies.__all__:
-                return getattr(policies, node.attr)
-        fail(node, "not in the accepted grammar")
-
     try:
         tree = ast.parse(text.strip(), mode="eval")
     except (SyntaxError, ValueError, RecursionError, MemoryError) as exc:
         raise ValueError(
-            f'policy_kwargs: got {short_repr(text)} (not parsable: {exc.__class__.__name__}); expected a string "dict(...)"'
+            f"policy_kwargs: got {short_repr(text)} (not parsable: {exc.__class__.__name__}); "
+            'expected a string "dict(...)"'
         ) from None
-    result = value(tree.body, 0)
+    result = _kwargs_value(tree.body, 0, text)
     if not isinstance(result, dict):
         raise ValueError(f"policy_kwargs: got {short_repr(text)}; expected a dict(...)")
     return result
 
 
+def _kwargs_fail(text: str, node, why: str):
+    """Raise the ValueError of a ``policy_kwargs`` string that leaves the grammar, quoting the offending part."""
+    snippet = ast.get_source_segment(text, node) if hasattr(node, "lineno") else text
+    raise ValueError(
+        f"policy_kwargs: got {short_repr(str(snippet))} ({why}); expected literals, dict(...), "
+        "nn.<activation> or policies.<name>"
+    )
+
+
+def _kwargs_value(node, depth: int, text: str):
+    """Return the value of one node of a ``policy_kwargs`` string (the grammar of :func:`parse_policy_kwargs`)."""
+    if depth > _KWARGS_MAX_DEPTH:
+        _kwargs_fail(text, node, "nested too deeply")
+    if isinstance(node, (ast.Constant, ast.UnaryOp)):
+        return _kwargs_number(node, text)
+    if isinstance(node, (ast.List, ast.Tuple)):
+        items = [_kwargs_value(e, depth + 1, text) for e in node.elts]
+        return items if isinstance(node, ast.List) else tuple(items)
+    if isinstance(node, ast.Dict):
+        if any(k is None or not (isinstance(k, ast.Constant) and isinstance(k.value, str)) for k in node.keys):
+            _kwargs_fail(text, node, "a dict key that is not a string")
+        return {k.value: _kwargs_value(v, depth + 1, text) for k, v in zip(node.keys, node.values, strict=True)}
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict":
+        if node.args or any(k.arg is None for k in node.keywords):
+            _kwargs_fail(text, node, "dict() takes only key=value arguments here")
+        return {k.arg: _kwargs_value(k.value, depth + 1, text) for k in node.keywords}
+    if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
+        return _kwargs_name(node, text)
+    _kwargs_fail(text, node, "not in the accepted grammar")
+
+
+def _kwargs_number(node, text: str):
+    """Return a constant (None, a bool, a number, a string) or a signed number."""
+    if isinstance(node, ast.Constant) and (node.value is None or isinstance(node.value, (bool, int, float, str))):
+        return node.value
+    if (
+        isinstance(node, ast.UnaryOp)
+        and isinstance(node.op, (ast.USub, ast.UAdd))
+        and isinstance(node.operand, ast.Constant)
+        and type(node.operand.value) in (int, float)
+    ):
+        return -node.operand.value if isinstance(node.op, ast.USub) else node.operand.value
+    _kwargs_fail(text, node, "not in the accepted grammar")
+
+
+def _kwargs_name(node: ast.Attribute, text: str):
+    """Return ``nn.<activation>`` (torch) or ``policies.<name>`` (:mod:`training.policies`)."""
+    import torch.nn.modules.activation as activations  # torch and SB3: the train extra
+
+    from training import policies
+
+    if node.value.id == "nn" and node.attr in activations.__all__:
+        return getattr(activations, node.attr)
+    if node.value.id == "policies" and node.attr in policies.__all__:
+        return getattr(policies, node.attr)
+    _kwargs_fail(text, node, "not in the accepted grammar")
+
+
 def _resolve_policy(name):
-    """Return an SB3 alias ("MlpPolicy") stays a string; a class of :mod:`training.policies` or of
+    """Resolve a policy name of a YAML file.
+
+    An SB3 alias ("MlpPolicy") stays a string; a class of :mod:`training.policies` or of
     :mod:`pin_env.policies.sb3` (``GraphActorCriticPolicy``, ``MultiControllerGraphPolicy``) is looked up.
     """
     from training import policies
@@ -165,6 +184,7 @@ def _resolve_policy(name):
 
 
 def package_versions() -> dict[str, str]:
+    """Return the versions of the packages a run depends on (for run.json)."""
     from importlib import metadata
 
     out = {"python": platform.python_version()}
@@ -177,6 +197,7 @@ def package_versions() -> dict[str, str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """Build the argument parser of ``python -m training.train``."""
     p = argparse.ArgumentParser(prog="python -m training.train", description=__doc__.split("\n\n")[0])
     p.add_argument("--algo", choices=tuple(ALGOS), required=True)
     p.add_argument("--env", default="pin_env/Pinning-v0", help="a registered env id (default pin_env/Pinning-v0)")
@@ -232,8 +253,8 @@ def _run_folder(path: Path) -> Path:
     return path
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def _cli_env_kwargs(args: argparse.Namespace) -> dict:
+    """Check the numeric options and return ``--env-kwargs`` as a dict (a one-line error otherwise)."""
     try:
         env_kwargs_cli = json.loads(args.env_kwargs)
     except (json.JSONDecodeError, RecursionError) as exc:
@@ -244,26 +265,15 @@ def main(argv: list[str] | None = None) -> int:
         value = getattr(args, name)
         if value is not None and value < 0:
             raise _fail(f"--{name.replace('_', '-')}: got {value}; expected an integer ≥ 0")
+    return env_kwargs_cli
 
-    import gymnasium as gym
-    import torch
-    from stable_baselines3.common.callbacks import CallbackList
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import VecNormalize
 
-    import pin_env  # noqa: F401  (registers the environments)
-    from pin_env.agents.loading import load_model, load_vecnormalize  # noqa: F811
-    from training.callbacks import OracleEvalCallback, StopAfterSeconds
-    from training.checkpoints import (
-        AtomicCheckpointCallback,
-        SessionClock,
-        atomic_write,
-        atomic_write_text,
-        latest_checkpoint,
-        remove_temporaries,
-    )
+def _settings(args: argparse.Namespace, env_kwargs_cli: dict) -> dict[str, Any]:
+    """Read the run's settings from the hyperparameter YAML and the command line.
 
-    torch.set_num_threads(max(1, args.threads))
+    Returns ``env_kwargs``, ``n_envs``, ``total``, ``policy``, ``policy_kwargs``, ``normalize``,
+    ``normalize_kwargs`` and ``hp`` (the remaining keyword arguments of the algorithm).
+    """
     hp = load_hyperparams(args.algo, args.env, args.conf_file)
     env_kwargs = dict(hp.pop("env_kwargs", {}) or {})
     env_kwargs.update(env_kwargs_cli)
@@ -281,17 +291,23 @@ def main(argv: list[str] | None = None) -> int:
         raise _fail(f"the YAML key {key!r} is not supported by this script")
     if args.algo == "dqn":
         env_kwargs.setdefault("action_format", "discrete")
+    return {
+        "env_kwargs": env_kwargs,
+        "n_envs": n_envs,
+        "total": total,
+        "policy": policy,
+        "policy_kwargs": policy_kwargs,
+        "normalize": normalize,
+        "normalize_kwargs": normalize_kwargs,
+        "hp": hp,
+    }
 
-    short = args.env.split("/")[-1].split("-")[0].lower()
-    out = _run_folder(Path(args.out or f"runs/{args.algo}-{short}-s{args.seed}"))
-    ckpt_dir = out / "checkpoints"
-    for folder in (out, ckpt_dir):  # what a killed atomic write left behind
-        remove_temporaries(folder)
-    try:
-        record = latest_checkpoint(ckpt_dir) if args.resume else None
-    except ValueError as exc:
-        raise _fail(f"--resume: {exc}") from None
-    multi_agent = args.env in MULTI_AGENT_ENVS
+
+def _make_venv(args: argparse.Namespace, env_kwargs: dict, n_envs: int, multi_agent: bool):
+    """Build the vectorized training env (SuperSuit for a PettingZoo env); bad kwargs fail before any worker."""
+    import gymnasium as gym
+    from stable_baselines3.common.env_util import make_vec_env  # SB3: the train extra
+
     if multi_agent:
         if args.algo in ("dqn", "maskable_ppo"):
             raise _fail(f"--algo {args.algo} is not supported for {args.env} (use ppo or a2c)")
@@ -299,26 +315,31 @@ def main(argv: list[str] | None = None) -> int:
 
         multi_pinning.parallel_env(**env_kwargs).close()  # fail fast on bad kwargs
         # SuperSuit: one vector slot per controller, one policy shared by all (n_envs copies of the env)
-        venv = multi_pinning.make_sb3_vec_env(n_envs, seed=args.seed, num_cpus=args.env_workers, **env_kwargs)
-    else:
-        gym.make(args.env, **env_kwargs).close()  # fail fast on bad kwargs, before any worker starts
-        vec_env_cls = None
-        if args.env_workers > 1:
-            from stable_baselines3.common.vec_env import SubprocVecEnv
+        return multi_pinning.make_sb3_vec_env(n_envs, seed=args.seed, num_cpus=args.env_workers, **env_kwargs)
+    gym.make(args.env, **env_kwargs).close()  # fail fast on bad kwargs, before any worker starts
+    vec_env_cls = None
+    if args.env_workers > 1:
+        from stable_baselines3.common.vec_env import SubprocVecEnv
 
-            vec_env_cls = SubprocVecEnv
-        venv = make_vec_env(
-            args.env,
-            n_envs=n_envs,
-            seed=args.seed,
-            env_kwargs=env_kwargs,
-            vec_env_cls=vec_env_cls,
-            vec_env_kwargs={"start_method": "fork"} if vec_env_cls is not None else None,
+        vec_env_cls = SubprocVecEnv
+    return make_vec_env(
+        args.env,
+        n_envs=n_envs,
+        seed=args.seed,
+        env_kwargs=env_kwargs,
+        vec_env_cls=vec_env_cls,
+        vec_env_kwargs={"start_method": "fork"} if vec_env_cls is not None else None,
+    )
+
+
+def _build_model(args: argparse.Namespace, venv, record: dict | None, settings: dict, out: Path):
+    """Build the model: resumed from the checkpoint ``record`` (with its VecNormalize and replay buffer) or new."""
+    from stable_baselines3.common.vec_env import VecNormalize  # SB3: the train extra
+
+    if settings["normalize"]:
+        nk = {"norm_reward": False} | (
+            settings["normalize_kwargs"] if isinstance(settings["normalize_kwargs"], dict) else {}
         )
-    if args.resume and record is None:
-        print(f"no checkpoint in {ckpt_dir}: starting from scratch")
-    if normalize:
-        nk = {"norm_reward": False} | (normalize_kwargs if isinstance(normalize_kwargs, dict) else {})
         venv = (
             load_vecnormalize(record["vecnormalize"], venv)
             if record and "vecnormalize" in record
@@ -330,42 +351,139 @@ def main(argv: list[str] | None = None) -> int:
         if "replay_buffer" in record:
             model.load_replay_buffer(record["replay_buffer"])
         print(f"resumed from {record['model']} at {model.num_timesteps} steps")
+        return model
+    return cls(
+        settings["policy"],
+        venv,
+        seed=args.seed,
+        device="cpu",
+        tensorboard_log=str(out / "tb"),
+        policy_kwargs=settings["policy_kwargs"],
+        verbose=args.verbose,
+        **settings["hp"],
+    )
+
+
+def _eval_callback(args: argparse.Namespace, env_kwargs: dict, out: Path, multi_agent: bool):
+    """Build the oracle evaluation callback (None with ``--eval-freq 0`` or ``--eval-episodes 0``)."""
+    import gymnasium as gym
+
+    from training.callbacks import OracleEvalCallback
+
+    if not (args.eval_freq > 0 and args.eval_episodes > 0):
+        return None
+    eval_kwargs = dict(env_kwargs, oracle_in_info=True)
+    seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
+    if multi_agent:
+        from pin_env.envs import multi_pinning
+
+        make_eval = lambda: multi_pinning.parallel_env(**eval_kwargs)
     else:
-        model = cls(
-            policy,
-            venv,
-            seed=args.seed,
-            device="cpu",
-            tensorboard_log=str(out / "tb"),
-            policy_kwargs=policy_kwargs,
-            verbose=args.verbose,
-            **hp,
-        )
-    remaining = total - int(model.num_timesteps)
+        make_eval = lambda: gym.make(args.env, **eval_kwargs)
+    return OracleEvalCallback(
+        make_eval,
+        seeds,
+        args.eval_freq,
+        out / "eval.csv",
+        masked=args.algo == "maskable_ppo",
+        verbose=1,
+        parallel=multi_agent,
+    )
+
+
+def _save(out: Path, model, eval_cb) -> None:
+    """Save the model (and VecNormalize statistics) atomically, and evaluate the final model once."""
+    from stable_baselines3.common.vec_env import VecNormalize  # SB3: the train extra
+
+    from training.checkpoints import atomic_write
+
+    atomic_write(out / "model.zip", lambda tmp: model.save(tmp))
+    vecnorm = model.get_vec_normalize_env()
+    if isinstance(vecnorm, VecNormalize):
+        atomic_write(out / "vecnormalize.pkl", lambda tmp: vecnorm.save(tmp))
+    if eval_cb is not None and not eval_cb.evaluated_at(int(model.num_timesteps)):
+        eval_cb.evaluate(model)
+    elif eval_cb is not None and eval_cb.last is None:
+        eval_cb.last = {k: float(v) for k, v in eval_cb.rows()[-1].items() if k != "timesteps"}
+
+
+def _run_info(args: argparse.Namespace, argv, settings: dict, model, clock, eval_cb) -> dict:
+    """Return the run's ``run.json``."""
+    policy = settings["policy"]
+    info = {
+        "command": "python -m training.train " + " ".join(sys.argv[1:] if argv is None else argv),
+        "algo": args.algo,
+        "env": args.env,
+        "env_kwargs": settings["env_kwargs"],
+        "seed": args.seed,
+        "timesteps": int(model.num_timesteps),
+        "train_seconds_this_session": round(clock.entry["train_seconds"], 1),
+        "hyperparams": {
+            k: (v if isinstance(v, (int, float, str, bool)) else str(v)) for k, v in settings["hp"].items()
+        },
+        "policy": getattr(policy, "__name__", str(policy)),
+        "policy_kwargs": str(settings["policy_kwargs"]),
+        "versions": package_versions(),
+        "final_eval": eval_cb.last if eval_cb is not None else None,
+    }
+    info["train_seconds_total"] = round(clock.total_seconds, 1)  # every session of the run, kills included
+    info["sessions"] = len(clock.sessions)
+    return info
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``python -m training.train``; return the exit status.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0; bad input raises ``SystemExit`` with one line.
+    """
+    args = build_parser().parse_args(argv)
+    env_kwargs_cli = _cli_env_kwargs(args)
+
+    import torch  # torch and SB3: the train extra
+    from stable_baselines3.common.callbacks import CallbackList
+
+    import pin_env  # noqa: F401  (registers the environments)
+    from training.callbacks import StopAfterSeconds
+    from training.checkpoints import (
+        AtomicCheckpointCallback,
+        SessionClock,
+        atomic_write_text,
+        latest_checkpoint,
+        remove_temporaries,
+    )
+
+    torch.set_num_threads(max(1, args.threads))
+    settings = _settings(args, env_kwargs_cli)
+    env_kwargs = settings["env_kwargs"]
+    short = args.env.split("/")[-1].split("-")[0].lower()
+    out = _run_folder(Path(args.out or f"runs/{args.algo}-{short}-s{args.seed}"))
+    ckpt_dir = out / "checkpoints"
+    for folder in (out, ckpt_dir):  # what a killed atomic write left behind
+        remove_temporaries(folder)
+    try:
+        record = latest_checkpoint(ckpt_dir) if args.resume else None
+    except ValueError as exc:
+        raise _fail(f"--resume: {exc}") from None
+    multi_agent = args.env in MULTI_AGENT_ENVS
+    venv = _make_venv(args, env_kwargs, settings["n_envs"], multi_agent)
+    if args.resume and record is None:
+        print(f"no checkpoint in {ckpt_dir}: starting from scratch")
+    model = _build_model(args, venv, record, settings, out)
+    remaining = settings["total"] - int(model.num_timesteps)
 
     clock = SessionClock(out, resume=args.resume)
     callbacks = [clock, AtomicCheckpointCallback(args.checkpoint_freq, ckpt_dir)]
-    eval_cb = None
-    if args.eval_freq > 0 and args.eval_episodes > 0:
-        eval_kwargs = dict(env_kwargs, oracle_in_info=True)
-        seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
-        if multi_agent:
-            from pin_env.envs import multi_pinning
-
-            make_eval = lambda: multi_pinning.parallel_env(**eval_kwargs)
-        else:
-            make_eval = lambda: gym.make(args.env, **eval_kwargs)
-        eval_cb = OracleEvalCallback(
-            make_eval,
-            seeds,
-            args.eval_freq,
-            out / "eval.csv",
-            masked=args.algo == "maskable_ppo",
-            verbose=1,
-            parallel=multi_agent,
-        )
+    eval_cb = _eval_callback(args, env_kwargs, out, multi_agent)
+    if eval_cb is not None:
         callbacks.append(eval_cb)
-
     if args.max_seconds is not None:
         callbacks.append(StopAfterSeconds(args.max_seconds))
     start = time.perf_counter()
@@ -382,30 +500,8 @@ def main(argv: list[str] | None = None) -> int:
         if eval_cb is not None:
             eval_cb.resume_at(int(model.num_timesteps))
     elapsed = time.perf_counter() - start
-    atomic_write(out / "model.zip", lambda tmp: model.save(tmp))
-    vecnorm = model.get_vec_normalize_env()
-    if isinstance(vecnorm, VecNormalize):
-        atomic_write(out / "vecnormalize.pkl", lambda tmp: vecnorm.save(tmp))
-    if eval_cb is not None and not eval_cb.evaluated_at(int(model.num_timesteps)):
-        eval_cb.evaluate(model)
-    elif eval_cb is not None and eval_cb.last is None:
-        eval_cb.last = {k: float(v) for k, v in eval_cb.rows()[-1].items() if k != "timesteps"}
-    info = {
-        "command": "python -m training.train " + " ".join(sys.argv[1:] if argv is None else argv),
-        "algo": args.algo,
-        "env": args.env,
-        "env_kwargs": env_kwargs,
-        "seed": args.seed,
-        "timesteps": int(model.num_timesteps),
-        "train_seconds_this_session": round(clock.entry["train_seconds"], 1),
-        "hyperparams": {k: (v if isinstance(v, (int, float, str, bool)) else str(v)) for k, v in hp.items()},
-        "policy": getattr(policy, "__name__", str(policy)),
-        "policy_kwargs": str(policy_kwargs),
-        "versions": package_versions(),
-        "final_eval": eval_cb.last if eval_cb is not None else None,
-    }
-    info["train_seconds_total"] = round(clock.total_seconds, 1)  # every session of the run, kills included
-    info["sessions"] = len(clock.sessions)
+    _save(out, model, eval_cb)
+    info = _run_info(args, argv, settings, model, clock, eval_cb)
     atomic_write_text(out / "run.json", json.dumps(info, indent=2) + "\n")
     print(f"saved {out / 'model.zip'} after {model.num_timesteps} steps ({elapsed:.0f} s)")
     if eval_cb is not None and eval_cb.last:
