@@ -22,7 +22,7 @@ from pin_env.errors import PinEnvError
 #: Exit status after Ctrl-C (128 + SIGINT, the shell's convention).
 INTERRUPTED = 130
 #: Subcommand modules, in the order ``pin-env --help`` lists them.
-COMMANDS = ("rank", "threshold", "sweep", "simulate", "evaluate", "label")
+COMMANDS = ("rank", "threshold", "sweep", "simulate", "evaluate", "label", "models")
 
 
 class UsageError(Exception):

@@ -93,6 +93,12 @@ def _read_run(folder: Path) -> dict[str, Any]:
 
 def _headline(run: dict[str, Any]) -> str:
     """Return the evaluation ``run.json`` reports last, as one line (top-1 agreement with the exact oracle)."""
+    validation = run.get("validation")
+    if isinstance(validation, dict):
+        for key, ev in validation.items():
+            if isinstance(ev, dict) and "top1" in ev:
+                n = validation.get("scenarios", "?")
+                return f"validation ({key.replace('_', ' ')}): top-1 {ev['top1']:.3f} on {n} held-out scenarios"
     stages = [("final", run)] + [(key, run[key]) for key in ("pretrain", "stage_2") if isinstance(run.get(key), dict)]
     for stage, data in stages:
         ev = data.get("final_eval")
@@ -104,11 +110,12 @@ def _headline(run: dict[str, Any]) -> str:
     return "no evaluation recorded"
 
 
-def _describe(name: str, folder: Path) -> ShippedModel | None:
+def _describe(name: str, folder: Path, parent_stage: dict[str, Any] | None = None) -> ShippedModel | None:
+    """Describe the model of ``folder`` (None without weights); a PPO stage without run.json reads its parent's."""
     for filename, kind in WEIGHT_FILES:
         path = folder / filename
         if path.is_file():
-            run = _read_run(folder)
+            run = _read_run(folder) or (parent_stage if isinstance(parent_stage, dict) else {})
             if filename == "model.zip":
                 kind = f"SB3 {str(run.get('algo', 'model')).upper()}"
             env = run.get("env") or (run.get("ppo") or {}).get("env") or "any"
@@ -127,10 +134,13 @@ def shipped_models() -> dict[str, ShippedModel]:
     root = models_folder()
     out: dict[str, ShippedModel] = {}
     for folder in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(("_", "."))):
-        for name, sub in ((folder.name, folder), (f"{folder.name}/ppo", folder / "ppo")):
-            model = _describe(name, sub) if sub.is_dir() else None
-            if model is not None:
-                out[name] = model
+        model = _describe(folder.name, folder)
+        if model is not None:
+            out[folder.name] = model
+        stage = folder / "ppo"
+        model = _describe(f"{folder.name}/ppo", stage, _read_run(folder).get("ppo")) if stage.is_dir() else None
+        if model is not None:
+            out[model.name] = model
     return out
 
 
