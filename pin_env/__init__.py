@@ -5,6 +5,8 @@ The math core (:mod:`pin_env.core`) has no RL imports; the Gymnasium environment
 registered on import (see :mod:`pin_env.envs`).
 """
 
+from importlib import metadata as _metadata
+
 from pin_env.core import (
     Pinning,
     Ranking,
@@ -23,7 +25,10 @@ from pin_env.errors import AssumptionWarning, PinEnvError, ValidationError
 from pin_env.labels import label_scenarios, write_labels
 from pin_env.scenarios import Scenario, load_scenario, packaged_scenarios, save_scenario
 
-__version__ = "0.1.0"
+try:  # the one source of the version is pyproject.toml, read back from the installed metadata
+    __version__ = _metadata.version("pin-env")
+except _metadata.PackageNotFoundError:  # a checkout that was never installed
+    __version__ = "0+unknown"
 
 
 def _register_envs() -> None:
