@@ -101,7 +101,7 @@ def agent_action(env: Any, agent: Agent) -> np.ndarray:
     --------
     >>> import gymnasium as gym
     >>> import pin_env
-    >>> from agents import OracleAgent
+    >>> from pin_env.agents import OracleAgent
     >>> env = gym.make("pin_env/Pinning-v0", scenario="paper-system-1")
     >>> _ = env.reset(seed=0)
     >>> agent_action(env, OracleAgent())
