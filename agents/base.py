@@ -10,6 +10,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 
 import numpy as np
+from typing_extensions import override
 
 from pin_env.checks import check_gains
 from pin_env.core.system import Pinning, SwitchedSystem
@@ -128,9 +129,9 @@ class NodeScoreAgent(Agent):
         Parameters
         ----------
         system : SwitchedSystem
-            The switched system.
+            Whose nodes are scored.
         period : float
-            The switching period T.
+            T (a rule on the averaged graph ignores it).
 
         Returns
         -------
@@ -157,22 +158,8 @@ class NodeScoreAgent(Agent):
             raise ValidationError("gain", self.gain, f"one of the grid's gains {list(grid)}")
         return float(self.gain)
 
+    @override
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
-        """Return the best-scored node (ties to the lowest index) at :meth:`choose_gain`.
-
-        Parameters
-        ----------
-        system : SwitchedSystem
-            The switched system.
-        period : float
-            The switching period T.
-        gains : sequence of float
-            The gain grid.
-
-        Returns
-        -------
-        Pinning
-        """
         s = np.asarray(self.scores(system, period), dtype=float)
         s = np.where(np.isfinite(s), s, -np.inf)
         best = s.max()

@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+from typing_extensions import override
+
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.models import resolve_model
 
@@ -42,22 +44,8 @@ class GraphNetAgent(Agent):
         if name:
             self.name = name
 
+    @override
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
-        """Return the network's choice of one (node, gain).
-
-        Parameters
-        ----------
-        system : SwitchedSystem
-            The switched system.
-        period : float
-            The switching period T.
-        gains : sequence of float
-            The gain grid.
-
-        Returns
-        -------
-        Pinning
-        """
         return self.policy.select(system, period, gains)
 
     def select_set(self, system: SwitchedSystem, period: float, gain: float, k: int) -> Pinning:

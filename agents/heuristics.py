@@ -12,6 +12,7 @@ from __future__ import annotations
 import networkx as nx
 import numpy as np
 import scipy.linalg
+from typing_extensions import override
 
 from pin_env.core.system import SwitchedSystem
 
@@ -44,21 +45,8 @@ class OutDegreeAgent(NodeScoreAgent):
     control (e.g. Wang & Chen 2002, "Pinning control of scale-free dynamical networks").
     """
 
+    @override
     def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
-        """Score every node.
-
-        Parameters
-        ----------
-        system : SwitchedSystem
-            The switched system (only its averaged graph is read).
-        period : float
-            The switching period T (unused).
-
-        Returns
-        -------
-        numpy.ndarray
-            Shape (N,): the weighted out-degree of each node in the averaged graph.
-        """
         adj = -system.average_laplacian
         np.fill_diagonal(adj, 0.0)
         return adj.sum(axis=0)
@@ -71,21 +59,8 @@ class BetweennessAgent(NodeScoreAgent):
     The betweenness rule of driver-node selection (e.g. Qiu et al. 2021, cited by the paper).
     """
 
+    @override
     def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
-        """Score every node.
-
-        Parameters
-        ----------
-        system : SwitchedSystem
-            The switched system (only its averaged graph is read).
-        period : float
-            The switching period T (unused).
-
-        Returns
-        -------
-        numpy.ndarray
-            Shape (N,): the betweenness centrality of each node in the averaged flow graph.
-        """
         c = nx.betweenness_centrality(averaged_flow_graph(system))
         return np.array([c[i] for i in range(system.num_nodes)])
 
@@ -98,21 +73,8 @@ class ClosenessAgent(NodeScoreAgent):
     graph (Wasserman–Faust normalisation for unreachable nodes).
     """
 
+    @override
     def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
-        """Score every node.
-
-        Parameters
-        ----------
-        system : SwitchedSystem
-            The switched system (only its averaged graph is read).
-        period : float
-            The switching period T (unused).
-
-        Returns
-        -------
-        numpy.ndarray
-            Shape (N,): the out-closeness of each node (Wasserman–Faust normalised).
-        """
         c = nx.closeness_centrality(averaged_flow_graph(system).reverse(copy=True), wf_improved=True)
         return np.array([c[i] for i in range(system.num_nodes)])
 
@@ -136,21 +98,8 @@ class EigenvectorAgent(NodeScoreAgent):
     falling back to the out-degree where the graph's Perron vector is not defined (e.g. acyclic graphs).
     """
 
+    @override
     def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
-        """Score every node.
-
-        Parameters
-        ----------
-        system : SwitchedSystem
-            The switched system (only its averaged graph is read).
-        period : float
-            The switching period T (unused).
-
-        Returns
-        -------
-        numpy.ndarray
-            Shape (N,): the eigenvector centrality of each node in the reversed flow graph.
-        """
         return _power_centrality(averaged_flow_graph(system).reverse(copy=True), "eigenvector", system.num_nodes)
 
 
@@ -161,21 +110,8 @@ class PageRankAgent(NodeScoreAgent):
     The random surfer follows whom a node is heard by (networkx ``pagerank``).
     """
 
+    @override
     def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
-        """Score every node.
-
-        Parameters
-        ----------
-        system : SwitchedSystem
-            The switched system (only its averaged graph is read).
-        period : float
-            The switching period T (unused).
-
-        Returns
-        -------
-        numpy.ndarray
-            Shape (N,): the PageRank of each node in the reversed flow graph.
-        """
         return _power_centrality(averaged_flow_graph(system).reverse(copy=True), "pagerank", system.num_nodes)
 
 
@@ -190,21 +126,8 @@ class GroundedLaplacianAgent(NodeScoreAgent):
     grounded Laplacian (Liu et al. 2018; Han et al. 2019).
     """
 
+    @override
     def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
-        """Score every node.
-
-        Parameters
-        ----------
-        system : SwitchedSystem
-            The switched system (only its averaged graph is read).
-        period : float
-            The switching period T (unused).
-
-        Returns
-        -------
-        numpy.ndarray
-            Shape (N,): the smallest real part of the eigenvalues of r L_av with the node's row and column removed.
-        """
         L = system.r * system.average_laplacian
         N = system.num_nodes
         out = np.empty(N)
@@ -224,21 +147,8 @@ class LeftEigenvectorAgent(NodeScoreAgent):
     (Han et al. 2019). Nodes outside the root component get 0.
     """
 
+    @override
     def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
-        """Score every node.
-
-        Parameters
-        ----------
-        system : SwitchedSystem
-            The switched system (only its averaged graph is read).
-        period : float
-            The switching period T (unused).
-
-        Returns
-        -------
-        numpy.ndarray
-            Shape (N,): the left eigenvector of L_av for eigenvalue 0 (v ≥ 0).
-        """
         L = system.average_laplacian
         vals, vecs = scipy.linalg.eig(L.T)
         k = int(np.argmin(np.abs(vals)))
@@ -264,31 +174,12 @@ class RandomAgent(NodeScoreAgent):
         super().__init__(gain)
         self.reset(seed)
 
+    @override
     def reset(self, seed: int | None = None) -> None:
-        """Re-seed the node draws.
-
-        Parameters
-        ----------
-        seed : int, optional
-            The new seed.
-        """
         self._rng = np.random.default_rng(seed)
 
+    @override
     def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
-        """Score every node.
-
-        Parameters
-        ----------
-        system : SwitchedSystem
-            The switched system (only its averaged graph is read).
-        period : float
-            The switching period T (unused).
-
-        Returns
-        -------
-        numpy.ndarray
-            Shape (N,): 1 at one uniformly random node, 0 elsewhere.
-        """
         s = np.zeros(system.num_nodes)
         s[self._rng.integers(system.num_nodes)] = 1.0
         return s

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from typing_extensions import override
+
 from pin_env.checks import check_gains
 from pin_env.core.average import average_best
 from pin_env.core.ranking import optimal_gain, rank_pinnings
@@ -19,22 +21,8 @@ class OracleAgent(Agent):
     Ties go to the lowest node, then the lowest gain (as :func:`pin_env.core.ranking.rank_pinnings`).
     """
 
+    @override
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
-        """Return the exact best (node, gain) of the grid.
-
-        Parameters
-        ----------
-        system : SwitchedSystem
-            The switched system.
-        period : float
-            The switching period T.
-        gains : sequence of float
-            The gain grid.
-
-        Returns
-        -------
-        Pinning
-        """
         return rank_pinnings(system, period, gains).best
 
 
@@ -55,22 +43,8 @@ class ContinuousOracleAgent(Agent):
     def __init__(self, grid: int = 17):
         self.grid = grid
 
+    @override
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
-        """Return the exact best node with its best gain in [min(grid), max(grid)].
-
-        Parameters
-        ----------
-        system : SwitchedSystem
-            The switched system.
-        period : float
-            The switching period T.
-        gains : sequence of float
-            The gain grid.
-
-        Returns
-        -------
-        Pinning
-        """
         grid = check_gains(gains)
         lo, hi = min(grid), max(grid)
         if hi == lo:
@@ -91,20 +65,6 @@ class AverageSystemAgent(Agent):
     over every node and gain of the grid (exact as T → 0; Theorem 3 bounds how long it stays exact).
     """
 
+    @override
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
-        """Return the (node, gain) of the grid with the smallest average-system speed.
-
-        Parameters
-        ----------
-        system : SwitchedSystem
-            The switched system.
-        period : float
-            The switching period T.
-        gains : sequence of float
-            The gain grid.
-
-        Returns
-        -------
-        Pinning
-        """
         return average_best(system, gains)[0]

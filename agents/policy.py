@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from typing_extensions import override
 
 from pin_env.checks import check_gains, short_repr
 from pin_env.core.system import Pinning, SwitchedSystem
@@ -404,22 +405,8 @@ class PolicyAgent(Agent):
         action, _ = self.model.predict(obs, deterministic=self.deterministic, **kwargs)
         return action
 
+    @override
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
-        """Return the model's first action on the scenario, read as a pinning.
-
-        Parameters
-        ----------
-        system : SwitchedSystem
-            The switched system.
-        period : float
-            The switching period T.
-        gains : sequence of float
-            The gain grid (the env's, except for the continuous env).
-
-        Returns
-        -------
-        Pinning
-        """
         self._check_gains(gains)
         return self.env.pinning_of(self.predict(system, period), system.num_nodes)
 

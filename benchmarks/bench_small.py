@@ -48,18 +48,9 @@ import pin_env.envs.continuous as continuous_module  # noqa: E402
 from pin_env.core import speed as speed_module  # noqa: E402
 from pin_env.core.batched import SingleNodeSpeeds  # noqa: E402
 from pin_env.core.ranking import rank_pinnings  # noqa: E402
+from pin_env.evaluation.sets import SPEC  # noqa: E402  (the held-out distribution of the training work)
 from pin_env.labels import label_scenarios  # noqa: E402
 from pin_env.scenarios.generate import generate_scenario  # noqa: E402
-
-SPEC = {
-    "family": "erdos_renyi",
-    "num_nodes": 10,
-    "num_topologies": 4,
-    "edge_prob": 0.3,
-    "directed": True,
-    "period": {"uniform": [0.5, 8.0]},
-    "gains": [1.0, 5.0, 10.0],
-}
 
 
 def naive_ranking(system, period: float, gains) -> np.ndarray:

@@ -12,11 +12,11 @@ import pytest
 from conftest import brute_force_speed
 
 import pin_env.agents as agents
+from pin_env import evaluation as ev
 from pin_env.agents.base import Agent, NodeScoreAgent
 from pin_env.cli import main as cli_main
 from pin_env.core.system import Pinning
 from pin_env.scenarios import Scenario, load_scenario
-from training import evaluate as ev
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL_SPEC = {
@@ -265,12 +265,16 @@ def test_the_cli_rejects_bad_input_with_exit_2_and_one_line(argv, field, capsys)
     assert err.startswith("pin-env: error: ") and field in err and "\n" not in err
 
 
-def test_the_cli_says_so_in_one_line_outside_a_checkout(monkeypatch, capsys):
-    monkeypatch.setitem(sys.modules, "training", None)  # as if training/ were not importable
-    monkeypatch.setitem(sys.modules, "training.evaluate", None)
-    assert cli_main(["evaluate", "--suite", "paper-system-1"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "needs a pin_env checkout" in err and "\n" not in err
+def test_the_cli_needs_no_checkout(tmp_path):
+    """pin-env evaluate runs with ``training`` unimportable, from a folder outside the checkout (the wheel's case)."""
+    code = (
+        "import sys; sys.modules['training'] = None; from pin_env.cli import main; "
+        "raise SystemExit(main(['evaluate', '--suite', 'paper-system-1', '--count', '2', '--agents', 'oracle', "
+        "'--no-progress']))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "| `oracle` | 2 | 1.000 |" in proc.stdout
 
 
 def test_python_m_training_evaluate():

@@ -112,9 +112,8 @@ def test_one_agreement_formula():
     assert metrics.gain_index((1.0, 5.0, 10.0), 10.0 * (1 + 1e-13)) == 2 and metrics.gain_index((1.0,), 1.1) is None
     import training.callbacks
     import training.compare
-    import training.evaluate
 
-    assert training.compare.AGREE_RTOL is training.evaluate.AGREE_RTOL is metrics.AGREE_RTOL == 1e-9
+    assert training.compare.AGREE_RTOL is metrics.AGREE_RTOL == 1e-9
     assert training.callbacks.regret_summary is metrics.regret_summary
 
 

@@ -10,12 +10,12 @@ import pytest
 
 import pin_env  # noqa: F401  (registers the environments)
 import pin_env.agents as agents
+from pin_env import evaluation as ev
 from pin_env.agents.policy import PolicyAgent, agent_action, env_gains
 from pin_env.core.system import Pinning
 from pin_env.envs.common import info_pinning
 from pin_env.errors import ValidationError
 from pin_env.scenarios import load_scenario
-from training import evaluate as ev
 
 torch = pytest.importorskip("torch")
 sb3 = pytest.importorskip("stable_baselines3")

@@ -8,9 +8,8 @@ Usage::
     pin-env evaluate ...                                          # the same command line
 
 The evaluation harness (scenario sets, agents against the oracle, the metrics, the report) is
-:mod:`pin_env.evaluation`; this script runs ``pin-env evaluate`` (:mod:`pin_env.cli.evaluate`) with
-the same flags and outputs. Its names are importable from here as before
-(``from training.evaluate import evaluate_agents, make_suite``).
+:mod:`pin_env.evaluation` (``from pin_env.evaluation import evaluate_agents, make_suite``); this script runs
+``pin-env evaluate`` (:mod:`pin_env.cli.evaluate`) with the same flags and outputs.
 """
 
 from __future__ import annotations
@@ -19,59 +18,12 @@ import sys
 from collections.abc import Sequence
 
 from pin_env.cli import main as cli_main
-from pin_env.evaluation import (
-    AGREE_RTOL,
-    DEFAULT_AGENTS,
-    RECORD_COLUMNS,
-    RESULTS_SUITES,
-    SUITES,
-    SUMMARY_COLUMNS,
-    Evaluation,
-    Suite,
-    agent_seed,
-    build_agents,
-    evaluate_agents,
-    evaluate_pairs,
-    generated_suite,
-    make_suite,
-    period_sweep_suite,
-    score_choice,
-)
 
-__all__ = [
-    "AGREE_RTOL",
-    "DEFAULT_AGENTS",
-    "RECORD_COLUMNS",
-    "RESULTS_SUITES",
-    "SUITES",
-    "SUMMARY_COLUMNS",
-    "Evaluation",
-    "Suite",
-    "agent_seed",
-    "build_agents",
-    "evaluate_agents",
-    "evaluate_pairs",
-    "generated_suite",
-    "main",
-    "make_suite",
-    "period_sweep_suite",
-    "score_choice",
-]
+__all__ = ["main"]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``python -m training.evaluate``: the same command line as ``pin-env evaluate``.
-
-    Parameters
-    ----------
-    argv : sequence of str, optional
-        The arguments (default: ``sys.argv[1:]``).
-
-    Returns
-    -------
-    int
-        The exit status.
-    """
+    """Run ``pin-env evaluate`` with these arguments (default ``sys.argv[1:]``); return the exit status."""
     return cli_main(["evaluate", *(sys.argv[1:] if argv is None else argv)])
 
 

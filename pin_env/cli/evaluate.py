@@ -247,7 +247,7 @@ def command_line(args: argparse.Namespace) -> str:
     Parameters
     ----------
     args : argparse.Namespace
-        The parsed options of :func:`add_arguments`.
+        What ``pin-env evaluate`` was given.
 
     Returns
     -------

@@ -15,12 +15,12 @@ from pin_env.models import shipped_models
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    """Register ``models``.
+    """Register the ``models`` subcommand and its ``--json`` flag.
 
     Parameters
     ----------
     sub : argparse._SubParsersAction
-        The subcommands of ``pin-env``.
+        Where ``pin-env``'s subcommands are registered.
     """
     p = sub.add_parser(
         "models",

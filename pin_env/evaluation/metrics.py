@@ -15,8 +15,8 @@ Examples
 >>> from pin_env.evaluation.metrics import agrees, normalized_regret
 >>> bool(agrees(-0.5, -0.5)), bool(agrees(-0.4, -0.5))
 (True, False)
->>> float(normalized_regret(-0.4, -0.5))
-0.2
+>>> float(normalized_regret(-0.25, -0.5))
+0.5
 """
 
 from __future__ import annotations
