@@ -54,9 +54,9 @@ class GraphNetAgent(Agent):
         Parameters
         ----------
         system : SwitchedSystem
-            The switched system.
+            The scenario's system (any N, p, n).
         period : float
-            The switching period T.
+            Its switching period T.
         gain : float
             The gain w of every pin.
         k : int

@@ -153,7 +153,7 @@ def suites_from_args(args: argparse.Namespace) -> list[Suite]:
     Parameters
     ----------
     args : argparse.Namespace
-        The parsed options of :func:`add_arguments`.
+        ``--suite``, ``--count``, ``--seed``, ``--spec``, ``--scenario`` and ``--periods``.
 
     Returns
     -------

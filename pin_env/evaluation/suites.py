@@ -194,6 +194,20 @@ class Suite:
         return len(self.scenarios)
 
 
+def _suite(
+    name: str,
+    title: str | None,
+    scenarios: tuple[Scenario, ...],
+    seed: int,
+    description: dict,
+    short: str | None,
+    base: Scenario | None = None,
+) -> Suite:
+    """Build a Suite whose agents are re-seeded with :func:`agent_seed` before each scenario."""
+    seeds = tuple(agent_seed(seed, i) for i in range(len(scenarios)))
+    return Suite(name, title or name, scenarios, seeds, description, base=base, short=short or name)
+
+
 def generated_suite(
     name: str, spec: dict, count: int, seed: int, title: str | None = None, short: str | None = None
 ) -> Suite:
@@ -226,14 +240,7 @@ def generated_suite(
         "seed": seed,
         "draw": f"scenario i = generate_scenario(spec, numpy.random.default_rng([{seed}, i])), i = 0..{count - 1}",
     }
-    return Suite(
-        name,
-        title or name,
-        scenarios,
-        tuple(agent_seed(seed, i) for i in range(count)),
-        description,
-        short=short or name,
-    )
+    return _suite(name, title, scenarios, seed, description, short)
 
 
 def period_sweep_suite(
@@ -290,15 +297,8 @@ def period_sweep_suite(
         "gains": list(grid),
         "draw": f"T_i = numpy.geomspace({lo:g}, {hi:g}, {count})[i]; the seed only re-seeds random agents",
     }
-    return Suite(
-        name,
-        title or name,
-        scenarios,
-        tuple(agent_seed(seed, i) for i in range(count)),
-        description,
-        base=Scenario(system=base.system, period=base.period, gains=grid, name=base.name),
-        short=short or name,
-    )
+    fixed = Scenario(system=base.system, period=base.period, gains=grid, name=base.name)
+    return _suite(name, title, scenarios, seed, description, short, base=fixed)
 
 
 def make_suite(name: str, count: int | None = None, seed: int | None = None) -> Suite:
