@@ -41,6 +41,13 @@ def load_shipped(name: str, **kwargs) -> Agent:
     kwargs.setdefault("name", name)
     if model.path.suffix == ".pt":
         return GraphNetAgent(model.path, **kwargs)
+    if model.env == "pin_env/multi_pinning-v0":
+        raise ValidationError(
+            "agent",
+            repr(name),
+            "a single-pin model (this SB3 policy plays the k controllers of multi_pinning-v0: "
+            "pin-env evaluate --pair-policy takes it)",
+        )
     return PolicyAgent.load(model.path, **kwargs)
 
 

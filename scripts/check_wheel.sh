@@ -12,8 +12,10 @@ tmp=$(mktemp -d)
 if [ "${PIN_ENV_KEEP_WHEEL_VENV:-0}" = "1" ]; then echo "wheel check folder: $tmp"; else trap 'rm -rf "$tmp"' EXIT; fi
 start=$(date +%s)
 
-echo "== build the wheel"
-.venv/bin/python -m pip wheel . --no-deps --quiet -w "$tmp/dist" 2>"$tmp/build.log" || { cat "$tmp/build.log"; exit 1; }
+echo "== build the wheel (from the files git tracks or would track: what a clean clone builds)"
+mkdir "$tmp/src"
+git ls-files -co --exclude-standard -z | xargs -0 tar -cf - | tar -xf - -C "$tmp/src"
+.venv/bin/python -m pip wheel "$tmp/src" --no-deps --quiet -w "$tmp/dist" 2>"$tmp/build.log" || { cat "$tmp/build.log"; exit 1; }
 wheel=$(ls "$tmp"/dist/*.whl)
 ls -l "$wheel" | awk '{printf "%s: %.0f KiB\n", $NF, $5 / 1024}'
 

@@ -12,10 +12,10 @@ import pytest
 from conftest import brute_force_speed
 
 import pin_env.agents as agents
-from pin_env import evaluation as ev
 from pin_env.agents.base import Agent, NodeScoreAgent
 from pin_env.cli import main as cli_main
 from pin_env.core.system import Pinning
+from pin_env.evaluation import harness, loaders, suites
 from pin_env.scenarios import Scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,7 +28,7 @@ SMALL_SPEC = {
     "gains": [1.0, 4.0],
 }
 #: The agents of the reproducibility checks: the report's (the continuous-gain oracle is not among them).
-FAST = list(ev.DEFAULT_AGENTS)
+FAST = list(suites.DEFAULT_AGENTS)
 
 
 class NodeZero(NodeScoreAgent):
@@ -41,8 +41,8 @@ class NodeZero(NodeScoreAgent):
 
 
 def test_the_oracle_agrees_with_itself_and_has_no_regret():
-    suite = ev.generated_suite("small", SMALL_SPEC, count=6, seed=3)
-    result = ev.evaluate_agents({"oracle": agents.OracleAgent()}, suite)
+    suite = suites.generated_suite("small", SMALL_SPEC, count=6, seed=3)
+    result = harness.evaluate_agents({"oracle": agents.OracleAgent()}, suite)
     (row,) = result.summary()
     assert row["top1"] == 1.0 and row["scenarios"] == 6
     assert row["mean_regret"] == 0.0 and row["median_regret"] == 0.0 and row["mean_normalized_regret"] == 0.0
@@ -52,17 +52,17 @@ def test_the_oracle_agrees_with_itself_and_has_no_regret():
 
 def test_on_the_paper_example_at_T6_the_oracle_picks_node_1():
     sc = load_scenario("paper-system-1")
-    result = ev.evaluate_agents({"oracle": agents.OracleAgent()}, [Scenario(sc.system, 6.0, (5.0,))])
+    result = harness.evaluate_agents({"oracle": agents.OracleAgent()}, [Scenario(sc.system, 6.0, (5.0,))])
     (rec,) = result.records
     assert rec["nodes"] == "1" and rec["oracle_node"] == 1 and rec["gains"] == "5"
     # the period sweep of the report holds T = 6 exactly when asked for one period
-    sweep = ev.period_sweep_suite("T6", "paper-system-1", (6.0, 6.0), count=1)
-    assert ev.evaluate_agents({"oracle": agents.OracleAgent()}, sweep).records[0]["nodes"] == "1"
+    sweep = suites.period_sweep_suite("T6", "paper-system-1", (6.0, 6.0), count=1)
+    assert harness.evaluate_agents({"oracle": agents.OracleAgent()}, sweep).records[0]["nodes"] == "1"
 
 
 def test_a_node_zero_agent_gets_the_regret_computed_independently():
-    suite = ev.generated_suite("small", SMALL_SPEC, count=5, seed=11)
-    result = ev.evaluate_agents({"zero": NodeZero()}, suite)
+    suite = suites.generated_suite("small", SMALL_SPEC, count=5, seed=11)
+    result = harness.evaluate_agents({"zero": NodeZero()}, suite)
     for sc, rec in zip(suite.scenarios, result.records):
         N, T = sc.system.num_nodes, sc.period
         # independent: expm of every segment, product, eigenvalues (tests/conftest.py), every candidate
@@ -85,25 +85,29 @@ def test_a_node_zero_agent_gets_the_regret_computed_independently():
 
 
 def test_the_evaluation_is_reproducible_from_its_seeds():
-    first = ev.evaluate_agents(ev.build_agents(FAST), ev.make_suite("directed-erdos-renyi-10", count=4))
-    again = ev.evaluate_agents(ev.build_agents(FAST), ev.make_suite("directed-erdos-renyi-10", count=4))
-    forked = ev.evaluate_agents(ev.build_agents(FAST), ev.make_suite("directed-erdos-renyi-10", count=4), workers=2)
+    first = harness.evaluate_agents(loaders.build_agents(FAST), suites.make_suite("directed-erdos-renyi-10", count=4))
+    again = harness.evaluate_agents(loaders.build_agents(FAST), suites.make_suite("directed-erdos-renyi-10", count=4))
+    forked = harness.evaluate_agents(
+        loaders.build_agents(FAST), suites.make_suite("directed-erdos-renyi-10", count=4), workers=2
+    )
     assert first.table(timing=False) == again.table(timing=False) == forked.table(timing=False)
     strip = lambda res: [{k: v for k, v in r.items() if k != "time_ms"} for r in res.records]
     assert strip(first) == strip(again) == strip(forked)
-    other = ev.evaluate_agents(ev.build_agents(FAST), ev.make_suite("directed-erdos-renyi-10", count=4, seed=1))
+    other = harness.evaluate_agents(
+        loaders.build_agents(FAST), suites.make_suite("directed-erdos-renyi-10", count=4, seed=1)
+    )
     assert strip(other) != strip(first)
 
 
 def test_suites_are_drawn_from_their_seed_and_described():
-    a, b = ev.make_suite("erdos-renyi-10", count=3), ev.make_suite("erdos-renyi-10", count=3)
+    a, b = suites.make_suite("erdos-renyi-10", count=3), suites.make_suite("erdos-renyi-10", count=3)
     assert a.scenarios == b.scenarios and a.seeds == b.seeds
-    assert a.description["seed"] == ev.SUITES["erdos-renyi-10"]["seed"]
+    assert a.description["seed"] == suites.SUITES["erdos-renyi-10"]["seed"]
     assert a.description["spec"]["directed"] is False and "default_rng([603, i])" in a.description["draw"]
-    sweep = ev.make_suite("paper-system-1", count=5)
+    sweep = suites.make_suite("paper-system-1", count=5)
     assert [s.period for s in sweep.scenarios] == pytest.approx(np.geomspace(0.1, 10.0, 5).tolist())
     assert sweep.base is not None and sweep.base.gains == (5.0,)
-    assert all(len(ev.make_suite(n)) >= 200 for n in ("paper-system-1", "directed-erdos-renyi-10"))
+    assert all(len(suites.make_suite(n)) >= 200 for n in ("paper-system-1", "directed-erdos-renyi-10"))
 
 
 def test_a_policy_that_does_not_fit_is_skipped_and_reported():
@@ -114,20 +118,20 @@ def test_a_policy_that_does_not_fit_is_skipped_and_reported():
         def select(self, system, period, gains):
             return Pinning.single(0, gains[0])
 
-    suite = ev.generated_suite("small", SMALL_SPEC, count=2, seed=0)
-    result = ev.evaluate_agents({"oracle": agents.OracleAgent(), "picky": Picky()}, suite)
+    suite = suites.generated_suite("small", SMALL_SPEC, count=2, seed=0)
+    result = harness.evaluate_agents({"oracle": agents.OracleAgent(), "picky": Picky()}, suite)
     assert result.agents == ["oracle"] and "too many nodes" in result.skipped["picky"]
     assert "skipped" in result.table()
     with pytest.raises(ValueError, match="picky"):
-        ev.evaluate_agents({"picky": Picky()}, suite, skip_incompatible=False)
+        harness.evaluate_agents({"picky": Picky()}, suite, skip_incompatible=False)
 
 
 def test_the_report_files(tmp_path):
     results = [
-        ev.evaluate_agents(ev.build_agents(["oracle", "average_system", "out_degree", "random"]), suite)
+        harness.evaluate_agents(loaders.build_agents(["oracle", "average_system", "out_degree", "random"]), suite)
         for suite in (
-            ev.make_suite("paper-threshold-example", count=6),
-            ev.generated_suite("small", SMALL_SPEC, count=6, seed=2, title="Small directed ER"),
+            suites.make_suite("paper-threshold-example", count=6),
+            suites.generated_suite("small", SMALL_SPEC, count=6, seed=2, title="Small directed ER"),
         )
     ]
     from pin_env.evaluation.report import write_report
@@ -305,7 +309,7 @@ def test_python_m_training_evaluate():
 def test_the_cli_lists_the_suites_of_training_evaluate():
     from pin_env.cli.evaluate import SUITE_NAMES
 
-    assert SUITE_NAMES == ev.RESULTS_SUITES == tuple(ev.SUITES)
+    assert SUITE_NAMES == suites.RESULTS_SUITES == tuple(suites.SUITES)
 
 
 def test_policy_and_pair_policy_take_a_graph_network_model(tmp_path, capsys):
@@ -321,10 +325,10 @@ def test_policy_and_pair_policy_take_a_graph_network_model(tmp_path, capsys):
     net = SwitchingGraphNet(NetConfig(hidden=8, candidate_hidden=4))
     save_model(tmp_path / "g" / "model.pt", net, {"k": 1})
     save_model(tmp_path / "m.pt", net, {"k": 2, "controllers": 2, "rounds": 2})
-    built = ev.build_agents(["oracle"], [f"gnn={tmp_path / 'g'}"])
+    built = loaders.build_agents(["oracle"], [f"gnn={tmp_path / 'g'}"])
     assert isinstance(built["gnn"], GraphNetAgent)
     own = GraphPolicyAgent.load(tmp_path / "g" / "model.pt")
-    for sc in ev.make_suite("directed-erdos-renyi-10", count=3).scenarios:
+    for sc in suites.make_suite("directed-erdos-renyi-10", count=3).scenarios:
         assert built["gnn"].select(sc.system, sc.period, sc.gains) == own.select(sc.system, sc.period, sc.gains)
     rc = cli_main(
         [

@@ -329,7 +329,8 @@ def test_pair_labels_are_the_best_pair_through_each_node(rng):
 
 def test_graph_net_agent_in_the_evaluation_harness(tmp_path):
     from pin_env.agents.graph import GraphNetAgent
-    from pin_env.evaluation import evaluate_agents, make_suite
+    from pin_env.evaluation.harness import evaluate_agents
+    from pin_env.evaluation.suites import make_suite
 
     save_model(tmp_path / "m.pt", _net(2), {"rotations": 2})
     agent = GraphNetAgent(tmp_path / "m.pt", name="gnn")

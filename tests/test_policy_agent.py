@@ -10,11 +10,11 @@ import pytest
 
 import pin_env  # noqa: F401  (registers the environments)
 import pin_env.agents as agents
-from pin_env import evaluation as ev
 from pin_env.agents.policy import PolicyAgent, agent_action, env_gains
 from pin_env.core.system import Pinning
 from pin_env.envs.common import info_pinning
 from pin_env.errors import ValidationError
+from pin_env.evaluation import harness, suites
 from pin_env.scenarios import load_scenario
 
 torch = pytest.importorskip("torch")
@@ -116,13 +116,13 @@ def test_a_policy_joins_the_evaluation_and_is_skipped_where_it_does_not_fit(tmp_
     model, _ = _train(sb3.A2C, env_kwargs, 64, n_steps=8)
     model.save(tmp_path / "a2c.zip")
     policy = PolicyAgent.load(tmp_path / "a2c.zip", "a2c", env_kwargs=env_kwargs)
-    fits = ev.generated_suite("same", SPEC, count=4, seed=9)
-    result = ev.evaluate_agents({"oracle": agents.OracleAgent(), "a2c": policy}, fits, workers=2)
+    fits = suites.generated_suite("same", SPEC, count=4, seed=9)
+    result = harness.evaluate_agents({"oracle": agents.OracleAgent(), "a2c": policy}, fits, workers=2)
     assert result.agents == ["oracle", "a2c"] and len(result.of("a2c")) == 4
-    sequential = ev.evaluate_agents({"oracle": agents.OracleAgent(), "a2c": policy}, fits)
+    sequential = harness.evaluate_agents({"oracle": agents.OracleAgent(), "a2c": policy}, fits)
     assert result.table(timing=False) == sequential.table(timing=False)
     both = {"oracle": agents.OracleAgent(), "a2c": policy}
-    paper = ev.evaluate_agents(both, ev.make_suite("paper-system-1", count=2))
+    paper = harness.evaluate_agents(both, suites.make_suite("paper-system-1", count=2))
     assert paper.agents == ["oracle"] and "num_topologies" in paper.skipped["a2c"]
     sc = load_scenario("paper-system-1")
     assert "num_topologies" in policy.incompatibility(sc.system, 6.0, [1.0, 5.0])
@@ -224,7 +224,7 @@ def test_observe_and_action_maps_agree_with_reset_and_step(env_id, kwargs):
 
 def test_observe_rejects_a_scenario_that_does_not_fit():
     env = gym.make(ENV_ID, scenario=SPEC).unwrapped
-    big = ev.generated_suite("big", dict(SPEC, num_nodes=7), 1, 0).scenarios[0]
+    big = suites.generated_suite("big", dict(SPEC, num_nodes=7), 1, 0).scenarios[0]
     with pytest.raises(ValidationError, match="num_nodes"):
         env.observe(big.system, 1.0)
     with pytest.raises(ValidationError, match="num_topologies"):

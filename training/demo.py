@@ -33,12 +33,13 @@ def _section(title: str) -> None:
 def _evaluate_models(out: Path, count: int) -> None:
     """Evaluate the demo's models: single pins and k = 2 sets.
 
-    Single pins go through the evaluation harness (:func:`pin_env.evaluation.evaluate_agents` and its
+    Single pins go through the evaluation harness (:func:`pin_env.evaluation.harness.evaluate_agents` and its
     report); k = 2 sets through :func:`pin_env.evaluation.sets.compare_sets` (the harness scores single pins only).
     """
     from pin_env.agents import make_agent
     from pin_env.agents.graph import GraphNetAgent
-    from pin_env.evaluation import build_agents, evaluate_agents
+    from pin_env.evaluation.harness import evaluate_agents
+    from pin_env.evaluation.loaders import build_agents
     from pin_env.evaluation.report import write_report
     from pin_env.evaluation.sets import HEURISTICS, SPEC, compare_sets, format_table, held_out, plot_results
     from training.policies import MultiControllerAgent, NodeScoringAgent

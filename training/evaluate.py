@@ -8,8 +8,8 @@ Usage::
     pin-env evaluate ...                                          # the same command line
 
 The evaluation harness (scenario sets, agents against the oracle, the metrics, the report) is
-:mod:`pin_env.evaluation` (``from pin_env.evaluation import evaluate_agents, make_suite``); this script runs
-``pin-env evaluate`` (:mod:`pin_env.cli.evaluate`) with the same flags and outputs.
+:mod:`pin_env.evaluation` (``from pin_env.evaluation.harness import evaluate_agents``); this script runs
+``pin-env evaluate`` (:mod:`pin_env.evaluation.command`) with the same flags and outputs.
 """
 
 from __future__ import annotations

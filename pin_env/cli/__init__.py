@@ -15,7 +15,7 @@ import json
 import math
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from pin_env.errors import PinEnvError
 
@@ -92,6 +92,27 @@ def print_json(data: object) -> None:
     print(json.dumps(_finite_or_none(data), allow_nan=False))
 
 
+def resolve_run(run: Callable[[argparse.Namespace], int] | str) -> Callable[[argparse.Namespace], int]:
+    """Return a subcommand's ``run``: the function itself, or the one a ``"module:function"`` string names.
+
+    A subcommand whose implementation imports much (``evaluate``: the agents, the environments, networkx)
+    names it as a string, so that the other subcommands and ``--help`` do not import it.
+
+    Parameters
+    ----------
+    run : callable or str
+        ``run(args) -> int``, or ``"package.module:function"``.
+
+    Returns
+    -------
+    callable
+    """
+    if callable(run):
+        return run
+    module, _, name = run.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
 def _fail(message: str) -> int:
     # one line, whatever the input held: control characters (newlines, \r) are escaped
     print(f"pin-env: error: {printable(message)}", file=sys.stderr)
@@ -119,7 +140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
         try:
-            status = int(args.run(args) or 0)
+            status = int(resolve_run(args.run)(args) or 0)
         except (PinEnvError, ValueError, OSError, UsageError) as exc:  # the error line alone, no warnings before it
             return _fail(str(exc))
         except RecursionError:

@@ -17,7 +17,7 @@ all agents):
 Examples
 --------
 >>> from pin_env.agents import make_agent
->>> from pin_env.evaluation import evaluate_agents, make_suite
+>>> from pin_env.evaluation.suites import make_suite
 >>> result = evaluate_agents({"oracle": make_agent("oracle")}, make_suite("paper-system-1", count=2))
 >>> result.summary()[0]["top1"]
 1.0
