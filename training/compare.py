@@ -109,6 +109,7 @@ def load_scorer(path: str, spec: dict, k: int | None):
             raise ModelMismatch(f"--k {k}: {path} plays k = {agent.controllers} controllers")
         return agent, int(meta.get("k", 1)) if k is None else k
     model = load_model("ppo", path)
+    spec = validate_spec(spec, "spec")  # the default spec is not normalised yet (its A, state_dim)
     obs_spec = getattr(model.policy, "obs_spec", None)
     if obs_spec is None:
         raise ModelMismatch(f"{path} is not a NodeScoringPolicy model (policy {type(model.policy).__name__})")
