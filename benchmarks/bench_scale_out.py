@@ -20,11 +20,11 @@ import time
 
 import numpy as np
 
-import training.evaluate as ev
 from benchmarks._machine import contention, contention_line, cpu_model, cpu_times
 from pin_env.core.backends import ProcessBackend, RayBackend, SerialBackend
 from pin_env.core.ranking import rank_pinnings
 from pin_env.core.sweep import speed_sweep
+from pin_env.evaluation import harness, loaders, suites
 from pin_env.labels import label_scenarios
 from pin_env.scenarios.generate import generate_scenario
 
@@ -72,8 +72,8 @@ def main() -> None:
     rank_sc = generate_scenario(RANK_SPEC, np.random.default_rng(7))
     sweep_sc = generate_scenario({**RANK_SPEC, "num_nodes": 8}, np.random.default_rng(8))
     periods = np.geomspace(0.1, 10.0, 4000)
-    agents = ev.build_agents(["oracle", "out_degree", "pagerank", "average_system"])
-    suite = ev.make_suite("erdos-renyi-10", count=40)
+    agents = loaders.build_agents(["oracle", "out_degree", "pagerank", "average_system"])
+    suite = suites.make_suite("erdos-renyi-10", count=40)
     strip = lambda res: [repr({k: v for k, v in r.items() if k != "time_ms"}) for r in res.records]
     workloads = {
         "rank N=120 (360 candidates)": lambda b: (
@@ -83,7 +83,7 @@ def main() -> None:
             speed_sweep(sweep_sc.system, periods, sweep_sc.gains, backend=b).log_radius
         ),
         "label 2000 scenarios": lambda b: label_scenarios(LABEL_SPEC, 2000, seed=3, backend=b),
-        "evaluate 40 scenarios x 4 agents": lambda b: strip(ev.evaluate_agents(agents, suite, backend=b)),
+        "evaluate 40 scenarios x 4 agents": lambda b: strip(harness.evaluate_agents(agents, suite, backend=b)),
     }
     start = time.perf_counter()
     processes = ProcessBackend(args.cpus)

@@ -20,12 +20,12 @@ import numpy as np
 import pytest
 from process_marks import marked_processes, wait_gone
 
-import training.evaluate as ev
 from pin_env.cli import main
 from pin_env.core.backends import ProcessBackend, RayBackend, SerialBackend, make_backend, shard_ranges
 from pin_env.core.ranking import rank_pinnings
 from pin_env.core.sweep import speed_sweep
 from pin_env.errors import PinEnvError
+from pin_env.evaluation import harness, loaders, suites
 from pin_env.labels import label_scenarios
 from pin_env.scenarios import load_scenario
 
@@ -100,12 +100,12 @@ def test_label_is_bit_identical_on_every_backend_and_shard_count(on_ray):
 
 
 def test_evaluate_is_identical_on_every_backend_and_shard_count(on_ray):
-    suite = ev.make_suite("directed-erdos-renyi-10", count=5)
+    suite = suites.make_suite("directed-erdos-renyi-10", count=5)
     strip = lambda res: [repr({k: v for k, v in r.items() if k != "time_ms"}) for r in res.records]
-    serial = ev.evaluate_agents(ev.build_agents(FAST), suite)
+    serial = harness.evaluate_agents(loaders.build_agents(FAST), suite)
     for backend in backends(on_ray):
         for shards in (1, 3, 5):
-            got = ev.evaluate_agents(ev.build_agents(FAST), suite, backend=backend, shards=shards)
+            got = harness.evaluate_agents(loaders.build_agents(FAST), suite, backend=backend, shards=shards)
             assert strip(got) == strip(serial), (backend.name, shards)
             assert got.table(timing=False) == serial.table(timing=False)
 
