@@ -1,8 +1,8 @@
-"""Classical driver-node heuristics, computed on the averaged graph.
+r"""Classical driver-node heuristics, computed on the averaged graph.
 
-Each rule sees only the graph :math:`L_{av} = \\sum_k f_k L_k` (the period enters only
+Each rule sees only the graph :math:`L_{av} = \sum_k f_k L_k` (the period enters only
 through the averaging), scores every node, and pins the best one with the largest gain
-of the grid (see :class:`agents.base.NodeScoreAgent`). Directed graphs are read with
+of the grid (see :class:`pin_env.agents.base.NodeScoreAgent`). Directed graphs are read with
 information flowing j → i where ``adjacency[i, j] > 0``; "influence" rules measure how
 well a node's signal reaches the others, so they run on the graph of information flow.
 """
@@ -12,13 +12,26 @@ from __future__ import annotations
 import networkx as nx
 import numpy as np
 import scipy.linalg
+from typing_extensions import override
 
-from agents.base import NodeScoreAgent, register
 from pin_env.core.system import SwitchedSystem
+
+from .base import NodeScoreAgent, register
 
 
 def averaged_flow_graph(system: SwitchedSystem) -> nx.DiGraph:
-    """The averaged graph as a networkx DiGraph with an edge j → i of weight Adj_av[i, j]."""
+    r"""Build the averaged graph as a networkx DiGraph with an edge j → i of weight Adj_av[i, j].
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The switched system (its averaged Laplacian :math:`L_{av} = \sum_k f_k L_k`).
+
+    Returns
+    -------
+    networkx.DiGraph
+        The graph of information flow.
+    """
     adj = -system.average_laplacian
     np.fill_diagonal(adj, 0.0)
     return nx.from_numpy_array(np.clip(adj, 0.0, None).T, create_using=nx.DiGraph)
@@ -26,13 +39,14 @@ def averaged_flow_graph(system: SwitchedSystem) -> nx.DiGraph:
 
 @register("out_degree")
 class OutDegreeAgent(NodeScoreAgent):
-    """Weighted out-degree in the averaged graph: how much the other nodes listen to the node.
+    r"""Weighted out-degree in the averaged graph: how much the other nodes listen to the node.
 
-    Score of j: :math:`\\sum_i \\text{Adj}_{av}[i, j]`. The classic degree rule of pinning
+    Score of j: :math:`\sum_i \text{Adj}_{av}[i, j]`. The classic degree rule of pinning
     control (e.g. Wang & Chen 2002, "Pinning control of scale-free dynamical networks").
     """
 
-    def scores(self, system, period):
+    @override
+    def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
         adj = -system.average_laplacian
         np.fill_diagonal(adj, 0.0)
         return adj.sum(axis=0)
@@ -45,7 +59,8 @@ class BetweennessAgent(NodeScoreAgent):
     The betweenness rule of driver-node selection (e.g. Qiu et al. 2021, cited by the paper).
     """
 
-    def scores(self, system, period):
+    @override
+    def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
         c = nx.betweenness_centrality(averaged_flow_graph(system))
         return np.array([c[i] for i in range(system.num_nodes)])
 
@@ -58,7 +73,8 @@ class ClosenessAgent(NodeScoreAgent):
     graph (Wasserman–Faust normalisation for unreachable nodes).
     """
 
-    def scores(self, system, period):
+    @override
+    def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
         c = nx.closeness_centrality(averaged_flow_graph(system).reverse(copy=True), wf_improved=True)
         return np.array([c[i] for i in range(system.num_nodes)])
 
@@ -76,33 +92,42 @@ def _power_centrality(graph: nx.DiGraph, kind: str, num_nodes: int) -> np.ndarra
 
 @register("eigenvector")
 class EigenvectorAgent(NodeScoreAgent):
-    """Eigenvector centrality of the reversed flow graph (a node is influential if it is heard by
-    influential nodes); networkx ``eigenvector_centrality_numpy``, falling back to the out-degree
-    where the graph's Perron vector is not defined (e.g. acyclic graphs)."""
+    """Eigenvector centrality of the reversed flow graph.
 
-    def scores(self, system, period):
+    A node is influential if it is heard by influential nodes; networkx ``eigenvector_centrality_numpy``,
+    falling back to the out-degree where the graph's Perron vector is not defined (e.g. acyclic graphs).
+    """
+
+    @override
+    def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
         return _power_centrality(averaged_flow_graph(system).reverse(copy=True), "eigenvector", system.num_nodes)
 
 
 @register("pagerank")
 class PageRankAgent(NodeScoreAgent):
-    """PageRank (damping 0.85) of the reversed flow graph: the random surfer follows whom a node
-    is heard by. networkx ``pagerank``."""
+    """PageRank (damping 0.85) of the reversed flow graph.
 
-    def scores(self, system, period):
+    The random surfer follows whom a node is heard by (networkx ``pagerank``).
+    """
+
+    @override
+    def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
         return _power_centrality(averaged_flow_graph(system).reverse(copy=True), "pagerank", system.num_nodes)
 
 
 @register("grounded_laplacian")
 class GroundedLaplacianAgent(NodeScoreAgent):
-    """Grounded-Laplacian rule for large gains: maximise :math:`\\lambda_{\\min}` of :math:`r L_{av}`
-    with the node's row and column removed (smallest real part of its eigenvalues).
+    r"""Grounded-Laplacian rule for large gains: the node whose removal leaves the largest :math:`\lambda_{\min}`.
+
+    It maximises :math:`\lambda_{\min}` of :math:`r L_{av}` with the node's row and column removed
+    (smallest real part of its eigenvalues).
 
     As w → ∞ the pinned node's error is forced to 0 and the remaining dynamics are those of the
     grounded Laplacian (Liu et al. 2018; Han et al. 2019).
     """
 
-    def scores(self, system, period):
+    @override
+    def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
         L = system.r * system.average_laplacian
         N = system.num_nodes
         out = np.empty(N)
@@ -114,14 +139,16 @@ class GroundedLaplacianAgent(NodeScoreAgent):
 
 @register("left_eigenvector")
 class LeftEigenvectorAgent(NodeScoreAgent):
-    """Left-eigenvector rule for small gains: the largest entry of the left eigenvector of
-    :math:`L_{av}` for eigenvalue 0 (:math:`v^\\top L_{av} = 0`, v ≥ 0).
+    r"""Left-eigenvector rule for small gains: the largest entry of the zero left eigenvector of :math:`L_{av}`.
 
-    To first order in w, pinning node i moves the zero eigenvalue by :math:`w\\,v_i u_i` with u = 1
+    The left eigenvector of :math:`L_{av}` for eigenvalue 0: :math:`v^\top L_{av} = 0`, v ≥ 0.
+
+    To first order in w, pinning node i moves the zero eigenvalue by :math:`w\,v_i u_i` with u = 1
     (Han et al. 2019). Nodes outside the root component get 0.
     """
 
-    def scores(self, system, period):
+    @override
+    def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
         L = system.average_laplacian
         vals, vecs = scipy.linalg.eig(L.T)
         k = int(np.argmin(np.abs(vals)))
@@ -133,16 +160,26 @@ class LeftEigenvectorAgent(NodeScoreAgent):
 
 @register("random")
 class RandomAgent(NodeScoreAgent):
-    """A uniformly random node (seeded; ``reset(seed)`` re-seeds), the floor any rule should beat."""
+    """A uniformly random node (seeded; ``reset(seed)`` re-seeds), the floor any rule should beat.
+
+    Parameters
+    ----------
+    gain : float, optional
+        The gain to use; must be in the grid. Default: the largest gain of the grid.
+    seed : int, optional
+        The seed of the node draws.
+    """
 
     def __init__(self, gain: float | None = None, seed: int | None = 0):
         super().__init__(gain)
         self.reset(seed)
 
+    @override
     def reset(self, seed: int | None = None) -> None:
         self._rng = np.random.default_rng(seed)
 
-    def scores(self, system, period):
+    @override
+    def scores(self, system: SwitchedSystem, period: float) -> np.ndarray:
         s = np.zeros(system.num_nodes)
         s[self._rng.integers(system.num_nodes)] = 1.0
         return s

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from agents.base import Agent, register
+from typing_extensions import override
+
+from pin_env.checks import check_gains
 from pin_env.core.average import average_best
 from pin_env.core.ranking import optimal_gain, rank_pinnings
 from pin_env.core.system import Pinning, SwitchedSystem
-from pin_env.scenarios.io import check_gains
+
+from .base import Agent, register
 
 
 @register("oracle")
@@ -18,6 +21,7 @@ class OracleAgent(Agent):
     Ties go to the lowest node, then the lowest gain (as :func:`pin_env.core.ranking.rank_pinnings`).
     """
 
+    @override
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
         return rank_pinnings(system, period, gains).best
 
@@ -29,11 +33,17 @@ class ContinuousOracleAgent(Agent):
     For every node, :func:`pin_env.core.ranking.optimal_gain` searches the gain interval
     (grid then bounded refinement); the node and gain with the smallest b win. The chosen
     gain is generally *not* in the grid, so its b can beat :class:`OracleAgent`'s.
+
+    Parameters
+    ----------
+    grid : int
+        Points of the gain search's initial grid (:func:`pin_env.core.ranking.optimal_gain`).
     """
 
     def __init__(self, grid: int = 17):
         self.grid = grid
 
+    @override
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
         grid = check_gains(gains)
         lo, hi = min(grid), max(grid)
@@ -49,9 +59,12 @@ class ContinuousOracleAgent(Agent):
 
 @register("average_system")
 class AverageSystemAgent(Agent):
-    """The paper's choice for fast switching: the smallest average-system speed
-    :math:`\\bar b_i = \\max\\operatorname{Re}\\lambda(I\\otimes A - (r L_{av} + W_i)\\otimes\\Lambda)`
-    over every node and gain of the grid (exact as T → 0; Theorem 3 bounds how long it stays exact)."""
+    r"""The paper's choice for fast switching: the smallest average-system speed.
 
+    The speed :math:`\bar b_i = \max\operatorname{Re}\lambda(I\otimes A - (r L_{av} + W_i)\otimes\Lambda)`
+    over every node and gain of the grid (exact as T → 0; Theorem 3 bounds how long it stays exact).
+    """
+
+    @override
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
         return average_best(system, gains)[0]

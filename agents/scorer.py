@@ -4,7 +4,7 @@
   (the scorer's weights do not depend on N).
 * :class:`MultiControllerAgent`: the k controllers of a policy trained on ``pin_env/multi_pinning-v0``.
 
-The shipped models ``training/models/ppo-*`` load with them (trusted input only: :mod:`agents.loading`).
+The shipped models ``training/models/ppo-*`` load with them (trusted input only: :mod:`pin_env.agents.loading`).
 """
 
 from __future__ import annotations
@@ -13,18 +13,20 @@ from collections.abc import Sequence
 
 import numpy as np
 import torch as th
+from typing_extensions import override
 
-from agents.base import Agent
-from agents.loading import load_model
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.policies.scorer import observation_for
 from pin_env.scenarios.io import Scenario
+
+from .base import Agent
+from .loading import load_model
 
 __all__ = ["MultiControllerAgent", "NodeScoringAgent"]
 
 
 def _load_ppo(model):
-    """Return a PPO model: loaded (on the CPU) from a path (trusted input only: :mod:`agents.loading`), or as given."""
+    """Return a PPO model: loaded on the CPU from a path or shipped name (trusted input only), or as given."""
     if isinstance(model, (str, bytes)) or hasattr(model, "__fspath__"):
         from stable_baselines3 import PPO  # the train extra, imported when a model is loaded
 
@@ -35,11 +37,19 @@ def _load_ppo(model):
 class NodeScoringAgent(Agent):
     """An agent that pins the best-scored candidate of a trained node-scoring policy, for any N.
 
-    An :class:`agents.base.Agent` that pins the best-scored candidate of a trained
+    An :class:`pin_env.agents.base.Agent` that pins the best-scored candidate of a trained
     :class:`NodeScoringPolicy`, for a system of **any** size N (the scorer's weights do not depend on N).
 
     ``select(system, period, gains)`` returns a :class:`~pin_env.core.system.Pinning`; with a
     budget policy, ``select_set(system, period, gain, k)`` picks k nodes greedily by the scorer.
+
+    Parameters
+    ----------
+    model : str, Path or stable_baselines3.PPO
+        A trained PPO model with a :class:`~pin_env.policies.scorer.NodeScoringPolicy`, or the path of its
+        model.zip (trusted input only: :mod:`pin_env.agents.loading`).
+    name : str, optional
+        The agent's name in evaluation tables.
     """
 
     name = "node_scorer"
@@ -54,15 +64,31 @@ class NodeScoringAgent(Agent):
         with th.no_grad():
             return self.policy.mlp_extractor.scores(th.as_tensor(obs[None]))[0].numpy()
 
+    @override
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]):
-        """Pin the best-scored (node, gain) candidate (see :class:`agents.base.Agent`)."""
         gains = [float(g) for g in gains]
         s = self._scores(observation_for(system, period, gains))
         i, g = np.unravel_index(int(np.argmax(s)), s.shape)
         return Pinning.single(int(i), gains[int(g)])
 
     def select_set(self, system: SwitchedSystem, period: float, gain: float, k: int):
-        """Pick ``k`` nodes at ``gain`` greedily, each scored with the earlier picks pinned (a budget policy)."""
+        """Pick ``k`` nodes at ``gain`` greedily, each scored with the earlier picks pinned (a budget policy).
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system.
+        period : float
+            T.
+        gain : float
+            The pinning gain w of every pick.
+        k : int
+            The number of nodes to pin.
+
+        Returns
+        -------
+        Pinning
+        """
         chosen: list[int] = []
         for t in range(k):
             obs = observation_for(system, period, [gain], pinned=chosen, picks_left=(k - t) / k)
@@ -70,8 +96,8 @@ class NodeScoringAgent(Agent):
             chosen.append(int(np.argmax(s)))
         return Pinning(tuple(chosen), tuple([float(gain)] * k))
 
-    def reset(self, seed=None) -> None:
-        """Do nothing: the policy is deterministic."""
+    @override
+    def reset(self, seed=None) -> None:  # the policy is deterministic
         return None
 
     def __repr__(self) -> str:
@@ -88,6 +114,15 @@ class MultiControllerAgent:
     The env is built with ``precompute=False``: only the speeds of the pinnings the controllers reach are
     computed (for the env's reward), never the joint oracle. Two controllers on one node add their gains
     (the env's convention), so the result may pin fewer than k distinct nodes.
+
+    Parameters
+    ----------
+    model : str, Path or stable_baselines3.PPO
+        A PPO model trained on ``pin_env/multi_pinning-v0``, or the path of its model.zip (trusted input only).
+    rounds : int, optional
+        The env's rounds (default: 2 for a multi-round policy, else 1); must match the policy's layout.
+    name : str, optional
+        The agent's name in evaluation tables.
     """
 
     name = "multi_controller"
@@ -120,7 +155,23 @@ class MultiControllerAgent:
         return int(np.argmax(s))
 
     def select_set(self, system: SwitchedSystem, period: float, gain: float, k: int):
-        """Play the environment's rounds with the k controllers; the joint pinning of the last round."""
+        """Play the environment's rounds with the k controllers; the joint pinning of the last round.
+
+        Parameters
+        ----------
+        system : SwitchedSystem
+            The switched system.
+        period : float
+            T.
+        gain : float
+            The pinning gain w of every controller.
+        k : int
+            The number of controllers (must equal the policy's).
+
+        Returns
+        -------
+        Pinning
+        """
         from pin_env.envs.multi_pinning import parallel_env  # PettingZoo: the marl extra
 
         if int(k) != self.k:

@@ -4,6 +4,8 @@ The math core (:mod:`pin_env.core`) has no RL imports; the Gymnasium environment
 registered on import (see :mod:`pin_env.envs`).
 """
 
+from importlib import metadata as _metadata
+
 from pin_env.core import (
     Pinning,
     Ranking,
@@ -23,7 +25,10 @@ from pin_env.labels import label_scenarios, write_labels
 from pin_env.registry import ENV_IDS, MULTI_AGENT_ENV_IDS, register_envs, register_multi_agent_envs
 from pin_env.scenarios import Scenario, load_scenario, packaged_scenarios, save_scenario
 
-__version__ = "0.1.0"
+try:  # the one source of the version is pyproject.toml, read back from the installed metadata
+    __version__ = _metadata.version("pin-env")
+except _metadata.PackageNotFoundError:  # a checkout that was never installed
+    __version__ = "0+unknown"
 
 register_envs()
 register_multi_agent_envs()

@@ -98,3 +98,26 @@ def test_python_dash_m_entry_point():
         timeout=120,
     )
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+
+
+
+def test_a_closed_pipe_stops_quietly():
+    # `pin-env rank ... | head -1`: the reader has gone; no "Broken pipe" error line, no traceback
+    import os
+    import subprocess
+    import sys
+
+    read, write = os.pipe()
+    os.close(read)  # every write to the pipe now fails with EPIPE
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "pin_env", "rank", "paper-system-1"],
+            stdout=write,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        os.close(write)
+    assert proc.returncode == 1
+    assert proc.stderr == ""

@@ -274,7 +274,7 @@ def test_candidate_speeds_match_the_observation_and_the_core():
 
 
 def test_scoring_agent_works_at_any_size_and_agrees_with_the_env():
-    from agents.scorer import NodeScoringAgent
+    from pin_env.agents.scorer import NodeScoringAgent
     from pin_env.scenarios.generate import generate_scenario
 
     model, env = _scorer_model(scenario=TINY_SPEC, action_format="discrete", pool_size=4)
@@ -289,7 +289,7 @@ def test_scoring_agent_works_at_any_size_and_agrees_with_the_env():
 
 
 def test_budget_scorer_never_repeats_a_node():
-    from agents.scorer import NodeScoringAgent
+    from pin_env.agents.scorer import NodeScoringAgent
     from pin_env.scenarios.generate import generate_scenario
 
     model, env = _scorer_model("pin_env/PinningBudget-v0", scenario=TINY_SPEC, k=3, pool_size=4)
@@ -332,7 +332,7 @@ def test_multi_controller_layout_and_candidate_speeds_match_the_env_and_the_core
 
 
 def test_train_multi_agent_through_supersuit_resume_and_play(tmp_path):
-    from agents.scorer import MultiControllerAgent
+    from pin_env.agents.scorer import MultiControllerAgent
     from pin_env.scenarios.generate import generate_scenario
     from training.compare import compare_sets
     from training.train import main
@@ -403,7 +403,7 @@ def test_train_refuses_dqn_on_the_multi_agent_env(tmp_path, capsys):
 
 # --- shipped models ------------------------------------------------------------------------------------------
 def _check_shipped_multi_agent(model, info):
-    from agents.scorer import MultiControllerAgent
+    from pin_env.agents.scorer import MultiControllerAgent
     from pin_env.envs import multi_pinning
 
     env = multi_pinning.parallel_env(**dict(info["env_kwargs"], pool_size=4))
@@ -420,7 +420,7 @@ def _check_shipped_multi_agent(model, info):
 
 @pytest.mark.parametrize("folder", MODELS, ids=[m.name for m in MODELS])
 def test_shipped_model_loads_and_acts_validly(folder):
-    from agents.scorer import NodeScoringAgent
+    from pin_env.agents.scorer import NodeScoringAgent
     from training.train import MULTI_AGENT_ENVS
 
     assert (folder / "model.zip").stat().st_size < 5 * 2**20

@@ -27,12 +27,15 @@ from pathlib import Path
 
 import numpy as np
 
-from training.compare import AGREE_RTOL, SPEC
+from pin_env.evaluation.metrics import agrees, normalized_regret
+from pin_env.evaluation.sets import SPEC
 
 
 def _labelled(job: tuple[int, int, int, int]) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """(observation, speeds (N, G), average-system speeds (N, G)) of scenarios ``start .. start + count - 1``
-    of stream ``which``; ``job = (seed, which, count, start)``."""
+    """Label scenarios ``start .. start + count - 1`` of stream ``which``; ``job = (seed, which, count, start)``.
+
+    Returns (observation, speeds (N, G), average-system speeds (N, G)) per scenario.
+    """
     seed, which, count, start = job
     from threadpoolctl import threadpool_limits
 
@@ -69,8 +72,8 @@ def _score(picks: np.ndarray, speeds: np.ndarray) -> dict:
     flat = speeds.reshape(len(speeds), -1)
     b = flat[np.arange(len(flat)), picks]
     b_star = flat.min(axis=1)
-    regret = (b - b_star) / np.maximum(np.abs(b_star), 1e-12)
-    agree = b <= b_star + AGREE_RTOL * np.maximum(1.0, np.abs(b_star))
+    regret = normalized_regret(b, b_star)
+    agree = agrees(b, b_star)
     return {
         "top1": float(agree.mean()),
         "normalized_regret": float(regret.mean()),
@@ -118,6 +121,7 @@ def fit(train: list, test: list, epochs: int, hidden: int, seed: int, lr: float 
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``python -m training.ceiling``; return the exit status."""
     p = argparse.ArgumentParser(prog="python -m training.ceiling", description=__doc__.split("\n\n")[0])
     p.add_argument("--train", type=int, default=8000, help="labelled training scenarios (default 8000)")
     p.add_argument("--test", type=int, default=500, help="held-out scenarios (default 500)")

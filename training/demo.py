@@ -31,14 +31,18 @@ def _section(title: str) -> None:
 
 
 def _evaluate_models(out: Path, count: int) -> None:
-    """Single pins through the evaluation harness (training/evaluate.py, report.py); k = 2 sets through
-    training/compare.py (the harness scores single pins only)."""
-    from agents import make_agent
-    from agents.graph import GraphNetAgent
-    from agents.scorer import MultiControllerAgent, NodeScoringAgent
-    from training.compare import HEURISTICS, SPEC, compare_sets, format_table, held_out, plot_results
-    from training.evaluate import build_agents, evaluate_agents
-    from training.report import write_report
+    """Evaluate the demo's models: single pins and k = 2 sets.
+
+    Single pins go through the evaluation harness (:func:`pin_env.evaluation.harness.evaluate_agents` and its
+    report); k = 2 sets through :func:`pin_env.evaluation.sets.compare_sets` (the harness scores single pins only).
+    """
+    from pin_env.agents import make_agent
+    from pin_env.agents.graph import GraphNetAgent
+    from pin_env.agents.scorer import MultiControllerAgent, NodeScoringAgent
+    from pin_env.evaluation.harness import evaluate_agents
+    from pin_env.evaluation.loaders import build_agents
+    from pin_env.evaluation.report import write_report
+    from pin_env.evaluation.sets import HEURISTICS, SPEC, compare_sets, format_table, held_out, plot_results
     from training.train import MULTI_AGENT_ENVS
 
     evaluations = []
@@ -92,6 +96,7 @@ def _evaluate_models(out: Path, count: int) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``python -m training.demo``; return the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="outputs/demo", help="output folder (default: outputs/demo)")
     parser.add_argument("--count", type=int, default=100, help="held-out scenarios at N = 10 (default 100)")

@@ -4,8 +4,8 @@
 
 Scores every shipped ``training/models/gnn-*`` model (and, where a folder has them, its pretraining-only
 network ``pretrain/model.pt`` and its network after PPO ``ppo/model.pt``, so that what PPO adds is a row) with
-:func:`training.compare.compare_single` on the sets of :data:`training.gnn_sets.EVAL_SETS` plus gnn-n10's
-own distribution, and the two-pin models with :func:`training.compare.compare_sets` against the exact best
+:func:`pin_env.evaluation.sets.compare_single` on the sets of :data:`training.gnn_sets.EVAL_SETS` plus gnn-n10's
+own distribution, and the two-pin models with :func:`pin_env.evaluation.sets.compare_sets` against the exact best
 pair. Writes ``OUT/results/gnn.json`` and replaces the block between ``<!-- gnn:begin -->`` and
 ``<!-- gnn:end -->`` of ``OUT/results.md`` (appended if absent). Scenario i of a set with seed s is
 ``generate_scenario(spec, default_rng([s, i]))``; no training label used these seeds.
@@ -68,12 +68,13 @@ def _spec(key: str) -> dict:
 
 
 def run_set(job) -> dict:
+    """Compare the graph networks and heuristics on one evaluation set; ``job = (name, key, count, seed, models)``."""
     name, key, count, seed, models = job
     import torch
 
-    from agents import make_agent
+    from pin_env.agents import make_agent
+    from pin_env.evaluation.sets import compare_single, held_out
     from pin_env.policies.agent import GraphPolicyAgent
-    from training.compare import compare_single, held_out
 
     torch.set_num_threads(1)
     paths = model_paths()
@@ -92,9 +93,10 @@ def run_set(job) -> dict:
 
 
 def run_pairs(count: int) -> dict | None:
-    from agents import make_agent
+    """Compare the two-pin models with the exact best pair on ``count`` scenarios (None without them)."""
+    from pin_env.agents import make_agent
+    from pin_env.evaluation.sets import compare_sets, held_out
     from pin_env.policies.agent import GraphPolicyAgent
-    from training.compare import compare_sets, held_out
     from training.gnn_sets import N10_SPEC
 
     paths = model_paths()
@@ -138,6 +140,7 @@ def _table(res: dict) -> list[str]:
 
 
 def markdown(sets: list[dict], pairs: dict | None, command: str) -> str:
+    """Format the graph-network section of docs/results.md."""
     lines = [
         BEGIN,
         "## Switching-graph network policies (`gnn-*`, `pin_env.policies`)",
@@ -206,6 +209,7 @@ def markdown(sets: list[dict], pairs: dict | None, command: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``python -m training.gnn_report``; return the exit status."""
     p = argparse.ArgumentParser(prog="python -m training.gnn_report", description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default="docs")
     p.add_argument("--workers", type=int, default=2)

@@ -11,22 +11,18 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
-import math
+import os
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
+from pin_env.cli.options import UsageError, printable
 from pin_env.errors import PinEnvError
 
 #: Exit status after Ctrl-C (128 + SIGINT, the shell's convention).
 INTERRUPTED = 130
 #: Subcommand modules, in the order ``pin-env --help`` lists them.
-COMMANDS = ("rank", "threshold", "sweep", "simulate", "evaluate", "label")
-
-
-class UsageError(Exception):
-    """Raised by the parser instead of printing usage and exiting."""
+COMMANDS = ("rank", "threshold", "sweep", "simulate", "evaluate", "label", "models")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -35,7 +31,12 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every subcommand registered."""
+    """Build the argument parser with every subcommand registered.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
     from pin_env import __version__
 
     parser = _Parser(
@@ -51,24 +52,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def printable(text: object) -> str:
-    """``text`` with every non-printable character escaped (newlines, ANSI escapes, bidi controls)."""
-    return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in str(text))
+def resolve_run(run: Callable[[argparse.Namespace], int] | str) -> Callable[[argparse.Namespace], int]:
+    """Return a subcommand's ``run``: the function itself, or the one a ``"module:function"`` string names.
 
+    A subcommand whose implementation imports much (``evaluate``: the agents, the environments, networkx)
+    names it as a string, so that the other subcommands and ``--help`` do not import it.
 
-def _finite_or_none(value):
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite_or_none(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite_or_none(v) for v in value]
-    return value
+    Parameters
+    ----------
+    run : callable or str
+        ``run(args) -> int``, or ``"package.module:function"``.
 
-
-def print_json(data: object) -> None:
-    """Print ``data`` as one line of strict JSON: a non-finite float (ρ(R) = inf, T0 = inf) becomes null."""
-    print(json.dumps(_finite_or_none(data), allow_nan=False))
+    Returns
+    -------
+    callable
+    """
+    if callable(run):
+        return run
+    module, _, name = run.partition(":")
+    return getattr(importlib.import_module(module), name)
 
 
 def _fail(message: str) -> int:
@@ -78,7 +80,18 @@ def _fail(message: str) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
+    """Run the command line.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status: 0, 2 for bad input (one line on stderr), 130 after Ctrl-C.
+    """
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -87,7 +100,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
         try:
-            status = int(args.run(args) or 0)
+            status = int(resolve_run(args.run)(args) or 0)
+        except BrokenPipeError:  # the reader went away (pin-env models | head): stop quietly, as cat does
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 1
         except (PinEnvError, ValueError, OSError, UsageError) as exc:  # the error line alone, no warnings before it
             return _fail(str(exc))
         except RecursionError:
@@ -100,44 +116,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     for warning in caught:  # after the output, one line each
         print(f"pin-env: warning: {printable(warning.message)}", file=sys.stderr)
     return status
-
-
-def add_backend_arguments(p: argparse.ArgumentParser) -> None:
-    """``--backend serial|processes|ray`` and ``--ray-address ADDR`` (see :mod:`pin_env.core.backends`)."""
-    p.add_argument(
-        "--backend",
-        choices=("serial", "processes", "ray"),
-        default=None,
-        help="where the shards run: serial, the local worker processes, or Ray (a local Ray, or the "
-        "cluster of --ray-address / RAY_ADDRESS); the results are the same",
-    )
-    p.add_argument(
-        "--ray-address",
-        default=None,
-        metavar="ADDR",
-        help="with --backend ray: join the Ray cluster at HOST:PORT (default: RAY_ADDRESS, else start "
-        "a local Ray for this command and stop it after)",
-    )
-
-
-def backend_from_args(args: argparse.Namespace, workers: int | None = None):
-    """The open backend ``--backend``/``--ray-address`` name (None without --backend); the caller closes it."""
-    from pin_env.core.backends import make_backend
-
-    if args.backend is None:
-        if args.ray_address is not None:
-            raise UsageError("--ray-address needs --backend ray")
-        return None
-    if args.ray_address is not None and args.backend != "ray":
-        raise UsageError("--ray-address needs --backend ray")
-    return make_backend(args.backend, workers=workers, address=args.ray_address)
-
-
-def load_scenario_arg(source: str):
-    """Load SCENARIO (a path or a packaged name) for a subcommand."""
-    from pin_env.scenarios import load_scenario
-
-    return load_scenario(source)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,34 +1,35 @@
-"""``pin-env evaluate [--suite NAME ...] [--policy NAME=PATH[:ALGO] ...] [--out DIR]``.
+"""``pin-env evaluate [--suite NAME ...] [--policy NAME | NAME=PATH[:ALGO] ...] [--out DIR]``: the options.
 
-Every agent (the exact oracle, the average system, the graph heuristics, saved SB3 policies)
+Every agent (the exact oracle, the average system, the graph heuristics, saved or shipped policies)
 against the exact oracle on held-out scenario sets: top-1 agreement, regret b − b*, normalized
 regret, rank, synchronization and decision time. A Markdown table per set on stdout; with
 ``--out DIR`` also ``DIR/results.md``, CSVs under ``DIR/results/`` and figures under ``DIR/figures/``.
+``python -m training.evaluate`` is the same command line.
 
-The agents and the evaluation live in the ``agents`` and ``training`` packages of a pin_env
-checkout (not in the wheel); this module imports them only when the command runs and says so
-in one line when they are missing.
+This module defines the options; the command runs in :mod:`pin_env.evaluation.command`, which
+:func:`pin_env.cli.main` loads only when ``evaluate`` is the subcommand (the harness imports the agents,
+the environments and networkx, which the other subcommands do not need).
 """
 
 from __future__ import annotations
 
 import argparse
 
-from pin_env.cli import add_backend_arguments
-from pin_env.errors import PinEnvError
+from pin_env.cli.options import add_backend_arguments
+from pin_env.evaluation.suites import SUITES
 
-#: The scenario sets of ``training.evaluate.SUITES`` (listed here so that --help needs no checkout).
-SUITE_NAMES = (
-    "paper-system-1",
-    "paper-threshold-example",
-    "erdos-renyi-10",
-    "barabasi-albert-20",
-    "directed-erdos-renyi-10",
-)
+#: The scenario sets of ``--suite`` (:data:`pin_env.evaluation.suites.SUITES`).
+SUITE_NAMES = tuple(SUITES)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of ``pin-env evaluate`` (and ``python -m training.evaluate``)."""
+    """Add the options of ``pin-env evaluate`` (and ``python -m training.evaluate``).
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The parser to add them to.
+    """
     p.add_argument(
         "--suite",
         action="append",
@@ -79,7 +80,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="NAME=PATH[:ALGO]",
         help="add a saved model as row NAME: an SB3 model .zip or a training run folder (ALGO one of "
         "ppo, a2c, dqn, maskable_ppo; default: the run's run.json), or a switching-graph network "
-        "model.pt (pin_env.policies; any N, p, gain grid) or its folder (repeatable)",
+        "model.pt (pin_env.policies; any N, p, gain grid) or its folder; PATH, or the whole value, may "
+        "be a shipped model's name (pin-env models lists them) (repeatable)",
     )
     p.add_argument(
         "--pair-policy",
@@ -114,26 +116,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register ``evaluate``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The subcommands of ``pin-env``.
+    """
     p = sub.add_parser(
         "evaluate",
         help="every agent against the exact oracle on held-out scenario sets",
         description="Top-1 agreement with the exact oracle, regret b - b*, normalized regret, rank, "
         "synchronization and decision time of every agent on held-out scenario sets drawn from "
-        "seeded generators. Needs a pin_env checkout (the agents and training packages).",
+        "seeded generators.",
     )
     add_arguments(p)
-    p.set_defaults(run=run)
-
-
-def run(args: argparse.Namespace) -> int:
-    try:
-        from training import evaluate
-    except ImportError as exc:
-        missing = (exc.name or "").split(".")[0]
-        if missing in ("agents", "training", ""):
-            raise PinEnvError(
-                "evaluate needs a pin_env checkout: the 'agents' and 'training' packages are not "
-                "importable here (run it from the repository root, e.g. python -m training.evaluate)"
-            ) from None
-        raise PinEnvError(f"evaluate needs the package {missing!r}: pip install 'pin-env[train,plot]'") from None
-    return evaluate.run_cli(args)
+    p.set_defaults(run="pin_env.evaluation.command:run")

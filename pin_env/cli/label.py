@@ -5,8 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from pin_env.cli import add_backend_arguments, backend_from_args
-from pin_env.cli.options import JOBS_WITH_BACKEND, add_jobs
+from pin_env.cli.options import JOBS_WITH_BACKEND, add_backend_arguments, add_jobs, backend_from_args
 from pin_env.errors import ValidationError
 from pin_env.labels import check_output_path, label_scenarios, write_labels
 from pin_env.scenarios.generate import load_spec

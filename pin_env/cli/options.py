@@ -1,21 +1,30 @@
-"""Options and steps the analysis subcommands share (rank, sweep, simulate, threshold, label).
+"""Options and steps the subcommands share (rank, sweep, simulate, threshold, label, evaluate, models).
 
-One definition each of the scenario argument, the gain grid, the ``--jobs`` option, the plot
-file check and the sharded run with its progress bar, so the subcommands stay alike.
+One definition each of the scenario argument, the gain grid, the ``--jobs`` and ``--backend`` options, the
+plot file check, the sharded run with its progress bar and the JSON / text output, so the subcommands stay
+alike. This module imports nothing of :mod:`pin_env.cli` itself: the subcommands import it, and
+:mod:`pin_env.cli` imports the subcommands (no cycle).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from pin_env.cli import add_backend_arguments
 from pin_env.core.backends import Backend, default_shards, task_bar
 from pin_env.errors import ValidationError
 
 __all__ = [
+    "UsageError",
+    "add_backend_arguments",
+    "backend_from_args",
+    "load_scenario_arg",
+    "print_json",
+    "printable",
     "JOBS_WITH_BACKEND",
     "add_gain_grid",
     "add_jobs",
@@ -28,6 +37,112 @@ __all__ = [
 JOBS_WITH_BACKEND = "with --backend processes/ray: the worker processes / the CPUs of a local Ray"
 #: Figure formats the ``--plot`` options accept.
 PLOT_SUFFIXES = (".png", ".svg", ".pdf")
+
+
+class UsageError(Exception):
+    """Raised by the parser instead of printing usage and exiting."""
+
+
+def printable(text: object) -> str:
+    """Escape every non-printable character of ``text`` (newlines, ANSI escapes, bidi controls).
+
+    Parameters
+    ----------
+    text : object
+        Anything; its ``str`` is escaped.
+
+    Returns
+    -------
+    str
+    """
+    return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in str(text))
+
+
+def _finite_or_none(value):
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_none(v) for v in value]
+    return value
+
+
+def print_json(data: object) -> None:
+    """Print ``data`` as one line of strict JSON: a non-finite float (ρ(R) = inf, T0 = inf) becomes null.
+
+    Parameters
+    ----------
+    data : object
+        JSON-serialisable data.
+    """
+    print(json.dumps(_finite_or_none(data), allow_nan=False))
+
+
+def add_backend_arguments(p: argparse.ArgumentParser) -> None:
+    """Add ``--backend serial|processes|ray`` and ``--ray-address ADDR`` (see :mod:`pin_env.core.backends`).
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The parser of a subcommand.
+    """
+    p.add_argument(
+        "--backend",
+        choices=("serial", "processes", "ray"),
+        default=None,
+        help="where the shards run: serial, the local worker processes, or Ray (a local Ray, or the "
+        "cluster of --ray-address / RAY_ADDRESS); the results are the same",
+    )
+    p.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDR",
+        help="with --backend ray: join the Ray cluster at HOST:PORT (default: RAY_ADDRESS, else start "
+        "a local Ray for this command and stop it after)",
+    )
+
+
+def backend_from_args(args: argparse.Namespace, workers: int | None = None):
+    """Open the backend ``--backend``/``--ray-address`` name (None without --backend); the caller closes it.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed options with ``backend`` and ``ray_address``.
+    workers : int, optional
+        Worker processes (or a local Ray's CPUs).
+
+    Returns
+    -------
+    pin_env.core.backends.Backend or None
+    """
+    from pin_env.core.backends import make_backend
+
+    if args.backend is None:
+        if args.ray_address is not None:
+            raise UsageError("--ray-address needs --backend ray")
+        return None
+    if args.ray_address is not None and args.backend != "ray":
+        raise UsageError("--ray-address needs --backend ray")
+    return make_backend(args.backend, workers=workers, address=args.ray_address)
+
+
+def load_scenario_arg(source: str):
+    """Load SCENARIO (a path or a packaged name) for a subcommand.
+
+    Parameters
+    ----------
+    source : str
+        A scenario file or a packaged scenario's name.
+
+    Returns
+    -------
+    Scenario
+    """
+    from pin_env.scenarios import load_scenario
+
+    return load_scenario(source)
 
 
 def subcommand(sub: argparse._SubParsersAction, name: str, run: Callable, help: str, description: str):
@@ -83,7 +198,7 @@ def add_jobs(p: argparse.ArgumentParser, help: str, backend: bool = True) -> Non
     help : str
         What K means for this subcommand.
     backend : bool
-        Also add :func:`pin_env.cli.add_backend_arguments` and ``--no-progress``.
+        Also add :func:`add_backend_arguments` and ``--no-progress``.
     """
     if backend:
         add_backend_arguments(p)

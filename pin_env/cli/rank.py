@@ -5,8 +5,16 @@ from __future__ import annotations
 import argparse
 import functools
 
-from pin_env.cli import backend_from_args, load_scenario_arg, print_json, printable
-from pin_env.cli.options import add_gain_grid, add_jobs, run_sharded, subcommand
+from pin_env.cli.options import (
+    add_gain_grid,
+    add_jobs,
+    backend_from_args,
+    load_scenario_arg,
+    print_json,
+    printable,
+    run_sharded,
+    subcommand,
+)
 from pin_env.core.ranking import rank_pinnings
 
 #: The one-line help and the description of ``pin-env rank``.

@@ -13,8 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from pin_env.checks import check_positive_real
-from pin_env.cli import load_scenario_arg, printable
-from pin_env.cli.options import check_plot_path, subcommand
+from pin_env.cli.options import check_plot_path, load_scenario_arg, printable, subcommand
 from pin_env.core.simulate import max_samples, simulate_errors
 from pin_env.core.speed import sync_speed
 from pin_env.core.system import Pinning

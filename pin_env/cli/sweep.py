@@ -10,8 +10,17 @@ import argparse
 import functools
 from pathlib import Path
 
-from pin_env.cli import backend_from_args, load_scenario_arg, printable
-from pin_env.cli.options import JOBS_WITH_BACKEND, add_gain_grid, add_jobs, check_plot_path, run_sharded, subcommand
+from pin_env.cli.options import (
+    JOBS_WITH_BACKEND,
+    add_gain_grid,
+    add_jobs,
+    backend_from_args,
+    check_plot_path,
+    load_scenario_arg,
+    printable,
+    run_sharded,
+    subcommand,
+)
 from pin_env.core.sweep import period_grid, speed_sweep
 from pin_env.errors import ValidationError
 

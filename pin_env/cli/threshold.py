@@ -10,8 +10,7 @@ import argparse
 import math
 
 from pin_env.checks import check_positive_real
-from pin_env.cli import load_scenario_arg, print_json, printable
-from pin_env.cli.options import subcommand
+from pin_env.cli.options import load_scenario_arg, print_json, printable, subcommand
 from pin_env.core.average import average_best, average_speeds
 from pin_env.core.threshold import switch_period_threshold, switch_periods
 from pin_env.errors import ValidationError

@@ -536,7 +536,7 @@ class PinningEnvBase(EpisodeViews, WorkerAccount, gym.Env):
         Built by the environment's own :class:`~pin_env.envs.layout.ObservationLayout`, exactly as
         ``reset`` builds it (with this environment's gain grid), without the tables a step needs and
         without touching the current episode. For agents that act on scenarios given from outside
-        (``agents.policy.PolicyAgent``).
+        (``pin_env.agents.policy.PolicyAgent``).
 
         Parameters
         ----------

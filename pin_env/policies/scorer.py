@@ -8,7 +8,7 @@ MLP** and takes a softmax over the candidates; padded nodes (``mask = 0``) and, 
 environment, already pinned nodes get a logit of −1e8, so plain PPO never picks them. The value
 is read from a mean- and max-pooled summary of the candidates. Permuting the nodes permutes the
 logits and leaves the value unchanged; no weight depends on N, so a policy trained at one N
-scores any N (``agents.scorer.NodeScoringAgent``).
+scores any N (``pin_env.agents.scorer.NodeScoringAgent``).
 
 Features of candidate (i, g) (all size-independent):
 
@@ -31,7 +31,7 @@ stay identical and pile onto the same node). With ``multi_round`` (the env's ``r
 *other* controllers' pins (their gains; a pin on an already pinned node adds its gain), and the node
 features add the others' gain on node i, whether i is this controller's own pin, and how much i hears /
 is heard by the others' pins; so in a later round a controller can best-respond to where the others are.
-``agents.scorer.MultiControllerAgent`` plays a trained policy's controllers on any scenario.
+``pin_env.agents.scorer.MultiControllerAgent`` plays a trained policy's controllers on any scenario.
 
 Action spaces: ``Discrete(max_nodes · G)`` (``action_format="discrete"``: one logit per node and
 gain), ``Discrete(max_nodes)`` (the budget env, G = 1) and ``MultiDiscrete([max_nodes, G])``
