@@ -100,7 +100,6 @@ def test_python_dash_m_entry_point():
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1
 
 
-
 def test_a_closed_pipe_stops_quietly():
     # `pin-env rank ... | head -1`: the reader has gone; no "Broken pipe" error line, no traceback
     import os
