@@ -27,9 +27,10 @@ import numpy as np
 from typing_extensions import override
 
 from pin_env.checks import check_gains, short_repr
+from pin_env.core.parallel import one_blas_thread
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.envs.budget import PinningBudgetEnv
-from pin_env.envs.common import PinningEnvBase, one_blas_thread
+from pin_env.envs.common import PinningEnvBase
 from pin_env.envs.continuous import PinningContinuousEnv
 from pin_env.envs.pinning import PinningEnv
 from pin_env.errors import PinEnvError, ValidationError

@@ -67,6 +67,10 @@ def _documented_names(doc: str) -> set[str] | None:
 
 
 def _parameters(obj) -> list[str]:
+    # the parameters the function declares: an environment's __init__ shows its **options spelled out as the
+    # EnvOptions arguments (a __signature__ of its own), which EnvOptions' docstring documents
+    if "__signature__" in vars(obj) and hasattr(obj, "__wrapped__"):
+        obj = obj.__wrapped__
     try:
         sig = inspect.signature(obj)
     except (TypeError, ValueError):

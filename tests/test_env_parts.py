@@ -98,3 +98,22 @@ def test_pool_counts_prepared_scenarios_and_clears_on_close():
     assert len(env.pool) == 3
     env.close()
     assert len(env.pool) == 0
+
+
+def test_env_signatures_list_every_shared_argument():
+    # the shared arguments are declared once (EnvOptions) but help() and editors see them all
+    import dataclasses
+    import inspect
+
+    from pin_env.envs.budget import PinningBudgetEnv
+    from pin_env.envs.common import EnvOptions
+    from pin_env.envs.continuous import PinningContinuousEnv
+    from pin_env.envs.pinning import PinningEnv
+
+    shared = {f.name: f.default for f in dataclasses.fields(EnvOptions)}
+    for cls in (PinningEnv, PinningBudgetEnv, PinningContinuousEnv):
+        params = inspect.signature(cls).parameters
+        assert not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+        for name in set(shared) - set(cls._excluded_options):
+            assert params[name].default == shared[name], (cls.__name__, name)
+    assert "invalid_action" not in inspect.signature(PinningContinuousEnv).parameters

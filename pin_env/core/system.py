@@ -33,10 +33,6 @@ import scipy.sparse.csgraph
 from pin_env.checks import check_positive_real, short_repr
 from pin_env.errors import AssumptionWarning, ValidationError
 
-# former names of pin_env.checks.short_repr / check_positive_real, for callers outside the core
-describe_value = short_repr
-as_positive_real = check_positive_real
-
 if TYPE_CHECKING:
     import networkx as nx
 
@@ -50,7 +46,6 @@ __all__ = [
     "check_number_leaves",
     "check_topologies",
     "warn_no_spanning_tree",
-    "describe_value",
     "laplacian_from_adjacency",
 ]
 

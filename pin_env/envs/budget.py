@@ -9,11 +9,12 @@ from typing import Any
 import numpy as np
 
 from pin_env.checks import check_int, check_nonneg
+from pin_env.core.parallel import one_blas_thread
 from pin_env.core.ranking import best_pinning_set, rank_pinnings
 from pin_env.core.speed import sync_speeds
 from pin_env.core.system import Pinning
 from pin_env.envs.actions import GridActions
-from pin_env.envs.common import PinningEnvBase, one_blas_thread, single_real_pin
+from pin_env.envs.common import PinningEnvBase, single_real_pin
 from pin_env.envs.layout import BUDGET_EXTRAS
 from pin_env.envs.pool import PreparedScenario, ScenarioSource
 from pin_env.envs.render import Pins

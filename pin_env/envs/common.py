@@ -33,6 +33,7 @@ import gymnasium as gym
 import numpy as np
 
 from pin_env.checks import check_bool, check_choice, check_int, check_n_jobs, check_nonneg, check_period, short_repr
+from pin_env.core.parallel import one_blas_thread
 from pin_env.core.parallel import shutdown as shutdown_workers
 from pin_env.core.speed import sync_speeds
 from pin_env.core.system import Pinning, SwitchedSystem
@@ -50,7 +51,6 @@ __all__ = [
     "build_parts",
     "info_pinning",
     "not_a_gymnasium_env",
-    "one_blas_thread",
     "prepare_scenario",
     "suggest_arguments",
 ]
@@ -61,27 +61,6 @@ INVALID_ACTIONS = ("noop", "raise")
 #: Largest N (and max_nodes) an environment accepts: observations hold p·N² adjacency entries and every
 #: scenario is ranked exactly, which grows as N³ (the core itself has no such limit).
 MAX_ENV_NODES = 512
-
-_controller = None
-
-
-def one_blas_thread():
-    """Limit BLAS to one thread around the environments' core calls.
-
-    The core's batched kernels work on many small matrices (10 x 10 for N = 10), which the default
-    BLAS thread pool slows down many times (docs/performance.md). The threadpoolctl controller is cached.
-
-    Returns
-    -------
-    contextlib.AbstractContextManager
-        threadpoolctl's limit, to use in a ``with`` statement.
-    """
-    global _controller
-    if _controller is None:
-        from threadpoolctl import ThreadpoolController  # optional import cost: on first use only
-
-        _controller = ThreadpoolController()
-    return _controller.limit(limits=1, user_api="blas")
 
 
 @dataclass(frozen=True)
@@ -428,6 +407,34 @@ class WorkerAccount:
                 shutdown_workers()
 
 
+def full_signature(init: Any, excluded: tuple[str, ...] = ()) -> inspect.Signature:
+    """Return ``init``'s signature with ``**options`` spelled out as the :class:`EnvOptions` arguments.
+
+    ``help(PinningEnv)``, ``inspect.signature`` and editors then list every argument and its default, while
+    the arguments themselves are declared once (:class:`EnvOptions`).
+
+    Parameters
+    ----------
+    init : callable
+        An environment's ``__init__(self, scenario=None, *, ..., **options)``.
+    excluded : tuple of str
+        :class:`EnvOptions` names the environment does not take.
+
+    Returns
+    -------
+    inspect.Signature
+    """
+    sig = inspect.signature(init)
+    own = [p for p in sig.parameters.values() if p.kind is not inspect.Parameter.VAR_KEYWORD]
+    names = {p.name for p in own} | set(excluded)
+    shared = [
+        p.replace(kind=inspect.Parameter.KEYWORD_ONLY)
+        for p in inspect.signature(EnvOptions).parameters.values()
+        if p.name not in names
+    ]
+    return sig.replace(parameters=own + shared)
+
+
 class PinningEnvBase(EpisodeViews, WorkerAccount, gym.Env):
     """Shared base of the Gymnasium pinning environments (see :class:`~pin_env.envs.pinning.PinningEnv`).
 
@@ -446,7 +453,9 @@ class PinningEnvBase(EpisodeViews, WorkerAccount, gym.Env):
     def __init_subclass__(cls, **kwargs: Any):
         super().__init_subclass__(**kwargs)
         if "__init__" in cls.__dict__:  # every environment's own arguments get "did you mean"
-            cls.__init__ = suggest_arguments(cls.__dict__["__init__"], exclude=cls._excluded_options)
+            init = suggest_arguments(cls.__dict__["__init__"], exclude=cls._excluded_options)
+            init.__signature__ = full_signature(init, cls._excluded_options)
+            cls.__init__ = init
 
     #: :class:`EnvOptions` names the subclass does not take.
     _excluded_options: tuple[str, ...] = ()

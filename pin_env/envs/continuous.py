@@ -9,11 +9,12 @@ import numpy as np
 
 from pin_env.checks import check_int, short_repr
 from pin_env.core.batched import SingleNodeSpeeds
+from pin_env.core.parallel import one_blas_thread
 from pin_env.core.ranking import rank_pinnings
 from pin_env.core.speed import sync_speeds
 from pin_env.core.system import Pinning
 from pin_env.envs.actions import ContinuousActions
-from pin_env.envs.common import PinningEnvBase, one_blas_thread, single_real_pin
+from pin_env.envs.common import PinningEnvBase, single_real_pin
 from pin_env.envs.pool import PreparedScenario
 from pin_env.envs.render import Pins
 from pin_env.errors import ValidationError

@@ -33,6 +33,7 @@ from pin_env.agents import make_agent
 from pin_env.core.average import average_speeds_of
 from pin_env.core.ranking import best_pinning_set, rank_pinnings
 from pin_env.core.speed import sync_speeds
+from pin_env.envs.pool import DEFAULT_SCENARIO
 from pin_env.errors import ValidationError
 from pin_env.scenarios.generate import generate_scenario
 
@@ -65,16 +66,9 @@ HEURISTICS = (
     "betweenness",
     "random",
 )
-#: The default held-out distribution: directed Erdős–Rényi N = 10, p = 4, T ~ U[0.5, 8], gains {1, 5, 10}.
-SPEC = {
-    "family": "erdos_renyi",
-    "num_nodes": 10,
-    "num_topologies": 4,
-    "edge_prob": 0.3,
-    "directed": True,
-    "period": {"uniform": [0.5, 8.0]},
-    "gains": [1.0, 5.0, 10.0],
-}
+#: The default held-out distribution: the environments' default scenario (directed Erdős–Rényi N = 10, p = 4,
+#: gains {1, 5, 10}) with T ~ U[0.5, 8] (the distribution ppo-scorer-n10 and gnn-n10 were trained on).
+SPEC = {**DEFAULT_SCENARIO, "period": {"uniform": [0.5, 8.0]}}
 #: The k = 2 section of the report: seed of its scenarios (``default_rng([PAIR_SEED, i])``) and its gain.
 PAIR_SEED = 606
 PAIR_GAIN = 10.0
