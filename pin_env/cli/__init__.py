@@ -16,6 +16,7 @@ import sys
 import warnings
 from collections.abc import Callable, Sequence
 
+from pin_env import __version__
 from pin_env.cli.options import UsageError, printable
 from pin_env.errors import PinEnvError
 
@@ -37,8 +38,6 @@ def build_parser() -> argparse.ArgumentParser:
     -------
     argparse.ArgumentParser
     """
-    from pin_env import __version__
-
     parser = _Parser(
         prog="pin-env",
         description="Find the driver node that makes a periodically switched multi-agent system synchronize fastest.",

@@ -15,8 +15,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from pin_env.core.backends import Backend, default_shards, task_bar
+from pin_env.core.backends import Backend, default_shards, make_backend, task_bar
 from pin_env.errors import ValidationError
+from pin_env.scenarios import load_scenario
 
 __all__ = [
     "UsageError",
@@ -117,8 +118,6 @@ def backend_from_args(args: argparse.Namespace, workers: int | None = None):
     -------
     pin_env.core.backends.Backend or None
     """
-    from pin_env.core.backends import make_backend
-
     if args.backend is None:
         if args.ray_address is not None:
             raise UsageError("--ray-address needs --backend ray")
@@ -140,8 +139,6 @@ def load_scenario_arg(source: str):
     -------
     Scenario
     """
-    from pin_env.scenarios import load_scenario
-
     return load_scenario(source)
 
 

@@ -18,6 +18,7 @@ from pin_env.core.simulate import max_samples, simulate_errors
 from pin_env.core.speed import sync_speed
 from pin_env.core.system import Pinning
 from pin_env.errors import ValidationError
+from pin_env.plots import plot_error_norms, save_figure
 
 #: The one-line help and the description of ``pin-env simulate``.
 HELP = "error trajectories e(t) with one node pinned"
@@ -78,8 +79,6 @@ def run(args: argparse.Namespace) -> int:
     if args.csv is not None:
         Path(args.csv).write_text(traj.to_csv(), encoding="utf-8")
     if args.plot is not None:
-        from pin_env.plots import plot_error_norms, save_figure
-
         fig = plot_error_norms(
             [traj], speeds=[b], ncols=1, title=f"{printable(scenario.name or args.scenario)}, T = {period:g}"
         )

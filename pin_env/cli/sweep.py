@@ -22,7 +22,9 @@ from pin_env.cli.options import (
     subcommand,
 )
 from pin_env.core.sweep import period_grid, speed_sweep
+from pin_env.core.threshold import switch_period_threshold, switch_periods
 from pin_env.errors import ValidationError
+from pin_env.plots import plot_speed_sweep, save_figure
 
 #: The one-line help and the description of ``pin-env sweep``.
 HELP = "b of every single-node pinning on a grid of periods"
@@ -86,9 +88,6 @@ def run(args: argparse.Namespace) -> int:
     if args.csv is not None:
         Path(args.csv).write_text(sweep.to_csv(), encoding="utf-8")
     if args.plot is not None:
-        from pin_env.core.threshold import switch_period_threshold, switch_periods
-        from pin_env.plots import plot_speed_sweep, save_figure
-
         switches = (
             switch_periods(scenario.system, gains, t_min=periods.min(), t_max=periods.max()).switches
             if periods.max() > periods.min()
