@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["EVAL_SETS", "MEAN_DEGREE", "N10_SPEC", "er_spec", "mixed_mixture"]
+__all__ = ["EVAL_SETS", "MEAN_DEGREE", "N10_SPEC", "er_spec", "mixed_focus_mixture", "mixed_mixture"]
 
 MEAN_DEGREE = 3.0
 PERIOD = {"uniform": [0.5, 8.0]}
@@ -77,6 +77,26 @@ def mixed_mixture(count: int = 240, seed: int = 13) -> dict:
         spec["num_topologies"] = int(rng.integers(2, 7))
         spec["dwell"] = "equal" if rng.random() < 0.5 else {"dirichlet": 2.0}
         spec["coupling"] = couplings[rng.integers(4)]
+        out.append(spec)
+    return {"mixture": out}
+
+
+def mixed_focus_mixture(count: int = 240, seed: int = 14) -> dict:
+    """Draw the extra labels of gnn-mixed: the same families, weighted to the harder parts of the mix.
+
+    Family (directed / undirected ER, BA, WS) uniform, N ∈ {10..30}, p ∈ {3..6}, equal or Dirichlet(2)
+    dwell, Λ = I (a quarter), reversing Λ (three eighths) or positive Λ (three eighths). gnn-mixed's
+    second label set (its labels are those of :func:`mixed_mixture` plus these).
+    """
+    rng = np.random.default_rng(seed)
+    kinds = ("er_directed", "er_undirected", "barabasi_albert", "watts_strogatz")
+    couplings = ("identity", "identity", REVERSING, REVERSING, REVERSING, POSITIVE, POSITIVE, POSITIVE)
+    out = []
+    for _ in range(count):
+        spec = _family(kinds[rng.integers(4)], int(rng.integers(10, 31)))
+        spec["num_topologies"] = int(rng.integers(3, 7))
+        spec["dwell"] = "equal" if rng.random() < 0.5 else {"dirichlet": 2.0}
+        spec["coupling"] = couplings[rng.integers(8)]
         out.append(spec)
     return {"mixture": out}
 
