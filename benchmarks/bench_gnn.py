@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(1, str(Path(__file__).resolve().parents[1]))  # training.gnn_sets: run from a checkout
 from _machine import contention, cpu_model, cpu_times  # noqa: E402
 
 from pin_env.core.ranking import rank_pinnings  # noqa: E402
