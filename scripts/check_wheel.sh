@@ -52,6 +52,9 @@ run pin-env rank paper-system-1
 run python -c "from pin_env.agents import make_agent; print(make_agent('oracle'))"
 run pin-env models
 run pin-env evaluate --suite paper-system-1 --count 5 --policy gnn-n10 --no-progress
+# an SB3 zip (PPO + pin_env.policies.scorer) plays with no training/ on the path: its row must be scored, not skipped
+run pin-env evaluate --suite directed-erdos-renyi-10 --count 5 --agents oracle --policy ppo-scorer-n10 --no-progress | tee "$tmp/ppo.txt"
+grep -q '^| `ppo-scorer-n10` | 5 |' "$tmp/ppo.txt"
 status=0
 pin-env evaluate --suite paper-system-1 --count 5 --policy nosuchname --no-progress 2>"$tmp/err" || status=$?
 echo "\$ pin-env evaluate --policy nosuchname -> exit $status: $(cat "$tmp/err")"
