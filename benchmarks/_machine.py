@@ -55,3 +55,12 @@ def contention_line(load: dict) -> str:
         f"CPU during the run: busy {load['busy']:.0%} (this benchmark included), idle {load['idle']:.0%}, "
         f"stolen by the host {load['steal']:.0%}; load average {load['loadavg_1_5_15'][0]:.1f}"
     )
+
+
+def write_report(path: str, fields: dict, load: dict) -> None:
+    """Write a benchmark's JSON report: its ``fields``, then the CPU ``contention`` and the ``command`` run."""
+    import json
+    import sys
+
+    with open(path, "w") as fh:
+        json.dump({**fields, "contention": load, "command": " ".join(sys.argv)}, fh, indent=1)

@@ -31,7 +31,6 @@ plus 10 m^3 when it falls back to ``eigvals``.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import multiprocessing
 import os
@@ -46,7 +45,7 @@ import scipy.linalg
 from threadpoolctl import threadpool_info, threadpool_limits
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _machine import contention, contention_line, cpu_model, cpu_times  # noqa: E402
+from _machine import contention, contention_line, cpu_model, cpu_times, write_report  # noqa: E402
 
 from pin_env.core import parallel
 from pin_env.core import plan as plan_module
@@ -376,20 +375,17 @@ def main() -> None:
     if load:
         print(contention_line(load))
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(
-                {
-                    "machine": info,
-                    "dgemm_gflops": rates,
-                    "period": PERIOD,
-                    "gain": GAIN,
-                    "rows": rows,
-                    "contention": load,
-                    "command": " ".join(sys.argv),
-                },
-                fh,
-                indent=1,
-            )
+        write_report(
+            args.json,
+            {
+                "machine": info,
+                "dgemm_gflops": rates,
+                "period": PERIOD,
+                "gain": GAIN,
+                "rows": rows,
+            },
+            load,
+        )
 
 
 if __name__ == "__main__":

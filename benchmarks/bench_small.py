@@ -29,7 +29,6 @@ run, case by case, repeats interleaved (median of ``--repeats``):
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import sys
@@ -40,7 +39,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _machine import contention, contention_line, cpu_model, cpu_times  # noqa: E402
+from _machine import contention, contention_line, cpu_model, cpu_times, write_report  # noqa: E402
 from bench_oracle import GENERAL_COUPLING, make_system, naive_speeds  # noqa: E402
 
 import pin_env  # noqa: E402,F401
@@ -248,18 +247,15 @@ def main() -> None:
     if load:
         print(contention_line(load))
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(
-                {
-                    "label": label,
-                    "rank16": rank16,
-                    "continuous": cont,
-                    "contention": load,
-                    "command": " ".join(sys.argv),
-                },
-                fh,
-                indent=1,
-            )
+        write_report(
+            args.json,
+            {
+                "label": label,
+                "rank16": rank16,
+                "continuous": cont,
+            },
+            load,
+        )
 
 
 if __name__ == "__main__":
