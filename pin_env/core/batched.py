@@ -63,6 +63,7 @@ Examples
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from functools import cache
 
 import numpy as np
@@ -79,6 +80,10 @@ __all__ = [
     "SingleNodeSpeeds",
     "batched_pays",
     "candidate_stack",
+    "diagonal_log_rho",
+    "perron_log_rho",
+    "reduced_stack",
+    "single_node_log_rho",
     "small_system_log_rho",
     "stack_size",
     "stacked_log_rho",
@@ -103,9 +108,15 @@ MAX_SQUARINGS = 12
 #: reach ~1e-12 in ln rho, i.e. 1e-11 in b at T = 0.05), the rank tolerance the core's.
 RITZ_TOL = 1e-14
 RANK_TOL = 1e-10
+#: Collatz–Wielandt bounds of :func:`perron_log_rho`: accepted at this relative width, checked from this squaring.
+PERRON_TOL = 1e-13
+PERRON_FIRST_CHECK = 3
 #: Bytes of stacked matrices processed at once (small enough to stay in cache).
 CHUNK_BYTES = 512 * 2**10
 PRODUCT_CHUNK_BYTES = 1 * 2**20
+#: ... and by :func:`diagonal_log_rho` (one chunk's stack of exponents; measured: 10 x 10 exponentials cost
+#: half as much in stacks of 150-300 as in stacks of 600).
+DIAGONAL_CHUNK_BYTES = 192 * 2**10
 
 
 @cache
@@ -141,22 +152,33 @@ _BLOCKS = _block_coefficients()
 def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
     r""":math:`T_{16}(Y)^{2^s}` per matrix of the stack ``Y`` (B, m, m) (already scaled by :math:`2^{-s}`).
 
+    :func:`_sorted_exponentials` on the stack sorted by s (a gather before and a scatter after, where the
+    squarings differ).
+    """
+    B = Y.shape[0]
+    if B == 0 or squarings.min() == squarings.max():
+        return _sorted_exponentials(Y, squarings)
+    order = np.argsort(squarings, kind="stable")
+    out = np.empty_like(Y)
+    out[order] = _sorted_exponentials(Y[order], squarings[order])
+    return out
+
+
+def _sorted_exponentials(Y: np.ndarray, s: np.ndarray) -> np.ndarray:
+    r""":math:`T_{16}(Y)^{2^s}` per matrix of a stack ``Y`` (B, m, m) whose squarings ``s`` are sorted ascending.
+
     Paterson–Stockmeyer with block q = 4: the powers :math:`Y^2, Y^3, Y^4`, all the blocks
     :math:`\sum_i c_{qb+i} Y^i` in one contraction, then Horner in :math:`Y^4` (6 products). The
-    squarings run on the stack sorted by s, each on a contiguous tail.
+    squarings run on contiguous tails of the stack (squaring j: the matrices with s > j).
     """
     B, m, _ = Y.shape
-    uniform = B == 0 or squarings.min() == squarings.max()
-    order = None if uniform else np.argsort(squarings, kind="stable")
-    s = squarings if uniform else squarings[order]
     powers = np.empty((_PS_BLOCK - 1, B, m, m))
-    powers[0] = Y if uniform else Y[order]
+    powers[0] = Y
     for i in range(1, _PS_BLOCK - 1):
         np.matmul(powers[i - 1], powers[0], out=powers[i])
     top_power = powers[1] @ powers[1]
     blocks = (_BLOCKS[:, 1:] @ powers.reshape(_PS_BLOCK - 1, -1)).reshape(-1, B, m, m)
-    idx = np.arange(m)
-    blocks[:, :, idx, idx] += _BLOCKS[:, :1, None]
+    blocks.reshape(-1, B, m * m)[:, :, :: m + 1] += _BLOCKS[:, :1, None]  # the diagonals, as a strided view
     if _BLOCKS[-1, 1:].any():
         E, rest = blocks[-1], blocks.shape[0] - 2
     else:  # the top block is c_K I: its product with Y^q is a scaling
@@ -164,16 +186,15 @@ def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
     for b in range(rest, -1, -1):
         E = E @ top_power
         E += blocks[b]
-    if uniform:
-        for _ in range(int(s[0]) if B else 0):
+    if not B:
+        return E
+    if s[0] == s[-1]:
+        for _ in range(int(s[0])):
             E = E @ E
         return E
-    firsts = np.searchsorted(s, np.arange(int(s[-1])), side="right").tolist()
-    for first in firsts:  # squaring j: the matrices with s > j
+    for first in np.searchsorted(s, np.arange(int(s[-1])), side="right").tolist():
         E[first:] = E[first:] @ E[first:]
-    out = np.empty_like(E)
-    out[order] = E
-    return out
+    return E
 
 
 def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -441,11 +462,68 @@ def small_system_log_rho(system: SwitchedSystem, w: np.ndarray, period: float) -
     period : float
         Switching period T > 0.
     """
-    stack = candidate_stack(system, np.asarray(w, dtype=float), period)
+    w = np.asarray(w, dtype=float)
+    reduced = reduced_stack(system, w, period)
+    if reduced is not None:  # Λ = cI: the N x N exponents differ only on the diagonal
+        X0, diagonals, offset, metzler = reduced
+        return diagonal_log_rho(X0[None], diagonals[None], metzler)[0] + offset
+    stack = candidate_stack(system, w, period)
     if stack is None:
         return None
     X, offset = stack
     return stacked_log_rho(X) + offset
+
+
+def single_node_log_rho(
+    systems: Sequence[SwitchedSystem], periods: Sequence[float], gains: np.ndarray
+) -> np.ndarray | None:
+    r""":math:`\ln\rho(R)` of every single-node pinning of many :math:`\Lambda = cI` systems of one size, at once.
+
+    The systems share N and p; candidate (a, g) pins node a alone with ``gains[s, g]``. The
+    exponents are built for the whole group without a loop over systems and go to
+    :func:`diagonal_log_rho` in one call. None unless every system has :math:`\Lambda = cI`.
+
+    Parameters
+    ----------
+    systems : sequence of SwitchedSystem
+        S systems with the same N and p.
+    periods : sequence of float
+        Their periods T > 0 (validated by the caller).
+    gains : numpy.ndarray, shape (S, G)
+        The gain grid of each system.
+
+    Returns
+    -------
+    numpy.ndarray, shape (S, N, G) or None
+        ln ρ(R) of node a pinned with ``gains[s, g]``; NaN where declined.
+
+    Examples
+    --------
+    >>> from pin_env.scenarios import load_scenario
+    >>> sc = load_scenario("paper-system-1")
+    >>> (single_node_log_rho([sc.system], [6.0], np.array([[5.0]]))[0, :, 0] / 6.0).round(4).tolist()
+    [0.0888, -0.143, -0.0357, -0.0541]
+    """
+    S = len(systems)
+    gains = np.asarray(gains, dtype=float)
+    lams = np.stack([system.coupling for system in systems])  # (S, n, n)
+    c = lams[:, 0, 0].copy()
+    n = lams.shape[1]
+    if not np.array_equal(lams, c[:, None, None] * np.eye(n)):
+        return None
+    N, p, G = systems[0].num_nodes, systems[0].num_topologies, gains.shape[1]
+    taus = np.stack([system.dwell for system in systems]) * np.asarray(periods, dtype=float)[:, None]  # (S, p)
+    r = np.array([system.r for system in systems])
+    X0 = np.stack([system.laplacians for system in systems]) * (-(c * r)[:, None] * taus)[:, :, None, None]
+    idx = np.arange(N)
+    diagonals = np.broadcast_to(X0[:, None, :, idx, idx], (S, N * G, p, N)).copy()
+    pins = (c[:, None, None] * taus[:, None, :]) * gains[:, :, None]  # (S, G, p): subtracted at the pinned node
+    view = diagonals.reshape(S, N, G, p, N)
+    view[:, idx, :, :, idx] -= pins[None]
+    A = np.stack([system.A for system in systems])
+    offsets = np.asarray(periods, dtype=float) * np.linalg.eigvals(A).real.max(axis=1)
+    out = diagonal_log_rho(X0, diagonals, c >= 0) + offsets[:, None]
+    return out.reshape(S, N, G)
 
 
 def _one_log_rho(X: np.ndarray) -> float:
@@ -610,3 +688,188 @@ class SingleNodeSpeeds:
                 self._memo.clear()
             self._memo[key] = value
         return value
+
+
+# --- Λ = cI: the N x N exponents of diagonal candidates -------------------------------------------------------
+def reduced_stack(
+    system: SwitchedSystem, w: np.ndarray, period: float
+) -> tuple[np.ndarray, np.ndarray, float, bool] | None:
+    r"""Build the N x N problem of candidates ``w`` (C, N) for :math:`\Lambda = cI` (a shared off-diagonal).
+
+    ``(X0, diagonals, offset, metzler)``: candidate c's exponent of segment k is ``X0[k]``
+    with its diagonal replaced by ``diagonals[c, k]``, :math:`-c\tau_k(rL_k + W_c)`;
+    ``offset`` is :math:`T\max\operatorname{Re}\lambda(A)` (Proposition 1) and ``metzler``
+    whether every off-diagonal entry is ≥ 0 (c ≥ 0: the exponentials and their product are
+    non-negative matrices, see :func:`perron_log_rho`). None unless :math:`\Lambda = cI`.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+    w : numpy.ndarray, shape (C, N)
+        The W diagonal of each candidate.
+    period : float
+        Switching period T > 0.
+    """
+    A, lam = system.A, system.coupling
+    c0 = float(lam[0, 0])
+    if not np.array_equal(lam, c0 * np.eye(A.shape[0])):
+        return None
+    taus = system.dwell * period
+    N = system.num_nodes
+    idx = np.arange(N)
+    X0 = (-c0 * system.r * taus)[:, None, None] * system.laplacians  # (p, N, N)
+    diagonals = X0[:, idx, idx][None] - (c0 * taus)[None, :, None] * np.asarray(w, dtype=float)[:, None, :]
+    offset = period * float(np.linalg.eigvals(A).real.max()) if A.shape[0] > 1 else period * float(A[0, 0])
+    return X0, diagonals, offset, c0 >= 0
+
+
+def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray | bool = False) -> np.ndarray:
+    r""":func:`stacked_log_rho` of candidates that differ from a shared exponent stack only on the diagonal.
+
+    Candidate c of system s has the exponents ``X0[s, k]`` with the diagonal
+    ``diagonals[s, c, k]`` (single-node pinnings of :math:`\Lambda = cI` systems:
+    :func:`reduced_stack`). The same steps as :func:`stacked_log_rho` (the same Taylor degree
+    and squarings per matrix, the same declines), but the norms, trace shifts and Gershgorin
+    intervals come from the (s, c, k) diagonals and the shared off-diagonal row and column
+    sums, without a pass over the candidates' matrices; the stack is built already sorted by
+    the number of squarings; and where ``metzler`` (off-diagonal entries ≥ 0) the dominant
+    eigenvalue comes from :func:`perron_log_rho`. The scalar shift of each exponent is the μ
+    that minimises :math:`\|X - \mu I\|_1` or :math:`\|X - \mu I\|_\infty` (whichever is
+    smaller; the Taylor bound holds in either norm), not the trace mean: often one squaring fewer.
+
+    Parameters
+    ----------
+    X0 : numpy.ndarray, shape (S, p, m, m)
+        The shared exponents (their diagonals are ignored).
+    diagonals : numpy.ndarray, shape (S, C, p, m)
+        The diagonal of every candidate's exponents.
+    metzler : bool or numpy.ndarray of bool, shape (S,)
+        Systems whose off-diagonal entries are all ≥ 0 (checked here too).
+
+    Returns
+    -------
+    numpy.ndarray, shape (S, C)
+        ln ρ of each candidate's product; NaN where declined.
+
+    Examples
+    --------
+    >>> X0 = np.array([[[[0.0, 1.0], [0.0, 0.0]]]])               # one system, one segment
+    >>> diagonal_log_rho(X0, np.array([[[[-1.0, -2.0]], [[-3.0, -0.5]]]]), True).round(12).tolist()
+    [[-1.0, -0.5]]
+    """
+    X0 = np.asarray(X0, dtype=float)
+    diagonals = np.asarray(diagonals, dtype=float)
+    S, C, p, m = diagonals.shape
+    idx = np.arange(m)
+    off = X0.copy()
+    off[:, :, idx, idx] = 0.0
+    metzler = np.broadcast_to(np.asarray(metzler, dtype=bool), (S,)) & (off >= 0).all(axis=(1, 2, 3))
+    step = max(1, DIAGONAL_CHUNK_BYTES // (p * m * m * 8 * C))  # systems per chunk
+    out = np.empty((S, C))
+    with np.errstate(all="ignore"):
+        for start in range(0, S, step):
+            rows = slice(start, start + step)
+            out[rows] = _diagonal_chunk(off[rows], diagonals[rows], metzler[rows])
+    return out
+
+
+def _diagonal_chunk(off: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray) -> np.ndarray:
+    """:func:`diagonal_log_rho` of a chunk of systems (off-diagonal parts ``off``, zero diagonal)."""
+    S, C, p, m = diagonals.shape
+    idx = np.arange(m)
+    absoff = np.abs(off)
+    columns = absoff.sum(axis=2)[:, None]  # (S, 1, p, m): off-diagonal column sums
+    radius = absoff.sum(axis=3)[:, None]  # off-diagonal row sums
+    wide = ((diagonals + radius).max(axis=3) - (diagonals - radius).min(axis=3) > GERSHGORIN_SPAN).any(axis=2)
+    tiny = (columns + np.abs(diagonals)).max(axis=3).sum(axis=2) < DECLINE_NORM
+    # the scalar shift mu that minimises the 1-norm (or the inf-norm) of X - mu I, whichever is smaller
+    mu_1 = 0.5 * ((columns + diagonals).max(axis=3) - (columns - diagonals).max(axis=3))  # (S, C, p)
+    mu_inf = 0.5 * ((radius + diagonals).max(axis=3) - (radius - diagonals).max(axis=3))
+    norm_1 = (columns + np.abs(diagonals - mu_1[..., None])).max(axis=3)
+    norm_inf = (radius + np.abs(diagonals - mu_inf[..., None])).max(axis=3)
+    mu = np.where(norm_1 <= norm_inf, mu_1, mu_inf)
+    norms = np.minimum(norm_1, norm_inf)
+    shifted = diagonals - mu[..., None]
+    s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / taylor_theta(TAYLOR_DEGREE)))).astype(int)
+    s[wide] = 0
+    s = np.minimum(s, 1000).reshape(-1)  # (S C p,): candidate-major, segment-minor
+    order = np.argsort(s, kind="stable")
+    s_sorted = s[order]
+    scale = np.exp2(-s_sorted)
+    source = (order // (C * p)) * p + order % p  # the (system, segment) of each sorted matrix
+    Y = off.reshape(S * p, m, m)[source]
+    Y *= scale[:, None, None]
+    Y[:, idx, idx] = shifted.reshape(-1, m)[order] * scale[:, None]
+    E = _sorted_exponentials(Y, s_sorted)
+    sizes = np.abs(E).max(axis=(1, 2))
+    good = np.isfinite(sizes) & (sizes > 0)
+    sizes = np.where(good, sizes, 1.0)
+    E /= sizes[:, None, None]
+    F = np.empty_like(E)
+    F[order] = E
+    log_sizes = np.empty(s.size)
+    log_sizes[order] = np.log(sizes)
+    bad = np.zeros(s.size, dtype=bool)
+    bad[order] = ~good
+    F = F.reshape(S * C, p, m, m)
+    log_acc = mu.reshape(S * C, p).sum(axis=1) + log_sizes.reshape(S * C, p).sum(axis=1)
+    P, log_acc, lost = _product(F, log_acc)
+    declined = (wide | tiny).reshape(-1) | bad.reshape(S * C, p).any(axis=1) | lost
+    value = np.full(S * C, np.nan)
+    positive = np.repeat(metzler, C)
+    if positive.any():
+        value[positive] = perron_log_rho(P[positive])
+    rest = np.flatnonzero(np.isnan(value))
+    if rest.size:
+        value[rest] = dominant_log_modulus(P[rest])
+    value += log_acc
+    value[declined] = np.nan
+    return value.reshape(S, C)
+
+
+def perron_log_rho(P: np.ndarray) -> np.ndarray:
+    r""":math:`\ln\rho(P)` of non-negative matrices P (B, m, m) by the Collatz–Wielandt bounds; NaN if not certified.
+
+    For a non-negative P and a positive vector x,
+    :math:`\min_i (Px)_i / x_i \le \rho(P) \le \max_i (Px)_i / x_i`. With
+    :math:`x = P^{2^j}\mathbf 1` (repeated squaring, renormalised) the bounds close in on ρ
+    when P is primitive; a product of exponentials of Metzler matrices (off-diagonal ≥ 0)
+    is non-negative with a positive diagonal, primitive when its graph is strongly
+    connected. Accepted when the bounds agree to :data:`PERRON_TOL` relative (then ln ρ is
+    known to half that); entries below zero by rounding (at most ``1e-12`` of the largest)
+    are set to zero, larger ones leave the matrix uncertified, as do zeros in x (a reducible
+    P) and bounds that have not met after :data:`MAX_SQUARINGS` squarings. Rounding is
+    benign here: sums of non-negative terms.
+
+    Parameters
+    ----------
+    P : numpy.ndarray, shape (B, m, m)
+        Non-negative matrices (max-abs entry near 1).
+
+    Examples
+    --------
+    >>> P = np.array([[[0.5, 0.5], [0.25, 0.75]]])             # a stochastic matrix: rho = 1
+    >>> float(np.round(perron_log_rho(P)[0], 14))
+    0.0
+    """
+    B, m, _ = P.shape
+    out = np.full(B, np.nan)
+    top = np.abs(P).max(axis=(1, 2))
+    todo = np.flatnonzero((P.min(axis=(1, 2)) >= -1e-12 * top) & np.isfinite(top) & (top > 0))
+    Pc = np.maximum(P[todo], 0.0)
+    Z = Pc
+    for j in range(1, MAX_SQUARINGS + 1):
+        if not todo.size:
+            break
+        Z = Z @ Z
+        Z /= Z.max(axis=(1, 2))[:, None, None]
+        if j < PERRON_FIRST_CHECK:
+            continue
+        x = Z.sum(axis=2)  # (b, m) = Z 1: the Perron vector, approximately
+        ratio = np.einsum("bij,bj->bi", Pc, x) / x
+        lo, hi = ratio.min(axis=1), ratio.max(axis=1)
+        accepted = (x.min(axis=1) > 0) & (hi - lo <= PERRON_TOL * hi) & (lo > 0) & np.isfinite(hi)
+        out[todo[accepted]] = 0.5 * (np.log(lo[accepted]) + np.log(hi[accepted]))
+        keep = ~accepted & np.isfinite(Z).all(axis=(1, 2))
+        todo, Pc, Z = todo[keep], Pc[keep], Z[keep]
+    return out

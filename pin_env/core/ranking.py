@@ -16,7 +16,7 @@ import numpy as np
 
 from pin_env.checks import check_gains, check_nodes, check_period, check_positive_real, short_repr
 from pin_env.core.backends import Backend, map_shards, using_backend
-from pin_env.core.batched import batched_pays, candidate_stack, stacked_log_rho
+from pin_env.core.batched import batched_pays, candidate_stack, single_node_log_rho, stack_size, stacked_log_rho
 from pin_env.core.log_rho import log_spectral_radii
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.errors import ValidationError
@@ -447,6 +447,7 @@ def rank_many(problems: Sequence[tuple[SwitchedSystem, float, Sequence[float]]])
     """
     prepared = []
     groups: dict[tuple[int, ...], list[int]] = {}
+    scalar: dict[tuple[int, ...], list[int]] = {}  # Λ = cI, by (N, p, G): single_node_log_rho for the group
     for index, (system, period, gains) in enumerate(problems):
         T = check_period(period)
         grid = np.array(check_gains(gains))
@@ -455,11 +456,22 @@ def rank_many(problems: Sequence[tuple[SwitchedSystem, float, Sequence[float]]])
         w[np.arange(w.shape[0]), np.repeat(np.arange(N), grid.size)] = np.tile(grid, N)
         stack = None
         if isinstance(system, SwitchedSystem) and batched_pays(system):
-            stack = candidate_stack(system, w, T)
+            if stack_size(system) == N:
+                scalar.setdefault((N, system.num_topologies, grid.size), []).append(index)
+            else:
+                stack = candidate_stack(system, w, T)
         prepared.append((system, T, grid, w, stack))
         if stack is not None:
             groups.setdefault(stack[0].shape[1:], []).append(index)
     log_rho: list[np.ndarray | None] = [None] * len(prepared)
+    for members in scalar.values():
+        values = single_node_log_rho(
+            [prepared[i][0] for i in members],
+            [prepared[i][1] for i in members],
+            np.stack([prepared[i][2] for i in members]),
+        )
+        for i, value in zip(members, values, strict=True):
+            log_rho[i] = value.reshape(-1)
     for members in groups.values():
         values = stacked_log_rho(np.concatenate([prepared[i][4][0] for i in members]))
         start = 0
