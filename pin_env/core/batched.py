@@ -764,42 +764,68 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
     off = X0.copy()
     off[:, :, idx, idx] = 0.0
     metzler = np.broadcast_to(np.asarray(metzler, dtype=bool), (S,)) & (off >= 0).all(axis=(1, 2, 3))
-    step = max(1, DIAGONAL_CHUNK_BYTES // (p * m * m * 8 * C))  # systems per chunk
-    out = np.empty((S, C))
     with np.errstate(all="ignore"):
+        s, mu, declined = _diagonal_scaling(off, diagonals)
+        step = max(1, DIAGONAL_CHUNK_BYTES // (p * m * m * 8 * C))  # systems per chunk of exponentials
+        products = np.empty((S * C, m, m))
+        log_acc = np.empty(S * C)
         for start in range(0, S, step):
             rows = slice(start, start + step)
-            out[rows] = _diagonal_chunk(off[rows], diagonals[rows], metzler[rows])
-    return out
+            cand = slice(start * C, (start + step) * C)
+            products[cand], log_acc[cand], lost = _diagonal_products(off[rows], mu[rows], s[rows])
+            declined[cand] |= lost
+        value = np.full(S * C, np.nan)
+        step = max(1, PRODUCT_CHUNK_BYTES // (m * m * 8))
+        positive = np.flatnonzero(np.repeat(metzler, C))
+        for start in range(0, positive.size, step):
+            rows = positive[start : start + step]
+            value[rows] = perron_log_rho(products[rows])
+        rest = np.flatnonzero(np.isnan(value) & ~declined)
+        for start in range(0, rest.size, step):
+            rows = rest[start : start + step]
+            value[rows] = dominant_log_modulus(products[rows])
+        value += log_acc
+    value[declined] = np.nan
+    return value.reshape(S, C)
 
 
-def _diagonal_chunk(off: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray) -> np.ndarray:
-    """:func:`diagonal_log_rho` of a chunk of systems (off-diagonal parts ``off``, zero diagonal)."""
+def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Squarings s (S, C, p), shifted diagonals (S, C, p, m + 1; the shift last) and declined (S C,) of candidates.
+
+    ``off`` (S, p, m, m): the shared off-diagonal parts (zero diagonal); see :func:`diagonal_log_rho`.
+    """
     S, C, p, m = diagonals.shape
-    idx = np.arange(m)
     absoff = np.abs(off)
     columns = absoff.sum(axis=2)[:, None]  # (S, 1, p, m): off-diagonal column sums
     radius = absoff.sum(axis=3)[:, None]  # off-diagonal row sums
     wide = ((diagonals + radius).max(axis=3) - (diagonals - radius).min(axis=3) > GERSHGORIN_SPAN).any(axis=2)
     tiny = (columns + np.abs(diagonals)).max(axis=3).sum(axis=2) < DECLINE_NORM
-    # the scalar shift mu that minimises the 1-norm (or the inf-norm) of X - mu I, whichever is smaller
+    # the scalar shift that minimises the 1-norm (or the inf-norm) of X - shift I, whichever is smaller
     mu_1 = 0.5 * ((columns + diagonals).max(axis=3) - (columns - diagonals).max(axis=3))  # (S, C, p)
     mu_inf = 0.5 * ((radius + diagonals).max(axis=3) - (radius - diagonals).max(axis=3))
     norm_1 = (columns + np.abs(diagonals - mu_1[..., None])).max(axis=3)
     norm_inf = (radius + np.abs(diagonals - mu_inf[..., None])).max(axis=3)
-    mu = np.where(norm_1 <= norm_inf, mu_1, mu_inf)
+    shift = np.where(norm_1 <= norm_inf, mu_1, mu_inf)
     norms = np.minimum(norm_1, norm_inf)
-    shifted = diagonals - mu[..., None]
     s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / taylor_theta(TAYLOR_DEGREE)))).astype(int)
     s[wide] = 0
-    s = np.minimum(s, 1000).reshape(-1)  # (S C p,): candidate-major, segment-minor
+    mu = np.concatenate([diagonals - shift[..., None], shift[..., None]], axis=3)
+    return np.minimum(s, 1000), mu, (wide | tiny).reshape(-1)
+
+
+def _diagonal_products(off: np.ndarray, mu: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normalised products (S C, m, m), their ln scales and lost precision (S C,) of a chunk of systems."""
+    S, C, p = s.shape
+    m = off.shape[-1]
+    s = s.reshape(-1)  # candidate-major, segment-minor
     order = np.argsort(s, kind="stable")
     s_sorted = s[order]
     scale = np.exp2(-s_sorted)
     source = (order // (C * p)) * p + order % p  # the (system, segment) of each sorted matrix
     Y = off.reshape(S * p, m, m)[source]
     Y *= scale[:, None, None]
-    Y[:, idx, idx] = shifted.reshape(-1, m)[order] * scale[:, None]
+    flat = mu.reshape(-1, m + 1)[order]
+    Y.reshape(-1, m * m)[:, :: m + 1] = flat[:, :m] * scale[:, None]
     E = _sorted_exponentials(Y, s_sorted)
     sizes = np.abs(E).max(axis=(1, 2))
     good = np.isfinite(sizes) & (sizes > 0)
@@ -807,24 +833,12 @@ def _diagonal_chunk(off: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray)
     E /= sizes[:, None, None]
     F = np.empty_like(E)
     F[order] = E
-    log_sizes = np.empty(s.size)
-    log_sizes[order] = np.log(sizes)
+    logs = np.empty(s.size)
+    logs[order] = np.log(sizes) + flat[:, m]
     bad = np.zeros(s.size, dtype=bool)
     bad[order] = ~good
-    F = F.reshape(S * C, p, m, m)
-    log_acc = mu.reshape(S * C, p).sum(axis=1) + log_sizes.reshape(S * C, p).sum(axis=1)
-    P, log_acc, lost = _product(F, log_acc)
-    declined = (wide | tiny).reshape(-1) | bad.reshape(S * C, p).any(axis=1) | lost
-    value = np.full(S * C, np.nan)
-    positive = np.repeat(metzler, C)
-    if positive.any():
-        value[positive] = perron_log_rho(P[positive])
-    rest = np.flatnonzero(np.isnan(value))
-    if rest.size:
-        value[rest] = dominant_log_modulus(P[rest])
-    value += log_acc
-    value[declined] = np.nan
-    return value.reshape(S, C)
+    P, log_acc, lost = _product(F.reshape(S * C, p, m, m), logs.reshape(S * C, p).sum(axis=1))
+    return P, log_acc, lost | bad.reshape(S * C, p).any(axis=1)
 
 
 def perron_log_rho(P: np.ndarray) -> np.ndarray:
