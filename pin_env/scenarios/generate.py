@@ -586,18 +586,32 @@ def _seed(rng: np.random.Generator) -> int:
     return int(rng.integers(2**32))
 
 
-def _gnp_edges(N: int, prob: float, seed: int, directed: bool) -> list[tuple[int, int]]:
-    """Return the edges of a G(N, p) draw, without building a graph.
+@cache
+def _pair_table(N: int, directed: bool) -> np.ndarray:
+    """Ordered (directed) or unordered pairs of range(N) in lexicographic order, (pairs, 2) (read-only)."""
+    pairs = np.array(list((itertools.permutations if directed else itertools.combinations)(range(N), 2)), dtype=np.intp)
+    pairs = pairs.reshape(-1, 2)
+    pairs.setflags(write=False)
+    return pairs
+
+
+def _gnp_pairs(N: int, prob: float, seed: int, directed: bool) -> np.ndarray:
+    """Return the edges (E, 2) of a G(N, p) draw, without building a graph.
 
     Ordered (directed) or unordered pairs in lexicographic order, each kept when its uniform from
     ``random.Random(seed)`` is below p: the draw ``networkx.gnp_random_graph(N, p, seed=seed,
     directed=directed)`` makes (the tests check that they agree).
     """
+    pairs = _pair_table(N, directed)
     if prob >= 1:
-        return list((itertools.permutations if directed else itertools.combinations)(range(N), 2))
-    pairs = (itertools.permutations if directed else itertools.combinations)(range(N), 2)
+        return pairs
     draw = random.Random(seed).random
-    return [e for e in pairs if draw() < prob]
+    return pairs[np.array([draw() for _ in range(len(pairs))]) < prob]
+
+
+def _gnp_edges(N: int, prob: float, seed: int, directed: bool) -> list[tuple[int, int]]:
+    """:func:`_gnp_pairs` as a list of tuples."""
+    return list(map(tuple, _gnp_pairs(N, prob, seed, directed).tolist()))
 
 
 def _family_graph(spec: dict, N: int, rng: np.random.Generator) -> nx.DiGraph:
@@ -637,16 +651,21 @@ def _family_graph(spec: dict, N: int, rng: np.random.Generator) -> nx.DiGraph:
     return nx.relabel_nodes(dg, {i: int(perm[i]) for i in range(N)})
 
 
-def _family_units(spec: dict, N: int, rng: np.random.Generator) -> list[tuple[int, int]]:
-    """``_edge_units(_family_graph(spec, N, rng), directed)``, the same draws; erdos_renyi without networkx."""
+def _family_units(spec: dict, N: int, rng: np.random.Generator) -> np.ndarray:
+    """``_edge_units(_family_graph(spec, N, rng), directed)`` as an array (E, 2), the same draws.
+
+    erdos_renyi without networkx: the pairs of :func:`_gnp_pairs` relabelled and sorted in NumPy.
+    """
     directed = spec["directed"]
     if spec["family"] != "erdos_renyi":
-        return _edge_units(_family_graph(spec, N, rng), directed)
-    edges = _gnp_edges(N, spec["edge_prob"], _seed(rng), directed)
-    perm = rng.permutation(N).tolist()
-    if directed:
-        return sorted((perm[u], perm[v]) for u, v in edges)
-    return sorted((min(perm[u], perm[v]), max(perm[u], perm[v])) for u, v in edges)
+        return np.array(_edge_units(_family_graph(spec, N, rng), directed), dtype=np.intp).reshape(-1, 2)
+    edges = _gnp_pairs(N, spec["edge_prob"], _seed(rng), directed)
+    perm = rng.permutation(N)
+    u, v = perm[edges[:, 0]], perm[edges[:, 1]]
+    if not directed:
+        u, v = np.minimum(u, v), np.maximum(u, v)
+    order = np.argsort(u * N + v)  # the keys are distinct: lexicographic order of (u, v)
+    return np.stack([u[order], v[order]], axis=1)
 
 
 def _edge_units(g: nx.DiGraph, directed: bool) -> list[tuple[int, int]]:
@@ -656,15 +675,12 @@ def _edge_units(g: nx.DiGraph, directed: bool) -> list[tuple[int, int]]:
     return sorted({(min(u, v), max(u, v)) for u, v in g.edges()})
 
 
-def _to_adjacency(units: list[tuple[int, int]], weights: np.ndarray, N: int, directed: bool) -> np.ndarray:
-    """adj[v, u] = w for a unit u → v (v listens to u); both ways for undirected units."""
-    adj = np.zeros((N, N))
-    if units:
-        u, v = np.array(units).T
-        adj[v, u] = weights
-        if not directed:
-            adj[u, v] = weights
-    return adj
+def _to_adjacency(units: np.ndarray, weights: np.ndarray, N: int, directed: bool, out: np.ndarray) -> None:
+    """out[v, u] = w for a unit u → v of ``units`` (E, 2) (v listens to u); both ways for undirected units."""
+    u, v = units[:, 0], units[:, 1]
+    out[v, u] = weights
+    if not directed:
+        out[u, v] = weights
 
 
 def _rewire(
@@ -688,7 +704,7 @@ def _rewire(
     return out
 
 
-def _draw_topologies(spec: dict, N: int, rng: np.random.Generator) -> list[np.ndarray]:
+def _draw_topologies(spec: dict, N: int, rng: np.random.Generator) -> np.ndarray:
     p, directed = spec["num_topologies"], spec["directed"]
     variation = spec["variation"]
     if variation == "independent":
@@ -699,14 +715,15 @@ def _draw_topologies(spec: dict, N: int, rng: np.random.Generator) -> list[np.nd
         for _ in range(p):
             if variation == "dropout":
                 keep = rng.random(len(base)) >= spec["dropout_prob"]
-                unit_lists.append([e for e, k in zip(base, keep, strict=True) if k])
+                unit_lists.append(base[keep])
             else:
-                unit_lists.append(_rewire(base, N, spec["rewire_prob"], directed, rng))
+                rewired = _rewire(list(map(tuple, base.tolist())), N, spec["rewire_prob"], directed, rng)
+                unit_lists.append(np.array(rewired, dtype=np.intp).reshape(-1, 2))
     lo, hi = spec["weights"]
-    adjs = []
-    for units in unit_lists:
-        w = np.full(len(units), lo) if lo == hi else rng.uniform(lo, hi, len(units))
-        adjs.append(_to_adjacency(units, w, N, directed))
+    adjs = np.zeros((p, N, N))
+    for units, out in zip(unit_lists, adjs, strict=True):
+        w = lo if lo == hi else rng.uniform(lo, hi, len(units))
+        _to_adjacency(units, w, N, directed, out)
     return adjs
 
 
@@ -790,7 +807,7 @@ def generate_scenario(spec: dict, rng: np.random.Generator) -> Scenario:
     # Assumption 1 is about the average graph; with positive dwell its edges are the union's.
     for _attempt in range(spec["max_attempts"]):
         adjs = _draw_topologies(spec, N, rng)
-        if not spec["ensure_spanning_tree"] or has_spanning_tree(np.sum(adjs, axis=0)):
+        if not spec["ensure_spanning_tree"] or has_spanning_tree(adjs.sum(axis=0)):
             break
     else:
         raise PinEnvError(
@@ -813,8 +830,7 @@ def generate_scenario(spec: dict, rng: np.random.Generator) -> Scenario:
     n = spec["state_dim"]
     A = _draw_matrix(spec["A"], n, rng, "A")
     coupling = _draw_matrix(spec["coupling"], n, rng, "coupling")
-    laplacians = np.subtract(0.0, np.stack(adjs))  # L_k = diag(Adj_k 1) - Adj_k, as from_adjacency builds it
-    idx = np.arange(N)
-    laplacians[:, idx, idx] = np.stack(adjs).sum(axis=2)
+    laplacians = np.subtract(0.0, adjs)  # L_k = diag(Adj_k 1) - Adj_k, as from_adjacency builds it
+    laplacians.reshape(p, N * N)[:, :: N + 1] = adjs.sum(axis=2)
     system = SwitchedSystem(A, coupling, r, laplacians, dwell=fractions, name=spec["name"], check_assumption=False)
     return Scenario(system=system, period=period, gains=tuple(spec["gains"]), name=spec["name"])
