@@ -48,9 +48,9 @@ def test_exponentials_equal_scipy_expm():
         assert np.abs(got - expected).max() <= 1e-13 * np.abs(expected).max() * max(1.0, np.abs(X[c]).sum(0).max())
 
 
-@pytest.mark.parametrize("coupling", ["identity", "scalar", "general"])
+@pytest.mark.parametrize("coupling", ["identity", "scalar", "negative", "general"])
 def test_small_systems_agree_with_brute_force(coupling):
-    rng = np.random.default_rng({"identity": 1, "scalar": 2, "general": 3}[coupling])
+    rng = np.random.default_rng({"identity": 1, "scalar": 2, "negative": 4, "general": 3}[coupling])
     computed = total = 0
     for trial in range(12):
         N = int(rng.integers(2, 13))
@@ -62,7 +62,12 @@ def test_small_systems_agree_with_brute_force(coupling):
             identity_coupling=coupling != "general",
             density=float(rng.uniform(0.1, 0.8)),
         )
-        lam = {"identity": np.eye(2), "scalar": 2.5 * np.eye(2), "general": base.coupling}[coupling]
+        lam = {
+            "identity": np.eye(2),
+            "scalar": 2.5 * np.eye(2),
+            "negative": -0.3 * np.eye(2),
+            "general": base.coupling,
+        }[coupling]
         system = SwitchedSystem(PAPER_A, lam, base.r, base.laplacians, base.dwell, check_assumption=False)
         period = float(rng.choice([0.2, 1.0, 6.0, 20.0]))
         w = np.zeros((N + 2, N))
@@ -211,3 +216,79 @@ def test_continuous_env_exact_reward_is_the_exact_speed():
         assert abs(info["speed"] - b) < 1e-10 * max(1.0, abs(b)) and reward == -info["speed"]
         env.reset()
     env.close()
+
+
+def brute_force_log_rho(X: np.ndarray) -> float:
+    """ln rho(e^{X_p} ... e^{X_1}) by scipy.linalg.expm and eigvals."""
+    R = np.eye(X.shape[-1])
+    for Xk in X:
+        R = scipy.linalg.expm(Xk) @ R
+    return float(np.log(np.abs(np.linalg.eigvals(R)).max()))
+
+
+@given(st.integers(0, 2**32 - 1))
+def test_property_diagonal_candidates_equal_brute_force(seed):
+    """diagonal_log_rho: shared off-diagonals, per-candidate diagonals, Metzler (Perron path) or not (Ritz path)."""
+    rng = np.random.default_rng(seed)
+    S, C, p, m = int(rng.integers(1, 4)), int(rng.integers(1, 5)), int(rng.integers(1, 4)), int(rng.integers(2, 9))
+    metzler = bool(rng.integers(2))
+    X0 = rng.uniform(0.0, 1.5, (S, p, m, m)) * (rng.random((S, p, m, m)) < 0.6)
+    if not metzler:
+        X0 *= rng.choice([-1.0, 1.0], X0.shape)
+    diagonals = -rng.uniform(0.0, 1.0, (S, C, p, m)) * rng.choice([0.5, 3.0, 20.0])
+    got = batched.diagonal_log_rho(X0, diagonals, metzler)
+    assert got.shape == (S, C)
+    idx = np.arange(m)
+    for s in range(S):
+        for c in range(C):
+            X = X0[s].copy()
+            X[:, idx, idx] = diagonals[s, c]
+            declined = np.isnan(got[s, c])
+            assert not declined or np.abs(X).sum(axis=1).max(axis=1).sum() < 1e-3 or np.abs(X).max() > 100
+            if not declined:
+                expected = brute_force_log_rho(X)
+                assert abs(got[s, c] - expected) < 1e-11 * max(1.0, abs(expected))
+
+
+def test_perron_bounds_against_mpmath():
+    """Positive, reducible, periodic and non-normal non-negative matrices; a negative entry is not certified."""
+    rng = np.random.default_rng(21)
+    mpmath.mp.dps = 40
+    m = 6
+    cases = [rng.random((m, m)) for _ in range(3)]
+    reducible = rng.random((m, m))
+    reducible[3:, :3] = 0.0  # block triangular: rho of the larger diagonal block
+    cases.append(reducible)
+    cases.append(np.roll(np.eye(m), 1, axis=1))  # a cyclic permutation: eigenvalues on the unit circle
+    non_normal = np.triu(rng.random((m, m)) * 40, 1) + np.diag(rng.uniform(0.1, 0.5, m))
+    non_normal[m - 1, 0] = 1e-6  # irreducible, rho far below the norm
+    cases.append(non_normal)
+    P = np.stack([c / c.max() for c in cases])
+    got = batched.perron_log_rho(P)
+    for c in range(P.shape[0]):
+        expected = float(mpmath.log(max(abs(e) for e in mpmath.eig(mpmath.matrix(P[c].tolist()))[0])))
+        assert np.isnan(got[c]) or abs(got[c] - expected) < 1e-12 * max(1.0, abs(expected)), c
+    assert not np.isnan(got[:3]).any() and not np.isnan(got[4])
+    signed = P[0].copy()
+    signed[0, 1] = -0.1
+    assert np.isnan(batched.perron_log_rho(signed[None]))[0]
+
+
+def test_single_node_log_rho_equals_rank_pinnings():
+    rng = np.random.default_rng(9)
+    systems, periods = [], []
+    for c in (1.0, 2.0, -0.4, 1.0):
+        base = random_system(rng, N=6, p=3, identity_coupling=True)
+        systems.append(
+            SwitchedSystem(PAPER_A, c * np.eye(2), base.r, base.laplacians, base.dwell, check_assumption=False)
+        )
+        periods.append(float(rng.uniform(0.5, 8.0)))
+    gains = np.array([[1.0, 5.0], [0.5, 10.0], [1.0, 2.0], [0.0, 3.0]])
+    got = batched.single_node_log_rho(systems, periods, gains)
+    assert got.shape == (4, 6, 2)
+    for s, (system, T) in enumerate(zip(systems, periods, strict=True)):
+        expected = rank_pinnings(system, T, gains[s]).log_radius
+        done = ~np.isnan(got[s])
+        assert done.mean() > 0.5 and np.abs(got[s][done] - expected[done]).max() < 1e-10 * max(1.0, T)
+    general = SwitchedSystem(PAPER_A, [[1.0, 0.3], [0.0, 1.0]], 1.0, systems[0].laplacians, check_assumption=False)
+    assert batched.single_node_log_rho([general], [1.0], gains[:1]) is None
