@@ -67,6 +67,7 @@ from collections.abc import Sequence
 from functools import cache
 
 import numpy as np
+import scipy.linalg.lapack
 import scipy.optimize
 import scipy.special
 
@@ -529,7 +530,7 @@ def single_node_log_rho(
 def _one_log_rho(X: np.ndarray) -> float:
     """Compute :func:`stacked_log_rho` of one candidate X (p, m, m) with the fewest NumPy calls.
 
-    The dominant eigenvalue comes from ``eigvals``; NaN where that declines it.
+    The dominant eigenvalue comes from LAPACK's ``dgeev`` (``eigvals`` without its checks); NaN where that declines it.
     """
     p, m, _ = X.shape
     idx = np.arange(m)
@@ -563,7 +564,8 @@ def _one_log_rho(X: np.ndarray) -> float:
         log_acc += math.log(size)
     if not np.isfinite(P).all():
         return math.nan
-    rho = float(np.abs(np.linalg.eigvals(P)).max())
+    real, imag, _, _, info = scipy.linalg.lapack.dgeev(P, compute_vl=0, compute_vr=0)
+    rho = float(np.hypot(real, imag).max()) if info == 0 else math.nan
     return log_acc + math.log(rho) if 0.0 < rho < math.inf else math.nan
 
 
@@ -573,7 +575,7 @@ class SingleNodeSpeeds:
     For callers that ask for one (node, gain) at a time (``PinningContinuous-v0``'s exact
     mode): the exponent stack of the unpinned system is built once, a query adds
     :math:`\tau_k w` at the pinned node and runs the steps of :func:`stacked_log_rho` on it
-    with the fewest NumPy calls (dominant eigenvalue by ``eigvals``: one candidate), and
+    with the fewest NumPy calls (dominant eigenvalue by LAPACK's ``dgeev``: one candidate), and
     every answer is memoised (the same
     (node, gain) again costs a dict lookup). Agrees with :func:`pin_env.core.speed.sync_speeds`
     to about 1e-13.
@@ -658,7 +660,8 @@ class SingleNodeSpeeds:
         size = float(np.abs(P).max())  # p normalised m x m factors: no overflow
         if not 1e-250 < size < math.inf:
             return math.nan
-        rho = float(np.abs(np.linalg.eigvals(P / size)).max())
+        real, imag, _, _, info = scipy.linalg.lapack.dgeev(P / size, compute_vl=0, compute_vr=0)  # 8 µs < eigvals
+        rho = float(np.hypot(real, imag).max()) if info == 0 else math.nan
         return log_acc + math.log(size) + math.log(rho) if 0.0 < rho < math.inf else math.nan
 
     def log_rho(self, node: int, gain: float) -> float:
