@@ -165,36 +165,60 @@ def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
     return out
 
 
-def _sorted_exponentials(Y: np.ndarray, s: np.ndarray) -> np.ndarray:
+def _exp_work(B: int, m: int) -> tuple[np.ndarray, ...]:
+    """Buffers of :func:`_sorted_exponentials` for B matrices m x m: powers (3, B, m, m), blocks (5, B, m, m), 3 more.
+
+    Reused across the chunks of a call: freshly allocated arrays of this size are new pages from the
+    kernel, whose first-touch faults cost more than the arithmetic here (measured: half the time of a
+    10 x 10 exponential).
+    """
+    return (
+        np.empty((_PS_BLOCK - 1, B, m, m)),
+        np.empty((_BLOCKS.shape[0], B, m, m)),
+        np.empty((B, m, m)),
+        np.empty((B, m, m)),
+        np.empty((B, m, m)),
+    )
+
+
+def _sorted_exponentials(Y: np.ndarray, s: np.ndarray, work: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
     r""":math:`T_{16}(Y)^{2^s}` per matrix of a stack ``Y`` (B, m, m) whose squarings ``s`` are sorted ascending.
 
     Paterson–Stockmeyer with block q = 4: the powers :math:`Y^2, Y^3, Y^4`, all the blocks
     :math:`\sum_i c_{qb+i} Y^i` in one contraction, then Horner in :math:`Y^4` (6 products). The
-    squarings run on contiguous tails of the stack (squaring j: the matrices with s > j).
+    squarings run on contiguous tails of the stack (squaring j: the matrices with s > j). Every
+    step writes into the buffers ``work`` (:func:`_exp_work`; ``Y`` may be its first power); the
+    result is one of them.
     """
     B, m, _ = Y.shape
-    powers = np.empty((_PS_BLOCK - 1, B, m, m))
-    powers[0] = Y
-    for i in range(1, _PS_BLOCK - 1):
+    powers, blocks, top, E, tmp = _exp_work(B, m) if work is None else work
+    if Y is not powers[0]:
+        powers[0] = Y
+    np.matmul(powers[0], powers[0], out=powers[1])
+    for i in range(2, _PS_BLOCK - 1):
         np.matmul(powers[i - 1], powers[0], out=powers[i])
-    top_power = powers[1] @ powers[1]
-    blocks = (_BLOCKS[:, 1:] @ powers.reshape(_PS_BLOCK - 1, -1)).reshape(-1, B, m, m)
+    np.matmul(powers[1], powers[_PS_BLOCK // 2 - 1], out=top)  # Y^4 = Y^2 Y^2
+    np.matmul(_BLOCKS[:, 1:], powers.reshape(_PS_BLOCK - 1, -1), out=blocks.reshape(_BLOCKS.shape[0], -1))
     blocks.reshape(-1, B, m * m)[:, :, :: m + 1] += _BLOCKS[:, :1, None]  # the diagonals, as a strided view
     if _BLOCKS[-1, 1:].any():
-        E, rest = blocks[-1], blocks.shape[0] - 2
+        E[...], rest = blocks[-1], blocks.shape[0] - 2
     else:  # the top block is c_K I: its product with Y^q is a scaling
-        E, rest = _BLOCKS[-1, 0] * top_power + blocks[-2], blocks.shape[0] - 3
+        np.multiply(top, _BLOCKS[-1, 0], out=E)
+        E += blocks[-2]
+        rest = blocks.shape[0] - 3
     for b in range(rest, -1, -1):
-        E = E @ top_power
-        E += blocks[b]
+        np.matmul(E, top, out=tmp)
+        np.add(tmp, blocks[b], out=E)
     if not B:
         return E
     if s[0] == s[-1]:
         for _ in range(int(s[0])):
-            E = E @ E
+            np.matmul(E, E, out=tmp)
+            E, tmp = tmp, E
         return E
     for first in np.searchsorted(s, np.arange(int(s[-1])), side="right").tolist():
-        E[first:] = E[first:] @ E[first:]
+        np.matmul(E[first:], E[first:], out=tmp[first:])
+        E[first:] = tmp[first:]
     return E
 
 
@@ -772,10 +796,11 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
         step = max(1, DIAGONAL_CHUNK_BYTES // (p * m * m * 8 * C))  # systems per chunk of exponentials
         products = np.empty((S * C, m, m))
         log_acc = np.empty(S * C)
+        works: dict[int, tuple[np.ndarray, ...]] = {}
         for start in range(0, S, step):
             rows = slice(start, start + step)
             cand = slice(start * C, (start + step) * C)
-            products[cand], log_acc[cand], lost = _diagonal_products(off[rows], mu[rows], s[rows])
+            products[cand], log_acc[cand], lost = _diagonal_products(off[rows], mu[rows], s[rows], works)
             declined[cand] |= lost
         value = np.full(S * C, np.nan)
         step = max(1, PRODUCT_CHUNK_BYTES // (m * m * 8))
@@ -816,25 +841,35 @@ def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarra
     return np.minimum(s, 1000), mu, (wide | tiny).reshape(-1)
 
 
-def _diagonal_products(off: np.ndarray, mu: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Normalised products (S C, m, m), their ln scales and lost precision (S C,) of a chunk of systems."""
+def _diagonal_products(
+    off: np.ndarray, mu: np.ndarray, s: np.ndarray, works: dict[int, tuple[np.ndarray, ...]]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normalised products (S C, m, m), their ln scales and lost precision (S C,) of a chunk of systems.
+
+    ``works`` caches the buffers of :func:`_exp_work` (and one more for the factors) by stack size.
+    """
     S, C, p = s.shape
     m = off.shape[-1]
     s = s.reshape(-1)  # candidate-major, segment-minor
+    work = works.get(s.size)
+    if work is None:
+        work = works[s.size] = (*_exp_work(s.size, m), np.empty((s.size, m, m)))
     order = np.argsort(s, kind="stable")
     s_sorted = s[order]
     scale = np.exp2(-s_sorted)
     source = (order // (C * p)) * p + order % p  # the (system, segment) of each sorted matrix
-    Y = off.reshape(S * p, m, m)[source]
+    Y = work[0][0]
+    np.take(off.reshape(S * p, m, m), source, axis=0, out=Y)
     Y *= scale[:, None, None]
     flat = mu.reshape(-1, m + 1)[order]
     Y.reshape(-1, m * m)[:, :: m + 1] = flat[:, :m] * scale[:, None]
-    E = _sorted_exponentials(Y, s_sorted)
-    sizes = np.abs(E).max(axis=(1, 2))
+    E = _sorted_exponentials(Y, s_sorted, work[:5])
+    spare = work[4] if E is work[3] else work[3]
+    sizes = np.abs(E, out=spare).max(axis=(1, 2))
     good = np.isfinite(sizes) & (sizes > 0)
     sizes = np.where(good, sizes, 1.0)
     E /= sizes[:, None, None]
-    F = np.empty_like(E)
+    F = work[5]
     F[order] = E
     logs = np.empty(s.size)
     logs[order] = np.log(sizes) + flat[:, m]
