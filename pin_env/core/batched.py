@@ -118,6 +118,9 @@ PRODUCT_CHUNK_BYTES = 1 * 2**20
 #: ... and by :func:`diagonal_log_rho` (one chunk's stack of exponents; measured: 10 x 10 exponentials cost
 #: half as much in stacks of 150-300 as in stacks of 600).
 DIAGONAL_CHUNK_BYTES = 192 * 2**10
+#: Chunks of :func:`diagonal_log_rho`'s other steps: temporaries below malloc's mmap threshold (128 KiB), so
+#: they are reused heap memory, not fresh pages (first-touch faults cost more than this arithmetic).
+SMALL_ARRAY_BYTES = 96 * 2**10
 
 
 @cache
@@ -148,6 +151,8 @@ def _block_coefficients() -> np.ndarray:
 
 
 _BLOCKS = _block_coefficients()
+#: The blocks that hold powers of Y (the top one is c_K I where K is a multiple of the block size).
+_MATRIX_BLOCKS = _BLOCKS if _BLOCKS[-1, 1:].any() else _BLOCKS[:-1]
 
 
 def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
@@ -174,7 +179,7 @@ def _exp_work(B: int, m: int) -> tuple[np.ndarray, ...]:
     """
     return (
         np.empty((_PS_BLOCK - 1, B, m, m)),
-        np.empty((_BLOCKS.shape[0], B, m, m)),
+        np.empty((_MATRIX_BLOCKS.shape[0], B, m, m)),
         np.empty((B, m, m)),
         np.empty((B, m, m)),
         np.empty((B, m, m)),
@@ -198,14 +203,15 @@ def _sorted_exponentials(Y: np.ndarray, s: np.ndarray, work: tuple[np.ndarray, .
     for i in range(2, _PS_BLOCK - 1):
         np.matmul(powers[i - 1], powers[0], out=powers[i])
     np.matmul(powers[1], powers[_PS_BLOCK // 2 - 1], out=top)  # Y^4 = Y^2 Y^2
-    np.matmul(_BLOCKS[:, 1:], powers.reshape(_PS_BLOCK - 1, -1), out=blocks.reshape(_BLOCKS.shape[0], -1))
-    blocks.reshape(-1, B, m * m)[:, :, :: m + 1] += _BLOCKS[:, :1, None]  # the diagonals, as a strided view
-    if _BLOCKS[-1, 1:].any():
-        E[...], rest = blocks[-1], blocks.shape[0] - 2
+    count = _MATRIX_BLOCKS.shape[0]
+    np.matmul(_MATRIX_BLOCKS[:, 1:], powers.reshape(_PS_BLOCK - 1, -1), out=blocks.reshape(count, -1))
+    blocks.reshape(count, B, m * m)[:, :, :: m + 1] += _MATRIX_BLOCKS[:, :1, None]  # the diagonals (strided)
+    if count == _BLOCKS.shape[0]:
+        E[...] = blocks[-1]
     else:  # the top block is c_K I: its product with Y^q is a scaling
         np.multiply(top, _BLOCKS[-1, 0], out=E)
-        E += blocks[-2]
-        rest = blocks.shape[0] - 3
+        E += blocks[-1]
+    rest = count - 2
     for b in range(rest, -1, -1):
         np.matmul(E, top, out=tmp)
         np.add(tmp, blocks[b], out=E)
@@ -792,7 +798,13 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
     off[:, :, idx, idx] = 0.0
     metzler = np.broadcast_to(np.asarray(metzler, dtype=bool), (S,)) & (off >= 0).all(axis=(1, 2, 3))
     with np.errstate(all="ignore"):
-        s, mu, declined = _diagonal_scaling(off, diagonals)
+        s = np.empty((S, C, p), dtype=int)
+        mu = np.empty((S, C, p, m + 1))
+        declined = np.empty(S * C, dtype=bool)
+        step = max(1, SMALL_ARRAY_BYTES // (C * p * m * 8))  # systems per chunk of the scaling step
+        for start in range(0, S, step):
+            rows = slice(start, start + step)
+            s[rows], mu[rows], declined[start * C : (start + step) * C] = _diagonal_scaling(off[rows], diagonals[rows])
         step = max(1, DIAGONAL_CHUNK_BYTES // (p * m * m * 8 * C))  # systems per chunk of exponentials
         products = np.empty((S * C, m, m))
         log_acc = np.empty(S * C)
@@ -803,7 +815,7 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
             products[cand], log_acc[cand], lost = _diagonal_products(off[rows], mu[rows], s[rows], works)
             declined[cand] |= lost
         value = np.full(S * C, np.nan)
-        step = max(1, PRODUCT_CHUNK_BYTES // (m * m * 8))
+        step = max(1, SMALL_ARRAY_BYTES // (m * m * 8))
         positive = np.flatnonzero(np.repeat(metzler, C))
         for start in range(0, positive.size, step):
             rows = positive[start : start + step]
