@@ -260,16 +260,13 @@ def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def _product(F: np.ndarray, log_acc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r""":math:`F_p \cdots F_1` renormalised (B, m, m), the logs added to ``log_acc``, and which lost precision."""
     P = F[:, 0]
-    bad = np.zeros(F.shape[0], dtype=bool)
+    log_acc = log_acc.copy()
     for k in range(1, F.shape[1]):
         P = F[:, k] @ P
         scale = np.abs(P).max(axis=(1, 2))
-        lost = ~(np.isfinite(scale) & (scale > 0))
-        bad |= lost
-        scale = np.where(lost, 1.0, scale)
-        P = P / scale[:, None, None]
-        log_acc = log_acc + np.log(scale)
-    return P, log_acc, bad
+        P /= scale[:, None, None]  # a scale of 0, inf or NaN makes ln of it non-finite: lost, flagged below
+        log_acc += np.log(scale)
+    return P, log_acc, ~np.isfinite(log_acc)
 
 
 @cache
@@ -832,24 +829,30 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
 def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Squarings s (S, C, p), shifted diagonals (S, C, p, m + 1; the shift last) and declined (S C,) of candidates.
 
-    ``off`` (S, p, m, m): the shared off-diagonal parts (zero diagonal); see :func:`diagonal_log_rho`.
+    ``off`` (S, p, m, m): the shared off-diagonal parts (zero diagonal); see :func:`diagonal_log_rho`. The
+    reductions over the m entries run on an m-major copy (elementwise across m slices: short last-axis
+    reductions are slow in NumPy).
     """
     S, C, p, m = diagonals.shape
+    d = np.moveaxis(diagonals, 3, 0).copy()  # (m, S, C, p)
     absoff = np.abs(off)
-    columns = absoff.sum(axis=2)[:, None]  # (S, 1, p, m): off-diagonal column sums
-    radius = absoff.sum(axis=3)[:, None]  # off-diagonal row sums
-    wide = ((diagonals + radius).max(axis=3) - (diagonals - radius).min(axis=3) > GERSHGORIN_SPAN).any(axis=2)
-    tiny = (columns + np.abs(diagonals)).max(axis=3).sum(axis=2) < DECLINE_NORM
+    columns = np.moveaxis(absoff.sum(axis=2), 2, 0)[:, :, None]  # (m, S, 1, p): off-diagonal column sums
+    radius = np.moveaxis(absoff.sum(axis=3), 2, 0)[:, :, None]  # off-diagonal row sums
+    up, down = d + radius, d - radius
+    wide = (np.maximum.reduce(up) - np.minimum.reduce(down) > GERSHGORIN_SPAN).any(axis=2)
+    tiny = np.maximum.reduce(columns + np.abs(d)).sum(axis=2) < DECLINE_NORM
     # the scalar shift that minimises the 1-norm (or the inf-norm) of X - shift I, whichever is smaller
-    mu_1 = 0.5 * ((columns + diagonals).max(axis=3) - (columns - diagonals).max(axis=3))  # (S, C, p)
-    mu_inf = 0.5 * ((radius + diagonals).max(axis=3) - (radius - diagonals).max(axis=3))
-    norm_1 = (columns + np.abs(diagonals - mu_1[..., None])).max(axis=3)
-    norm_inf = (radius + np.abs(diagonals - mu_inf[..., None])).max(axis=3)
+    mu_1 = 0.5 * (np.maximum.reduce(columns + d) - np.maximum.reduce(columns - d))  # (S, C, p)
+    mu_inf = 0.5 * (np.maximum.reduce(up) + np.minimum.reduce(down))
+    norm_1 = np.maximum.reduce(columns + np.abs(d - mu_1))
+    norm_inf = np.maximum.reduce(radius + np.abs(d - mu_inf))
     shift = np.where(norm_1 <= norm_inf, mu_1, mu_inf)
     norms = np.minimum(norm_1, norm_inf)
     s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / taylor_theta(TAYLOR_DEGREE)))).astype(int)
     s[wide] = 0
-    mu = np.concatenate([diagonals - shift[..., None], shift[..., None]], axis=3)
+    mu = np.empty((S, C, p, m + 1))
+    np.subtract(diagonals, shift[..., None], out=mu[..., :m])
+    mu[..., m] = shift
     return np.minimum(s, 1000), mu, (wide | tiny).reshape(-1)
 
 
@@ -926,14 +929,15 @@ def perron_log_rho(P: np.ndarray) -> np.ndarray:
         if not todo.size:
             break
         Z = Z @ Z
-        Z /= Z.max(axis=(1, 2))[:, None, None]
-        if j < PERRON_FIRST_CHECK:
+        if j < PERRON_FIRST_CHECK:  # entries <= m^(2^j - 1) <= m^3 here: no renormalisation needed yet
             continue
+        size = Z.max(axis=(1, 2))
+        Z /= size[:, None, None]
         x = Z.sum(axis=2)  # (b, m) = Z 1: the Perron vector, approximately
         ratio = np.einsum("bij,bj->bi", Pc, x) / x
         lo, hi = ratio.min(axis=1), ratio.max(axis=1)
         accepted = (x.min(axis=1) > 0) & (hi - lo <= PERRON_TOL * hi) & (lo > 0) & np.isfinite(hi)
         out[todo[accepted]] = 0.5 * (np.log(lo[accepted]) + np.log(hi[accepted]))
-        keep = ~accepted & np.isfinite(Z).all(axis=(1, 2))
+        keep = ~accepted & np.isfinite(size) & (size > 0)
         todo, Pc, Z = todo[keep], Pc[keep], Z[keep]
     return out
