@@ -452,15 +452,13 @@ def rank_many(problems: Sequence[tuple[SwitchedSystem, float, Sequence[float]]])
         T = check_period(period)
         grid = np.array(check_gains(gains))
         N = system.num_nodes
-        w = np.zeros((N * grid.size, N))
-        w[np.arange(w.shape[0]), np.repeat(np.arange(N), grid.size)] = np.tile(grid, N)
         stack = None
         if isinstance(system, SwitchedSystem) and batched_pays(system):
             if stack_size(system) == N:
                 scalar.setdefault((N, system.num_topologies, grid.size), []).append(index)
             else:
-                stack = candidate_stack(system, w, T)
-        prepared.append((system, T, grid, w, stack))
+                stack = candidate_stack(system, _single_node_w(N, grid), T)
+        prepared.append((system, T, grid, stack))
         if stack is not None:
             groups.setdefault(stack[0].shape[1:], []).append(index)
     log_rho: list[np.ndarray | None] = [None] * len(prepared)
@@ -473,19 +471,26 @@ def rank_many(problems: Sequence[tuple[SwitchedSystem, float, Sequence[float]]])
         for i, value in zip(members, values, strict=True):
             log_rho[i] = value.reshape(-1)
     for members in groups.values():
-        values = stacked_log_rho(np.concatenate([prepared[i][4][0] for i in members]))
+        values = stacked_log_rho(np.concatenate([prepared[i][3][0] for i in members]))
         start = 0
         for i in members:
-            X, offset = prepared[i][4]
+            X, offset = prepared[i][3]
             log_rho[i] = values[start : start + X.shape[0]] + offset
             start += X.shape[0]
     out = []
-    for (system, T, grid, w, _), value in zip(prepared, log_rho, strict=True):
+    for (system, T, grid, _), value in zip(prepared, log_rho, strict=True):
         if value is None:
-            value = log_spectral_radii(system, w, T, n_jobs=1)
+            value = log_spectral_radii(system, _single_node_w(system.num_nodes, grid), T, n_jobs=1)
         else:
             rest = np.isnan(value)
             if rest.any():
-                value[rest] = log_spectral_radii(system, w[rest], T, n_jobs=1)
+                value[rest] = log_spectral_radii(system, _single_node_w(system.num_nodes, grid)[rest], T, n_jobs=1)
         out.append((value / T).reshape(system.num_nodes, grid.size))
     return out
+
+
+def _single_node_w(N: int, grid: np.ndarray) -> np.ndarray:
+    """W diagonals (N G, N) of every single-node pinning, node-major: row a G + g pins node a with grid[g]."""
+    w = np.zeros((N * grid.size, N))
+    w[np.arange(w.shape[0]), np.repeat(np.arange(N), grid.size)] = np.tile(grid, N)
+    return w
