@@ -655,6 +655,7 @@ class SingleNodeSpeeds:
         self._lo_other = np.stack([np.delete(lo, i, axis=1).min(axis=1, initial=np.inf) for i in range(m)], axis=1)
         self._step_flat = self._step[:, 0, 0]
         self._scaled: dict[int, np.ndarray] = {}
+        self._work = _exp_work(p, m)
 
     def _reduced_log_rho(self, node: int, gain: float) -> float:
         """Run :func:`stacked_log_rho`'s steps for one N x N candidate.
@@ -676,14 +677,17 @@ class SingleNodeSpeeds:
         scaled = self._scaled.get(s)
         if scaled is None:
             scaled = self._scaled[s] = self._base[0] * 2.0**-s
-        Y = scaled.copy()
-        Y[:, self._idx, self._idx] = (diag - mu[:, None]) * 2.0**-s
-        E = _exponentials(Y, np.full(Y.shape[0], s))
+        Y = self._work[0][0]
+        np.copyto(Y, scaled)
+        p, m, _ = Y.shape
+        Y.reshape(p, m * m)[:, :: m + 1] = (diag - mu[:, None]) * 2.0**-s
+        E = _sorted_exponentials(Y, np.full(p, s), self._work)
         sizes = np.abs(E).max(axis=(1, 2))
         log_acc = float(mu.sum() + np.log(sizes).sum())
-        P = E[0] / sizes[0]
-        for k in range(1, E.shape[0]):
-            P = (E[k] / sizes[k]) @ P
+        E /= sizes[:, None, None]
+        P = E[0]
+        for k in range(1, p):
+            P = E[k] @ P
         size = float(np.abs(P).max())  # p normalised m x m factors: no overflow
         if not 1e-250 < size < math.inf:
             return math.nan
