@@ -112,8 +112,9 @@ RANK_TOL = 1e-10
 #: Collatz–Wielandt bounds of :func:`perron_log_rho`: accepted at this relative width, checked from this squaring.
 PERRON_TOL = 1e-13
 PERRON_FIRST_CHECK = 3
-#: Bytes of stacked matrices processed at once (small enough to stay in cache).
-CHUNK_BYTES = 512 * 2**10
+#: Bytes of stacked matrices processed at once (small enough to stay in cache, and for the temporaries to
+#: stay below malloc's mmap threshold: measured 28 % faster at N = 16, general Λ, than 512 KiB).
+CHUNK_BYTES = 96 * 2**10
 PRODUCT_CHUNK_BYTES = 1 * 2**20
 #: ... and by :func:`diagonal_log_rho` (one chunk's stack of exponents; measured: 10 x 10 exponentials cost
 #: half as much in stacks of 150-300 as in stacks of 600).
