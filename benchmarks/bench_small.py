@@ -24,6 +24,8 @@ run, case by case, repeats interleaved (median of ``--repeats``):
   mode, pool 32 filled first), random actions, step + reset per transition; against the same
   env with the exact evaluation through ``sync_speeds`` per step as before (``old``), and the
   ``gain_levels=17`` table mode (no core call: the environment's own cost).
+
+The last lines compare the run's figures with the issue's targets (``targets`` in the JSON).
 """
 
 from __future__ import annotations
@@ -243,6 +245,9 @@ def main() -> None:
         f"(the environment's own cost)",
         flush=True,
     )
+    targets = target_rows(label, rank16, cont)
+    for row in targets:
+        print(f"target {row['target']}: {row['measured']} -> {'met' if row['met'] else 'MISSED'}")
     load = contention(stat_start, cpu_times())
     if load:
         print(contention_line(load))
@@ -253,9 +258,42 @@ def main() -> None:
                 "label": label,
                 "rank16": rank16,
                 "continuous": cont,
+                "targets": targets,
             },
             load,
         )
+
+
+def target_rows(label: dict, rank16: list[dict], cont: dict) -> list[dict]:
+    """The issue's targets against this run's figures (rates and ratios of the same run)."""
+    rate = label["scenarios_per_s"]["pin_env"]
+    rows = [
+        {
+            "target": "labelled N=10 scenarios/s >= 2000",
+            "measured": f"{rate:.0f}/s",
+            "met": rate >= 2000,
+        },
+        {
+            "target": "labelled N=10 scenarios >= 20x naive",
+            "measured": f"{label['ratio_vs_naive']:.1f}x",
+            "met": label["ratio_vs_naive"] >= 20,
+        },
+    ]
+    rows += [
+        {
+            "target": f"rank N=16 Lambda={row['coupling']} >= 10x naive",
+            "measured": f"{row['ratio_vs_naive']:.1f}x",
+            "met": row["ratio_vs_naive"] >= 10,
+        }
+        for row in rank16
+    ]
+    steps = cont["steps_per_s"]["pin_env"]
+    rows.append(
+        {"target": "PinningContinuous-v0 exact >= 5000 steps/s", "measured": f"{steps:.0f}/s", "met": steps >= 5000}
+    )
+    worst = max([label["max_rel_diff_vs_naive"]] + [row["max_rel_diff_vs_naive"] for row in rank16])
+    rows.append({"target": "max rel db vs naive <= 1e-10", "measured": f"{worst:.1e}", "met": worst <= 1e-10})
+    return rows
 
 
 if __name__ == "__main__":

@@ -740,10 +740,11 @@ def reduced_stack(
     Parameters
     ----------
     system : SwitchedSystem
+        The system (its A, Λ, r, Laplacians and dwell fractions).
     w : numpy.ndarray, shape (C, N)
-        The W diagonal of each candidate.
+        Candidates: one W diagonal per row.
     period : float
-        Switching period T > 0.
+        T > 0, validated by the caller.
     """
     A, lam = system.A, system.coupling
     c0 = float(lam[0, 0])
