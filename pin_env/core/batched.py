@@ -267,6 +267,10 @@ def _product(F: np.ndarray, log_acc: np.ndarray) -> tuple[np.ndarray, np.ndarray
         scale = np.abs(P).max(axis=(1, 2))
         P /= scale[:, None, None]  # a scale of 0, inf or NaN makes ln of it non-finite: lost, flagged below
         log_acc += np.log(scale)
+    if F.shape[1] == 1:  # one factor: normalise it here (callers may pass factors that are not)
+        scale = np.abs(P).max(axis=(1, 2))
+        P = P / scale[:, None, None]
+        log_acc += np.log(scale)
     return P, log_acc, ~np.isfinite(log_acc)
 
 
@@ -884,20 +888,13 @@ def _diagonal_products(
     Y *= scale[:, None, None]
     flat = mu.reshape(-1, m + 1)[order]
     Y.reshape(-1, m * m)[:, :: m + 1] = flat[:, :m] * scale[:, None]
-    E = _sorted_exponentials(Y, s_sorted, work[:5])
-    spare = work[4] if E is work[3] else work[3]
-    sizes = np.abs(E, out=spare).max(axis=(1, 2))
-    good = np.isfinite(sizes) & (sizes > 0)
-    sizes = np.where(good, sizes, 1.0)
-    E /= sizes[:, None, None]
     F = work[5]
-    F[order] = E
+    F[order] = _sorted_exponentials(Y, s_sorted, work[:5])
     logs = np.empty(s.size)
-    logs[order] = np.log(sizes) + flat[:, m]
-    bad = np.zeros(s.size, dtype=bool)
-    bad[order] = ~good
-    P, log_acc, lost = _product(F.reshape(S * C, p, m, m), logs.reshape(S * C, p).sum(axis=1))
-    return P, log_acc, lost | bad.reshape(S * C, p).any(axis=1)
+    logs[order] = flat[:, m]
+    # the factors are not normalised: the product is, after every factor (at most e^(||Y|| 2^s) <= e^~600 each
+    # after the Gershgorin decline), and a non-finite or zero factor shows as a lost product
+    return _product(F.reshape(S * C, p, m, m), logs.reshape(S * C, p).sum(axis=1))
 
 
 def perron_log_rho(P: np.ndarray) -> np.ndarray:
