@@ -21,8 +21,8 @@ is computed with a fixed number of NumPy calls, whatever B is:
    :math:`e^{\|Y\|}` (:math:`\theta_K` solves
    :math:`e^{\theta}P(K+1, \theta) = 2^{-53}`, P the regularised lower incomplete gamma
    function, :func:`taylor_theta`).
-2. **Product.** :math:`P = F_p \cdots F_1` of the factors scaled to max-abs entry 1,
-   renormalised after every product; the logarithms of the scales are summed.
+2. **Product.** :math:`P = F_p \cdots F_1`, renormalised to max-abs entry 1 after every
+   product; the logarithms of the scales are summed (a zero or non-finite scale: declined).
 3. **Dominant eigenvalue.** Repeated squaring :math:`Z = P^{2^j}` (renormalised) and a
    Rayleigh–Ritz step with P on the two-dimensional space :math:`\operatorname{span}(Z\Omega)`
    (Ω two fixed random vectors), which holds a dominant real eigenvalue or a dominant
@@ -230,7 +230,7 @@ def _sorted_exponentials(Y: np.ndarray, s: np.ndarray, work: tuple[np.ndarray, .
 
 
 def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Normalised :math:`e^{X}` of a stack X (B, p, m, m): (F, ln of the scales (B,), declined (B,) bool)."""
+    r""":math:`e^{X - \mu I}` of a stack X (B, p, m, m): (F, :math:`\sum_k \mu_k` (B,), declined (B,) bool)."""
     B, p, m, _ = X.shape
     idx = np.arange(m)
     diag = X[:, :, idx, idx]  # (B, p, m)
@@ -251,11 +251,8 @@ def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     Y[:, :, idx, idx] = shifted_diag * np.exp2(-s)[:, :, None]
     Y[wide] = 0.0  # declined: computed harmlessly, then dropped
     E = _exponentials(Y.reshape(B * p, m, m), s.reshape(-1)).reshape(B, p, m, m)
-    scale = np.abs(E).max(axis=(2, 3))
-    bad = ~np.isfinite(scale).all(axis=1) | ~(scale > 0).all(axis=1)
-    scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
-    F = E / scale[:, :, None, None]
-    return F, mu.sum(axis=1) + np.log(scale).sum(axis=1), wide | tiny | bad
+    # not normalised: _product renormalises after every factor, and shows a non-finite or zero factor as lost
+    return E, mu.sum(axis=1), wide | tiny
 
 
 def _product(F: np.ndarray, log_acc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
