@@ -651,21 +651,22 @@ def _family_graph(spec: dict, N: int, rng: np.random.Generator) -> nx.DiGraph:
     return nx.relabel_nodes(dg, {i: int(perm[i]) for i in range(N)})
 
 
-def _family_units(spec: dict, N: int, rng: np.random.Generator) -> np.ndarray:
+def _family_units(spec: dict, N: int, rng: np.random.Generator, ordered: bool = True) -> np.ndarray:
     """``_edge_units(_family_graph(spec, N, rng), directed)`` as an array (E, 2), the same draws.
 
-    erdos_renyi without networkx: the pairs of :func:`_gnp_pairs` relabelled and sorted in NumPy.
+    erdos_renyi without networkx: the pairs of :func:`_gnp_pairs` relabelled (and sorted, unless
+    ``ordered`` is False: for callers to whom the order of the units does not matter) in NumPy.
     """
     directed = spec["directed"]
     if spec["family"] != "erdos_renyi":
         return np.array(_edge_units(_family_graph(spec, N, rng), directed), dtype=np.intp).reshape(-1, 2)
     edges = _gnp_pairs(N, spec["edge_prob"], _seed(rng), directed)
-    perm = rng.permutation(N)
-    u, v = perm[edges[:, 0]], perm[edges[:, 1]]
+    units = rng.permutation(N)[edges]
+    if not ordered:
+        return units
     if not directed:
-        u, v = np.minimum(u, v), np.maximum(u, v)
-    order = np.argsort(u * N + v)  # the keys are distinct: lexicographic order of (u, v)
-    return np.stack([u[order], v[order]], axis=1)
+        units.sort(axis=1)
+    return units[np.argsort(units[:, 0] * N + units[:, 1])]  # distinct keys: lexicographic order of (u, v)
 
 
 def _edge_units(g: nx.DiGraph, directed: bool) -> list[tuple[int, int]]:
@@ -707,8 +708,9 @@ def _rewire(
 def _draw_topologies(spec: dict, N: int, rng: np.random.Generator) -> np.ndarray:
     p, directed = spec["num_topologies"], spec["directed"]
     variation = spec["variation"]
-    if variation == "independent":
-        unit_lists = [_family_units(spec, N, rng) for _ in range(p)]
+    lo, hi = spec["weights"]
+    if variation == "independent":  # equal weights: the adjacency does not depend on the order of the units
+        unit_lists = [_family_units(spec, N, rng, ordered=lo != hi) for _ in range(p)]
     else:
         base = _family_units(spec, N, rng)
         unit_lists = []
@@ -719,7 +721,6 @@ def _draw_topologies(spec: dict, N: int, rng: np.random.Generator) -> np.ndarray
             else:
                 rewired = _rewire(list(map(tuple, base.tolist())), N, spec["rewire_prob"], directed, rng)
                 unit_lists.append(np.array(rewired, dtype=np.intp).reshape(-1, 2))
-    lo, hi = spec["weights"]
     adjs = np.zeros((p, N, N))
     for units, out in zip(unit_lists, adjs, strict=True):
         w = lo if lo == hi else rng.uniform(lo, hi, len(units))
