@@ -292,3 +292,26 @@ def test_single_node_log_rho_equals_rank_pinnings():
         assert done.mean() > 0.5 and np.abs(got[s][done] - expected[done]).max() < 1e-10 * max(1.0, T)
     general = SwitchedSystem(PAPER_A, [[1.0, 0.3], [0.0, 1.0]], 1.0, systems[0].laplacians, check_assumption=False)
     assert batched.single_node_log_rho([general], [1.0], gains[:1]) is None
+
+
+def test_uninfluenced_candidates_have_rho_one_exactly():
+    """Nodes no pinned node reaches: rho(R) = 1 (brute force within rounding), reported as exactly ln rho = 0."""
+    rng = np.random.default_rng(31)
+    for _ in range(6):
+        N = int(rng.integers(3, 9))
+        split = int(rng.integers(1, N))  # nodes >= split never listen to nodes < split
+        adj = rng.uniform(0.2, 2.0, (3, N, N)) * (rng.random((3, N, N)) < 0.5)
+        adj[:, split:, :split] = 0.0
+        adj[:, np.arange(N), np.arange(N)] = 0.0
+        system = SwitchedSystem.from_adjacency(list(adj), PAPER_A, 1.5 * np.eye(2), r=1.0, check_assumption=False)
+        w = np.diag(rng.uniform(0.5, 8.0, N))
+        got = batched.small_system_log_rho(system, w, 2.0)
+        exact = batched.uninfluenced(system.laplacians[None], w[None] > 0)[0]
+        assert exact[:split].all()  # a pin among the first nodes never reaches the rest
+        offset = 2.0 * np.linalg.eigvals(PAPER_A).real.max()
+        np.testing.assert_array_equal(got[exact], offset)
+        for a in range(N):
+            expected = brute_force_speed(system, w[a], 2.0) * 2.0
+            assert abs(got[a] - expected) < 1e-10 * max(1.0, abs(expected))
+    ranked = rank_many([(system, 2.0, [0.0, 5.0])])[0]
+    assert (ranked[:, 0] == offset / 2.0).all()  # gain 0: nothing pinned, rho = 1 exactly

@@ -85,6 +85,7 @@ __all__ = [
     "perron_log_rho",
     "reduced_stack",
     "single_node_log_rho",
+    "uninfluenced",
     "small_system_log_rho",
     "stack_size",
     "stacked_log_rho",
@@ -496,7 +497,10 @@ def small_system_log_rho(system: SwitchedSystem, w: np.ndarray, period: float) -
     reduced = reduced_stack(system, w, period)
     if reduced is not None:  # Λ = cI: the N x N exponents differ only on the diagonal
         X0, diagonals, offset, metzler = reduced
-        return diagonal_log_rho(X0[None], diagonals[None], metzler)[0] + offset
+        out = diagonal_log_rho(X0[None], diagonals[None], metzler)[0]
+        if system.coupling[0, 0] > 0 and (w >= 0).all():
+            out[uninfluenced(system.laplacians[None], w[None] > 0)[0]] = 0.0
+        return out + offset
     stack = candidate_stack(system, w, period)
     if stack is None:
         return None
@@ -552,8 +556,47 @@ def single_node_log_rho(
     view[:, idx, :, :, idx] -= pins[None]
     A = np.stack([system.A for system in systems])
     offsets = np.asarray(periods, dtype=float) * np.linalg.eigvals(A).real.max(axis=1)
-    out = diagonal_log_rho(X0, diagonals, c >= 0) + offsets[:, None]
-    return out.reshape(S, N, G)
+    out = diagonal_log_rho(X0, diagonals, c >= 0)
+    pinned = np.broadcast_to((gains > 0)[:, None, :, None] & np.eye(N, dtype=bool)[None, :, None, :], (S, N, G, N))
+    exact = uninfluenced(np.stack([system.laplacians for system in systems]), pinned.reshape(S, N * G, N))
+    out[exact & (c > 0)[:, None] & (gains >= 0).all(axis=1)[:, None]] = 0.0
+    return (out + offsets[:, None]).reshape(S, N, G)
+
+
+def uninfluenced(laplacians: np.ndarray, pinned: np.ndarray) -> np.ndarray:
+    r"""Candidates whose pinned nodes do not influence every node: there :math:`\rho(R) = 1` exactly (Λ = cI, c > 0).
+
+    A node i is influenced if a directed path of the union graph leads from a pinned node
+    to it (information flows j → i where :math:`L_{k,ij} \ne 0`). The nodes U that are not
+    only listen to each other in every topology and carry no pin, so with
+    :math:`W \ge 0` every :math:`e^{-c\tau_k(rL_k + W)}` is block triangular with a
+    row-stochastic U block, and sub-stochastic as a whole: :math:`\rho = 1`, which the
+    callers use exactly (the computed value is within rounding of 0, of either sign, and
+    the sign decides "synchronizes").
+
+    Parameters
+    ----------
+    laplacians : numpy.ndarray, shape (S, p, N, N)
+        The Laplacians of S systems.
+    pinned : numpy.ndarray of bool, shape (S, C, N)
+        The pinned nodes (w > 0) of each candidate.
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (S, C)
+
+    Examples
+    --------
+    >>> L = np.array([[[[1.0, -1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]]])   # 0 listens to 1; 2 alone
+    >>> uninfluenced(L, np.array([[[False, True, False], [True, True, True]]])).tolist()
+    [[True, False]]
+    """
+    S, C, N = pinned.shape
+    reach = ((np.abs(laplacians).sum(axis=1) > 0) | np.eye(N, dtype=bool)).astype(float)  # reach[s, i, j]: i hears j
+    for _ in range(max(1, math.ceil(math.log2(max(N, 2))))):
+        reach = np.minimum(reach @ reach, 1.0)
+    heard = reach @ np.swapaxes(pinned, 1, 2).astype(float)  # (S, N, C): node i hears some pinned node
+    return ~(heard > 0).all(axis=1)
 
 
 def _one_log_rho(X: np.ndarray) -> float:
