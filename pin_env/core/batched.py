@@ -21,8 +21,8 @@ is computed with a fixed number of NumPy calls, whatever B is:
    :math:`e^{\|Y\|}` (:math:`\theta_K` solves
    :math:`e^{\theta}P(K+1, \theta) = 2^{-53}`, P the regularised lower incomplete gamma
    function, :func:`taylor_theta`).
-2. **Product.** :math:`P = F_p \cdots F_1` of the factors scaled to max-abs entry 1,
-   renormalised after every product; the logarithms of the scales are summed.
+2. **Product.** :math:`P = F_p \cdots F_1`, renormalised to max-abs entry 1 after every
+   product; the logarithms of the scales are summed (a zero or non-finite scale: declined).
 3. **Dominant eigenvalue.** Repeated squaring :math:`Z = P^{2^j}` (renormalised) and a
    Rayleigh–Ritz step with P on the two-dimensional space :math:`\operatorname{span}(Z\Omega)`
    (Ω two fixed random vectors), which holds a dominant real eigenvalue or a dominant
@@ -63,9 +63,11 @@ Examples
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from functools import cache
 
 import numpy as np
+import scipy.linalg.lapack
 import scipy.optimize
 import scipy.special
 
@@ -79,6 +81,11 @@ __all__ = [
     "SingleNodeSpeeds",
     "batched_pays",
     "candidate_stack",
+    "diagonal_log_rho",
+    "perron_log_rho",
+    "reduced_stack",
+    "single_node_log_rho",
+    "uninfluenced",
     "small_system_log_rho",
     "stack_size",
     "stacked_log_rho",
@@ -103,9 +110,19 @@ MAX_SQUARINGS = 12
 #: reach ~1e-12 in ln rho, i.e. 1e-11 in b at T = 0.05), the rank tolerance the core's.
 RITZ_TOL = 1e-14
 RANK_TOL = 1e-10
-#: Bytes of stacked matrices processed at once (small enough to stay in cache).
-CHUNK_BYTES = 512 * 2**10
+#: Collatz–Wielandt bounds of :func:`perron_log_rho`: accepted at this relative width, checked from this squaring.
+PERRON_TOL = 1e-13
+PERRON_FIRST_CHECK = 3
+#: Bytes of stacked matrices processed at once (small enough to stay in cache, and for the temporaries to
+#: stay below malloc's mmap threshold: measured 28 % faster at N = 16, general Λ, than 512 KiB).
+CHUNK_BYTES = 96 * 2**10
 PRODUCT_CHUNK_BYTES = 1 * 2**20
+#: ... and by :func:`diagonal_log_rho` (one chunk's stack of exponents; measured: 10 x 10 exponentials cost
+#: half as much in stacks of 150-300 as in stacks of 600).
+DIAGONAL_CHUNK_BYTES = 192 * 2**10
+#: Chunks of :func:`diagonal_log_rho`'s other steps: temporaries below malloc's mmap threshold (128 KiB), so
+#: they are reused heap memory, not fresh pages (first-touch faults cost more than this arithmetic).
+SMALL_ARRAY_BYTES = 96 * 2**10
 
 
 @cache
@@ -136,48 +153,85 @@ def _block_coefficients() -> np.ndarray:
 
 
 _BLOCKS = _block_coefficients()
+#: The blocks that hold powers of Y (the top one is c_K I where K is a multiple of the block size).
+_MATRIX_BLOCKS = _BLOCKS if _BLOCKS[-1, 1:].any() else _BLOCKS[:-1]
 
 
 def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
     r""":math:`T_{16}(Y)^{2^s}` per matrix of the stack ``Y`` (B, m, m) (already scaled by :math:`2^{-s}`).
 
-    Paterson–Stockmeyer with block q = 4: the powers :math:`Y^2, Y^3, Y^4`, all the blocks
-    :math:`\sum_i c_{qb+i} Y^i` in one contraction, then Horner in :math:`Y^4` (6 products). The
-    squarings run on the stack sorted by s, each on a contiguous tail.
+    :func:`_sorted_exponentials` on the stack sorted by s (a gather before and a scatter after, where the
+    squarings differ).
     """
-    B, m, _ = Y.shape
-    uniform = B == 0 or squarings.min() == squarings.max()
-    order = None if uniform else np.argsort(squarings, kind="stable")
-    s = squarings if uniform else squarings[order]
-    powers = np.empty((_PS_BLOCK - 1, B, m, m))
-    powers[0] = Y if uniform else Y[order]
-    for i in range(1, _PS_BLOCK - 1):
-        np.matmul(powers[i - 1], powers[0], out=powers[i])
-    top_power = powers[1] @ powers[1]
-    blocks = (_BLOCKS[:, 1:] @ powers.reshape(_PS_BLOCK - 1, -1)).reshape(-1, B, m, m)
-    idx = np.arange(m)
-    blocks[:, :, idx, idx] += _BLOCKS[:, :1, None]
-    if _BLOCKS[-1, 1:].any():
-        E, rest = blocks[-1], blocks.shape[0] - 2
-    else:  # the top block is c_K I: its product with Y^q is a scaling
-        E, rest = _BLOCKS[-1, 0] * top_power + blocks[-2], blocks.shape[0] - 3
-    for b in range(rest, -1, -1):
-        E = E @ top_power
-        E += blocks[b]
-    if uniform:
-        for _ in range(int(s[0]) if B else 0):
-            E = E @ E
-        return E
-    firsts = np.searchsorted(s, np.arange(int(s[-1])), side="right").tolist()
-    for first in firsts:  # squaring j: the matrices with s > j
-        E[first:] = E[first:] @ E[first:]
-    out = np.empty_like(E)
-    out[order] = E
+    B = Y.shape[0]
+    if B == 0 or squarings.min() == squarings.max():
+        return _sorted_exponentials(Y, squarings)
+    order = np.argsort(squarings, kind="stable")
+    out = np.empty_like(Y)
+    out[order] = _sorted_exponentials(Y[order], squarings[order])
     return out
 
 
+def _exp_work(B: int, m: int) -> tuple[np.ndarray, ...]:
+    """Buffers of :func:`_sorted_exponentials` for B matrices m x m: powers (3, B, m, m), blocks (5, B, m, m), 3 more.
+
+    Reused across the chunks of a call: freshly allocated arrays of this size are new pages from the
+    kernel, whose first-touch faults cost more than the arithmetic here (measured: half the time of a
+    10 x 10 exponential).
+    """
+    return (
+        np.empty((_PS_BLOCK - 1, B, m, m)),
+        np.empty((_MATRIX_BLOCKS.shape[0], B, m, m)),
+        np.empty((B, m, m)),
+        np.empty((B, m, m)),
+        np.empty((B, m, m)),
+    )
+
+
+def _sorted_exponentials(Y: np.ndarray, s: np.ndarray, work: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
+    r""":math:`T_{16}(Y)^{2^s}` per matrix of a stack ``Y`` (B, m, m) whose squarings ``s`` are sorted ascending.
+
+    Paterson–Stockmeyer with block q = 4: the powers :math:`Y^2, Y^3, Y^4`, all the blocks
+    :math:`\sum_i c_{qb+i} Y^i` in one contraction, then Horner in :math:`Y^4` (6 products). The
+    squarings run on contiguous tails of the stack (squaring j: the matrices with s > j). Every
+    step writes into the buffers ``work`` (:func:`_exp_work`; ``Y`` may be its first power); the
+    result is one of them.
+    """
+    B, m, _ = Y.shape
+    powers, blocks, top, E, tmp = _exp_work(B, m) if work is None else work
+    if Y is not powers[0]:
+        powers[0] = Y
+    np.matmul(powers[0], powers[0], out=powers[1])
+    for i in range(2, _PS_BLOCK - 1):
+        np.matmul(powers[i - 1], powers[0], out=powers[i])
+    np.matmul(powers[1], powers[_PS_BLOCK // 2 - 1], out=top)  # Y^4 = Y^2 Y^2
+    count = _MATRIX_BLOCKS.shape[0]
+    np.matmul(_MATRIX_BLOCKS[:, 1:], powers.reshape(_PS_BLOCK - 1, -1), out=blocks.reshape(count, -1))
+    blocks.reshape(count, B, m * m)[:, :, :: m + 1] += _MATRIX_BLOCKS[:, :1, None]  # the diagonals (strided)
+    if count == _BLOCKS.shape[0]:
+        E[...] = blocks[-1]
+    else:  # the top block is c_K I: its product with Y^q is a scaling
+        np.multiply(top, _BLOCKS[-1, 0], out=E)
+        E += blocks[-1]
+    rest = count - 2
+    for b in range(rest, -1, -1):
+        np.matmul(E, top, out=tmp)
+        np.add(tmp, blocks[b], out=E)
+    if not B:
+        return E
+    if s[0] == s[-1]:
+        for _ in range(int(s[0])):
+            np.matmul(E, E, out=tmp)
+            E, tmp = tmp, E
+        return E
+    for first in np.searchsorted(s, np.arange(int(s[-1])), side="right").tolist():
+        np.matmul(E[first:], E[first:], out=tmp[first:])
+        E[first:] = tmp[first:]
+    return E
+
+
 def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Normalised :math:`e^{X}` of a stack X (B, p, m, m): (F, ln of the scales (B,), declined (B,) bool)."""
+    r""":math:`e^{X - \mu I}` of a stack X (B, p, m, m): (F, :math:`\sum_k \mu_k` (B,), declined (B,) bool)."""
     B, p, m, _ = X.shape
     idx = np.arange(m)
     diag = X[:, :, idx, idx]  # (B, p, m)
@@ -198,26 +252,24 @@ def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     Y[:, :, idx, idx] = shifted_diag * np.exp2(-s)[:, :, None]
     Y[wide] = 0.0  # declined: computed harmlessly, then dropped
     E = _exponentials(Y.reshape(B * p, m, m), s.reshape(-1)).reshape(B, p, m, m)
-    scale = np.abs(E).max(axis=(2, 3))
-    bad = ~np.isfinite(scale).all(axis=1) | ~(scale > 0).all(axis=1)
-    scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
-    F = E / scale[:, :, None, None]
-    return F, mu.sum(axis=1) + np.log(scale).sum(axis=1), wide | tiny | bad
+    # not normalised: _product renormalises after every factor, and shows a non-finite or zero factor as lost
+    return E, mu.sum(axis=1), wide | tiny
 
 
 def _product(F: np.ndarray, log_acc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r""":math:`F_p \cdots F_1` renormalised (B, m, m), the logs added to ``log_acc``, and which lost precision."""
     P = F[:, 0]
-    bad = np.zeros(F.shape[0], dtype=bool)
+    log_acc = log_acc.copy()
     for k in range(1, F.shape[1]):
         P = F[:, k] @ P
         scale = np.abs(P).max(axis=(1, 2))
-        lost = ~(np.isfinite(scale) & (scale > 0))
-        bad |= lost
-        scale = np.where(lost, 1.0, scale)
+        P /= scale[:, None, None]  # a scale of 0, inf or NaN makes ln of it non-finite: lost, flagged below
+        log_acc += np.log(scale)
+    if F.shape[1] == 1:  # one factor: normalise it here (callers may pass factors that are not)
+        scale = np.abs(P).max(axis=(1, 2))
         P = P / scale[:, None, None]
-        log_acc = log_acc + np.log(scale)
-    return P, log_acc, bad
+        log_acc += np.log(scale)
+    return P, log_acc, ~np.isfinite(log_acc)
 
 
 @cache
@@ -441,17 +493,116 @@ def small_system_log_rho(system: SwitchedSystem, w: np.ndarray, period: float) -
     period : float
         Switching period T > 0.
     """
-    stack = candidate_stack(system, np.asarray(w, dtype=float), period)
+    w = np.asarray(w, dtype=float)
+    reduced = reduced_stack(system, w, period)
+    if reduced is not None:  # Λ = cI: the N x N exponents differ only on the diagonal
+        X0, diagonals, offset, metzler = reduced
+        out = diagonal_log_rho(X0[None], diagonals[None], metzler)[0]
+        if system.coupling[0, 0] > 0 and (w >= 0).all():
+            out[uninfluenced(system.laplacians[None], w[None] > 0)[0]] = 0.0
+        return out + offset
+    stack = candidate_stack(system, w, period)
     if stack is None:
         return None
     X, offset = stack
     return stacked_log_rho(X) + offset
 
 
+def single_node_log_rho(
+    systems: Sequence[SwitchedSystem], periods: Sequence[float], gains: np.ndarray
+) -> np.ndarray | None:
+    r""":math:`\ln\rho(R)` of every single-node pinning of many :math:`\Lambda = cI` systems of one size, at once.
+
+    The systems share N and p; candidate (a, g) pins node a alone with ``gains[s, g]``. The
+    exponents are built for the whole group without a loop over systems and go to
+    :func:`diagonal_log_rho` in one call. None unless every system has :math:`\Lambda = cI`.
+
+    Parameters
+    ----------
+    systems : sequence of SwitchedSystem
+        S systems with the same N and p.
+    periods : sequence of float
+        Their periods T > 0 (validated by the caller).
+    gains : numpy.ndarray, shape (S, G)
+        The gain grid of each system.
+
+    Returns
+    -------
+    numpy.ndarray, shape (S, N, G) or None
+        ln ρ(R) of node a pinned with ``gains[s, g]``; NaN where declined.
+
+    Examples
+    --------
+    >>> from pin_env.scenarios import load_scenario
+    >>> sc = load_scenario("paper-system-1")
+    >>> (single_node_log_rho([sc.system], [6.0], np.array([[5.0]]))[0, :, 0] / 6.0).round(4).tolist()
+    [0.0888, -0.143, -0.0357, -0.0541]
+    """
+    S = len(systems)
+    gains = np.asarray(gains, dtype=float)
+    lams = np.stack([system.coupling for system in systems])  # (S, n, n)
+    c = lams[:, 0, 0].copy()
+    n = lams.shape[1]
+    if not np.array_equal(lams, c[:, None, None] * np.eye(n)):
+        return None
+    N, p, G = systems[0].num_nodes, systems[0].num_topologies, gains.shape[1]
+    taus = np.stack([system.dwell for system in systems]) * np.asarray(periods, dtype=float)[:, None]  # (S, p)
+    r = np.array([system.r for system in systems])
+    X0 = np.stack([system.laplacians for system in systems]) * (-(c * r)[:, None] * taus)[:, :, None, None]
+    idx = np.arange(N)
+    diagonals = np.broadcast_to(X0[:, None, :, idx, idx], (S, N * G, p, N)).copy()
+    pins = (c[:, None, None] * taus[:, None, :]) * gains[:, :, None]  # (S, G, p): subtracted at the pinned node
+    view = diagonals.reshape(S, N, G, p, N)
+    view[:, idx, :, :, idx] -= pins[None]
+    A = np.stack([system.A for system in systems])
+    offsets = np.asarray(periods, dtype=float) * np.linalg.eigvals(A).real.max(axis=1)
+    out = diagonal_log_rho(X0, diagonals, c >= 0)
+    pinned = np.broadcast_to((gains > 0)[:, None, :, None] & np.eye(N, dtype=bool)[None, :, None, :], (S, N, G, N))
+    exact = uninfluenced(np.stack([system.laplacians for system in systems]), pinned.reshape(S, N * G, N))
+    out[exact & (c > 0)[:, None] & (gains >= 0).all(axis=1)[:, None]] = 0.0
+    return (out + offsets[:, None]).reshape(S, N, G)
+
+
+def uninfluenced(laplacians: np.ndarray, pinned: np.ndarray) -> np.ndarray:
+    r"""Candidates whose pinned nodes do not influence every node: there :math:`\rho(R) = 1` exactly (Λ = cI, c > 0).
+
+    A node i is influenced if a directed path of the union graph leads from a pinned node
+    to it (information flows j → i where :math:`L_{k,ij} \ne 0`). The nodes U that are not
+    only listen to each other in every topology and carry no pin, so with
+    :math:`W \ge 0` every :math:`e^{-c\tau_k(rL_k + W)}` is block triangular with a
+    row-stochastic U block, and sub-stochastic as a whole: :math:`\rho = 1`, which the
+    callers use exactly (the computed value is within rounding of 0, of either sign, and
+    the sign decides "synchronizes").
+
+    Parameters
+    ----------
+    laplacians : numpy.ndarray, shape (S, p, N, N)
+        The Laplacians of S systems.
+    pinned : numpy.ndarray of bool, shape (S, C, N)
+        The pinned nodes (w > 0) of each candidate.
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (S, C)
+
+    Examples
+    --------
+    >>> L = np.array([[[[1.0, -1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]]])   # 0 listens to 1; 2 alone
+    >>> uninfluenced(L, np.array([[[False, True, False], [True, True, True]]])).tolist()
+    [[True, False]]
+    """
+    S, C, N = pinned.shape
+    reach = ((np.abs(laplacians).sum(axis=1) > 0) | np.eye(N, dtype=bool)).astype(float)  # reach[s, i, j]: i hears j
+    for _ in range(max(1, math.ceil(math.log2(max(N, 2))))):
+        reach = np.minimum(reach @ reach, 1.0)
+    heard = reach @ np.swapaxes(pinned, 1, 2).astype(float)  # (S, N, C): node i hears some pinned node
+    return ~(heard > 0).all(axis=1)
+
+
 def _one_log_rho(X: np.ndarray) -> float:
     """Compute :func:`stacked_log_rho` of one candidate X (p, m, m) with the fewest NumPy calls.
 
-    The dominant eigenvalue comes from ``eigvals``; NaN where that declines it.
+    The dominant eigenvalue comes from LAPACK's ``dgeev`` (``eigvals`` without its checks); NaN where that declines it.
     """
     p, m, _ = X.shape
     idx = np.arange(m)
@@ -485,7 +636,8 @@ def _one_log_rho(X: np.ndarray) -> float:
         log_acc += math.log(size)
     if not np.isfinite(P).all():
         return math.nan
-    rho = float(np.abs(np.linalg.eigvals(P)).max())
+    real, imag, _, _, info = scipy.linalg.lapack.dgeev(P, compute_vl=0, compute_vr=0)
+    rho = float(np.hypot(real, imag).max()) if info == 0 else math.nan
     return log_acc + math.log(rho) if 0.0 < rho < math.inf else math.nan
 
 
@@ -495,7 +647,7 @@ class SingleNodeSpeeds:
     For callers that ask for one (node, gain) at a time (``PinningContinuous-v0``'s exact
     mode): the exponent stack of the unpinned system is built once, a query adds
     :math:`\tau_k w` at the pinned node and runs the steps of :func:`stacked_log_rho` on it
-    with the fewest NumPy calls (dominant eigenvalue by ``eigvals``: one candidate), and
+    with the fewest NumPy calls (dominant eigenvalue by LAPACK's ``dgeev``: one candidate), and
     every answer is memoised (the same
     (node, gain) again costs a dict lookup). Agrees with :func:`pin_env.core.speed.sync_speeds`
     to about 1e-13.
@@ -548,6 +700,7 @@ class SingleNodeSpeeds:
         self._lo_other = np.stack([np.delete(lo, i, axis=1).min(axis=1, initial=np.inf) for i in range(m)], axis=1)
         self._step_flat = self._step[:, 0, 0]
         self._scaled: dict[int, np.ndarray] = {}
+        self._work = _exp_work(p, m)
 
     def _reduced_log_rho(self, node: int, gain: float) -> float:
         """Run :func:`stacked_log_rho`'s steps for one N x N candidate.
@@ -569,18 +722,22 @@ class SingleNodeSpeeds:
         scaled = self._scaled.get(s)
         if scaled is None:
             scaled = self._scaled[s] = self._base[0] * 2.0**-s
-        Y = scaled.copy()
-        Y[:, self._idx, self._idx] = (diag - mu[:, None]) * 2.0**-s
-        E = _exponentials(Y, np.full(Y.shape[0], s))
+        Y = self._work[0][0]
+        np.copyto(Y, scaled)
+        p, m, _ = Y.shape
+        Y.reshape(p, m * m)[:, :: m + 1] = (diag - mu[:, None]) * 2.0**-s
+        E = _sorted_exponentials(Y, np.full(p, s), self._work)
         sizes = np.abs(E).max(axis=(1, 2))
         log_acc = float(mu.sum() + np.log(sizes).sum())
-        P = E[0] / sizes[0]
-        for k in range(1, E.shape[0]):
-            P = (E[k] / sizes[k]) @ P
+        E /= sizes[:, None, None]
+        P = E[0]
+        for k in range(1, p):
+            P = E[k] @ P
         size = float(np.abs(P).max())  # p normalised m x m factors: no overflow
         if not 1e-250 < size < math.inf:
             return math.nan
-        rho = float(np.abs(np.linalg.eigvals(P / size)).max())
+        real, imag, _, _, info = scipy.linalg.lapack.dgeev(P / size, compute_vl=0, compute_vr=0)  # 8 µs < eigvals
+        rho = float(np.hypot(real, imag).max()) if info == 0 else math.nan
         return log_acc + math.log(size) + math.log(rho) if 0.0 < rho < math.inf else math.nan
 
     def log_rho(self, node: int, gain: float) -> float:
@@ -610,3 +767,220 @@ class SingleNodeSpeeds:
                 self._memo.clear()
             self._memo[key] = value
         return value
+
+
+# --- Λ = cI: the N x N exponents of diagonal candidates -------------------------------------------------------
+def reduced_stack(
+    system: SwitchedSystem, w: np.ndarray, period: float
+) -> tuple[np.ndarray, np.ndarray, float, bool] | None:
+    r"""Build the N x N problem of candidates ``w`` (C, N) for :math:`\Lambda = cI` (a shared off-diagonal).
+
+    ``(X0, diagonals, offset, metzler)``: candidate c's exponent of segment k is ``X0[k]``
+    with its diagonal replaced by ``diagonals[c, k]``, :math:`-c\tau_k(rL_k + W_c)`;
+    ``offset`` is :math:`T\max\operatorname{Re}\lambda(A)` (Proposition 1) and ``metzler``
+    whether every off-diagonal entry is ≥ 0 (c ≥ 0: the exponentials and their product are
+    non-negative matrices, see :func:`perron_log_rho`). None unless :math:`\Lambda = cI`.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        The system (its A, Λ, r, Laplacians and dwell fractions).
+    w : numpy.ndarray, shape (C, N)
+        Candidates: one W diagonal per row.
+    period : float
+        T > 0, validated by the caller.
+    """
+    A, lam = system.A, system.coupling
+    c0 = float(lam[0, 0])
+    if not np.array_equal(lam, c0 * np.eye(A.shape[0])):
+        return None
+    taus = system.dwell * period
+    N = system.num_nodes
+    idx = np.arange(N)
+    X0 = (-c0 * system.r * taus)[:, None, None] * system.laplacians  # (p, N, N)
+    diagonals = X0[:, idx, idx][None] - (c0 * taus)[None, :, None] * np.asarray(w, dtype=float)[:, None, :]
+    offset = period * float(np.linalg.eigvals(A).real.max()) if A.shape[0] > 1 else period * float(A[0, 0])
+    return X0, diagonals, offset, c0 >= 0
+
+
+def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray | bool = False) -> np.ndarray:
+    r""":func:`stacked_log_rho` of candidates that differ from a shared exponent stack only on the diagonal.
+
+    Candidate c of system s has the exponents ``X0[s, k]`` with the diagonal
+    ``diagonals[s, c, k]`` (single-node pinnings of :math:`\Lambda = cI` systems:
+    :func:`reduced_stack`). The same steps as :func:`stacked_log_rho` (the same Taylor degree
+    and squarings per matrix, the same declines), but the norms, trace shifts and Gershgorin
+    intervals come from the (s, c, k) diagonals and the shared off-diagonal row and column
+    sums, without a pass over the candidates' matrices; the stack is built already sorted by
+    the number of squarings; and where ``metzler`` (off-diagonal entries ≥ 0) the dominant
+    eigenvalue comes from :func:`perron_log_rho`. The scalar shift of each exponent is the μ
+    that minimises :math:`\|X - \mu I\|_1` or :math:`\|X - \mu I\|_\infty` (whichever is
+    smaller; the Taylor bound holds in either norm), not the trace mean: often one squaring fewer.
+
+    Parameters
+    ----------
+    X0 : numpy.ndarray, shape (S, p, m, m)
+        The shared exponents (their diagonals are ignored).
+    diagonals : numpy.ndarray, shape (S, C, p, m)
+        The diagonal of every candidate's exponents.
+    metzler : bool or numpy.ndarray of bool, shape (S,)
+        Systems whose off-diagonal entries are all ≥ 0 (checked here too).
+
+    Returns
+    -------
+    numpy.ndarray, shape (S, C)
+        ln ρ of each candidate's product; NaN where declined.
+
+    Examples
+    --------
+    >>> X0 = np.array([[[[0.0, 1.0], [0.0, 0.0]]]])               # one system, one segment
+    >>> diagonal_log_rho(X0, np.array([[[[-1.0, -2.0]], [[-3.0, -0.5]]]]), True).round(12).tolist()
+    [[-1.0, -0.5]]
+    """
+    X0 = np.asarray(X0, dtype=float)
+    diagonals = np.asarray(diagonals, dtype=float)
+    S, C, p, m = diagonals.shape
+    idx = np.arange(m)
+    off = X0.copy()
+    off[:, :, idx, idx] = 0.0
+    metzler = np.broadcast_to(np.asarray(metzler, dtype=bool), (S,)) & (off >= 0).all(axis=(1, 2, 3))
+    with np.errstate(all="ignore"):
+        s = np.empty((S, C, p), dtype=int)
+        mu = np.empty((S, C, p, m + 1))
+        declined = np.empty(S * C, dtype=bool)
+        step = max(1, SMALL_ARRAY_BYTES // (C * p * m * 8))  # systems per chunk of the scaling step
+        for start in range(0, S, step):
+            rows = slice(start, start + step)
+            s[rows], mu[rows], declined[start * C : (start + step) * C] = _diagonal_scaling(off[rows], diagonals[rows])
+        step = max(1, DIAGONAL_CHUNK_BYTES // (p * m * m * 8 * C))  # systems per chunk of exponentials
+        products = np.empty((S * C, m, m))
+        log_acc = np.empty(S * C)
+        works: dict[int, tuple[np.ndarray, ...]] = {}
+        for start in range(0, S, step):
+            rows = slice(start, start + step)
+            cand = slice(start * C, (start + step) * C)
+            products[cand], log_acc[cand], lost = _diagonal_products(off[rows], mu[rows], s[rows], works)
+            declined[cand] |= lost
+        value = np.full(S * C, np.nan)
+        step = max(1, SMALL_ARRAY_BYTES // (m * m * 8))
+        positive = np.flatnonzero(np.repeat(metzler, C))
+        for start in range(0, positive.size, step):
+            rows = positive[start : start + step]
+            value[rows] = perron_log_rho(products[rows])
+        rest = np.flatnonzero(np.isnan(value) & ~declined)
+        for start in range(0, rest.size, step):
+            rows = rest[start : start + step]
+            value[rows] = dominant_log_modulus(products[rows])
+        value += log_acc
+    value[declined] = np.nan
+    return value.reshape(S, C)
+
+
+def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Squarings s (S, C, p), shifted diagonals (S, C, p, m + 1; the shift last) and declined (S C,) of candidates.
+
+    ``off`` (S, p, m, m): the shared off-diagonal parts (zero diagonal); see :func:`diagonal_log_rho`. The
+    reductions over the m entries run on an m-major copy (elementwise across m slices: short last-axis
+    reductions are slow in NumPy).
+    """
+    S, C, p, m = diagonals.shape
+    d = np.moveaxis(diagonals, 3, 0).copy()  # (m, S, C, p)
+    absoff = np.abs(off)
+    columns = np.moveaxis(absoff.sum(axis=2), 2, 0)[:, :, None]  # (m, S, 1, p): off-diagonal column sums
+    radius = np.moveaxis(absoff.sum(axis=3), 2, 0)[:, :, None]  # off-diagonal row sums
+    up, down = d + radius, d - radius
+    wide = (np.maximum.reduce(up) - np.minimum.reduce(down) > GERSHGORIN_SPAN).any(axis=2)
+    tiny = np.maximum.reduce(columns + np.abs(d)).sum(axis=2) < DECLINE_NORM
+    # the scalar shift that minimises the 1-norm (or the inf-norm) of X - shift I, whichever is smaller
+    mu_1 = 0.5 * (np.maximum.reduce(columns + d) - np.maximum.reduce(columns - d))  # (S, C, p)
+    mu_inf = 0.5 * (np.maximum.reduce(up) + np.minimum.reduce(down))
+    norm_1 = np.maximum.reduce(columns + np.abs(d - mu_1))
+    norm_inf = np.maximum.reduce(radius + np.abs(d - mu_inf))
+    shift = np.where(norm_1 <= norm_inf, mu_1, mu_inf)
+    norms = np.minimum(norm_1, norm_inf)
+    s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / taylor_theta(TAYLOR_DEGREE)))).astype(int)
+    s[wide] = 0
+    mu = np.empty((S, C, p, m + 1))
+    np.subtract(diagonals, shift[..., None], out=mu[..., :m])
+    mu[..., m] = shift
+    return np.minimum(s, 1000), mu, (wide | tiny).reshape(-1)
+
+
+def _diagonal_products(
+    off: np.ndarray, mu: np.ndarray, s: np.ndarray, works: dict[int, tuple[np.ndarray, ...]]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normalised products (S C, m, m), their ln scales and lost precision (S C,) of a chunk of systems.
+
+    ``works`` caches the buffers of :func:`_exp_work` (and one more for the factors) by stack size.
+    """
+    S, C, p = s.shape
+    m = off.shape[-1]
+    s = s.reshape(-1)  # candidate-major, segment-minor
+    work = works.get(s.size)
+    if work is None:
+        work = works[s.size] = (*_exp_work(s.size, m), np.empty((s.size, m, m)))
+    order = np.argsort(s, kind="stable")
+    s_sorted = s[order]
+    scale = np.exp2(-s_sorted)
+    source = (order // (C * p)) * p + order % p  # the (system, segment) of each sorted matrix
+    Y = work[0][0]
+    np.take(off.reshape(S * p, m, m), source, axis=0, out=Y)
+    Y *= scale[:, None, None]
+    flat = mu.reshape(-1, m + 1)[order]
+    Y.reshape(-1, m * m)[:, :: m + 1] = flat[:, :m] * scale[:, None]
+    F = work[5]
+    F[order] = _sorted_exponentials(Y, s_sorted, work[:5])
+    logs = np.empty(s.size)
+    logs[order] = flat[:, m]
+    # the factors are not normalised: the product is, after every factor (at most e^(||Y|| 2^s) <= e^~600 each
+    # after the Gershgorin decline), and a non-finite or zero factor shows as a lost product
+    return _product(F.reshape(S * C, p, m, m), logs.reshape(S * C, p).sum(axis=1))
+
+
+def perron_log_rho(P: np.ndarray) -> np.ndarray:
+    r""":math:`\ln\rho(P)` of non-negative matrices P (B, m, m) by the Collatz–Wielandt bounds; NaN if not certified.
+
+    For a non-negative P and a positive vector x,
+    :math:`\min_i (Px)_i / x_i \le \rho(P) \le \max_i (Px)_i / x_i`. With
+    :math:`x = P^{2^j}\mathbf 1` (repeated squaring, renormalised) the bounds close in on ρ
+    when P is primitive; a product of exponentials of Metzler matrices (off-diagonal ≥ 0)
+    is non-negative with a positive diagonal, primitive when its graph is strongly
+    connected. Accepted when the bounds agree to :data:`PERRON_TOL` relative (then ln ρ is
+    known to half that); entries below zero by rounding (at most ``1e-12`` of the largest)
+    are set to zero, larger ones leave the matrix uncertified, as do zeros in x (a reducible
+    P) and bounds that have not met after :data:`MAX_SQUARINGS` squarings. Rounding is
+    benign here: sums of non-negative terms.
+
+    Parameters
+    ----------
+    P : numpy.ndarray, shape (B, m, m)
+        Non-negative matrices (max-abs entry near 1).
+
+    Examples
+    --------
+    >>> P = np.array([[[0.5, 0.5], [0.25, 0.75]]])             # a stochastic matrix: rho = 1
+    >>> float(np.round(perron_log_rho(P)[0], 14))
+    0.0
+    """
+    B, m, _ = P.shape
+    out = np.full(B, np.nan)
+    top = np.abs(P).max(axis=(1, 2))
+    todo = np.flatnonzero((P.min(axis=(1, 2)) >= -1e-12 * top) & np.isfinite(top) & (top > 0))
+    Pc = np.maximum(P[todo], 0.0)
+    Z = Pc
+    for j in range(1, MAX_SQUARINGS + 1):
+        if not todo.size:
+            break
+        Z = Z @ Z
+        if j < PERRON_FIRST_CHECK:  # entries <= m^(2^j - 1) <= m^3 here: no renormalisation needed yet
+            continue
+        size = Z.max(axis=(1, 2))
+        Z /= size[:, None, None]
+        x = Z.sum(axis=2)  # (b, m) = Z 1: the Perron vector, approximately
+        ratio = np.einsum("bij,bj->bi", Pc, x) / x
+        lo, hi = ratio.min(axis=1), ratio.max(axis=1)
+        accepted = (x.min(axis=1) > 0) & (hi - lo <= PERRON_TOL * hi) & (lo > 0) & np.isfinite(hi)
+        out[todo[accepted]] = 0.5 * (np.log(lo[accepted]) + np.log(hi[accepted]))
+        keep = ~accepted & np.isfinite(size) & (size > 0)
+        todo, Pc, Z = todo[keep], Pc[keep], Z[keep]
+    return out

@@ -16,7 +16,7 @@ import numpy as np
 
 from pin_env.checks import check_gains, check_nodes, check_period, check_positive_real, short_repr
 from pin_env.core.backends import Backend, map_shards, using_backend
-from pin_env.core.batched import batched_pays, candidate_stack, stacked_log_rho
+from pin_env.core.batched import batched_pays, candidate_stack, single_node_log_rho, stack_size, stacked_log_rho
 from pin_env.core.log_rho import log_spectral_radii
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.errors import ValidationError
@@ -447,33 +447,50 @@ def rank_many(problems: Sequence[tuple[SwitchedSystem, float, Sequence[float]]])
     """
     prepared = []
     groups: dict[tuple[int, ...], list[int]] = {}
+    scalar: dict[tuple[int, ...], list[int]] = {}  # Λ = cI, by (N, p, G): single_node_log_rho for the group
     for index, (system, period, gains) in enumerate(problems):
         T = check_period(period)
         grid = np.array(check_gains(gains))
         N = system.num_nodes
-        w = np.zeros((N * grid.size, N))
-        w[np.arange(w.shape[0]), np.repeat(np.arange(N), grid.size)] = np.tile(grid, N)
         stack = None
         if isinstance(system, SwitchedSystem) and batched_pays(system):
-            stack = candidate_stack(system, w, T)
-        prepared.append((system, T, grid, w, stack))
+            if stack_size(system) == N:
+                scalar.setdefault((N, system.num_topologies, grid.size), []).append(index)
+            else:
+                stack = candidate_stack(system, _single_node_w(N, grid), T)
+        prepared.append((system, T, grid, stack))
         if stack is not None:
             groups.setdefault(stack[0].shape[1:], []).append(index)
     log_rho: list[np.ndarray | None] = [None] * len(prepared)
+    for members in scalar.values():
+        values = single_node_log_rho(
+            [prepared[i][0] for i in members],
+            [prepared[i][1] for i in members],
+            np.stack([prepared[i][2] for i in members]),
+        )
+        for i, value in zip(members, values, strict=True):
+            log_rho[i] = value.reshape(-1)
     for members in groups.values():
-        values = stacked_log_rho(np.concatenate([prepared[i][4][0] for i in members]))
+        values = stacked_log_rho(np.concatenate([prepared[i][3][0] for i in members]))
         start = 0
         for i in members:
-            X, offset = prepared[i][4]
+            X, offset = prepared[i][3]
             log_rho[i] = values[start : start + X.shape[0]] + offset
             start += X.shape[0]
     out = []
-    for (system, T, grid, w, _), value in zip(prepared, log_rho, strict=True):
+    for (system, T, grid, _), value in zip(prepared, log_rho, strict=True):
         if value is None:
-            value = log_spectral_radii(system, w, T, n_jobs=1)
+            value = log_spectral_radii(system, _single_node_w(system.num_nodes, grid), T, n_jobs=1)
         else:
             rest = np.isnan(value)
             if rest.any():
-                value[rest] = log_spectral_radii(system, w[rest], T, n_jobs=1)
+                value[rest] = log_spectral_radii(system, _single_node_w(system.num_nodes, grid)[rest], T, n_jobs=1)
         out.append((value / T).reshape(system.num_nodes, grid.size))
     return out
+
+
+def _single_node_w(N: int, grid: np.ndarray) -> np.ndarray:
+    """W diagonals (N G, N) of every single-node pinning, node-major: row a G + g pins node a with grid[g]."""
+    w = np.zeros((N * grid.size, N))
+    w[np.arange(w.shape[0]), np.repeat(np.arange(N), grid.size)] = np.tile(grid, N)
+    return w
