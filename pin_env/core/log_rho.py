@@ -7,8 +7,9 @@ pin_env: :func:`~pin_env.core.speed.sync_speeds`, the rankings of
 it. It makes one :class:`~pin_env.core.plan.SpeedPlan` (reduction, kernel, chunks,
 processes: :func:`~pin_env.core.plan.plan_for`) and runs it: the sparse path
 (:mod:`pin_env.core.sparse`), or the dense kernels (:mod:`pin_env.core.batched`,
-:mod:`pin_env.core.kron2`, :mod:`pin_env.core.rank1`, :mod:`pin_env.core.dominant`) in this
-process or over the worker processes of :mod:`pin_env.core.parallel`.
+:mod:`pin_env.core.pinned_krylov`, :mod:`pin_env.core.kron2`, :mod:`pin_env.core.rank1`,
+:mod:`pin_env.core.dominant`) in this process or over the worker processes of
+:mod:`pin_env.core.parallel`.
 
 With an array of periods (one per candidate row) it evaluates (period, candidate) pairs in
 one batch of the plain product kernel: the batched form of the sweeps and thresholds.
@@ -24,6 +25,8 @@ array([ 0.0888, -0.143 , -0.0357, -0.0541])
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from pin_env.checks import check_period
@@ -32,6 +35,7 @@ from pin_env.core.dominant import log_rho_products
 from pin_env.core.generators import check_exponent_range, general_generators, reduced_generators
 from pin_env.core.kron2 import log_rho_kron2
 from pin_env.core.parallel import map_tasks, one_blas_thread
+from pin_env.core.pinned_krylov import log_rho_single_node_krylov
 from pin_env.core.plan import CHUNK_BYTES, SpeedPlan, plan_for
 from pin_env.core.rank1 import log_rho_reduced_rank1, single_node_candidates
 from pin_env.core.sparse import SPARSE_TOL, SparseSwitchedSystem, sparse_log_rho_batch
@@ -49,6 +53,12 @@ def _generators(plan: SpeedPlan, w: np.ndarray, lam: complex | None) -> np.ndarr
 
 def _dense_chunk(plan: SpeedPlan, w: np.ndarray, taus: np.ndarray, period: float) -> np.ndarray:
     """Compute ln ρ(R) of one chunk of candidates by the plan's dense kernel."""
+    if plan.kernel == "krylov":  # NaN where declined: those go to the kernel it replaces
+        out = log_rho_single_node_krylov(plan.system, w, taus)
+        rest = np.isnan(out)
+        if rest.any():
+            out[rest] = _dense_chunk(replace(plan, kernel=plan.fallback), w[rest], taus, period)
+        return out
     if plan.kernel == "kron2":
         return log_rho_kron2(plan.system, w, taus)
     out = np.full(w.shape[0], -np.inf)

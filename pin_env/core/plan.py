@@ -10,7 +10,9 @@ r"""One plan per call: which reduction, which kernel, what chunks and how many p
 * the **kernel** of the dense path: the batched small-system kernels of
   :mod:`pin_env.core.batched` (first, where they pay; the candidates they decline go on to the
   next kernel), the n = 2 Cayley–Hamilton exponential (:mod:`pin_env.core.kron2`), the
-  shared-Padé rank-1 updates for single-node candidates (:mod:`pin_env.core.rank1`), or the
+  shared-Padé rank-1 updates for single-node candidates (:mod:`pin_env.core.rank1`), Arnoldi on
+  the period map for single-node candidates of the full Nn x Nn problem
+  (:mod:`pin_env.core.pinned_krylov`; what it declines goes to the kernel it replaces), or the
   plain product kernel (:func:`pin_env.core.dominant.log_rho_products`);
 * the **chunks** (candidates per block of segment matrices) and the **processes**
   (:func:`pin_env.core.parallel.resolve_n_jobs` on a rough cost model).
@@ -33,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pin_env.core import batched
+from pin_env.core import batched, pinned_krylov
 from pin_env.core.generators import balanced_system
 from pin_env.core.parallel import resolve_n_jobs
 from pin_env.core.rank1 import single_node_candidates
@@ -45,6 +47,7 @@ __all__ = [
     "CHUNK_BYTES",
     "KERNELS",
     "KRON2_FROM",
+    "KRYLOV_FROM",
     "RANK1_FROM",
     "SpeedPlan",
     "estimated_seconds",
@@ -65,11 +68,18 @@ USE_BATCHED = True
 USE_KRON2 = True
 #: ... from this many nodes on (measured crossover: below it the fixed costs dominate).
 KRON2_FROM = 32
+#: Single-node candidates of the full Nn x Nn problem: Arnoldi on the period map (pin_env.core.pinned_krylov) ...
+USE_KRYLOV = True
+#: ... from this many nodes on (measured crossover with the batched and kron2 kernels) ...
+KRYLOV_FROM = 48
+#: ... in chunks of this many bytes; "auto" keeps such problems on the dense path up to size m = this.
+KRYLOV_CHUNK_BYTES = 256 * 2**20
+KRYLOV_DENSE_MAX = 1024
 #: Rough single-core rate (flop/s) of the dense kernels and overhead per exponential (s), for the cost model only.
 FLOP_RATE = 3e10
 EXPM_OVERHEAD = 2e-4
 #: The kernels a plan may choose.
-KERNELS = ("sparse", "kron2", "rank1", "products")
+KERNELS = ("sparse", "krylov", "kron2", "rank1", "products")
 
 
 @dataclass(frozen=True)
@@ -85,7 +95,7 @@ class SpeedPlan:
         The caller's system (dense where the path is dense): the batched kernels' input.
     groups : list of (λ, max Re a) or None
         The commuting split; None: the full Nn x Nn product.
-    kernel : {"sparse", "kron2", "rank1", "products"}
+    kernel : {"sparse", "krylov", "kron2", "rank1", "products"}
         The kernel of every candidate (after the batched kernels, where ``batched``).
     batched : bool
         Whether the batched small-system kernels run first.
@@ -95,6 +105,8 @@ class SpeedPlan:
         Candidates per block of segment matrices.
     jobs : int
         Processes (1: this one).
+    fallback : str
+        For ``kernel == "krylov"``: the kernel of the candidates it declines.
     """
 
     system: SwitchedSystem | SparseSwitchedSystem
@@ -105,6 +117,7 @@ class SpeedPlan:
     size: int
     chunk: int
     jobs: int
+    fallback: str = "products"
 
     @property
     def problems(self) -> list[tuple[complex | None, float]]:
@@ -184,7 +197,9 @@ def plan_for(
     """
     groups = commuting_split(system.A, system.coupling)
     m = _dense_size(system, groups)
-    if not use_dense(system, method, dense_max, size=m):
+    krylov = USE_KRYLOV and groups is None and system.num_nodes >= KRYLOV_FROM and single_node_candidates(w) is not None
+    auto_krylov = krylov and method == "auto" and dense_max is None and m <= KRYLOV_DENSE_MAX
+    if not auto_krylov and not use_dense(system, method, dense_max, size=m):
         return SpeedPlan(system, system, groups, "sparse", False, m, w.shape[0], 1)
     if isinstance(system, SparseSwitchedSystem):
         system = system.to_dense()
@@ -193,4 +208,8 @@ def plan_for(
     C = w.shape[0]
     jobs = 1 if n_jobs == 1 else resolve_n_jobs(n_jobs, estimated_seconds(system, groups, C), C)
     use_batched = USE_BATCHED and batched.batched_pays(system)
+    if krylov:  # chunks share the powers of each segment: large ones; serial unless n_jobs asks
+        jobs = 1 if n_jobs is None else jobs
+        chunk_k = max(1, KRYLOV_CHUNK_BYTES // pinned_krylov.candidate_bytes(kernel_system))
+        return SpeedPlan(kernel_system, system, groups, "krylov", use_batched, m, chunk_k, jobs, kernel)
     return SpeedPlan(kernel_system, system, groups, kernel, use_batched, m, chunk, jobs)

@@ -1,0 +1,402 @@
+r"""ln ρ(R) of single-node pinnings with a general Λ, by Arnoldi on the period map (no Nn x Nn product).
+
+For a general coupling Λ (not commuting with A) every candidate's monodromy
+:math:`R = e^{\tau_p D_p} \cdots e^{\tau_1 D_1}` is a full Nn x Nn product, and forming
+it costs :math:`O((Nn)^3)` per candidate. A single-node candidate (node i, gain w)
+differs from the unpinned segment matrix :math:`D_k^0 = I_N \otimes A - r L_k \otimes
+\Lambda` only in node i's n x n diagonal block,
+
+.. math::
+
+    D_k = D_k^0 - w\,(e_i e_i^T \otimes \Lambda) = D_k^0 + P_i \Lambda' P_i^T ,
+    \qquad P_i = e_i \otimes I_n \;(Nn \times n),
+
+so this module never forms R. Per segment, with the trace shift :math:`\mu_k` (mean of
+the diagonal of :math:`D_k^0`) and q sub-steps, :math:`Y = \tau_k (D_k - \mu_k I)/q`
+and :math:`e^{\tau_k D_k} = e^{\tau_k \mu_k} (e^{Y})^q`. The Taylor polynomial
+:math:`T_K(Y) = \sum_{j \le K} Y^j / j!` (K = :data:`TAYLOR_DEGREE`, q chosen from the
+exact 1-norm of every candidate's Y so that the remainder is below :math:`2^{-53}`)
+differs from the shared :math:`T_K(Y_0)` (:math:`Y_0` unpinned) by a matrix of rank at
+most K n that involves only node i's rows and columns of the shared powers
+:math:`Y_0^l`:
+
+.. math::
+
+    T_K(Y) - T_K(Y_0) = \Psi_i\, M\, Z_i, \qquad
+    \Psi_i = [Y_0^l P_i]_{l < K}\;(Nn \times Kn), \quad
+    Z_i = [P_i^T Y_0^l]_{l < K}\;(Kn \times Nn),
+
+with M (Kn x Kn) block Hankel, :math:`M_{l,e} = \gamma_{l+e}`,
+:math:`\gamma_s = \sum_{d \le K-1-s} \tfrac{1}{(s+d+1)!}\, \beta_d \Lambda'`, where
+:math:`\beta_0 = I`, :math:`\beta_{a+1} = \Lambda' \sum_{l \le a} G_l \beta_{a-l}` and
+:math:`G_l = P_i^T Y_0^l P_i` (the node-i diagonal blocks of the powers): the exact
+expansion of :math:`(Y_0 + P\Lambda'P^T)^j` in the columns :math:`Y_0^l P`. The shared
+factor is :math:`e^{Y_0}` (``scipy.linalg.expm``; it equals :math:`T_K(Y_0)` to
+rounding). So one step of the period map for all C candidates at once is, q times per
+segment, one dense (Nn x Nn) @ (Nn x C) product plus three batched small products.
+
+The dominant eigenvalue of every candidate's R comes from Arnoldi (one start vector,
+the same for all candidates, from a fixed seed), batched across the candidates, with
+classical Gram–Schmidt twice per step; a candidate stops when the Arnoldi estimate of
+the relative residual of its largest-modulus Ritz pair, and of every Ritz value within
+:data:`TIE_RATIO` of it in modulus, is below :data:`ESTIMATE_TOL`. Then it is
+**certified**: the explicit relative residual :math:`\|R x - \theta x\| / (|\theta|
+\|x\|)` of the Ritz pair, with R applied once more, must be below :data:`RESIDUAL_TOL`.
+Candidates that do not certify within :data:`MAX_STEPS` steps, and those this kernel
+declines (total exponent :math:`\sum_k \|\tau_k D_k\|_1` above
+:data:`MAX_TOTAL_NORM` or at most :data:`~pin_env.core.near_identity.NEAR_IDENTITY_NORM`,
+and :func:`~pin_env.core.near_identity.stiff` results), come back as NaN for the exact
+dense kernels (:mod:`pin_env.core.log_rho` runs them).
+
+Cost per candidate: about :math:`J \sum_k q_k (2 (Nn)^2 + 4 Nn\,Kn)` flops for J Arnoldi
+steps (J is 8–12 on the benchmark systems, whose R has a complex dominant pair and a gap
+of about 30), against :math:`O(60 (Nn)^3)` for forming R; shared per segment:
+the K powers of :math:`Y_0` (:math:`2K (Nn)^3`). docs/performance.md has the timings.
+
+Examples
+--------
+>>> from pin_env.core.system import SwitchedSystem
+>>> import numpy as np
+>>> rng = np.random.default_rng(0)
+>>> adj = (rng.random((2, 12, 12)) < 0.3) * (1.0 - np.eye(12))
+>>> system = SwitchedSystem.from_adjacency(list(adj), [[0.3, 0.3], [-0.5, 0.1]],
+...                                        [[1.0, 0.3], [0.1, 0.8]], check_assumption=False)
+>>> w = 4.0 * np.eye(12)[:3]
+>>> fast = log_rho_single_node_krylov(system, w, system.dwell * 5.0)
+>>> from pin_env.core.speed import monodromy
+>>> from pin_env.core.system import Pinning
+>>> exact = [np.log(np.abs(np.linalg.eigvals(monodromy(system, Pinning.single(i, 4.0), 5.0))).max())
+...          for i in range(3)]
+>>> bool(np.allclose(fast, exact, rtol=1e-12, atol=0))
+True
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from pin_env.core.near_identity import NEAR_IDENTITY_NORM, stiff
+from pin_env.core.system import SwitchedSystem
+from pin_env.core.taylor import taylor_thetas
+
+__all__ = [
+    "ESTIMATE_TOL",
+    "MAX_STEPS",
+    "MAX_TOTAL_NORM",
+    "RESIDUAL_TOL",
+    "TAYLOR_DEGREE",
+    "TIE_RATIO",
+    "PinnedSegment",
+    "apply_period_map",
+    "candidate_bytes",
+    "log_rho_single_node_krylov",
+    "pinned_segment",
+]
+
+#: Degree K of the Taylor polynomial of each sub-step (rank K n updates per candidate).
+TAYLOR_DEGREE = 30
+#: Largest 1-norm of a sub-step's exponent Y for which the Taylor remainder is below 2^-53.
+THETA = float(taylor_thetas(2.0**-53, TAYLOR_DEGREE)[TAYLOR_DEGREE])
+#: Candidates with sum_k ||tau_k (D_k - mu_k I)||_1 above this are declined (growth e^this within a period).
+MAX_TOTAL_NORM = 200.0
+#: Arnoldi steps: first check after MIN_STEPS, give up (NaN) after MAX_STEPS.
+MIN_STEPS = 6
+MAX_STEPS = 30
+#: A candidate stops when the Arnoldi residual estimate of its dominant Ritz pair is below this ...
+ESTIMATE_TOL = 1e-14
+#: ... and so is that of every Ritz value within this ratio of its modulus (near-ties).
+TIE_RATIO = 0.99
+#: The factors are cut down to the unfinished candidates when they are at most this share of those held.
+SHRINK_RATIO = 0.75
+#: Certificate: explicit relative residual ||R x - theta x|| / (|theta| ||x||) of the accepted pair.
+RESIDUAL_TOL = 1e-12
+#: Bytes of per-candidate factors processed together through a segment's sub-steps (about L2).
+CACHE_BYTES = 2**20
+_SEED = 20240528
+
+
+@dataclass(frozen=True)
+class PinnedSegment:
+    r"""One segment's factor :math:`T_K(Y)` for every candidate of a chunk, in shared + rank-Kn form.
+
+    Parameters
+    ----------
+    expm0 : numpy.ndarray, shape (m, m)
+        :math:`e^{Y_0}`, the unpinned sub-step factor (m = N n).
+    rows : numpy.ndarray, shape (C, K n, m)
+        :math:`Z_i`: node i's rows of :math:`Y_0^l`, l < K.
+    left : numpy.ndarray, shape (C, m, K n)
+        :math:`\Psi_i M`: node i's columns of :math:`Y_0^l`, l < K, times the candidate's block Hankel M.
+    repeats : int
+        q, sub-steps per segment.
+    log_shift : float
+        :math:`\tau_k \mu_k`, the trace shift taken out.
+    """
+
+    expm0: np.ndarray
+    rows: np.ndarray
+    left: np.ndarray
+    repeats: int
+    log_shift: float
+
+    def take(self, index: np.ndarray) -> PinnedSegment:
+        """Return the segment restricted to the candidates ``index``.
+
+        Parameters
+        ----------
+        index : numpy.ndarray of int
+            Candidate positions to keep.
+        """
+        return PinnedSegment(self.expm0, self.rows[index], self.left[index], self.repeats, self.log_shift)
+
+
+def _hankel_core(powers: np.ndarray, nodes: np.ndarray, lam_p: np.ndarray, n: int) -> np.ndarray:
+    """Return the block Hankel M (C, K n, K n) of each candidate (see the module notes)."""
+    K = powers.shape[0] - 1
+    N = powers.shape[1] // n
+    C = nodes.size
+    P6 = powers[:K].reshape(K, N, n, N, n)
+    G = P6[:, nodes, :, nodes, :]  # (C, K, n, n): G_l = P^T Y0^l P (advanced indices first)
+    G_cat = G.transpose(0, 2, 1, 3).reshape(C, n, K * n)  # [G_0 G_1 ... G_{K-1}]
+    beta = np.zeros((C, K, n, n))  # beta[:, K - 1 - a] = beta_a: reversed, so a prefix sum is a slice
+    beta[:, K - 1] = np.eye(n)
+    for a in range(K - 1):
+        t = G_cat[:, :, : (a + 1) * n] @ beta[:, K - 1 - a :].reshape(C, (a + 1) * n, n)  # sum_l G_l beta_{a-l}
+        beta[:, K - 2 - a] = lam_p @ t
+    coef = np.array([1.0 / math.factorial(j) for j in range(K + 1)])
+    bl = beta[:, ::-1] @ lam_p[:, None]  # beta_d Lambda', d = 0..K-1
+    s, d = np.meshgrid(np.arange(K), np.arange(K), indexing="ij")
+    weights = np.where(s + d + 1 <= K, coef[np.minimum(s + d + 1, K)], 0.0)  # (s, d)
+    gamma = (weights @ bl.reshape(C, K, n * n)).reshape(C, K, n, n)
+    le = s + d  # reused as (l, e) of M
+    M = np.where((le < K)[None, :, :, None, None], gamma[:, np.minimum(le, K - 1)], 0.0)
+    return M.transpose(0, 1, 3, 2, 4).reshape(C, K * n, K * n)
+
+
+def _candidate_norms(X0: np.ndarray, nodes: np.ndarray, lam_tau: np.ndarray, n: int) -> np.ndarray:
+    """Exact 1-norms (C,) of X0 + P_i (-lam_tau_c Λ) P_i^T, given lam_tau (C, n, n) = tau * gain * Λ."""
+    m = X0.shape[0]
+    N = m // n
+    col = np.abs(X0).sum(axis=0).reshape(N, n)
+    block = X0.reshape(N, n, N, n)[nodes, :, nodes, :]  # (C, n, n)
+    cols = np.broadcast_to(col, (nodes.size, N, n)).copy()
+    c = np.arange(nodes.size)
+    cols[c, nodes] += np.abs(block - lam_tau).sum(axis=1) - np.abs(block).sum(axis=1)
+    return cols.max(axis=(1, 2))
+
+
+def _shifted_exponent(system: SwitchedSystem, k: int, tau: float) -> tuple[np.ndarray, float]:
+    """X0 = tau (D_k^0 - mu I) and tau mu for segment k."""
+    N, n = system.num_nodes, system.state_dim
+    m = N * n
+    D0 = np.kron(np.eye(N), system.A) - system.r * np.kron(system.laplacians[k], system.coupling)
+    mu = float(np.trace(D0)) / m
+    X0 = tau * D0
+    X0[np.arange(m), np.arange(m)] -= tau * mu
+    return X0, tau * mu
+
+
+def pinned_segment(
+    system: SwitchedSystem, k: int, tau: float, nodes: np.ndarray, gains: np.ndarray, repeats: int | None = None
+) -> PinnedSegment:
+    r"""Build segment k's factors :math:`T_K(Y)` for the single-node candidates (``nodes``, ``gains``).
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+    k : int
+        The segment (topology) index.
+    tau : float
+        :math:`\tau_k = f_k T`.
+    nodes : numpy.ndarray of int, shape (C,)
+        Pinned node of each candidate.
+    gains : numpy.ndarray, shape (C,)
+        Its gain w.
+    repeats : int, optional
+        q (default: the smallest with every candidate's :math:`\|Y\|_1 \le` :data:`THETA`).
+
+    Returns
+    -------
+    PinnedSegment
+    """
+    n = system.state_dim
+    X0, log_shift = _shifted_exponent(system, k, tau)
+    if repeats is None:
+        norms = _candidate_norms(X0, nodes, tau * gains[:, None, None] * system.coupling[None], n)
+        repeats = max(1, math.ceil(float(norms.max(initial=0.0)) / THETA))
+    Y0 = X0 / repeats
+    m = Y0.shape[0]
+    N = m // n
+    K = TAYLOR_DEGREE
+    powers = np.empty((K + 1, m, m))
+    powers[0] = np.eye(m)
+    for j in range(1, K + 1):
+        np.matmul(powers[j - 1], Y0, out=powers[j])
+    P5 = powers[:K].reshape(K, N, n, m)
+    rows = P5[:, nodes].transpose(1, 0, 2, 3).reshape(nodes.size, K * n, m)
+    cols = powers[:K].reshape(K, m, N, n)[:, :, nodes].transpose(2, 1, 0, 3).reshape(nodes.size, m, K * n)
+    lam_p = -(tau * gains / repeats)[:, None, None] * system.coupling[None]
+    left = cols @ _hankel_core(powers, nodes, lam_p, n)
+    return PinnedSegment(scipy.linalg.expm(Y0), rows, left, repeats, log_shift)
+
+
+def apply_period_map(segments: list[PinnedSegment], V: np.ndarray) -> np.ndarray:
+    r"""Apply every candidate's shifted period map :math:`e^{-\sum_k \tau_k\mu_k} R` to its vectors.
+
+    Candidates go through each segment's q sub-steps in groups whose factors fit in
+    :data:`CACHE_BYTES` (the sub-steps re-read them q times: memory-bound otherwise).
+
+    Parameters
+    ----------
+    segments : list of PinnedSegment
+        Segments 1..p in time order (same candidates).
+    V : numpy.ndarray, shape (C, m, b)
+        b vectors per candidate.
+
+    Returns
+    -------
+    numpy.ndarray, shape (C, m, b)
+    """
+    C, m, b = V.shape
+    V = V.copy()
+    for seg in segments:
+        group = max(1, CACHE_BYTES // (seg.rows[0].nbytes + seg.left[0].nbytes))
+        for start in range(0, C, group):
+            part = slice(start, start + group)
+            X, rows, left = V[part], seg.rows[part], seg.left[part]
+            c = X.shape[0]
+            for _ in range(seg.repeats):
+                dense = (seg.expm0 @ X.transpose(1, 0, 2).reshape(m, c * b)).reshape(m, c, b).transpose(1, 0, 2)
+                X = dense + left @ (rows @ X)
+            V[part] = X
+    return V
+
+
+def _ritz(H: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Dominant Ritz value (C,), its vector in the Krylov basis (C, steps) and whether it has converged."""
+    theta, Y = np.linalg.eig(H[:, :steps, :steps])
+    C = H.shape[0]
+    top = np.argmax(np.abs(theta), axis=1)
+    dominant = theta[np.arange(C), top]
+    estimate = np.abs(H[:, steps, steps - 1])[:, None] * np.abs(Y[:, steps - 1, :])  # unit eigenvectors
+    estimate = estimate / np.maximum(np.abs(theta), 1e-300)
+    near = np.abs(theta) >= TIE_RATIO * np.abs(dominant)[:, None]
+    converged = np.all(~near | (estimate <= ESTIMATE_TOL), axis=1)
+    return dominant, Y[np.arange(C), :, top], converged
+
+
+def _arnoldi(segments: list[PinnedSegment], m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Dominant Ritz value (C,) and vector (C, m) of every candidate's map (NaN: no convergence)."""
+    C = segments[0].rows.shape[0]
+    start = np.random.default_rng(_SEED).standard_normal(m)
+    Q = np.zeros((C, MAX_STEPS + 1, m))
+    Q[:, 0] = start / np.linalg.norm(start)
+    H = np.zeros((C, MAX_STEPS + 1, MAX_STEPS))
+    theta = np.full(C, np.nan, dtype=complex)
+    vectors = np.zeros((C, m), dtype=complex)
+    active = held = np.arange(C)  # held: the candidates of segs
+    segs = segments
+    for j in range(MAX_STEPS):
+        V = np.zeros((held.size, m, 1))
+        at = np.searchsorted(held, active)
+        V[at, :, 0] = Q[active, j]
+        w = apply_period_map(segs, V)[at, :, 0]
+        basis = Q[active, : j + 1]
+        for _ in range(2):  # classical Gram-Schmidt, twice
+            h = np.einsum("cjm,cm->cj", basis, w)
+            w -= np.einsum("cjm,cj->cm", basis, h)
+            H[active, : j + 1, j] += h
+        norm = np.linalg.norm(w, axis=1)
+        H[active, j + 1, j] = norm
+        Q[active, j + 1] = w / np.where(norm > 0, norm, 1.0)[:, None]
+        if j + 1 < MIN_STEPS and np.all(norm > 0):
+            continue
+        value, y, done = _ritz(H[active], j + 1)
+        done &= np.isfinite(value)
+        if np.any(done):
+            fin = active[done]
+            theta[fin] = value[done]
+            vectors[fin] = np.einsum("cjm,cj->cm", Q[fin, : j + 1], y[done])
+            active = active[~done]
+            if active.size <= SHRINK_RATIO * held.size:  # copy the factors of the rest only when it pays
+                keep = np.searchsorted(held, active)
+                segs, held = [seg.take(keep) for seg in segs], active
+        if not active.size:
+            break
+    return theta, vectors
+
+
+def _certified(segments: list[PinnedSegment], theta: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Whether each Ritz pair (theta, x) passes the explicit residual test (see the module notes)."""
+    ok = np.isfinite(theta)
+    V = np.stack([x.real, x.imag], axis=2)
+    V[~ok] = 0.0
+    RV = apply_period_map(segments, V)
+    Rx = RV[:, :, 0] + 1j * RV[:, :, 1]
+    residual = np.linalg.norm(Rx - theta[:, None] * x, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        relative = residual / (np.abs(theta) * np.linalg.norm(x, axis=1))
+    return ok & (relative <= RESIDUAL_TOL)
+
+
+def candidate_bytes(system: SwitchedSystem) -> int:
+    """Bytes per candidate held by :func:`log_rho_single_node_krylov` (for the plan's chunks).
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+    """
+    m, kn = system.num_nodes * system.state_dim, TAYLOR_DEGREE * system.state_dim
+    return 8 * (system.num_topologies * (2 * kn * m + kn * kn) + (MAX_STEPS + 4) * m)
+
+
+def log_rho_single_node_krylov(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    r"""Compute ln ρ(R) of single-node candidates by Arnoldi on the period map; NaN where declined.
+
+    See the module notes for the method, the certificate and what is declined.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+        Any n; the full Nn x Nn problem (no commuting split).
+    w : numpy.ndarray, shape (C, N)
+        W diagonals with at most one nonzero a row.
+    taus : numpy.ndarray, shape (p,)
+        Segment durations :math:`\tau_k = f_k T`.
+
+    Returns
+    -------
+    numpy.ndarray, shape (C,)
+        ln ρ(R), NaN for the candidates to compute by the exact dense kernels.
+    """
+    C, N = w.shape
+    n = system.state_dim
+    nonzero = np.count_nonzero(w, axis=1)
+    if np.any(nonzero > 1):
+        raise ValueError("log_rho_single_node_krylov takes single-node candidates (one nonzero per row of w)")
+    nodes = np.where(nonzero == 1, np.argmax(w != 0, axis=1), 0)
+    gains = w[np.arange(C), nodes]
+    out = np.full(C, np.nan)
+    total = np.zeros(C)  # sum_k ||X_k||_1 (shifted)
+    raw = np.zeros(C)  # sum_k ||tau_k D_k||_1 (unshifted)
+    for k, tau in enumerate(taus):
+        X0, log_shift = _shifted_exponent(system, k, float(tau))
+        lam_tau = tau * gains[:, None, None] * system.coupling[None]
+        total += _candidate_norms(X0, nodes, lam_tau, n)
+        X0[np.arange(N * n), np.arange(N * n)] += log_shift
+        raw += _candidate_norms(X0, nodes, lam_tau, n)
+    keep = np.flatnonzero((total <= MAX_TOTAL_NORM) & (raw > NEAR_IDENTITY_NORM))
+    if not keep.size:
+        return out
+    segments = [pinned_segment(system, k, float(tau), nodes[keep], gains[keep]) for k, tau in enumerate(taus)]
+    theta, x = _arnoldi(segments, N * n)
+    good = _certified(segments, theta, x)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        value = np.log(np.abs(theta)) + sum(seg.log_shift for seg in segments)
+    good &= np.isfinite(value) & ~stiff(raw[keep], value)
+    out[keep[good]] = value[good]
+    return out
