@@ -102,7 +102,7 @@ TAYLOR_DEGREE = 30
 #: Largest 1-norm of a sub-step's exponent Y for which the Taylor remainder is below 2^-53.
 THETA = float(taylor_thetas(2.0**-53, TAYLOR_DEGREE)[TAYLOR_DEGREE])
 #: Candidates with sum_k ||tau_k (D_k - mu_k I)||_1 above this are declined (growth e^this within a period).
-MAX_TOTAL_NORM = 200.0
+MAX_TOTAL_NORM = 400.0
 #: Arnoldi steps: first check after MIN_STEPS, give up (NaN) after MAX_STEPS.
 MIN_STEPS = 6
 MAX_STEPS = 30

@@ -199,6 +199,7 @@ def plan_for(
     m = _dense_size(system, groups)
     krylov = USE_KRYLOV and groups is None and system.num_nodes >= KRYLOV_FROM and single_node_candidates(w) is not None
     auto_krylov = krylov and method == "auto" and dense_max is None and m <= KRYLOV_DENSE_MAX
+    auto_krylov = auto_krylov and not isinstance(system, SparseSwitchedSystem)  # sparse input: sparse path
     if not auto_krylov and not use_dense(system, method, dense_max, size=m):
         return SpeedPlan(system, system, groups, "sparse", False, m, w.shape[0], 1)
     if isinstance(system, SparseSwitchedSystem):

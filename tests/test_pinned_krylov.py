@@ -1,0 +1,167 @@
+"""The Arnoldi kernel for single-node candidates of a general Λ (pin_env.core.pinned_krylov) against
+brute force (scipy.linalg.expm of every segment, product, eigvals), its certificate and its fallbacks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import brute_force_speed, random_system
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import pin_env.core.pinned_krylov as krylov
+import pin_env.core.plan as plan_module
+from pin_env.core.plan import plan_for
+from pin_env.core.speed import monodromy, sync_speeds
+from pin_env.core.system import Pinning, SwitchedSystem
+
+PAPER_A = np.array([[0.32, 0.304], [-0.544, 0.112]])
+GENERAL = np.array([[1.0, 0.3], [0.1, 0.8]])
+
+
+def relative(a: np.ndarray, b: np.ndarray, period: float) -> float:
+    """max |a - b| / max(|b|, 1/T) (relative in b; absolute in ln ρ where |bT| < 1)."""
+    return float(np.max(np.abs(np.asarray(a) - b) / np.maximum(np.abs(b), 1.0 / period)))
+
+
+def paper_like(rng: np.random.Generator, N: int, p: int = 3, coupling: np.ndarray = GENERAL) -> SwitchedSystem:
+    adj = rng.uniform(0.5, 1.5, size=(p, N, N)) * (rng.random((p, N, N)) < 3.0 / N)
+    adj[:, np.arange(N), np.arange(N)] = 0.0
+    return SwitchedSystem.from_adjacency(list(adj), PAPER_A, coupling, r=1.0, check_assumption=False)
+
+
+def single_node_w(N: int, gains: np.ndarray) -> np.ndarray:
+    return np.diag(np.asarray(gains, dtype=float))
+
+
+@pytest.fixture
+def krylov_everywhere(monkeypatch):
+    """The kernel on small systems too (its default threshold is 48 nodes)."""
+    monkeypatch.setattr(plan_module, "KRYLOV_FROM", 2)
+
+
+def test_kernel_equals_brute_force_and_certifies():
+    """Random general-Λ systems (n = 2, 3), periods and gains: every certified value within 1e-10 of brute force,
+    and on these well-separated spectra every candidate certifies."""
+    rng = np.random.default_rng(171)
+    for trial in range(8):
+        N = int(rng.integers(5, 18))
+        n = 2 + trial % 2
+        system = random_system(rng, N=N, n=n, p=int(rng.integers(1, 5)), density=0.3)
+        period = float(rng.choice([0.5, 2.0, 6.0]))
+        w = single_node_w(N, rng.uniform(0.5, 8.0, N))
+        got = krylov.log_rho_single_node_krylov(system, w, system.dwell * period) / period
+        expected = np.array([brute_force_speed(system, row, period) for row in w])
+        ok = np.isfinite(got)
+        assert ok.mean() >= 0.75, (trial, ok)
+        assert relative(got[ok], expected[ok], period) < 1e-10, trial
+
+
+def test_complex_dominant_pair():
+    """The benchmark's coupling gives R a complex dominant pair: the Ritz value of a conjugate pair is exact."""
+    rng = np.random.default_rng(5)
+    system = paper_like(rng, 20)
+    period = 6.0
+    R = monodromy(system, Pinning.single(3, 5.0), period)
+    eig = np.linalg.eigvals(R)
+    assert abs(eig[np.argmax(np.abs(eig))].imag) > 1e-3  # the case this test is about
+    w = single_node_w(20, np.full(20, 5.0))
+    got = krylov.log_rho_single_node_krylov(system, w, system.dwell * period) / period
+    expected = np.array([brute_force_speed(system, row, period) for row in w])
+    assert np.all(np.isfinite(got))
+    assert relative(got, expected, period) < 1e-10
+
+
+def test_apply_period_map_is_the_shifted_monodromy():
+    """The operator itself: e^{-Σ τ_k μ_k} R V against the dense monodromy (expm per segment)."""
+    rng = np.random.default_rng(9)
+    system = random_system(rng, N=7, n=2, p=3, density=0.4)
+    period = 3.0
+    nodes, gains = np.array([0, 4, 6]), np.array([2.0, 0.0, 7.5])
+    taus = system.dwell * period
+    segments = [krylov.pinned_segment(system, k, float(t), nodes, gains) for k, t in enumerate(taus)]
+    V = rng.standard_normal((3, 14, 2))
+    got = krylov.apply_period_map(segments, V)
+    shift = sum(seg.log_shift for seg in segments)
+    for c, (i, g) in enumerate(zip(nodes, gains)):
+        R = monodromy(system, Pinning.single(int(i), float(g)), period) * np.exp(-shift)
+        assert np.allclose(got[c], R @ V[c], rtol=1e-12, atol=1e-12 * np.abs(R).max())
+
+
+def test_near_tie_between_two_components_is_right():
+    """Two nearly identical disconnected components: two dominant eigenvalues of almost equal modulus with
+    different eigenvectors. Whatever the kernel certifies is right; the rest goes to the exact kernels."""
+    rng = np.random.default_rng(77)
+    N = 8
+    half = rng.uniform(0.5, 1.5, size=(2, N, N)) * (rng.random((2, N, N)) < 0.5)
+    half[:, np.arange(N), np.arange(N)] = 0.0
+    adj = np.zeros((2, 2 * N, 2 * N))
+    adj[:, :N, :N] = half
+    adj[:, N:, N:] = half * (1.0 + 1e-9)
+    system = SwitchedSystem.from_adjacency(list(adj), PAPER_A, GENERAL, r=1.0, check_assumption=False)
+    period = 4.0
+    w = single_node_w(2 * N, np.full(2 * N, 3.0))
+    direct = krylov.log_rho_single_node_krylov(system, w, system.dwell * period) / period
+    expected = np.array([brute_force_speed(system, row, period) for row in w])
+    ok = np.isfinite(direct)
+    assert relative(direct[ok], expected[ok], period) < 1e-10
+
+
+@pytest.mark.usefixtures("krylov_everywhere")
+def test_declined_and_uncertified_candidates_fall_back(monkeypatch):
+    """Tiny T (near the identity), a huge gain (total exponent above MAX_TOTAL_NORM), and a certificate nobody
+    passes: the kernel returns NaN, and sync_speeds still equals brute force through the exact kernels."""
+    rng = np.random.default_rng(31)
+    system = random_system(rng, N=6, n=2, p=2, density=0.5)
+    for period, gain in ((1e-3, 2.0), (2.0, 500.0)):
+        w = single_node_w(6, np.full(6, gain))
+        direct = krylov.log_rho_single_node_krylov(system, w, system.dwell * period)
+        assert np.all(np.isnan(direct)), period
+        assert plan_for(system, w, n_jobs=1).kernel == "krylov"
+        expected = np.array([brute_force_speed(system, row, period) for row in w])
+        assert relative(sync_speeds(system, w, period, n_jobs=1), expected, period) < 1e-10, period
+    period = 2.0
+    w = single_node_w(6, np.full(6, 2.0))
+    expected = np.array([brute_force_speed(system, row, period) for row in w])
+    for name, value in (("RESIDUAL_TOL", 0.0), ("MAX_STEPS", 3)):
+        with monkeypatch.context() as patch:
+            patch.setattr(krylov, name, value)
+            assert np.all(np.isnan(krylov.log_rho_single_node_krylov(system, w, system.dwell * period))), name
+            assert relative(sync_speeds(system, w, period, n_jobs=1), expected, period) < 1e-10, name
+
+
+def test_plan_chooses_it_only_for_single_node_general_coupling(monkeypatch):
+    rng = np.random.default_rng(2)
+    general = paper_like(rng, 50)
+    identity = paper_like(rng, 50, coupling=np.eye(2))
+    single = single_node_w(50, np.full(50, 5.0))
+    assert plan_for(general, single, n_jobs=1).kernel == "krylov"
+    assert plan_for(general, single, n_jobs=1).fallback == "kron2"
+    assert plan_for(identity, single, n_jobs=1).kernel != "krylov"  # the N x N reduction is better
+    pair = np.zeros((1, 50))
+    pair[0, :2] = 5.0
+    assert plan_for(general, pair, n_jobs=1).kernel != "krylov"
+    with pytest.raises(ValueError, match="single-node"):
+        krylov.log_rho_single_node_krylov(general, pair, general.dwell)
+    monkeypatch.setattr(plan_module, "USE_KRYLOV", False)
+    assert plan_for(general, single, n_jobs=1).kernel != "krylov"
+
+
+@settings(max_examples=12, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    N=st.integers(3, 9),
+    period=st.sampled_from([0.7, 3.0, 9.0]),
+    gain=st.floats(0.0, 20.0),
+)
+def test_property_equals_the_exact_dense_kernels(seed, N, period, gain):
+    """Whatever the kernel certifies equals the exact product kernel; the unpinned row (gain 0) included."""
+    rng = np.random.default_rng(seed)
+    system = random_system(rng, N=N, n=2, p=int(rng.integers(1, 4)), density=0.4)
+    w = single_node_w(N, np.full(N, gain))
+    w[0, 0] = 0.0
+    got = krylov.log_rho_single_node_krylov(system, w, system.dwell * period) / period
+    expected = sync_speeds(system, w, period, n_jobs=1, method="dense")  # N < KRYLOV_FROM: the exact kernels
+    ok = np.isfinite(got)
+    if ok.any():
+        assert relative(got[ok], expected[ok], period) < 1e-10
