@@ -1,23 +1,30 @@
 """The naive oracle a reader of the paper would write against pin_env's ranking, in one run.
 
-    PYTHONPATH=. python benchmarks/bench_oracle.py                # N in 16 64 128 256 (~10-15 min here)
-    PYTHONPATH=. python benchmarks/bench_oracle.py --quick        # N in 16 64 128 (~2 min)
-    PYTHONPATH=. python benchmarks/bench_oracle.py --sizes 64 128 --repeats 3 --json out.json
+    nice -n 10 python benchmarks/bench_oracle.py                  # N in 16 64 128 256 (~15-25 min here)
+    nice -n 10 python benchmarks/bench_oracle.py --quick          # N in 16 64 128 (~3 min)
+    nice -n 10 python benchmarks/bench_oracle.py --sizes 16 24 32 64 128 --couplings general --json out.json
 
 For every N: p = 4 random directed weighted topologies (mean in-degree 3, weights
 U(0.5, 1.5)), n = 2 (the paper's A), r = 1, equal dwell, T = 6, every node pinned
 alone with gain 5, for a general Λ (not commuting with A) and for Λ = I.
 
-* naive: per candidate, ``scipy.linalg.expm`` of every f_k T D_k (Nn x Nn), the ordered
-  product, ``numpy.linalg.eigvals``, ln max |λ| / T; one BLAS thread (threadpoolctl),
-  the fastest setting here;
-* pin_env dense: ``rank_pinnings(..., method="dense")``, serial (``n_jobs=1``) and with
-  the automatic process pool (``n_jobs=None``: both cores for these sizes but N = 16);
-* pin_env auto: ``rank_pinnings`` with its defaults (the sparse path above m = 256).
+Times are this process's CPU time (``time.process_time``: on the shared machine wall time
+also counts the waits for a core), everything serial with one BLAS thread, repeats
+interleaved (round r runs every method once; naive only in the first ``--naive-repeats``
+rounds), medians:
 
-Printed: median wall times, the ratio naive / pin_env, the largest relative difference
-in b, and GFLOP/s of a flop model (below) against DGEMM measured in the same run (one
-thread, and both cores: two BLAS threads or two one-thread processes, the larger).
+* naive: per candidate, ``scipy.linalg.expm`` of every f_k T D_k (Nn x Nn), the ordered
+  product, ``numpy.linalg.eigvals``, ln max |λ| / T;
+* dense: ``rank_pinnings(..., method="dense", n_jobs=1)`` (for a general Λ at N >= 48 the
+  Arnoldi kernel of ``pin_env.core.pinned_krylov``);
+* old dense: the same with that kernel switched off (``plan.USE_KRYLOV = False``: the
+  dense kernels before it, e.g. the n = 2 Cayley–Hamilton path);
+* sparse: ``method="sparse"`` (ARPACK on the period map, ``pin_env.core.sparse``);
+* auto: ``rank_pinnings`` with its defaults but ``n_jobs=1``.
+
+Printed: median times, the ratio naive / each, the largest relative difference in b
+against the naive b, and GFLOP/s of a flop model (below) for the naive method and the old
+dense path against DGEMM measured in the same run (one thread).
 
 Flop model (counting the work each method actually does, sampled on 4 candidates): an
 expm of an m x m matrix with Padé degree d and s squarings (scipy's own choice) costs
@@ -32,7 +39,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import multiprocessing
 import os
 import platform
 import statistics
@@ -100,22 +106,6 @@ def _dgemm_rate(m: int, seconds: float) -> float:
 def _dgemm_one_thread(args: tuple[int, float]) -> float:
     with threadpool_limits(1, user_api="blas"):
         return _dgemm_rate(*args)
-
-
-def dgemm_rates(seconds: float = 3.0) -> dict:
-    """GFLOP/s: one thread (m = 1024), two BLAS threads (m = 2048), two one-thread processes (m = 1024)."""
-    one = _dgemm_one_thread((1024, seconds))
-    with threadpool_limits(2, user_api="blas"):
-        two_threads = _dgemm_rate(2048, seconds)
-    ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-    with ctx.Pool(2) as pool:
-        two_procs = sum(pool.map(_dgemm_one_thread, [(1024, seconds)] * 2))
-    return {
-        "one_thread": one / 1e9,
-        "two_blas_threads": two_threads / 1e9,
-        "two_processes": two_procs / 1e9,
-        "both_cores": max(two_threads, two_procs) / 1e9,
-    }
 
 
 # --- problems --------------------------------------------------------------------------------------
@@ -264,112 +254,105 @@ def flop_model(system: SwitchedSystem, period: float, gain: float, sample: int =
 
 
 # --- timing --------------------------------------------------------------------------------------
-def timed(fn, repeats: int, budget: float) -> tuple[float, list[float], object]:
-    """Median wall time of up to ``repeats`` runs (fewer when one run exceeds ``budget`` seconds)."""
-    times, result = [], None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - start)
-        if sum(times) > budget:
-            break
-    return statistics.median(times), times, result
+METHODS = ("naive", "dense", "old_dense", "sparse", "auto")
+
+
+def _runner(name: str, system: SwitchedSystem):
+    """A function computing b of every single-node candidate by method ``name``."""
+    if name == "naive":
+        return lambda: naive_speeds(system, PERIOD, GAIN)
+    method = {"dense": "dense", "old_dense": "dense", "sparse": "sparse", "auto": "auto"}[name]
+
+    def run() -> np.ndarray:
+        plan_module.USE_KRYLOV = name != "old_dense"
+        try:
+            with threadpool_limits(1, user_api="blas"):
+                return rank_pinnings(system, PERIOD, [GAIN], n_jobs=1, method=method).speeds[:, 0]
+        finally:
+            plan_module.USE_KRYLOV = True
+
+    return run
+
+
+def interleaved(system: SwitchedSystem, repeats: int, naive_repeats: int, budget: float) -> dict:
+    """CPU seconds of every method, ``repeats`` interleaved rounds (a method stops after ``budget`` s)."""
+    runs = {name: [] for name in METHODS}
+    results = {}
+    for r in range(repeats):
+        for name in METHODS:
+            if (name == "naive" and r >= naive_repeats) or sum(runs[name]) > budget:
+                continue
+            fn = _runner(name, system)
+            start = time.process_time()
+            results[name] = fn()
+            runs[name].append(time.process_time() - start)
+    return {name: (statistics.median(runs[name]), runs[name], results[name]) for name in METHODS}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[16, 64, 128, 256])
+    parser.add_argument("--couplings", nargs="+", choices=["general", "I"], default=["general", "I"])
     parser.add_argument("--quick", action="store_true", help="N in 16 64 128")
-    parser.add_argument("--repeats", type=int, default=3, help="pin_env runs per case (median)")
-    parser.add_argument("--naive-repeats", type=int, default=1)
+    parser.add_argument("--repeats", type=int, default=3, help="rounds (median)")
+    parser.add_argument("--naive-repeats", type=int, default=1, help="rounds that also run the naive method")
     parser.add_argument("--seed", type=int, default=2024)
     parser.add_argument("--json", default=None, help="write the results to this file")
     args = parser.parse_args()
     sizes = [16, 64, 128] if args.quick else args.sizes
+    couplings = {"general": GENERAL_COUPLING, "I": np.eye(2)}
 
     stat_start = cpu_times()
     info = machine_info()
     print(
         f"machine: {info['nproc']} cores ({info['affinity']} usable), {info['cpu']}; python {info['python']}, "
-        f"numpy {info['numpy']}, scipy {info['scipy']}, BLAS {info['blas']}"
+        f"numpy {info['numpy']}, scipy {info['scipy']}, BLAS {info['blas']}; niceness {os.nice(0)}"
     )
-    rates = dgemm_rates()
-    print(
-        f"DGEMM: one thread {rates['one_thread']:.1f} GFLOP/s, two BLAS threads {rates['two_blas_threads']:.1f}, "
-        f"two one-thread processes {rates['two_processes']:.1f} (both cores: {rates['both_cores']:.1f})"
-    )
-    start = time.perf_counter()
-    rank_pinnings(make_system(24, GENERAL_COUPLING, 0), PERIOD, [GAIN], n_jobs=2, method="dense")
-    print(f"process pool start (first parallel call, N = 24): {time.perf_counter() - start:.2f} s")
+    dgemm = _dgemm_one_thread((1024, 3.0)) / 1e9
+    print(f"DGEMM one thread: {dgemm:.1f} GFLOP/s")
 
     rows = []
     header = (
-        f"{'N':>4} {'Lambda':>8} {'naive s':>9} {'dense 1p':>9} {'dense':>8} {'auto':>15} "
-        f"{'x dense1p':>9} {'x dense':>8} {'x auto':>7} {'max rel db':>10} {'max rel auto':>12} "
-        f"{'GF naive':>8} {'GF dense':>8} {'%1core':>6} {'%2core':>6}"
+        f"{'N':>4} {'Lambda':>8} {'naive s':>9} {'dense s':>8} {'old s':>8} {'sparse s':>8} {'auto s':>8} "
+        f"{'x dense':>8} {'x old':>6} {'x sparse':>8} {'x auto':>7} {'rel db dense':>12} {'rel db auto':>11} "
+        f"{'GF naive':>8} {'GF old':>6}"
     )
     print(header)
     for N in sizes:
-        for label, coupling in (("general", GENERAL_COUPLING), ("I", np.eye(2))):
-            system = make_system(N, coupling, args.seed + N)
-            t_naive, naive_runs, b_naive = timed(
-                lambda s=system: naive_speeds(s, PERIOD, GAIN), args.naive_repeats, 0.0
-            )
-            budget = 60.0
+        for label in args.couplings:
+            system = make_system(N, couplings[label], args.seed + N)
+            times = interleaved(system, args.repeats, args.naive_repeats, budget=120.0)
+            t_naive, _, b_naive = times["naive"]
 
-            def run(n_jobs: int | None, method: str, s: SwitchedSystem = system) -> np.ndarray:
-                return rank_pinnings(s, PERIOD, [GAIN], n_jobs=n_jobs, method=method).speeds[:, 0]
-
-            t_serial, serial_runs, b_serial = timed(lambda: run(1, "dense"), args.repeats, budget)
-            t_dense, dense_runs, b_dense = timed(lambda: run(None, "dense"), args.repeats, budget)
-            t_auto, auto_runs, b_auto = timed(lambda: run(None, "auto"), args.repeats, budget)
-            rel = float(np.max(np.abs(b_dense - b_naive) / np.abs(b_naive)))
-            rel_serial = float(np.max(np.abs(b_serial - b_naive) / np.abs(b_naive)))
-            rel_auto = float(np.max(np.abs(b_auto - b_naive) / np.abs(b_naive)))
             flops = flop_model(system, PERIOD, GAIN)
-            gf_naive = flops["naive"] * N / t_naive / 1e9
-            gf_dense = flops["pin_env"] * N / t_dense / 1e9
-            groups = commuting_split(system.A, system.coupling)
-            jobs = parallel.resolve_n_jobs(None, plan_module.estimated_seconds(system, groups, N), N)
             row = {
                 "N": N,
                 "coupling": label,
-                "naive_s": t_naive,
-                "naive_runs": naive_runs,
-                "dense_serial_s": t_serial,
-                "dense_serial_runs": serial_runs,
-                "dense_s": t_dense,
-                "dense_runs": dense_runs,
-                "dense_jobs": jobs,
-                "auto_s": t_auto,
-                "auto_runs": auto_runs,
                 "auto_path": "dense" if use_dense(system) else "sparse",
-                "ratio_dense_serial": t_naive / t_serial,
-                "ratio_dense": t_naive / t_dense,
-                "ratio_auto": t_naive / t_auto,
-                "max_rel_diff_dense": rel,
-                "max_rel_diff_dense_serial": rel_serial,
-                "max_rel_diff_auto": rel_auto,
+                "kernel": plan_module.plan_for(system, GAIN * np.eye(N), n_jobs=1).kernel,
                 "flops_per_candidate": flops,
-                "gflops_naive": gf_naive,
-                "gflops_dense": gf_dense,
-                "pct_one_core_naive": 100 * gf_naive / rates["one_thread"],
-                "pct_both_cores_dense": 100 * gf_dense / rates["both_cores"],
+                "gflops_naive": flops["naive"] * N / t_naive / 1e9,
+                "gflops_old_dense": flops["pin_env"] * N / times["old_dense"][0] / 1e9,
             }
+            for name in METHODS:
+                row[f"{name}_s"] = times[name][0]
+                row[f"{name}_runs"] = times[name][1]
+                if name != "naive":
+                    row[f"ratio_{name}"] = t_naive / times[name][0]
+                    row[f"max_rel_diff_{name}"] = float(np.max(np.abs(times[name][2] - b_naive) / np.abs(b_naive)))
             rows.append(row)
-            auto_text = f"{t_auto:.3f} ({row['auto_path']})"
             print(
-                f"{N:>4} {label:>8} {t_naive:>9.3f} {t_serial:>9.3f} {t_dense:>8.3f} {auto_text:>15} "
-                f"{row['ratio_dense_serial']:>9.2f} {row['ratio_dense']:>8.2f} {row['ratio_auto']:>7.2f} "
-                f"{rel:>10.1e} {rel_auto:>12.1e} {gf_naive:>8.1f} {gf_dense:>8.1f} "
-                f"{row['pct_one_core_naive']:>6.0f} {row['pct_both_cores_dense']:>6.0f}",
+                f"{N:>4} {label:>8} {t_naive:>9.3f} {row['dense_s']:>8.3f} {row['old_dense_s']:>8.3f} "
+                f"{row['sparse_s']:>8.3f} {row['auto_s']:>8.3f} {row['ratio_dense']:>8.2f} "
+                f"{row['ratio_old_dense']:>6.2f} {row['ratio_sparse']:>8.2f} {row['ratio_auto']:>7.2f} "
+                f"{row['max_rel_diff_dense']:>12.1e} {row['max_rel_diff_auto']:>11.1e} "
+                f"{row['gflops_naive']:>8.1f} {row['gflops_old_dense']:>6.1f}",
                 flush=True,
             )
     print(
-        "columns: times are medians in s; 'dense 1p' = rank_pinnings(method='dense', n_jobs=1), 'dense' = "
-        "method='dense' with the automatic pool, 'auto' = rank_pinnings defaults; x = naive / pin_env; "
-        "max rel db = max |b - b_naive| / |b_naive| (dense, auto); GF = model GFLOP/s (see the docstring); "
-        "%1core = naive vs one-thread DGEMM, %2core = pin_env dense vs both-cores DGEMM"
+        "columns: CPU s, medians; dense = rank_pinnings(method='dense', n_jobs=1) (general Λ, N >= 48: the "
+        "Arnoldi kernel), old = the same without it, sparse = method='sparse', auto = defaults with n_jobs=1; "
+        "x = naive / pin_env; rel db = max |b - b_naive| / |b_naive|; GF = model GFLOP/s (see the docstring)"
     )
     load = contention(stat_start, cpu_times())
     if load:
@@ -377,13 +360,7 @@ def main() -> None:
     if args.json:
         write_report(
             args.json,
-            {
-                "machine": info,
-                "dgemm_gflops": rates,
-                "period": PERIOD,
-                "gain": GAIN,
-                "rows": rows,
-            },
+            {"machine": info, "dgemm_gflops_one_thread": dgemm, "period": PERIOD, "gain": GAIN, "rows": rows},
             load,
         )
 

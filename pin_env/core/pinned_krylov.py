@@ -41,7 +41,9 @@ classical Gram–Schmidt twice per step; a candidate stops when the Arnoldi esti
 the relative residual of its largest-modulus Ritz pair, and of every Ritz value within
 :data:`TIE_RATIO` of it in modulus, is below :data:`ESTIMATE_TOL`. Then it is
 **certified**: the explicit relative residual :math:`\|R x - \theta x\| / (|\theta|
-\|x\|)` of the Ritz pair, with R applied once more, must be below :data:`RESIDUAL_TOL`.
+\|x\|)` of the Ritz pair must be below :data:`RESIDUAL_TOL`, with :math:`R x = \sum_j y_j
+(R q_j)` from the products :math:`R q_j` as computed (before orthogonalisation; so a loss
+of orthogonality of the basis cannot hide in the Arnoldi relation).
 Candidates that do not certify within :data:`MAX_STEPS` steps, and those this kernel
 declines (total exponent :math:`\sum_k \|\tau_k D_k\|_1` above
 :data:`MAX_TOTAL_NORM` or at most :data:`~pin_env.core.near_identity.NEAR_IDENTITY_NORM`,
@@ -116,6 +118,8 @@ SHRINK_RATIO = 0.75
 RESIDUAL_TOL = 1e-12
 #: Bytes of per-candidate factors processed together through a segment's sub-steps (about L2).
 CACHE_BYTES = 2**20
+#: ... unless fewer than this many candidates fit (large N): then all at once.
+MIN_GROUP = 4
 _SEED = 20240528
 
 
@@ -264,7 +268,8 @@ def apply_period_map(segments: list[PinnedSegment], V: np.ndarray) -> np.ndarray
     C, m, b = V.shape
     V = V.copy()
     for seg in segments:
-        group = max(1, CACHE_BYTES // (seg.rows[0].nbytes + seg.left[0].nbytes))
+        group = CACHE_BYTES // (seg.rows[0].nbytes + seg.left[0].nbytes)
+        group = group if group >= MIN_GROUP else C  # a few candidates a group: one batch is better
         for start in range(0, C, group):
             part = slice(start, start + group)
             X, rows, left = V[part], seg.rows[part], seg.left[part]
@@ -290,14 +295,15 @@ def _ritz(H: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
 
 def _arnoldi(segments: list[PinnedSegment], m: int) -> tuple[np.ndarray, np.ndarray]:
-    """Dominant Ritz value (C,) and vector (C, m) of every candidate's map (NaN: no convergence)."""
+    """Dominant Ritz value (C,) of every candidate's map and whether it is certified (C,) (see the module notes)."""
     C = segments[0].rows.shape[0]
     start = np.random.default_rng(_SEED).standard_normal(m)
     Q = np.zeros((C, MAX_STEPS + 1, m))
     Q[:, 0] = start / np.linalg.norm(start)
+    products = np.zeros((C, MAX_STEPS, m))  # R q_j as computed, for the explicit residual
     H = np.zeros((C, MAX_STEPS + 1, MAX_STEPS))
     theta = np.full(C, np.nan, dtype=complex)
-    vectors = np.zeros((C, m), dtype=complex)
+    certified = np.zeros(C, dtype=bool)
     active = held = np.arange(C)  # held: the candidates of segs
     segs = segments
     for j in range(MAX_STEPS):
@@ -305,6 +311,7 @@ def _arnoldi(segments: list[PinnedSegment], m: int) -> tuple[np.ndarray, np.ndar
         at = np.searchsorted(held, active)
         V[at, :, 0] = Q[active, j]
         w = apply_period_map(segs, V)[at, :, 0]
+        products[active, j] = w
         basis = Q[active, : j + 1]
         for _ in range(2):  # classical Gram-Schmidt, twice
             h = np.einsum("cjm,cm->cj", basis, w)
@@ -320,27 +327,17 @@ def _arnoldi(segments: list[PinnedSegment], m: int) -> tuple[np.ndarray, np.ndar
         if np.any(done):
             fin = active[done]
             theta[fin] = value[done]
-            vectors[fin] = np.einsum("cjm,cj->cm", Q[fin, : j + 1], y[done])
+            x = np.einsum("cjm,cj->cm", Q[fin, : j + 1], y[done])
+            Rx = np.einsum("cjm,cj->cm", products[fin, : j + 1], y[done])  # R x, from the computed R q_j
+            residual = np.linalg.norm(Rx - value[done, None] * x, axis=1)
+            certified[fin] = residual <= RESIDUAL_TOL * np.abs(value[done]) * np.linalg.norm(x, axis=1)
             active = active[~done]
             if active.size <= SHRINK_RATIO * held.size:  # copy the factors of the rest only when it pays
                 keep = np.searchsorted(held, active)
                 segs, held = [seg.take(keep) for seg in segs], active
         if not active.size:
             break
-    return theta, vectors
-
-
-def _certified(segments: list[PinnedSegment], theta: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Whether each Ritz pair (theta, x) passes the explicit residual test (see the module notes)."""
-    ok = np.isfinite(theta)
-    V = np.stack([x.real, x.imag], axis=2)
-    V[~ok] = 0.0
-    RV = apply_period_map(segments, V)
-    Rx = RV[:, :, 0] + 1j * RV[:, :, 1]
-    residual = np.linalg.norm(Rx - theta[:, None] * x, axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        relative = residual / (np.abs(theta) * np.linalg.norm(x, axis=1))
-    return ok & (relative <= RESIDUAL_TOL)
+    return theta, certified
 
 
 def candidate_bytes(system: SwitchedSystem) -> int:
@@ -393,8 +390,7 @@ def log_rho_single_node_krylov(system: SwitchedSystem, w: np.ndarray, taus: np.n
     if not keep.size:
         return out
     segments = [pinned_segment(system, k, float(tau), nodes[keep], gains[keep]) for k, tau in enumerate(taus)]
-    theta, x = _arnoldi(segments, N * n)
-    good = _certified(segments, theta, x)
+    theta, good = _arnoldi(segments, N * n)
     with np.errstate(divide="ignore", invalid="ignore"):
         value = np.log(np.abs(theta)) + sum(seg.log_shift for seg in segments)
     good &= np.isfinite(value) & ~stiff(raw[keep], value)

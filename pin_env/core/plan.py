@@ -73,8 +73,8 @@ USE_KRYLOV = True
 #: ... from this many nodes on (measured crossover with the batched and kron2 kernels) ...
 KRYLOV_FROM = 48
 #: ... in chunks of this many bytes; "auto" keeps such problems on the dense path up to size m = this.
-KRYLOV_CHUNK_BYTES = 256 * 2**20
-KRYLOV_DENSE_MAX = 1024
+KRYLOV_CHUNK_BYTES = 768 * 2**20
+KRYLOV_DENSE_MAX = 512
 #: Rough single-core rate (flop/s) of the dense kernels and overhead per exponential (s), for the cost model only.
 FLOP_RATE = 3e10
 EXPM_OVERHEAD = 2e-4
