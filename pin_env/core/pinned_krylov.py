@@ -158,13 +158,9 @@ class PinnedSegment:
         return PinnedSegment(self.expm0, self.rows[index], self.left[index], self.repeats, self.log_shift)
 
 
-def _hankel_core(powers: np.ndarray, nodes: np.ndarray, lam_p: np.ndarray, n: int) -> np.ndarray:
-    """Return the block Hankel M (C, K n, K n) of each candidate (see the module notes)."""
-    K = powers.shape[0] - 1
-    N = powers.shape[1] // n
-    C = nodes.size
-    P6 = powers[:K].reshape(K, N, n, N, n)
-    G = P6[:, nodes, :, nodes, :]  # (C, K, n, n): G_l = P^T Y0^l P (advanced indices first)
+def _hankel_blocks(G: np.ndarray, lam_p: np.ndarray) -> np.ndarray:
+    """Return the blocks γ_s (C, K, n, n) of each candidate's block Hankel M, from G_l (C, K, n, n) and Λ' (C, n, n)."""
+    C, K, n, _ = G.shape
     G_cat = G.transpose(0, 2, 1, 3).reshape(C, n, K * n)  # [G_0 G_1 ... G_{K-1}]
     beta = np.zeros((C, K, n, n))  # beta[:, K - 1 - a] = beta_a: reversed, so a prefix sum is a slice
     beta[:, K - 1] = np.eye(n)
@@ -175,10 +171,7 @@ def _hankel_core(powers: np.ndarray, nodes: np.ndarray, lam_p: np.ndarray, n: in
     bl = beta[:, ::-1] @ lam_p[:, None]  # beta_d Lambda', d = 0..K-1
     s, d = np.meshgrid(np.arange(K), np.arange(K), indexing="ij")
     weights = np.where(s + d + 1 <= K, coef[np.minimum(s + d + 1, K)], 0.0)  # (s, d)
-    gamma = (weights @ bl.reshape(C, K, n * n)).reshape(C, K, n, n)
-    le = s + d  # reused as (l, e) of M
-    M = np.where((le < K)[None, :, :, None, None], gamma[:, np.minimum(le, K - 1)], 0.0)
-    return M.transpose(0, 1, 3, 2, 4).reshape(C, K * n, K * n)
+    return (weights @ bl.reshape(C, K, n * n)).reshape(C, K, n, n)
 
 
 def _candidate_norms(X0: np.ndarray, nodes: np.ndarray, lam_tau: np.ndarray, n: int) -> np.ndarray:
@@ -229,22 +222,35 @@ def pinned_segment(
     """
     n = system.state_dim
     X0, log_shift = _shifted_exponent(system, k, tau)
-    if repeats is None:
+    if repeats is None:  # the smaller of two bounds of max_c ||X_c||: exact 1-norms, 2-norm triangle inequality
         norms = _candidate_norms(X0, nodes, tau * gains[:, None, None] * system.coupling[None], n)
-        repeats = max(1, math.ceil(float(norms.max(initial=0.0)) / THETA))
+        two = np.linalg.norm(X0, 2) + tau * np.abs(gains).max(initial=0.0) * np.linalg.norm(system.coupling, 2)
+        repeats = max(1, math.ceil(min(float(norms.max(initial=0.0)), float(two)) / THETA))
     Y0 = X0 / repeats
     m = Y0.shape[0]
-    N = m // n
-    K = TAYLOR_DEGREE
-    powers = np.empty((K + 1, m, m))
-    powers[0] = np.eye(m)
-    for j in range(1, K + 1):
-        np.matmul(powers[j - 1], Y0, out=powers[j])
-    P5 = powers[:K].reshape(K, N, n, m)
-    rows = P5[:, nodes].transpose(1, 0, 2, 3).reshape(nodes.size, K * n, m)
-    cols = powers[:K].reshape(K, m, N, n)[:, :, nodes].transpose(2, 1, 0, 3).reshape(nodes.size, m, K * n)
+    N, C, K = m // n, nodes.size, TAYLOR_DEGREE
+    c = np.arange(C)
+    # rows: Z_l = P^T Y0^l by Z_{l+1} = Z_l Y0, all candidates in one product (C n x m) @ (m x m)
+    rows = np.empty((C, K, n, m))
+    Z = np.zeros((C, n, N, n))
+    Z[c, :, nodes, :] = np.eye(n)
+    Z = Z.reshape(C * n, m)
+    rows[:, 0] = Z.reshape(C, n, m)
+    for lag in range(1, K):
+        Z = Z @ Y0
+        rows[:, lag] = Z.reshape(C, n, m)
+    G = rows.reshape(C, K, n, N, n)[c, :, :, nodes, :]  # (C, K, n, n): G_l = P^T Y0^l P
     lam_p = -(tau * gains / repeats)[:, None, None] * system.coupling[None]
-    left = cols @ _hankel_core(powers, nodes, lam_p, n)
+    gamma = _hankel_blocks(G, lam_p)
+    # left = Psi M, block e: X_e = sum_l Y0^l P gamma_{l+e}, by X_e = P gamma_e + Y0 X_{e+1}
+    left = np.empty((C, m, K, n))
+    X = np.zeros((m, C * n))
+    for e in range(K - 1, -1, -1):
+        if e < K - 1:
+            X = Y0 @ X
+        X.reshape(N, n, C, n)[nodes, :, c, :] += gamma[:, e]
+        left[:, :, e, :] = X.reshape(m, C, n).transpose(1, 0, 2)
+    rows, left = rows.reshape(C, K * n, m), left.reshape(C, m, K * n)
     return PinnedSegment(scipy.linalg.expm(Y0), rows, left, repeats, log_shift)
 
 
