@@ -36,7 +36,7 @@ def single_node_w(N: int, gains: np.ndarray) -> np.ndarray:
 
 @pytest.fixture
 def krylov_everywhere(monkeypatch):
-    """The kernel on small systems too (its default threshold is 48 nodes)."""
+    """The kernel on small systems too (its default threshold is 26 nodes)."""
     monkeypatch.setattr(plan_module, "KRYLOV_FROM", 2)
 
 

@@ -70,8 +70,8 @@ USE_KRON2 = True
 KRON2_FROM = 32
 #: Single-node candidates of the full Nn x Nn problem: Arnoldi on the period map (pin_env.core.pinned_krylov) ...
 USE_KRYLOV = True
-#: ... from this many nodes on (measured crossover with the batched and kron2 kernels) ...
-KRYLOV_FROM = 48
+#: ... from this many nodes on (below it the batched kernels take n = 2; measured: faster than kron2 from N = 26) ...
+KRYLOV_FROM = 26
 #: ... in chunks of this many bytes; "auto" keeps such problems on the dense path up to size m = this.
 KRYLOV_CHUNK_BYTES = 768 * 2**20
 KRYLOV_DENSE_MAX = 512
