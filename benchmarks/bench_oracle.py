@@ -61,7 +61,6 @@ from pin_env.core.kron2 import kron2_factor, kron2_plan
 from pin_env.core.rank1 import PADE13_THETA
 from pin_env.core.ranking import rank_pinnings
 from pin_env.core.reduction import commuting_split
-from pin_env.core.sparse import use_dense
 from pin_env.core.system import SwitchedSystem
 
 PAPER_A = np.array([[0.32, 0.304], [-0.544, 0.112]])
@@ -328,8 +327,7 @@ def main() -> None:
             row = {
                 "N": N,
                 "coupling": label,
-                "auto_path": "dense" if use_dense(system) else "sparse",
-                "kernel": plan_module.plan_for(system, GAIN * np.eye(N), n_jobs=1).kernel,
+                "kernel": plan_module.plan_for(system, GAIN * np.eye(N), n_jobs=1).kernel,  # auto's choice
                 "flops_per_candidate": flops,
                 "gflops_naive": flops["naive"] * N / t_naive / 1e9,
                 "gflops_old_dense": flops["pin_env"] * N / times["old_dense"][0] / 1e9,
