@@ -14,8 +14,10 @@ differs from the unpinned segment matrix :math:`D_k^0 = I_N \otimes A - r L_k \o
 so this module never forms R. Per segment, with the trace shift :math:`\mu_k` (mean of
 the diagonal of :math:`D_k^0`) and q sub-steps, :math:`Y = \tau_k (D_k - \mu_k I)/q`
 and :math:`e^{\tau_k D_k} = e^{\tau_k \mu_k} (e^{Y})^q`. The Taylor polynomial
-:math:`T_K(Y) = \sum_{j \le K} Y^j / j!` (K = :data:`TAYLOR_DEGREE`, q chosen from the
-exact 1-norm of every candidate's Y so that the remainder is below :math:`2^{-53}`)
+:math:`T_K(Y) = \sum_{j \le K} Y^j / j!` (K = :data:`TAYLOR_DEGREE`, q the smallest with
+:math:`\|Y\| \le` :data:`THETA` for every candidate, in the smaller of two bounds: the
+exact 1-norms, and :math:`\|X_0\|_2 + \tau w \|\Lambda\|_2`; the remainder is then below
+:math:`2^{-53}`)
 differs from the shared :math:`T_K(Y_0)` (:math:`Y_0` unpinned) by a matrix of rank at
 most K n that involves only node i's rows and columns of the shared powers
 :math:`Y_0^l`:
@@ -32,8 +34,13 @@ with M (Kn x Kn) block Hankel, :math:`M_{l,e} = \gamma_{l+e}`,
 :math:`G_l = P_i^T Y_0^l P_i` (the node-i diagonal blocks of the powers): the exact
 expansion of :math:`(Y_0 + P\Lambda'P^T)^j` in the columns :math:`Y_0^l P`. The shared
 factor is :math:`e^{Y_0}` (``scipy.linalg.expm``; it equals :math:`T_K(Y_0)` to
-rounding). So one step of the period map for all C candidates at once is, q times per
-segment, one dense (Nn x Nn) @ (Nn x C) product plus three batched small products.
+rounding). :math:`Z_i` comes from :math:`Z_{l+1} = Z_l Y_0` and :math:`\Psi_i M` from
+:math:`X_e = P_i\gamma_e + Y_0 X_{e+1}` (block e of :math:`\Psi_i M` is
+:math:`\sum_l Y_0^l P_i \gamma_{l+e}`), one (Cn x Nn) @ (Nn x Nn) or (Nn x Nn) @
+(Nn x Cn) product per step for all C candidates. So one step of the period map for all
+candidates at once is, q times per segment, one dense (Nn x Nn) @ (Nn x C) product plus
+two batched products with the rank-Kn factors (candidates in groups whose factors fit in
+:data:`CACHE_BYTES`, so they stay in cache through the q sub-steps).
 
 The dominant eigenvalue of every candidate's R comes from Arnoldi (one start vector,
 the same for all candidates, from a fixed seed), batched across the candidates, with
@@ -45,15 +52,17 @@ the relative residual of its largest-modulus Ritz pair, and of every Ritz value 
 (R q_j)` from the products :math:`R q_j` as computed (before orthogonalisation; so a loss
 of orthogonality of the basis cannot hide in the Arnoldi relation).
 Candidates that do not certify within :data:`MAX_STEPS` steps, and those this kernel
-declines (total exponent :math:`\sum_k \|\tau_k D_k\|_1` above
-:data:`MAX_TOTAL_NORM` or at most :data:`~pin_env.core.near_identity.NEAR_IDENTITY_NORM`,
+declines (shifted total exponent :math:`\sum_k \|\tau_k (D_k - \mu_k I)\|_1` above
+:data:`MAX_TOTAL_NORM`, or :math:`\sum_k \|\tau_k D_k\|_1` at most
+:data:`~pin_env.core.near_identity.NEAR_IDENTITY_NORM`,
 and :func:`~pin_env.core.near_identity.stiff` results), come back as NaN for the exact
 dense kernels (:mod:`pin_env.core.log_rho` runs them).
 
 Cost per candidate: about :math:`J \sum_k q_k (2 (Nn)^2 + 4 Nn\,Kn)` flops for J Arnoldi
-steps (J is 8–12 on the benchmark systems, whose R has a complex dominant pair and a gap
-of about 30), against :math:`O(60 (Nn)^3)` for forming R; shared per segment:
-the K powers of :math:`Y_0` (:math:`2K (Nn)^3`). docs/performance.md has the timings.
+steps (J = 9 on the benchmark systems, whose R has a complex dominant pair and a gap of
+about 30), against :math:`O(60 (Nn)^3)` for forming R; per segment, for all candidates:
+the two recursions (:math:`4K (Nn)^2 Cn` flops) and one ``expm``. docs/performance.md has
+the timings.
 
 Examples
 --------
@@ -214,7 +223,7 @@ def pinned_segment(
     gains : numpy.ndarray, shape (C,)
         Its gain w.
     repeats : int, optional
-        q (default: the smallest with every candidate's :math:`\|Y\|_1 \le` :data:`THETA`).
+        q (default: the smallest with every candidate's :math:`\|Y\| \le` :data:`THETA`, see the module notes).
 
     Returns
     -------
