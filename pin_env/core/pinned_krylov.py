@@ -369,7 +369,8 @@ def candidate_bytes(system: SwitchedSystem) -> int:
 def log_rho_single_node_krylov(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray) -> np.ndarray:
     r"""Compute ln ρ(R) of single-node candidates by Arnoldi on the period map; NaN where declined.
 
-    See the module notes for the method, the certificate and what is declined.
+    See the module notes for the method, the certificate and what is declined. Candidates
+    with the same gain are one batch (their sub-step counts q are the same).
 
     Parameters
     ----------
@@ -401,13 +402,13 @@ def log_rho_single_node_krylov(system: SwitchedSystem, w: np.ndarray, taus: np.n
         total += _candidate_norms(X0, nodes, lam_tau, n)
         X0[np.arange(N * n), np.arange(N * n)] += log_shift
         raw += _candidate_norms(X0, nodes, lam_tau, n)
-    keep = np.flatnonzero((total <= MAX_TOTAL_NORM) & (raw > NEAR_IDENTITY_NORM))
-    if not keep.size:
-        return out
-    segments = [pinned_segment(system, k, float(tau), nodes[keep], gains[keep]) for k, tau in enumerate(taus)]
-    theta, good = _arnoldi(segments, N * n)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        value = np.log(np.abs(theta)) + sum(seg.log_shift for seg in segments)
-    good &= np.isfinite(value) & ~stiff(raw[keep], value)
-    out[keep[good]] = value[good]
+    accepted = (total <= MAX_TOTAL_NORM) & (raw > NEAR_IDENTITY_NORM)
+    for gain in np.unique(gains[accepted]):  # one batch per gain: each gets its own sub-step count q
+        keep = np.flatnonzero(accepted & (gains == gain))
+        segments = [pinned_segment(system, k, float(tau), nodes[keep], gains[keep]) for k, tau in enumerate(taus)]
+        theta, good = _arnoldi(segments, N * n)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            value = np.log(np.abs(theta)) + sum(seg.log_shift for seg in segments)
+        good &= np.isfinite(value) & ~stiff(raw[keep], value)
+        out[keep[good]] = value[good]
     return out
