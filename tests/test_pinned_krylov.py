@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 import pin_env.core.pinned_krylov as krylov
 import pin_env.core.plan as plan_module
 from pin_env.core.plan import plan_for
+from pin_env.core.ranking import rank_pinnings
 from pin_env.core.speed import monodromy, sync_speeds
 from pin_env.core.system import Pinning, SwitchedSystem
 
@@ -165,3 +166,18 @@ def test_property_equals_the_exact_dense_kernels(seed, N, period, gain):
     ok = np.isfinite(got)
     if ok.any():
         assert relative(got[ok], expected[ok], period) < 1e-10
+
+
+@pytest.mark.usefixtures("krylov_everywhere")
+def test_gain_grid_ranking_equals_brute_force():
+    """A ranking over a gain grid (one batch per gain, each its own sub-step counts) against brute force."""
+    rng = np.random.default_rng(44)
+    system = paper_like(rng, 12)
+    period, gains = 5.0, [0.5, 5.0, 40.0]
+    assert plan_for(system, np.diag(np.full(12, 5.0)), n_jobs=1).kernel == "krylov"
+    got = rank_pinnings(system, period, gains, n_jobs=1).speeds
+    for i in range(12):
+        for j, g in enumerate(gains):
+            w = np.zeros(12)
+            w[i] = g
+            assert relative(got[i, j], brute_force_speed(system, w, period), period) < 1e-10, (i, g)

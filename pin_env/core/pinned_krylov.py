@@ -370,7 +370,8 @@ def log_rho_single_node_krylov(system: SwitchedSystem, w: np.ndarray, taus: np.n
     r"""Compute ln ρ(R) of single-node candidates by Arnoldi on the period map; NaN where declined.
 
     See the module notes for the method, the certificate and what is declined. Candidates
-    with the same gain are one batch (their sub-step counts q are the same).
+    whose gains give the same 2-norm bound of q are one batch (its q: the largest any of
+    them needs), so a gain grid costs one batch per gain, not the largest gain's q for all.
 
     Parameters
     ----------
@@ -394,18 +395,29 @@ def log_rho_single_node_krylov(system: SwitchedSystem, w: np.ndarray, taus: np.n
     nodes = np.where(nonzero == 1, np.argmax(w != 0, axis=1), 0)
     gains = w[np.arange(C), nodes]
     out = np.full(C, np.nan)
-    total = np.zeros(C)  # sum_k ||X_k||_1 (shifted)
     raw = np.zeros(C)  # sum_k ||tau_k D_k||_1 (unshifted)
+    shifted = np.zeros((C, len(taus)))  # ||X_k||_1 with the trace shift
+    two = np.zeros((C, len(taus)))  # the 2-norm bound ||X0||_2 + tau |w| ||Λ||_2 (depends on the gain only)
+    lam_two = float(np.linalg.norm(system.coupling, 2))
     for k, tau in enumerate(taus):
         X0, log_shift = _shifted_exponent(system, k, float(tau))
         lam_tau = tau * gains[:, None, None] * system.coupling[None]
-        total += _candidate_norms(X0, nodes, lam_tau, n)
+        shifted[:, k] = _candidate_norms(X0, nodes, lam_tau, n)
+        two[:, k] = np.linalg.norm(X0, 2) + tau * np.abs(gains) * lam_two
         X0[np.arange(N * n), np.arange(N * n)] += log_shift
         raw += _candidate_norms(X0, nodes, lam_tau, n)
-    accepted = (total <= MAX_TOTAL_NORM) & (raw > NEAR_IDENTITY_NORM)
-    for gain in np.unique(gains[accepted]):  # one batch per gain: each gets its own sub-step count q
-        keep = np.flatnonzero(accepted & (gains == gain))
-        segments = [pinned_segment(system, k, float(tau), nodes[keep], gains[keep]) for k, tau in enumerate(taus)]
+    accepted = (shifted.sum(axis=1) <= MAX_TOTAL_NORM) & (raw > NEAR_IDENTITY_NORM)
+    if not accepted.any():
+        return out
+    rows = np.flatnonzero(accepted)
+    need = np.maximum(1, np.ceil(np.minimum(shifted[rows], two[rows]) / THETA)).astype(int)  # q each needs
+    _, group = np.unique(np.ceil(two[rows] / THETA), axis=0, return_inverse=True)  # batches: by gain, coarsely
+    for g in range(group.max() + 1):  # one batch per group, q = the largest its candidates need
+        keep = rows[group.ravel() == g]
+        plan = need[group.ravel() == g].max(axis=0)
+        segments = [
+            pinned_segment(system, k, float(tau), nodes[keep], gains[keep], int(plan[k])) for k, tau in enumerate(taus)
+        ]
         theta, good = _arnoldi(segments, N * n)
         with np.errstate(divide="ignore", invalid="ignore"):
             value = np.log(np.abs(theta)) + sum(seg.log_shift for seg in segments)
