@@ -363,7 +363,7 @@ def candidate_bytes(system: SwitchedSystem) -> int:
     system : SwitchedSystem
     """
     m, kn = system.num_nodes * system.state_dim, TAYLOR_DEGREE * system.state_dim
-    return 8 * (system.num_topologies * (2 * kn * m + kn * kn) + (MAX_STEPS + 4) * m)
+    return 8 * (system.num_topologies * 2 * kn * m + (2 * MAX_STEPS + 4) * m)
 
 
 def log_rho_single_node_krylov(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray) -> np.ndarray:

@@ -73,7 +73,7 @@ USE_KRYLOV = True
 #: ... from this many nodes on (below it the batched kernels take n = 2; measured: faster than kron2 from N = 26) ...
 KRYLOV_FROM = 26
 #: ... in chunks of this many bytes; "auto" keeps such problems on the dense path up to size m = this.
-KRYLOV_CHUNK_BYTES = 768 * 2**20
+KRYLOV_CHUNK_BYTES = 256 * 2**20
 KRYLOV_DENSE_MAX = 512
 #: Rough single-core rate (flop/s) of the dense kernels and overhead per exponential (s), for the cost model only.
 FLOP_RATE = 3e10
