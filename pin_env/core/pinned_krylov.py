@@ -251,15 +251,18 @@ def pinned_segment(
     G = rows.reshape(C, K, n, N, n)[c, :, :, nodes, :]  # (C, K, n, n): G_l = P^T Y0^l P
     lam_p = -(tau * gains / repeats)[:, None, None] * system.coupling[None]
     gamma = _hankel_blocks(G, lam_p)
-    # left = Psi M, block e: X_e = sum_l Y0^l P gamma_{l+e}, by X_e = P gamma_e + Y0 X_{e+1}
-    left = np.empty((C, m, K, n))
-    X = np.zeros((m, C * n))
+    # left = Psi M, block e: X_e = sum_l Y0^l P gamma_{l+e}, by X_e = P gamma_e + Y0 X_{e+1} (transposed:
+    # rows of X_e^T per candidate, then one transposition of every candidate's block)
+    left_t = np.empty((C, K, n, m))
+    XT = np.zeros((C, n, N, n))
+    gamma_t = gamma.transpose(0, 1, 3, 2)
     for e in range(K - 1, -1, -1):
         if e < K - 1:
-            X = Y0 @ X
-        X.reshape(N, n, C, n)[nodes, :, c, :] += gamma[:, e]
-        left[:, :, e, :] = X.reshape(m, C, n).transpose(1, 0, 2)
-    rows, left = rows.reshape(C, K * n, m), left.reshape(C, m, K * n)
+            XT = (XT.reshape(C * n, m) @ Y0.T).reshape(C, n, N, n)
+        XT[c, :, nodes, :] += gamma_t[:, e]
+        left_t[:, e] = XT.reshape(C, n, m)
+    rows = rows.reshape(C, K * n, m)
+    left = np.ascontiguousarray(left_t.reshape(C, K * n, m).transpose(0, 2, 1))
     return PinnedSegment(scipy.linalg.expm(Y0), rows, left, repeats, log_shift)
 
 
