@@ -72,8 +72,9 @@ KRON2_FROM = 32
 USE_KRYLOV = True
 #: ... from this many nodes on (below it the batched kernels take n = 2; measured: faster than kron2 from N = 26) ...
 KRYLOV_FROM = 26
-#: ... in chunks of this many bytes; "auto" keeps such problems on the dense path up to size m = this.
+#: ... in chunks of this many bytes of factors (pin_env.core.pinned_krylov.candidate_bytes) ...
 KRYLOV_CHUNK_BYTES = 256 * 2**20
+#: ... and "auto" keeps such problems (dense SwitchedSystem input) on the dense path up to size m = this.
 KRYLOV_DENSE_MAX = 512
 #: Rough single-core rate (flop/s) of the dense kernels and overhead per exponential (s), for the cost model only.
 FLOP_RATE = 3e10
@@ -209,7 +210,7 @@ def plan_for(
     C = w.shape[0]
     jobs = 1 if n_jobs == 1 else resolve_n_jobs(n_jobs, estimated_seconds(system, groups, C), C)
     use_batched = USE_BATCHED and batched.batched_pays(system)
-    if krylov:  # chunks share the powers of each segment: large ones; serial unless n_jobs asks
+    if krylov:  # a chunk shares each segment's expm: large ones; serial unless n_jobs asks
         jobs = 1 if n_jobs is None else jobs
         chunk_k = max(1, KRYLOV_CHUNK_BYTES // pinned_krylov.candidate_bytes(kernel_system))
         return SpeedPlan(kernel_system, system, groups, "krylov", use_batched, m, chunk_k, jobs, kernel)
