@@ -181,3 +181,14 @@ def test_gain_grid_ranking_equals_brute_force():
             w = np.zeros(12)
             w[i] = g
             assert relative(got[i, j], brute_force_speed(system, w, period), period) < 1e-10, (i, g)
+
+
+def test_balancing_with_a_tiny_coupling_entry_does_not_warn():
+    """Regression (found by tests/test_fuzz_inputs.py): scipy's matrix_balance warned while casting its unused
+    permutation for Λ with an entry of 5.5e-148; the general-Λ dense path balances first (these kernels' input)."""
+    rng = np.random.default_rng(3)
+    system = paper_like(rng, 4, coupling=np.array([[1.0, 5.5005461512239424e-148], [1.0, 0.0]]))
+    system = SwitchedSystem(np.diag([1.0, 0.0]), system.coupling, 1.0, system.laplacians, check_assumption=False)
+    got = sync_speeds(system, np.diag(np.full(4, 5.0)), 6.0, n_jobs=1)
+    expected = np.array([brute_force_speed(system, row, 6.0) for row in np.diag(np.full(4, 5.0))])
+    assert relative(got, expected, 6.0) < 1e-10

@@ -174,9 +174,10 @@ def balanced_system(system: SwitchedSystem) -> SwitchedSystem:
     ----------
     system : SwitchedSystem
     """
-    _, (scale, _) = scipy.linalg.matrix_balance(
-        np.abs(system.A) + np.abs(system.coupling), permute=False, separate=True
-    )
+    with np.errstate(invalid="ignore"):  # scipy casts its (unused) permutation to int: NaN for some inputs
+        _, (scale, _) = scipy.linalg.matrix_balance(
+            np.abs(system.A) + np.abs(system.coupling), permute=False, separate=True
+        )
     if np.all(scale == 1.0):
         return system
     A = system.A * scale[None, :] / scale[:, None]
