@@ -97,6 +97,22 @@ def test_listwise_loss_is_smallest_at_the_target():
     assert best < listwise_loss(-z, speeds, valid)
 
 
+def test_best_column_term_sees_the_node_order_where_the_gains_dominate():
+    # gain 1 is far worse than gain 0; at gain 0 the nodes differ by about 2 % of the std (reversing Λ)
+    speeds = th.tensor([[[0.0, 10.0], [0.1, 10.5], [0.2, 9.5], [0.5, 11.0]]])
+    valid = th.ones_like(speeds, dtype=th.bool)
+    z = standardise(speeds, valid)
+    swapped = z.clone()
+    swapped[0, 0, 0], swapped[0, 1, 0] = z[0, 1, 0], z[0, 0, 0]  # best two nodes at the best gain exchanged
+    plain = float(listwise_loss(swapped, speeds, valid) - listwise_loss(z, speeds, valid))
+    cw = float(
+        listwise_loss(swapped, speeds, valid, column_weight=1.0) - listwise_loss(z, speeds, valid, column_weight=1.0)
+    )
+    assert 0 <= plain < 2e-3  # the whole-vector loss barely notices the wrong node
+    assert cw > 20 * plain  # the best gain's column term does
+    assert float(listwise_loss(z, speeds, valid, column_weight=0.0)) == float(listwise_loss(z, speeds, valid))
+
+
 def test_model_file_round_trip_and_clear_errors(tmp_path, rng):
     net = _net(3)
     save_model(tmp_path / "m.pt", net, {"k": 1, "rotations": 2})

@@ -118,6 +118,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--lr", type=float, default=2e-3)
     p.add_argument("--config", default="{}", help="JSON of NetConfig fields")
     p.add_argument("--rotations", type=int, default=4, help="test-time rotations saved with the model")
+    p.add_argument(
+        "--column-weight",
+        type=float,
+        default=0.0,
+        help="weight of the best-gain column's node term of the loss (listwise_loss's column_weight; 0: none)",
+    )
     p.add_argument("--eval-every", type=float, default=60.0, help="seconds between evaluations")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
@@ -206,7 +212,10 @@ def main(argv: list[str] | None = None) -> int:
         for group in opt.param_groups:
             group["lr"] = float(args.lr * 0.5 * (1 + np.cos(np.pi * min(1.0, state["seconds"] / budget))))
         s, s0 = net(t)
-        loss = listwise_loss(s, t["speeds"], valid) + 0.5 * listwise_loss(s0, t["speeds"], valid)
+        cw = args.column_weight
+        loss = listwise_loss(s, t["speeds"], valid, column_weight=cw) + 0.5 * listwise_loss(
+            s0, t["speeds"], valid, column_weight=cw
+        )
         opt.zero_grad()
         loss.backward()
         th.nn.utils.clip_grad_norm_(net.parameters(), 5.0)
@@ -244,6 +253,7 @@ def main(argv: list[str] | None = None) -> int:
         "config": config.to_dict(),
         "batch": args.batch,
         "lr": args.lr,
+        "column_weight": args.column_weight,
         "steps": state["step"],
         "samples": state["samples"],
         "epochs": round(state["samples"] / len(train), 2),

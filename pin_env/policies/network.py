@@ -292,11 +292,25 @@ def standardise(speeds: th.Tensor, valid: th.Tensor) -> th.Tensor:
     return th.where(valid, (speeds - mean[:, None, None]) / std[:, None, None], th.zeros_like(speeds))
 
 
-def listwise_loss(pred: th.Tensor, speeds: th.Tensor, valid: th.Tensor, temperature: float = 0.25) -> th.Tensor:
+def listwise_loss(
+    pred: th.Tensor,
+    speeds: th.Tensor,
+    valid: th.Tensor,
+    temperature: float = 0.25,
+    column_weight: float = 0.0,
+    max_column_scale: float = 50.0,
+) -> th.Tensor:
     """Return the listwise loss of predicted scores against the speeds.
 
     Cross-entropy between softmax(−target/τ) and softmax(−pred/τ) over each scenario's candidates,
     plus the mean squared error of pred against the standardised speeds (the target).
+
+    With ``column_weight`` > 0, plus that weight times a cross-entropy over the nodes of the best gain's
+    column g* alone, at the sharper temperature τ / ρ with ρ = clip(σ / σ_g*, 1, ``max_column_scale``)
+    (σ: the std of b over all candidates, σ_g*: over the nodes at g*), divided by ρ (so its gradient is
+    no larger than the first term's). Where the gains' spread dwarfs the nodes' (Λ with an eigenvalue of
+    negative real part: the best and second-best node differ by about 1 % of σ) the first term carries
+    almost no signal about the node; this one does.
 
     Parameters
     ----------
@@ -308,6 +322,10 @@ def listwise_loss(pred: th.Tensor, speeds: th.Tensor, valid: th.Tensor, temperat
         The real candidates.
     temperature : float
         τ of the softmaxes.
+    column_weight : float
+        Weight of the best-gain column's node cross-entropy (0: none).
+    max_column_scale : float
+        Largest sharpening ρ of that term.
     """
     target = standardise(speeds, valid)
     neg = th.finfo(pred.dtype).min / 4
@@ -315,7 +333,29 @@ def listwise_loss(pred: th.Tensor, speeds: th.Tensor, valid: th.Tensor, temperat
     goal = th.where(valid, -target / temperature, th.full_like(pred, neg)).flatten(1)
     ce = -(th.softmax(goal, 1) * th.log_softmax(logits, 1)).sum(1).mean()
     mse = (th.where(valid, pred - target, th.zeros_like(pred)) ** 2).flatten(1).sum(1) / valid.flatten(1).sum(1)
-    return ce + mse.mean()
+    if column_weight <= 0:
+        return ce + mse.mean()
+    return ce + mse.mean() + column_weight * _best_column_loss(pred, target, valid, temperature, max_column_scale)
+
+
+def _best_column_loss(
+    pred: th.Tensor, target: th.Tensor, valid: th.Tensor, temperature: float, max_scale: float
+) -> th.Tensor:
+    """Cross-entropy over the nodes of each scenario's best gain at temperature τ / ρ, divided by ρ."""
+    B, M, G = target.shape
+    best = th.where(valid, target, th.full_like(target, float("inf"))).flatten(1).argmin(1) % G  # (B,)
+    idx = best[:, None, None].expand(B, M, 1)
+    t_col, p_col = th.gather(target, 2, idx)[..., 0], th.gather(pred, 2, idx)[..., 0]
+    v_col = th.gather(valid, 2, idx)[..., 0]
+    n = v_col.sum(1).clamp(min=1).float()
+    mean = th.where(v_col, t_col, th.zeros_like(t_col)).sum(1) / n
+    std = ((th.where(v_col, t_col - mean[:, None], th.zeros_like(t_col)) ** 2).sum(1) / n).sqrt()
+    rho = (1.0 / std.clamp(min=1e-9)).clamp(1.0, max_scale).detach()[:, None]  # target is in units of σ
+    neg = th.finfo(pred.dtype).min / 4
+    logits = th.where(v_col, -p_col * rho / temperature, th.full_like(p_col, neg))
+    goal = th.where(v_col, -t_col * rho / temperature, th.full_like(t_col, neg))
+    ce = -(th.softmax(goal, 1) * th.log_softmax(logits, 1)).sum(1)
+    return (ce / rho[:, 0]).mean()
 
 
 @th.no_grad()
