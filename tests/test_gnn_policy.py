@@ -14,6 +14,7 @@ import pin_env  # noqa: F401  (registers the environments)
 from pin_env.errors import ValidationError
 from pin_env.policies import batch_from_systems
 from pin_env.policies.agent import GraphPolicyAgent, load_model, save_model
+from pin_env.policies.batch import PENCIL_MU, pencil_features
 from pin_env.policies.network import (
     NetConfig,
     SwitchingGraphNet,
@@ -113,6 +114,41 @@ def test_best_column_term_sees_the_node_order_where_the_gains_dominate():
     assert float(listwise_loss(z, speeds, valid, column_weight=0.0)) == float(listwise_loss(z, speeds, valid))
 
 
+def test_pencil_features_closed_form_basis_invariance_and_batching(rng):
+    A = rng.normal(size=(2, 2))
+    mu = np.asarray(PENCIL_MU)
+    expected = (np.linalg.eigvals(A).real.max() - mu) / (1 + mu)  # Λ = I: A − μI shifts every eigenvalue by −μ
+    np.testing.assert_allclose(pencil_features(A, np.eye(2)), expected, rtol=1e-5, atol=1e-6)
+    L = rng.normal(size=(2, 2)) + 1.5 * np.eye(2)
+    V = rng.normal(size=(2, 2)) + 2 * np.eye(2)
+    Vi = np.linalg.inv(V)
+    f = pencil_features(A, L)
+    np.testing.assert_allclose(pencil_features(Vi @ A @ V, Vi @ L @ V), f, rtol=1e-4, atol=1e-5)
+    brute = [max(np.linalg.eigvals(A - m * L).real) / (1 + m) for m in mu]
+    np.testing.assert_allclose(f, brute, rtol=1e-5, atol=1e-6)
+    batch = pencil_features(np.stack([A, 2 * A, A]), np.stack([L, L, np.eye(2)]))
+    assert batch.shape == (3, len(PENCIL_MU))
+    np.testing.assert_allclose(batch[0], f, rtol=1e-6)
+    np.testing.assert_allclose(batch[2], pencil_features(A, np.eye(2)), rtol=1e-6)
+
+
+def test_pencil_input_warm_starts_unchanged_and_is_required(rng):
+    plain = _net(5)
+    with_pencil = SwitchingGraphNet(NetConfig(**(TINY | {"pencil": True}))).eval()
+    missing, unexpected = with_pencil.load_state_dict(plain.state_dict(), strict=False)
+    assert not unexpected and sorted(missing) == ["pencil.bias", "pencil.weight"]
+    systems = [random_system(rng, N=5, p=3), random_system(rng, N=4, p=2)]
+    b = batch_from_systems(systems, [2.0, 3.0], [[1.0, 5.0]] * 2)
+    np.testing.assert_array_equal(predict_scores(with_pencil, b), predict_scores(plain, b))  # zero-initialised map
+    with th.no_grad():
+        with_pencil.pencil.weight.normal_()
+    assert not np.allclose(predict_scores(with_pencil, b), predict_scores(plain, b))
+    b.pencil[:] = np.nan  # a record labelled before pencil_features existed
+    with pytest.raises(ValidationError, match="pencil"):
+        predict_scores(with_pencil, b)
+    predict_scores(plain, b)  # a network without the input ignores it
+
+
 def test_model_file_round_trip_and_clear_errors(tmp_path, rng):
     net = _net(3)
     save_model(tmp_path / "m.pt", net, {"k": 1, "rotations": 2})
@@ -205,6 +241,9 @@ def test_sb3_policy_scores_equal_the_agent_scores_and_ppo_learns(tmp_path):
         s_env = -model.policy.net(t)[0][0].numpy()
     s_agent = GraphPolicyAgent(net).candidate_scores(base.system, base.period, [1.0, 5.0])
     N = base.system.num_nodes
+    np.testing.assert_allclose(
+        t["pencil"][0].numpy(), pencil_features(base.system.A, base.system.coupling), rtol=1e-5, atol=1e-6
+    )
     np.testing.assert_allclose(s_env[:N], s_agent, rtol=1e-4, atol=1e-4)
     model.learn(16)
     model.save(tmp_path / "ppo.zip")

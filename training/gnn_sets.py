@@ -11,7 +11,15 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["EVAL_SETS", "MEAN_DEGREE", "N10_SPEC", "er_spec", "mixed_focus_mixture", "mixed_mixture"]
+__all__ = [
+    "EVAL_SETS",
+    "MEAN_DEGREE",
+    "N10_SPEC",
+    "er_spec",
+    "mixed_focus_mixture",
+    "mixed_large_mixture",
+    "mixed_mixture",
+]
 
 MEAN_DEGREE = 3.0
 PERIOD = {"uniform": [0.5, 8.0]}
@@ -97,6 +105,26 @@ def mixed_focus_mixture(count: int = 240, seed: int = 14) -> dict:
         spec["num_topologies"] = int(rng.integers(3, 7))
         spec["dwell"] = "equal" if rng.random() < 0.5 else {"dirichlet": 2.0}
         spec["coupling"] = couplings[rng.integers(8)]
+        out.append(spec)
+    return {"mixture": out}
+
+
+def mixed_large_mixture(count: int = 240, seed: int = 15) -> dict:
+    """Draw gnn-mixed's labels at large N: the distribution of :func:`mixed_mixture` at N ∈ {40..100}.
+
+    Family (directed / undirected ER, BA, WS), p ∈ {2..6}, equal or Dirichlet(2) dwell, Λ = I (half),
+    reversing or positive random Λ; mean degree fixed as everywhere (labels cost about 0.1 s at N = 50 and
+    0.8 s at N = 100 on one core).
+    """
+    rng = np.random.default_rng(seed)
+    kinds = ("er_directed", "er_undirected", "barabasi_albert", "watts_strogatz")
+    couplings = ("identity", "identity", REVERSING, POSITIVE)
+    out = []
+    for _ in range(count):
+        spec = _family(kinds[rng.integers(4)], int(rng.integers(40, 101)))
+        spec["num_topologies"] = int(rng.integers(2, 7))
+        spec["dwell"] = "equal" if rng.random() < 0.5 else {"dirichlet": 2.0}
+        spec["coupling"] = couplings[rng.integers(4)]
         out.append(spec)
     return {"mixture": out}
 

@@ -95,6 +95,26 @@ def append_eval(path: Path, row: dict) -> None:
         w.writerow(row)
 
 
+def warm_start(net, path: str) -> None:
+    """Load a model.pt's weights into ``net``: same shapes, or ``net`` adds the zero-initialised pencil map.
+
+    A network with the pencil input (``NetConfig.pencil``) starts from one without it and scores the same
+    until training moves the map; any other missing or unexpected parameter stops the run.
+
+    Parameters
+    ----------
+    net : SwitchingGraphNet
+        The network to initialise.
+    path : str
+        A model.pt (:func:`pin_env.policies.agent.save_model`).
+    """
+    from pin_env.policies.agent import load_model
+
+    missing, unexpected = net.load_state_dict(load_model(path)[0].state_dict(), strict=False)
+    if unexpected or any(not k.startswith("pencil.") for k in missing):
+        raise SystemExit(f"--init {path}: parameters do not fit (missing {missing}, unexpected {unexpected})")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run ``python -m training.pretrain``; return the exit status."""
     import torch as th
@@ -154,9 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     th.manual_seed(args.seed)
     net = SwitchingGraphNet(config)
     if args.init:
-        from pin_env.policies.agent import load_model
-
-        net.load_state_dict(load_model(args.init)[0].state_dict())
+        warm_start(net, args.init)
     opt = th.optim.Adam(net.parameters(), lr=args.lr)
     budget = args.minutes * 60.0
     state = {"step": 0, "samples": 0, "seconds": 0.0, "epoch": 0}

@@ -13,6 +13,8 @@ dwell           (B, P)           f_k (0 on padding)
 period          (B,)             T
 r               (B,)             the coupling strength r
 modes           (B, 8)           eigenvalue summary of A and Λ (:func:`mode_features`)
+pencil          (B, 8)           growth rate of A − μΛ along μ (:func:`pencil_features`; NaN
+                                 for records labelled before it existed)
 gains           (B, G)           the gain grid
 gain_mask       (B, G)           True for a real gain
 pinned          (B, M)           gain already on a node (the budget env's earlier picks; 0 here)
@@ -37,9 +39,20 @@ import numpy as np
 
 from pin_env.core.system import SwitchedSystem
 
-__all__ = ["ScenarioBatch", "batch_from_records", "batch_from_systems", "mode_features", "scenario_record"]
+__all__ = [
+    "PENCIL_MU",
+    "ScenarioBatch",
+    "batch_from_records",
+    "batch_from_systems",
+    "mode_features",
+    "pencil_features",
+    "scenario_record",
+]
 
 NUM_MODE_FEATURES = 8
+#: The real μ at which :func:`pencil_features` evaluates the growth rate of A − μΛ.
+PENCIL_MU = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
+NUM_PENCIL_FEATURES = len(PENCIL_MU)
 
 
 def mode_features(A: np.ndarray, coupling: np.ndarray) -> np.ndarray:
@@ -73,6 +86,38 @@ def mode_features(A: np.ndarray, coupling: np.ndarray) -> np.ndarray:
     )
 
 
+def pencil_features(A: np.ndarray, coupling: np.ndarray) -> np.ndarray:
+    r"""Return the growth rate of a coupled mode, max Re λ(A − μΛ) / (1 + μ), at each μ of :data:`PENCIL_MU`.
+
+    With a fixed topology whose rL + W has eigenvalue μ, the error dynamics split into blocks A − μΛ, so
+    this curve is how fast a mode at μ decays (negative) or grows; it depends on how A and Λ interact,
+    which :func:`mode_features` (eigenvalues of each alone) cannot say when they do not commute. It is
+    unchanged by a common change of basis of A and Λ. For Λ = I it is (max Re λ(A) − μ) / (1 + μ).
+
+    Parameters
+    ----------
+    A : ndarray, shape (..., n, n)
+        The node dynamics (any leading batch axes).
+    coupling : ndarray, shape (..., n, n)
+        The inner coupling Λ.
+
+    Returns
+    -------
+    ndarray of float32, shape (..., len(PENCIL_MU))
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> pencil_features(np.zeros((2, 2)), np.eye(2))[:3].astype(float).round(3).tolist()
+    [-0.2, -0.333, -0.5]
+    """
+    A = np.asarray(A, dtype=float)
+    L = np.asarray(coupling, dtype=float)
+    mu = np.asarray(PENCIL_MU)
+    pencil = A[..., None, :, :] - mu[:, None, None] * L[..., None, :, :]
+    return (np.linalg.eigvals(pencil).real.max(-1) / (1.0 + mu)).astype(np.float32)
+
+
 def scenario_record(
     system: SwitchedSystem, period: float, gains: Sequence[float], speeds: np.ndarray | None = None
 ) -> dict[str, np.ndarray]:
@@ -101,6 +146,7 @@ def scenario_record(
         "r": np.float64(system.r),
         "dwell": np.asarray(system.dwell, dtype=np.float64),
         "modes": mode_features(system.A, system.coupling),
+        "pencil": pencil_features(system.A, system.coupling),
         "gains": np.asarray(gains, dtype=np.float64),
         "edges": np.stack([k, i, j, adj[k, i, j]], axis=1).astype(np.float32).reshape(-1, 4),
     }
@@ -137,6 +183,8 @@ class ScenarioBatch:
         Gains already on the nodes.
     speeds : ndarray, shape (B, M, G)
         Exact b of every candidate (NaN where unknown).
+    pencil : ndarray, shape (B, 8), optional
+        Growth rate of A − μΛ along μ (:func:`pencil_features`; NaN where the record has none).
     """
 
     adjacency: np.ndarray
@@ -150,6 +198,11 @@ class ScenarioBatch:
     gain_mask: np.ndarray
     pinned: np.ndarray
     speeds: np.ndarray
+    pencil: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.pencil is None:
+            self.pencil = np.full((self.adjacency.shape[0], NUM_PENCIL_FEATURES), np.nan, np.float32)
 
     def __len__(self) -> int:
         return self.adjacency.shape[0]
@@ -168,6 +221,7 @@ def _empty(B: int, M: int, P: int, G: int) -> ScenarioBatch:
         gain_mask=np.zeros((B, G), bool),
         pinned=np.zeros((B, M), np.float32),
         speeds=np.full((B, M, G), np.nan, np.float32),
+        pencil=np.full((B, NUM_PENCIL_FEATURES), np.nan, np.float32),
     )
 
 
@@ -200,6 +254,8 @@ def batch_from_records(
         out.period[b] = rec["period"]
         out.r[b] = rec["r"]
         out.modes[b] = rec["modes"]
+        if "pencil" in rec:
+            out.pencil[b] = rec["pencil"]
         out.gains[b, :g] = rec["gains"]
         out.gain_mask[b, :g] = True
         if "speeds" in rec:

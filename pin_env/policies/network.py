@@ -14,7 +14,8 @@ Architecture (no weight depends on N, p or G):
              \sum_j \tfrac{Adj_k[j,i]}{d^{out}_{k,i}} h_j,\ x_{k,i},\ s_k,\ c\big)
 
    with one MLP φ shared by all topologies; x_{k,i}: degrees of i in topology k (also scaled by r τ_k),
-   s_k: f_k, ln τ_k, ln rτ_k; c: ln T, ln r and the eigenvalue summary of A and Λ. A padded topology
+   s_k: f_k, ln τ_k, ln rτ_k; c: ln T, ln r and the eigenvalue summary of A and Λ (with
+   ``pencil``: plus a linear image of the growth rate of A − μΛ along μ). A padded topology
    is skipped; padded nodes stay 0 and send nothing.
 2. **Candidate stage.** For every candidate (i, g), a state z ∈ R^{M×d₂} seeded from h and a marker on
    node i carrying gain g (w, ln(1 + w τ_k), w · min Re λ(Λ)) runs through the same ordered steps with
@@ -35,7 +36,8 @@ import numpy as np
 import torch as th
 from torch import nn
 
-from pin_env.policies.batch import NUM_MODE_FEATURES, ScenarioBatch
+from pin_env.errors import ValidationError
+from pin_env.policies.batch import NUM_MODE_FEATURES, NUM_PENCIL_FEATURES, ScenarioBatch
 
 __all__ = ["NetConfig", "SwitchingGraphNet", "listwise_loss", "predict_scores", "rotate_topologies", "to_tensors"]
 
@@ -65,6 +67,10 @@ class NetConfig:
     marker_gain_from_head : bool
         With node candidates: the marker carries each node's best gain by the node-stage head (True) or
         the grid's largest gain (False); True matters where a smaller gain can be faster (Λ with Re λ < 0).
+    pencil : bool
+        Also read the growth rate of A − μΛ along μ (:func:`~pin_env.policies.batch.pencil_features`),
+        through a linear map added to the eigenvalue summary (initialised to zero, so a network without it
+        warm-starts unchanged).
     """
 
     hidden: int = 32
@@ -75,6 +81,7 @@ class NetConfig:
     candidate_gains: bool = True
     train_candidates: int = 0
     marker_gain_from_head: bool = False
+    pencil: bool = False
 
     def to_dict(self) -> dict:
         """Return the configuration as a plain dict (saved with the weights)."""
@@ -143,10 +150,24 @@ class SwitchingGraphNet(nn.Module):
         self.marker = nn.Linear(wf, d2)
         self.cand_step = _mlp(3 * d2 + 2 + nf + sf + gf, 2 * d2, d2)
         self.head = _mlp(2 * d2 + d + wf + gf, d, 1)
+        if self.config.pencil:
+            self.pencil = nn.Linear(NUM_PENCIL_FEATURES, NUM_MODE_FEATURES)
+            nn.init.zeros_(self.pencil.weight)
+            nn.init.zeros_(self.pencil.bias)
+
+    def _modes(self, t: dict[str, th.Tensor]) -> th.Tensor:
+        """Return the eigenvalue summary of A and Λ (plus the pencil map's image with ``config.pencil``)."""
+        if not self.config.pencil:
+            return t["modes"]
+        pencil = t.get("pencil")
+        if pencil is None or bool(th.isnan(pencil).any()):
+            raise ValidationError(
+                "pencil", "missing or NaN", "pencil_features(A, Λ) of every scenario (records labelled before it)"
+            )
+        return t["modes"] + self.pencil(pencil)
 
     # --- features ------------------------------------------------------------------------------
-    @staticmethod
-    def _features(t: dict[str, th.Tensor]):
+    def _features(self, t: dict[str, th.Tensor]):
         adj = t["adjacency"]
         B, P, M, _ = adj.shape
         nmask = t["node_mask"].float()
@@ -169,7 +190,7 @@ class SwitchingGraphNet(nn.Module):
         )
         node = node * (nmask[:, None, :, None] * t["topology_mask"].float()[:, :, None, None])
         step = th.stack([t["dwell"], th.log(tau), th.log(rt.clamp(min=1e-6)), tau / (1 + tau)], -1)
-        glob = th.cat([th.log(t["period"])[:, None], th.log(t["r"].clamp(min=1e-6))[:, None], t["modes"]], -1)
+        glob = th.cat([th.log(t["period"])[:, None], th.log(t["r"].clamp(min=1e-6))[:, None], self._modes(t)], -1)
         w = t["gains"]  # (B, G)
         wmax = w.max(1, keepdim=True).values.clamp(min=1e-6)
         lam_min = t["modes"][:, 3:4]
