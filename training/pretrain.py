@@ -4,10 +4,12 @@
 
 Loss per scenario (:func:`pin_env.policies.network.listwise_loss`): a softmax over the candidates of the
 standardised b (cross-entropy, temperature 0.25) plus a regression on it, for the network's final scores and
-for its node-stage head. The last ``--val`` labelled scenarios are held out; every ``--eval-every`` seconds
-their top-1 agreement, share within 1 % (b − b* ≤ 0.01 |b*|) and normalized regret go to TensorBoard
-(``tb/``) and ``eval.csv``, and a checkpoint is written atomically (``checkpoint.pt``; ``--resume`` continues
-from it, losing only the time since). The learning rate follows a cosine over ``--minutes`` of training.
+for its node-stage head. ``--column-weight w`` adds w times a cross-entropy over the nodes of the best
+gain alone (``listwise_loss(column_weight=w)``), for where the gains' spread hides the nodes' differences.
+The last ``--val`` labelled scenarios are held out; every ``--eval-every`` seconds their top-1
+agreement, share within 1 % (b − b* ≤ 0.01 |b*|) and normalized regret go to TensorBoard (``tb/``) and
+``eval.csv``, and a checkpoint is written atomically (``checkpoint.pt``; ``--resume`` continues from it,
+losing only the time since). The learning rate follows a cosine over ``--minutes`` of training.
 The run folder gets ``model.pt`` (:func:`pin_env.policies.agent.save_model`) and ``run.json``.
 """
 
