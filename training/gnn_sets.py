@@ -70,23 +70,33 @@ def _family(kind: str, N: int) -> dict:
     }
 
 
+_KINDS = ("er_directed", "er_undirected", "barabasi_albert", "watts_strogatz")
+
+
+def _draw_mixture(count: int, seed: int, nodes: tuple[int, int], topologies: tuple[int, int], couplings: tuple) -> dict:
+    """Draw ``count`` specs of the gnn-mixed families.
+
+    Family uniform over the four kinds, N and p uniform in the closed ranges, equal or Dirichlet(2) dwell, Λ
+    uniform over ``couplings`` (repeat an entry to weight it).
+    """
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(count):
+        spec = _family(_KINDS[rng.integers(4)], int(rng.integers(nodes[0], nodes[1] + 1)))
+        spec["num_topologies"] = int(rng.integers(topologies[0], topologies[1] + 1))
+        spec["dwell"] = "equal" if rng.random() < 0.5 else {"dirichlet": 2.0}
+        spec["coupling"] = couplings[rng.integers(len(couplings))]
+        out.append(spec)
+    return {"mixture": out}
+
+
 def mixed_mixture(count: int = 240, seed: int = 13) -> dict:
     """Draw the ``{"mixture": [...]}`` of ``count`` generator specs of gnn-mixed.
 
     Family (directed / undirected ER, BA, WS), N ∈ {6..30}, p ∈ {2..6}, equal or Dirichlet(2) dwell,
     Λ = I (half), reversing or positive random Λ.
     """
-    rng = np.random.default_rng(seed)
-    kinds = ("er_directed", "er_undirected", "barabasi_albert", "watts_strogatz")
-    couplings = ("identity", "identity", REVERSING, POSITIVE)
-    out = []
-    for _ in range(count):
-        spec = _family(kinds[rng.integers(4)], int(rng.integers(6, 31)))
-        spec["num_topologies"] = int(rng.integers(2, 7))
-        spec["dwell"] = "equal" if rng.random() < 0.5 else {"dirichlet": 2.0}
-        spec["coupling"] = couplings[rng.integers(4)]
-        out.append(spec)
-    return {"mixture": out}
+    return _draw_mixture(count, seed, (6, 30), (2, 6), ("identity", "identity", REVERSING, POSITIVE))
 
 
 def mixed_focus_mixture(count: int = 240, seed: int = 14) -> dict:
@@ -96,17 +106,8 @@ def mixed_focus_mixture(count: int = 240, seed: int = 14) -> dict:
     dwell, Λ = I (a quarter), reversing Λ (three eighths) or positive Λ (three eighths). gnn-mixed's
     second label set (its labels are those of :func:`mixed_mixture` plus these).
     """
-    rng = np.random.default_rng(seed)
-    kinds = ("er_directed", "er_undirected", "barabasi_albert", "watts_strogatz")
     couplings = ("identity", "identity", REVERSING, REVERSING, REVERSING, POSITIVE, POSITIVE, POSITIVE)
-    out = []
-    for _ in range(count):
-        spec = _family(kinds[rng.integers(4)], int(rng.integers(10, 31)))
-        spec["num_topologies"] = int(rng.integers(3, 7))
-        spec["dwell"] = "equal" if rng.random() < 0.5 else {"dirichlet": 2.0}
-        spec["coupling"] = couplings[rng.integers(8)]
-        out.append(spec)
-    return {"mixture": out}
+    return _draw_mixture(count, seed, (10, 30), (3, 6), couplings)
 
 
 def mixed_large_mixture(count: int = 240, seed: int = 15) -> dict:
@@ -116,17 +117,7 @@ def mixed_large_mixture(count: int = 240, seed: int = 15) -> dict:
     reversing or positive random Λ; mean degree fixed as everywhere (labels cost about 0.1 s at N = 50 and
     0.8 s at N = 100 on one core).
     """
-    rng = np.random.default_rng(seed)
-    kinds = ("er_directed", "er_undirected", "barabasi_albert", "watts_strogatz")
-    couplings = ("identity", "identity", REVERSING, POSITIVE)
-    out = []
-    for _ in range(count):
-        spec = _family(kinds[rng.integers(4)], int(rng.integers(40, 101)))
-        spec["num_topologies"] = int(rng.integers(2, 7))
-        spec["dwell"] = "equal" if rng.random() < 0.5 else {"dirichlet": 2.0}
-        spec["coupling"] = couplings[rng.integers(4)]
-        out.append(spec)
-    return {"mixture": out}
+    return _draw_mixture(count, seed, (40, 100), (2, 6), ("identity", "identity", REVERSING, POSITIVE))
 
 
 #: Held-out sets of the results tables (name → spec); seeds differ from every training seed.
