@@ -392,3 +392,20 @@ def test_graph_net_agent_in_the_evaluation_harness(tmp_path):
     assert agent.policy.rotations == 2
     result = evaluate_agents({"gnn": agent}, make_suite("directed-erdos-renyi-10", count=3))
     assert "gnn" in result.table()
+
+
+def test_gnn_mixtures_are_valid_specs_in_their_ranges():
+    from pin_env.scenarios.generate import validate_spec
+    from training.gnn_sets import REVERSING, mixed_focus_mixture, mixed_large_mixture, mixed_mixture
+
+    for draw, (lo, hi), p_lo in [
+        (mixed_mixture, (6, 30), 2),
+        (mixed_focus_mixture, (10, 30), 3),
+        (mixed_large_mixture, (40, 100), 2),
+    ]:
+        specs = draw()["mixture"]
+        assert len(specs) == 240 and draw() == draw()  # seeded: the same specs every call
+        for spec in specs:
+            validate_spec(spec)
+            assert lo <= spec["num_nodes"] <= hi and p_lo <= spec["num_topologies"] <= 6
+        assert 0.1 < np.mean([s["coupling"] == REVERSING for s in specs]) < 0.5
