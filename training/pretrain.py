@@ -4,10 +4,12 @@
 
 Loss per scenario (:func:`pin_env.policies.network.listwise_loss`): a softmax over the candidates of the
 standardised b (cross-entropy, temperature 0.25) plus a regression on it, for the network's final scores and
-for its node-stage head. The last ``--val`` labelled scenarios are held out; every ``--eval-every`` seconds
-their top-1 agreement, share within 1 % (b − b* ≤ 0.01 |b*|) and normalized regret go to TensorBoard
-(``tb/``) and ``eval.csv``, and a checkpoint is written atomically (``checkpoint.pt``; ``--resume`` continues
-from it, losing only the time since). The learning rate follows a cosine over ``--minutes`` of training.
+for its node-stage head. ``--column-weight w`` adds w times a cross-entropy over the nodes of the best
+gain alone (``listwise_loss(column_weight=w)``), for where the gains' spread hides the nodes' differences.
+The last ``--val`` labelled scenarios are held out; every ``--eval-every`` seconds their top-1
+agreement, share within 1 % (b − b* ≤ 0.01 |b*|) and normalized regret go to TensorBoard (``tb/``) and
+``eval.csv``, and a checkpoint is written atomically (``checkpoint.pt``; ``--resume`` continues from it,
+losing only the time since). The learning rate follows a cosine over ``--minutes`` of training.
 The run folder gets ``model.pt`` (:func:`pin_env.policies.agent.save_model`) and ``run.json``.
 """
 
@@ -95,6 +97,26 @@ def append_eval(path: Path, row: dict) -> None:
         w.writerow(row)
 
 
+def warm_start(net, path: str) -> None:
+    """Load a model.pt's weights into ``net``: same shapes, or ``net`` adds the zero-initialised pencil map.
+
+    A network with the pencil input (``NetConfig.pencil``) starts from one without it and scores the same
+    until training moves the map; any other missing or unexpected parameter stops the run.
+
+    Parameters
+    ----------
+    net : SwitchingGraphNet
+        The network to initialise.
+    path : str
+        A model.pt (:func:`pin_env.policies.agent.save_model`).
+    """
+    from pin_env.policies.agent import load_model
+
+    missing, unexpected = net.load_state_dict(load_model(path)[0].state_dict(), strict=False)
+    if unexpected or any(not k.startswith("pencil.") for k in missing):
+        raise SystemExit(f"--init {path}: parameters do not fit (missing {missing}, unexpected {unexpected})")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run ``python -m training.pretrain``; return the exit status."""
     import torch as th
@@ -118,6 +140,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--lr", type=float, default=2e-3)
     p.add_argument("--config", default="{}", help="JSON of NetConfig fields")
     p.add_argument("--rotations", type=int, default=4, help="test-time rotations saved with the model")
+    p.add_argument(
+        "--column-weight",
+        type=float,
+        default=0.0,
+        help="weight of the best-gain column's node term of the loss (listwise_loss's column_weight; 0: none)",
+    )
     p.add_argument("--eval-every", type=float, default=60.0, help="seconds between evaluations")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
@@ -148,9 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     th.manual_seed(args.seed)
     net = SwitchingGraphNet(config)
     if args.init:
-        from pin_env.policies.agent import load_model
-
-        net.load_state_dict(load_model(args.init)[0].state_dict())
+        warm_start(net, args.init)
     opt = th.optim.Adam(net.parameters(), lr=args.lr)
     budget = args.minutes * 60.0
     state = {"step": 0, "samples": 0, "seconds": 0.0, "epoch": 0}
@@ -206,7 +232,10 @@ def main(argv: list[str] | None = None) -> int:
         for group in opt.param_groups:
             group["lr"] = float(args.lr * 0.5 * (1 + np.cos(np.pi * min(1.0, state["seconds"] / budget))))
         s, s0 = net(t)
-        loss = listwise_loss(s, t["speeds"], valid) + 0.5 * listwise_loss(s0, t["speeds"], valid)
+        cw = args.column_weight
+        loss = listwise_loss(s, t["speeds"], valid, column_weight=cw) + 0.5 * listwise_loss(
+            s0, t["speeds"], valid, column_weight=cw
+        )
         opt.zero_grad()
         loss.backward()
         th.nn.utils.clip_grad_norm_(net.parameters(), 5.0)
@@ -244,6 +273,7 @@ def main(argv: list[str] | None = None) -> int:
         "config": config.to_dict(),
         "batch": args.batch,
         "lr": args.lr,
+        "column_weight": args.column_weight,
         "steps": state["step"],
         "samples": state["samples"],
         "epochs": round(state["samples"] / len(train), 2),

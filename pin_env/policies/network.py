@@ -14,7 +14,8 @@ Architecture (no weight depends on N, p or G):
              \sum_j \tfrac{Adj_k[j,i]}{d^{out}_{k,i}} h_j,\ x_{k,i},\ s_k,\ c\big)
 
    with one MLP φ shared by all topologies; x_{k,i}: degrees of i in topology k (also scaled by r τ_k),
-   s_k: f_k, ln τ_k, ln rτ_k; c: ln T, ln r and the eigenvalue summary of A and Λ. A padded topology
+   s_k: f_k, ln τ_k, ln rτ_k; c: ln T, ln r and the eigenvalue summary of A and Λ (with
+   ``pencil``: plus a linear image of the growth rate of A − μΛ along μ). A padded topology
    is skipped; padded nodes stay 0 and send nothing.
 2. **Candidate stage.** For every candidate (i, g), a state z ∈ R^{M×d₂} seeded from h and a marker on
    node i carrying gain g (w, ln(1 + w τ_k), w · min Re λ(Λ)) runs through the same ordered steps with
@@ -35,7 +36,8 @@ import numpy as np
 import torch as th
 from torch import nn
 
-from pin_env.policies.batch import NUM_MODE_FEATURES, ScenarioBatch
+from pin_env.errors import ValidationError
+from pin_env.policies.batch import NUM_MODE_FEATURES, NUM_PENCIL_FEATURES, ScenarioBatch
 
 __all__ = ["NetConfig", "SwitchingGraphNet", "listwise_loss", "predict_scores", "rotate_topologies", "to_tensors"]
 
@@ -65,6 +67,10 @@ class NetConfig:
     marker_gain_from_head : bool
         With node candidates: the marker carries each node's best gain by the node-stage head (True) or
         the grid's largest gain (False); True matters where a smaller gain can be faster (Λ with Re λ < 0).
+    pencil : bool
+        Also read the growth rate of A − μΛ along μ (:func:`~pin_env.policies.batch.pencil_features`),
+        through a linear map added to the eigenvalue summary (initialised to zero, so a network without it
+        warm-starts unchanged).
     """
 
     hidden: int = 32
@@ -75,6 +81,7 @@ class NetConfig:
     candidate_gains: bool = True
     train_candidates: int = 0
     marker_gain_from_head: bool = False
+    pencil: bool = False
 
     def to_dict(self) -> dict:
         """Return the configuration as a plain dict (saved with the weights)."""
@@ -143,10 +150,24 @@ class SwitchingGraphNet(nn.Module):
         self.marker = nn.Linear(wf, d2)
         self.cand_step = _mlp(3 * d2 + 2 + nf + sf + gf, 2 * d2, d2)
         self.head = _mlp(2 * d2 + d + wf + gf, d, 1)
+        if self.config.pencil:
+            self.pencil = nn.Linear(NUM_PENCIL_FEATURES, NUM_MODE_FEATURES)
+            nn.init.zeros_(self.pencil.weight)
+            nn.init.zeros_(self.pencil.bias)
+
+    def _modes(self, t: dict[str, th.Tensor]) -> th.Tensor:
+        """Return the eigenvalue summary of A and Λ (plus the pencil map's image with ``config.pencil``)."""
+        if not self.config.pencil:
+            return t["modes"]
+        pencil = t.get("pencil")
+        if pencil is None or bool(th.isnan(pencil).any()):
+            raise ValidationError(
+                "pencil", "missing or NaN", "pencil_features(A, Λ) of every scenario (records labelled before it)"
+            )
+        return t["modes"] + self.pencil(pencil)
 
     # --- features ------------------------------------------------------------------------------
-    @staticmethod
-    def _features(t: dict[str, th.Tensor]):
+    def _features(self, t: dict[str, th.Tensor]):
         adj = t["adjacency"]
         B, P, M, _ = adj.shape
         nmask = t["node_mask"].float()
@@ -169,7 +190,7 @@ class SwitchingGraphNet(nn.Module):
         )
         node = node * (nmask[:, None, :, None] * t["topology_mask"].float()[:, :, None, None])
         step = th.stack([t["dwell"], th.log(tau), th.log(rt.clamp(min=1e-6)), tau / (1 + tau)], -1)
-        glob = th.cat([th.log(t["period"])[:, None], th.log(t["r"].clamp(min=1e-6))[:, None], t["modes"]], -1)
+        glob = th.cat([th.log(t["period"])[:, None], th.log(t["r"].clamp(min=1e-6))[:, None], self._modes(t)], -1)
         w = t["gains"]  # (B, G)
         wmax = w.max(1, keepdim=True).values.clamp(min=1e-6)
         lam_min = t["modes"][:, 3:4]
@@ -292,11 +313,25 @@ def standardise(speeds: th.Tensor, valid: th.Tensor) -> th.Tensor:
     return th.where(valid, (speeds - mean[:, None, None]) / std[:, None, None], th.zeros_like(speeds))
 
 
-def listwise_loss(pred: th.Tensor, speeds: th.Tensor, valid: th.Tensor, temperature: float = 0.25) -> th.Tensor:
+def listwise_loss(
+    pred: th.Tensor,
+    speeds: th.Tensor,
+    valid: th.Tensor,
+    temperature: float = 0.25,
+    column_weight: float = 0.0,
+    max_column_scale: float = 50.0,
+) -> th.Tensor:
     """Return the listwise loss of predicted scores against the speeds.
 
     Cross-entropy between softmax(−target/τ) and softmax(−pred/τ) over each scenario's candidates,
     plus the mean squared error of pred against the standardised speeds (the target).
+
+    With ``column_weight`` > 0, plus that weight times a cross-entropy over the nodes of the best gain's
+    column g* alone, at the sharper temperature τ / ρ with ρ = clip(σ / σ_g*, 1, ``max_column_scale``)
+    (σ: the std of b over all candidates, σ_g*: over the nodes at g*), divided by ρ (so its gradient is
+    no larger than the first term's). Where the gains' spread dwarfs the nodes' (Λ with an eigenvalue of
+    negative real part: the best and second-best node differ by about 1 % of σ) the first term carries
+    almost no signal about the node; this one does.
 
     Parameters
     ----------
@@ -308,6 +343,10 @@ def listwise_loss(pred: th.Tensor, speeds: th.Tensor, valid: th.Tensor, temperat
         The real candidates.
     temperature : float
         τ of the softmaxes.
+    column_weight : float
+        Weight of the best-gain column's node cross-entropy (0: none).
+    max_column_scale : float
+        Largest sharpening ρ of that term.
     """
     target = standardise(speeds, valid)
     neg = th.finfo(pred.dtype).min / 4
@@ -315,7 +354,29 @@ def listwise_loss(pred: th.Tensor, speeds: th.Tensor, valid: th.Tensor, temperat
     goal = th.where(valid, -target / temperature, th.full_like(pred, neg)).flatten(1)
     ce = -(th.softmax(goal, 1) * th.log_softmax(logits, 1)).sum(1).mean()
     mse = (th.where(valid, pred - target, th.zeros_like(pred)) ** 2).flatten(1).sum(1) / valid.flatten(1).sum(1)
-    return ce + mse.mean()
+    if column_weight <= 0:
+        return ce + mse.mean()
+    return ce + mse.mean() + column_weight * _best_column_loss(pred, target, valid, temperature, max_column_scale)
+
+
+def _best_column_loss(
+    pred: th.Tensor, target: th.Tensor, valid: th.Tensor, temperature: float, max_scale: float
+) -> th.Tensor:
+    """Cross-entropy over the nodes of each scenario's best gain at temperature τ / ρ, divided by ρ."""
+    B, M, G = target.shape
+    best = th.where(valid, target, th.full_like(target, float("inf"))).flatten(1).argmin(1) % G  # (B,)
+    idx = best[:, None, None].expand(B, M, 1)
+    t_col, p_col = th.gather(target, 2, idx)[..., 0], th.gather(pred, 2, idx)[..., 0]
+    v_col = th.gather(valid, 2, idx)[..., 0]
+    n = v_col.sum(1).clamp(min=1).float()
+    mean = th.where(v_col, t_col, th.zeros_like(t_col)).sum(1) / n
+    std = ((th.where(v_col, t_col - mean[:, None], th.zeros_like(t_col)) ** 2).sum(1) / n).sqrt()
+    rho = (1.0 / std.clamp(min=1e-9)).clamp(1.0, max_scale).detach()[:, None]  # target is in units of σ
+    neg = th.finfo(pred.dtype).min / 4
+    logits = th.where(v_col, -p_col * rho / temperature, th.full_like(p_col, neg))
+    goal = th.where(v_col, -t_col * rho / temperature, th.full_like(t_col, neg))
+    ce = -(th.softmax(goal, 1) * th.log_softmax(logits, 1)).sum(1)
+    return (ce / rho[:, 0]).mean()
 
 
 @th.no_grad()
