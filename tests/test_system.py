@@ -73,6 +73,46 @@ def test_bad_laplacians_are_rejected():
         SwitchedSystem(A, I2, 1.0, [good + np.diag([0, 0.1, 0])])
 
 
+def _error(laplacians):
+    try:
+        SwitchedSystem(A, I2, 1.0, laplacians, check_assumption=False)
+    except ValidationError as exc:
+        return exc.field, str(exc)
+    return None
+
+
+def test_laplacian_stack_is_checked_like_a_list():
+    """A (p, N, N) array (the generators' form, checked at once) gives the list's arrays and errors."""
+    good = laplacian_from_adjacency(CHAIN)
+    rng = np.random.default_rng(3)
+    weighted = laplacian_from_adjacency(rng.uniform(0, 2, (3, 3)) * (1 - np.eye(3)))
+    stack = np.stack([good, weighted])
+    from_array = SwitchedSystem(A, I2, 1.0, stack, check_assumption=False)
+    from_list = SwitchedSystem(A, I2, 1.0, list(stack), check_assumption=False)
+    assert np.array_equal(from_array.laplacians, from_list.laplacians)
+    assert not from_array.laplacians.flags.writeable
+    integers = np.stack([good, good]).astype(int)
+    assert np.array_equal(SwitchedSystem(A, I2, 1.0, integers, check_assumption=False).laplacians, integers)
+    stack[0, 0, 0] = 99.0  # the system holds its own copy
+    assert from_array.laplacians[0, 0, 0] == good[0, 0]
+    bad_entries = [
+        (1, 0, 1, 0.5),  # a positive off-diagonal entry
+        (1, 2, 2, 0.1),  # a row that does not sum to 0
+        (0, 1, 0, np.nan),
+        (1, 2, 0, np.inf),
+    ]
+    for k, i, j, value in bad_entries:
+        bad = np.stack([good, weighted])
+        bad[k, i, j] = value if not np.isfinite(value) or i != j else bad[k, i, j] + value
+        expected = _error(list(bad))
+        assert expected is not None and expected[0].startswith(f"laplacians[{k}]")
+        assert _error(bad) == expected
+    for shape in [(0, 3, 3), (2, 1, 1), (2, 3, 2)]:
+        assert _error(np.zeros(shape)) is not None
+    assert _error(np.zeros((2, 3, 2))) == _error(list(np.zeros((2, 3, 2))))
+    assert _error(np.zeros((2, 3, 3), dtype=bool)) is not None
+
+
 def test_message_says_what_it_got_and_expects():
     with pytest.raises(ValidationError) as info:
         make(dwell=[0.5, 0.6], adjacency=(CHAIN, CHAIN))

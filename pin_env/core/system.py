@@ -169,6 +169,20 @@ def _check_laplacian(lap: np.ndarray, field: str) -> None:
         raise ValidationError(f"{field} row {i}", f"row sum {sums[i]!r}", "every row to sum to 0")
 
 
+def _laplacian_stack_ok(laps: np.ndarray) -> bool:
+    """Whether every (N, N) float matrix of ``laps`` (p, N, N) passes as_real_matrix's and _check_laplacian's tests."""
+    p, N, _ = laps.shape
+    if not np.isfinite(laps).all():
+        return False
+    positive = laps > 0
+    positive.reshape(p, N * N)[:, :: N + 1] = False  # the diagonal may be anything
+    if positive.any():
+        return False
+    sums = laps.sum(axis=2)  # the same reductions as _check_laplacian's, matrix by matrix
+    scale = np.abs(laps).sum(axis=2) + 1.0
+    return not (np.abs(sums) > ROW_SUM_RTOL * scale).any()
+
+
 #: has_spanning_tree uses a dense transitive closure up to this many nodes (faster there), strong components above.
 _CLOSURE_MAX_NODES = 64
 
@@ -416,7 +430,7 @@ class SystemData:
         check_assumption: bool = True,
     ):
         self._A, self._coupling, self._r = check_dynamics(A, coupling, r)
-        laps = check_topologies(laplacians, self._checked_laplacian)
+        laps = self._checked_topologies(laplacians)
         self._dwell = check_dwell(dwell, len(laps))
         self.name = name
         self._store(laps)
@@ -424,6 +438,9 @@ class SystemData:
             arr.setflags(write=False)
         if check_assumption and not self.has_spanning_tree():
             warn_no_spanning_tree(name)
+
+    def _checked_topologies(self, laplacians: object) -> Sequence:
+        return check_topologies(laplacians, self._checked_laplacian)
 
     @classmethod
     def from_adjacency(
@@ -585,8 +602,18 @@ class SwitchedSystem(SystemData):
         _check_laplacian(arr, field)
         return arr
 
-    def _store(self, laps: list) -> None:
-        self._laplacians = np.stack(laps)
+    def _checked_topologies(self, laplacians: object) -> Sequence:
+        # a (p, N, N) real array that passes every check at once (the generators' form) skips the
+        # per-topology loop; anything else, and every failure, goes through it for the message
+        if isinstance(laplacians, np.ndarray) and laplacians.ndim == 3 and laplacians.dtype.kind in "iuf":
+            stack = laplacians.astype(float)  # a new array, as as_real_matrix's
+            p, N, M = stack.shape
+            if p and N == M and N >= 2 and _laplacian_stack_ok(stack):
+                return stack
+        return super()._checked_topologies(laplacians)
+
+    def _store(self, laps: Sequence) -> None:
+        self._laplacians = laps if isinstance(laps, np.ndarray) else np.stack(laps)
         self._laplacians.setflags(write=False)
 
     # --- constructors -------------------------------------------------------------
