@@ -218,6 +218,35 @@ def test_continuous_env_exact_reward_is_the_exact_speed():
     env.close()
 
 
+def test_continuous_env_large_system_runs_with_one_blas_thread(monkeypatch):
+    """N = 40 (above the batched sizes): the exact step's core call runs with one BLAS thread, whatever the host set."""
+    import gymnasium as gym
+    from threadpoolctl import ThreadpoolController, threadpool_limits
+
+    import pin_env.envs.continuous as continuous_module
+
+    seen = []
+
+    def recording_sync_speeds(*args, **kwargs):
+        seen.append([info["num_threads"] for info in ThreadpoolController().info() if info["user_api"] == "blas"])
+        return sync_speeds(*args, **kwargs)
+
+    monkeypatch.setattr(continuous_module, "sync_speeds", recording_sync_speeds)
+    spec = {"family": "erdos_renyi", "num_nodes": 40, "edge_prob": 0.1, "num_topologies": 2, "period": 2.0}
+    env = gym.make("pin_env/PinningContinuous-v0", scenario=spec, pool_size=1)
+    env.reset(seed=0)
+    system = env.unwrapped.system
+    assert not batched.SingleNodeSpeeds(system, env.unwrapped.period).supported
+    with threadpool_limits(limits=2, user_api="blas"):
+        _, _, _, _, info = env.step(np.array([0.3, 0.1], dtype=np.float32))
+    env.close()
+    assert seen and all(threads == [1] * len(threads) for threads in seen)
+    w = np.zeros(system.num_nodes)
+    w[info["nodes"][0]] = info["gains"][0]
+    b = brute_force_speed(system, w, env.unwrapped.period)
+    assert abs(info["speed"] - b) < 1e-10 * max(1.0, abs(b))
+
+
 def brute_force_log_rho(X: np.ndarray) -> float:
     """ln rho(e^{X_p} ... e^{X_1}) by scipy.linalg.expm and eigvals."""
     R = np.eye(X.shape[-1])

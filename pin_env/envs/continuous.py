@@ -232,13 +232,15 @@ class PinningContinuousEnv(PinningEnvBase):
             exact = e.tables.get("exact")
             if exact is None:
                 exact = e.tables["exact"] = SingleNodeSpeeds(e.system, e.period)
-            # no BLAS thread limit here (it costs ~10 µs a step): SingleNodeSpeeds' matrices (m ≤ 48) are below
-            # the sizes where BLAS starts a second thread, and sync_speeds limits its own threads
+            # BLAS threads: SingleNodeSpeeds answers only for matrices of size m ≤ batched.MAX_FULL_SIZE (48),
+            # below the sizes where BLAS starts a second thread, so it runs without the limit context (~10 µs,
+            # 7 % of a step); every larger (or declined) system goes through the core inside one_blas_thread()
             speed = exact.log_rho(node, gain) / e.period
             if math.isnan(speed):  # declined by the batched kernel: the core's own path
                 w = np.zeros((1, e.num_nodes))
                 w[0, node] = gain
-                speed = float(sync_speeds(e.system, w, e.period)[0])
+                with one_blas_thread():
+                    speed = float(sync_speeds(e.system, w, e.period)[0])
         reward = self._reward(speed, gain)
         self._done = True
         self._last = Pins([node], [gain], speed)
