@@ -51,7 +51,7 @@ import numpy as np
 from pin_env.core.backends import Backend, SerialBackend, default_shards, shard_ranges, using_backend
 from pin_env.core.ranking import rank_many
 from pin_env.errors import PinEnvError, ValidationError
-from pin_env.scenarios.generate import generate_scenario, validate_spec
+from pin_env.scenarios.generate import generate_scenario, generate_scenarios, validate_spec
 from pin_env.scenarios.io import Scenario
 
 __all__ = ["LABEL_KEYS", "label_scenarios", "labelled_scenario", "write_labels"]
@@ -217,7 +217,8 @@ def _label_range(full: dict, seed: int, start: int, stop: int) -> list[tuple[Sce
     """(scenario, b of its candidates) for scenarios start..stop−1, ranked BATCH at a time (one task)."""
     rows: list[tuple[Scenario, np.ndarray]] = []
     for a in range(start, stop, BATCH):
-        scenarios = [labelled_scenario(full, seed, i) for i in range(a, min(stop, a + BATCH))]
+        rngs = (np.random.default_rng([seed, i]) for i in range(a, min(stop, a + BATCH)))
+        scenarios = generate_scenarios(full, rngs)  # = labelled_scenario(full, seed, i) each
         speeds = rank_many([(sc.system, sc.period, sc.gains) for sc in scenarios])
         rows.extend(zip(scenarios, speeds, strict=True))
     return rows

@@ -10,7 +10,7 @@ import pytest
 from pin_env.core.system import SwitchedSystem, has_spanning_tree
 from pin_env.errors import PinEnvError, ValidationError
 from pin_env.scenarios import FAMILIES, generate_scenario, load_scenario, spec_limits, validate_spec
-from pin_env.scenarios.generate import validate_real_param
+from pin_env.scenarios.generate import generate_scenarios, validate_real_param
 
 
 def rng(seed: int = 0) -> np.random.Generator:
@@ -308,3 +308,18 @@ def test_memoised_validation_still_rejects_what_validate_spec_rejects():
         generate_scenario(dict(good, gains=(1.0, 5.0)), np.random.default_rng(0))
     with pytest.raises(ValidationError, match="spec.num_nodes"):
         generate_scenario(dict(good, num_nodes=5.0), np.random.default_rng(0))
+
+
+def test_generate_scenarios_equals_one_at_a_time():
+    """The batch form (spec validated once) gives exactly generate_scenario's draws, and its errors."""
+    spec = {"family": "erdos_renyi", "num_nodes": [6, 9], "edge_prob": 0.4, "dwell": {"dirichlet": 1.0}}
+    batch = generate_scenarios(spec, (np.random.default_rng([7, i]) for i in range(6)))
+    for i, sc in enumerate(batch):
+        one = generate_scenario(spec, np.random.default_rng([7, i]))
+        assert np.array_equal(sc.system.laplacians, one.system.laplacians)
+        assert np.array_equal(sc.system.dwell, one.system.dwell) and sc.period == one.period
+        assert sc.gains == one.gains and sc.system.r == one.system.r
+    with pytest.raises(ValidationError, match="rng"):
+        generate_scenarios(spec, [np.random.default_rng(0), 3])
+    with pytest.raises(ValidationError):
+        generate_scenarios({"family": "nope"}, [np.random.default_rng(0)])
