@@ -275,14 +275,14 @@ def target_rows(label: dict, rank16: list[dict], cont: dict) -> list[dict]:
         },
         {
             "target": "labelled N=10 scenarios >= 20x naive",
-            "measured": f"{label['ratio_vs_naive']:.1f}x",
+            "measured": f"{label['ratio_vs_naive']:.2f}x",
             "met": label["ratio_vs_naive"] >= 20,
         },
     ]
     rows += [
         {
             "target": f"rank N=16 Lambda={row['coupling']} >= 10x naive",
-            "measured": f"{row['ratio_vs_naive']:.1f}x",
+            "measured": f"{row['ratio_vs_naive']:.2f}x",
             "met": row["ratio_vs_naive"] >= 10,
         }
         for row in rank16
