@@ -1,6 +1,6 @@
 """One decision of the switching-graph policy against the exact oracle (N = 100) and screening (N = 1000).
 
-    PYTHONPATH=. python benchmarks/bench_gnn.py --model training/models/gnn-mixed/model.pt [--json OUT]
+    PYTHONPATH=. python benchmarks/bench_gnn.py --model training/models/gnn-mixed/model.pt [--verify-top K] [--json OUT]
 
 Everything runs in this process with one BLAS thread and one torch thread, timed in the same run:
 
@@ -11,6 +11,10 @@ Everything runs in this process with one BLAS thread and one torch thread, timed
   :func:`pin_env.core.screening.screen_pinnings` (top 10): seconds, whether they pick the same node, and the
   exact b of both picks (the exhaustive ranking, N exact candidates of a 2000-dimensional system, is not
   affordable here).
+* ``--verify-top K`` (K > 0): at N = 100 also the verified shortlist (``GraphPolicyAgent(verify_top=K)``,
+  the model's rotations plus K exact b): seconds per decision, its ratio to ``rank_pinnings`` and its
+  agreement with the oracle (JSON keys ``verify_top``, ``policy_verified_s``, ``speedup_verified``,
+  ``agreement_verified``).
 """
 
 from __future__ import annotations
@@ -51,11 +55,13 @@ def main() -> int:
     p.add_argument("--count", type=int, default=5, help="scenarios at N = 100")
     p.add_argument("--large-count", type=int, default=2, help="scenarios at N = 1000")
     p.add_argument("--seed", type=int, default=77)
+    p.add_argument("--verify-top", type=int, default=0, help="K > 0: also time the verified shortlist of K")
     p.add_argument("--json", default=None)
     args = p.parse_args()
     torch.set_num_threads(1)
     agent = GraphPolicyAgent.load(args.model)
     plain = GraphPolicyAgent(agent.net, rotations=1)
+    verified = GraphPolicyAgent(agent.net, rotations=agent.rotations, verify_top=args.verify_top)
     stat = cpu_times()
     rows = []
     with threadpool_limits(1):
@@ -66,20 +72,24 @@ def main() -> int:
             t_pol, pin = timed(lambda s=sc: agent.select(s.system, s.period, s.gains))
             t_plain, pin1 = timed(lambda s=sc: plain.select(s.system, s.period, s.gains))
             best = ranking.best
-            rows.append(
-                {
-                    "N": 100,
-                    "oracle_s": t_oracle,
-                    "policy_s": t_pol,
-                    "policy_no_rotation_s": t_plain,
-                    "agrees": pin == best,
-                    "agrees_no_rotation": pin1 == best,
-                }
-            )
-            print(
+            row = {
+                "N": 100,
+                "oracle_s": t_oracle,
+                "policy_s": t_pol,
+                "policy_no_rotation_s": t_plain,
+                "agrees": pin == best,
+                "agrees_no_rotation": pin1 == best,
+            }
+            line = (
                 f"N = 100 #{i}: oracle {t_oracle:.3f} s, policy {t_pol:.3f} s ({agent.rotations} rotations), "
                 f"{t_plain:.3f} s (none); pick = oracle's: {pin == best} / {pin1 == best}"
             )
+            if args.verify_top:
+                t_ver, pin_v = timed(lambda s=sc: verified.select(s.system, s.period, s.gains))
+                row |= {"policy_verified_s": t_ver, "agrees_verified": pin_v == best}
+                line += f"; verified top {args.verify_top} {t_ver:.3f} s, = oracle's: {pin_v == best}"
+            rows.append(row)
+            print(line)
         large = []
         spec = er_spec(1000) | {"gains": [10.0]}
         for i in range(args.large_count):
@@ -122,6 +132,12 @@ def main() -> int:
     n = summary["n100"]
     n["speedup"] = n["oracle_s"] / n["policy_s"]
     n["speedup_no_rotation"] = n["oracle_s"] / n["policy_no_rotation_s"]
+    if args.verify_top:
+        n["verify_top"] = args.verify_top
+        n["policy_verified_s"] = statistics.median(r["policy_verified_s"] for r in rows)
+        n["speedup_verified"] = n["oracle_s"] / n["policy_verified_s"]
+        n["agreement_verified"] = float(np.mean([r["agrees_verified"] for r in rows]))
+        print(f"N = 100: oracle / verified top {args.verify_top} = {n['speedup_verified']:.1f}x")
     print(
         f"N = 100: oracle / policy = {n['speedup']:.1f}x ({agent.rotations} rotations), "
         f"{n['speedup_no_rotation']:.1f}x (none)"

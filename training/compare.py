@@ -4,12 +4,17 @@ The command line of the lean comparisons of :mod:`pin_env.evaluation.sets` (the 
 ``pin-env evaluate``)::
 
     python -m training.compare --model training/models/gnn-n10/model.pt --spec SPEC --count 200 --seed 2024 \
-        [--heuristics average_system,out_degree] [--json OUT]
+        [--heuristics average_system,out_degree] [--verify-top K] [--json OUT]
 
 SPEC is a generator spec (a JSON file or inline JSON) of any family, N or p; ``--model`` may also name a
 shipped model (``gnn-n10``). Agreement and normalized regret: :mod:`pin_env.evaluation.metrics`; within 1 %:
 b − b* ≤ 0.01 |b*|. Held-out scenarios come from ``numpy.random.default_rng([seed, i])``, a stream no
 training pool uses.
+
+``--verify-top K`` (K > 0, switching-graph networks and single pins only) plays the *verified shortlist*
+(:class:`pin_env.policies.agent.GraphPolicyAgent`'s ``verify_top``): the exact b of the network's K best
+candidates decides. The row is still ``policy``; the JSON's top level records ``"verify_top": K``. Without
+the flag (K = 0) the output is unchanged.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from pathlib import Path
 from pin_env.agents import make_agent, registered_agents
 from pin_env.agents.loading import load_model
 from pin_env.agents.scorer import MultiControllerAgent, NodeScoringAgent
+from pin_env.checks import check_int
 from pin_env.errors import PinEnvError
 from pin_env.evaluation.metrics import AGREE_RTOL
 from pin_env.evaluation.sets import (
@@ -73,7 +79,7 @@ class ModelMismatch(Exception):
     """A model file that does not fit the held-out scenarios (one line on stderr, exit status 2)."""
 
 
-def load_scorer(path: str, spec: dict, k: int | None):
+def load_scorer(path: str, spec: dict, k: int | None, verify_top: int = 0):
     """(agent, k) for a model file: a switching-graph network or a NodeScoringPolicy zip.
 
     A switching-graph network (``.pt``) takes any N, p, n and gain grid; a NodeScoringPolicy ``model.zip``
@@ -87,6 +93,9 @@ def load_scorer(path: str, spec: dict, k: int | None):
         The validated spec of the held-out scenarios.
     k : int or None
         Pinned nodes (None: the model's).
+    verify_top : int
+        K > 0: the verified shortlist of a switching-graph network (single pins only; a
+        ``ModelMismatch`` for a NodeScoringPolicy zip or k > 1).
 
     Returns
     -------
@@ -104,10 +113,16 @@ def load_scorer(path: str, spec: dict, k: int | None):
             name="policy",
             controllers=int(meta.get("controllers", 0)),
             rounds=int(meta.get("rounds", 1)),
+            verify_top=verify_top,
         )
         if agent.controllers and k is not None and k != agent.controllers:
             raise ModelMismatch(f"--k {k}: {path} plays k = {agent.controllers} controllers")
-        return agent, int(meta.get("k", 1)) if k is None else k
+        k = int(meta.get("k", 1)) if k is None else k
+        if verify_top and k != 1:
+            raise ModelMismatch(f"--verify-top {verify_top}: single pins only (k = {k})")
+        return agent, k
+    if verify_top:
+        raise ModelMismatch(f"--verify-top {verify_top}: switching-graph networks (.pt) only, not {path}")
     model = load_model("ppo", path)
     spec = validate_spec(spec, "spec")  # the default spec is not normalised yet (its A, state_dim)
     obs_spec = getattr(model.policy, "obs_spec", None)
@@ -159,6 +174,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--gain", type=float, default=None, help="the gain of k > 1 (default: the spec's largest)")
     p.add_argument("--heuristics", default=",".join(HEURISTICS))
+    p.add_argument(
+        "--verify-top",
+        type=int,
+        default=0,
+        help="K > 0: verified shortlist, the exact b of the network's K best candidates decides "
+        "(default 0: the network alone)",
+    )
     p.add_argument("--json", default=None, help="write the results here")
     p.add_argument("--plot", default=None, help="write a bar chart here (PNG)")
     args = p.parse_args(argv)
@@ -171,7 +193,8 @@ def main(argv: list[str] | None = None) -> int:
         unknown = [h for h in names if h not in registered_agents()]
         if unknown:
             p.error(f"--heuristics: unknown agent {unknown[0]!r} (known: {', '.join(registered_agents())})")
-        scorer, k = load_scorer(args.model, spec, args.k)
+        verify_top = check_int(args.verify_top, "--verify-top", 0)
+        scorer, k = load_scorer(args.model, spec, args.k, verify_top)
         start = time.perf_counter()
         scenarios = held_out(spec, args.count, args.seed)
         if k == 1:
@@ -185,10 +208,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"compare: error: {exc}", file=sys.stderr)
         return 2
     title = f"{args.count} held-out scenarios of {spec.get('family')} (k = {k}, seed {args.seed})"
+    if verify_top:
+        title += f"; policy = the network's top {verify_top} checked by the exact b"
     print(format_table(results, title))
     print(f"({time.perf_counter() - start:.0f} s)")
     if args.json:
-        Path(args.json).write_text(json.dumps({"spec": spec, "k": k, "results": results}, indent=2) + "\n")
+        out = {"spec": spec, "k": k, "results": results} | ({"verify_top": verify_top} if verify_top else {})
+        Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
     if args.plot:
         plot_results(results, Path(args.plot), title)
     return 0

@@ -19,6 +19,9 @@ from pathlib import Path
 import numpy as np
 import torch as th
 
+from pin_env.checks import check_int
+from pin_env.core.ranking import tie_tolerance
+from pin_env.core.speed import sync_speeds
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.errors import ValidationError
 from pin_env.models import resolve_model
@@ -104,20 +107,62 @@ class GraphPolicyAgent:
         (:meth:`select_controllers`) instead of the greedy picks.
     rounds : int
         The controllers' rounds.
+    verify_top : int
+        0 (default): :meth:`select` returns the network's best (node, gain). K > 0: the *verified
+        shortlist*: :meth:`select` computes the exact b (:func:`pin_env.core.speed.sync_speeds`, one
+        process, one BLAS thread) of the network's K best candidates and returns the one with the
+        smallest b (ties within :func:`pin_env.core.ranking.tie_tolerance`: the network's order). A
+        learned screening step checked by the exact oracle, not the network alone: it costs K exact
+        evaluations per decision. K ≥ N G checks every candidate (the oracle's choice up to ties).
+        Single pins only: :meth:`select_set` and :meth:`select_controllers` refuse K > 0.
+
+    Examples
+    --------
+    >>> from pin_env.policies.network import NetConfig, SwitchingGraphNet
+    >>> from pin_env.scenarios import load_scenario
+    >>> sc = load_scenario("paper-system-1")
+    >>> agent = GraphPolicyAgent(SwitchingGraphNet(NetConfig()), verify_top=4)
+    >>> agent.select(sc.system, 6.0, [5.0])  # 4 candidates: every node, so the oracle's pick
+    Pinning(nodes=(1,), gains=(5.0,))
     """
 
     def __init__(
-        self, net: SwitchingGraphNet, rotations: int = 1, name: str = "policy", controllers: int = 0, rounds: int = 1
+        self,
+        net: SwitchingGraphNet,
+        rotations: int = 1,
+        name: str = "policy",
+        controllers: int = 0,
+        rounds: int = 1,
+        verify_top: int = 0,
     ):
         self.net = net
         self.rotations = int(rotations)
         self.name = name
         self.controllers = int(controllers)
         self.rounds = int(rounds)
+        self.verify_top = check_int(verify_top, "verify_top", 0)
 
     @classmethod
-    def load(cls, path: str | Path, rotations: int | None = None, name: str = "policy") -> GraphPolicyAgent:
-        """Load a saved network (:func:`load_model`) as an agent."""
+    def load(
+        cls, path: str | Path, rotations: int | None = None, name: str = "policy", verify_top: int = 0
+    ) -> GraphPolicyAgent:
+        """Load a saved network (:func:`load_model`) as an agent.
+
+        Parameters
+        ----------
+        path : str or Path
+            A model.pt or a shipped model's name.
+        rotations : int, optional
+            Test-time rotations (default: the model's ``meta["rotations"]``).
+        name : str
+            The agent's name.
+        verify_top : int
+            The verified shortlist's size K (0: the network alone; see :class:`GraphPolicyAgent`).
+
+        Returns
+        -------
+        GraphPolicyAgent
+        """
         net, meta = load_model(path)
         return cls(
             net,
@@ -125,6 +170,7 @@ class GraphPolicyAgent:
             name=name,
             controllers=int(meta.get("controllers", 0)),
             rounds=int(meta.get("rounds", 1)),
+            verify_top=verify_top,
         )
 
     def candidate_scores(
@@ -147,6 +193,9 @@ class GraphPolicyAgent:
     def select(self, system: SwitchedSystem, period: float, gains: Sequence[float]) -> Pinning:
         """Return the best (node, gain) by the network (ties: lowest node, then lowest gain index).
 
+        With ``verify_top = K > 0``: the smallest exact b among the network's K best candidates
+        (:meth:`verified_choice`).
+
         Parameters
         ----------
         system : SwitchedSystem
@@ -155,10 +204,52 @@ class GraphPolicyAgent:
             Its period T.
         gains : sequence of float
             The gains to choose from.
+
+        Returns
+        -------
+        Pinning
         """
         s = self.candidate_scores(system, period, gains)
+        if self.verify_top:
+            return self.verified_choice(system, period, gains, s)
         i, g = np.unravel_index(int(np.argmax(s)), s.shape)
         return Pinning.single(int(i), float(gains[g]))
+
+    def verified_choice(
+        self, system: SwitchedSystem, period: float, gains: Sequence[float], scores: np.ndarray
+    ) -> Pinning:
+        r"""Return the smallest exact b among the ``verify_top`` best candidates of ``scores``.
+
+        The shortlist is the K = min(``verify_top``, N G) largest scores (ties: lowest node, then
+        gain, as in :meth:`select`); their :math:`b = \ln\rho(R)/T` come from
+        :func:`pin_env.core.speed.sync_speeds` (``n_jobs=1``, one BLAS thread), evaluated in
+        node-major order as :func:`pin_env.core.ranking.rank_pinnings` does; the smallest wins, ties
+        within :func:`pin_env.core.ranking.tie_tolerance` to the network's order. K = 1 is the
+        network's pick (its b is computed all the same).
+
+        Parameters
+        ----------
+        system, period : SwitchedSystem, float
+            The scenario and its period T.
+        gains : sequence of float
+            The candidate gains (G of them).
+        scores : numpy.ndarray, shape (N, G)
+            The network's scores (:meth:`candidate_scores`), larger is better.
+
+        Returns
+        -------
+        Pinning
+        """
+        grid = np.asarray(gains, dtype=float)
+        flat = np.asarray(scores, dtype=float).ravel()
+        order = np.argsort(-flat, kind="stable")[: max(1, min(self.verify_top, flat.size))]  # the network's order
+        rows = np.sort(order)  # node-major, as rank_pinnings evaluates them
+        w = np.zeros((rows.size, system.num_nodes))
+        w[np.arange(rows.size), rows // grid.size] = grid[rows % grid.size]
+        b = sync_speeds(system, w, period, n_jobs=1)[np.searchsorted(rows, order)]
+        best = b.min()
+        pick = int(order[np.flatnonzero(b <= best + tie_tolerance(best))[0]])
+        return Pinning.single(pick // grid.size, float(grid[pick % grid.size]))
 
     def _score(self, t: dict[str, th.Tensor]) -> th.Tensor:
         """ŝ (B, M, G) averaged over the agent's rotations (smaller is better)."""
@@ -188,7 +279,13 @@ class GraphPolicyAgent:
             The number of controllers.
         rounds : int
             The environment's rounds.
+
+        Raises
+        ------
+        ValidationError
+            If ``verify_top`` > 0 (the verified shortlist is for single pins only).
         """
+        self._single_pins_only()
         self.net.eval()
         t = to_tensors(batch_from_systems([system], [period], [gains]))
         N, M = system.num_nodes, t["node_mask"].shape[1]
@@ -227,7 +324,13 @@ class GraphPolicyAgent:
             The gain of every pinned node.
         k : int
             The number of nodes.
+
+        Raises
+        ------
+        ValidationError
+            If ``verify_top`` > 0 (the verified shortlist is for single pins only).
         """
+        self._single_pins_only()
         if self.controllers:
             if k != self.controllers:
                 raise ValidationError("k", k, f"{self.controllers} (this model plays {self.controllers} controllers)")
@@ -242,6 +345,13 @@ class GraphPolicyAgent:
             w[node] = gain
         return Pinning(tuple(nodes), (float(gain),) * len(nodes))
 
+    def _single_pins_only(self) -> None:
+        """Refuse the verified shortlist for k-pin picks (not implemented)."""
+        if self.verify_top:
+            raise ValidationError(
+                "verify_top", self.verify_top, "0 for k-pin picks (the verified shortlist checks single pins only)"
+            )
+
     def reset(self, seed: int | None = None) -> None:
         """Deterministic: nothing to reset.
 
@@ -253,4 +363,5 @@ class GraphPolicyAgent:
 
     def __repr__(self) -> str:
         extra = f", controllers={self.controllers}, rounds={self.rounds}" if self.controllers else ""
+        extra += f", verify_top={self.verify_top}" if self.verify_top else ""
         return f"GraphPolicyAgent(rotations={self.rotations}{extra})"
