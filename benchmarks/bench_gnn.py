@@ -137,11 +137,12 @@ def main() -> int:
         n["policy_verified_s"] = statistics.median(r["policy_verified_s"] for r in rows)
         n["speedup_verified"] = n["oracle_s"] / n["policy_verified_s"]
         n["agreement_verified"] = float(np.mean([r["agrees_verified"] for r in rows]))
-        print(f"N = 100: oracle / verified top {args.verify_top} = {n['speedup_verified']:.1f}x")
     print(
         f"N = 100: oracle / policy = {n['speedup']:.1f}x ({agent.rotations} rotations), "
         f"{n['speedup_no_rotation']:.1f}x (none)"
     )
+    if args.verify_top:
+        print(f"N = 100: oracle / verified top {args.verify_top} = {n['speedup_verified']:.1f}x")
     if args.json:
         Path(args.json).write_text(json.dumps(summary, indent=2) + "\n")
     return 0
