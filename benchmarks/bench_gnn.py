@@ -2,7 +2,8 @@
 
     PYTHONPATH=. python benchmarks/bench_gnn.py --model training/models/gnn-mixed/model.pt [--verify-top K] [--json OUT]
 
-Everything runs in this process with one BLAS thread and one torch thread, timed in the same run:
+Everything runs in this process with one BLAS thread and one torch thread, timed in the same run (CPU
+time of this process, ``time.process_time``):
 
 * N = 100 (``gnn_sets.er_spec(100)``: directed ER at mean degree 3, p = 4, gains {1, 5, 10}): seconds per
   decision of :func:`pin_env.core.ranking.rank_pinnings` and of the policy (with the model's test-time
@@ -41,9 +42,15 @@ from training.gnn_sets import er_spec  # noqa: E402
 
 
 def timed(fn):
-    start = time.perf_counter()
+    """Seconds of this process's CPU time for ``fn()`` and its result.
+
+    CPU time, not wall time: on a shared machine wall time also counts the waits for a core, which
+    inflates the oracle's longer calls more than the policy's and so flatters the ratio. Both sides
+    run in this process with one thread, so CPU time is their whole cost.
+    """
+    start = time.process_time()
     out = fn()
-    return time.perf_counter() - start, out
+    return time.process_time() - start, out
 
 
 def main() -> int:
