@@ -344,3 +344,29 @@ def test_uninfluenced_candidates_have_rho_one_exactly():
             assert abs(got[a] - expected) < 1e-10 * max(1.0, abs(expected))
     ranked = rank_many([(system, 2.0, [0.0, 5.0])])[0]
     assert (ranked[:, 0] == offset / 2.0).all()  # gain 0: nothing pinned, rho = 1 exactly
+
+
+@pytest.mark.parametrize("scale", [1.0, 150.0])
+def test_diagonal_products_renormalise_where_the_norm_bound_needs_it(monkeypatch, scale):
+    """Small exponents: one renormalisation at the end; large ones (θ p 2^s > 300): after every factor. Both exact."""
+    rng = np.random.default_rng(7)
+    S, C, p, m = 2, 3, 3, 6
+    X0 = rng.uniform(0.0, scale / m, (S, p, m, m))
+    diagonals = -rng.uniform(0.0, scale, (S, C, p, m))
+    seen = []
+    product = batched._product
+
+    def spy(F, log_acc, renormalise=True):
+        seen.append(renormalise)
+        return product(F, log_acc, renormalise)
+
+    monkeypatch.setattr(batched, "_product", spy)
+    got = batched.diagonal_log_rho(X0, diagonals, True)
+    assert seen and set(seen) == {scale > 10}
+    idx = np.arange(m)
+    for s in range(S):
+        for c in range(C):
+            X = X0[s].copy()
+            X[:, idx, idx] = diagonals[s, c]
+            expected = brute_force_log_rho(X)
+            assert abs(got[s, c] - expected) < 1e-11 * max(1.0, abs(expected))

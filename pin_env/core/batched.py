@@ -123,6 +123,9 @@ DIAGONAL_CHUNK_BYTES = 192 * 2**10
 #: Chunks of :func:`diagonal_log_rho`'s other steps: temporaries below malloc's mmap threshold (128 KiB), so
 #: they are reused heap memory, not fresh pages (first-touch faults cost more than this arithmetic).
 SMALL_ARRAY_BYTES = 96 * 2**10
+#: Largest bound Σ on |ln ||partial product||| for which :func:`diagonal_log_rho` renormalises a product of
+#: factors only at the end (e^±300: far from float64's overflow and underflow at e^±708).
+PRODUCT_LOG_RANGE = 300.0
 
 
 @cache
@@ -157,6 +160,24 @@ _BLOCKS = _block_coefficients()
 _MATRIX_BLOCKS = _BLOCKS if _BLOCKS[-1, 1:].any() else _BLOCKS[:-1]
 
 
+def _contraction_table() -> np.ndarray:
+    r"""Coefficients of the blocks on the stacked powers :math:`(Y, \dots, Y^q, I)`: one contraction gives them all.
+
+    Row b: :math:`c_{qb+1}, \dots, c_{qb+q-1}`, then the :math:`Y^q` term (only in the top matrix block, where
+    it is the c_K I block times :math:`Y^q`, when there is one), then :math:`c_{qb}` (the identity's).
+    """
+    count = _MATRIX_BLOCKS.shape[0]
+    table = np.zeros((count, _PS_BLOCK + 1))
+    table[:, : _PS_BLOCK - 1] = _MATRIX_BLOCKS[:, 1:]
+    table[:, _PS_BLOCK] = _MATRIX_BLOCKS[:, 0]
+    if count < _BLOCKS.shape[0]:
+        table[-1, _PS_BLOCK - 1] = _BLOCKS[-1, 0]
+    return table
+
+
+_CONTRACTION = _contraction_table()
+
+
 def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
     r""":math:`T_{16}(Y)^{2^s}` per matrix of the stack ``Y`` (B, m, m) (already scaled by :math:`2^{-s}`).
 
@@ -173,16 +194,19 @@ def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
 
 
 def _exp_work(B: int, m: int) -> tuple[np.ndarray, ...]:
-    """Buffers of :func:`_sorted_exponentials` for B matrices m x m: powers (3, B, m, m), blocks (5, B, m, m), 3 more.
+    r"""Buffers of :func:`_sorted_exponentials` for B matrices m x m: powers (q + 1, B, m, m), blocks, 2 more.
+
+    The powers are :math:`Y, \dots, Y^q` and a stack of identities (set here, never overwritten).
 
     Reused across the chunks of a call: freshly allocated arrays of this size are new pages from the
     kernel, whose first-touch faults cost more than the arithmetic here (measured: half the time of a
     10 x 10 exponential).
     """
+    powers = np.empty((_PS_BLOCK + 1, B, m, m))
+    powers[_PS_BLOCK] = np.eye(m)
     return (
-        np.empty((_PS_BLOCK - 1, B, m, m)),
+        powers,
         np.empty((_MATRIX_BLOCKS.shape[0], B, m, m)),
-        np.empty((B, m, m)),
         np.empty((B, m, m)),
         np.empty((B, m, m)),
     )
@@ -192,29 +216,29 @@ def _sorted_exponentials(Y: np.ndarray, s: np.ndarray, work: tuple[np.ndarray, .
     r""":math:`T_{16}(Y)^{2^s}` per matrix of a stack ``Y`` (B, m, m) whose squarings ``s`` are sorted ascending.
 
     Paterson–Stockmeyer with block q = 4: the powers :math:`Y^2, Y^3, Y^4`, all the blocks
-    :math:`\sum_i c_{qb+i} Y^i` in one contraction, then Horner in :math:`Y^4` (6 products). The
-    squarings run on contiguous tails of the stack (squaring j: the matrices with s > j). Every
-    step writes into the buffers ``work`` (:func:`_exp_work`; ``Y`` may be its first power); the
-    result is one of them.
+    :math:`\sum_i c_{qb+i} Y^i` in one contraction over :math:`(Y, Y^2, Y^3, Y^4, I)` (the
+    top block :math:`c_{16} I` enters as :math:`c_{16} Y^4`; no strided diagonal updates), then
+    Horner in :math:`Y^4` (6 products). The squarings run on contiguous tails of the stack
+    (squaring j: the matrices with s > j). Every step writes into the buffers ``work``
+    (:func:`_exp_work`; ``Y`` may be its first power); the result is one of them.
     """
     B, m, _ = Y.shape
-    powers, blocks, top, E, tmp = _exp_work(B, m) if work is None else work
+    powers, blocks, E, tmp = _exp_work(B, m) if work is None else work
     if Y is not powers[0]:
         powers[0] = Y
     np.matmul(powers[0], powers[0], out=powers[1])
     for i in range(2, _PS_BLOCK - 1):
         np.matmul(powers[i - 1], powers[0], out=powers[i])
+    top = powers[_PS_BLOCK - 1]
     np.matmul(powers[1], powers[_PS_BLOCK // 2 - 1], out=top)  # Y^4 = Y^2 Y^2
     count = _MATRIX_BLOCKS.shape[0]
-    np.matmul(_MATRIX_BLOCKS[:, 1:], powers.reshape(_PS_BLOCK - 1, -1), out=blocks.reshape(count, -1))
-    blocks.reshape(count, B, m * m)[:, :, :: m + 1] += _MATRIX_BLOCKS[:, :1, None]  # the diagonals (strided)
-    if count == _BLOCKS.shape[0]:
-        E[...] = blocks[-1]
-    else:  # the top block is c_K I: its product with Y^q is a scaling
-        np.multiply(top, _BLOCKS[-1, 0], out=E)
-        E += blocks[-1]
-    rest = count - 2
-    for b in range(rest, -1, -1):
+    np.matmul(_CONTRACTION, powers.reshape(_PS_BLOCK + 1, -1), out=blocks.reshape(count, -1))
+    if count == 1:
+        E[...] = blocks[0]
+    else:
+        np.matmul(blocks[-1], top, out=tmp)
+        np.add(tmp, blocks[-2], out=E)
+    for b in range(count - 3, -1, -1):
         np.matmul(E, top, out=tmp)
         np.add(tmp, blocks[b], out=E)
     if not B:
@@ -256,12 +280,18 @@ def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return E, mu.sum(axis=1), wide | tiny
 
 
-def _product(F: np.ndarray, log_acc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    r""":math:`F_p \cdots F_1` renormalised (B, m, m), the logs added to ``log_acc``, and which lost precision."""
+def _product(F: np.ndarray, log_acc: np.ndarray, renormalise: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r""":math:`F_p \cdots F_1` renormalised (B, m, m), the logs added to ``log_acc``, and which lost precision.
+
+    Renormalised after every factor, or (``renormalise`` False: the caller knows the partial products stay far
+    from overflow and underflow) once at the end.
+    """
     P = F[:, 0]
     log_acc = log_acc.copy()
     for k in range(1, F.shape[1]):
         P = F[:, k] @ P
+        if not renormalise and k < F.shape[1] - 1:
+            continue
         scale = np.abs(P).max(axis=(1, 2))
         P /= scale[:, None, None]  # a scale of 0, inf or NaN makes ln of it non-finite: lost, flagged below
         log_acc += np.log(scale)
@@ -859,7 +889,9 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
         for start in range(0, S, step):
             rows = slice(start, start + step)
             cand = slice(start * C, (start + step) * C)
-            products[cand], log_acc[cand], lost = _diagonal_products(off[rows], mu[rows], s[rows], works)
+            products[cand], log_acc[cand], lost = _diagonal_products(
+                off[rows], mu[rows], s[rows], works, declined[cand].any()
+            )
             declined[cand] |= lost
         value = np.full(S * C, np.nan)
         step = max(1, SMALL_ARRAY_BYTES // (m * m * 8))
@@ -907,11 +939,19 @@ def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarra
 
 
 def _diagonal_products(
-    off: np.ndarray, mu: np.ndarray, s: np.ndarray, works: dict[int, tuple[np.ndarray, ...]]
+    off: np.ndarray,
+    mu: np.ndarray,
+    s: np.ndarray,
+    works: dict[int, tuple[np.ndarray, ...]],
+    any_declined: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Normalised products (S C, m, m), their ln scales and lost precision (S C,) of a chunk of systems.
+    r"""Normalised products (S C, m, m), their ln scales and lost precision (S C,) of a chunk of systems.
 
-    ``works`` caches the buffers of :func:`_exp_work` (and one more for the factors) by stack size.
+    ``works`` caches the buffers of :func:`_exp_work` (and one more for the factors) by stack size. Where no
+    candidate of the chunk is declined (``any_declined`` False), every shifted exponent has
+    :math:`\|Y\| 2^s \le \theta 2^s` in a subordinate norm, so the partial products of the factors lie
+    between :math:`e^{\mp\Sigma}` in norm with :math:`\Sigma = \theta\sum_k 2^{s_k}`; when Σ is below
+    :data:`PRODUCT_LOG_RANGE` for all of them the product is renormalised once, not after every factor.
     """
     S, C, p = s.shape
     m = off.shape[-1]
@@ -928,13 +968,14 @@ def _diagonal_products(
     Y *= scale[:, None, None]
     flat = mu.reshape(-1, m + 1)[order]
     Y.reshape(-1, m * m)[:, :: m + 1] = flat[:, :m] * scale[:, None]
-    F = work[5]
-    F[order] = _sorted_exponentials(Y, s_sorted, work[:5])
+    F = work[4]
+    F[order] = _sorted_exponentials(Y, s_sorted, work[:4])
     logs = np.empty(s.size)
     logs[order] = flat[:, m]
     # the factors are not normalised: the product is, after every factor (at most e^(||Y|| 2^s) <= e^~600 each
     # after the Gershgorin decline), and a non-finite or zero factor shows as a lost product
-    return _product(F.reshape(S * C, p, m, m), logs.reshape(S * C, p).sum(axis=1))
+    renormalise = any_declined or float(np.exp2(s_sorted[-1])) * p * taylor_theta(TAYLOR_DEGREE) > PRODUCT_LOG_RANGE
+    return _product(F.reshape(S * C, p, m, m), logs.reshape(S * C, p).sum(axis=1), renormalise)
 
 
 def perron_log_rho(P: np.ndarray) -> np.ndarray:
@@ -968,6 +1009,7 @@ def perron_log_rho(P: np.ndarray) -> np.ndarray:
     todo = np.flatnonzero((P.min(axis=(1, 2)) >= -1e-12 * top) & np.isfinite(top) & (top > 0))
     Pc = np.maximum(P[todo], 0.0)
     Z = Pc
+    ones = np.ones(m)
     for j in range(1, MAX_SQUARINGS + 1):
         if not todo.size:
             break
@@ -976,8 +1018,8 @@ def perron_log_rho(P: np.ndarray) -> np.ndarray:
             continue
         size = Z.max(axis=(1, 2))
         Z /= size[:, None, None]
-        x = Z.sum(axis=2)  # (b, m) = Z 1: the Perron vector, approximately
-        ratio = np.einsum("bij,bj->bi", Pc, x) / x
+        x = Z @ ones  # (b, m) = Z 1: the Perron vector, approximately (a matvec: faster than a short-axis sum)
+        ratio = (Pc @ x[:, :, None])[:, :, 0] / x
         lo, hi = ratio.min(axis=1), ratio.max(axis=1)
         accepted = (x.min(axis=1) > 0) & (hi - lo <= PERRON_TOL * hi) & (lo > 0) & np.isfinite(hi)
         out[todo[accepted]] = 0.5 * (np.log(lo[accepted]) + np.log(hi[accepted]))
