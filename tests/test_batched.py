@@ -348,7 +348,7 @@ def test_uninfluenced_candidates_have_rho_one_exactly():
 
 @pytest.mark.parametrize("scale", [1.0, 150.0])
 def test_diagonal_products_renormalise_where_the_norm_bound_needs_it(monkeypatch, scale):
-    """Small exponents: one renormalisation at the end; large ones (θ p 2^s > 300): after every factor. Both exact."""
+    """Small exponents: one renormalisation at the end; large ones (θ Σ 2^s > 300): after every factor. Both exact."""
     rng = np.random.default_rng(7)
     S, C, p, m = 2, 3, 3, 6
     X0 = rng.uniform(0.0, scale / m, (S, p, m, m))
@@ -356,8 +356,8 @@ def test_diagonal_products_renormalise_where_the_norm_bound_needs_it(monkeypatch
     seen = []
     product = batched._product
 
-    def spy(F, log_acc, renormalise=True):
-        seen.append(renormalise)
+    def spy(F, log_acc, renormalise=None):
+        seen.extend(renormalise.tolist())
         return product(F, log_acc, renormalise)
 
     monkeypatch.setattr(batched, "_product", spy)
@@ -370,3 +370,17 @@ def test_diagonal_products_renormalise_where_the_norm_bound_needs_it(monkeypatch
             X[:, idx, idx] = diagonals[s, c]
             expected = brute_force_log_rho(X)
             assert abs(got[s, c] - expected) < 1e-11 * max(1.0, abs(expected))
+
+
+def test_diagonal_log_rho_of_a_system_does_not_depend_on_its_batch_mates():
+    """Renormalisation is decided per candidate: mixing small and large exponents changes no bit."""
+    rng = np.random.default_rng(11)
+    p, m = 3, 6
+    parts = []
+    for scale in (1.0, 150.0, 2.0):
+        parts.append((rng.uniform(0.0, scale / m, (1, p, m, m)), -rng.uniform(0.0, scale, (1, 4, p, m))))
+    alone = [batched.diagonal_log_rho(X0, d, True) for X0, d in parts]
+    together = batched.diagonal_log_rho(
+        np.concatenate([X0 for X0, _ in parts]), np.concatenate([d for _, d in parts]), True
+    )
+    assert np.array_equal(np.concatenate(alone), together)

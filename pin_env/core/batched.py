@@ -280,21 +280,28 @@ def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return E, mu.sum(axis=1), wide | tiny
 
 
-def _product(F: np.ndarray, log_acc: np.ndarray, renormalise: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _product(
+    F: np.ndarray, log_acc: np.ndarray, renormalise: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r""":math:`F_p \cdots F_1` renormalised (B, m, m), the logs added to ``log_acc``, and which lost precision.
 
-    Renormalised after every factor, or (``renormalise`` False: the caller knows the partial products stay far
-    from overflow and underflow) once at the end.
+    Renormalised after every factor; or, where ``renormalise`` (B,) bool is given, only the products it marks
+    are, and the others (the caller knows their partial products stay far from overflow and underflow) once
+    at the end. A per-product decision: a product's value does not depend on the others in the stack.
     """
     P = F[:, 0]
     log_acc = log_acc.copy()
+    rows = None if renormalise is None else np.flatnonzero(renormalise)
     for k in range(1, F.shape[1]):
         P = F[:, k] @ P
-        if not renormalise and k < F.shape[1] - 1:
-            continue
-        scale = np.abs(P).max(axis=(1, 2))
-        P /= scale[:, None, None]  # a scale of 0, inf or NaN makes ln of it non-finite: lost, flagged below
-        log_acc += np.log(scale)
+        if rows is None or k == F.shape[1] - 1:
+            scale = np.abs(P).max(axis=(1, 2))
+            P /= scale[:, None, None]  # a scale of 0, inf or NaN makes ln of it non-finite: lost, flagged below
+            log_acc += np.log(scale)
+        elif rows.size:
+            scale = np.abs(P[rows]).max(axis=(1, 2))
+            P[rows] /= scale[:, None, None]
+            log_acc[rows] += np.log(scale)
     if F.shape[1] == 1:  # one factor: normalise it here (callers may pass factors that are not)
         scale = np.abs(P).max(axis=(1, 2))
         P = P / scale[:, None, None]
@@ -890,7 +897,7 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
             rows = slice(start, start + step)
             cand = slice(start * C, (start + step) * C)
             products[cand], log_acc[cand], lost = _diagonal_products(
-                off[rows], mu[rows], s[rows], works, declined[cand].any()
+                off[rows], mu[rows], s[rows], works, declined[cand]
             )
             declined[cand] |= lost
         value = np.full(S * C, np.nan)
@@ -943,15 +950,15 @@ def _diagonal_products(
     mu: np.ndarray,
     s: np.ndarray,
     works: dict[int, tuple[np.ndarray, ...]],
-    any_declined: bool = True,
+    declined: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r"""Normalised products (S C, m, m), their ln scales and lost precision (S C,) of a chunk of systems.
 
-    ``works`` caches the buffers of :func:`_exp_work` (and one more for the factors) by stack size. Where no
-    candidate of the chunk is declined (``any_declined`` False), every shifted exponent has
-    :math:`\|Y\| 2^s \le \theta 2^s` in a subordinate norm, so the partial products of the factors lie
-    between :math:`e^{\mp\Sigma}` in norm with :math:`\Sigma = \theta\sum_k 2^{s_k}`; when Σ is below
-    :data:`PRODUCT_LOG_RANGE` for all of them the product is renormalised once, not after every factor.
+    ``works`` caches the buffers of :func:`_exp_work` (and one more for the factors) by stack size. For a
+    candidate not ``declined`` (S C,) every shifted exponent has :math:`\|X_k - \mu_k I\| \le \theta 2^{s_k}`
+    in a subordinate norm, so the partial products of its factors lie between :math:`e^{\mp\Sigma}` in norm,
+    :math:`\Sigma = \theta\sum_k 2^{s_k}`; where Σ ≤ :data:`PRODUCT_LOG_RANGE` its product is renormalised
+    once, not after every factor.
     """
     S, C, p = s.shape
     m = off.shape[-1]
@@ -974,7 +981,8 @@ def _diagonal_products(
     logs[order] = flat[:, m]
     # the factors are not normalised: the product is, after every factor (at most e^(||Y|| 2^s) <= e^~600 each
     # after the Gershgorin decline), and a non-finite or zero factor shows as a lost product
-    renormalise = any_declined or float(np.exp2(s_sorted[-1])) * p * taylor_theta(TAYLOR_DEGREE) > PRODUCT_LOG_RANGE
+    bound = taylor_theta(TAYLOR_DEGREE) * np.exp2(s.reshape(S * C, p)).sum(axis=1)
+    renormalise = declined | (bound > PRODUCT_LOG_RANGE)
     return _product(F.reshape(S * C, p, m, m), logs.reshape(S * C, p).sum(axis=1), renormalise)
 
 
