@@ -63,6 +63,7 @@ Examples
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Sequence
 from functools import cache
 
@@ -126,6 +127,8 @@ SMALL_ARRAY_BYTES = 96 * 2**10
 #: Largest bound Σ on |ln ||partial product||| for which :func:`diagonal_log_rho` renormalises a product of
 #: factors only at the end (e^±300: far from float64's overflow and underflow at e^±708).
 PRODUCT_LOG_RANGE = 300.0
+#: Sets of exponential buffers (by stack size and m) each thread keeps between calls of :func:`diagonal_log_rho`.
+MAX_CACHED_WORKS = 8
 
 
 @cache
@@ -892,7 +895,7 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
         step = max(1, DIAGONAL_CHUNK_BYTES // (p * m * m * 8 * C))  # systems per chunk of exponentials
         products = np.empty((S * C, m, m))
         log_acc = np.empty(S * C)
-        works: dict[int, tuple[np.ndarray, ...]] = {}
+        works = _work_buffers()
         for start in range(0, S, step):
             rows = slice(start, start + step)
             cand = slice(start * C, (start + step) * C)
@@ -913,6 +916,22 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
         value += log_acc
     value[declined] = np.nan
     return value.reshape(S, C)
+
+
+_THREAD_STATE = threading.local()
+
+
+def _work_buffers() -> dict[tuple[int, int], tuple[np.ndarray, ...]]:
+    """This thread's buffers of :func:`_diagonal_products` by (stack size, m), kept across calls.
+
+    Fresh arrays above malloc's mmap threshold are new pages whose first-touch faults cost more than the
+    arithmetic (measured: a single N = 16 ranking spent about as long faulting its buffers in as computing);
+    kept per thread, so concurrent callers never share one.
+    """
+    works = getattr(_THREAD_STATE, "works", None)
+    if works is None:
+        works = _THREAD_STATE.works = {}
+    return works
 
 
 def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -963,9 +982,11 @@ def _diagonal_products(
     S, C, p = s.shape
     m = off.shape[-1]
     s = s.reshape(-1)  # candidate-major, segment-minor
-    work = works.get(s.size)
+    work = works.get((s.size, m))
     if work is None:
-        work = works[s.size] = (*_exp_work(s.size, m), np.empty((s.size, m, m)))
+        if len(works) >= MAX_CACHED_WORKS:
+            works.clear()
+        work = works[s.size, m] = (*_exp_work(s.size, m), np.empty((s.size, m, m)))
     order = np.argsort(s, kind="stable")
     s_sorted = s[order]
     scale = np.exp2(-s_sorted)

@@ -608,8 +608,28 @@ def _gnp_pairs(N: int, prob: float, seed: int, directed: bool) -> np.ndarray:
     pairs = _pair_table(N, directed)
     if prob >= 1:
         return pairs
-    draw = random.Random(seed).random
-    return pairs[np.array([draw() for _ in range(len(pairs))]) < prob]
+    return pairs[_uniform_words(_random_words(seed, len(pairs))) < prob]
+
+
+def _random_words(seed: int, count: int) -> bytes:
+    """The 32-bit outputs behind the first ``count`` ``random.Random(seed).random()`` values, as bytes.
+
+    ``getrandbits(64 count)`` draws the same 2 ``count`` outputs of the Mersenne Twister as ``count`` calls of
+    ``random()`` (two each), the first output in the least significant 32 bits; one call instead of ``count``.
+    """
+    if not count:
+        return b""
+    return random.Random(seed).getrandbits(64 * count).to_bytes(8 * count, "little")
+
+
+def _uniform_words(words: bytes) -> np.ndarray:
+    """``random.Random.random()``'s doubles from its 32-bit outputs (:func:`_random_words`, several concatenated).
+
+    ``random()`` is (a >> 5) 2^26 + (b >> 6), over 2^53, of two consecutive outputs a, b: exact in float64,
+    so these are the same doubles bit for bit.
+    """
+    raw = np.frombuffer(words, dtype="<u4").reshape(-1, 2)
+    return ((raw[:, 0] >> 5) * 67108864.0 + (raw[:, 1] >> 6)) * (1.0 / 9007199254740992.0)
 
 
 def _gnp_edges(N: int, prob: float, seed: int, directed: bool) -> list[tuple[int, int]]:
@@ -708,10 +728,39 @@ def _rewire(
     return out
 
 
+def _independent_gnp(N: int, p: int, prob: float, directed: bool, weight: float, rng: np.random.Generator) -> np.ndarray:
+    """p independent erdos_renyi draws with equal weights, (p, N, N): :func:`_family_units` + :func:`_to_adjacency`.
+
+    The same draws in the same order (per topology: the seed of its ``random.Random``, then the relabelling
+    permutation); the uniforms of all p topologies are decoded, compared and scattered at once.
+    """
+    pairs = _pair_table(N, directed)
+    perms = np.empty((p, N), dtype=np.intp)
+    words = []
+    for k in range(p):
+        seed = _seed(rng)
+        if prob < 1:
+            words.append(_random_words(seed, len(pairs)))
+        perms[k] = rng.permutation(N)
+    if prob < 1:
+        keep = (_uniform_words(b"".join(words)) < prob).reshape(p, len(pairs))
+    else:
+        keep = np.ones((p, len(pairs)), dtype=bool)
+    topology, pair = np.nonzero(keep)
+    units = perms[topology[:, None], pairs[pair]]  # (E, 2): the relabelled (u, v) of every kept pair
+    adjs = np.zeros((p, N, N))
+    adjs[topology, units[:, 1], units[:, 0]] = weight  # v listens to u
+    if not directed:
+        adjs[topology, units[:, 0], units[:, 1]] = weight
+    return adjs
+
+
 def _draw_topologies(spec: dict, N: int, rng: np.random.Generator) -> np.ndarray:
     p, directed = spec["num_topologies"], spec["directed"]
     variation = spec["variation"]
     lo, hi = spec["weights"]
+    if variation == "independent" and lo == hi and spec["family"] == "erdos_renyi":
+        return _independent_gnp(N, p, spec["edge_prob"], directed, lo, rng)
     if variation == "independent":  # equal weights: the adjacency does not depend on the order of the units
         unit_lists = [_family_units(spec, N, rng, ordered=lo != hi) for _ in range(p)]
     else:
