@@ -49,9 +49,16 @@ from typing import Any
 import numpy as np
 
 from pin_env.core.backends import Backend, SerialBackend, default_shards, shard_ranges, using_backend
+from pin_env.core.batched import MAX_REDUCED_SIZE, stacked_single_node_log_rho
 from pin_env.core.ranking import rank_many
 from pin_env.errors import PinEnvError, ValidationError
-from pin_env.scenarios.generate import generate_scenario, generate_scenarios, validate_spec
+from pin_env.scenarios.generate import (
+    ScenarioDraw,
+    generate_draws,
+    generate_scenario,
+    scenario_from_draw,
+    validate_spec,
+)
 from pin_env.scenarios.io import Scenario
 
 __all__ = ["LABEL_KEYS", "label_scenarios", "labelled_scenario", "write_labels"]
@@ -193,19 +200,18 @@ def label_scenarios(
             if bar is not None:
                 bar.close()
     for (start, _), rows in zip(ranges, parts, strict=True):
-        for c, (sc, b) in enumerate(rows, start=start):
-            system = sc.system
-            N, p = system.num_nodes, system.num_topologies
+        for c, (draw, b) in enumerate(rows, start=start):
+            p, N, _ = draw.laplacians.shape
             out["speeds"][c, :N] = b
             out["num_nodes"][c] = N
-            out["adjacency"][c, :p, :N, :N] = system.adjacency
+            out["adjacency"][c, :p, :N, :N] = draw.adjacency
             out["topology_mask"][c, :p] = True
-            out["dwell"][c, :p] = system.dwell
-            out["period"][c] = sc.period
-            out["r"][c] = system.r
-            out["A"][c] = system.A
-            out["coupling"][c] = system.coupling
-            out["gains"][c] = sc.gains
+            out["dwell"][c, :p] = draw.dwell
+            out["period"][c] = draw.period
+            out["r"][c] = draw.r
+            out["A"][c] = draw.A
+            out["coupling"][c] = draw.coupling
+            out["gains"][c] = draw.gains
     if out["topology_mask"].all():
         del out["topology_mask"]
     out["spec"] = np.array(json.dumps(full, sort_keys=True))
@@ -213,15 +219,48 @@ def label_scenarios(
     return out
 
 
-def _label_range(full: dict, seed: int, start: int, stop: int) -> list[tuple[Scenario, np.ndarray]]:
-    """(scenario, b of its candidates) for scenarios start..stop−1, ranked BATCH at a time (one task)."""
-    rows: list[tuple[Scenario, np.ndarray]] = []
+def _label_range(full: dict, seed: int, start: int, stop: int) -> list[tuple[ScenarioDraw, np.ndarray]]:
+    """(scenario draw, b of its candidates) for scenarios start..stop−1, ranked BATCH at a time (one task)."""
+    rows: list[tuple[ScenarioDraw, np.ndarray]] = []
     for a in range(start, stop, BATCH):
         rngs = (np.random.default_rng([seed, i]) for i in range(a, min(stop, a + BATCH)))
-        scenarios = generate_scenarios(full, rngs)  # = labelled_scenario(full, seed, i) each
-        speeds = rank_many([(sc.system, sc.period, sc.gains) for sc in scenarios])
-        rows.extend(zip(scenarios, speeds, strict=True))
+        draws = generate_draws(full, rngs)  # scenario_from_draw(draws[j]) = labelled_scenario(full, seed, a + j)
+        rows.extend(zip(draws, _draw_speeds(draws), strict=True))
     return rows
+
+
+def _draw_speeds(draws: list[ScenarioDraw]) -> list[np.ndarray]:
+    """Compute b (N, G) of every single-node candidate of each draw: ``rank_many``'s values, value for value.
+
+    Draws of one size with Λ = cI (N up to ``MAX_REDUCED_SIZE``: the systems ``rank_many`` hands to
+    the same kernel) go to :func:`~pin_env.core.batched.stacked_single_node_log_rho` straight from
+    their arrays, with no SwitchedSystem built; the rest, and every scenario with a candidate that
+    kernel declines, go through ``rank_many`` itself.
+    """
+    speeds: list[np.ndarray | None] = [None] * len(draws)
+    groups: dict[tuple[int, ...], list[int]] = {}
+    for i, draw in enumerate(draws):
+        groups.setdefault(draw.laplacians.shape + (len(draw.gains),), []).append(i)
+    for (_, N, _, _), members in groups.items():
+        group = [draws[i] for i in members]
+        periods = np.array([draw.period for draw in group])
+        log_rho = None
+        if N <= MAX_REDUCED_SIZE:
+            log_rho = stacked_single_node_log_rho(
+                *(np.stack([getattr(draw, key) for draw in group]) for key in ("laplacians", "dwell")),
+                periods,
+                np.array([draw.r for draw in group]),
+                *(np.stack([getattr(draw, key) for draw in group]) for key in ("A", "coupling", "gains")),
+            )
+        if log_rho is not None:
+            for i, b in zip(members, log_rho / periods[:, None, None], strict=True):
+                speeds[i] = None if np.isnan(b).any() else b
+    rest = [i for i, b in enumerate(speeds) if b is None]
+    if rest:
+        scenarios = [scenario_from_draw(draws[i]) for i in rest]
+        for i, b in zip(rest, rank_many([(sc.system, sc.period, sc.gains) for sc in scenarios]), strict=True):
+            speeds[i] = b
+    return speeds  # type: ignore[return-value]
 
 
 def _progress(progress: Callable[[int], Any] | bool, total: int):

@@ -90,6 +90,7 @@ __all__ = [
     "small_system_log_rho",
     "stack_size",
     "stacked_log_rho",
+    "stacked_single_node_log_rho",
     "taylor_theta",
 ]
 
@@ -222,7 +223,8 @@ def _sorted_exponentials(Y: np.ndarray, s: np.ndarray, work: tuple[np.ndarray, .
     :math:`\sum_i c_{qb+i} Y^i` in one contraction over :math:`(Y, Y^2, Y^3, Y^4, I)` (the
     top block :math:`c_{16} I` enters as :math:`c_{16} Y^4`; no strided diagonal updates), then
     Horner in :math:`Y^4` (6 products). The squarings run on contiguous tails of the stack
-    (squaring j: the matrices with s > j). Every step writes into the buffers ``work``
+    (squaring j: the matrices with s > j), from one buffer into the other and back; the matrices with an
+    odd s are copied back once at the end. Every step writes into the buffers ``work``
     (:func:`_exp_work`; ``Y`` may be its first power); the result is one of them.
     """
     B, m, _ = Y.shape
@@ -251,9 +253,12 @@ def _sorted_exponentials(Y: np.ndarray, s: np.ndarray, work: tuple[np.ndarray, .
             np.matmul(E, E, out=tmp)
             E, tmp = tmp, E
         return E
-    for first in np.searchsorted(s, np.arange(int(s[-1])), side="right").tolist():
-        np.matmul(E[first:], E[first:], out=tmp[first:])
-        E[first:] = tmp[first:]
+    buffers = (E, tmp)  # ping-pong: after squaring j a matrix's value is in buffers[j % 2] ...
+    for j, first in enumerate(np.searchsorted(s, np.arange(int(s[-1])), side="right").tolist()):
+        np.matmul(buffers[j % 2][first:], buffers[j % 2][first:], out=buffers[1 - j % 2][first:])
+    bounds = np.searchsorted(s, np.arange(int(s[-1]) + 2)).tolist()  # ... so at the end in buffers[s % 2]
+    for odd in range(1, int(s[-1]) + 1, 2):
+        E[bounds[odd] : bounds[odd + 1]] = tmp[bounds[odd] : bounds[odd + 1]]
     return E
 
 
@@ -553,9 +558,9 @@ def single_node_log_rho(
 ) -> np.ndarray | None:
     r""":math:`\ln\rho(R)` of every single-node pinning of many :math:`\Lambda = cI` systems of one size, at once.
 
-    The systems share N and p; candidate (a, g) pins node a alone with ``gains[s, g]``. The
-    exponents are built for the whole group without a loop over systems and go to
-    :func:`diagonal_log_rho` in one call. None unless every system has :math:`\Lambda = cI`.
+    The systems share N and p; candidate (a, g) pins node a alone with ``gains[s, g]``:
+    :func:`stacked_single_node_log_rho` of their stacked arrays. None unless every system
+    has :math:`\Lambda = cI`.
 
     Parameters
     ----------
@@ -578,27 +583,81 @@ def single_node_log_rho(
     >>> (single_node_log_rho([sc.system], [6.0], np.array([[5.0]]))[0, :, 0] / 6.0).round(4).tolist()
     [0.0888, -0.143, -0.0357, -0.0541]
     """
-    S = len(systems)
+    return stacked_single_node_log_rho(
+        np.stack([system.laplacians for system in systems]),
+        np.stack([system.dwell for system in systems]),
+        periods,
+        np.array([system.r for system in systems]),
+        np.stack([system.A for system in systems]),
+        np.stack([system.coupling for system in systems]),
+        gains,
+    )
+
+
+def stacked_single_node_log_rho(
+    laplacians: np.ndarray,
+    dwell: np.ndarray,
+    periods: Sequence[float] | np.ndarray,
+    r: np.ndarray,
+    A: np.ndarray,
+    coupling: np.ndarray,
+    gains: np.ndarray,
+) -> np.ndarray | None:
+    r""":func:`single_node_log_rho` of S systems given as stacked arrays (valid, as a SwitchedSystem holds them).
+
+    The exponents are built for the whole stack without a loop over systems and go to
+    :func:`diagonal_log_rho` in one call. None unless every :math:`\Lambda = cI` (the
+    callers' other paths handle the rest).
+
+    Parameters
+    ----------
+    laplacians : numpy.ndarray, shape (S, p, N, N)
+        The Laplacians of each system.
+    dwell : numpy.ndarray, shape (S, p)
+        Dwell fractions.
+    periods : sequence of float, shape (S,)
+        Periods T > 0.
+    r : numpy.ndarray, shape (S,)
+        Coupling strengths.
+    A : numpy.ndarray, shape (S, n, n)
+        Node dynamics.
+    coupling : numpy.ndarray, shape (S, n, n)
+        Inner couplings Λ.
+    gains : numpy.ndarray, shape (S, G)
+        The gain grid of each system.
+
+    Returns
+    -------
+    numpy.ndarray, shape (S, N, G) or None
+        ln ρ(R) of node a pinned with ``gains[s, g]``; NaN where declined.
+
+    Examples
+    --------
+    >>> from pin_env.scenarios import load_scenario
+    >>> s = load_scenario("paper-system-1").system
+    >>> b = stacked_single_node_log_rho(s.laplacians[None], s.dwell[None], [6.0], np.array([s.r]), s.A[None],
+    ...                                 s.coupling[None], np.array([[5.0]]))
+    >>> (b[0, :, 0] / 6.0).round(4).tolist()
+    [0.0888, -0.143, -0.0357, -0.0541]
+    """
+    S, p, N, _ = laplacians.shape
     gains = np.asarray(gains, dtype=float)
-    lams = np.stack([system.coupling for system in systems])  # (S, n, n)
-    c = lams[:, 0, 0].copy()
-    n = lams.shape[1]
-    if not np.array_equal(lams, c[:, None, None] * np.eye(n)):
+    c = coupling[:, 0, 0].copy()
+    n = coupling.shape[1]
+    if not np.array_equal(coupling, c[:, None, None] * np.eye(n)):
         return None
-    N, p, G = systems[0].num_nodes, systems[0].num_topologies, gains.shape[1]
-    taus = np.stack([system.dwell for system in systems]) * np.asarray(periods, dtype=float)[:, None]  # (S, p)
-    r = np.array([system.r for system in systems])
-    X0 = np.stack([system.laplacians for system in systems]) * (-(c * r)[:, None] * taus)[:, :, None, None]
+    G = gains.shape[1]
+    taus = dwell * np.asarray(periods, dtype=float)[:, None]  # (S, p)
+    X0 = laplacians * (-(c * r)[:, None] * taus)[:, :, None, None]
     idx = np.arange(N)
     diagonals = np.broadcast_to(X0[:, None, :, idx, idx], (S, N * G, p, N)).copy()
     pins = (c[:, None, None] * taus[:, None, :]) * gains[:, :, None]  # (S, G, p): subtracted at the pinned node
     view = diagonals.reshape(S, N, G, p, N)
     view[:, idx, :, :, idx] -= pins[None]
-    A = np.stack([system.A for system in systems])
     offsets = np.asarray(periods, dtype=float) * np.linalg.eigvals(A).real.max(axis=1)
     out = diagonal_log_rho(X0, diagonals, c >= 0)
     pinned = np.broadcast_to((gains > 0)[:, None, :, None] & np.eye(N, dtype=bool)[None, :, None, :], (S, N, G, N))
-    exact = uninfluenced(np.stack([system.laplacians for system in systems]), pinned.reshape(S, N * G, N))
+    exact = uninfluenced(laplacians, pinned.reshape(S, N * G, N))
     out[exact & (c > 0)[:, None] & (gains >= 0).all(axis=1)[:, None]] = 0.0
     return (out + offsets[:, None]).reshape(S, N, G)
 
@@ -922,7 +981,7 @@ _THREAD_STATE = threading.local()
 
 
 def _work_buffers() -> dict[tuple[int, int], tuple[np.ndarray, ...]]:
-    """This thread's buffers of :func:`_diagonal_products` by (stack size, m), kept across calls.
+    """Return this thread's buffers of :func:`_diagonal_products` by (stack size, m), kept across calls.
 
     Fresh arrays above malloc's mmap threshold are new pages whose first-touch faults cost more than the
     arithmetic (measured: a single N = 16 ranking spent about as long faulting its buffers in as computing);

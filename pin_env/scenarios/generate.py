@@ -82,12 +82,12 @@ import math
 import random
 from dataclasses import dataclass
 from functools import cache
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from pin_env.checks import short_repr
-from pin_env.core.system import SwitchedSystem, as_real_matrix, has_spanning_tree
+from pin_env.checks import check_gains, short_repr
+from pin_env.core.system import SwitchedSystem, as_real_matrix, check_dwell, has_spanning_tree
 from pin_env.errors import PinEnvError, ValidationError
 from pin_env.scenarios.io import Scenario, load_scenario
 
@@ -99,13 +99,16 @@ if TYPE_CHECKING:
 __all__ = [
     "DEFAULT_SPEC",
     "FAMILIES",
+    "ScenarioDraw",
     "SpecLimits",
+    "generate_draws",
     "generate_scenario",
     "generate_scenarios",
     "draw_real_param",
     "is_generator_spec",
     "load_spec",
     "real_param_range",
+    "scenario_from_draw",
     "spec_limits",
     "validate_real_param",
     "validate_spec",
@@ -612,7 +615,7 @@ def _gnp_pairs(N: int, prob: float, seed: int, directed: bool) -> np.ndarray:
 
 
 def _random_words(seed: int, count: int) -> bytes:
-    """The 32-bit outputs behind the first ``count`` ``random.Random(seed).random()`` values, as bytes.
+    """Return the 32-bit outputs behind the first ``count`` ``random.Random(seed).random()`` values, as bytes.
 
     ``getrandbits(64 count)`` draws the same 2 ``count`` outputs of the Mersenne Twister as ``count`` calls of
     ``random()`` (two each), the first output in the least significant 32 bits; one call instead of ``count``.
@@ -623,7 +626,7 @@ def _random_words(seed: int, count: int) -> bytes:
 
 
 def _uniform_words(words: bytes) -> np.ndarray:
-    """``random.Random.random()``'s doubles from its 32-bit outputs (:func:`_random_words`, several concatenated).
+    """Decode ``random.Random.random()`` doubles from its 32-bit outputs (:func:`_random_words`, concatenated).
 
     ``random()`` is (a >> 5) 2^26 + (b >> 6), over 2^53, of two consecutive outputs a, b: exact in float64,
     so these are the same doubles bit for bit.
@@ -728,8 +731,10 @@ def _rewire(
     return out
 
 
-def _independent_gnp(N: int, p: int, prob: float, directed: bool, weight: float, rng: np.random.Generator) -> np.ndarray:
-    """p independent erdos_renyi draws with equal weights, (p, N, N): :func:`_family_units` + :func:`_to_adjacency`.
+def _independent_gnp(
+    N: int, p: int, prob: float, directed: bool, weight: float, rng: np.random.Generator
+) -> np.ndarray:
+    """Draw p independent erdos_renyi graphs, equal weights, (p, N, N): :func:`_family_units` + :func:`_to_adjacency`.
 
     The same draws in the same order (per topology: the seed of its ``random.Random``, then the relabelling
     permutation); the uniforms of all p topologies are decoded, compared and scattered at once.
@@ -890,8 +895,104 @@ def generate_scenarios(spec: dict, rngs: Iterable[np.random.Generator]) -> list[
     return [_draw_scenario(full, rng) for rng in rngs]
 
 
+class ScenarioDraw(NamedTuple):
+    r"""The arrays of one drawn scenario, as its :class:`~pin_env.scenarios.io.Scenario` would hold them.
+
+    :func:`scenario_from_draw` turns it into that Scenario (validated); :func:`generate_draws`
+    returns these for callers that only need the arrays (labelled datasets).
+
+    Parameters
+    ----------
+    adjacency : numpy.ndarray, shape (p, N, N)
+        ``adjacency[k, i, j] > 0``: i listens to j in topology k.
+    laplacians : numpy.ndarray, shape (p, N, N)
+        :math:`L_k = \operatorname{diag}(\mathrm{Adj}_k \mathbf 1) - \mathrm{Adj}_k`.
+    dwell : numpy.ndarray, shape (p,)
+        Dwell fractions :math:`f_k`.
+    period : float
+        T.
+    r : float
+        Coupling strength.
+    A : numpy.ndarray, shape (n, n)
+        Node dynamics.
+    coupling : numpy.ndarray, shape (n, n)
+        Inner coupling Λ.
+    gains : tuple of float
+        The gain grid.
+    name : str
+        The spec's name.
+    """
+
+    adjacency: np.ndarray
+    laplacians: np.ndarray
+    dwell: np.ndarray
+    period: float
+    r: float
+    A: np.ndarray
+    coupling: np.ndarray
+    gains: tuple[float, ...]
+    name: str
+
+
+def generate_draws(spec: dict, rngs: Iterable[np.random.Generator]) -> list[ScenarioDraw]:
+    """Draw one scenario per generator as arrays: ``scenario_from_draw(d)`` is ``generate_scenario(spec, rng)``.
+
+    The same draws as :func:`generate_scenarios`, without building (and validating) a
+    :class:`~pin_env.core.system.SwitchedSystem` per scenario: the generator's output is
+    valid by construction, and callers that only need the arrays (``pin-env label``) save
+    that time.
+
+    Parameters
+    ----------
+    spec : dict
+        A generator spec (validated here).
+    rngs : iterable of numpy.random.Generator
+        One generator per scenario.
+
+    Returns
+    -------
+    list of ScenarioDraw
+
+    Raises
+    ------
+    ValidationError
+        On a bad spec or an ``rngs`` item that is not a Generator.
+    PinEnvError
+        As :func:`generate_scenario`.
+
+    Examples
+    --------
+    >>> spec = {"family": "ring", "num_nodes": 4, "num_topologies": 2}
+    >>> draw = generate_draws(spec, [np.random.default_rng(3)])[0]
+    >>> draw.laplacians.shape, scenario_from_draw(draw) == generate_scenario(spec, np.random.default_rng(3))
+    ((2, 4, 4), True)
+    """
+    full = _validated(spec)
+    gains = check_gains(full["gains"])
+    return [_draw_arrays(full, rng, gains) for rng in rngs]
+
+
+def scenario_from_draw(draw: ScenarioDraw) -> Scenario:
+    """Build the validated :class:`~pin_env.scenarios.io.Scenario` of a :func:`generate_draws` result.
+
+    Parameters
+    ----------
+    draw : ScenarioDraw
+        One draw.
+    """
+    system = SwitchedSystem(
+        draw.A, draw.coupling, draw.r, draw.laplacians, dwell=draw.dwell, name=draw.name, check_assumption=False
+    )
+    return Scenario(system=system, period=draw.period, gains=draw.gains, name=draw.name)
+
+
 def _draw_scenario(spec: dict[str, Any], rng: np.random.Generator) -> Scenario:
     """:func:`generate_scenario` of a validated spec."""
+    return scenario_from_draw(_draw_arrays(spec, rng, tuple(spec["gains"])))
+
+
+def _draw_arrays(spec: dict[str, Any], rng: np.random.Generator, gains: tuple[float, ...]) -> ScenarioDraw:
+    """Draw what :func:`generate_scenario` draws from a validated spec, as arrays (see the module notes)."""
     if not isinstance(rng, np.random.Generator):
         raise ValidationError("rng", type(rng).__name__, "a numpy.random.Generator")
     lo, hi = spec["num_nodes"]
@@ -925,5 +1026,14 @@ def _draw_scenario(spec: dict[str, Any], rng: np.random.Generator) -> Scenario:
     coupling = _draw_matrix(spec["coupling"], n, rng, "coupling")
     laplacians = np.subtract(0.0, adjs)  # L_k = diag(Adj_k 1) - Adj_k, as from_adjacency builds it
     laplacians.reshape(p, N * N)[:, :: N + 1] = adjs.sum(axis=2)
-    system = SwitchedSystem(A, coupling, r, laplacians, dwell=fractions, name=spec["name"], check_assumption=False)
-    return Scenario(system=system, period=period, gains=tuple(spec["gains"]), name=spec["name"])
+    return ScenarioDraw(
+        adjacency=adjs,
+        laplacians=laplacians,
+        dwell=check_dwell(fractions, p),
+        period=float(period),
+        r=float(r),
+        A=np.asarray(A, dtype=float),
+        coupling=np.asarray(coupling, dtype=float),
+        gains=gains,
+        name=spec["name"],
+    )
