@@ -384,3 +384,37 @@ def test_diagonal_log_rho_of_a_system_does_not_depend_on_its_batch_mates():
         np.concatenate([X0 for X0, _ in parts]), np.concatenate([d for _, d in parts]), True
     )
     assert np.array_equal(np.concatenate(alone), together)
+
+
+def test_stacked_single_node_log_rho_is_single_node_log_rho():
+    """The array entry point gives single_node_log_rho's values bit for bit, and None unless Λ = cI."""
+    spec = {"family": "erdos_renyi", "num_nodes": 7, "num_topologies": 3, "dwell": {"dirichlet": 1.0}}
+    scenarios = [generate_scenario(spec, np.random.default_rng([2, i])) for i in range(5)]
+    systems = [sc.system for sc in scenarios]
+    periods = [0.5 + i for i in range(5)]
+    gains = np.tile([0.0, 1.0, 6.0], (5, 1))
+    stacked = [np.stack([getattr(s, key) for s in systems]) for key in ("laplacians", "dwell", "r", "A", "coupling")]
+    laplacians, dwell, r, A, coupling = stacked
+    got = batched.stacked_single_node_log_rho(laplacians, dwell, periods, r, A, coupling, gains)
+    np.testing.assert_array_equal(got, batched.single_node_log_rho(systems, periods, gains))
+    general = coupling.copy()
+    general[0, 0, 1] = 0.5
+    assert batched.stacked_single_node_log_rho(laplacians, dwell, periods, r, A, general, gains) is None
+
+
+def test_diagonal_log_rho_threads_keep_their_own_buffers():
+    """Concurrent calls (each thread reuses its own exponential buffers) give the serial values bit for bit."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    spec = {"family": "erdos_renyi", "num_nodes": [6, 6], "num_topologies": 2}
+    problems = []
+    for i in range(6):
+        sc = generate_scenario(spec, np.random.default_rng([3, i]))
+        X0, diagonals, _, metzler = batched.reduced_stack(sc.system, np.eye(6) * (1.0 + i), 2.0 + i)
+        problems.append((np.repeat(X0[None], 1 + i % 3, axis=0), np.repeat(diagonals[None], 1 + i % 3, axis=0)))
+    serial = [batched.diagonal_log_rho(X0, d, True) for X0, d in problems]
+    with ThreadPoolExecutor(4) as pool:
+        for _ in range(3):
+            parallel = list(pool.map(lambda args: batched.diagonal_log_rho(*args, True), problems))
+            for a, b in zip(serial, parallel, strict=True):
+                np.testing.assert_array_equal(a, b)

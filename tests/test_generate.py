@@ -323,3 +323,68 @@ def test_generate_scenarios_equals_one_at_a_time():
         generate_scenarios(spec, [np.random.default_rng(0), 3])
     with pytest.raises(ValidationError):
         generate_scenarios({"family": "nope"}, [np.random.default_rng(0)])
+
+
+def test_random_words_are_the_random_stream():
+    """The bulk uniforms of the erdos_renyi draw are random.Random(seed).random()'s doubles, bit for bit."""
+    import random
+
+    from pin_env.scenarios.generate import _random_words, _uniform_words
+
+    for seed in (0, 1, 12345, 2**31, 2**32 - 1):
+        for count in (0, 1, 2, 45, 300):
+            draw = random.Random(seed).random
+            expected = np.array([draw() for _ in range(count)])
+            got = _uniform_words(_random_words(seed, count))
+            assert got.dtype == np.float64 and got.shape == (count,)
+            np.testing.assert_array_equal(got, expected)
+
+
+@pytest.mark.parametrize(
+    "spec",
+    [
+        {"family": "erdos_renyi", "num_nodes": [3, 9], "num_topologies": 3},
+        {"family": "erdos_renyi", "num_nodes": 6, "directed": False, "edge_prob": 0.5, "gains": [0, 2, 7]},
+        {"family": "erdos_renyi", "num_nodes": 7, "edge_prob": 1.0, "dwell": {"dirichlet": 1.0}},
+        {"family": "erdos_renyi", "num_nodes": 6, "weights": [0.5, 2.0], "variation": "dropout"},
+        {"family": "ring", "num_nodes": 5, "num_topologies": 2, "period": {"uniform": [1, 3]}},
+    ],
+)
+def test_generate_draws_are_the_scenarios_arrays(spec):
+    """generate_draws gives the arrays generate_scenario's Scenario holds, and scenario_from_draw that Scenario."""
+    from pin_env.scenarios.generate import generate_draws, scenario_from_draw
+
+    rngs = lambda: [np.random.default_rng([8, i]) for i in range(12)]  # noqa: E731
+    for draw, sc in zip(generate_draws(spec, rngs()), generate_scenarios(spec, rngs()), strict=True):
+        s = sc.system
+        assert scenario_from_draw(draw) == sc
+        for got, want in (
+            (draw.adjacency, s.adjacency),
+            (draw.laplacians, s.laplacians),
+            (draw.dwell, s.dwell),
+            (draw.A, s.A),
+            (draw.coupling, s.coupling),
+        ):
+            assert got.dtype == want.dtype and got.shape == want.shape
+            np.testing.assert_array_equal(got, want)
+        assert (draw.period, draw.r, draw.gains) == (sc.period, s.r, sc.gains)
+        assert type(draw.period) is float and type(draw.r) is float
+    with pytest.raises(ValidationError, match="rng"):
+        generate_draws(spec, [0])
+
+
+def test_spanning_tree_check_matches_networkx():
+    """has_spanning_tree (path counts by repeated squaring) against networkx on random digraphs up to N = 64."""
+    import networkx as nx
+
+    rng = np.random.default_rng(5)
+    for _ in range(60):
+        N = int(rng.integers(2, 65))
+        adj = (rng.random((N, N)) < rng.choice([0.3 / N, 1.0 / N, 2.0 / N])).astype(float)
+        np.fill_diagonal(adj, 0.0)
+        g = nx.DiGraph()
+        g.add_nodes_from(range(N))
+        g.add_edges_from((j, i) for i, j in zip(*np.nonzero(adj), strict=True))  # adj[i, j] > 0: j -> i
+        expected = any(len(nx.descendants(g, root)) == N - 1 for root in range(N))
+        assert has_spanning_tree(adj) == expected
+    assert has_spanning_tree(np.diag(np.ones(63), -1))  # a chain of 64 nodes: the longest paths

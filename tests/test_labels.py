@@ -205,3 +205,24 @@ def test_labels_do_not_depend_on_the_count():
     for count in (1, 4):
         few = label_scenarios(SPEC, count, seed=4)
         np.testing.assert_array_equal(few["speeds"], many["speeds"][:count])
+
+
+@pytest.mark.parametrize(
+    "spec",
+    [
+        SPEC,
+        GENERAL,
+        {"family": "erdos_renyi", "num_nodes": [3, 8], "num_topologies": 2, "gains": [0.0, 4.0]},
+        {"family": "ring", "num_nodes": 5, "period": 1e-6},  # tiny T: every candidate declined by the kernel
+    ],
+    ids=["identity", "general-coupling", "mixed-sizes", "declined"],
+)
+def test_labels_are_rank_many_value_for_value(spec):
+    """The stacked path from the generated arrays gives exactly rank_many's numbers on the scenarios."""
+    from pin_env.core.ranking import rank_many
+
+    data = label_scenarios(spec, 7, seed=9)
+    scenarios = [labelled_scenario(spec, 9, i) for i in range(7)]
+    expected = rank_many([(sc.system, sc.period, sc.gains) for sc in scenarios])
+    for c, b in enumerate(expected):
+        np.testing.assert_array_equal(data["speeds"][c, : b.shape[0]], b)

@@ -212,7 +212,7 @@ def has_spanning_tree(adjacency: object) -> bool:
     if N <= _CLOSURE_MAX_NODES:  # small: transitive closure by boolean squaring, reach[i, j]: j reaches i
         reach = (edges | np.eye(N, dtype=bool)).astype(float)
         for _ in range(max(1, math.ceil(math.log2(max(N, 2))))):
-            reach = ((reach @ reach) > 0).astype(float)
+            reach = reach @ reach  # path counts: > 0 exactly where a path is; at most N^(2N) = 2^768 here
         return bool((reach > 0).all(axis=0).any())
     count, labels = scipy.sparse.csgraph.connected_components(
         scipy.sparse.csr_array(edges.T), directed=True, connection="strong"
