@@ -1093,8 +1093,9 @@ def perron_log_rho(P: np.ndarray) -> np.ndarray:
     """
     B, m, _ = P.shape
     out = np.full(B, np.nan)
-    top = np.abs(P).max(axis=(1, 2))
-    todo = np.flatnonzero((P.min(axis=(1, 2)) >= -1e-12 * top) & np.isfinite(top) & (top > 0))
+    low = P.min(axis=(1, 2))
+    top = np.maximum(P.max(axis=(1, 2)), -low)  # the max-abs entry, without an |P| temporary
+    todo = np.flatnonzero((low >= -1e-12 * top) & np.isfinite(top) & (top > 0))
     Pc = np.maximum(P[todo], 0.0)
     Z = Pc
     ones = np.ones(m)
@@ -1109,7 +1110,8 @@ def perron_log_rho(P: np.ndarray) -> np.ndarray:
         x = Z @ ones  # (b, m) = Z 1: the Perron vector, approximately (a matvec: faster than a short-axis sum)
         ratio = (Pc @ x[:, :, None])[:, :, 0] / x
         lo, hi = ratio.min(axis=1), ratio.max(axis=1)
-        accepted = (x.min(axis=1) > 0) & (hi - lo <= PERRON_TOL * hi) & (lo > 0) & np.isfinite(hi)
+        # a zero in x (reducible P) makes a ratio inf or NaN (0/0): hi not finite, or NaN bounds, so not accepted
+        accepted = (hi - lo <= PERRON_TOL * hi) & (lo > 0) & np.isfinite(hi)
         out[todo[accepted]] = 0.5 * (np.log(lo[accepted]) + np.log(hi[accepted]))
         keep = ~accepted & np.isfinite(size) & (size > 0)
         todo, Pc, Z = todo[keep], Pc[keep], Z[keep]
