@@ -692,8 +692,8 @@ def uninfluenced(laplacians: np.ndarray, pinned: np.ndarray) -> np.ndarray:
     """
     S, C, N = pinned.shape
     reach = ((np.abs(laplacians).sum(axis=1) > 0) | np.eye(N, dtype=bool)).astype(float)  # reach[s, i, j]: i hears j
-    for _ in range(max(1, math.ceil(math.log2(max(N, 2))))):
-        reach = np.minimum(reach @ reach, 1.0)
+    for _ in range(max(1, math.ceil(math.log2(max(N, 2))))):  # path counts: > 0 exactly where a path is ...
+        reach = reach @ reach if N <= 64 else np.minimum(reach @ reach, 1.0)  # ... and at most N^(2N) < 2^768
     heard = reach @ np.swapaxes(pinned, 1, 2).astype(float)  # (S, N, C): node i hears some pinned node
     return ~(heard > 0).all(axis=1)
 
@@ -1006,11 +1006,12 @@ def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarra
     columns = np.moveaxis(absoff.sum(axis=2), 2, 0)[:, :, None]  # (m, S, 1, p): off-diagonal column sums
     radius = np.moveaxis(absoff.sum(axis=3), 2, 0)[:, :, None]  # off-diagonal row sums
     up, down = d + radius, d - radius
-    wide = (np.maximum.reduce(up) - np.minimum.reduce(down) > GERSHGORIN_SPAN).any(axis=2)
+    top, bottom = np.maximum.reduce(up), np.minimum.reduce(down)  # the Gershgorin interval (S, C, p)
+    wide = (top - bottom > GERSHGORIN_SPAN).any(axis=2)
     tiny = np.maximum.reduce(columns + np.abs(d)).sum(axis=2) < DECLINE_NORM
     # the scalar shift that minimises the 1-norm (or the inf-norm) of X - shift I, whichever is smaller
     mu_1 = 0.5 * (np.maximum.reduce(columns + d) - np.maximum.reduce(columns - d))  # (S, C, p)
-    mu_inf = 0.5 * (np.maximum.reduce(up) + np.minimum.reduce(down))
+    mu_inf = 0.5 * (top + bottom)
     norm_1 = np.maximum.reduce(columns + np.abs(d - mu_1))
     norm_inf = np.maximum.reduce(radius + np.abs(d - mu_inf))
     shift = np.where(norm_1 <= norm_inf, mu_1, mu_inf)
