@@ -348,6 +348,7 @@ def test_random_words_are_the_random_stream():
         {"family": "erdos_renyi", "num_nodes": 7, "edge_prob": 1.0, "dwell": {"dirichlet": 1.0}},
         {"family": "erdos_renyi", "num_nodes": 6, "weights": [0.5, 2.0], "variation": "dropout"},
         {"family": "ring", "num_nodes": 5, "num_topologies": 2, "period": {"uniform": [1, 3]}},
+        {"family": "erdos_renyi", "num_nodes": [2, 6], "num_topologies": 2, "edge_prob": 0.15, "max_attempts": 999},
     ],
 )
 def test_generate_draws_are_the_scenarios_arrays(spec):

@@ -736,27 +736,44 @@ def _independent_gnp(
 ) -> np.ndarray:
     """Draw p independent erdos_renyi graphs, equal weights, (p, N, N): :func:`_family_units` + :func:`_to_adjacency`.
 
-    The same draws in the same order (per topology: the seed of its ``random.Random``, then the relabelling
-    permutation); the uniforms of all p topologies are decoded, compared and scattered at once.
+    The same draws in the same order (:func:`_gnp_draws`); the uniforms of all p topologies are decoded, compared
+    and scattered at once (:func:`_gnp_adjacency`).
     """
-    pairs = _pair_table(N, directed)
+    perms, words = _gnp_draws(N, p, prob, directed, rng)
+    return _gnp_adjacency(perms[None], words, prob, directed, weight)[0]
+
+
+def _gnp_draws(N: int, p: int, prob: float, directed: bool, rng: np.random.Generator) -> tuple[np.ndarray, bytes]:
+    """Draw what p independent erdos_renyi graphs take from ``rng``: relabellings (p, N) and the random words.
+
+    Per topology, in order: the seed of its ``random.Random`` (whose outputs for the pairs are the words,
+    :func:`_random_words`; none when prob ≥ 1), then the relabelling permutation.
+    """
+    count = len(_pair_table(N, directed))
     perms = np.empty((p, N), dtype=np.intp)
     words = []
     for k in range(p):
         seed = _seed(rng)
         if prob < 1:
-            words.append(_random_words(seed, len(pairs)))
+            words.append(_random_words(seed, count))
         perms[k] = rng.permutation(N)
+    return perms, b"".join(words)
+
+
+def _gnp_adjacency(perms: np.ndarray, words: bytes, prob: float, directed: bool, weight: float) -> np.ndarray:
+    """Adjacency (S, p, N, N) of S :func:`_gnp_draws` results (relabellings stacked (S, p, N), words joined)."""
+    S, p, N = perms.shape
+    pairs = _pair_table(N, directed)
     if prob < 1:
-        keep = (_uniform_words(b"".join(words)) < prob).reshape(p, len(pairs))
+        keep = (_uniform_words(words) < prob).reshape(S, p, len(pairs))
     else:
-        keep = np.ones((p, len(pairs)), dtype=bool)
-    topology, pair = np.nonzero(keep)
-    units = perms[topology[:, None], pairs[pair]]  # (E, 2): the relabelled (u, v) of every kept pair
-    adjs = np.zeros((p, N, N))
-    adjs[topology, units[:, 1], units[:, 0]] = weight  # v listens to u
+        keep = np.ones((S, p, len(pairs)), dtype=bool)
+    system, topology, pair = np.nonzero(keep)
+    units = perms[system[:, None], topology[:, None], pairs[pair]]  # (E, 2): the relabelled (u, v) of each kept pair
+    adjs = np.zeros((S, p, N, N))
+    adjs[system, topology, units[:, 1], units[:, 0]] = weight  # v listens to u
     if not directed:
-        adjs[topology, units[:, 0], units[:, 1]] = weight
+        adjs[system, topology, units[:, 0], units[:, 1]] = weight
     return adjs
 
 
@@ -969,7 +986,25 @@ def generate_draws(spec: dict, rngs: Iterable[np.random.Generator]) -> list[Scen
     """
     full = _validated(spec)
     gains = check_gains(full["gains"])
-    return [_draw_arrays(full, rng, gains) for rng in rngs]
+    rngs = list(rngs)
+    lo, hi = full["weights"]
+    if not (full["family"] == "erdos_renyi" and full["variation"] == "independent" and lo == hi):
+        return [_draw_arrays(full, rng, gains) for rng in rngs]
+    # erdos_renyi with equal weights: every scenario's first draw of the topologies is decoded in one batch per N
+    # (each scenario has its own generator, so drawing them scenario by scenario first changes no stream)
+    for rng in rngs:
+        _check_rng(rng)
+    p, prob, directed = full["num_topologies"], full["edge_prob"], full["directed"]
+    sizes = [_draw_num_nodes(full, rng) for rng in rngs]
+    parts = [_gnp_draws(N, p, prob, directed, rng) for N, rng in zip(sizes, rngs, strict=True)]
+    first: list[np.ndarray | None] = [None] * len(rngs)
+    for N in set(sizes):
+        members = [i for i, size in enumerate(sizes) if size == N]
+        perms = np.stack([parts[i][0] for i in members])
+        adjs = _gnp_adjacency(perms, b"".join(parts[i][1] for i in members), prob, directed, lo)
+        for i, adj in zip(members, adjs, strict=True):
+            first[i] = adj
+    return [_draw_arrays(full, rng, gains, N, adj) for rng, N, adj in zip(rngs, sizes, first, strict=True)]
 
 
 def scenario_from_draw(draw: ScenarioDraw) -> Scenario:
@@ -991,16 +1026,34 @@ def _draw_scenario(spec: dict[str, Any], rng: np.random.Generator) -> Scenario:
     return scenario_from_draw(_draw_arrays(spec, rng, tuple(spec["gains"])))
 
 
-def _draw_arrays(spec: dict[str, Any], rng: np.random.Generator, gains: tuple[float, ...]) -> ScenarioDraw:
-    """Draw what :func:`generate_scenario` draws from a validated spec, as arrays (see the module notes)."""
+def _check_rng(rng: object) -> None:
     if not isinstance(rng, np.random.Generator):
         raise ValidationError("rng", type(rng).__name__, "a numpy.random.Generator")
+
+
+def _draw_num_nodes(spec: dict[str, Any], rng: np.random.Generator) -> int:
     lo, hi = spec["num_nodes"]
-    N = lo if lo == hi else int(rng.integers(lo, hi + 1))
+    return lo if lo == hi else int(rng.integers(lo, hi + 1))
+
+
+def _draw_arrays(
+    spec: dict[str, Any],
+    rng: np.random.Generator,
+    gains: tuple[float, ...],
+    N: int | None = None,
+    first: np.ndarray | None = None,
+) -> ScenarioDraw:
+    """Draw what :func:`generate_scenario` draws from a validated spec, as arrays (see the module notes).
+
+    ``N`` and ``first`` (the first draw of the topologies) when the caller has drawn them from ``rng`` already.
+    """
+    if N is None:
+        _check_rng(rng)
+        N = _draw_num_nodes(spec, rng)
     p = spec["num_topologies"]
     # Assumption 1 is about the average graph; with positive dwell its edges are the union's.
-    for _attempt in range(spec["max_attempts"]):
-        adjs = _draw_topologies(spec, N, rng)
+    for attempt in range(spec["max_attempts"]):
+        adjs = first if attempt == 0 and first is not None else _draw_topologies(spec, N, rng)
         if not spec["ensure_spanning_tree"] or has_spanning_tree(adjs.sum(axis=0)):
             break
     else:
