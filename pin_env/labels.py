@@ -200,23 +200,32 @@ def label_scenarios(
             if bar is not None:
                 bar.close()
     for (start, _), rows in zip(ranges, parts, strict=True):
-        for c, (draw, b) in enumerate(rows, start=start):
-            p, N, _ = draw.laplacians.shape
-            out["speeds"][c, :N] = b
-            out["num_nodes"][c] = N
-            out["adjacency"][c, :p, :N, :N] = draw.adjacency
-            out["topology_mask"][c, :p] = True
-            out["dwell"][c, :p] = draw.dwell
-            out["period"][c] = draw.period
-            out["r"][c] = draw.r
-            out["A"][c] = draw.A
-            out["coupling"][c] = draw.coupling
-            out["gains"][c] = draw.gains
+        _fill(out, start, rows)
     if out["topology_mask"].all():
         del out["topology_mask"]
     out["spec"] = np.array(json.dumps(full, sort_keys=True))
     out["seed"] = np.array(s, dtype=np.int64)
     return out
+
+
+def _fill(out: dict[str, np.ndarray], start: int, rows: list[tuple[ScenarioDraw, np.ndarray]]) -> None:
+    """Write rows (draw, b) of scenarios start, start + 1, ... into the padded arrays, one group per (p, N)."""
+    groups: dict[tuple[int, ...], list[int]] = {}
+    for j, (draw, _) in enumerate(rows):
+        groups.setdefault(draw.laplacians.shape, []).append(j)
+    for (p, N, _), members in groups.items():
+        c = start + np.array(members)
+        draws = [rows[j][0] for j in members]
+        out["speeds"][c, :N] = np.stack([rows[j][1] for j in members])
+        out["num_nodes"][c] = N
+        out["adjacency"][c, :p, :N, :N] = np.stack([draw.adjacency for draw in draws])
+        out["topology_mask"][c, :p] = True
+        out["dwell"][c, :p] = np.stack([draw.dwell for draw in draws])
+        out["period"][c] = [draw.period for draw in draws]
+        out["r"][c] = [draw.r for draw in draws]
+        out["A"][c] = np.stack([draw.A for draw in draws])
+        out["coupling"][c] = np.stack([draw.coupling for draw in draws])
+        out["gains"][c] = [draw.gains for draw in draws]
 
 
 def _label_range(full: dict, seed: int, start: int, stop: int) -> list[tuple[ScenarioDraw, np.ndarray]]:
