@@ -16,7 +16,9 @@ run, case by case, repeats interleaved (median of ``--repeats``):
   switched off (``plan.USE_BATCHED = False``: the dense path as before this module);
   ``naive``: ``generate_scenario`` + the per-candidate loop of ``bench_oracle.naive_speeds``
   (``scipy.linalg.expm`` of every f_k T D_k, Nn x Nn, ordered product, ``eigvals``).
-  Agreement: max |b - b_naive| / max(|b_naive|, 1/T) over all labels.
+  Generation alone: ``generate_scenario`` per scenario, and ``generate_draws`` (the arrays, BATCH
+  at a time: what ``label_scenarios`` draws). Agreement: max |b - b_naive| / max(|b_naive|, 1/T) over
+  all labels.
 * **rank16**: ``rank_pinnings(system, 6, [5], n_jobs=1)`` at N = 16 (the problems of
   ``bench_oracle.py``: p = 4, mean in-degree 3, n = 2, paper A) for Λ = I and the general Λ,
   against ``naive_speeds`` and the core path without batching.
@@ -50,8 +52,8 @@ from pin_env.core import plan as plan_module  # noqa: E402
 from pin_env.core.batched import SingleNodeSpeeds  # noqa: E402
 from pin_env.core.ranking import rank_pinnings  # noqa: E402
 from pin_env.evaluation.sets import SPEC  # noqa: E402  (the held-out distribution of the training work)
-from pin_env.labels import label_scenarios  # noqa: E402
-from pin_env.scenarios.generate import generate_scenario  # noqa: E402
+from pin_env.labels import BATCH, label_scenarios  # noqa: E402
+from pin_env.scenarios.generate import generate_draws, generate_scenario  # noqa: E402
 
 
 def naive_ranking(system, period: float, gains) -> np.ndarray:
@@ -102,15 +104,20 @@ def bench_label(count: int, naive_count: int, repeats: int, seed: int) -> dict:
         for i in range(n):
             generate_scenario(SPEC, np.random.default_rng([seed, i]))
 
+    def draws_only(n: int) -> None:
+        for a in range(0, n, BATCH):
+            generate_draws(SPEC, [np.random.default_rng([seed, i]) for i in range(a, min(n, a + BATCH))])
+
     cases = {
         "pin_env": lambda: label_scenarios(SPEC, count, seed),
         "core": lambda: core(naive_count),
         "naive": lambda: naive(naive_count),
         "generate": lambda: generate_only(count),
+        "draws": lambda: draws_only(count),
     }
     times = timed_rounds(cases, repeats)
     per = {
-        name: statistics.median(t) / (count if name in ("pin_env", "generate") else naive_count)
+        name: statistics.median(t) / (count if name in ("pin_env", "generate", "draws") else naive_count)
         for name, t in times.items()
     }
     data = label_scenarios(SPEC, naive_count, seed)
@@ -224,7 +231,8 @@ def main() -> None:
         print(
             f"label N=10 (30 candidates, generation included): pin_env {rate['pin_env']:.0f} scenarios/s "
             f"({per['pin_env'] * 1e3:.3f} ms), core path {rate['core']:.0f}/s, naive {rate['naive']:.1f}/s, "
-            f"generation alone {rate['generate']:.0f}/s; x naive {label['ratio_vs_naive']:.1f}, "
+            f"generation alone {rate['generate']:.0f}/s (as arrays, what label uses: {rate['draws']:.0f}/s); "
+            f"x naive {label['ratio_vs_naive']:.1f}, "
             f"x core {label['ratio_vs_core']:.2f}; max rel db vs naive {label['max_rel_diff_vs_naive']:.1e}",
             flush=True,
         )
