@@ -517,9 +517,13 @@ def candidate_stack(system: SwitchedSystem, w: np.ndarray, period: float) -> tup
         X[:, :, idx, idx] -= c0 * w[:, None, :]
         X *= taus[None, :, None, None]
         return X, period * float(np.linalg.eigvals(A).real.max())
-    base = np.stack([np.kron(np.eye(N), A) - system.r * np.kron(L, lam) for L in system.laplacians])
+    p = system.num_topologies
+    # I_N ⊗ A − r L_k ⊗ Λ, agent-major, in one broadcast (the same roundings as np.kron term by term)
+    base = -(system.r * (system.laplacians[:, :, None, :, None] * lam[None, None, :, None, :]))  # (p, N, n, N, n)
+    base[:, idx, :, idx, :] += A
+    base = base.reshape(p, N * n, N * n)
     D = np.broadcast_to(base, (C,) + base.shape).copy()
-    D6 = D.reshape(C, base.shape[0], N, n, N, n)
+    D6 = D.reshape(C, p, N, n, N, n)
     D6[:, :, idx, :, idx, :] -= w.T[:, :, None, None, None] * lam
     D *= taus[None, :, None, None]
     return D, 0.0
