@@ -185,15 +185,17 @@ _CONTRACTION = _contraction_table()
 def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
     r""":math:`T_{16}(Y)^{2^s}` per matrix of the stack ``Y`` (B, m, m) (already scaled by :math:`2^{-s}`).
 
-    :func:`_sorted_exponentials` on the stack sorted by s (a gather before and a scatter after, where the
-    squarings differ).
+    :func:`_sorted_exponentials` on the stack sorted by s (a gather into this thread's buffers before and a
+    scatter into a new array after, where the squarings differ).
     """
-    B = Y.shape[0]
+    B, m, _ = Y.shape
     if B == 0 or squarings.min() == squarings.max():
         return _sorted_exponentials(Y, squarings)
     order = np.argsort(squarings, kind="stable")
+    work = _cached_work(_work_buffers(), B, m)
+    np.take(Y, order, axis=0, out=work[0][0])
     out = np.empty_like(Y)
-    out[order] = _sorted_exponentials(Y[order], squarings[order])
+    out[order] = _sorted_exponentials(work[0][0], squarings[order], work[:4])
     return out
 
 
@@ -997,6 +999,16 @@ def _work_buffers() -> dict[tuple[int, int], tuple[np.ndarray, ...]]:
     return works
 
 
+def _cached_work(works: dict[tuple[int, int], tuple[np.ndarray, ...]], B: int, m: int) -> tuple[np.ndarray, ...]:
+    """Return the buffers of :func:`_exp_work` for B matrices m x m, and a stack for the factors, from ``works``."""
+    work = works.get((B, m))
+    if work is None:
+        if len(works) >= MAX_CACHED_WORKS:
+            works.clear()
+        work = works[B, m] = (*_exp_work(B, m), np.empty((B, m, m)))
+    return work
+
+
 def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Squarings s (S, C, p), shifted diagonals (S, C, p, m + 1; the shift last) and declined (S C,) of candidates.
 
@@ -1046,11 +1058,7 @@ def _diagonal_products(
     S, C, p = s.shape
     m = off.shape[-1]
     s = s.reshape(-1)  # candidate-major, segment-minor
-    work = works.get((s.size, m))
-    if work is None:
-        if len(works) >= MAX_CACHED_WORKS:
-            works.clear()
-        work = works[s.size, m] = (*_exp_work(s.size, m), np.empty((s.size, m, m)))
+    work = _cached_work(works, s.size, m)
     order = np.argsort(s, kind="stable")
     s_sorted = s[order]
     scale = np.exp2(-s_sorted)
