@@ -635,7 +635,7 @@ def stacked_single_node_log_rho(
     Returns
     -------
     numpy.ndarray, shape (S, N, G) or None
-        ln ρ(R) of node a pinned with ``gains[s, g]``; NaN where declined.
+        As :func:`single_node_log_rho`.
 
     Examples
     --------

@@ -972,10 +972,8 @@ def generate_draws(spec: dict, rngs: Iterable[np.random.Generator]) -> list[Scen
 
     Raises
     ------
-    ValidationError
-        On a bad spec or an ``rngs`` item that is not a Generator.
-    PinEnvError
-        As :func:`generate_scenario`.
+    ValidationError, PinEnvError
+        As :func:`generate_scenarios`.
 
     Examples
     --------
