@@ -418,3 +418,10 @@ def test_diagonal_log_rho_threads_keep_their_own_buffers():
             parallel = list(pool.map(lambda args: batched.diagonal_log_rho(*args, True), problems))
             for a, b in zip(serial, parallel, strict=True):
                 np.testing.assert_array_equal(a, b)
+    X0, diagonals, _, _ = batched.reduced_stack(
+        generate_scenario(spec, np.random.default_rng(9)).system, np.eye(6), 2.0
+    )
+    big = np.repeat(diagonals, 200, axis=0)[None]  # one system with 1,200 candidates: its stack is not kept
+    batched.diagonal_log_rho(X0[None], big, True)
+    kept = batched._work_buffers()
+    assert kept and all(B * m * m * 8 <= batched.MAX_CACHED_STACK_BYTES for B, m in kept)

@@ -128,8 +128,10 @@ SMALL_ARRAY_BYTES = 96 * 2**10
 #: Largest bound Σ on |ln ||partial product||| for which :func:`diagonal_log_rho` renormalises a product of
 #: factors only at the end (e^±300: far from float64's overflow and underflow at e^±708).
 PRODUCT_LOG_RANGE = 300.0
-#: Sets of exponential buffers (by stack size and m) each thread keeps between calls of :func:`diagonal_log_rho`.
+#: Sets of exponential buffers (by stack size and m) each thread keeps between calls of :func:`diagonal_log_rho`,
+#: and the largest stack kept (12 stacks a set: at most 8 x 3 MiB per thread).
 MAX_CACHED_WORKS = 8
+MAX_CACHED_STACK_BYTES = 256 * 2**10
 
 
 @cache
@@ -1003,9 +1005,11 @@ def _cached_work(works: dict[tuple[int, int], tuple[np.ndarray, ...]], B: int, m
     """Return the buffers of :func:`_exp_work` for B matrices m x m, and a stack for the factors, from ``works``."""
     work = works.get((B, m))
     if work is None:
-        if len(works) >= MAX_CACHED_WORKS:
-            works.clear()
-        work = works[B, m] = (*_exp_work(B, m), np.empty((B, m, m)))
+        work = (*_exp_work(B, m), np.empty((B, m, m)))
+        if B * m * m * 8 <= MAX_CACHED_STACK_BYTES:  # larger stacks (one big system per chunk) are not kept
+            if len(works) >= MAX_CACHED_WORKS:
+                works.clear()
+            works[B, m] = work
     return work
 
 
