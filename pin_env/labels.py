@@ -5,7 +5,8 @@ Scenario ``i`` of ``label_scenarios(spec, count, seed)`` is
 evaluation harness uses for its held-out sets (``training.evaluate``) — and its labels
 are the exact speeds :math:`b = \ln\rho(R)/T` of every single-node pinning on the
 spec's gain grid, the numbers :func:`pin_env.core.ranking.rank_pinnings` gives (computed
-in batches by :func:`pin_env.core.ranking.rank_many`).
+in batches, with the values of :func:`pin_env.core.ranking.rank_many`: the generator's
+arrays go straight to the batched kernel where ``rank_many`` would use it).
 
 The arrays (also the keys of the ``.npz`` file ``pin-env label`` writes; C scenarios,
 ``N_max`` the spec's largest N, ``p_max`` its number of topologies, G gains, n the
