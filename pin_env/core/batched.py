@@ -63,6 +63,7 @@ Examples
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Sequence
 from functools import cache
 
@@ -89,6 +90,7 @@ __all__ = [
     "small_system_log_rho",
     "stack_size",
     "stacked_log_rho",
+    "stacked_single_node_log_rho",
     "taylor_theta",
 ]
 
@@ -126,6 +128,10 @@ SMALL_ARRAY_BYTES = 96 * 2**10
 #: Largest bound Σ on |ln ||partial product||| for which :func:`diagonal_log_rho` renormalises a product of
 #: factors only at the end (e^±300: far from float64's overflow and underflow at e^±708).
 PRODUCT_LOG_RANGE = 300.0
+#: Sets of exponential buffers (by stack size and m) each thread keeps between calls of :func:`diagonal_log_rho`,
+#: and the largest stack kept (12 stacks a set: at most 8 x 3 MiB per thread).
+MAX_CACHED_WORKS = 8
+MAX_CACHED_STACK_BYTES = 256 * 2**10
 
 
 @cache
@@ -181,15 +187,17 @@ _CONTRACTION = _contraction_table()
 def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
     r""":math:`T_{16}(Y)^{2^s}` per matrix of the stack ``Y`` (B, m, m) (already scaled by :math:`2^{-s}`).
 
-    :func:`_sorted_exponentials` on the stack sorted by s (a gather before and a scatter after, where the
-    squarings differ).
+    :func:`_sorted_exponentials` on the stack sorted by s (a gather into this thread's buffers before and a
+    scatter into a new array after, where the squarings differ).
     """
-    B = Y.shape[0]
+    B, m, _ = Y.shape
     if B == 0 or squarings.min() == squarings.max():
         return _sorted_exponentials(Y, squarings)
     order = np.argsort(squarings, kind="stable")
+    work = _cached_work(_work_buffers(), B, m)
+    np.take(Y, order, axis=0, out=work[0][0])
     out = np.empty_like(Y)
-    out[order] = _sorted_exponentials(Y[order], squarings[order])
+    out[order] = _sorted_exponentials(work[0][0], squarings[order], work[:4])
     return out
 
 
@@ -219,7 +227,8 @@ def _sorted_exponentials(Y: np.ndarray, s: np.ndarray, work: tuple[np.ndarray, .
     :math:`\sum_i c_{qb+i} Y^i` in one contraction over :math:`(Y, Y^2, Y^3, Y^4, I)` (the
     top block :math:`c_{16} I` enters as :math:`c_{16} Y^4`; no strided diagonal updates), then
     Horner in :math:`Y^4` (6 products). The squarings run on contiguous tails of the stack
-    (squaring j: the matrices with s > j). Every step writes into the buffers ``work``
+    (squaring j: the matrices with s > j), from one buffer into the other and back; the matrices with an
+    odd s are copied back once at the end. Every step writes into the buffers ``work``
     (:func:`_exp_work`; ``Y`` may be its first power); the result is one of them.
     """
     B, m, _ = Y.shape
@@ -248,9 +257,12 @@ def _sorted_exponentials(Y: np.ndarray, s: np.ndarray, work: tuple[np.ndarray, .
             np.matmul(E, E, out=tmp)
             E, tmp = tmp, E
         return E
-    for first in np.searchsorted(s, np.arange(int(s[-1])), side="right").tolist():
-        np.matmul(E[first:], E[first:], out=tmp[first:])
-        E[first:] = tmp[first:]
+    buffers = (E, tmp)  # ping-pong: after squaring j a matrix's value is in buffers[j % 2] ...
+    for j, first in enumerate(np.searchsorted(s, np.arange(int(s[-1])), side="right").tolist()):
+        np.matmul(buffers[j % 2][first:], buffers[j % 2][first:], out=buffers[1 - j % 2][first:])
+    bounds = np.searchsorted(s, np.arange(int(s[-1]) + 2)).tolist()  # ... so at the end in buffers[s % 2]
+    for odd in range(1, int(s[-1]) + 1, 2):
+        E[bounds[odd] : bounds[odd + 1]] = tmp[bounds[odd] : bounds[odd + 1]]
     return E
 
 
@@ -509,9 +521,13 @@ def candidate_stack(system: SwitchedSystem, w: np.ndarray, period: float) -> tup
         X[:, :, idx, idx] -= c0 * w[:, None, :]
         X *= taus[None, :, None, None]
         return X, period * float(np.linalg.eigvals(A).real.max())
-    base = np.stack([np.kron(np.eye(N), A) - system.r * np.kron(L, lam) for L in system.laplacians])
+    p = system.num_topologies
+    # I_N ⊗ A − r L_k ⊗ Λ, agent-major, in one broadcast (the same roundings as np.kron term by term)
+    base = -(system.r * (system.laplacians[:, :, None, :, None] * lam[None, None, :, None, :]))  # (p, N, n, N, n)
+    base[:, idx, :, idx, :] += A
+    base = base.reshape(p, N * n, N * n)
     D = np.broadcast_to(base, (C,) + base.shape).copy()
-    D6 = D.reshape(C, base.shape[0], N, n, N, n)
+    D6 = D.reshape(C, p, N, n, N, n)
     D6[:, :, idx, :, idx, :] -= w.T[:, :, None, None, None] * lam
     D *= taus[None, :, None, None]
     return D, 0.0
@@ -550,9 +566,9 @@ def single_node_log_rho(
 ) -> np.ndarray | None:
     r""":math:`\ln\rho(R)` of every single-node pinning of many :math:`\Lambda = cI` systems of one size, at once.
 
-    The systems share N and p; candidate (a, g) pins node a alone with ``gains[s, g]``. The
-    exponents are built for the whole group without a loop over systems and go to
-    :func:`diagonal_log_rho` in one call. None unless every system has :math:`\Lambda = cI`.
+    The systems share N and p; candidate (a, g) pins node a alone with ``gains[s, g]``:
+    :func:`stacked_single_node_log_rho` of their stacked arrays. None unless every system
+    has :math:`\Lambda = cI`.
 
     Parameters
     ----------
@@ -575,27 +591,81 @@ def single_node_log_rho(
     >>> (single_node_log_rho([sc.system], [6.0], np.array([[5.0]]))[0, :, 0] / 6.0).round(4).tolist()
     [0.0888, -0.143, -0.0357, -0.0541]
     """
-    S = len(systems)
+    return stacked_single_node_log_rho(
+        np.stack([system.laplacians for system in systems]),
+        np.stack([system.dwell for system in systems]),
+        periods,
+        np.array([system.r for system in systems]),
+        np.stack([system.A for system in systems]),
+        np.stack([system.coupling for system in systems]),
+        gains,
+    )
+
+
+def stacked_single_node_log_rho(
+    laplacians: np.ndarray,
+    dwell: np.ndarray,
+    periods: Sequence[float] | np.ndarray,
+    r: np.ndarray,
+    A: np.ndarray,
+    coupling: np.ndarray,
+    gains: np.ndarray,
+) -> np.ndarray | None:
+    r""":func:`single_node_log_rho` of S systems given as stacked arrays (valid, as a SwitchedSystem holds them).
+
+    The exponents are built for the whole stack without a loop over systems and go to
+    :func:`diagonal_log_rho` in one call. None unless every :math:`\Lambda = cI` (the
+    callers' other paths handle the rest).
+
+    Parameters
+    ----------
+    laplacians : numpy.ndarray, shape (S, p, N, N)
+        The Laplacians of each system.
+    dwell : numpy.ndarray, shape (S, p)
+        Dwell fractions.
+    periods : sequence of float, shape (S,)
+        Periods T > 0.
+    r : numpy.ndarray, shape (S,)
+        Coupling strengths.
+    A : numpy.ndarray, shape (S, n, n)
+        Node dynamics.
+    coupling : numpy.ndarray, shape (S, n, n)
+        Inner couplings Λ.
+    gains : numpy.ndarray, shape (S, G)
+        The gain grid of each system.
+
+    Returns
+    -------
+    numpy.ndarray, shape (S, N, G) or None
+        As :func:`single_node_log_rho`.
+
+    Examples
+    --------
+    >>> from pin_env.scenarios import load_scenario
+    >>> s = load_scenario("paper-system-1").system
+    >>> b = stacked_single_node_log_rho(s.laplacians[None], s.dwell[None], [6.0], np.array([s.r]), s.A[None],
+    ...                                 s.coupling[None], np.array([[5.0]]))
+    >>> (b[0, :, 0] / 6.0).round(4).tolist()
+    [0.0888, -0.143, -0.0357, -0.0541]
+    """
+    S, p, N, _ = laplacians.shape
     gains = np.asarray(gains, dtype=float)
-    lams = np.stack([system.coupling for system in systems])  # (S, n, n)
-    c = lams[:, 0, 0].copy()
-    n = lams.shape[1]
-    if not np.array_equal(lams, c[:, None, None] * np.eye(n)):
+    c = coupling[:, 0, 0].copy()
+    n = coupling.shape[1]
+    if not np.array_equal(coupling, c[:, None, None] * np.eye(n)):
         return None
-    N, p, G = systems[0].num_nodes, systems[0].num_topologies, gains.shape[1]
-    taus = np.stack([system.dwell for system in systems]) * np.asarray(periods, dtype=float)[:, None]  # (S, p)
-    r = np.array([system.r for system in systems])
-    X0 = np.stack([system.laplacians for system in systems]) * (-(c * r)[:, None] * taus)[:, :, None, None]
+    G = gains.shape[1]
+    taus = dwell * np.asarray(periods, dtype=float)[:, None]  # (S, p)
+    X0 = laplacians * (-(c * r)[:, None] * taus)[:, :, None, None]
     idx = np.arange(N)
     diagonals = np.broadcast_to(X0[:, None, :, idx, idx], (S, N * G, p, N)).copy()
     pins = (c[:, None, None] * taus[:, None, :]) * gains[:, :, None]  # (S, G, p): subtracted at the pinned node
     view = diagonals.reshape(S, N, G, p, N)
     view[:, idx, :, :, idx] -= pins[None]
-    A = np.stack([system.A for system in systems])
     offsets = np.asarray(periods, dtype=float) * np.linalg.eigvals(A).real.max(axis=1)
     out = diagonal_log_rho(X0, diagonals, c >= 0)
     pinned = np.broadcast_to((gains > 0)[:, None, :, None] & np.eye(N, dtype=bool)[None, :, None, :], (S, N, G, N))
-    exact = uninfluenced(np.stack([system.laplacians for system in systems]), pinned.reshape(S, N * G, N))
+    exact = uninfluenced(laplacians, pinned.reshape(S, N * G, N))
     out[exact & (c > 0)[:, None] & (gains >= 0).all(axis=1)[:, None]] = 0.0
     return (out + offsets[:, None]).reshape(S, N, G)
 
@@ -630,8 +700,8 @@ def uninfluenced(laplacians: np.ndarray, pinned: np.ndarray) -> np.ndarray:
     """
     S, C, N = pinned.shape
     reach = ((np.abs(laplacians).sum(axis=1) > 0) | np.eye(N, dtype=bool)).astype(float)  # reach[s, i, j]: i hears j
-    for _ in range(max(1, math.ceil(math.log2(max(N, 2))))):
-        reach = np.minimum(reach @ reach, 1.0)
+    for _ in range(max(1, math.ceil(math.log2(max(N, 2))))):  # path counts: > 0 exactly where a path is ...
+        reach = reach @ reach if N <= 64 else np.minimum(reach @ reach, 1.0)  # ... and at most N^(2N) < 2^768
     heard = reach @ np.swapaxes(pinned, 1, 2).astype(float)  # (S, N, C): node i hears some pinned node
     return ~(heard > 0).all(axis=1)
 
@@ -892,7 +962,7 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
         step = max(1, DIAGONAL_CHUNK_BYTES // (p * m * m * 8 * C))  # systems per chunk of exponentials
         products = np.empty((S * C, m, m))
         log_acc = np.empty(S * C)
-        works: dict[int, tuple[np.ndarray, ...]] = {}
+        works = _work_buffers()
         for start in range(0, S, step):
             rows = slice(start, start + step)
             cand = slice(start * C, (start + step) * C)
@@ -915,6 +985,34 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
     return value.reshape(S, C)
 
 
+_THREAD_STATE = threading.local()
+
+
+def _work_buffers() -> dict[tuple[int, int], tuple[np.ndarray, ...]]:
+    """Return this thread's buffers of :func:`_diagonal_products` by (stack size, m), kept across calls.
+
+    Fresh arrays above malloc's mmap threshold are new pages whose first-touch faults cost more than the
+    arithmetic (measured: a single N = 16 ranking spent about as long faulting its buffers in as computing);
+    kept per thread, so concurrent callers never share one.
+    """
+    works = getattr(_THREAD_STATE, "works", None)
+    if works is None:
+        works = _THREAD_STATE.works = {}
+    return works
+
+
+def _cached_work(works: dict[tuple[int, int], tuple[np.ndarray, ...]], B: int, m: int) -> tuple[np.ndarray, ...]:
+    """Return the buffers of :func:`_exp_work` for B matrices m x m, and a stack for the factors, from ``works``."""
+    work = works.get((B, m))
+    if work is None:
+        work = (*_exp_work(B, m), np.empty((B, m, m)))
+        if B * m * m * 8 <= MAX_CACHED_STACK_BYTES:  # larger stacks (one big system per chunk) are not kept
+            if len(works) >= MAX_CACHED_WORKS:
+                works.clear()
+            works[B, m] = work
+    return work
+
+
 def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Squarings s (S, C, p), shifted diagonals (S, C, p, m + 1; the shift last) and declined (S C,) of candidates.
 
@@ -928,11 +1026,12 @@ def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarra
     columns = np.moveaxis(absoff.sum(axis=2), 2, 0)[:, :, None]  # (m, S, 1, p): off-diagonal column sums
     radius = np.moveaxis(absoff.sum(axis=3), 2, 0)[:, :, None]  # off-diagonal row sums
     up, down = d + radius, d - radius
-    wide = (np.maximum.reduce(up) - np.minimum.reduce(down) > GERSHGORIN_SPAN).any(axis=2)
+    top, bottom = np.maximum.reduce(up), np.minimum.reduce(down)  # the Gershgorin interval (S, C, p)
+    wide = (top - bottom > GERSHGORIN_SPAN).any(axis=2)
     tiny = np.maximum.reduce(columns + np.abs(d)).sum(axis=2) < DECLINE_NORM
     # the scalar shift that minimises the 1-norm (or the inf-norm) of X - shift I, whichever is smaller
     mu_1 = 0.5 * (np.maximum.reduce(columns + d) - np.maximum.reduce(columns - d))  # (S, C, p)
-    mu_inf = 0.5 * (np.maximum.reduce(up) + np.minimum.reduce(down))
+    mu_inf = 0.5 * (top + bottom)
     norm_1 = np.maximum.reduce(columns + np.abs(d - mu_1))
     norm_inf = np.maximum.reduce(radius + np.abs(d - mu_inf))
     shift = np.where(norm_1 <= norm_inf, mu_1, mu_inf)
@@ -963,9 +1062,7 @@ def _diagonal_products(
     S, C, p = s.shape
     m = off.shape[-1]
     s = s.reshape(-1)  # candidate-major, segment-minor
-    work = works.get(s.size)
-    if work is None:
-        work = works[s.size] = (*_exp_work(s.size, m), np.empty((s.size, m, m)))
+    work = _cached_work(works, s.size, m)
     order = np.argsort(s, kind="stable")
     s_sorted = s[order]
     scale = np.exp2(-s_sorted)
@@ -1013,8 +1110,9 @@ def perron_log_rho(P: np.ndarray) -> np.ndarray:
     """
     B, m, _ = P.shape
     out = np.full(B, np.nan)
-    top = np.abs(P).max(axis=(1, 2))
-    todo = np.flatnonzero((P.min(axis=(1, 2)) >= -1e-12 * top) & np.isfinite(top) & (top > 0))
+    low = P.min(axis=(1, 2))
+    top = np.maximum(P.max(axis=(1, 2)), -low)  # the max-abs entry, without an |P| temporary
+    todo = np.flatnonzero((low >= -1e-12 * top) & np.isfinite(top) & (top > 0))
     Pc = np.maximum(P[todo], 0.0)
     Z = Pc
     ones = np.ones(m)
@@ -1029,7 +1127,8 @@ def perron_log_rho(P: np.ndarray) -> np.ndarray:
         x = Z @ ones  # (b, m) = Z 1: the Perron vector, approximately (a matvec: faster than a short-axis sum)
         ratio = (Pc @ x[:, :, None])[:, :, 0] / x
         lo, hi = ratio.min(axis=1), ratio.max(axis=1)
-        accepted = (x.min(axis=1) > 0) & (hi - lo <= PERRON_TOL * hi) & (lo > 0) & np.isfinite(hi)
+        # a zero in x (reducible P) makes a ratio inf or NaN (0/0): hi not finite, or NaN bounds, so not accepted
+        accepted = (hi - lo <= PERRON_TOL * hi) & (lo > 0) & np.isfinite(hi)
         out[todo[accepted]] = 0.5 * (np.log(lo[accepted]) + np.log(hi[accepted]))
         keep = ~accepted & np.isfinite(size) & (size > 0)
         todo, Pc, Z = todo[keep], Pc[keep], Z[keep]

@@ -82,12 +82,12 @@ import math
 import random
 from dataclasses import dataclass
 from functools import cache
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from pin_env.checks import short_repr
-from pin_env.core.system import SwitchedSystem, as_real_matrix, has_spanning_tree
+from pin_env.checks import check_gains, short_repr
+from pin_env.core.system import SwitchedSystem, as_real_matrix, check_dwell, has_spanning_tree
 from pin_env.errors import PinEnvError, ValidationError
 from pin_env.scenarios.io import Scenario, load_scenario
 
@@ -99,13 +99,16 @@ if TYPE_CHECKING:
 __all__ = [
     "DEFAULT_SPEC",
     "FAMILIES",
+    "ScenarioDraw",
     "SpecLimits",
+    "generate_draws",
     "generate_scenario",
     "generate_scenarios",
     "draw_real_param",
     "is_generator_spec",
     "load_spec",
     "real_param_range",
+    "scenario_from_draw",
     "spec_limits",
     "validate_real_param",
     "validate_spec",
@@ -608,8 +611,28 @@ def _gnp_pairs(N: int, prob: float, seed: int, directed: bool) -> np.ndarray:
     pairs = _pair_table(N, directed)
     if prob >= 1:
         return pairs
-    draw = random.Random(seed).random
-    return pairs[np.array([draw() for _ in range(len(pairs))]) < prob]
+    return pairs[_uniform_words(_random_words(seed, len(pairs))) < prob]
+
+
+def _random_words(seed: int, count: int) -> bytes:
+    """Return the 32-bit outputs behind the first ``count`` ``random.Random(seed).random()`` values, as bytes.
+
+    ``getrandbits(64 count)`` draws the same 2 ``count`` outputs of the Mersenne Twister as ``count`` calls of
+    ``random()`` (two each), the first output in the least significant 32 bits; one call instead of ``count``.
+    """
+    if not count:
+        return b""
+    return random.Random(seed).getrandbits(64 * count).to_bytes(8 * count, "little")
+
+
+def _uniform_words(words: bytes) -> np.ndarray:
+    """Decode ``random.Random.random()`` doubles from its 32-bit outputs (:func:`_random_words`, concatenated).
+
+    ``random()`` is (a >> 5) 2^26 + (b >> 6), over 2^53, of two consecutive outputs a, b: exact in float64,
+    so these are the same doubles bit for bit.
+    """
+    raw = np.frombuffer(words, dtype="<u4").reshape(-1, 2)
+    return ((raw[:, 0] >> 5) * 67108864.0 + (raw[:, 1] >> 6)) * (1.0 / 9007199254740992.0)
 
 
 def _gnp_edges(N: int, prob: float, seed: int, directed: bool) -> list[tuple[int, int]]:
@@ -708,10 +731,58 @@ def _rewire(
     return out
 
 
+def _independent_gnp(
+    N: int, p: int, prob: float, directed: bool, weight: float, rng: np.random.Generator
+) -> np.ndarray:
+    """Draw p independent erdos_renyi graphs, equal weights, (p, N, N): :func:`_family_units` + :func:`_to_adjacency`.
+
+    The same draws in the same order (:func:`_gnp_draws`); the uniforms of all p topologies are decoded, compared
+    and scattered at once (:func:`_gnp_adjacency`).
+    """
+    perms, words = _gnp_draws(N, p, prob, directed, rng)
+    return _gnp_adjacency(perms[None], words, prob, directed, weight)[0]
+
+
+def _gnp_draws(N: int, p: int, prob: float, directed: bool, rng: np.random.Generator) -> tuple[np.ndarray, bytes]:
+    """Draw what p independent erdos_renyi graphs take from ``rng``: relabellings (p, N) and the random words.
+
+    Per topology, in order: the seed of its ``random.Random`` (whose outputs for the pairs are the words,
+    :func:`_random_words`; none when prob ≥ 1), then the relabelling permutation.
+    """
+    count = len(_pair_table(N, directed))
+    perms = np.empty((p, N), dtype=np.intp)
+    words = []
+    for k in range(p):
+        seed = _seed(rng)
+        if prob < 1:
+            words.append(_random_words(seed, count))
+        perms[k] = rng.permutation(N)
+    return perms, b"".join(words)
+
+
+def _gnp_adjacency(perms: np.ndarray, words: bytes, prob: float, directed: bool, weight: float) -> np.ndarray:
+    """Adjacency (S, p, N, N) of S :func:`_gnp_draws` results (relabellings stacked (S, p, N), words joined)."""
+    S, p, N = perms.shape
+    pairs = _pair_table(N, directed)
+    if prob < 1:
+        keep = (_uniform_words(words) < prob).reshape(S, p, len(pairs))
+    else:
+        keep = np.ones((S, p, len(pairs)), dtype=bool)
+    system, topology, pair = np.nonzero(keep)
+    units = perms[system[:, None], topology[:, None], pairs[pair]]  # (E, 2): the relabelled (u, v) of each kept pair
+    adjs = np.zeros((S, p, N, N))
+    adjs[system, topology, units[:, 1], units[:, 0]] = weight  # v listens to u
+    if not directed:
+        adjs[system, topology, units[:, 0], units[:, 1]] = weight
+    return adjs
+
+
 def _draw_topologies(spec: dict, N: int, rng: np.random.Generator) -> np.ndarray:
     p, directed = spec["num_topologies"], spec["directed"]
     variation = spec["variation"]
     lo, hi = spec["weights"]
+    if variation == "independent" and lo == hi and spec["family"] == "erdos_renyi":
+        return _independent_gnp(N, p, spec["edge_prob"], directed, lo, rng)
     if variation == "independent":  # equal weights: the adjacency does not depend on the order of the units
         unit_lists = [_family_units(spec, N, rng, ordered=lo != hi) for _ in range(p)]
     else:
@@ -841,16 +912,146 @@ def generate_scenarios(spec: dict, rngs: Iterable[np.random.Generator]) -> list[
     return [_draw_scenario(full, rng) for rng in rngs]
 
 
+class ScenarioDraw(NamedTuple):
+    r"""The arrays of one drawn scenario, as its :class:`~pin_env.scenarios.io.Scenario` would hold them.
+
+    :func:`scenario_from_draw` turns it into that Scenario (validated); :func:`generate_draws`
+    returns these for callers that only need the arrays (labelled datasets).
+
+    Parameters
+    ----------
+    adjacency : numpy.ndarray, shape (p, N, N)
+        ``adjacency[k, i, j] > 0``: i listens to j in topology k.
+    laplacians : numpy.ndarray, shape (p, N, N)
+        :math:`L_k = \operatorname{diag}(\mathrm{Adj}_k \mathbf 1) - \mathrm{Adj}_k`.
+    dwell : numpy.ndarray, shape (p,)
+        Dwell fractions :math:`f_k`.
+    period : float
+        T.
+    r : float
+        Coupling strength.
+    A : numpy.ndarray, shape (n, n)
+        Node dynamics.
+    coupling : numpy.ndarray, shape (n, n)
+        Inner coupling Λ.
+    gains : tuple of float
+        The gain grid.
+    name : str
+        The spec's name.
+    """
+
+    adjacency: np.ndarray
+    laplacians: np.ndarray
+    dwell: np.ndarray
+    period: float
+    r: float
+    A: np.ndarray
+    coupling: np.ndarray
+    gains: tuple[float, ...]
+    name: str
+
+
+def generate_draws(spec: dict, rngs: Iterable[np.random.Generator]) -> list[ScenarioDraw]:
+    """Draw one scenario per generator as arrays: ``scenario_from_draw(d)`` is ``generate_scenario(spec, rng)``.
+
+    The same draws as :func:`generate_scenarios`, without building (and validating) a
+    :class:`~pin_env.core.system.SwitchedSystem` per scenario: the generator's output is
+    valid by construction, and callers that only need the arrays (``pin-env label``) save
+    that time.
+
+    Parameters
+    ----------
+    spec : dict
+        A generator spec (validated here).
+    rngs : iterable of numpy.random.Generator
+        One generator per scenario.
+
+    Returns
+    -------
+    list of ScenarioDraw
+
+    Raises
+    ------
+    ValidationError, PinEnvError
+        As :func:`generate_scenarios`.
+
+    Examples
+    --------
+    >>> spec = {"family": "ring", "num_nodes": 4, "num_topologies": 2}
+    >>> draw = generate_draws(spec, [np.random.default_rng(3)])[0]
+    >>> draw.laplacians.shape, scenario_from_draw(draw) == generate_scenario(spec, np.random.default_rng(3))
+    ((2, 4, 4), True)
+    """
+    full = _validated(spec)
+    gains = check_gains(full["gains"])
+    rngs = list(rngs)
+    lo, hi = full["weights"]
+    if not (full["family"] == "erdos_renyi" and full["variation"] == "independent" and lo == hi):
+        return [_draw_arrays(full, rng, gains) for rng in rngs]
+    # erdos_renyi with equal weights: every scenario's first draw of the topologies is decoded in one batch per N
+    # (each scenario has its own generator, so drawing them scenario by scenario first changes no stream)
+    for rng in rngs:
+        _check_rng(rng)
+    p, prob, directed = full["num_topologies"], full["edge_prob"], full["directed"]
+    sizes = [_draw_num_nodes(full, rng) for rng in rngs]
+    parts = [_gnp_draws(N, p, prob, directed, rng) for N, rng in zip(sizes, rngs, strict=True)]
+    first: list[np.ndarray | None] = [None] * len(rngs)
+    for N in set(sizes):
+        members = [i for i, size in enumerate(sizes) if size == N]
+        perms = np.stack([parts[i][0] for i in members])
+        adjs = _gnp_adjacency(perms, b"".join(parts[i][1] for i in members), prob, directed, lo)
+        for i, adj in zip(members, adjs, strict=True):
+            first[i] = adj
+    return [_draw_arrays(full, rng, gains, N, adj) for rng, N, adj in zip(rngs, sizes, first, strict=True)]
+
+
+def scenario_from_draw(draw: ScenarioDraw) -> Scenario:
+    """Build the validated :class:`~pin_env.scenarios.io.Scenario` of a :func:`generate_draws` result.
+
+    Parameters
+    ----------
+    draw : ScenarioDraw
+        One draw.
+    """
+    system = SwitchedSystem(
+        draw.A, draw.coupling, draw.r, draw.laplacians, dwell=draw.dwell, name=draw.name, check_assumption=False
+    )
+    return Scenario(system=system, period=draw.period, gains=draw.gains, name=draw.name)
+
+
 def _draw_scenario(spec: dict[str, Any], rng: np.random.Generator) -> Scenario:
     """:func:`generate_scenario` of a validated spec."""
+    return scenario_from_draw(_draw_arrays(spec, rng, tuple(spec["gains"])))
+
+
+def _check_rng(rng: object) -> None:
     if not isinstance(rng, np.random.Generator):
         raise ValidationError("rng", type(rng).__name__, "a numpy.random.Generator")
+
+
+def _draw_num_nodes(spec: dict[str, Any], rng: np.random.Generator) -> int:
     lo, hi = spec["num_nodes"]
-    N = lo if lo == hi else int(rng.integers(lo, hi + 1))
+    return lo if lo == hi else int(rng.integers(lo, hi + 1))
+
+
+def _draw_arrays(
+    spec: dict[str, Any],
+    rng: np.random.Generator,
+    gains: tuple[float, ...],
+    N: int | None = None,
+    first: np.ndarray | None = None,
+) -> ScenarioDraw:
+    """Draw what :func:`generate_scenario` draws from a validated spec, as arrays (see the module notes).
+
+    ``N`` and ``first`` (the first draw of the topologies) when the caller has drawn them from ``rng`` already.
+    """
+    if N is None:
+        _check_rng(rng)
+        N = _draw_num_nodes(spec, rng)
     p = spec["num_topologies"]
     # Assumption 1 is about the average graph; with positive dwell its edges are the union's.
-    for _attempt in range(spec["max_attempts"]):
-        adjs = _draw_topologies(spec, N, rng)
+    for attempt in range(spec["max_attempts"]):
+        adjs = first if attempt == 0 and first is not None else _draw_topologies(spec, N, rng)
         if not spec["ensure_spanning_tree"] or has_spanning_tree(adjs.sum(axis=0)):
             break
     else:
@@ -876,5 +1077,14 @@ def _draw_scenario(spec: dict[str, Any], rng: np.random.Generator) -> Scenario:
     coupling = _draw_matrix(spec["coupling"], n, rng, "coupling")
     laplacians = np.subtract(0.0, adjs)  # L_k = diag(Adj_k 1) - Adj_k, as from_adjacency builds it
     laplacians.reshape(p, N * N)[:, :: N + 1] = adjs.sum(axis=2)
-    system = SwitchedSystem(A, coupling, r, laplacians, dwell=fractions, name=spec["name"], check_assumption=False)
-    return Scenario(system=system, period=period, gains=tuple(spec["gains"]), name=spec["name"])
+    return ScenarioDraw(
+        adjacency=adjs,
+        laplacians=laplacians,
+        dwell=check_dwell(fractions, p),
+        period=float(period),
+        r=float(r),
+        A=np.asarray(A, dtype=float),
+        coupling=np.asarray(coupling, dtype=float),
+        gains=gains,
+        name=spec["name"],
+    )
