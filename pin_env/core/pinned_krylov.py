@@ -84,34 +84,42 @@ True
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+import scipy.special
 
 from pin_env.core.near_identity import NEAR_IDENTITY_NORM, stiff
 from pin_env.core.system import SwitchedSystem
-from pin_env.core.taylor import taylor_thetas
 
 __all__ = [
     "ESTIMATE_TOL",
     "MAX_STEPS",
     "MAX_TOTAL_NORM",
     "RESIDUAL_TOL",
-    "TAYLOR_DEGREE",
+    "FACTOR_TOL",
+    "THETA",
     "TIE_RATIO",
     "PinnedSegment",
     "apply_period_map",
     "candidate_bytes",
     "log_rho_single_node_krylov",
     "pinned_segment",
+    "quadrature_plan",
 ]
 
-#: Degree K of the Taylor polynomial of each sub-step (rank K n updates per candidate).
-TAYLOR_DEGREE = 30
-#: Largest 1-norm of a sub-step's exponent Y for which the Taylor remainder is below 2^-53.
-THETA = float(taylor_thetas(2.0**-53, TAYLOR_DEGREE)[TAYLOR_DEGREE])
+#: Sub-steps: q is the smallest with every candidate's ||Y|| <= THETA (1-norm, or the 2-norm bound).
+THETA = 3.8
+#: Bound on the error of each sub-step factor F_c (the quadrature's, the Taylor polynomials' and e^{Y_0}'s).
+FACTOR_TOL = 2.0**-53
+#: Most Gauss nodes d (rank d n) and Taylor degree K of a sub-step; beyond, the candidate is declined.
+MAX_NODES = 40
+MAX_DEGREE = 100
+#: Nodes a candidate is planned with (for the plan's chunks, :func:`candidate_bytes`).
+TYPICAL_NODES = 14
 #: Candidates with sum_k ||tau_k (D_k - mu_k I)||_1 above this are declined (growth e^this within a period).
 MAX_TOTAL_NORM = 400.0
 #: Arnoldi steps: first check after MIN_STEPS, give up (NaN) after MAX_STEPS.
@@ -134,16 +142,18 @@ _SEED = 20240528
 
 @dataclass(frozen=True)
 class PinnedSegment:
-    r"""One segment's factor :math:`T_K(Y)` for every candidate of a chunk, in shared + rank-Kn form.
+    r"""One segment's sub-step factor :math:`F_c \approx e^{Y_c}` of every candidate of a chunk, shared + rank d n.
+
+    :math:`F_c = e^{Y_0} + L_c R_c`, applied q times per segment.
 
     Parameters
     ----------
     expm0 : numpy.ndarray, shape (m, m)
         :math:`e^{Y_0}`, the unpinned sub-step factor (m = N n).
-    rows : numpy.ndarray, shape (C, K n, m)
-        :math:`Z_i`: node i's rows of :math:`Y_0^l`, l < K.
-    left : numpy.ndarray, shape (C, m, K n)
-        :math:`\Psi_i M`: node i's columns of :math:`Y_0^l`, l < K, times the candidate's block Hankel M.
+    rows : numpy.ndarray, shape (C, d n, m)
+        :math:`R_c`: node i's rows of :math:`T_K(s_j Y_0)` at the d Gauss nodes :math:`s_j`.
+    left : numpy.ndarray, shape (C, d n, m)
+        :math:`L_c^T`: block j is :math:`(\omega_j\, T_K((1 - s_j) Y_c) P_i \Lambda')^T`.
     repeats : int
         q, sub-steps per segment.
     log_shift : float
@@ -162,25 +172,75 @@ class PinnedSegment:
         Parameters
         ----------
         index : numpy.ndarray of int
-            Candidate positions to keep.
+            Candide positions to keep.
         """
         return PinnedSegment(self.expm0, self.rows[index], self.left[index], self.repeats, self.log_shift)
 
 
-def _hankel_blocks(G: np.ndarray, lam_p: np.ndarray) -> np.ndarray:
-    """Return the blocks γ_s (C, K, n, n) of each candidate's block Hankel M, from G_l (C, K, n, n) and Λ' (C, n, n)."""
-    C, K, n, _ = G.shape
-    G_cat = G.transpose(0, 2, 1, 3).reshape(C, n, K * n)  # [G_0 G_1 ... G_{K-1}]
-    beta = np.zeros((C, K, n, n))  # beta[:, K - 1 - a] = beta_a: reversed, so a prefix sum is a slice
-    beta[:, K - 1] = np.eye(n)
-    for a in range(K - 1):
-        t = G_cat[:, :, : (a + 1) * n] @ beta[:, K - 1 - a :].reshape(C, (a + 1) * n, n)  # sum_l G_l beta_{a-l}
-        beta[:, K - 2 - a] = lam_p @ t
-    coef = np.array([1.0 / math.factorial(j) for j in range(K + 1)])
-    bl = beta[:, ::-1] @ lam_p[:, None]  # beta_d Lambda', d = 0..K-1
-    s, d = np.meshgrid(np.arange(K), np.arange(K), indexing="ij")
-    weights = np.where(s + d + 1 <= K, coef[np.minimum(s + d + 1, K)], 0.0)  # (s, d)
-    return (weights @ bl.reshape(C, K, n * n)).reshape(C, K, n, n)
+@functools.lru_cache(maxsize=MAX_NODES)
+def _gauss(d: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss–Legendre nodes s_j and weights ω_j on [0, 1] (d points)."""
+    t, weights = np.polynomial.legendre.leggauss(d)
+    return (1.0 + t) / 2.0, weights / 2.0
+
+
+def _log_remainder(x: np.ndarray, degree: np.ndarray) -> np.ndarray:
+    """ln of the bound x^{K+1} e^x / (K+1)! of sum_{j>K} x^j / j! (Lagrange), elementwise."""
+    with np.errstate(divide="ignore"):
+        return (degree + 1) * np.log(x) + x - scipy.special.gammaln(degree + 2)
+
+
+def quadrature_plan(nu_pinned: float, nu_unpinned: float, coupling_norm: float) -> tuple[int, int] | None:
+    r"""Smallest Gauss nodes d and Taylor degree K whose sub-step factor error is within :data:`FACTOR_TOL`.
+
+    With :math:`\nu_Y \ge \|Y_c\|`, :math:`\nu_0 \ge \|Y_0\|`, :math:`e \ge \|\Lambda'\|` (any one
+    consistent norm) and :math:`\mu = (\nu_Y + \nu_0)/2`, the three parts of :math:`F_c - e^{Y_c}` are
+    at most: the quadrature, :math:`\tfrac12 e\, c_d\, \mu^{2d} e^{2\mu}` (Gauss–Legendre's error
+    :math:`c_d f^{(2d)}(\xi)`, :math:`c_d = 2^{2d+1}(d!)^4 / ((2d+1)((2d)!)^3)`, on the series of the
+    integrand in :math:`t = 2s - 1`), allowed a quarter; the Taylor polynomials inside it,
+    :math:`e \sum_j \omega_j (r_K(h_j\nu_Y) e^{s_j\nu_0} + e^{h_j\nu_Y} r_K(s_j\nu_0))`, allowed a half;
+    and :math:`r_K(\nu_0)` for :math:`e^{Y_0} \approx T_K(Y_0)`, a quarter
+    (:math:`r_K(x) = x^{K+1}e^x/(K+1)!`, :math:`h_j = 1 - s_j`).
+
+    Parameters
+    ----------
+    nu_pinned : float
+        :math:`\nu_Y`.
+    nu_unpinned : float
+        :math:`\nu_0`.
+    coupling_norm : float
+        :math:`e`.
+
+    Returns
+    -------
+    tuple of int or None
+        (d, K), or None if none within :data:`MAX_NODES` and :data:`MAX_DEGREE` will do.
+    """
+    log_tol, mu = math.log(FACTOR_TOL), 0.5 * (nu_pinned + nu_unpinned)
+    if coupling_norm <= 0.0 or mu <= 0.0:
+        d = 1
+    else:
+        d_all = np.arange(1, MAX_NODES + 1)
+        log_c = (
+            (2 * d_all + 1) * math.log(2.0)
+            + 4 * scipy.special.gammaln(d_all + 1)
+            - np.log(2 * d_all + 1)
+            - 3 * scipy.special.gammaln(2 * d_all + 1)
+        )
+        bound = math.log(0.5 * coupling_norm) + log_c + 2 * d_all * math.log(mu) + 2 * mu
+        fits = np.flatnonzero(bound <= log_tol - math.log(4.0))
+        if not fits.size:
+            return None
+        d = int(d_all[fits[0]])
+    s, weights = _gauss(d)
+    degree = np.arange(1, MAX_DEGREE + 1)[:, None]
+    with np.errstate(under="ignore"):
+        inner = np.exp(_log_remainder((1.0 - s) * nu_pinned, degree) + s * nu_unpinned)
+        inner += np.exp(_log_remainder(s * nu_unpinned, degree) + (1.0 - s) * nu_pinned)
+        inner = coupling_norm * inner @ weights
+        own = np.exp(_log_remainder(np.full(1, nu_unpinned), degree[:, 0]))
+    fits = np.flatnonzero((inner <= FACTOR_TOL / 2.0) & (own <= FACTOR_TOL / 4.0))
+    return (d, int(degree[fits[0], 0])) if fits.size else None
 
 
 def _candidate_norms(X0: np.ndarray, nodes: np.ndarray, lam_tau: np.ndarray, n: int) -> np.ndarray:
@@ -206,10 +266,74 @@ def _shifted_exponent(system: SwitchedSystem, k: int, tau: float) -> tuple[np.nd
     return X0, tau * mu
 
 
+def _node_powers(Y0: np.ndarray, nodes: np.ndarray, n: int, degree: int, at: np.ndarray):
+    """Node rows of the powers of Y0 and of T_K(s Y0) at ``at``, for the (unique) nodes.
+
+    Returns columns (U, K+1, n, m): P_u^T (Y0^T)^l (node u's columns of Y0^l, transposed),
+    taylor (U, len(at), n, m): node u's rows of T_K(s Y0), blocks (U, K+1, n, n): P_u^T Y0^l P_u,
+    and e^{Y0} as T_K(Y0) when the full powers are formed (else None).
+    """
+    m = Y0.shape[0]
+    N, U, K = m // n, nodes.size, degree
+    coef = (at[:, None] ** np.arange(K + 1)) / scipy.special.factorial(np.arange(K + 1))  # (d', K+1)
+    if 2 * U * n >= m:  # full powers of Y0^T: cheaper than two recursions on the nodes' rows
+        powers = np.empty((K + 1, m, m))
+        powers[0] = np.eye(m)
+        powers[1] = Y0.T
+        for lag in range(2, K + 1):
+            np.matmul(powers[lag - 1], Y0.T, out=powers[lag])
+        columns = powers.reshape(K + 1, N, n, m)[:, nodes].transpose(1, 0, 2, 3)
+        taylor_t = (coef @ powers.reshape(K + 1, m * m)).reshape(-1, m, m)  # T_K(s Y0)^T
+        taylor = np.ascontiguousarray(taylor_t.transpose(0, 2, 1))
+        expm0 = taylor[-1]
+        taylor = taylor[:-1].reshape(-1, N, n, m)[:, nodes].transpose(1, 0, 2, 3)
+    else:  # recursions: Z_{l+1} = Z_l Y0 for the rows, the same with Y0^T for the columns
+        rows = np.empty((U, K + 1, n, m))
+        columns = np.empty((U, K + 1, n, m))
+        Z = np.zeros((U, n, N, n))
+        Z[np.arange(U), :, nodes, :] = np.eye(n)
+        Z = Z.reshape(U * n, m)
+        Zt = Z
+        rows[:, 0] = columns[:, 0] = Z.reshape(U, n, m)
+        for lag in range(1, K + 1):
+            Z, Zt = Z @ Y0, Zt @ Y0.T
+            rows[:, lag], columns[:, lag] = Z.reshape(U, n, m), Zt.reshape(U, n, m)
+        taylor = (coef[:-1] @ rows.reshape(U, K + 1, n * m)).reshape(U, -1, n, m)
+        expm0 = None
+    blocks = columns.reshape(U, K + 1, n, N, n)[np.arange(U), :, :, nodes, :].transpose(0, 1, 3, 2)
+    return np.ascontiguousarray(columns), np.ascontiguousarray(taylor), blocks, expm0
+
+
+def _pinned_coefficients(blocks: np.ndarray, lam_p: np.ndarray, d: int, degree: int) -> np.ndarray:
+    r"""Coefficients (C, d n, (K+1) n) of :math:`L_c^T` in the rows :math:`P_i^T (Y_0^T)^l`.
+
+    :math:`Y_c^a P_i = \sum_{l \le a} Y_0^l P_i \beta_{a-l}` with :math:`\beta_0 = I`,
+    :math:`\beta_{k+1} = \Lambda' \sum_{l \le k} G_l \beta_{k-l}`, so
+    :math:`T_K(h Y_c) P_i = \sum_l Y_0^l P_i A_l(h)`, :math:`A_l(h) = \sum_{k \le K-l} h^{l+k}\beta_k/(l+k)!`.
+    """
+    C, K, n = lam_p.shape[0], degree, lam_p.shape[1]
+    s, weights = _gauss(d)
+    G_cat = blocks.transpose(0, 2, 1, 3).reshape(C, n, (K + 1) * n)  # [G_0 ... G_K]
+    rev = np.zeros((C, K + 1, n, n))  # rev[:, K - a] = beta_a: reversed, so a prefix sum is a slice
+    rev[:, K] = np.eye(n)
+    for a in range(K):
+        t = G_cat[:, :, : (a + 1) * n] @ rev[:, K - a :].reshape(C, (a + 1) * n, n)  # sum_l G_l beta_{a-l}
+        rev[:, K - 1 - a] = lam_p @ t
+    beta = rev[:, ::-1].reshape(C, K + 1, n * n)
+    total = np.arange(K + 1)[:, None] + np.arange(K + 1)[None, :]  # (l, k)
+    power = (1.0 - s)[None, None, :] ** np.minimum(total, K)[:, :, None] / scipy.special.factorial(
+        np.minimum(total, K)
+    )[:, :, None]
+    W = np.where((total <= K)[:, :, None], power, 0.0).transpose(0, 2, 1).reshape((K + 1) * d, K + 1)  # ((l, j), k)
+    A = (W @ beta).reshape(C, (K + 1) * d * n, n) @ lam_p  # A_l(h_j) Λ'
+    A = A.reshape(C, K + 1, d, n, n) * weights[None, None, :, None, None]
+    return A.transpose(0, 2, 4, 1, 3).reshape(C, d * n, (K + 1) * n)  # [(j, b), (l, a)] = (A_l(h_j) Λ' ω_j)[a, b]
+
+
 def pinned_segment(
     system: SwitchedSystem, k: int, tau: float, nodes: np.ndarray, gains: np.ndarray, repeats: int | None = None
 ) -> PinnedSegment:
-    r"""Build segment k's factors :math:`T_K(Y)` for the single-node candidates (``nodes``, ``gains``).
+    r"""Build segment k's sub-step factors :math:`F_c` for the single-node candidates (``nodes``, ``gains``).
 
     Parameters
     ----------
@@ -228,42 +352,69 @@ def pinned_segment(
     Returns
     -------
     PinnedSegment
+
+    Raises
+    ------
+    ValueError
+        If no quadrature within :data:`MAX_NODES` and :data:`MAX_DEGREE` reaches :data:`FACTOR_TOL`
+        (a ``repeats`` far too small).
     """
     n = system.state_dim
     X0, log_shift = _shifted_exponent(system, k, tau)
+    lam_tau = tau * gains[:, None, None] * system.coupling[None]
+    one = float(_candidate_norms(X0, nodes, lam_tau, n).max(initial=0.0))
+    one0 = float(np.abs(X0).sum(axis=0).max())
+    two0 = float(np.linalg.norm(X0, 2))
+    top = tau * float(np.abs(gains).max(initial=0.0))
+    lam_one, lam_two = (
+        top * float(np.abs(system.coupling).sum(axis=0).max()),
+        top * float(np.linalg.norm(system.coupling, 2)),
+    )
     if repeats is None:  # the smaller of two bounds of max_c ||X_c||: exact 1-norms, 2-norm triangle inequality
-        norms = _candidate_norms(X0, nodes, tau * gains[:, None, None] * system.coupling[None], n)
-        two = np.linalg.norm(X0, 2) + tau * np.abs(gains).max(initial=0.0) * np.linalg.norm(system.coupling, 2)
-        repeats = max(1, math.ceil(min(float(norms.max(initial=0.0)), float(two)) / THETA))
-    Y0 = X0 / repeats
+        repeats = max(1, math.ceil(min(one, two0 + lam_two) / THETA))
+    q = repeats
+    plans = [
+        plan
+        for plan in (
+            quadrature_plan(max(one, one0) / q, one0 / q, lam_one / q),
+            quadrature_plan((two0 + lam_two) / q, two0 / q, lam_two / q),
+        )
+        if plan is not None
+    ]
+    if not plans:
+        raise ValueError(f"no quadrature reaches FACTOR_TOL with {q} sub-steps")
+    d, K = min(plans)
+    Y0 = X0 / q
+    unique, inverse = np.unique(nodes, return_inverse=True)
+    s, _ = _gauss(d)
+    columns, taylor, blocks, expm0 = _node_powers(Y0, unique, n, K, np.append(s, 1.0))
+    if not np.array_equal(unique, nodes):  # repeated or unsorted nodes: each candidate its node's rows
+        columns, taylor, blocks = columns[inverse], taylor[inverse], blocks[inverse]
+    coefficients = _pinned_coefficients(blocks, -lam_tau / q, d, K)
     m = Y0.shape[0]
-    N, C, K = m // n, nodes.size, TAYLOR_DEGREE
-    c = np.arange(C)
-    # rows: Z_l = P^T Y0^l by Z_{l+1} = Z_l Y0, all candidates in one product (C n x m) @ (m x m)
-    rows = np.empty((C, K, n, m))
-    Z = np.zeros((C, n, N, n))
-    Z[c, :, nodes, :] = np.eye(n)
-    Z = Z.reshape(C * n, m)
-    rows[:, 0] = Z.reshape(C, n, m)
-    for lag in range(1, K):
-        Z = Z @ Y0
-        rows[:, lag] = Z.reshape(C, n, m)
-    G = rows.reshape(C, K, n, N, n)[c, :, :, nodes, :]  # (C, K, n, n): G_l = P^T Y0^l P
-    lam_p = -(tau * gains / repeats)[:, None, None] * system.coupling[None]
-    gamma = _hankel_blocks(G, lam_p)
-    # left = Psi M, block e: X_e = sum_l Y0^l P gamma_{l+e}, by X_e = P gamma_e + Y0 X_{e+1} (transposed:
-    # rows of X_e^T per candidate, then one transposition of every candidate's block)
-    left_t = np.empty((C, K, n, m))
-    XT = np.zeros((C, n, N, n))
-    gamma_t = gamma.transpose(0, 1, 3, 2)
-    for e in range(K - 1, -1, -1):
-        if e < K - 1:
-            XT = (XT.reshape(C * n, m) @ Y0.T).reshape(C, n, N, n)
-        XT[c, :, nodes, :] += gamma_t[:, e]
-        left_t[:, e] = XT.reshape(C, n, m)
-    rows = rows.reshape(C, K * n, m)
-    left = np.ascontiguousarray(left_t.reshape(C, K * n, m).transpose(0, 2, 1))
-    return PinnedSegment(scipy.linalg.expm(Y0), rows, left, repeats, log_shift)
+    left = coefficients @ columns.reshape(nodes.size, (K + 1) * n, m)
+    rows = taylor.reshape(nodes.size, d * n, m)
+    if expm0 is None:
+        expm0 = scipy.linalg.expm(Y0)
+    return PinnedSegment(expm0, rows, left, repeats, log_shift)
+
+
+def _substeps(segments: list[PinnedSegment], X: np.ndarray) -> np.ndarray:
+    """Every candidate's shifted period map on its row vectors X (C, b, m) (see :func:`apply_period_map`)."""
+    C, b, m = X.shape
+    X = X.copy()
+    for seg in segments:
+        group = CACHE_BYTES // (seg.rows[0].nbytes + seg.left[0].nbytes)
+        group = group if group >= MIN_GROUP else C  # a few candidates a group: one batch is better
+        for start in range(0, C, group):
+            part = slice(start, start + group)
+            Z, rows, left = X[part], seg.rows[part], seg.left[part]
+            c = Z.shape[0]
+            for _ in range(seg.repeats):
+                dense = (Z.reshape(c * b, m) @ seg.expm0.T).reshape(c, b, m)
+                Z = dense + (Z @ rows.transpose(0, 2, 1)) @ left
+            X[part] = Z
+    return X
 
 
 def apply_period_map(segments: list[PinnedSegment], V: np.ndarray) -> np.ndarray:
@@ -283,20 +434,7 @@ def apply_period_map(segments: list[PinnedSegment], V: np.ndarray) -> np.ndarray
     -------
     numpy.ndarray, shape (C, m, b)
     """
-    C, m, b = V.shape
-    V = V.copy()
-    for seg in segments:
-        group = CACHE_BYTES // (seg.rows[0].nbytes + seg.left[0].nbytes)
-        group = group if group >= MIN_GROUP else C  # a few candidates a group: one batch is better
-        for start in range(0, C, group):
-            part = slice(start, start + group)
-            X, rows, left = V[part], seg.rows[part], seg.left[part]
-            c = X.shape[0]
-            for _ in range(seg.repeats):
-                dense = (seg.expm0 @ X.transpose(1, 0, 2).reshape(m, c * b)).reshape(m, c, b).transpose(1, 0, 2)
-                X = dense + left @ (rows @ X)
-            V[part] = X
-    return V
+    return _substeps(segments, np.ascontiguousarray(V.transpose(0, 2, 1))).transpose(0, 2, 1)
 
 
 def _ritz(H: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -325,10 +463,10 @@ def _arnoldi(segments: list[PinnedSegment], m: int) -> tuple[np.ndarray, np.ndar
     active = held = np.arange(C)  # held: the candidates of segs
     segs = segments
     for j in range(MAX_STEPS):
-        V = np.zeros((held.size, m, 1))
+        V = np.zeros((held.size, 1, m))
         at = np.searchsorted(held, active)
-        V[at, :, 0] = Q[active, j]
-        w = apply_period_map(segs, V)[at, :, 0]
+        V[at, 0] = Q[active, j]
+        w = _substeps(segs, V)[at, 0]
         products[active, j] = w
         basis = Q[active, : j + 1]
         for _ in range(2):  # classical Gram-Schmidt, twice
@@ -365,8 +503,8 @@ def candidate_bytes(system: SwitchedSystem) -> int:
     ----------
     system : SwitchedSystem
     """
-    m, kn = system.num_nodes * system.state_dim, TAYLOR_DEGREE * system.state_dim
-    return 8 * (system.num_topologies * 2 * kn * m + (2 * MAX_STEPS + 4) * m)
+    m, rank = system.num_nodes * system.state_dim, TYPICAL_NODES * system.state_dim
+    return 8 * (system.num_topologies * 2 * rank * m + (2 * MAX_STEPS + 4) * m)
 
 
 def log_rho_single_node_krylov(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray) -> np.ndarray:
