@@ -185,7 +185,7 @@ def _gauss(d: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _log_remainder(x: np.ndarray, degree: np.ndarray) -> np.ndarray:
-    """ln of the bound x^{K+1} e^x / (K+1)! of sum_{j>K} x^j / j! (Lagrange), elementwise."""
+    """Return the log of the bound x^{K+1} e^x / (K+1)! of sum_{j>K} x^j / j! (Lagrange), elementwise."""
     with np.errstate(divide="ignore"):
         return (degree + 1) * np.log(x) + x - scipy.special.gammaln(degree + 2)
 
@@ -266,50 +266,59 @@ def _shifted_exponent(system: SwitchedSystem, k: int, tau: float) -> tuple[np.nd
     return X0, tau * mu
 
 
-def _node_powers(Y0: np.ndarray, nodes: np.ndarray, n: int, degree: int, at: np.ndarray):
-    """Node rows of the powers of Y0 and of T_K(s Y0) at ``at``, for the (unique) nodes.
+def _node_powers(
+    Y0: np.ndarray, nodes: np.ndarray, n: int, degree: int, at: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """Each candidate's node rows of the powers of Y0^T and of T_K(s Y0) at the points ``at``.
 
-    Returns columns (U, K+1, n, m): P_u^T (Y0^T)^l (node u's columns of Y0^l, transposed),
-    taylor (U, len(at), n, m): node u's rows of T_K(s Y0), blocks (U, K+1, n, n): P_u^T Y0^l P_u,
-    and e^{Y0} as T_K(Y0) when the full powers are formed (else None).
+    Returns krylov (C, n, K+1, m): P_i^T (Y0^T)^l (node i's columns of Y0^l, transposed; a view of
+    the powers when every node is a candidate, in order), taylor (C, n, len(at), m): node i's rows
+    of T_K(s Y0), blocks (C, K+1, n, n): P_i^T Y0^l P_i, and T_K(Y0)^T when the full powers are
+    formed (else None).
     """
     m = Y0.shape[0]
-    N, U, K = m // n, nodes.size, degree
-    coef = (at[:, None] ** np.arange(K + 1)) / scipy.special.factorial(np.arange(K + 1))  # (d', K+1)
-    if 2 * U * n >= m:  # full powers of Y0^T: cheaper than two recursions on the nodes' rows
-        powers = np.empty((K + 1, m, m))
-        powers[0] = np.eye(m)
-        powers[1] = Y0.T
+    N, K, d = m // n, degree, at.size
+    unique, inverse = np.unique(nodes, return_inverse=True)
+    every = np.array_equal(nodes, np.arange(N))
+    coef = (at[:, None] ** np.arange(K + 1)) / scipy.special.factorial(np.arange(K + 1))  # (d, K+1)
+    if 2 * unique.size * n >= m:  # full powers of Y0^T: cheaper than two recursions on the nodes' rows
+        powers = np.empty((m, K + 1, m))  # [r, l] = row r of (Y0^T)^l: a node's rows of all powers adjacent
+        powers[:, 0] = np.eye(m)
+        powers[:, 1] = Y0.T
         for lag in range(2, K + 1):
-            np.matmul(powers[lag - 1], Y0.T, out=powers[lag])
-        columns = powers.reshape(K + 1, N, n, m)[:, nodes].transpose(1, 0, 2, 3)
-        taylor_t = (coef @ powers.reshape(K + 1, m * m)).reshape(-1, m, m)  # T_K(s Y0)^T
-        taylor = np.ascontiguousarray(taylor_t.transpose(0, 2, 1))
-        expm0 = taylor[-1]
-        taylor = taylor[:-1].reshape(-1, N, n, m)[:, nodes].transpose(1, 0, 2, 3)
+            np.matmul(powers[:, lag - 1], Y0.T, out=powers[:, lag])
+        coef = np.vstack([coef, 1.0 / scipy.special.factorial(np.arange(K + 1))])  # and T_K(Y0)
+        taylor_t = coef @ powers  # (m, d+1, m): [r, j, c] = T_K(s_j Y0)[c, r]
+        taylor = np.empty((m, d, m))
+        for j in range(d):  # one transposition per point (much faster than one strided copy of all)
+            taylor[:, j] = taylor_t[:, j].T
+        krylov, taylor = powers.reshape(N, n, K + 1, m), taylor.reshape(N, n, d, m)
+        if not every:
+            krylov, taylor = krylov[nodes], taylor[nodes]
+        expm0_t = np.ascontiguousarray(taylor_t[:, d])
     else:  # recursions: Z_{l+1} = Z_l Y0 for the rows, the same with Y0^T for the columns
-        rows = np.empty((U, K + 1, n, m))
-        columns = np.empty((U, K + 1, n, m))
-        Z = np.zeros((U, n, N, n))
-        Z[np.arange(U), :, nodes, :] = np.eye(n)
-        Z = Z.reshape(U * n, m)
-        Zt = Z
-        rows[:, 0] = columns[:, 0] = Z.reshape(U, n, m)
+        rows = np.empty((unique.size, n, K + 1, m))
+        krylov = np.empty((unique.size, n, K + 1, m))
+        Z = np.zeros((unique.size, n, N, n))
+        Z[np.arange(unique.size), :, unique, :] = np.eye(n)
+        Z = Zt = Z.reshape(-1, m)
+        rows[:, :, 0] = krylov[:, :, 0] = Z.reshape(-1, n, m)
         for lag in range(1, K + 1):
             Z, Zt = Z @ Y0, Zt @ Y0.T
-            rows[:, lag], columns[:, lag] = Z.reshape(U, n, m), Zt.reshape(U, n, m)
-        taylor = (coef[:-1] @ rows.reshape(U, K + 1, n * m)).reshape(U, -1, n, m)
-        expm0 = None
-    blocks = columns.reshape(U, K + 1, n, N, n)[np.arange(U), :, :, nodes, :].transpose(0, 1, 3, 2)
-    return np.ascontiguousarray(columns), np.ascontiguousarray(taylor), blocks, expm0
+            rows[:, :, lag], krylov[:, :, lag] = Z.reshape(-1, n, m), Zt.reshape(-1, n, m)
+        krylov, taylor, expm0_t = krylov[inverse], (coef @ rows)[inverse], None
+    C = nodes.size
+    blocks = krylov.reshape(C, n, K + 1, N, n)[np.arange(C), :, :, nodes, :].transpose(0, 2, 3, 1)
+    return krylov, taylor, blocks, expm0_t
 
 
 def _pinned_coefficients(blocks: np.ndarray, lam_p: np.ndarray, d: int, degree: int) -> np.ndarray:
-    r"""Coefficients (C, d n, (K+1) n) of :math:`L_c^T` in the rows :math:`P_i^T (Y_0^T)^l`.
+    r"""Coefficients (C, n d, n (K+1)) of :math:`L_c^T` in the rows :math:`P_i^T (Y_0^T)^l`.
 
     :math:`Y_c^a P_i = \sum_{l \le a} Y_0^l P_i \beta_{a-l}` with :math:`\beta_0 = I`,
     :math:`\beta_{k+1} = \Lambda' \sum_{l \le k} G_l \beta_{k-l}`, so
     :math:`T_K(h Y_c) P_i = \sum_l Y_0^l P_i A_l(h)`, :math:`A_l(h) = \sum_{k \le K-l} h^{l+k}\beta_k/(l+k)!`.
+    Entry [c, (b, j), (a, l)] is :math:`(A_l(h_j) \Lambda' \omega_j)_{ab}`.
     """
     C, K, n = lam_p.shape[0], degree, lam_p.shape[1]
     s, weights = _gauss(d)
@@ -320,14 +329,52 @@ def _pinned_coefficients(blocks: np.ndarray, lam_p: np.ndarray, d: int, degree: 
         t = G_cat[:, :, : (a + 1) * n] @ rev[:, K - a :].reshape(C, (a + 1) * n, n)  # sum_l G_l beta_{a-l}
         rev[:, K - 1 - a] = lam_p @ t
     beta = rev[:, ::-1].reshape(C, K + 1, n * n)
-    total = np.arange(K + 1)[:, None] + np.arange(K + 1)[None, :]  # (l, k)
-    power = (1.0 - s)[None, None, :] ** np.minimum(total, K)[:, :, None] / scipy.special.factorial(
-        np.minimum(total, K)
-    )[:, :, None]
-    W = np.where((total <= K)[:, :, None], power, 0.0).transpose(0, 2, 1).reshape((K + 1) * d, K + 1)  # ((l, j), k)
+    total = np.minimum(np.arange(K + 1)[:, None] + np.arange(K + 1)[None, :], K + 1)  # (l, k); K+1: beyond
+    power = (1.0 - s) ** total[:, :, None] / scipy.special.factorial(total)[:, :, None]
+    power[total > K] = 0.0
+    W = power.transpose(0, 2, 1).reshape((K + 1) * d, K + 1)  # ((l, j), k)
     A = (W @ beta).reshape(C, (K + 1) * d * n, n) @ lam_p  # A_l(h_j) Λ'
     A = A.reshape(C, K + 1, d, n, n) * weights[None, None, :, None, None]
-    return A.transpose(0, 2, 4, 1, 3).reshape(C, d * n, (K + 1) * n)  # [(j, b), (l, a)] = (A_l(h_j) Λ' ω_j)[a, b]
+    return np.ascontiguousarray(A.transpose(0, 4, 2, 3, 1)).reshape(C, n * d, n * (K + 1))
+
+
+def _segment_factors(
+    X0: np.ndarray,
+    log_shift: float,
+    two0: float,
+    coupling: np.ndarray,
+    nodes: np.ndarray,
+    tau_gains: np.ndarray,
+    repeats: int | None,
+) -> PinnedSegment:
+    """:func:`pinned_segment` from the segment's X0, tau mu and ||X0||_2, and tau w of each candidate."""
+    n = coupling.shape[0]
+    lam_tau = tau_gains[:, None, None] * coupling[None]
+    one = float(_candidate_norms(X0, nodes, lam_tau, n).max(initial=0.0))
+    one0 = float(np.abs(X0).sum(axis=0).max())
+    top = float(np.abs(tau_gains).max(initial=0.0))
+    lam_one, lam_two = top * float(np.abs(coupling).sum(axis=0).max()), top * float(np.linalg.norm(coupling, 2))
+    if repeats is None:  # the smaller of two bounds of max_c ||X_c||: exact 1-norms, 2-norm triangle inequality
+        repeats = max(1, math.ceil(min(one, two0 + lam_two) / THETA))
+    q = repeats
+    plans = [
+        plan
+        for plan in (
+            quadrature_plan(max(one, one0) / q, one0 / q, lam_one / q),
+            quadrature_plan((two0 + lam_two) / q, two0 / q, lam_two / q),
+        )
+        if plan is not None
+    ]
+    if not plans:
+        raise ValueError(f"no quadrature reaches FACTOR_TOL with {q} sub-steps")
+    d, K = min(plans)
+    Y0 = X0 / q
+    s, _ = _gauss(d)
+    krylov, rows, blocks, expm0_t = _node_powers(Y0, nodes, n, K, s)
+    coefficients = _pinned_coefficients(blocks, -lam_tau / q, d, K)
+    left = coefficients @ krylov.reshape(nodes.size, n * (K + 1), -1)
+    expm0 = scipy.linalg.expm(Y0) if expm0_t is None else expm0_t.T
+    return PinnedSegment(expm0, rows.reshape(nodes.size, n * d, -1), left, repeats, log_shift)
 
 
 def pinned_segment(
@@ -359,44 +406,10 @@ def pinned_segment(
         If no quadrature within :data:`MAX_NODES` and :data:`MAX_DEGREE` reaches :data:`FACTOR_TOL`
         (a ``repeats`` far too small).
     """
-    n = system.state_dim
     X0, log_shift = _shifted_exponent(system, k, tau)
-    lam_tau = tau * gains[:, None, None] * system.coupling[None]
-    one = float(_candidate_norms(X0, nodes, lam_tau, n).max(initial=0.0))
-    one0 = float(np.abs(X0).sum(axis=0).max())
     two0 = float(np.linalg.norm(X0, 2))
-    top = tau * float(np.abs(gains).max(initial=0.0))
-    lam_one, lam_two = (
-        top * float(np.abs(system.coupling).sum(axis=0).max()),
-        top * float(np.linalg.norm(system.coupling, 2)),
-    )
-    if repeats is None:  # the smaller of two bounds of max_c ||X_c||: exact 1-norms, 2-norm triangle inequality
-        repeats = max(1, math.ceil(min(one, two0 + lam_two) / THETA))
-    q = repeats
-    plans = [
-        plan
-        for plan in (
-            quadrature_plan(max(one, one0) / q, one0 / q, lam_one / q),
-            quadrature_plan((two0 + lam_two) / q, two0 / q, lam_two / q),
-        )
-        if plan is not None
-    ]
-    if not plans:
-        raise ValueError(f"no quadrature reaches FACTOR_TOL with {q} sub-steps")
-    d, K = min(plans)
-    Y0 = X0 / q
-    unique, inverse = np.unique(nodes, return_inverse=True)
-    s, _ = _gauss(d)
-    columns, taylor, blocks, expm0 = _node_powers(Y0, unique, n, K, np.append(s, 1.0))
-    if not np.array_equal(unique, nodes):  # repeated or unsorted nodes: each candidate its node's rows
-        columns, taylor, blocks = columns[inverse], taylor[inverse], blocks[inverse]
-    coefficients = _pinned_coefficients(blocks, -lam_tau / q, d, K)
-    m = Y0.shape[0]
-    left = coefficients @ columns.reshape(nodes.size, (K + 1) * n, m)
-    rows = taylor.reshape(nodes.size, d * n, m)
-    if expm0 is None:
-        expm0 = scipy.linalg.expm(Y0)
-    return PinnedSegment(expm0, rows, left, repeats, log_shift)
+    tau_gains = tau * np.asarray(gains, dtype=float)
+    return _segment_factors(X0, log_shift, two0, system.coupling, np.asarray(nodes), tau_gains, repeats)
 
 
 def _substeps(segments: list[PinnedSegment], X: np.ndarray) -> np.ndarray:
@@ -540,16 +553,34 @@ def log_rho_single_node_krylov(system: SwitchedSystem, w: np.ndarray, taus: np.n
     shifted = np.zeros((C, len(taus)))  # ||X_k||_1 with the trace shift
     two = np.zeros((C, len(taus)))  # the 2-norm bound ||X0||_2 + tau |w| ||Λ||_2 (depends on the gain only)
     lam_two = float(np.linalg.norm(system.coupling, 2))
+    exponents = []  # (X0, tau mu, ||X0||_2) of every segment
     for k, tau in enumerate(taus):
         X0, log_shift = _shifted_exponent(system, k, float(tau))
+        two0 = float(np.linalg.norm(X0, 2))
+        exponents.append((X0, log_shift, two0))
         lam_tau = tau * gains[:, None, None] * system.coupling[None]
         shifted[:, k] = _candidate_norms(X0, nodes, lam_tau, n)
-        two[:, k] = np.linalg.norm(X0, 2) + tau * np.abs(gains) * lam_two
-        X0[np.arange(N * n), np.arange(N * n)] += log_shift
-        raw += _candidate_norms(X0, nodes, lam_tau, n)
+        two[:, k] = two0 + tau * np.abs(gains) * lam_two
+        raw += _candidate_norms(X0 + log_shift * np.eye(N * n), nodes, lam_tau, n)
     accepted = (shifted.sum(axis=1) <= MAX_TOTAL_NORM) & (raw > NEAR_IDENTITY_NORM)
     if not accepted.any():
         return out
+    rows = np.flatnonzero(accepted)
+    need = np.maximum(1, np.ceil(np.minimum(shifted[rows], two[rows]) / THETA)).astype(int)  # q each needs
+    _, group = np.unique(np.ceil(two[rows] / THETA), axis=0, return_inverse=True)  # batches: by gain, coarsely
+    for g in range(group.max() + 1):  # one batch per group, q = the largest its candidates need
+        keep = rows[group.ravel() == g]
+        plan = need[group.ravel() == g].max(axis=0)
+        segments = [
+            _segment_factors(X0, log_shift, two0, system.coupling, nodes[keep], tau * gains[keep], int(plan[k]))
+            for k, ((X0, log_shift, two0), tau) in enumerate(zip(exponents, taus, strict=True))
+        ]
+        theta, good = _arnoldi(segments, N * n)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            value = np.log(np.abs(theta)) + sum(seg.log_shift for seg in segments)
+        good &= np.isfinite(value) & ~stiff(raw[keep], value)
+        out[keep[good]] = value[good]
+    return out
     rows = np.flatnonzero(accepted)
     need = np.maximum(1, np.ceil(np.minimum(shifted[rows], two[rows]) / THETA)).astype(int)  # q each needs
     _, group = np.unique(np.ceil(two[rows] / THETA), axis=0, return_inverse=True)  # batches: by gain, coarsely
