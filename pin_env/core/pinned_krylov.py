@@ -581,18 +581,3 @@ def log_rho_single_node_krylov(system: SwitchedSystem, w: np.ndarray, taus: np.n
         good &= np.isfinite(value) & ~stiff(raw[keep], value)
         out[keep[good]] = value[good]
     return out
-    rows = np.flatnonzero(accepted)
-    need = np.maximum(1, np.ceil(np.minimum(shifted[rows], two[rows]) / THETA)).astype(int)  # q each needs
-    _, group = np.unique(np.ceil(two[rows] / THETA), axis=0, return_inverse=True)  # batches: by gain, coarsely
-    for g in range(group.max() + 1):  # one batch per group, q = the largest its candidates need
-        keep = rows[group.ravel() == g]
-        plan = need[group.ravel() == g].max(axis=0)
-        segments = [
-            pinned_segment(system, k, float(tau), nodes[keep], gains[keep], int(plan[k])) for k, tau in enumerate(taus)
-        ]
-        theta, good = _arnoldi(segments, N * n)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            value = np.log(np.abs(theta)) + sum(seg.log_shift for seg in segments)
-        good &= np.isfinite(value) & ~stiff(raw[keep], value)
-        out[keep[good]] = value[good]
-    return out
