@@ -129,6 +129,8 @@ MAX_STEPS = 30
 ESTIMATE_TOL = 1e-14
 #: ... and so is that of every Ritz value within this ratio of its modulus (near-ties).
 TIE_RATIO = 0.99
+#: Ritz checks skip ahead to the step at which this share of the candidates is predicted to converge.
+CHECK_QUANTILE = 0.25
 #: The factors are cut down to the unfinished candidates when they are at most this share of those held.
 SHRINK_RATIO = 0.75
 #: Certificate: explicit relative residual ||R x - theta x|| / (|theta| ||x||) of the accepted pair.
@@ -259,11 +261,12 @@ def _shifted_exponent(system: SwitchedSystem, k: int, tau: float) -> tuple[np.nd
     """X0 = tau (D_k^0 - mu I) and tau mu for segment k."""
     N, n = system.num_nodes, system.state_dim
     m = N * n
-    D0 = np.kron(np.eye(N), system.A) - system.r * np.kron(system.laplacians[k], system.coupling)
-    mu = float(np.trace(D0)) / m
-    X0 = tau * D0
-    X0[np.arange(m), np.arange(m)] -= tau * mu
-    return X0, tau * mu
+    X0 = (-tau * system.r) * system.laplacians[k][:, None, :, None] * system.coupling[None, :, None, :]
+    X0[np.arange(N), :, np.arange(N), :] += tau * system.A  # tau (I_N ⊗ A - r L_k ⊗ Λ), as (N, n, N, n)
+    X0 = X0.reshape(m, m)
+    mu = float(np.trace(X0)) / m  # tau mu
+    X0[np.arange(m), np.arange(m)] -= mu
+    return X0, mu
 
 
 def _node_powers(
@@ -450,8 +453,9 @@ def apply_period_map(segments: list[PinnedSegment], V: np.ndarray) -> np.ndarray
     return _substeps(segments, np.ascontiguousarray(V.transpose(0, 2, 1))).transpose(0, 2, 1)
 
 
-def _ritz(H: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Dominant Ritz value (C,), its vector in the Krylov basis (C, steps) and whether it has converged."""
+def _ritz(H: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Dominant Ritz value (C,), its vector in the Krylov basis (C, steps), whether it has converged, and the
+    largest residual estimate (C,) of it and the Ritz values tied with it."""
     theta, Y = np.linalg.eig(H[:, :steps, :steps])
     C = H.shape[0]
     top = np.argmax(np.abs(theta), axis=1)
@@ -459,8 +463,25 @@ def _ritz(H: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray
     estimate = np.abs(H[:, steps, steps - 1])[:, None] * np.abs(Y[:, steps - 1, :])  # unit eigenvectors
     estimate = estimate / np.maximum(np.abs(theta), 1e-300)
     near = np.abs(theta) >= TIE_RATIO * np.abs(dominant)[:, None]
-    converged = np.all(~near | (estimate <= ESTIMATE_TOL), axis=1)
-    return dominant, Y[np.arange(C), :, top], converged
+    worst = np.where(near, estimate, 0.0).max(axis=1)
+    return dominant, Y[np.arange(C), :, top], worst <= ESTIMATE_TOL, worst
+
+
+def _next_check(last: np.ndarray, steps: int, worst: np.ndarray) -> int:
+    """The next Arnoldi step worth a Ritz check.
+
+    Each candidate's estimate is extrapolated geometrically at the rate seen since its previous check
+    (``last``: step, estimate; the estimates fall faster than that as the steps go on, so this is early);
+    the check comes when a quarter of the candidates (:data:`CHECK_QUANTILE`) would have converged, the
+    next step where no rate is known yet. A check costs about half an Arnoldi step of one candidate.
+    """
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        rate = np.log(worst / last[:, 1]) / (steps - last[:, 0])
+        ahead = np.floor(np.log(ESTIMATE_TOL / worst) / rate)
+    known = np.isfinite(ahead) & (rate < 0)
+    if not known.any():
+        return steps + 1
+    return steps + int(max(1.0, np.quantile(np.where(worst[known] <= ESTIMATE_TOL, 0.0, ahead[known]), CHECK_QUANTILE)))
 
 
 def _arnoldi(segments: list[PinnedSegment], m: int) -> tuple[np.ndarray, np.ndarray]:
@@ -475,6 +496,8 @@ def _arnoldi(segments: list[PinnedSegment], m: int) -> tuple[np.ndarray, np.ndar
     certified = np.zeros(C, dtype=bool)
     active = held = np.arange(C)  # held: the candidates of segs
     segs = segments
+    last = np.full((C, 2), np.nan)  # (step, residual estimate) of each candidate's latest check
+    check = MIN_STEPS  # the next step whose Ritz values are looked at
     for j in range(MAX_STEPS):
         V = np.zeros((held.size, 1, m))
         at = np.searchsorted(held, active)
@@ -489,9 +512,11 @@ def _arnoldi(segments: list[PinnedSegment], m: int) -> tuple[np.ndarray, np.ndar
         norm = np.linalg.norm(w, axis=1)
         H[active, j + 1, j] = norm
         Q[active, j + 1] = w / np.where(norm > 0, norm, 1.0)[:, None]
-        if j + 1 < MIN_STEPS and np.all(norm > 0):
+        if j + 1 < check and np.all(norm > 0):
             continue
-        value, y, done = _ritz(H[active], j + 1)
+        value, y, done, worst = _ritz(H[active], j + 1)
+        check = min(_next_check(last[active], j + 1, worst), m)  # the Krylov space ends at m
+        last[active] = np.column_stack([np.full(active.size, j + 1.0), worst])
         done &= np.isfinite(value)
         if np.any(done):
             fin = active[done]
