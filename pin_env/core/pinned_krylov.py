@@ -192,6 +192,11 @@ def _log_remainder(x: np.ndarray, degree: np.ndarray) -> np.ndarray:
         return (degree + 1) * np.log(x) + x - scipy.special.gammaln(degree + 2)
 
 
+def _round_up(x: float) -> float:
+    """X rounded up to a multiple of 2^-6 (so that plans of nearby norms share the cache)."""
+    return math.ceil(x * 64.0) / 64.0
+
+
 def quadrature_plan(nu_pinned: float, nu_unpinned: float, coupling_norm: float) -> tuple[int, int] | None:
     r"""Smallest Gauss nodes d and Taylor degree K whose sub-step factor error is within :data:`FACTOR_TOL`.
 
@@ -218,6 +223,12 @@ def quadrature_plan(nu_pinned: float, nu_unpinned: float, coupling_norm: float) 
     tuple of int or None
         (d, K), or None if none within :data:`MAX_NODES` and :data:`MAX_DEGREE` will do.
     """
+    return _quadrature_plan(_round_up(nu_pinned), _round_up(nu_unpinned), _round_up(coupling_norm))
+
+
+@functools.lru_cache(maxsize=1024)
+def _quadrature_plan(nu_pinned: float, nu_unpinned: float, coupling_norm: float) -> tuple[int, int] | None:
+    """:func:`quadrature_plan` of its arguments as given (cached)."""
     log_tol, mu = math.log(FACTOR_TOL), 0.5 * (nu_pinned + nu_unpinned)
     if coupling_norm <= 0.0 or mu <= 0.0:
         d = 1
@@ -255,6 +266,12 @@ def _candidate_norms(X0: np.ndarray, nodes: np.ndarray, lam_tau: np.ndarray, n: 
     c = np.arange(nodes.size)
     cols[c, nodes] += np.abs(block - lam_tau).sum(axis=1) - np.abs(block).sum(axis=1)
     return cols.max(axis=(1, 2))
+
+
+def _two_norm(X: np.ndarray) -> float:
+    """An upper bound of ||X||_2 (the largest eigenvalue of X^T X, rounded up by a relative 1e-8)."""
+    top = scipy.linalg.eigvalsh(X.T @ X, subset_by_index=[X.shape[0] - 1, X.shape[0] - 1])[0]
+    return math.sqrt(max(float(top), 0.0)) * (1.0 + 1e-8)
 
 
 def _shifted_exponent(system: SwitchedSystem, k: int, tau: float) -> tuple[np.ndarray, float]:
@@ -331,14 +348,13 @@ def _pinned_coefficients(blocks: np.ndarray, lam_p: np.ndarray, d: int, degree: 
     for a in range(K):
         t = G_cat[:, :, : (a + 1) * n] @ rev[:, K - a :].reshape(C, (a + 1) * n, n)  # sum_l G_l beta_{a-l}
         rev[:, K - 1 - a] = lam_p @ t
-    beta = rev[:, ::-1].reshape(C, K + 1, n * n)
+    beta_lam = rev[:, ::-1].reshape(C, (K + 1) * n, n) @ lam_p  # beta_k Λ': (C, (K+1) n, n)
     total = np.minimum(np.arange(K + 1)[:, None] + np.arange(K + 1)[None, :], K + 1)  # (l, k); K+1: beyond
-    power = (1.0 - s) ** total[:, :, None] / scipy.special.factorial(total)[:, :, None]
-    power[total > K] = 0.0
-    W = power.transpose(0, 2, 1).reshape((K + 1) * d, K + 1)  # ((l, j), k)
-    A = (W @ beta).reshape(C, (K + 1) * d * n, n) @ lam_p  # A_l(h_j) Λ'
-    A = A.reshape(C, K + 1, d, n, n) * weights[None, None, :, None, None]
-    return np.ascontiguousarray(A.transpose(0, 4, 2, 3, 1)).reshape(C, n * d, n * (K + 1))
+    power = (1.0 - s)[None, :, None] ** total[:, None, :] / scipy.special.factorial(total)[:, None, :]  # (l, j, k)
+    power[np.broadcast_to((total > K)[:, None, :], power.shape)] = 0.0
+    W = (power * weights[None, :, None]).reshape((K + 1) * d, K + 1)  # ((l, j), k): ω_j h_j^{l+k} / (l+k)!
+    A = W @ beta_lam.reshape(C, K + 1, n * n).transpose(1, 0, 2).reshape(K + 1, C * n * n)  # ((l, j), (c, a, b))
+    return np.ascontiguousarray(A.reshape(K + 1, d, C, n, n).transpose(2, 4, 1, 3, 0)).reshape(C, n * d, n * (K + 1))
 
 
 def _segment_factors(
@@ -410,7 +426,7 @@ def pinned_segment(
         (a ``repeats`` far too small).
     """
     X0, log_shift = _shifted_exponent(system, k, tau)
-    two0 = float(np.linalg.norm(X0, 2))
+    two0 = _two_norm(X0)
     tau_gains = tau * np.asarray(gains, dtype=float)
     return _segment_factors(X0, log_shift, two0, system.coupling, np.asarray(nodes), tau_gains, repeats)
 
@@ -581,7 +597,7 @@ def log_rho_single_node_krylov(system: SwitchedSystem, w: np.ndarray, taus: np.n
     exponents = []  # (X0, tau mu, ||X0||_2) of every segment
     for k, tau in enumerate(taus):
         X0, log_shift = _shifted_exponent(system, k, float(tau))
-        two0 = float(np.linalg.norm(X0, 2))
+        two0 = _two_norm(X0)
         exponents.append((X0, log_shift, two0))
         lam_tau = tau * gains[:, None, None] * system.coupling[None]
         shifted[:, k] = _candidate_norms(X0, nodes, lam_tau, n)
