@@ -269,7 +269,7 @@ def _candidate_norms(X0: np.ndarray, nodes: np.ndarray, lam_tau: np.ndarray, n: 
 
 
 def _two_norm(X: np.ndarray) -> float:
-    """An upper bound of ||X||_2 (the largest eigenvalue of X^T X, rounded up by a relative 1e-8)."""
+    """Return an upper bound of ||X||_2 (from the largest eigenvalue of X^T X, rounded up by a relative 1e-8)."""
     top = scipy.linalg.eigvalsh(X.T @ X, subset_by_index=[X.shape[0] - 1, X.shape[0] - 1])[0]
     return math.sqrt(max(float(top), 0.0)) * (1.0 + 1e-8)
 
@@ -470,8 +470,10 @@ def apply_period_map(segments: list[PinnedSegment], V: np.ndarray) -> np.ndarray
 
 
 def _ritz(H: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Dominant Ritz value (C,), its vector in the Krylov basis (C, steps), whether it has converged, and the
-    largest residual estimate (C,) of it and the Ritz values tied with it."""
+    """Dominant Ritz value (C,), its vector in the Krylov basis (C, steps), whether it has converged.
+
+    Also the largest residual estimate (C,) of it and of the Ritz values tied with it.
+    """
     theta, Y = np.linalg.eig(H[:, :steps, :steps])
     C = H.shape[0]
     top = np.argmax(np.abs(theta), axis=1)
@@ -484,7 +486,7 @@ def _ritz(H: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
 
 def _next_check(last: np.ndarray, steps: int, worst: np.ndarray) -> int:
-    """The next Arnoldi step worth a Ritz check.
+    """Return the next Arnoldi step worth a Ritz check.
 
     Each candidate's estimate is extrapolated geometrically at the rate seen since its previous check
     (``last``: step, estimate; the estimates fall faster than that as the steps go on, so this is early);
