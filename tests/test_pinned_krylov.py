@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg
 from conftest import brute_force_speed, random_system
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -87,6 +88,38 @@ def test_apply_period_map_is_the_shifted_monodromy():
     for c, (i, g) in enumerate(zip(nodes, gains)):
         R = monodromy(system, Pinning.single(int(i), float(g)), period) * np.exp(-shift)
         assert np.allclose(got[c], R @ V[c], rtol=1e-12, atol=1e-12 * np.abs(R).max())
+
+
+@pytest.mark.parametrize("nodes", [[0, 3, 5], [4, 1, 4, 2, 0, 6, 3, 5, 7, 6]])
+def test_sub_step_factor_equals_the_exponential_of_each_candidate(nodes):
+    """F_c = e^{Y_0} + L_c R_c (rank d n, Gauss quadrature of the Duhamel integral) against scipy's expm of the
+    pinned sub-step exponent Y_c, for a few nodes (row recursions) and for repeated, unsorted nodes covering
+    every node (full powers), n = 2 and 3, gains 0 to 30."""
+    rng = np.random.default_rng(23)
+    for n in (2, 3):
+        system = random_system(rng, N=8, n=n, p=2, density=0.4)
+        nodes_a = np.array(nodes)
+        gains = rng.uniform(0.0, 30.0, nodes_a.size)
+        gains[0] = 0.0
+        tau = float(system.dwell[1] * 4.0)
+        seg = krylov.pinned_segment(system, 1, tau, nodes_a, gains)
+        D0 = np.kron(np.eye(8), system.A) - system.r * np.kron(system.laplacians[1], system.coupling)
+        assert seg.rows.shape[1] == seg.left.shape[1] and seg.rows.shape[1] % n == 0
+        for c, (i, g) in enumerate(zip(nodes_a, gains)):
+            D = D0.copy()
+            D[i * n : (i + 1) * n, i * n : (i + 1) * n] -= g * system.coupling
+            exact = scipy.linalg.expm(tau * (D - np.trace(D0) / (8 * n) * np.eye(8 * n)) / seg.repeats)
+            got = seg.expm0 + seg.left[c].T @ seg.rows[c]
+            assert np.linalg.norm(got - exact, 2) <= 1e-13 * np.linalg.norm(exact, 2), (n, c)
+
+
+def test_quadrature_plan_grows_with_the_norms():
+    """More nodes and degree for larger sub-steps; none for gain 0 beyond one node; None past the limits."""
+    small, large = krylov.quadrature_plan(1.0, 0.8, 0.2), krylov.quadrature_plan(4.0, 2.0, 2.0)
+    assert small is not None and large is not None
+    assert small[0] <= large[0] and small[1] <= large[1]
+    assert krylov.quadrature_plan(1.0, 1.0, 0.0)[0] == 1
+    assert krylov.quadrature_plan(500.0, 400.0, 100.0) is None
 
 
 def test_near_tie_between_two_components_is_right():

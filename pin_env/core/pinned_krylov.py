@@ -119,7 +119,7 @@ FACTOR_TOL = 2.0**-53
 MAX_NODES = 40
 MAX_DEGREE = 100
 #: Nodes a candidate is planned with (for the plan's chunks, :func:`candidate_bytes`).
-TYPICAL_NODES = 14
+TYPICAL_NODES = 12
 #: Candidates with sum_k ||tau_k (D_k - mu_k I)||_1 above this are declined (growth e^this within a period).
 MAX_TOTAL_NORM = 400.0
 #: Arnoldi steps: first check after MIN_STEPS, give up (NaN) after MAX_STEPS.
@@ -137,6 +137,8 @@ SHRINK_RATIO = 0.75
 RESIDUAL_TOL = 1e-12
 #: Bytes of per-candidate factors processed together through a segment's sub-steps (about L2).
 CACHE_BYTES = 2**20
+#: ... or this many when e^{Y_0} alone is larger (it is re-read for every group: fewer, larger groups).
+LARGE_CACHE_BYTES = 2**24
 #: ... unless fewer than this many candidates fit (large N): then all at once.
 MIN_GROUP = 4
 _SEED = 20240528
@@ -436,7 +438,8 @@ def _substeps(segments: list[PinnedSegment], X: np.ndarray) -> np.ndarray:
     C, b, m = X.shape
     X = X.copy()
     for seg in segments:
-        group = CACHE_BYTES // (seg.rows[0].nbytes + seg.left[0].nbytes)
+        budget = CACHE_BYTES if seg.expm0.nbytes <= CACHE_BYTES else LARGE_CACHE_BYTES
+        group = budget // (seg.rows[0].nbytes + seg.left[0].nbytes)
         group = group if group >= MIN_GROUP else C  # a few candidates a group: one batch is better
         for start in range(0, C, group):
             part = slice(start, start + group)

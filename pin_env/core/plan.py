@@ -73,7 +73,7 @@ USE_KRYLOV = True
 #: ... from this many nodes on (below it the batched kernels take n = 2; measured: faster than kron2 from N = 26) ...
 KRYLOV_FROM = 26
 #: ... in chunks of this many bytes of factors (pin_env.core.pinned_krylov.candidate_bytes) ...
-KRYLOV_CHUNK_BYTES = 256 * 2**20
+KRYLOV_CHUNK_BYTES = 512 * 2**20
 #: ... and "auto" keeps such problems (dense SwitchedSystem input) on the dense path up to size m = this.
 KRYLOV_DENSE_MAX = 512
 #: Rough single-core rate (flop/s) of the dense kernels and overhead per exponential (s), for the cost model only.
