@@ -12,35 +12,43 @@ differs from the unpinned segment matrix :math:`D_k^0 = I_N \otimes A - r L_k \o
     \qquad P_i = e_i \otimes I_n \;(Nn \times n),
 
 so this module never forms R. Per segment, with the trace shift :math:`\mu_k` (mean of
-the diagonal of :math:`D_k^0`) and q sub-steps, :math:`Y = \tau_k (D_k - \mu_k I)/q`
-and :math:`e^{\tau_k D_k} = e^{\tau_k \mu_k} (e^{Y})^q`. The Taylor polynomial
-:math:`T_K(Y) = \sum_{j \le K} Y^j / j!` (K = :data:`TAYLOR_DEGREE`, q the smallest with
-:math:`\|Y\| \le` :data:`THETA` for every candidate, in the smaller of two bounds: the
-exact 1-norms, and :math:`\|X_0\|_2 + \tau w \|\Lambda\|_2`; the remainder is then below
-:math:`2^{-53}`)
-differs from the shared :math:`T_K(Y_0)` (:math:`Y_0` unpinned) by a matrix of rank at
-most K n that involves only node i's rows and columns of the shared powers
-:math:`Y_0^l`:
+the diagonal of :math:`D_k^0`) and q sub-steps, :math:`Y_c = \tau_k (D_k - \mu_k I)/q`
+and :math:`e^{\tau_k D_k} = e^{\tau_k \mu_k} (e^{Y_c})^q` (q the smallest with
+:math:`\|Y_c\| \le` :data:`THETA` for every candidate, in the smaller of two bounds: the
+exact 1-norms, and :math:`\|X_0\|_2 + \tau w \|\Lambda\|_2`). By Duhamel's formula
+(:math:`E = P_i \Lambda' P_i^T = Y_c - Y_0`, :math:`Y_0` unpinned),
 
 .. math::
 
-    T_K(Y) - T_K(Y_0) = \Psi_i\, M\, Z_i, \qquad
-    \Psi_i = [Y_0^l P_i]_{l < K}\;(Nn \times Kn), \quad
-    Z_i = [P_i^T Y_0^l]_{l < K}\;(Kn \times Nn),
+    e^{Y_c} = e^{Y_0} + \int_0^1 e^{(1-s) Y_c} P_i \Lambda' P_i^T e^{s Y_0}\, ds
+    \approx e^{Y_0} + \sum_{j=1}^{d} \omega_j\, T_K(h_j Y_c) P_i\, \Lambda'\,
+    P_i^T T_K(s_j Y_0) = e^{Y_0} + L_c R_c ,
 
-with M (Kn x Kn) block Hankel, :math:`M_{l,e} = \gamma_{l+e}`,
-:math:`\gamma_s = \sum_{d \le K-1-s} \tfrac{1}{(s+d+1)!}\, \beta_d \Lambda'`, where
-:math:`\beta_0 = I`, :math:`\beta_{a+1} = \Lambda' \sum_{l \le a} G_l \beta_{a-l}` and
-:math:`G_l = P_i^T Y_0^l P_i` (the node-i diagonal blocks of the powers): the exact
-expansion of :math:`(Y_0 + P\Lambda'P^T)^j` in the columns :math:`Y_0^l P`. The shared
-factor is :math:`e^{Y_0}` (``scipy.linalg.expm``; it equals :math:`T_K(Y_0)` to
-rounding). :math:`Z_i` comes from :math:`Z_{l+1} = Z_l Y_0` and :math:`\Psi_i M` from
-:math:`X_e = P_i\gamma_e + Y_0 X_{e+1}` (block e of :math:`\Psi_i M` is
-:math:`\sum_l Y_0^l P_i \gamma_{l+e}`), one (Cn x Nn) @ (Nn x Nn) or (Nn x Nn) @
-(Nn x Cn) product per step for all C candidates. So one step of the period map for all
-candidates at once is, q times per segment, one dense (Nn x Nn) @ (Nn x C) product plus
-two batched products with the rank-Kn factors (candidates in groups whose factors fit in
-:data:`CACHE_BYTES`, so they stay in cache through the q sub-steps).
+with Gauss–Legendre nodes :math:`s_j` and weights :math:`\omega_j` on [0, 1],
+:math:`h_j = 1 - s_j`, and Taylor polynomials :math:`T_K(Y) = \sum_{l \le K} Y^l / l!`:
+a correction of rank d n (d is 11 to 14 for these sub-steps, against the rank K n = 60
+of the exact difference of two degree-30 Taylor polynomials used before). d and K are the
+smallest whose error bound (:func:`quadrature_plan`: Gauss–Legendre's remainder on the
+series of the integrand, the two Taylor remainders, and :math:`T_K(Y_0)` for
+:math:`e^{Y_0}`) is below :data:`FACTOR_TOL` = :math:`2^{-53}` per sub-step factor, in the
+1-norm or the 2-norm. Everything comes from the shared powers :math:`Y_0^l`, l ≤ K:
+
+* :math:`R_c` (d n x Nn): node i's rows of :math:`T_K(s_j Y_0)`, one GEMM
+  :math:`\sum_l (s_j^l / l!) Y_0^l` for all candidates;
+* :math:`L_c` (Nn x d n): since :math:`Y_c - Y_0` lives in node i's block,
+  :math:`Y_c^a P_i = \sum_{l \le a} Y_0^l P_i \beta_{a-l}` with :math:`\beta_0 = I`,
+  :math:`\beta_{k+1} = \Lambda' \sum_{l \le k} G_l \beta_{k-l}` and
+  :math:`G_l = P_i^T Y_0^l P_i`, so :math:`T_K(h Y_c) P_i = \sum_l Y_0^l P_i A_l(h)`,
+  :math:`A_l(h) = \sum_{k \le K-l} h^{l+k} \beta_k / (l+k)!`: one small GEMM per
+  candidate with node i's columns of the powers;
+* :math:`e^{Y_0} = T_K(Y_0)` (the same GEMM).
+
+When every node is a candidate the powers are formed in full (K products of Nn x Nn);
+for a few candidates, node rows and columns by recursions instead. One step of the period
+map for all candidates at once is, q times per segment, one dense (Nn x Nn) @ (Nn x C)
+product plus two batched products with the rank-dn factors (candidates in groups whose
+factors fit in :data:`CACHE_BYTES`, so they stay in cache through the q sub-steps; larger
+groups when :math:`e^{Y_0}` itself does not fit).
 
 The dominant eigenvalue of every candidate's R comes from Arnoldi (one start vector,
 the same for all candidates, from a fixed seed), batched across the candidates, with
@@ -58,11 +66,11 @@ declines (shifted total exponent :math:`\sum_k \|\tau_k (D_k - \mu_k I)\|_1` abo
 and :func:`~pin_env.core.near_identity.stiff` results), come back as NaN for the exact
 dense kernels (:mod:`pin_env.core.log_rho` runs them).
 
-Cost per candidate: about :math:`J \sum_k q_k (2 (Nn)^2 + 4 Nn\,Kn)` flops for J Arnoldi
-steps (J = 9 on the benchmark systems, whose R has a complex dominant pair and a gap of
-about 30), against :math:`O(60 (Nn)^3)` for forming R; per segment, for all candidates:
-the two recursions (:math:`4K (Nn)^2 Cn` flops) and one ``expm``. docs/performance.md has
-the timings.
+Cost per candidate: about :math:`J \sum_k q_k (2 (Nn)^2 + 4 Nn\,dn)` flops for J Arnoldi
+steps (J = 9 to 10 on the benchmark systems, whose R has a complex dominant pair and a gap
+of about 30; Ritz checks skip ahead by the observed rate of convergence), against
+:math:`O(60 (Nn)^3)` for forming R; per segment, for all candidates: K products of
+Nn x Nn. docs/performance.md has the timings.
 
 Examples
 --------
