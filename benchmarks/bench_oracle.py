@@ -15,7 +15,7 @@ rounds), medians:
 
 * naive: per candidate, ``scipy.linalg.expm`` of every f_k T D_k (Nn x Nn), the ordered
   product, ``numpy.linalg.eigvals``, ln max |λ| / T;
-* dense: ``rank_pinnings(..., method="dense", n_jobs=1)`` (for a general Λ at N >= 26 the
+* dense: ``rank_pinnings(..., method="dense", n_jobs=1)`` (for a general Λ at N >= 17, n = 2 from 25, the
   Arnoldi kernel of ``pin_env.core.pinned_krylov``);
 * old dense: the same with that kernel switched off (``plan.USE_KRYLOV = False``: the
   dense kernels before it, e.g. the n = 2 Cayley–Hamilton path);
@@ -348,7 +348,7 @@ def main() -> None:
                 flush=True,
             )
     print(
-        "columns: CPU s, medians; dense = rank_pinnings(method='dense', n_jobs=1) (general Λ, N >= 26: the "
+        "columns: CPU s, medians; dense = rank_pinnings(method='dense', n_jobs=1) (general Λ, N >= 17: the "
         "Arnoldi kernel), old = the same without it, sparse = method='sparse', auto = defaults with n_jobs=1; "
         "x = naive / pin_env; rel db = max |b - b_naive| / |b_naive|; GF = model GFLOP/s (see the docstring)"
     )

@@ -181,6 +181,18 @@ def test_plan_chooses_it_only_for_single_node_general_coupling(monkeypatch):
     assert plan_for(general, single, n_jobs=1).kernel != "krylov"
 
 
+def test_n3_systems_take_it_from_17_nodes():
+    """n = 3 at N = 18 (Nn = 54, above the batched kernels' sizes): the plan takes this kernel, and the
+    ranking equals brute force."""
+    rng = np.random.default_rng(8)
+    system = random_system(rng, N=18, n=3, p=3, density=0.15)
+    w = single_node_w(18, np.full(18, 3.0))
+    assert plan_for(system, w, n_jobs=1).kernel == "krylov"
+    got = sync_speeds(system, w, 4.0, n_jobs=1)
+    expected = np.array([brute_force_speed(system, row, 4.0) for row in w])
+    assert relative(got, expected, 4.0) < 1e-10
+
+
 @settings(max_examples=12, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
