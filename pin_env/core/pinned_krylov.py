@@ -123,7 +123,7 @@ __all__ = [
 THETA = 3.8
 #: Bound on the error of each sub-step factor F_c (the quadrature's, the Taylor polynomials' and e^{Y_0}'s).
 FACTOR_TOL = 2.0**-53
-#: Most Gauss nodes d (rank d n) and Taylor degree K of a sub-step; beyond, the candidate is declined.
+#: Most Gauss nodes d (rank d n) and Taylor degree K of a sub-step (q from THETA needs about 14 and 35).
 MAX_NODES = 40
 MAX_DEGREE = 100
 #: Nodes a candidate is planned with (for the plan's chunks, :func:`candidate_bytes`).
