@@ -12,35 +12,43 @@ differs from the unpinned segment matrix :math:`D_k^0 = I_N \otimes A - r L_k \o
     \qquad P_i = e_i \otimes I_n \;(Nn \times n),
 
 so this module never forms R. Per segment, with the trace shift :math:`\mu_k` (mean of
-the diagonal of :math:`D_k^0`) and q sub-steps, :math:`Y = \tau_k (D_k - \mu_k I)/q`
-and :math:`e^{\tau_k D_k} = e^{\tau_k \mu_k} (e^{Y})^q`. The Taylor polynomial
-:math:`T_K(Y) = \sum_{j \le K} Y^j / j!` (K = :data:`TAYLOR_DEGREE`, q the smallest with
-:math:`\|Y\| \le` :data:`THETA` for every candidate, in the smaller of two bounds: the
-exact 1-norms, and :math:`\|X_0\|_2 + \tau w \|\Lambda\|_2`; the remainder is then below
-:math:`2^{-53}`)
-differs from the shared :math:`T_K(Y_0)` (:math:`Y_0` unpinned) by a matrix of rank at
-most K n that involves only node i's rows and columns of the shared powers
-:math:`Y_0^l`:
+the diagonal of :math:`D_k^0`) and q sub-steps, :math:`Y_c = \tau_k (D_k - \mu_k I)/q`
+and :math:`e^{\tau_k D_k} = e^{\tau_k \mu_k} (e^{Y_c})^q` (q the smallest with
+:math:`\|Y_c\| \le` :data:`THETA` for every candidate, in the smaller of two bounds: the
+exact 1-norms, and :math:`\|X_0\|_2 + \tau w \|\Lambda\|_2`). By Duhamel's formula
+(:math:`E = P_i \Lambda' P_i^T = Y_c - Y_0`, :math:`Y_0` unpinned),
 
 .. math::
 
-    T_K(Y) - T_K(Y_0) = \Psi_i\, M\, Z_i, \qquad
-    \Psi_i = [Y_0^l P_i]_{l < K}\;(Nn \times Kn), \quad
-    Z_i = [P_i^T Y_0^l]_{l < K}\;(Kn \times Nn),
+    e^{Y_c} = e^{Y_0} + \int_0^1 e^{(1-s) Y_c} P_i \Lambda' P_i^T e^{s Y_0}\, ds
+    \approx e^{Y_0} + \sum_{j=1}^{d} \omega_j\, T_K(h_j Y_c) P_i\, \Lambda'\,
+    P_i^T T_K(s_j Y_0) = e^{Y_0} + L_c R_c ,
 
-with M (Kn x Kn) block Hankel, :math:`M_{l,e} = \gamma_{l+e}`,
-:math:`\gamma_s = \sum_{d \le K-1-s} \tfrac{1}{(s+d+1)!}\, \beta_d \Lambda'`, where
-:math:`\beta_0 = I`, :math:`\beta_{a+1} = \Lambda' \sum_{l \le a} G_l \beta_{a-l}` and
-:math:`G_l = P_i^T Y_0^l P_i` (the node-i diagonal blocks of the powers): the exact
-expansion of :math:`(Y_0 + P\Lambda'P^T)^j` in the columns :math:`Y_0^l P`. The shared
-factor is :math:`e^{Y_0}` (``scipy.linalg.expm``; it equals :math:`T_K(Y_0)` to
-rounding). :math:`Z_i` comes from :math:`Z_{l+1} = Z_l Y_0` and :math:`\Psi_i M` from
-:math:`X_e = P_i\gamma_e + Y_0 X_{e+1}` (block e of :math:`\Psi_i M` is
-:math:`\sum_l Y_0^l P_i \gamma_{l+e}`), one (Cn x Nn) @ (Nn x Nn) or (Nn x Nn) @
-(Nn x Cn) product per step for all C candidates. So one step of the period map for all
-candidates at once is, q times per segment, one dense (Nn x Nn) @ (Nn x C) product plus
-two batched products with the rank-Kn factors (candidates in groups whose factors fit in
-:data:`CACHE_BYTES`, so they stay in cache through the q sub-steps).
+with Gauss–Legendre nodes :math:`s_j` and weights :math:`\omega_j` on [0, 1],
+:math:`h_j = 1 - s_j`, and Taylor polynomials :math:`T_K(Y) = \sum_{l \le K} Y^l / l!`:
+a correction of rank d n (d is 11 to 14 for these sub-steps, against the rank K n = 60
+of the exact difference of two degree-30 Taylor polynomials used before). d and K are the
+smallest whose error bound (:func:`quadrature_plan`: Gauss–Legendre's remainder on the
+series of the integrand, the two Taylor remainders, and :math:`T_K(Y_0)` for
+:math:`e^{Y_0}`) is below :data:`FACTOR_TOL` = :math:`2^{-53}` per sub-step factor, in the
+1-norm or the 2-norm. Everything comes from the shared powers :math:`Y_0^l`, l ≤ K:
+
+* :math:`R_c` (d n x Nn): node i's rows of :math:`T_K(s_j Y_0)`, one GEMM
+  :math:`\sum_l (s_j^l / l!) Y_0^l` for all candidates;
+* :math:`L_c` (Nn x d n): since :math:`Y_c - Y_0` lives in node i's block,
+  :math:`Y_c^a P_i = \sum_{l \le a} Y_0^l P_i \beta_{a-l}` with :math:`\beta_0 = I`,
+  :math:`\beta_{k+1} = \Lambda' \sum_{l \le k} G_l \beta_{k-l}` and
+  :math:`G_l = P_i^T Y_0^l P_i`, so :math:`T_K(h Y_c) P_i = \sum_l Y_0^l P_i A_l(h)`,
+  :math:`A_l(h) = \sum_{k \le K-l} h^{l+k} \beta_k / (l+k)!`: one small GEMM per
+  candidate with node i's columns of the powers;
+* :math:`e^{Y_0} = T_K(Y_0)` (the same GEMM).
+
+When every node is a candidate the powers are formed in full (K products of Nn x Nn);
+for a few candidates, node rows and columns by recursions instead. One step of the period
+map for all candidates at once is, q times per segment, one dense (Nn x Nn) @ (Nn x C)
+product plus two batched products with the rank-dn factors (candidates in groups whose
+factors fit in :data:`CACHE_BYTES`, so they stay in cache through the q sub-steps; larger
+groups when :math:`e^{Y_0}` itself does not fit).
 
 The dominant eigenvalue of every candidate's R comes from Arnoldi (one start vector,
 the same for all candidates, from a fixed seed), batched across the candidates, with
@@ -58,11 +66,11 @@ declines (shifted total exponent :math:`\sum_k \|\tau_k (D_k - \mu_k I)\|_1` abo
 and :func:`~pin_env.core.near_identity.stiff` results), come back as NaN for the exact
 dense kernels (:mod:`pin_env.core.log_rho` runs them).
 
-Cost per candidate: about :math:`J \sum_k q_k (2 (Nn)^2 + 4 Nn\,Kn)` flops for J Arnoldi
-steps (J = 9 on the benchmark systems, whose R has a complex dominant pair and a gap of
-about 30), against :math:`O(60 (Nn)^3)` for forming R; per segment, for all candidates:
-the two recursions (:math:`4K (Nn)^2 Cn` flops) and one ``expm``. docs/performance.md has
-the timings.
+Cost per candidate: about :math:`J \sum_k q_k (2 (Nn)^2 + 4 Nn\,dn)` flops for J Arnoldi
+steps (J = 9 to 10 on the benchmark systems, whose R has a complex dominant pair and a gap
+of about 30; Ritz checks skip ahead by the observed rate of convergence), against
+:math:`O(60 (Nn)^3)` for forming R; per segment, for all candidates: K products of
+Nn x Nn. docs/performance.md has the timings.
 
 Examples
 --------
@@ -84,34 +92,42 @@ True
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+import scipy.special
 
 from pin_env.core.near_identity import NEAR_IDENTITY_NORM, stiff
 from pin_env.core.system import SwitchedSystem
-from pin_env.core.taylor import taylor_thetas
 
 __all__ = [
     "ESTIMATE_TOL",
     "MAX_STEPS",
     "MAX_TOTAL_NORM",
     "RESIDUAL_TOL",
-    "TAYLOR_DEGREE",
+    "FACTOR_TOL",
+    "THETA",
     "TIE_RATIO",
     "PinnedSegment",
     "apply_period_map",
     "candidate_bytes",
     "log_rho_single_node_krylov",
     "pinned_segment",
+    "quadrature_plan",
 ]
 
-#: Degree K of the Taylor polynomial of each sub-step (rank K n updates per candidate).
-TAYLOR_DEGREE = 30
-#: Largest 1-norm of a sub-step's exponent Y for which the Taylor remainder is below 2^-53.
-THETA = float(taylor_thetas(2.0**-53, TAYLOR_DEGREE)[TAYLOR_DEGREE])
+#: Sub-steps: q is the smallest with every candidate's ||Y|| <= THETA (1-norm, or the 2-norm bound).
+THETA = 3.8
+#: Bound on the error of each sub-step factor F_c (the quadrature's, the Taylor polynomials' and e^{Y_0}'s).
+FACTOR_TOL = 2.0**-53
+#: Most Gauss nodes d (rank d n) and Taylor degree K of a sub-step (q from THETA needs about 14 and 35).
+MAX_NODES = 40
+MAX_DEGREE = 100
+#: Nodes a candidate is planned with (for the plan's chunks, :func:`candidate_bytes`).
+TYPICAL_NODES = 12
 #: Candidates with sum_k ||tau_k (D_k - mu_k I)||_1 above this are declined (growth e^this within a period).
 MAX_TOTAL_NORM = 400.0
 #: Arnoldi steps: first check after MIN_STEPS, give up (NaN) after MAX_STEPS.
@@ -121,12 +137,16 @@ MAX_STEPS = 30
 ESTIMATE_TOL = 1e-14
 #: ... and so is that of every Ritz value within this ratio of its modulus (near-ties).
 TIE_RATIO = 0.99
+#: Ritz checks skip ahead to the step at which this share of the candidates is predicted to converge.
+CHECK_QUANTILE = 0.25
 #: The factors are cut down to the unfinished candidates when they are at most this share of those held.
 SHRINK_RATIO = 0.75
 #: Certificate: explicit relative residual ||R x - theta x|| / (|theta| ||x||) of the accepted pair.
 RESIDUAL_TOL = 1e-12
 #: Bytes of per-candidate factors processed together through a segment's sub-steps (about L2).
 CACHE_BYTES = 2**20
+#: ... or this many when e^{Y_0} alone is larger (it is re-read for every group: fewer, larger groups).
+LARGE_CACHE_BYTES = 2**24
 #: ... unless fewer than this many candidates fit (large N): then all at once.
 MIN_GROUP = 4
 _SEED = 20240528
@@ -134,16 +154,18 @@ _SEED = 20240528
 
 @dataclass(frozen=True)
 class PinnedSegment:
-    r"""One segment's factor :math:`T_K(Y)` for every candidate of a chunk, in shared + rank-Kn form.
+    r"""One segment's sub-step factor :math:`F_c \approx e^{Y_c}` of every candidate of a chunk, shared + rank d n.
+
+    :math:`F_c = e^{Y_0} + L_c R_c`, applied q times per segment.
 
     Parameters
     ----------
     expm0 : numpy.ndarray, shape (m, m)
         :math:`e^{Y_0}`, the unpinned sub-step factor (m = N n).
-    rows : numpy.ndarray, shape (C, K n, m)
-        :math:`Z_i`: node i's rows of :math:`Y_0^l`, l < K.
-    left : numpy.ndarray, shape (C, m, K n)
-        :math:`\Psi_i M`: node i's columns of :math:`Y_0^l`, l < K, times the candidate's block Hankel M.
+    rows : numpy.ndarray, shape (C, d n, m)
+        :math:`R_c`: node i's rows of :math:`T_K(s_j Y_0)` at the d Gauss nodes :math:`s_j`.
+    left : numpy.ndarray, shape (C, d n, m)
+        :math:`L_c^T`: block j is :math:`(\omega_j\, T_K((1 - s_j) Y_c) P_i \Lambda')^T`.
     repeats : int
         q, sub-steps per segment.
     log_shift : float
@@ -162,25 +184,86 @@ class PinnedSegment:
         Parameters
         ----------
         index : numpy.ndarray of int
-            Candidate positions to keep.
+            Candide positions to keep.
         """
         return PinnedSegment(self.expm0, self.rows[index], self.left[index], self.repeats, self.log_shift)
 
 
-def _hankel_blocks(G: np.ndarray, lam_p: np.ndarray) -> np.ndarray:
-    """Return the blocks γ_s (C, K, n, n) of each candidate's block Hankel M, from G_l (C, K, n, n) and Λ' (C, n, n)."""
-    C, K, n, _ = G.shape
-    G_cat = G.transpose(0, 2, 1, 3).reshape(C, n, K * n)  # [G_0 G_1 ... G_{K-1}]
-    beta = np.zeros((C, K, n, n))  # beta[:, K - 1 - a] = beta_a: reversed, so a prefix sum is a slice
-    beta[:, K - 1] = np.eye(n)
-    for a in range(K - 1):
-        t = G_cat[:, :, : (a + 1) * n] @ beta[:, K - 1 - a :].reshape(C, (a + 1) * n, n)  # sum_l G_l beta_{a-l}
-        beta[:, K - 2 - a] = lam_p @ t
-    coef = np.array([1.0 / math.factorial(j) for j in range(K + 1)])
-    bl = beta[:, ::-1] @ lam_p[:, None]  # beta_d Lambda', d = 0..K-1
-    s, d = np.meshgrid(np.arange(K), np.arange(K), indexing="ij")
-    weights = np.where(s + d + 1 <= K, coef[np.minimum(s + d + 1, K)], 0.0)  # (s, d)
-    return (weights @ bl.reshape(C, K, n * n)).reshape(C, K, n, n)
+@functools.lru_cache(maxsize=MAX_NODES)
+def _gauss(d: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss–Legendre nodes s_j and weights ω_j on [0, 1] (d points)."""
+    t, weights = np.polynomial.legendre.leggauss(d)
+    return (1.0 + t) / 2.0, weights / 2.0
+
+
+def _log_remainder(x: np.ndarray, degree: np.ndarray) -> np.ndarray:
+    """Return the log of the bound x^{K+1} e^x / (K+1)! of sum_{j>K} x^j / j! (Lagrange), elementwise."""
+    with np.errstate(divide="ignore"):
+        return (degree + 1) * np.log(x) + x - scipy.special.gammaln(degree + 2)
+
+
+def _round_up(x: float) -> float:
+    """X rounded up to a multiple of 2^-6 (so that plans of nearby norms share the cache)."""
+    return math.ceil(x * 64.0) / 64.0
+
+
+def quadrature_plan(nu_pinned: float, nu_unpinned: float, coupling_norm: float) -> tuple[int, int] | None:
+    r"""Smallest Gauss nodes d and Taylor degree K whose sub-step factor error is within :data:`FACTOR_TOL`.
+
+    With :math:`\nu_Y \ge \|Y_c\|`, :math:`\nu_0 \ge \|Y_0\|`, :math:`e \ge \|\Lambda'\|` (any one
+    consistent norm) and :math:`\mu = (\nu_Y + \nu_0)/2`, the three parts of :math:`F_c - e^{Y_c}` are
+    at most: the quadrature, :math:`\tfrac12 e\, c_d\, \mu^{2d} e^{2\mu}` (Gauss–Legendre's error
+    :math:`c_d f^{(2d)}(\xi)`, :math:`c_d = 2^{2d+1}(d!)^4 / ((2d+1)((2d)!)^3)`, on the series of the
+    integrand in :math:`t = 2s - 1`), allowed a quarter; the Taylor polynomials inside it,
+    :math:`e \sum_j \omega_j (r_K(h_j\nu_Y) e^{s_j\nu_0} + e^{h_j\nu_Y} r_K(s_j\nu_0))`, allowed a half;
+    and :math:`r_K(\nu_0)` for :math:`e^{Y_0} \approx T_K(Y_0)`, a quarter
+    (:math:`r_K(x) = x^{K+1}e^x/(K+1)!`, :math:`h_j = 1 - s_j`).
+
+    Parameters
+    ----------
+    nu_pinned : float
+        :math:`\nu_Y`.
+    nu_unpinned : float
+        :math:`\nu_0`.
+    coupling_norm : float
+        :math:`e`.
+
+    Returns
+    -------
+    tuple of int or None
+        (d, K), or None if none within :data:`MAX_NODES` and :data:`MAX_DEGREE` will do.
+    """
+    return _quadrature_plan(_round_up(nu_pinned), _round_up(nu_unpinned), _round_up(coupling_norm))
+
+
+@functools.lru_cache(maxsize=1024)
+def _quadrature_plan(nu_pinned: float, nu_unpinned: float, coupling_norm: float) -> tuple[int, int] | None:
+    """:func:`quadrature_plan` of its arguments as given (cached)."""
+    log_tol, mu = math.log(FACTOR_TOL), 0.5 * (nu_pinned + nu_unpinned)
+    if coupling_norm <= 0.0 or mu <= 0.0:
+        d = 1
+    else:
+        d_all = np.arange(1, MAX_NODES + 1)
+        log_c = (
+            (2 * d_all + 1) * math.log(2.0)
+            + 4 * scipy.special.gammaln(d_all + 1)
+            - np.log(2 * d_all + 1)
+            - 3 * scipy.special.gammaln(2 * d_all + 1)
+        )
+        bound = math.log(0.5 * coupling_norm) + log_c + 2 * d_all * math.log(mu) + 2 * mu
+        fits = np.flatnonzero(bound <= log_tol - math.log(4.0))
+        if not fits.size:
+            return None
+        d = int(d_all[fits[0]])
+    s, weights = _gauss(d)
+    degree = np.arange(1, MAX_DEGREE + 1)[:, None]
+    with np.errstate(under="ignore"):
+        inner = np.exp(_log_remainder((1.0 - s) * nu_pinned, degree) + s * nu_unpinned)
+        inner += np.exp(_log_remainder(s * nu_unpinned, degree) + (1.0 - s) * nu_pinned)
+        inner = coupling_norm * inner @ weights
+        own = np.exp(_log_remainder(np.full(1, nu_unpinned), degree[:, 0]))
+    fits = np.flatnonzero((inner <= FACTOR_TOL / 2.0) & (own <= FACTOR_TOL / 4.0))
+    return (d, int(degree[fits[0], 0])) if fits.size else None
 
 
 def _candidate_norms(X0: np.ndarray, nodes: np.ndarray, lam_tau: np.ndarray, n: int) -> np.ndarray:
@@ -195,21 +278,138 @@ def _candidate_norms(X0: np.ndarray, nodes: np.ndarray, lam_tau: np.ndarray, n: 
     return cols.max(axis=(1, 2))
 
 
+def _two_norm(X: np.ndarray) -> float:
+    """Return an upper bound of ||X||_2 (from the largest eigenvalue of X^T X, rounded up by a relative 1e-8)."""
+    top = scipy.linalg.eigvalsh(X.T @ X, subset_by_index=[X.shape[0] - 1, X.shape[0] - 1])[0]
+    return math.sqrt(max(float(top), 0.0)) * (1.0 + 1e-8)
+
+
 def _shifted_exponent(system: SwitchedSystem, k: int, tau: float) -> tuple[np.ndarray, float]:
     """X0 = tau (D_k^0 - mu I) and tau mu for segment k."""
     N, n = system.num_nodes, system.state_dim
     m = N * n
-    D0 = np.kron(np.eye(N), system.A) - system.r * np.kron(system.laplacians[k], system.coupling)
-    mu = float(np.trace(D0)) / m
-    X0 = tau * D0
-    X0[np.arange(m), np.arange(m)] -= tau * mu
-    return X0, tau * mu
+    X0 = (-tau * system.r) * system.laplacians[k][:, None, :, None] * system.coupling[None, :, None, :]
+    X0[np.arange(N), :, np.arange(N), :] += tau * system.A  # tau (I_N ⊗ A - r L_k ⊗ Λ), as (N, n, N, n)
+    X0 = X0.reshape(m, m)
+    mu = float(np.trace(X0)) / m  # tau mu
+    X0[np.arange(m), np.arange(m)] -= mu
+    return X0, mu
+
+
+def _node_powers(
+    Y0: np.ndarray, nodes: np.ndarray, n: int, degree: int, at: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """Each candidate's node rows of the powers of Y0^T and of T_K(s Y0) at the points ``at``.
+
+    Returns krylov (C, n, K+1, m): P_i^T (Y0^T)^l (node i's columns of Y0^l, transposed; a view of
+    the powers when every node is a candidate, in order), taylor (C, n, len(at), m): node i's rows
+    of T_K(s Y0), blocks (C, K+1, n, n): P_i^T Y0^l P_i, and T_K(Y0)^T when the full powers are
+    formed (else None).
+    """
+    m = Y0.shape[0]
+    N, K, d = m // n, degree, at.size
+    unique, inverse = np.unique(nodes, return_inverse=True)
+    every = np.array_equal(nodes, np.arange(N))
+    coef = (at[:, None] ** np.arange(K + 1)) / scipy.special.factorial(np.arange(K + 1))  # (d, K+1)
+    if 2 * unique.size * n >= m:  # full powers of Y0^T: cheaper than two recursions on the nodes' rows
+        powers = np.empty((m, K + 1, m))  # [r, l] = row r of (Y0^T)^l: a node's rows of all powers adjacent
+        powers[:, 0] = np.eye(m)
+        powers[:, 1] = Y0.T
+        for lag in range(2, K + 1):
+            np.matmul(powers[:, lag - 1], Y0.T, out=powers[:, lag])
+        coef = np.vstack([coef, 1.0 / scipy.special.factorial(np.arange(K + 1))])  # and T_K(Y0)
+        taylor_t = coef @ powers  # (m, d+1, m): [r, j, c] = T_K(s_j Y0)[c, r]
+        taylor = np.empty((m, d, m))
+        for j in range(d):  # one transposition per point (much faster than one strided copy of all)
+            taylor[:, j] = taylor_t[:, j].T
+        krylov, taylor = powers.reshape(N, n, K + 1, m), taylor.reshape(N, n, d, m)
+        if not every:
+            krylov, taylor = krylov[nodes], taylor[nodes]
+        expm0_t = np.ascontiguousarray(taylor_t[:, d])
+    else:  # recursions: Z_{l+1} = Z_l Y0 for the rows, the same with Y0^T for the columns
+        rows = np.empty((unique.size, n, K + 1, m))
+        krylov = np.empty((unique.size, n, K + 1, m))
+        Z = np.zeros((unique.size, n, N, n))
+        Z[np.arange(unique.size), :, unique, :] = np.eye(n)
+        Z = Zt = Z.reshape(-1, m)
+        rows[:, :, 0] = krylov[:, :, 0] = Z.reshape(-1, n, m)
+        for lag in range(1, K + 1):
+            Z, Zt = Z @ Y0, Zt @ Y0.T
+            rows[:, :, lag], krylov[:, :, lag] = Z.reshape(-1, n, m), Zt.reshape(-1, n, m)
+        krylov, taylor, expm0_t = krylov[inverse], (coef @ rows)[inverse], None
+    C = nodes.size
+    blocks = krylov.reshape(C, n, K + 1, N, n)[np.arange(C), :, :, nodes, :].transpose(0, 2, 3, 1)
+    return krylov, taylor, blocks, expm0_t
+
+
+def _pinned_coefficients(blocks: np.ndarray, lam_p: np.ndarray, d: int, degree: int) -> np.ndarray:
+    r"""Coefficients (C, n d, n (K+1)) of :math:`L_c^T` in the rows :math:`P_i^T (Y_0^T)^l`.
+
+    :math:`Y_c^a P_i = \sum_{l \le a} Y_0^l P_i \beta_{a-l}` with :math:`\beta_0 = I`,
+    :math:`\beta_{k+1} = \Lambda' \sum_{l \le k} G_l \beta_{k-l}`, so
+    :math:`T_K(h Y_c) P_i = \sum_l Y_0^l P_i A_l(h)`, :math:`A_l(h) = \sum_{k \le K-l} h^{l+k}\beta_k/(l+k)!`.
+    Entry [c, (b, j), (a, l)] is :math:`(A_l(h_j) \Lambda' \omega_j)_{ab}`.
+    """
+    C, K, n = lam_p.shape[0], degree, lam_p.shape[1]
+    s, weights = _gauss(d)
+    G_cat = blocks.transpose(0, 2, 1, 3).reshape(C, n, (K + 1) * n)  # [G_0 ... G_K]
+    rev = np.zeros((C, K + 1, n, n))  # rev[:, K - a] = beta_a: reversed, so a prefix sum is a slice
+    rev[:, K] = np.eye(n)
+    for a in range(K):
+        t = G_cat[:, :, : (a + 1) * n] @ rev[:, K - a :].reshape(C, (a + 1) * n, n)  # sum_l G_l beta_{a-l}
+        rev[:, K - 1 - a] = lam_p @ t
+    beta_lam = rev[:, ::-1].reshape(C, (K + 1) * n, n) @ lam_p  # beta_k Λ': (C, (K+1) n, n)
+    total = np.minimum(np.arange(K + 1)[:, None] + np.arange(K + 1)[None, :], K + 1)  # (l, k); K+1: beyond
+    power = (1.0 - s)[None, :, None] ** total[:, None, :] / scipy.special.factorial(total)[:, None, :]  # (l, j, k)
+    power[np.broadcast_to((total > K)[:, None, :], power.shape)] = 0.0
+    W = (power * weights[None, :, None]).reshape((K + 1) * d, K + 1)  # ((l, j), k): ω_j h_j^{l+k} / (l+k)!
+    A = W @ beta_lam.reshape(C, K + 1, n * n).transpose(1, 0, 2).reshape(K + 1, C * n * n)  # ((l, j), (c, a, b))
+    return np.ascontiguousarray(A.reshape(K + 1, d, C, n, n).transpose(2, 4, 1, 3, 0)).reshape(C, n * d, n * (K + 1))
+
+
+def _segment_factors(
+    X0: np.ndarray,
+    log_shift: float,
+    two0: float,
+    coupling: np.ndarray,
+    nodes: np.ndarray,
+    tau_gains: np.ndarray,
+    repeats: int | None,
+) -> PinnedSegment:
+    """:func:`pinned_segment` from the segment's X0, tau mu and ||X0||_2, and tau w of each candidate."""
+    n = coupling.shape[0]
+    lam_tau = tau_gains[:, None, None] * coupling[None]
+    one = float(_candidate_norms(X0, nodes, lam_tau, n).max(initial=0.0))
+    one0 = float(np.abs(X0).sum(axis=0).max())
+    top = float(np.abs(tau_gains).max(initial=0.0))
+    lam_one, lam_two = top * float(np.abs(coupling).sum(axis=0).max()), top * float(np.linalg.norm(coupling, 2))
+    if repeats is None:  # the smaller of two bounds of max_c ||X_c||: exact 1-norms, 2-norm triangle inequality
+        repeats = max(1, math.ceil(min(one, two0 + lam_two) / THETA))
+    q = repeats
+    plans = [
+        plan
+        for plan in (
+            quadrature_plan(max(one, one0) / q, one0 / q, lam_one / q),
+            quadrature_plan((two0 + lam_two) / q, two0 / q, lam_two / q),
+        )
+        if plan is not None
+    ]
+    if not plans:
+        raise ValueError(f"no quadrature reaches FACTOR_TOL with {q} sub-steps")
+    d, K = min(plans)
+    Y0 = X0 / q
+    s, _ = _gauss(d)
+    krylov, rows, blocks, expm0_t = _node_powers(Y0, nodes, n, K, s)
+    coefficients = _pinned_coefficients(blocks, -lam_tau / q, d, K)
+    left = coefficients @ krylov.reshape(nodes.size, n * (K + 1), -1)
+    expm0 = scipy.linalg.expm(Y0) if expm0_t is None else expm0_t.T
+    return PinnedSegment(expm0, rows.reshape(nodes.size, n * d, -1), left, repeats, log_shift)
 
 
 def pinned_segment(
     system: SwitchedSystem, k: int, tau: float, nodes: np.ndarray, gains: np.ndarray, repeats: int | None = None
 ) -> PinnedSegment:
-    r"""Build segment k's factors :math:`T_K(Y)` for the single-node candidates (``nodes``, ``gains``).
+    r"""Build segment k's sub-step factors :math:`F_c` for the single-node candidates (``nodes``, ``gains``).
 
     Parameters
     ----------
@@ -228,42 +428,36 @@ def pinned_segment(
     Returns
     -------
     PinnedSegment
+
+    Raises
+    ------
+    ValueError
+        If no quadrature within :data:`MAX_NODES` and :data:`MAX_DEGREE` reaches :data:`FACTOR_TOL`
+        (a ``repeats`` far too small).
     """
-    n = system.state_dim
     X0, log_shift = _shifted_exponent(system, k, tau)
-    if repeats is None:  # the smaller of two bounds of max_c ||X_c||: exact 1-norms, 2-norm triangle inequality
-        norms = _candidate_norms(X0, nodes, tau * gains[:, None, None] * system.coupling[None], n)
-        two = np.linalg.norm(X0, 2) + tau * np.abs(gains).max(initial=0.0) * np.linalg.norm(system.coupling, 2)
-        repeats = max(1, math.ceil(min(float(norms.max(initial=0.0)), float(two)) / THETA))
-    Y0 = X0 / repeats
-    m = Y0.shape[0]
-    N, C, K = m // n, nodes.size, TAYLOR_DEGREE
-    c = np.arange(C)
-    # rows: Z_l = P^T Y0^l by Z_{l+1} = Z_l Y0, all candidates in one product (C n x m) @ (m x m)
-    rows = np.empty((C, K, n, m))
-    Z = np.zeros((C, n, N, n))
-    Z[c, :, nodes, :] = np.eye(n)
-    Z = Z.reshape(C * n, m)
-    rows[:, 0] = Z.reshape(C, n, m)
-    for lag in range(1, K):
-        Z = Z @ Y0
-        rows[:, lag] = Z.reshape(C, n, m)
-    G = rows.reshape(C, K, n, N, n)[c, :, :, nodes, :]  # (C, K, n, n): G_l = P^T Y0^l P
-    lam_p = -(tau * gains / repeats)[:, None, None] * system.coupling[None]
-    gamma = _hankel_blocks(G, lam_p)
-    # left = Psi M, block e: X_e = sum_l Y0^l P gamma_{l+e}, by X_e = P gamma_e + Y0 X_{e+1} (transposed:
-    # rows of X_e^T per candidate, then one transposition of every candidate's block)
-    left_t = np.empty((C, K, n, m))
-    XT = np.zeros((C, n, N, n))
-    gamma_t = gamma.transpose(0, 1, 3, 2)
-    for e in range(K - 1, -1, -1):
-        if e < K - 1:
-            XT = (XT.reshape(C * n, m) @ Y0.T).reshape(C, n, N, n)
-        XT[c, :, nodes, :] += gamma_t[:, e]
-        left_t[:, e] = XT.reshape(C, n, m)
-    rows = rows.reshape(C, K * n, m)
-    left = np.ascontiguousarray(left_t.reshape(C, K * n, m).transpose(0, 2, 1))
-    return PinnedSegment(scipy.linalg.expm(Y0), rows, left, repeats, log_shift)
+    two0 = _two_norm(X0)
+    tau_gains = tau * np.asarray(gains, dtype=float)
+    return _segment_factors(X0, log_shift, two0, system.coupling, np.asarray(nodes), tau_gains, repeats)
+
+
+def _substeps(segments: list[PinnedSegment], X: np.ndarray) -> np.ndarray:
+    """Every candidate's shifted period map on its row vectors X (C, b, m) (see :func:`apply_period_map`)."""
+    C, b, m = X.shape
+    X = X.copy()
+    for seg in segments:
+        budget = CACHE_BYTES if seg.expm0.nbytes <= CACHE_BYTES else LARGE_CACHE_BYTES
+        group = budget // (seg.rows[0].nbytes + seg.left[0].nbytes)
+        group = group if group >= MIN_GROUP else C  # a few candidates a group: one batch is better
+        for start in range(0, C, group):
+            part = slice(start, start + group)
+            Z, rows, left = X[part], seg.rows[part], seg.left[part]
+            c = Z.shape[0]
+            for _ in range(seg.repeats):
+                dense = (Z.reshape(c * b, m) @ seg.expm0.T).reshape(c, b, m)
+                Z = dense + (Z @ rows.transpose(0, 2, 1)) @ left
+            X[part] = Z
+    return X
 
 
 def apply_period_map(segments: list[PinnedSegment], V: np.ndarray) -> np.ndarray:
@@ -283,24 +477,14 @@ def apply_period_map(segments: list[PinnedSegment], V: np.ndarray) -> np.ndarray
     -------
     numpy.ndarray, shape (C, m, b)
     """
-    C, m, b = V.shape
-    V = V.copy()
-    for seg in segments:
-        group = CACHE_BYTES // (seg.rows[0].nbytes + seg.left[0].nbytes)
-        group = group if group >= MIN_GROUP else C  # a few candidates a group: one batch is better
-        for start in range(0, C, group):
-            part = slice(start, start + group)
-            X, rows, left = V[part], seg.rows[part], seg.left[part]
-            c = X.shape[0]
-            for _ in range(seg.repeats):
-                dense = (seg.expm0 @ X.transpose(1, 0, 2).reshape(m, c * b)).reshape(m, c, b).transpose(1, 0, 2)
-                X = dense + left @ (rows @ X)
-            V[part] = X
-    return V
+    return _substeps(segments, np.ascontiguousarray(V.transpose(0, 2, 1))).transpose(0, 2, 1)
 
 
-def _ritz(H: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Dominant Ritz value (C,), its vector in the Krylov basis (C, steps) and whether it has converged."""
+def _ritz(H: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Dominant Ritz value (C,), its vector in the Krylov basis (C, steps), whether it has converged.
+
+    Also the largest residual estimate (C,) of it and of the Ritz values tied with it.
+    """
     theta, Y = np.linalg.eig(H[:, :steps, :steps])
     C = H.shape[0]
     top = np.argmax(np.abs(theta), axis=1)
@@ -308,8 +492,25 @@ def _ritz(H: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray
     estimate = np.abs(H[:, steps, steps - 1])[:, None] * np.abs(Y[:, steps - 1, :])  # unit eigenvectors
     estimate = estimate / np.maximum(np.abs(theta), 1e-300)
     near = np.abs(theta) >= TIE_RATIO * np.abs(dominant)[:, None]
-    converged = np.all(~near | (estimate <= ESTIMATE_TOL), axis=1)
-    return dominant, Y[np.arange(C), :, top], converged
+    worst = np.where(near, estimate, 0.0).max(axis=1)
+    return dominant, Y[np.arange(C), :, top], worst <= ESTIMATE_TOL, worst
+
+
+def _next_check(last: np.ndarray, steps: int, worst: np.ndarray) -> int:
+    """Return the next Arnoldi step worth a Ritz check.
+
+    Each candidate's estimate is extrapolated geometrically at the rate seen since its previous check
+    (``last``: step, estimate; the estimates fall faster than that as the steps go on, so this is early);
+    the check comes when a quarter of the candidates (:data:`CHECK_QUANTILE`) would have converged, the
+    next step where no rate is known yet. A check costs about half an Arnoldi step of one candidate.
+    """
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        rate = np.log(worst / last[:, 1]) / (steps - last[:, 0])
+        ahead = np.floor(np.log(ESTIMATE_TOL / worst) / rate)
+    known = np.isfinite(ahead) & (rate < 0)
+    if not known.any():
+        return steps + 1
+    return steps + int(max(1.0, np.quantile(np.where(worst[known] <= ESTIMATE_TOL, 0.0, ahead[known]), CHECK_QUANTILE)))
 
 
 def _arnoldi(segments: list[PinnedSegment], m: int) -> tuple[np.ndarray, np.ndarray]:
@@ -324,11 +525,13 @@ def _arnoldi(segments: list[PinnedSegment], m: int) -> tuple[np.ndarray, np.ndar
     certified = np.zeros(C, dtype=bool)
     active = held = np.arange(C)  # held: the candidates of segs
     segs = segments
+    last = np.full((C, 2), np.nan)  # (step, residual estimate) of each candidate's latest check
+    check = MIN_STEPS  # the next step whose Ritz values are looked at
     for j in range(MAX_STEPS):
-        V = np.zeros((held.size, m, 1))
+        V = np.zeros((held.size, 1, m))
         at = np.searchsorted(held, active)
-        V[at, :, 0] = Q[active, j]
-        w = apply_period_map(segs, V)[at, :, 0]
+        V[at, 0] = Q[active, j]
+        w = _substeps(segs, V)[at, 0]
         products[active, j] = w
         basis = Q[active, : j + 1]
         for _ in range(2):  # classical Gram-Schmidt, twice
@@ -338,9 +541,11 @@ def _arnoldi(segments: list[PinnedSegment], m: int) -> tuple[np.ndarray, np.ndar
         norm = np.linalg.norm(w, axis=1)
         H[active, j + 1, j] = norm
         Q[active, j + 1] = w / np.where(norm > 0, norm, 1.0)[:, None]
-        if j + 1 < MIN_STEPS and np.all(norm > 0):
+        if j + 1 < check and np.all(norm > 0):
             continue
-        value, y, done = _ritz(H[active], j + 1)
+        value, y, done, worst = _ritz(H[active], j + 1)
+        check = min(_next_check(last[active], j + 1, worst), m)  # the Krylov space ends at m
+        last[active] = np.column_stack([np.full(active.size, j + 1.0), worst])
         done &= np.isfinite(value)
         if np.any(done):
             fin = active[done]
@@ -365,8 +570,8 @@ def candidate_bytes(system: SwitchedSystem) -> int:
     ----------
     system : SwitchedSystem
     """
-    m, kn = system.num_nodes * system.state_dim, TAYLOR_DEGREE * system.state_dim
-    return 8 * (system.num_topologies * 2 * kn * m + (2 * MAX_STEPS + 4) * m)
+    m, rank = system.num_nodes * system.state_dim, TYPICAL_NODES * system.state_dim
+    return 8 * (system.num_topologies * 2 * rank * m + (2 * MAX_STEPS + 4) * m)
 
 
 def log_rho_single_node_krylov(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray) -> np.ndarray:
@@ -402,13 +607,15 @@ def log_rho_single_node_krylov(system: SwitchedSystem, w: np.ndarray, taus: np.n
     shifted = np.zeros((C, len(taus)))  # ||X_k||_1 with the trace shift
     two = np.zeros((C, len(taus)))  # the 2-norm bound ||X0||_2 + tau |w| ||Λ||_2 (depends on the gain only)
     lam_two = float(np.linalg.norm(system.coupling, 2))
+    exponents = []  # (X0, tau mu, ||X0||_2) of every segment
     for k, tau in enumerate(taus):
         X0, log_shift = _shifted_exponent(system, k, float(tau))
+        two0 = _two_norm(X0)
+        exponents.append((X0, log_shift, two0))
         lam_tau = tau * gains[:, None, None] * system.coupling[None]
         shifted[:, k] = _candidate_norms(X0, nodes, lam_tau, n)
-        two[:, k] = np.linalg.norm(X0, 2) + tau * np.abs(gains) * lam_two
-        X0[np.arange(N * n), np.arange(N * n)] += log_shift
-        raw += _candidate_norms(X0, nodes, lam_tau, n)
+        two[:, k] = two0 + tau * np.abs(gains) * lam_two
+        raw += _candidate_norms(X0 + log_shift * np.eye(N * n), nodes, lam_tau, n)
     accepted = (shifted.sum(axis=1) <= MAX_TOTAL_NORM) & (raw > NEAR_IDENTITY_NORM)
     if not accepted.any():
         return out
@@ -419,7 +626,8 @@ def log_rho_single_node_krylov(system: SwitchedSystem, w: np.ndarray, taus: np.n
         keep = rows[group.ravel() == g]
         plan = need[group.ravel() == g].max(axis=0)
         segments = [
-            pinned_segment(system, k, float(tau), nodes[keep], gains[keep], int(plan[k])) for k, tau in enumerate(taus)
+            _segment_factors(X0, log_shift, two0, system.coupling, nodes[keep], tau * gains[keep], int(plan[k]))
+            for k, ((X0, log_shift, two0), tau) in enumerate(zip(exponents, taus, strict=True))
         ]
         theta, good = _arnoldi(segments, N * n)
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -70,10 +70,11 @@ USE_KRON2 = True
 KRON2_FROM = 32
 #: Single-node candidates of the full Nn x Nn problem: Arnoldi on the period map (pin_env.core.pinned_krylov) ...
 USE_KRYLOV = True
-#: ... from this many nodes on (below it the batched kernels take n = 2; measured: faster than kron2 from N = 26) ...
-KRYLOV_FROM = 26
+#: ... from this many nodes on (at Nn <= 48 the batched kernels run first; measured against the old dense kernels
+#: with issue 17f's factors: faster from N = 25 for n = 2, N = 17-18 for n = 3 and 4, not at n = 5, N = 12) ...
+KRYLOV_FROM = 17
 #: ... in chunks of this many bytes of factors (pin_env.core.pinned_krylov.candidate_bytes) ...
-KRYLOV_CHUNK_BYTES = 256 * 2**20
+KRYLOV_CHUNK_BYTES = 512 * 2**20
 #: ... and "auto" keeps such problems (dense SwitchedSystem input) on the dense path up to size m = this.
 KRYLOV_DENSE_MAX = 512
 #: Rough single-core rate (flop/s) of the dense kernels and overhead per exponential (s), for the cost model only.
