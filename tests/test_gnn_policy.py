@@ -409,3 +409,40 @@ def test_gnn_mixtures_are_valid_specs_in_their_ranges():
             validate_spec(spec)
             assert lo <= spec["num_nodes"] <= hi and p_lo <= spec["num_topologies"] <= 6
         assert 0.1 < np.mean([s["coupling"] == REVERSING for s in specs]) < 0.5
+
+
+def test_pretrain_repeat_weights_a_folder_and_rejects_bad_counts(tmp_path, capsys):
+    from training import label, pretrain
+
+    spec = {"family": "erdos_renyi", "num_nodes": 5, "num_topologies": 2, "edge_prob": 0.5, "gains": [1.0, 5.0]}
+    for name, seed in [("a", "1"), ("b", "2")]:
+        argv = ["--spec", json.dumps(spec), "--count", "12", "--seed", seed, "--out", str(tmp_path / name)]
+        assert label.main(argv) == 0
+    folders = [str(tmp_path / "a"), str(tmp_path / "b")]
+    train, val, _, distinct, times = pretrain.load_folders(folders, "1,3", 8)
+    assert (len(train), len(val), distinct, times) == (8 + 3 * 8, 8, 16, [1, 3])
+    assert sum(r is train[8] for r in train) == 3  # folder b's records, three times each
+    for bad in ["2", "1,0", "1,x"]:
+        with pytest.raises(ValueError, match="--repeat"):
+            pretrain.load_folders(folders, bad, 8)
+    argv = ["--labels", ",".join(folders), "--out", str(tmp_path / "run"), "--repeat", "1", "--val", "8"]
+    with pytest.raises(SystemExit) as exc:
+        pretrain.main(argv)
+    assert exc.value.code == 2 and "--repeat" in capsys.readouterr().err
+
+
+def test_label_runs_the_oracle_in_its_own_process(monkeypatch):
+    import pin_env.core.ranking as ranking
+    from training import label
+
+    seen = []
+    real = ranking.rank_pinnings
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs.get("n_jobs"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(ranking, "rank_pinnings", spy)
+    spec = {"family": "erdos_renyi", "num_nodes": 5, "num_topologies": 2, "edge_prob": 0.5, "gains": [1.0, 5.0]}
+    arrays = label.label_shard(spec, 3, 0, 2)
+    assert seen == [1, 1] and len(arrays["num_nodes"]) == 2

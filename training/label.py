@@ -4,7 +4,8 @@
 
 Scenario ``i`` is ``generate_scenario(spec, numpy.random.default_rng([seed, i]))`` (the held-out sets of
 :mod:`training.compare` use other seeds) and its label is the table ``b[node, gain]`` of
-:func:`pin_env.core.ranking.rank_pinnings` (one BLAS thread per worker). The output folder holds one
+:func:`pin_env.core.ranking.rank_pinnings` (one process and one BLAS thread per worker: the core's own
+pool is not started). The output folder holds one
 ``shard-XXXXX.npz`` per ``--shard`` scenarios, each written atomically, so a killed run resumes where it
 stopped (existing shards are kept), plus ``spec.json``. A shard stores the scenarios compactly (ragged
 arrays with offsets; the edges of every topology as (topology, i, j, weight) rows) — see
@@ -53,7 +54,7 @@ def pair_records(system, period: float, gain: float, rng: np.random.Generator) -
     w[np.arange(iu.size), iu] = gain
     w[np.arange(iu.size), ju] = gain
     pair = np.full((N, N), np.nan)
-    pair[iu, ju] = pair[ju, iu] = sync_speeds(system, w, period)
+    pair[iu, ju] = pair[ju, iu] = sync_speeds(system, w, period, n_jobs=1)
     out = [scenario_record(system, period, [gain], np.nanmin(pair, axis=1))]
     best = np.unravel_index(int(np.nanargmin(pair)), pair.shape)
     others = [x for x in range(N) if x not in best]
@@ -81,7 +82,7 @@ def label_shard(spec: dict, seed: int, start: int, stop: int, pair_gain: float |
             if pair_gain is not None:
                 records += pair_records(sc.system, sc.period, pair_gain, np.random.default_rng([seed, i, 1]))
                 continue
-            ranking = rank_pinnings(sc.system, sc.period, sc.gains)
+            ranking = rank_pinnings(sc.system, sc.period, sc.gains, n_jobs=1)  # one process per worker
             rec = scenario_record(sc.system, sc.period, sc.gains, ranking.speeds)
             rec["pinned"] = np.zeros(sc.system.num_nodes)
             records.append(rec)

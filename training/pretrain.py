@@ -6,11 +6,13 @@ Loss per scenario (:func:`pin_env.policies.network.listwise_loss`): a softmax ov
 standardised b (cross-entropy, temperature 0.25) plus a regression on it, for the network's final scores and
 for its node-stage head. ``--column-weight w`` adds w times a cross-entropy over the nodes of the best
 gain alone (``listwise_loss(column_weight=w)``), for where the gains' spread hides the nodes' differences.
-The last ``--val`` labelled scenarios are held out; every ``--eval-every`` seconds their top-1
-agreement, share within 1 % (b − b* ≤ 0.01 |b*|) and normalized regret go to TensorBoard (``tb/``) and
-``eval.csv``, and a checkpoint is written atomically (``checkpoint.pt``; ``--resume`` continues from it,
-losing only the time since). The learning rate follows a cosine over ``--minutes`` of training.
-The run folder gets ``model.pt`` (:func:`pin_env.policies.agent.save_model`) and ``run.json``.
+``--repeat 1,1,3`` weights a label folder up (its training scenarios appear that often in an epoch).
+The last ``--val`` labelled scenarios are held out (split evenly over the folders); every ``--eval-every``
+seconds their top-1 agreement, share within 1 % (b − b* ≤ 0.01 |b*|) and normalized regret go to
+TensorBoard (``tb/``) and ``eval.csv``, and a checkpoint is written atomically (``checkpoint.pt``;
+``--resume`` continues from it, losing only the time since). The learning rate follows a cosine over
+``--minutes`` of training. The run folder gets ``model.pt`` (:func:`pin_env.policies.agent.save_model`)
+and ``run.json``.
 """
 
 from __future__ import annotations
@@ -117,6 +119,42 @@ def warm_start(net, path: str) -> None:
         raise SystemExit(f"--init {path}: parameters do not fit (missing {missing}, unexpected {unexpected})")
 
 
+def load_folders(folders: list[str], repeat: str | None, n_val: int, limit: int | None = None):
+    """Read label folders into (train, val, specs, distinct training scenarios, repeat counts).
+
+    The last ``n_val // len(folders)`` scenarios of each folder are held out; the rest of folder j appear
+    ``repeat[j]`` times in ``train``.
+
+    Parameters
+    ----------
+    folders : list of str
+        Label folders (:mod:`training.label`).
+    repeat : str or None
+        Comma-separated integers ≥ 1, one per folder (None: 1 each).
+    n_val : int
+        Held-out scenarios in all.
+    limit : int, optional
+        At most this many scenarios per folder.
+    """
+    from training.label import load_labels
+
+    try:
+        times = [1] * len(folders) if repeat is None else [int(x) for x in repeat.split(",")]
+    except ValueError:
+        times = []
+    if len(times) != len(folders) or min(times) < 1:
+        raise ValueError(f"--repeat: got {repeat!r}, expected {len(folders)} comma-separated integers >= 1")
+    train, val, specs, distinct = [], [], [], 0
+    for folder, k in zip(folders, times):
+        recs = load_labels(folder, limit)
+        per = n_val // len(folders)
+        train += recs[:-per] * k
+        distinct += len(recs[:-per])
+        val += recs[-per:]
+        specs.append(json.loads((Path(folder) / "spec.json").read_text()))
+    return train, val, specs, distinct, times
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run ``python -m training.pretrain``; return the exit status."""
     import torch as th
@@ -127,7 +165,6 @@ def main(argv: list[str] | None = None) -> int:
     from pin_env.policies.batch import batch_from_records
     from pin_env.policies.network import NetConfig, SwitchingGraphNet, listwise_loss, to_tensors
     from training.checkpoints import atomic_write, atomic_write_text
-    from training.label import load_labels
     from training.train import package_versions
 
     p = argparse.ArgumentParser(prog="python -m training.pretrain", description=__doc__.split("\n\n")[0])
@@ -136,6 +173,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--minutes", type=float, default=12.0, help="training time (the cosine schedule's length)")
     p.add_argument("--limit", type=int, default=None, help="use at most this many labelled scenarios per folder")
     p.add_argument("--val", type=int, default=2000, help="held-out scenarios (the last of the labels)")
+    p.add_argument(
+        "--repeat",
+        default=None,
+        help="comma-separated integers, one per label folder: how often each folder's training scenarios "
+        "appear in an epoch (default 1 each; weights a small folder up)",
+    )
     p.add_argument("--batch", type=int, default=128)
     p.add_argument("--lr", type=float, default=2e-3)
     p.add_argument("--config", default="{}", help="JSON of NetConfig fields")
@@ -163,13 +206,10 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
 
     folders = [f for f in args.labels.split(",") if f]
-    train, val, specs = [], [], []
-    for folder in folders:
-        recs = load_labels(folder, args.limit)
-        n_val = args.val // len(folders)
-        train += recs[:-n_val]
-        val += recs[-n_val:]
-        specs.append(json.loads((Path(folder) / "spec.json").read_text()))
+    try:
+        train, val, specs, distinct, repeat = load_folders(folders, args.repeat, args.val, args.limit)
+    except ValueError as exc:
+        p.error(str(exc))
     print(f"{len(train)} training and {len(val)} held-out labelled scenarios from {folders}")
 
     config = NetConfig(**json.loads(args.config))
@@ -268,7 +308,8 @@ def main(argv: list[str] | None = None) -> int:
         "phase": "pretrain",
         "labels": folders,
         "label_specs": specs,
-        "train_scenarios": len(train),
+        "train_scenarios": distinct,
+        "repeat": repeat,
         "val_scenarios": len(val),
         "config": config.to_dict(),
         "batch": args.batch,
@@ -276,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
         "column_weight": args.column_weight,
         "steps": state["step"],
         "samples": state["samples"],
-        "epochs": round(state["samples"] / len(train), 2),
+        "epochs": round(state["samples"] / len(train), 2),  # passes over the repeated list
         "train_seconds_total": round(state["seconds"], 1),
         "threads": args.threads,
         "final_eval": final,
