@@ -81,10 +81,12 @@ __all__ = [
     "MAX_REDUCED_SIZE",
     "SingleNodeSpeeds",
     "batched_pays",
+    "batched_size",
     "candidate_stack",
     "diagonal_log_rho",
     "perron_log_rho",
     "reduced_stack",
+    "scalar_coupling",
     "single_node_log_rho",
     "uninfluenced",
     "small_system_log_rho",
@@ -461,6 +463,25 @@ def _stacked_log_rho(X: np.ndarray, direct_eigvals: bool) -> np.ndarray:
     return out
 
 
+def scalar_coupling(system: SwitchedSystem) -> float | None:
+    """Return c if the system's inner coupling is Λ = cI, else None.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+    """
+    lam = system.coupling
+    c = float(lam[0, 0])
+    return c if (lam == c * _identity(lam.shape[0])).all() else None
+
+
+@cache
+def _identity(n: int) -> np.ndarray:
+    eye = np.eye(n)
+    eye.flags.writeable = False
+    return eye
+
+
 def stack_size(system: SwitchedSystem) -> int | None:
     """Matrix size m of :func:`candidate_stack`'s exponents (N for Λ = cI, Nn otherwise); None if unsupported.
 
@@ -468,13 +489,26 @@ def stack_size(system: SwitchedSystem) -> int | None:
     ----------
     system : SwitchedSystem
     """
-    A, lam = system.A, system.coupling
-    if np.array_equal(lam, lam[0, 0] * np.eye(A.shape[0])):
+    if scalar_coupling(system) is not None:
         return system.num_nodes
+    A, lam = system.A, system.coupling
     scale = np.linalg.norm(A) * np.linalg.norm(lam)
     if scale > 0 and np.linalg.norm(A @ lam - lam @ A) <= COMMUTATOR_TOL * scale:
         return None
     return system.num_nodes * system.state_dim
+
+
+def batched_size(system: SwitchedSystem) -> int | None:
+    """:func:`stack_size` where this module is the faster dense path for ``system`` (below the crossover), else None.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+    """
+    size = stack_size(system)
+    if size is None or size > (MAX_REDUCED_SIZE if size == system.num_nodes else MAX_FULL_SIZE):
+        return None
+    return size
 
 
 def batched_pays(system: SwitchedSystem) -> bool:
@@ -484,10 +518,7 @@ def batched_pays(system: SwitchedSystem) -> bool:
     ----------
     system : SwitchedSystem
     """
-    size = stack_size(system)
-    if size is None:
-        return False
-    return size <= (MAX_REDUCED_SIZE if size == system.num_nodes else MAX_FULL_SIZE)
+    return batched_size(system) is not None
 
 
 def candidate_stack(system: SwitchedSystem, w: np.ndarray, period: float) -> tuple[np.ndarray, float] | None:
@@ -515,7 +546,7 @@ def candidate_stack(system: SwitchedSystem, w: np.ndarray, period: float) -> tup
     C, N = w.shape
     idx = np.arange(N)
     c0 = lam[0, 0]
-    if size == N and np.array_equal(lam, c0 * np.eye(n)):
+    if size == N and scalar_coupling(system) is not None:
         base = -c0 * system.r * system.laplacians  # (p, N, N)
         X = np.broadcast_to(base, (C,) + base.shape).copy()
         X[:, :, idx, idx] -= c0 * w[:, None, :]
@@ -897,10 +928,10 @@ def reduced_stack(
     period : float
         T > 0, validated by the caller.
     """
-    A, lam = system.A, system.coupling
-    c0 = float(lam[0, 0])
-    if not np.array_equal(lam, c0 * np.eye(A.shape[0])):
+    c0 = scalar_coupling(system)
+    if c0 is None:
         return None
+    A = system.A
     taus = system.dwell * period
     N = system.num_nodes
     idx = np.arange(N)

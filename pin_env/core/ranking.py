@@ -10,14 +10,19 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from pin_env.checks import check_gains, check_nodes, check_period, check_positive_real, short_repr
+from pin_env.core import batched
+from pin_env.core import plan as core_plan
 from pin_env.core.backends import Backend, map_shards, using_backend
-from pin_env.core.batched import batched_pays, candidate_stack, single_node_log_rho, stack_size, stacked_log_rho
+from pin_env.core.batched import batched_size, candidate_stack, single_node_log_rho, stacked_log_rho
+from pin_env.core.generators import check_exponent_range
 from pin_env.core.log_rho import log_spectral_radii
+from pin_env.core.parallel import resolve_n_jobs
+from pin_env.core.sparse import use_dense
 from pin_env.core.system import Pinning, SwitchedSystem
 from pin_env.errors import ValidationError
 
@@ -217,11 +222,13 @@ def rank_pinnings(
     T = check_period(period)
     grid = np.array(check_gains(gains))
     cand = check_nodes(nodes, system.num_nodes)
-    w = np.zeros((cand.size * grid.size, system.num_nodes))
-    rows = np.arange(w.shape[0])
-    w[rows, np.repeat(cand, grid.size)] = np.tile(grid, cand.size)
+    w = np.zeros((cand.size, grid.size, system.num_nodes))
+    w[np.arange(cand.size), :, cand] = grid  # row a G + g pins nodes[a] with grid[g]
+    w = w.reshape(cand.size * grid.size, system.num_nodes)
     if backend is None:
-        log_rho = log_spectral_radii(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max)
+        log_rho = _small_scalar_log_rho(system, w, T, n_jobs, method, dense_max)
+        if log_rho is None:
+            log_rho = log_spectral_radii(system, w, T, n_jobs=n_jobs, method=method, dense_max=dense_max)
     else:
         with using_backend(backend, workers=n_jobs) as runner:
             parts = map_shards(
@@ -235,6 +242,37 @@ def rank_pinnings(
         log_rho = np.concatenate(parts)
     log_rho = log_rho.reshape(cand.size, grid.size)
     return Ranking(period=T, nodes=cand, gains=grid, log_radius=log_rho)
+
+
+def _small_scalar_log_rho(
+    system: SwitchedSystem, w: np.ndarray, period: float, n_jobs: int | None, method: str, dense_max: int | None
+) -> np.ndarray | None:
+    """Compute ln ρ(R) of the candidates ``w`` of one small Λ = cI system straight from the batched kernel, or None.
+
+    What :func:`log_spectral_radii`'s plan does for such a system (the batched kernel,
+    :func:`pin_env.core.batched.small_system_log_rho`; the candidates it declines by the plan's dense kernel),
+    with the same checks in the same order, without building the plan and without the BLAS thread limit: at
+    N = 16 those cost a fifth of a ranking, and OpenBLAS runs the products and eigenvalue problems of matrices
+    this small (m ≤ :data:`~pin_env.core.batched.MAX_REDUCED_SIZE` = 32) on one thread anyway. None where the
+    plan could choose otherwise (another Λ, larger N, sparse input, the sparse path, several processes, the
+    batched kernels switched off): the caller takes the plan's path.
+    """
+    if not core_plan.USE_BATCHED or not isinstance(system, SwitchedSystem) or n_jobs not in (None, 1):
+        return None
+    N = system.num_nodes
+    c = batched.scalar_coupling(system)
+    if c is None or N > batched.MAX_REDUCED_SIZE or not use_dense(system, method, dense_max, size=N):
+        return None
+    C = w.shape[0]  # the plan's process count: Λ = cI is one real N x N problem per candidate
+    if n_jobs is None and resolve_n_jobs(None, core_plan.estimated_seconds(system, [(c, 0.0)], C), C) != 1:
+        return None
+    check_exponent_range(system, w, system.dwell * period)
+    out = batched.small_system_log_rho(system, w, period)
+    rest = np.isnan(out)
+    if rest.any():  # as run_plan: the plan's dense kernel, without the batched kernel that declined them
+        plan = replace(core_plan.plan_for(system, w[rest], 1, method, dense_max), batched=False)
+        out[rest] = log_spectral_radii(plan, w[rest], period)
+    return out
 
 
 @dataclass(frozen=True)
@@ -431,7 +469,7 @@ def rank_many(problems: Sequence[tuple[SwitchedSystem, float, Sequence[float]]])
 
     Notes
     -----
-    Small scenarios (:func:`pin_env.core.batched.batched_pays`: Λ = cI or Λ not
+    Small scenarios (:func:`pin_env.core.batched.batched_size`: Λ = cI or Λ not
     commuting with A, matrix size below the measured crossover) are evaluated together, every candidate of every
     scenario one slice of the stacks of :func:`pin_env.core.batched.stacked_log_rho`
     (grouped by p and matrix size); the rest, and every candidate the batched kernel
@@ -453,8 +491,9 @@ def rank_many(problems: Sequence[tuple[SwitchedSystem, float, Sequence[float]]])
         grid = np.array(check_gains(gains))
         N = system.num_nodes
         stack = None
-        if isinstance(system, SwitchedSystem) and batched_pays(system):
-            if stack_size(system) == N:
+        size = batched_size(system) if isinstance(system, SwitchedSystem) else None
+        if size is not None:
+            if size == N:
                 scalar.setdefault((N, system.num_topologies, grid.size), []).append(index)
             else:
                 stack = candidate_stack(system, _single_node_w(N, grid), T)
