@@ -309,7 +309,7 @@ def _product(
     for k in range(1, F.shape[1]):
         P = F[:, k] @ P
         if rows is None or k == F.shape[1] - 1:
-            scale = np.abs(P).max(axis=(1, 2))
+            scale = np.maximum.reduce(np.abs(P).reshape(P.shape[0], -1), axis=1)
             P /= scale[:, None, None]  # a scale of 0, inf or NaN makes ln of it non-finite: lost, flagged below
             log_acc += np.log(scale)
         elif rows.size:
@@ -978,10 +978,9 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
     X0 = np.asarray(X0, dtype=float)
     diagonals = np.asarray(diagonals, dtype=float)
     S, C, p, m = diagonals.shape
-    idx = np.arange(m)
     off = X0.copy()
-    off[:, :, idx, idx] = 0.0
-    metzler = np.broadcast_to(np.asarray(metzler, dtype=bool), (S,)) & (off >= 0).all(axis=(1, 2, 3))
+    off.reshape(S * p, m * m)[:, :: m + 1] = 0.0
+    metzler = np.asarray(metzler, dtype=bool) & (off.reshape(S, -1) >= 0).all(axis=1)
     with np.errstate(all="ignore"):
         s = np.empty((S, C, p), dtype=int)
         mu = np.empty((S, C, p, m + 1))
@@ -1052,14 +1051,17 @@ def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarra
     reductions are slow in NumPy).
     """
     S, C, p, m = diagonals.shape
-    d = np.moveaxis(diagonals, 3, 0).copy()  # (m, S, C, p)
+    d = diagonals.transpose(3, 0, 1, 2).copy()  # (m, S, C, p)
     absoff = np.abs(off)
-    columns = np.moveaxis(absoff.sum(axis=2), 2, 0)[:, :, None]  # (m, S, 1, p): off-diagonal column sums
-    radius = np.moveaxis(absoff.sum(axis=3), 2, 0)[:, :, None]  # off-diagonal row sums
-    up, down = d + radius, d - radius
-    top, bottom = np.maximum.reduce(up), np.minimum.reduce(down)  # the Gershgorin interval (S, C, p)
-    wide = (top - bottom > GERSHGORIN_SPAN).any(axis=2)
-    tiny = np.maximum.reduce(columns + np.abs(d)).sum(axis=2) < DECLINE_NORM
+    # off-diagonal column and row sums (m, S, C, p): broadcast once, so the steps below are contiguous loops
+    columns = np.empty_like(d)
+    columns[...] = absoff.sum(axis=2).transpose(2, 0, 1)[:, :, None]
+    radius = np.empty_like(d)
+    radius[...] = absoff.sum(axis=3).transpose(2, 0, 1)[:, :, None]
+    top = np.maximum.reduce(d + radius)  # the Gershgorin interval (S, C, p)
+    bottom = np.minimum.reduce(d - radius)
+    wide = np.logical_or.reduce(top - bottom > GERSHGORIN_SPAN, axis=2)
+    tiny = np.add.reduce(np.maximum.reduce(columns + np.abs(d)), axis=2) < DECLINE_NORM
     # the scalar shift that minimises the 1-norm (or the inf-norm) of X - shift I, whichever is smaller
     mu_1 = 0.5 * (np.maximum.reduce(columns + d) - np.maximum.reduce(columns - d))  # (S, C, p)
     mu_inf = 0.5 * (top + bottom)
@@ -1105,13 +1107,11 @@ def _diagonal_products(
     Y.reshape(-1, m * m)[:, :: m + 1] = flat[:, :m] * scale[:, None]
     F = work[4]
     F[order] = _sorted_exponentials(Y, s_sorted, work[:4])
-    logs = np.empty(s.size)
-    logs[order] = flat[:, m]
     # the factors are not normalised: the product is, after every factor (at most e^(||Y|| 2^s) <= e^~600 each
     # after the Gershgorin decline), and a non-finite or zero factor shows as a lost product
     bound = taylor_theta(TAYLOR_DEGREE) * np.exp2(s.reshape(S * C, p)).sum(axis=1)
     renormalise = declined | (bound > PRODUCT_LOG_RANGE)
-    return _product(F.reshape(S * C, p, m, m), logs.reshape(S * C, p).sum(axis=1), renormalise)
+    return _product(F.reshape(S * C, p, m, m), np.add.reduce(mu[..., m], axis=2).reshape(-1), renormalise)
 
 
 def perron_log_rho(P: np.ndarray) -> np.ndarray:
@@ -1141,10 +1141,12 @@ def perron_log_rho(P: np.ndarray) -> np.ndarray:
     """
     B, m, _ = P.shape
     out = np.full(B, np.nan)
-    low = P.min(axis=(1, 2))
-    top = np.maximum(P.max(axis=(1, 2)), -low)  # the max-abs entry, without an |P| temporary
-    todo = np.flatnonzero((low >= -1e-12 * top) & np.isfinite(top) & (top > 0))
-    Pc = np.maximum(P[todo], 0.0)
+    flat = P.reshape(B, m * m)
+    low = np.minimum.reduce(flat, axis=1)
+    top = np.maximum(np.maximum.reduce(flat, axis=1), -low)  # the max-abs entry, without an |P| temporary
+    certifiable = (low >= -1e-12 * top) & np.isfinite(top) & (top > 0)
+    todo = np.flatnonzero(certifiable)
+    Pc = np.maximum(P if todo.size == B else P[todo], 0.0)
     Z = Pc
     ones = np.ones(m)
     for j in range(1, MAX_SQUARINGS + 1):
@@ -1153,13 +1155,16 @@ def perron_log_rho(P: np.ndarray) -> np.ndarray:
         Z = Z @ Z
         if j < PERRON_FIRST_CHECK:  # entries <= m^(2^j - 1) <= m^3 here: no renormalisation needed yet
             continue
-        size = Z.max(axis=(1, 2))
+        size = np.maximum.reduce(Z.reshape(todo.size, m * m), axis=1)
         Z /= size[:, None, None]
         x = Z @ ones  # (b, m) = Z 1: the Perron vector, approximately (a matvec: faster than a short-axis sum)
         ratio = (Pc @ x[:, :, None])[:, :, 0] / x
-        lo, hi = ratio.min(axis=1), ratio.max(axis=1)
+        lo, hi = np.minimum.reduce(ratio, axis=1), np.maximum.reduce(ratio, axis=1)
         # a zero in x (reducible P) makes a ratio inf or NaN (0/0): hi not finite, or NaN bounds, so not accepted
         accepted = (hi - lo <= PERRON_TOL * hi) & (lo > 0) & np.isfinite(hi)
+        if accepted.all():
+            out[todo] = 0.5 * (np.log(lo) + np.log(hi))
+            break
         out[todo[accepted]] = 0.5 * (np.log(lo[accepted]) + np.log(hi[accepted]))
         keep = ~accepted & np.isfinite(size) & (size > 0)
         todo, Pc, Z = todo[keep], Pc[keep], Z[keep]
