@@ -8,10 +8,13 @@ import numpy as np
 import pytest
 from conftest import brute_force_speed, random_system
 
+from pin_env.core import log_rho as log_rho_module
+from pin_env.core import plan as plan_module
+from pin_env.core.log_rho import log_spectral_radii
 from pin_env.core.ranking import best_pinning_set, optimal_gain, rank_pinnings
 from pin_env.core.speed import sync_speed
 from pin_env.core.system import Pinning, SwitchedSystem
-from pin_env.errors import ValidationError
+from pin_env.errors import PinEnvError, ValidationError
 
 
 def test_ranking_matches_brute_force_for_every_candidate():
@@ -83,3 +86,72 @@ def test_optimal_gain_beats_its_grid():
     assert 0.01 <= w <= 20.0
     with pytest.raises(ValidationError, match="w_max"):
         optimal_gain(system, 2, 3.0, 5.0, 1.0)
+
+
+def _plan_path(system, period, gains, nodes=None, **kwargs):
+    """ln ρ(R) of the same candidates through log_spectral_radii's plan (rank_pinnings before its lean path)."""
+    cand = np.arange(system.num_nodes) if nodes is None else np.asarray(nodes)
+    w = np.zeros((cand.size * len(gains), system.num_nodes))
+    w[np.arange(w.shape[0]), np.repeat(cand, len(gains))] = np.tile(gains, cand.size)
+    return log_spectral_radii(system, w, period, **kwargs).reshape(cand.size, len(gains))
+
+
+@pytest.mark.parametrize(("N", "c", "period"), [(4, 1.0, 2.0), (16, 1.0, 6.0), (9, -0.7, 1.5), (32, 2.0, 3.0)])
+def test_small_scalar_coupling_rankings_are_the_plans_values(N, c, period):
+    """The lean path of one small Λ = cI system (no plan built) gives the plan's values bit for bit."""
+    rng = np.random.default_rng(N)
+    system = random_system(rng, N=N, identity_coupling=True, density=0.3)
+    system = SwitchedSystem(system.A, c * np.eye(2), system.r, system.laplacians, dwell=system.dwell)
+    gains = [0.0, 1.0, 7.5]
+    for n_jobs in (None, 1):
+        ranking = rank_pinnings(system, period, gains, n_jobs=n_jobs)
+        np.testing.assert_array_equal(ranking.log_radius, _plan_path(system, period, gains, n_jobs=n_jobs))
+    nodes = [N - 1, 0]
+    np.testing.assert_array_equal(
+        rank_pinnings(system, period, [3.0], nodes=nodes).log_radius, _plan_path(system, period, [3.0], nodes)
+    )
+    for w in (0.5, 4.0):
+        assert rank_pinnings(system, period, [w]).speeds[1, 0] == pytest.approx(
+            brute_force_speed(system, np.eye(N)[1] * w, period), rel=1e-10, abs=1e-12
+        )
+
+
+def test_small_scalar_coupling_path_builds_no_plan_and_hands_declines_on(monkeypatch):
+    rng = np.random.default_rng(3)
+    system = random_system(rng, N=6, identity_coupling=True)
+    calls = []
+    real_plan_for = plan_module.plan_for
+
+    def counting_plan_for(*args, **kwargs):
+        calls.append(args[1].shape[0])
+        return real_plan_for(*args, **kwargs)
+
+    monkeypatch.setattr(plan_module, "plan_for", counting_plan_for)
+    monkeypatch.setattr(log_rho_module, "plan_for", counting_plan_for)
+    rank_pinnings(system, 2.0, [1.0, 5.0], n_jobs=1)
+    assert calls == []
+    # T ||D|| tiny: the batched kernel declines every candidate; the plan's dense kernel (small-T path) takes them
+    declined = rank_pinnings(system, 1e-6, [1.0, 5.0], n_jobs=1)
+    assert calls == [12]
+    np.testing.assert_array_equal(declined.log_radius, _plan_path(system, 1e-6, [1.0, 5.0], n_jobs=1))
+    calls.clear()
+    monkeypatch.setattr(plan_module, "USE_BATCHED", False)  # switched off: the plan's path
+    rank_pinnings(system, 2.0, [1.0], n_jobs=1)
+    assert calls == [6]
+
+
+def test_small_scalar_coupling_path_keeps_every_check():
+    rng = np.random.default_rng(4)
+    system = random_system(rng, N=5, identity_coupling=True)
+    for kwargs, field in (({"method": "fast"}, "method"), ({"dense_max": -1}, "dense_max"), ({"n_jobs": 0}, "n_jobs")):
+        with pytest.raises(ValidationError, match=field) as lean:
+            rank_pinnings(system, 2.0, [1.0], **kwargs)
+        with pytest.raises(ValidationError, match=field) as planned:
+            _plan_path(system, 2.0, [1.0], **kwargs)
+        assert str(lean.value) == str(planned.value)
+    with pytest.raises(PinEnvError) as lean:
+        rank_pinnings(system, 2.0, [1e306])
+    with pytest.raises(PinEnvError) as planned:
+        _plan_path(system, 2.0, [1e306])
+    assert str(lean.value) == str(planned.value)
+    assert rank_pinnings(system, 2.0, [1.0], method="sparse").log_radius.shape == (5, 1)  # the sparse path
