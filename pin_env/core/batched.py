@@ -260,10 +260,11 @@ def _sorted_exponentials(Y: np.ndarray, s: np.ndarray, work: tuple[np.ndarray, .
             E, tmp = tmp, E
         return E
     buffers = (E, tmp)  # ping-pong: after squaring j a matrix's value is in buffers[j % 2] ...
-    for j, first in enumerate(np.searchsorted(s, np.arange(int(s[-1])), side="right").tolist()):
+    bounds = [0, *np.cumsum(np.bincount(s)).tolist()]  # bounds[j]: the first matrix with s >= j
+    for j in range(len(bounds) - 2):
+        first = bounds[j + 1]
         np.matmul(buffers[j % 2][first:], buffers[j % 2][first:], out=buffers[1 - j % 2][first:])
-    bounds = np.searchsorted(s, np.arange(int(s[-1]) + 2)).tolist()  # ... so at the end in buffers[s % 2]
-    for odd in range(1, int(s[-1]) + 1, 2):
+    for odd in range(1, len(bounds) - 1, 2):  # ... so at the end in buffers[s % 2]
         E[bounds[odd] : bounds[odd + 1]] = tmp[bounds[odd] : bounds[odd + 1]]
     return E
 
@@ -933,10 +934,9 @@ def reduced_stack(
         return None
     A = system.A
     taus = system.dwell * period
-    N = system.num_nodes
-    idx = np.arange(N)
     X0 = (-c0 * system.r * taus)[:, None, None] * system.laplacians  # (p, N, N)
-    diagonals = X0[:, idx, idx][None] - (c0 * taus)[None, :, None] * np.asarray(w, dtype=float)[:, None, :]
+    pins = (c0 * taus)[None, :, None] * np.asarray(w, dtype=float)[:, None, :]
+    diagonals = np.diagonal(X0, axis1=1, axis2=2)[None] - pins
     offset = period * float(np.linalg.eigvals(A).real.max()) if A.shape[0] > 1 else period * float(A[0, 0])
     return X0, diagonals, offset, c0 >= 0
 
@@ -1003,8 +1003,11 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
         value = np.full(S * C, np.nan)
         step = max(1, SMALL_ARRAY_BYTES // (m * m * 8))
         positive = np.flatnonzero(np.repeat(metzler, C))
-        for start in range(0, positive.size, step):
-            rows = positive[start : start + step]
+        if positive.size == S * C:  # all: chunks by slices (views, no gathers)
+            chunks = [slice(start, start + step) for start in range(0, S * C, step)]
+        else:
+            chunks = [positive[start : start + step] for start in range(0, positive.size, step)]
+        for rows in chunks:
             value[rows] = perron_log_rho(products[rows])
         rest = np.flatnonzero(np.isnan(value) & ~declined)
         for start in range(0, rest.size, step):
