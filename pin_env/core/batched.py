@@ -131,7 +131,7 @@ SMALL_ARRAY_BYTES = 96 * 2**10
 #: factors only at the end (e^±300: far from float64's overflow and underflow at e^±708).
 PRODUCT_LOG_RANGE = 300.0
 #: Sets of exponential buffers (by stack size and m) each thread keeps between calls of :func:`diagonal_log_rho`,
-#: and the largest stack kept (12 stacks a set: at most 8 x 3 MiB per thread).
+#: and the largest stack kept (9 stacks a set: at most 8 x 2.25 MiB per thread).
 MAX_CACHED_WORKS = 8
 MAX_CACHED_STACK_BYTES = 256 * 2**10
 
@@ -199,14 +199,17 @@ def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
     work = _cached_work(_work_buffers(), B, m)
     np.take(Y, order, axis=0, out=work[0][0])
     out = np.empty_like(Y)
-    out[order] = _sorted_exponentials(work[0][0], squarings[order], work[:4])
+    out[order] = _sorted_exponentials(work[0][0], squarings[order], work)
     return out
 
 
 def _exp_work(B: int, m: int) -> tuple[np.ndarray, ...]:
-    r"""Buffers of :func:`_sorted_exponentials` for B matrices m x m: powers (q + 1, B, m, m), blocks, 2 more.
+    r"""Buffers of :func:`_sorted_exponentials` for B matrices m x m: powers (q + 1, B, m, m), blocks, E, tmp.
 
-    The powers are :math:`Y, \dots, Y^q` and a stack of identities (set here, never overwritten).
+    The powers are :math:`Y, \dots, Y^q` and a stack of identities (set here, never overwritten); E and tmp,
+    the buffers of the Horner steps and squarings, are the first two powers (:math:`Y, Y^2`: used up by the
+    contraction), which keeps the working set of a call two stacks smaller (it is out of cache on every call
+    that follows other work: each stack not touched saves its cache misses).
 
     Reused across the chunks of a call: freshly allocated arrays of this size are new pages from the
     kernel, whose first-touch faults cost more than the arithmetic here (measured: half the time of a
@@ -214,12 +217,7 @@ def _exp_work(B: int, m: int) -> tuple[np.ndarray, ...]:
     """
     powers = np.empty((_PS_BLOCK + 1, B, m, m))
     powers[_PS_BLOCK] = np.eye(m)
-    return (
-        powers,
-        np.empty((_MATRIX_BLOCKS.shape[0], B, m, m)),
-        np.empty((B, m, m)),
-        np.empty((B, m, m)),
-    )
+    return powers, np.empty((_MATRIX_BLOCKS.shape[0], B, m, m)), powers[0], powers[1]
 
 
 def _sorted_exponentials(Y: np.ndarray, s: np.ndarray, work: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
@@ -1035,10 +1033,10 @@ def _work_buffers() -> dict[tuple[int, int], tuple[np.ndarray, ...]]:
 
 
 def _cached_work(works: dict[tuple[int, int], tuple[np.ndarray, ...]], B: int, m: int) -> tuple[np.ndarray, ...]:
-    """Return the buffers of :func:`_exp_work` for B matrices m x m, and a stack for the factors, from ``works``."""
+    """Return the buffers of :func:`_exp_work` for B matrices m x m from ``works``."""
     work = works.get((B, m))
     if work is None:
-        work = (*_exp_work(B, m), np.empty((B, m, m)))
+        work = _exp_work(B, m)
         if B * m * m * 8 <= MAX_CACHED_STACK_BYTES:  # larger stacks (one big system per chunk) are not kept
             if len(works) >= MAX_CACHED_WORKS:
                 works.clear()
@@ -1089,7 +1087,7 @@ def _diagonal_products(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r"""Normalised products (S C, m, m), their ln scales and lost precision (S C,) of a chunk of systems.
 
-    ``works`` caches the buffers of :func:`_exp_work` (and one more for the factors) by stack size. For a
+    ``works`` caches the buffers of :func:`_exp_work` by stack size. For a
     candidate not ``declined`` (S C,) every shifted exponent has :math:`\|X_k - \mu_k I\| \le \theta 2^{s_k}`
     in a subordinate norm, so the partial products of its factors lie between :math:`e^{\mp\Sigma}` in norm,
     :math:`\Sigma = \theta\sum_k 2^{s_k}`; where Σ ≤ :data:`PRODUCT_LOG_RANGE` its product is renormalised
@@ -1108,8 +1106,8 @@ def _diagonal_products(
     Y *= scale[:, None, None]
     flat = mu.reshape(-1, m + 1)[order]
     Y.reshape(-1, m * m)[:, :: m + 1] = flat[:, :m] * scale[:, None]
-    F = work[4]
-    F[order] = _sorted_exponentials(Y, s_sorted, work[:4])
+    F = work[1][0]  # the factors in candidate order: into the first block stack, used up by then
+    F[order] = _sorted_exponentials(Y, s_sorted, work)
     # the factors are not normalised: the product is, after every factor (at most e^(||Y|| 2^s) <= e^~600 each
     # after the Gershgorin decline), and a non-finite or zero factor shows as a lost product
     bound = taylor_theta(TAYLOR_DEGREE) * np.exp2(s.reshape(S * C, p)).sum(axis=1)
