@@ -729,7 +729,7 @@ def uninfluenced(laplacians: np.ndarray, pinned: np.ndarray) -> np.ndarray:
     [[True, False]]
     """
     S, C, N = pinned.shape
-    reach = ((np.abs(laplacians).sum(axis=1) > 0) | np.eye(N, dtype=bool)).astype(float)  # reach[s, i, j]: i hears j
+    reach = (np.logical_or.reduce(laplacians != 0, axis=1) | _identity(N).astype(bool)).astype(float)  # i hears j
     for _ in range(max(1, math.ceil(math.log2(max(N, 2))))):  # path counts: > 0 exactly where a path is ...
         reach = reach @ reach if N <= 64 else np.minimum(reach @ reach, 1.0)  # ... and at most N^(2N) < 2^768
     heard = reach @ np.swapaxes(pinned, 1, 2).astype(float)  # (S, N, C): node i hears some pinned node
@@ -1054,21 +1054,19 @@ def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarra
     S, C, p, m = diagonals.shape
     d = diagonals.transpose(3, 0, 1, 2).copy()  # (m, S, C, p)
     absoff = np.abs(off)
-    # off-diagonal column and row sums (m, S, C, p): broadcast once, so the steps below are contiguous loops
-    columns = np.empty_like(d)
-    columns[...] = absoff.sum(axis=2).transpose(2, 0, 1)[:, :, None]
-    radius = np.empty_like(d)
-    radius[...] = absoff.sum(axis=3).transpose(2, 0, 1)[:, :, None]
-    top = np.maximum.reduce(d + radius)  # the Gershgorin interval (S, C, p)
-    bottom = np.minimum.reduce(d - radius)
-    wide = np.logical_or.reduce(top - bottom > GERSHGORIN_SPAN, axis=2)
-    tiny = np.add.reduce(np.maximum.reduce(columns + np.abs(d)), axis=2) < DECLINE_NORM
+    # the off-diagonal column and row sums, broadcast once (2, m, S, C, p), so both norms go through each step
+    # together in contiguous loops
+    sums = np.empty((2, *d.shape))
+    sums[0] = absoff.sum(axis=2).transpose(2, 0, 1)[:, :, None]  # columns
+    sums[1] = absoff.sum(axis=3).transpose(2, 0, 1)[:, :, None]  # rows: the Gershgorin radii
+    high = np.maximum.reduce(d + sums, axis=1)  # (2, S, C, p): max(columns + d), the Gershgorin top ...
+    low = np.minimum.reduce(d - sums, axis=1)  # ... -max(columns - d), the Gershgorin bottom
+    wide = np.logical_or.reduce(high[1] - low[1] > GERSHGORIN_SPAN, axis=2)
+    tiny = np.add.reduce(np.maximum.reduce(sums[0] + np.abs(d)), axis=2) < DECLINE_NORM
     # the scalar shift that minimises the 1-norm (or the inf-norm) of X - shift I, whichever is smaller
-    mu_1 = 0.5 * (np.maximum.reduce(columns + d) - np.maximum.reduce(columns - d))  # (S, C, p)
-    mu_inf = 0.5 * (top + bottom)
-    norm_1 = np.maximum.reduce(columns + np.abs(d - mu_1))
-    norm_inf = np.maximum.reduce(radius + np.abs(d - mu_inf))
-    shift = np.where(norm_1 <= norm_inf, mu_1, mu_inf)
+    shifts = 0.5 * (high + low)  # (mu_1, mu_inf)
+    norm_1, norm_inf = np.maximum.reduce(sums + np.abs(d - shifts[:, None]), axis=1)
+    shift = np.where(norm_1 <= norm_inf, shifts[0], shifts[1])
     norms = np.minimum(norm_1, norm_inf)
     s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / taylor_theta(TAYLOR_DEGREE)))).astype(int)
     s[wide] = 0
