@@ -65,7 +65,7 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Sequence
-from functools import cache
+from functools import cache, partial
 
 import numpy as np
 import scipy.linalg.lapack
@@ -980,24 +980,14 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
     off.reshape(S * p, m * m)[:, :: m + 1] = 0.0
     metzler = np.asarray(metzler, dtype=bool) & (off.reshape(S, -1) >= 0).all(axis=1)
     with np.errstate(all="ignore"):
-        s = np.empty((S, C, p), dtype=int)
-        mu = np.empty((S, C, p, m + 1))
-        declined = np.empty(S * C, dtype=bool)
         step = max(1, SMALL_ARRAY_BYTES // (C * p * m * 8))  # systems per chunk of the scaling step
-        for start in range(0, S, step):
-            rows = slice(start, start + step)
-            s[rows], mu[rows], declined[start * C : (start + step) * C] = _diagonal_scaling(off[rows], diagonals[rows])
+        s, mu, declined = _by_chunks(_diagonal_scaling, S, step, off, diagonals)
         step = max(1, DIAGONAL_CHUNK_BYTES // (p * m * m * 8 * C))  # systems per chunk of exponentials
-        products = np.empty((S * C, m, m))
-        log_acc = np.empty(S * C)
         works = _work_buffers()
-        for start in range(0, S, step):
-            rows = slice(start, start + step)
-            cand = slice(start * C, (start + step) * C)
-            products[cand], log_acc[cand], lost = _diagonal_products(
-                off[rows], mu[rows], s[rows], works, declined[cand]
-            )
-            declined[cand] |= lost
+        products, log_acc, lost = _by_chunks(
+            partial(_diagonal_products, works), S, step, off, mu, s, declined.reshape(S, C)
+        )
+        declined |= lost
         value = np.full(S * C, np.nan)
         step = max(1, SMALL_ARRAY_BYTES // (m * m * 8))
         positive = np.flatnonzero(np.repeat(metzler, C))
@@ -1014,6 +1004,17 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
         value += log_acc
     value[declined] = np.nan
     return value.reshape(S, C)
+
+
+def _by_chunks(step_fn, S: int, step: int, *arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Return ``step_fn(*arrays)`` computed ``step`` systems (leading rows) at a time, the outputs concatenated.
+
+    One chunk (the usual case for a single system): one call and no copies.
+    """
+    if step >= S:
+        return step_fn(*arrays)
+    parts = [step_fn(*(a[start : start + step] for a in arrays)) for start in range(0, S, step)]
+    return tuple(np.concatenate(column) for column in zip(*parts, strict=True))
 
 
 _THREAD_STATE = threading.local()
@@ -1077,16 +1078,16 @@ def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarra
 
 
 def _diagonal_products(
+    works: dict[int, tuple[np.ndarray, ...]],
     off: np.ndarray,
     mu: np.ndarray,
     s: np.ndarray,
-    works: dict[int, tuple[np.ndarray, ...]],
     declined: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r"""Normalised products (S C, m, m), their ln scales and lost precision (S C,) of a chunk of systems.
 
     ``works`` caches the buffers of :func:`_exp_work` by stack size. For a
-    candidate not ``declined`` (S C,) every shifted exponent has :math:`\|X_k - \mu_k I\| \le \theta 2^{s_k}`
+    candidate not ``declined`` (S, C) every shifted exponent has :math:`\|X_k - \mu_k I\| \le \theta 2^{s_k}`
     in a subordinate norm, so the partial products of its factors lie between :math:`e^{\mp\Sigma}` in norm,
     :math:`\Sigma = \theta\sum_k 2^{s_k}`; where Σ ≤ :data:`PRODUCT_LOG_RANGE` its product is renormalised
     once, not after every factor.
@@ -1109,7 +1110,7 @@ def _diagonal_products(
     # the factors are not normalised: the product is, after every factor (at most e^(||Y|| 2^s) <= e^~600 each
     # after the Gershgorin decline), and a non-finite or zero factor shows as a lost product
     bound = taylor_theta(TAYLOR_DEGREE) * np.exp2(s.reshape(S * C, p)).sum(axis=1)
-    renormalise = declined | (bound > PRODUCT_LOG_RANGE)
+    renormalise = declined.reshape(-1) | (bound > PRODUCT_LOG_RANGE)
     return _product(F.reshape(S * C, p, m, m), np.add.reduce(mu[..., m], axis=2).reshape(-1), renormalise)
 
 
