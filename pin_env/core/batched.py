@@ -64,6 +64,7 @@ from __future__ import annotations
 
 import math
 import threading
+import weakref
 from collections.abc import Sequence
 from functools import cache, partial
 
@@ -582,7 +583,7 @@ def small_system_log_rho(system: SwitchedSystem, w: np.ndarray, period: float) -
         X0, diagonals, offset, metzler = reduced
         out = diagonal_log_rho(X0[None], diagonals[None], metzler)[0]
         if system.coupling[0, 0] > 0 and (w >= 0).all():
-            out[uninfluenced(system.laplacians[None], w[None] > 0)[0]] = 0.0
+            out[_unheard(_invariants(system)[1], w[None] > 0)[0]] = 0.0
         return out + offset
     stack = candidate_stack(system, w, period)
     if stack is None:
@@ -728,12 +729,43 @@ def uninfluenced(laplacians: np.ndarray, pinned: np.ndarray) -> np.ndarray:
     >>> uninfluenced(L, np.array([[[False, True, False], [True, True, True]]])).tolist()
     [[True, False]]
     """
-    S, C, N = pinned.shape
+    return _unheard(_reach(laplacians), pinned)
+
+
+def _reach(laplacians: np.ndarray) -> np.ndarray:
+    """(S, N, N) float, > 0 exactly where node i hears node j along a path of the union graph (or i = j)."""
+    N = laplacians.shape[-1]
     reach = (np.logical_or.reduce(laplacians != 0, axis=1) | _identity(N).astype(bool)).astype(float)  # i hears j
     for _ in range(max(1, math.ceil(math.log2(max(N, 2))))):  # path counts: > 0 exactly where a path is ...
         reach = reach @ reach if N <= 64 else np.minimum(reach @ reach, 1.0)  # ... and at most N^(2N) < 2^768
+    return reach
+
+
+def _unheard(reach: np.ndarray, pinned: np.ndarray) -> np.ndarray:
+    """(S, C) bool: some node hears no pinned node of the candidate (:func:`uninfluenced` from :func:`_reach`)."""
     heard = reach @ np.swapaxes(pinned, 1, 2).astype(float)  # (S, N, C): node i hears some pinned node
     return ~(heard > 0).all(axis=1)
+
+
+#: Invariants of a system object (its arrays are read-only) that the one-system paths use on every call, by
+#: id() while the object lives (systems compare by value, so they are not hashable keys).
+_SYSTEM_INVARIANTS: dict[int, tuple[weakref.ref, float, np.ndarray]] = {}
+
+
+def _invariants(system: SwitchedSystem) -> tuple[float, np.ndarray]:
+    """(max Re λ(A), :func:`_reach` of its Laplacians (1, N, N)) of ``system``, computed once per object.
+
+    The 2 x 2 ``eigvals`` and the reach closure cost about a tenth of a single N = 16 ranking (NumPy's per-call
+    overhead), and sweeps, thresholds and gain searches rank one system many times.
+    """
+    key = id(system)
+    found = _SYSTEM_INVARIANTS.get(key)
+    if found is None or found[0]() is not system:
+        A = system.A
+        top = float(np.linalg.eigvals(A).real.max()) if A.shape[0] > 1 else float(A[0, 0])
+        alive = weakref.ref(system, lambda _, key=key: _SYSTEM_INVARIANTS.pop(key, None))
+        found = _SYSTEM_INVARIANTS[key] = (alive, top, _reach(system.laplacians[None]))
+    return found[1], found[2]
 
 
 def _one_log_rho(X: np.ndarray) -> float:
@@ -930,13 +962,11 @@ def reduced_stack(
     c0 = scalar_coupling(system)
     if c0 is None:
         return None
-    A = system.A
     taus = system.dwell * period
     X0 = (-c0 * system.r * taus)[:, None, None] * system.laplacians  # (p, N, N)
     pins = (c0 * taus)[None, :, None] * np.asarray(w, dtype=float)[:, None, :]
     diagonals = np.diagonal(X0, axis1=1, axis2=2)[None] - pins
-    offset = period * float(np.linalg.eigvals(A).real.max()) if A.shape[0] > 1 else period * float(A[0, 0])
-    return X0, diagonals, offset, c0 >= 0
+    return X0, diagonals, period * _invariants(system)[0], c0 >= 0
 
 
 def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray | bool = False) -> np.ndarray:
