@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
+import weakref
 
 import mpmath
 import numpy as np
@@ -425,3 +427,24 @@ def test_diagonal_log_rho_threads_keep_their_own_buffers():
     batched.diagonal_log_rho(X0[None], big, True)
     kept = batched._work_buffers()
     assert kept and all(B * m * m * 8 <= batched.MAX_CACHED_STACK_BYTES for B, m in kept)
+
+
+def test_one_system_invariants_follow_the_object_and_do_not_keep_it_alive():
+    """max Re λ(A) and the reach closure are kept per system object: the same values on every call, a different
+    object (another A, another graph) gets its own, and a system that goes away takes its entry with it."""
+    rng = np.random.default_rng(41)
+    first = random_system(rng, N=6, identity_coupling=True)
+    w = np.eye(6) * 3.0
+    once = batched.small_system_log_rho(first, w, 2.0)
+    np.testing.assert_array_equal(batched.small_system_log_rho(first, w, 2.0), once)
+    adj = first.adjacency.copy()
+    adj[:, :, 0] = 0.0  # nobody listens to node 0 any more: pinning it alone leaves rho = 1 exactly
+    second = SwitchedSystem.from_adjacency(list(adj), 2.0 * first.A, first.coupling, r=first.r, check_assumption=False)
+    got = batched.small_system_log_rho(second, w, 2.0)
+    assert got[0] == 2.0 * float(np.linalg.eigvals(second.A).real.max())  # ln rho(R) = 0 exactly, plus T max Re a
+    for a in range(6):
+        assert got[a] == pytest.approx(2.0 * brute_force_speed(second, w[a], 2.0), rel=1e-10, abs=1e-12)
+    alive = weakref.ref(second)
+    del second
+    gc.collect()
+    assert alive() is None
