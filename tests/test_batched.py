@@ -423,10 +423,11 @@ def test_diagonal_log_rho_threads_keep_their_own_buffers():
     X0, diagonals, _, _ = batched.reduced_stack(
         generate_scenario(spec, np.random.default_rng(9)).system, np.eye(6), 2.0
     )
+    kept = batched._work_buffers()
+    layout = kept["layout"]
     big = np.repeat(diagonals, 200, axis=0)[None]  # one system with 1,200 candidates: its stack is not kept
     batched.diagonal_log_rho(X0[None], big, True)
-    kept = batched._work_buffers()
-    assert kept and all(B * m * m * 8 <= batched.MAX_CACHED_STACK_BYTES for B, m in kept)
+    assert kept["layout"] == layout and kept["arena"].nbytes <= 9 * batched.MAX_CACHED_STACK_BYTES
 
 
 def test_one_system_invariants_follow_the_object_and_do_not_keep_it_alive():

@@ -131,9 +131,8 @@ SMALL_ARRAY_BYTES = 96 * 2**10
 #: Largest bound Σ on |ln ||partial product||| for which :func:`diagonal_log_rho` renormalises a product of
 #: factors only at the end (e^±300: far from float64's overflow and underflow at e^±708).
 PRODUCT_LOG_RANGE = 300.0
-#: Sets of exponential buffers (by stack size and m) each thread keeps between calls of :func:`diagonal_log_rho`,
-#: and the largest stack kept (9 stacks a set: at most 8 x 2.25 MiB per thread).
-MAX_CACHED_WORKS = 8
+#: Largest stack of the exponential buffers each thread keeps between calls (in one arena shared by every size:
+#: 9 stacks, at most 2.25 MiB per thread); larger ones (one big system per chunk) are allocated per call.
 MAX_CACHED_STACK_BYTES = 256 * 2**10
 
 
@@ -185,6 +184,8 @@ def _contraction_table() -> np.ndarray:
 
 
 _CONTRACTION = _contraction_table()
+#: Stacks of B m x m matrices in one set of exponential buffers (:func:`_exp_work`): the powers and the blocks.
+_WORK_STACKS = _PS_BLOCK + 1 + _MATRIX_BLOCKS.shape[0]
 
 
 def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
@@ -204,21 +205,20 @@ def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
     return out
 
 
-def _exp_work(B: int, m: int) -> tuple[np.ndarray, ...]:
+def _exp_work(B: int, m: int, memory: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
     r"""Buffers of :func:`_sorted_exponentials` for B matrices m x m: powers (q + 1, B, m, m), blocks, E, tmp.
 
     The powers are :math:`Y, \dots, Y^q` and a stack of identities (set here, never overwritten); E and tmp,
     the buffers of the Horner steps and squarings, are the first two powers (:math:`Y, Y^2`: used up by the
     contraction), which keeps the working set of a call two stacks smaller (it is out of cache on every call
-    that follows other work: each stack not touched saves its cache misses).
-
-    Reused across the chunks of a call: freshly allocated arrays of this size are new pages from the
-    kernel, whose first-touch faults cost more than the arithmetic here (measured: half the time of a
-    10 x 10 exponential).
+    that follows other work: each stack not touched saves its cache misses). Views of ``memory`` (a flat
+    float64 array of at least :data:`_WORK_STACKS` B m² entries) if given, else of a new array.
     """
-    powers = np.empty((_PS_BLOCK + 1, B, m, m))
+    size = B * m * m
+    flat = np.empty(_WORK_STACKS * size) if memory is None else memory[: _WORK_STACKS * size]
+    powers = flat[: (_PS_BLOCK + 1) * size].reshape(_PS_BLOCK + 1, B, m, m)
     powers[_PS_BLOCK] = np.eye(m)
-    return powers, np.empty((_MATRIX_BLOCKS.shape[0], B, m, m)), powers[0], powers[1]
+    return powers, flat[(_PS_BLOCK + 1) * size :].reshape(-1, B, m, m), powers[0], powers[1]
 
 
 def _sorted_exponentials(Y: np.ndarray, s: np.ndarray, work: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
@@ -1050,8 +1050,8 @@ def _by_chunks(step_fn, S: int, step: int, *arrays: np.ndarray) -> tuple[np.ndar
 _THREAD_STATE = threading.local()
 
 
-def _work_buffers() -> dict[tuple[int, int], tuple[np.ndarray, ...]]:
-    """Return this thread's buffers of :func:`_diagonal_products` by (stack size, m), kept across calls.
+def _work_buffers() -> dict:
+    """Return this thread's exponential buffers (an arena kept across calls, and the layout of its current set).
 
     Fresh arrays above malloc's mmap threshold are new pages whose first-touch faults cost more than the
     arithmetic (measured: a single N = 16 ranking spent about as long faulting its buffers in as computing);
@@ -1063,16 +1063,22 @@ def _work_buffers() -> dict[tuple[int, int], tuple[np.ndarray, ...]]:
     return works
 
 
-def _cached_work(works: dict[tuple[int, int], tuple[np.ndarray, ...]], B: int, m: int) -> tuple[np.ndarray, ...]:
-    """Return the buffers of :func:`_exp_work` for B matrices m x m from ``works``."""
-    work = works.get((B, m))
-    if work is None:
-        work = _exp_work(B, m)
-        if B * m * m * 8 <= MAX_CACHED_STACK_BYTES:  # larger stacks (one big system per chunk) are not kept
-            if len(works) >= MAX_CACHED_WORKS:
-                works.clear()
-            works[B, m] = work
-    return work
+def _cached_work(works: dict, B: int, m: int) -> tuple[np.ndarray, ...]:
+    """Return the buffers of :func:`_exp_work` for B matrices m x m, in the arena of ``works`` where they fit.
+
+    One arena per thread serves every size (a call uses one set at a time), so a new size (the first N = 16
+    ranking after N = 10 labels, say) reuses pages that are already mapped instead of faulting in new ones; the
+    identities are rewritten only when the layout changes. Stacks above :data:`MAX_CACHED_STACK_BYTES`: new
+    arrays, not kept.
+    """
+    if B * m * m * 8 > MAX_CACHED_STACK_BYTES:
+        return _exp_work(B, m)
+    if works.get("layout") != (B, m):
+        arena = works.get("arena")
+        if arena is None:
+            arena = works["arena"] = np.empty(_WORK_STACKS * MAX_CACHED_STACK_BYTES // 8)
+        works["work"], works["layout"] = _exp_work(B, m, arena), (B, m)
+    return works["work"]
 
 
 def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -1108,7 +1114,7 @@ def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarra
 
 
 def _diagonal_products(
-    works: dict[int, tuple[np.ndarray, ...]],
+    works: dict,
     off: np.ndarray,
     mu: np.ndarray,
     s: np.ndarray,
@@ -1116,7 +1122,7 @@ def _diagonal_products(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r"""Normalised products (S C, m, m), their ln scales and lost precision (S C,) of a chunk of systems.
 
-    ``works`` caches the buffers of :func:`_exp_work` by stack size. For a
+    ``works``: this thread's buffers (:func:`_cached_work`). For a
     candidate not ``declined`` (S, C) every shifted exponent has :math:`\|X_k - \mu_k I\| \le \theta 2^{s_k}`
     in a subordinate norm, so the partial products of its factors lie between :math:`e^{\mp\Sigma}` in norm,
     :math:`\Sigma = \theta\sum_k 2^{s_k}`; where Σ ≤ :data:`PRODUCT_LOG_RANGE` its product is renormalised
