@@ -3,10 +3,13 @@
 from pin_env.scenarios.generate import (
     DEFAULT_SPEC,
     FAMILIES,
+    ScenarioDraw,
     SpecLimits,
+    generate_draws,
     generate_scenario,
     generate_scenarios,
     is_generator_spec,
+    scenario_from_draw,
     spec_limits,
     validate_spec,
 )
@@ -24,7 +27,9 @@ __all__ = [
     "DEFAULT_SPEC",
     "FAMILIES",
     "Scenario",
+    "ScenarioDraw",
     "SpecLimits",
+    "generate_draws",
     "generate_scenario",
     "generate_scenarios",
     "is_generator_spec",
@@ -32,6 +37,7 @@ __all__ = [
     "packaged_scenarios",
     "save_scenario",
     "scenario_from_dict",
+    "scenario_from_draw",
     "spec_limits",
     "validate_spec",
 ]
