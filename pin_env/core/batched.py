@@ -64,8 +64,9 @@ from __future__ import annotations
 
 import math
 import threading
+import weakref
 from collections.abc import Sequence
-from functools import cache
+from functools import cache, partial
 
 import numpy as np
 import scipy.linalg.lapack
@@ -81,10 +82,12 @@ __all__ = [
     "MAX_REDUCED_SIZE",
     "SingleNodeSpeeds",
     "batched_pays",
+    "batched_size",
     "candidate_stack",
     "diagonal_log_rho",
     "perron_log_rho",
     "reduced_stack",
+    "scalar_coupling",
     "single_node_log_rho",
     "uninfluenced",
     "small_system_log_rho",
@@ -128,9 +131,8 @@ SMALL_ARRAY_BYTES = 96 * 2**10
 #: Largest bound Σ on |ln ||partial product||| for which :func:`diagonal_log_rho` renormalises a product of
 #: factors only at the end (e^±300: far from float64's overflow and underflow at e^±708).
 PRODUCT_LOG_RANGE = 300.0
-#: Sets of exponential buffers (by stack size and m) each thread keeps between calls of :func:`diagonal_log_rho`,
-#: and the largest stack kept (12 stacks a set: at most 8 x 3 MiB per thread).
-MAX_CACHED_WORKS = 8
+#: Largest stack of the exponential buffers each thread keeps between calls (in one arena shared by every size:
+#: 9 stacks, at most 2.25 MiB per thread); larger ones (one big system per chunk) are allocated per call.
 MAX_CACHED_STACK_BYTES = 256 * 2**10
 
 
@@ -182,6 +184,8 @@ def _contraction_table() -> np.ndarray:
 
 
 _CONTRACTION = _contraction_table()
+#: Stacks of B m x m matrices in one set of exponential buffers (:func:`_exp_work`): the powers and the blocks.
+_WORK_STACKS = _PS_BLOCK + 1 + _MATRIX_BLOCKS.shape[0]
 
 
 def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
@@ -197,27 +201,24 @@ def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
     work = _cached_work(_work_buffers(), B, m)
     np.take(Y, order, axis=0, out=work[0][0])
     out = np.empty_like(Y)
-    out[order] = _sorted_exponentials(work[0][0], squarings[order], work[:4])
+    out[order] = _sorted_exponentials(work[0][0], squarings[order], work)
     return out
 
 
-def _exp_work(B: int, m: int) -> tuple[np.ndarray, ...]:
-    r"""Buffers of :func:`_sorted_exponentials` for B matrices m x m: powers (q + 1, B, m, m), blocks, 2 more.
+def _exp_work(B: int, m: int, memory: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+    r"""Buffers of :func:`_sorted_exponentials` for B matrices m x m: powers (q + 1, B, m, m), blocks, E, tmp.
 
-    The powers are :math:`Y, \dots, Y^q` and a stack of identities (set here, never overwritten).
-
-    Reused across the chunks of a call: freshly allocated arrays of this size are new pages from the
-    kernel, whose first-touch faults cost more than the arithmetic here (measured: half the time of a
-    10 x 10 exponential).
+    The powers are :math:`Y, \dots, Y^q` and a stack of identities (set here, never overwritten); E and tmp,
+    the buffers of the Horner steps and squarings, are the first two powers (:math:`Y, Y^2`: used up by the
+    contraction), which keeps the working set of a call two stacks smaller (it is out of cache on every call
+    that follows other work: each stack not touched saves its cache misses). Views of ``memory`` (a flat
+    float64 array of at least :data:`_WORK_STACKS` B m² entries) if given, else of a new array.
     """
-    powers = np.empty((_PS_BLOCK + 1, B, m, m))
+    size = B * m * m
+    flat = np.empty(_WORK_STACKS * size) if memory is None else memory[: _WORK_STACKS * size]
+    powers = flat[: (_PS_BLOCK + 1) * size].reshape(_PS_BLOCK + 1, B, m, m)
     powers[_PS_BLOCK] = np.eye(m)
-    return (
-        powers,
-        np.empty((_MATRIX_BLOCKS.shape[0], B, m, m)),
-        np.empty((B, m, m)),
-        np.empty((B, m, m)),
-    )
+    return powers, flat[(_PS_BLOCK + 1) * size :].reshape(-1, B, m, m), powers[0], powers[1]
 
 
 def _sorted_exponentials(Y: np.ndarray, s: np.ndarray, work: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
@@ -258,10 +259,11 @@ def _sorted_exponentials(Y: np.ndarray, s: np.ndarray, work: tuple[np.ndarray, .
             E, tmp = tmp, E
         return E
     buffers = (E, tmp)  # ping-pong: after squaring j a matrix's value is in buffers[j % 2] ...
-    for j, first in enumerate(np.searchsorted(s, np.arange(int(s[-1])), side="right").tolist()):
+    bounds = [0, *np.cumsum(np.bincount(s)).tolist()]  # bounds[j]: the first matrix with s >= j
+    for j in range(len(bounds) - 2):
+        first = bounds[j + 1]
         np.matmul(buffers[j % 2][first:], buffers[j % 2][first:], out=buffers[1 - j % 2][first:])
-    bounds = np.searchsorted(s, np.arange(int(s[-1]) + 2)).tolist()  # ... so at the end in buffers[s % 2]
-    for odd in range(1, int(s[-1]) + 1, 2):
+    for odd in range(1, len(bounds) - 1, 2):  # ... so at the end in buffers[s % 2]
         E[bounds[odd] : bounds[odd + 1]] = tmp[bounds[odd] : bounds[odd + 1]]
     return E
 
@@ -307,7 +309,7 @@ def _product(
     for k in range(1, F.shape[1]):
         P = F[:, k] @ P
         if rows is None or k == F.shape[1] - 1:
-            scale = np.abs(P).max(axis=(1, 2))
+            scale = np.maximum.reduce(np.abs(P).reshape(P.shape[0], -1), axis=1)
             P /= scale[:, None, None]  # a scale of 0, inf or NaN makes ln of it non-finite: lost, flagged below
             log_acc += np.log(scale)
         elif rows.size:
@@ -461,6 +463,25 @@ def _stacked_log_rho(X: np.ndarray, direct_eigvals: bool) -> np.ndarray:
     return out
 
 
+def scalar_coupling(system: SwitchedSystem) -> float | None:
+    """Return c if the system's inner coupling is Λ = cI, else None.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+    """
+    lam = system.coupling
+    c = float(lam[0, 0])
+    return c if (lam == c * _identity(lam.shape[0])).all() else None
+
+
+@cache
+def _identity(n: int) -> np.ndarray:
+    eye = np.eye(n)
+    eye.flags.writeable = False
+    return eye
+
+
 def stack_size(system: SwitchedSystem) -> int | None:
     """Matrix size m of :func:`candidate_stack`'s exponents (N for Λ = cI, Nn otherwise); None if unsupported.
 
@@ -468,13 +489,26 @@ def stack_size(system: SwitchedSystem) -> int | None:
     ----------
     system : SwitchedSystem
     """
-    A, lam = system.A, system.coupling
-    if np.array_equal(lam, lam[0, 0] * np.eye(A.shape[0])):
+    if scalar_coupling(system) is not None:
         return system.num_nodes
+    A, lam = system.A, system.coupling
     scale = np.linalg.norm(A) * np.linalg.norm(lam)
     if scale > 0 and np.linalg.norm(A @ lam - lam @ A) <= COMMUTATOR_TOL * scale:
         return None
     return system.num_nodes * system.state_dim
+
+
+def batched_size(system: SwitchedSystem) -> int | None:
+    """:func:`stack_size` where this module is the faster dense path for ``system`` (below the crossover), else None.
+
+    Parameters
+    ----------
+    system : SwitchedSystem
+    """
+    size = stack_size(system)
+    if size is None or size > (MAX_REDUCED_SIZE if size == system.num_nodes else MAX_FULL_SIZE):
+        return None
+    return size
 
 
 def batched_pays(system: SwitchedSystem) -> bool:
@@ -484,10 +518,7 @@ def batched_pays(system: SwitchedSystem) -> bool:
     ----------
     system : SwitchedSystem
     """
-    size = stack_size(system)
-    if size is None:
-        return False
-    return size <= (MAX_REDUCED_SIZE if size == system.num_nodes else MAX_FULL_SIZE)
+    return batched_size(system) is not None
 
 
 def candidate_stack(system: SwitchedSystem, w: np.ndarray, period: float) -> tuple[np.ndarray, float] | None:
@@ -515,7 +546,7 @@ def candidate_stack(system: SwitchedSystem, w: np.ndarray, period: float) -> tup
     C, N = w.shape
     idx = np.arange(N)
     c0 = lam[0, 0]
-    if size == N and np.array_equal(lam, c0 * np.eye(n)):
+    if size == N and scalar_coupling(system) is not None:
         base = -c0 * system.r * system.laplacians  # (p, N, N)
         X = np.broadcast_to(base, (C,) + base.shape).copy()
         X[:, :, idx, idx] -= c0 * w[:, None, :]
@@ -552,7 +583,7 @@ def small_system_log_rho(system: SwitchedSystem, w: np.ndarray, period: float) -
         X0, diagonals, offset, metzler = reduced
         out = diagonal_log_rho(X0[None], diagonals[None], metzler)[0]
         if system.coupling[0, 0] > 0 and (w >= 0).all():
-            out[uninfluenced(system.laplacians[None], w[None] > 0)[0]] = 0.0
+            out[_unheard(_invariants(system)[1], w[None] > 0)[0]] = 0.0
         return out + offset
     stack = candidate_stack(system, w, period)
     if stack is None:
@@ -698,12 +729,43 @@ def uninfluenced(laplacians: np.ndarray, pinned: np.ndarray) -> np.ndarray:
     >>> uninfluenced(L, np.array([[[False, True, False], [True, True, True]]])).tolist()
     [[True, False]]
     """
-    S, C, N = pinned.shape
-    reach = ((np.abs(laplacians).sum(axis=1) > 0) | np.eye(N, dtype=bool)).astype(float)  # reach[s, i, j]: i hears j
+    return _unheard(_reach(laplacians), pinned)
+
+
+def _reach(laplacians: np.ndarray) -> np.ndarray:
+    """(S, N, N) float, > 0 exactly where node i hears node j along a path of the union graph (or i = j)."""
+    N = laplacians.shape[-1]
+    reach = (np.logical_or.reduce(laplacians != 0, axis=1) | _identity(N).astype(bool)).astype(float)  # i hears j
     for _ in range(max(1, math.ceil(math.log2(max(N, 2))))):  # path counts: > 0 exactly where a path is ...
         reach = reach @ reach if N <= 64 else np.minimum(reach @ reach, 1.0)  # ... and at most N^(2N) < 2^768
+    return reach
+
+
+def _unheard(reach: np.ndarray, pinned: np.ndarray) -> np.ndarray:
+    """(S, C) bool: some node hears no pinned node of the candidate (:func:`uninfluenced` from :func:`_reach`)."""
     heard = reach @ np.swapaxes(pinned, 1, 2).astype(float)  # (S, N, C): node i hears some pinned node
     return ~(heard > 0).all(axis=1)
+
+
+#: Invariants of a system object (its arrays are read-only) that the one-system paths use on every call, by
+#: id() while the object lives (systems compare by value, so they are not hashable keys).
+_SYSTEM_INVARIANTS: dict[int, tuple[weakref.ref, float, np.ndarray]] = {}
+
+
+def _invariants(system: SwitchedSystem) -> tuple[float, np.ndarray]:
+    """(max Re λ(A), :func:`_reach` of its Laplacians (1, N, N)) of ``system``, computed once per object.
+
+    The 2 x 2 ``eigvals`` and the reach closure cost about a tenth of a single N = 16 ranking (NumPy's per-call
+    overhead), and sweeps, thresholds and gain searches rank one system many times.
+    """
+    key = id(system)
+    found = _SYSTEM_INVARIANTS.get(key)
+    if found is None or found[0]() is not system:
+        A = system.A
+        top = float(np.linalg.eigvals(A).real.max()) if A.shape[0] > 1 else float(A[0, 0])
+        alive = weakref.ref(system, lambda _, key=key: _SYSTEM_INVARIANTS.pop(key, None))
+        found = _SYSTEM_INVARIANTS[key] = (alive, top, _reach(system.laplacians[None]))
+    return found[1], found[2]
 
 
 def _one_log_rho(X: np.ndarray) -> float:
@@ -897,17 +959,14 @@ def reduced_stack(
     period : float
         T > 0, validated by the caller.
     """
-    A, lam = system.A, system.coupling
-    c0 = float(lam[0, 0])
-    if not np.array_equal(lam, c0 * np.eye(A.shape[0])):
+    c0 = scalar_coupling(system)
+    if c0 is None:
         return None
     taus = system.dwell * period
-    N = system.num_nodes
-    idx = np.arange(N)
     X0 = (-c0 * system.r * taus)[:, None, None] * system.laplacians  # (p, N, N)
-    diagonals = X0[:, idx, idx][None] - (c0 * taus)[None, :, None] * np.asarray(w, dtype=float)[:, None, :]
-    offset = period * float(np.linalg.eigvals(A).real.max()) if A.shape[0] > 1 else period * float(A[0, 0])
-    return X0, diagonals, offset, c0 >= 0
+    pins = (c0 * taus)[None, :, None] * np.asarray(w, dtype=float)[:, None, :]
+    diagonals = np.diagonal(X0, axis1=1, axis2=2)[None] - pins
+    return X0, diagonals, period * _invariants(system)[0], c0 >= 0
 
 
 def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray | bool = False) -> np.ndarray:
@@ -947,34 +1006,26 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
     X0 = np.asarray(X0, dtype=float)
     diagonals = np.asarray(diagonals, dtype=float)
     S, C, p, m = diagonals.shape
-    idx = np.arange(m)
     off = X0.copy()
-    off[:, :, idx, idx] = 0.0
-    metzler = np.broadcast_to(np.asarray(metzler, dtype=bool), (S,)) & (off >= 0).all(axis=(1, 2, 3))
+    off.reshape(S * p, m * m)[:, :: m + 1] = 0.0
+    metzler = np.asarray(metzler, dtype=bool) & (off.reshape(S, -1) >= 0).all(axis=1)
     with np.errstate(all="ignore"):
-        s = np.empty((S, C, p), dtype=int)
-        mu = np.empty((S, C, p, m + 1))
-        declined = np.empty(S * C, dtype=bool)
         step = max(1, SMALL_ARRAY_BYTES // (C * p * m * 8))  # systems per chunk of the scaling step
-        for start in range(0, S, step):
-            rows = slice(start, start + step)
-            s[rows], mu[rows], declined[start * C : (start + step) * C] = _diagonal_scaling(off[rows], diagonals[rows])
+        s, mu, declined = _by_chunks(_diagonal_scaling, S, step, off, diagonals)
         step = max(1, DIAGONAL_CHUNK_BYTES // (p * m * m * 8 * C))  # systems per chunk of exponentials
-        products = np.empty((S * C, m, m))
-        log_acc = np.empty(S * C)
         works = _work_buffers()
-        for start in range(0, S, step):
-            rows = slice(start, start + step)
-            cand = slice(start * C, (start + step) * C)
-            products[cand], log_acc[cand], lost = _diagonal_products(
-                off[rows], mu[rows], s[rows], works, declined[cand]
-            )
-            declined[cand] |= lost
+        products, log_acc, lost = _by_chunks(
+            partial(_diagonal_products, works), S, step, off, mu, s, declined.reshape(S, C)
+        )
+        declined |= lost
         value = np.full(S * C, np.nan)
         step = max(1, SMALL_ARRAY_BYTES // (m * m * 8))
         positive = np.flatnonzero(np.repeat(metzler, C))
-        for start in range(0, positive.size, step):
-            rows = positive[start : start + step]
+        if positive.size == S * C:  # all: chunks by slices (views, no gathers)
+            chunks = [slice(start, start + step) for start in range(0, S * C, step)]
+        else:
+            chunks = [positive[start : start + step] for start in range(0, positive.size, step)]
+        for rows in chunks:
             value[rows] = perron_log_rho(products[rows])
         rest = np.flatnonzero(np.isnan(value) & ~declined)
         for start in range(0, rest.size, step):
@@ -985,11 +1036,22 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
     return value.reshape(S, C)
 
 
+def _by_chunks(step_fn, S: int, step: int, *arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Return ``step_fn(*arrays)`` computed ``step`` systems (leading rows) at a time, the outputs concatenated.
+
+    One chunk (the usual case for a single system): one call and no copies.
+    """
+    if step >= S:
+        return step_fn(*arrays)
+    parts = [step_fn(*(a[start : start + step] for a in arrays)) for start in range(0, S, step)]
+    return tuple(np.concatenate(column) for column in zip(*parts, strict=True))
+
+
 _THREAD_STATE = threading.local()
 
 
-def _work_buffers() -> dict[tuple[int, int], tuple[np.ndarray, ...]]:
-    """Return this thread's buffers of :func:`_diagonal_products` by (stack size, m), kept across calls.
+def _work_buffers() -> dict:
+    """Return this thread's exponential buffers (an arena kept across calls, and the layout of its current set).
 
     Fresh arrays above malloc's mmap threshold are new pages whose first-touch faults cost more than the
     arithmetic (measured: a single N = 16 ranking spent about as long faulting its buffers in as computing);
@@ -1001,16 +1063,22 @@ def _work_buffers() -> dict[tuple[int, int], tuple[np.ndarray, ...]]:
     return works
 
 
-def _cached_work(works: dict[tuple[int, int], tuple[np.ndarray, ...]], B: int, m: int) -> tuple[np.ndarray, ...]:
-    """Return the buffers of :func:`_exp_work` for B matrices m x m, and a stack for the factors, from ``works``."""
-    work = works.get((B, m))
-    if work is None:
-        work = (*_exp_work(B, m), np.empty((B, m, m)))
-        if B * m * m * 8 <= MAX_CACHED_STACK_BYTES:  # larger stacks (one big system per chunk) are not kept
-            if len(works) >= MAX_CACHED_WORKS:
-                works.clear()
-            works[B, m] = work
-    return work
+def _cached_work(works: dict, B: int, m: int) -> tuple[np.ndarray, ...]:
+    """Return the buffers of :func:`_exp_work` for B matrices m x m, in the arena of ``works`` where they fit.
+
+    One arena per thread serves every size (a call uses one set at a time), so a new size (the first N = 16
+    ranking after N = 10 labels, say) reuses pages that are already mapped instead of faulting in new ones; the
+    identities are rewritten only when the layout changes. Stacks above :data:`MAX_CACHED_STACK_BYTES`: new
+    arrays, not kept.
+    """
+    if B * m * m * 8 > MAX_CACHED_STACK_BYTES:
+        return _exp_work(B, m)
+    if works.get("layout") != (B, m):
+        arena = works.get("arena")
+        if arena is None:
+            arena = works["arena"] = np.empty(_WORK_STACKS * MAX_CACHED_STACK_BYTES // 8)
+        works["work"], works["layout"] = _exp_work(B, m, arena), (B, m)
+    return works["work"]
 
 
 def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -1021,20 +1089,21 @@ def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarra
     reductions are slow in NumPy).
     """
     S, C, p, m = diagonals.shape
-    d = np.moveaxis(diagonals, 3, 0).copy()  # (m, S, C, p)
+    d = diagonals.transpose(3, 0, 1, 2).copy()  # (m, S, C, p)
     absoff = np.abs(off)
-    columns = np.moveaxis(absoff.sum(axis=2), 2, 0)[:, :, None]  # (m, S, 1, p): off-diagonal column sums
-    radius = np.moveaxis(absoff.sum(axis=3), 2, 0)[:, :, None]  # off-diagonal row sums
-    up, down = d + radius, d - radius
-    top, bottom = np.maximum.reduce(up), np.minimum.reduce(down)  # the Gershgorin interval (S, C, p)
-    wide = (top - bottom > GERSHGORIN_SPAN).any(axis=2)
-    tiny = np.maximum.reduce(columns + np.abs(d)).sum(axis=2) < DECLINE_NORM
+    # the off-diagonal column and row sums, broadcast once (2, m, S, C, p), so both norms go through each step
+    # together in contiguous loops
+    sums = np.empty((2, *d.shape))
+    sums[0] = absoff.sum(axis=2).transpose(2, 0, 1)[:, :, None]  # columns
+    sums[1] = absoff.sum(axis=3).transpose(2, 0, 1)[:, :, None]  # rows: the Gershgorin radii
+    high = np.maximum.reduce(d + sums, axis=1)  # (2, S, C, p): max(columns + d), the Gershgorin top ...
+    low = np.minimum.reduce(d - sums, axis=1)  # ... -max(columns - d), the Gershgorin bottom
+    wide = np.logical_or.reduce(high[1] - low[1] > GERSHGORIN_SPAN, axis=2)
+    tiny = np.add.reduce(np.maximum.reduce(sums[0] + np.abs(d)), axis=2) < DECLINE_NORM
     # the scalar shift that minimises the 1-norm (or the inf-norm) of X - shift I, whichever is smaller
-    mu_1 = 0.5 * (np.maximum.reduce(columns + d) - np.maximum.reduce(columns - d))  # (S, C, p)
-    mu_inf = 0.5 * (top + bottom)
-    norm_1 = np.maximum.reduce(columns + np.abs(d - mu_1))
-    norm_inf = np.maximum.reduce(radius + np.abs(d - mu_inf))
-    shift = np.where(norm_1 <= norm_inf, mu_1, mu_inf)
+    shifts = 0.5 * (high + low)  # (mu_1, mu_inf)
+    norm_1, norm_inf = np.maximum.reduce(sums + np.abs(d - shifts[:, None]), axis=1)
+    shift = np.where(norm_1 <= norm_inf, shifts[0], shifts[1])
     norms = np.minimum(norm_1, norm_inf)
     s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / taylor_theta(TAYLOR_DEGREE)))).astype(int)
     s[wide] = 0
@@ -1045,16 +1114,16 @@ def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarra
 
 
 def _diagonal_products(
+    works: dict,
     off: np.ndarray,
     mu: np.ndarray,
     s: np.ndarray,
-    works: dict[int, tuple[np.ndarray, ...]],
     declined: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r"""Normalised products (S C, m, m), their ln scales and lost precision (S C,) of a chunk of systems.
 
-    ``works`` caches the buffers of :func:`_exp_work` (and one more for the factors) by stack size. For a
-    candidate not ``declined`` (S C,) every shifted exponent has :math:`\|X_k - \mu_k I\| \le \theta 2^{s_k}`
+    ``works``: this thread's buffers (:func:`_cached_work`). For a
+    candidate not ``declined`` (S, C) every shifted exponent has :math:`\|X_k - \mu_k I\| \le \theta 2^{s_k}`
     in a subordinate norm, so the partial products of its factors lie between :math:`e^{\mp\Sigma}` in norm,
     :math:`\Sigma = \theta\sum_k 2^{s_k}`; where Σ ≤ :data:`PRODUCT_LOG_RANGE` its product is renormalised
     once, not after every factor.
@@ -1072,15 +1141,13 @@ def _diagonal_products(
     Y *= scale[:, None, None]
     flat = mu.reshape(-1, m + 1)[order]
     Y.reshape(-1, m * m)[:, :: m + 1] = flat[:, :m] * scale[:, None]
-    F = work[4]
-    F[order] = _sorted_exponentials(Y, s_sorted, work[:4])
-    logs = np.empty(s.size)
-    logs[order] = flat[:, m]
+    F = work[1][0]  # the factors in candidate order: into the first block stack, used up by then
+    F[order] = _sorted_exponentials(Y, s_sorted, work)
     # the factors are not normalised: the product is, after every factor (at most e^(||Y|| 2^s) <= e^~600 each
     # after the Gershgorin decline), and a non-finite or zero factor shows as a lost product
     bound = taylor_theta(TAYLOR_DEGREE) * np.exp2(s.reshape(S * C, p)).sum(axis=1)
-    renormalise = declined | (bound > PRODUCT_LOG_RANGE)
-    return _product(F.reshape(S * C, p, m, m), logs.reshape(S * C, p).sum(axis=1), renormalise)
+    renormalise = declined.reshape(-1) | (bound > PRODUCT_LOG_RANGE)
+    return _product(F.reshape(S * C, p, m, m), np.add.reduce(mu[..., m], axis=2).reshape(-1), renormalise)
 
 
 def perron_log_rho(P: np.ndarray) -> np.ndarray:
@@ -1110,10 +1177,12 @@ def perron_log_rho(P: np.ndarray) -> np.ndarray:
     """
     B, m, _ = P.shape
     out = np.full(B, np.nan)
-    low = P.min(axis=(1, 2))
-    top = np.maximum(P.max(axis=(1, 2)), -low)  # the max-abs entry, without an |P| temporary
-    todo = np.flatnonzero((low >= -1e-12 * top) & np.isfinite(top) & (top > 0))
-    Pc = np.maximum(P[todo], 0.0)
+    flat = P.reshape(B, m * m)
+    low = np.minimum.reduce(flat, axis=1)
+    top = np.maximum(np.maximum.reduce(flat, axis=1), -low)  # the max-abs entry, without an |P| temporary
+    certifiable = (low >= -1e-12 * top) & np.isfinite(top) & (top > 0)
+    todo = np.flatnonzero(certifiable)
+    Pc = np.maximum(P if todo.size == B else P[todo], 0.0)
     Z = Pc
     ones = np.ones(m)
     for j in range(1, MAX_SQUARINGS + 1):
@@ -1122,13 +1191,16 @@ def perron_log_rho(P: np.ndarray) -> np.ndarray:
         Z = Z @ Z
         if j < PERRON_FIRST_CHECK:  # entries <= m^(2^j - 1) <= m^3 here: no renormalisation needed yet
             continue
-        size = Z.max(axis=(1, 2))
+        size = np.maximum.reduce(Z.reshape(todo.size, m * m), axis=1)
         Z /= size[:, None, None]
         x = Z @ ones  # (b, m) = Z 1: the Perron vector, approximately (a matvec: faster than a short-axis sum)
         ratio = (Pc @ x[:, :, None])[:, :, 0] / x
-        lo, hi = ratio.min(axis=1), ratio.max(axis=1)
+        lo, hi = np.minimum.reduce(ratio, axis=1), np.maximum.reduce(ratio, axis=1)
         # a zero in x (reducible P) makes a ratio inf or NaN (0/0): hi not finite, or NaN bounds, so not accepted
         accepted = (hi - lo <= PERRON_TOL * hi) & (lo > 0) & np.isfinite(hi)
+        if accepted.all():
+            out[todo] = 0.5 * (np.log(lo) + np.log(hi))
+            break
         out[todo[accepted]] = 0.5 * (np.log(lo[accepted]) + np.log(hi[accepted]))
         keep = ~accepted & np.isfinite(size) & (size > 0)
         todo, Pc, Z = todo[keep], Pc[keep], Z[keep]
