@@ -11,6 +11,8 @@ import mpmath
 import numpy as np
 import pytest
 import scipy.linalg
+import scipy.optimize
+import scipy.special
 from conftest import brute_force_speed, random_system
 from hypothesis import given
 from hypothesis import strategies as st
@@ -21,6 +23,7 @@ import pin_env.core.plan as plan_module
 from pin_env.core.ranking import rank_many, rank_pinnings
 from pin_env.core.speed import sync_speeds
 from pin_env.core.system import SwitchedSystem
+from pin_env.core.taylor import taylor_theta, taylor_thetas
 from pin_env.scenarios.generate import generate_scenario
 
 PAPER_A = np.array([[0.32, 0.304], [-0.544, 0.112]])
@@ -34,9 +37,23 @@ def relative(a, b, period: float = 1.0) -> float:
 
 def test_taylor_theta_bounds_the_remainder():
     for degree in (8, 12, 18):
-        theta = batched.taylor_theta(degree)
+        theta = taylor_theta(degree)
         remainder = math.exp(theta) - sum(theta**j / math.factorial(j) for j in range(degree + 1))
         assert remainder == pytest.approx(2.0**-53, rel=1e-3)
+
+
+@pytest.mark.parametrize("tol", [2.0**-53, 1e-10])
+def test_taylor_theta_solves_the_incomplete_gamma_equation(tol):
+    """Independent closed form: theta_K solves e^x P(K + 1, x) = tol (P the regularised lower gamma)."""
+    thetas = taylor_thetas(tol, 30)
+    for degree in range(3, 31):
+
+        def excess(x: float, degree: int = degree) -> float:
+            return math.log(scipy.special.gammainc(degree + 1, x)) + x - math.log(tol)
+
+        expected = scipy.optimize.brentq(excess, 1e-8, 50.0, xtol=1e-15)
+        assert thetas[degree] == taylor_theta(degree, tol)
+        assert thetas[degree] == pytest.approx(expected, rel=1e-12)
 
 
 def test_exponentials_equal_scipy_expm():

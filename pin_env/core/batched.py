@@ -70,11 +70,10 @@ from functools import cache, partial
 
 import numpy as np
 import scipy.linalg.lapack
-import scipy.optimize
-import scipy.special
 
 from pin_env.core.reduction import COMMUTATOR_TOL
 from pin_env.core.system import SwitchedSystem
+from pin_env.core.taylor import taylor_theta
 
 __all__ = [
     "DECLINE_NORM",
@@ -94,7 +93,6 @@ __all__ = [
     "stack_size",
     "stacked_log_rho",
     "stacked_single_node_log_rho",
-    "taylor_theta",
 ]
 
 #: Taylor degree of the exponentials and the Paterson–Stockmeyer block size.
@@ -134,24 +132,6 @@ PRODUCT_LOG_RANGE = 300.0
 #: Largest stack of the exponential buffers each thread keeps between calls (in one arena shared by every size:
 #: 9 stacks, at most 2.25 MiB per thread); larger ones (one big system per chunk) are allocated per call.
 MAX_CACHED_STACK_BYTES = 256 * 2**10
-
-
-@cache
-def taylor_theta(degree: int, tol: float = 2.0**-53) -> float:
-    r"""Largest x with :math:`\sum_{j > K} x^j / j! \le` ``tol`` (K = ``degree``).
-
-    The remainder of :math:`e^x`'s Taylor series is :math:`e^x P(K + 1, x)` with P the
-    regularised lower incomplete gamma function, so θ is the root of
-    :math:`\ln P(K+1, x) + x = \ln tol`.
-
-    >>> round(taylor_theta(18), 4)
-    1.1433
-    """
-
-    def excess(x: float) -> float:
-        return math.log(scipy.special.gammainc(degree + 1, x)) + x - math.log(tol)
-
-    return float(scipy.optimize.brentq(excess, 1e-8, 50.0, xtol=1e-14))
 
 
 def _block_coefficients() -> np.ndarray:
