@@ -165,3 +165,17 @@ def test_relabeled_and_equality():
     np.testing.assert_array_equal(moved.adjacency[0], [[0, 1, 0], [0, 0, 1], [0, 0, 0]])
     with pytest.raises(ValidationError, match="perm"):
         system.relabeled([0, 0, 1])
+
+
+def test_largest_entries_are_the_max_abs_entries_and_read_only():
+    rng = np.random.default_rng(5)
+    A = rng.standard_normal((2, 2))
+    coupling = rng.standard_normal((2, 2))
+    adjacency = [rng.uniform(0, 3, (5, 5)) * (rng.random((5, 5)) < 0.6) * (1 - np.eye(5)) for _ in range(3)]
+    system = SwitchedSystem.from_adjacency(adjacency, A, coupling, check_assumption=False)
+    a, c, lap = system.largest_entries
+    assert a == np.abs(A).max() and c == np.abs(coupling).max()
+    expected = [max(abs(x) for row in L for x in row) for L in system.laplacians.tolist()]
+    assert lap.tolist() == expected
+    assert not lap.flags.writeable
+    assert system.largest_entries is system.largest_entries  # computed once per object

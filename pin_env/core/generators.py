@@ -155,8 +155,8 @@ def check_exponent_range(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray
         Segment durations f_k T (the largest period, for many).
     """
     with np.errstate(over="ignore", invalid="ignore"):
-        lap = np.abs(system.laplacians).max(axis=(1, 2))
-        gen = np.abs(system.A).max() + np.abs(system.coupling).max() * (system.r * lap + (w.max() if w.size else 0.0))
+        a, c, lap = system.largest_entries
+        gen = a + c * (system.r * lap + (w.max() if w.size else 0.0))
         check_exponent_bound(float(np.max(taus * gen)))
 
 

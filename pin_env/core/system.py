@@ -25,6 +25,7 @@ import math
 import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -628,6 +629,18 @@ class SwitchedSystem(SystemData):
     def laplacians(self) -> np.ndarray:
         r""":math:`L_1, \dots, L_p`, shape (p, N, N) (read-only)."""
         return self._laplacians
+
+    @cached_property
+    def largest_entries(self) -> tuple[float, float, np.ndarray]:
+        r"""(max |A_ij|, max |Λ_ij|, max_ij |(L_k)_ij| for each k, shape (p,)), computed once per object.
+
+        The bounds of :func:`pin_env.core.generators.check_exponent_range`; the arrays are read-only, so they
+        never go stale.
+        """
+        with np.errstate(over="ignore", invalid="ignore"):
+            lap = np.abs(self._laplacians).max(axis=(1, 2))
+            lap.setflags(write=False)
+            return float(np.abs(self._A).max()), float(np.abs(self._coupling).max()), lap
 
     @property
     def adjacency(self) -> np.ndarray:
