@@ -448,8 +448,8 @@ def test_diagonal_log_rho_threads_keep_their_own_buffers():
 
 
 def test_one_system_invariants_follow_the_object_and_do_not_keep_it_alive():
-    """max Re λ(A) and the reach closure are kept per system object: the same values on every call, a different
-    object (another A, another graph) gets its own, and a system that goes away takes its entry with it."""
+    """max Re λ(A) and the reach closure are kept per system object (cached properties): the same values on every
+    call, a different object (another A, another graph) gets its own, and a system that goes away takes them."""
     rng = np.random.default_rng(41)
     first = random_system(rng, N=6, identity_coupling=True)
     w = np.eye(6) * 3.0
@@ -462,6 +462,8 @@ def test_one_system_invariants_follow_the_object_and_do_not_keep_it_alive():
     assert got[0] == 2.0 * float(np.linalg.eigvals(second.A).real.max())  # ln rho(R) = 0 exactly, plus T max Re a
     for a in range(6):
         assert got[a] == pytest.approx(2.0 * brute_force_speed(second, w[a], 2.0), rel=1e-10, abs=1e-12)
+    assert second.spectral_abscissa == float(np.linalg.eigvals(second.A).real.max())
+    assert not second.union_reach.flags.writeable and (second.union_reach[:, 0] > 0).tolist() == [True] + [False] * 5
     alive = weakref.ref(second)
     del second
     gc.collect()

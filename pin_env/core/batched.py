@@ -64,7 +64,6 @@ from __future__ import annotations
 
 import math
 import threading
-import weakref
 from collections.abc import Sequence
 from functools import cache, partial
 
@@ -72,7 +71,7 @@ import numpy as np
 import scipy.linalg.lapack
 
 from pin_env.core.reduction import COMMUTATOR_TOL
-from pin_env.core.system import SwitchedSystem
+from pin_env.core.system import SwitchedSystem, union_reach
 from pin_env.core.taylor import taylor_theta
 
 __all__ = [
@@ -563,7 +562,7 @@ def small_system_log_rho(system: SwitchedSystem, w: np.ndarray, period: float) -
         X0, diagonals, offset, metzler = reduced
         out = diagonal_log_rho(X0[None], diagonals[None], metzler)[0]
         if system.coupling[0, 0] > 0 and (w >= 0).all():
-            out[_unheard(_invariants(system)[1], w[None] > 0)[0]] = 0.0
+            out[_unheard(system.union_reach[None], w[None] > 0)[0]] = 0.0
         return out + offset
     stack = candidate_stack(system, w, period)
     if stack is None:
@@ -709,43 +708,13 @@ def uninfluenced(laplacians: np.ndarray, pinned: np.ndarray) -> np.ndarray:
     >>> uninfluenced(L, np.array([[[False, True, False], [True, True, True]]])).tolist()
     [[True, False]]
     """
-    return _unheard(_reach(laplacians), pinned)
-
-
-def _reach(laplacians: np.ndarray) -> np.ndarray:
-    """(S, N, N) float, > 0 exactly where node i hears node j along a path of the union graph (or i = j)."""
-    N = laplacians.shape[-1]
-    reach = (np.logical_or.reduce(laplacians != 0, axis=1) | _identity(N).astype(bool)).astype(float)  # i hears j
-    for _ in range(max(1, math.ceil(math.log2(max(N, 2))))):  # path counts: > 0 exactly where a path is ...
-        reach = reach @ reach if N <= 64 else np.minimum(reach @ reach, 1.0)  # ... and at most N^(2N) < 2^768
-    return reach
+    return _unheard(union_reach(laplacians), pinned)
 
 
 def _unheard(reach: np.ndarray, pinned: np.ndarray) -> np.ndarray:
-    """(S, C) bool: some node hears no pinned node of the candidate (:func:`uninfluenced` from :func:`_reach`)."""
+    """(S, C) bool: some node hears no pinned node of the candidate (:func:`uninfluenced` from a union_reach)."""
     heard = reach @ np.swapaxes(pinned, 1, 2).astype(float)  # (S, N, C): node i hears some pinned node
     return ~(heard > 0).all(axis=1)
-
-
-#: Invariants of a system object (its arrays are read-only) that the one-system paths use on every call, by
-#: id() while the object lives (systems compare by value, so they are not hashable keys).
-_SYSTEM_INVARIANTS: dict[int, tuple[weakref.ref, float, np.ndarray]] = {}
-
-
-def _invariants(system: SwitchedSystem) -> tuple[float, np.ndarray]:
-    """(max Re λ(A), :func:`_reach` of its Laplacians (1, N, N)) of ``system``, computed once per object.
-
-    The 2 x 2 ``eigvals`` and the reach closure cost about a tenth of a single N = 16 ranking (NumPy's per-call
-    overhead), and sweeps, thresholds and gain searches rank one system many times.
-    """
-    key = id(system)
-    found = _SYSTEM_INVARIANTS.get(key)
-    if found is None or found[0]() is not system:
-        A = system.A
-        top = float(np.linalg.eigvals(A).real.max()) if A.shape[0] > 1 else float(A[0, 0])
-        alive = weakref.ref(system, lambda _, key=key: _SYSTEM_INVARIANTS.pop(key, None))
-        found = _SYSTEM_INVARIANTS[key] = (alive, top, _reach(system.laplacians[None]))
-    return found[1], found[2]
 
 
 def _one_log_rho(X: np.ndarray) -> float:
@@ -946,7 +915,7 @@ def reduced_stack(
     X0 = (-c0 * system.r * taus)[:, None, None] * system.laplacians  # (p, N, N)
     pins = (c0 * taus)[None, :, None] * np.asarray(w, dtype=float)[:, None, :]
     diagonals = np.diagonal(X0, axis1=1, axis2=2)[None] - pins
-    return X0, diagonals, period * _invariants(system)[0], c0 >= 0
+    return X0, diagonals, period * system.spectral_abscissa, c0 >= 0
 
 
 def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray | bool = False) -> np.ndarray:

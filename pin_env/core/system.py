@@ -42,6 +42,7 @@ __all__ = [
     "SwitchedSystem",
     "SystemData",
     "has_spanning_tree",
+    "union_reach",
     "check_dwell",
     "check_dynamics",
     "check_number_leaves",
@@ -210,10 +211,8 @@ def has_spanning_tree(adjacency: object) -> bool:
     """
     edges = np.asarray(adjacency, dtype=float) > 0  # edges[i, j]: j -> i
     N = edges.shape[0]
-    if N <= _CLOSURE_MAX_NODES:  # small: transitive closure by boolean squaring, reach[i, j]: j reaches i
-        reach = (edges | np.eye(N, dtype=bool)).astype(float)
-        for _ in range(max(1, math.ceil(math.log2(max(N, 2))))):
-            reach = reach @ reach  # path counts: > 0 exactly where a path is; at most N^(2N) = 2^768 here
+    if N <= _CLOSURE_MAX_NODES:  # small: transitive closure by squaring, reach[i, j]: j reaches i
+        reach = _path_counts((edges | np.eye(N, dtype=bool)).astype(float))
         return bool((reach > 0).all(axis=0).any())
     count, labels = scipy.sparse.csgraph.connected_components(
         scipy.sparse.csr_array(edges.T), directed=True, connection="strong"
@@ -222,6 +221,38 @@ def has_spanning_tree(adjacency: object) -> bool:
     reached = np.zeros(count, dtype=bool)  # components with an edge from another one
     reached[labels[i][labels[i] != labels[j]]] = True
     return int(count - reached.sum()) == 1
+
+
+def union_reach(laplacians: np.ndarray) -> np.ndarray:
+    r"""Where each node hears each other node along a path of the union graph of stacked topologies.
+
+    Parameters
+    ----------
+    laplacians : numpy.ndarray, shape (..., p, N, N)
+        Laplacians :math:`L_1, \dots, L_p` (of one system, or of a stack of systems).
+
+    Returns
+    -------
+    numpy.ndarray of float, shape (..., N, N)
+        > 0 exactly where node i hears node j (i = j included): path counts of
+        :math:`\bigcup_k L_k \ne 0`, clipped to 1 above 64 nodes.
+
+    Examples
+    --------
+    >>> L = np.array([[[1.0, -1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]])   # 0 listens to 1; 2 alone
+    >>> (union_reach(L) > 0).astype(int).tolist()
+    [[1, 1, 0], [0, 1, 0], [0, 0, 1]]
+    """
+    N = laplacians.shape[-1]
+    return _path_counts((np.logical_or.reduce(laplacians != 0, axis=-3) | np.eye(N, dtype=bool)).astype(float))
+
+
+def _path_counts(reach: np.ndarray) -> np.ndarray:
+    """Square the (..., N, N) one-step reach (identity included) until it holds every path: > 0 exactly there."""
+    N = reach.shape[-1]
+    for _ in range(max(1, math.ceil(math.log2(max(N, 2))))):  # path counts: > 0 exactly where a path is ...
+        reach = reach @ reach if N <= _CLOSURE_MAX_NODES else np.minimum(reach @ reach, 1.0)  # ... <= N^(2N) < 2^768
+    return reach
 
 
 @dataclass(frozen=True)
@@ -641,6 +672,19 @@ class SwitchedSystem(SystemData):
             lap = np.abs(self._laplacians).max(axis=(1, 2))
             lap.setflags(write=False)
             return float(np.abs(self._A).max()), float(np.abs(self._coupling).max()), lap
+
+    @cached_property
+    def spectral_abscissa(self) -> float:
+        r""":math:`\max_i \operatorname{Re} \lambda_i(A)`, computed once per object (A is read-only)."""
+        A = self._A
+        return float(np.linalg.eigvals(A).real.max()) if A.shape[0] > 1 else float(A[0, 0])
+
+    @cached_property
+    def union_reach(self) -> np.ndarray:
+        """:func:`union_reach` of the Laplacians, shape (N, N) (read-only), computed once per object."""
+        reach = union_reach(self._laplacians)
+        reach.setflags(write=False)
+        return reach
 
     @property
     def adjacency(self) -> np.ndarray:
