@@ -178,7 +178,7 @@ def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
         return _sorted_exponentials(Y, squarings)
     order = np.argsort(squarings, kind="stable")
     work = _cached_work(_work_buffers(), B, m)
-    np.take(Y, order, axis=0, out=work[0][0])
+    np.take(Y, order, axis=0, out=work[0][0], mode="clip")  # valid indices; "clip" skips the copy "raise" makes of out
     out = np.empty_like(Y)
     out[order] = _sorted_exponentials(work[0][0], squarings[order], work)
     return out
@@ -1086,7 +1086,7 @@ def _diagonal_products(
     scale = np.exp2(-s_sorted)
     source = (order // (C * p)) * p + order % p  # the (system, segment) of each sorted matrix
     Y = work[0][0]
-    np.take(off.reshape(S * p, m, m), source, axis=0, out=Y)
+    np.take(off.reshape(S * p, m, m), source, axis=0, out=Y, mode="clip")  # valid indices: no buffered copy of out
     Y *= scale[:, None, None]
     flat = mu.reshape(-1, m + 1)[order]
     Y.reshape(-1, m * m)[:, :: m + 1] = flat[:, :m] * scale[:, None]
