@@ -121,7 +121,7 @@ def average_log_speeds(system: SwitchedSystem, w: np.ndarray) -> np.ndarray:
     if c is not None:
         mu = np.linalg.eigvals(M).real  # (C, N)
         edge = mu.min(axis=1) if c >= 0 else mu.max(axis=1)
-        return float(np.linalg.eigvals(system.A).real.max()) - c * edge
+        return system.spectral_abscissa - c * edge
     N, n = system.num_nodes, system.state_dim
     D = np.kron(np.eye(N), system.A)[None] - np.einsum("cij,kl->cikjl", M, system.coupling).reshape(-1, N * n, N * n)
     return np.linalg.eigvals(D).real.max(axis=1)

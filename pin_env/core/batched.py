@@ -85,7 +85,6 @@ __all__ = [
     "diagonal_log_rho",
     "perron_log_rho",
     "reduced_stack",
-    "scalar_coupling",
     "single_node_log_rho",
     "uninfluenced",
     "small_system_log_rho",
@@ -442,25 +441,6 @@ def _stacked_log_rho(X: np.ndarray, direct_eigvals: bool) -> np.ndarray:
     return out
 
 
-def scalar_coupling(system: SwitchedSystem) -> float | None:
-    """Return c if the system's inner coupling is Λ = cI, else None.
-
-    Parameters
-    ----------
-    system : SwitchedSystem
-    """
-    lam = system.coupling
-    c = float(lam[0, 0])
-    return c if (lam == c * _identity(lam.shape[0])).all() else None
-
-
-@cache
-def _identity(n: int) -> np.ndarray:
-    eye = np.eye(n)
-    eye.flags.writeable = False
-    return eye
-
-
 def stack_size(system: SwitchedSystem) -> int | None:
     """Matrix size m of :func:`candidate_stack`'s exponents (N for Λ = cI, Nn otherwise); None if unsupported.
 
@@ -468,7 +448,7 @@ def stack_size(system: SwitchedSystem) -> int | None:
     ----------
     system : SwitchedSystem
     """
-    if scalar_coupling(system) is not None:
+    if system.coupling_scalar is not None:
         return system.num_nodes
     A, lam = system.A, system.coupling
     scale = np.linalg.norm(A) * np.linalg.norm(lam)
@@ -525,12 +505,12 @@ def candidate_stack(system: SwitchedSystem, w: np.ndarray, period: float) -> tup
     C, N = w.shape
     idx = np.arange(N)
     c0 = lam[0, 0]
-    if size == N and scalar_coupling(system) is not None:
+    if size == N and system.coupling_scalar is not None:
         base = -c0 * system.r * system.laplacians  # (p, N, N)
         X = np.broadcast_to(base, (C,) + base.shape).copy()
         X[:, :, idx, idx] -= c0 * w[:, None, :]
         X *= taus[None, :, None, None]
-        return X, period * float(np.linalg.eigvals(A).real.max())
+        return X, period * system.spectral_abscissa
     p = system.num_topologies
     # I_N ⊗ A − r L_k ⊗ Λ, agent-major, in one broadcast (the same roundings as np.kron term by term)
     base = -(system.r * (system.laplacians[:, :, None, :, None] * lam[None, None, :, None, :]))  # (p, N, n, N, n)
@@ -908,7 +888,7 @@ def reduced_stack(
     period : float
         T > 0, validated by the caller.
     """
-    c0 = scalar_coupling(system)
+    c0 = system.coupling_scalar
     if c0 is None:
         return None
     taus = system.dwell * period

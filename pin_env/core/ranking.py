@@ -260,7 +260,7 @@ def _small_scalar_log_rho(
     if not core_plan.USE_BATCHED or not isinstance(system, SwitchedSystem) or n_jobs not in (None, 1):
         return None
     N = system.num_nodes
-    c = batched.scalar_coupling(system)
+    c = system.coupling_scalar
     if c is None or N > batched.MAX_REDUCED_SIZE or not use_dense(system, method, dense_max, size=N):
         return None
     C = w.shape[0]  # the plan's process count: Λ = cI is one real N x N problem per candidate

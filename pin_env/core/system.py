@@ -581,13 +581,19 @@ class SystemData:
         """Return p, the number of topologies in a period."""
         return len(self._laplacians)
 
-    @property
+    @cached_property
     def coupling_scalar(self) -> float | None:
-        r"""Return c if :math:`\Lambda = c I` exactly (Proposition 1's case is c = 1), else None."""
+        r"""Return c if :math:`\Lambda = c I` exactly (Proposition 1's case is c = 1), else None (once per object)."""
         c = self._coupling[0, 0]
         if np.array_equal(self._coupling, c * np.eye(self.state_dim)):
             return float(c)
         return None
+
+    @cached_property
+    def spectral_abscissa(self) -> float:
+        r""":math:`\max_i \operatorname{Re} \lambda_i(A)`, computed once per object (A is read-only)."""
+        A = self._A
+        return float(np.linalg.eigvals(A).real.max()) if A.shape[0] > 1 else float(A[0, 0])
 
 
 class SwitchedSystem(SystemData):
@@ -672,12 +678,6 @@ class SwitchedSystem(SystemData):
             lap = np.abs(self._laplacians).max(axis=(1, 2))
             lap.setflags(write=False)
             return float(np.abs(self._A).max()), float(np.abs(self._coupling).max()), lap
-
-    @cached_property
-    def spectral_abscissa(self) -> float:
-        r""":math:`\max_i \operatorname{Re} \lambda_i(A)`, computed once per object (A is read-only)."""
-        A = self._A
-        return float(np.linalg.eigvals(A).real.max()) if A.shape[0] > 1 else float(A[0, 0])
 
     @cached_property
     def union_reach(self) -> np.ndarray:
