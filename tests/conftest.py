@@ -38,6 +38,19 @@ def brute_force_speed(system: SwitchedSystem, w: np.ndarray, period: float) -> f
     return float(np.log(np.max(np.abs(np.linalg.eigvals(R)))) / period)
 
 
+@pytest.fixture(autouse=True, scope="session")
+def sb3_logdir(tmp_path_factory):
+    """SB3's default logger folder inside pytest's temporary tree.
+
+    A model's ``learn()`` with no ``tensorboard_log`` makes an empty ``$TMPDIR/SB3-<date>`` folder per call unless
+    ``SB3_LOGDIR`` names one (``stable_baselines3.common.logger.configure``); the suite would leave hundreds behind.
+    """
+    mp = pytest.MonkeyPatch()
+    mp.setenv("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3-logs")))
+    yield
+    mp.undo()
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
