@@ -237,3 +237,42 @@ def test_balancing_with_a_tiny_coupling_entry_does_not_warn():
     got = sync_speeds(system, np.diag(np.full(4, 5.0)), 6.0, n_jobs=1)
     expected = np.array([brute_force_speed(system, row, 6.0) for row in np.diag(np.full(4, 5.0))])
     assert relative(got, expected, 6.0) < 1e-10
+
+
+def test_taylor_remainder_bound_holds_and_is_tight():
+    """The bound of sum_{j>K} x^j / j! (the smaller of Lagrange's and the geometric majorant) against mpmath's
+    tail summed at 60 digits: never below it, and within 12 % of it wherever x < K + 2 by a margin."""
+    import mpmath
+
+    mpmath.mp.dps = 60
+    for x in (0.3, 1.0, 2.5, 3.66, 8.0, 30.0):
+        for K in (3, 10, 17, 24, 31, 60):
+            exact = float(mpmath.nsum(lambda j, x=x: mpmath.mpf(x) ** j / mpmath.factorial(j), [K + 1, mpmath.inf]))
+            got = float(np.exp(krylov._log_remainder(np.array(x), np.array(K))))
+            assert got >= exact * (1 - 1e-12), (x, K)
+            if x < 0.5 * (K + 2):
+                assert got <= 1.12 * exact, (x, K, got / exact)
+
+
+def test_termwise_quadrature_bound_covers_the_actual_error():
+    """The term-by-term bound of the Gauss–Legendre error on Duhamel's integrand is at least the error measured
+    with exact exponentials (random non-normal Y_0, a pinned block E), and the plan's d is the smallest it allows."""
+    rng = np.random.default_rng(31)
+    for trial in range(6):
+        m, n = 10, 2
+        Y0 = rng.standard_normal((m, m)) * rng.uniform(0.1, 0.35)
+        E = np.zeros((m, m))
+        E[:n, :n] = rng.standard_normal((n, n)) * rng.uniform(0.2, 1.0)
+        Yc = Y0 + E
+        nu_y, nu_0, e = (np.linalg.norm(M, 2) for M in (Yc, Y0, E))
+        exact = scipy.linalg.expm(Yc) - scipy.linalg.expm(Y0)  # the integral of the integrand
+        for d in (2, 3, 4, 5, 6):
+            s, w = krylov._gauss(d)
+            quad = sum(wj * scipy.linalg.expm((1 - sj) * Yc) @ E @ scipy.linalg.expm(sj * Y0) for sj, wj in zip(s, w))
+            error = np.linalg.norm(quad - exact, 2)
+            bound = krylov._termwise_quadrature_bound(d, nu_y, nu_0, e)
+            assert bound >= error or error < 1e-14, (trial, d, bound, error)
+    for args in [(3.66, 2.25, 1.41), (1.0, 0.8, 0.2), (4.5, 2.9, 1.41), (0.5, 0.5, 3.0)]:
+        d, _ = krylov.quadrature_plan(*args)
+        assert krylov._termwise_quadrature_bound(d - 1, *args) > krylov.FACTOR_TOL / 4, args  # d is the smallest
+    assert krylov.quadrature_plan(3.66, 2.25, 1.41) == (11, 29)  # a benchmark sub-step (12 and 31 before)

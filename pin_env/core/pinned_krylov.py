@@ -126,6 +126,8 @@ FACTOR_TOL = 2.0**-53
 #: Most Gauss nodes d (rank d n) and Taylor degree K of a sub-step (q from THETA needs about 14 and 35).
 MAX_NODES = 40
 MAX_DEGREE = 100
+#: Terms of each index of the integrand's double series that the quadrature bound sums term by term.
+SERIES_TERMS = 100
 #: Nodes a candidate is planned with (for the plan's chunks, :func:`candidate_bytes`).
 TYPICAL_NODES = 12
 #: Candidates with sum_k ||tau_k (D_k - mu_k I)||_1 above this are declined (growth e^this within a period).
@@ -197,9 +199,16 @@ def _gauss(d: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _log_remainder(x: np.ndarray, degree: np.ndarray) -> np.ndarray:
-    """Return the log of the bound x^{K+1} e^x / (K+1)! of sum_{j>K} x^j / j! (Lagrange), elementwise."""
-    with np.errstate(divide="ignore"):
-        return (degree + 1) * np.log(x) + x - scipy.special.gammaln(degree + 2)
+    """Return the log of a bound of sum_{j>K} x^j / j! (x >= 0), elementwise.
+
+    The smaller of x^{K+1} e^x / (K+1)! (Lagrange) and, for x < K + 2, the geometric majorant
+    x^{K+1} / ((K+1)! (1 - x / (K+2))) (each further term is at most x / (K+2) times the one before).
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lead = (degree + 1) * np.log(x) - scipy.special.gammaln(degree + 2)
+        ratio = x / (degree + 2.0)
+        geometric = np.where(ratio < 1.0, -np.log1p(-np.minimum(ratio, 1.0)), np.inf)
+        return lead + np.minimum(x, geometric)
 
 
 def _round_up(x: float) -> float:
@@ -207,17 +216,58 @@ def _round_up(x: float) -> float:
     return math.ceil(x * 64.0) / 64.0
 
 
+@functools.lru_cache(maxsize=MAX_NODES)
+def _monomial_errors(d: int) -> np.ndarray:
+    r"""Gauss–Legendre's error on the monomials of the integrand's series, rounded up: (SERIES_TERMS, SERIES_TERMS).
+
+    Entry [a, b] is :math:`|\sum_j \omega_j h_j^a s_j^b - \int_0^1 (1-s)^a s^b ds| / (a!\, b!)` (the
+    integral is :math:`a!\, b! / (a+b+1)!`), plus :math:`10^{-12}` of the two terms for rounding; zero where the
+    rule is exact (:math:`a + b < 2d`) and where :math:`a + b \ge` :data:`SERIES_TERMS` (the tail is bounded apart).
+    """
+    s, weights = _gauss(d)
+    a = np.arange(SERIES_TERMS)
+    total = a[:, None] + a[None, :]
+    log_fact = scipy.special.gammaln(a + 1)
+    exact = np.exp(-scipy.special.gammaln(total + 2))
+    with np.errstate(under="ignore"):
+        quad = (((1.0 - s)[None, :] ** a[:, None]) * weights) @ (s[None, :] ** a[:, None]).T
+        quad *= np.exp(-log_fact[:, None] - log_fact[None, :])
+    errors = np.abs(quad - exact) + 1e-12 * (quad + exact)
+    errors[(total < 2 * d) | (total >= SERIES_TERMS)] = 0.0
+    return errors
+
+
+def _termwise_quadrature_bound(d: int, nu_pinned: float, nu_unpinned: float, coupling_norm: float) -> float:
+    r"""Bound of the d-node quadrature's error on Duhamel's integrand, term by term of its double series.
+
+    :math:`e^{(1-s)Y_c} E e^{sY_0} = \sum_{a,b} (1-s)^a s^b Y_c^a E Y_0^b / (a!\, b!)`, so the error is at most
+    :math:`e \sum_{a,b} \epsilon_{ab}\, \nu_Y^a \nu_0^b` with :math:`\epsilon_{ab}` from :func:`_monomial_errors`;
+    the terms with :math:`a + b \ge T` (:data:`SERIES_TERMS`), where :math:`|\epsilon_{ab}| \le 2 / (a!\, b!)`,
+    add at most :math:`2 r_{T-1}(\nu_Y + \nu_0)`.
+    """
+    a = np.arange(SERIES_TERMS)
+    with np.errstate(divide="ignore", over="ignore"):
+        pinned = np.exp(a * math.log(nu_pinned)) if nu_pinned > 0 else (a == 0) * 1.0
+        unpinned = np.exp(a * math.log(nu_unpinned)) if nu_unpinned > 0 else (a == 0) * 1.0
+        total = nu_pinned + nu_unpinned
+        log_tail = SERIES_TERMS * math.log(total) + total - math.lgamma(SERIES_TERMS + 1)
+        tail = 2.0 * math.exp(min(log_tail, 700.0))
+        return coupling_norm * (float(pinned @ _monomial_errors(d) @ unpinned) + tail)
+
+
 def quadrature_plan(nu_pinned: float, nu_unpinned: float, coupling_norm: float) -> tuple[int, int] | None:
     r"""Smallest Gauss nodes d and Taylor degree K whose sub-step factor error is within :data:`FACTOR_TOL`.
 
     With :math:`\nu_Y \ge \|Y_c\|`, :math:`\nu_0 \ge \|Y_0\|`, :math:`e \ge \|\Lambda'\|` (any one
     consistent norm) and :math:`\mu = (\nu_Y + \nu_0)/2`, the three parts of :math:`F_c - e^{Y_c}` are
-    at most: the quadrature, :math:`\tfrac12 e\, c_d\, \mu^{2d} e^{2\mu}` (Gauss–Legendre's error
-    :math:`c_d f^{(2d)}(\xi)`, :math:`c_d = 2^{2d+1}(d!)^4 / ((2d+1)((2d)!)^3)`, on the series of the
-    integrand in :math:`t = 2s - 1`), allowed a quarter; the Taylor polynomials inside it,
-    :math:`e \sum_j \omega_j (r_K(h_j\nu_Y) e^{s_j\nu_0} + e^{h_j\nu_Y} r_K(s_j\nu_0))`, allowed a half;
-    and :math:`r_K(\nu_0)` for :math:`e^{Y_0} \approx T_K(Y_0)`, a quarter
-    (:math:`r_K(x) = x^{K+1}e^x/(K+1)!`, :math:`h_j = 1 - s_j`).
+    at most: the quadrature, the smaller of :math:`\tfrac12 e\, c_d\, \mu^{2d} e^{2\mu}` (Gauss–Legendre's
+    error :math:`c_d f^{(2d)}(\xi)`, :math:`c_d = 2^{2d+1}(d!)^4 / ((2d+1)((2d)!)^3)`, on the series of the
+    integrand in :math:`t = 2s - 1`) and the rule's error on each monomial of the integrand's double series
+    (:func:`_termwise_quadrature_bound`, about a node tighter), allowed a quarter; the Taylor polynomials inside
+    it, :math:`e \sum_j \omega_j (r_K(h_j\nu_Y) e^{s_j\nu_0} + e^{h_j\nu_Y} r_K(s_j\nu_0))`, allowed a half;
+    and :math:`r_K(\nu_0)` for :math:`e^{Y_0} \approx T_K(Y_0)`, a quarter (:math:`r_K(x) \ge \sum_{j>K}
+    x^j/j!`: the smaller of :math:`x^{K+1}e^x/(K+1)!` and :math:`x^{K+1}/((K+1)!(1 - x/(K+2)))`;
+    :math:`h_j = 1 - s_j`).
 
     Parameters
     ----------
@@ -252,9 +302,11 @@ def _quadrature_plan(nu_pinned: float, nu_unpinned: float, coupling_norm: float)
         )
         bound = math.log(0.5 * coupling_norm) + log_c + 2 * d_all * math.log(mu) + 2 * mu
         fits = np.flatnonzero(bound <= log_tol - math.log(4.0))
-        if not fits.size:
+        d = int(d_all[fits[0]]) if fits.size else MAX_NODES + 1
+        while d > 1 and _termwise_quadrature_bound(d - 1, nu_pinned, nu_unpinned, coupling_norm) <= FACTOR_TOL / 4.0:
+            d -= 1  # the term-by-term bound: tighter by about a node (both are rigorous; the smaller d is taken)
+        if d > MAX_NODES:
             return None
-        d = int(d_all[fits[0]])
     s, weights = _gauss(d)
     degree = np.arange(1, MAX_DEGREE + 1)[:, None]
     with np.errstate(under="ignore"):
