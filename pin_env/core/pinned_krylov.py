@@ -580,15 +580,21 @@ def _arnoldi(segments: list[PinnedSegment], m: int) -> tuple[np.ndarray, np.ndar
     last = np.full((C, 2), np.nan)  # (step, residual estimate) of each candidate's latest check
     check = MIN_STEPS  # the next step whose Ritz values are looked at
     for j in range(MAX_STEPS):
-        V = np.zeros((held.size, 1, m))
-        at = np.searchsorted(held, active)
-        V[at, 0] = Q[active, j]
-        w = _substeps(segs, V)[at, 0]
-        products[active, j] = w
-        basis = Q[active, : j + 1]
+        every = active.size == C  # no candidate finished yet: slices instead of gathers
+        if every:
+            w = _substeps(segs, Q[:, j : j + 1])[:, 0]
+            products[:, j] = w
+            basis = Q[:, : j + 1]
+        else:
+            V = np.zeros((held.size, 1, m))
+            at = np.searchsorted(held, active)
+            V[at, 0] = Q[active, j]
+            w = _substeps(segs, V)[at, 0]
+            products[active, j] = w
+            basis = Q[active, : j + 1]
         for _ in range(2):  # classical Gram-Schmidt, twice
-            h = np.einsum("cjm,cm->cj", basis, w)
-            w -= np.einsum("cjm,cj->cm", basis, h)
+            h = (basis @ w[:, :, None])[:, :, 0]
+            w -= (h[:, None, :] @ basis)[:, 0]
             H[active, : j + 1, j] += h
         norm = np.linalg.norm(w, axis=1)
         H[active, j + 1, j] = norm
