@@ -348,28 +348,50 @@ def _shifted_exponent(system: SwitchedSystem, k: int, tau: float) -> tuple[np.nd
     return X0, mu
 
 
+@functools.lru_cache(maxsize=256)
+def _point_coefficients(d: int, degree: int) -> np.ndarray:
+    """(d+1, K+1), read-only: row j < d holds s_j^l / l! (the d Gauss nodes), the last row 1 / l! (T_K(Y0))."""
+    s, _ = _gauss(d)
+    factorial = scipy.special.factorial(np.arange(degree + 1))
+    table = np.vstack([(s[:, None] ** np.arange(degree + 1)) / factorial, 1.0 / factorial])
+    table.flags.writeable = False
+    return table
+
+
+@functools.lru_cache(maxsize=256)
+def _left_weights(d: int, degree: int) -> np.ndarray:
+    """((K+1) d, K+1), read-only: entry [(l, j), k] is ω_j h_j^{l+k} / (l+k)!, zero where l + k > K."""
+    s, weights = _gauss(d)
+    K = degree
+    total = np.minimum(np.arange(K + 1)[:, None] + np.arange(K + 1)[None, :], K + 1)  # (l, k); K+1: beyond
+    power = (1.0 - s)[None, :, None] ** total[:, None, :] / scipy.special.factorial(total)[:, None, :]  # (l, j, k)
+    power[np.broadcast_to((total > K)[:, None, :], power.shape)] = 0.0
+    table = (power * weights[None, :, None]).reshape((K + 1) * d, K + 1)
+    table.flags.writeable = False
+    return table
+
+
 def _node_powers(
-    Y0: np.ndarray, nodes: np.ndarray, n: int, degree: int, at: np.ndarray
+    Y0: np.ndarray, nodes: np.ndarray, n: int, degree: int, d: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-    """Each candidate's node rows of the powers of Y0^T and of T_K(s Y0) at the points ``at``.
+    """Each candidate's node rows of the powers of Y0^T and of T_K(s Y0) at the d Gauss nodes s.
 
     Returns krylov (C, n, K+1, m): P_i^T (Y0^T)^l (node i's columns of Y0^l, transposed; a view of
-    the powers when every node is a candidate, in order), taylor (C, n, len(at), m): node i's rows
+    the powers when every node is a candidate, in order), taylor (C, n, d, m): node i's rows
     of T_K(s Y0), blocks (C, K+1, n, n): P_i^T Y0^l P_i, and T_K(Y0)^T when the full powers are
     formed (else None).
     """
     m = Y0.shape[0]
-    N, K, d = m // n, degree, at.size
+    N, K = m // n, degree
     unique, inverse = np.unique(nodes, return_inverse=True)
     every = np.array_equal(nodes, np.arange(N))
-    coef = (at[:, None] ** np.arange(K + 1)) / scipy.special.factorial(np.arange(K + 1))  # (d, K+1)
+    coef = _point_coefficients(d, K)  # (d+1, K+1): the Gauss nodes' T_K(s_j Y0), then T_K(Y0)
     if 2 * unique.size * n >= m:  # full powers of Y0^T: cheaper than two recursions on the nodes' rows
         powers = np.empty((m, K + 1, m))  # [r, l] = row r of (Y0^T)^l: a node's rows of all powers adjacent
         powers[:, 0] = np.eye(m)
         powers[:, 1] = Y0.T
         for lag in range(2, K + 1):
             np.matmul(powers[:, lag - 1], Y0.T, out=powers[:, lag])
-        coef = np.vstack([coef, 1.0 / scipy.special.factorial(np.arange(K + 1))])  # and T_K(Y0)
         taylor_t = coef @ powers  # (m, d+1, m): [r, j, c] = T_K(s_j Y0)[c, r]
         taylor = np.empty((m, d, m))
         for j in range(d):  # one transposition per point (much faster than one strided copy of all)
@@ -388,7 +410,7 @@ def _node_powers(
         for lag in range(1, K + 1):
             Z, Zt = Z @ Y0, Zt @ Y0.T
             rows[:, :, lag], krylov[:, :, lag] = Z.reshape(-1, n, m), Zt.reshape(-1, n, m)
-        krylov, taylor, expm0_t = krylov[inverse], (coef @ rows)[inverse], None
+        krylov, taylor, expm0_t = krylov[inverse], (coef[:d] @ rows)[inverse], None
     C = nodes.size
     blocks = krylov.reshape(C, n, K + 1, N, n)[np.arange(C), :, :, nodes, :].transpose(0, 2, 3, 1)
     return krylov, taylor, blocks, expm0_t
@@ -403,7 +425,6 @@ def _pinned_coefficients(blocks: np.ndarray, lam_p: np.ndarray, d: int, degree: 
     Entry [c, (b, j), (a, l)] is :math:`(A_l(h_j) \Lambda' \omega_j)_{ab}`.
     """
     C, K, n = lam_p.shape[0], degree, lam_p.shape[1]
-    s, weights = _gauss(d)
     G_cat = blocks.transpose(0, 2, 1, 3).reshape(C, n, (K + 1) * n)  # [G_0 ... G_K]
     rev = np.zeros((C, K + 1, n, n))  # rev[:, K - a] = beta_a: reversed, so a prefix sum is a slice
     rev[:, K] = np.eye(n)
@@ -411,11 +432,9 @@ def _pinned_coefficients(blocks: np.ndarray, lam_p: np.ndarray, d: int, degree: 
         t = G_cat[:, :, : (a + 1) * n] @ rev[:, K - a :].reshape(C, (a + 1) * n, n)  # sum_l G_l beta_{a-l}
         rev[:, K - 1 - a] = lam_p @ t
     beta_lam = rev[:, ::-1].reshape(C, (K + 1) * n, n) @ lam_p  # beta_k Λ': (C, (K+1) n, n)
-    total = np.minimum(np.arange(K + 1)[:, None] + np.arange(K + 1)[None, :], K + 1)  # (l, k); K+1: beyond
-    power = (1.0 - s)[None, :, None] ** total[:, None, :] / scipy.special.factorial(total)[:, None, :]  # (l, j, k)
-    power[np.broadcast_to((total > K)[:, None, :], power.shape)] = 0.0
-    W = (power * weights[None, :, None]).reshape((K + 1) * d, K + 1)  # ((l, j), k): ω_j h_j^{l+k} / (l+k)!
-    A = W @ beta_lam.reshape(C, K + 1, n * n).transpose(1, 0, 2).reshape(K + 1, C * n * n)  # ((l, j), (c, a, b))
+    A = _left_weights(d, K) @ beta_lam.reshape(C, K + 1, n * n).transpose(1, 0, 2).reshape(
+        K + 1, C * n * n
+    )  # ((l, j), (c, a, b))
     return np.ascontiguousarray(A.reshape(K + 1, d, C, n, n).transpose(2, 4, 1, 3, 0)).reshape(C, n * d, n * (K + 1))
 
 
@@ -450,8 +469,7 @@ def _segment_factors(
         raise ValueError(f"no quadrature reaches FACTOR_TOL with {q} sub-steps")
     d, K = min(plans)
     Y0 = X0 / q
-    s, _ = _gauss(d)
-    krylov, rows, blocks, expm0_t = _node_powers(Y0, nodes, n, K, s)
+    krylov, rows, blocks, expm0_t = _node_powers(Y0, nodes, n, K, d)
     coefficients = _pinned_coefficients(blocks, -lam_tau / q, d, K)
     left = coefficients @ krylov.reshape(nodes.size, n * (K + 1), -1)
     expm0 = scipy.linalg.expm(Y0) if expm0_t is None else expm0_t.T
