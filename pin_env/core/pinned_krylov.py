@@ -26,10 +26,10 @@ exact 1-norms, and :math:`\|X_0\|_2 + \tau w \|\Lambda\|_2`). By Duhamel's formu
 
 with Gauss–Legendre nodes :math:`s_j` and weights :math:`\omega_j` on [0, 1],
 :math:`h_j = 1 - s_j`, and Taylor polynomials :math:`T_K(Y) = \sum_{l \le K} Y^l / l!`:
-a correction of rank d n (d is 11 to 14 for these sub-steps, against the rank K n = 60
+a correction of rank d n (d is 11 or 12 for these sub-steps, against the rank K n = 60
 of the exact difference of two degree-30 Taylor polynomials used before). d and K are the
-smallest whose error bound (:func:`quadrature_plan`: Gauss–Legendre's remainder on the
-series of the integrand, the two Taylor remainders, and :math:`T_K(Y_0)` for
+smallest whose error bound (:func:`quadrature_plan`: Gauss–Legendre's error on the
+series of the integrand, bounded term by term, the two Taylor remainders, and :math:`T_K(Y_0)` for
 :math:`e^{Y_0}`) is below :data:`FACTOR_TOL` = :math:`2^{-53}` per sub-step factor, in the
 1-norm or the 2-norm. Everything comes from the shared powers :math:`Y_0^l`, l ≤ K:
 
