@@ -26,10 +26,10 @@ exact 1-norms, and :math:`\|X_0\|_2 + \tau w \|\Lambda\|_2`). By Duhamel's formu
 
 with Gauss–Legendre nodes :math:`s_j` and weights :math:`\omega_j` on [0, 1],
 :math:`h_j = 1 - s_j`, and Taylor polynomials :math:`T_K(Y) = \sum_{l \le K} Y^l / l!`:
-a correction of rank d n (d is 11 to 14 for these sub-steps, against the rank K n = 60
+a correction of rank d n (d is 11 or 12 for these sub-steps, against the rank K n = 60
 of the exact difference of two degree-30 Taylor polynomials used before). d and K are the
-smallest whose error bound (:func:`quadrature_plan`: Gauss–Legendre's remainder on the
-series of the integrand, the two Taylor remainders, and :math:`T_K(Y_0)` for
+smallest whose error bound (:func:`quadrature_plan`: Gauss–Legendre's error on the
+series of the integrand, bounded term by term, the two Taylor remainders, and :math:`T_K(Y_0)` for
 :math:`e^{Y_0}`) is below :data:`FACTOR_TOL` = :math:`2^{-53}` per sub-step factor, in the
 1-norm or the 2-norm. Everything comes from the shared powers :math:`Y_0^l`, l ≤ K:
 
@@ -126,6 +126,8 @@ FACTOR_TOL = 2.0**-53
 #: Most Gauss nodes d (rank d n) and Taylor degree K of a sub-step (q from THETA needs about 14 and 35).
 MAX_NODES = 40
 MAX_DEGREE = 100
+#: Terms of each index of the integrand's double series that the quadrature bound sums term by term.
+SERIES_TERMS = 100
 #: Nodes a candidate is planned with (for the plan's chunks, :func:`candidate_bytes`).
 TYPICAL_NODES = 12
 #: Candidates with sum_k ||tau_k (D_k - mu_k I)||_1 above this are declined (growth e^this within a period).
@@ -197,9 +199,16 @@ def _gauss(d: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _log_remainder(x: np.ndarray, degree: np.ndarray) -> np.ndarray:
-    """Return the log of the bound x^{K+1} e^x / (K+1)! of sum_{j>K} x^j / j! (Lagrange), elementwise."""
-    with np.errstate(divide="ignore"):
-        return (degree + 1) * np.log(x) + x - scipy.special.gammaln(degree + 2)
+    """Return the log of a bound of sum_{j>K} x^j / j! (x >= 0), elementwise.
+
+    The smaller of x^{K+1} e^x / (K+1)! (Lagrange) and, for x < K + 2, the geometric majorant
+    x^{K+1} / ((K+1)! (1 - x / (K+2))) (each further term is at most x / (K+2) times the one before).
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lead = (degree + 1) * np.log(x) - scipy.special.gammaln(degree + 2)
+        ratio = x / (degree + 2.0)
+        geometric = np.where(ratio < 1.0, -np.log1p(-np.minimum(ratio, 1.0)), np.inf)
+        return lead + np.minimum(x, geometric)
 
 
 def _round_up(x: float) -> float:
@@ -207,17 +216,58 @@ def _round_up(x: float) -> float:
     return math.ceil(x * 64.0) / 64.0
 
 
+@functools.lru_cache(maxsize=MAX_NODES)
+def _monomial_errors(d: int) -> np.ndarray:
+    r"""Gauss–Legendre's error on the monomials of the integrand's series, rounded up: (SERIES_TERMS, SERIES_TERMS).
+
+    Entry [a, b] is :math:`|\sum_j \omega_j h_j^a s_j^b - \int_0^1 (1-s)^a s^b ds| / (a!\, b!)` (the
+    integral is :math:`a!\, b! / (a+b+1)!`), plus :math:`10^{-12}` of the two terms for rounding; zero where the
+    rule is exact (:math:`a + b < 2d`) and where :math:`a + b \ge` :data:`SERIES_TERMS` (the tail is bounded apart).
+    """
+    s, weights = _gauss(d)
+    a = np.arange(SERIES_TERMS)
+    total = a[:, None] + a[None, :]
+    log_fact = scipy.special.gammaln(a + 1)
+    exact = np.exp(-scipy.special.gammaln(total + 2))
+    with np.errstate(under="ignore"):
+        quad = (((1.0 - s)[None, :] ** a[:, None]) * weights) @ (s[None, :] ** a[:, None]).T
+        quad *= np.exp(-log_fact[:, None] - log_fact[None, :])
+    errors = np.abs(quad - exact) + 1e-12 * (quad + exact)
+    errors[(total < 2 * d) | (total >= SERIES_TERMS)] = 0.0
+    return errors
+
+
+def _termwise_quadrature_bound(d: int, nu_pinned: float, nu_unpinned: float, coupling_norm: float) -> float:
+    r"""Bound of the d-node quadrature's error on Duhamel's integrand, term by term of its double series.
+
+    :math:`e^{(1-s)Y_c} E e^{sY_0} = \sum_{a,b} (1-s)^a s^b Y_c^a E Y_0^b / (a!\, b!)`, so the error is at most
+    :math:`e \sum_{a,b} \epsilon_{ab}\, \nu_Y^a \nu_0^b` with :math:`\epsilon_{ab}` from :func:`_monomial_errors`;
+    the terms with :math:`a + b \ge T` (:data:`SERIES_TERMS`), where :math:`|\epsilon_{ab}| \le 2 / (a!\, b!)`,
+    add at most :math:`2 r_{T-1}(\nu_Y + \nu_0)`.
+    """
+    a = np.arange(SERIES_TERMS)
+    with np.errstate(divide="ignore", over="ignore"):
+        pinned = np.exp(a * math.log(nu_pinned)) if nu_pinned > 0 else (a == 0) * 1.0
+        unpinned = np.exp(a * math.log(nu_unpinned)) if nu_unpinned > 0 else (a == 0) * 1.0
+        total = nu_pinned + nu_unpinned
+        log_tail = SERIES_TERMS * math.log(total) + total - math.lgamma(SERIES_TERMS + 1)
+        tail = 2.0 * math.exp(min(log_tail, 700.0))
+        return coupling_norm * (float(pinned @ _monomial_errors(d) @ unpinned) + tail)
+
+
 def quadrature_plan(nu_pinned: float, nu_unpinned: float, coupling_norm: float) -> tuple[int, int] | None:
     r"""Smallest Gauss nodes d and Taylor degree K whose sub-step factor error is within :data:`FACTOR_TOL`.
 
     With :math:`\nu_Y \ge \|Y_c\|`, :math:`\nu_0 \ge \|Y_0\|`, :math:`e \ge \|\Lambda'\|` (any one
     consistent norm) and :math:`\mu = (\nu_Y + \nu_0)/2`, the three parts of :math:`F_c - e^{Y_c}` are
-    at most: the quadrature, :math:`\tfrac12 e\, c_d\, \mu^{2d} e^{2\mu}` (Gauss–Legendre's error
-    :math:`c_d f^{(2d)}(\xi)`, :math:`c_d = 2^{2d+1}(d!)^4 / ((2d+1)((2d)!)^3)`, on the series of the
-    integrand in :math:`t = 2s - 1`), allowed a quarter; the Taylor polynomials inside it,
-    :math:`e \sum_j \omega_j (r_K(h_j\nu_Y) e^{s_j\nu_0} + e^{h_j\nu_Y} r_K(s_j\nu_0))`, allowed a half;
-    and :math:`r_K(\nu_0)` for :math:`e^{Y_0} \approx T_K(Y_0)`, a quarter
-    (:math:`r_K(x) = x^{K+1}e^x/(K+1)!`, :math:`h_j = 1 - s_j`).
+    at most: the quadrature, the smaller of :math:`\tfrac12 e\, c_d\, \mu^{2d} e^{2\mu}` (Gauss–Legendre's
+    error :math:`c_d f^{(2d)}(\xi)`, :math:`c_d = 2^{2d+1}(d!)^4 / ((2d+1)((2d)!)^3)`, on the series of the
+    integrand in :math:`t = 2s - 1`) and the rule's error on each monomial of the integrand's double series
+    (:func:`_termwise_quadrature_bound`, about a node tighter), allowed a quarter; the Taylor polynomials inside
+    it, :math:`e \sum_j \omega_j (r_K(h_j\nu_Y) e^{s_j\nu_0} + e^{h_j\nu_Y} r_K(s_j\nu_0))`, allowed a half;
+    and :math:`r_K(\nu_0)` for :math:`e^{Y_0} \approx T_K(Y_0)`, a quarter (:math:`r_K(x) \ge \sum_{j>K}
+    x^j/j!`: the smaller of :math:`x^{K+1}e^x/(K+1)!` and :math:`x^{K+1}/((K+1)!(1 - x/(K+2)))`;
+    :math:`h_j = 1 - s_j`).
 
     Parameters
     ----------
@@ -252,9 +302,11 @@ def _quadrature_plan(nu_pinned: float, nu_unpinned: float, coupling_norm: float)
         )
         bound = math.log(0.5 * coupling_norm) + log_c + 2 * d_all * math.log(mu) + 2 * mu
         fits = np.flatnonzero(bound <= log_tol - math.log(4.0))
-        if not fits.size:
+        d = int(d_all[fits[0]]) if fits.size else MAX_NODES + 1
+        while d > 1 and _termwise_quadrature_bound(d - 1, nu_pinned, nu_unpinned, coupling_norm) <= FACTOR_TOL / 4.0:
+            d -= 1  # the term-by-term bound: tighter by about a node (both are rigorous; the smaller d is taken)
+        if d > MAX_NODES:
             return None
-        d = int(d_all[fits[0]])
     s, weights = _gauss(d)
     degree = np.arange(1, MAX_DEGREE + 1)[:, None]
     with np.errstate(under="ignore"):
@@ -296,28 +348,50 @@ def _shifted_exponent(system: SwitchedSystem, k: int, tau: float) -> tuple[np.nd
     return X0, mu
 
 
+@functools.lru_cache(maxsize=256)
+def _point_coefficients(d: int, degree: int) -> np.ndarray:
+    """(d+1, K+1), read-only: row j < d holds s_j^l / l! (the d Gauss nodes), the last row 1 / l! (T_K(Y0))."""
+    s, _ = _gauss(d)
+    factorial = scipy.special.factorial(np.arange(degree + 1))
+    table = np.vstack([(s[:, None] ** np.arange(degree + 1)) / factorial, 1.0 / factorial])
+    table.flags.writeable = False
+    return table
+
+
+@functools.lru_cache(maxsize=256)
+def _left_weights(d: int, degree: int) -> np.ndarray:
+    """((K+1) d, K+1), read-only: entry [(l, j), k] is ω_j h_j^{l+k} / (l+k)!, zero where l + k > K."""
+    s, weights = _gauss(d)
+    K = degree
+    total = np.minimum(np.arange(K + 1)[:, None] + np.arange(K + 1)[None, :], K + 1)  # (l, k); K+1: beyond
+    power = (1.0 - s)[None, :, None] ** total[:, None, :] / scipy.special.factorial(total)[:, None, :]  # (l, j, k)
+    power[np.broadcast_to((total > K)[:, None, :], power.shape)] = 0.0
+    table = (power * weights[None, :, None]).reshape((K + 1) * d, K + 1)
+    table.flags.writeable = False
+    return table
+
+
 def _node_powers(
-    Y0: np.ndarray, nodes: np.ndarray, n: int, degree: int, at: np.ndarray
+    Y0: np.ndarray, nodes: np.ndarray, n: int, degree: int, d: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-    """Each candidate's node rows of the powers of Y0^T and of T_K(s Y0) at the points ``at``.
+    """Each candidate's node rows of the powers of Y0^T and of T_K(s Y0) at the d Gauss nodes s.
 
     Returns krylov (C, n, K+1, m): P_i^T (Y0^T)^l (node i's columns of Y0^l, transposed; a view of
-    the powers when every node is a candidate, in order), taylor (C, n, len(at), m): node i's rows
+    the powers when every node is a candidate, in order), taylor (C, n, d, m): node i's rows
     of T_K(s Y0), blocks (C, K+1, n, n): P_i^T Y0^l P_i, and T_K(Y0)^T when the full powers are
     formed (else None).
     """
     m = Y0.shape[0]
-    N, K, d = m // n, degree, at.size
+    N, K = m // n, degree
     unique, inverse = np.unique(nodes, return_inverse=True)
     every = np.array_equal(nodes, np.arange(N))
-    coef = (at[:, None] ** np.arange(K + 1)) / scipy.special.factorial(np.arange(K + 1))  # (d, K+1)
+    coef = _point_coefficients(d, K)  # (d+1, K+1): the Gauss nodes' T_K(s_j Y0), then T_K(Y0)
     if 2 * unique.size * n >= m:  # full powers of Y0^T: cheaper than two recursions on the nodes' rows
         powers = np.empty((m, K + 1, m))  # [r, l] = row r of (Y0^T)^l: a node's rows of all powers adjacent
         powers[:, 0] = np.eye(m)
         powers[:, 1] = Y0.T
         for lag in range(2, K + 1):
             np.matmul(powers[:, lag - 1], Y0.T, out=powers[:, lag])
-        coef = np.vstack([coef, 1.0 / scipy.special.factorial(np.arange(K + 1))])  # and T_K(Y0)
         taylor_t = coef @ powers  # (m, d+1, m): [r, j, c] = T_K(s_j Y0)[c, r]
         taylor = np.empty((m, d, m))
         for j in range(d):  # one transposition per point (much faster than one strided copy of all)
@@ -336,7 +410,7 @@ def _node_powers(
         for lag in range(1, K + 1):
             Z, Zt = Z @ Y0, Zt @ Y0.T
             rows[:, :, lag], krylov[:, :, lag] = Z.reshape(-1, n, m), Zt.reshape(-1, n, m)
-        krylov, taylor, expm0_t = krylov[inverse], (coef @ rows)[inverse], None
+        krylov, taylor, expm0_t = krylov[inverse], (coef[:d] @ rows)[inverse], None
     C = nodes.size
     blocks = krylov.reshape(C, n, K + 1, N, n)[np.arange(C), :, :, nodes, :].transpose(0, 2, 3, 1)
     return krylov, taylor, blocks, expm0_t
@@ -351,7 +425,6 @@ def _pinned_coefficients(blocks: np.ndarray, lam_p: np.ndarray, d: int, degree: 
     Entry [c, (b, j), (a, l)] is :math:`(A_l(h_j) \Lambda' \omega_j)_{ab}`.
     """
     C, K, n = lam_p.shape[0], degree, lam_p.shape[1]
-    s, weights = _gauss(d)
     G_cat = blocks.transpose(0, 2, 1, 3).reshape(C, n, (K + 1) * n)  # [G_0 ... G_K]
     rev = np.zeros((C, K + 1, n, n))  # rev[:, K - a] = beta_a: reversed, so a prefix sum is a slice
     rev[:, K] = np.eye(n)
@@ -359,11 +432,9 @@ def _pinned_coefficients(blocks: np.ndarray, lam_p: np.ndarray, d: int, degree: 
         t = G_cat[:, :, : (a + 1) * n] @ rev[:, K - a :].reshape(C, (a + 1) * n, n)  # sum_l G_l beta_{a-l}
         rev[:, K - 1 - a] = lam_p @ t
     beta_lam = rev[:, ::-1].reshape(C, (K + 1) * n, n) @ lam_p  # beta_k Λ': (C, (K+1) n, n)
-    total = np.minimum(np.arange(K + 1)[:, None] + np.arange(K + 1)[None, :], K + 1)  # (l, k); K+1: beyond
-    power = (1.0 - s)[None, :, None] ** total[:, None, :] / scipy.special.factorial(total)[:, None, :]  # (l, j, k)
-    power[np.broadcast_to((total > K)[:, None, :], power.shape)] = 0.0
-    W = (power * weights[None, :, None]).reshape((K + 1) * d, K + 1)  # ((l, j), k): ω_j h_j^{l+k} / (l+k)!
-    A = W @ beta_lam.reshape(C, K + 1, n * n).transpose(1, 0, 2).reshape(K + 1, C * n * n)  # ((l, j), (c, a, b))
+    A = _left_weights(d, K) @ beta_lam.reshape(C, K + 1, n * n).transpose(1, 0, 2).reshape(
+        K + 1, C * n * n
+    )  # ((l, j), (c, a, b))
     return np.ascontiguousarray(A.reshape(K + 1, d, C, n, n).transpose(2, 4, 1, 3, 0)).reshape(C, n * d, n * (K + 1))
 
 
@@ -398,8 +469,7 @@ def _segment_factors(
         raise ValueError(f"no quadrature reaches FACTOR_TOL with {q} sub-steps")
     d, K = min(plans)
     Y0 = X0 / q
-    s, _ = _gauss(d)
-    krylov, rows, blocks, expm0_t = _node_powers(Y0, nodes, n, K, s)
+    krylov, rows, blocks, expm0_t = _node_powers(Y0, nodes, n, K, d)
     coefficients = _pinned_coefficients(blocks, -lam_tau / q, d, K)
     left = coefficients @ krylov.reshape(nodes.size, n * (K + 1), -1)
     expm0 = scipy.linalg.expm(Y0) if expm0_t is None else expm0_t.T
@@ -528,15 +598,21 @@ def _arnoldi(segments: list[PinnedSegment], m: int) -> tuple[np.ndarray, np.ndar
     last = np.full((C, 2), np.nan)  # (step, residual estimate) of each candidate's latest check
     check = MIN_STEPS  # the next step whose Ritz values are looked at
     for j in range(MAX_STEPS):
-        V = np.zeros((held.size, 1, m))
-        at = np.searchsorted(held, active)
-        V[at, 0] = Q[active, j]
-        w = _substeps(segs, V)[at, 0]
-        products[active, j] = w
-        basis = Q[active, : j + 1]
+        every = active.size == C  # no candidate finished yet: slices instead of gathers
+        if every:
+            w = _substeps(segs, Q[:, j : j + 1])[:, 0]
+            products[:, j] = w
+            basis = Q[:, : j + 1]
+        else:
+            V = np.zeros((held.size, 1, m))
+            at = np.searchsorted(held, active)
+            V[at, 0] = Q[active, j]
+            w = _substeps(segs, V)[at, 0]
+            products[active, j] = w
+            basis = Q[active, : j + 1]
         for _ in range(2):  # classical Gram-Schmidt, twice
-            h = np.einsum("cjm,cm->cj", basis, w)
-            w -= np.einsum("cjm,cj->cm", basis, h)
+            h = (basis @ w[:, :, None])[:, :, 0]
+            w -= (h[:, None, :] @ basis)[:, 0]
             H[active, : j + 1, j] += h
         norm = np.linalg.norm(w, axis=1)
         H[active, j + 1, j] = norm
