@@ -276,3 +276,21 @@ def test_termwise_quadrature_bound_covers_the_actual_error():
         d, _ = krylov.quadrature_plan(*args)
         assert krylov._termwise_quadrature_bound(d - 1, *args) > krylov.FACTOR_TOL / 4, args  # d is the smallest
     assert krylov.quadrature_plan(3.66, 2.25, 1.41) == (11, 29)  # a benchmark sub-step (12 and 31 before)
+
+
+def test_shards_and_chunks_agree_to_rounding_not_bit_for_bit():
+    """The kernel plans per batch (the sub-step count is the largest its candidates need, the Ritz checks are
+    scheduled on the batch), so a ranking sharded over candidates, or chunked over processes, agrees with the
+    one-call ranking to rounding: the ≤ 1e-13 the docstrings of rank_pinnings, sync_speeds and
+    pin_env.core.backends state. Every shard is also within 1e-10 of brute force."""
+    rng = np.random.default_rng(1717)
+    system = paper_like(rng, 30, p=4)
+    gains = [1.0, 5.0, 10.0]
+    assert plan_for(system, np.diag(np.full(30, 5.0)), n_jobs=1).kernel == "krylov"
+    whole = rank_pinnings(system, 6.0, gains, n_jobs=1)
+    expected = np.array([[brute_force_speed(system, 5.0 * np.eye(30)[i], 6.0) for i in range(30)]])
+    for shards in (2, 7):
+        got = rank_pinnings(system, 6.0, gains, backend="serial", shards=shards)
+        assert relative(got.log_radius, whole.log_radius, 6.0) < 1e-13, shards
+        assert got.best == whole.best
+    assert relative(whole.speeds[:, 1][None], expected, 6.0) < 1e-10

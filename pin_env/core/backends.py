@@ -4,7 +4,9 @@ One interface for every command that shards work (``pin-env rank``, ``sweep``,
 ``label``, ``evaluate``): a :class:`Backend` maps a module-level function over a list
 of argument tuples and returns the results in order. The shards are computed by the
 same function whichever backend runs them, so the results are bit-for-bit those of
-the serial backend whatever the shard count.
+the serial backend whatever the shard count. One exception: a ranking sharded over
+candidates that reach the general-Λ Arnoldi kernel (:mod:`pin_env.core.pinned_krylov`)
+agrees to rounding (≤ 1e-13 relative), since that kernel plans per batch of candidates.
 
 Public interface
 ----------------

@@ -149,7 +149,9 @@ def log_spectral_radii(
         T > 0; an array gives each row of ``w`` its own period (validated by the caller),
         evaluated as (period, candidate) pairs by the plain product kernel of the dense path.
     n_jobs : int, optional
-        Worker processes (None: by the plan's cost model; the result does not depend on it).
+        Worker processes (None: by the plan's cost model). The result does not depend on it, bit for
+        bit, except on the general-Λ Arnoldi kernel (:mod:`pin_env.core.pinned_krylov`), whose
+        batch plan depends on the candidates of a chunk: there it agrees to rounding (≤ 1e-13).
     method, dense_max
         The path ("auto", "dense" or "sparse") and the size threshold of "auto", as in
         :func:`pin_env.core.speed.sync_speeds`.

@@ -196,7 +196,10 @@ def rank_pinnings(
         Shard the candidates as tasks of this :mod:`pin_env.core.backends` backend (a name
         is opened and closed around the call; "processes" uses ``n_jobs`` workers, "ray"
         a local Ray or ``RAY_ADDRESS``'s; pass a ``RayBackend(address)`` to join another
-        cluster). Default: the ``n_jobs`` path. The speeds are bit-for-bit the same.
+        cluster). Default: the ``n_jobs`` path. The speeds are bit-for-bit the same, except
+        on the general-Λ Arnoldi kernel (:mod:`pin_env.core.pinned_krylov`: N n > 48, a Λ
+        that does not commute with A), whose plan depends on the candidates of a shard: there they agree to
+        rounding (≤ 1e-13 relative).
     shards : int, optional
         Number of tasks with ``backend`` (default: 4 per parallel slot); ``on_done()`` is
         called after each.

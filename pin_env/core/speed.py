@@ -194,7 +194,8 @@ def sync_speeds(
     n_jobs : int, optional
         Worker processes: None (default) is serial for small batches and every core for
         large ones, 1 is serial, k uses k processes, -1 every core (see the module notes).
-        The result does not depend on it.
+        The result does not depend on it (bit for bit; to rounding, ≤ 1e-13, on the general-Λ
+        Arnoldi kernel of :mod:`pin_env.core.pinned_krylov`, whose plan is per chunk).
     method : {"auto", "dense", "sparse"}
         "auto" (default): the dense path up to matrix size ``dense_max`` (default
         :data:`pin_env.core.sparse.DENSE_MAX_SIZE`), the sparse path (ARPACK on the period
