@@ -41,8 +41,8 @@ PLAN = [
     ("dirichlet-dwell", "dirichlet-dwell", 400, 3007, ("gnn-mixed",)),
     ("reversing-coupling", "reversing-coupling", 400, 3008, ("gnn-mixed", "gnn-n10")),
     ("positive-coupling", "positive-coupling", 400, 3009, ("gnn-mixed",)),
-    ("er-n50", "er-n50", 200, 3010, ("gnn-mixed", "gnn-n10")),
-    ("er-n100", "er-n100", 100, 3011, ("gnn-mixed", "gnn-n10")),
+    ("er-n50", "er-n50", 400, 3010, ("gnn-mixed", "gnn-n10")),
+    ("er-n100", "er-n100", 400, 3011, ("gnn-mixed", "gnn-n10")),
 ]
 PAIR_MODELS = ("gnn-budget-k2", "gnn-marl-k2", "gnn-marl-k2 (after PPO)")
 PAIR_COUNT, PAIR_SEED, PAIR_GAIN = 400, 606, 10.0
