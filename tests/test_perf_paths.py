@@ -375,3 +375,17 @@ def test_undirected_screen_prefers_the_hub():
     assert kind == "resistance" and int(np.argmax(scores)) == 0
     with pytest.raises(ValidationError, match="top"):
         screen_pinnings(system, 1.0, top=0)
+
+
+def test_rank1_skips_wide_segments_without_overflow(monkeypatch):
+    """Stiff segments (r = 1e4 on a complete graph: Gershgorin span ~ 1e5) go to the plain batch; their rank-13
+    factors, whose squarings overflow, are not computed (no RuntimeWarning; filterwarnings=error), and b is exact."""
+    monkeypatch.setattr(plan_module, "RANK1_FROM", 4)
+    N = 8
+    rng = np.random.default_rng(5)
+    adj = rng.uniform(2.7, 3.7, (2, N, N)) * (1 - np.eye(N))
+    system = SwitchedSystem.from_adjacency(adj, PAPER_A, np.eye(2), 1e4, check_assumption=False)
+    w = np.diag(np.full(N, 2.0))
+    fast = sync_speeds(system, w, 6.0, n_jobs=1)
+    expected = np.array([brute_force_speed(system, row, 6.0) for row in w])
+    assert relative(fast, expected, 6.0) < 1e-9

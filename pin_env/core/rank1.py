@@ -175,8 +175,8 @@ def log_rho_reduced_rank1(
         norm0 = np.abs(X0).sum(axis=0).max()
         norms = norm0 + np.abs(alphas)
         plans = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / PADE13_THETA))).astype(int)
-        for s in np.unique(plans):
-            rows = np.flatnonzero(plans == s)
+        for s in np.unique(plans[~plain]):  # a wide segment's e^X may not fit a float: the plain batch's
+            rows = np.flatnonzero((plans == s) & ~plain)
             factors[rows, k] = rank1_factors(X0, nodes[rows], alphas[rows], int(s))
         log_acc += mu.real
     out = np.empty(C)
