@@ -12,6 +12,7 @@ from __future__ import annotations
 import networkx as nx
 import numpy as np
 import scipy.linalg
+import scipy.sparse.linalg
 from typing_extensions import override
 
 from pin_env.core.system import SwitchedSystem
@@ -79,10 +80,29 @@ class ClosenessAgent(NodeScoreAgent):
         return np.array([c[i] for i in range(system.num_nodes)])
 
 
+def _dense_eigenvector_centrality(graph: nx.DiGraph, num_nodes: int) -> dict[int, float]:
+    """Return networkx's ``eigenvector_centrality_numpy`` by a dense eigensolver (for graphs ARPACK cannot take).
+
+    ARPACK needs N ≥ 3 and may not converge where several eigenvalues share the largest modulus (a
+    directed ring); a strongly connected graph's Perron vector is the same either way. Graphs that are not
+    strongly connected raise ``networkx.AmbiguousSolution``, as networkx does.
+    """
+    if not nx.is_strongly_connected(graph):
+        raise nx.AmbiguousSolution("eigenvector centrality is not unique on a graph that is not strongly connected")
+    vals, vecs = scipy.linalg.eig(nx.to_numpy_array(graph, nodelist=range(num_nodes), weight="weight").T)
+    v = vecs[:, int(np.argmax(vals.real))].real
+    return dict(enumerate((v / np.linalg.norm(v)).tolist()))
+
+
 def _power_centrality(graph: nx.DiGraph, kind: str, num_nodes: int) -> np.ndarray:
     try:
-        if kind == "eigenvector":
-            c = nx.eigenvector_centrality_numpy(graph, weight="weight")
+        if kind == "eigenvector" and num_nodes < 3:
+            c = _dense_eigenvector_centrality(graph, num_nodes)
+        elif kind == "eigenvector":
+            try:
+                c = nx.eigenvector_centrality_numpy(graph, weight="weight")
+            except scipy.sparse.linalg.ArpackNoConvergence:
+                c = _dense_eigenvector_centrality(graph, num_nodes)
         else:
             c = nx.pagerank(graph, weight="weight")
     except (nx.NetworkXException, nx.PowerIterationFailedConvergence, ArithmeticError, ValueError):
@@ -94,8 +114,9 @@ def _power_centrality(graph: nx.DiGraph, kind: str, num_nodes: int) -> np.ndarra
 class EigenvectorAgent(NodeScoreAgent):
     """Eigenvector centrality of the reversed flow graph.
 
-    A node is influential if it is heard by influential nodes; networkx ``eigenvector_centrality_numpy``,
-    falling back to the out-degree where the graph's Perron vector is not defined (e.g. acyclic graphs).
+    A node is influential if it is heard by influential nodes; networkx ``eigenvector_centrality_numpy``
+    (a dense eigensolver where ARPACK cannot run or does not converge: N < 3, a directed ring), falling back
+    to the out-degree where the graph's Perron vector is not defined (e.g. acyclic graphs).
     """
 
     @override

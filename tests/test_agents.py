@@ -109,3 +109,33 @@ def test_average_system_agent_picks_the_average_winner():
     assert agents.AverageSystemAgent().select(sc.system, 1.0, [5.0]) == Pinning.single(2, 5.0)
     # at a tiny period the exact oracle agrees (Theorem 3)
     assert agents.OracleAgent().select(sc.system, 1e-4, [5.0]) == Pinning.single(2, 5.0)
+
+
+def test_eigenvector_rule_takes_two_nodes_without_arpack():
+    """N = 2 (ARPACK needs N ≥ 3; scipy warned, then raised TypeError): a dense Perron vector, no warning."""
+    system = SwitchedSystem.from_adjacency([[[0, 1], [3, 0]]], A1, np.eye(2), check_assumption=False)
+    scores = agents.make_agent("eigenvector").scores(system, 1.0)
+    # reversed flow graph: edge i -> j of weight Adj[i, j]; its Perron vector of M^T with M = Adj
+    vals, vecs = np.linalg.eig(np.array([[0.0, 1.0], [3.0, 0.0]]).T)
+    v = np.abs(vecs[:, np.argmax(vals.real)].real)
+    np.testing.assert_allclose(scores, v / np.linalg.norm(v), rtol=1e-12)
+
+
+def test_eigenvector_rule_survives_arpack_without_convergence(monkeypatch):
+    """ARPACK may not converge (a directed ring: N eigenvalues of modulus 1): the dense solver gives the same."""
+    import scipy.sparse.linalg
+
+    rng = np.random.default_rng(4)
+    adj = rng.uniform(0.5, 2.0, (1, 6, 6)) * (rng.random((1, 6, 6)) < 0.6) * (1 - np.eye(6))
+    adj[0][np.arange(6), (np.arange(6) + 1) % 6] = 1.0  # a ring inside: strongly connected
+    system = SwitchedSystem.from_adjacency(adj, A1, np.eye(2))
+    expected = agents.make_agent("eigenvector").scores(system, 1.0)
+
+    def no_convergence(*args, **kwargs):
+        raise scipy.sparse.linalg.ArpackNoConvergence("no convergence", np.zeros(0), np.zeros((6, 0)))
+
+    monkeypatch.setattr(nx, "eigenvector_centrality_numpy", no_convergence)
+    np.testing.assert_allclose(agents.make_agent("eigenvector").scores(system, 1.0), expected, rtol=1e-8)
+    ring = nx.cycle_graph(6, create_using=nx.DiGraph)
+    ring_system = SwitchedSystem.from_networkx([ring], A1, np.eye(2), nodelist=range(6))
+    np.testing.assert_allclose(agents.make_agent("eigenvector").scores(ring_system, 1.0), np.full(6, 6**-0.5))
