@@ -23,13 +23,16 @@ import argparse
 import json
 import sys
 import time
+import zipfile
 from pathlib import Path
+from typing import NoReturn
 
 from pin_env.agents import make_agent, registered_agents
 from pin_env.agents.loading import load_model
 from pin_env.agents.scorer import MultiControllerAgent, NodeScoringAgent
-from pin_env.checks import check_int
-from pin_env.errors import PinEnvError
+from pin_env.checks import check_int, short_repr
+from pin_env.cli.options import printable
+from pin_env.errors import PinEnvError, ValidationError
 from pin_env.evaluation.metrics import AGREE_RTOL
 from pin_env.evaluation.sets import (
     HEURISTICS,
@@ -79,6 +82,17 @@ class ModelMismatch(Exception):
     """A model file that does not fit the held-out scenarios (one line on stderr, exit status 2)."""
 
 
+def _load_zip(path: Path):
+    """Load the SB3 PPO model of a model.zip; a ValidationError naming ``--model`` for any other file."""
+    expected = "a switching-graph network model.pt, an SB3 model.zip, or a folder holding one"
+    if not path.is_file() or not zipfile.is_zipfile(path):
+        raise ValidationError("--model", str(path), expected)
+    try:
+        return load_model("ppo", path)
+    except Exception as exc:  # noqa: BLE001 - any unreadable zip is the same user error
+        raise ValidationError("--model", str(path), f"{expected} ({exc.__class__.__name__})") from None
+
+
 def load_scorer(path: str, spec: dict, k: int | None, verify_top: int = 0):
     """(agent, k) for a model file: a switching-graph network or a NodeScoringPolicy zip.
 
@@ -123,7 +137,7 @@ def load_scorer(path: str, spec: dict, k: int | None, verify_top: int = 0):
         return agent, k
     if verify_top:
         raise ModelMismatch(f"--verify-top {verify_top}: switching-graph networks (.pt) only, not {path}")
-    model = load_model("ppo", path)
+    model = _load_zip(path)
     spec = validate_spec(spec, "spec")  # the default spec is not normalised yet (its A, state_dim)
     obs_spec = getattr(model.policy, "obs_spec", None)
     if obs_spec is None:
@@ -151,9 +165,39 @@ def load_scorer(path: str, spec: dict, k: int | None, verify_top: int = 0):
     return NodeScoringAgent(model, name="policy"), 1 if k is None else k
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line ``compare: error: ...`` and exit status 2 (no usage block)."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"compare: error: {printable(message)}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def _output_path(value: str | None, field: str) -> Path | None:
+    """``--json`` / ``--plot`` as a Path in an existing folder, checked before the run (None: not asked for)."""
+    if value is None:
+        return None
+    path = Path(value)
+    if not path.parent.is_dir() or path.is_dir():
+        raise ValidationError(field, short_repr(value), "a file path in an existing folder")
+    return path
+
+
+def _checked_options(args: argparse.Namespace) -> tuple[dict, list[str], int]:
+    """(spec, heuristic names, verify_top) of the command line; a ValidationError names a bad option."""
+    spec = read_spec(args.spec) if args.spec else dict(SPEC, num_nodes=check_int(args.num_nodes, "--num-nodes", 2))
+    check_int(args.count, "--count", 1)
+    check_int(args.seed, "--seed", 0)
+    names = [h for h in args.heuristics.split(",") if h]
+    unknown = [h for h in names if h not in registered_agents()]
+    if unknown:
+        raise ValidationError("--heuristics", short_repr(unknown[0]), f"registered agents {registered_agents()}")
+    return spec, names, check_int(args.verify_top, "--verify-top", 0)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run ``python -m training.compare``; return the exit status."""
-    p = argparse.ArgumentParser(prog="python -m training.compare", description=__doc__.split("\n\n")[0])
+    p = _Parser(prog="python -m training.compare", description=__doc__.split("\n\n")[0])
     p.add_argument(
         "--model",
         required=True,
@@ -188,12 +232,8 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(1)
     try:
-        spec = read_spec(args.spec) if args.spec else dict(SPEC, num_nodes=args.num_nodes)
-        names = [h for h in args.heuristics.split(",") if h]
-        unknown = [h for h in names if h not in registered_agents()]
-        if unknown:
-            p.error(f"--heuristics: unknown agent {unknown[0]!r} (known: {', '.join(registered_agents())})")
-        verify_top = check_int(args.verify_top, "--verify-top", 0)
+        spec, names, verify_top = _checked_options(args)
+        json_path, plot_path = _output_path(args.json, "--json"), _output_path(args.plot, "--plot")
         scorer, k = load_scorer(args.model, spec, args.k, verify_top)
         start = time.perf_counter()
         scenarios = held_out(spec, args.count, args.seed)
@@ -205,18 +245,18 @@ def main(argv: list[str] | None = None) -> int:
                 scenarios, k, gain, {n: make_agent(n) for n in names if n != "average_system"}, scorer
             )
     except (PinEnvError, ModelMismatch) as exc:
-        print(f"compare: error: {exc}", file=sys.stderr)
+        print(f"compare: error: {printable(exc)}", file=sys.stderr)
         return 2
     title = f"{args.count} held-out scenarios of {spec.get('family')} (k = {k}, seed {args.seed})"
     if verify_top:
         title += f"; policy = the network's top {verify_top} checked by the exact b"
     print(format_table(results, title))
     print(f"({time.perf_counter() - start:.0f} s)")
-    if args.json:
+    if json_path:
         out = {"spec": spec, "k": k, "results": results} | ({"verify_top": verify_top} if verify_top else {})
-        Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
-    if args.plot:
-        plot_results(results, Path(args.plot), title)
+        json_path.write_text(json.dumps(out, indent=2) + "\n")
+    if plot_path:
+        plot_results(results, plot_path, title)
     return 0
 
 
