@@ -179,3 +179,11 @@ def test_largest_entries_are_the_max_abs_entries_and_read_only():
     assert lap.tolist() == expected
     assert not lap.flags.writeable
     assert system.largest_entries is system.largest_entries  # computed once per object
+
+
+def test_spanning_tree_warning_names_the_system_or_none():
+    split = [[0, 0, 0], [1, 0, 0], [0, 0, 0]]
+    with pytest.warns(AssumptionWarning, match=r"^system: the average graph"):
+        SwitchedSystem.from_adjacency([split], np.eye(1), np.eye(1))
+    with pytest.warns(AssumptionWarning, match=r"^system toy: the average graph"):
+        SwitchedSystem.from_adjacency([split], np.eye(1), np.eye(1), name="toy")

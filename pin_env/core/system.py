@@ -424,7 +424,7 @@ def warn_no_spanning_tree(name: str | None) -> None:
         The system's name, for the message.
     """
     warnings.warn(
-        f"system {name or ''!s}: the average graph has no directed spanning tree "
+        f"system{' ' + str(name) if name else ''}: the average graph has no directed spanning tree "
         "(the paper's Assumption 1); no single pinned node can synchronize every agent",
         AssumptionWarning,
         stacklevel=3,
