@@ -15,6 +15,13 @@ training pool uses.
 (:class:`pin_env.policies.agent.GraphPolicyAgent`'s ``verify_top``): the exact b of the network's K best
 candidates decides. The row is still ``policy``; the JSON's top level records ``"verify_top": K``. Without
 the flag (K = 0) the output is unchanged.
+
+The JSON (``--json``) is ``{"spec", "k", "results": {row: {"top1", "within_1pct", "normalized_regret",
+"median_normalized_regret", "seconds_per_scenario", "scenarios"}}}`` with the rows ``oracle``, ``policy`` and
+one per requested heuristic; for k > 1 the row ``average_system_set`` (the k-set of the best average-system
+speed, :func:`pin_env.evaluation.sets.compare_sets`) is always there and stands for ``average_system``.
+Bad input (a spec, an option, a model file that is not one or does not fit the spec) exits with status 2
+and one line on stderr.
 """
 
 from __future__ import annotations
