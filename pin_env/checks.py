@@ -24,6 +24,8 @@ pin_env.errors.ValidationError: episode_length: got 0; expected an integer ≥ 1
 from __future__ import annotations
 
 import math
+import os
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -40,6 +42,7 @@ __all__ = [
     "check_n_jobs",
     "check_nodes",
     "check_nonneg",
+    "check_output_path",
     "check_period",
     "check_positive_real",
     "short_repr",
@@ -366,3 +369,41 @@ def check_n_jobs(n_jobs: object, field: str = "n_jobs") -> int | None:
     ):
         raise ValidationError(field, repr(n_jobs), "None (automatic), -1 (all cores) or an integer ≥ 1")
     return None if n_jobs is None else int(n_jobs)
+
+
+def check_output_path(path: str | os.PathLike, field: str = "--out", force: bool = False) -> Path:
+    """Check that ``path`` can be written: its folder exists and is writable, no file there unless ``force``.
+
+    Called before the work, so a long run does not fail at its end.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file path.
+    field : str, default "--out"
+        Names the option in the error message.
+    force : bool
+        An existing file may be replaced.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Examples
+    --------
+    >>> check_output_path("/no/such/folder/out.npz", "--json")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    pin_env.errors.ValidationError: --json: got /no/such/folder/out.npz; expected a path in an existing folder ...
+    """
+    target = Path(path)
+    if target.is_dir():
+        raise ValidationError(field, str(target), "a file path (it is a folder)")
+    if target.exists() and not force:
+        raise ValidationError(field, str(target), "a path with no file yet (or --force to replace it)")
+    folder = target.parent if str(target.parent) else Path(".")
+    if not folder.is_dir():
+        raise ValidationError(field, str(target), f"a path in an existing folder ({folder} does not exist)")
+    if not os.access(folder, os.W_OK):
+        raise ValidationError(field, str(target), f"a path in a writable folder ({folder} is not writable)")
+    return target

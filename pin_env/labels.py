@@ -49,6 +49,7 @@ from typing import Any
 
 import numpy as np
 
+from pin_env.checks import check_output_path
 from pin_env.core.backends import Backend, SerialBackend, default_shards, shard_ranges, using_backend
 from pin_env.core.batched import MAX_REDUCED_SIZE, stacked_single_node_log_rho
 from pin_env.core.ranking import rank_many
@@ -291,29 +292,6 @@ def _progress(progress: Callable[[int], Any] | bool, total: int):
     return bar, report
 
 
-def check_output_path(path: str | os.PathLike, force: bool = False) -> Path:
-    """Check that ``path`` can be written (its folder exists and is writable; no file there unless ``force``).
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        The file path.
-    force : bool
-        Overwrite an existing file.
-    """
-    target = Path(path)
-    if target.is_dir():
-        raise ValidationError("--out", str(target), "a file path (it is a folder)")
-    if target.exists() and not force:
-        raise ValidationError("--out", str(target), "a path with no file yet (or --force to replace it)")
-    folder = target.parent if str(target.parent) else Path(".")
-    if not folder.is_dir():
-        raise ValidationError("--out", str(target), f"a path in an existing folder ({folder} does not exist)")
-    if not os.access(folder, os.W_OK):
-        raise ValidationError("--out", str(target), f"a path in a writable folder ({folder} is not writable)")
-    return target
-
-
 def write_labels(path: str | os.PathLike, data: dict[str, np.ndarray], force: bool = False) -> Path:
     """Write a labelled dataset to ``path`` (.npz, uncompressed) atomically: a temporary file, then a rename.
 
@@ -329,7 +307,7 @@ def write_labels(path: str | os.PathLike, data: dict[str, np.ndarray], force: bo
     force : bool
         Overwrite an existing file.
     """
-    target = check_output_path(path, force)
+    target = check_output_path(path, force=force)
     fd, tmp = tempfile.mkstemp(
         prefix=f".{target.name}.", suffix=".tmp", dir=target.parent if str(target.parent) else "."
     )

@@ -37,7 +37,7 @@ from typing import NoReturn
 from pin_env.agents import make_agent, registered_agents
 from pin_env.agents.loading import load_model
 from pin_env.agents.scorer import MultiControllerAgent, NodeScoringAgent
-from pin_env.checks import check_int, short_repr
+from pin_env.checks import check_int, check_output_path, short_repr
 from pin_env.cli.options import printable
 from pin_env.errors import PinEnvError, ValidationError
 from pin_env.evaluation.metrics import AGREE_RTOL
@@ -180,16 +180,6 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def _output_path(value: str | None, field: str) -> Path | None:
-    """``--json`` / ``--plot`` as a Path in an existing folder, checked before the run (None: not asked for)."""
-    if value is None:
-        return None
-    path = Path(value)
-    if not path.parent.is_dir() or path.is_dir():
-        raise ValidationError(field, short_repr(value), "a file path in an existing folder")
-    return path
-
-
 def _checked_options(args: argparse.Namespace) -> tuple[dict, list[str], int]:
     """(spec, heuristic names, verify_top) of the command line; a ValidationError names a bad option."""
     spec = read_spec(args.spec) if args.spec else dict(SPEC, num_nodes=check_int(args.num_nodes, "--num-nodes", 2))
@@ -240,7 +230,10 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     try:
         spec, names, verify_top = _checked_options(args)
-        json_path, plot_path = _output_path(args.json, "--json"), _output_path(args.plot, "--plot")
+        json_path, plot_path = (
+            None if value is None else check_output_path(value, field, force=True)
+            for value, field in ((args.json, "--json"), (args.plot, "--plot"))
+        )
         scorer, k = load_scorer(args.model, spec, args.k, verify_top)
         start = time.perf_counter()
         scenarios = held_out(spec, args.count, args.seed)

@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 import sys
 
+from pin_env.checks import check_output_path
 from pin_env.cli.options import JOBS_WITH_BACKEND, add_backend_arguments, add_jobs, backend_from_args
 from pin_env.errors import ValidationError
-from pin_env.labels import check_output_path, label_scenarios, write_labels
+from pin_env.labels import label_scenarios, write_labels
 from pin_env.scenarios.generate import load_spec
 
 
@@ -50,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValidationError("--count", args.count, "an integer ≥ 1")
     if args.seed < 0:
         raise ValidationError("--seed", args.seed, "an integer ≥ 0")
-    check_output_path(args.out, args.force)  # fail before the work, not after it
+    check_output_path(args.out, "--out", args.force)  # fail before the work, not after it
     backend = backend_from_args(args, workers=args.jobs)
     if backend is None:
         data = label_scenarios(spec, args.count, args.seed, progress=not args.no_progress)
