@@ -135,6 +135,30 @@ def test_budget_rewards_telescope_to_the_decrease_of_b():
         assert total_regret <= 1e-12
 
 
+def test_budget_regret_return_closes_to_b_star_less_the_costs_of_valid_picks():
+    env = gym.make(
+        "pin_env/PinningBudget-v0",
+        scenario=SPEC,
+        k=3,
+        pool_size=0,
+        reward="regret",
+        gain_cost=0.01,
+        invalid_action="noop",
+        oracle_in_info=True,
+    ).unwrapped
+    for seed in range(3):
+        env.reset(seed=seed)
+        first = seed % env.system.num_nodes
+        picks = [first, first, (first + 1) % env.system.num_nodes]  # the second pick is invalid (already pinned)
+        total = 0.0
+        for node in picks:
+            _, r, _, _, info = env.step(node)
+            total += r
+        valid_picks = 2
+        expected = info["oracle_speed"] - info["speed"] - valid_picks * 0.01 * env.gain
+        assert total == pytest.approx(expected, rel=1e-12, abs=1e-15)
+
+
 def test_budget_on_the_paper_system_prefers_the_best_pair():
     env = gym.make("pin_env/PinningBudget-v0", scenario="paper-system-1", k=2, reward="regret")
     returns = {}

@@ -60,7 +60,9 @@ class PinningBudgetEnv(PinningEnvBase):
     * `reward="speed"` (default): step t gives b(S_{t−1}) − b(S_t), with b(S_0) the
       unpinned system's b; the return is b(unpinned) − b(S_k).
     * `reward="regret"`: the same, and the last step also adds b* − b(unpinned),
-      so that the return is b* − b(S_k) ≤ 0, where b* is the best k-set's b
+      so that the return is b* − b(S_k) ≤ 0 (the last reward is computed as that
+      return less the rewards given before it, so that the rewards summed in order
+      never exceed 0 where b(S_k) ≥ b*), where b* is the best k-set's b
       (:func:`pin_env.core.ranking.best_pinning_set`: exact when C(N, k) ≤ 5000,
       else greedy, see `info["oracle_exact"]`), computed at reset.
     * Both subtract `gain_cost · w` per valid pick.
@@ -134,6 +136,8 @@ class PinningBudgetEnv(PinningEnvBase):
         self._chosen: list[int] = []
         self._picks = 0
         self._speed = 0.0
+        self._returned = 0.0
+        self._costs = 0.0
 
     def _feature_gains(self, source: ScenarioSource) -> tuple[float, ...]:
         grid = source.gains
@@ -197,6 +201,8 @@ class PinningBudgetEnv(PinningEnvBase):
         self._chosen = []
         self._picks = 0
         self._speed = self._entry.unpinned_speed
+        self._returned = 0.0  # the rewards given so far this episode, summed in order
+        self._costs = 0.0  # gain_cost · w of the valid picks so far
         if self.reward_mode == "regret":
             self._oracle()
 
@@ -301,9 +307,15 @@ class PinningBudgetEnv(PinningEnvBase):
         self._picks += 1
         self._speed = after
         terminated = self._picks >= self.k
-        reward = before - after - self.gain_cost * gain
+        cost = self.gain_cost * gain
+        reward = before - after - cost
+        self._costs += cost
         if terminated and self.reward_mode == "regret":
-            reward += self._oracle()["speed"] - e.unpinned_speed
+            # The last reward closes the return to b* − b(S_k) − Σ costs, so that the rewards summed in
+            # order give it up to one rounding and never exceed 0 when b(S_k) ≥ b* (rounding is
+            # monotone); adding b* − b(unpinned) to the telescoped steps gave +5.6e-17 where b(S_k) = b*.
+            reward = (self._oracle()["speed"] - after - self._costs) - self._returned
+        self._returned += reward
         self._done = terminated
         gains = [self.gain] * len(self._chosen)
         self._last = Pins(list(self._chosen), gains, after)
