@@ -47,8 +47,7 @@ When every node is a candidate the powers are formed in full (K products of Nn x
 for a few candidates, node rows and columns by recursions instead. One step of the period
 map for all candidates at once is, q times per segment, one dense (Nn x Nn) @ (Nn x C)
 product plus two batched products with the rank-dn factors (candidates in groups whose
-factors fit in :data:`CACHE_BYTES`, so they stay in cache through the q sub-steps; larger
-groups when :math:`e^{Y_0}` itself does not fit).
+factors fit in :data:`CACHE_BYTES`, so they stay in the last-level cache through the q sub-steps).
 
 The dominant eigenvalue of every candidate's R comes from Arnoldi (one start vector,
 the same for all candidates, from a fixed seed), batched across the candidates, with
@@ -145,10 +144,9 @@ CHECK_QUANTILE = 0.25
 SHRINK_RATIO = 0.75
 #: Certificate: explicit relative residual ||R x - theta x|| / (|theta| ||x||) of the accepted pair.
 RESIDUAL_TOL = 1e-12
-#: Bytes of per-candidate factors processed together through a segment's sub-steps (about L2).
-CACHE_BYTES = 2**20
-#: ... or this many when e^{Y_0} alone is larger (it is re-read for every group: fewer, larger groups).
-LARGE_CACHE_BYTES = 2**24
+#: Bytes of per-candidate factors processed together through a segment's sub-steps (half the 32 MB L3 here;
+#: larger groups make the shared (group x Nn) @ (Nn x Nn) product larger, which paid more than L2-sized groups).
+CACHE_BYTES = 2**24
 #: ... unless fewer than this many candidates fit (large N): then all at once.
 MIN_GROUP = 4
 _SEED = 20240528
@@ -516,8 +514,7 @@ def _substeps(segments: list[PinnedSegment], X: np.ndarray) -> np.ndarray:
     C, b, m = X.shape
     X = X.copy()
     for seg in segments:
-        budget = CACHE_BYTES if seg.expm0.nbytes <= CACHE_BYTES else LARGE_CACHE_BYTES
-        group = budget // (seg.rows[0].nbytes + seg.left[0].nbytes)
+        group = CACHE_BYTES // (seg.rows[0].nbytes + seg.left[0].nbytes)
         group = group if group >= MIN_GROUP else C  # a few candidates a group: one batch is better
         for start in range(0, C, group):
             part = slice(start, start + group)
