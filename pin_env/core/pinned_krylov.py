@@ -26,7 +26,7 @@ exact 1-norms, and :math:`\|X_0\|_2 + \tau w \|\Lambda\|_2`). By Duhamel's formu
 
 with Gauss–Legendre nodes :math:`s_j` and weights :math:`\omega_j` on [0, 1],
 :math:`h_j = 1 - s_j`, and Taylor polynomials :math:`T_K(Y) = \sum_{l \le K} Y^l / l!`:
-a correction of rank d n (d is 11 or 12 for these sub-steps, against the rank K n = 60
+a correction of rank d n (d is 12 for the benchmark's sub-steps, against the rank K n = 60
 of the exact difference of two degree-30 Taylor polynomials used before). d and K are the
 smallest whose error bound (:func:`quadrature_plan`: Gauss–Legendre's error on the
 series of the integrand, bounded term by term, the two Taylor remainders, and :math:`T_K(Y_0)` for
@@ -118,8 +118,9 @@ __all__ = [
     "quadrature_plan",
 ]
 
-#: Sub-steps: q is the smallest with every candidate's ||Y|| <= THETA (1-norm, or the 2-norm bound).
-THETA = 3.8
+#: Sub-steps: q is the smallest with every candidate's ||Y|| <= THETA (1-norm, or the 2-norm bound). 4.6 against
+#: 3.8: fewer sub-steps (19 against 23 per period at N = 64), d 11 -> 12, K 27-29 -> 30-32; 6-9 % faster at N = 64-128.
+THETA = 4.6
 #: Bound on the error of each sub-step factor F_c (the quadrature's, the Taylor polynomials' and e^{Y_0}'s).
 FACTOR_TOL = 2.0**-53
 #: Most Gauss nodes d (rank d n) and Taylor degree K of a sub-step (q from THETA needs about 14 and 35).
