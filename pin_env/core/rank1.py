@@ -35,7 +35,7 @@ def _hankel_core(phi: np.ndarray, g: np.ndarray, alpha: np.ndarray) -> np.ndarra
     D = g.shape[1]
     n, k = np.meshgrid(np.arange(D), np.arange(D), indexing="ij")
     phi_table = np.where(n + k + 1 <= D, phi[np.minimum(n + k + 1, D)], 0.0)  # (n, k)
-    gamma = -alpha[:, None] * (g @ phi_table)
+    gamma = -alpha[:, None] * (g[:, None, :] @ phi_table)[:, 0]  # one product per candidate: the same bits in any batch
     index = n + k  # reused as (row j, column l) of Γ
     return np.where((index < D)[None], gamma[:, np.minimum(index, D - 1)], 0.0)
 
