@@ -104,6 +104,20 @@ def test_rank1_pade_updates_equal_plain_path(monkeypatch):
         assert relative(fast, reference, period) < 1e-11, trial
 
 
+def test_rank1_values_do_not_depend_on_the_shard():
+    """The rank-1 path gives every candidate the same bits whatever else is in its batch: shards of odd and
+    even sizes against the whole batch (a batch-wide GEMM gave an odd-sized batch's last row other bits)."""
+    rng = np.random.default_rng(61)
+    N = 40
+    base = random_system(rng, N=N, n=2, p=3, identity_coupling=True, density=0.2)
+    w = np.concatenate([g * np.eye(N) for g in (1.0, 5.0, 10.0)])
+    assert plan_module.plan_for(base, w, n_jobs=1).kernel == "rank1"
+    whole = sync_speeds(base, w, 6.0, n_jobs=1)
+    for size in (1, 7, 45, 91):
+        parts = np.concatenate([sync_speeds(base, w[i : i + size], 6.0, n_jobs=1) for i in range(0, len(w), size)])
+        assert np.array_equal(parts, whole), size
+
+
 def test_kron2_exponential_equals_scipy_path(monkeypatch):
     """n = 2, Λ not commuting with A: the Cayley–Hamilton N x N exponentials against scipy's expm of Nn x Nn."""
     rng = np.random.default_rng(53)
