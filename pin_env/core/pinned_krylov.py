@@ -119,7 +119,8 @@ __all__ = [
 ]
 
 #: Sub-steps: q is the smallest with every candidate's ||Y|| <= THETA (1-norm, or the 2-norm bound). 4.6 against
-#: 3.8: fewer sub-steps (19 against 23 per period at N = 64), d 11 -> 12, K 27-29 -> 30-32; 6-9 % faster at N = 64-128.
+#: 3.8: fewer sub-steps (19 against 23 per period at N = 64), d 11 -> 12, K 27-29 -> 30-32; a few per cent faster
+#: at N = 64-128 (0.89-1.04x the time in interleaved A/Bs: gains of the size of the noise).
 THETA = 4.6
 #: Bound on the error of each sub-step factor F_c (the quadrature's, the Taylor polynomials' and e^{Y_0}'s).
 FACTOR_TOL = 2.0**-53
