@@ -411,6 +411,26 @@ def test_gnn_mixtures_are_valid_specs_in_their_ranges():
         assert 0.1 < np.mean([s["coupling"] == REVERSING for s in specs]) < 0.5
 
 
+def test_coupled_and_large_er_mixtures_weight_what_they_say():
+    from pin_env.scenarios.generate import validate_spec
+    from training.gnn_sets import EVAL_SETS, POSITIVE, REVERSING, er_large_mixture, mixed_coupled_mixture
+
+    specs = mixed_coupled_mixture()["mixture"]
+    assert len(specs) == 240 and mixed_coupled_mixture() == mixed_coupled_mixture()
+    for spec in specs:
+        validate_spec(spec)
+        assert 6 <= spec["num_nodes"] <= 30 and 2 <= spec["num_topologies"] <= 6
+    kinds = {"identity": "identity", "positive": POSITIVE, "reversing": REVERSING}
+    share = {k: np.mean([s["coupling"] == c for s in specs]) for k, c in kinds.items()}
+    assert 0.4 < share["positive"] < 0.6 and 0.25 < share["reversing"] < 0.42 and 0.08 < share["identity"] < 0.25
+    large = er_large_mixture()["mixture"]
+    assert {s["num_nodes"] for s in large} <= set(range(50, 101)) and len({s["num_nodes"] for s in large}) > 20
+    for spec in large:  # the held-out sets' distribution at other N
+        validate_spec(spec)
+        assert spec == EVAL_SETS["er-n50"] | {"num_nodes": spec["num_nodes"], "edge_prob": spec["edge_prob"]}
+        assert spec["edge_prob"] == pytest.approx(3 / (spec["num_nodes"] - 1), abs=1e-6)
+
+
 def test_pretrain_repeat_weights_a_folder_and_rejects_bad_counts(tmp_path, capsys):
     from training import label, pretrain
 

@@ -19,6 +19,8 @@ __all__ = [
     "mixed_focus_mixture",
     "mixed_large_mixture",
     "mixed_mixture",
+    "mixed_coupled_mixture",
+    "er_large_mixture",
 ]
 
 MEAN_DEGREE = 3.0
@@ -118,6 +120,27 @@ def mixed_large_mixture(count: int = 240, seed: int = 15) -> dict:
     0.8 s at N = 100 on one core).
     """
     return _draw_mixture(count, seed, (40, 100), (2, 6), ("identity", "identity", REVERSING, POSITIVE))
+
+
+def mixed_coupled_mixture(count: int = 240, seed: int = 17) -> dict:
+    """Draw gnn-mixed's labels weighted to non-identity Λ: the families of :func:`mixed_mixture`, N ∈ {6..30}.
+
+    Family (directed / undirected ER, BA, WS) uniform, p ∈ {2..6}, equal or Dirichlet(2) dwell, positive Λ
+    (half), reversing Λ (a third) or Λ = I (a sixth). Issue 13j's extra labels (the positive and reversing
+    held-out sets are where gnn-mixed is furthest from its targets).
+    """
+    couplings = (POSITIVE, POSITIVE, POSITIVE, REVERSING, REVERSING, "identity")
+    return _draw_mixture(count, seed, (6, 30), (2, 6), couplings)
+
+
+def er_large_mixture(count: int = 51, seed: int = 18, nodes: tuple[int, int] = (50, 100)) -> dict:
+    """Draw directed Erdős–Rényi specs at large N: Λ = I, p = 4, equal dwell, N uniform in ``nodes``.
+
+    The distribution of the N = 50 / 100 held-out sets between and around them (mean degree fixed as
+    everywhere); not their seeds.
+    """
+    rng = np.random.default_rng(seed)
+    return {"mixture": [er_spec(int(rng.integers(nodes[0], nodes[1] + 1)), True) for _ in range(count)]}
 
 
 #: Held-out sets of the results tables (name → spec); seeds differ from every training seed.
