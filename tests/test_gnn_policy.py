@@ -431,6 +431,19 @@ def test_coupled_and_large_er_mixtures_weight_what_they_say():
         assert spec["edge_prob"] == pytest.approx(3 / (spec["num_nodes"] - 1), abs=1e-6)
 
 
+def test_er_coupled_mixture_is_directed_er_with_non_identity_coupling():
+    from pin_env.scenarios.generate import validate_spec
+    from training.gnn_sets import POSITIVE, REVERSING, er_coupled_mixture
+
+    specs = er_coupled_mixture()["mixture"]
+    assert len(specs) == 60 and er_coupled_mixture() == er_coupled_mixture()
+    for spec in specs:
+        validate_spec(spec)
+        assert spec["family"] == "erdos_renyi" and spec["directed"] and 8 <= spec["num_nodes"] <= 14
+        assert 3 <= spec["num_topologies"] <= 5 and spec["coupling"] in (POSITIVE, REVERSING)
+    assert 0.5 < np.mean([s["coupling"] == POSITIVE for s in specs]) < 0.85
+
+
 def test_pretrain_repeat_weights_a_folder_and_rejects_bad_counts(tmp_path, capsys):
     from training import label, pretrain
 

@@ -21,6 +21,7 @@ __all__ = [
     "mixed_mixture",
     "mixed_coupled_mixture",
     "er_large_mixture",
+    "er_coupled_mixture",
 ]
 
 MEAN_DEGREE = 3.0
@@ -141,6 +142,22 @@ def er_large_mixture(count: int = 51, seed: int = 18, nodes: tuple[int, int] = (
     """
     rng = np.random.default_rng(seed)
     return {"mixture": [er_spec(int(rng.integers(nodes[0], nodes[1] + 1)), True) for _ in range(count)]}
+
+
+def er_coupled_mixture(count: int = 60, seed: int = 19, nodes: tuple[int, int] = (8, 14)) -> dict:
+    """Draw directed Erdős–Rényi specs with non-identity Λ: N uniform in ``nodes``, p ∈ {3, 4, 5}, equal dwell.
+
+    Positive Λ (two thirds) or reversing Λ (a third): the distribution of the two non-identity-Λ held-out sets
+    around their N and p (mean degree fixed), not their seeds.
+    """
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(count):
+        spec = er_spec(int(rng.integers(nodes[0], nodes[1] + 1)), True)
+        spec["num_topologies"] = int(rng.integers(3, 6))
+        spec["coupling"] = (POSITIVE, POSITIVE, REVERSING)[rng.integers(3)]
+        out.append(spec)
+    return {"mixture": out}
 
 
 #: Held-out sets of the results tables (name → spec); seeds differ from every training seed.
