@@ -26,7 +26,7 @@ exact 1-norms, and :math:`\|X_0\|_2 + \tau w \|\Lambda\|_2`). By Duhamel's formu
 
 with Gauss–Legendre nodes :math:`s_j` and weights :math:`\omega_j` on [0, 1],
 :math:`h_j = 1 - s_j`, and Taylor polynomials :math:`T_K(Y) = \sum_{l \le K} Y^l / l!`:
-a correction of rank d n (d is 11 or 12 for these sub-steps, against the rank K n = 60
+a correction of rank d n (d is 12 for the benchmark's sub-steps, against the rank K n = 60
 of the exact difference of two degree-30 Taylor polynomials used before). d and K are the
 smallest whose error bound (:func:`quadrature_plan`: Gauss–Legendre's error on the
 series of the integrand, bounded term by term, the two Taylor remainders, and :math:`T_K(Y_0)` for
@@ -47,8 +47,7 @@ When every node is a candidate the powers are formed in full (K products of Nn x
 for a few candidates, node rows and columns by recursions instead. One step of the period
 map for all candidates at once is, q times per segment, one dense (Nn x Nn) @ (Nn x C)
 product plus two batched products with the rank-dn factors (candidates in groups whose
-factors fit in :data:`CACHE_BYTES`, so they stay in cache through the q sub-steps; larger
-groups when :math:`e^{Y_0}` itself does not fit).
+factors fit in :data:`CACHE_BYTES`, so they stay in the last-level cache through the q sub-steps).
 
 The dominant eigenvalue of every candidate's R comes from Arnoldi (one start vector,
 the same for all candidates, from a fixed seed), batched across the candidates, with
@@ -119,8 +118,10 @@ __all__ = [
     "quadrature_plan",
 ]
 
-#: Sub-steps: q is the smallest with every candidate's ||Y|| <= THETA (1-norm, or the 2-norm bound).
-THETA = 3.8
+#: Sub-steps: q is the smallest with every candidate's ||Y|| <= THETA (1-norm, or the 2-norm bound). 4.6 against
+#: 3.8: fewer sub-steps (19 against 23 per period at N = 64), d 11 -> 12, K 27-29 -> 30-32; a few per cent faster
+#: at N = 64-128 (0.89-1.04x the time in interleaved A/Bs: gains of the size of the noise).
+THETA = 4.6
 #: Bound on the error of each sub-step factor F_c (the quadrature's, the Taylor polynomials' and e^{Y_0}'s).
 FACTOR_TOL = 2.0**-53
 #: Most Gauss nodes d (rank d n) and Taylor degree K of a sub-step (q from THETA needs about 14 and 35).
@@ -145,10 +146,9 @@ CHECK_QUANTILE = 0.25
 SHRINK_RATIO = 0.75
 #: Certificate: explicit relative residual ||R x - theta x|| / (|theta| ||x||) of the accepted pair.
 RESIDUAL_TOL = 1e-12
-#: Bytes of per-candidate factors processed together through a segment's sub-steps (about L2).
-CACHE_BYTES = 2**20
-#: ... or this many when e^{Y_0} alone is larger (it is re-read for every group: fewer, larger groups).
-LARGE_CACHE_BYTES = 2**24
+#: Bytes of per-candidate factors processed together through a segment's sub-steps (half the 32 MB L3 here;
+#: larger groups make the shared (group x Nn) @ (Nn x Nn) product larger, which paid more than L2-sized groups).
+CACHE_BYTES = 2**24
 #: ... unless fewer than this many candidates fit (large N): then all at once.
 MIN_GROUP = 4
 _SEED = 20240528
@@ -516,8 +516,7 @@ def _substeps(segments: list[PinnedSegment], X: np.ndarray) -> np.ndarray:
     C, b, m = X.shape
     X = X.copy()
     for seg in segments:
-        budget = CACHE_BYTES if seg.expm0.nbytes <= CACHE_BYTES else LARGE_CACHE_BYTES
-        group = budget // (seg.rows[0].nbytes + seg.left[0].nbytes)
+        group = CACHE_BYTES // (seg.rows[0].nbytes + seg.left[0].nbytes)
         group = group if group >= MIN_GROUP else C  # a few candidates a group: one batch is better
         for start in range(0, C, group):
             part = slice(start, start + group)
