@@ -9,6 +9,7 @@ import pytest
 import torch as th
 
 from pin_env.core.ranking import rank_pinnings
+from pin_env.errors import ValidationError
 from pin_env.evaluation.metrics import agrees
 from pin_env.policies import batch_from_systems
 from pin_env.policies.agent import save_model
@@ -66,9 +67,31 @@ def test_validate_bad_input(tmp_path, monkeypatch, capsys):
     assert exc.value.code == 2 and "--sets" in capsys.readouterr().err
     assert validate.main(["--model", str(tmp_path / "missing.pt"), "--sets", "p3"]) == 2
     assert "--model" in capsys.readouterr().err
+    assert validate.main(["--model", "gnn-mixed", "--sets", "p3", "--json", str(tmp_path / "no" / "out.json")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("validate: error: --json"), err
+    for bad in (
+        ["--model", ","],
+        ["--model", "gnn-mixed", "--threads", "0"],
+        ["--model", "gnn-mixed", "--rotations", "0"],
+    ):
+        with pytest.raises(SystemExit) as exc:
+            validate.main(bad)
+        err = capsys.readouterr().err.strip().splitlines()
+        assert exc.value.code == 2 and len(err) == 1 and err[0].startswith("validate: error: "), err
     monkeypatch.setattr(gnn_sets, "EVAL_SETS", {"tiny": TINY_SET})
     folder = tmp_path / "val" / "tiny"
     folder.mkdir(parents=True)
     (folder / "spec.json").write_text(json.dumps({"spec": TINY_SET, "seed": 5}))
-    with pytest.raises(SystemExit, match="another spec or seed"):
+    with pytest.raises(ValidationError, match="another spec or seed"):
         validate.ensure_labels("tiny", 4, tmp_path / "val", 1)
+    capsys.readouterr()
+    argv = ["--model", str(tmp_path / "m.pt"), "--sets", "tiny", "--labels", str(tmp_path / "val"), "--workers", "1"]
+    save_model(tmp_path / "m.pt", SwitchingGraphNet(NetConfig(hidden=8, candidate_hidden=4)).eval(), {"rotations": 1})
+    assert validate.main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("validate: error: --labels") and "another spec or seed" in err[0]
+    with pytest.raises(SystemExit) as exc:
+        validate.main(argv + ["--count", "0"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exc.value.code == 2 and len(err) == 1 and err[0].startswith("validate: error: --count"), err

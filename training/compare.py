@@ -32,13 +32,12 @@ import sys
 import time
 import zipfile
 from pathlib import Path
-from typing import NoReturn
 
 from pin_env.agents import make_agent, registered_agents
 from pin_env.agents.loading import load_model
 from pin_env.agents.scorer import MultiControllerAgent, NodeScoringAgent
 from pin_env.checks import check_int, check_output_path, short_repr
-from pin_env.cli.options import printable
+from pin_env.cli.options import OneLineParser, printable
 from pin_env.errors import PinEnvError, ValidationError
 from pin_env.evaluation.metrics import AGREE_RTOL
 from pin_env.evaluation.sets import (
@@ -172,14 +171,6 @@ def load_scorer(path: str, spec: dict, k: int | None, verify_top: int = 0):
     return NodeScoringAgent(model, name="policy"), 1 if k is None else k
 
 
-class _Parser(argparse.ArgumentParser):
-    """Usage errors as one line ``compare: error: ...`` and exit status 2 (no usage block)."""
-
-    def error(self, message: str) -> NoReturn:
-        print(f"compare: error: {printable(message)}", file=sys.stderr)
-        raise SystemExit(2)
-
-
 def _checked_options(args: argparse.Namespace) -> tuple[dict, list[str], int]:
     """(spec, heuristic names, verify_top) of the command line; a ValidationError names a bad option."""
     spec = read_spec(args.spec) if args.spec else dict(SPEC, num_nodes=check_int(args.num_nodes, "--num-nodes", 2))
@@ -194,7 +185,7 @@ def _checked_options(args: argparse.Namespace) -> tuple[dict, list[str], int]:
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``python -m training.compare``; return the exit status."""
-    p = _Parser(prog="python -m training.compare", description=__doc__.split("\n\n")[0])
+    p = OneLineParser(prog="python -m training.compare", name="compare", description=__doc__.split("\n\n")[0])
     p.add_argument(
         "--model",
         required=True,

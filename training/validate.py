@@ -15,7 +15,6 @@ ship); the test report is :mod:`training.gnn_report`.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -41,6 +40,7 @@ def set_count(name: str, count: int, large_count: int) -> int:
 
 def ensure_labels(name: str, count: int, root: Path, workers: int) -> list[dict]:
     """Label (or reuse) the first ``count`` scenarios of set ``name`` under ``root/name``; return them."""
+    from pin_env.errors import ValidationError
     from pin_env.scenarios.generate import validate_spec
     from training import label
     from training.gnn_sets import EVAL_SETS
@@ -51,7 +51,14 @@ def ensure_labels(name: str, count: int, root: Path, workers: int) -> list[dict]
     if spec_file.exists():
         old = json.loads(spec_file.read_text())
         if old.get("seed") != seed or old.get("spec") != json.loads(json.dumps(validate_spec(EVAL_SETS[name]))):
-            raise SystemExit(f"--labels: {folder} holds labels of another spec or seed; use another folder")
+            raise ValidationError(
+                "--labels",
+                str(folder),
+                (
+                    f"a folder of set {name}'s labels (seed {seed}): it holds labels of another spec or seed; "
+                    "use another folder"
+                ),
+            )
     have = label.load_labels(folder) if folder.exists() else []
     if len(have) < count:
         shard = 50 if EVAL_SETS[name]["num_nodes"] >= LARGE_N else 100
@@ -62,11 +69,12 @@ def ensure_labels(name: str, count: int, root: Path, workers: int) -> list[dict]
     return have[:count]
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run ``python -m training.validate``; return the exit status."""
+def _arguments(argv: list[str] | None):
+    """Parse the command line; a bad option exits with one line and status 2."""
+    from pin_env.cli.options import OneLineParser
     from training.gnn_sets import EVAL_SETS
 
-    p = argparse.ArgumentParser(prog="python -m training.validate", description=__doc__.split("\n\n")[0])
+    p = OneLineParser(prog="python -m training.validate", name="validate", description=__doc__.split("\n\n")[0])
     p.add_argument("--model", required=True, help="model.pt files or shipped model names, comma-separated")
     p.add_argument("--sets", default=",".join(EVAL_SETS), help="names of training.gnn_sets.EVAL_SETS, comma-separated")
     p.add_argument("--count", type=int, default=300, help="scenarios per set with N < 50")
@@ -77,34 +85,58 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--threads", type=int, default=1, help="torch threads")
     p.add_argument("--json", default=None, help="write the table here")
     args = p.parse_args(argv)
-    sets = [s for s in args.sets.split(",") if s]
-    unknown = [s for s in sets if s not in EVAL_SETS]
+    args.sets = [s for s in args.sets.split(",") if s]
+    unknown = [s for s in args.sets if s not in EVAL_SETS]
     if unknown:
         p.error(f"--sets: got {unknown}, expected names of training.gnn_sets.EVAL_SETS: {list(EVAL_SETS)}")
     if args.count < 1 or args.large_count < 1:
         p.error(f"--count / --large-count: got {args.count} / {args.large_count}, expected integers >= 1")
-    if args.workers < 1:
-        p.error(f"--workers: got {args.workers}, expected an integer >= 1")
+    for option, value in (("--workers", args.workers), ("--threads", args.threads), ("--rotations", args.rotations)):
+        if value is not None and value < 1:
+            p.error(f"{option}: got {value}, expected an integer >= 1")
+    args.models = [m for m in args.model.split(",") if m]
+    if not args.models:
+        p.error(f"--model: got {args.model!r}, expected model.pt files or shipped model names, comma-separated")
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``python -m training.validate``; return the exit status."""
+    from pin_env.cli.options import printable
+
+    args = _arguments(argv)
+    sets = args.sets
 
     import torch as th
 
+    from pin_env.checks import check_output_path
     from pin_env.errors import ValidationError
     from pin_env.policies.agent import load_model
     from training.pretrain import evaluate
 
     th.set_num_threads(args.threads)
     models = {}
-    for path in [m for m in args.model.split(",") if m]:
+    try:
+        if args.json:
+            check_output_path(args.json, "--json", force=True)  # before the run, not after it
+    except ValidationError as exc:
+        print(f"validate: error: {printable(exc)}", file=sys.stderr)
+        return 2
+    for path in args.models:
         try:
             models[path] = load_model(path)
         except ValidationError as exc:
-            print(f"python -m training.validate: error: --model: {exc}", file=sys.stderr)
+            print(f"validate: error: --model: {printable(exc)}", file=sys.stderr)
             return 2
     root = Path(args.labels)
     seeds = validation_seeds()
     table: dict[str, dict] = {m: {} for m in models}
     for name in sets:
-        records = ensure_labels(name, set_count(name, args.count, args.large_count), root, args.workers)
+        try:
+            records = ensure_labels(name, set_count(name, args.count, args.large_count), root, args.workers)
+        except ValidationError as exc:
+            print(f"validate: error: {printable(exc)}", file=sys.stderr)
+            return 2
         for path, (net, meta) in models.items():
             rotations = args.rotations if args.rotations is not None else int(meta.get("rotations", 1))
             table[path][name] = {"scenarios": len(records), "seed": seeds[name], **evaluate(net, records, rotations)}

@@ -11,15 +11,17 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from pin_env.core.backends import Backend, default_shards, make_backend, task_bar
 from pin_env.errors import ValidationError
 from pin_env.scenarios import load_scenario
 
 __all__ = [
+    "OneLineParser",
     "UsageError",
     "add_backend_arguments",
     "backend_from_args",
@@ -38,6 +40,41 @@ __all__ = [
 JOBS_WITH_BACKEND = "with --backend processes/ray: the worker processes / the CPUs of a local Ray"
 #: Figure formats the ``--plot`` options accept.
 PLOT_SUFFIXES = (".png", ".svg", ".pdf")
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser for the training scripts: a usage error is one line and exit status 2.
+
+    ``PROG: error: MESSAGE`` on stderr (no usage block), then ``SystemExit(2)``, as the project's bad-input
+    rule asks of every command line (``pin-env`` itself raises :class:`UsageError` to its ``main``).
+
+    Parameters
+    ----------
+    *args, **kwargs
+        Those of :class:`argparse.ArgumentParser`.
+    name : str, optional
+        What the error line starts with (default: ``prog``).
+
+    >>> import contextlib, io
+    >>> err = io.StringIO()
+    >>> with contextlib.redirect_stderr(err):
+    ...     try:
+    ...         OneLineParser(prog="demo").parse_args(["--nope"])
+    ...     except SystemExit as exc:
+    ...         code = exc.code
+    >>> code, err.getvalue().strip()
+    (2, 'demo: error: unrecognized arguments: --nope')
+    """
+
+    def __init__(self, *args: Any, name: str | None = None, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        #: The name the error line starts with (default: ``prog``).
+        self.name = self.prog if name is None else name
+
+    def error(self, message: str) -> NoReturn:
+        """Print ``NAME: error: MESSAGE`` (one line) to stderr and exit with status 2."""
+        print(f"{self.name}: error: {printable(message)}", file=sys.stderr)
+        raise SystemExit(2)
 
 
 class UsageError(Exception):
