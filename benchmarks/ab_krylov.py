@@ -45,13 +45,13 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[64])
     parser.add_argument("--rounds", type=int, default=9)
     parser.add_argument("--naive-rounds", type=int, default=3)
-    parser.add_argument("--set", nargs="*", default=[], metavar="NAME=VALUE")
+    parser.add_argument("--set", nargs="*", default=[], metavar="NAME=VALUE", help="a number, e.g. THETA=3.8")
     args = parser.parse_args()
     base = load(args.baseline)
     variants = {"baseline": (base, {}), "this": (pinned_krylov, {})}
     for item in args.set:
         name, value = item.split("=", 1)
-        variants[f"this {item}"] = (pinned_krylov, {name: float(eval(value, {}))})  # noqa: S307 - benchmark option
+        variants[f"this {item}"] = (pinned_krylov, {name: float(value)})
     kernel = log_rho.log_rho_single_node_krylov
     print(f"niceness {os.nice(0)}; baseline {args.baseline}")
     for N in args.sizes:

@@ -124,7 +124,7 @@ __all__ = [
 THETA = 4.6
 #: Bound on the error of each sub-step factor F_c (the quadrature's, the Taylor polynomials' and e^{Y_0}'s).
 FACTOR_TOL = 2.0**-53
-#: Most Gauss nodes d (rank d n) and Taylor degree K of a sub-step (q from THETA needs about 14 and 35).
+#: Most Gauss nodes d (rank d n) and Taylor degree K of a sub-step (well above what norms up to THETA need).
 MAX_NODES = 40
 MAX_DEGREE = 100
 #: Terms of each index of the integrand's double series that the quadrature bound sums term by term.
