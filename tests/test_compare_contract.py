@@ -32,6 +32,7 @@ def run(capsys, *args: str) -> tuple[int, list[str]]:
         (["--seed", "-1"], "--seed"),
         (["--heuristics", "average_system,no_such_rule"], "--heuristics"),
         (["--num-nodes", "1", "--spec", ""], "--num-nodes"),
+        (["--plot", "bars.txt"], "--plot"),
     ],
 )
 def test_bad_options_are_one_line_with_status_2(capsys, args, field):

@@ -37,7 +37,7 @@ from pin_env.agents import make_agent, registered_agents
 from pin_env.agents.loading import load_model
 from pin_env.agents.scorer import MultiControllerAgent, NodeScoringAgent
 from pin_env.checks import check_int, check_output_path, short_repr
-from pin_env.cli.options import OneLineParser, printable
+from pin_env.cli.options import OneLineParser, check_plot_path, printable
 from pin_env.errors import PinEnvError, ValidationError
 from pin_env.evaluation.metrics import AGREE_RTOL
 from pin_env.evaluation.sets import (
@@ -221,6 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     try:
         spec, names, verify_top = _checked_options(args)
+        check_plot_path(args.plot)  # a figure suffix, before the run (matplotlib refused it after the run)
         json_path, plot_path = (
             None if value is None else check_output_path(value, field, force=True)
             for value, field in ((args.json, "--json"), (args.plot, "--plot"))
