@@ -8,6 +8,7 @@ check that none of its processes outlive the command).
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -186,6 +187,14 @@ def _cli(args: list[str], mark: str, temp: str) -> subprocess.Popen:
     )
 
 
+@pytest.fixture
+def ray_tmpdir():
+    """A short RAY_TMPDIR (Ray's socket paths are limited in length), removed afterwards (it was left in /tmp)."""
+    temp = tempfile.mkdtemp(prefix="r", dir="/tmp")
+    yield temp
+    shutil.rmtree(temp, ignore_errors=True)
+
+
 def _kill_group(proc: subprocess.Popen) -> None:
     try:
         os.killpg(proc.pid, signal.SIGKILL)
@@ -194,9 +203,9 @@ def _kill_group(proc: subprocess.Popen) -> None:
 
 
 @pytest.mark.slow
-def test_cli_on_ray_matches_serial_and_leaves_no_ray_process():
+def test_cli_on_ray_matches_serial_and_leaves_no_ray_process(ray_tmpdir):
     args = ["rank", "paper-system-1", "--period", "6", "--gain", "1", "--gain", "5", "--json"]
-    mark, temp = uuid.uuid4().hex, tempfile.mkdtemp(prefix="r", dir="/tmp")  # short: Ray's socket paths
+    mark, temp = uuid.uuid4().hex, ray_tmpdir
     proc = _cli([*args, "--backend", "ray", "--jobs", "1", "--no-progress"], mark, temp)
     try:
         out, err = proc.communicate(timeout=180)
@@ -211,8 +220,8 @@ def test_cli_on_ray_matches_serial_and_leaves_no_ray_process():
 
 
 @pytest.mark.slow
-def test_ctrl_c_cancels_the_tasks_and_stops_the_ray_the_command_started():
-    mark, temp = uuid.uuid4().hex, tempfile.mkdtemp(prefix="r", dir="/tmp")
+def test_ctrl_c_cancels_the_tasks_and_stops_the_ray_the_command_started(ray_tmpdir):
+    mark, temp = uuid.uuid4().hex, ray_tmpdir
     gains = [x for g in range(1, 9) for x in ("--gain", str(g))]  # about 90 s of work: interrupted early
     proc = _cli(
         [

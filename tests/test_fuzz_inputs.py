@@ -13,10 +13,10 @@ import json
 import math
 import os
 import signal
-import tempfile
 import warnings
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -352,7 +352,11 @@ _ENVS: dict = {}
 
 # --- issue 18: hostile files, tiny and huge T, non-normal couplings, every subcommand ---------------------
 
-_TMP = tempfile.mkdtemp(prefix="pin-env-fuzz-")
+
+@pytest.fixture(scope="module")
+def fuzz_dir(tmp_path_factory):
+    """One folder for the hostile files, in pytest's temporary tree (a module-level mkdtemp left one per run)."""
+    return tmp_path_factory.mktemp("fuzz")
 
 
 @st.composite
@@ -397,9 +401,9 @@ def _assert_one_line_or_success(status, out):
 
 @settings(max_examples=600, deadline=None, suppress_health_check=list(HealthCheck))
 @given(text=hostile_json())
-def test_hostile_scenario_files(text, capsys):
+def test_hostile_scenario_files(text, capsys, fuzz_dir):
     count("hostile JSON files")
-    path = os.path.join(_TMP, "scenario.json")
+    path = os.path.join(fuzz_dir, "scenario.json")
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(text)
     with time_limit():
