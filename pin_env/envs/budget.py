@@ -137,7 +137,6 @@ class PinningBudgetEnv(PinningEnvBase):
         self._picks = 0
         self._speed = 0.0
         self._returned = 0.0
-        self._costs = 0.0
 
     def _feature_gains(self, source: ScenarioSource) -> tuple[float, ...]:
         grid = source.gains
@@ -202,7 +201,6 @@ class PinningBudgetEnv(PinningEnvBase):
         self._picks = 0
         self._speed = self._entry.unpinned_speed
         self._returned = 0.0  # the rewards given so far this episode, summed in order
-        self._costs = 0.0  # gain_cost · w of the valid picks so far
         if self.reward_mode == "regret":
             self._oracle()
 
@@ -307,14 +305,13 @@ class PinningBudgetEnv(PinningEnvBase):
         self._picks += 1
         self._speed = after
         terminated = self._picks >= self.k
-        cost = self.gain_cost * gain
-        reward = before - after - cost
-        self._costs += cost
+        reward = before - after - self.gain_cost * gain
         if terminated and self.reward_mode == "regret":
             # The last reward closes the return to b* − b(S_k) − Σ costs, so that the rewards summed in
             # order give it up to one rounding and never exceed 0 when b(S_k) ≥ b* (rounding is
             # monotone); adding b* − b(unpinned) to the telescoped steps gave +5.6e-17 where b(S_k) = b*.
-            reward = (self._oracle()["speed"] - after - self._costs) - self._returned
+            costs = self.gain_cost * self.gain * len(self._chosen)  # w for each valid pick
+            reward = (self._oracle()["speed"] - after - costs) - self._returned
         self._returned += reward
         self._done = terminated
         gains = [self.gain] * len(self._chosen)
