@@ -6,6 +6,7 @@ import dataclasses
 import gc
 import math
 import weakref
+from fractions import Fraction
 
 import mpmath
 import numpy as np
@@ -23,7 +24,7 @@ import pin_env.core.plan as plan_module
 from pin_env.core.ranking import rank_many, rank_pinnings
 from pin_env.core.speed import sync_speeds
 from pin_env.core.system import SwitchedSystem
-from pin_env.core.taylor import taylor_theta, taylor_thetas
+from pin_env.core.taylor import TAYLOR18_TABLE, taylor18, taylor_theta, taylor_thetas
 from pin_env.scenarios.generate import generate_scenario
 
 PAPER_A = np.array([[0.32, 0.304], [-0.544, 0.112]])
@@ -54,6 +55,55 @@ def test_taylor_theta_solves_the_incomplete_gamma_equation(tol):
         expected = scipy.optimize.brentq(excess, 1e-8, 50.0, xtol=1e-15)
         assert thetas[degree] == taylor_theta(degree, tol)
         assert thetas[degree] == pytest.approx(expected, rel=1e-12)
+
+
+def test_taylor18_table_expands_to_the_taylor_polynomial():
+    """The table's formula, expanded in exact rational arithmetic, is sum_{j <= 18} x^j / j! to the last bits."""
+
+    def poly(row):  # a row of the table on (1, x, x^2, x^3, x^6)
+        out = [Fraction(0)] * 7
+        for power, c in zip((0, 1, 2, 3, 6), row, strict=True):
+            out[power] = Fraction(float(c))
+        return out
+
+    def times(a, b):
+        out = [Fraction(0)] * (len(a) + len(b) - 1)
+        for i, x in enumerate(a):
+            for j, y in enumerate(b):
+                out[i + j] += x * y
+        return out
+
+    def plus(a, b):
+        size = max(len(a), len(b))
+        return [x + y for x, y in zip(a + [0] * (size - len(a)), b + [0] * (size - len(b)), strict=True)]
+
+    b1, b2, b3, b4, b5 = (poly(row) for row in TAYLOR18_TABLE)
+    a9 = plus(times(b1, b5), b4)
+    total = plus(b2, times(plus(b3, a9), a9))
+    assert not any(total[19:])  # degree 18
+    for j, c in enumerate(total[:19]):
+        assert abs(float(c * math.factorial(j)) - 1.0) < 4e-16, j
+
+
+def test_taylor18_against_mpmath_and_a_long_double_sum():
+    """Random matrices up to ||Y||_1 = theta_18: T_18 within rounding of the exact sum, e^Y within 2^-53 e^||Y||."""
+    rng = np.random.default_rng(18)
+    theta = taylor_theta(18)
+    Y = rng.standard_normal((40, 9, 9)) * rng.choice([0.1, 1.0, 3.0], (40, 1, 1))
+    Y[::4] = np.triu(Y[::4])  # non-normal ones too
+    Y *= theta * rng.uniform(0.3, 1.0, (40, 1, 1)) / np.abs(Y).sum(axis=1).max(axis=1)[:, None, None]
+    got = taylor18(Y)
+    exact = np.broadcast_to(np.eye(9, dtype=np.longdouble), Y.shape).copy()
+    for j in range(18, 0, -1):  # Horner in long double
+        exact = np.eye(9, dtype=np.longdouble) + (Y.astype(np.longdouble) @ exact) / j
+    scale = np.abs(exact.astype(float)).sum(axis=1).max(axis=1)
+    err = np.abs((got.astype(np.longdouble) - exact).astype(float)).sum(axis=1).max(axis=1) / scale
+    assert err.max() < 2e-15
+    mpmath.mp.dps = 30
+    for c in range(0, 40, 8):
+        expm = np.array(mpmath.expm(mpmath.matrix(Y[c].tolist())).tolist(), dtype=float)
+        bound = 2.0**-53 * math.exp(np.abs(Y[c]).sum(axis=0).max()) + 4e-16 * np.abs(expm).sum(axis=0).max()
+        assert np.abs(got[c] - expm).sum(axis=0).max() <= bound
 
 
 def test_exponentials_equal_scipy_expm():
@@ -444,7 +494,7 @@ def test_diagonal_log_rho_threads_keep_their_own_buffers():
     layout = kept["layout"]
     big = np.repeat(diagonals, 200, axis=0)[None]  # one system with 1,200 candidates: its stack is not kept
     batched.diagonal_log_rho(X0[None], big, True)
-    assert kept["layout"] == layout and kept["arena"].nbytes <= 9 * batched.MAX_CACHED_STACK_BYTES
+    assert kept["layout"] == layout and kept["arena"].nbytes <= 10 * batched.MAX_CACHED_STACK_BYTES
 
 
 def test_one_system_invariants_follow_the_object_and_do_not_keep_it_alive():

@@ -13,10 +13,9 @@ is computed with a fixed number of NumPy calls, whatever B is:
 
 1. **Exponentials.** Trace shift :math:`\mu = \operatorname{tr} X / m` (exact: scalar
    shifts commute), scaling by :math:`2^{-s}` with s chosen per matrix so that
-   :math:`\|2^{-s}(X - \mu I)\|_1 \le \theta_{16}`, the degree-16 Taylor polynomial
-   (Paterson–Stockmeyer with blocks of 4: 6 products, no solve; of the degrees that need no
-   solve, 16 has the fewest products per unit of log-norm), s squarings (per matrix, on the
-   stack sorted by s). The
+   :math:`\|2^{-s}(X - \mu I)\|_1 \le \theta_{18}`, the degree-18 Taylor polynomial
+   (:func:`pin_env.core.taylor.taylor18`: 5 products, no solve; Paterson–Stockmeyer needs 6 for
+   degree 16), s squarings (per matrix, on the stack sorted by s). The
    truncation error of the Taylor polynomial is below :math:`2^{-53}` relative to
    :math:`e^{\|Y\|}` (:math:`\theta_K` solves
    :math:`e^{\theta}P(K+1, \theta) = 2^{-53}`, P the regularised lower incomplete gamma
@@ -72,7 +71,7 @@ import scipy.linalg.lapack
 
 from pin_env.core.reduction import COMMUTATOR_TOL
 from pin_env.core.system import SwitchedSystem, union_reach
-from pin_env.core.taylor import taylor_theta
+from pin_env.core.taylor import taylor18_stack, taylor_theta
 
 __all__ = [
     "DECLINE_NORM",
@@ -93,9 +92,8 @@ __all__ = [
     "stacked_single_node_log_rho",
 ]
 
-#: Taylor degree of the exponentials and the Paterson–Stockmeyer block size.
-TAYLOR_DEGREE = 16
-_PS_BLOCK = 4
+#: Taylor degree of the exponentials (:func:`pin_env.core.taylor.taylor18`: five products).
+TAYLOR_DEGREE = 18
 #: Segments whose Gershgorin interval of Re eig(X_k) is wider than this are declined.
 GERSHGORIN_SPAN = 600.0
 #: Candidates with sum_k ||X_k||_1 below this are declined (rho(R) -> 1: the core's small-T path).
@@ -128,46 +126,16 @@ SMALL_ARRAY_BYTES = 96 * 2**10
 #: factors only at the end (e^±300: far from float64's overflow and underflow at e^±708).
 PRODUCT_LOG_RANGE = 300.0
 #: Largest stack of the exponential buffers each thread keeps between calls (in one arena shared by every size:
-#: 9 stacks, at most 2.25 MiB per thread); larger ones (one big system per chunk) are allocated per call.
+#: 10 stacks, at most 2.5 MiB per thread); larger ones (one big system per chunk) are allocated per call.
 MAX_CACHED_STACK_BYTES = 256 * 2**10
 
 
-def _block_coefficients() -> np.ndarray:
-    """Paterson–Stockmeyer table: row b holds the Taylor coefficients 1/(qb + i)!, i < q (q = the block size)."""
-    blocks = TAYLOR_DEGREE // _PS_BLOCK + 1
-    table = np.zeros((blocks, _PS_BLOCK))
-    for j in range(TAYLOR_DEGREE + 1):
-        table[divmod(j, _PS_BLOCK)] = 1.0 / math.factorial(j)
-    return table
-
-
-_BLOCKS = _block_coefficients()
-#: The blocks that hold powers of Y (the top one is c_K I where K is a multiple of the block size).
-_MATRIX_BLOCKS = _BLOCKS if _BLOCKS[-1, 1:].any() else _BLOCKS[:-1]
-
-
-def _contraction_table() -> np.ndarray:
-    r"""Coefficients of the blocks on the stacked powers :math:`(Y, \dots, Y^q, I)`: one contraction gives them all.
-
-    Row b: :math:`c_{qb+1}, \dots, c_{qb+q-1}`, then the :math:`Y^q` term (only in the top matrix block, where
-    it is the c_K I block times :math:`Y^q`, when there is one), then :math:`c_{qb}` (the identity's).
-    """
-    count = _MATRIX_BLOCKS.shape[0]
-    table = np.zeros((count, _PS_BLOCK + 1))
-    table[:, : _PS_BLOCK - 1] = _MATRIX_BLOCKS[:, 1:]
-    table[:, _PS_BLOCK] = _MATRIX_BLOCKS[:, 0]
-    if count < _BLOCKS.shape[0]:
-        table[-1, _PS_BLOCK - 1] = _BLOCKS[-1, 0]
-    return table
-
-
-_CONTRACTION = _contraction_table()
 #: Stacks of B m x m matrices in one set of exponential buffers (:func:`_exp_work`): the powers and the blocks.
-_WORK_STACKS = _PS_BLOCK + 1 + _MATRIX_BLOCKS.shape[0]
+_WORK_STACKS = 10
 
 
 def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
-    r""":math:`T_{16}(Y)^{2^s}` per matrix of the stack ``Y`` (B, m, m) (already scaled by :math:`2^{-s}`).
+    r""":math:`T_{18}(Y)^{2^s}` per matrix of the stack ``Y`` (B, m, m) (already scaled by :math:`2^{-s}`).
 
     :func:`_sorted_exponentials` on the stack sorted by s (a gather into this thread's buffers before and a
     scatter into a new array after, where the squarings differ).
@@ -184,51 +152,36 @@ def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
 
 
 def _exp_work(B: int, m: int, memory: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
-    r"""Buffers of :func:`_sorted_exponentials` for B matrices m x m: powers (q + 1, B, m, m), blocks, E, tmp.
+    r"""Buffers of :func:`_sorted_exponentials` for B matrices m x m: powers (5, B, m, m), blocks, E, tmp.
 
-    The powers are :math:`Y, \dots, Y^q` and a stack of identities (set here, never overwritten); E and tmp,
-    the buffers of the Horner steps and squarings, are the first two powers (:math:`Y, Y^2`: used up by the
-    contraction), which keeps the working set of a call two stacks smaller (it is out of cache on every call
-    that follows other work: each stack not touched saves its cache misses). Views of ``memory`` (a flat
-    float64 array of at least :data:`_WORK_STACKS` B m² entries) if given, else of a new array.
+    The powers are :math:`Y, Y^2, Y^3, Y^6` and a stack of identities (set here, never overwritten: measured
+    as fast as adding the two identity terms on the diagonals with one stack fewer), the blocks the five
+    combinations of :func:`pin_env.core.taylor.taylor18_stack`; E and tmp, the buffers of the squarings, are
+    the second and first powers (the polynomial ends in ``powers[1]``), which keeps the working set of a call
+    two stacks smaller (it is out of cache on every call that follows other work: each stack not touched saves
+    its cache misses). Views of ``memory`` (a flat float64 array of at least
+    :data:`_WORK_STACKS` B m² entries) if given, else of a new array.
     """
     size = B * m * m
     flat = np.empty(_WORK_STACKS * size) if memory is None else memory[: _WORK_STACKS * size]
-    powers = flat[: (_PS_BLOCK + 1) * size].reshape(_PS_BLOCK + 1, B, m, m)
-    powers[_PS_BLOCK] = np.eye(m)
-    return powers, flat[(_PS_BLOCK + 1) * size :].reshape(-1, B, m, m), powers[0], powers[1]
+    powers = flat[: 5 * size].reshape(5, B, m, m)
+    powers[4] = np.eye(m)
+    return powers, flat[5 * size :].reshape(5, B, m, m), powers[1], powers[0]
 
 
 def _sorted_exponentials(Y: np.ndarray, s: np.ndarray, work: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
-    r""":math:`T_{16}(Y)^{2^s}` per matrix of a stack ``Y`` (B, m, m) whose squarings ``s`` are sorted ascending.
+    r""":math:`T_{18}(Y)^{2^s}` per matrix of a stack ``Y`` (B, m, m) whose squarings ``s`` are sorted ascending.
 
-    Paterson–Stockmeyer with block q = 4: the powers :math:`Y^2, Y^3, Y^4`, all the blocks
-    :math:`\sum_i c_{qb+i} Y^i` in one contraction over :math:`(Y, Y^2, Y^3, Y^4, I)` (the
-    top block :math:`c_{16} I` enters as :math:`c_{16} Y^4`; no strided diagonal updates), then
-    Horner in :math:`Y^4` (6 products). The squarings run on contiguous tails of the stack
-    (squaring j: the matrices with s > j), from one buffer into the other and back; the matrices with an
-    odd s are copied back once at the end. Every step writes into the buffers ``work``
-    (:func:`_exp_work`; ``Y`` may be its first power); the result is one of them.
+    The degree-18 Taylor polynomial in five products (:func:`pin_env.core.taylor.taylor18_stack`), then the
+    squarings on contiguous tails of the stack (squaring j: the matrices with s > j), from one buffer into
+    the other and back; the matrices with an odd s are copied back once at the end. Every step writes into
+    the buffers ``work`` (:func:`_exp_work`; ``Y`` may be its first power); the result is one of them.
     """
     B, m, _ = Y.shape
     powers, blocks, E, tmp = _exp_work(B, m) if work is None else work
     if Y is not powers[0]:
         powers[0] = Y
-    np.matmul(powers[0], powers[0], out=powers[1])
-    for i in range(2, _PS_BLOCK - 1):
-        np.matmul(powers[i - 1], powers[0], out=powers[i])
-    top = powers[_PS_BLOCK - 1]
-    np.matmul(powers[1], powers[_PS_BLOCK // 2 - 1], out=top)  # Y^4 = Y^2 Y^2
-    count = _MATRIX_BLOCKS.shape[0]
-    np.matmul(_CONTRACTION, powers.reshape(_PS_BLOCK + 1, -1), out=blocks.reshape(count, -1))
-    if count == 1:
-        E[...] = blocks[0]
-    else:
-        np.matmul(blocks[-1], top, out=tmp)
-        np.add(tmp, blocks[-2], out=E)
-    for b in range(count - 3, -1, -1):
-        np.matmul(E, top, out=tmp)
-        np.add(tmp, blocks[b], out=E)
+    taylor18_stack(powers, blocks)  # into E
     if not B:
         return E
     if s[0] == s[-1]:
