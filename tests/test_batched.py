@@ -415,6 +415,37 @@ def test_uninfluenced_candidates_have_rho_one_exactly():
     assert (ranked[:, 0] == offset / 2.0).all()  # gain 0: nothing pinned, rho = 1 exactly
 
 
+def test_strongly_connected_union_unpinned_rows_only_are_exact():
+    """Every node hears every node: exactly the candidates with no positive pin are rho = 1 (as the general rule)."""
+    rng = np.random.default_rng(32)
+    N = 7
+    adj = rng.uniform(0.2, 2.0, (3, N, N)) * (rng.random((3, N, N)) < 0.4)
+    adj[0] += np.roll(np.eye(N), 1, axis=1)  # a directed cycle: the union graph is strongly connected
+    adj[:, np.arange(N), np.arange(N)] = 0.0
+    system = SwitchedSystem.from_adjacency(list(adj), PAPER_A, 1.5 * np.eye(2), r=1.0, check_assumption=False)
+    assert system.union_reach.all()
+    w = np.zeros((N + 2, N))
+    w[np.arange(N), np.arange(N)] = rng.uniform(0.5, 8.0, N)  # rows N and N + 1 pin nothing
+    got = batched.small_system_log_rho(system, w, 2.0)
+    exact = batched.uninfluenced(system.laplacians[None], w[None] > 0)[0]
+    assert exact.tolist() == [False] * N + [True, True]
+    offset = 2.0 * np.linalg.eigvals(PAPER_A).real.max()
+    np.testing.assert_array_equal(got[N:], offset)
+    for a in range(N):
+        assert abs(got[a] - brute_force_speed(system, w[a], 2.0) * 2.0) < 1e-10
+
+
+def test_squarings_are_the_least_that_reach_theta():
+    """s = max(0, ceil(log2(nu / theta_18))): the least s >= 0 with nu 2^-s <= theta, powers of two included."""
+    theta = taylor_theta(18)
+    rng = np.random.default_rng(33)
+    norms = np.concatenate([np.exp(rng.uniform(-10.0, 12.0, 5000)), theta * 2.0 ** np.arange(-3, 30), [0.0]])
+    s = batched._squarings(norms)
+    assert (norms * np.exp2(-s.astype(float)) <= theta).all()
+    assert ((s == 0) | (norms * np.exp2(1.0 - s) > theta)).all()
+    assert s[5000:5003].tolist() == [0, 0, 0] and s[5003:-1].tolist() == list(range(30)) and s[-1] == 0
+
+
 @pytest.mark.parametrize("scale", [1.0, 150.0])
 def test_diagonal_products_renormalise_where_the_norm_bound_needs_it(monkeypatch, scale):
     """Small exponents: one renormalisation at the end; large ones (θ Σ 2^s > 300): after every factor. Both exact."""

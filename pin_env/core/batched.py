@@ -134,6 +134,16 @@ MAX_CACHED_STACK_BYTES = 256 * 2**10
 _WORK_STACKS = 10
 
 
+def _squarings(norms: np.ndarray) -> np.ndarray:
+    r"""Return the least s ≥ 0 with :math:`2^{-s}` ``norms`` :math:`\le \theta_{18}`, elementwise (int32; NaN: 0).
+
+    Exactly :math:`\max(0, \lceil \log_2(\nu / \theta) \rceil)` of the rounded quotient :math:`x = \nu / \theta`:
+    the exponent e of ``frexp`` (:math:`x' = f 2^e`, :math:`f \in [0.5, 1)`) of the next double below x (so an
+    exact power of two :math:`2^k` gives k, not k + 1), in three NumPy calls and no logarithm.
+    """
+    return np.maximum(np.frexp(np.nextafter(norms / taylor_theta(TAYLOR_DEGREE), 0.0))[1], 0)
+
+
 def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
     r""":math:`T_{18}(Y)^{2^s}` per matrix of the stack ``Y`` (B, m, m) (already scaled by :math:`2^{-s}`).
 
@@ -213,8 +223,7 @@ def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     shifted_diag = diag - mu[:, :, None]
     norms = (columns + np.abs(shifted_diag)).max(axis=2)  # (B, p): ||X_k - mu_k I||_1
     tiny = (columns + abs_diag).max(axis=2).sum(axis=1) < DECLINE_NORM
-    theta = taylor_theta(TAYLOR_DEGREE)
-    s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / theta))).astype(int)
+    s = _squarings(norms)
     s[wide] = 0
     s = np.minimum(s, 1000)
     Y = X * np.exp2(-s)[:, :, None, None]
@@ -228,14 +237,13 @@ def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def _product(
     F: np.ndarray, log_acc: np.ndarray, renormalise: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    r""":math:`F_p \cdots F_1` renormalised (B, m, m), the logs added to ``log_acc``, and which lost precision.
+    r""":math:`F_p \cdots F_1` renormalised (B, m, m), the logs added to ``log_acc`` (in place), and lost precision.
 
     Renormalised after every factor; or, where ``renormalise`` (B,) bool is given, only the products it marks
     are, and the others (the caller knows their partial products stay far from overflow and underflow) once
     at the end. A per-product decision: a product's value does not depend on the others in the stack.
     """
     P = F[:, 0]
-    log_acc = log_acc.copy()
     rows = None if renormalise is None else np.flatnonzero(renormalise)
     for k in range(1, F.shape[1]):
         P = F[:, k] @ P
@@ -495,7 +503,8 @@ def small_system_log_rho(system: SwitchedSystem, w: np.ndarray, period: float) -
         X0, diagonals, offset, metzler = reduced
         out = diagonal_log_rho(X0[None], diagonals[None], metzler)[0]
         if system.coupling[0, 0] > 0 and (w >= 0).all():
-            out[_unheard(system.union_reach[None], w[None] > 0)[0]] = 0.0
+            reach = system.union_reach  # where every node hears every node: unheard = no positive pin
+            out[~(w > 0).any(axis=1) if reach.all() else _unheard(reach[None], w[None] > 0)[0]] = 0.0
         return out + offset
     stack = candidate_stack(system, w, period)
     if stack is None:
@@ -669,7 +678,7 @@ def _one_log_rho(X: np.ndarray) -> float:
         axis=1
     ).sum() < DECLINE_NORM:
         return math.nan
-    s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / taylor_theta(TAYLOR_DEGREE)))).astype(int)
+    s = _squarings(norms)
     scale = np.exp2(-s)
     Y = X * scale[:, None, None]
     Y[:, idx, idx] = shifted * scale[:, None]
@@ -900,16 +909,20 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
             partial(_diagonal_products, works), S, step, off, mu, s, declined.reshape(S, C)
         )
         declined |= lost
-        value = np.full(S * C, np.nan)
         step = max(1, SMALL_ARRAY_BYTES // (m * m * 8))
-        positive = np.flatnonzero(np.repeat(metzler, C))
-        if positive.size == S * C:  # all: chunks by slices (views, no gathers)
-            chunks = [slice(start, start + step) for start in range(0, S * C, step)]
+        if metzler.all() and S * C <= step:  # one chunk, all non-negative (a single ranking): no gathers
+            value = perron_log_rho(products)
         else:
-            chunks = [positive[start : start + step] for start in range(0, positive.size, step)]
-        for rows in chunks:
-            value[rows] = perron_log_rho(products[rows])
-        rest = np.flatnonzero(np.isnan(value) & ~declined)
+            value = np.full(S * C, np.nan)
+            positive = np.flatnonzero(np.repeat(metzler, C))
+            if positive.size == S * C:  # all: chunks by slices (views, no gathers)
+                chunks = [slice(start, start + step) for start in range(0, S * C, step)]
+            else:
+                chunks = [positive[start : start + step] for start in range(0, positive.size, step)]
+            for rows in chunks:
+                value[rows] = perron_log_rho(products[rows])
+        missing = np.isnan(value)
+        rest = np.flatnonzero(missing & ~declined) if missing.any() else missing[:0]
         for start in range(0, rest.size, step):
             rows = rest[start : start + step]
             value[rows] = dominant_log_modulus(products[rows])
@@ -980,14 +993,14 @@ def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarra
     sums[1] = absoff.sum(axis=3).transpose(2, 0, 1)[:, :, None]  # rows: the Gershgorin radii
     high = np.maximum.reduce(d + sums, axis=1)  # (2, S, C, p): max(columns + d), the Gershgorin top ...
     low = np.minimum.reduce(d - sums, axis=1)  # ... -max(columns - d), the Gershgorin bottom
-    wide = np.logical_or.reduce(high[1] - low[1] > GERSHGORIN_SPAN, axis=2)
+    width = high - low  # twice the least norm of X - shift I (1-norm, inf-norm): max(high - shift, shift - low)
+    wide = np.logical_or.reduce(width[1] > GERSHGORIN_SPAN, axis=2)
     tiny = np.add.reduce(np.maximum.reduce(sums[0] + np.abs(d)), axis=2) < DECLINE_NORM
-    # the scalar shift that minimises the 1-norm (or the inf-norm) of X - shift I, whichever is smaller
+    # the scalar shift that minimises the 1-norm (or the inf-norm) of X - shift I, whichever is smaller: the
+    # midpoint, where that norm is half the width (to rounding: a few units in the last place of the norm)
     shifts = 0.5 * (high + low)  # (mu_1, mu_inf)
-    norm_1, norm_inf = np.maximum.reduce(sums + np.abs(d - shifts[:, None]), axis=1)
-    shift = np.where(norm_1 <= norm_inf, shifts[0], shifts[1])
-    norms = np.minimum(norm_1, norm_inf)
-    s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / taylor_theta(TAYLOR_DEGREE)))).astype(int)
+    shift = np.where(width[0] <= width[1], shifts[0], shifts[1])
+    s = _squarings(0.5 * np.minimum.reduce(width))
     s[wide] = 0
     mu = np.empty((S, C, p, m + 1))
     np.subtract(diagonals, shift[..., None], out=mu[..., :m])
@@ -1017,7 +1030,7 @@ def _diagonal_products(
     order = np.argsort(s, kind="stable")
     s_sorted = s[order]
     scale = np.exp2(-s_sorted)
-    source = (order // (C * p)) * p + order % p  # the (system, segment) of each sorted matrix
+    source = order % p if S == 1 else (order // (C * p)) * p + order % p  # the (system, segment) of each matrix
     Y = work[0][0]
     np.take(off.reshape(S * p, m, m), source, axis=0, out=Y, mode="clip")  # valid indices: no buffered copy of out
     Y *= scale[:, None, None]
@@ -1027,8 +1040,10 @@ def _diagonal_products(
     F[order] = _sorted_exponentials(Y, s_sorted, work)
     # the factors are not normalised: the product is, after every factor (at most e^(||Y|| 2^s) <= e^~600 each
     # after the Gershgorin decline), and a non-finite or zero factor shows as a lost product
-    bound = taylor_theta(TAYLOR_DEGREE) * np.exp2(s.reshape(S * C, p)).sum(axis=1)
-    renormalise = declined.reshape(-1) | (bound > PRODUCT_LOG_RANGE)
+    theta = taylor_theta(TAYLOR_DEGREE)
+    renormalise = declined.reshape(-1)
+    if s.size and theta * p * 2.0 ** int(s_sorted[-1]) > PRODUCT_LOG_RANGE:  # else no bound exceeds the range
+        renormalise = renormalise | (theta * np.exp2(s.reshape(S * C, p)).sum(axis=1) > PRODUCT_LOG_RANGE)
     return _product(F.reshape(S * C, p, m, m), np.add.reduce(mu[..., m], axis=2).reshape(-1), renormalise)
 
 
@@ -1071,10 +1086,10 @@ def perron_log_rho(P: np.ndarray) -> np.ndarray:
         if not todo.size:
             break
         Z = Z @ Z
-        if j < PERRON_FIRST_CHECK:  # entries <= m^(2^j - 1) <= m^3 here: no renormalisation needed yet
+        if j < PERRON_FIRST_CHECK:
             continue
-        size = np.maximum.reduce(Z.reshape(todo.size, m * m), axis=1)
-        Z /= size[:, None, None]
+        # Z's entries are <= m^(2^j - 1) (P's are <= 1; Z is renormalised after a check that does not accept all,
+        # so later ones see <= m^(2^(j - j') - 1)): no overflow here, and the bounds do not depend on x's scale
         x = Z @ ones  # (b, m) = Z 1: the Perron vector, approximately (a matvec: faster than a short-axis sum)
         ratio = (Pc @ x[:, :, None])[:, :, 0] / x
         lo, hi = np.minimum.reduce(ratio, axis=1), np.maximum.reduce(ratio, axis=1)
@@ -1084,6 +1099,7 @@ def perron_log_rho(P: np.ndarray) -> np.ndarray:
             out[todo] = 0.5 * (np.log(lo) + np.log(hi))
             break
         out[todo[accepted]] = 0.5 * (np.log(lo[accepted]) + np.log(hi[accepted]))
+        size = np.maximum.reduce(Z.reshape(todo.size, m * m), axis=1)
         keep = ~accepted & np.isfinite(size) & (size > 0)
-        todo, Pc, Z = todo[keep], Pc[keep], Z[keep]
+        todo, Pc, Z = todo[keep], Pc[keep], Z[keep] / size[keep, None, None]
     return out

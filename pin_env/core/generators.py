@@ -8,6 +8,7 @@ Every kernel of the dense path (:mod:`pin_env.core.log_rho`) starts from these a
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -154,10 +155,11 @@ def check_exponent_range(system: SwitchedSystem, w: np.ndarray, taus: np.ndarray
     taus : numpy.ndarray, shape (p,)
         Segment durations f_k T (the largest period, for many).
     """
-    with np.errstate(over="ignore", invalid="ignore"):
-        a, c, lap = system.largest_entries
-        gen = a + c * (system.r * lap + (w.max() if w.size else 0.0))
-        check_exponent_bound(float(np.max(taus * gen)))
+    a, c, lap = system.largest_entries
+    r, top = system.r, float(w.max()) if w.size else 0.0
+    # in Python floats (p values: fewer NumPy calls than the arrays); an overflow gives inf, without warnings
+    bounds = [t * (a + c * (r * g + top)) for t, g in zip(np.asarray(taus).tolist(), lap.tolist(), strict=True)]
+    check_exponent_bound(math.nan if any(b != b for b in bounds) else max(bounds))  # NaN (inf * 0): refused too
 
 
 def balanced_system(system: SwitchedSystem) -> SwitchedSystem:
