@@ -13,10 +13,9 @@ is computed with a fixed number of NumPy calls, whatever B is:
 
 1. **Exponentials.** Trace shift :math:`\mu = \operatorname{tr} X / m` (exact: scalar
    shifts commute), scaling by :math:`2^{-s}` with s chosen per matrix so that
-   :math:`\|2^{-s}(X - \mu I)\|_1 \le \theta_{16}`, the degree-16 Taylor polynomial
-   (Paterson–Stockmeyer with blocks of 4: 6 products, no solve; of the degrees that need no
-   solve, 16 has the fewest products per unit of log-norm), s squarings (per matrix, on the
-   stack sorted by s). The
+   :math:`\|2^{-s}(X - \mu I)\|_1 \le \theta_{18}`, the degree-18 Taylor polynomial
+   (:func:`pin_env.core.taylor.taylor18`: 5 products, no solve; Paterson–Stockmeyer needs 6 for
+   degree 16), s squarings (per matrix, on the stack sorted by s). The
    truncation error of the Taylor polynomial is below :math:`2^{-53}` relative to
    :math:`e^{\|Y\|}` (:math:`\theta_K` solves
    :math:`e^{\theta}P(K+1, \theta) = 2^{-53}`, P the regularised lower incomplete gamma
@@ -72,7 +71,7 @@ import scipy.linalg.lapack
 
 from pin_env.core.reduction import COMMUTATOR_TOL
 from pin_env.core.system import SwitchedSystem, union_reach
-from pin_env.core.taylor import taylor_theta
+from pin_env.core.taylor import taylor18_stack, taylor_theta
 
 __all__ = [
     "DECLINE_NORM",
@@ -93,9 +92,8 @@ __all__ = [
     "stacked_single_node_log_rho",
 ]
 
-#: Taylor degree of the exponentials and the Paterson–Stockmeyer block size.
-TAYLOR_DEGREE = 16
-_PS_BLOCK = 4
+#: Taylor degree of the exponentials (:func:`pin_env.core.taylor.taylor18`: five products).
+TAYLOR_DEGREE = 18
 #: Segments whose Gershgorin interval of Re eig(X_k) is wider than this are declined.
 GERSHGORIN_SPAN = 600.0
 #: Candidates with sum_k ||X_k||_1 below this are declined (rho(R) -> 1: the core's small-T path).
@@ -128,46 +126,26 @@ SMALL_ARRAY_BYTES = 96 * 2**10
 #: factors only at the end (e^±300: far from float64's overflow and underflow at e^±708).
 PRODUCT_LOG_RANGE = 300.0
 #: Largest stack of the exponential buffers each thread keeps between calls (in one arena shared by every size:
-#: 9 stacks, at most 2.25 MiB per thread); larger ones (one big system per chunk) are allocated per call.
+#: 10 stacks, at most 2.5 MiB per thread); larger ones (one big system per chunk) are allocated per call.
 MAX_CACHED_STACK_BYTES = 256 * 2**10
 
 
-def _block_coefficients() -> np.ndarray:
-    """Paterson–Stockmeyer table: row b holds the Taylor coefficients 1/(qb + i)!, i < q (q = the block size)."""
-    blocks = TAYLOR_DEGREE // _PS_BLOCK + 1
-    table = np.zeros((blocks, _PS_BLOCK))
-    for j in range(TAYLOR_DEGREE + 1):
-        table[divmod(j, _PS_BLOCK)] = 1.0 / math.factorial(j)
-    return table
-
-
-_BLOCKS = _block_coefficients()
-#: The blocks that hold powers of Y (the top one is c_K I where K is a multiple of the block size).
-_MATRIX_BLOCKS = _BLOCKS if _BLOCKS[-1, 1:].any() else _BLOCKS[:-1]
-
-
-def _contraction_table() -> np.ndarray:
-    r"""Coefficients of the blocks on the stacked powers :math:`(Y, \dots, Y^q, I)`: one contraction gives them all.
-
-    Row b: :math:`c_{qb+1}, \dots, c_{qb+q-1}`, then the :math:`Y^q` term (only in the top matrix block, where
-    it is the c_K I block times :math:`Y^q`, when there is one), then :math:`c_{qb}` (the identity's).
-    """
-    count = _MATRIX_BLOCKS.shape[0]
-    table = np.zeros((count, _PS_BLOCK + 1))
-    table[:, : _PS_BLOCK - 1] = _MATRIX_BLOCKS[:, 1:]
-    table[:, _PS_BLOCK] = _MATRIX_BLOCKS[:, 0]
-    if count < _BLOCKS.shape[0]:
-        table[-1, _PS_BLOCK - 1] = _BLOCKS[-1, 0]
-    return table
-
-
-_CONTRACTION = _contraction_table()
 #: Stacks of B m x m matrices in one set of exponential buffers (:func:`_exp_work`): the powers and the blocks.
-_WORK_STACKS = _PS_BLOCK + 1 + _MATRIX_BLOCKS.shape[0]
+_WORK_STACKS = 10
+
+
+def _squarings(norms: np.ndarray) -> np.ndarray:
+    r"""Return the least s ≥ 0 with :math:`2^{-s}` ``norms`` :math:`\le \theta_{18}`, elementwise (int32; NaN: 0).
+
+    Exactly :math:`\max(0, \lceil \log_2(\nu / \theta) \rceil)` of the rounded quotient :math:`x = \nu / \theta`:
+    the exponent e of ``frexp`` (:math:`x' = f 2^e`, :math:`f \in [0.5, 1)`) of the next double below x (so an
+    exact power of two :math:`2^k` gives k, not k + 1), in three NumPy calls and no logarithm.
+    """
+    return np.maximum(np.frexp(np.nextafter(norms / taylor_theta(TAYLOR_DEGREE), 0.0))[1], 0)
 
 
 def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
-    r""":math:`T_{16}(Y)^{2^s}` per matrix of the stack ``Y`` (B, m, m) (already scaled by :math:`2^{-s}`).
+    r""":math:`T_{18}(Y)^{2^s}` per matrix of the stack ``Y`` (B, m, m) (already scaled by :math:`2^{-s}`).
 
     :func:`_sorted_exponentials` on the stack sorted by s (a gather into this thread's buffers before and a
     scatter into a new array after, where the squarings differ).
@@ -184,51 +162,36 @@ def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
 
 
 def _exp_work(B: int, m: int, memory: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
-    r"""Buffers of :func:`_sorted_exponentials` for B matrices m x m: powers (q + 1, B, m, m), blocks, E, tmp.
+    r"""Buffers of :func:`_sorted_exponentials` for B matrices m x m: powers (5, B, m, m), blocks, E, tmp.
 
-    The powers are :math:`Y, \dots, Y^q` and a stack of identities (set here, never overwritten); E and tmp,
-    the buffers of the Horner steps and squarings, are the first two powers (:math:`Y, Y^2`: used up by the
-    contraction), which keeps the working set of a call two stacks smaller (it is out of cache on every call
-    that follows other work: each stack not touched saves its cache misses). Views of ``memory`` (a flat
-    float64 array of at least :data:`_WORK_STACKS` B m² entries) if given, else of a new array.
+    The powers are :math:`Y, Y^2, Y^3, Y^6` and a stack of identities (set here, never overwritten: measured
+    as fast as adding the two identity terms on the diagonals with one stack fewer), the blocks the five
+    combinations of :func:`pin_env.core.taylor.taylor18_stack`; E and tmp, the buffers of the squarings, are
+    the second and first powers (the polynomial ends in ``powers[1]``), which keeps the working set of a call
+    two stacks smaller (it is out of cache on every call that follows other work: each stack not touched saves
+    its cache misses). Views of ``memory`` (a flat float64 array of at least
+    :data:`_WORK_STACKS` B m² entries) if given, else of a new array.
     """
     size = B * m * m
     flat = np.empty(_WORK_STACKS * size) if memory is None else memory[: _WORK_STACKS * size]
-    powers = flat[: (_PS_BLOCK + 1) * size].reshape(_PS_BLOCK + 1, B, m, m)
-    powers[_PS_BLOCK] = np.eye(m)
-    return powers, flat[(_PS_BLOCK + 1) * size :].reshape(-1, B, m, m), powers[0], powers[1]
+    powers = flat[: 5 * size].reshape(5, B, m, m)
+    powers[4] = np.eye(m)
+    return powers, flat[5 * size :].reshape(5, B, m, m), powers[1], powers[0]
 
 
 def _sorted_exponentials(Y: np.ndarray, s: np.ndarray, work: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
-    r""":math:`T_{16}(Y)^{2^s}` per matrix of a stack ``Y`` (B, m, m) whose squarings ``s`` are sorted ascending.
+    r""":math:`T_{18}(Y)^{2^s}` per matrix of a stack ``Y`` (B, m, m) whose squarings ``s`` are sorted ascending.
 
-    Paterson–Stockmeyer with block q = 4: the powers :math:`Y^2, Y^3, Y^4`, all the blocks
-    :math:`\sum_i c_{qb+i} Y^i` in one contraction over :math:`(Y, Y^2, Y^3, Y^4, I)` (the
-    top block :math:`c_{16} I` enters as :math:`c_{16} Y^4`; no strided diagonal updates), then
-    Horner in :math:`Y^4` (6 products). The squarings run on contiguous tails of the stack
-    (squaring j: the matrices with s > j), from one buffer into the other and back; the matrices with an
-    odd s are copied back once at the end. Every step writes into the buffers ``work``
-    (:func:`_exp_work`; ``Y`` may be its first power); the result is one of them.
+    The degree-18 Taylor polynomial in five products (:func:`pin_env.core.taylor.taylor18_stack`), then the
+    squarings on contiguous tails of the stack (squaring j: the matrices with s > j), from one buffer into
+    the other and back; the matrices with an odd s are copied back once at the end. Every step writes into
+    the buffers ``work`` (:func:`_exp_work`; ``Y`` may be its first power); the result is one of them.
     """
     B, m, _ = Y.shape
     powers, blocks, E, tmp = _exp_work(B, m) if work is None else work
     if Y is not powers[0]:
         powers[0] = Y
-    np.matmul(powers[0], powers[0], out=powers[1])
-    for i in range(2, _PS_BLOCK - 1):
-        np.matmul(powers[i - 1], powers[0], out=powers[i])
-    top = powers[_PS_BLOCK - 1]
-    np.matmul(powers[1], powers[_PS_BLOCK // 2 - 1], out=top)  # Y^4 = Y^2 Y^2
-    count = _MATRIX_BLOCKS.shape[0]
-    np.matmul(_CONTRACTION, powers.reshape(_PS_BLOCK + 1, -1), out=blocks.reshape(count, -1))
-    if count == 1:
-        E[...] = blocks[0]
-    else:
-        np.matmul(blocks[-1], top, out=tmp)
-        np.add(tmp, blocks[-2], out=E)
-    for b in range(count - 3, -1, -1):
-        np.matmul(E, top, out=tmp)
-        np.add(tmp, blocks[b], out=E)
+    taylor18_stack(powers, blocks)  # into E
     if not B:
         return E
     if s[0] == s[-1]:
@@ -260,8 +223,7 @@ def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     shifted_diag = diag - mu[:, :, None]
     norms = (columns + np.abs(shifted_diag)).max(axis=2)  # (B, p): ||X_k - mu_k I||_1
     tiny = (columns + abs_diag).max(axis=2).sum(axis=1) < DECLINE_NORM
-    theta = taylor_theta(TAYLOR_DEGREE)
-    s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / theta))).astype(int)
+    s = _squarings(norms)
     s[wide] = 0
     s = np.minimum(s, 1000)
     Y = X * np.exp2(-s)[:, :, None, None]
@@ -275,14 +237,13 @@ def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def _product(
     F: np.ndarray, log_acc: np.ndarray, renormalise: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    r""":math:`F_p \cdots F_1` renormalised (B, m, m), the logs added to ``log_acc``, and which lost precision.
+    r""":math:`F_p \cdots F_1` renormalised (B, m, m), the logs added to ``log_acc`` (in place), and lost precision.
 
     Renormalised after every factor; or, where ``renormalise`` (B,) bool is given, only the products it marks
     are, and the others (the caller knows their partial products stay far from overflow and underflow) once
     at the end. A per-product decision: a product's value does not depend on the others in the stack.
     """
     P = F[:, 0]
-    log_acc = log_acc.copy()
     rows = None if renormalise is None else np.flatnonzero(renormalise)
     for k in range(1, F.shape[1]):
         P = F[:, k] @ P
@@ -542,7 +503,8 @@ def small_system_log_rho(system: SwitchedSystem, w: np.ndarray, period: float) -
         X0, diagonals, offset, metzler = reduced
         out = diagonal_log_rho(X0[None], diagonals[None], metzler)[0]
         if system.coupling[0, 0] > 0 and (w >= 0).all():
-            out[_unheard(system.union_reach[None], w[None] > 0)[0]] = 0.0
+            reach = system.union_reach  # where every node hears every node: unheard = no positive pin
+            out[~(w > 0).any(axis=1) if reach.all() else _unheard(reach[None], w[None] > 0)[0]] = 0.0
         return out + offset
     stack = candidate_stack(system, w, period)
     if stack is None:
@@ -716,7 +678,7 @@ def _one_log_rho(X: np.ndarray) -> float:
         axis=1
     ).sum() < DECLINE_NORM:
         return math.nan
-    s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / taylor_theta(TAYLOR_DEGREE)))).astype(int)
+    s = _squarings(norms)
     scale = np.exp2(-s)
     Y = X * scale[:, None, None]
     Y[:, idx, idx] = shifted * scale[:, None]
@@ -947,16 +909,20 @@ def diagonal_log_rho(X0: np.ndarray, diagonals: np.ndarray, metzler: np.ndarray 
             partial(_diagonal_products, works), S, step, off, mu, s, declined.reshape(S, C)
         )
         declined |= lost
-        value = np.full(S * C, np.nan)
         step = max(1, SMALL_ARRAY_BYTES // (m * m * 8))
-        positive = np.flatnonzero(np.repeat(metzler, C))
-        if positive.size == S * C:  # all: chunks by slices (views, no gathers)
-            chunks = [slice(start, start + step) for start in range(0, S * C, step)]
+        if metzler.all() and S * C <= step:  # one chunk, all non-negative (a single ranking): no gathers
+            value = perron_log_rho(products)
         else:
-            chunks = [positive[start : start + step] for start in range(0, positive.size, step)]
-        for rows in chunks:
-            value[rows] = perron_log_rho(products[rows])
-        rest = np.flatnonzero(np.isnan(value) & ~declined)
+            value = np.full(S * C, np.nan)
+            positive = np.flatnonzero(np.repeat(metzler, C))
+            if positive.size == S * C:  # all: chunks by slices (views, no gathers)
+                chunks = [slice(start, start + step) for start in range(0, S * C, step)]
+            else:
+                chunks = [positive[start : start + step] for start in range(0, positive.size, step)]
+            for rows in chunks:
+                value[rows] = perron_log_rho(products[rows])
+        missing = np.isnan(value)
+        rest = np.flatnonzero(missing & ~declined) if missing.any() else missing[:0]
         for start in range(0, rest.size, step):
             rows = rest[start : start + step]
             value[rows] = dominant_log_modulus(products[rows])
@@ -1027,14 +993,14 @@ def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarra
     sums[1] = absoff.sum(axis=3).transpose(2, 0, 1)[:, :, None]  # rows: the Gershgorin radii
     high = np.maximum.reduce(d + sums, axis=1)  # (2, S, C, p): max(columns + d), the Gershgorin top ...
     low = np.minimum.reduce(d - sums, axis=1)  # ... -max(columns - d), the Gershgorin bottom
-    wide = np.logical_or.reduce(high[1] - low[1] > GERSHGORIN_SPAN, axis=2)
+    width = high - low  # twice the least norm of X - shift I (1-norm, inf-norm): max(high - shift, shift - low)
+    wide = np.logical_or.reduce(width[1] > GERSHGORIN_SPAN, axis=2)
     tiny = np.add.reduce(np.maximum.reduce(sums[0] + np.abs(d)), axis=2) < DECLINE_NORM
-    # the scalar shift that minimises the 1-norm (or the inf-norm) of X - shift I, whichever is smaller
+    # the scalar shift that minimises the 1-norm (or the inf-norm) of X - shift I, whichever is smaller: the
+    # midpoint, where that norm is half the width (to rounding: a few units in the last place of the norm)
     shifts = 0.5 * (high + low)  # (mu_1, mu_inf)
-    norm_1, norm_inf = np.maximum.reduce(sums + np.abs(d - shifts[:, None]), axis=1)
-    shift = np.where(norm_1 <= norm_inf, shifts[0], shifts[1])
-    norms = np.minimum(norm_1, norm_inf)
-    s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / taylor_theta(TAYLOR_DEGREE)))).astype(int)
+    shift = np.where(width[0] <= width[1], shifts[0], shifts[1])
+    s = _squarings(0.5 * np.minimum.reduce(width))
     s[wide] = 0
     mu = np.empty((S, C, p, m + 1))
     np.subtract(diagonals, shift[..., None], out=mu[..., :m])
@@ -1064,7 +1030,7 @@ def _diagonal_products(
     order = np.argsort(s, kind="stable")
     s_sorted = s[order]
     scale = np.exp2(-s_sorted)
-    source = (order // (C * p)) * p + order % p  # the (system, segment) of each sorted matrix
+    source = order % p if S == 1 else (order // (C * p)) * p + order % p  # the (system, segment) of each matrix
     Y = work[0][0]
     np.take(off.reshape(S * p, m, m), source, axis=0, out=Y, mode="clip")  # valid indices: no buffered copy of out
     Y *= scale[:, None, None]
@@ -1074,8 +1040,10 @@ def _diagonal_products(
     F[order] = _sorted_exponentials(Y, s_sorted, work)
     # the factors are not normalised: the product is, after every factor (at most e^(||Y|| 2^s) <= e^~600 each
     # after the Gershgorin decline), and a non-finite or zero factor shows as a lost product
-    bound = taylor_theta(TAYLOR_DEGREE) * np.exp2(s.reshape(S * C, p)).sum(axis=1)
-    renormalise = declined.reshape(-1) | (bound > PRODUCT_LOG_RANGE)
+    theta = taylor_theta(TAYLOR_DEGREE)
+    renormalise = declined.reshape(-1)
+    if s.size and theta * p * 2.0 ** int(s_sorted[-1]) > PRODUCT_LOG_RANGE:  # else no bound exceeds the range
+        renormalise = renormalise | (theta * np.exp2(s.reshape(S * C, p)).sum(axis=1) > PRODUCT_LOG_RANGE)
     return _product(F.reshape(S * C, p, m, m), np.add.reduce(mu[..., m], axis=2).reshape(-1), renormalise)
 
 
@@ -1118,10 +1086,10 @@ def perron_log_rho(P: np.ndarray) -> np.ndarray:
         if not todo.size:
             break
         Z = Z @ Z
-        if j < PERRON_FIRST_CHECK:  # entries <= m^(2^j - 1) <= m^3 here: no renormalisation needed yet
+        if j < PERRON_FIRST_CHECK:
             continue
-        size = np.maximum.reduce(Z.reshape(todo.size, m * m), axis=1)
-        Z /= size[:, None, None]
+        # Z's entries are <= m^(2^j - 1) (P's are <= 1; Z is renormalised after a check that does not accept all,
+        # so later ones see <= m^(2^(j - j') - 1)): no overflow here, and the bounds do not depend on x's scale
         x = Z @ ones  # (b, m) = Z 1: the Perron vector, approximately (a matvec: faster than a short-axis sum)
         ratio = (Pc @ x[:, :, None])[:, :, 0] / x
         lo, hi = np.minimum.reduce(ratio, axis=1), np.maximum.reduce(ratio, axis=1)
@@ -1131,6 +1099,7 @@ def perron_log_rho(P: np.ndarray) -> np.ndarray:
             out[todo] = 0.5 * (np.log(lo) + np.log(hi))
             break
         out[todo[accepted]] = 0.5 * (np.log(lo[accepted]) + np.log(hi[accepted]))
+        size = np.maximum.reduce(Z.reshape(todo.size, m * m), axis=1)
         keep = ~accepted & np.isfinite(size) & (size > 0)
-        todo, Pc, Z = todo[keep], Pc[keep], Z[keep]
+        todo, Pc, Z = todo[keep], Pc[keep], Z[keep] / size[keep, None, None]
     return out
