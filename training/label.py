@@ -144,6 +144,50 @@ def load_labels(folder: str | Path, limit: int | None = None) -> list[dict]:
     return records
 
 
+def attach_mode_spectrum(records: list[dict], folder: str | Path) -> list[dict]:
+    """Give every record of a label folder without ``"mode_spectrum"`` its decoupled modes, in place.
+
+    Records labelled before :func:`pin_env.policies.batch.decoupled_modes` existed hold neither A nor Λ; scenario
+    ``i`` of the folder (its i-th record, single-pin folders only) is regenerated from ``spec.json``
+    (``generate_scenario(spec_of(spec, i), default_rng([seed, i]))``) and checked against the record
+    (the same N, p, T and eigenvalue summary ``modes``), so a folder whose records do not follow its spec.json fails.
+
+    Parameters
+    ----------
+    records : list of dict
+        :func:`load_labels` of ``folder`` (its first ``len(records)`` scenarios, in order).
+    folder : str or Path
+        The label folder.
+
+    Returns
+    -------
+    list of dict
+        ``records``.
+    """
+    from pin_env.policies.batch import decoupled_modes, mode_features
+    from pin_env.scenarios.generate import generate_scenario
+
+    if all("mode_spectrum" in r for r in records):
+        return records
+    info = json.loads((Path(folder) / "spec.json").read_text())
+    if info.get("pairs") is not None:
+        raise ValueError(f"{folder}: two-pin label folders have several records per scenario")
+    for i, rec in enumerate(records):
+        if "mode_spectrum" in rec:
+            continue
+        system = generate_scenario(spec_of(info["spec"], i), np.random.default_rng([info["seed"], i])).system
+        same = (
+            system.num_nodes == int(rec["num_nodes"])
+            and system.num_topologies == int(rec["num_topologies"])
+            and np.isclose(system.r, float(rec["r"]))
+            and np.allclose(mode_features(system.A, system.coupling), rec["modes"], atol=1e-5)
+        )
+        if not same:
+            raise ValueError(f"{folder}: record {i} does not match scenario {i} of its spec.json")
+        rec["mode_spectrum"] = decoupled_modes(system.A, system.coupling)
+    return records
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run ``python -m training.label``; return the exit status."""
     from tqdm import tqdm

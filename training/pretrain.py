@@ -100,10 +100,11 @@ def append_eval(path: Path, row: dict) -> None:
 
 
 def warm_start(net, path: str) -> None:
-    """Load a model.pt's weights into ``net``: same shapes, or ``net`` adds the zero-initialised pencil map.
+    """Load a model.pt's weights into ``net``: same shapes, or ``net`` adds zero-initialised parts.
 
-    A network with the pencil input (``NetConfig.pencil``) starts from one without it and scores the same
-    until training moves the map; any other missing or unexpected parameter stops the run.
+    A network with the pencil input (``NetConfig.pencil``) or the per-mode stage (``NetConfig.per_mode``: its
+    mode scorers) starts from one without them (with ``per_mode`` it scores the same on Λ = I); any other
+    missing or unexpected parameter stops the run.
 
     Parameters
     ----------
@@ -115,11 +116,11 @@ def warm_start(net, path: str) -> None:
     from pin_env.policies.agent import load_model
 
     missing, unexpected = net.load_state_dict(load_model(path)[0].state_dict(), strict=False)
-    if unexpected or any(not k.startswith("pencil.") for k in missing):
+    if unexpected or any(not k.startswith(("pencil.", "mode_attn0.", "mode_attn.")) for k in missing):
         raise SystemExit(f"--init {path}: parameters do not fit (missing {missing}, unexpected {unexpected})")
 
 
-def load_folders(folders: list[str], repeat: str | None, n_val: int, limit: int | None = None):
+def load_folders(folders: list[str], repeat: str | None, n_val: int, limit: int | None = None, modes: bool = False):
     """Read label folders into (train, val, specs, distinct training scenarios, repeat counts).
 
     The last ``n_val // len(folders)`` scenarios of each folder are held out; the rest of folder j appear
@@ -135,8 +136,10 @@ def load_folders(folders: list[str], repeat: str | None, n_val: int, limit: int 
         Held-out scenarios in all.
     limit : int, optional
         At most this many scenarios per folder.
+    modes : bool
+        Give records without it their ``mode_spectrum`` (:func:`training.label.attach_mode_spectrum`).
     """
-    from training.label import load_labels
+    from training.label import attach_mode_spectrum, load_labels
 
     try:
         times = [1] * len(folders) if repeat is None else [int(x) for x in repeat.split(",")]
@@ -147,6 +150,8 @@ def load_folders(folders: list[str], repeat: str | None, n_val: int, limit: int 
     train, val, specs, distinct = [], [], [], 0
     for folder, k in zip(folders, times):
         recs = load_labels(folder, limit)
+        if modes:
+            attach_mode_spectrum(recs, folder)
         per = n_val // len(folders)
         train += recs[:-per] * k
         distinct += len(recs[:-per])
@@ -206,13 +211,15 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
 
     folders = [f for f in args.labels.split(",") if f]
+    config = NetConfig(**json.loads(args.config))
     try:
-        train, val, specs, distinct, repeat = load_folders(folders, args.repeat, args.val, args.limit)
+        train, val, specs, distinct, repeat = load_folders(
+            folders, args.repeat, args.val, args.limit, modes=config.per_mode
+        )
     except ValueError as exc:
         p.error(str(exc))
     print(f"{len(train)} training and {len(val)} held-out labelled scenarios from {folders}")
 
-    config = NetConfig(**json.loads(args.config))
     th.manual_seed(args.seed)
     net = SwitchingGraphNet(config)
     if args.init:

@@ -38,8 +38,11 @@ def set_count(name: str, count: int, large_count: int) -> int:
     return large_count if EVAL_SETS[name]["num_nodes"] >= LARGE_N else count
 
 
-def ensure_labels(name: str, count: int, root: Path, workers: int) -> list[dict]:
-    """Label (or reuse) the first ``count`` scenarios of set ``name`` under ``root/name``; return them."""
+def ensure_labels(name: str, count: int, root: Path, workers: int, modes: bool = False) -> list[dict]:
+    """Label (or reuse) the first ``count`` scenarios of set ``name`` under ``root/name``; return them.
+
+    With ``modes``, records without ``mode_spectrum`` get it (:func:`training.label.attach_mode_spectrum`).
+    """
     from pin_env.errors import ValidationError
     from pin_env.scenarios.generate import validate_spec
     from training import label
@@ -66,7 +69,7 @@ def ensure_labels(name: str, count: int, root: Path, workers: int) -> list[dict]
         argv += ["--out", str(folder), "--workers", str(workers), "--shard", str(shard)]
         label.main(argv)
         have = label.load_labels(folder)
-    return have[:count]
+    return label.attach_mode_spectrum(have[:count], folder) if modes else have[:count]
 
 
 def _arguments(argv: list[str] | None):
@@ -133,7 +136,8 @@ def main(argv: list[str] | None = None) -> int:
     table: dict[str, dict] = {m: {} for m in models}
     for name in sets:
         try:
-            records = ensure_labels(name, set_count(name, args.count, args.large_count), root, args.workers)
+            count = set_count(name, args.count, args.large_count)
+            records = ensure_labels(name, count, root, args.workers, any(n.config.per_mode for n, _ in models.values()))
         except ValidationError as exc:
             print(f"validate: error: {printable(exc)}", file=sys.stderr)
             return 2

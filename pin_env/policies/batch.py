@@ -15,6 +15,8 @@ r               (B,)             the coupling strength r
 modes           (B, 8)           eigenvalue summary of A and Λ (:func:`mode_features`)
 pencil          (B, 8)           growth rate of A − μΛ along μ (:func:`pencil_features`; NaN
                                  for records labelled before it existed)
+mode_spectrum   (B, K, 3)        the decoupled modes of Λ (:func:`decoupled_modes`; NaN rows
+                                 pad to the largest K, and fill records labelled before it)
 gains           (B, G)           the gain grid
 gain_mask       (B, G)           True for a real gain
 pinned          (B, M)           gain already on a node (the budget env's earlier picks; 0 here)
@@ -44,6 +46,8 @@ __all__ = [
     "ScenarioBatch",
     "batch_from_records",
     "batch_from_systems",
+    "decoupled_modes",
+    "decoupled_modes_batch",
     "mode_features",
     "pencil_features",
     "scenario_record",
@@ -84,6 +88,84 @@ def mode_features(A: np.ndarray, coupling: np.ndarray) -> np.ndarray:
         ],
         dtype=np.float32,
     )
+
+
+def decoupled_modes(A: np.ndarray, coupling: np.ndarray, decimals: int = 6) -> np.ndarray:
+    r"""Return the distinct eigenmodes of Λ with the growth of A in each: rows (Re λ_j, |Im λ_j|, a_j).
+
+    Write Λ = V diag(λ) V⁻¹ and Ã = V⁻¹ A V. If Ã is block-diagonal on Λ's eigenspaces (A and Λ commute),
+    the error system (I_N ⊗ A − (rL(t) + W) ⊗ Λ) e splits into one N-dimensional system per eigenvalue,
+    x' = (a I − λ_j (r L(t) + W)) x, whose speed over a period T is
+
+    .. math:: b_j = a_j + \lambda_j\, g(\lambda_j T), \qquad
+              g(T') = \tfrac{1}{T'} \ln\rho\big(\textstyle\prod_k e^{-f_k T' (r L_k + W)}\big),
+
+    i.e. the Λ = I problem's graph part at the period scaled by λ_j, and b = max_j b_j. Eigenvalues equal to
+    ``decimals`` places (a complex pair counts once: grouped by (Re λ, |Im λ|)) form one row, whose a_j is the
+    largest real part of the eigenvalues of Ã's block on that group (unchanged by the choice of basis inside
+    an eigenspace; for Λ = I it is max Re λ(A)). Rows are sorted by Re λ. When Ã is not block-diagonal
+    this is an approximation (a feature, not an exact split).
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        The node dynamics.
+    coupling : ndarray, shape (n, n)
+        The inner coupling Λ (diagonalisable; a defective Λ gives an ill-conditioned V and rough a_j).
+    decimals : int
+        Eigenvalues that agree to this many decimals are one mode.
+
+    Returns
+    -------
+    ndarray of float32, shape (K, 3)
+        K ≤ n distinct modes.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A = np.array([[0.0, 1.0], [-2.0, -0.5]])
+    >>> decoupled_modes(A, np.eye(2)).astype(float).round(3).tolist()
+    [[1.0, 0.0, -0.25]]
+    >>> decoupled_modes(np.diag([0.3, -1.0]), np.diag([2.0, 0.5])).astype(float).round(3).tolist()
+    [[0.5, 0.0, -1.0], [2.0, 0.0, 0.3]]
+    """
+    A = np.asarray(A, dtype=float)
+    lam, V = np.linalg.eig(np.asarray(coupling, dtype=float))
+    At = np.linalg.solve(V, A.astype(complex) @ V)
+    key = np.round(np.stack([lam.real, np.abs(lam.imag)], 1), decimals) + 0.0  # + 0.0: no −0 keys
+    rows = []
+    for k in np.unique(key, axis=0):
+        idx = np.flatnonzero((key == k).all(1))
+        growth = np.linalg.eigvals(At[np.ix_(idx, idx)]).real.max()
+        rows.append([lam[idx].real.mean(), np.abs(lam[idx].imag).mean(), growth])
+    return np.array(rows, dtype=np.float32)
+
+
+def decoupled_modes_batch(A: np.ndarray, coupling: np.ndarray) -> np.ndarray:
+    """Return :func:`decoupled_modes` of each (A, Λ) of a batch, padded with NaN rows to the largest K.
+
+    Parameters
+    ----------
+    A : ndarray, shape (B, n, n)
+        The node dynamics of each scenario.
+    coupling : ndarray, shape (B, n, n)
+        Their inner couplings.
+
+    Returns
+    -------
+    ndarray of float32, shape (B, K, 3)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> decoupled_modes_batch(np.zeros((2, 2, 2)), np.stack([np.eye(2), np.diag([1.0, 2.0])])).shape
+    (2, 2, 3)
+    """
+    modes = [decoupled_modes(a, c) for a, c in zip(np.asarray(A), np.asarray(coupling), strict=True)]
+    out = np.full((len(modes), max(len(m) for m in modes), 3), np.nan, np.float32)
+    for b, m in enumerate(modes):
+        out[b, : len(m)] = m
+    return out
 
 
 def pencil_features(A: np.ndarray, coupling: np.ndarray) -> np.ndarray:
@@ -147,6 +229,7 @@ def scenario_record(
         "dwell": np.asarray(system.dwell, dtype=np.float64),
         "modes": mode_features(system.A, system.coupling),
         "pencil": pencil_features(system.A, system.coupling),
+        "mode_spectrum": decoupled_modes(system.A, system.coupling),
         "gains": np.asarray(gains, dtype=np.float64),
         "edges": np.stack([k, i, j, adj[k, i, j]], axis=1).astype(np.float32).reshape(-1, 4),
     }
@@ -185,6 +268,8 @@ class ScenarioBatch:
         Exact b of every candidate (NaN where unknown).
     pencil : ndarray, shape (B, 8), optional
         Growth rate of A − μΛ along μ (:func:`pencil_features`; NaN where the record has none).
+    mode_spectrum : ndarray, shape (B, K, 3), optional
+        The decoupled modes (:func:`decoupled_modes`; NaN rows pad, and fill a record without them).
     """
 
     adjacency: np.ndarray
@@ -199,16 +284,19 @@ class ScenarioBatch:
     pinned: np.ndarray
     speeds: np.ndarray
     pencil: np.ndarray | None = None
+    mode_spectrum: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.pencil is None:
             self.pencil = np.full((self.adjacency.shape[0], NUM_PENCIL_FEATURES), np.nan, np.float32)
+        if self.mode_spectrum is None:
+            self.mode_spectrum = np.full((self.adjacency.shape[0], 1, 3), np.nan, np.float32)
 
     def __len__(self) -> int:
         return self.adjacency.shape[0]
 
 
-def _empty(B: int, M: int, P: int, G: int) -> ScenarioBatch:
+def _empty(B: int, M: int, P: int, G: int, K: int = 1) -> ScenarioBatch:
     return ScenarioBatch(
         adjacency=np.zeros((B, P, M, M), np.float32),
         node_mask=np.zeros((B, M), bool),
@@ -222,6 +310,7 @@ def _empty(B: int, M: int, P: int, G: int) -> ScenarioBatch:
         pinned=np.zeros((B, M), np.float32),
         speeds=np.full((B, M, G), np.nan, np.float32),
         pencil=np.full((B, NUM_PENCIL_FEATURES), np.nan, np.float32),
+        mode_spectrum=np.full((B, K, 3), np.nan, np.float32),
     )
 
 
@@ -243,7 +332,8 @@ def batch_from_records(
     M = max(int(r["num_nodes"]) for r in records) if max_nodes is None else max_nodes
     P = max(int(r["num_topologies"]) for r in records) if max_topologies is None else max_topologies
     G = max(len(r["gains"]) for r in records)
-    out = _empty(B, M, P, G)
+    K = max([len(r["mode_spectrum"]) for r in records if "mode_spectrum" in r], default=1)
+    out = _empty(B, M, P, G, K)
     for b, rec in enumerate(records):
         N, p, g = int(rec["num_nodes"]), int(rec["num_topologies"]), len(rec["gains"])
         e = np.asarray(rec["edges"]).reshape(-1, 4)
@@ -256,6 +346,9 @@ def batch_from_records(
         out.modes[b] = rec["modes"]
         if "pencil" in rec:
             out.pencil[b] = rec["pencil"]
+        if "mode_spectrum" in rec:
+            modes = np.asarray(rec["mode_spectrum"]).reshape(-1, 3)
+            out.mode_spectrum[b, : len(modes)] = modes
         out.gains[b, :g] = rec["gains"]
         out.gain_mask[b, :g] = True
         if "speeds" in rec:

@@ -23,6 +23,15 @@ Architecture (no weight depends on N, p or G):
    by a node-stage head get this stage (large N); the others rank after them, by that head.
 3. **Readout.** ŝ[i, g] = χ(z_i, mean_j z_j, h_i, gain features, c) (the node-stage head ŝ⁰ uses h_i only).
 
+With ``per_mode`` (Λ-aware), stages 1–2 run once per distinct eigenmode λ_j of Λ
+(:func:`~pin_env.policies.batch.decoupled_modes`) with the period scaled by s_j = max(|Re λ_j|, 0.05), so
+τ_k → s_j τ_k, rτ_k → s_j rτ_k, wτ_k → s_j wτ_k: the Λ = I problem that mode j would be if A and Λ commuted
+(b = max_j [a_j + λ_j g(λ_j T)]). The node-stage heads are pooled per node, and the readout's inputs per
+candidate, by a softmax over the modes of a learned score of (Re λ_j, |Im λ_j|, a_j, ln s_j, sign Re λ_j) and
+that mode's state (permutation-invariant in the modes; padded modes weigh 0). The candidates are chosen once,
+from the pooled node-stage head. With one mode (Λ = I) the weights are exactly 1 and the network is the plain
+one; the scorers' last layers start at zero (uniform weights), so it warm-starts from a plain network.
+
 Permuting the nodes permutes the outputs (every operation is a per-node map or a sum over
 neighbours); a cyclic rotation of the topology order leaves the monodromy's spectrum unchanged, so
 :func:`predict_scores` may average over rotations (test-time augmentation).
@@ -71,6 +80,9 @@ class NetConfig:
         Also read the growth rate of A − μΛ along μ (:func:`~pin_env.policies.batch.pencil_features`),
         through a linear map added to the eigenvalue summary (initialised to zero, so a network without it
         warm-starts unchanged).
+    per_mode : bool
+        Run the node and candidate stages once per distinct eigenmode of Λ with the period scaled by it, and
+        pool them with learned weights (see the module docstring; needs ``mode_spectrum`` in the inputs).
     """
 
     hidden: int = 32
@@ -82,6 +94,7 @@ class NetConfig:
     train_candidates: int = 0
     marker_gain_from_head: bool = False
     pencil: bool = False
+    per_mode: bool = False
 
     def to_dict(self) -> dict:
         """Return the configuration as a plain dict (saved with the weights)."""
@@ -124,6 +137,21 @@ def _mlp(i: int, h: int, o: int) -> nn.Sequential:
     return nn.Sequential(nn.LayerNorm(i), nn.Linear(i, h), nn.SiLU(), nn.Linear(h, o))
 
 
+def _zero_last(m: nn.Sequential) -> nn.Sequential:
+    nn.init.zeros_(m[-1].weight)
+    nn.init.zeros_(m[-1].bias)
+    return m
+
+
+def _mode_pool(x: th.Tensor, logits: th.Tensor, mmask: th.Tensor) -> th.Tensor:
+    """Σ_k softmax_k(logits)[k] x[:, k] over the real modes (x: (B, K, ...), logits: (B, K, ...) or fewer axes)."""
+    neg = th.full_like(logits, -float("inf"))
+    mask = mmask.reshape(mmask.shape + (1,) * (logits.dim() - 2))
+    alpha = th.softmax(th.where(mask, logits, neg), 1)
+    alpha = alpha.reshape(alpha.shape + (1,) * (x.dim() - alpha.dim()))
+    return (alpha * x).sum(1)
+
+
 class SwitchingGraphNet(nn.Module):
     """See the module docstring. ``forward(t)`` → (ŝ (B, M, G), ŝ⁰ (B, M, G)).
 
@@ -137,6 +165,8 @@ class SwitchingGraphNet(nn.Module):
     STEP_FEATURES = 4
     GLOBAL_FEATURES = 2 + NUM_MODE_FEATURES
     GAIN_FEATURES = 4
+    MODE_FEATURES = 5
+    MIN_MODE_SCALE = 0.05
 
     def __init__(self, config: NetConfig | None = None):
         super().__init__()
@@ -154,6 +184,27 @@ class SwitchingGraphNet(nn.Module):
             self.pencil = nn.Linear(NUM_PENCIL_FEATURES, NUM_MODE_FEATURES)
             nn.init.zeros_(self.pencil.weight)
             nn.init.zeros_(self.pencil.bias)
+        if self.config.per_mode:
+            mf = self.MODE_FEATURES
+            self.mode_attn0 = _zero_last(_mlp(mf + d, d, 1))
+            head_in = 2 * d2 + d + wf + gf
+            self.mode_attn = _zero_last(_mlp(mf + head_in, d, 1))
+
+    def _mode_copies(self, t: dict[str, th.Tensor]):
+        """Return the inputs repeated once per mode (period scaled), K, the mode features and the mode mask."""
+        spec = t.get("mode_spectrum")
+        if spec is None or bool(th.isnan(spec[:, 0, 0]).any()):
+            expected = "decoupled_modes(A, Λ) of every scenario (records labelled before it)"
+            raise ValidationError("mode_spectrum", "missing or NaN", expected)
+        B, K, _ = spec.shape
+        mmask = ~th.isnan(spec[..., 0])
+        spec = th.nan_to_num(spec.float())
+        re, im, growth = spec.unbind(-1)
+        scale = th.where(mmask, re.abs().clamp(min=self.MIN_MODE_SCALE), th.ones_like(re))
+        mfeat = th.stack([re, im, growth, th.log(scale), th.sign(re)], -1) * mmask[..., None]
+        rep = {k: v.repeat_interleave(K, 0) for k, v in t.items() if k != "mode_spectrum"}
+        rep["period"] = rep["period"] * scale.reshape(-1)
+        return rep, K, mfeat, mmask
 
     def _modes(self, t: dict[str, th.Tensor]) -> th.Tensor:
         """Return the eigenvalue summary of A and Λ (plus the pencil map's image with ``config.pencil``)."""
@@ -197,38 +248,57 @@ class SwitchingGraphNet(nn.Module):
         gain = th.stack([w / wmax, th.log1p(w), th.log1p(w * t["period"][:, None]), w * th.clamp(lam_min, max=0.0)], -1)
         return a_in, a_out, node, step, glob, gain, tau
 
+    def _marker_gain(self, gain: th.Tensor, gains: th.Tensor, cg: th.Tensor, g_best: th.Tensor):
+        """Return the gain features (BK, C, wf) and gain (BK, C) that each candidate's marker carries."""
+        cfg = self.config
+        BK, C = cg.shape
+        if cfg.candidate_gains:
+            return th.gather(gain, 1, cg[..., None].expand(BK, C, gain.shape[-1])), th.gather(gains, 1, cg)
+        if cfg.marker_gain_from_head:  # the node's best gain by the node-stage head
+            return th.gather(gain, 1, g_best[..., None].expand(BK, C, gain.shape[-1])), th.gather(gains, 1, g_best)
+        return gain.amax(1, keepdim=True).expand(BK, C, -1), gains.amax(1, keepdim=True).expand(BK, C)  # largest
+
     # --- forward -------------------------------------------------------------------------------
     def forward(self, t: dict[str, th.Tensor]) -> tuple[th.Tensor, th.Tensor]:
         """Return the scores and the per-scenario summary of a batch (torch's ``forward``)."""
         cfg = self.config
+        K = 1
+        if cfg.per_mode:  # one copy per mode of Λ: batch index b * K + k
+            t, K, mfeat, mmask = self._mode_copies(t)
         a_in, a_out, node, step, glob, gain, tau = self._features(t)
-        B, P, M, _ = a_in.shape
+        BK, P, M, _ = a_in.shape
+        B = BK // K
         G = gain.shape[1]
-        nmask = t["node_mask"].float()[..., None]  # (B, M, 1)
+        nmask = t["node_mask"].float()[..., None]  # (BK, M, 1)
         tmask = t["topology_mask"]
         p_real = tmask.sum(1).clamp(min=1).float()
         mean_node = node.sum(1) / p_real[:, None, None]
-        gb = glob[:, None, :].expand(B, M, glob.shape[-1])
+        gb = glob[:, None, :].expand(BK, M, glob.shape[-1])
         h = self.seed(th.cat([mean_node, gb], -1)) * nmask
         for _ in range(cfg.rounds):
             for k in range(P):
                 x = th.cat(
-                    [h, a_in[:, k] @ h, a_out[:, k] @ h, node[:, k], step[:, k, None, :].expand(B, M, -1), gb], -1
+                    [h, a_in[:, k] @ h, a_out[:, k] @ h, node[:, k], step[:, k, None, :].expand(BK, M, -1), gb], -1
                 )
                 h_new = (h + self.step(x)) * nmask
                 h = th.where(tmask[:, k, None, None], h_new, h)
         # node-stage head
         hg = th.cat(
             [
-                h[:, :, None, :].expand(B, M, G, -1),
-                gain[:, None].expand(B, M, G, -1),
-                glob[:, None, None, :].expand(B, M, G, -1),
+                h[:, :, None, :].expand(BK, M, G, -1),
+                gain[:, None].expand(BK, M, G, -1),
+                glob[:, None, None, :].expand(BK, M, G, -1),
             ],
             -1,
         )
         s0 = self.head0(hg).squeeze(-1)
         invalid = ~(t["node_mask"][:, :, None] & t["gain_mask"][:, None, :])
         s0 = s0.masked_fill(invalid, _BIG)
+        if cfg.per_mode:  # pool the node-stage heads per node; the candidates are chosen once, from the pool
+            invalid = invalid[::K]
+            mf = mfeat[:, :, None, :].expand(B, K, M, -1)
+            logit0 = self.mode_attn0(th.cat([mf, h.reshape(B, K, M, -1)], -1)).squeeze(-1)  # (B, K, M)
+            s0 = _mode_pool(s0.reshape(B, K, M, G), logit0, mmask).masked_fill(invalid, _BIG)
         # candidates: all (i, g) (or all nodes i), or the best max_candidates by s0
         Gc = G if cfg.candidate_gains else 1
         flat0 = s0.reshape(B, M, G // Gc, Gc).amin(2).reshape(B, M * Gc)
@@ -236,20 +306,14 @@ class SwitchingGraphNet(nn.Module):
         C = min(M * Gc, limit)
         cand = th.topk(-flat0.detach(), C, dim=1).indices if C < M * Gc else th.arange(M * Gc).expand(B, M * Gc)
         ci, cg = cand // Gc, cand % Gc  # (B, C)
-        onehot = nn.functional.one_hot(ci, M).float()  # (B, C, M)
-        if cfg.candidate_gains:
-            gfeat = th.gather(gain, 1, cg[..., None].expand(B, C, gain.shape[-1]))  # (B, C, wf)
-            w_c = th.gather(t["gains"], 1, cg)  # (B, C)
-        elif cfg.marker_gain_from_head:  # the marker carries the node's best gain by the node-stage head
-            g_best = th.gather(s0.detach().argmin(2), 1, ci)  # (B, C)
-            gfeat = th.gather(gain, 1, g_best[..., None].expand(B, C, gain.shape[-1]))
-            w_c = th.gather(t["gains"], 1, g_best)
-        else:  # the marker carries the largest gain
-            gfeat = gain.amax(1, keepdim=True).expand(B, C, -1)
-            w_c = t["gains"].amax(1, keepdim=True).expand(B, C)
+        g_best = th.gather(s0.detach().argmin(2), 1, ci)  # (B, C): the node's best gain by the node-stage head
+        if K > 1:  # the same candidates in every mode's copy
+            cand, ci, cg, g_best = (x.repeat_interleave(K, 0) for x in (cand, ci, cg, g_best))
+        onehot = nn.functional.one_hot(ci, M).float()  # (BK, C, M)
+        gfeat, w_c = self._marker_gain(gain, t["gains"], cg, g_best)
         z = self.cand_seed(h)[:, None] + onehot[..., None] * self.marker(gfeat)[:, :, None, :]
         z = z * nmask[:, None]
-        gc = glob[:, None, None, :].expand(B, C, M, glob.shape[-1])
+        gc = glob[:, None, None, :].expand(BK, C, M, glob.shape[-1])
         for _ in range(cfg.candidate_rounds):
             for k in range(P):
                 mark = th.stack([onehot, onehot * th.log1p(w_c[..., None] * tau[:, k, None, None])], -1)
@@ -259,32 +323,40 @@ class SwitchingGraphNet(nn.Module):
                         a_in[:, k, None] @ z,
                         a_out[:, k, None] @ z,
                         mark,
-                        node[:, k, None].expand(B, C, M, -1),
-                        step[:, k, None, None, :].expand(B, C, M, -1),
+                        node[:, k, None].expand(BK, C, M, -1),
+                        step[:, k, None, None, :].expand(BK, C, M, -1),
                         gc,
                     ],
                     -1,
                 )
                 z_new = (z + self.cand_step(x)) * nmask[:, None]
                 z = th.where(tmask[:, k, None, None, None], z_new, z)
-        z_at = (onehot[..., None] * z).sum(2)  # (B, C, d2)
+        z_at = (onehot[..., None] * z).sum(2)  # (BK, C, d2)
         z_mean = (z * nmask[:, None]).sum(2) / nmask.sum(1)[:, None].clamp(min=1)
-        h_at = th.gather(h, 1, ci[..., None].expand(B, C, h.shape[-1]))
+        h_at = th.gather(h, 1, ci[..., None].expand(BK, C, h.shape[-1]))
         if cfg.candidate_gains:
-            feats = th.cat([z_at, z_mean, h_at, gfeat, glob[:, None, :].expand(B, C, -1)], -1)
-            s_c = self.head(feats).squeeze(-1)  # (B, C)
-            idx = cand
+            feats = th.cat([z_at, z_mean, h_at, gfeat, glob[:, None, :].expand(BK, C, -1)], -1)
         else:  # one readout per gain of each node candidate
             feats = th.cat(
                 [
-                    z_at[:, :, None].expand(B, C, G, -1),
-                    z_mean[:, :, None].expand(B, C, G, -1),
-                    h_at[:, :, None].expand(B, C, G, -1),
-                    gain[:, None].expand(B, C, G, -1),
-                    glob[:, None, None, :].expand(B, C, G, -1),
+                    z_at[:, :, None].expand(BK, C, G, -1),
+                    z_mean[:, :, None].expand(BK, C, G, -1),
+                    h_at[:, :, None].expand(BK, C, G, -1),
+                    gain[:, None].expand(BK, C, G, -1),
+                    glob[:, None, None, :].expand(BK, C, G, -1),
                 ],
                 -1,
             )
+        if cfg.per_mode:  # pool the readout's inputs per candidate (per (node, gain) without candidate gains)
+            feats = feats.reshape(B, K, *feats.shape[1:])
+            mf = mfeat.reshape(B, K, *(1,) * (feats.dim() - 3), -1).expand(*feats.shape[:-1], -1)
+            logit = self.mode_attn(th.cat([mf, feats], -1)).squeeze(-1)  # (B, K, C[, G])
+            feats = _mode_pool(feats, logit, mmask)
+            cand, ci = cand[::K], ci[::K]
+        if cfg.candidate_gains:
+            s_c = self.head(feats).squeeze(-1)  # (B, C)
+            idx = cand
+        else:
             s_c = self.head(feats).squeeze(-1).reshape(B, C * G)
             idx = (ci[..., None] * G + th.arange(G)).reshape(B, C * G)
         s = th.full((B, M * G), _BIG, dtype=s_c.dtype).scatter(1, idx, s_c).reshape(B, M, G)

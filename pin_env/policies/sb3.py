@@ -21,7 +21,7 @@ from torch import nn
 
 from pin_env.errors import ValidationError
 from pin_env.policies.agent import load_model
-from pin_env.policies.batch import pencil_features
+from pin_env.policies.batch import decoupled_modes_batch, pencil_features
 from pin_env.policies.controllers import controller_scores
 from pin_env.policies.network import NetConfig, SwitchingGraphNet
 
@@ -74,6 +74,12 @@ def tensors_from_observation(obs: dict[str, th.Tensor], budget: bool = False) ->
         "modes": _modes(obs["A"], obs["coupling"]),
         "pencil": th.as_tensor(
             pencil_features(obs["A"].detach().cpu().double().numpy(), obs["coupling"].detach().cpu().double().numpy()),
+            device=obs["A"].device,
+        ),
+        "mode_spectrum": th.as_tensor(
+            decoupled_modes_batch(
+                obs["A"].detach().cpu().double().numpy(), obs["coupling"].detach().cpu().double().numpy()
+            ),
             device=obs["A"].device,
         ),
         "gains": gains,
