@@ -479,3 +479,52 @@ def test_label_runs_the_oracle_in_its_own_process(monkeypatch):
     spec = {"family": "erdos_renyi", "num_nodes": 5, "num_topologies": 2, "edge_prob": 0.5, "gains": [1.0, 5.0]}
     arrays = label.label_shard(spec, 3, 0, 2)
     assert seen == [1, 1] and len(arrays["num_nodes"]) == 2
+
+
+def test_top_set_term_sees_the_order_of_near_ties_among_the_best():
+    # one gain, 12 nodes: the best three are within 1 % of the spread of b (large-N near-ties)
+    speeds = th.tensor([[[-1.0], [-0.998], [-0.99], *[[x] for x in np.linspace(0.0, 3.0, 9)]]])
+    valid = th.ones_like(speeds, dtype=th.bool)
+    z = standardise(speeds, valid)
+    swapped = z.clone()
+    swapped[0, 0, 0], swapped[0, 1, 0] = z[0, 1, 0], z[0, 0, 0]
+    plain = float(listwise_loss(swapped, speeds, valid) - listwise_loss(z, speeds, valid))
+    top = float(
+        listwise_loss(swapped, speeds, valid, top_weight=1.0, top_count=3)
+        - listwise_loss(z, speeds, valid, top_weight=1.0, top_count=3)
+    )
+    assert 0 <= plain < 1e-3
+    assert top > 20 * plain
+    assert float(listwise_loss(z, speeds, valid, top_weight=0.0)) == float(listwise_loss(z, speeds, valid))
+
+
+def test_top_set_term_against_an_independent_computation():
+    rng = np.random.default_rng(3)
+    speeds = th.tensor(rng.normal(size=(1, 5, 2)))
+    valid = th.ones_like(speeds, dtype=th.bool)
+    valid[0, 4, 1] = False
+    pred = th.tensor(rng.normal(size=(1, 5, 2)))
+    got = float(listwise_loss(pred, speeds, valid, top_weight=1.0, top_count=3) - listwise_loss(pred, speeds, valid))
+    # by hand: the 3 best valid candidates, ρ = clip(1 / std of their standardised b, 1, 50), CE at τ / ρ over ρ
+    b = speeds.numpy().ravel()
+    v = valid.numpy().ravel()
+    z = (b - b[v].mean()) / b[v].std()
+    idx = [i for i in np.argsort(np.where(v, z, np.inf))[:3]]
+    zt, pt = z[idx], pred.numpy().ravel()[idx]
+    rho = np.clip(1 / zt.std(), 1, 50)
+    goal = np.exp(-zt * rho / 0.25 - np.max(-zt * rho / 0.25))
+    goal /= goal.sum()
+    logit = -pt * rho / 0.25
+    logp = logit - (np.max(logit) + np.log(np.exp(logit - np.max(logit)).sum()))
+    assert got == pytest.approx(-(goal * logp).sum() / rho, rel=1e-6)
+
+
+@pytest.mark.parametrize("value", ["1", "x"])
+def test_pretrain_refuses_a_top_set_of_fewer_than_two(tmp_path, capsys, value):
+    from training import pretrain
+
+    with pytest.raises(SystemExit) as exc:
+        pretrain.main(["--labels", str(tmp_path), "--out", str(tmp_path / "run"), "--top-count", value])
+    assert exc.value.code == 2
+    assert "--top-count" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()

@@ -6,6 +6,8 @@ Loss per scenario (:func:`pin_env.policies.network.listwise_loss`): a softmax ov
 standardised b (cross-entropy, temperature 0.25) plus a regression on it, for the network's final scores and
 for its node-stage head. ``--column-weight w`` adds w times a cross-entropy over the nodes of the best
 gain alone (``listwise_loss(column_weight=w)``), for where the gains' spread hides the nodes' differences.
+``--top-weight w --top-count m`` adds w times a sharpened cross-entropy over the m best candidates
+(``listwise_loss(top_weight=w, top_count=m)``), for near-ties among the best few.
 ``--repeat 1,1,3`` weights a label folder up (its training scenarios appear that often in an epoch).
 The last ``--val`` labelled scenarios are held out (split evenly over the folders); every ``--eval-every``
 seconds their top-1 agreement, share within 1 % (b − b* ≤ 0.01 |b*|) and normalized regret go to
@@ -160,6 +162,16 @@ def load_folders(folders: list[str], repeat: str | None, n_val: int, limit: int 
     return train, val, specs, distinct, times
 
 
+def _top_count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"got {text!r}, expected an integer >= 2")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run ``python -m training.pretrain``; return the exit status."""
     import torch as th
@@ -194,6 +206,8 @@ def main(argv: list[str] | None = None) -> int:
         default=0.0,
         help="weight of the best-gain column's node term of the loss (listwise_loss's column_weight; 0: none)",
     )
+    p.add_argument("--top-weight", type=float, default=0.0, help="weight of the top-set term (listwise_loss)")
+    p.add_argument("--top-count", type=_top_count, default=8, help="candidates in the top-set term (>= 2)")
     p.add_argument("--eval-every", type=float, default=60.0, help="seconds between evaluations")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
@@ -279,10 +293,8 @@ def main(argv: list[str] | None = None) -> int:
         for group in opt.param_groups:
             group["lr"] = float(args.lr * 0.5 * (1 + np.cos(np.pi * min(1.0, state["seconds"] / budget))))
         s, s0 = net(t)
-        cw = args.column_weight
-        loss = listwise_loss(s, t["speeds"], valid, column_weight=cw) + 0.5 * listwise_loss(
-            s0, t["speeds"], valid, column_weight=cw
-        )
+        terms = {"column_weight": args.column_weight, "top_weight": args.top_weight, "top_count": args.top_count}
+        loss = listwise_loss(s, t["speeds"], valid, **terms) + 0.5 * listwise_loss(s0, t["speeds"], valid, **terms)
         opt.zero_grad()
         loss.backward()
         th.nn.utils.clip_grad_norm_(net.parameters(), 5.0)
@@ -322,6 +334,8 @@ def main(argv: list[str] | None = None) -> int:
         "batch": args.batch,
         "lr": args.lr,
         "column_weight": args.column_weight,
+        "top_weight": args.top_weight,
+        "top_count": args.top_count,
         "steps": state["step"],
         "samples": state["samples"],
         "epochs": round(state["samples"] / len(train), 2),  # passes over the repeated list

@@ -392,6 +392,8 @@ def listwise_loss(
     temperature: float = 0.25,
     column_weight: float = 0.0,
     max_column_scale: float = 50.0,
+    top_weight: float = 0.0,
+    top_count: int = 8,
 ) -> th.Tensor:
     """Return the listwise loss of predicted scores against the speeds.
 
@@ -404,6 +406,11 @@ def listwise_loss(
     no larger than the first term's). Where the gains' spread dwarfs the nodes' (Λ with an eigenvalue of
     negative real part: the best and second-best node differ by about 1 % of σ) the first term carries
     almost no signal about the node; this one does.
+
+    With ``top_weight`` > 0, plus that weight times the same kind of cross-entropy over each scenario's
+    ``top_count`` best candidates by the label, sharpened by ρ = clip(σ / σ_top, 1, ``max_column_scale``)
+    (σ_top: the std of b over those candidates) and divided by ρ: where the best few are near-ties (large N,
+    Λ = I) it resolves their order, which the whole-vector softmax sees only at a few % of σ.
 
     Parameters
     ----------
@@ -418,7 +425,11 @@ def listwise_loss(
     column_weight : float
         Weight of the best-gain column's node cross-entropy (0: none).
     max_column_scale : float
-        Largest sharpening ρ of that term.
+        Largest sharpening ρ of that term (and of the top-set term).
+    top_weight : float
+        Weight of the top-set term (0: none).
+    top_count : int
+        Candidates in the top set.
     """
     target = standardise(speeds, valid)
     neg = th.finfo(pred.dtype).min / 4
@@ -426,9 +437,38 @@ def listwise_loss(
     goal = th.where(valid, -target / temperature, th.full_like(pred, neg)).flatten(1)
     ce = -(th.softmax(goal, 1) * th.log_softmax(logits, 1)).sum(1).mean()
     mse = (th.where(valid, pred - target, th.zeros_like(pred)) ** 2).flatten(1).sum(1) / valid.flatten(1).sum(1)
-    if column_weight <= 0:
-        return ce + mse.mean()
-    return ce + mse.mean() + column_weight * _best_column_loss(pred, target, valid, temperature, max_column_scale)
+    loss = ce + mse.mean()
+    if column_weight > 0:
+        loss = loss + column_weight * _best_column_loss(pred, target, valid, temperature, max_column_scale)
+    if top_weight > 0:
+        loss = loss + top_weight * _top_set_loss(pred, target, valid, temperature, max_column_scale, top_count)
+    return loss
+
+
+def _sharpened_ce(p: th.Tensor, t: th.Tensor, v: th.Tensor, temperature: float, max_scale: float) -> th.Tensor:
+    """Cross-entropy over the entries v of each row at temperature τ / ρ, ρ = clip(1 / std(t), 1, max), over ρ."""
+    n = v.sum(1).clamp(min=1).float()
+    mean = th.where(v, t, th.zeros_like(t)).sum(1) / n
+    std = ((th.where(v, t - mean[:, None], th.zeros_like(t)) ** 2).sum(1) / n).sqrt()
+    rho = (1.0 / std.clamp(min=1e-9)).clamp(1.0, max_scale).detach()[:, None]  # t is in units of σ
+    neg = th.finfo(p.dtype).min / 4
+    logits = th.where(v, -p * rho / temperature, th.full_like(p, neg))
+    goal = th.where(v, -t * rho / temperature, th.full_like(t, neg))
+    ce = -(th.softmax(goal, 1) * th.log_softmax(logits, 1)).sum(1)
+    return (ce / rho[:, 0]).mean()
+
+
+def _top_set_loss(
+    pred: th.Tensor, target: th.Tensor, valid: th.Tensor, temperature: float, max_scale: float, count: int
+) -> th.Tensor:
+    """:func:`_sharpened_ce` over each scenario's ``count`` best candidates by the label."""
+    B = target.shape[0]
+    flat_t = th.where(valid, target, th.full_like(target, float("inf"))).reshape(B, -1)
+    k = min(count, flat_t.shape[1])
+    idx = th.topk(-flat_t, k, dim=1).indices
+    v = th.gather(valid.reshape(B, -1), 1, idx)
+    t = th.where(v, th.gather(target.reshape(B, -1), 1, idx), th.zeros(B, k, dtype=target.dtype))
+    return _sharpened_ce(th.gather(pred.reshape(B, -1), 1, idx), t, v, temperature, max_scale)
 
 
 def _best_column_loss(
@@ -440,15 +480,7 @@ def _best_column_loss(
     idx = best[:, None, None].expand(B, M, 1)
     t_col, p_col = th.gather(target, 2, idx)[..., 0], th.gather(pred, 2, idx)[..., 0]
     v_col = th.gather(valid, 2, idx)[..., 0]
-    n = v_col.sum(1).clamp(min=1).float()
-    mean = th.where(v_col, t_col, th.zeros_like(t_col)).sum(1) / n
-    std = ((th.where(v_col, t_col - mean[:, None], th.zeros_like(t_col)) ** 2).sum(1) / n).sqrt()
-    rho = (1.0 / std.clamp(min=1e-9)).clamp(1.0, max_scale).detach()[:, None]  # target is in units of σ
-    neg = th.finfo(pred.dtype).min / 4
-    logits = th.where(v_col, -p_col * rho / temperature, th.full_like(p_col, neg))
-    goal = th.where(v_col, -t_col * rho / temperature, th.full_like(t_col, neg))
-    ce = -(th.softmax(goal, 1) * th.log_softmax(logits, 1)).sum(1)
-    return (ce / rho[:, 0]).mean()
+    return _sharpened_ce(p_col, t_col, v_col, temperature, max_scale)
 
 
 @th.no_grad()
