@@ -6,6 +6,8 @@ Loss per scenario (:func:`pin_env.policies.network.listwise_loss`): a softmax ov
 standardised b (cross-entropy, temperature 0.25) plus a regression on it, for the network's final scores and
 for its node-stage head. ``--column-weight w`` adds w times a cross-entropy over the nodes of the best
 gain alone (``listwise_loss(column_weight=w)``), for where the gains' spread hides the nodes' differences.
+``--top-weight w --top-count m`` adds w times a sharpened cross-entropy over the m best candidates
+(``listwise_loss(top_weight=w, top_count=m)``), for near-ties among the best few.
 ``--repeat 1,1,3`` weights a label folder up (its training scenarios appear that often in an epoch).
 The last ``--val`` labelled scenarios are held out (split evenly over the folders); every ``--eval-every``
 seconds their top-1 agreement, share within 1 % (b − b* ≤ 0.01 |b*|) and normalized regret go to
@@ -100,10 +102,11 @@ def append_eval(path: Path, row: dict) -> None:
 
 
 def warm_start(net, path: str) -> None:
-    """Load a model.pt's weights into ``net``: same shapes, or ``net`` adds the zero-initialised pencil map.
+    """Load a model.pt's weights into ``net``: same shapes, or ``net`` adds zero-initialised parts.
 
-    A network with the pencil input (``NetConfig.pencil``) starts from one without it and scores the same
-    until training moves the map; any other missing or unexpected parameter stops the run.
+    A network with the pencil input (``NetConfig.pencil``) or the per-mode stage (``NetConfig.per_mode``: its
+    mode scorers) starts from one without them (with ``per_mode`` it scores the same on Λ = I); any other
+    missing or unexpected parameter stops the run.
 
     Parameters
     ----------
@@ -115,11 +118,11 @@ def warm_start(net, path: str) -> None:
     from pin_env.policies.agent import load_model
 
     missing, unexpected = net.load_state_dict(load_model(path)[0].state_dict(), strict=False)
-    if unexpected or any(not k.startswith("pencil.") for k in missing):
+    if unexpected or any(not k.startswith(("pencil.", "mode_attn0.", "mode_attn.")) for k in missing):
         raise SystemExit(f"--init {path}: parameters do not fit (missing {missing}, unexpected {unexpected})")
 
 
-def load_folders(folders: list[str], repeat: str | None, n_val: int, limit: int | None = None):
+def load_folders(folders: list[str], repeat: str | None, n_val: int, limit: int | None = None, modes: bool = False):
     """Read label folders into (train, val, specs, distinct training scenarios, repeat counts).
 
     The last ``n_val // len(folders)`` scenarios of each folder are held out; the rest of folder j appear
@@ -135,8 +138,10 @@ def load_folders(folders: list[str], repeat: str | None, n_val: int, limit: int 
         Held-out scenarios in all.
     limit : int, optional
         At most this many scenarios per folder.
+    modes : bool
+        Give records without it their ``mode_spectrum`` (:func:`training.label.attach_mode_spectrum`).
     """
-    from training.label import load_labels
+    from training.label import attach_mode_spectrum, load_labels
 
     try:
         times = [1] * len(folders) if repeat is None else [int(x) for x in repeat.split(",")]
@@ -147,12 +152,24 @@ def load_folders(folders: list[str], repeat: str | None, n_val: int, limit: int 
     train, val, specs, distinct = [], [], [], 0
     for folder, k in zip(folders, times):
         recs = load_labels(folder, limit)
+        if modes:
+            attach_mode_spectrum(recs, folder)
         per = n_val // len(folders)
         train += recs[:-per] * k
         distinct += len(recs[:-per])
         val += recs[-per:]
         specs.append(json.loads((Path(folder) / "spec.json").read_text()))
     return train, val, specs, distinct, times
+
+
+def _top_count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"got {text!r}, expected an integer >= 2")
+    return value
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -189,6 +206,8 @@ def main(argv: list[str] | None = None) -> int:
         default=0.0,
         help="weight of the best-gain column's node term of the loss (listwise_loss's column_weight; 0: none)",
     )
+    p.add_argument("--top-weight", type=float, default=0.0, help="weight of the top-set term (listwise_loss)")
+    p.add_argument("--top-count", type=_top_count, default=8, help="candidates in the top-set term (>= 2)")
     p.add_argument("--eval-every", type=float, default=60.0, help="seconds between evaluations")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
@@ -206,13 +225,15 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
 
     folders = [f for f in args.labels.split(",") if f]
+    config = NetConfig(**json.loads(args.config))
     try:
-        train, val, specs, distinct, repeat = load_folders(folders, args.repeat, args.val, args.limit)
+        train, val, specs, distinct, repeat = load_folders(
+            folders, args.repeat, args.val, args.limit, modes=config.per_mode
+        )
     except ValueError as exc:
         p.error(str(exc))
     print(f"{len(train)} training and {len(val)} held-out labelled scenarios from {folders}")
 
-    config = NetConfig(**json.loads(args.config))
     th.manual_seed(args.seed)
     net = SwitchingGraphNet(config)
     if args.init:
@@ -272,10 +293,8 @@ def main(argv: list[str] | None = None) -> int:
         for group in opt.param_groups:
             group["lr"] = float(args.lr * 0.5 * (1 + np.cos(np.pi * min(1.0, state["seconds"] / budget))))
         s, s0 = net(t)
-        cw = args.column_weight
-        loss = listwise_loss(s, t["speeds"], valid, column_weight=cw) + 0.5 * listwise_loss(
-            s0, t["speeds"], valid, column_weight=cw
-        )
+        terms = {"column_weight": args.column_weight, "top_weight": args.top_weight, "top_count": args.top_count}
+        loss = listwise_loss(s, t["speeds"], valid, **terms) + 0.5 * listwise_loss(s0, t["speeds"], valid, **terms)
         opt.zero_grad()
         loss.backward()
         th.nn.utils.clip_grad_norm_(net.parameters(), 5.0)
@@ -315,6 +334,8 @@ def main(argv: list[str] | None = None) -> int:
         "batch": args.batch,
         "lr": args.lr,
         "column_weight": args.column_weight,
+        "top_weight": args.top_weight,
+        "top_count": args.top_count,
         "steps": state["step"],
         "samples": state["samples"],
         "epochs": round(state["samples"] / len(train), 2),  # passes over the repeated list
