@@ -67,6 +67,9 @@ def test_validate_bad_input(tmp_path, monkeypatch, capsys):
     assert exc.value.code == 2 and "--sets" in capsys.readouterr().err
     assert validate.main(["--model", str(tmp_path / "missing.pt"), "--sets", "p3"]) == 2
     assert "--model" in capsys.readouterr().err
+    # a repeated --model adds to the list (it kept only the last one): the missing first model is named
+    assert validate.main(["--model", str(tmp_path / "missing.pt"), "--model", "gnn-mixed", "--sets", "p3"]) == 2
+    assert "missing.pt" in capsys.readouterr().err
     assert validate.main(["--model", "gnn-mixed", "--sets", "p3", "--json", str(tmp_path / "no" / "out.json")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("validate: error: --json"), err

@@ -9,7 +9,8 @@ seeds of :mod:`training.gnn_report` (3001–3011, 2024) nor any training seed. L
 ``--labels/<set>`` (resumable shards) and reused by later calls; the first ``--count`` scenarios of a set are
 scored (``--large-count`` for the N ≥ 50 sets), so a call with a larger count extends the cache. Each model's
 top-1, share within 1 % and normalized regret come from :func:`training.pretrain.evaluate` with the model's
-own test-time rotations (``--rotations`` overrides). This is the command for choosing (stages, whether to
+own test-time rotations (``--rotations`` overrides). ``--model`` may also be repeated; every model named runs
+(once). This is the command for choosing (stages, whether to
 ship); the test report is :mod:`training.gnn_report`.
 """
 
@@ -78,7 +79,12 @@ def _arguments(argv: list[str] | None):
     from training.gnn_sets import EVAL_SETS
 
     p = OneLineParser(prog="python -m training.validate", name="validate", description=__doc__.split("\n\n")[0])
-    p.add_argument("--model", required=True, help="model.pt files or shipped model names, comma-separated")
+    p.add_argument(
+        "--model",
+        required=True,
+        action="append",
+        help="model.pt files or shipped model names, comma-separated (the option may be repeated)",
+    )
     p.add_argument("--sets", default=",".join(EVAL_SETS), help="names of training.gnn_sets.EVAL_SETS, comma-separated")
     p.add_argument("--count", type=int, default=300, help="scenarios per set with N < 50")
     p.add_argument("--large-count", type=int, default=400, help="scenarios per set with N >= 50")
@@ -97,9 +103,11 @@ def _arguments(argv: list[str] | None):
     for option, value in (("--workers", args.workers), ("--threads", args.threads), ("--rotations", args.rotations)):
         if value is not None and value < 1:
             p.error(f"{option}: got {value}, expected an integer >= 1")
-    args.models = [m for m in args.model.split(",") if m]
+    # every --model given (a repeated option adds to the list), each comma-separated; a model named twice runs once
+    args.models = list(dict.fromkeys(m for value in args.model for m in value.split(",") if m))
     if not args.models:
-        p.error(f"--model: got {args.model!r}, expected model.pt files or shipped model names, comma-separated")
+        got = ",".join(args.model)
+        p.error(f"--model: got {got!r}, expected model.pt files or shipped model names, comma-separated")
     return args
 
 
