@@ -206,7 +206,44 @@ def test_sb3_inputs_carry_the_modes(rng):
         "coupling": coupling,
         "gains": th.ones(2, 1),
     }
-    t = tensors_from_observation(obs)
+    assert "mode_spectrum" not in tensors_from_observation(obs)  # only for a per-mode network (an eig per obs)
+    t = tensors_from_observation(obs, modes=True)
     want = decoupled_modes_batch(A.numpy(), coupling.numpy())
     np.testing.assert_array_equal(t["mode_spectrum"].numpy(), want)
     assert dataclasses.is_dataclass(NetConfig()) and NetConfig().per_mode is False
+
+
+def test_sb3_policy_with_the_per_mode_stage_acts_on_coupled_scenarios():
+    """The SB3 policy gives a per-mode network its modes (and only such a network: the plain one needs none)."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    from pin_env.policies.sb3 import GraphActorCriticPolicy
+
+    spec = {
+        "family": "erdos_renyi",
+        "num_nodes": 5,
+        "num_topologies": 2,
+        "edge_prob": 0.5,
+        "gains": [1.0, 5.0],
+        "coupling": {"min_re_eig": 0.5, "scale": 1.0},
+    }
+    env = gym.make(
+        "pin_env/Pinning-v0", scenario=spec, observation_format="dict", action_format="discrete", pool_size=2
+    )
+    model = PPO(
+        GraphActorCriticPolicy,
+        env,
+        n_steps=4,
+        batch_size=4,
+        n_epochs=1,
+        device="cpu",
+        seed=0,
+        policy_kwargs={"net_config": TINY | {"per_mode": True}},
+    )
+    assert model.policy.net.config.per_mode
+    obs, _ = env.reset(seed=1)
+    action, _ = model.predict(obs, deterministic=True)
+    assert env.action_space.contains(action)
+    model.learn(4)  # one rollout and one update through the per-mode stage
+    env.close()

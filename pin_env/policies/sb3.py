@@ -47,7 +47,9 @@ def _modes(A: th.Tensor, coupling: th.Tensor) -> th.Tensor:
     return th.stack(feats, -1).float()
 
 
-def tensors_from_observation(obs: dict[str, th.Tensor], budget: bool = False) -> dict[str, th.Tensor]:
+def tensors_from_observation(
+    obs: dict[str, th.Tensor], budget: bool = False, modes: bool = False
+) -> dict[str, th.Tensor]:
     """Return the network's inputs from a batch of dict observations.
 
     The network's inputs from a batch of dict observations (see ``ObservationLayout``): ln T and r
@@ -59,12 +61,15 @@ def tensors_from_observation(obs: dict[str, th.Tensor], budget: bool = False) ->
         A batch of ``observation_format="dict"`` observations.
     budget : bool
         The observations are ``PinningBudget-v0``'s.
+    modes : bool
+        Also return ``"mode_spectrum"`` (:func:`~pin_env.policies.batch.decoupled_modes` of each (A, Λ): a
+        per-observation eigen-decomposition, so only for a network with ``NetConfig.per_mode``).
     """
     gains = obs["gains"]
     pinned = th.zeros_like(obs["node_mask"])
     if budget:
         pinned = obs["nodes"][..., -1] * gains[:, :1]
-    return {
+    t = {
         "adjacency": obs["adjacency"],
         "node_mask": obs["node_mask"] > 0.5,
         "topology_mask": obs["topology_mask"] > 0.5,
@@ -76,16 +81,18 @@ def tensors_from_observation(obs: dict[str, th.Tensor], budget: bool = False) ->
             pencil_features(obs["A"].detach().cpu().double().numpy(), obs["coupling"].detach().cpu().double().numpy()),
             device=obs["A"].device,
         ),
-        "mode_spectrum": th.as_tensor(
-            decoupled_modes_batch(
-                obs["A"].detach().cpu().double().numpy(), obs["coupling"].detach().cpu().double().numpy()
-            ),
-            device=obs["A"].device,
-        ),
         "gains": gains,
         "gain_mask": th.ones_like(gains, dtype=th.bool),
         "pinned": pinned,
     }
+    if modes:
+        t["mode_spectrum"] = th.as_tensor(
+            decoupled_modes_batch(
+                obs["A"].detach().cpu().double().numpy(), obs["coupling"].detach().cpu().double().numpy()
+            ),
+            device=obs["A"].device,
+        )
+    return t
 
 
 class GraphActorCriticPolicy(ActorCriticPolicy):
@@ -162,7 +169,7 @@ class GraphActorCriticPolicy(ActorCriticPolicy):
         return data
 
     def _logits_values(self, obs) -> tuple[th.Tensor, th.Tensor]:
-        t = tensors_from_observation(obs, self.budget)
+        t = tensors_from_observation(obs, self.budget, modes=self.net.config.per_mode)
         s, _ = self.net(t)
         B = s.shape[0]
         valid = t["node_mask"][:, :, None] & t["gain_mask"][:, None, :]
@@ -273,7 +280,7 @@ class MultiControllerGraphPolicy(GraphActorCriticPolicy):
         return data
 
     def _logits_values(self, obs) -> tuple[th.Tensor, th.Tensor]:
-        t = tensors_from_observation(obs)
+        t = tensors_from_observation(obs, modes=self.net.config.per_mode)
         own, others, done = pins_from_observation(obs, self.controllers, self.rounds)
         controller = obs["agent_id"].argmax(1)
         s = controller_scores(lambda x: self.net(x)[0], t, controller, own, others, done, self.controllers)
