@@ -528,3 +528,45 @@ def test_pretrain_refuses_a_top_set_of_fewer_than_two(tmp_path, capsys, value):
     assert exc.value.code == 2
     assert "--top-count" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
+
+def test_pretrain_bad_input_is_one_line_and_status_2_before_any_work(tmp_path, capsys):
+    from training import label, pretrain
+
+    spec = {"family": "erdos_renyi", "num_nodes": 5, "num_topologies": 2, "edge_prob": 0.5, "gains": [1.0, 5.0]}
+    folder = tmp_path / "labels"
+    assert label.main(["--spec", json.dumps(spec), "--count", "6", "--seed", "1", "--out", str(folder)]) == 0
+    capsys.readouterr()  # the labeller's progress bar
+    save_model(tmp_path / "small.pt", _net(0))  # TINY sizes: does not fit the default NetConfig
+    (tmp_path / "a-file").write_text("")
+    run = tmp_path / "run"
+    cases = [
+        (["--config", "{bad"], "--config"),
+        (["--config", '{"hiden": 3}'], "--config"),
+        (["--config", '{"hidden": true}'], "--config"),
+        (["--config", '{"train_candidates": -1}'], "--config"),
+        (["--minutes", "0"], "--minutes"),
+        (["--lr", "-1"], "--lr"),
+        (["--eval-every", "nan"], "--eval-every"),
+        (["--batch", "0"], "--batch"),
+        (["--threads", "0"], "--threads"),
+        (["--rotations", "0"], "--rotations"),
+        (["--limit", "0"], "--limit"),
+        (["--top-weight", "-1"], "--top-weight"),
+        (["--column-weight", "inf"], "--column-weight"),
+        (["--val", "0"], "--val"),
+        (["--val", "6"], "--val"),  # holds out all six: nothing left to train on (it crashed in max())
+        (["--labels", str(tmp_path / "missing")], "--labels"),  # (a FileNotFoundError traceback)
+        (["--labels", ","], "--labels"),
+        (["--init", str(tmp_path / "missing.pt")], "--init"),
+        (["--init", str(tmp_path / "small.pt")], "--init"),  # other sizes (a RuntimeError traceback)
+        (["--out", str(tmp_path / "a-file")], "--out"),
+    ]
+    for extra, option in cases:
+        argv = ["--labels", str(folder), "--out", str(run), "--val", "2", "--minutes", "0.001", "--no-progress"]
+        with pytest.raises(SystemExit) as exc:
+            pretrain.main(argv + extra)
+        err = capsys.readouterr().err.strip().splitlines()
+        assert exc.value.code == 2, extra
+        assert len(err) == 1 and err[0].startswith(f"pretrain: error: {option}"), (extra, err)
+        assert not run.exists(), extra  # refused before the run folder was made

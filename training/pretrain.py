@@ -117,9 +117,13 @@ def warm_start(net, path: str) -> None:
     """
     from pin_env.policies.agent import load_model
 
-    missing, unexpected = net.load_state_dict(load_model(path)[0].state_dict(), strict=False)
+    try:
+        missing, unexpected = net.load_state_dict(load_model(path)[0].state_dict(), strict=False)
+    except RuntimeError as exc:  # shapes differ (another --config's sizes)
+        detail = next((line.strip() for line in str(exc).splitlines() if "size mismatch" in line), str(exc))
+        raise ValueError(f"--init {path}: parameters do not fit ({detail})") from None
     if unexpected or any(not k.startswith(("pencil.", "mode_attn0.", "mode_attn.")) for k in missing):
-        raise SystemExit(f"--init {path}: parameters do not fit (missing {missing}, unexpected {unexpected})")
+        raise ValueError(f"--init {path}: parameters do not fit (missing {missing}, unexpected {unexpected})")
 
 
 def load_folders(folders: list[str], repeat: str | None, n_val: int, limit: int | None = None, modes: bool = False):
@@ -149,17 +153,115 @@ def load_folders(folders: list[str], repeat: str | None, n_val: int, limit: int 
         times = []
     if len(times) != len(folders) or min(times) < 1:
         raise ValueError(f"--repeat: got {repeat!r}, expected {len(folders)} comma-separated integers >= 1")
+    per = n_val // len(folders)
+    if per < 1:
+        raise ValueError(f"--val: got {n_val}, expected at least one held-out scenario per folder (>= {len(folders)})")
     train, val, specs, distinct = [], [], [], 0
     for folder, k in zip(folders, times):
+        if not (Path(folder) / "spec.json").is_file():
+            raise ValueError(f"--labels: got {folder!r}, expected a label folder of training.label (no spec.json)")
         recs = load_labels(folder, limit)
+        if len(recs) <= per:
+            raise ValueError(
+                f"--val: got {n_val}, which holds out {per} of the {len(recs)} labelled scenarios of {folder}; "
+                "expected fewer, so that some are left to train on"
+            )
         if modes:
             attach_mode_spectrum(recs, folder)
-        per = n_val // len(folders)
         train += recs[:-per] * k
         distinct += len(recs[:-per])
         val += recs[-per:]
         specs.append(json.loads((Path(folder) / "spec.json").read_text()))
     return train, val, specs, distinct, times
+
+
+def net_config(text: str):
+    """Return the :class:`~pin_env.policies.network.NetConfig` of ``--config`` (a JSON object of its fields).
+
+    A ``ValueError`` naming ``--config`` if the text is not JSON, not an object, names a field NetConfig does
+    not have, or gives a field a value of the wrong kind (booleans for the flags, integers ≥ 1 for the sizes;
+    ``train_candidates`` ≥ 0).
+
+    Parameters
+    ----------
+    text : str
+        The option's value, e.g. ``'{"candidate_gains": false, "max_candidates": 32}'``.
+
+    Examples
+    --------
+    >>> net_config('{"hidden": 16}').hidden
+    16
+    >>> net_config('{"hiden": 16}')  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: --config: got field 'hiden'; expected fields of NetConfig (hidden, candidate_hidden, ...)
+    """
+    import dataclasses
+
+    from pin_env.policies.network import NetConfig
+
+    fields = {f.name: f for f in dataclasses.fields(NetConfig)}
+    try:
+        values = json.loads(text)
+    except ValueError:
+        values = None
+    if not isinstance(values, dict):
+        raise ValueError(f"--config: got {text!r}; expected a JSON object of NetConfig fields")
+    for name, value in values.items():
+        if name not in fields:
+            raise ValueError(f"--config: got field {name!r}; expected fields of NetConfig ({', '.join(fields)})")
+        if isinstance(fields[name].default, bool):
+            if not isinstance(value, bool):
+                raise ValueError(f"--config: got {name} = {value!r}; expected true or false")
+        else:
+            low = 0 if name == "train_candidates" else 1  # 0: every candidate
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"--config: got {name} = {value!r}; expected an integer >= {low}")
+    return NetConfig(**values)
+
+
+def _check_options(args) -> None:
+    """Raise a ``ValueError`` naming the first option of ``training.pretrain`` out of its range."""
+    for option, value in (("--minutes", args.minutes), ("--lr", args.lr), ("--eval-every", args.eval_every)):
+        if not value > 0 or value == float("inf"):
+            raise ValueError(f"{option}: got {value}, expected a finite number > 0")
+    for option, value in (("--column-weight", args.column_weight), ("--top-weight", args.top_weight)):
+        if not 0 <= value < float("inf"):
+            raise ValueError(f"{option}: got {value}, expected a finite number >= 0")
+    sizes = (("--batch", args.batch), ("--threads", args.threads), ("--rotations", args.rotations), ("--val", args.val))
+    for option, value in (*sizes, ("--limit", 1 if args.limit is None else args.limit)):
+        if value < 1:
+            raise ValueError(f"{option}: got {value}, expected an integer >= 1")
+
+
+def _read_inputs(p, args):
+    """Check every option and read the label folders, before any work; a bad one is ``p.error`` (one line, 2)."""
+    folders = [f for f in args.labels.split(",") if f]
+    try:
+        _check_options(args)
+        config = net_config(args.config)
+        if not folders:
+            raise ValueError(f"--labels: got {args.labels!r}, expected label folders, comma-separated")
+        return folders, config, load_folders(folders, args.repeat, args.val, args.limit, modes=config.per_mode)
+    except ValueError as exc:
+        p.error(str(exc))
+
+
+def _network(p, args, config):
+    """Return the network of ``--config`` (seeded by ``--seed``), warm-started from ``--init`` (bad: ``p.error``)."""
+    import torch as th
+
+    from pin_env.errors import ValidationError
+    from pin_env.policies.network import SwitchingGraphNet
+
+    th.manual_seed(args.seed)
+    net = SwitchingGraphNet(config)
+    if args.init:
+        try:
+            warm_start(net, args.init)
+        except (ValueError, ValidationError) as exc:
+            p.error(f"--init: {exc}" if isinstance(exc, ValidationError) else str(exc))
+    return net
 
 
 def _top_count(text: str) -> int:
@@ -178,13 +280,14 @@ def main(argv: list[str] | None = None) -> int:
     from torch.utils.tensorboard import SummaryWriter
     from tqdm import tqdm
 
+    from pin_env.cli.options import OneLineParser
     from pin_env.policies.agent import save_model
     from pin_env.policies.batch import batch_from_records
-    from pin_env.policies.network import NetConfig, SwitchingGraphNet, listwise_loss, to_tensors
+    from pin_env.policies.network import listwise_loss, to_tensors
     from training.checkpoints import atomic_write, atomic_write_text
     from training.train import package_versions
 
-    p = argparse.ArgumentParser(prog="python -m training.pretrain", description=__doc__.split("\n\n")[0])
+    p = OneLineParser(prog="python -m training.pretrain", name="pretrain", description=__doc__.split("\n\n")[0])
     p.add_argument("--labels", required=True, help="label folders (training.label), comma-separated")
     p.add_argument("--out", required=True)
     p.add_argument("--minutes", type=float, default=12.0, help="training time (the cosine schedule's length)")
@@ -220,24 +323,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--resume", action="store_true")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
+    folders, config, (train, val, specs, distinct, repeat) = _read_inputs(p, args)
     th.set_num_threads(args.threads)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-
-    folders = [f for f in args.labels.split(",") if f]
-    config = NetConfig(**json.loads(args.config))
-    try:
-        train, val, specs, distinct, repeat = load_folders(
-            folders, args.repeat, args.val, args.limit, modes=config.per_mode
-        )
-    except ValueError as exc:
-        p.error(str(exc))
     print(f"{len(train)} training and {len(val)} held-out labelled scenarios from {folders}")
 
-    th.manual_seed(args.seed)
-    net = SwitchingGraphNet(config)
-    if args.init:
-        warm_start(net, args.init)
+    net = _network(p, args, config)
+    try:  # the run folder only once every input is known to be good
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        p.error(f"--out: got {str(out)!r}, expected a folder this run can make or use ({exc.strerror})")
     opt = th.optim.Adam(net.parameters(), lr=args.lr)
     budget = args.minutes * 60.0
     state = {"step": 0, "samples": 0, "seconds": 0.0, "epoch": 0}
