@@ -570,3 +570,50 @@ def test_pretrain_bad_input_is_one_line_and_status_2_before_any_work(tmp_path, c
         assert exc.value.code == 2, extra
         assert len(err) == 1 and err[0].startswith(f"pretrain: error: {option}"), (extra, err)
         assert not run.exists(), extra  # refused before the run folder was made
+
+
+def test_label_bad_input_is_one_line_and_status_2(tmp_path, capsys):
+    from training import label
+
+    spec = json.dumps({"family": "erdos_renyi", "num_nodes": 5, "num_topologies": 2, "gains": [1.0, 5.0]})
+    (tmp_path / "a-file").write_text("")
+    cases = [
+        (["--spec", "{bad"], "--spec"),  # (a JSONDecodeError traceback)
+        (["--spec", '{"mixture": []}'], "--spec"),
+        (["--spec", '{"family": "er"}'], "spec.family"),
+        (["--count", "0"], "--count"),  # (wrote an empty folder, status 0)
+        (["--seed", "-1"], "--seed"),
+        (["--workers", "0"], "--workers"),  # (accepted)
+        (["--shard", "0"], "--shard"),
+        (["--pairs", "0"], "--pairs"),
+        (["--out", str(tmp_path / "a-file" / "x")], "--out"),
+    ]
+    for extra, field in cases:
+        argv = ["--spec", spec, "--count", "2", "--out", str(tmp_path / "out")] + extra
+        with pytest.raises(SystemExit) as exc:
+            label.main(argv)
+        err = capsys.readouterr().err.strip().splitlines()
+        assert exc.value.code == 2 and len(err) == 1 and err[0].startswith(f"label: error: {field}"), (extra, err)
+        assert not (tmp_path / "out").exists(), extra
+
+
+def test_label_resumes_only_its_own_folder_and_completes_a_short_last_shard(tmp_path, capsys):
+    from training import label
+
+    spec = {"family": "erdos_renyi", "num_nodes": 5, "num_topologies": 2, "gains": [1.0, 5.0]}
+    argv = ["--spec", json.dumps(spec), "--seed", "1", "--shard", "2", "--out", str(tmp_path / "g")]
+    assert label.main(argv + ["--count", "3"]) == 0  # shards [0, 2) and [2, 3)
+    assert label.main(argv + ["--count", "4"]) == 0  # the second shard must grow to [2, 4)
+    fresh = ["--spec", json.dumps(spec), "--seed", "1", "--shard", "2", "--out", str(tmp_path / "h"), "--count", "4"]
+    assert label.main(fresh) == 0
+    resumed, once = label.load_labels(tmp_path / "g"), label.load_labels(tmp_path / "h")
+    assert len(resumed) == len(once) == 4  # the old resume kept the short shard: 3 records
+    for a, b in zip(resumed, once, strict=True):
+        np.testing.assert_array_equal(a["speeds"], b["speeds"])
+    capsys.readouterr()
+    for other in (["--seed", "2"], ["--shard", "3"], ["--spec", json.dumps(spec | {"num_nodes": 6})]):
+        with pytest.raises(SystemExit) as exc:
+            label.main(argv + ["--count", "4"] + other)
+        err = capsys.readouterr().err.strip().splitlines()
+        assert exc.value.code == 2 and len(err) == 1 and err[0].startswith("label: error: --out"), (other, err)
+    assert len(label.load_labels(tmp_path / "g")) == 4  # untouched

@@ -15,7 +15,6 @@ arrays with offsets; the edges of every topology as (topology, i, j, weight) row
 
 from __future__ import annotations
 
-import argparse
 import json
 import multiprocessing as mp
 import os
@@ -28,6 +27,8 @@ import numpy as np
 from pin_env.policies.batch import scenario_record
 
 SHARD = 2000
+#: Key of a shard's scenario range [start, stop) (a resumed run with a larger --count relabels a shorter last shard).
+SHARD_RANGE = "shard_range"
 
 
 def spec_of(spec: dict, i: int) -> dict:
@@ -104,7 +105,7 @@ def pack_records(records: list[dict]) -> dict[str, np.ndarray]:
 
 def unpack_records(data) -> list[dict]:
     """Return the inverse of :func:`pack_records`."""
-    keys = [k for k in data if not k.endswith("_offsets")]
+    keys = [k for k in data if not k.endswith("_offsets") and k != SHARD_RANGE]
     count = len(data["num_nodes"])
     out = []
     for i in range(count):
@@ -119,12 +120,22 @@ def unpack_records(data) -> list[dict]:
     return out
 
 
+def _complete(path: Path, start: int, stop: int, pairs: bool) -> bool:
+    """Whether the shard at ``path`` holds scenarios ``start .. stop-1`` (not the short last one of a smaller count)."""
+    with np.load(path) as data:
+        if SHARD_RANGE in data.files:
+            return data[SHARD_RANGE].tolist() == [start, stop]
+        # a shard written before SHARD_RANGE: one record a scenario, except for two-pin folders (not checkable)
+        return pairs or len(data["num_nodes"]) == stop - start
+
+
 def _job(args):
     spec, seed, start, stop, path, pair_gain = args
-    if path.exists():
+    if path.exists() and _complete(path, start, stop, pair_gain is not None):
         return path, 0.0
     t = time.perf_counter()
     arrays = label_shard(spec, seed, start, stop, pair_gain)
+    arrays[SHARD_RANGE] = np.array([start, stop])
     tmp = path.with_suffix(".tmp.npz")
     np.savez_compressed(tmp, **arrays)
     os.replace(tmp, path)
@@ -188,13 +199,83 @@ def attach_mode_spectrum(records: list[dict], folder: str | Path) -> list[dict]:
     return records
 
 
+def read_spec(source: str) -> dict:
+    """Return the validated generator spec (or ``{"mixture": [...]}``) of ``--spec``: a JSON file or inline JSON.
+
+    Parameters
+    ----------
+    source : str
+        A path to a JSON file, or the JSON itself.
+
+    Raises
+    ------
+    ValueError
+        Naming ``--spec`` when the text is not JSON, or a :class:`~pin_env.errors.ValidationError` naming the
+        spec's field that is out of range.
+    """
+    from pin_env.scenarios.generate import validate_spec
+
+    text = Path(source).read_text() if os.path.isfile(source) else source
+    try:
+        spec = json.loads(text)
+    except ValueError:
+        raise ValueError(f"--spec: got {source!r}; expected a JSON file or inline JSON of a generator spec") from None
+    if isinstance(spec, dict) and "mixture" in spec:
+        mixture = spec["mixture"]
+        if not isinstance(mixture, list) or not mixture:
+            raise ValueError(f"--spec: got mixture {mixture!r}; expected a non-empty list of generator specs")
+        return {"mixture": [validate_spec(s, f"spec.mixture[{i}]") for i, s in enumerate(mixture)]}
+    return validate_spec(spec, "spec")
+
+
+def _check_options(args) -> None:
+    """Raise a ``ValueError`` naming the first option out of its range."""
+    for option, value, low in (("--count", args.count, 1), ("--seed", args.seed, 0), ("--workers", args.workers, 1)):
+        if value < low:
+            raise ValueError(f"{option}: got {value}, expected an integer >= {low}")
+    if args.shard < 1:
+        raise ValueError(f"--shard: got {args.shard}, expected an integer >= 1")
+    if args.pairs is not None and not 0 < args.pairs < float("inf"):
+        raise ValueError(f"--pairs: got {args.pairs}, expected a finite gain > 0")
+
+
+def _output_folder(args, spec: dict) -> Path:
+    """Make (or reuse) ``--out`` and write its spec.json; a folder of other labels is refused.
+
+    A folder is resumed only with the same spec, seed, pairs and shard size: its existing shards are kept, so
+    other labels (or another shard size, which moves the shards' boundaries) would mix silently.
+    """
+    out = Path(args.out)
+    info = {"spec": spec, "seed": args.seed, "pairs": args.pairs, "shard": args.shard}
+    old_file = out / "spec.json"
+    if old_file.is_file():
+        try:
+            old = json.loads(old_file.read_text())
+        except ValueError:
+            old = None
+        # folders written before the shard size was recorded have no "shard": their size cannot be checked
+        if not isinstance(old, dict) or any(old.get(k, info[k]) != info[k] for k in info):
+            raise ValueError(
+                f"--out: got {args.out!r}, a folder of labels of another spec, seed, --pairs or --shard; "
+                "expected a new folder or the same command (to resume)"
+            )
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "spec.json").write_text(json.dumps(info, indent=2) + "\n")
+    except OSError as exc:
+        raise ValueError(
+            f"--out: got {args.out!r}, expected a folder this run can make or use ({exc.strerror})"
+        ) from None
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run ``python -m training.label``; return the exit status."""
     from tqdm import tqdm
 
-    from pin_env.scenarios.generate import validate_spec
+    from pin_env.cli.options import OneLineParser
 
-    p = argparse.ArgumentParser(prog="python -m training.label", description=__doc__.split("\n\n")[0])
+    p = OneLineParser(prog="python -m training.label", name="label", description=__doc__.split("\n\n")[0])
     p.add_argument(
         "--spec", required=True, help='a generator spec or {"mixture": [spec, ...]}: a JSON file or inline JSON'
     )
@@ -211,15 +292,12 @@ def main(argv: list[str] | None = None) -> int:
         help="two-pin labels at this gain (every pair's b) instead of single-pin tables",
     )
     args = p.parse_args(argv)
-    text = Path(args.spec).read_text() if os.path.exists(args.spec) else args.spec
-    spec = json.loads(text)
-    if isinstance(spec, dict) and "mixture" in spec:
-        spec = {"mixture": [validate_spec(s, f"spec.mixture[{i}]") for i, s in enumerate(spec["mixture"])]}
-    else:
-        spec = validate_spec(spec, "spec")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "spec.json").write_text(json.dumps({"spec": spec, "seed": args.seed, "pairs": args.pairs}, indent=2) + "\n")
+    try:  # every input before any work
+        spec = read_spec(args.spec)
+        _check_options(args)
+        out = _output_folder(args, spec)
+    except ValueError as exc:  # a ValidationError too
+        p.error(str(exc))
     jobs = [
         (spec, args.seed, s, min(s + args.shard, args.count), out / f"shard-{s // args.shard:05d}.npz", args.pairs)
         for s in range(0, args.count, args.shard)
