@@ -1,6 +1,6 @@
 """Many small systems: labelled scenarios per second, N = 16 rankings and PinningContinuous-v0 exact steps.
 
-    PYTHONPATH=. python benchmarks/bench_small.py                  # about 3-5 min here
+    PYTHONPATH=. python benchmarks/bench_small.py                  # about 30 s here (2-core AMD EPYC)
     PYTHONPATH=. python benchmarks/bench_small.py --quick          # about 1 min
     PYTHONPATH=. python benchmarks/bench_small.py --repeats 5 --json out.json
 
