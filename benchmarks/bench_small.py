@@ -1,7 +1,7 @@
 """Many small systems: labelled scenarios per second, N = 16 rankings and PinningContinuous-v0 exact steps.
 
     PYTHONPATH=. python benchmarks/bench_small.py                  # about 30 s here (2-core AMD EPYC)
-    PYTHONPATH=. python benchmarks/bench_small.py --quick          # about 1 min
+    PYTHONPATH=. python benchmarks/bench_small.py --quick          # a quarter of the scenarios and steps
     PYTHONPATH=. python benchmarks/bench_small.py --repeats 5 --json out.json
 
 Everything runs in this one process with one BLAS thread (threadpoolctl), times are this

@@ -7,7 +7,9 @@ Scenario ``i`` is ``generate_scenario(spec, numpy.random.default_rng([seed, i]))
 :func:`pin_env.core.ranking.rank_pinnings` (one process and one BLAS thread per worker: the core's own
 pool is not started). The output folder holds one
 ``shard-XXXXX.npz`` per ``--shard`` scenarios, each written atomically, so a killed run resumes where it
-stopped (existing shards are kept), plus ``spec.json``. A shard stores the scenarios compactly (ragged
+stopped (complete shards are kept; a short last shard of a smaller ``--count`` is relabelled), plus
+``spec.json`` (spec, seed, ``--pairs``, ``--shard``): a folder of another spec, seed, pairs or shard size is
+refused, never mixed. A shard stores the scenarios compactly (ragged
 arrays with offsets; the edges of every topology as (topology, i, j, weight) rows) — see
 :func:`pin_env.policies.batch.ScenarioBatch` for how they are padded into a batch. Workers are a
 ``concurrent.futures`` process pool started with ``spawn`` (safe in any host process).
