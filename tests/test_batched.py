@@ -24,7 +24,7 @@ import pin_env.core.plan as plan_module
 from pin_env.core.ranking import rank_many, rank_pinnings
 from pin_env.core.speed import sync_speeds
 from pin_env.core.system import SwitchedSystem
-from pin_env.core.taylor import TAYLOR18_TABLE, taylor18, taylor_theta, taylor_thetas
+from pin_env.core.taylor import TAYLOR18_TABLE, scaling_squarings, taylor18, taylor_theta, taylor_thetas
 from pin_env.scenarios.generate import generate_scenario
 
 PAPER_A = np.array([[0.32, 0.304], [-0.544, 0.112]])
@@ -440,10 +440,11 @@ def test_squarings_are_the_least_that_reach_theta():
     theta = taylor_theta(18)
     rng = np.random.default_rng(33)
     norms = np.concatenate([np.exp(rng.uniform(-10.0, 12.0, 5000)), theta * 2.0 ** np.arange(-3, 30), [0.0]])
-    s = batched._squarings(norms)
+    s = scaling_squarings(norms, theta)
     assert (norms * np.exp2(-s.astype(float)) <= theta).all()
     assert ((s == 0) | (norms * np.exp2(1.0 - s) > theta)).all()
     assert s[5000:5003].tolist() == [0, 0, 0] and s[5003:-1].tolist() == list(range(30)) and s[-1] == 0
+    assert [scaling_squarings(float(x), theta) for x in norms] == s.tolist()  # the scalar path agrees
 
 
 @pytest.mark.parametrize("scale", [1.0, 150.0])

@@ -71,7 +71,7 @@ import scipy.linalg.lapack
 
 from pin_env.core.reduction import COMMUTATOR_TOL
 from pin_env.core.system import SwitchedSystem, union_reach
-from pin_env.core.taylor import taylor18_stack, taylor_theta
+from pin_env.core.taylor import scaling_squarings, taylor18_stack, taylor_theta
 
 __all__ = [
     "DECLINE_NORM",
@@ -132,16 +132,6 @@ MAX_CACHED_STACK_BYTES = 256 * 2**10
 
 #: Stacks of B m x m matrices in one set of exponential buffers (:func:`_exp_work`): the powers and the blocks.
 _WORK_STACKS = 10
-
-
-def _squarings(norms: np.ndarray) -> np.ndarray:
-    r"""Return the least s ≥ 0 with :math:`2^{-s}` ``norms`` :math:`\le \theta_{18}`, elementwise (int32; NaN: 0).
-
-    Exactly :math:`\max(0, \lceil \log_2(\nu / \theta) \rceil)` of the rounded quotient :math:`x = \nu / \theta`:
-    the exponent e of ``frexp`` (:math:`x' = f 2^e`, :math:`f \in [0.5, 1)`) of the next double below x (so an
-    exact power of two :math:`2^k` gives k, not k + 1), in three NumPy calls and no logarithm.
-    """
-    return np.maximum(np.frexp(np.nextafter(norms / taylor_theta(TAYLOR_DEGREE), 0.0))[1], 0)
 
 
 def _exponentials(Y: np.ndarray, squarings: np.ndarray) -> np.ndarray:
@@ -223,7 +213,7 @@ def _factors(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     shifted_diag = diag - mu[:, :, None]
     norms = (columns + np.abs(shifted_diag)).max(axis=2)  # (B, p): ||X_k - mu_k I||_1
     tiny = (columns + abs_diag).max(axis=2).sum(axis=1) < DECLINE_NORM
-    s = _squarings(norms)
+    s = scaling_squarings(norms, taylor_theta(TAYLOR_DEGREE))
     s[wide] = 0
     s = np.minimum(s, 1000)
     Y = X * np.exp2(-s)[:, :, None, None]
@@ -678,7 +668,7 @@ def _one_log_rho(X: np.ndarray) -> float:
         axis=1
     ).sum() < DECLINE_NORM:
         return math.nan
-    s = _squarings(norms)
+    s = scaling_squarings(norms, taylor_theta(TAYLOR_DEGREE))
     scale = np.exp2(-s)
     Y = X * scale[:, None, None]
     Y[:, idx, idx] = shifted * scale[:, None]
@@ -778,7 +768,7 @@ class SingleNodeSpeeds:
             return math.nan
         mu = diag.mean(axis=1)  # (p,)
         norm = float((self._off_columns + np.abs(diag - mu[:, None])).max())
-        s = max(0, math.ceil(math.log2(max(norm, 1e-300) / taylor_theta(TAYLOR_DEGREE))))
+        s = scaling_squarings(norm, taylor_theta(TAYLOR_DEGREE))
         scaled = self._scaled.get(s)
         if scaled is None:
             scaled = self._scaled[s] = self._base[0] * 2.0**-s
@@ -1000,7 +990,7 @@ def _diagonal_scaling(off: np.ndarray, diagonals: np.ndarray) -> tuple[np.ndarra
     # midpoint, where that norm is half the width (to rounding: a few units in the last place of the norm)
     shifts = 0.5 * (high + low)  # (mu_1, mu_inf)
     shift = np.where(width[0] <= width[1], shifts[0], shifts[1])
-    s = _squarings(0.5 * np.minimum.reduce(width))
+    s = scaling_squarings(0.5 * np.minimum.reduce(width), taylor_theta(TAYLOR_DEGREE))
     s[wide] = 0
     mu = np.empty((S, C, p, m + 1))
     np.subtract(diagonals, shift[..., None], out=mu[..., :m])

@@ -6,15 +6,13 @@ It works over the commutative algebra of :math:`M = rL_k + W` (see the module no
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from pin_env.core.dominant import log_rho_products, normalised_factors, product_log_rho
 from pin_env.core.generators import exponent_norm_bound, general_generators
 from pin_env.core.near_identity import NEAR_IDENTITY_NORM, stiff
 from pin_env.core.system import SwitchedSystem
-from pin_env.core.taylor import taylor_thetas
+from pin_env.core.taylor import scaling_squarings, taylor_thetas
 
 __all__ = ["kron2_factor", "kron2_narrow", "kron2_plan", "log_rho_kron2"]
 
@@ -51,7 +49,7 @@ def kron2_plan(norm: float) -> tuple[int, int, int]:
     """
     best = None
     for degree, block in _KRON2_DEGREES:
-        squarings = max(0, math.ceil(math.log2(norm / _KRON2_THETAS[degree]))) if norm > 0 else 0
+        squarings = scaling_squarings(norm, _KRON2_THETAS[degree])
         cost = (block - 1) + 2 * (degree // block) + 5 * squarings
         if best is None or cost < best[0]:
             best = (cost, degree, block, squarings)

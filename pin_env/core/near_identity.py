@@ -45,10 +45,9 @@ mode: :func:`stiff`), which are recomputed here when no factor grows by more tha
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from pin_env.core.taylor import scaling_squarings
 from pin_env.errors import PinEnvError
 
 __all__ = ["NEAR_IDENTITY_NORM", "STIFF_MAX_GROWTH", "STIFF_RATIO", "log_rho_near_identity", "near_identity", "stiff"]
@@ -111,7 +110,7 @@ def _scaled_expm1(G: np.ndarray, tau: float, scale: float) -> np.ndarray:
     norms = tau * np.abs(G).sum(axis=1).max(axis=1) if G.size else np.zeros(C)
     doublings = np.zeros(C, dtype=int)
     big = norms > _PHI_THETA
-    doublings[big] = [max(0, math.ceil(math.log2(float(x) / _PHI_THETA))) for x in norms[big]]
+    doublings[big] = scaling_squarings(norms[big], _PHI_THETA)
     if not big.any():
         return _scaled_expm1_squarings(G, tau, scale, 0)
     out = np.empty(G.shape, dtype=np.result_type(G.dtype, float))

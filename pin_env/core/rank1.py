@@ -13,6 +13,7 @@ from pin_env.core.dominant import GERSHGORIN_SPAN, log_rho_products, normalised_
 from pin_env.core.generators import exponent_norm_bound, reduced_generators
 from pin_env.core.near_identity import NEAR_IDENTITY_NORM, stiff
 from pin_env.core.system import SwitchedSystem
+from pin_env.core.taylor import scaling_squarings
 
 __all__ = ["PADE13_THETA", "log_rho_reduced_rank1", "rank1_factors", "single_node_candidates"]
 
@@ -174,7 +175,7 @@ def log_rho_reduced_rank1(
             plain |= bound <= NEAR_IDENTITY_NORM
         norm0 = np.abs(X0).sum(axis=0).max()
         norms = norm0 + np.abs(alphas)
-        plans = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / PADE13_THETA))).astype(int)
+        plans = scaling_squarings(norms, PADE13_THETA)
         for s in np.unique(plans[~plain]):  # a wide segment's e^X may not fit a float: the plain batch's
             rows = np.flatnonzero((plans == s) & ~plain)
             factors[rows, k] = rank1_factors(X0, nodes[rows], alphas[rows], int(s))

@@ -17,7 +17,7 @@ from functools import cache
 
 import numpy as np
 
-__all__ = ["TAYLOR18_TABLE", "taylor18", "taylor18_stack", "taylor_theta", "taylor_thetas"]
+__all__ = ["TAYLOR18_TABLE", "scaling_squarings", "taylor18", "taylor18_stack", "taylor_theta", "taylor_thetas"]
 
 
 def _remainder(x: float, degree: int) -> float:
@@ -80,6 +80,40 @@ def taylor_thetas(tol: float, max_degree: int) -> np.ndarray:
     for degree in range(1, max_degree + 1):
         thetas[degree] = taylor_theta(degree, tol)
     return thetas
+
+
+def scaling_squarings(norms, theta: float):
+    r"""Return the least s ≥ 0 with :math:`2^{-s} \nu \le \theta`: the squarings of scaling and squaring.
+
+    Exactly :math:`\max(0, \lceil \log_2(\nu / \theta) \rceil)` of the rounded quotient :math:`x = \nu / \theta`,
+    but from the exponent e of ``frexp`` (:math:`x' = f 2^e`, :math:`f \in [0.5, 1)`) of the next double below
+    x, so an exact power of two :math:`2^k` gives k, not k + 1, and no rounded logarithm can give one squaring
+    too few. No squarings for ν = 0 or NaN. Every kernel that scales an exponent (or a φ-function) by
+    :math:`2^{-s}` takes s from here.
+
+    Parameters
+    ----------
+    norms : float or ndarray
+        The norms ν (≥ 0) of the matrices to scale.
+    theta : float
+        The largest norm the kernel's polynomial (or Padé approximant) takes, e.g. :func:`taylor_theta`.
+
+    Returns
+    -------
+    int or ndarray of int
+        s, elementwise (a Python int for a scalar ν).
+
+    Examples
+    --------
+    >>> scaling_squarings(8.0, 1.0), scaling_squarings(8.000001, 1.0), scaling_squarings(0.3, 1.0)
+    (3, 4, 0)
+    >>> scaling_squarings(np.array([0.0, 2.0, 5.0]), 1.0).tolist()
+    [0, 1, 3]
+    """
+    if np.ndim(norms) == 0:
+        x = float(norms) / theta
+        return max(0, math.frexp(math.nextafter(x, 0.0))[1]) if x == x else 0
+    return np.maximum(np.frexp(np.nextafter(np.asarray(norms, dtype=float) / theta, 0.0))[1], 0)
 
 
 #: Coefficients of :func:`taylor18`: row i holds :math:`B_{i+1}` on :math:`(I, Y, Y^2, Y^3, Y^6)`.
