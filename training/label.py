@@ -215,13 +215,9 @@ def read_spec(source: str) -> dict:
         Naming ``--spec`` when the text is not JSON, or a :class:`~pin_env.errors.ValidationError` naming the
         spec's field that is out of range.
     """
-    from pin_env.scenarios.generate import validate_spec
+    from pin_env.scenarios.generate import read_json_arg, validate_spec
 
-    text = Path(source).read_text() if os.path.isfile(source) else source
-    try:
-        spec = json.loads(text)
-    except ValueError:
-        raise ValueError(f"--spec: got {source!r}; expected a JSON file or inline JSON of a generator spec") from None
+    spec = read_json_arg(source, "--spec")
     if isinstance(spec, dict) and "mixture" in spec:
         mixture = spec["mixture"]
         if not isinstance(mixture, list) or not mixture:
@@ -231,14 +227,13 @@ def read_spec(source: str) -> dict:
 
 
 def _check_options(args) -> None:
-    """Raise a ``ValueError`` naming the first option out of its range."""
-    for option, value, low in (("--count", args.count, 1), ("--seed", args.seed, 0), ("--workers", args.workers, 1)):
-        if value < low:
-            raise ValueError(f"{option}: got {value}, expected an integer >= {low}")
-    if args.shard < 1:
-        raise ValueError(f"--shard: got {args.shard}, expected an integer >= 1")
-    if args.pairs is not None and not 0 < args.pairs < float("inf"):
-        raise ValueError(f"--pairs: got {args.pairs}, expected a finite gain > 0")
+    """Raise a ``ValidationError`` naming the first option out of its range."""
+    from pin_env.checks import check_int, check_positive_real
+
+    for option, low in (("--count", 1), ("--seed", 0), ("--workers", 1), ("--shard", 1)):
+        check_int(getattr(args, option[2:]), option, low)
+    if args.pairs is not None:
+        check_positive_real(args.pairs, "--pairs")
 
 
 def _output_folder(args, spec: dict) -> Path:

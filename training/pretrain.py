@@ -221,17 +221,17 @@ def net_config(text: str):
 
 
 def _check_options(args) -> None:
-    """Raise a ``ValueError`` naming the first option of ``training.pretrain`` out of its range."""
-    for option, value in (("--minutes", args.minutes), ("--lr", args.lr), ("--eval-every", args.eval_every)):
-        if not value > 0 or value == float("inf"):
-            raise ValueError(f"{option}: got {value}, expected a finite number > 0")
-    for option, value in (("--column-weight", args.column_weight), ("--top-weight", args.top_weight)):
-        if not 0 <= value < float("inf"):
-            raise ValueError(f"{option}: got {value}, expected a finite number >= 0")
-    sizes = (("--batch", args.batch), ("--threads", args.threads), ("--rotations", args.rotations), ("--val", args.val))
-    for option, value in (*sizes, ("--limit", 1 if args.limit is None else args.limit)):
-        if value < 1:
-            raise ValueError(f"{option}: got {value}, expected an integer >= 1")
+    """Raise a ``ValidationError`` naming the first option of ``training.pretrain`` out of its range."""
+    from pin_env.checks import check_int, check_nonneg, check_positive_real
+
+    for option in ("--minutes", "--lr", "--eval-every"):
+        check_positive_real(getattr(args, option[2:].replace("-", "_")), option)
+    for option in ("--column-weight", "--top-weight"):
+        check_nonneg(getattr(args, option[2:].replace("-", "_")), option)
+    for option in ("--batch", "--threads", "--rotations", "--val"):
+        check_int(getattr(args, option[2:]), option, 1)
+    if args.limit is not None:
+        check_int(args.limit, "--limit", 1)
 
 
 def _read_inputs(p, args):

@@ -107,6 +107,7 @@ __all__ = [
     "draw_real_param",
     "is_generator_spec",
     "load_spec",
+    "read_json_arg",
     "real_param_range",
     "scenario_from_draw",
     "spec_limits",
@@ -494,6 +495,34 @@ def _state_dim(spec: dict, dim_a: int | None, dim_c: int | None, field: str) -> 
     return n
 
 
+def read_json_arg(text: str, field: str) -> Any:
+    """Return the JSON value of a command-line argument: inline JSON text or a JSON file's path (not validated).
+
+    Raises :class:`ValidationError` naming ``field`` for text that is neither JSON nor a readable JSON file.
+
+    Parameters
+    ----------
+    text : str
+        The argument.
+    field : str
+        The field named in error messages.
+
+    Examples
+    --------
+    >>> read_json_arg('{"mixture": []}', "--spec")
+    {'mixture': []}
+    """
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        try:
+            with open(text, encoding="utf-8") as fh:
+                return json.load(fh)
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            raise ValidationError(field, repr(text)[:80], f"a JSON generator spec or a JSON file ({reason})") from None
+
+
 def load_spec(text: str, field: str = "spec") -> dict[str, Any]:
     """Return a generator spec from inline JSON text or from a JSON file's path, validated (for command lines).
 
@@ -512,15 +541,7 @@ def load_spec(text: str, field: str = "spec") -> dict[str, Any]:
     >>> load_spec('{"family": "ring", "num_nodes": 5}')
     {'family': 'ring', 'num_nodes': 5}
     """
-    try:
-        spec = json.loads(text)
-    except json.JSONDecodeError:
-        try:
-            with open(text, encoding="utf-8") as fh:
-                spec = json.load(fh)
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-            raise ValidationError(field, repr(text)[:80], f"a JSON generator spec or a JSON file ({reason})") from None
+    spec = read_json_arg(text, field)
     validate_spec(spec, field)
     return spec
 
