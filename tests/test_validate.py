@@ -73,15 +73,17 @@ def test_validate_bad_input(tmp_path, monkeypatch, capsys):
     assert validate.main(["--model", "gnn-mixed", "--sets", "p3", "--json", str(tmp_path / "no" / "out.json")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("validate: error: --json"), err
-    for bad in (
-        ["--model", ","],
-        ["--model", "gnn-mixed", "--threads", "0"],
-        ["--model", "gnn-mixed", "--rotations", "0"],
+    for bad, option in (
+        (["--model", ","], "--model"),
+        (["--model", "gnn-mixed", "--threads", "0"], "--threads"),
+        (["--model", "gnn-mixed", "--rotations", "0"], "--rotations"),
+        (["--model", "gnn-mixed", "--large-count", "0"], "--large-count"),
+        (["--model", "gnn-mixed", "--workers", "-1"], "--workers"),
     ):
         with pytest.raises(SystemExit) as exc:
             validate.main(bad)
         err = capsys.readouterr().err.strip().splitlines()
-        assert exc.value.code == 2 and len(err) == 1 and err[0].startswith("validate: error: "), err
+        assert exc.value.code == 2 and len(err) == 1 and err[0].startswith(f"validate: error: {option}"), err
     monkeypatch.setattr(gnn_sets, "EVAL_SETS", {"tiny": TINY_SET})
     folder = tmp_path / "val" / "tiny"
     folder.mkdir(parents=True)

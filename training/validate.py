@@ -98,11 +98,16 @@ def _arguments(argv: list[str] | None):
     unknown = [s for s in args.sets if s not in EVAL_SETS]
     if unknown:
         p.error(f"--sets: got {unknown}, expected names of training.gnn_sets.EVAL_SETS: {list(EVAL_SETS)}")
-    if args.count < 1 or args.large_count < 1:
-        p.error(f"--count / --large-count: got {args.count} / {args.large_count}, expected integers >= 1")
-    for option, value in (("--workers", args.workers), ("--threads", args.threads), ("--rotations", args.rotations)):
-        if value is not None and value < 1:
-            p.error(f"{option}: got {value}, expected an integer >= 1")
+    from pin_env.checks import check_int
+    from pin_env.errors import ValidationError
+
+    try:
+        for option in ("--count", "--large-count", "--workers", "--threads", "--rotations"):
+            value = getattr(args, option[2:].replace("-", "_"))
+            if value is not None:  # --rotations None: each model's own
+                check_int(value, option, 1)
+    except ValidationError as exc:
+        p.error(str(exc))
     # every --model given (a repeated option adds to the list), each comma-separated; a model named twice runs once
     args.models = list(dict.fromkeys(m for value in args.model for m in value.split(",") if m))
     if not args.models:
