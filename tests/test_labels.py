@@ -187,6 +187,11 @@ def test_cli_unwritable_or_existing_output(capsys, tmp_path):
     assert "--force" in capsys.readouterr().err and existing.read_bytes() == b"keep me"
     assert main(["label", spec, "--count", "2", "--out", str(tmp_path)]) == 2
     assert "folder" in capsys.readouterr().err
+    for wrong in ("x.txt", "x", "x.npz.tmp"):
+        assert main(["label", spec, "--count", "2", "--out", str(tmp_path / wrong), "--no-progress"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("pin-env: error: --out") and ".npz" in err[0], err
+        assert not (tmp_path / wrong).exists()
 
 
 def test_loads_into_torch(tmp_path):

@@ -52,6 +52,8 @@ def run(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise ValidationError("--seed", args.seed, "an integer ≥ 0")
     check_output_path(args.out, "--out", args.force)  # fail before the work, not after it
+    if not str(args.out).endswith(".npz"):
+        raise ValidationError("--out", args.out, "a file name ending in .npz")
     backend = backend_from_args(args, workers=args.jobs)
     if backend is None:
         data = label_scenarios(spec, args.count, args.seed, progress=not args.no_progress)
