@@ -45,6 +45,8 @@ def plot_curves(
     title: str = "",
 ) -> Path:
     """Top-1 and normalized regret against steps, one line per run; returns the written path."""
+    from matplotlib.ticker import EngFormatter
+
     from pin_env.plots import new_figure, save_figure
 
     fig = new_figure(figsize=(10, 3.6))
@@ -85,6 +87,8 @@ def plot_curves(
     ax2.set_xlabel("training samples")
     ax2.set_ylabel("mean normalized regret (b − b*)/|b*|")
     ax2.set_ylim(bottom=0)
+    for ax in (ax1, ax2):  # 1.5M, not an offset "1e6" over the axis label
+        ax.xaxis.set_major_formatter(EngFormatter(sep=""))
     ax1.legend(fontsize=8, loc="lower right")
     if title:
         fig.suptitle(title, fontsize=10)
