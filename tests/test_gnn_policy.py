@@ -617,3 +617,17 @@ def test_label_resumes_only_its_own_folder_and_completes_a_short_last_shard(tmp_
         err = capsys.readouterr().err.strip().splitlines()
         assert exc.value.code == 2 and len(err) == 1 and err[0].startswith("label: error: --out"), (other, err)
     assert len(label.load_labels(tmp_path / "g")) == 4  # untouched
+
+
+def test_model_meta_summarises_a_mixture_spec_and_keeps_a_plain_one():
+    from training.gnn_sets import mixed_mixture
+    from training.pretrain import meta_spec
+
+    mixture = mixed_mixture()
+    short = meta_spec(mixture)
+    nodes = [s["num_nodes"] for s in mixture["mixture"]]
+    assert short["mixture"].startswith(f"{len(mixture['mixture'])} specs")
+    assert short["num_nodes"] == [min(nodes), max(nodes)]
+    assert len(json.dumps(short)) < len(json.dumps(mixture)) / 100
+    plain = {"family": "erdos_renyi", "num_nodes": 10, "edge_prob": 0.3}
+    assert meta_spec(plain) == plain

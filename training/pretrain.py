@@ -63,6 +63,28 @@ def oracle_metrics(scores: np.ndarray, speeds: np.ndarray) -> dict[str, float]:
     }
 
 
+def meta_spec(spec: dict) -> dict:
+    """A compact form of a label folder's generator spec for ``model.pt``'s meta.
+
+    A mixture (``{"mixture": [spec, ...]}``, hundreds of entries) is summarised by its size and the ranges of
+    its nodes and topologies; the full specs stay in ``run.json`` (``label_specs``). Any other spec is kept.
+
+    >>> meta_spec({"mixture": [{"num_nodes": 10, "num_topologies": 3}, {"num_nodes": 20, "num_topologies": 5}]})
+    {'mixture': '2 specs (full list in run.json label_specs)', 'num_nodes': [10, 20], 'num_topologies': [3, 5]}
+    >>> meta_spec({"num_nodes": 10})
+    {'num_nodes': 10}
+    """
+    parts = spec.get("mixture") if isinstance(spec, dict) else None
+    if not isinstance(parts, list):
+        return spec
+    out: dict = {"mixture": f"{len(parts)} specs (full list in run.json label_specs)"}
+    for key in ("num_nodes", "num_topologies"):
+        values = [s[key] for s in parts if isinstance(s, dict) and isinstance(s.get(key), (int, float))]
+        if values:
+            out[key] = [min(values), max(values)]
+    return out
+
+
 def epoch_order(records: list[dict], batch: int, rng: np.random.Generator, chunk: int = 16) -> np.ndarray:
     """Return a shuffled order of the records in which each run of ``batch`` has similar N (less padding).
 
@@ -411,7 +433,7 @@ def main(argv: list[str] | None = None) -> int:
     final_tta = evaluate(net, val, rotations=args.rotations)
     k = 2 if any(s.get("pairs") for s in specs) else 1  # pair labels: a greedy two-pin model
     meta = {
-        "spec": specs[0]["spec"] if len(specs) == 1 else [s["spec"] for s in specs],
+        "spec": meta_spec(specs[0]["spec"]) if len(specs) == 1 else [meta_spec(s["spec"]) for s in specs],
         "k": k,
         "rotations": args.rotations,
         "trained_on": "supervised oracle labels",
