@@ -71,6 +71,8 @@ def meta_spec(spec: dict) -> dict:
 
     >>> meta_spec({"mixture": [{"num_nodes": 10, "num_topologies": 3}, {"num_nodes": 20, "num_topologies": 5}]})
     {'mixture': '2 specs (full list in run.json label_specs)', 'num_nodes': [10, 20], 'num_topologies': [3, 5]}
+    >>> meta_spec({"mixture": [{"num_nodes": [27, 27]}, {"num_nodes": [6, 12]}]})["num_nodes"]  # normalised ranges
+    [6, 27]
     >>> meta_spec({"num_nodes": 10})
     {'num_nodes': 10}
     """
@@ -79,7 +81,11 @@ def meta_spec(spec: dict) -> dict:
         return spec
     out: dict = {"mixture": f"{len(parts)} specs (full list in run.json label_specs)"}
     for key in ("num_nodes", "num_topologies"):
-        values = [s[key] for s in parts if isinstance(s, dict) and isinstance(s.get(key), (int, float))]
+        values = []  # a value or a normalised [low, high] range
+        for part in parts:
+            value = part.get(key) if isinstance(part, dict) else None
+            values += value if isinstance(value, list) else [value]
+        values = [v for v in values if isinstance(v, (int, float))]
         if values:
             out[key] = [min(values), max(values)]
     return out
