@@ -64,7 +64,7 @@ def oracle_metrics(scores: np.ndarray, speeds: np.ndarray) -> dict[str, float]:
 
 
 def meta_spec(spec: dict) -> dict:
-    """A compact form of a label folder's generator spec for ``model.pt``'s meta.
+    """Return a compact form of a label folder's generator spec for ``model.pt``'s meta.
 
     A mixture (``{"mixture": [spec, ...]}``, hundreds of entries) is summarised by its size and the ranges of
     its nodes and topologies; the full specs stay in ``run.json`` (``label_specs``). Any other spec is kept.
