@@ -620,6 +620,7 @@ def test_label_resumes_only_its_own_folder_and_completes_a_short_last_shard(tmp_
 
 
 def test_model_meta_summarises_a_mixture_spec_and_keeps_a_plain_one():
+    from pin_env.scenarios import validate_spec
     from training.gnn_sets import mixed_mixture
     from training.pretrain import meta_spec
 
@@ -631,7 +632,5 @@ def test_model_meta_summarises_a_mixture_spec_and_keeps_a_plain_one():
     assert len(json.dumps(short)) < len(json.dumps(mixture)) / 100
     plain = {"family": "erdos_renyi", "num_nodes": 10, "edge_prob": 0.3}
     assert meta_spec(plain) == plain
-    from pin_env.scenarios import validate_spec
-
     normalised = {"mixture": [validate_spec(s) for s in mixture["mixture"]]}  # as spec.json holds it
     assert meta_spec(normalised)["num_nodes"] == [min(nodes), max(nodes)]
